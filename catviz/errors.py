@@ -1,0 +1,14 @@
+"""The one exception type a user sees.
+
+A :class:`CatvizError` is a user mistake or bad input. The CLI prints its message on one
+line and exits with code 2, without a traceback. Anything else is a bug in catviz.
+"""
+
+from __future__ import annotations
+
+
+class CatvizError(Exception):
+    """Bad input or a user mistake; the message names what is wrong and how to fix it."""
+
+
+EXIT_USER_ERROR = 2

@@ -1,0 +1,1 @@
+"""Geometry: rigid transforms, camera projection and trajectory footprints."""

@@ -1,0 +1,47 @@
+"""The terrain class list: the C = 10 prompts of the model and the classes of catworld.
+
+This is the one place that defines them. The segmenter's prompts, the traversability
+vectors in ``model/profiles.toml`` (keyed by :attr:`TerrainClass.name`), catworld's
+semantic ground truth and the viewer's class colours all follow this order.
+
+Semantic ground truth has two more labels that are *not* terrain prompts: ``sky`` and
+``person`` (a moving obstacle). The model never sees them as prompts; that is the point
+of the pedestrian event in catworld.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class TerrainClass:
+    """One semantic class: its id in label images, short name, text prompt and RGB colour."""
+
+    id: int
+    name: str
+    prompt: str
+    color: tuple[int, int, int]
+
+
+TERRAIN_CLASSES: tuple[TerrainClass, ...] = (
+    TerrainClass(0, "paved", "paved ground", (150, 150, 150)),
+    TerrainClass(1, "dirt", "dirt trail", (150, 105, 60)),
+    TerrainClass(2, "grass", "grass", (70, 160, 60)),
+    TerrainClass(3, "gravel", "gravel", (190, 180, 150)),
+    TerrainClass(4, "mud", "mud", (95, 70, 45)),
+    TerrainClass(5, "stairs", "stairs", (230, 200, 50)),
+    TerrainClass(6, "rocks", "rocks", (120, 110, 140)),
+    TerrainClass(7, "bushes", "bushes", (30, 100, 40)),
+    TerrainClass(8, "tree", "tree trunk", (100, 60, 30)),
+    TerrainClass(9, "wall", "wall or building", (200, 80, 80)),
+)
+
+# Ground-truth-only labels (not prompts): ids follow the terrain classes.
+SKY = TerrainClass(10, "sky", "sky", (135, 190, 235))
+PERSON = TerrainClass(11, "person", "person", (255, 0, 255))
+GT_CLASSES: tuple[TerrainClass, ...] = (*TERRAIN_CLASSES, SKY, PERSON)
+
+NUM_TERRAIN_CLASSES = len(TERRAIN_CLASSES)
+TERRAIN_NAMES: tuple[str, ...] = tuple(c.name for c in TERRAIN_CLASSES)
+TERRAIN_PROMPTS: tuple[str, ...] = tuple(c.prompt for c in TERRAIN_CLASSES)
