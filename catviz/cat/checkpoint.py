@@ -1,0 +1,220 @@
+"""CAT checkpoints: a folder with ``config.json`` + ``model.safetensors``. Never unpickled.
+
+``config.json`` holds everything needed to rebuild the model: the CAT dims and variant,
+the encoder and segmenter configs (frozen hub models referenced by id or path, not
+copied), the prompts and class names, the profiles with their traversability vectors,
+training provenance, and the SHA-256 of ``model.safetensors``.
+
+``model.safetensors`` holds the trainable CAT weights and buffers (prefix ``cat.``) and,
+for the lite encoder/segmenter, their weights (prefixes ``encoder.``, ``segmenter.``);
+DINOv3 and CLIPSeg weights are not copied.
+
+Every way a checkpoint can be wrong is a :class:`CatvizError` naming the folder: missing
+files, a pickle (.pt/.bin/.pth/.ckpt), a hash that does not match (tampered/corrupt),
+unknown format, missing/unexpected/mis-shaped tensors, inconsistent profiles.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
+
+from catviz.cat.model import CATConfig, CATModel
+from catviz.errors import CatvizError
+from catviz.perception.encoders import EncoderConfig
+from catviz.perception.segmenter import SegmenterConfig
+
+FORMAT = "catviz-cat-checkpoint"
+FORMAT_VERSION = 1
+CONFIG_FILE = "config.json"
+WEIGHTS_FILE = "model.safetensors"
+PICKLE_SUFFIXES = (".pt", ".pth", ".bin", ".ckpt", ".pkl", ".pickle")
+
+
+@dataclass
+class Checkpoint:
+    """A loaded checkpoint. The frozen encoder/segmenter are built from the configs later
+    (see :mod:`catviz.cat.inference`); lite weights are handed over as state dicts."""
+
+    path: Path
+    model: CATModel
+    encoder_config: EncoderConfig
+    segmenter_config: SegmenterConfig
+    class_names: tuple[str, ...]
+    encoder_state: dict[str, torch.Tensor] | None = None
+    segmenter_state: dict[str, torch.Tensor] | None = None
+    provenance: dict[str, Any] = field(default_factory=dict)
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def save_pretrained(path: str | Path, model: CATModel, encoder_config: EncoderConfig,
+                    segmenter_config: SegmenterConfig, *,
+                    class_names: tuple[str, ...] | None = None,
+                    encoder: torch.nn.Module | None = None,
+                    segmenter: torch.nn.Module | None = None,
+                    provenance: dict[str, Any] | None = None) -> Path:
+    """Write ``path/config.json`` and ``path/model.safetensors``; returns the folder.
+
+    ``encoder``/``segmenter``: pass the lite modules so their weights are stored; the
+    DINOv3/CLIPSeg ones are referenced by ``config.source`` only. ``provenance``: free
+    JSON (training data, commit, epochs...).
+    """
+    from catviz.terrain import TERRAIN_NAMES
+
+    out = Path(path)
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = model.config
+    names = tuple(class_names) if class_names is not None else TERRAIN_NAMES[: cfg.num_classes]
+    if len(names) != cfg.num_classes or len(segmenter_config.prompts) != cfg.num_classes:
+        raise CatvizError(f"{out}: {len(names)} class names and "
+                          f"{len(segmenter_config.prompts)} prompts for C={cfg.num_classes}")
+    tensors: dict[str, torch.Tensor] = {
+        f"cat.{k}": v for k, v in model.state_dict().items()}
+    if encoder_config.kind == "lite":
+        if encoder is None:
+            raise CatvizError("save_pretrained: a lite encoder's weights must be passed")
+        tensors.update({f"encoder.{k}": v for k, v in encoder.state_dict().items()})
+    if segmenter_config.kind == "lite":
+        if segmenter is None:
+            raise CatvizError("save_pretrained: a lite segmenter's weights must be passed")
+        tensors.update({f"segmenter.{k}": v for k, v in segmenter.state_dict().items()})
+    # contiguous CPU copies: safetensors refuses views and shared storage.
+    tensors = {k: v.detach().cpu().contiguous().clone() for k, v in tensors.items()}
+    weights = out / WEIGHTS_FILE
+    save_file(tensors, str(weights), metadata={"format": "pt", "catviz": FORMAT})
+    config = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "cat": cfg.to_dict(),
+        "encoder": asdict(encoder_config),
+        "segmenter": asdict(segmenter_config),
+        "class_names": list(names),
+        "prompts": list(segmenter_config.prompts),
+        "profiles": {
+            n: dict(zip(names, v, strict=True))
+            for n, v in zip(cfg.profile_names, cfg.profile_vectors, strict=True)},
+        "provenance": provenance or {},
+        "weights": {"file": WEIGHTS_FILE, "sha256": _sha256(weights)},
+    }
+    (out / CONFIG_FILE).write_text(json.dumps(config, indent=2) + "\n")
+    return out
+
+
+def _refuse_pickles(p: Path) -> None:
+    if p.is_file() and p.suffix.lower() in PICKLE_SUFFIXES:
+        raise CatvizError(f"{p}: pickle checkpoints are never loaded (they can run code); "
+                          "convert it to a folder with config.json + model.safetensors")
+
+
+def from_pretrained(path: str | Path, map_location: str | torch.device = "cpu") -> Checkpoint:
+    """Load a checkpoint folder written by :func:`save_pretrained`, verifying everything."""
+    p = Path(path)
+    _refuse_pickles(p)
+    if not p.exists():
+        raise CatvizError(f"checkpoint not found: {p} (pass --checkpoint FOLDER)")
+    if not p.is_dir():
+        raise CatvizError(f"{p}: a checkpoint is a folder with {CONFIG_FILE} and {WEIGHTS_FILE}")
+    cfg_path, weights = p / CONFIG_FILE, p / WEIGHTS_FILE
+    if not weights.is_file():
+        pickles = sorted(q.name for q in p.iterdir() if q.suffix.lower() in PICKLE_SUFFIXES)
+        if pickles:
+            raise CatvizError(f"{p}: holds only pickle weights {pickles}; they are never "
+                              f"loaded (they can run code). Save {WEIGHTS_FILE} instead")
+        raise CatvizError(f"{p}: {WEIGHTS_FILE} is missing")
+    if not cfg_path.is_file():
+        raise CatvizError(f"{p}: {CONFIG_FILE} is missing")
+    try:
+        meta = json.loads(cfg_path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise CatvizError(f"{cfg_path}: not valid JSON ({exc})") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise CatvizError(f"{cfg_path}: not a catviz CAT checkpoint (format != {FORMAT!r})")
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise CatvizError(f"{cfg_path}: format_version {meta.get('format_version')} is not "
+                          f"supported (this catviz reads {FORMAT_VERSION})")
+    expected = meta.get("weights", {}).get("sha256")
+    actual = _sha256(weights)
+    if expected != actual:
+        raise CatvizError(f"{weights}: SHA-256 {actual[:12]}... does not match config.json "
+                          f"({str(expected)[:12]}...): tampered or corrupt checkpoint")
+    try:
+        cat_cfg = CATConfig(**meta["cat"])
+        enc_cfg = EncoderConfig(**meta["encoder"])
+        seg_cfg = SegmenterConfig(**meta["segmenter"])
+        class_names = tuple(meta["class_names"])
+        profiles = meta["profiles"]
+    except (KeyError, TypeError) as exc:
+        raise CatvizError(f"{cfg_path}: missing or unknown field ({exc})") from None
+    if len(class_names) != cat_cfg.num_classes or len(seg_cfg.prompts) != cat_cfg.num_classes:
+        raise CatvizError(f"{cfg_path}: {len(class_names)} classes and {len(seg_cfg.prompts)} "
+                          f"prompts for C={cat_cfg.num_classes}")
+    for name, vec in zip(cat_cfg.profile_names, cat_cfg.profile_vectors, strict=True):
+        listed = profiles.get(name, {})
+        if [listed.get(c) for c in class_names] != list(vec):
+            raise CatvizError(f"{cfg_path}: profile {name!r} differs between 'profiles' and "
+                              "'cat.profile_vectors'")
+    try:
+        tensors = load_file(str(weights), device=str(map_location))
+    except (SafetensorError, OSError) as exc:
+        raise CatvizError(f"{weights}: not a readable safetensors file ({exc})") from None
+
+    def part(prefix: str) -> dict[str, torch.Tensor]:
+        return {k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)}
+
+    model = CATModel(cat_cfg)
+    _load_strict(model, part("cat."), weights, "CAT model")
+    if not torch.equal(model.traversability.cpu(),
+                       torch.tensor(cat_cfg.profile_vectors, dtype=torch.float32
+                                    ).reshape_as(model.traversability)):
+        raise CatvizError(f"{weights}: stored traversability vectors differ from config.json")
+    model.to(map_location)
+    unknown = [k for k in tensors if not k.startswith(("cat.", "encoder.", "segmenter."))]
+    if unknown:
+        raise CatvizError(f"{weights}: unexpected tensors {unknown[:5]}")
+    enc_state = part("encoder.") or None
+    seg_state = part("segmenter.") or None
+    if (enc_cfg.kind == "lite") != (enc_state is not None):
+        raise CatvizError(f"{weights}: encoder weights present/absent does not match "
+                          f"encoder kind {enc_cfg.kind!r}")
+    if (seg_cfg.kind == "lite") != (seg_state is not None):
+        raise CatvizError(f"{weights}: segmenter weights present/absent does not match "
+                          f"segmenter kind {seg_cfg.kind!r}")
+    return Checkpoint(path=p, model=model, encoder_config=enc_cfg, segmenter_config=seg_cfg,
+                      class_names=class_names, encoder_state=enc_state,
+                      segmenter_state=seg_state, provenance=dict(meta.get("provenance", {})))
+
+
+def _load_strict(module: torch.nn.Module, state: dict[str, torch.Tensor], where: Path,
+                 what: str) -> None:
+    """``load_state_dict(strict=True)`` with a one-line CatvizError instead of a traceback."""
+    own = module.state_dict()
+    missing = sorted(set(own) - set(state))
+    unexpected = sorted(set(state) - set(own))
+    shapes = [k for k in set(own) & set(state) if own[k].shape != state[k].shape]
+    if missing or unexpected or shapes:
+        raise CatvizError(
+            f"{where}: {what} weights do not fit its config (missing {missing[:3]}, "
+            f"unexpected {unexpected[:3]}, wrong shape {shapes[:3]}); mismatched checkpoint")
+    module.load_state_dict(state, strict=True)
+
+
+def load_lite_weights(module: torch.nn.Module, state: dict[str, torch.Tensor] | None,
+                      where: Path, what: str) -> None:
+    """Load a lite encoder/segmenter state dict from a checkpoint, strictly."""
+    if state is None:
+        raise CatvizError(f"{where}: no {what} weights in the checkpoint")
+    _load_strict(module, state, where, what)

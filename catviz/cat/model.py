@@ -1,0 +1,267 @@
+"""The trainable CAT network (paper eqs. 3-6) and its ablation variants.
+
+    F_fused = Linear(F_vis)                       (h, w, 2d) -> (h, w, d')
+    Ŝ_r     = S ⊙ v_r                             per-channel scaling, broadcast over pixels
+    u       = L2norm(decoder(F_fused, Ŝ_r))       4 SPADE residual blocks, 14 -> 224, D ch
+    T_r     = z_rᵀ u ∈ [-1, 1]                    z_r a unit-norm EMA prototype
+
+The encoder and segmenter outputs are computed once per frame; the Linear projection is
+profile-independent, so it also runs once per frame. Only the decoder runs per profile,
+and all requested profiles go through it as ONE batch.
+
+Shapes: B frames, R requested profiles, C classes, D feature channels. Public inputs are
+channels-last like the perception outputs; the decoder works in NCHW internally.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Literal
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from catviz.cat.spade import SPADEResnetBlock, resize_condition
+from catviz.errors import CatvizError
+from catviz.profiles import RobotProfile
+from catviz.terrain import NUM_TERRAIN_CLASSES
+
+CONDITIONINGS = ("spade", "uniform", "concat", "global")
+PROTOTYPES = ("per-robot", "shared", "multiple")
+
+
+@dataclass
+class CATConfig:
+    """Everything that fixes the CAT network's shapes and behaviour (Table I defaults).
+
+    enc_dim: d, per-modality encoder width (F_vis has 2d channels).
+    fused_dim: d', width after the Linear projection.
+    feat_dim: D, decoder output channels.
+    num_classes: C, terrain prompts.
+    grid: side of the encoder grid (14); the output side is ``grid * 16`` (224).
+    decoder_channels: output channels of the four residual blocks (input is d').
+    spade_hidden: hidden width of each SPADE's shared conv (NVlabs: 128).
+    conditioning: "spade" (paper), "uniform" (v_r = 1), "concat" (Ŝ_r concatenated
+        to every block's input, plain BatchNorm), "global" (pooled Ŝ_r -> per-channel
+        gamma, beta).
+    prototype: "per-robot" (paper), "shared" (one z for all), "multiple" (k per robot,
+        score = max similarity).
+    num_prototypes: k for "multiple".
+    ema_momentum: z <- normalise(m z + (1 - m) mean(positives)), Table I: 0.99.
+    profile_names / profile_vectors: the profiles this model knows, each with its
+        traversability vector v_r (C values in [0, 1], in prompt order).
+    """
+
+    enc_dim: int = 768
+    fused_dim: int = 384
+    feat_dim: int = 64
+    num_classes: int = NUM_TERRAIN_CLASSES
+    grid: int = 14
+    decoder_channels: tuple[int, int, int, int] = (256, 160, 96, 64)
+    spade_hidden: int = 128
+    conditioning: Literal["spade", "uniform", "concat", "global"] = "spade"
+    prototype: Literal["per-robot", "shared", "multiple"] = "per-robot"
+    num_prototypes: int = 3
+    ema_momentum: float = 0.99
+    profile_names: tuple[str, ...] = field(default=())
+    profile_vectors: tuple[tuple[float, ...], ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        # JSON round trips give lists; keep tuples so configs compare equal.
+        self.decoder_channels = tuple(int(c) for c in self.decoder_channels)  # type: ignore[assignment]
+        self.profile_names = tuple(str(n) for n in self.profile_names)
+        self.profile_vectors = tuple(tuple(float(v) for v in vec) for vec in self.profile_vectors)
+        if self.conditioning not in CONDITIONINGS:
+            raise CatvizError(f"conditioning {self.conditioning!r} not in {CONDITIONINGS}")
+        if self.prototype not in PROTOTYPES:
+            raise CatvizError(f"prototype {self.prototype!r} not in {PROTOTYPES}")
+        if len(self.decoder_channels) != 4:
+            raise CatvizError("decoder_channels must list four blocks (14 -> 224 is 4 x 2)")
+        if len(self.profile_names) != len(self.profile_vectors):
+            raise CatvizError("profile_names and profile_vectors differ in length")
+        if len(set(self.profile_names)) != len(self.profile_names):
+            raise CatvizError(f"duplicate profile names in {self.profile_names}")
+        for name, vec in zip(self.profile_names, self.profile_vectors, strict=True):
+            if len(vec) != self.num_classes:
+                raise CatvizError(f"profile {name!r}: {len(vec)} values for "
+                                  f"{self.num_classes} terrain classes")
+
+    @property
+    def out_size(self) -> int:
+        """Side of the output maps in pixels (grid x 2^4)."""
+        return self.grid * 16
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict (tuples become lists)."""
+        return asdict(self)
+
+    def with_profiles(self, profiles: Mapping[str, RobotProfile] | Sequence[RobotProfile]
+                      ) -> CATConfig:
+        """A copy that knows these profiles (vectors from ``RobotProfile.traversability``)."""
+        items = list(profiles.values()) if isinstance(profiles, Mapping) else list(profiles)
+        d = asdict(self)
+        d["profile_names"] = tuple(p.name for p in items)
+        d["profile_vectors"] = tuple(tuple(float(v) for v in p.traversability) for p in items)
+        return CATConfig(**d)
+
+
+@dataclass
+class CATOutput:
+    """Decoder outputs for B frames x R profiles (NCHW inside each profile).
+
+    modulated: Ŝ_r (B, R, C, H_s, W_s), the robot-scaled semantic map.
+    features: u (B, R, D, 224, 224), unit norm over D.
+    scores: T_r (B, R, 224, 224) in [-1, 1].
+    """
+
+    modulated: torch.Tensor
+    features: torch.Tensor
+    scores: torch.Tensor
+
+
+class CATModel(nn.Module):
+    """Linear fusion + capability-conditioned SPADE decoder + prototypes."""
+
+    def __init__(self, config: CATConfig) -> None:
+        super().__init__()
+        self.config = config
+        c = config
+        self.fuse = nn.Linear(2 * c.enc_dim, c.fused_dim)
+        norm = {"spade": "spade", "uniform": "spade", "global": "global",
+                "concat": "plain"}[c.conditioning]
+        extra_in = c.num_classes if c.conditioning == "concat" else 0
+        blocks = []
+        fin = c.fused_dim
+        for fout in c.decoder_channels:
+            blocks.append(SPADEResnetBlock(fin + extra_in, fout, c.num_classes,
+                                           c.spade_hidden, norm=norm))
+            fin = fout
+        self.blocks = nn.ModuleList(blocks)
+        # Output head at 112x112, then a bilinear x2 to 224: a 1x1 conv and the
+        # bilinear resize commute, so this is the same map as projecting at 224, for a
+        # quarter of the cost.
+        self.head = nn.Conv2d(fin, c.feat_dim, 1)
+
+        vectors = torch.tensor(c.profile_vectors, dtype=torch.float32).reshape(
+            len(c.profile_names), c.num_classes)
+        self.register_buffer("traversability", vectors)
+        n_slots = 1 if c.prototype == "shared" else len(c.profile_names)
+        k = c.num_prototypes if c.prototype == "multiple" else 1
+        # Unit-norm random start; training moves them by EMA (no gradient).
+        z = torch.randn(max(n_slots, 1), k, c.feat_dim, generator=torch.Generator().manual_seed(0))
+        self.register_buffer("prototypes", F.normalize(z, dim=-1))
+
+    # -- profiles -------------------------------------------------------------------
+    def profile_index(self, names: Sequence[str]) -> torch.Tensor:
+        """Profile names -> (R,) long indices into the model's profiles."""
+        known = self.config.profile_names
+        missing = [n for n in names if n not in known]
+        if missing:
+            raise CatvizError(f"profiles {missing} are not in this checkpoint; it has "
+                              f"{', '.join(known) or 'none'}")
+        return torch.tensor([known.index(n) for n in names], dtype=torch.long,
+                            device=self.traversability.device)
+
+    def _slots(self, profile_idx: torch.Tensor) -> torch.Tensor:
+        return torch.zeros_like(profile_idx) if self.config.prototype == "shared" \
+            else profile_idx
+
+    # -- forward --------------------------------------------------------------------
+    def fuse_features(self, f_vis: torch.Tensor) -> torch.Tensor:
+        """F_vis (B, h, w, 2d) -> F_fused (B, d', h, w). Once per frame."""
+        return self.fuse(f_vis).permute(0, 3, 1, 2)
+
+    def modulate(self, semantic: torch.Tensor, profile_idx: torch.Tensor) -> torch.Tensor:
+        """S (B, C, H, W) x v_r -> Ŝ (B, R, C, H, W). "uniform" uses v_r = 1."""
+        if self.config.conditioning == "uniform":
+            v = torch.ones(len(profile_idx), self.config.num_classes, device=semantic.device,
+                           dtype=semantic.dtype)
+        else:
+            v = self.traversability[profile_idx].to(semantic.dtype)
+        return semantic[:, None] * v[None, :, :, None, None]
+
+    def decode(self, fused: torch.Tensor, semantic: torch.Tensor, profile_idx: torch.Tensor
+               ) -> CATOutput:
+        """F_fused (B, d', h, w) + S (B, C, H, W) -> outputs for R profiles, one batch.
+
+        The semantic map is resized to each block's resolution ONCE and modulated per
+        profile there (resize and per-channel scaling commute).
+        """
+        b, r = fused.shape[0], len(profile_idx)
+        modulated = self.modulate(semantic, profile_idx)  # (B, R, C, H, W)
+        x = fused[:, None].expand(b, r, *fused.shape[1:]).reshape(b * r, *fused.shape[1:])
+        res = fused.shape[-1]
+        for block in self.blocks:
+            size = (res, res)
+            cond = self.modulate(resize_condition(semantic, size), profile_idx)
+            cond = cond.reshape(b * r, *cond.shape[2:])
+            if self.config.conditioning == "concat":
+                x = torch.cat([x, cond], dim=1)
+            x = block(x, cond)
+            if block is not self.blocks[-1]:
+                x = F.interpolate(x, scale_factor=2, mode="nearest")
+                res *= 2
+        u = self.head(F.leaky_relu(x, 0.2))
+        u = F.interpolate(u, scale_factor=2, mode="bilinear", align_corners=False)
+        u = F.normalize(u, dim=1)  # unit norm per pixel over D
+        u = u.reshape(b, r, *u.shape[1:])
+        return CATOutput(modulated=modulated, features=u, scores=self.score(u, profile_idx))
+
+    def forward(self, f_vis: torch.Tensor, semantic: torch.Tensor,
+                profile_idx: torch.Tensor) -> CATOutput:
+        """F_vis (B, h, w, 2d), S (B, H, W, C) channels-last, profile_idx (R,) -> CATOutput."""
+        return self.decode(self.fuse_features(f_vis), semantic.permute(0, 3, 1, 2),
+                           profile_idx)
+
+    def score(self, u: torch.Tensor, profile_idx: torch.Tensor) -> torch.Tensor:
+        """u (B, R, D, H, W) unit norm -> T (B, R, H, W) = max_k z_{r,k}ᵀ u ∈ [-1, 1]."""
+        z = self.prototypes[self._slots(profile_idx)].to(u.dtype)  # (R, K, D)
+        sim = torch.einsum("rkd,brdhw->brkhw", z, u)
+        # Clamp only the rounding of two unit vectors (bf16 can overshoot 1 slightly).
+        return sim.amax(dim=2).clamp(-1.0, 1.0)
+
+    # -- prototypes -----------------------------------------------------------------
+    @torch.no_grad()
+    def update_prototype(self, profile: int | str, positives: torch.Tensor) -> None:
+        """EMA update of profile r's prototype(s) from positive features (N, D).
+
+        per-robot/shared: z <- normalise(m z + (1 - m) normalise(mean(u))).
+        multiple: each positive goes to its most similar of the k prototypes, and each
+        prototype moves towards the mean of its own positives (an online k-means).
+        """
+        if isinstance(profile, str):
+            profile = int(self.profile_index([profile])[0])
+        if positives.numel() == 0:
+            return
+        slot = 0 if self.config.prototype == "shared" else profile
+        m = self.config.ema_momentum
+        pos = F.normalize(positives.float(), dim=-1)
+        z = self.prototypes[slot]  # (K, D)
+        assign = (pos @ z.T).argmax(dim=1)
+        for k in range(z.shape[0]):
+            sel = pos[assign == k]
+            if len(sel):
+                target = F.normalize(sel.mean(dim=0), dim=0)
+                z[k] = F.normalize(m * z[k] + (1 - m) * target, dim=0)
+
+
+def count_trainable_parameters(model: nn.Module) -> int:
+    """Number of parameters with ``requires_grad`` (buffers and frozen parts excluded)."""
+    return sum(p.numel() for p in model.parameters() if p.requires_grad)
+
+
+PAPER_TRAINABLE_PARAMETERS = 8.74e6
+
+
+def paper_config(profiles: Mapping[str, RobotProfile] | None = None) -> CATConfig:
+    """Table I dims (d=768, d'=384, D=64, C=10) with the given (or no) profiles."""
+    cfg = CATConfig()
+    return cfg.with_profiles(profiles) if profiles else cfg
+
+
+def as_numpy(t: torch.Tensor) -> np.ndarray:
+    """Detached float32 numpy copy (bf16 has no numpy dtype)."""
+    return t.detach().float().cpu().numpy()
