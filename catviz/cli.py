@@ -1,0 +1,237 @@
+"""The ``catviz`` command line: thin wrappers over library functions.
+
+A :class:`~catviz.errors.CatvizError` anywhere below ends the command with its message on
+one line and exit code 2; nothing else is caught, so bugs keep their traceback.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from catviz.config import ReplayConfig, load_config
+from catviz.errors import EXIT_USER_ERROR, CatvizError
+
+app = typer.Typer(
+    name="catviz",
+    help="Replay robot recordings through the CAT traversability pipeline into Rerun.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+console = Console()
+err_console = Console(stderr=True)
+
+ConfigOpt = Annotated[
+    Path | None, typer.Option("--config", "-c", help="TOML config file (see catviz/config.py).")
+]
+
+
+def _apply_overrides(config: ReplayConfig, **flags: object) -> ReplayConfig:
+    """Command-line flags win over the config file; None means "not given"."""
+    t = config.topics
+    for name in ("rgb", "depth", "camera_info", "pose"):
+        value = flags.get(f"{name}_topic")
+        if value is not None:
+            setattr(t, name, value)
+    for key, target, attr in (
+        ("profile", config, "profile"),
+        ("intrinsics", config, "intrinsics"),
+        ("depth_tolerance", config.sync, "depth_tolerance_s"),
+        ("horizon_s", config.trajectory, "horizon_s"),
+        ("horizon_m", config.trajectory, "horizon_m"),
+        ("world_frame", config.frames, "world"),
+        ("base_frame", config.frames, "base"),
+        ("camera_frame", config.frames, "camera"),
+        ("points", config.viz, "points"),
+    ):
+        value = flags.get(key)
+        if value is not None:
+            setattr(target, attr, value)
+    return config
+
+
+# Shared stream-selection options of info and replay.
+RgbOpt = Annotated[str | None, typer.Option("--rgb-topic", help="Colour image topic.")]
+DepthOpt = Annotated[str | None, typer.Option("--depth-topic", help="Depth image topic.")]
+InfoOpt = Annotated[str | None, typer.Option("--camera-info-topic", help="CameraInfo topic.")]
+PoseOpt = Annotated[
+    str | None, typer.Option("--pose-topic", help="Odometry/PoseStamped topic, or 'tf'.")
+]
+
+
+@app.command()
+def info(
+    recording: Annotated[Path, typer.Argument(help="A .bag, .mcap, .db3 or ROS 2 bag folder.")],
+    config_file: ConfigOpt = None,
+    rgb_topic: RgbOpt = None,
+    depth_topic: DepthOpt = None,
+    camera_info_topic: InfoOpt = None,
+    pose_topic: PoseOpt = None,
+) -> None:
+    """Topics, types, counts, rates and duration, and which streams catviz will use."""
+    from catviz.io.bag import open_bag, summarize_topics
+    from catviz.io.discovery import discover_streams
+
+    config = _apply_overrides(load_config(config_file), rgb_topic=rgb_topic,
+                              depth_topic=depth_topic, camera_info_topic=camera_info_topic,
+                              pose_topic=pose_topic)
+    with open_bag(recording) as reader:
+        topics = summarize_topics(reader, recording)
+        choice = discover_streams(reader, recording, config)
+        duration = reader.duration / 1e9
+    table = Table(title=f"{recording}  ({duration:.1f} s)")
+    for col in ("topic", "type", "count", "rate (Hz)", "used as"):
+        table.add_column(col, justify="right" if col in ("count", "rate (Hz)") else "left",
+                         overflow="fold")
+    roles = {choice.rgb: "colour", choice.depth: "depth", choice.camera_info: "camera_info",
+             choice.pose: "pose", choice.metadata: "metadata"}
+    roles.update({t: "tf" for t in choice.tf})
+    roles.update({t: "tf_static" for t in choice.tf_static})
+    roles.update({t: "ground truth" for t in choice.ground_truth})
+    for t in topics:
+        rate = t.rate_hz
+        table.add_row(t.name, t.msgtype, str(t.count), "-" if rate is None else f"{rate:.1f}",
+                      roles.get(t.name, ""))
+    console.print(table)
+    for role, why in choice.reasons.items():
+        console.print(f"[bold]{role}[/]: {why}", highlight=False)
+
+
+@app.command()
+def replay(
+    recording: Annotated[
+        Path | None,
+        typer.Argument(help="Recording to replay; none: the bundled catworld demo."),
+    ] = None,
+    save: Annotated[Path | None, typer.Option(help="Write an .rrd file.")] = None,
+    spawn: Annotated[bool, typer.Option("--spawn", help="Open a native viewer.")] = False,
+    connect: Annotated[
+        str | None, typer.Option(help="Stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy.")
+    ] = None,
+    serve: Annotated[
+        bool, typer.Option("--serve", help="Serve a web viewer on 127.0.0.1:9090.")
+    ] = False,
+    start: Annotated[float | None, typer.Option(help="Start, seconds from the bag start.")] = None,
+    end: Annotated[float | None, typer.Option(help="End, seconds from the bag start.")] = None,
+    every: Annotated[int, typer.Option(help="Keep every N-th colour image.")] = 1,
+    profile: Annotated[
+        str | None, typer.Option(help="Robot profile for footprint/horizon (model/profiles.toml).")
+    ] = None,
+    config_file: ConfigOpt = None,
+    rgb_topic: RgbOpt = None,
+    depth_topic: DepthOpt = None,
+    camera_info_topic: InfoOpt = None,
+    pose_topic: PoseOpt = None,
+    intrinsics: Annotated[
+        str | None, typer.Option(help="fx,fy,cx,cy in pixels when the bag has no CameraInfo.")
+    ] = None,
+    depth_tolerance: Annotated[
+        float | None, typer.Option(help="Max colour-depth stamp difference, seconds [0.05].")
+    ] = None,
+    horizon_s: Annotated[float | None, typer.Option(help="Future horizon, seconds.")] = None,
+    horizon_m: Annotated[float | None, typer.Option(help="Future horizon, metres of path.")] = None,
+    world_frame: Annotated[str | None, typer.Option(help="World frame (default: pose parent).")] = None,
+    base_frame: Annotated[str | None, typer.Option(help="Robot base frame [base_link].")] = None,
+    camera_frame: Annotated[str | None, typer.Option(help="Camera optical frame.")] = None,
+    points: Annotated[
+        bool | None, typer.Option("--points/--no-points", help="Log an RGB point cloud.")
+    ] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+) -> None:
+    """Stream RGB, depth, camera, poses and the projected trajectory into Rerun."""
+    from catviz.replay import Sink, default_sink, run_replay
+
+    if recording is None:
+        recording = _default_recording()
+    chosen = [k for k, v in (("--save", save), ("--spawn", spawn), ("--connect", connect),
+                             ("--serve", serve)) if v]
+    if len(chosen) > 1:
+        raise CatvizError(f"choose one sink, not {' and '.join(chosen)}")
+    if save is not None:
+        sink = Sink("save", str(save))
+    elif spawn:
+        sink = Sink("spawn")
+    elif connect:
+        sink = Sink("connect", connect)
+    elif serve:
+        sink = Sink("serve")
+    else:
+        sink = default_sink(recording)
+    config = _apply_overrides(
+        load_config(config_file), rgb_topic=rgb_topic, depth_topic=depth_topic,
+        camera_info_topic=camera_info_topic, pose_topic=pose_topic, profile=profile,
+        intrinsics=intrinsics, depth_tolerance=depth_tolerance, horizon_s=horizon_s,
+        horizon_m=horizon_m, world_frame=world_frame, base_frame=base_frame,
+        camera_frame=camera_frame, points=points,
+    )
+    stats = run_replay(recording, config, sink, start_s=start, end_s=end, every=every,
+                       show_progress=not quiet)
+    print_summary(stats)
+    if sink.kind == "save":
+        target = sink.target
+        console.print(f"saved {target}; open it with: rerun {target}   (or, in a browser: "
+                      f"rerun --bind 127.0.0.1 --serve-web {target})", highlight=False)
+
+
+def print_summary(stats) -> None:
+    """The end-of-run table: frames read, synced, skipped per reason, warnings per kind."""
+    table = Table(title="replay summary", show_header=False)
+    table.add_column("what")
+    table.add_column("count", justify="right")
+    table.add_row("frames read", str(stats.frames_read))
+    if stats.frames_selected != stats.frames_read:
+        table.add_row("frames selected (--every)", str(stats.frames_selected))
+    table.add_row("frames shown", str(stats.frames_shown))
+    table.add_row("frames synced (depth + pose)", str(stats.frames_synced))
+    for reason, n in sorted(stats.skipped.items()):
+        table.add_row(f"skipped: {reason}", str(n))
+    for kind, n in sorted(stats.warnings.items()):
+        table.add_row(f"warning: {kind}", str(n))
+    console.print(table)
+    for note in stats.notes:
+        console.print(f"note: {note}", highlight=False)
+
+
+def _default_recording() -> Path:
+    """The bundled demo recording, with a clear error when the checkout lacks it."""
+    try:
+        from catviz.synth import DEFAULT_DEMO_RECORDING
+    except ImportError:
+        DEFAULT_DEMO_RECORDING = None  # noqa: N806
+    if DEFAULT_DEMO_RECORDING is None or not Path(DEFAULT_DEMO_RECORDING).exists():
+        raise CatvizError(
+            "no recording given and no bundled demo found under recordings/; "
+            "pass a bag, or generate one with: catviz synth --all --out recordings/"
+        )
+    return Path(DEFAULT_DEMO_RECORDING)
+
+
+def main() -> None:
+    """Console entry point: user errors are one line and exit code 2."""
+    try:
+        app(standalone_mode=False)
+    except CatvizError as exc:
+        err_console.print(f"[red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        sys.exit(EXIT_USER_ERROR)
+    except typer.Exit as exc:
+        sys.exit(exc.exit_code)
+    except typer.Abort:
+        err_console.print("aborted")
+        sys.exit(130)
+    except Exception as exc:
+        import click
+
+        if isinstance(exc, click.exceptions.ClickException):
+            exc.show()
+            sys.exit(EXIT_USER_ERROR)
+        raise
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,127 @@
+"""Every tunable of replay in one place: dataclasses with defaults, loaded from TOML.
+
+A config file has optional tables that mirror the dataclasses below, for example::
+
+    [topics]
+    rgb = "/front/color/image_raw"
+    pose = "/odometry/filtered"
+
+    [sync]
+    depth_tolerance_s = 0.03
+
+    [trajectory]
+    horizon_s = 4.0
+
+Command-line flags override the file; the file overrides these defaults. Unknown keys
+are an error, so a typo does not silently fall back to a default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from catviz.errors import CatvizError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+@dataclass
+class TopicsConfig:
+    """Topic overrides; None means "discover automatically"."""
+
+    rgb: str | None = None
+    depth: str | None = None
+    camera_info: str | None = None
+    pose: str | None = None  # Odometry / PoseStamped / PoseWithCovarianceStamped topic, or "tf"
+
+
+@dataclass
+class FramesConfig:
+    """TF frame names; None means "take it from the messages"."""
+
+    world: str | None = None  # default: the pose source's parent frame (odom, map)
+    base: str = "base_link"  # the robot body; PoseStamped sources have no child frame
+    camera: str | None = None  # default: the colour image's / camera_info's frame_id
+
+
+@dataclass
+class SyncConfig:
+    """Time association of streams (seconds)."""
+
+    depth_tolerance_s: float = 0.05  # nearest depth within this of the colour stamp
+    pose_max_gap_s: float = 0.5  # a longer gap between two pose samples is a miss
+
+
+@dataclass
+class TrajectoryConfig:
+    """Future-path projection; None takes the robot profile's value."""
+
+    horizon_s: float | None = None
+    horizon_m: float | None = None
+    footprint_width_m: float | None = None
+    safety_buffer_m: float | None = None
+    ground_offset_m: float | None = None
+    occlusion_tolerance_m: float = 0.3  # measured depth nearer by more than this → occluded
+    occlusion_tolerance_rel: float = 0.05  # ... or by this fraction of the range, if larger
+    near_m: float = 0.1  # points nearer than this in front of the camera are dropped
+    past_s: float = 10.0  # length of the past trail in the 3D view
+
+
+@dataclass
+class VizConfig:
+    """What replay logs and how."""
+
+    depth_max_m: float = 10.0  # fixed colour range of depth images [0, depth_max_m]
+    jpeg_quality: int = 85  # for raw colour images; JPEG input is passed through as is
+    points: bool = False  # log a coloured depth point cloud in the 3D view
+    points_stride: int = 4  # subsample depth pixels by this factor per axis
+
+
+@dataclass
+class ReplayConfig:
+    """The whole replay configuration."""
+
+    topics: TopicsConfig = field(default_factory=TopicsConfig)
+    frames: FramesConfig = field(default_factory=FramesConfig)
+    sync: SyncConfig = field(default_factory=SyncConfig)
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    viz: VizConfig = field(default_factory=VizConfig)
+    profile: str = "wheeled"  # robot profile for footprint, horizon and fallback mount
+    intrinsics: str | None = None  # "fx,fy,cx,cy" when the bag has no CameraInfo
+
+
+def _apply(obj: Any, table: dict[str, Any], where: str) -> None:
+    names = {f.name: f for f in dataclasses.fields(obj)}
+    for key, value in table.items():
+        if key not in names:
+            raise CatvizError(f"{where}: unknown key {key!r} (known: {', '.join(names)})")
+        current = getattr(obj, key)
+        if dataclasses.is_dataclass(current):
+            if not isinstance(value, dict):
+                raise CatvizError(f"{where}: [{key}] must be a table")
+            _apply(current, value, f"{where} [{key}]")
+        else:
+            setattr(obj, key, value)
+
+
+def load_config(path: Path | None) -> ReplayConfig:
+    """Defaults, overridden by the TOML file at ``path`` when given."""
+    config = ReplayConfig()
+    if path is None:
+        return config
+    path = Path(path)
+    if not path.is_file():
+        raise CatvizError(f"config file not found: {path}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise CatvizError(f"{path}: not valid TOML ({exc})") from None
+    _apply(config, data, str(path))
+    return config

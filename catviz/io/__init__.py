@@ -1,0 +1,1 @@
+"""Reading recordings: open any bag, decode messages, buffer TF, assemble frames."""

@@ -1,0 +1,315 @@
+"""Decode ROS messages (as rosbags deserialises them) into numpy arrays and dataclasses.
+
+Colour images come out as HxWx3 uint8 RGB; depth as HxW float32 metres with NaN where
+invalid (0 in a 16UC1/mono16 image, 0/NaN/inf in 32FC1). ROS 1 and ROS 2 spell some
+fields differently (``K`` vs ``k``); the helpers here accept both.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from catviz.errors import CatvizError
+from catviz.geometry.transforms import make_T, quat_to_matrix
+
+# sensor_msgs/Image encodings: (numpy dtype, channels).
+IMAGE_ENCODINGS: dict[str, tuple[str, int]] = {
+    "rgb8": ("u1", 3),
+    "bgr8": ("u1", 3),
+    "rgba8": ("u1", 4),
+    "bgra8": ("u1", 4),
+    "mono8": ("u1", 1),
+    "8UC1": ("u1", 1),
+    "mono16": ("u2", 1),
+    "16UC1": ("u2", 1),
+    "32FC1": ("f4", 1),
+}
+DEPTH_ENCODINGS = ("16UC1", "mono16", "32FC1")
+MM_PER_M = 1000.0
+PNG_MAGIC = b"\x89PNG"
+COMPRESSED_DEPTH_HEADER_BYTES = 12  # int32 format + float32 depthParam[2]
+
+
+def stamp_ns(msg: object) -> int:
+    """Header stamp of a stamped message in nanoseconds."""
+    stamp = msg.header.stamp  # type: ignore[attr-defined]
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _field(msg: object, name: str) -> object:
+    """A field spelled lower-case in ROS 2 and upper-case in ROS 1 (K/k, D/d, ...)."""
+    if hasattr(msg, name):
+        return getattr(msg, name)
+    return getattr(msg, name.upper())
+
+
+# ---------------------------------------------------------------------------- images
+
+
+def image_to_array(msg: object, topic: str) -> np.ndarray:
+    """A sensor_msgs/Image as a numpy array (H, W) or (H, W, C) in its own encoding.
+
+    Honours ``step`` (row padding) and ``is_bigendian``. Raises CatvizError for an unknown
+    encoding or a buffer too short for the stated size.
+    """
+    enc = str(msg.encoding)  # type: ignore[attr-defined]
+    if enc not in IMAGE_ENCODINGS:
+        raise CatvizError(
+            f"{topic}: unsupported image encoding {enc!r} "
+            f"(supported: {', '.join(IMAGE_ENCODINGS)})"
+        )
+    kind, channels = IMAGE_ENCODINGS[enc]
+    h, w, step = int(msg.height), int(msg.width), int(msg.step)  # type: ignore[attr-defined]
+    itemsize = int(kind[1])
+    order = ">" if msg.is_bigendian else "<"  # type: ignore[attr-defined]
+    dtype = np.dtype(order + kind)
+    row_bytes = w * channels * itemsize
+    data = np.asarray(msg.data, dtype=np.uint8)  # type: ignore[attr-defined]
+    if step < row_bytes or data.size < step * (h - 1) + row_bytes:
+        raise CatvizError(
+            f"{topic}: image data too short for {w}x{h} {enc} (step {step}, {data.size} bytes)"
+        )
+    if data.size < step * h:  # last row may lack its padding
+        data = np.concatenate([data, np.zeros(step * h - data.size, np.uint8)])
+    rows = data[: step * h].reshape(h, step)[:, :row_bytes]
+    arr = np.ascontiguousarray(rows).view(dtype).reshape(h, w, channels)
+    if not dtype.isnative:
+        arr = arr.astype(dtype.newbyteorder("="))
+    return arr[:, :, 0] if channels == 1 else arr
+
+
+def to_rgb(arr: np.ndarray, encoding: str) -> np.ndarray:
+    """Convert an image array in a ROS encoding to HxWx3 uint8 RGB."""
+    if encoding == "rgb8":
+        return arr
+    if encoding == "bgr8":
+        return cv2.cvtColor(arr, cv2.COLOR_BGR2RGB)
+    if encoding == "rgba8":
+        return np.ascontiguousarray(arr[:, :, :3])
+    if encoding == "bgra8":
+        return cv2.cvtColor(arr, cv2.COLOR_BGRA2RGB)
+    if arr.dtype == np.uint16:
+        arr = (arr >> 8).astype(np.uint8)
+    elif arr.dtype != np.uint8:
+        arr = np.clip(np.nan_to_num(arr), 0, 255).astype(np.uint8)
+    return cv2.cvtColor(arr, cv2.COLOR_GRAY2RGB)
+
+
+def depth_to_metres(arr: np.ndarray, encoding: str, topic: str) -> np.ndarray:
+    """Depth array (16UC1/mono16 millimetres or 32FC1 metres) to float32 metres, NaN invalid.
+
+    Zero, negative, NaN and inf are all invalid: drivers use each of them for "no return".
+    """
+    if encoding in ("16UC1", "mono16"):
+        depth = arr.astype(np.float32) / MM_PER_M
+    elif encoding == "32FC1":
+        depth = arr.astype(np.float32, copy=True)
+    else:
+        raise CatvizError(
+            f"{topic}: depth image has encoding {encoding!r}; expected 16UC1 (mm) or 32FC1 (m)"
+        )
+    depth[~np.isfinite(depth) | (depth <= 0)] = np.nan
+    return depth
+
+
+def decode_image(msg: object, topic: str) -> tuple[np.ndarray, str]:
+    """Decode a sensor_msgs/Image: (array in its encoding, encoding)."""
+    return image_to_array(msg, topic), str(msg.encoding)  # type: ignore[attr-defined]
+
+
+def decode_rgb(msg: object, topic: str) -> np.ndarray:
+    """Any colour message (Image or CompressedImage) to HxWx3 uint8 RGB."""
+    if hasattr(msg, "encoding"):
+        arr, enc = decode_image(msg, topic)
+        return to_rgb(arr, enc)
+    return decode_compressed_rgb(msg, topic)
+
+
+def decode_compressed_rgb(msg: object, topic: str) -> np.ndarray:
+    """A sensor_msgs/CompressedImage (JPEG or PNG) to HxWx3 uint8 RGB."""
+    fmt = str(msg.format).lower()  # type: ignore[attr-defined]
+    if "compresseddepth" in fmt:
+        raise CatvizError(f"{topic}: compressedDepth image on a colour topic (use --depth-topic)")
+    buf = np.asarray(msg.data, dtype=np.uint8)  # type: ignore[attr-defined]
+    img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise CatvizError(f"{topic}: compressed image (format {fmt!r}) cannot be decoded")
+    if img.ndim == 2:
+        return to_rgb(img, "mono16" if img.dtype == np.uint16 else "mono8")
+    if img.dtype == np.uint16:
+        img = (img >> 8).astype(np.uint8)
+    code = cv2.COLOR_BGRA2RGB if img.shape[2] == 4 else cv2.COLOR_BGR2RGB
+    # image_transport's "rgb8; jpeg compressed bgr8" means OpenCV already gives BGR.
+    return cv2.cvtColor(img, code)
+
+
+def decode_depth(msg: object, topic: str) -> np.ndarray:
+    """Any depth message (Image 16UC1/32FC1 or compressedDepth) to float32 metres."""
+    if hasattr(msg, "encoding"):
+        arr, enc = decode_image(msg, topic)
+        return depth_to_metres(arr, enc, topic)
+    return decode_compressed_depth(msg, topic)
+
+
+def decode_compressed_depth(msg: object, topic: str) -> np.ndarray:
+    """image_transport ``compressedDepth`` (PNG) to float32 metres, NaN invalid.
+
+    Format strings look like ``"16UC1; compressedDepth png"`` or ``"32FC1; compressedDepth"``.
+    The payload is a 12-byte ConfigHeader (int32 format, float32 depthQuantA, depthQuantB)
+    followed by a 16-bit PNG; very old publishers of 16UC1 omit the header. 32FC1 depth is
+    stored as quantised inverse depth: ``d = depthQuantA / (v - depthQuantB)``, v = 0 invalid.
+    """
+    fmt = str(msg.format)  # type: ignore[attr-defined]
+    data = bytes(np.asarray(msg.data, dtype=np.uint8))  # type: ignore[attr-defined]
+    if "compresseddepth" not in fmt.lower():
+        raise CatvizError(f"{topic}: CompressedImage format {fmt!r} is not a depth format")
+    if "rvl" in fmt.lower():
+        raise CatvizError(f"{topic}: compressedDepth RVL is not supported; republish as png")
+    encoding = fmt.split(";")[0].strip()
+    header = b""
+    if not data.startswith(PNG_MAGIC):
+        header, data = (
+            data[:COMPRESSED_DEPTH_HEADER_BYTES],
+            data[COMPRESSED_DEPTH_HEADER_BYTES:],
+        )
+    png = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if png is None or png.dtype != np.uint16:
+        raise CatvizError(f"{topic}: compressedDepth payload is not a 16-bit PNG")
+    if encoding == "16UC1":
+        return depth_to_metres(png, "16UC1", topic)
+    if encoding == "32FC1":
+        if len(header) != COMPRESSED_DEPTH_HEADER_BYTES:
+            raise CatvizError(f"{topic}: 32FC1 compressedDepth without its quantisation header")
+        _fmt, quant_a, quant_b = np.frombuffer(header, dtype="<i4,<f4,<f4")[0].tolist()
+        v = png.astype(np.float32)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            depth = np.where(v > 0, quant_a / (v - quant_b), np.nan).astype(np.float32)
+        depth[~np.isfinite(depth) | (depth <= 0)] = np.nan
+        return depth
+    raise CatvizError(f"{topic}: compressedDepth with encoding {encoding!r} is not supported")
+
+
+# ---------------------------------------------------------------------- camera info
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """Pinhole intrinsics of the colour camera (pixels), distortion and image size.
+
+    ``distortion_model`` is the ROS name ("plumb_bob", "rational_polynomial", ...); ``D`` its
+    coefficients in OpenCV order (k1, k2, p1, p2, k3, ...). ``frame_id`` is the optical frame.
+    """
+
+    K: np.ndarray
+    D: np.ndarray
+    width: int
+    height: int
+    distortion_model: str
+    frame_id: str
+
+    @property
+    def has_distortion(self) -> bool:
+        return bool(self.D.size) and bool(np.any(self.D != 0))
+
+    def scaled_to(self, width: int, height: int) -> CameraModel:
+        """The same camera for an image resized to width x height."""
+        sx, sy = width / self.width, height / self.height
+        K = self.K.copy()
+        K[0] *= sx
+        K[1] *= sy
+        return CameraModel(K, self.D, width, height, self.distortion_model, self.frame_id)
+
+
+SUPPORTED_DISTORTION = ("plumb_bob", "rational_polynomial", "")
+
+
+def decode_camera_info(msg: object, topic: str) -> CameraModel:
+    """sensor_msgs/CameraInfo (ROS 1 or 2) to a CameraModel."""
+    K = np.asarray(_field(msg, "k"), dtype=np.float64).reshape(3, 3)
+    D = np.asarray(_field(msg, "d"), dtype=np.float64).ravel()
+    model = str(msg.distortion_model)  # type: ignore[attr-defined]
+    if K[0, 0] <= 0 or K[1, 1] <= 0:
+        raise CatvizError(f"{topic}: CameraInfo has no intrinsics (K is zero); use --intrinsics")
+    if model not in SUPPORTED_DISTORTION and np.any(D != 0):
+        raise CatvizError(
+            f"{topic}: distortion model {model!r} is not supported "
+            f"(supported: plumb_bob, rational_polynomial)"
+        )
+    return CameraModel(
+        K=K,
+        D=D,
+        width=int(msg.width),  # type: ignore[attr-defined]
+        height=int(msg.height),  # type: ignore[attr-defined]
+        distortion_model=model,
+        frame_id=str(msg.header.frame_id).lstrip("/"),  # type: ignore[attr-defined]
+    )
+
+
+def intrinsics_camera(spec: str, width: int, height: int, frame_id: str) -> CameraModel:
+    """A CameraModel from the ``--intrinsics fx,fy,cx,cy`` flag (no distortion)."""
+    try:
+        fx, fy, cx, cy = (float(v) for v in spec.split(","))
+    except ValueError:
+        raise CatvizError(
+            f"--intrinsics {spec!r}: expected four numbers fx,fy,cx,cy in pixels"
+        ) from None
+    K = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1]], dtype=np.float64)
+    return CameraModel(K, np.zeros(5), width, height, "plumb_bob", frame_id)
+
+
+# ---------------------------------------------------------------------------- poses
+
+
+@dataclass(frozen=True)
+class StampedTransform:
+    """T_parent_child at one time: the pose of ``child`` in ``parent``."""
+
+    stamp_ns: int
+    parent: str
+    child: str
+    T: np.ndarray  # 4x4
+
+
+def _pose_to_T(pose: object) -> np.ndarray:
+    p, q = pose.position, pose.orientation  # type: ignore[attr-defined]
+    return make_T(quat_to_matrix(np.array([q.x, q.y, q.z, q.w])), np.array([p.x, p.y, p.z]))
+
+
+def _transform_to_T(tf: object) -> np.ndarray:
+    t, q = tf.translation, tf.rotation  # type: ignore[attr-defined]
+    return make_T(quat_to_matrix(np.array([q.x, q.y, q.z, q.w])), np.array([t.x, t.y, t.z]))
+
+
+def decode_pose(msg: object, msgtype: str, default_child: str) -> StampedTransform:
+    """nav_msgs/Odometry, geometry_msgs/PoseStamped or PoseWithCovarianceStamped.
+
+    Odometry names its child frame; the two pose types do not, so ``default_child`` (the
+    configured base frame) is used for them.
+    """
+    parent = str(msg.header.frame_id).lstrip("/")  # type: ignore[attr-defined]
+    if msgtype.endswith("Odometry"):
+        child = str(msg.child_frame_id).lstrip("/") or default_child  # type: ignore[attr-defined]
+        T = _pose_to_T(msg.pose.pose)  # type: ignore[attr-defined]
+    elif msgtype.endswith("PoseWithCovarianceStamped"):
+        child, T = default_child, _pose_to_T(msg.pose.pose)  # type: ignore[attr-defined]
+    else:
+        child, T = default_child, _pose_to_T(msg.pose)  # type: ignore[attr-defined]
+    return StampedTransform(stamp_ns(msg), parent, child, T)
+
+
+def decode_tf(msg: object) -> list[StampedTransform]:
+    """tf2_msgs/TFMessage (ROS 1 tf/tfMessage too) to its list of transforms."""
+    out = []
+    for ts in msg.transforms:  # type: ignore[attr-defined]
+        out.append(
+            StampedTransform(
+                stamp_ns(ts),
+                str(ts.header.frame_id).lstrip("/"),
+                str(ts.child_frame_id).lstrip("/"),
+                _transform_to_T(ts.transform),
+            )
+        )
+    return out

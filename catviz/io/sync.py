@@ -1,0 +1,486 @@
+"""Turn a recording into a stream of :class:`Frame` objects, one per colour image.
+
+Two passes. The first reads only the small streams (camera_info, /tf, /tf_static and the
+pose topic) into a :class:`TfBuffer`: replay needs the *future* poses of every frame, so
+the pose stream must be indexed before the images are. The second pass streams the
+colour, depth and ground-truth images in log-time order and pairs each colour image with
+the nearest depth (by header stamp) within the tolerance. Only about one second of
+images is ever held in memory, whatever the length of the bag.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter, deque
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from catviz.config import ReplayConfig
+from catviz.errors import CatvizError
+from catviz.io.bag import NS_PER_S, iter_messages, open_bag
+from catviz.io.discovery import COMPRESSED_TYPES, POSE_SOURCE_TF, StreamChoice, discover_streams
+from catviz.io.messages import (
+    CameraModel,
+    decode_camera_info,
+    decode_depth,
+    decode_image,
+    decode_pose,
+    decode_rgb,
+    decode_tf,
+    intrinsics_camera,
+    stamp_ns,
+)
+from catviz.io.tf import TfBuffer
+from catviz.profiles import RobotProfile
+
+# A colour frame waits for its depth at most this long in *log* time past its own stamp
+# plus the tolerance; past that the depth stream is taken to have a hole.
+MAX_WAIT_NS = int(1.0 * NS_PER_S)
+# Hard cap on buffered depth/GT messages per topic (protects memory on broken stamps).
+MAX_BUFFERED = 256
+FUTURE_SAMPLE_HZ = 10.0  # sampling of the future path when the base moves by a static chain
+
+
+@dataclass
+class Frame:
+    """One colour image with everything assembled for it.
+
+    Times are nanoseconds of the recording's own clock. ``T_a_b`` is the pose of b in a.
+    ``depth`` is float32 metres at the colour image's resolution, NaN where invalid.
+    ``future_T_world_base`` starts with the pose at ``stamp_ns`` and runs over the horizon.
+    """
+
+    index: int  # position among the frames replay shows (0, 1, ...)
+    stamp_ns: int
+    rgb_topic: str
+    rgb_msg: object = field(repr=False)
+    width: int
+    height: int
+    camera: CameraModel
+    depth: np.ndarray | None = field(default=None, repr=False)
+    depth_offset_s: float | None = None  # depth stamp - colour stamp
+    T_world_base: np.ndarray | None = None
+    T_base_cam: np.ndarray | None = None
+    future_T_world_base: np.ndarray | None = field(default=None, repr=False)
+    future_stamps_ns: np.ndarray | None = field(default=None, repr=False)
+    ground_truth: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    warnings: list[tuple[str, str]] = field(default_factory=list)  # (kind, message)
+
+    @cached_property
+    def rgb(self) -> np.ndarray:
+        """HxWx3 uint8 RGB, decoded on first use (replay alone never needs the pixels)."""
+        return decode_rgb(self.rgb_msg, self.rgb_topic)
+
+    @property
+    def jpeg_bytes(self) -> bytes | None:
+        """The colour image's JPEG bytes when it was recorded as JPEG, else None."""
+        fmt = str(getattr(self.rgb_msg, "format", "")).lower()
+        if hasattr(self.rgb_msg, "format") and ("jpeg" in fmt or "jpg" in fmt):
+            return np.asarray(self.rgb_msg.data, dtype=np.uint8).tobytes()  # type: ignore[attr-defined]
+        return None
+
+    @property
+    def stamp_s(self) -> float:
+        return self.stamp_ns / NS_PER_S
+
+    @property
+    def T_world_cam(self) -> np.ndarray | None:
+        if self.T_world_base is None or self.T_base_cam is None:
+            return None
+        return self.T_world_base @ self.T_base_cam
+
+    def warn(self, kind: str, message: str) -> None:
+        self.warnings.append((kind, message))
+
+
+@dataclass
+class ReplayStats:
+    """Counts for the end-of-run summary."""
+
+    frames_read: int = 0  # colour messages in the selected time range
+    frames_selected: int = 0  # after --every
+    frames_shown: int = 0
+    frames_synced: int = 0  # with depth and pose
+    skipped: Counter = field(default_factory=Counter)  # reason → count
+    warnings: Counter = field(default_factory=Counter)  # kind → count
+    notes: list[str] = field(default_factory=list)  # once-per-run remarks
+
+
+@dataclass
+class RecordingIndex:
+    """What the first pass learns: streams, camera, TF and the names of frames."""
+
+    path: Path
+    choice: StreamChoice
+    camera: CameraModel | None
+    tf: TfBuffer
+    world_frame: str | None
+    base_frame: str
+    camera_frame: str | None
+    start_ns: int  # log time of the bag's first message
+    end_ns: int
+    metadata: dict | None
+    notes: list[str]
+    counts: dict[str, int]  # messages per topic
+
+
+def _pose_frames(choice: StreamChoice, config: ReplayConfig, tf: TfBuffer,
+                 pose_samples: list) -> tuple[str | None, str]:
+    """World and base frame names from the pose source and config."""
+    base = config.frames.base
+    world = config.frames.world
+    if pose_samples:
+        world = world or pose_samples[0].parent
+        base = pose_samples[0].child
+    elif choice.pose == POSE_SOURCE_TF:
+        if not tf.is_dynamic(base) and config.frames.base == "base_link":
+            moving = [f for f in tf.frames() if tf.is_dynamic(f)]
+            if moving:
+                base = sorted(moving)[0]
+        if world is None and base in tf.frames():
+            world = tf._chain(base)[-1]
+    return world, base
+
+
+def index_recording(path: Path, config: ReplayConfig) -> RecordingIndex:
+    """First pass: discover streams, read camera_info, TF, poses and metadata."""
+    path = Path(path)
+    with open_bag(path) as reader:
+        choice = discover_streams(reader, path, config)
+        small = [t for t in (choice.camera_info, *choice.tf, *choice.tf_static, choice.metadata)
+                 if t]
+        if choice.pose and choice.pose != POSE_SOURCE_TF:
+            small.append(choice.pose)
+        conns = [c for c in reader.connections if c.topic in small]
+        tf = TfBuffer(max_gap_s=config.sync.pose_max_gap_s)
+        camera: CameraModel | None = None
+        metadata: dict | None = None
+        pose_samples = []
+        notes: list[str] = []
+        for conn, _t, msg in iter_messages(reader, conns, path):
+            topic = conn.topic
+            if topic == choice.camera_info:
+                if camera is None:
+                    camera = decode_camera_info(msg, topic)
+            elif topic in choice.tf or topic in choice.tf_static:
+                for st in decode_tf(msg):
+                    tf.add(st, static=topic in choice.tf_static)
+            elif topic == choice.pose:
+                pose_samples.append(decode_pose(msg, conn.msgtype, config.frames.base))
+            elif topic == choice.metadata and metadata is None:
+                try:
+                    metadata = json.loads(msg.data)  # type: ignore[attr-defined]
+                except (ValueError, TypeError):
+                    notes.append(f"{topic}: metadata is not JSON; ignored")
+        start_ns, end_ns = reader.start_time, reader.end_time
+        counts = {name: info.msgcount for name, info in reader.topics.items()}
+
+    if pose_samples:
+        parent, child = pose_samples[0].parent, pose_samples[0].child
+        if tf.is_dynamic(child):
+            notes.append(f"{choice.pose}: {parent}->{child} also on /tf; using /tf for it")
+        else:
+            for st in pose_samples:
+                if st.parent == parent and st.child == child:
+                    tf.add(st)
+    notes.extend(tf.conflicts)
+    world, base = _pose_frames(choice, config, tf, pose_samples)
+    camera_frame = config.frames.camera or (camera.frame_id if camera else None)
+    return RecordingIndex(path, choice, camera, tf, world, base, camera_frame, start_ns, end_ns,
+                          metadata, notes, counts)
+
+
+class FrameSource:
+    """Iterate the frames of one recording; ``stats`` fills in as it goes.
+
+    ``start_s``/``end_s`` are seconds from the first message of the bag; ``every`` keeps
+    every N-th colour image of that range.
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        config: ReplayConfig,
+        profile: RobotProfile,
+        start_s: float | None = None,
+        end_s: float | None = None,
+        every: int = 1,
+    ) -> None:
+        if every < 1:
+            raise CatvizError(f"--every {every}: must be 1 or more")
+        if start_s is not None and end_s is not None and end_s <= start_s:
+            raise CatvizError(f"--end {end_s} must be after --start {start_s}")
+        self.path = Path(path)
+        self.config = config
+        self.profile = profile
+        self.every = every
+        self.index = index_recording(self.path, config)
+        self.stats = ReplayStats(notes=list(self.index.notes))
+        idx = self.index
+        self.start_ns = None if start_s is None else idx.start_ns + int(start_s * NS_PER_S)
+        self.stop_ns = None if end_s is None else idx.start_ns + int(end_s * NS_PER_S)
+        self.skip_log: list[str] = []  # skipped frames since the last drain (replay logs them)
+        self._mount_note_done = False
+        self._resize_note_done = False
+        if idx.camera is None and config.intrinsics is None:
+            raise CatvizError(
+                f"{self.path}: no CameraInfo topic for {idx.choice.rgb}; pass --intrinsics "
+                "fx,fy,cx,cy (pixels) or --camera-info-topic"
+            )
+        self.horizon_s = config.trajectory.horizon_s or profile.horizon_s
+        self.horizon_m = config.trajectory.horizon_m or profile.horizon_m
+
+    # ------------------------------------------------------------------ per frame
+
+    def _camera_for(self, width: int, height: int) -> CameraModel:
+        idx = self.index
+        if idx.camera is None:
+            frame_id = idx.camera_frame or "camera"
+            return intrinsics_camera(self.config.intrinsics or "", width, height, frame_id)
+        if (idx.camera.width, idx.camera.height) != (width, height):
+            if not self._resize_note_done:
+                self.stats.notes.append(
+                    f"camera_info is {idx.camera.width}x{idx.camera.height} but images are "
+                    f"{width}x{height}: intrinsics scaled to the images"
+                )
+                self._resize_note_done = True
+            return idx.camera.scaled_to(width, height)
+        return idx.camera
+
+    def _attach_pose(self, frame: Frame) -> None:
+        idx, tf = self.index, self.index.tf
+        if idx.world_frame is None:
+            frame.warn("no pose", "no pose source in the recording")
+            return
+        try:
+            frame.T_world_base = tf.lookup(idx.world_frame, idx.base_frame, frame.stamp_ns)
+        except LookupError as exc:
+            frame.warn("no pose", str(exc))
+        cam_frame = idx.camera_frame
+        if cam_frame and cam_frame in tf.frames() and idx.base_frame in tf.frames():
+            try:
+                frame.T_base_cam = tf.lookup(idx.base_frame, cam_frame, frame.stamp_ns)
+            except LookupError as exc:
+                frame.warn("no camera extrinsic", str(exc))
+        if frame.T_base_cam is None and "no camera extrinsic" not in dict(frame.warnings):
+            frame.T_base_cam = self.profile.T_base_cam
+            if not self._mount_note_done:
+                self.stats.notes.append(
+                    f"TF has no camera frame {cam_frame!r} connected to {idx.base_frame!r}: "
+                    f"using the {self.profile.name} profile's camera_mount"
+                )
+                self._mount_note_done = True
+        if frame.T_world_base is not None:
+            self._attach_future(frame)
+
+    def _attach_future(self, frame: Frame) -> None:
+        """Future base poses over the horizon (seconds and path length), from the index."""
+        idx, tf = self.index, self.index.tf
+        t0 = frame.stamp_ns
+        t1 = t0 + int(self.horizon_s * NS_PER_S)
+        samples = tf.samples(idx.base_frame)
+        if tf.is_dynamic(idx.base_frame) and len(samples):
+            times = samples[(samples > t0) & (samples <= t1)]
+        else:
+            times = np.arange(t0, t1, int(NS_PER_S / FUTURE_SAMPLE_HZ))[1:]
+        times = np.concatenate([[t0], times]).astype(np.int64)
+        res = tf.lookup_many(idx.world_frame or "", idx.base_frame, times)
+        # Keep the future up to the first miss: a gap ends the known future.
+        n_ok = int(np.argmin(res.ok)) if not res.ok.all() else len(times)
+        T = res.T[:n_ok]
+        if len(T) > 1 and self.horizon_m:
+            step = np.linalg.norm(np.diff(T[:, :3, 3], axis=0), axis=1)
+            dist = np.concatenate([[0.0], np.cumsum(step)])
+            T = T[dist <= self.horizon_m]
+        frame.future_T_world_base = T
+        frame.future_stamps_ns = times[: len(T)]
+
+    # ------------------------------------------------------------------ streaming
+
+    def _emit(self, n: int, stamp: int, msg: object, buffers: dict[str, deque]) -> Frame:
+        idx, cfg = self.index, self.config
+        topic = idx.choice.rgb
+        width, height = _image_size(msg, topic)
+        frame = Frame(index=n, stamp_ns=stamp, rgb_topic=topic, rgb_msg=msg, width=width,
+                      height=height, camera=self._camera_for(width, height))
+        if frame.jpeg_bytes is None:
+            _ = frame.rgb  # decode now: a bad colour image skips the frame here, not in viz
+        tol = int(cfg.sync.depth_tolerance_s * NS_PER_S)
+        if idx.choice.depth:
+            match = _nearest(buffers[idx.choice.depth], stamp, tol)
+            if match is None:
+                frame.warn("no depth", f"no depth within {cfg.sync.depth_tolerance_s * 1e3:.0f} ms")
+            else:
+                dstamp, dmsg = match
+                frame.depth_offset_s = (dstamp - stamp) / NS_PER_S
+                try:
+                    frame.depth = self._depth_for(decode_depth(dmsg, idx.choice.depth), frame)
+                except CatvizError as exc:
+                    frame.warn("bad depth", str(exc))
+        for gt_topic in idx.choice.ground_truth:
+            match = _nearest(buffers[gt_topic], stamp, tol)
+            if match is not None:
+                try:
+                    frame.ground_truth[gt_topic] = decode_image(match[1], gt_topic)[0]
+                except CatvizError as exc:
+                    frame.warn("bad ground truth", str(exc))
+        self._attach_pose(frame)
+        return frame
+
+    def _depth_for(self, depth: np.ndarray, frame: Frame) -> np.ndarray | None:
+        if depth.shape != (frame.height, frame.width):
+            if not self._resize_note_done:
+                self.stats.notes.append(
+                    f"depth is {depth.shape[1]}x{depth.shape[0]}, colour {frame.width}x"
+                    f"{frame.height}: depth resized (nearest), assuming registered depth"
+                )
+                self._resize_note_done = True
+            depth = cv2.resize(depth, (frame.width, frame.height),
+                               interpolation=cv2.INTER_NEAREST)
+        if not np.isfinite(depth).any():
+            frame.warn("empty depth", "depth image has no valid pixel (all 0/NaN/inf)")
+        return depth
+
+    def __iter__(self) -> Iterator[Frame]:
+        idx, stats = self.index, self.stats
+        choice = idx.choice
+        aux = [t for t in (choice.depth, *choice.ground_truth) if t]
+        buffers: dict[str, deque] = {t: deque(maxlen=MAX_BUFFERED) for t in aux}
+        latest: dict[str, int] = {t: -1 for t in aux}
+        pending: deque[tuple[int, object]] = deque()
+        tol = int(self.config.sync.depth_tolerance_s * NS_PER_S)
+        last_rgb = -1
+        shown = 0
+        with open_bag(self.path) as reader:
+            conns = [c for c in reader.connections if c.topic in (choice.rgb, *aux)]
+            stream = iter_messages(reader, conns, self.path, self.start_ns, self.stop_ns)
+            for conn, log_ns, msg in stream:
+                if conn.topic == choice.rgb:
+                    stats.frames_read += 1
+                    stamp = _stamp_or_log(msg, log_ns)
+                    if stamp <= last_rgb:
+                        stats.skipped["timestamp out of order"] += 1
+                        self.skip_log.append(
+                            f"skipped frame at t={stamp / NS_PER_S:.3f} s: stamp not after the "
+                            f"previous colour image ({last_rgb / NS_PER_S:.3f} s)"
+                        )
+                        continue
+                    last_rgb = stamp
+                    if (stats.frames_read - 1) % self.every:
+                        continue
+                    stats.frames_selected += 1
+                    pending.append((stamp, msg))
+                else:
+                    stamp = _stamp_or_log(msg, log_ns)
+                    buffers[conn.topic].append((stamp, msg))
+                    latest[conn.topic] = max(latest[conn.topic], stamp)
+                while pending and _ready(pending[0][0], latest, tol, log_ns):
+                    stamp, rgb_msg = pending.popleft()
+                    frame = self._finish(shown, stamp, rgb_msg, buffers)
+                    if frame is not None:
+                        shown += 1
+                        yield frame
+                oldest = pending[0][0] if pending else last_rgb
+                for buf in buffers.values():
+                    while buf and buf[0][0] < oldest - tol:
+                        buf.popleft()
+            while pending:
+                stamp, rgb_msg = pending.popleft()
+                frame = self._finish(shown, stamp, rgb_msg, buffers)
+                if frame is not None:
+                    shown += 1
+                    yield frame
+
+    def _finish(self, n: int, stamp: int, msg: object, buffers: dict[str, deque]) -> Frame | None:
+        """Assemble one frame, or count it as skipped when its colour image is unusable."""
+        try:
+            frame = self._emit(n, stamp, msg, buffers)
+        except CatvizError as exc:
+            self.stats.skipped[_reason(exc)] += 1
+            self.skip_log.append(f"skipped frame at t={stamp / NS_PER_S:.3f} s: {exc}")
+            return None
+        self.stats.frames_shown += 1
+        kinds = {k for k, _ in frame.warnings}
+        if frame.depth is not None and frame.T_world_base is not None:
+            self.stats.frames_synced += 1
+        for kind in kinds:
+            self.stats.warnings[kind] += 1
+        return frame
+
+
+def _reason(exc: CatvizError) -> str:
+    """The short reason of a decode error ("topic: reason (details)" → "reason")."""
+    return str(exc).split(": ", 1)[-1].split(" (")[0]
+
+
+def _ready(stamp: int, latest: dict[str, int], tol: int, log_ns: int) -> bool:
+    """A pending colour frame is complete once every aux stream is past its window."""
+    if log_ns > stamp + tol + MAX_WAIT_NS:
+        return True
+    return all(t >= stamp + tol for t in latest.values())
+
+
+def _nearest(buf: deque, stamp: int, tol: int) -> tuple[int, object] | None:
+    best = None
+    best_dt = tol + 1
+    for s, msg in buf:
+        dt = abs(s - stamp)
+        if dt < best_dt:
+            best, best_dt = (s, msg), dt
+    return best
+
+
+def _stamp_or_log(msg: object, log_ns: int) -> int:
+    """Header stamp, or the log time when the publisher left the stamp at zero."""
+    s = stamp_ns(msg)
+    return s if s > 0 else log_ns
+
+
+def _image_size(msg: object, topic: str) -> tuple[int, int]:
+    """(width, height) of an Image or CompressedImage, without decoding the pixels."""
+    if hasattr(msg, "width") and not hasattr(msg, "format"):
+        return int(msg.width), int(msg.height)  # type: ignore[attr-defined]
+    data = np.asarray(msg.data, dtype=np.uint8).tobytes()  # type: ignore[attr-defined]
+    size = jpeg_or_png_size(data)
+    if size is None:
+        raise CatvizError(f"{topic}: compressed image is neither JPEG nor PNG (undecodable)")
+    return size
+
+
+def jpeg_or_png_size(data: bytes) -> tuple[int, int] | None:
+    """(width, height) from a JPEG's SOF marker or a PNG's IHDR chunk; None if neither."""
+    if data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) >= 24:
+        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    if data[:2] != b"\xff\xd8":
+        return None
+    i = 2
+    while i + 9 < len(data):
+        if data[i] != 0xFF:
+            return None
+        marker = data[i + 1]
+        if marker == 0xFF:  # fill byte
+            i += 1
+            continue
+        length = int.from_bytes(data[i + 2 : i + 4], "big")
+        # SOF0..SOF15 except DHT (C4), JPG (C8) and DAC (CC) carry the frame size.
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+            h = int.from_bytes(data[i + 5 : i + 7], "big")
+            w = int.from_bytes(data[i + 7 : i + 9], "big")
+            return w, h
+        i += 2 + length
+    return None
+
+
+__all__ = [
+    "COMPRESSED_TYPES",
+    "Frame",
+    "FrameSource",
+    "RecordingIndex",
+    "ReplayStats",
+    "index_recording",
+]

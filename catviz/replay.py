@@ -1,0 +1,187 @@
+"""``catviz replay``: stream a recording through the pipeline into a Rerun sink."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import time
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+from catviz.config import ReplayConfig
+from catviz.errors import CatvizError
+from catviz.io.bag import NS_PER_S, recording_name
+from catviz.io.sync import FrameSource, RecordingIndex, ReplayStats
+from catviz.pipeline import Pipeline
+from catviz.profiles import get_profile
+from catviz.viz.blueprint import replay_blueprint
+from catviz.viz.log import gt_entity, log_frame, log_static
+from catviz.viz.paths import LOG
+
+APP_ID = "catviz"
+SERVE_GRPC_PORT = 9876
+SERVE_WEB_PORT = 9090
+MAX_STATIC_PATH_POINTS = 5000
+
+
+@dataclass
+class Sink:
+    """Where the stream goes: exactly one of save / spawn / connect / serve."""
+
+    kind: str  # "save" | "spawn" | "connect" | "serve"
+    target: str | None = None  # file path for save, URL for connect
+
+
+def default_sink(path: Path) -> Sink:
+    """Spawn a viewer when there is a display, else save ``<recording-name>.rrd`` here."""
+    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+        return Sink("spawn")
+    return Sink("save", f"{recording_name(path)}.rrd")
+
+
+def _recorded_path(index: RecordingIndex) -> np.ndarray:
+    """Positions (N, 3) of the base over the whole recording, for the static 3D path."""
+    if index.world_frame is None:
+        return np.zeros((0, 3))
+    stamps = index.tf.samples(index.base_frame)
+    if len(stamps) == 0:
+        return np.zeros((0, 3))
+    stamps = stamps[:: max(1, len(stamps) // MAX_STATIC_PATH_POINTS)]
+    res = index.tf.lookup_many(index.world_frame, index.base_frame, stamps)
+    return res.T[res.ok, :3, 3]
+
+
+def _start_server(rec: rr.RecordingStream, blueprint) -> subprocess.Popen:
+    """A gRPC + web viewer server bound to 127.0.0.1 only, fed by this recording stream.
+
+    The SDK's own serve_grpc() listens on every interface; the ``rerun`` CLI takes --bind.
+    """
+    exe = shutil.which("rerun") or sys.executable
+    args = [] if exe != sys.executable else ["-m", "rerun"]
+    proc = subprocess.Popen(
+        [exe, *args, "--bind", "127.0.0.1", "--serve-web", "--port", str(SERVE_GRPC_PORT),
+         "--web-viewer-port", str(SERVE_WEB_PORT)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )
+    time.sleep(1.0)
+    if proc.poll() is not None:
+        raise CatvizError(
+            f"could not start the Rerun server on 127.0.0.1:{SERVE_GRPC_PORT} "
+            "(is another viewer using the port?)"
+        )
+    rec.connect_grpc(f"rerun+http://127.0.0.1:{SERVE_GRPC_PORT}/proxy", default_blueprint=blueprint)
+    return proc
+
+
+def open_stream(sink: Sink, name: str, blueprint) -> tuple[rr.RecordingStream, Path | None,
+                                                           subprocess.Popen | None]:
+    """A recording stream connected to the sink; for "save", a temp file to rename at the end."""
+    rec = rr.RecordingStream(APP_ID, recording_id=name)
+    rec.send_recording_name(name)
+    tmp: Path | None = None
+    server = None
+    if sink.kind == "save":
+        final = Path(sink.target or f"{name}.rrd")
+        if final.parent and not final.parent.exists():
+            raise CatvizError(f"--save {final}: folder {final.parent} does not exist")
+        tmp = final.with_name(f".{final.name}.partial")
+        rec.save(tmp, default_blueprint=blueprint)
+    elif sink.kind == "spawn":
+        try:
+            rec.spawn(default_blueprint=blueprint)
+        except Exception as exc:
+            raise CatvizError(f"could not spawn the Rerun viewer ({exc}); use --save FILE.rrd") \
+                from None
+    elif sink.kind == "connect":
+        rec.connect_grpc(sink.target, default_blueprint=blueprint)
+    elif sink.kind == "serve":
+        server = _start_server(rec, blueprint)
+    else:  # pragma: no cover - the CLI only builds the kinds above
+        raise ValueError(sink.kind)
+    return rec, tmp, server
+
+
+def progress_bar() -> Progress:
+    return Progress(
+        TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+        TextColumn("{task.fields[rate]}"), TimeRemainingColumn(), transient=False,
+    )
+
+
+def run_replay(
+    path: Path,
+    config: ReplayConfig,
+    sink: Sink,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    every: int = 1,
+    show_progress: bool = True,
+) -> ReplayStats:
+    """Replay one recording into ``sink``; returns the counts for the summary."""
+    profile = get_profile(config.profile)
+    source = FrameSource(path, config, profile, start_s=start_s, end_s=end_s, every=every)
+    index = source.index
+    name = recording_name(path)
+    gt_entities = sorted({e for t in index.choice.ground_truth if (e := gt_entity(t))})
+    blueprint = replay_blueprint(gt_entities)
+    rec, tmp, server = open_stream(sink, name, blueprint)
+    pipeline = Pipeline(config, profile)
+    expected = max(1, index.counts.get(index.choice.rgb, 0) // every)
+    past: deque[tuple[int, np.ndarray]] = deque()
+    past_ns = int(config.trajectory.past_s * NS_PER_S)
+    static_done = False
+    t0 = time.perf_counter()
+    try:
+        with progress_bar() as bar:
+            task = bar.add_task(f"replay {name}", total=expected, rate="", visible=show_progress)
+            for frame in source:
+                if not static_done:
+                    log_static(rec, frame.camera, _recorded_path(index))
+                    static_done = True
+                result = pipeline.process(frame)
+                if frame.T_world_base is not None:
+                    past.append((frame.stamp_ns, frame.T_world_base[:3, 3]))
+                while past and past[0][0] < frame.stamp_ns - past_ns:
+                    past.popleft()
+                log_frame(rec, frame, result.trajectory, np.array([p for _, p in past]),
+                          config.viz)
+                _log_skips(rec, source, bar)
+                fps = (frame.index + 1) / max(time.perf_counter() - t0, 1e-9)
+                bar.update(task, completed=frame.index + 1, rate=f"{fps:.0f} frames/s")
+        rec.flush()
+        rec.disconnect()
+        if tmp is not None:
+            os.replace(tmp, Path(sink.target or f"{name}.rrd"))
+    finally:
+        if tmp is not None and tmp.exists():
+            tmp.unlink()
+    if server is not None:
+        _keep_serving(server)
+    return source.stats
+
+
+def _log_skips(rec: rr.RecordingStream, source: FrameSource, bar: Progress) -> None:
+    """Skipped frames go to the viewer's log and to the terminal, then are cleared."""
+    for line in source.skip_log:
+        rec.log(LOG, rr.TextLog(line, level=rr.TextLogLevel.WARN))
+        bar.console.print(f"[yellow]warning:[/] {line}", highlight=False)
+    source.skip_log.clear()
+
+
+def _keep_serving(server: subprocess.Popen) -> None:
+    print(
+        f"serving on http://127.0.0.1:{SERVE_WEB_PORT}/?url=rerun%2Bhttp://127.0.0.1:"
+        f"{SERVE_GRPC_PORT}/proxy  (native: rerun --connect rerun+http://127.0.0.1:"
+        f"{SERVE_GRPC_PORT}/proxy); Ctrl-C to stop"
+    )
+    try:
+        server.wait()
+    except KeyboardInterrupt:
+        server.terminate()

@@ -1,0 +1,1 @@
+"""Everything Rerun: entity paths, colours, the blueprint, and logging of frames."""

@@ -1,0 +1,30 @@
+"""Fixed colours (RGBA) of everything catviz draws; never chosen per frame."""
+
+from __future__ import annotations
+
+from catviz.terrain import GT_CLASSES
+
+PATH_VISIBLE = (40, 220, 255, 255)  # cyan: the future path where the camera sees the ground
+PATH_OCCLUDED = (255, 60, 200, 255)  # magenta: hidden behind something nearer
+FOOTPRINT_VISIBLE = (40, 220, 255, 110)
+FOOTPRINT_OCCLUDED = (255, 60, 200, 140)
+FOOTPRINT_BUFFER = (255, 220, 40, 70)  # safety margin around the footprint
+PATH_RECORDED = (150, 150, 150, 255)
+PATH_PAST = (255, 170, 40, 255)
+PATH_FUTURE = (40, 220, 255, 255)
+
+# Class ids of the footprint SegmentationImage.
+FOOTPRINT_NONE, FOOTPRINT_ID_BUFFER, FOOTPRINT_ID_VISIBLE, FOOTPRINT_ID_OCCLUDED = 0, 1, 2, 3
+FOOTPRINT_CLASSES = (
+    (FOOTPRINT_ID_BUFFER, "safety buffer", FOOTPRINT_BUFFER),
+    (FOOTPRINT_ID_VISIBLE, "footprint (visible)", FOOTPRINT_VISIBLE),
+    (FOOTPRINT_ID_OCCLUDED, "footprint (occluded)", FOOTPRINT_OCCLUDED),
+)
+
+# Ground-truth traversable masks: 0 untraversable, 1 traversable.
+TRAVERSABLE_CLASSES = (
+    (0, "untraversable", (220, 50, 40, 90)),
+    (1, "traversable", (40, 90, 230, 110)),
+)
+
+SEMANTIC_CLASSES = tuple((c.id, c.name, (*c.color, 255)) for c in GT_CLASSES)

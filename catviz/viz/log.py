@@ -1,0 +1,224 @@
+"""Log frames and their projected trajectory to a Rerun recording stream.
+
+Small functions named after what they log. Static data (camera intrinsics, annotation
+contexts, the whole recorded path) is logged once; everything else once per frame after
+one call that sets both timelines. Per-frame entities are logged on *every* frame, empty
+when there is nothing to show, so that the viewer never shows a stale overlay.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import rerun as rr
+
+from catviz.config import VizConfig
+from catviz.geometry.camera import backproject_depth
+from catviz.geometry.trajectory import ProjectedTrajectory
+from catviz.geometry.transforms import transform_points
+from catviz.io.messages import MM_PER_M, CameraModel
+from catviz.io.sync import Frame
+from catviz.topics import GT_SEMANTIC_TOPIC, GT_TRAVERSABLE_PREFIX
+from catviz.viz import colors, paths
+
+PATH_RADIUS_PX = 2.0
+
+
+def _annotation(classes: tuple) -> rr.AnnotationContext:
+    return rr.AnnotationContext([rr.AnnotationInfo(id=i, label=n, color=c) for i, n, c in classes])
+
+
+def gt_entity(topic: str) -> str | None:
+    """The entity of a ground-truth topic, or None for topics replay does not show."""
+    if topic == GT_SEMANTIC_TOPIC:
+        return paths.GT_SEMANTIC
+    if topic.startswith(GT_TRAVERSABLE_PREFIX):
+        return paths.gt_traversable(topic.removeprefix(GT_TRAVERSABLE_PREFIX))
+    return None
+
+
+def log_static(rec: rr.RecordingStream, camera: CameraModel, recorded_path: np.ndarray) -> None:
+    """Once per recording: view coordinates, intrinsics, class colours, the whole path."""
+    rec.log(paths.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    log_pinhole(rec, camera)
+    rec.log(paths.CAMERA_FOOTPRINT, _annotation(colors.FOOTPRINT_CLASSES), static=True)
+    rec.log(paths.GT_SEMANTIC, _annotation(colors.SEMANTIC_CLASSES), static=True)
+    rec.log(paths.GT_TRAVERSABLE, _annotation(colors.TRAVERSABLE_CLASSES), static=True)
+    if len(recorded_path) > 1:
+        rec.log(
+            paths.WORLD_PATH_ALL,
+            rr.LineStrips3D([recorded_path], colors=[colors.PATH_RECORDED], radii=[0.01]),
+            static=True,
+        )
+    for entity, name in (
+        (paths.HEALTH_DEPTH_OFFSET, "depth - colour stamp (ms)"),
+        (paths.HEALTH_TF_OK, "pose available (1/0)"),
+        (paths.HEALTH_VISIBLE_FRACTION, "visible share of footprint"),
+        (paths.HEALTH_FUTURE_LENGTH, "future path length (m)"),
+    ):
+        rec.log(entity, rr.SeriesLines(names=[name]), static=True)
+
+
+def log_pinhole(rec: rr.RecordingStream, camera: CameraModel) -> None:
+    """Intrinsics of the camera entity (static: they do not change during a recording)."""
+    rec.log(
+        paths.CAMERA,
+        rr.Pinhole(
+            image_from_camera=camera.K,
+            resolution=[camera.width, camera.height],
+            camera_xyz=rr.ViewCoordinates.RDF,
+            image_plane_distance=1.0,
+        ),
+        static=True,
+    )
+
+
+def set_frame_time(rec: rr.RecordingStream, frame: Frame) -> None:
+    """The one time setter per frame: both timelines."""
+    rec.set_time(paths.TIMELINE_FRAME, sequence=frame.index)
+    rec.set_time(paths.TIMELINE_TIME, timestamp=np.datetime64(frame.stamp_ns, "ns"))
+
+
+def log_camera_pose(rec: rr.RecordingStream, frame: Frame) -> None:
+    T = frame.T_world_cam
+    if T is not None:
+        rec.log(paths.CAMERA, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
+
+
+def log_rgb(rec: rr.RecordingStream, frame: Frame, jpeg_quality: int) -> None:
+    """The colour image, as JPEG: recorded JPEG bytes pass through without re-encoding."""
+    jpeg = frame.jpeg_bytes
+    if jpeg is not None:
+        rec.log(paths.CAMERA_RGB, rr.EncodedImage(contents=jpeg, media_type="image/jpeg"))
+    else:
+        rec.log(paths.CAMERA_RGB, rr.Image(frame.rgb).compress(jpeg_quality=jpeg_quality))
+
+
+def log_depth(rec: rr.RecordingStream, frame: Frame, depth_max_m: float) -> None:
+    """Depth as 16-bit millimetres (half the bytes of float32), shown in metres, fixed range."""
+    if frame.depth is None:
+        return
+    mm = np.nan_to_num(frame.depth * MM_PER_M, nan=0.0, posinf=0.0)
+    mm = np.clip(mm, 0, 65535).astype(np.uint16)
+    rec.log(
+        paths.CAMERA_DEPTH,
+        rr.DepthImage(mm, meter=MM_PER_M, depth_range=(0.0, depth_max_m * MM_PER_M),
+                      colormap="turbo"),
+    )
+
+
+def _runs(points: np.ndarray, flags: np.ndarray, want: bool) -> list[np.ndarray]:
+    """Contiguous runs of points whose flag equals ``want`` (at least two points each)."""
+    runs, current = [], []
+    for p, f in zip(points, flags):
+        if f == want:
+            current.append(p)
+        else:
+            if len(current) > 1:
+                runs.append(np.array(current))
+            current = []
+    if len(current) > 1:
+        runs.append(np.array(current))
+    return runs
+
+
+def log_projected_path(rec: rr.RecordingStream, traj: ProjectedTrajectory | None) -> None:
+    """Centre line on the image: visible and occluded runs in their own colours."""
+    if traj is None:
+        visible: list[np.ndarray] = []
+        occluded: list[np.ndarray] = []
+    else:
+        visible = _runs(traj.path_px, traj.path_occluded, False)
+        occluded = _runs(traj.path_px, traj.path_occluded, True)
+    rec.log(paths.CAMERA_PATH_VISIBLE,
+            rr.LineStrips2D(visible, colors=[colors.PATH_VISIBLE], radii=[PATH_RADIUS_PX]))
+    rec.log(paths.CAMERA_PATH_OCCLUDED,
+            rr.LineStrips2D(occluded, colors=[colors.PATH_OCCLUDED], radii=[PATH_RADIUS_PX]))
+
+
+def footprint_image(traj: ProjectedTrajectory) -> np.ndarray:
+    """Class-id image of the footprint layers (ids in colors.FOOTPRINT_CLASSES)."""
+    seg = np.zeros(traj.ribbon.shape, np.uint8)
+    seg[traj.buffered] = colors.FOOTPRINT_ID_BUFFER
+    seg[traj.ribbon] = colors.FOOTPRINT_ID_VISIBLE
+    seg[traj.ribbon_occluded] = colors.FOOTPRINT_ID_OCCLUDED
+    return seg
+
+
+def log_footprint(rec: rr.RecordingStream, frame: Frame, traj: ProjectedTrajectory | None) -> None:
+    seg = (
+        footprint_image(traj) if traj is not None
+        else np.zeros((frame.height, frame.width), np.uint8)
+    )
+    rec.log(paths.CAMERA_FOOTPRINT, rr.SegmentationImage(seg, opacity=0.6, draw_order=2.0))
+
+
+def log_trajectory_3d(rec: rr.RecordingStream, frame: Frame, past: np.ndarray,
+                      traj: ProjectedTrajectory | None) -> None:
+    """Future ground path, the past trail and the robot's position in the 3D view."""
+    future = [] if traj is None or len(traj.ground_world) < 2 else [traj.ground_world]
+    rec.log(paths.WORLD_PATH_FUTURE,
+            rr.LineStrips3D(future, colors=[colors.PATH_FUTURE], radii=[0.03]))
+    rec.log(paths.WORLD_PATH_PAST,
+            rr.LineStrips3D([past] if len(past) > 1 else [], colors=[colors.PATH_PAST],
+                            radii=[0.02]))
+    if frame.T_world_base is not None:
+        T = frame.T_world_base
+        rec.log(paths.WORLD_ROBOT, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
+
+
+def log_health(rec: rr.RecordingStream, frame: Frame, traj: ProjectedTrajectory | None) -> None:
+    """Sync offset, TF status and trajectory visibility as time series."""
+    if frame.depth_offset_s is not None:
+        rec.log(paths.HEALTH_DEPTH_OFFSET, rr.Scalars(frame.depth_offset_s * 1e3))
+    rec.log(paths.HEALTH_TF_OK, rr.Scalars(float(frame.T_world_base is not None)))
+    if traj is not None:
+        rec.log(paths.HEALTH_VISIBLE_FRACTION, rr.Scalars(traj.visible_fraction))
+        g = traj.ground_world
+        length = float(np.linalg.norm(np.diff(g, axis=0), axis=1).sum()) if len(g) > 1 else 0.0
+        rec.log(paths.HEALTH_FUTURE_LENGTH, rr.Scalars(length))
+
+
+def log_warnings(rec: rr.RecordingStream, frame: Frame) -> None:
+    for kind, message in frame.warnings:
+        rec.log(paths.LOG, rr.TextLog(f"frame {frame.index}: {kind}: {message}",
+                                      level=rr.TextLogLevel.WARN))
+
+
+def log_ground_truth(rec: rr.RecordingStream, frame: Frame) -> None:
+    """catworld's ground truth: semantic class ids and per-profile traversable masks."""
+    for topic, image in frame.ground_truth.items():
+        entity = gt_entity(topic)
+        if entity is None:
+            continue
+        if entity != paths.GT_SEMANTIC:
+            image = (image > 0).astype(np.uint8)  # 0/255 in the bag → class ids 0/1
+        rec.log(entity, rr.SegmentationImage(image))
+
+
+def log_points(rec: rr.RecordingStream, frame: Frame, config: VizConfig) -> None:
+    """A depth point cloud coloured by the RGB image, in the world frame (opt-in: costly)."""
+    T = frame.T_world_cam
+    if frame.depth is None or T is None:
+        return
+    pts, pix = backproject_depth(frame.camera, frame.depth, config.points_stride)
+    near = pts[:, 2] <= config.depth_max_m
+    pts, pix = pts[near], pix[near]
+    rgb = frame.rgb[pix[:, 0], pix[:, 1]]
+    rec.log(paths.WORLD_POINTS, rr.Points3D(transform_points(T, pts), colors=rgb, radii=[0.01]))
+
+
+def log_frame(rec: rr.RecordingStream, frame: Frame, traj: ProjectedTrajectory | None,
+              past: np.ndarray, config: VizConfig) -> None:
+    """Everything replay shows for one frame."""
+    set_frame_time(rec, frame)
+    log_camera_pose(rec, frame)
+    log_rgb(rec, frame, config.jpeg_quality)
+    log_depth(rec, frame, config.depth_max_m)
+    log_projected_path(rec, traj)
+    log_footprint(rec, frame, traj)
+    log_trajectory_3d(rec, frame, past, traj)
+    log_health(rec, frame, traj)
+    log_ground_truth(rec, frame)
+    log_warnings(rec, frame)
+    if config.points:
+        log_points(rec, frame, config)
