@@ -1,0 +1,142 @@
+"""The CAT network: shapes, modulation, unit norm, scores, profiles, ablation variants."""
+
+from __future__ import annotations
+
+import itertools
+
+import pytest
+import torch
+from _catmodels import tiny_cat_config
+
+from catviz.cat.model import (
+    CONDITIONINGS,
+    PAPER_TRAINABLE_PARAMETERS,
+    PROTOTYPES,
+    CATConfig,
+    CATModel,
+    count_trainable_parameters,
+    paper_config,
+)
+from catviz.errors import CatvizError
+from catviz.profiles import load_profiles
+
+
+def _inputs(cfg: CATConfig, batch: int = 1, seed: int = 0):
+    g = torch.Generator().manual_seed(seed)
+    f_vis = torch.randn(batch, cfg.grid, cfg.grid, 2 * cfg.enc_dim, generator=g)
+    n = cfg.out_size
+    s = torch.softmax(3 * torch.randn(batch, n, n, cfg.num_classes, generator=g), dim=-1)
+    return f_vis, s
+
+
+def test_paper_dims_parameter_count_and_real_shapes():
+    """d=768, d'=384, D=64, 14x14 -> 224x224; count next to the paper's 8.74 M."""
+    profiles = load_profiles()
+    model = CATModel(paper_config(profiles)).eval()
+    n = count_trainable_parameters(model)
+    assert n == 8_743_616
+    assert abs(n - PAPER_TRAINABLE_PARAMETERS) / PAPER_TRAINABLE_PARAMETERS < 0.01
+    # Prototypes and traversability vectors are buffers, not trainable.
+    assert {name for name, _ in model.named_buffers()} >= {"prototypes", "traversability"}
+    f_vis, s = _inputs(model.config)
+    assert f_vis.shape == (1, 14, 14, 1536) and s.shape == (1, 224, 224, 10)
+    with torch.no_grad():
+        out = model(f_vis, s, model.profile_index(["wheeled", "legged"]))
+    assert out.features.shape == (1, 2, 64, 224, 224)
+    assert out.scores.shape == (1, 2, 224, 224)
+    assert out.modulated.shape == (1, 2, 10, 224, 224)
+
+
+def test_modulation_scales_each_channel_by_the_profile_vector():
+    cfg = tiny_cat_config()
+    model = CATModel(cfg)
+    _, s = _inputs(cfg)
+    names = ["wheeled", "atv"]
+    modulated = model.modulate(s.permute(0, 3, 1, 2), model.profile_index(names))
+    profiles = load_profiles()
+    for r, name in enumerate(names):
+        v = profiles[name].traversability
+        for c in range(cfg.num_classes):
+            torch.testing.assert_close(modulated[0, r, c], s[0, ..., c] * float(v[c]))
+
+
+def test_unit_norm_scores_in_range_and_profiles_differ():
+    cfg = tiny_cat_config()
+    model = CATModel(cfg).eval()
+    f_vis, s = _inputs(cfg)
+    with torch.no_grad():
+        out = model(f_vis, s, model.profile_index(list(cfg.profile_names)))
+    norms = out.features.norm(dim=2)
+    torch.testing.assert_close(norms, torch.ones_like(norms), atol=1e-5, rtol=0)
+    assert float(out.scores.min()) >= -1.0 and float(out.scores.max()) <= 1.0
+    # Same frame, four profiles: four different decoder outputs and maps.
+    for a, b in itertools.combinations(range(4), 2):
+        assert (out.features[0, a] - out.features[0, b]).abs().max() > 1e-3
+        assert (out.scores[0, a] - out.scores[0, b]).abs().max() > 1e-3
+
+
+def test_profiles_batched_equal_one_at_a_time():
+    """One decoder batch over R profiles gives what R separate passes give (eval mode)."""
+    cfg = tiny_cat_config()
+    model = CATModel(cfg).eval()
+    f_vis, s = _inputs(cfg)
+    names = ["legged", "wheeled", "differential"]
+    with torch.no_grad():
+        batched = model(f_vis, s, model.profile_index(names)).scores
+        single = [model(f_vis, s, model.profile_index([n])).scores[:, 0] for n in names]
+    torch.testing.assert_close(batched, torch.stack(single, dim=1), atol=1e-5, rtol=1e-5)
+
+
+@pytest.mark.parametrize(("conditioning", "prototype"),
+                         list(itertools.product(CONDITIONINGS, PROTOTYPES)))
+def test_every_ablation_variant_runs_forward_and_backward(conditioning, prototype):
+    cfg = tiny_cat_config(conditioning=conditioning, prototype=prototype)
+    model = CATModel(cfg).train()
+    f_vis, s = _inputs(cfg, batch=2)
+    out = model(f_vis, s, model.profile_index(["wheeled", "legged"]))
+    assert out.scores.shape == (2, 2, 32, 32)
+    assert float(out.scores.detach().abs().max()) <= 1.0
+    out.scores.mean().backward()
+    assert model.fuse.weight.grad is not None and model.fuse.weight.grad.abs().sum() > 0
+    assert all(p.grad is not None for p in model.blocks[-1].parameters())
+    k = cfg.num_prototypes if prototype == "multiple" else 1
+    slots = 1 if prototype == "shared" else 4
+    assert model.prototypes.shape == (slots, k, cfg.feat_dim)
+
+
+def test_uniform_conditioning_ignores_the_vectors():
+    cfg = tiny_cat_config(conditioning="uniform")
+    model = CATModel(cfg).eval()
+    f_vis, s = _inputs(cfg)
+    with torch.no_grad():
+        u = model(f_vis, s, model.profile_index(["wheeled", "legged"])).features
+    torch.testing.assert_close(u[0, 0], u[0, 1])
+
+
+@pytest.mark.parametrize("prototype", PROTOTYPES)
+def test_ema_prototype_update_stays_unit_norm_and_moves_to_positives(prototype):
+    cfg = tiny_cat_config(prototype=prototype)
+    model = CATModel(cfg)
+    target = torch.nn.functional.normalize(torch.randn(cfg.feat_dim), dim=0)
+    positives = target + 0.01 * torch.randn(50, cfg.feat_dim)
+    before = model.prototypes.clone()
+    sim_before = (model.prototypes[0] @ target).max()
+    for _ in range(600):  # 0.99^600 ~ 0.002 of the start is left
+        model.update_prototype("wheeled", positives)
+    norms = model.prototypes.norm(dim=-1)
+    torch.testing.assert_close(norms, torch.ones_like(norms))
+    assert (model.prototypes[0] @ target).max() > max(0.95, float(sim_before))
+    if prototype != "shared":  # the other robots' prototypes are untouched
+        assert torch.equal(model.prototypes[1:], before[1:])
+
+
+def test_config_errors_are_user_errors():
+    with pytest.raises(CatvizError, match="conditioning"):
+        CATConfig(conditioning="film")
+    with pytest.raises(CatvizError, match="prototype"):
+        CATConfig(prototype="none")
+    with pytest.raises(CatvizError, match="terrain classes"):
+        CATConfig(profile_names=("a",), profile_vectors=((1.0, 0.5),))
+    model = CATModel(tiny_cat_config())
+    with pytest.raises(CatvizError, match="not in this checkpoint"):
+        model.profile_index(["hovercraft"])
