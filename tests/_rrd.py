@@ -1,0 +1,17 @@
+"""Read an .rrd back with Rerun's own reader: rows per entity, static and temporal apart."""
+
+from __future__ import annotations
+
+from collections import Counter
+from pathlib import Path
+
+import rerun as rr
+
+
+def rows_per_entity(path: Path) -> tuple[Counter, Counter]:
+    """(temporal rows, static rows) per entity path."""
+    temporal: Counter = Counter()
+    static: Counter = Counter()
+    for chunk in rr.chunk.RrdReader(str(path)).stream().to_chunks():
+        (static if chunk.is_static else temporal)[chunk.entity_path] += chunk.num_rows
+    return temporal, static

@@ -1,0 +1,85 @@
+"""Replay whole recordings into .rrd files and read them back with Rerun's reader."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from catviz.config import ReplayConfig
+from catviz.io.flatworld import FlatWorld, write_flat_bag
+from catviz.replay import Sink, run_replay
+from _rrd import rows_per_entity
+
+N = 12
+PER_FRAME = [
+    "/camera", "/camera/rgb", "/camera/depth", "/camera/trajectory/path_visible",
+    "/camera/trajectory/path_occluded", "/camera/trajectory/footprint",
+    "/world/trajectory/future", "/world/trajectory/past", "/world/robot",
+    "/health/sync/depth_offset_ms", "/health/tf/pose_ok", "/health/trajectory/visible_fraction",
+]
+STATIC = ["/camera", "/world", "/world/trajectory/recorded", "/camera/trajectory/footprint"]
+
+
+def bag_path(tmp_path: Path, storage: str) -> Path:
+    return tmp_path / ("run.bag" if storage == "ros1" else "run")
+
+
+@pytest.mark.parametrize("storage", ["ros1", "sqlite3", "mcap"])
+def test_replay_every_storage_one_row_per_frame(tmp_path, storage):
+    bag = bag_path(tmp_path, storage)
+    write_flat_bag(bag, storage, n_frames=N, world=FlatWorld(wall_distance_m=3.0))
+    out = tmp_path / "out.rrd"
+    stats = run_replay(bag, ReplayConfig(), Sink("save", str(out)), show_progress=False)
+    assert stats.frames_read == stats.frames_shown == stats.frames_synced == N
+    assert not stats.skipped and not stats.warnings
+    temporal, static = rows_per_entity(out)
+    for entity in PER_FRAME:
+        assert temporal[entity] == N, (entity, temporal[entity])
+    for entity in STATIC:
+        assert static[entity] >= 1, entity
+    assert not list(tmp_path.glob(".*partial")), "temp file left behind"
+
+
+def test_replay_selects_time_range_and_every(tmp_path):
+    bag = bag_path(tmp_path, "mcap")
+    write_flat_bag(bag, "mcap", n_frames=30)  # 10 Hz, poses start with the images
+    out = tmp_path / "sel.rrd"
+    stats = run_replay(bag, ReplayConfig(), Sink("save", str(out)), start_s=0.95, end_s=2.05,
+                       every=2, show_progress=False)
+    # stamps 1.0 .. 2.0 s → 11 images, every 2nd → 6
+    assert stats.frames_read == 11
+    assert stats.frames_shown == 6
+    assert rows_per_entity(out)[0]["/camera/rgb"] == 6
+
+
+def test_replay_without_camera_info_needs_intrinsics(tmp_path):
+    bag = bag_path(tmp_path, "mcap")
+    write_flat_bag(bag, "mcap", n_frames=4, with_camera_info=False)
+    config = ReplayConfig(intrinsics="250,250,160,120")
+    stats = run_replay(bag, config, Sink("save", str(tmp_path / "k.rrd")), show_progress=False)
+    assert stats.frames_shown == 4
+
+
+def test_raw_image_and_pose_stamped_and_tf_pose(tmp_path):
+    for i, (color, pose) in enumerate([("bgr8", "pose"), ("rgb8", "tf")]):
+        bag = tmp_path / f"b{i}"
+        write_flat_bag(bag, "sqlite3", n_frames=5, color=color, pose=pose, depth="compressed16")
+        stats = run_replay(bag, ReplayConfig(), Sink("save", str(tmp_path / f"{i}.rrd")),
+                           show_progress=False)
+        assert stats.frames_synced == 5, (color, pose, stats)
+
+
+def test_cli_replay_prints_summary_and_how_to_open(tmp_path):
+    bag = bag_path(tmp_path, "mcap")
+    write_flat_bag(bag, "mcap", n_frames=5)
+    proc = subprocess.run([sys.executable, "-m", "catviz.cli", "replay", str(bag), "-q"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=120,
+                          env={"PATH": "/usr/bin:/bin", "COLUMNS": "120"})
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "run.rrd").is_file()  # default sink: <recording-name>.rrd here
+    assert "frames read" in proc.stdout and "5" in proc.stdout
+    assert "rerun run.rrd" in proc.stdout
+    assert "--bind 127.0.0.1 --serve-web" in proc.stdout
