@@ -96,13 +96,13 @@ class _Canvas:
         ny = round((y_range[1] - y_range[0]) / self.res) + 1
         xs = (self.x0 + np.arange(nx) * self.res).astype(np.float32)
         ys = (self.y0 + np.arange(ny) * self.res).astype(np.float32)
-        self.X, self.Y = np.meshgrid(xs, ys)
+        self.xg, self.yg = np.meshgrid(xs, ys)
         self.H = np.zeros((ny, nx), np.float32)
         self.C = np.full((ny, nx), CLS[fill], np.uint8)
         self.seed = seed
 
     def noise(self, frequency: float, octaves: int, salt: int) -> np.ndarray:
-        return fbm(self.X, self.Y, self.seed + salt, frequency, octaves)
+        return fbm(self.xg, self.yg, self.seed + salt, frequency, octaves)
 
     def _px(self, pts: np.ndarray) -> np.ndarray:
         g = (np.asarray(pts, float) - [self.x0, self.y0]) / self.res
@@ -128,7 +128,7 @@ class _Canvas:
                 min(nx - 1, max(0, round((x - self.x0) / self.res))))
 
     def rect(self, x0: float, x1: float, y0: float, y1: float) -> np.ndarray:
-        return (self.X >= x0) & (self.X < x1) & (self.Y >= y0) & (self.Y < y1)
+        return (self.xg >= x0) & (self.xg < x1) & (self.yg >= y0) & (self.yg < y1)
 
     def window(self, cx: float, cy: float, r: float) -> tuple[slice, slice]:
         """Grid slices of a square of half-size ``r`` around (cx, cy): keeps blobs cheap."""
@@ -147,7 +147,7 @@ class _Canvas:
         ``exponent`` shapes the profile (0.5: dome with steep sides).
         """
         sy, sx = self.window(cx, cy, radius * (1 + lumpiness) + self.res)
-        X, Y = self.X[sy, sx], self.Y[sy, sx]
+        X, Y = self.xg[sy, sx], self.yg[sy, sx]
         n = fbm(X * (3 / radius), Y * (3 / radius), self.seed + salt, 1.0, 3)
         d = np.hypot(X - cx, Y - cy) / (radius * (1 + lumpiness * n))
         profile = np.clip(1 - d * d, 0, None) ** exponent
@@ -165,7 +165,7 @@ class _Canvas:
     def trunk(self, cx: float, cy: float, radius: float, height: float) -> None:
         """A vertical tree trunk (cylinder) standing on the ground."""
         sy, sx = self.window(cx, cy, radius + self.res)
-        inside = np.hypot(self.X[sy, sx] - cx, self.Y[sy, sx] - cy) <= radius
+        inside = np.hypot(self.xg[sy, sx] - cx, self.yg[sy, sx] - cy) <= radius
         if inside.any():
             ground = float(self.H[sy, sx][inside].min())
             self.H[sy, sx] = np.where(inside, ground + height, self.H[sy, sx])
@@ -213,7 +213,7 @@ def _route_points(route: Route) -> np.ndarray:
 def _stairs_plaza(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
     cv = _Canvas((-6.0, 24.0), (-9.0, 11.0), "paved", seed)
     rng = np.random.default_rng([seed, 1])
-    X, Y = cv.X, cv.Y
+    X, Y = cv.xg, cv.yg
     cv.H += 0.003 * cv.noise(1.0, 2, 1)  # a plaza is never perfectly flat
 
     # Grass strips left and right of the plaza, slightly raised (a 4 cm curb).
@@ -292,7 +292,7 @@ def _trail_y(x: np.ndarray | float) -> np.ndarray | float:
 def _forest_trail(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
     cv = _Canvas((-6.0, 32.0), (-12.0, 12.0), "grass", seed)
     rng = np.random.default_rng([seed, 2])
-    X = cv.X
+    X = cv.xg
     # Rolling ground and a hill (0.8 m over 8 m, up to ~9°) the trail climbs.
     cv.H += 0.25 * cv.noise(0.07, 3, 1) + 0.03 * cv.noise(0.6, 3, 2)
     cv.H += 0.8 * np.clip((X - 9.0) / 8.0, 0, 1) ** 2 * (3 - 2 * np.clip((X - 9.0) / 8.0, 0, 1))
@@ -305,7 +305,7 @@ def _forest_trail(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
 
     # Mud puddle on the trail's left half at x ~ 9.5.
     mx, my = 9.5, float(_trail_y(9.5)) + 0.35
-    puddle = (np.hypot((X - mx) / 0.9, (cv.Y - my) / 0.55) < 1 + 0.15 * cv.noise(2.0, 2, 4))
+    puddle = (np.hypot((X - mx) / 0.9, (cv.yg - my) / 0.55) < 1 + 0.15 * cv.noise(2.0, 2, 4))
     cv.C[puddle] = CLS["mud"]
     # Water settles flat at the puddle's lowest point.
     cv.H[puddle] = np.minimum(cv.H[puddle], float(cv.H[puddle].min()) + 0.005)
@@ -378,7 +378,7 @@ def _passage_half_width(x: np.ndarray) -> np.ndarray:
 def _rocky_passage(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
     cv = _Canvas((-6.0, 30.0), (-9.0, 9.0), "gravel", seed)
     rng = np.random.default_rng([seed, 3])
-    X, Y = cv.X, cv.Y
+    X, Y = cv.xg, cv.yg
     cv.H += 0.02 * X + 0.12 * cv.noise(0.15, 3, 1) + 0.006 * cv.noise(6.0, 2, 2)
     floor = cv.H.copy()
 
@@ -489,7 +489,9 @@ def build_scene(name: str, seed: int) -> Scene:
     """Build (and cache) scene ``name`` for ``seed``. Raises CatvizError for unknown names."""
     builder = _BUILDERS.get(name) or _HIDDEN.get(name)
     if builder is None:
-        raise CatvizError(f"unknown catworld scene {name!r}; choose one of: {', '.join(SCENE_NAMES)}")
+        raise CatvizError(
+            f"unknown catworld scene {name!r}; choose one of: {', '.join(SCENE_NAMES)}"
+        )
     cv, routes, description = builder(seed)
     H = cv.H.astype(np.float32)
     return Scene(

@@ -141,7 +141,7 @@ def _resample(points: np.ndarray, ds: float) -> np.ndarray:
 
 
 def _drive_leg(points: np.ndarray, loco: Locomotion, cruise: float) -> tuple[np.ndarray, ...]:
-    """Time-parameterise one smoothed leg: returns (t, x, y, yaw) at PLAN_HZ, at rest at both ends."""
+    """Time-parameterise one smoothed leg: (t, x, y, yaw) at PLAN_HZ, at rest at both ends."""
     ds = 0.01
     path = _resample(_chaikin(points), ds)
     d = np.diff(path, axis=0)
