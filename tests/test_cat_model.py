@@ -6,7 +6,6 @@ import itertools
 
 import pytest
 import torch
-from _catmodels import tiny_cat_config
 
 from catviz.cat.model import (
     CONDITIONINGS,
@@ -19,6 +18,13 @@ from catviz.cat.model import (
 )
 from catviz.errors import CatvizError
 from catviz.profiles import load_profiles
+
+
+def tiny_cat_config(enc_dim: int = 16, grid: int = 2, **kw) -> CATConfig:
+    """All four profiles, tiny widths; output side = 16 * grid (32 px)."""
+    cfg = CATConfig(enc_dim=enc_dim, fused_dim=16, feat_dim=8, grid=grid,
+                    decoder_channels=(16, 8, 8, 8), spade_hidden=8, **kw)
+    return cfg.with_profiles(load_profiles())
 
 
 def _inputs(cfg: CATConfig, batch: int = 1, seed: int = 0):

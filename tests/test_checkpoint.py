@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from _catmodels import TINY_CLIPSEG_SIZE, prompt_ids, save_tiny_clipseg, save_tiny_dinov3
 from safetensors.torch import load_file
 
 from catviz.cat.checkpoint import from_pretrained, save_pretrained
@@ -20,6 +19,12 @@ from catviz.cat.model import CATConfig, CATModel
 from catviz.cat.presets import Preset, lite_preset, save_untrained
 from catviz.errors import CatvizError
 from catviz.perception.encoders import EncoderConfig, build_encoder
+from catviz.perception.random_models import (
+    TINY_CLIPSEG_SIZE,
+    random_prompt_ids,
+    save_random_clipseg,
+    save_random_dinov3,
+)
 from catviz.perception.segmenter import SegmenterConfig, build_segmenter
 from catviz.profiles import load_profiles
 
@@ -164,8 +169,8 @@ def test_runner_from_lite_checkpoint(lite_ckpt):
 
 def test_runner_dinov3_clipseg_checkpoint_and_override(tmp_path):
     """A checkpoint that references tiny DINOv3/CLIPSeg folders by path (not copied)."""
-    dino = save_tiny_dinov3(tmp_path / "dino", hidden=32)
-    clipseg = save_tiny_clipseg(tmp_path / "clipseg")
+    dino = save_random_dinov3(tmp_path / "dino", hidden=32)
+    clipseg = save_random_clipseg(tmp_path / "clipseg")
     cat = CATConfig(enc_dim=32, fused_dim=16, feat_dim=8, grid=14,
                     decoder_channels=(8, 8, 8, 8), spade_hidden=8
                     ).with_profiles(load_profiles())
@@ -174,14 +179,14 @@ def test_runner_dinov3_clipseg_checkpoint_and_override(tmp_path):
     folder = save_pretrained(tmp_path / "ck", CATModel(cat), enc_cfg, seg_cfg)
     assert set(load_file(folder / "model.safetensors")) == {
         f"cat.{k}" for k in CATModel(cat).state_dict()}  # frozen models not copied
-    ids, mask = prompt_ids()
+    ids, mask = random_prompt_ids()
     runner = CATRunner.from_checkpoint(folder, clipseg_input_ids=ids,
                                        clipseg_attention_mask=mask)
     maps = runner(*_frame(), ["atv"])
     assert maps.traversability["atv"].shape == (224, 224)  # the real 14x14 -> 224 shapes
     assert maps.semantic.shape == (224, 224, 10)
     # --encoder with another width than the checkpoint's d: a clear error.
-    other = save_tiny_dinov3(tmp_path / "dino16", hidden=16)
+    other = save_random_dinov3(tmp_path / "dino16", hidden=16)
     with pytest.raises(CatvizError, match="expects d=32"):
         CATRunner.from_checkpoint(folder, encoder=str(other), clipseg_input_ids=ids,
                                   clipseg_attention_mask=mask)

@@ -7,7 +7,6 @@ import time
 import numpy as np
 import pytest
 import torch
-from _catmodels import save_tiny_dinov3
 
 from catviz.errors import CatvizError
 from catviz.perception.encoders import (
@@ -19,11 +18,12 @@ from catviz.perception.encoders import (
     normalize_depth,
     prepare_rgbd_pair,
 )
+from catviz.perception.random_models import save_random_dinov3
 
 
 @pytest.fixture(scope="module")
 def dino_dir(tmp_path_factory):
-    return save_tiny_dinov3(tmp_path_factory.mktemp("dinov3"), num_register_tokens=4)
+    return save_random_dinov3(tmp_path_factory.mktemp("dinov3"), num_register_tokens=4)
 
 
 def _frame(h: int = 60, w: int = 80) -> tuple[np.ndarray, np.ndarray]:
@@ -52,7 +52,7 @@ def test_dinov3_shapes_and_register_tokens(dino_dir):
 
 def test_dinov3_without_registers(tmp_path):
     enc = build_encoder(EncoderConfig(kind="dinov3", source=str(
-        save_tiny_dinov3(tmp_path, num_register_tokens=0, hidden=16))))
+        save_random_dinov3(tmp_path, num_register_tokens=0, hidden=16))))
     assert enc.num_prefix_tokens == 1
     with torch.no_grad():
         assert enc(torch.randn(1, 3, 224, 224)).shape == (1, 14, 14, 16)

@@ -5,21 +5,25 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from _catmodels import TINY_CLIPSEG_SIZE, prompt_ids, save_tiny_clipseg
 
 from catviz.errors import CatvizError
+from catviz.perception.random_models import (
+    TINY_CLIPSEG_SIZE,
+    random_prompt_ids,
+    save_random_clipseg,
+)
 from catviz.perception.segmenter import Segmenter, SegmenterConfig, build_segmenter
 from catviz.terrain import NUM_TERRAIN_CLASSES, TERRAIN_PROMPTS
 
 
 @pytest.fixture(scope="module")
 def clipseg_dir(tmp_path_factory):
-    return save_tiny_clipseg(tmp_path_factory.mktemp("clipseg"))
+    return save_random_clipseg(tmp_path_factory.mktemp("clipseg"))
 
 
 @pytest.fixture(scope="module")
 def clipseg(clipseg_dir):
-    ids, mask = prompt_ids(NUM_TERRAIN_CLASSES)
+    ids, mask = random_prompt_ids(NUM_TERRAIN_CLASSES)
     cfg = SegmenterConfig(kind="clipseg", source=str(clipseg_dir),
                           image_size=TINY_CLIPSEG_SIZE, out_size=32)
     return build_segmenter(cfg, input_ids=ids, attention_mask=mask)
@@ -31,7 +35,7 @@ def test_default_prompts_are_the_terrain_classes():
 
 def test_shared_vision_equals_documented_per_prompt_path(clipseg):
     """Image encoded once + expanded == the image repeated once per prompt."""
-    ids, mask = prompt_ids(NUM_TERRAIN_CLASSES)
+    ids, mask = random_prompt_ids(NUM_TERRAIN_CLASSES)
     pixels = torch.randn(1, 3, TINY_CLIPSEG_SIZE, TINY_CLIPSEG_SIZE)
     with torch.no_grad():
         shared = clipseg.logits(pixels)
@@ -89,7 +93,7 @@ def test_missing_tokenizer_is_a_user_error(clipseg_dir):
 
 
 def test_wrong_number_of_tokenised_prompts(clipseg_dir):
-    ids, mask = prompt_ids(3)
+    ids, mask = random_prompt_ids(3)
     cfg = SegmenterConfig(kind="clipseg", source=str(clipseg_dir), image_size=64)
     with pytest.raises(CatvizError, match="tokenised prompts"):
         build_segmenter(cfg, input_ids=ids, attention_mask=mask)
