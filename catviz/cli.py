@@ -112,7 +112,8 @@ def replay(
     save: Annotated[Path | None, typer.Option(help="Write an .rrd file.")] = None,
     spawn: Annotated[bool, typer.Option("--spawn", help="Open a native viewer.")] = False,
     connect: Annotated[
-        str | None, typer.Option(help="Stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy.")
+        str | None,
+        typer.Option(help="Stream to a running viewer: rerun+http://127.0.0.1:9876/proxy."),
     ] = None,
     serve: Annotated[
         bool, typer.Option("--serve", help="Serve a web viewer on 127.0.0.1:9090.")
@@ -136,7 +137,7 @@ def replay(
     ] = None,
     horizon_s: Annotated[float | None, typer.Option(help="Future horizon, seconds.")] = None,
     horizon_m: Annotated[float | None, typer.Option(help="Future horizon, metres of path.")] = None,
-    world_frame: Annotated[str | None, typer.Option(help="World frame (default: pose parent).")] = None,
+    world_frame: Annotated[str | None, typer.Option(help="World frame [pose parent].")] = None,
     base_frame: Annotated[str | None, typer.Option(help="Robot base frame [base_link].")] = None,
     camera_frame: Annotated[str | None, typer.Option(help="Camera optical frame.")] = None,
     points: Annotated[
@@ -203,7 +204,7 @@ def _default_recording() -> Path:
     try:
         from catviz.synth import DEFAULT_DEMO_RECORDING
     except ImportError:
-        DEFAULT_DEMO_RECORDING = None  # noqa: N806
+        DEFAULT_DEMO_RECORDING = None
     if DEFAULT_DEMO_RECORDING is None or not Path(DEFAULT_DEMO_RECORDING).exists():
         raise CatvizError(
             "no recording given and no bundled demo found under recordings/; "

@@ -157,6 +157,10 @@ def run_replay(
                 bar.update(task, completed=frame.index + 1, rate=f"{fps:.0f} frames/s")
         rec.flush()
         rec.disconnect()
+        stats = source.stats
+        if stats.frames_shown == 0:
+            why = ", ".join(f"{n} {r}" for r, n in stats.skipped.items()) or "no colour image"
+            raise CatvizError(f"{path}: no frame could be shown ({why}); see: catviz info {path}")
         if tmp is not None:
             os.replace(tmp, Path(sink.target or f"{name}.rrd"))
     finally:
@@ -164,7 +168,7 @@ def run_replay(
             tmp.unlink()
     if server is not None:
         _keep_serving(server)
-    return source.stats
+    return stats
 
 
 def _log_skips(rec: rr.RecordingStream, source: FrameSource, bar: Progress) -> None:

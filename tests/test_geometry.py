@@ -51,7 +51,7 @@ def test_ground_point_lands_on_the_row_of_its_distance():
     traj = project_trajectory(camera(), T_world_cam(), straight_path(0.0, 8.0),
                               Footprint(0.5, 0.1))
     # Ground at distance z is seen at row v = cy + fy * h / z.
-    for z, u, v in zip(traj.path_depth, traj.path_px[:, 0], traj.path_px[:, 1]):
+    for z, u, v in zip(traj.path_depth, traj.path_px[:, 0], traj.path_px[:, 1], strict=True):
         assert abs(u - CX) < 1e-6
         assert abs(v - (CY + FY * CAM_HEIGHT / z)) < 1e-6
 
@@ -61,7 +61,7 @@ def test_ribbon_width_in_pixels_at_a_known_distance():
     traj = project_trajectory(camera(), T_world_cam(), straight_path(0.0, 10.0, 200),
                               Footprint(width, 0.2))
     for z in (2.0, 4.0):
-        row = int(round(CY + FY * CAM_HEIGHT / z))
+        row = round(CY + FY * CAM_HEIGHT / z)
         z_row = FY * CAM_HEIGHT / (row + 0.5 - CY)  # pixel centres sit at row + 0.5
         px = traj.ribbon[row].sum()
         assert abs(px - FX * width / z_row) <= 2, (z, px, FX * width / z_row)

@@ -77,15 +77,15 @@ def image_bag(request, tmp_path_factory) -> tuple[Path, dict[str, np.ndarray]]:
         smooth = np.zeros((H, W, 3), np.uint8)
         smooth[..., 0], smooth[..., 1] = 200, 100
         smooth[..., 2] = np.linspace(20, 60, W, dtype=np.uint8)
-        ok, jpg = cv2.imencode(".jpg", smooth[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 100])
+        _, jpg = cv2.imencode(".jpg", smooth[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 100])
         bag.write("/cmp/jpeg", T0, bag.compressed(T0, "cam", jpg.tobytes(),
                                                   "rgb8; jpeg compressed bgr8"))
         expected["/cmp/jpeg"] = smooth
-        ok, png = cv2.imencode(".png", rgb[:, :, ::-1])
+        _, png = cv2.imencode(".png", rgb[:, :, ::-1])
         bag.write("/cmp/png", T0, bag.compressed(T0, "cam", png.tobytes(), "png"))
         expected["/cmp/png"] = rgb
         # compressedDepth 16UC1 with the 12-byte ConfigHeader, and without (old publishers).
-        ok, dpng = cv2.imencode(".png", mm)
+        _, dpng = cv2.imencode(".png", mm)
         header = np.array([(0, 0.0, 0.0)], dtype="<i4,<f4,<f4").tobytes()
         bag.write("/cmp/depth16", T0, bag.compressed(T0, "cam", header + dpng.tobytes(),
                                                      "16UC1; compressedDepth png"))
@@ -100,7 +100,7 @@ def image_bag(request, tmp_path_factory) -> tuple[Path, dict[str, np.ndarray]]:
         valid = np.isfinite(metres)
         v = np.zeros((H, W), np.uint16)
         v[valid] = np.round(quant_a / metres[valid] + quant_b).astype(np.uint16)
-        ok, qpng = cv2.imencode(".png", v)
+        _, qpng = cv2.imencode(".png", v)
         qheader = np.array([(0, quant_a, quant_b)], dtype="<i4,<f4,<f4").tobytes()
         bag.write("/cmp/depth32", T0, bag.compressed(T0, "cam", qheader + qpng.tobytes(),
                                                      "32FC1; compressedDepth png"))
@@ -153,7 +153,8 @@ def test_compressed_depth_32fc1_dequantises(image_bag):
     assert np.isnan(got[0, 0])
     valid = np.isfinite(exp)
     # inverse-depth quantisation: error grows with d^2 / A
-    np.testing.assert_allclose(got[valid], exp[valid], atol=(exp[valid] ** 2).max() / quant_a_default() + 1e-4)
+    tol = (exp[valid] ** 2).max() / quant_a_default() + 1e-4
+    np.testing.assert_allclose(got[valid], exp[valid], atol=tol)
 
 
 def test_unknown_encoding_is_a_clear_error(image_bag):

@@ -7,11 +7,11 @@ import sys
 from pathlib import Path
 
 import pytest
+from _rrd import rows_per_entity
 
 from catviz.config import ReplayConfig
 from catviz.io.flatworld import FlatWorld, write_flat_bag
 from catviz.replay import Sink, run_replay
-from _rrd import rows_per_entity
 
 N = 12
 PER_FRAME = [

@@ -61,7 +61,7 @@ def _segments(topic: str) -> list[str]:
 
 def _common_prefix(a: str, b: str) -> int:
     n = 0
-    for x, y in zip(_segments(a), _segments(b)):
+    for x, y in zip(_segments(a), _segments(b), strict=False):
         if x != y:
             break
         n += 1
@@ -86,11 +86,20 @@ def _peek(reader: AnyReader, conn: Connection, path: Path) -> object | None:
     return None
 
 
-def _image_kind(reader: AnyReader, topic: str, conns: list[Connection], path: Path) -> str:
-    """'depth', 'color' or 'other' for an image topic, from its name and first message."""
+def _encoding(msg: object | None) -> str:
+    return str(getattr(msg, "encoding", None) or getattr(msg, "format", ""))
+
+
+def _image_kind(reader: AnyReader, topic: str, conns: list[Connection], path: Path
+                ) -> tuple[str, str]:
+    """('depth' | 'color' | 'other', encoding) of an image topic, from name and first message."""
     msg = _peek(reader, conns[0], path)
+    return _kind_of(topic, conns[0].msgtype, msg), _encoding(msg)
+
+
+def _kind_of(topic: str, msgtype: str, msg: object | None) -> str:
     name = topic.lower()
-    if conns[0].msgtype in COMPRESSED_TYPES:
+    if msgtype in COMPRESSED_TYPES:
         fmt = str(getattr(msg, "format", "")).lower()
         if "compresseddepth" in fmt or "compresseddepth" in name.replace("_", ""):
             return "depth"
@@ -132,7 +141,8 @@ def discover_streams(reader: AnyReader, path: Path, config: ReplayConfig) -> Str
         t for t, c in topics.items()
         if msgtype[t] in IMAGE_TYPES + COMPRESSED_TYPES and not _is_ground_truth(t)
     ]
-    kinds = {t: _image_kind(reader, t, topics[t], path) for t in images}
+    peeked = {t: _image_kind(reader, t, topics[t], path) for t in images}
+    kinds = {t: kind for t, (kind, _enc) in peeked.items()}
     colors = [t for t in images if kinds[t] == "color"]
     depths = [t for t in images if kinds[t] == "depth"]
 
@@ -143,9 +153,14 @@ def discover_streams(reader: AnyReader, path: Path, config: ReplayConfig) -> Str
         reasons["rgb"] = "set with --rgb-topic / config"
     else:
         if not colors:
+            others = [f"{t} has {peeked[t][1]!r}" for t in images if kinds[t] == "other"]
+            detail = (
+                f" ({', '.join(others)}: unsupported encoding; supported: "
+                "rgb8, bgr8, rgba8, bgra8, mono8, mono16, JPEG, PNG)" if others else ""
+            )
             raise CatvizError(
-                f"{path}: no colour image topic (sensor_msgs/Image or CompressedImage) found; "
-                "pass one with --rgb-topic"
+                f"{path}: no colour image topic (sensor_msgs/Image or CompressedImage) found"
+                f"{detail}; pass one with --rgb-topic"
             )
 
         def color_rank(t: str) -> tuple:
@@ -220,10 +235,8 @@ def discover_streams(reader: AnyReader, path: Path, config: ReplayConfig) -> Str
             )
             if cands:
                 pose = cands[0]
-                reasons["pose"] = f"{label} topic" + (
-                    "" if len(cands) == 1
-                    else f" with the most messages of {', '.join(cands)} (override with --pose-topic)"
-                )
+                more = f" with the most messages of {', '.join(cands)}" if len(cands) > 1 else ""
+                reasons["pose"] = f"{label} topic{more} (override with --pose-topic)"
                 break
         if pose is None and tf:
             pose = POSE_SOURCE_TF

@@ -52,8 +52,8 @@ class FlatWorld:
         """Analytic depth (H, W) float32 metres, NaN above the horizon / beyond range."""
         v = np.arange(self.height, dtype=np.float64)[:, None] + 0.5
         with np.errstate(divide="ignore"):
-            z = np.where(v > self.height / 2, self.fx * self.camera_height_m / (v - self.height / 2),
-                         np.inf)
+            below = v - self.height / 2
+            z = np.where(below > 0, self.fx * self.camera_height_m / below, np.inf)
         z = np.broadcast_to(z, (self.height, self.width)).astype(np.float32).copy()
         if self.wall_distance_m is not None:
             left = np.s_[:, : self.width // 2]

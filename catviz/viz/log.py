@@ -109,7 +109,7 @@ def log_depth(rec: rr.RecordingStream, frame: Frame, depth_max_m: float) -> None
 def _runs(points: np.ndarray, flags: np.ndarray, want: bool) -> list[np.ndarray]:
     """Contiguous runs of points whose flag equals ``want`` (at least two points each)."""
     runs, current = [], []
-    for p, f in zip(points, flags):
+    for p, f in zip(points, flags, strict=True):
         if f == want:
             current.append(p)
         else:
