@@ -1,0 +1,235 @@
+"""Per-stage cost of the CAT model on this machine: ms, GFLOPs, frames/s.
+
+    python benchmarks/model.py                       # both setups, fp32 + bf16, 1/2/4 profiles
+    python benchmarks/model.py --setups lite --iters 10 --json out.json
+    python benchmarks/model.py --log-hook catviz.viz.log:log_frame_maps   # time Rerun logging
+
+Setups (random weights: the same compute as trained ones; nothing is downloaded):
+  lite  lite encoder + lite segmenter + the narrower lite decoder (model/cat-lite)
+  vits  DINOv3 ViT-S/16 (224 px, d = 384) + CLIPSeg rd64-refined (352 px), Table I decoder
+        (d' = 384, D = 64), both built from configs, saved and loaded via from_pretrained
+
+Stages: encoder (RGB + depth, one batch of 2), segmenter (one image pass for all 10
+prompts), decoder (all requested profiles in one batch), rerun_log (only with
+--log-hook: a ``module:function`` called as ``fn(maps, profiles)`` after each frame; the
+replay owner wires the real logger), and end-to-end frames/s. GFLOPs are counted with
+``torch.utils.flop_counter`` (matmuls, convs, attention; resizes and elementwise ops
+are not counted). The check that encoders and segmenter run once per frame: the extra
+time of 4 profiles over 1, T(4) - T(1), against 3 x the one-profile decoder time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+import numpy as np
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from catviz.cat.inference import DTYPES, CATRunner, FrameMaps
+from catviz.cat.model import CATModel, count_trainable_parameters
+from catviz.cat.presets import Preset, lite_preset, paper_preset
+from catviz.perception.encoders import build_encoder
+from catviz.perception.random_models import (
+    random_prompt_ids,
+    save_random_clipseg,
+    save_random_dinov3,
+)
+from catviz.perception.segmenter import build_segmenter
+
+PAPER_DECODER_MS = 18.8  # projection + SPADE decoder, Jetson Orin Nano (paper, Sec. IV-F)
+PAPER_BACKBONE_MS = {"dinov3 rgb+depth": 96.9, "clipseg": 53.4}
+PROFILES = ("wheeled", "legged", "differential", "atv")
+TARGET_FPS = {("vits", "bf16", 2): 1.5, ("lite", None, 2): 8.0}
+
+LogHook = Callable[[FrameMaps, list[str]], None]
+
+
+def build_runner(setup: str, dtype: str, workdir: Path) -> CATRunner:
+    """A runner with random weights for ``setup`` in ``dtype`` ("fp32" or "bf16")."""
+    torch.manual_seed(0)
+    td = DTYPES[dtype]
+    ids = mask = None
+    if setup == "lite":
+        preset: Preset = lite_preset()
+    elif setup == "vits":
+        dino = workdir / "dinov3-vits16"
+        clip = workdir / "clipseg-rd64-refined"
+        if not dino.exists():
+            save_random_dinov3(dino, "vits16")
+            save_random_clipseg(clip, "rd64-refined")
+        preset = paper_preset(encoder_source=str(dino), segmenter_source=str(clip),
+                              enc_dim=384)
+        ids, mask = random_prompt_ids(10, length=6, vocab=49408)
+    else:
+        raise SystemExit(f"unknown setup {setup!r}; use lite or vits")
+    enc = build_encoder(preset.encoder, dtype=td)
+    seg = build_segmenter(preset.segmenter, dtype=td, input_ids=ids, attention_mask=mask)
+    model = CATModel(preset.cat).eval().to(td)
+    return CATRunner(model, enc, seg)
+
+
+def count_gflops(runner: CATRunner, rgb: np.ndarray, depth: np.ndarray) -> dict[str, float]:
+    """GFLOPs per stage for one frame; the decoder figure is per profile."""
+    out: dict[str, float] = {}
+    with torch.inference_mode():
+        for stage, fn in (
+            ("encoder", lambda: runner.encoder.encode(rgb, depth)),
+            ("segmenter", lambda: runner.segmenter.segment(rgb)),
+            ("decoder", lambda: runner(rgb, depth, ["wheeled"])),
+        ):
+            counter = FlopCounterMode(display=False)
+            with counter:
+                fn()
+            out[stage] = counter.get_total_flops() / 1e9
+    out["decoder"] -= out["encoder"] + out["segmenter"]  # runner() ran all three
+    return out
+
+
+def time_settings(runner: CATRunner, rgb: np.ndarray, depth: np.ndarray, counts: list[int],
+                  iters: int, warmup: int, log_hook: LogHook | None, stat: str = "median"
+                  ) -> dict[int, dict[str, float]]:
+    """ms per stage (median, or min with --stat min) for each profile count.
+
+    The profile counts are interleaved frame by frame so that load from other processes
+    on this shared CPU hits all of them alike (the T(4) - T(1) check compares them).
+    Each count has its own warm-up: oneDNN builds new kernels for each new batch size.
+    """
+    rows: dict[int, list[dict[str, float]]] = {r: [] for r in counts}
+    for i in range(warmup + iters):
+        for r in counts:
+            profiles = list(PROFILES[:r])
+            t0 = time.perf_counter()
+            maps = runner(rgb, depth, profiles)
+            t1 = time.perf_counter()
+            timings = dict(maps.timings_ms)
+            if log_hook is not None:
+                log_hook(maps, profiles)
+                timings["rerun_log"] = (time.perf_counter() - t1) * 1e3
+            timings["frame"] = (time.perf_counter() - t0) * 1e3
+            if i >= warmup:
+                rows[r].append(timings)
+    # "min" estimates the unloaded cost when other processes share the CPU.
+    agg = statistics.median if stat == "median" else min
+    return {r: {k: agg(t[k] for t in rs) for k in rs[0]} for r, rs in rows.items()}
+
+
+def _load_hook(spec: str | None) -> LogHook | None:
+    if not spec:
+        return None
+    module, _, name = spec.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--setups", default="lite,vits")
+    ap.add_argument("--dtypes", default="fp32,bf16")
+    ap.add_argument("--profiles", default="1,2,4")
+    ap.add_argument("--iters", type=int, default=7)
+    ap.add_argument("--warmup", type=int, default=3)
+    ap.add_argument("--stat", choices=("median", "min"), default="median",
+                    help="per-stage statistic over the timed frames (min: on a busy CPU)")
+    ap.add_argument("--size", default="480x640", help="camera image HxW")
+    ap.add_argument("--log-hook", default=None, help="module:function timed as rerun_log")
+    ap.add_argument("--json", type=Path, default=None, help="also write results here")
+    args = ap.parse_args(argv)
+
+    h, w = (int(v) for v in args.size.split("x"))
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+    depth = rng.uniform(0.3, 12.0, (h, w)).astype(np.float32)
+    depth[rng.random((h, w)) < 0.05] = np.nan
+    hook = _load_hook(args.log_hook)
+    counts = [int(v) for v in args.profiles.split(",")]
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, frame {h}x{w}, "
+          f"{args.stat} of {args.iters} after {args.warmup} warm-up; random weights")
+    results = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for setup in args.setups.split(","):
+            for dtype in args.dtypes.split(","):
+                runner = build_runner(setup, dtype, Path(tmp))
+                gflops = count_gflops(runner, rgb, depth) if dtype == "fp32" else None
+                params = count_trainable_parameters(runner.model.requires_grad_(True))
+                runner.model.requires_grad_(False)
+                timed = time_settings(runner, rgb, depth, counts, args.iters, args.warmup, hook,
+                                      args.stat)
+                for r, t in timed.items():
+                    results.append({"setup": setup, "dtype": dtype, "profiles": r,
+                                    "ms": t, "fps": 1e3 / t["frame"], "gflops": gflops,
+                                    "trainable_params": params})
+                    print(f"  {setup:4s} {dtype} R={r}: {t['frame']:.0f} ms", file=sys.stderr)
+                del runner
+    _print_table(results, counts)
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=2))
+    return 0
+
+
+def _print_table(results: list[dict], counts: list[int]) -> None:
+    print()
+    print(f"{'setup':5s} {'dtype':5s} {'R':>2s} | {'encoder':>8s} {'segment':>8s} "
+          f"{'decoder':>8s} {'dec/R':>7s} {'rerun':>6s} | {'frame':>7s} {'fps':>6s} | target")
+    for res in results:
+        t = res["ms"]
+        target = TARGET_FPS.get((res["setup"], res["dtype"], res["profiles"])) or \
+            TARGET_FPS.get((res["setup"], None, res["profiles"]))
+        tgt = f">= {target:g} {'ok' if res['fps'] >= target else 'MISSED'}" if target else ""
+        rerun = f"{t['rerun_log']:6.1f}" if "rerun_log" in t else "   n/a"
+        print(f"{res['setup']:5s} {res['dtype']:5s} {res['profiles']:2d} | "
+              f"{t['encoder']:8.1f} {t['segmenter']:8.1f} {t['decoder']:8.1f} "
+              f"{t['decoder'] / res['profiles']:7.1f} {rerun} | {t['frame']:7.1f} "
+              f"{res['fps']:6.2f} | {tgt}")
+    print("(ms; dec/R = decoder ms per profile; rerun n/a = no --log-hook given)")
+    print()
+    seen = set()
+    for res in results:
+        key = res["setup"]
+        if res["gflops"] and key not in seen:
+            seen.add(key)
+            g = res["gflops"]
+            print(f"GFLOPs per frame, {key}: encoder {g['encoder']:.2f} (RGB + depth), "
+                  f"segmenter {g['segmenter']:.2f}, decoder {g['decoder']:.2f} per profile; "
+                  f"trainable parameters {res['trainable_params'] / 1e6:.2f} M")
+    print()
+    if 1 in counts and 4 in counts:
+        print("Encoders + segmenter once per frame: T(4) - T(1) vs 3 x decoder(1 profile)")
+        for setup in dict.fromkeys(r["setup"] for r in results):
+            for dtype in dict.fromkeys(r["dtype"] for r in results):
+                sel = {r["profiles"]: r["ms"] for r in results
+                       if r["setup"] == setup and r["dtype"] == dtype}
+                if 1 not in sel or 4 not in sel:
+                    continue
+                extra = sel[4]["frame"] - sel[1]["frame"]
+                three = 3 * sel[1]["decoder"]
+                ratio = extra / three
+                verdict = "within 15%" if abs(ratio - 1) <= 0.15 else (
+                    "below: batching 4 profiles is cheaper than 4 passes"
+                    if ratio < 1 else "ABOVE: something runs per profile")
+                print(f"  {setup:4s} {dtype}: T(4)-T(1) = {extra:7.1f} ms, 3 x dec(1) = "
+                      f"{three:7.1f} ms, ratio {ratio:.2f} ({verdict}); encoder+segmenter "
+                      f"{sel[1]['encoder'] + sel[1]['segmenter']:.0f} ms at R=1 vs "
+                      f"{sel[4]['encoder'] + sel[4]['segmenter']:.0f} ms at R=4")
+    print()
+    print(f"Paper (Jetson Orin Nano): projection + decoder {PAPER_DECODER_MS} ms, DINOv3 "
+          f"RGB+depth {PAPER_BACKBONE_MS['dinov3 rgb+depth']} ms, CLIPSeg "
+          f"{PAPER_BACKBONE_MS['clipseg']} ms (one profile, ViT-B/16 d = 768).")
+    for res in results:
+        if res["setup"] == "vits" and res["profiles"] == 1:
+            print(f"  here, vits {res['dtype']}: decoder {res['ms']['decoder']:.1f} ms = "
+                  f"{res['ms']['decoder'] / PAPER_DECODER_MS:.1f} x the paper's")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
