@@ -28,6 +28,8 @@ from catviz.geometry.camera import in_image, project_points
 from catviz.geometry.transforms import inv_T, transform_points
 from catviz.io.messages import CameraModel
 
+RESAMPLE_STEP_M = 0.1  # spacing of footprint quads along the path
+
 
 @dataclass(frozen=True)
 class Footprint:
@@ -77,24 +79,23 @@ def ground_path(
     return origin - footprint.ground_offset_m * up, left
 
 
-def _densify(centre: np.ndarray, left: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Insert points so consecutive centre points are at most ``step_m`` apart."""
+def _resample(centre: np.ndarray, left: np.ndarray, step_m: float
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """Resample the path every ``step_m`` of arc length (densifies sparse poses, thins dense).
+
+    Odometry at 50 Hz gives points 2 cm apart at walking speed; 10 cm quads look the same
+    on the image and cost a fifth. Sparse poses are filled in so the ribbon has no holes.
+    """
     if len(centre) < 2:
         return centre, left
-    seg = np.linalg.norm(np.diff(centre, axis=0), axis=1)
-    n_sub = np.maximum(1, np.ceil(seg / step_m).astype(int))
-    if np.all(n_sub == 1):
-        return centre, left
-    out_c, out_l = [], []
-    for i, k in enumerate(n_sub):
-        u = (np.arange(k) / k)[:, None]
-        out_c.append(centre[i] + u * (centre[i + 1] - centre[i]))
-        out_l.append(left[i] + u * (left[i + 1] - left[i]))
-    out_c.append(centre[-1:])
-    out_l.append(left[-1:])
-    lat = np.concatenate(out_l)
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(centre, axis=0), axis=1))])
+    if arc[-1] <= 0:
+        return centre[:1], left[:1]
+    s = np.append(np.arange(0.0, arc[-1], step_m), arc[-1])
+    c = np.stack([np.interp(s, arc, centre[:, k]) for k in range(3)], axis=1)
+    lat = np.stack([np.interp(s, arc, left[:, k]) for k in range(3)], axis=1)
     lat /= np.maximum(np.linalg.norm(lat, axis=1, keepdims=True), 1e-9)
-    return np.concatenate(out_c), lat
+    return c, lat
 
 
 def _clip_near(poly: np.ndarray, near: float) -> np.ndarray:
@@ -112,44 +113,81 @@ def _clip_near(poly: np.ndarray, near: float) -> np.ndarray:
     return np.array(out).reshape(-1, 3)
 
 
+Roi = tuple[slice, slice]
+EMPTY_ROI: Roi = (slice(0, 0), slice(0, 0))
+
+
 def _render_ribbon(
     camera: CameraModel, centre_cam: np.ndarray, left_cam: np.ndarray, half_width: float,
     near: float,
-) -> np.ndarray:
+) -> tuple[np.ndarray, Roi]:
     """Z-buffer (H, W) float32 of the ribbon: optical-frame z per covered pixel, inf elsewhere.
 
     Each quad between consecutive centre points is filled with its mean depth; quads are
-    drawn far to near so the nearer surface wins where the path folds over itself.
+    drawn far to near so the nearer surface wins where the path folds over itself. Also
+    returns the bounding box of what was drawn, so later per-pixel work stays inside it.
     """
     zbuf = np.full((camera.height, camera.width), np.inf, np.float32)
     if len(centre_cam) < 2:
-        return zbuf
+        return zbuf, EMPTY_ROI
     L = centre_cam + half_width * left_cam
     R = centre_cam - half_width * left_cam
     quads = np.stack([L[:-1], R[:-1], R[1:], L[1:]], axis=1)  # (N-1, 4, 3)
-    order = np.argsort(-quads[:, :, 2].mean(axis=1))
-    for quad in quads[order]:
-        if np.all(quad[:, 2] < near):
-            continue
-        poly = quad if np.all(quad[:, 2] >= near) else _clip_near(quad, near)
-        if len(poly) < 3:
-            continue
-        uv = project_points(camera, poly)
-        if not np.all(np.isfinite(uv)):
-            continue
-        # Fixed-point vertices (4 fractional bits) keep thin far-away quads from vanishing.
+    in_front = quads[:, :, 2] >= near
+    whole = in_front.all(axis=1)
+    # Quads wholly in front are projected in one call; the few crossing the near plane
+    # are clipped one by one.
+    polys: list[tuple[np.ndarray, float]] = []
+    if whole.any():
+        uv = project_points(camera, quads[whole].reshape(-1, 3)).reshape(-1, 4, 2)
+        polys.extend(zip(uv, quads[whole, :, 2].mean(axis=1), strict=True))
+    for quad in quads[in_front.any(axis=1) & ~whole]:
+        clipped = _clip_near(quad, near)
+        if len(clipped) >= 3:
+            polys.append((project_points(camera, clipped), float(clipped[:, 2].mean())))
+    # Projections can blow up far outside the image (points near the near plane, strong
+    # distortion); such polygons are dropped rather than overflow OpenCV's fixed point.
+    polys = [(uv, z) for uv, z in polys if np.isfinite(uv).all() and np.abs(uv).max() < 1e5]
+    if not polys:
+        return zbuf, EMPTY_ROI
+    polys.sort(key=lambda p: -p[1])
+    for uv, z in polys:
+        # Fixed-point vertices (4 fractional bits) keep thin far quads from vanishing.
         pts = np.round(uv * 16).astype(np.int32).reshape(-1, 1, 2)
-        cv2.fillPoly(zbuf, [pts], float(poly[:, 2].mean()), lineType=cv2.LINE_8, shift=4)
-    return zbuf
+        cv2.fillPoly(zbuf, [pts], z, lineType=cv2.LINE_8, shift=4)
+    every = np.concatenate([uv for uv, _ in polys])
+    lo, hi = every.min(axis=0), every.max(axis=0)
+    x0, y0 = np.clip(np.floor(lo).astype(int) - 1, 0, [camera.width, camera.height])
+    x1, y1 = np.clip(np.ceil(hi).astype(int) + 2, 0, [camera.width, camera.height])
+    return zbuf, (slice(y0, y1), slice(x0, x1))
 
 
 def _occluded(depth: np.ndarray | None, z_expected: np.ndarray, test: OcclusionTest) -> np.ndarray:
-    """Where measured depth is nearer than expected by more than the tolerance."""
+    """Where measured depth is nearer than expected by more than the tolerance.
+
+    Works on arrays of any shape; NaN depth (invalid) is never occluded.
+    """
     if depth is None:
         return np.zeros(z_expected.shape, bool)
     tol = np.maximum(test.tolerance_m, test.tolerance_rel * z_expected)
     with np.errstate(invalid="ignore"):
-        return np.isfinite(depth) & (depth < z_expected - tol)
+        return depth < z_expected - tol  # NaN compares False
+
+
+def _split_by_occlusion(depth: np.ndarray | None, zbuf: np.ndarray, roi: Roi,
+                        test: OcclusionTest) -> tuple[np.ndarray, np.ndarray]:
+    """(visible, occluded) full-size masks of a ribbon z-buffer, computed inside ``roi``."""
+    visible = np.zeros(zbuf.shape, bool)
+    occluded = np.zeros(zbuf.shape, bool)
+    z = zbuf[roi]
+    covered = np.isfinite(z)
+    if depth is not None:
+        occ = covered & _occluded(depth[roi], z, test)
+        occluded[roi] = occ
+        visible[roi] = covered & ~occ
+    else:
+        visible[roi] = covered
+    return visible, occluded
 
 
 def project_trajectory(
@@ -168,7 +206,7 @@ def project_trajectory(
     test = test or OcclusionTest()
     centre_w, left_w = ground_path(T_world_base_future, footprint)
     T_cam_world = inv_T(T_world_cam)
-    centre_dense, left_dense = _densify(centre_w, left_w, step_m=0.1)
+    centre_dense, left_dense = _resample(centre_w, left_w, step_m=RESAMPLE_STEP_M)
     centre_cam = transform_points(T_cam_world, centre_dense)
     left_cam = left_dense @ T_cam_world[:3, :3].T
 
@@ -185,20 +223,20 @@ def project_trajectory(
         path_occ = np.zeros(len(uv), bool)
 
     # (b) ribbon and (c) buffered ribbon
-    z_ribbon = _render_ribbon(camera, centre_cam, left_cam, footprint.width_m / 2, test.near_m)
-    covered = np.isfinite(z_ribbon)
-    occ = covered & _occluded(depth, z_ribbon, test)
+    z_ribbon, roi = _render_ribbon(camera, centre_cam, left_cam, footprint.width_m / 2,
+                                   test.near_m)
+    ribbon, ribbon_occluded = _split_by_occlusion(depth, z_ribbon, roi, test)
     half_wide = footprint.width_m / 2 + footprint.safety_buffer_m
-    z_wide = _render_ribbon(camera, centre_cam, left_cam, half_wide, test.near_m)
-    wide = np.isfinite(z_wide) & ~_occluded(depth, z_wide, test)
+    z_wide, roi_wide = _render_ribbon(camera, centre_cam, left_cam, half_wide, test.near_m)
+    buffered, _ = _split_by_occlusion(depth, z_wide, roi_wide, test)
 
     return ProjectedTrajectory(
         ground_world=centre_w,
         path_px=uv,
         path_occluded=path_occ,
         path_depth=z,
-        ribbon=covered & ~occ,
-        ribbon_occluded=occ,
-        buffered=wide,
+        ribbon=ribbon,
+        ribbon_occluded=ribbon_occluded,
+        buffered=buffered,
         n_behind=int((~front).sum()),
     )

@@ -8,6 +8,7 @@ fields differently (``K`` vs ``k``); the helpers here accept both.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import cv2
 import numpy as np
@@ -104,8 +105,11 @@ def depth_to_metres(arr: np.ndarray, encoding: str, topic: str) -> np.ndarray:
     Zero, negative, NaN and inf are all invalid: drivers use each of them for "no return".
     """
     if encoding in ("16UC1", "mono16"):
-        depth = arr.astype(np.float32) / MM_PER_M
-    elif encoding == "32FC1":
+        depth = arr.astype(np.float32)
+        depth *= 1.0 / MM_PER_M
+        depth[arr == 0] = np.nan  # integers: only 0 can be invalid
+        return depth
+    if encoding == "32FC1":
         depth = arr.astype(np.float32, copy=True)
     else:
         raise CatvizError(
@@ -210,7 +214,7 @@ class CameraModel:
     distortion_model: str
     frame_id: str
 
-    @property
+    @cached_property
     def has_distortion(self) -> bool:
         return bool(self.D.size) and bool(np.any(self.D != 0))
 

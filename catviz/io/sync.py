@@ -63,6 +63,7 @@ class Frame:
     height: int
     camera: CameraModel
     depth: np.ndarray | None = field(default=None, repr=False)
+    depth_mm: np.ndarray | None = field(default=None, repr=False)  # uint16 mm when recorded so
     depth_offset_s: float | None = None  # depth stamp - colour stamp
     T_world_base: np.ndarray | None = None
     T_base_cam: np.ndarray | None = None
@@ -320,6 +321,7 @@ class FrameSource:
                 frame.depth_offset_s = (dstamp - stamp) / NS_PER_S
                 try:
                     frame.depth = self._depth_for(decode_depth(dmsg, idx.choice.depth), frame)
+                    frame.depth_mm = _raw_millimetres(dmsg, frame)
                 except CatvizError as exc:
                     frame.warn("bad depth", str(exc))
         for gt_topic in idx.choice.ground_truth:
@@ -411,6 +413,17 @@ class FrameSource:
         for kind in kinds:
             self.stats.warnings[kind] += 1
         return frame
+
+
+def _raw_millimetres(msg: object, frame: Frame) -> np.ndarray | None:
+    """The recorded uint16 millimetres of a 16UC1 depth image of the frame's size, else None.
+
+    Logging these as they are saves converting metres back to millimetres every frame.
+    """
+    if getattr(msg, "encoding", None) not in ("16UC1", "mono16"):
+        return None
+    arr = decode_image(msg, frame.rgb_topic)[0]
+    return arr if arr.shape == (frame.height, frame.width) else None
 
 
 def _reason(exc: CatvizError) -> str:

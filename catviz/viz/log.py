@@ -97,8 +97,10 @@ def log_depth(rec: rr.RecordingStream, frame: Frame, depth_max_m: float) -> None
     """Depth as 16-bit millimetres (half the bytes of float32), shown in metres, fixed range."""
     if frame.depth is None:
         return
-    mm = np.nan_to_num(frame.depth * MM_PER_M, nan=0.0, posinf=0.0)
-    mm = np.clip(mm, 0, 65535).astype(np.uint16)
+    mm = frame.depth_mm
+    if mm is None:
+        mm = np.nan_to_num(frame.depth * MM_PER_M, nan=0.0, posinf=0.0)
+        mm = np.clip(mm, 0, 65535).astype(np.uint16)
     rec.log(
         paths.CAMERA_DEPTH,
         rr.DepthImage(mm, meter=MM_PER_M, depth_range=(0.0, depth_max_m * MM_PER_M),

@@ -1,0 +1,32 @@
+# Quick start: `make demo` (set up + replay the bundled demo), `make test` (set up + tests).
+# Both create .venv on first use. torch is installed first, pinned to the CPU build
+# 2.13.0: a plain `torch` requirement would pull a multi-GB CUDA build.
+
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+TORCH := torch==2.13.0
+
+.PHONY: demo test lint bench clean
+
+$(BIN)/catviz: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet $(TORCH)
+	$(BIN)/python -m pip install --quiet -e ".[test]"
+	@touch $@
+
+demo: $(BIN)/catviz
+	$(BIN)/catviz replay
+
+test: $(BIN)/catviz
+	$(BIN)/python -m pytest
+
+lint: $(BIN)/catviz
+	$(BIN)/ruff check .
+
+bench: $(BIN)/catviz
+	$(BIN)/python benchmarks/replay_io.py
+
+clean:
+	rm -rf $(VENV) *.rrd
