@@ -29,7 +29,7 @@ from catviz.config import ReplayConfig
 from catviz.replay import Sink, run_replay
 bag, out = Path(sys.argv[1]), sys.argv[2]
 t0 = time.perf_counter()
-stats = run_replay(bag, ReplayConfig(), Sink("save", out), show_progress=False)
+stats = run_replay(bag, ReplayConfig(), Sink("save", out), show_progress=False).stats
 dt = time.perf_counter() - t0
 peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 print(json.dumps({"frames": stats.frames_shown, "seconds": dt, "peak_mb": peak_mb}))

@@ -146,7 +146,7 @@ def replay(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Stream RGB, depth, camera, poses and the projected trajectory into Rerun."""
-    from catviz.replay import Sink, default_sink, run_replay
+    from catviz.replay import Sink, default_sink, keep_serving, run_replay
 
     if recording is None:
         recording = _default_recording()
@@ -171,13 +171,15 @@ def replay(
         horizon_m=horizon_m, world_frame=world_frame, base_frame=base_frame,
         camera_frame=camera_frame, points=points,
     )
-    stats = run_replay(recording, config, sink, start_s=start, end_s=end, every=every,
-                       show_progress=not quiet)
-    print_summary(stats)
+    result = run_replay(recording, config, sink, start_s=start, end_s=end, every=every,
+                        show_progress=not quiet)
+    print_summary(result.stats)
     if sink.kind == "save":
         target = sink.target
         console.print(f"saved {target}; open it with: rerun {target}   (or, in a browser: "
                       f"rerun --bind 127.0.0.1 --serve-web {target})", highlight=False)
+    if result.server is not None:
+        keep_serving(result.server)
 
 
 def print_summary(stats) -> None:

@@ -115,6 +115,14 @@ def progress_bar() -> Progress:
     )
 
 
+@dataclass
+class ReplayResult:
+    """Counts for the summary, and the local server process when serving (--serve)."""
+
+    stats: ReplayStats
+    server: subprocess.Popen | None = None
+
+
 def run_replay(
     path: Path,
     config: ReplayConfig,
@@ -123,7 +131,7 @@ def run_replay(
     end_s: float | None = None,
     every: int = 1,
     show_progress: bool = True,
-) -> ReplayStats:
+) -> ReplayResult:
     """Replay one recording into ``sink``; returns the counts for the summary."""
     profile = get_profile(config.profile)
     source = FrameSource(path, config, profile, start_s=start_s, end_s=end_s, every=every)
@@ -143,7 +151,7 @@ def run_replay(
             task = bar.add_task(f"replay {name}", total=expected, rate="", visible=show_progress)
             for frame in source:
                 if not static_done:
-                    log_static(rec, frame.camera, _recorded_path(index))
+                    log_static(rec, frame.camera, _recorded_path(index), bool(gt_entities))
                     static_done = True
                 result = pipeline.process(frame)
                 if frame.T_world_base is not None:
@@ -166,9 +174,7 @@ def run_replay(
     finally:
         if tmp is not None and tmp.exists():
             tmp.unlink()
-    if server is not None:
-        _keep_serving(server)
-    return stats
+    return ReplayResult(stats, server)
 
 
 def _log_skips(rec: rr.RecordingStream, source: FrameSource, bar: Progress) -> None:
@@ -179,7 +185,8 @@ def _log_skips(rec: rr.RecordingStream, source: FrameSource, bar: Progress) -> N
     source.skip_log.clear()
 
 
-def _keep_serving(server: subprocess.Popen) -> None:
+def keep_serving(server: subprocess.Popen) -> None:
+    """Block until Ctrl-C, so viewers can keep loading from the local server."""
     print(
         f"serving on http://127.0.0.1:{SERVE_WEB_PORT}/?url=rerun%2Bhttp://127.0.0.1:"
         f"{SERVE_GRPC_PORT}/proxy  (native: rerun --connect rerun+http://127.0.0.1:"

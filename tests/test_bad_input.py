@@ -39,7 +39,7 @@ def assert_one_line_error(proc: subprocess.CompletedProcess, *needles: str) -> N
 
 def replay(bag: Path, tmp_path: Path, **config) -> object:
     return run_replay(bag, ReplayConfig(**config), Sink("save", str(tmp_path / "o.rrd")),
-                      show_progress=False)
+                      show_progress=False).stats
 
 
 def write_frames(path: Path, stamps_s: list[float], *, rgb_size=(64, 48), depth_size=(64, 48),

@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 from _rrd import rows_per_entity
 
-from catviz.config import ReplayConfig
+from catviz.config import ReplayConfig, load_config
+from catviz.errors import CatvizError
 from catviz.io.flatworld import FlatWorld, write_flat_bag
 from catviz.replay import Sink, run_replay
 
@@ -32,7 +36,7 @@ def test_replay_every_storage_one_row_per_frame(tmp_path, storage):
     bag = bag_path(tmp_path, storage)
     write_flat_bag(bag, storage, n_frames=N, world=FlatWorld(wall_distance_m=3.0))
     out = tmp_path / "out.rrd"
-    stats = run_replay(bag, ReplayConfig(), Sink("save", str(out)), show_progress=False)
+    stats = run_replay(bag, ReplayConfig(), Sink("save", str(out)), show_progress=False).stats
     assert stats.frames_read == stats.frames_shown == stats.frames_synced == N
     assert not stats.skipped and not stats.warnings
     temporal, static = rows_per_entity(out)
@@ -48,7 +52,7 @@ def test_replay_selects_time_range_and_every(tmp_path):
     write_flat_bag(bag, "mcap", n_frames=30)  # 10 Hz, poses start with the images
     out = tmp_path / "sel.rrd"
     stats = run_replay(bag, ReplayConfig(), Sink("save", str(out)), start_s=0.95, end_s=2.05,
-                       every=2, show_progress=False)
+                       every=2, show_progress=False).stats
     # stamps 1.0 .. 2.0 s → 11 images, every 2nd → 6
     assert stats.frames_read == 11
     assert stats.frames_shown == 6
@@ -59,7 +63,8 @@ def test_replay_without_camera_info_needs_intrinsics(tmp_path):
     bag = bag_path(tmp_path, "mcap")
     write_flat_bag(bag, "mcap", n_frames=4, with_camera_info=False)
     config = ReplayConfig(intrinsics="250,250,160,120")
-    stats = run_replay(bag, config, Sink("save", str(tmp_path / "k.rrd")), show_progress=False)
+    out = tmp_path / "k.rrd"
+    stats = run_replay(bag, config, Sink("save", str(out)), show_progress=False).stats
     assert stats.frames_shown == 4
 
 
@@ -68,7 +73,7 @@ def test_raw_image_and_pose_stamped_and_tf_pose(tmp_path):
         bag = tmp_path / f"b{i}"
         write_flat_bag(bag, "sqlite3", n_frames=5, color=color, pose=pose, depth="compressed16")
         stats = run_replay(bag, ReplayConfig(), Sink("save", str(tmp_path / f"{i}.rrd")),
-                           show_progress=False)
+                           show_progress=False).stats
         assert stats.frames_synced == 5, (color, pose, stats)
 
 
@@ -83,3 +88,74 @@ def test_cli_replay_prints_summary_and_how_to_open(tmp_path):
     assert "frames read" in proc.stdout and "5" in proc.stdout
     assert "rerun run.rrd" in proc.stdout
     assert "--bind 127.0.0.1 --serve-web" in proc.stdout
+
+
+def test_config_file_overrides_defaults_and_flags_override_the_file(tmp_path):
+    bag = bag_path(tmp_path, "mcap")
+    write_flat_bag(bag, "mcap", n_frames=6)
+    cfg = tmp_path / "catviz.toml"
+    cfg.write_text('profile = "atv"\n[sync]\ndepth_tolerance_s = 0.0\n'
+                   '[trajectory]\nhorizon_s = 2.0\n')
+    config = load_config(cfg)
+    assert config.profile == "atv" and config.trajectory.horizon_s == 2.0
+    # zero tolerance still matches depth recorded at the same stamp
+    stats = run_replay(bag, config, Sink("save", str(tmp_path / "c.rrd")),
+                       show_progress=False).stats
+    assert stats.frames_synced == 6
+    cfg.write_text("[sync]\ndepth_tolerance = 1\n")
+    with pytest.raises(CatvizError, match="unknown key 'depth_tolerance'"):
+        load_config(cfg)
+    proc = subprocess.run([sys.executable, "-m", "catviz.cli", "replay", str(bag), "-q",
+                           "--config", str(cfg)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "unknown key" in proc.stderr
+
+
+@pytest.mark.parametrize("storage", ["ros1", "sqlite3", "mcap"])
+def test_info_lists_topics_and_the_choice(tmp_path, storage):
+    bag = bag_path(tmp_path, storage)
+    write_flat_bag(bag, storage, n_frames=5)
+    proc = subprocess.run([sys.executable, "-m", "catviz.cli", "info", str(bag)],
+                          capture_output=True, text=True, timeout=120,
+                          env={"PATH": "/usr/bin:/bin", "COLUMNS": "200"})
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
+    for needle in ("/camera/color/image_raw/compressed", "colour", "depth", "camera_info",
+                   "nav_msgs/msg/Odometry", "10.0", "rgb: the only colour image topic"):
+        assert needle in out, needle
+
+
+def _listening(port: int) -> list[str]:
+    """Local addresses (hex, as in /proc/net/tcp) listening on ``port``."""
+    out = []
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            lines = Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            local, state = line.split()[1], line.split()[3]
+            if state == "0A" and int(local.rsplit(":", 1)[1], 16) == port:
+                out.append(local.rsplit(":", 1)[0])
+    return out
+
+
+def test_serve_binds_to_localhost_only(tmp_path):
+    from catviz.replay import SERVE_GRPC_PORT, SERVE_WEB_PORT
+
+    if _listening(SERVE_GRPC_PORT) or _listening(SERVE_WEB_PORT):
+        pytest.skip("Rerun's default ports are in use on this machine")
+    bag = bag_path(tmp_path, "mcap")
+    write_flat_bag(bag, "mcap", n_frames=3)
+    proc = subprocess.Popen([sys.executable, "-m", "catviz.cli", "replay", str(bag), "--serve",
+                             "-q"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline and not _listening(SERVE_WEB_PORT):
+            time.sleep(0.2)
+        addrs = _listening(SERVE_GRPC_PORT) + _listening(SERVE_WEB_PORT)
+        assert addrs, "server did not start"
+        assert set(addrs) == {"0100007F"}, addrs  # 127.0.0.1 only, nothing on 0.0.0.0
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(timeout=30)

@@ -36,13 +36,15 @@ def gt_entity(topic: str) -> str | None:
     return None
 
 
-def log_static(rec: rr.RecordingStream, camera: CameraModel, recorded_path: np.ndarray) -> None:
+def log_static(rec: rr.RecordingStream, camera: CameraModel, recorded_path: np.ndarray,
+               ground_truth: bool = False) -> None:
     """Once per recording: view coordinates, intrinsics, class colours, the whole path."""
     rec.log(paths.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     log_pinhole(rec, camera)
     rec.log(paths.CAMERA_FOOTPRINT, _annotation(colors.FOOTPRINT_CLASSES), static=True)
-    rec.log(paths.GT_SEMANTIC, _annotation(colors.SEMANTIC_CLASSES), static=True)
-    rec.log(paths.GT_TRAVERSABLE, _annotation(colors.TRAVERSABLE_CLASSES), static=True)
+    if ground_truth:
+        rec.log(paths.GT_SEMANTIC, _annotation(colors.SEMANTIC_CLASSES), static=True)
+        rec.log(paths.GT_TRAVERSABLE, _annotation(colors.TRAVERSABLE_CLASSES), static=True)
     if len(recorded_path) > 1:
         rec.log(
             paths.WORLD_PATH_ALL,
