@@ -29,9 +29,9 @@ class Pedestrian:
     """
 
     start_s: float
-    duration_s: float = 3.0
-    ahead_m: float = 3.0
-    speed_mps: float = 1.2
+    duration_s: float = 4.0
+    ahead_m: float = 5.0
+    speed_mps: float = 1.3
     direction: int = 1
     kind: str = "pedestrian"
 

@@ -61,7 +61,7 @@ class Person:
     x: float
     y: float
     z_ground: float
-    radius: float = 0.25
+    radius: float = 0.22
     height: float = 1.75
 
 

@@ -262,20 +262,19 @@ def _stairs_plaza(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
 
     wheeled = Route(
         legs=(
-            Leg(((-1.0, 0.0), (1.6, 0.0)), pause_s=0.8),  # look at the stairs, then...
+            Leg(((0.0, 0.0), (1.6, 0.0)), pause_s=0.4),  # face the stairs, then...
             Leg(((1.6, 0.0), (0.9, 1.5), (0.9, 3.2), (1.9, 4.1), (7.1, 4.1), (9.2, 4.1)),
                 fast_turn=True),  # ...turn away fast and take the ramp
-            Leg(((9.2, 4.1), (10.0, 1.6), (13.0, 0.3))),
         ),
-        events=(Pedestrian(2.0, 3.5, ahead_m=3.0), Exposure(9.0, 1.5, 1.9), Occlusion(13.0)),
+        events=(Pedestrian(0.5, ahead_m=4.0), Exposure(7.0, 1.5, 1.9), Occlusion(10.0)),
     )
     legged = Route(
         legs=(
-            Leg(((0.3, 0.0), (4.6, 0.0)), pause_s=0.5),
-            Leg(((4.6, 0.0), (7.6, 0.0)), speed_mps=0.4),  # stair gait
-            Leg(((7.6, 0.0), (8.4, -2.0), (10.5, -2.6)), fast_turn=True),
+            Leg(((3.0, 0.0), (4.6, 0.0)), pause_s=0.3),
+            Leg(((4.6, 0.0), (7.6, 0.0)), speed_mps=0.5),  # stair gait
+            Leg(((7.6, 0.0), (7.9, -1.5), (8.5, -2.6)), fast_turn=True),
         ),
-        events=(Pedestrian(1.5, 3.0, ahead_m=2.8), Exposure(9.5, 1.5, 0.45), Occlusion(14.0)),
+        events=(Pedestrian(0.3, ahead_m=4.0), Exposure(6.0, 1.5, 0.45), Occlusion(8.5)),
     )
     return cv, {"wheeled": wheeled, "legged": legged}, "pavement, stairs and ramp to a terrace"
 
@@ -301,7 +300,9 @@ def _forest_trail(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
     centre = np.stack([xs, _trail_y(xs)], 1)
     trail = cv.band(centre, 0.7) | (cv.band(centre, 0.95) & (cv.noise(1.5, 2, 3) > 0.1))
     cv.C[trail] = CLS["dirt"]
-    cv.H[trail] -= 0.03  # worn into the ground
+    # Worn 3 cm into the ground, with soft (blurred) edges rather than a cut.
+    k = round(0.3 / cv.res) | 1
+    cv.H -= 0.03 * cv2.blur(trail.astype(np.float32), (k, k))
 
     # Mud puddle on the trail's left half at x ~ 9.5.
     mx, my = 9.5, float(_trail_y(9.5)) + 0.35
@@ -317,8 +318,8 @@ def _forest_trail(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
         cv.H[root] += 0.07
         cv.C[root] = CLS["dirt"]
 
-    wheeled_pts = [(-3.0, float(_trail_y(-3.0)))]
-    for x in np.arange(-2.0, 16.5, 1.0):
+    wheeled_pts = []
+    for x in np.arange(0.0, 12.5, 1.0):
         off = 0.0
         if 3.2 <= x <= 5.2 or 12.5 <= x <= 14.5:
             off = 0.45  # pass the roots on their free (left) side
@@ -327,20 +328,20 @@ def _forest_trail(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
         wheeled_pts.append((float(x), float(_trail_y(x)) + off))
     wheeled = Route(
         legs=(
-            Leg(tuple(wheeled_pts[:9]), pause_s=0.6),
-            Leg(tuple(wheeled_pts[8:]), speed_mps=0.8),
+            # Start facing off the trail into the bushes, then swing onto the trail fast.
+            Leg(((0.0, -0.6), (0.0, -0.1)), speed_mps=0.4, pause_s=0.3),
+            Leg(((0.0, -0.1), *wheeled_pts[1:]), fast_turn=True, speed_mps=0.9),
         ),
-        events=(Pedestrian(3.0, 3.0, ahead_m=3.2), Exposure(8.5, 1.5, 0.45), Occlusion(12.5)),
+        events=(Pedestrian(3.5), Exposure(7.5, 1.5, 0.45), Occlusion(10.0)),
     )
     # The legged robot cuts the bend straight across grass and rough ground.
     legged = Route(
         legs=(
-            Leg(((-3.0, float(_trail_y(-3.0))), (-1.0, -0.6), (4.0, 0.2), (7.5, 0.3)),
-                pause_s=0.4),
-            Leg(((7.5, 0.3), (9.5, float(_trail_y(9.5)) + 0.3), (13.0, float(_trail_y(13.0)))),
+            Leg(((0.0, -0.2), (3.0, -0.1), (5.6, 0.3)), pause_s=0.3),
+            Leg(((5.6, 0.3), (6.4, float(_trail_y(6.4))), (8.0, float(_trail_y(8.0)))),
                 fast_turn=True),
         ),
-        events=(Pedestrian(2.5, 3.0, ahead_m=3.0), Exposure(8.0, 1.5, 1.9), Occlusion(12.0)),
+        events=(Pedestrian(0.8), Exposure(5.5, 1.5, 1.9), Occlusion(10.5)),
     )
     legged_line = _route_points(legged)
     for i, (rx, ry) in enumerate(((1.5, -0.35), (2.6, 0.25), (5.5, 0.55))):
@@ -399,19 +400,20 @@ def _rocky_passage(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
 
     wheeled = Route(
         legs=(
-            Leg(((-3.0, 0.0), (2.0, 0.2), (5.0, 1.2), (7.5, 1.35), (10.5, 0.6), (13.5, 0.0)),
-                pause_s=0.8),
-            Leg(((13.5, 0.0), (12.0, -0.9), (9.5, -0.2)), fast_turn=True, speed_mps=0.7),
+            Leg(((-1.0, 0.0), (2.0, 0.1)), pause_s=0.4),  # stop: mud ahead
+            Leg(((2.0, 0.1), (3.0, 1.0), (5.0, 1.3), (7.5, 1.35), (10.0, 0.6), (12.0, 0.2)),
+                fast_turn=True),
         ),
-        events=(Pedestrian(2.0, 3.0, ahead_m=3.5), Exposure(7.0, 1.5, 1.9), Occlusion(11.5)),
+        events=(Pedestrian(3.5, duration_s=3.0, speed_mps=1.0), Exposure(8.0, 1.5, 1.9),
+                Occlusion(10.5)),
     )
     legged = Route(
         legs=(
-            Leg(((-3.0, 0.0), (2.5, -0.3), (7.2, -0.55), (10.0, -0.2), (14.0, 0.0)),
-                pause_s=0.6),
-            Leg(((14.0, 0.0), (14.0, 1.0)), fast_turn=True, speed_mps=0.3),
+            Leg(((1.0, -0.2), (4.0, -0.4), (7.4, -0.55)), pause_s=0.3),  # straight through mud
+            Leg(((7.4, -0.55), (8.0, 0.6), (9.0, 0.8)), fast_turn=True),
         ),
-        events=(Pedestrian(2.5, 3.0, ahead_m=3.0), Exposure(9.0, 1.5, 0.45), Occlusion(13.5)),
+        events=(Pedestrian(0.8, duration_s=3.0, speed_mps=1.0), Exposure(5.5, 1.5, 0.45),
+                Occlusion(8.0)),
     )
     wheel_line = _route_points(wheeled)
     legged_line = _route_points(legged)
