@@ -97,6 +97,29 @@ def count_gflops(runner: CATRunner, rgb: np.ndarray, depth: np.ndarray) -> dict[
     return out
 
 
+def count_passes(runner: CATRunner, rgb: np.ndarray, depth: np.ndarray, n_profiles: int
+                 ) -> dict[str, float]:
+    """Forward calls of the encoder network and the segmenter's image path in one frame."""
+    calls = {"encoder": 0, "segmenter": 0}
+
+    def bump(key: str):
+        def hook(*_):
+            calls[key] += 1
+        return hook
+
+    enc_net = getattr(runner.encoder, "backbone", None) or runner.encoder.net
+    seg = runner.segmenter
+    seg_net = seg.model.clip.vision_model.embeddings if hasattr(seg, "model") else seg.net
+    handles = [enc_net.register_forward_hook(bump("encoder")),
+               seg_net.register_forward_hook(bump("segmenter"))]
+    try:
+        runner(rgb, depth, list(PROFILES[:n_profiles]))
+    finally:
+        for h in handles:
+            h.remove()
+    return {k: float(v) for k, v in calls.items()}
+
+
 def time_settings(runner: CATRunner, rgb: np.ndarray, depth: np.ndarray, counts: list[int],
                   iters: int, warmup: int, log_hook: LogHook | None, stat: str = "median"
                   ) -> dict[int, dict[str, float]]:
@@ -167,6 +190,7 @@ def main(argv: list[str] | None = None) -> int:
                                       args.stat)
                 for r, t in timed.items():
                     results.append({"setup": setup, "dtype": dtype, "profiles": r,
+                                    "passes": count_passes(runner, rgb, depth, r),
                                     "ms": t, "fps": 1e3 / t["frame"], "gflops": gflops,
                                     "trainable_params": params})
                     print(f"  {setup:4s} {dtype} R={r}: {t['frame']:.0f} ms", file=sys.stderr)
@@ -204,23 +228,26 @@ def _print_table(results: list[dict], counts: list[int]) -> None:
                   f"trainable parameters {res['trainable_params'] / 1e6:.2f} M")
     print()
     if 1 in counts and 4 in counts:
-        print("Encoders + segmenter once per frame: T(4) - T(1) vs 3 x decoder(1 profile)")
+        print("Encoders + segmenter once per frame: T(4) - T(1) vs 3 x decoder(1 profile),")
+        print("and vs the decoder's own growth dec(4) - dec(1) (the extra frame time is all")
+        print("decoder time when nothing else runs per profile)")
         for setup in dict.fromkeys(r["setup"] for r in results):
             for dtype in dict.fromkeys(r["dtype"] for r in results):
-                sel = {r["profiles"]: r["ms"] for r in results
+                sel = {r["profiles"]: r for r in results
                        if r["setup"] == setup and r["dtype"] == dtype}
                 if 1 not in sel or 4 not in sel:
                     continue
-                extra = sel[4]["frame"] - sel[1]["frame"]
-                three = 3 * sel[1]["decoder"]
+                t1, t4 = sel[1]["ms"], sel[4]["ms"]
+                extra = t4["frame"] - t1["frame"]
+                three = 3 * t1["decoder"]
+                growth = t4["decoder"] - t1["decoder"]
                 ratio = extra / three
-                verdict = "within 15%" if abs(ratio - 1) <= 0.15 else (
-                    "below: batching 4 profiles is cheaper than 4 passes"
-                    if ratio < 1 else "ABOVE: something runs per profile")
-                print(f"  {setup:4s} {dtype}: T(4)-T(1) = {extra:7.1f} ms, 3 x dec(1) = "
-                      f"{three:7.1f} ms, ratio {ratio:.2f} ({verdict}); encoder+segmenter "
-                      f"{sel[1]['encoder'] + sel[1]['segmenter']:.0f} ms at R=1 vs "
-                      f"{sel[4]['encoder'] + sel[4]['segmenter']:.0f} ms at R=4")
+                verdict = "within 15%" if abs(ratio - 1) <= 0.15 else "outside 15%"
+                print(f"  {setup:4s} {dtype}: T(4)-T(1) = {extra:6.1f} ms; 3 x dec(1) = "
+                      f"{three:6.1f} ms (ratio {ratio:.2f}, {verdict}); dec(4)-dec(1) = "
+                      f"{growth:6.1f} ms (ratio {extra / growth:.2f}); backbone passes per "
+                      f"frame at R=4: encoder {sel[4]['passes']['encoder']:g}, segmenter "
+                      f"{sel[4]['passes']['segmenter']:g}")
     print()
     print(f"Paper (Jetson Orin Nano): projection + decoder {PAPER_DECODER_MS} ms, DINOv3 "
           f"RGB+depth {PAPER_BACKBONE_MS['dinov3 rgb+depth']} ms, CLIPSeg "
