@@ -54,6 +54,7 @@ from rosbags.typesys import Stores, get_typestore
 from catviz.errors import CatvizError
 from catviz.geometry.transforms import matrix_to_quat
 from catviz.profiles import PROFILE_NAMES, RobotProfile, load_profiles
+from catviz.synth import DEFAULT_DURATION_S, DEFAULT_RATE_HZ, split_of
 from catviz.synth.events import Exposure, Occlusion, Pedestrian, active
 from catviz.synth.groundtruth import rules_for, traversable_mask
 from catviz.synth.renderer import CameraModel, Person, render
@@ -94,8 +95,8 @@ class RunConfig:
     scene: str
     robot: str
     seed: int
-    duration_s: float = 12.0
-    rate_hz: float = 10.0
+    duration_s: float = DEFAULT_DURATION_S
+    rate_hz: float = DEFAULT_RATE_HZ
     frames: int | None = None  # cap on camera frames (None: duration_s * rate_hz)
 
     @property
@@ -303,6 +304,7 @@ def metadata(config: RunConfig, scene: Scene, traj: Trajectory, events: tuple,
         "scene_description": scene.description,
         "robot": config.robot,
         "seed": config.seed,
+        "split": split_of(config.scene, config.robot),  # "test": never train on this run
         "start_ns": START_NS,
         "duration_s": config.n_frames / config.rate_hz,
         "camera_rate_hz": config.rate_hz,

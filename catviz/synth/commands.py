@@ -1,0 +1,164 @@
+"""``catviz synth``: write catworld recordings and the contact sheet.
+
+Register with ``app.command("synth")(synth_command)``. Examples::
+
+    catviz synth --scene stairs-plaza --robot legged --out recordings/
+    catviz synth --all --out recordings/          # every bundled recording
+    catviz synth --preview docs/catworld.png      # only the contact sheet
+
+Selection: ``--scene`` and ``--robot`` together name one run (any of the four robot
+profiles); only one of them selects the bundled runs that match; ``--all`` selects every
+bundled run. Several runs are rendered in parallel (``--jobs``, one process each).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import queue
+import time
+from concurrent.futures import Future, ProcessPoolExecutor
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from catviz.errors import CatvizError
+from catviz.profiles import PROFILE_NAMES
+from catviz.synth import (
+    BUNDLED_RUNS,
+    DEFAULT_DURATION_S,
+    DEFAULT_RATE_HZ,
+    DEFAULT_SEED,
+)
+from catviz.synth.scenes import SCENE_NAMES
+
+
+def select_runs(scene: str | None, robot: str | None, all_: bool) -> list[tuple[str, str]]:
+    """(scene, robot) pairs to record; raises CatvizError naming the valid choices."""
+    if scene is not None and scene not in SCENE_NAMES:
+        raise CatvizError(f"unknown scene {scene!r}; choose one of: {', '.join(SCENE_NAMES)}")
+    if robot is not None and robot not in PROFILE_NAMES:
+        raise CatvizError(f"unknown robot {robot!r}; choose one of: {', '.join(PROFILE_NAMES)}")
+    if all_ and (scene or robot):
+        raise CatvizError("--all records every bundled run; leave out --scene and --robot")
+    if scene and robot:
+        return [(scene, robot)]
+    if all_ or scene or robot:
+        return [(r.scene, r.robot) for r in BUNDLED_RUNS
+                if scene in (None, r.scene) and robot in (None, r.robot)]
+    return []
+
+
+def _record_one(scene: str, robot: str, seed: int, duration: float, rate: float,
+                frames: int | None, out: Path, updates: queue.Queue | None) -> tuple[str, float]:
+    """Worker: record one run, report progress on ``updates``; returns (path, seconds)."""
+    from catviz.synth.recorder import RunConfig, record
+
+    config = RunConfig(scene, robot, seed, duration, rate, frames)
+    t0 = time.perf_counter()
+
+    def progress(done: int, total: int) -> None:
+        if updates is not None:
+            updates.put((config.name, done, total))
+
+    path = record(config, out, progress)
+    return str(path), time.perf_counter() - t0
+
+
+def _folder_mb(path: Path) -> float:
+    return sum(f.stat().st_size for f in path.rglob("*") if f.is_file()) / 1e6
+
+
+def synth_command(
+    scene: Annotated[str | None, typer.Option(
+        "--scene", help=f"Scene to render: {', '.join(SCENE_NAMES)}.")] = None,
+    robot: Annotated[str | None, typer.Option(
+        "--robot", help=f"Robot profile whose route and camera to use: "
+                        f"{', '.join(PROFILE_NAMES)}.")] = None,
+    all_: Annotated[bool, typer.Option(
+        "--all", help="Regenerate every bundled recording (see recordings/README.md).")] = False,
+    out: Annotated[Path, typer.Option(
+        "--out", help="Folder the bag folders <scene>_<robot>/ are written to.")] = Path(
+        "recordings"),
+    seed: Annotated[int, typer.Option(
+        "--seed", help="Random seed: the same seed gives byte-identical bags.")] = DEFAULT_SEED,
+    preview: Annotated[Path | None, typer.Option(
+        "--preview", help="Also write a contact sheet PNG: one row per scene with RGB, "
+                          "depth, semantic GT and the wheeled and legged GT masks.")] = None,
+    duration: Annotated[float, typer.Option(
+        "--duration", help="Length of each recording in seconds.")] = DEFAULT_DURATION_S,
+    rate: Annotated[float, typer.Option(
+        "--rate", help="Camera frame rate in Hz (odometry and TF run at 50 Hz).")] = (
+        DEFAULT_RATE_HZ),
+    frames: Annotated[int | None, typer.Option(
+        "--frames", help="Stop after this many camera frames (quick tests).")] = None,
+    jobs: Annotated[int, typer.Option(
+        "--jobs", help="Recordings rendered in parallel (one process each).")] = 2,
+) -> None:
+    """Render catworld recordings (ROS 2 mcap bags with ground truth) and/or a contact sheet."""
+    runs = select_runs(scene, robot, all_)
+    if not runs and preview is None:
+        raise CatvizError("nothing to do: pass --scene/--robot, --all or --preview FILE.png")
+    if duration <= 0 or not 0 < rate <= 60:
+        raise CatvizError("--duration must be > 0 s and --rate in (0, 60] Hz")
+    if frames is not None and frames < 1:
+        raise CatvizError("--frames must be at least 1")
+    if jobs < 1:
+        raise CatvizError("--jobs must be at least 1")
+    console = Console()
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+               TimeElapsedColumn())
+    results: list[tuple[str, float]] = []
+    t_start = time.perf_counter()
+    with Progress(*columns, console=console) as bar:
+        if runs:
+            results = _record_all(runs, seed, duration, rate, frames, out, jobs, bar)
+        if preview is not None:
+            from catviz.synth.preview import write_preview
+
+            task = bar.add_task(f"contact sheet {preview}", total=len(SCENE_NAMES))
+            write_preview(preview, seed, on_row=lambda _name: bar.advance(task))
+    for path, seconds in results:
+        console.print(f"wrote {path}  ({_folder_mb(Path(path)):.2f} MB, {seconds:.0f} s)")
+    if results:
+        total = sum(_folder_mb(Path(p)) for p, _ in results)
+        console.print(f"{len(results)} recording(s), {total:.1f} MB, "
+                      f"{time.perf_counter() - t_start:.0f} s in all")
+    if preview is not None:
+        console.print(f"wrote {preview}")
+
+
+def _record_all(runs: list[tuple[str, str]], seed: int, duration: float, rate: float,
+                frames: int | None, out: Path, jobs: int, bar: Progress) -> list[tuple[str, float]]:
+    """Record runs one by one, or in ``jobs`` worker processes with live progress bars."""
+    tasks = {f"{s}_{r}": bar.add_task(f"{s}_{r}", total=None) for s, r in runs}
+    if jobs == 1 or len(runs) == 1:
+        return [_record_inline(s, r, seed, duration, rate, frames, out, bar, tasks[f"{s}_{r}"])
+                for s, r in runs]
+    # "spawn": workers start clean instead of forking a process that runs rich's thread.
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Manager() as manager, ProcessPoolExecutor(min(jobs, len(runs)), ctx) as pool:
+        updates = manager.Queue()
+        futures: list[Future] = [
+            pool.submit(_record_one, s, r, seed, duration, rate, frames, out, updates)
+            for s, r in runs
+        ]
+        while not all(f.done() for f in futures):
+            try:
+                name, done, total = updates.get(timeout=0.2)
+                bar.update(tasks[name], completed=done, total=total)
+            except queue.Empty:
+                pass
+        return [f.result() for f in futures]  # re-raises a worker's error here
+
+
+def _record_inline(scene: str, robot: str, seed: int, duration: float, rate: float,
+                   frames: int | None, out: Path, bar: Progress, task: int) -> tuple[str, float]:
+    from catviz.synth.recorder import RunConfig, record
+
+    t0 = time.perf_counter()
+    path = record(RunConfig(scene, robot, seed, duration, rate, frames), out,
+                  lambda done, total: bar.update(task, completed=done, total=total))
+    return str(path), time.perf_counter() - t0
