@@ -29,6 +29,9 @@ APP_ID = "catviz"
 SERVE_GRPC_PORT = 9876
 SERVE_WEB_PORT = 9090
 MAX_STATIC_PATH_POINTS = 5000
+# The SDK queues logged data for its writer thread without bound; waiting for it every
+# so many frames keeps memory flat when logging outpaces the disk or the viewer.
+FLUSH_EVERY_FRAMES = 50
 
 
 @dataclass
@@ -161,6 +164,8 @@ def run_replay(
                 log_frame(rec, frame, result.trajectory, np.array([p for _, p in past]),
                           config.viz)
                 _log_skips(rec, source, bar)
+                if frame.index % FLUSH_EVERY_FRAMES == FLUSH_EVERY_FRAMES - 1:
+                    rec.flush()
                 fps = (frame.index + 1) / max(time.perf_counter() - t0, 1e-9)
                 bar.update(task, completed=frame.index + 1, rate=f"{fps:.0f} frames/s")
         rec.flush()
