@@ -165,6 +165,8 @@ def test_runner_from_lite_checkpoint(lite_ckpt):
     assert set(maps.timings_ms) == {"encoder", "segmenter", "decoder", "total"}
     with pytest.raises(CatvizError, match="not in this checkpoint"):
         runner(rgb, depth, ["hovercraft"])
+    semantic_only = runner(rgb, depth, [])
+    assert semantic_only.traversability == {} and semantic_only.semantic.shape == (64, 64, 10)
 
 
 def test_runner_dinov3_clipseg_checkpoint_and_override(tmp_path):

@@ -142,7 +142,8 @@ class CATRunner:
         """rgb (H, W, 3) uint8, depth (H, W) float32 metres (NaN invalid), profile names.
 
         Returns :class:`FrameMaps` at ``out_size`` x ``out_size``. The encoder and the
-        segmenter run once whatever ``len(profiles)``; the decoder runs once on all.
+        segmenter run once whatever ``len(profiles)``; the decoder runs once on all (not
+        at all for an empty list). Unknown names are a CatvizError listing the known ones.
         """
         if rgb.ndim != 3 or rgb.shape[-1] != 3 or rgb.dtype != np.uint8:
             raise CatvizError(f"rgb must be (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")
@@ -152,16 +153,17 @@ class CATRunner:
         t1 = time.perf_counter()
         semantic = self.segmenter.segment(rgb)  # (N, N, C) float32
         t2 = time.perf_counter()
-        dt = self.model.fuse.weight.dtype
-        out = self.model(f_vis[None].to(dt), semantic[None].to(dt), idx)
-        scores = as_numpy(out.scores[0])  # (R, N, N)
-        modulated = as_numpy(out.modulated[0]).transpose(0, 2, 3, 1)  # (R, N, N, C)
-        t3 = time.perf_counter()
         maps = FrameMaps(semantic=as_numpy(semantic))
-        for i, name in enumerate(profiles):
-            maps.modulated[name] = modulated[i]
-            maps.suitability[name] = modulated[i].sum(axis=-1)
-            maps.traversability[name] = scores[i]
+        if len(idx):  # no profiles: semantics only, the decoder is skipped
+            dt = self.model.fuse.weight.dtype
+            out = self.model(f_vis[None].to(dt), semantic[None].to(dt), idx)
+            scores = as_numpy(out.scores[0])  # (R, N, N)
+            modulated = as_numpy(out.modulated[0]).transpose(0, 2, 3, 1)  # (R, N, N, C)
+            for i, name in enumerate(profiles):
+                maps.modulated[name] = modulated[i]
+                maps.suitability[name] = modulated[i].sum(axis=-1)
+                maps.traversability[name] = scores[i]
+        t3 = time.perf_counter()
         maps.timings_ms = {"encoder": (t1 - t0) * 1e3, "segmenter": (t2 - t1) * 1e3,
                            "decoder": (t3 - t2) * 1e3, "total": (t3 - t0) * 1e3}
         return maps
