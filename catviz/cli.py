@@ -215,6 +215,16 @@ def _default_recording() -> Path:
     return Path(DEFAULT_DEMO_RECORDING)
 
 
+def _register_subcommands() -> None:
+    """Commands that live next to their library code."""
+    from catviz.synth.commands import synth_command
+
+    app.command("synth")(synth_command)
+
+
+_register_subcommands()
+
+
 def main() -> None:
     """Console entry point: user errors are one line and exit code 2."""
     try:
