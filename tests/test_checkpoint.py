@@ -198,3 +198,14 @@ def test_lite_preset_saves_and_loads(tmp_path):
     ck = from_pretrained(save_untrained(tmp_path / "lite", lite_preset()))
     assert ck.provenance["trained"] is False
     assert ck.model.config.decoder_channels == (128, 64, 32, 32)
+
+
+def test_runner_bf16_gives_float32_maps_in_range(lite_ckpt):
+    runner = CATRunner.from_checkpoint(lite_ckpt, dtype="bf16")
+    assert runner.model.fuse.weight.dtype == torch.bfloat16
+    maps = runner(*_frame(), ["differential"])
+    t = maps.traversability["differential"]
+    assert t.dtype == np.float32 and t.min() >= -1.0 and t.max() <= 1.0
+    np.testing.assert_allclose(maps.semantic.sum(-1), 1.0, atol=1e-5)
+    with pytest.raises(CatvizError, match="dtype"):
+        CATRunner.from_checkpoint(lite_ckpt, dtype="fp8")
