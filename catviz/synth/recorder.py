@@ -358,7 +358,9 @@ def record(config: RunConfig, out_dir: Path, progress: ProgressFn | None = None,
     out_dir.mkdir(parents=True, exist_ok=True)
     final = out_dir / config.name
     tmp_root = out_dir / f".{config.name}.tmp-{os.getpid()}"
-    shutil.rmtree(tmp_root, ignore_errors=True)
+    # Leftovers of an earlier, killed run of this recording.
+    for stale in [*out_dir.glob(f".{config.name}.tmp-*"), *out_dir.glob(f".{config.name}.old-*")]:
+        shutil.rmtree(stale, ignore_errors=True)
     tmp_root.mkdir()
     try:
         bag = _Bag(tmp_root / config.name)

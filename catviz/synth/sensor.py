@@ -36,7 +36,7 @@ class DepthModel:
     noise_cell_px: int = 8  # size of the correlated noise blotches
     min_range_m: float = 0.2
     max_range_m: float = 12.0
-    edge_jump_rel: float = 0.06  # relative depth jump between neighbours counted as an edge
+    edge_jump_rel: float = 0.05  # relative second difference of depth counted as an edge
     edge_drop_prob: float = 0.5
     dropout_prob: float = 0.002
 
@@ -77,17 +77,14 @@ def noisy_depth(depth_m: np.ndarray, fx: float, model: DepthModel,
     disparity = np.maximum(disparity, model.disparity_step_px)
     z_meas = fb / disparity
 
-    # Depth edges: a large relative jump to a 4-neighbour (NaN/sky counts as a jump).
+    # Depth edges: a large relative *second* difference along rows or columns (a jump in
+    # depth, not a steady gradient: ground seen at a grazing angle is not an edge).
     zc = np.where(np.isfinite(depth_m), depth_m, 1e3)
     jump = np.zeros(z.shape, bool)
-    rel_x = np.abs(np.diff(zc, axis=1)) / np.minimum(zc[:, 1:], zc[:, :-1])
-    rel_y = np.abs(np.diff(zc, axis=0)) / np.minimum(zc[1:, :], zc[:-1, :])
-    ex = rel_x > model.edge_jump_rel
-    ey = rel_y > model.edge_jump_rel
-    jump[:, 1:] |= ex
-    jump[:, :-1] |= ex
-    jump[1:, :] |= ey
-    jump[:-1, :] |= ey
+    d2x = np.abs(zc[:, :-2] - 2 * zc[:, 1:-1] + zc[:, 2:]) / zc[:, 1:-1]
+    d2y = np.abs(zc[:-2, :] - 2 * zc[1:-1, :] + zc[2:, :]) / zc[1:-1, :]
+    jump[:, 1:-1] |= d2x > model.edge_jump_rel
+    jump[1:-1, :] |= d2y > model.edge_jump_rel
     u = rng.random(z.shape)
     drop = (jump & (u < model.edge_drop_prob)) | (rng.random(z.shape) < model.dropout_prob)
     valid &= ~drop & (z_meas <= model.max_range_m)
