@@ -19,8 +19,10 @@ topic                                 type                         rate
 
 Timestamps are fixed (:data:`START_NS` plus simulated time), the random generator is
 seeded from (seed, scene, robot), and rosbags' mcap writer embeds no wall-clock time, so
-the same arguments give a byte-identical bag. The bag is written in a temporary folder
-next to the destination and renamed into place when complete.
+the same arguments give a byte-identical bag (with the same rosbags, numpy and OpenCV
+versions: the mcap header names the rosbags version, and JPEG bytes depend on libjpeg).
+The bag is written in a temporary folder next to the destination and renamed into place
+when complete.
 """
 
 from __future__ import annotations
