@@ -143,10 +143,27 @@ def replay(
     points: Annotated[
         bool | None, typer.Option("--points/--no-points", help="Log an RGB point cloud.")
     ] = None,
+    checkpoint: Annotated[
+        Path | None, typer.Option(help="CAT checkpoint folder: run the model on every frame.")
+    ] = None,
+    profiles: Annotated[
+        str | None, typer.Option(help="Profiles the model scores, e.g. wheeled,legged.")
+    ] = None,
+    encoder: Annotated[
+        str | None, typer.Option(help="Override the checkpoint's encoder (hub id or folder).")
+    ] = None,
+    segmenter: Annotated[
+        str | None, typer.Option(help="Override the checkpoint's segmenter (hub id or folder).")
+    ] = None,
+    dtype: Annotated[str, typer.Option(help="Model precision: fp32 or bf16.")] = "fp32",
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
-    """Stream RGB, depth, camera, poses and the projected trajectory into Rerun."""
-    from catviz.replay import Sink, default_sink, keep_serving, run_replay
+    """Stream RGB, depth, camera, poses and the projected trajectory into Rerun.
+
+    With --checkpoint, also the model's semantic map and each profile's modulated and
+    traversability maps, side by side.
+    """
+    from catviz.replay import ModelOptions, Sink, default_sink, keep_serving, run_replay
 
     if recording is None:
         recording = _default_recording()
@@ -171,8 +188,14 @@ def replay(
         horizon_m=horizon_m, world_frame=world_frame, base_frame=base_frame,
         camera_frame=camera_frame, points=points,
     )
+    model = None
+    if checkpoint is not None:
+        names = [p.strip() for p in (profiles or "wheeled,legged").split(",") if p.strip()]
+        model = ModelOptions(checkpoint, names, encoder, segmenter, dtype)
+    elif profiles or encoder or segmenter:
+        raise CatvizError("--profiles/--encoder/--segmenter need --checkpoint FOLDER")
     result = run_replay(recording, config, sink, start_s=start, end_s=end, every=every,
-                        show_progress=not quiet)
+                        show_progress=not quiet, model=model)
     print_summary(result.stats)
     if sink.kind == "save":
         target = sink.target

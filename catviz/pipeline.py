@@ -6,7 +6,11 @@ FrameResults, so nothing is computed twice and nothing in viz computes model out
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
 
 from catviz.config import ReplayConfig
 from catviz.geometry.trajectory import (
@@ -20,11 +24,35 @@ from catviz.profiles import RobotProfile
 
 
 @dataclass
+class ModelMaps:
+    """The model's outputs for one frame, resized back to the camera image (H, W).
+
+    ``semantic_probs`` stays at the model's square resolution (N, N, C): it is shown as a
+    tensor, not over the image. Traversability is the display value (T + 1) / 2 in [0, 1].
+    """
+
+    semantic_classes: np.ndarray  # (H, W) uint8 argmax over the C prompts
+    semantic_probs: np.ndarray  # (N, N, C) float32, sums to 1 per pixel
+    suitability: dict[str, np.ndarray] = field(default_factory=dict)  # (H, W) in [0, 1]
+    traversability: dict[str, np.ndarray] = field(default_factory=dict)  # (H, W) in [0, 1]
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
 class FrameResult:
     """A frame with everything computed for it."""
 
     frame: Frame
     trajectory: ProjectedTrajectory | None  # None without a pose or camera extrinsic
+    maps: ModelMaps | None = None
+    # The future path with each model profile's own footprint (for the profile views).
+    profile_trajectories: dict[str, ProjectedTrajectory | None] = field(default_factory=dict)
+
+
+def _to_image(m: np.ndarray, width: int, height: int, nearest: bool = False) -> np.ndarray:
+    """Resize a square model map back to the camera image (restores the aspect ratio)."""
+    interp = cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR
+    return cv2.resize(m, (width, height), interpolation=interp)
 
 
 def footprint_for(profile: RobotProfile, config: ReplayConfig) -> Footprint:
@@ -41,20 +69,57 @@ def footprint_for(profile: RobotProfile, config: ReplayConfig) -> Footprint:
 
 
 class Pipeline:
-    """Per-frame processing: the projected trajectory (the model stages join here)."""
+    """Per-frame processing: the projected trajectory and, with a model, its maps.
 
-    def __init__(self, config: ReplayConfig, profile: RobotProfile) -> None:
+    ``runner`` is a :class:`catviz.cat.inference.CATRunner` (or None for replay without a
+    model); ``model_profiles`` the profiles it scores, all in one batched decoder pass.
+    """
+
+    def __init__(self, config: ReplayConfig, profile: RobotProfile, runner=None,
+                 model_profiles: Sequence[RobotProfile] = ()) -> None:
         self.config = config
         self.profile = profile
         self.footprint = footprint_for(profile, config)
         t = config.trajectory
         self.occlusion = OcclusionTest(t.occlusion_tolerance_m, t.occlusion_tolerance_rel,
                                        t.near_m)
+        self.runner = runner
+        self.model_profiles = list(model_profiles)
+        self.model_footprints = {p.name: footprint_for(p, config) for p in self.model_profiles}
+
+    def _project(self, frame: Frame, footprint: Footprint) -> ProjectedTrajectory | None:
+        T_world_cam = frame.T_world_cam
+        if T_world_cam is None or frame.future_T_world_base is None:
+            return None
+        return project_trajectory(frame.camera, T_world_cam, frame.future_T_world_base,
+                                  footprint, frame.depth, self.occlusion)
 
     def process(self, frame: Frame) -> FrameResult:
-        traj = None
-        T_world_cam = frame.T_world_cam
-        if T_world_cam is not None and frame.future_T_world_base is not None:
-            traj = project_trajectory(frame.camera, T_world_cam, frame.future_T_world_base,
-                                      self.footprint, frame.depth, self.occlusion)
-        return FrameResult(frame=frame, trajectory=traj)
+        result = FrameResult(frame=frame, trajectory=self._project(frame, self.footprint))
+        if self.runner is not None:
+            result.maps = self._run_model(frame)
+            for p in self.model_profiles:
+                footprint = self.model_footprints[p.name]
+                result.profile_trajectories[p.name] = (
+                    result.trajectory if footprint == self.footprint
+                    else self._project(frame, footprint)
+                )
+        return result
+
+    def _run_model(self, frame: Frame) -> ModelMaps:
+        depth = frame.depth
+        if depth is None:  # the encoder treats NaN as "no depth"
+            depth = np.full((frame.height, frame.width), np.nan, np.float32)
+        names = [p.name for p in self.model_profiles]
+        out = self.runner(frame.rgb, depth, names)
+        w, h = frame.width, frame.height
+        classes = np.argmax(out.semantic, axis=-1).astype(np.uint8)
+        maps = ModelMaps(
+            semantic_classes=_to_image(classes, w, h, nearest=True),
+            semantic_probs=out.semantic,
+            timings_ms=dict(out.timings_ms),
+        )
+        for name in names:
+            maps.suitability[name] = _to_image(out.suitability[name], w, h)
+            maps.traversability[name] = _to_image((out.traversability[name] + 1.0) / 2.0, w, h)
+        return maps

@@ -20,9 +20,9 @@ from catviz.errors import CatvizError
 from catviz.io.bag import NS_PER_S, recording_name
 from catviz.io.sync import FrameSource, RecordingIndex, ReplayStats
 from catviz.pipeline import Pipeline
-from catviz.profiles import get_profile
+from catviz.profiles import RobotProfile, get_profile, load_profiles
 from catviz.viz.blueprint import replay_blueprint
-from catviz.viz.log import gt_entity, log_frame, log_static
+from catviz.viz.log import gt_entity, log_frame, log_model_static, log_static
 from catviz.viz.paths import LOG
 
 APP_ID = "catviz"
@@ -119,6 +119,33 @@ def progress_bar() -> Progress:
 
 
 @dataclass
+class ModelOptions:
+    """Replay through the CAT model: a checkpoint folder and the profiles to score."""
+
+    checkpoint: Path
+    profiles: list[str]
+    encoder: str | None = None  # override the checkpoint's encoder id or folder
+    segmenter: str | None = None  # override the checkpoint's segmenter id or folder
+    dtype: str = "fp32"
+
+
+def load_model(options: ModelOptions, fallback: RobotProfile):
+    """The CATRunner and the RobotProfile (footprint) of each requested profile."""
+    from catviz.cat.inference import CATRunner
+
+    runner = CATRunner.from_checkpoint(options.checkpoint, encoder=options.encoder,
+                                       segmenter=options.segmenter, dtype=options.dtype)
+    unknown = [p for p in options.profiles if p not in runner.profiles]
+    if unknown:
+        raise CatvizError(
+            f"--profiles {','.join(unknown)}: not in checkpoint {options.checkpoint} "
+            f"(it has {', '.join(runner.profiles)})"
+        )
+    known = load_profiles()
+    return runner, [known.get(name, fallback) for name in options.profiles]
+
+
+@dataclass
 class ReplayResult:
     """Counts for the summary, and the local server process when serving (--serve)."""
 
@@ -134,6 +161,7 @@ def run_replay(
     end_s: float | None = None,
     every: int = 1,
     show_progress: bool = True,
+    model: ModelOptions | None = None,
 ) -> ReplayResult:
     """Replay one recording into ``sink``; returns the counts for the summary."""
     profile = get_profile(config.profile)
@@ -141,9 +169,10 @@ def run_replay(
     index = source.index
     name = recording_name(path)
     gt_entities = sorted({e for t in index.choice.ground_truth if (e := gt_entity(t))})
-    blueprint = replay_blueprint(gt_entities)
+    runner, model_profiles = (None, []) if model is None else load_model(model, profile)
+    blueprint = replay_blueprint(gt_entities, [p.name for p in model_profiles])
     rec, tmp, server = open_stream(sink, name, blueprint)
-    pipeline = Pipeline(config, profile)
+    pipeline = Pipeline(config, profile, runner, model_profiles)
     expected = max(1, index.counts.get(index.choice.rgb, 0) // every)
     past: deque[tuple[int, np.ndarray]] = deque()
     past_ns = int(config.trajectory.past_s * NS_PER_S)
@@ -155,14 +184,15 @@ def run_replay(
             for frame in source:
                 if not static_done:
                     log_static(rec, frame.camera, _recorded_path(index), bool(gt_entities))
+                    if runner is not None:
+                        log_model_static(rec, runner.class_names)
                     static_done = True
                 result = pipeline.process(frame)
                 if frame.T_world_base is not None:
                     past.append((frame.stamp_ns, frame.T_world_base[:3, 3]))
                 while past and past[0][0] < frame.stamp_ns - past_ns:
                     past.popleft()
-                log_frame(rec, frame, result.trajectory, np.array([p for _, p in past]),
-                          config.viz)
+                log_frame(rec, result, np.array([p for _, p in past]), config.viz)
                 _log_skips(rec, source, bar)
                 if frame.index % FLUSH_EVERY_FRAMES == FLUSH_EVERY_FRAMES - 1:
                     rec.flush()

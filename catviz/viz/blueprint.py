@@ -7,8 +7,8 @@ import rerun.blueprint as rrb
 from catviz.viz import paths
 
 
-def replay_blueprint(ground_truth_entities: list[str] | None = None) -> rrb.Blueprint:
-    """Camera with the projected path, depth and ground truth on the left; 3D, health, log right."""
+def _spine_views(ground_truth_entities: list[str]) -> tuple[rrb.Container, rrb.Container]:
+    """The camera/depth/ground-truth column and the 3D/health/log column."""
     camera_view = rrb.Spatial2DView(
         name="Camera + future path",
         origin=paths.CAMERA,
@@ -16,7 +16,7 @@ def replay_blueprint(ground_truth_entities: list[str] | None = None) -> rrb.Blue
     )
     depth_view = rrb.Spatial2DView(name="Depth", origin=paths.CAMERA, contents=["$origin/depth"])
     lower: list = [depth_view]
-    for entity in ground_truth_entities or []:
+    for entity in ground_truth_entities:
         lower.append(
             rrb.Spatial2DView(name=entity.removeprefix(f"{paths.GROUND_TRUTH}/"), origin=entity)
         )
@@ -36,4 +36,42 @@ def replay_blueprint(ground_truth_entities: list[str] | None = None) -> rrb.Blue
         rrb.TextLogView(name="Log", origin=paths.LOG),
         row_shares=[3, 2, 1],
     )
-    return rrb.Blueprint(rrb.Horizontal(left, right, column_shares=[3, 2]), collapse_panels=True)
+    return left, right
+
+
+def replay_blueprint(ground_truth_entities: list[str] | None = None,
+                     model_profiles: list[str] | None = None) -> rrb.Blueprint:
+    """The default layout.
+
+    Without a model: camera with the projected path, depth and ground truth on the left;
+    3D, health and log on the right. With a model: the profiles' traversability side by
+    side over the same RGB on top, the semantic map and the difference beside them, and
+    the spine's views in tabs below, all on one timeline.
+    """
+    left, right = _spine_views(ground_truth_entities or [])
+    if not model_profiles:
+        return rrb.Blueprint(rrb.Horizontal(left, right, column_shares=[3, 2]),
+                             collapse_panels=True)
+    profile_views = [
+        rrb.Spatial2DView(
+            name=f"{name}: traversability", origin=paths.profile_root(name),
+            contents=["$origin/rgb", "$origin/traversability", "$origin/trajectory/**"],
+        )
+        for name in model_profiles
+    ]
+    side = [rrb.Spatial2DView(name="semantic classes", origin=paths.SEMANTIC_CLASSES)]
+    side += [
+        rrb.Spatial2DView(name=f"{a} − {b}", origin=paths.compare(a, b))
+        for a, b in paths.compare_pairs(model_profiles)
+    ]
+    modulated = [
+        rrb.Spatial2DView(name=f"{name}: modulated", origin=paths.profile_modulated(name))
+        for name in model_profiles
+    ]
+    top = rrb.Horizontal(*profile_views, rrb.Vertical(*side), name="profiles")
+    bottom = rrb.Tabs(
+        rrb.Horizontal(left, right, name="camera, depth, 3D"),
+        rrb.Horizontal(*modulated, name="modulated maps"),
+        rrb.TimeSeriesView(name="stage timings (ms)", origin=paths.METRICS_TIMING),
+    )
+    return rrb.Blueprint(rrb.Vertical(top, bottom, row_shares=[3, 2]), collapse_panels=True)

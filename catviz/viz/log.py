@@ -8,6 +8,7 @@ when there is nothing to show, so that the viewer never shows a stale overlay.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import rerun as rr
 
@@ -17,8 +18,11 @@ from catviz.geometry.trajectory import ProjectedTrajectory
 from catviz.geometry.transforms import transform_points
 from catviz.io.messages import MM_PER_M, CameraModel
 from catviz.io.sync import Frame
+from catviz.pipeline import FrameResult, ModelMaps
+from catviz.terrain import TERRAIN_CLASSES
 from catviz.topics import GT_SEMANTIC_TOPIC, GT_TRAVERSABLE_PREFIX
 from catviz.viz import colors, paths
+from catviz.viz.colormaps import difference_rgb, traversability_rgb
 
 PATH_RADIUS_PX = 2.0
 
@@ -86,13 +90,16 @@ def log_camera_pose(rec: rr.RecordingStream, frame: Frame) -> None:
         rec.log(paths.CAMERA, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
 
 
-def log_rgb(rec: rr.RecordingStream, frame: Frame, jpeg_quality: int) -> None:
-    """The colour image, as JPEG: recorded JPEG bytes pass through without re-encoding."""
+def rgb_archetype(frame: Frame, jpeg_quality: int) -> rr.EncodedImage | rr.Image:
+    """The colour image as JPEG: recorded JPEG bytes pass through without re-encoding."""
     jpeg = frame.jpeg_bytes
     if jpeg is not None:
-        rec.log(paths.CAMERA_RGB, rr.EncodedImage(contents=jpeg, media_type="image/jpeg"))
-    else:
-        rec.log(paths.CAMERA_RGB, rr.Image(frame.rgb).compress(jpeg_quality=jpeg_quality))
+        return rr.EncodedImage(contents=jpeg, media_type="image/jpeg")
+    return rr.Image(frame.rgb).compress(jpeg_quality=jpeg_quality)
+
+
+def log_rgb(rec: rr.RecordingStream, frame: Frame, image: rr.EncodedImage | rr.Image) -> None:
+    rec.log(paths.CAMERA_RGB, image)
 
 
 def log_depth(rec: rr.RecordingStream, frame: Frame, depth_max_m: float) -> None:
@@ -125,7 +132,9 @@ def _runs(points: np.ndarray, flags: np.ndarray, want: bool) -> list[np.ndarray]
     return runs
 
 
-def log_projected_path(rec: rr.RecordingStream, traj: ProjectedTrajectory | None) -> None:
+def log_projected_path(rec: rr.RecordingStream, traj: ProjectedTrajectory | None,
+                       visible_entity: str = paths.CAMERA_PATH_VISIBLE,
+                       occluded_entity: str = paths.CAMERA_PATH_OCCLUDED) -> None:
     """Centre line on the image: visible and occluded runs in their own colours."""
     if traj is None:
         visible: list[np.ndarray] = []
@@ -133,10 +142,10 @@ def log_projected_path(rec: rr.RecordingStream, traj: ProjectedTrajectory | None
     else:
         visible = _runs(traj.path_px, traj.path_occluded, False)
         occluded = _runs(traj.path_px, traj.path_occluded, True)
-    rec.log(paths.CAMERA_PATH_VISIBLE,
-            rr.LineStrips2D(visible, colors=[colors.PATH_VISIBLE], radii=[PATH_RADIUS_PX]))
-    rec.log(paths.CAMERA_PATH_OCCLUDED,
-            rr.LineStrips2D(occluded, colors=[colors.PATH_OCCLUDED], radii=[PATH_RADIUS_PX]))
+    rec.log(visible_entity, rr.LineStrips2D(visible, colors=[colors.PATH_VISIBLE],
+                                            radii=[PATH_RADIUS_PX], draw_order=30.0))
+    rec.log(occluded_entity, rr.LineStrips2D(occluded, colors=[colors.PATH_OCCLUDED],
+                                             radii=[PATH_RADIUS_PX], draw_order=30.0))
 
 
 def footprint_image(traj: ProjectedTrajectory) -> np.ndarray:
@@ -211,12 +220,80 @@ def log_points(rec: rr.RecordingStream, frame: Frame, config: VizConfig) -> None
     rec.log(paths.WORLD_POINTS, rr.Points3D(transform_points(T, pts), colors=rgb, radii=[0.01]))
 
 
-def log_frame(rec: rr.RecordingStream, frame: Frame, traj: ProjectedTrajectory | None,
-              past: np.ndarray, config: VizConfig) -> None:
-    """Everything replay shows for one frame."""
+MAP_JPEG_QUALITY = 90
+MAP_OPACITY = 0.65
+
+
+def jpeg_image(rgb: np.ndarray, quality: int = MAP_JPEG_QUALITY, opacity: float | None = None,
+               draw_order: float | None = None) -> rr.EncodedImage:
+    """An RGB uint8 image as JPEG (``rr.Image.compress`` would drop opacity/draw order)."""
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR),
+                           [cv2.IMWRITE_JPEG_QUALITY, quality])
+    assert ok, "OpenCV failed to encode a JPEG"
+    return rr.EncodedImage(contents=buf.tobytes(), media_type="image/jpeg", opacity=opacity,
+                           draw_order=draw_order)
+
+
+def log_semantic(rec: rr.RecordingStream, maps: ModelMaps) -> None:
+    """Argmax class map (named and coloured by the annotation context) and probabilities."""
+    rec.log(paths.SEMANTIC_CLASSES, rr.SegmentationImage(maps.semantic_classes))
+    rec.log(paths.SEMANTIC_PROBS,
+            rr.Tensor(maps.semantic_probs, dim_names=("height", "width", "class")))
+
+
+def log_profile(rec: rr.RecordingStream, name: str, maps: ModelMaps,
+                image: rr.EncodedImage | rr.Image, traj: ProjectedTrajectory | None) -> None:
+    """One profile's view: the RGB, its traversability over it, its modulated map, its path."""
+    rec.log(paths.profile_rgb(name), image)
+    rec.log(paths.profile_traversability(name),
+            jpeg_image(traversability_rgb(maps.traversability[name]), opacity=MAP_OPACITY,
+                       draw_order=10.0))
+    rec.log(paths.profile_modulated(name), jpeg_image(traversability_rgb(maps.suitability[name])))
+    log_projected_path(rec, traj, paths.profile_path(name, False), paths.profile_path(name, True))
+
+
+def log_compare(rec: rr.RecordingStream, a: str, b: str, maps: ModelMaps) -> None:
+    """Display-space difference (T_a - T_b) / 2 on a diverging map centred on 0."""
+    diff = maps.traversability[a] - maps.traversability[b]
+    rec.log(paths.compare(a, b), jpeg_image(difference_rgb(diff)))
+
+
+def log_model(rec: rr.RecordingStream, result: FrameResult,
+              image: rr.EncodedImage | rr.Image) -> None:
+    """Every model output of one frame: semantics, each profile, each pair, stage timings."""
+    maps = result.maps
+    if maps is None:
+        return
+    log_semantic(rec, maps)
+    names = list(maps.traversability)
+    for name in names:
+        log_profile(rec, name, maps, image, result.profile_trajectories.get(name))
+    for a, b in paths.compare_pairs(names):
+        log_compare(rec, a, b, maps)
+    for stage, ms in maps.timings_ms.items():
+        rec.log(f"{paths.METRICS_TIMING}/{stage}_ms", rr.Scalars(ms))
+
+
+def log_model_static(rec: rr.RecordingStream, class_names: tuple[str, ...]) -> None:
+    """Names and colours of the C prompt classes for the semantic map."""
+    by_name = {c.name: c for c in TERRAIN_CLASSES}
+    infos = []
+    for i, name in enumerate(class_names):
+        c = by_name.get(name)
+        color = (*c.color, 255) if c is not None else (128, 128, 128, 255)
+        infos.append(rr.AnnotationInfo(id=i, label=name, color=color))
+    rec.log(paths.SEMANTIC_CLASSES, rr.AnnotationContext(infos), static=True)
+
+
+def log_frame(rec: rr.RecordingStream, result: FrameResult, past: np.ndarray,
+              config: VizConfig) -> None:
+    """Everything replay shows for one frame; ``past`` is the trail (N, 3) in the world."""
+    frame, traj = result.frame, result.trajectory
     set_frame_time(rec, frame)
     log_camera_pose(rec, frame)
-    log_rgb(rec, frame, config.jpeg_quality)
+    image = rgb_archetype(frame, config.jpeg_quality)
+    log_rgb(rec, frame, image)
+    log_model(rec, result, image)
     log_depth(rec, frame, config.depth_max_m)
     log_projected_path(rec, traj)
     log_footprint(rec, frame, traj)

@@ -40,3 +40,41 @@ TIMELINE_TIME = "time"
 
 def gt_traversable(profile: str) -> str:
     return f"{GT_TRAVERSABLE}/{profile}"
+
+
+# ---- the model's outputs (issue: the CAT model in the replay)
+SEMANTIC_CLASSES = "semantic/classes"  # SegmentationImage, argmax over the C prompts
+SEMANTIC_PROBS = "semantic/probabilities"  # Tensor (N, N, C) at the model's resolution
+PROFILES = "profiles"
+COMPARE = "compare"
+METRICS_TIMING = "metrics/timing"  # + "/<stage>_ms"
+
+
+def profile_root(profile: str) -> str:
+    """A profile's view: its own copy of the RGB image, its maps and its path on top."""
+    return f"{PROFILES}/{profile}"
+
+
+def profile_rgb(profile: str) -> str:
+    return f"{profile_root(profile)}/rgb"
+
+
+def profile_modulated(profile: str) -> str:
+    return f"{profile_root(profile)}/modulated"
+
+
+def profile_traversability(profile: str) -> str:
+    return f"{profile_root(profile)}/traversability"
+
+
+def profile_path(profile: str, occluded: bool) -> str:
+    return f"{profile_root(profile)}/trajectory/path_{'occluded' if occluded else 'visible'}"
+
+
+def compare(a: str, b: str) -> str:
+    return f"{COMPARE}/{a}_vs_{b}"
+
+
+def compare_pairs(names: list[str]) -> list[tuple[str, str]]:
+    """Pairs shown as differences: the first profile against each other one."""
+    return [(names[0], other) for other in names[1:]]
