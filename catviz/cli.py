@@ -205,6 +205,23 @@ def replay(
         keep_serving(result.server)
 
 
+@app.command()
+def snapshot(
+    recording: Annotated[Path, typer.Argument(help="An .rrd written by catviz replay.")],
+    frame: Annotated[int, typer.Option(help="Frame index on the 'frame' timeline.")] = 0,
+    out: Annotated[Path, typer.Option(help="PNG to write.")] = Path("snapshot.png"),
+    view: Annotated[
+        list[str] | None, typer.Option(help="Also write a PNG of this view (repeatable).")
+    ] = None,
+) -> None:
+    """A PNG of the viewer at one frame, with the recording's blueprint (headless viewer)."""
+    from catviz.viz.snapshot import snapshot as take
+
+    written = take(recording, frame, out, list(view or []))
+    for name, path in written.items():
+        console.print(f"wrote {path} ({name})", highlight=False)
+
+
 def print_summary(stats) -> None:
     """The end-of-run table: frames read, synced, skipped per reason, warnings per kind."""
     table = Table(title="replay summary", show_header=False)
