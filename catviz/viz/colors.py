@@ -16,6 +16,8 @@ PATH_FUTURE = (40, 220, 255, 255)
 # Class ids of the footprint SegmentationImage.
 FOOTPRINT_NONE, FOOTPRINT_ID_BUFFER, FOOTPRINT_ID_VISIBLE, FOOTPRINT_ID_OCCLUDED = 0, 1, 2, 3
 FOOTPRINT_CLASSES = (
+    # Id 0 must be listed as transparent: Rerun gives unlisted ids a colour of its own.
+    (FOOTPRINT_NONE, "none", (0, 0, 0, 0)),
     (FOOTPRINT_ID_BUFFER, "safety buffer", FOOTPRINT_BUFFER),
     (FOOTPRINT_ID_VISIBLE, "footprint (visible)", FOOTPRINT_VISIBLE),
     (FOOTPRINT_ID_OCCLUDED, "footprint (occluded)", FOOTPRINT_OCCLUDED),
