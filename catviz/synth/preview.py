@@ -45,7 +45,9 @@ def depth_to_color(depth_mm: np.ndarray, max_range_m: float) -> np.ndarray:
 
 def _label(img: np.ndarray, text: str) -> np.ndarray:
     out = img.copy()
-    cv2.putText(out, text, (5, 15), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 2, cv2.LINE_AA)
+    # A 1-pixel dark shadow under white text: readable on any tile. (A thicker outline
+    # would change OpenCV's glyph advance and misalign the two layers.)
+    cv2.putText(out, text, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
     cv2.putText(out, text, (5, 15), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1,
                 cv2.LINE_AA)
     return out
