@@ -1,0 +1,1 @@
+"""The trainable CAT network: SPADE decoder, prototypes, checkpoints, per-frame runner."""
