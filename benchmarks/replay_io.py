@@ -28,11 +28,12 @@ from pathlib import Path
 from catviz.config import ReplayConfig
 from catviz.replay import Sink, run_replay
 bag, out = Path(sys.argv[1]), sys.argv[2]
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 stats = run_replay(bag, ReplayConfig(), Sink("save", out), show_progress=False).stats
-dt = time.perf_counter() - t0
+dt, cpu = time.perf_counter() - t0, time.process_time() - c0
 peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-print(json.dumps({"frames": stats.frames_shown, "seconds": dt, "peak_mb": peak_mb}))
+print(json.dumps({"frames": stats.frames_shown, "seconds": dt, "cpu_seconds": cpu,
+                  "peak_mb": peak_mb}))
 """
 
 
@@ -61,10 +62,12 @@ def main() -> None:
                 print(f"wrote {bag.name} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
             runs = [replay_once(bag, work / f"out_{n}.rrd") for _ in range(args.repeats)]
             fps = [r["frames"] / r["seconds"] for r in runs]
+            cpu_ms = [1e3 * r["cpu_seconds"] / r["frames"] for r in runs]
             rows.append({
                 "frames": n,
                 "fps_median": statistics.median(fps),
                 "fps_min": min(fps),
+                "cpu_ms_median": statistics.median(cpu_ms),
                 "peak_mb_median": statistics.median(r["peak_mb"] for r in runs),
                 "rrd_mb": (work / f"out_{n}.rrd").stat().st_size / 1e6,
             })
@@ -74,10 +77,12 @@ def main() -> None:
 
     print(f"\nreplay --save, 640x480 JPEG + 16UC1 depth, no model, {args.repeats} runs each")
     print(f"{'frames':>7} {'frames/s (median)':>18} {'frames/s (min)':>15} "
-          f"{'peak RSS MB':>12} {'.rrd MB':>8}")
+          f"{'CPU ms/frame':>13} {'peak RSS MB':>12} {'.rrd MB':>8}")
     for r in rows:
         print(f"{r['frames']:>7} {r['fps_median']:>18.1f} {r['fps_min']:>15.1f} "
-              f"{r['peak_mb_median']:>12.0f} {r['rrd_mb']:>8.0f}")
+              f"{r['cpu_ms_median']:>13.2f} {r['peak_mb_median']:>12.0f} {r['rrd_mb']:>8.0f}")
+    print("(CPU ms/frame counts every thread of the replay process, Rerun's writer included;"
+          " wall-clock frames/s depend on what else the machine runs)")
     base = rows[0]
     print(f"\ntarget >= 100 frames/s: {'met' if base['fps_median'] >= 100 else 'NOT met'} "
           f"({base['fps_median']:.0f} at {base['frames']} frames)")

@@ -10,3 +10,23 @@ def test_footprint_background_is_transparent():
     by_id = {i: c for i, _name, c in colors.FOOTPRINT_CLASSES}
     assert by_id[colors.FOOTPRINT_NONE][3] == 0
     assert all(c[3] > 0 for i, c in by_id.items() if i != colors.FOOTPRINT_NONE)
+
+
+def test_footprint_image_layers():
+    import numpy as np
+
+    from catviz.geometry.trajectory import ProjectedTrajectory
+    from catviz.viz.log import footprint_image
+
+    shape = (4, 6)
+    buffered = np.zeros(shape, bool)
+    ribbon = np.zeros(shape, bool)
+    occluded = np.zeros(shape, bool)
+    buffered[:, 1:5] = True
+    ribbon[:, 2:4] = True
+    occluded[0, 0] = True  # occluded pixels lie outside the visible masks
+    traj = ProjectedTrajectory(np.zeros((0, 3)), np.zeros((0, 2)), np.zeros(0, bool),
+                               np.zeros(0), ribbon, occluded, buffered, 0)
+    seg = footprint_image(traj)
+    assert seg[1].tolist() == [0, 1, 2, 2, 1, 0]
+    assert seg[0, 0] == colors.FOOTPRINT_ID_OCCLUDED

@@ -121,15 +121,16 @@ def _render_ribbon(
     camera: CameraModel, centre_cam: np.ndarray, left_cam: np.ndarray, half_width: float,
     near: float,
 ) -> tuple[np.ndarray, Roi]:
-    """Z-buffer (H, W) float32 of the ribbon: optical-frame z per covered pixel, inf elsewhere.
+    """Z-buffer of the ribbon inside its bounding box ``roi`` of the image.
 
-    Each quad between consecutive centre points is filled with its mean depth; quads are
-    drawn far to near so the nearer surface wins where the path folds over itself. Also
-    returns the bounding box of what was drawn, so later per-pixel work stays inside it.
+    Returns (zbuf, roi): zbuf has the shape of the box and holds the optical-frame z of
+    each covered pixel, inf elsewhere. Each quad between consecutive centre points is
+    filled with its mean depth; quads are drawn far to near so the nearer surface wins
+    where the path folds over itself. Per-pixel work stays inside the box: the ribbon
+    usually covers a small part of the image.
     """
-    zbuf = np.full((camera.height, camera.width), np.inf, np.float32)
     if len(centre_cam) < 2:
-        return zbuf, EMPTY_ROI
+        return np.zeros((0, 0), np.float32), EMPTY_ROI
     L = centre_cam + half_width * left_cam
     R = centre_cam - half_width * left_cam
     quads = np.stack([L[:-1], R[:-1], R[1:], L[1:]], axis=1)  # (N-1, 4, 3)
@@ -149,40 +150,46 @@ def _render_ribbon(
     # distortion); such polygons are dropped rather than overflow OpenCV's fixed point.
     polys = [(uv, z) for uv, z in polys if np.isfinite(uv).all() and np.abs(uv).max() < 1e5]
     if not polys:
-        return zbuf, EMPTY_ROI
+        return np.zeros((0, 0), np.float32), EMPTY_ROI
+    every = np.concatenate([uv for uv, _ in polys])
+    x0, y0 = np.clip(np.floor(every.min(axis=0)).astype(int) - 1, 0,
+                     [camera.width, camera.height])
+    x1, y1 = np.clip(np.ceil(every.max(axis=0)).astype(int) + 2, 0,
+                     [camera.width, camera.height])
+    zbuf = np.full((y1 - y0, x1 - x0), np.inf, np.float32)
+    offset = np.array([x0, y0])
     polys.sort(key=lambda p: -p[1])
     for uv, z in polys:
         # Fixed-point vertices (4 fractional bits) keep thin far quads from vanishing.
-        pts = np.round(uv * 16).astype(np.int32).reshape(-1, 1, 2)
+        pts = np.round((uv - offset) * 16).astype(np.int32).reshape(-1, 1, 2)
         cv2.fillPoly(zbuf, [pts], z, lineType=cv2.LINE_8, shift=4)
-    every = np.concatenate([uv for uv, _ in polys])
-    lo, hi = every.min(axis=0), every.max(axis=0)
-    x0, y0 = np.clip(np.floor(lo).astype(int) - 1, 0, [camera.width, camera.height])
-    x1, y1 = np.clip(np.ceil(hi).astype(int) + 2, 0, [camera.width, camera.height])
     return zbuf, (slice(y0, y1), slice(x0, x1))
 
 
 def _occluded(depth: np.ndarray | None, z_expected: np.ndarray, test: OcclusionTest) -> np.ndarray:
     """Where measured depth is nearer than expected by more than the tolerance.
 
-    Works on arrays of any shape; NaN depth (invalid) is never occluded.
+    ``depth < z - max(tol, rel * z)``, written as ``depth < min(z - tol, (1 - rel) z)``
+    to make one pass less. Works on arrays of any shape; NaN depth (invalid) is never
+    occluded.
     """
     if depth is None:
         return np.zeros(z_expected.shape, bool)
-    tol = np.maximum(test.tolerance_m, test.tolerance_rel * z_expected)
+    limit = np.minimum(z_expected - np.float32(test.tolerance_m),
+                       z_expected * np.float32(1.0 - test.tolerance_rel))
     with np.errstate(invalid="ignore"):
-        return depth < z_expected - tol  # NaN compares False
+        return depth < limit  # NaN compares False
 
 
 def _split_by_occlusion(depth: np.ndarray | None, zbuf: np.ndarray, roi: Roi,
-                        test: OcclusionTest) -> tuple[np.ndarray, np.ndarray]:
-    """(visible, occluded) full-size masks of a ribbon z-buffer, computed inside ``roi``."""
-    visible = np.zeros(zbuf.shape, bool)
-    occluded = np.zeros(zbuf.shape, bool)
-    z = zbuf[roi]
-    covered = np.isfinite(z)
+                        shape: tuple[int, int], test: OcclusionTest
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """(visible, occluded) masks of the image ``shape`` from a ribbon z-buffer of ``roi``."""
+    visible = np.zeros(shape, bool)
+    occluded = np.zeros(shape, bool)
+    covered = np.isfinite(zbuf)
     if depth is not None:
-        occ = covered & _occluded(depth[roi], z, test)
+        occ = covered & _occluded(depth[roi], zbuf, test)
         occluded[roi] = occ
         visible[roi] = covered & ~occ
     else:
@@ -225,10 +232,11 @@ def project_trajectory(
     # (b) ribbon and (c) buffered ribbon
     z_ribbon, roi = _render_ribbon(camera, centre_cam, left_cam, footprint.width_m / 2,
                                    test.near_m)
-    ribbon, ribbon_occluded = _split_by_occlusion(depth, z_ribbon, roi, test)
+    shape = (camera.height, camera.width)
+    ribbon, ribbon_occluded = _split_by_occlusion(depth, z_ribbon, roi, shape, test)
     half_wide = footprint.width_m / 2 + footprint.safety_buffer_m
     z_wide, roi_wide = _render_ribbon(camera, centre_cam, left_cam, half_wide, test.near_m)
-    buffered, _ = _split_by_occlusion(depth, z_wide, roi_wide, test)
+    buffered, _ = _split_by_occlusion(depth, z_wide, roi_wide, shape, test)
 
     return ProjectedTrajectory(
         ground_world=centre_w,

@@ -150,10 +150,12 @@ def log_projected_path(rec: rr.RecordingStream, traj: ProjectedTrajectory | None
 
 def footprint_image(traj: ProjectedTrajectory) -> np.ndarray:
     """Class-id image of the footprint layers (ids in colors.FOOTPRINT_CLASSES)."""
-    seg = np.zeros(traj.ribbon.shape, np.uint8)
-    seg[traj.buffered] = colors.FOOTPRINT_ID_BUFFER
-    seg[traj.ribbon] = colors.FOOTPRINT_ID_VISIBLE
-    seg[traj.ribbon_occluded] = colors.FOOTPRINT_ID_OCCLUDED
+    # Layers by rising id, combined with a max: whole-image arithmetic on uint8 views is
+    # several times faster than boolean-mask assignment.
+    seg = traj.buffered.view(np.uint8) * np.uint8(colors.FOOTPRINT_ID_BUFFER)
+    np.maximum(seg, traj.ribbon.view(np.uint8) * np.uint8(colors.FOOTPRINT_ID_VISIBLE), out=seg)
+    np.maximum(seg, traj.ribbon_occluded.view(np.uint8) * np.uint8(colors.FOOTPRINT_ID_OCCLUDED),
+               out=seg)
     return seg
 
 
