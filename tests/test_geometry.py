@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import pytest
 
 from catviz.geometry.camera import project_points
 from catviz.geometry.trajectory import Footprint, OcclusionTest, project_trajectory
@@ -111,3 +112,16 @@ def test_buffered_mask_is_clipped_to_the_image():
     # the path runs off the left edge: the mask touches column 0 and no error is raised
     assert traj.buffered[:, 0].any()
     assert cv2.countNonZero(traj.buffered.astype(np.uint8)) < W * H
+
+
+@pytest.mark.parametrize("offset", [(0.0, 30.0, 0.0), (0.0, 0.0, 30.0)],
+                         ids=["beside", "above"])
+def test_path_entirely_outside_the_image_gives_empty_masks(offset):
+    """Beside the camera (columns off the image) or far above it (rows off the image)."""
+    poses = np.stack([make_T(np.eye(3), np.array([x, 0.0, 0.0]) + offset)
+                      for x in np.linspace(-2, 3, 30)])
+    traj = project_trajectory(camera(), T_world_cam(), poses, Footprint(0.6, 0.2),
+                              np.full((H, W), 5.0, np.float32))
+    assert len(traj.path_px) == 0
+    assert not traj.ribbon.any() and not traj.buffered.any() and not traj.ribbon_occluded.any()
+    assert traj.visible_fraction == 1.0

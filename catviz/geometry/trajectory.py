@@ -156,6 +156,8 @@ def _render_ribbon(
                      [camera.width, camera.height])
     x1, y1 = np.clip(np.ceil(every.max(axis=0)).astype(int) + 2, 0,
                      [camera.width, camera.height])
+    if x1 <= x0 or y1 <= y0:  # every polygon lies outside the image
+        return np.zeros((0, 0), np.float32), EMPTY_ROI
     zbuf = np.full((y1 - y0, x1 - x0), np.inf, np.float32)
     offset = np.array([x0, y0])
     polys.sort(key=lambda p: -p[1])
