@@ -11,6 +11,7 @@ from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
 from catviz.io.flatworld import FlatWorld, write_flat_bag
 from catviz.replay import ModelOptions, Sink, run_replay
+from catviz.synth import DEFAULT_DEMO_RECORDING
 from catviz.viz.colormaps import difference_rgb, traversability_rgb
 
 N = 3
@@ -21,6 +22,9 @@ MODEL_ENTITIES = [
                 "trajectory/path_occluded")],
 ]
 
+GROUND_TRUTH = ["/ground_truth/semantic", "/ground_truth/traversable/wheeled",
+                "/ground_truth/traversable/legged"]
+
 
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory):
@@ -28,15 +32,14 @@ def checkpoint(tmp_path_factory):
 
 
 def test_replay_with_model_logs_every_entity_per_frame(tmp_path, checkpoint):
-    bag = tmp_path / "run"
-    write_flat_bag(bag, "mcap", n_frames=N, world=FlatWorld(width=160, height=120, fx=125.0))
+    """On a bundled catworld recording: the first N frames (10 Hz), two profiles."""
     out = tmp_path / "m.rrd"
     model = ModelOptions(checkpoint, ["wheeled", "legged"])
-    stats = run_replay(bag, ReplayConfig(), Sink("save", str(out)), show_progress=False,
-                       model=model).stats
+    stats = run_replay(DEFAULT_DEMO_RECORDING, ReplayConfig(), Sink("save", str(out)),
+                       end_s=(N - 0.5) / 10, show_progress=False, model=model).stats
     assert stats.frames_shown == N
     temporal, static = rows_per_entity(out)
-    for entity in MODEL_ENTITIES:
+    for entity in MODEL_ENTITIES + GROUND_TRUTH:
         assert temporal[entity] == N, (entity, temporal[entity])
     assert static["/semantic/classes"] == 1  # the annotation context, logged once
 
