@@ -1,0 +1,195 @@
+"""The labelling loop: frames in time order → mask, health and a stored record per frame.
+
+Per frame (colour image) of the recording:
+
+1. project the trajectory (:class:`catviz.pipeline.Pipeline`) and make the seeds
+   (:func:`catviz.labels.seeds.make_seeds`);
+2. with a non-empty previous mask: carry it onto this frame with dense optical flow
+   (:func:`catviz.labels.propagate.propagate`), let the backend track and refine it
+   (provenance ``propagated``), and judge the result (:mod:`catviz.labels.health`):
+   confidence and temporal IoU against the thresholds;
+3. without one, or when step 2 flagged the frame: a fresh proposal from this frame's
+   trajectory (provenance ``proposed``). A flagged frame keeps the health numbers and
+   the reason that flagged it, so the record says why it was re-proposed;
+4. store the masks and the record (:class:`catviz.labels.storage.LabelStore`).
+
+Frames already stored are skipped on a rerun (resume); frames with a human mask are
+never recomputed, and their human mask is what the next frame propagates from.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from catviz.config import ReplayConfig
+from catviz.errors import CatvizError
+from catviz.io.sync import Frame, FrameSource
+from catviz.labels.backends import LabelBackend, LabelInput
+from catviz.labels.health import Health, HealthThresholds, assess, mask_iou
+from catviz.labels.propagate import propagate, to_gray
+from catviz.labels.seeds import SeedParams, Seeds, make_seeds
+from catviz.labels.storage import LabelRecord, LabelStore, stamp_name
+from catviz.pipeline import Pipeline
+from catviz.profiles import RobotProfile
+
+NO_SEEDS = "no trajectory seeds and nothing to propagate"
+
+
+@dataclass
+class LabelSummary:
+    """What a run did, for the end-of-run summary."""
+
+    folder: Path
+    frames: int = 0  # frames seen in the selected range
+    computed: int = 0  # labelled in this run
+    resumed: int = 0  # already stored, kept
+    human: int = 0  # human masks kept
+    flagged: int = 0  # flagged among the computed frames
+    proposed: int = 0  # fresh proposals among the computed frames
+    skipped: Counter = field(default_factory=Counter)  # frames the reader skipped, by reason
+    seconds: float = 0.0
+
+
+def _manifest(recording: Path, profile: RobotProfile, backend: LabelBackend,
+              thresholds: HealthThresholds, seeds: SeedParams) -> dict:
+    return {
+        "recording": Path(recording).name,
+        "recording_path": str(Path(recording).resolve()),
+        "profile": profile.name,
+        "backend": backend.name,
+        "thresholds": asdict(thresholds),
+        "seeds": asdict(seeds),
+        "format": 1,
+    }
+
+
+def _check_manifest(store: LabelStore, new: dict, redo: bool) -> None:
+    old = store.manifest()
+    if old is None:
+        return
+    if old.get("recording") != new["recording"]:
+        raise CatvizError(
+            f"{store.folder}: holds labels of {old.get('recording')!r}, not "
+            f"{new['recording']!r}; pick another --out")
+    if old.get("backend") != new["backend"] and not redo and store.records:
+        raise CatvizError(
+            f"{store.folder}: was labelled with --backend {old.get('backend')}; pass --redo to "
+            "relabel the machine-made frames (human masks are kept) or pick another --out")
+
+
+def label_recording(
+    recording: Path,
+    out: Path,
+    backend: LabelBackend,
+    config: ReplayConfig | None = None,
+    profile: RobotProfile | None = None,
+    thresholds: HealthThresholds | None = None,
+    seed_params: SeedParams | None = None,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    every: int = 1,
+    redo: bool = False,
+    progress: Callable[[int, int | None], None] | None = None,
+    frame_hook: Callable[[Frame], Frame] | None = None,
+) -> LabelSummary:
+    """Label ``recording`` into the folder ``out``; see the module docstring.
+
+    ``start_s``/``end_s``: seconds from the bag's first message; ``every``: keep every
+    N-th colour image. ``redo``: recompute stored machine-made frames (never human ones).
+    ``progress(done, total)`` is called after each frame (total may be None).
+    ``frame_hook`` may replace a frame before labelling (tests inject failures with it).
+    """
+    from catviz.profiles import get_profile
+
+    config = config or ReplayConfig()
+    profile = profile or get_profile(config.profile)
+    thresholds = thresholds or HealthThresholds()
+    seed_params = seed_params or SeedParams()
+    t0 = time.perf_counter()
+    source = FrameSource(Path(recording), config, profile, start_s, end_s, every)
+    store = LabelStore(out)
+    manifest = _manifest(recording, profile, backend, thresholds, seed_params)
+    _check_manifest(store, manifest, redo)
+    store.write_manifest(manifest)
+    pipeline = Pipeline(config, profile)
+    summary = LabelSummary(folder=store.folder)
+    n_rgb = source.index.counts.get(source.index.choice.rgb)
+    total = None if n_rgb is None else -(-n_rgb // every)
+
+    prev_gray: np.ndarray | None = None
+    prev_mask: np.ndarray | None = None
+    pending: tuple[LabelInput, np.ndarray] | None = None  # stored mask to restart from
+    for frame in source:
+        if frame_hook is not None:
+            frame = frame_hook(frame)
+        summary.frames += 1
+        stamp = frame.stamp_ns
+        keep_human = store.is_human(stamp)
+        if keep_human or (store.is_done(stamp) and not redo):
+            # Resume: the stored mask (a human's first) is the state to go on from.
+            mask = store.mask_of(stamp)
+            if keep_human:
+                summary.human += 1
+            else:
+                summary.resumed += 1
+            prev_gray, prev_mask = to_gray(frame.rgb), mask
+            empty = np.zeros_like(mask)
+            no_seeds = Seeds(empty, empty, np.zeros((0, 2), np.float32))
+            pending = (LabelInput(frame.index, stamp, frame.rgb, frame.depth, no_seeds), mask)
+        else:
+            result = pipeline.process(frame)
+            seeds = make_seeds(result, seed_params)
+            inp = LabelInput(frame.index, stamp, frame.rgb, frame.depth, seeds)
+            gray = to_gray(frame.rgb)
+            propagated = None
+            if prev_mask is not None and prev_mask.any():
+                if pending is not None:
+                    backend.restart_from(*pending)
+                    pending = None
+                prop = propagate(prev_gray, gray, prev_mask)
+                step = backend.track(inp, prop)
+                health = assess(step.confidence, mask_iou(prop.mask, step.mask), thresholds)
+                provenance = "propagated"
+                propagated = prop.mask
+                if health.flagged:
+                    fresh = backend.propose(inp)
+                    step.mask, step.info = fresh.mask, {**step.info, **fresh.info}
+                    provenance = "proposed"
+            else:
+                step = backend.propose(inp)
+                pending = None
+                health = Health(step.confidence, None, False, None)
+                provenance = "proposed"
+            if not step.mask.any() and not seeds.has_foreground:
+                health.flagged = True
+                health.reason = "; ".join(r for r in (health.reason, NO_SEEDS) if r)
+            name = stamp_name(stamp)
+            rec = LabelRecord(
+                stamp_ns=stamp, frame=frame.index, backend=backend.name,
+                provenance=provenance, confidence=_round(health.confidence),
+                iou=_round(health.iou), flagged=health.flagged, reason=health.reason,
+                mask=f"masks/{name}.png", proposal=f"masks/{name}.png",
+                propagated=None if propagated is None else f"propagated/{name}.png",
+                seed_px=int(seeds.foreground.sum()), width=frame.width, height=frame.height,
+                info=step.info)
+            store.put(rec, mask=step.mask, propagated=propagated)
+            summary.computed += 1
+            summary.flagged += int(health.flagged)
+            summary.proposed += int(provenance == "proposed")
+            prev_gray, prev_mask = gray, step.mask
+        if progress is not None:
+            progress(summary.frames, total)
+    store.compact()
+    summary.skipped = Counter(source.stats.skipped)
+    summary.seconds = time.perf_counter() - t0
+    return summary
+
+
+def _round(x: float | None) -> float | None:
+    return None if x is None else round(float(x), 4)

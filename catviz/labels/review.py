@@ -1,0 +1,195 @@
+"""Human review round trip: export flagged frames, edit masks anywhere, import them back.
+
+``catviz review export labels/RUN/ --out review/`` writes::
+
+    review/
+      README.txt                     these instructions
+      review.json                    manifest: labels folder, recording, one entry per frame
+      <frame:06d>_<stamp_ns>/        one folder per flagged frame, in time order
+        image.png                    the colour image (RGB)
+        proposal.png                 the machine's mask, white = traversable (reference)
+        overlay.png                  the proposal tinted green over the image (reference)
+        reason.txt                   why the frame was flagged
+        edit.png                     EMPTY mask, all black, same size: paint it
+
+To review a frame, paint ``edit.png`` white (255) where the ground is traversable and
+leave the rest black (0); to accept the proposal as it is, copy ``proposal.png`` over
+``edit.png``. Save it as a PNG of the same size, grey or RGB(A) with equal R, G and B,
+values 0 and 255 only (switch off anti-aliasing / soft brushes). An ``edit.png`` left
+all black counts as "not reviewed" and is skipped.
+
+``catviz review import review/ --into labels/RUN/`` checks every edited mask first (size
+equal to the frame, values 0/255, grey) and refuses the whole import with a one-line
+error naming the file when one is wrong, so nothing is half-imported. Accepted masks go
+to ``labels/RUN/human/<stamp_ns>.png``; the record gets provenance ``human``, keeps the
+machine mask as its ``proposal`` and the machine's provenance in ``machine``, and names
+the reviewed file in ``human_source``. ``catviz label`` never overwrites them.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from catviz.errors import CatvizError
+from catviz.io.sync import FrameSource
+from catviz.labels.storage import (
+    INDEX,
+    LabelStore,
+    atomic_write_bytes,
+    encode_png,
+    load_manifest,
+    read_index,
+    read_mask,
+    stamp_name,
+)
+from catviz.profiles import get_profile
+
+REVIEW_MANIFEST = "review.json"
+EDIT = "edit.png"
+README = __doc__ or ""
+
+
+@dataclass
+class ExportSummary:
+    folder: Path
+    frames: int  # exported
+    missing_images: int  # flagged frames whose image was not found in the recording
+
+
+@dataclass
+class ImportSummary:
+    folder: Path
+    imported: int
+    unreviewed: int  # edit.png left all black
+    already_human: int  # same mask already imported
+
+
+def _frame_dir(frame: int, stamp_ns: int) -> str:
+    return f"{frame:06d}_{stamp_name(stamp_ns)}"
+
+
+def export_review(labels_dir: Path, out: Path, recording: Path | None = None) -> ExportSummary:
+    """Write every flagged frame of ``labels_dir`` into ``out`` (layout: module docstring).
+
+    Frames already refined by a human are not exported again. ``recording`` overrides
+    the recording path stored in ``labels.json`` (for a moved bag).
+    """
+    labels_dir, out = Path(labels_dir), Path(out)
+    manifest = load_manifest(labels_dir)
+    records = read_index(labels_dir)
+    flagged = {s: r for s, r in records.items() if r.flagged and r.provenance != "human"}
+    rec_path = Path(recording or manifest["recording_path"])
+    if flagged and not rec_path.exists():
+        raise CatvizError(f"{rec_path}: recording of {labels_dir} not found; pass --recording")
+    out.mkdir(parents=True, exist_ok=True)
+    entries = []
+    found = 0
+    if flagged:
+        from catviz.config import ReplayConfig
+
+        source = FrameSource(rec_path, ReplayConfig(), get_profile(manifest["profile"]))
+        for frame in source:
+            rec = flagged.get(frame.stamp_ns)
+            if rec is None:
+                continue
+            d = out / _frame_dir(rec.frame, rec.stamp_ns)
+            proposal = read_mask(labels_dir / rec.proposal)
+            if proposal.shape != (frame.height, frame.width):
+                raise CatvizError(f"{labels_dir / rec.proposal}: {proposal.shape[1]}x"
+                                  f"{proposal.shape[0]}, recording frame is "
+                                  f"{frame.width}x{frame.height}")
+            overlay = frame.rgb.copy()
+            tint = np.array([0, 255, 0], np.float32)
+            overlay[proposal] = (0.55 * overlay[proposal] + 0.45 * tint).astype(np.uint8)
+            atomic_write_bytes(d / "image.png", encode_png(frame.rgb))
+            atomic_write_bytes(d / "proposal.png", encode_png(proposal.astype(np.uint8) * 255))
+            atomic_write_bytes(d / "overlay.png", encode_png(overlay))
+            atomic_write_bytes(d / "reason.txt", f"{rec.reason}\n".encode())
+            atomic_write_bytes(d / EDIT, encode_png(np.zeros(proposal.shape, np.uint8)))
+            entries.append({"stamp_ns": rec.stamp_ns, "frame": rec.frame,
+                            "folder": d.name, "reason": rec.reason,
+                            "width": frame.width, "height": frame.height})
+            found += 1
+    entries.sort(key=lambda e: e["stamp_ns"])
+    atomic_write_bytes(out / REVIEW_MANIFEST, (json.dumps({
+        "labels_dir": str(labels_dir.resolve()),
+        "recording": manifest["recording"],
+        "frames": entries,
+    }, indent=2) + "\n").encode())
+    atomic_write_bytes(out / "README.txt", README.encode())
+    return ExportSummary(out, found, len(flagged) - found)
+
+
+def read_edited_mask(path: Path, width: int, height: int) -> np.ndarray:
+    """Validate an edited mask file; (H, W) bool or CatvizError naming what is wrong."""
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise CatvizError(f"{path}: not a readable image; save the mask as PNG")
+    if img.dtype != np.uint8:
+        raise CatvizError(f"{path}: {img.dtype} pixels; save an 8-bit PNG (values 0 and 255)")
+    if img.shape[:2] != (height, width):
+        raise CatvizError(f"{path}: {img.shape[1]}x{img.shape[0]}, expected {width}x{height} "
+                          "(the size of image.png); do not crop or resize it")
+    if img.ndim == 3:
+        colour = img[..., :3]  # alpha, if any, is ignored
+        if not ((colour == colour[..., :1]).all()):
+            raise CatvizError(f"{path}: has coloured pixels; paint in white (255) and black "
+                              "(0) only")
+        img = colour[..., 0]
+    bad = int(((img != 0) & (img != 255)).sum())
+    if bad:
+        raise CatvizError(f"{path}: {bad} pixels are neither 0 nor 255; switch off "
+                          "anti-aliasing / soft brushes and paint pure white on black")
+    return img == 255
+
+
+def import_review(review_dir: Path, into: Path) -> ImportSummary:
+    """Merge the edited masks of ``review_dir`` into the labels folder ``into``."""
+    review_dir, into = Path(review_dir), Path(into)
+    mpath = review_dir / REVIEW_MANIFEST
+    if not mpath.is_file():
+        raise CatvizError(f"{review_dir}: no {REVIEW_MANIFEST}; export with `catviz review "
+                          "export LABELS --out DIR` first")
+    review = json.loads(mpath.read_text())
+    if not (into / INDEX).is_file():
+        raise CatvizError(f"{into}: no {INDEX}; --into must be the labels folder exported from")
+    manifest = load_manifest(into)
+    if manifest.get("recording") != review.get("recording"):
+        raise CatvizError(f"{review_dir} was exported from labels of {review.get('recording')!r}, "
+                          f"but {into} holds {manifest.get('recording')!r}")
+    store = LabelStore(into)
+    # Validate everything before writing anything: all or nothing.
+    accepted: list[tuple[dict, np.ndarray, Path]] = []
+    unreviewed = already = 0
+    for e in review.get("frames", []):
+        path = review_dir / e["folder"] / EDIT
+        rec = store.records.get(int(e["stamp_ns"]))
+        if rec is None:
+            raise CatvizError(f"{path}: frame {e['frame']} ({e['stamp_ns']}) is not in "
+                              f"{into / INDEX}")
+        if not path.is_file():
+            raise CatvizError(f"{path}: missing; keep the exported {EDIT} (all black = skip)")
+        mask = read_edited_mask(path, rec.width or int(e["width"]),
+                                rec.height or int(e["height"]))
+        if not mask.any():
+            unreviewed += 1
+            continue
+        accepted.append((e, mask, path))
+    for e, mask, path in accepted:
+        stamp = int(e["stamp_ns"])
+        rec = store.records[stamp]
+        if rec.provenance == "human" and np.array_equal(store.mask_of(stamp), mask):
+            already += 1
+            continue
+        human = replace(
+            rec, provenance="human", mask=f"human/{stamp_name(stamp)}.png",
+            machine=rec.machine if rec.provenance == "human" else rec.provenance,
+            human_source=str(path.resolve()), flagged=rec.flagged, reason=rec.reason)
+        store.put(human, human=mask)
+    store.compact()
+    return ImportSummary(into, len(accepted) - already, unreviewed, already)
