@@ -2,7 +2,7 @@
 
     python benchmarks/model.py                       # both setups, fp32 + bf16, 1/2/4 profiles
     python benchmarks/model.py --setups lite --iters 10 --json out.json
-    python benchmarks/model.py --log-hook catviz.viz.log:log_frame_maps   # time Rerun logging
+    python benchmarks/model.py --no-rerun            # skip the Rerun-logging stage
 
 Setups (random weights: the same compute as trained ones; nothing is downloaded):
   lite  lite encoder + lite segmenter + the narrower lite decoder (model/cat-lite)
@@ -10,9 +10,10 @@ Setups (random weights: the same compute as trained ones; nothing is downloaded)
         (d' = 384, D = 64), both built from configs, saved and loaded via from_pretrained
 
 Stages: encoder (RGB + depth, one batch of 2), segmenter (one image pass for all 10
-prompts), decoder (all requested profiles in one batch), rerun_log (only with
---log-hook: a ``module:function`` called as ``fn(maps, profiles)`` after each frame; the
-replay owner wires the real logger), and end-to-end frames/s. GFLOPs are counted with
+prompts), decoder (all requested profiles in one batch), rerun_log (what replay logs of
+the model per frame: maps resized to the camera image, colourised, JPEG-encoded and
+written to an .rrd; or any ``module:function`` given with --log-hook, called as
+``fn(maps, profiles)``), and end-to-end frames/s. GFLOPs are counted with
 ``torch.utils.flop_counter`` (matmuls, convs, attention; resizes and elementwise ops
 are not counted). The check that encoders and segmenter run once per frame: the extra
 time of 4 profiles over 1, T(4) - T(1), against 3 x the one-profile decoder time.
@@ -148,6 +149,27 @@ def time_settings(runner: CATRunner, rgb: np.ndarray, depth: np.ndarray, counts:
     return {r: {k: agg(t[k] for t in rs) for k in rs[0]} for r, rs in rows.items()}
 
 
+def replay_log_hook(rgb: np.ndarray, out_dir: Path) -> LogHook:
+    """Log the model's maps the way ``catviz replay`` does, into an .rrd in ``out_dir``."""
+    import rerun as rr
+
+    from catviz.pipeline import FrameResult, model_maps
+    from catviz.viz.log import jpeg_image, log_model
+
+    rec = rr.RecordingStream("catviz-bench")
+    rec.save(out_dir / "bench.rrd")
+    image = jpeg_image(rgb)
+    h, w = rgb.shape[:2]
+    frame_no = iter(range(10**9))
+
+    def hook(maps: FrameMaps, profiles: list[str]) -> None:
+        rec.set_time("frame", sequence=next(frame_no))
+        result = FrameResult(frame=None, trajectory=None, maps=model_maps(maps, w, h))  # type: ignore[arg-type]
+        log_model(rec, result, image)
+
+    return hook
+
+
 def _load_hook(spec: str | None) -> LogHook | None:
     if not spec:
         return None
@@ -166,6 +188,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="per-stage statistic over the timed frames (min: on a busy CPU)")
     ap.add_argument("--size", default="480x640", help="camera image HxW")
     ap.add_argument("--log-hook", default=None, help="module:function timed as rerun_log")
+    ap.add_argument("--no-rerun", action="store_true", help="do not time Rerun logging")
     ap.add_argument("--json", type=Path, default=None, help="also write results here")
     args = ap.parse_args(argv)
 
@@ -175,6 +198,9 @@ def main(argv: list[str] | None = None) -> int:
     depth = rng.uniform(0.3, 12.0, (h, w)).astype(np.float32)
     depth[rng.random((h, w)) < 0.05] = np.nan
     hook = _load_hook(args.log_hook)
+    log_dir = tempfile.TemporaryDirectory()
+    if hook is None and not args.no_rerun:
+        hook = replay_log_hook(rgb, Path(log_dir.name))
     counts = [int(v) for v in args.profiles.split(",")]
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, frame {h}x{w}, "
           f"{args.stat} of {args.iters} after {args.warmup} warm-up; random weights")
@@ -215,7 +241,8 @@ def _print_table(results: list[dict], counts: list[int]) -> None:
               f"{t['encoder']:8.1f} {t['segmenter']:8.1f} {t['decoder']:8.1f} "
               f"{t['decoder'] / res['profiles']:7.1f} {rerun} | {t['frame']:7.1f} "
               f"{res['fps']:6.2f} | {tgt}")
-    print("(ms; dec/R = decoder ms per profile; rerun n/a = no --log-hook given)")
+    print("(ms; dec/R = decoder ms per profile; rerun = logging the maps as replay does;"
+          " n/a with --no-rerun)")
     print()
     seen = set()
     for res in results:

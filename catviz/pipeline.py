@@ -110,16 +110,19 @@ class Pipeline:
         depth = frame.depth
         if depth is None:  # the encoder treats NaN as "no depth"
             depth = np.full((frame.height, frame.width), np.nan, np.float32)
-        names = [p.name for p in self.model_profiles]
-        out = self.runner(frame.rgb, depth, names)
-        w, h = frame.width, frame.height
-        classes = np.argmax(out.semantic, axis=-1).astype(np.uint8)
-        maps = ModelMaps(
-            semantic_classes=_to_image(classes, w, h, nearest=True),
-            semantic_probs=out.semantic,
-            timings_ms=dict(out.timings_ms),
-        )
-        for name in names:
-            maps.suitability[name] = _to_image(out.suitability[name], w, h)
-            maps.traversability[name] = _to_image((out.traversability[name] + 1.0) / 2.0, w, h)
-        return maps
+        out = self.runner(frame.rgb, depth, [p.name for p in self.model_profiles])
+        return model_maps(out, frame.width, frame.height)
+
+
+def model_maps(out, width: int, height: int) -> ModelMaps:
+    """The runner's square maps (a ``FrameMaps``) resized back to a width x height image."""
+    classes = np.argmax(out.semantic, axis=-1).astype(np.uint8)
+    maps = ModelMaps(
+        semantic_classes=_to_image(classes, width, height, nearest=True),
+        semantic_probs=out.semantic,
+        timings_ms=dict(out.timings_ms),
+    )
+    for name, scores in out.traversability.items():
+        maps.suitability[name] = _to_image(out.suitability[name], width, height)
+        maps.traversability[name] = _to_image((scores + 1.0) / 2.0, width, height)
+    return maps

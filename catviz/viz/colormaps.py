@@ -33,13 +33,25 @@ TRAVERSABILITY_LUT = _jet_reversed_lut()
 DIVERGING_LUT = _diverging_lut()
 
 
+def _apply(lut: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """Look up (H, W) uint8 indices in a (256, 3) LUT with OpenCV (much faster than numpy)."""
+    table = np.zeros((256, 1, 3), np.uint8)
+    table[: len(lut), 0] = lut
+    return cv2.LUT(cv2.cvtColor(idx, cv2.COLOR_GRAY2RGB), table)
+
+
+def _to_index(values: np.ndarray, lo: float, scale: float) -> np.ndarray:
+    """round((clip(v) - lo) * scale) as uint8; convertScaleAbs saturates to [0, 255]."""
+    v = np.asarray(values, dtype=np.float32)
+    return cv2.convertScaleAbs(np.maximum(v - np.float32(lo), 0), alpha=scale)
+
+
 def traversability_rgb(values: np.ndarray) -> np.ndarray:
     """(H, W) values in [0, 1] (clipped) → (H, W, 3) uint8 on the fixed traversability map."""
-    idx = np.round(np.clip(values, 0.0, 1.0) * 255).astype(np.uint8)
-    return TRAVERSABILITY_LUT[idx]
+    return _apply(TRAVERSABILITY_LUT, _to_index(values, 0.0, 255.0))
 
 
 def difference_rgb(values: np.ndarray) -> np.ndarray:
     """(H, W) differences in [-1, 1] (clipped) → (H, W, 3) uint8, white at 0."""
-    idx = np.round((np.clip(values, -1.0, 1.0) + 1.0) * 127).astype(np.uint8)
-    return DIVERGING_LUT[idx]
+    idx = np.minimum(_to_index(values, -1.0, 127.0), 254)
+    return _apply(DIVERGING_LUT, idx)

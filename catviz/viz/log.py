@@ -239,8 +239,9 @@ def jpeg_image(rgb: np.ndarray, quality: int = MAP_JPEG_QUALITY, opacity: float 
 def log_semantic(rec: rr.RecordingStream, maps: ModelMaps) -> None:
     """Argmax class map (named and coloured by the annotation context) and probabilities."""
     rec.log(paths.SEMANTIC_CLASSES, rr.SegmentationImage(maps.semantic_classes))
-    rec.log(paths.SEMANTIC_PROBS,
-            rr.Tensor(maps.semantic_probs, dim_names=("height", "width", "class")))
+    # As uint8 (probability x 255): a quarter of the float32 bytes, ample for viewing.
+    probs = np.round(maps.semantic_probs * 255).astype(np.uint8)
+    rec.log(paths.SEMANTIC_PROBS, rr.Tensor(probs, dim_names=("height", "width", "class")))
 
 
 def log_profile(rec: rr.RecordingStream, name: str, maps: ModelMaps,
