@@ -166,13 +166,13 @@ def make_backend(name: str, detector: str | None = None, sam: str | None = None,
     if name == "classic":
         return ClassicBackend()
     if name == "grounded-sam2":
-        from catviz.labels.sam2 import GroundedSam2Backend
-
         if not detector or not sam:
             raise CatvizError(
                 "--backend grounded-sam2 needs --detector (a GroundingDINO hub id or folder, "
                 "e.g. IDEA-Research/grounding-dino-tiny) and --sam (a SAM 2 video hub id or "
                 "folder, e.g. facebook/sam2.1-hiera-tiny)"
             )
+        from catviz.labels.sam2 import GroundedSam2Backend
+
         return GroundedSam2Backend.from_pretrained(detector, sam, **kwargs)
     raise CatvizError(f"unknown label backend {name!r}; choose one of: {', '.join(BACKENDS)}")
