@@ -257,9 +257,20 @@ def _default_recording() -> Path:
 
 def _register_subcommands() -> None:
     """Commands that live next to their library code."""
+    from catviz.labels.commands import (
+        label_command,
+        review_export_command,
+        review_import_command,
+    )
     from catviz.synth.commands import synth_command
 
     app.command("synth")(synth_command)
+    app.command("label")(label_command)
+    review = typer.Typer(help="Send flagged label frames to a human and merge the edits back.",
+                         no_args_is_help=True)
+    review.command("export")(review_export_command)
+    review.command("import")(review_import_command)
+    app.add_typer(review, name="review")
 
 
 _register_subcommands()
