@@ -156,6 +156,9 @@ def replay(
         str | None, typer.Option(help="Override the checkpoint's segmenter (hub id or folder).")
     ] = None,
     dtype: Annotated[str, typer.Option(help="Model precision: fp32 or bf16.")] = "fp32",
+    labels: Annotated[
+        Path | None, typer.Option(help="Labels folder from `catviz label`: show its stages.")
+    ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Stream RGB, depth, camera, poses and the projected trajectory into Rerun.
@@ -195,7 +198,7 @@ def replay(
     elif profiles or encoder or segmenter:
         raise CatvizError("--profiles/--encoder/--segmenter need --checkpoint FOLDER")
     result = run_replay(recording, config, sink, start_s=start, end_s=end, every=every,
-                        show_progress=not quiet, model=model)
+                        show_progress=not quiet, model=model, labels_dir=labels)
     print_summary(result.stats)
     if sink.kind == "save":
         target = sink.target

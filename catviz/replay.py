@@ -21,8 +21,17 @@ from catviz.io.bag import NS_PER_S, recording_name
 from catviz.io.sync import FrameSource, RecordingIndex, ReplayStats
 from catviz.pipeline import Pipeline
 from catviz.profiles import RobotProfile, get_profile, load_profiles
+from catviz.topics import gt_traversable_topic
 from catviz.viz.blueprint import replay_blueprint
-from catviz.viz.log import gt_entity, log_frame, log_model_static, log_static
+from catviz.viz.log import (
+    gt_entity,
+    log_frame,
+    log_labels,
+    log_labels_static,
+    log_model_static,
+    log_static,
+    rgb_archetype,
+)
 from catviz.viz.paths import LOG
 
 APP_ID = "catviz"
@@ -146,6 +155,33 @@ def load_model(options: ModelOptions, fallback: RobotProfile):
 
 
 @dataclass
+class LabelsView:
+    """A labels folder shown beside the replay (``--labels``)."""
+
+    by_stamp: dict  # stamp_ns → catviz.labels.storage.FrameLabels
+    profile: str  # the profile the labels were made for (its GT mask is shown)
+    min_confidence: float
+    min_iou: float
+
+    @classmethod
+    def load(cls, folder: Path) -> LabelsView:
+        from catviz.labels.storage import load_labels, load_manifest
+
+        manifest = load_manifest(folder)
+        thresholds = manifest.get("thresholds", {})
+        return cls(load_labels(folder), str(manifest.get("profile", "wheeled")),
+                   float(thresholds.get("min_confidence", 0.0)),
+                   float(thresholds.get("min_iou", 0.0)))
+
+    def log(self, rec: rr.RecordingStream, result, jpeg_quality: int) -> None:
+        frame = result.frame
+        gt = frame.ground_truth.get(gt_traversable_topic(self.profile))
+        log_labels(rec, frame, rgb_archetype(frame, jpeg_quality),
+                   self.by_stamp.get(frame.stamp_ns), result.trajectory,
+                   None if gt is None else gt > 0, self.min_confidence, self.min_iou)
+
+
+@dataclass
 class ReplayResult:
     """Counts for the summary, and the local server process when serving (--serve)."""
 
@@ -162,6 +198,7 @@ def run_replay(
     every: int = 1,
     show_progress: bool = True,
     model: ModelOptions | None = None,
+    labels_dir: Path | None = None,
 ) -> ReplayResult:
     """Replay one recording into ``sink``; returns the counts for the summary."""
     profile = get_profile(config.profile)
@@ -170,7 +207,9 @@ def run_replay(
     name = recording_name(path)
     gt_entities = sorted({e for t in index.choice.ground_truth if (e := gt_entity(t))})
     runner, model_profiles = (None, []) if model is None else load_model(model, profile)
-    blueprint = replay_blueprint(gt_entities, [p.name for p in model_profiles])
+    labels = None if labels_dir is None else LabelsView.load(labels_dir)
+    blueprint = replay_blueprint(gt_entities, [p.name for p in model_profiles],
+                                 labels=labels is not None)
     rec, tmp, server = open_stream(sink, name, blueprint)
     pipeline = Pipeline(config, profile, runner, model_profiles)
     expected = max(1, index.counts.get(index.choice.rgb, 0) // every)
@@ -186,6 +225,8 @@ def run_replay(
                     log_static(rec, frame.camera, _recorded_path(index), bool(gt_entities))
                     if runner is not None:
                         log_model_static(rec, runner.class_names)
+                    if labels is not None:
+                        log_labels_static(rec, labels.min_confidence, labels.min_iou)
                     static_done = True
                 result = pipeline.process(frame)
                 if frame.T_world_base is not None:
@@ -193,6 +234,8 @@ def run_replay(
                 while past and past[0][0] < frame.stamp_ns - past_ns:
                     past.popleft()
                 log_frame(rec, result, np.array([p for _, p in past]), config.viz)
+                if labels is not None:
+                    labels.log(rec, result, config.viz.jpeg_quality)
                 _log_skips(rec, source, bar)
                 if frame.index % FLUSH_EVERY_FRAMES == FLUSH_EVERY_FRAMES - 1:
                     rec.flush()

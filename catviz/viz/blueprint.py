@@ -32,15 +32,33 @@ def _spine_views(ground_truth_entities: list[str]) -> tuple[rrb.Container, rrb.C
             contents=[f"{paths.WORLD}/**", f"{paths.CAMERA}/**",
                       f"- {paths.CAMERA_TRAJECTORY}/**"],
         ),
-        rrb.TimeSeriesView(name="Health", origin="health"),
+        rrb.TimeSeriesView(name="Health", origin="health",
+                           contents=["$origin/**", "- $origin/labels/**"]),
         rrb.TextLogView(name="Log", origin=paths.LOG),
         row_shares=[3, 2, 1],
     )
     return left, right
 
 
+def _labels_row(with_ground_truth: bool) -> rrb.Container:
+    """The label over the RGB, the ground truth beside it, and the label health."""
+    views = [rrb.Spatial2DView(
+        name="label (green), proposal (orange), path", origin=paths.LABELS,
+        contents=["$origin/rgb", "$origin/proposal", "$origin/mask", "$origin/trajectory/**"],
+    )]
+    if with_ground_truth:
+        views.append(rrb.Spatial2DView(name="ground truth (blue)", origin=paths.LABELS,
+                                       contents=["$origin/rgb", "$origin/ground_truth"]))
+    views.append(rrb.Vertical(
+        rrb.TimeSeriesView(name="label health", origin="health/labels"),
+        rrb.TextLogView(name="flagged frames", origin=paths.LOG),
+    ))
+    return rrb.Horizontal(*views, name="labels")
+
+
 def replay_blueprint(ground_truth_entities: list[str] | None = None,
-                     model_profiles: list[str] | None = None) -> rrb.Blueprint:
+                     model_profiles: list[str] | None = None,
+                     labels: bool = False) -> rrb.Blueprint:
     """The default layout.
 
     Without a model: camera with the projected path, depth and ground truth on the left;
@@ -49,6 +67,11 @@ def replay_blueprint(ground_truth_entities: list[str] | None = None,
     the spine's views in tabs below, all on one timeline.
     """
     left, right = _spine_views(ground_truth_entities or [])
+    if labels and not model_profiles:
+        return rrb.Blueprint(
+            rrb.Vertical(_labels_row(bool(ground_truth_entities)),
+                         rrb.Horizontal(left, right, column_shares=[3, 2]), row_shares=[1, 1]),
+            collapse_panels=True)
     if not model_profiles:
         return rrb.Blueprint(rrb.Horizontal(left, right, column_shares=[3, 2]),
                              collapse_panels=True)
@@ -71,6 +94,7 @@ def replay_blueprint(ground_truth_entities: list[str] | None = None,
     top = rrb.Horizontal(*profile_views, rrb.Vertical(*side), name="profiles")
     bottom = rrb.Tabs(
         rrb.Horizontal(left, right, name="camera, depth, 3D"),
+        *([_labels_row(bool(ground_truth_entities))] if labels else []),
         rrb.Horizontal(*modulated, name="modulated maps"),
         rrb.TimeSeriesView(name="stage timings (ms)", origin=paths.METRICS_TIMING),
     )

@@ -30,3 +30,8 @@ TRAVERSABLE_CLASSES = (
 )
 
 SEMANTIC_CLASSES = tuple((c.id, c.name, (*c.color, 255)) for c in GT_CLASSES)
+
+# Label masks (SegmentationImage ids): 0 transparent, 1 the mask.
+LABEL_CLASSES = ((0, "none", (0, 0, 0, 0)), (1, "label", (40, 230, 120, 120)))
+PROPOSAL_CLASSES = ((0, "none", (0, 0, 0, 0)), (1, "proposal", (255, 170, 40, 110)))
+GT_LABEL_CLASSES = ((0, "none", (0, 0, 0, 0)), (1, "ground truth", (40, 90, 230, 150)))

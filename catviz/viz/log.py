@@ -306,3 +306,62 @@ def log_frame(rec: rr.RecordingStream, result: FrameResult, past: np.ndarray,
     log_warnings(rec, frame)
     if config.points:
         log_points(rec, frame, config)
+
+
+# ---------------------------------------------------------------------------- labels
+
+
+def log_labels_static(rec: rr.RecordingStream, min_confidence: float, min_iou: float) -> None:
+    """Mask colours and the series styles of the label health plots."""
+    rec.log(paths.LABELS_MASK, _annotation(colors.LABEL_CLASSES), static=True)
+    rec.log(paths.LABELS_PROPOSAL, _annotation(colors.PROPOSAL_CLASSES), static=True)
+    rec.log(paths.LABELS_GT, _annotation(colors.GT_LABEL_CLASSES), static=True)
+    for entity, name in (
+        (paths.HEALTH_CONFIDENCE, "confidence"),
+        (paths.HEALTH_CONFIDENCE_MIN, f"confidence threshold ({min_confidence:g})"),
+        (paths.HEALTH_IOU, "IoU with the propagated previous mask"),
+        (paths.HEALTH_IOU_MIN, f"IoU threshold ({min_iou:g})"),
+        (paths.HEALTH_FLAGGED, "flagged for review (1/0)"),
+        (paths.HEALTH_GT_IOU, "label IoU against ground truth"),
+    ):
+        rec.log(entity, rr.SeriesLines(names=[name]), static=True)
+
+
+def log_labels(rec: rr.RecordingStream, frame: Frame, image: rr.EncodedImage | rr.Image,
+               labels, traj: ProjectedTrajectory | None, gt_mask: np.ndarray | None,
+               min_confidence: float, min_iou: float) -> float | None:
+    """One frame's label decision: masks over the RGB, health series, a warning if flagged.
+
+    ``labels`` is a :class:`catviz.labels.storage.FrameLabels` or None (frame not labelled).
+    Returns the label's IoU against ``gt_mask`` when both exist.
+    """
+    rec.log(paths.LABELS_RGB, image)
+    log_projected_path(rec, traj, f"{paths.LABELS_TRAJECTORY}/path_visible",
+                       f"{paths.LABELS_TRAJECTORY}/path_occluded")
+    rec.log(paths.HEALTH_CONFIDENCE_MIN, rr.Scalars(min_confidence))
+    rec.log(paths.HEALTH_IOU_MIN, rr.Scalars(min_iou))
+    if gt_mask is not None:
+        rec.log(paths.LABELS_GT, rr.SegmentationImage(gt_mask.astype(np.uint8)))
+    if labels is None:
+        rec.log(paths.LOG, rr.TextLog(f"frame {frame.index}: no label for this frame",
+                                      level=rr.TextLogLevel.WARN))
+        return None
+    mask = labels.mask
+    rec.log(paths.LABELS_MASK, rr.SegmentationImage(mask.astype(np.uint8), draw_order=5.0))
+    rec.log(paths.LABELS_PROPOSAL,
+            rr.SegmentationImage(labels.proposal.astype(np.uint8), draw_order=4.0))
+    if labels.confidence is not None:
+        rec.log(paths.HEALTH_CONFIDENCE, rr.Scalars(labels.confidence))
+    if labels.iou is not None:
+        rec.log(paths.HEALTH_IOU, rr.Scalars(labels.iou))
+    rec.log(paths.HEALTH_FLAGGED, rr.Scalars(float(labels.flagged)))
+    if labels.flagged:
+        rec.log(paths.LOG, rr.TextLog(
+            f"frame {frame.index}: label flagged for review: {labels.reason} "
+            f"({labels.provenance})", level=rr.TextLogLevel.WARN))
+    if gt_mask is None or gt_mask.shape != mask.shape:
+        return None
+    union = np.logical_or(mask, gt_mask).sum()
+    iou = float(np.logical_and(mask, gt_mask).sum() / union) if union else 1.0
+    rec.log(paths.HEALTH_GT_IOU, rr.Scalars(iou))
+    return iou

@@ -78,3 +78,18 @@ def compare(a: str, b: str) -> str:
 def compare_pairs(names: list[str]) -> list[tuple[str, str]]:
     """Pairs shown as differences: the first profile against each other one."""
     return [(names[0], other) for other in names[1:]]
+
+
+# ---- labels (issue: trajectory-grounded labels with propagation health)
+LABELS = "labels"
+LABELS_RGB = "labels/rgb"
+LABELS_TRAJECTORY = "labels/trajectory"  # the path the label was seeded from
+LABELS_PROPOSAL = "labels/proposal"  # the machine's mask
+LABELS_MASK = "labels/mask"  # the mask to train on (human when refined)
+LABELS_GT = "labels/ground_truth"  # catworld: GT traversable mask of the labelled profile
+HEALTH_CONFIDENCE = "health/labels/confidence"
+HEALTH_CONFIDENCE_MIN = "health/labels/confidence_threshold"
+HEALTH_IOU = "health/labels/temporal_iou"
+HEALTH_IOU_MIN = "health/labels/iou_threshold"
+HEALTH_FLAGGED = "health/labels/flagged"
+HEALTH_GT_IOU = "health/labels/iou_vs_ground_truth"
