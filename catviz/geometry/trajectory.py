@@ -117,20 +117,16 @@ Roi = tuple[slice, slice]
 EMPTY_ROI: Roi = (slice(0, 0), slice(0, 0))
 
 
-def _render_ribbon(
+Polygon = tuple[np.ndarray, float]  # (K, 2) pixel vertices, mean optical-frame z (m)
+
+
+def _ribbon_polygons(
     camera: CameraModel, centre_cam: np.ndarray, left_cam: np.ndarray, half_width: float,
     near: float,
-) -> tuple[np.ndarray, Roi]:
-    """Z-buffer of the ribbon inside its bounding box ``roi`` of the image.
-
-    Returns (zbuf, roi): zbuf has the shape of the box and holds the optical-frame z of
-    each covered pixel, inf elsewhere. Each quad between consecutive centre points is
-    filled with its mean depth; quads are drawn far to near so the nearer surface wins
-    where the path folds over itself. Per-pixel work stays inside the box: the ribbon
-    usually covers a small part of the image.
-    """
+) -> list[Polygon]:
+    """The quads between consecutive centre points, projected, clipped at the near plane."""
     if len(centre_cam) < 2:
-        return np.zeros((0, 0), np.float32), EMPTY_ROI
+        return []
     L = centre_cam + half_width * left_cam
     R = centre_cam - half_width * left_cam
     quads = np.stack([L[:-1], R[:-1], R[1:], L[1:]], axis=1)  # (N-1, 4, 3)
@@ -138,7 +134,7 @@ def _render_ribbon(
     whole = in_front.all(axis=1)
     # Quads wholly in front are projected in one call; the few crossing the near plane
     # are clipped one by one.
-    polys: list[tuple[np.ndarray, float]] = []
+    polys: list[Polygon] = []
     if whole.any():
         uv = project_points(camera, quads[whole].reshape(-1, 3)).reshape(-1, 4, 2)
         polys.extend(zip(uv, quads[whole, :, 2].mean(axis=1), strict=True))
@@ -148,24 +144,43 @@ def _render_ribbon(
             polys.append((project_points(camera, clipped), float(clipped[:, 2].mean())))
     # Projections can blow up far outside the image (points near the near plane, strong
     # distortion); such polygons are dropped rather than overflow OpenCV's fixed point.
-    polys = [(uv, z) for uv, z in polys if np.isfinite(uv).all() and np.abs(uv).max() < 1e5]
+    return [(uv, z) for uv, z in polys if np.isfinite(uv).all() and np.abs(uv).max() < 1e5]
+
+
+def _fixed_point(uv: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """Vertices for cv2 with 4 fractional bits, which keeps thin far quads from vanishing."""
+    return np.round((uv - offset) * 16).astype(np.int32).reshape(-1, 1, 2)
+
+
+def _zbuffer(polys: list[Polygon], width: int, height: int) -> tuple[np.ndarray, Roi]:
+    """Z-buffer of the polygons inside their bounding box ``roi`` of the image.
+
+    Returns (zbuf, roi): zbuf has the shape of the box and holds the z of each covered
+    pixel, inf elsewhere. Polygons are drawn far to near so the nearer surface wins where
+    the path folds over itself. Per-pixel work stays inside the box: the ribbon usually
+    covers a small part of the image.
+    """
     if not polys:
         return np.zeros((0, 0), np.float32), EMPTY_ROI
     every = np.concatenate([uv for uv, _ in polys])
-    x0, y0 = np.clip(np.floor(every.min(axis=0)).astype(int) - 1, 0,
-                     [camera.width, camera.height])
-    x1, y1 = np.clip(np.ceil(every.max(axis=0)).astype(int) + 2, 0,
-                     [camera.width, camera.height])
+    x0, y0 = np.clip(np.floor(every.min(axis=0)).astype(int) - 1, 0, [width, height])
+    x1, y1 = np.clip(np.ceil(every.max(axis=0)).astype(int) + 2, 0, [width, height])
     if x1 <= x0 or y1 <= y0:  # every polygon lies outside the image
         return np.zeros((0, 0), np.float32), EMPTY_ROI
     zbuf = np.full((y1 - y0, x1 - x0), np.inf, np.float32)
     offset = np.array([x0, y0])
-    polys.sort(key=lambda p: -p[1])
-    for uv, z in polys:
-        # Fixed-point vertices (4 fractional bits) keep thin far quads from vanishing.
-        pts = np.round((uv - offset) * 16).astype(np.int32).reshape(-1, 1, 2)
-        cv2.fillPoly(zbuf, [pts], z, lineType=cv2.LINE_8, shift=4)
+    for uv, z in sorted(polys, key=lambda p: -p[1]):
+        cv2.fillPoly(zbuf, [_fixed_point(uv, offset)], z, lineType=cv2.LINE_8, shift=4)
     return zbuf, (slice(y0, y1), slice(x0, x1))
+
+
+def _coverage(polys: list[Polygon], width: int, height: int) -> np.ndarray:
+    """(H, W) bool: pixels inside any polygon (one OpenCV call: no depth order needed)."""
+    mask = np.zeros((height, width), np.uint8)
+    if polys:
+        cv2.fillPoly(mask, [_fixed_point(uv, np.zeros(2)) for uv, _ in polys], 1,
+                     lineType=cv2.LINE_8, shift=4)
+    return mask.view(bool)
 
 
 def _occluded(depth: np.ndarray | None, z_expected: np.ndarray, test: OcclusionTest) -> np.ndarray:
@@ -231,14 +246,19 @@ def project_trajectory(
     else:
         path_occ = np.zeros(len(uv), bool)
 
-    # (b) ribbon and (c) buffered ribbon
-    z_ribbon, roi = _render_ribbon(camera, centre_cam, left_cam, footprint.width_m / 2,
-                                   test.near_m)
-    shape = (camera.height, camera.width)
-    ribbon, ribbon_occluded = _split_by_occlusion(depth, z_ribbon, roi, shape, test)
+    # (c) the buffered ribbon is depth-tested once; (b) the footprint ribbon inside it
+    # reuses that test, since both follow the same quads at the same depths.
     half_wide = footprint.width_m / 2 + footprint.safety_buffer_m
-    z_wide, roi_wide = _render_ribbon(camera, centre_cam, left_cam, half_wide, test.near_m)
-    buffered, _ = _split_by_occlusion(depth, z_wide, roi_wide, shape, test)
+    wide = _ribbon_polygons(camera, centre_cam, left_cam, half_wide, test.near_m)
+    zbuf, roi = _zbuffer(wide, camera.width, camera.height)
+    buffered, occluded = _split_by_occlusion(depth, zbuf, roi, (camera.height, camera.width),
+                                             test)
+    narrow = _coverage(
+        _ribbon_polygons(camera, centre_cam, left_cam, footprint.width_m / 2, test.near_m),
+        camera.width, camera.height,
+    )
+    ribbon = narrow & buffered
+    ribbon_occluded = narrow & occluded
 
     return ProjectedTrajectory(
         ground_world=centre_w,
