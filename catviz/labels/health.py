@@ -12,8 +12,9 @@ A frame is *flagged* for human review when either falls below its threshold; the
 names which and by how much. The labelling loop then starts a new proposal from the
 frame's trajectory, so one bad frame does not poison the frames after it.
 
-Defaults (chosen on the catworld *training* runs, never the held-out ones):
-``min_confidence`` 0.6 and ``min_iou`` 0.75. A fresh proposal (first frame, after a
+Defaults: ``min_confidence`` 0.6 and ``min_iou`` 0.75, set by hand on the training run
+forest-trail_wheeled (confidence median 0.94, 5th percentile 0.22; IoU median 0.98, 5th
+percentile 0.74), never on the held-out runs. A fresh proposal (first frame, after a
 flag, or after a human mask) has neither number and is never flagged by them. A frame
 whose trajectory seeds are empty is flagged ``no trajectory seeds``.
 """
