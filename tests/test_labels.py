@@ -211,3 +211,33 @@ def test_user_errors_are_catviz_errors(tmp_path: Path) -> None:
         load_labels(tmp_path)
     with pytest.raises(CatvizError, match=r"no review\.json"):
         import_review(tmp_path, tmp_path)
+
+
+def test_commands_run_under_typer(tmp_path: Path) -> None:
+    import typer
+    from typer.testing import CliRunner
+
+    from catviz.labels.commands import label_command, review_export_command, review_import_command
+
+    app = typer.Typer()
+    app.command("label")(label_command)
+    review = typer.Typer()
+    review.command("export")(review_export_command)
+    review.command("import")(review_import_command)
+    app.add_typer(review, name="review")
+    bag = tmp_path / "flat"
+    write_flat_bag(bag, n_frames=4)
+    runner = CliRunner()
+    lab, rev = str(tmp_path / "l"), str(tmp_path / "r")
+    res = runner.invoke(app, ["label", str(bag), "--out", lab, "--min-iou", "0.999"])
+    assert res.exit_code == 0, res.output
+    def said(r) -> str:  # rich wraps long lines
+        return " ".join(r.output.split())
+
+    assert "4 frames" in said(res) and "flagged" in said(res)
+    res = runner.invoke(app, ["review", "export", lab, "--out", rev])
+    assert res.exit_code == 0 and "flagged frames exported" in said(res)
+    res = runner.invoke(app, ["review", "import", rev, "--into", lab])
+    assert res.exit_code == 0 and "0 human masks imported" in said(res)
+    res = runner.invoke(app, ["label", str(bag), "--out", lab, "--min-iou", "2"])
+    assert isinstance(res.exception, CatvizError)
