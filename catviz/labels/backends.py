@@ -103,6 +103,7 @@ class ClassicParams:
     # The warped previous mask is probable foreground after eroding it by this much
     # (its border is where flow errors and real changes are).
     prior_erode_px: int = 2
+    seed: int = 0  # OpenCV RNG seed for GrabCut's k-means GMM init: same input, same mask
 
 
 class ClassicBackend:
@@ -133,6 +134,7 @@ class ClassicBackend:
         bgd = np.zeros((1, 65), np.float64)
         fgd = np.zeros((1, 65), np.float64)
         bgr = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)
+        cv2.setRNGSeed(self.params.seed)
         try:
             cv2.grabCut(bgr, gc, None, bgd, fgd, self.params.iterations, cv2.GC_INIT_WITH_MASK)
         except cv2.error:
