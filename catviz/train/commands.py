@@ -1,0 +1,255 @@
+"""``catviz train``: train a CAT checkpoint from recordings and their labels.
+
+Register with ``app.command("train")(train_command)``. Examples::
+
+    catviz train --recordings recordings/ --labels labels/ --out model/my-cat
+    catviz train --recordings recordings/ --labels labels/ --out model/my-cat --pretrain-lite
+    catviz train ... --resume                       # continue after the last saved epoch
+    torchrun --nproc-per-node 2 $(which catviz) train ...   # DistributedDataParallel
+
+The frozen encoder and segmenter (and the decoder's dims) come from ``--init`` (default
+the shipped ``model/cat-lite``; a DINOv3/CLIPSeg checkpoint works the same way); the
+decoder and prototypes start from a seeded random init. ``--pretrain-lite`` first trains
+a fresh lite encoder and lite segmenter on the recordings' ``/gt/semantic`` (catworld).
+Held-out recordings (``catviz.synth.TEST_SPLIT``) are never trained on.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Annotated, Any
+
+import torch
+import typer
+
+from catviz.cat.checkpoint import save_pretrained
+from catviz.cat.inference import CATRunner
+from catviz.cat.model import CATModel, count_trainable_parameters
+from catviz.errors import CatvizError
+from catviz.profiles import DEFAULT_PROFILES_PATH, MODEL_DIR, load_profiles
+from catviz.train.dataset import (
+    find_recordings,
+    labels_reader,
+    load_recording,
+    split_frames,
+)
+from catviz.train.loop import TrainConfig, TrainData, train
+from catviz.train.losses import LossConfig
+from catviz.train.pretrain import (
+    PretrainConfig,
+    load_semantic_frames,
+    pretrain_lite,
+    semantic_miou,
+)
+
+DEFAULT_INIT = MODEL_DIR / "cat-lite"
+
+
+def default_cache_dir() -> Path:
+    """``$XDG_CACHE_HOME/catviz/features`` (``~/.cache/catviz/features``)."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "catviz" / "features"
+
+
+@dataclass
+class RunConfig:
+    """One training run: data, model source, hyperparameters and where things go.
+
+    run_dir: curves (``curves.csv``, ``steps.csv``) and the resumable state
+    (``train_state/``); defaults to ``out``. every: keep every N-th frame (neighbouring
+    frames at 10 Hz are near duplicates). pretrain: run the lite pretraining first.
+    """
+
+    recordings: Path
+    out: Path
+    labels: Path | None = None
+    init: Path = DEFAULT_INIT
+    profiles_file: Path = DEFAULT_PROFILES_PATH
+    run_dir: Path | None = None
+    cache_dir: Path | None = field(default_factory=default_cache_dir)
+    every: int = 2
+    val_fraction: float = 0.3
+    pretrain: bool = False
+    pretrain_config: PretrainConfig = field(default_factory=PretrainConfig)
+    train_config: TrainConfig = field(default_factory=TrainConfig)
+    resume: bool = False
+    progress: bool = True
+    threads: int | None = None
+
+
+def _git_commit() -> str | None:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                              cwd=Path(__file__).parent, timeout=5).stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def _init_distributed() -> bool:
+    """Initialise the process group when launched by torchrun (WORLD_SIZE > 1)."""
+    import torch.distributed as dist
+
+    if int(os.environ.get("WORLD_SIZE", "1")) <= 1 or dist.is_initialized():
+        return False
+    dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    return True
+
+
+def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
+    """Everything ``catviz train`` does; returns the provenance written to the checkpoint."""
+    import torch.distributed as dist
+
+    t_start = time.perf_counter()
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    started_dist = _init_distributed()
+    rank = dist.get_rank() if dist.is_initialized() else 0
+    say = log if rank == 0 else (lambda s: None)
+    try:
+        profiles = load_profiles(cfg.profiles_file)
+        paths = find_recordings(cfg.recordings)
+        say(f"training recordings: {', '.join(p.name for p in paths)}")
+        runner = CATRunner.from_checkpoint(cfg.init)
+        enc, seg = runner.encoder, runner.segmenter
+        cat_cfg = runner.model.config.with_profiles(profiles)
+        provenance: dict[str, Any] = {"trained": True, "commit": _git_commit(),
+                                      "command": " ".join(sys.argv), "init": str(cfg.init)}
+        if cfg.pretrain:
+            if dist.is_initialized():
+                raise CatvizError("--pretrain-lite runs in one process; pretrain first, then "
+                                  "launch torchrun with --init on its checkpoint")
+            if enc.config.kind != "lite" or seg.config.kind != "lite":
+                raise CatvizError(f"--pretrain-lite needs a lite --init checkpoint; {cfg.init}"
+                                  " uses pretrained foundation models")
+            vf = cfg.val_fraction
+
+            def is_train(name: str, i: int, n: int) -> bool:
+                return i >= math.ceil(n * vf)  # the same split as split_frames
+
+            frames = load_semantic_frames(paths, profiles, enc.config, cfg.every, is_train)
+            val = load_semantic_frames(paths, profiles, enc.config, cfg.every,
+                                       lambda name, i, n: not is_train(name, i, n))
+            say(f"pretraining the lite encoder + segmenter on {len(frames)} frames "
+                f"({len(val)} validation)")
+            pre = pretrain_lite(frames, enc.config, seg.config, cfg.pretrain_config, val,
+                                log=say)
+            enc, seg = pre.encoder, pre.segmenter
+            provenance["pretrain"] = {"config": cfg.pretrain_config.to_dict(),
+                                      "frames": len(frames), "seconds": round(pre.seconds, 1),
+                                      "history": pre.history,
+                                      "val": semantic_miou(seg, val)}
+        reader = labels_reader(cfg.labels)
+        recs = [load_recording(p, profiles=profiles, encoder=enc, segmenter=seg,
+                               cache_dir=cfg.cache_dir, out_size=cat_cfg.out_size,
+                               dense_reader=reader, every=cfg.every, log=say) for p in paths]
+        train_refs, val_refs = split_frames(recs, cfg.val_fraction)
+        data = TrainData(recs, train_refs, val_refs)
+        dense = {r.name: r.dense_source for r in recs}
+        n_fallback = sum(d["buffered-trajectory"] for d in dense.values())
+        if n_fallback:
+            say(f"note: {n_fallback} frames have no dense label; their buffered trajectory "
+                "is the dense mask" + ("" if cfg.labels else " (no --labels given)"))
+        torch.manual_seed(cfg.train_config.seed)
+        model = CATModel(cat_cfg)
+        say(f"{len(train_refs)} training / {len(val_refs)} validation frames, profiles "
+            f"{', '.join(cat_cfg.profile_names)} (with recordings: "
+            f"{', '.join(sorted(data.robots))}); {count_trainable_parameters(model):,} "
+            "trainable parameters")
+        run_dir = cfg.run_dir or cfg.out
+        result = train(model, data, cfg.train_config, run_dir, resume=cfg.resume,
+                       progress=cfg.progress, log=say)
+        provenance.update({
+            "data": {"recordings": [r.name for r in recs], "robots": {r.name: r.robot
+                                                                      for r in recs},
+                     "every": cfg.every, "val_fraction": cfg.val_fraction,
+                     "train_frames": len(train_refs), "val_frames": len(val_refs),
+                     "dense_masks": dense, "labels": str(cfg.labels) if cfg.labels else None},
+            "train": {"config": cfg.train_config.to_dict(), "steps": result.steps,
+                      "seconds": round(result.seconds, 1),
+                      "final": result.history["epochs"][-1] if result.history["epochs"]
+                      else {}},
+            "seconds_total": round(time.perf_counter() - t_start, 1),
+        })
+        if rank == 0:
+            save_pretrained(cfg.out, result.model, enc.config, seg.config, encoder=enc,
+                            segmenter=seg, class_names=runner.class_names,
+                            provenance=provenance)
+            say(f"wrote {cfg.out} in {time.perf_counter() - t_start:.0f} s")
+        return provenance
+    finally:
+        if started_dist:
+            dist.destroy_process_group()
+
+
+def train_command(
+    recordings: Annotated[Path, typer.Option(
+        "--recordings", help="A recording or a folder of recordings (ROS 2 bag folders, "
+                             ".bag files). Held-out test runs inside are skipped.")],
+    out: Annotated[Path, typer.Option(
+        "--out", help="Checkpoint folder to write (config.json + model.safetensors).")],
+    labels: Annotated[Path | None, typer.Option(
+        "--labels", help="Labels root with one `catviz label` folder per recording "
+                         "(labels/<recording>/). Frames without a label use their "
+                         "safety-buffered trajectory as the dense mask.")] = None,
+    init: Annotated[Path, typer.Option(
+        "--init", help="Checkpoint giving the frozen encoder + segmenter and the decoder "
+                       "dims (the decoder itself starts from a seeded random init).")
+    ] = DEFAULT_INIT,
+    pretrain_lite: Annotated[bool, typer.Option(
+        "--pretrain-lite", help="First train a fresh lite encoder and lite segmenter on the "
+                                "recordings' /gt/semantic (catworld).")] = False,
+    epochs: Annotated[int, typer.Option("--epochs", help="Decoder epochs.")] = 6,
+    batch_size: Annotated[int, typer.Option(
+        "--batch-size", help="Frames per global batch (each decoded for every profile).")
+    ] = 4,
+    lr: Annotated[float, typer.Option("--lr", help="AdamW learning rate.")] = 3e-4,
+    weight_decay: Annotated[float, typer.Option(
+        "--weight-decay", help="AdamW weight decay.")] = 1e-2,
+    pretrain_epochs: Annotated[int, typer.Option(
+        "--pretrain-epochs", help="Epochs of --pretrain-lite.")] = PretrainConfig.epochs,
+    seed: Annotated[int, typer.Option("--seed", help="Seed: the same seed, data and "
+                                                     "machine reproduce a run.")] = 0,
+    every: Annotated[int, typer.Option(
+        "--every", help="Keep every N-th frame of each recording.")] = 2,
+    val_fraction: Annotated[float, typer.Option(
+        "--val-fraction", help="Last share of each recording used for validation.")] = 0.3,
+    profiles_file: Annotated[Path, typer.Option(
+        "--profiles-file", help="Robot profiles (traversability vectors).")
+    ] = DEFAULT_PROFILES_PATH,
+    cache_dir: Annotated[Path | None, typer.Option(
+        "--cache-dir", help="Feature cache (default ~/.cache/catviz/features).")] = None,
+    run_dir: Annotated[Path | None, typer.Option(
+        "--run-dir", help="Curves (curves.csv, steps.csv) and resumable state; default "
+                          "--out.")] = None,
+    resume: Annotated[bool, typer.Option(
+        "--resume", help="Continue from the state saved after the last finished epoch.")
+    ] = False,
+    threads: Annotated[int | None, typer.Option(
+        "--threads", help="torch CPU threads (default: torch's choice).")] = None,
+    progress: Annotated[bool, typer.Option(
+        "--progress/--no-progress", help="Show a progress bar.")] = True,
+) -> None:
+    """Train a CAT checkpoint: InfoNCE against per-robot prototypes (paper III-C)."""
+    train_cfg = TrainConfig(epochs=epochs, batch_size=batch_size, lr=lr,
+                            weight_decay=weight_decay, seed=seed, loss=LossConfig())
+    cfg = RunConfig(recordings=recordings, out=out, labels=labels, init=init,
+                    profiles_file=profiles_file, run_dir=run_dir,
+                    cache_dir=cache_dir or default_cache_dir(), every=every,
+                    val_fraction=val_fraction, pretrain=pretrain_lite,
+                    pretrain_config=replace(PretrainConfig(), epochs=pretrain_epochs,
+                                            seed=seed),
+                    train_config=train_cfg, resume=resume, progress=progress,
+                    threads=threads)
+    run_training(cfg)
+
+
+def describe(cfg: RunConfig) -> str:
+    """The run's configuration as JSON (for logs and the model card)."""
+    return json.dumps(asdict(cfg), default=str, indent=2)

@@ -1,0 +1,352 @@
+"""Training data: frozen features cached on disk, label masks in the model frame.
+
+The encoder and the segmenter are frozen, so their outputs are computed ONCE per frame
+and cached in ``<cache>/<encoder key>/<recording key>.safetensors`` (never a pickle):
+
+- ``f_vis`` (N, h, w, 2d) float32: concat(F_rgb, F_depth), exactly ``encoder.encode``;
+- ``semantic`` (N, C, s, s) float32: softmax over the prompts at the segmenter's native
+  output resolution (56 x 56 for the lite segmenter; at most the model's 224). The
+  antialiased resize to 224 happens when a batch is built, as ``probs_from_logits`` does
+  at inference, so training sees exactly what inference computes;
+- ``stamp_ns`` and ``frame_index`` (N,) int64: which frames these are.
+
+The encoder key hashes the encoder and segmenter configs and (lite) weights, so a
+retrained lite encoder never reads stale features; the recording key is the folder name
+plus a digest of its file names and sizes.
+
+Label masks are not cached (projecting the trajectory takes ~1 s per 120 frames): the
+trajectory ribbon and its safety-buffered widening come from :class:`catviz.pipeline.
+Pipeline`, the dense mask from the labels folder (``classic`` backend) or, when a
+recording has no labels, from the buffered trajectory (counted and reported). All
+masks are resized (nearest) from the camera image to the model's square frame, the same
+squash the encoder applies.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+from safetensors.torch import load_file, save_file
+
+from catviz.config import ReplayConfig
+from catviz.errors import CatvizError
+from catviz.io.sync import Frame, FrameSource
+from catviz.perception.encoders import prepare_rgbd_pair, resize_square
+from catviz.pipeline import Pipeline
+from catviz.profiles import RobotProfile
+from catviz.synth import TEST_SPLIT
+
+CACHE_VERSION = 1
+BAG_SUFFIXES = (".bag", ".mcap", ".db3")
+GT_SEMANTIC = "/gt/semantic"
+GT_TRAVERSABLE = "/gt/traversable/"
+
+
+# ----------------------------------------------------------------------------- discovery
+
+def find_recordings(root: str | Path, *, allow_test: bool = False) -> list[Path]:
+    """Recordings under ``root``: ROS 2 bag folders (metadata.yaml) and ROS 1 ``.bag`` files.
+
+    ``root`` itself may be one recording. Held-out runs (``catviz.synth.TEST_SPLIT``) are
+    left out unless ``allow_test`` (evaluation only): training on them would leak the test
+    split.
+    """
+    root = Path(root)
+    if not root.exists():
+        raise CatvizError(f"recordings not found: {root} (pass --recordings FOLDER)")
+
+    def is_recording(p: Path) -> bool:
+        return (p.is_dir() and (p / "metadata.yaml").is_file()) or \
+            (p.is_file() and p.suffix == ".bag")
+
+    found = [root] if is_recording(root) else sorted(p for p in root.iterdir()
+                                                    if is_recording(p))
+    if not found:
+        raise CatvizError(f"{root}: no recordings (ROS 2 bag folders or .bag files) inside")
+    if not allow_test:
+        found = [p for p in found if p.stem not in TEST_SPLIT and p.name not in TEST_SPLIT]
+        if not found:
+            raise CatvizError(f"{root}: only held-out test recordings ({', '.join(TEST_SPLIT)})"
+                              "; they are never trained on")
+    return found
+
+
+def recording_key(path: Path) -> str:
+    """Folder/file name + a digest of its files' names and sizes (stable across copies)."""
+    files = sorted(path.rglob("*")) if path.is_dir() else [path]
+    h = hashlib.sha256()
+    for f in files:
+        if f.is_file():
+            h.update(f"{f.relative_to(path.parent)}:{f.stat().st_size};".encode())
+    return f"{path.stem}-{h.hexdigest()[:10]}"
+
+
+def encoder_key(encoder: torch.nn.Module, segmenter: torch.nn.Module) -> str:
+    """Digest of the encoder and segmenter configs and weights (16 hex chars)."""
+    h = hashlib.sha256(f"v{CACHE_VERSION}".encode())
+    for module in (encoder, segmenter):
+        h.update(json.dumps(asdict(module.config), sort_keys=True).encode())  # type: ignore[arg-type]
+        if getattr(module.config, "kind", "") == "lite":
+            for k, v in sorted(module.state_dict().items()):
+                h.update(k.encode())
+                h.update(v.detach().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()[:16]
+
+
+def robot_of(source: FrameSource, path: Path, profiles: dict[str, RobotProfile]) -> str:
+    """The recording's robot profile: catworld metadata, else the ``_<robot>`` name suffix."""
+    meta = source.index.metadata or {}
+    robot = meta.get("robot")
+    if robot is None:
+        tail = path.stem.rsplit("_", 1)[-1]
+        robot = tail if tail in profiles else None
+    if robot not in profiles:
+        raise CatvizError(f"{path}: cannot tell which robot recorded it (no catworld metadata,"
+                          f" name not ending in _<profile>); known: {', '.join(profiles)}")
+    return str(robot)
+
+
+# ----------------------------------------------------------------------------- io helpers
+
+def atomic_save_safetensors(tensors: dict[str, torch.Tensor], path: Path,
+                            metadata: dict[str, str] | None = None) -> None:
+    """Write a safetensors file so that a reader never sees a half-written one."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    os.close(fd)
+    try:
+        save_file({k: v.contiguous() for k, v in tensors.items()}, tmp, metadata=metadata)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def to_model_frame(mask: np.ndarray, size: int) -> np.ndarray:
+    """(H, W) bool/uint8 camera-image mask -> (size, size) bool, nearest (the squash)."""
+    m = np.ascontiguousarray(mask).astype(np.uint8)
+    return cv2.resize(m, (size, size), interpolation=cv2.INTER_NEAREST).astype(bool)
+
+
+# ----------------------------------------------------------------------------- data
+
+@dataclass
+class RecordingData:
+    """Everything the trainer needs from one recording, N frames, model frame S x S.
+
+    f_vis (N, h, w, 2d) float32; semantic (N, C, s, s) float32 softmax (native size);
+    traj / buffered / dense (N, S, S) bool; gt_traversable: profile -> (N, S, S) bool
+    (catworld only); gt_semantic (N, S, S) uint8 class ids or None. dense_source says
+    where the dense masks came from ("labels" or "buffered-trajectory" per frame count).
+    """
+
+    name: str
+    path: Path
+    robot: str
+    frame_index: np.ndarray
+    stamp_ns: np.ndarray
+    f_vis: torch.Tensor
+    semantic: torch.Tensor
+    traj: torch.Tensor
+    buffered: torch.Tensor
+    dense: torch.Tensor
+    gt_traversable: dict[str, torch.Tensor] = field(default_factory=dict)
+    gt_semantic: torch.Tensor | None = None
+    dense_source: dict[str, int] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.frame_index)
+
+
+#: (recording name, frames) -> dense masks (N, H, W) bool in the camera image, or None
+#: per frame where no label exists. See :func:`labels_reader`.
+DenseReader = Callable[[str, Sequence[Frame]], list[np.ndarray | None]]
+
+
+def labels_reader(labels_root: Path | None) -> DenseReader | None:
+    """A reader of dense positive masks from ``labels_root/<recording>/``, or None.
+
+    Uses :mod:`catviz.labels` (the ``classic``/``grounded-sam2`` backends' PNG + index
+    storage) when it is installed; frames are matched by stamp.
+    """
+    if labels_root is None:
+        return None
+    root = Path(labels_root)
+    if not root.is_dir():
+        raise CatvizError(f"labels folder not found: {root} (run `catviz label` first, or "
+                          "leave out --labels to train on trajectory masks only)")
+    from catviz.train.labels_io import read_dense_masks
+
+    def read(name: str, frames: Sequence[Frame]) -> list[np.ndarray | None]:
+        folder = root / name
+        if not folder.is_dir():
+            return [None] * len(frames)
+        return read_dense_masks(folder, [f.stamp_ns for f in frames],
+                                [(f.height, f.width) for f in frames])
+
+    return read
+
+
+@torch.no_grad()
+def compute_features(frames: Sequence[Frame], encoder: torch.nn.Module,
+                     segmenter: torch.nn.Module, batch: int = 8
+                     ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Frozen features of frames: (N, h, w, 2d) F_vis and (N, C, s, s) softmax S.
+
+    Batches the encoder (RGB and depth of each frame, as ``encode`` does) and the
+    segmenter's logits; eval mode, so BatchNorm uses running statistics and batching
+    does not change the values.
+    """
+    encoder.eval()
+    segmenter.eval()
+    p = next(encoder.parameters())
+    feats, sems = [], []
+    for i in range(0, len(frames), batch):
+        chunk = frames[i:i + batch]
+        pairs = []
+        for f in chunk:
+            depth = f.depth if f.depth is not None else \
+                np.full((f.height, f.width), np.nan, np.float32)
+            pairs.append(prepare_rgbd_pair(f.rgb, depth, encoder.config))  # type: ignore[arg-type]
+        pixels = torch.cat(pairs).to(p.device, p.dtype)  # (2B, 3, S, S): rgb, depth, ...
+        out = encoder(pixels)  # (2B, h, w, d)
+        feats.append(torch.cat([out[0::2], out[1::2]], dim=-1).float().cpu())
+        for f in chunk:
+            s = segmenter.config.image_size  # type: ignore[attr-defined]
+            from catviz.perception.encoders import _to_chw_float, imagenet_normalize
+            px = imagenet_normalize(resize_square(_to_chw_float(f.rgb), s)[None])
+            logits = segmenter.logits(px.to(p.device, p.dtype)).float()  # (C, s', s')
+            probs = torch.softmax(logits, dim=0)
+            out_size = segmenter.config.out_size  # type: ignore[attr-defined]
+            if probs.shape[-1] > out_size:  # CLIPSeg: store at the model size, not 352
+                probs = resize_square(probs[None], out_size)[0]
+            sems.append(probs.cpu())
+    return torch.cat(feats), torch.stack(sems)
+
+
+def semantic_to_model(semantic: torch.Tensor, size: int) -> torch.Tensor:
+    """(B, C, s, s) cached softmax -> (B, C, size, size), the inference resize."""
+    return resize_square(semantic, size)
+
+
+def load_recording(path: Path, *, profiles: dict[str, RobotProfile], encoder: torch.nn.Module,
+                   segmenter: torch.nn.Module, cache_dir: Path | None, out_size: int,
+                   dense_reader: DenseReader | None = None, every: int = 1,
+                   log: Callable[[str], None] = lambda s: None) -> RecordingData:
+    """Read one recording into :class:`RecordingData`, using/creating the feature cache."""
+    config = ReplayConfig()
+    probe = FrameSource(path, config, next(iter(profiles.values())))
+    robot = robot_of(probe, path, profiles)
+    source = FrameSource(path, config, profiles[robot], every=every)
+    pipe = Pipeline(config, profiles[robot])
+    frames: list[Frame] = []
+    traj, buffered, gt_sem = [], [], []
+    gt_trav: dict[str, list[np.ndarray]] = {}
+    for frame in source:
+        tr = pipe.process(frame).trajectory
+        empty = np.zeros((frame.height, frame.width), bool)
+        traj.append(to_model_frame(tr.ribbon if tr is not None else empty, out_size))
+        buffered.append(to_model_frame(tr.buffered if tr is not None else empty, out_size))
+        gt = frame.ground_truth
+        if GT_SEMANTIC in gt:
+            gt_sem.append(cv2.resize(gt[GT_SEMANTIC], (out_size, out_size),
+                                     interpolation=cv2.INTER_NEAREST))
+        for topic, img in gt.items():
+            if topic.startswith(GT_TRAVERSABLE):
+                gt_trav.setdefault(topic[len(GT_TRAVERSABLE):], []).append(
+                    to_model_frame(img > 127, out_size))
+        frames.append(frame)
+    if not frames:
+        raise CatvizError(f"{path}: no frames with images")
+    n = len(frames)
+    stamps = np.array([f.stamp_ns for f in frames], np.int64)
+    index = np.array([f.index for f in frames], np.int64)
+
+    f_vis = semantic = None
+    cache_file = None
+    if cache_dir is not None:
+        cache_file = Path(cache_dir) / encoder_key(encoder, segmenter) / \
+            f"{recording_key(path)}-every{every}.safetensors"
+        if cache_file.is_file():
+            cached = load_file(str(cache_file))
+            if np.array_equal(cached["stamp_ns"].numpy(), stamps):
+                f_vis, semantic = cached["f_vis"], cached["semantic"]
+                log(f"{path.name}: {n} frames of features from the cache")
+    if f_vis is None or semantic is None:
+        f_vis, semantic = compute_features(frames, encoder, segmenter)
+        log(f"{path.name}: computed features of {n} frames")
+        if cache_file is not None:
+            atomic_save_safetensors(
+                {"f_vis": f_vis, "semantic": semantic, "stamp_ns": torch.from_numpy(stamps),
+                 "frame_index": torch.from_numpy(index)}, cache_file,
+                metadata={"recording": path.name, "cache_version": str(CACHE_VERSION)})
+
+    dense_masks: list[np.ndarray | None] = dense_reader(path.stem, frames) if dense_reader \
+        else [None] * n
+    dense, source_count = [], {"labels": 0, "buffered-trajectory": 0}
+    for m, b in zip(dense_masks, buffered, strict=True):
+        if m is None:
+            dense.append(b)  # no label for this frame: the buffered trajectory stands in
+            source_count["buffered-trajectory"] += 1
+        else:
+            dense.append(to_model_frame(m, out_size))
+            source_count["labels"] += 1
+
+    def stack(masks: list[np.ndarray]) -> torch.Tensor:
+        return torch.from_numpy(np.stack(masks))
+
+    return RecordingData(
+        name=path.stem, path=path, robot=robot, frame_index=index, stamp_ns=stamps,
+        f_vis=f_vis, semantic=semantic, traj=stack(traj), buffered=stack(buffered),
+        dense=stack(dense), gt_traversable={k: stack(v) for k, v in gt_trav.items()
+                                            if len(v) == n},
+        gt_semantic=stack(gt_sem) if len(gt_sem) == n else None, dense_source=source_count)
+
+
+# ----------------------------------------------------------------------------- splitting
+
+@dataclass
+class FrameRef:
+    """One frame of the training set: recording number and position in it; uid is the
+    frame's stable id used to seed its pixel sampling."""
+
+    recording: int
+    position: int
+    uid: int
+
+
+def split_frames(recordings: Sequence[RecordingData], val_fraction: float
+                 ) -> tuple[list[FrameRef], list[FrameRef]]:
+    """Train/validation split: the FIRST ``val_fraction`` of each recording is validation.
+
+    A contiguous block, not a random subset: neighbouring frames at 10 Hz are nearly the
+    same image, so a random split would validate on the training frames' twins. The
+    first block rather than the last because a recording's last seconds have a shrinking
+    (finally empty) future trajectory: the end has no positives to validate against.
+    Training frames with neither a trajectory nor a dense mask are left out: they have no
+    positives, so they could only move BatchNorm statistics.
+    """
+    if not 0.0 <= val_fraction < 1.0:
+        raise CatvizError(f"val_fraction {val_fraction} must be in [0, 1)")
+    train, val = [], []
+    uid = 0
+    for i, rec in enumerate(recordings):
+        n_val = math.ceil(len(rec) * val_fraction)
+        has_positives = (rec.traj.flatten(1).any(1) | rec.dense.flatten(1).any(1)).tolist()
+        for j in range(len(rec)):
+            if j < n_val:
+                val.append(FrameRef(i, j, uid))
+            elif has_positives[j]:
+                train.append(FrameRef(i, j, uid))
+            uid += 1
+    return train, val

@@ -1,0 +1,521 @@
+"""The CAT decoder training loop (paper Sec. III-C, IV-A, Table I).
+
+All profiles are trained jointly: every frame of a batch goes through the decoder once
+for every profile the model knows (one batched pass, shared BatchNorm statistics). A
+profile with recordings in the training set learns from its own frames; a profile with
+none (``differential`` and ``atv`` on catworld) enters only through its traversability
+vector: it takes the trajectory and dense masks of every frame, and its vector demotes
+what it cannot cross (suitability < 0.4), so its positives are "the ground other robots
+drove on that its vector allows". Without that its prototype would never move from its
+random start.
+
+Determinism: the frame order of epoch e is a permutation seeded by (seed, e) and the
+pixel sample of a frame by (seed, e, frame, profile, term) (see
+:mod:`catviz.train.losses`), so a fixed seed reproduces a run, and a run resumed from the
+state saved after epoch e continues exactly as the uninterrupted one.
+
+Multi-GPU / multi-process: launched by ``torchrun``, each rank takes every W-th frame of
+the global batch; BatchNorm statistics are all-reduced (:class:`DistBatchNorm2d`, which
+also works on the CPU with gloo, unlike ``torch.nn.SyncBatchNorm``), negatives are
+all-gathered and the loss is normalised by the global counts, so a W-process run gives
+the same updates as one process with the same global batch (tested with gloo, 2 ranks).
+
+Outputs in ``out/``: ``curves.csv`` (one row per epoch: train and validation losses and
+metrics), ``steps.csv`` (one row per step), both rewritten atomically; ``train_state/``
+(weights, optimizer and history after the last finished epoch, for ``--resume``); and
+the final checkpoint ``config.json`` + ``model.safetensors``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import tempfile
+import time
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.distributed as dist
+import torch.nn.functional as F
+from safetensors.torch import load_file
+from torch import nn
+
+from catviz.cat.model import CATModel
+from catviz.errors import CatvizError
+from catviz.train.dataset import (
+    FrameRef,
+    RecordingData,
+    atomic_save_safetensors,
+    semantic_to_model,
+)
+from catviz.train.losses import (
+    TERMS,
+    Collective,
+    FrameMasks,
+    LossConfig,
+    Samples,
+    cat_loss,
+    ema_update,
+    plan_frame,
+    sample_seed,
+    suitability,
+)
+from catviz.train.metrics import auroc, mean_inside, nanmean
+
+STATE_DIR = "train_state"
+VAL_EPOCH = 1_000_000  # the sampling "epoch" of validation: the same pixels every epoch
+
+
+@dataclass
+class TrainConfig:
+    """Decoder training hyperparameters (Table I unless noted).
+
+    batch_size: frames per global batch (each frame is decoded for every profile, so a
+        step decodes batch_size x R maps; the paper's 128 does not fit a 2-core CPU).
+    epochs: passes over the training frames.
+    val_every: validate after every n-th epoch (and always after the last).
+    max_steps: stop after this many steps in total (tests; None = all epochs).
+    adam_eps: AdamW's epsilon (PyTorch default). Biases that feed a BatchNorm have a zero
+        true gradient; Adam turns their rounding noise into steps of about ``lr``, which
+        is harmless but not reproducible across different reduction orders.
+    """
+
+    epochs: int = 6
+    batch_size: int = 4
+    lr: float = 3e-4
+    weight_decay: float = 1e-2
+    seed: int = 0
+    val_every: int = 1
+    max_steps: int | None = None
+    adam_eps: float = 1e-8
+    loss: LossConfig = field(default_factory=LossConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+# ----------------------------------------------------------------------------- batch norm
+
+class DistBatchNorm2d(nn.BatchNorm2d):
+    """BatchNorm2d whose training statistics are those of the GLOBAL batch.
+
+    Sums and sums of squares are all-reduced with autograd
+    (``torch.distributed.nn.functional.all_reduce``), so the backward pass matches too.
+    Works with gloo on the CPU, which ``nn.SyncBatchNorm`` refuses. One process, or eval
+    mode: the same formulas without communication (the one-process run uses this same
+    module, so both runs do identical arithmetic). State dict keys equal BatchNorm2d's.
+    ``process_group``: the group to reduce over (None: one process).
+    """
+
+    process_group: Any = None
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.training:
+            return super().forward(x)
+        c = x.shape[1]
+        n_local = x.numel() // c
+        stats = torch.cat([x.sum(dim=(0, 2, 3)), (x * x).sum(dim=(0, 2, 3)),
+                           x.new_full((1,), float(n_local))])
+        if self.process_group is not None:
+            from torch.distributed.nn.functional import all_reduce
+            with warnings.catch_warnings():  # deprecated, but the autograd-aware one on gloo
+                warnings.simplefilter("ignore", FutureWarning)
+                stats = all_reduce(stats, group=self.process_group)
+        n = stats[-1]
+        mean = stats[:c] / n
+        var = (stats[c:2 * c] / n - mean * mean).clamp_min(0.0)
+        if self.track_running_stats:
+            with torch.no_grad():
+                m = self.momentum if self.momentum is not None else 0.1
+                self.running_mean.mul_(1 - m).add_(m * mean.detach())
+                unbiased = var.detach() * (n.detach() / (n.detach() - 1).clamp_min(1))
+                self.running_var.mul_(1 - m).add_(m * unbiased)
+                self.num_batches_tracked.add_(1)
+        y = (x - mean[None, :, None, None]) * torch.rsqrt(var + self.eps)[None, :, None, None]
+        if self.affine:
+            y = y * self.weight[None, :, None, None] + self.bias[None, :, None, None]
+        return y
+
+
+def use_dist_batchnorm(module: nn.Module, group: Any = None) -> nn.Module:
+    """Replace every BatchNorm2d in ``module`` by :class:`DistBatchNorm2d` (same state),
+    reducing over ``group`` (None: one process)."""
+    for name, child in module.named_children():
+        if isinstance(child, DistBatchNorm2d):
+            child.process_group = group
+        elif type(child) is nn.BatchNorm2d:
+            new = DistBatchNorm2d(child.num_features, child.eps, child.momentum,
+                                  child.affine, child.track_running_stats)
+            new.load_state_dict(child.state_dict())
+            new.process_group = group
+            setattr(module, name, new)
+        else:
+            use_dist_batchnorm(child, group)
+    return module
+
+
+# ----------------------------------------------------------------------------- data
+
+@dataclass
+class TrainData:
+    """The recordings and the train/validation frame lists."""
+
+    recordings: list[RecordingData]
+    train: list[FrameRef]
+    val: list[FrameRef]
+
+    @property
+    def robots(self) -> set[str]:
+        """Profiles that have recordings among the TRAINING frames."""
+        return {self.recordings[f.recording].robot for f in self.train}
+
+
+def profile_masks(rec: RecordingData, pos: int, profile: str, robots: set[str]
+                  ) -> FrameMasks | None:
+    """The masks profile ``profile`` learns from in this frame, or None.
+
+    Its own recordings' frames: their masks. A profile without any recordings: every
+    frame's masks (its vector demotes the rest). Otherwise (another robot's frame): none.
+    """
+    if profile == rec.robot or profile not in robots:
+        return FrameMasks(rec.traj[pos], rec.buffered[pos], rec.dense[pos])
+    return None
+
+
+def build_batch(data: TrainData, refs: Sequence[FrameRef], out_size: int
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+    """F_vis (B, h, w, 2d) and S (B, C, N, N) at the model's resolution N for ``refs``."""
+    f_vis = torch.stack([data.recordings[r.recording].f_vis[r.position] for r in refs])
+    sem = torch.stack([data.recordings[r.recording].semantic[r.position] for r in refs])
+    return f_vis, semantic_to_model(sem, out_size)
+
+
+def plan_batch(data: TrainData, refs: Sequence[FrameRef], suit: torch.Tensor,
+               profile_names: Sequence[str], cfg: LossConfig, seed: int, epoch: int,
+               global_batch: int) -> dict[tuple[int, str], Samples]:
+    """Pixel samples of the local frames for every (profile, term); suit (B, R, N, N)."""
+    robots = data.robots
+    acc: dict[tuple[int, str], list[list[torch.Tensor]]] = {
+        (r, t): [[], [], [], []] for r in range(len(profile_names)) for t in TERMS}
+    demoted = dict.fromkeys(acc, 0)
+    for b, ref in enumerate(refs):
+        rec = data.recordings[ref.recording]
+        for r, name in enumerate(profile_names):
+            masks = profile_masks(rec, ref.position, name, robots)
+            if masks is None:
+                continue
+            seeds = (sample_seed(seed, epoch, ref.uid, r, 0),
+                     sample_seed(seed, epoch, ref.uid, r, 1))
+            drawn = plan_frame(masks, suit[b, r], cfg, global_batch, seeds)
+            for term, (pos, neg, n_dem) in drawn.items():
+                lists = acc[(r, term)]
+                lists[0].append(torch.full_like(pos, b))
+                lists[1].append(pos)
+                lists[2].append(torch.full_like(neg, b))
+                lists[3].append(neg)
+                demoted[(r, term)] += n_dem
+
+    def cat(xs: list[torch.Tensor]) -> torch.Tensor:
+        return torch.cat(xs) if xs else torch.empty(0, dtype=torch.long)
+
+    return {k: Samples(cat(v[0]), cat(v[1]), cat(v[2]), cat(v[3]), demoted[k])
+            for k, v in acc.items()}
+
+
+def epoch_order(n: int, seed: int, epoch: int) -> list[int]:
+    """The seeded frame order of one epoch."""
+    g = torch.Generator().manual_seed(sample_seed(seed, epoch, 0, 0, 7))
+    return torch.randperm(n, generator=g).tolist()
+
+
+# ----------------------------------------------------------------------------- io
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write a text file via a temporary file + rename (readers never see half a file)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    """All rows (union of keys as columns, in first-seen order), atomically."""
+    cols: list[str] = []
+    for row in rows:
+        cols += [k for k in row if k not in cols]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=cols)
+    w.writeheader()
+    for row in rows:
+        w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+    atomic_write_text(path, buf.getvalue())
+
+
+def save_state(folder: Path, model: CATModel, opt: torch.optim.Optimizer, epoch: int,
+               step: int, history: dict[str, list[dict[str, Any]]], config: TrainConfig
+               ) -> None:
+    """Everything needed to resume after ``epoch``: weights, AdamW moments, curves."""
+    tensors = {f"model.{k}": v.detach().cpu().clone() for k, v in model.state_dict().items()}
+    sd = opt.state_dict()
+    for pid, st in sd["state"].items():
+        for k, v in st.items():
+            tensors[f"opt.{pid}.{k}"] = torch.as_tensor(v).detach().cpu().clone().reshape(-1)
+    atomic_save_safetensors(tensors, folder / "state.safetensors")
+    meta = {"epoch": epoch, "step": step, "param_groups": sd["param_groups"],
+            "history": history, "config": config.to_dict()}
+    atomic_write_text(folder / "state.json", json.dumps(meta))
+
+
+def load_state(folder: Path, model: CATModel, opt: torch.optim.Optimizer
+               ) -> tuple[int, int, dict[str, list[dict[str, Any]]]]:
+    """Restore a :func:`save_state` folder; returns (finished epoch, step, history)."""
+    meta_path, weights = folder / "state.json", folder / "state.safetensors"
+    if not meta_path.is_file() or not weights.is_file():
+        raise CatvizError(f"{folder}: no training state to resume from (state.json + "
+                          "state.safetensors); leave out --resume to start afresh")
+    meta = json.loads(meta_path.read_text())
+    tensors = load_file(str(weights))
+    state = {k[len("model."):]: v for k, v in tensors.items() if k.startswith("model.")}
+    model.load_state_dict(state, strict=True)
+    opt_state: dict[int, dict[str, torch.Tensor]] = {}
+    params = [p for g in opt.param_groups for p in g["params"]]
+    for k, v in tensors.items():
+        if k.startswith("opt."):
+            _, pid, name = k.split(".", 2)
+            shape = params[int(pid)].shape if name != "step" else ()
+            opt_state.setdefault(int(pid), {})[name] = v.reshape(shape)
+    opt.load_state_dict({"state": opt_state, "param_groups": meta["param_groups"]})
+    return int(meta["epoch"]), int(meta["step"]), meta["history"]
+
+
+# ----------------------------------------------------------------------------- validation
+
+@torch.no_grad()
+def validate(model: CATModel, data: TrainData, refs: Sequence[FrameRef], cfg: TrainConfig,
+             batch_size: int = 4) -> dict[str, float]:
+    """Validation loss and per-profile metrics on ``refs`` (eval mode, one process).
+
+    - ``val_loss``: the training objective with a fixed pixel sample;
+    - ``<p>/mean_trav``, ``<p>/path_auroc``: (T+1)/2 inside the safety-buffered
+      trajectory, and path-vs-rest AUROC, for each profile on its own frames;
+    - ``<p>/gt_auroc``: AUROC of T_r against the ground-truth traversable mask of
+      profile p (catworld), over all frames.
+    Per-frame values, averaged over frames.
+    """
+    if not refs:
+        return {}
+    model.eval()
+    names = model.config.profile_names
+    idx = torch.arange(len(names))
+    out_size = model.config.out_size
+    losses, weights = [], []
+    per: dict[str, list[float]] = {}
+    for i in range(0, len(refs), batch_size):
+        chunk = refs[i:i + batch_size]
+        f_vis, sem = build_batch(data, chunk, out_size)
+        out = model(f_vis, sem.permute(0, 2, 3, 1), idx)
+        suit = suitability(sem, model.traversability)
+        samples = plan_batch(data, chunk, suit, names, cfg.loss, cfg.seed, VAL_EPOCH,
+                             len(chunk))
+        res = cat_loss(out.features, profile_prototypes(model), samples, cfg.loss, names)
+        n_pos = sum(c for k, c in res.counts.items())
+        if n_pos:  # a batch without positives has no loss to report
+            losses.append(res.parts["total"])
+            weights.append(n_pos)
+        scores = ((out.scores + 1) / 2).numpy()  # (B, R, N, N)
+        for b, ref in enumerate(chunk):
+            rec = data.recordings[ref.recording]
+            for r, name in enumerate(names):
+                if name == rec.robot:
+                    m = rec.buffered[ref.position].numpy()
+                    per.setdefault(f"{name}/mean_trav", []).append(mean_inside(scores[b, r], m))
+                    per.setdefault(f"{name}/path_auroc", []).append(auroc(scores[b, r], m))
+                gt = rec.gt_traversable.get(name)
+                if gt is not None:
+                    per.setdefault(f"{name}/gt_auroc", []).append(
+                        auroc(scores[b, r], gt[ref.position].numpy()))
+    metrics = {"val_loss": float(np.average(losses, weights=weights)) if losses else math.nan}
+    metrics.update({k: nanmean(v) for k, v in sorted(per.items())})
+    return metrics
+
+
+# ----------------------------------------------------------------------------- training
+
+@dataclass
+class TrainResult:
+    """What a run did: the trained model, the curves and the timing."""
+
+    model: CATModel
+    history: dict[str, list[dict[str, Any]]]
+    steps: int
+    seconds: float
+
+
+def _rank() -> int:
+    return dist.get_rank() if dist.is_available() and dist.is_initialized() else 0
+
+
+def train(model: CATModel, data: TrainData, cfg: TrainConfig, out: Path | None = None, *,
+          resume: bool = False, progress: bool = True,
+          log: Callable[[str], None] = print) -> TrainResult:
+    """Train ``model`` (decoder + fusion; prototypes by EMA) on ``data``.
+
+    ``out``: where curves and the resumable state go (None: nowhere, tests). In a
+    ``torchrun`` launch (process group initialised by the caller) each rank trains on its
+    shard; only rank 0 writes files and validates.
+    """
+    col = Collective.current()
+    rank = _rank()
+    if cfg.batch_size % col.world_size:
+        raise CatvizError(f"--batch-size {cfg.batch_size} must be a multiple of the "
+                          f"{col.world_size} processes")
+    if len(data.train) < cfg.batch_size:
+        raise CatvizError(f"{len(data.train)} training frames, fewer than one batch of "
+                          f"{cfg.batch_size}; lower --batch-size or add recordings")
+    if model.config.prototype == "multiple":
+        raise CatvizError("training the 'multiple' prototype ablation is not implemented "
+                          "(its score is a max over k prototypes); use per-robot or shared")
+    torch.manual_seed(cfg.seed)
+    # BN statistics on a group of their own too (see Collective.group)
+    bn_group = dist.new_group() if col.world_size > 1 else None
+    use_dist_batchnorm(model, bn_group)
+    model.train()
+    names = model.config.profile_names
+    idx = torch.arange(len(names))
+    out_size = model.config.out_size
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay,
+                            eps=cfg.adam_eps)
+    history: dict[str, list[dict[str, Any]]] = {"epochs": [], "steps": []}
+    start_epoch, step = 0, 0
+    state_dir = out / STATE_DIR if out is not None else None
+    if resume:
+        if state_dir is None:
+            raise CatvizError("resume needs an output folder")
+        start_epoch, step, history = load_state(state_dir, model, opt)
+        start_epoch += 1
+        if rank == 0:
+            log(f"resumed after epoch {start_epoch} (step {step})")
+    net: nn.Module = model
+    if col.world_size > 1:
+        from torch.nn.parallel import DistributedDataParallel as DDP
+        # Buffers (prototypes, BN statistics) get identical updates on every rank.
+        with warnings.catch_warnings():  # its replacement would sync buffers at init
+            warnings.simplefilter("ignore", FutureWarning)
+            net = DDP(model, broadcast_buffers=False)
+    steps_per_epoch = len(data.train) // cfg.batch_size  # drop_last: equal shards
+    t0 = time.perf_counter()
+    bar = _progress(progress and rank == 0)
+    task = bar.add_task("train", total=(cfg.epochs - start_epoch) * steps_per_epoch,
+                        loss=math.nan) if bar else None
+    try:
+        for epoch in range(start_epoch, cfg.epochs):
+            model.train()
+            order = epoch_order(len(data.train), cfg.seed, epoch)
+            sums: dict[str, float] = {}
+            n_steps = 0
+            for s in range(steps_per_epoch):
+                if cfg.max_steps is not None and step >= cfg.max_steps:
+                    break
+                batch = [data.train[i] for i in order[s * cfg.batch_size:(s + 1) * cfg.batch_size]]
+                local = batch[rank::col.world_size]
+                f_vis, sem = build_batch(data, local, out_size)
+                res = train_step(net, model, opt, data, local, f_vis, sem, idx, cfg, epoch,
+                                 col)
+                step += 1
+                n_steps += 1
+                for k, v in res.parts.items():
+                    sums[k] = sums.get(k, 0.0) + v
+                history["steps"].append({"step": step, "epoch": epoch, **res.parts})
+                if bar is not None and task is not None:
+                    bar.update(task, advance=1, loss=res.parts["total"])
+            row: dict[str, Any] = {"epoch": epoch, "step": step,
+                                   "seconds": round(time.perf_counter() - t0, 1)}
+            row.update({f"train_{k}": v / max(n_steps, 1) for k, v in sums.items()
+                        if "/" not in k})
+            last = epoch == cfg.epochs - 1 or (cfg.max_steps is not None
+                                                and step >= cfg.max_steps)
+            if rank == 0 and ((epoch + 1) % cfg.val_every == 0 or last):
+                row.update(validate(model, data, data.val, cfg))
+                model.train()
+            history["epochs"].append(row)
+            if rank == 0:
+                log(f"epoch {epoch}: " + ", ".join(
+                    f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
+                    for k, v in row.items() if k != "epoch"))
+                if out is not None and state_dir is not None:
+                    write_csv(out / "curves.csv", history["epochs"])
+                    write_csv(out / "steps.csv", history["steps"])
+                    save_state(state_dir, model, opt, epoch, step, history, cfg)
+            if col.world_size > 1:
+                dist.barrier()
+            if last:
+                break
+    finally:
+        if bar is not None:
+            bar.stop()
+    model.eval()
+    return TrainResult(model=model, history=history, steps=step,
+                       seconds=time.perf_counter() - t0)
+
+
+def train_step(net: nn.Module, model: CATModel, opt: torch.optim.Optimizer, data: TrainData,
+               refs: Sequence[FrameRef], f_vis: torch.Tensor, sem: torch.Tensor,
+               idx: torch.Tensor, cfg: TrainConfig, epoch: int, col: Collective):
+    """One optimisation step on the local frames; returns the :class:`LossOutput`.
+
+    Loss with the current prototypes, AdamW step, then the prototype EMA with this
+    step's positive features.
+    """
+    names = model.config.profile_names
+    out = net(f_vis, sem.permute(0, 2, 3, 1), idx)
+    suit = suitability(sem, model.traversability)
+    samples = plan_batch(data, refs, suit, names, cfg.loss, cfg.seed, epoch,
+                         cfg.batch_size)
+    res = cat_loss(out.features, profile_prototypes(model), samples, cfg.loss, names, col)
+    opt.zero_grad(set_to_none=True)
+    res.loss.backward()
+    opt.step()
+    ema_update(model, res.positives, col)
+    return res
+
+
+def _progress(enabled: bool):
+    """A rich progress bar (or None): steps, loss, elapsed and remaining time."""
+    if not enabled:
+        return None
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+    bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                   TextColumn("loss {task.fields[loss]:.4f}"), TimeElapsedColumn(),
+                   TimeRemainingColumn())
+    bar.start()
+    return bar
+
+
+def profile_prototypes(model: CATModel) -> torch.Tensor:
+    """(R, D) the prototype each profile is scored against ("shared": the same row)."""
+    r = len(model.config.profile_names)
+    slots = torch.zeros(r, dtype=torch.long) if model.config.prototype == "shared" \
+        else torch.arange(r)
+    return model.prototypes[slots.to(model.prototypes.device), 0]
+
+
+def prototype_similarity(model: CATModel) -> torch.Tensor:
+    """(R, R) cosine similarities between the profiles' prototypes (a diagnostic)."""
+    z = F.normalize(profile_prototypes(model), dim=-1)
+    return z @ z.T

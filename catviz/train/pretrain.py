@@ -1,0 +1,244 @@
+"""Pretraining of the lite encoder and lite segmenter on catworld ground-truth semantics.
+
+The paper's encoder (DINOv3) and segmenter (CLIPSeg) are pretrained foundation models.
+Their offline stand-ins (:class:`~catviz.perception.encoders.LiteEncoder`,
+:class:`~catviz.perception.segmenter.LiteSegmenter`) start random, so before the CAT
+decoder is trained they learn from the ``/gt/semantic`` images of the TRAINING runs
+(never the held-out split), and are frozen afterwards like the foundation models:
+
+- **segmenter**: S from RGB. Per-pixel cross-entropy between its logits (bilinearly
+  upsampled from 56 x 56 to 224 x 224) and the ground-truth class of each pixel. ``sky``
+  and ``person`` are ignored: they are not terrain prompts, so, as with CLIPSeg, the
+  softmax over the 10 prompts has no right answer there.
+- **encoder**: a supervised patch objective. Two linear probes (one for the RGB
+  features, one for the depth features; discarded afterwards) predict each 16 x 16
+  patch's histogram of the 12 ground-truth classes (sky and person included) from the
+  14 x 14 grid; the loss is the soft-label cross-entropy. Both modalities pass through
+  the ONE shared encoder, in mixed batches as at inference, so the features become
+  linearly semantic (for RGB) and geometric (for depth) at patch level.
+
+Augmentation (both): horizontal flips and a colour gain in [0.45, 1.9] (catworld's
+exposure events span that range). AdamW with cosine decay; fixed seed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from catviz.config import ReplayConfig
+from catviz.io.sync import FrameSource
+from catviz.perception.encoders import (
+    EncoderConfig,
+    LiteEncoder,
+    _to_chw_float,
+    imagenet_normalize,
+    normalize_depth,
+    resize_square,
+)
+from catviz.perception.segmenter import LiteSegmenter, SegmenterConfig
+from catviz.profiles import RobotProfile
+from catviz.terrain import GT_CLASSES, NUM_TERRAIN_CLASSES
+from catviz.train.dataset import GT_SEMANTIC
+from catviz.train.metrics import nanmean
+
+NUM_GT = len(GT_CLASSES)  # 12: the terrain classes + sky + person
+IGNORE = 255
+
+
+@dataclass
+class PretrainConfig:
+    """Hyperparameters of the lite pretraining (chosen on the training runs only)."""
+
+    epochs: int = 12
+    batch_size: int = 16
+    lr: float = 2e-3
+    weight_decay: float = 1e-4
+    gain_range: tuple[float, float] = (0.45, 1.9)
+    seed: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass
+class SemanticFrames:
+    """Frames for pretraining, at the model input size S.
+
+    rgb (N, 3, S, S) uint8 (resized as the encoder resizes), depth (N, 1, S, S) float16
+    in [0, 1] (normalised as the encoder does), semantic (N, S, S) uint8 GT class ids.
+    """
+
+    rgb: torch.Tensor
+    depth: torch.Tensor
+    semantic: torch.Tensor
+    names: list[str]
+
+    def __len__(self) -> int:
+        return len(self.semantic)
+
+
+def load_semantic_frames(paths: Sequence[Path], profiles: dict[str, RobotProfile],
+                         enc_cfg: EncoderConfig, every: int = 1,
+                         keep: Callable[[str, int, int], bool] = lambda name, i, n: True
+                         ) -> SemanticFrames:
+    """RGB, depth and ``/gt/semantic`` of the frames ``keep(recording, i, n)`` selects."""
+    size = enc_cfg.image_size
+    rgbs, depths, sems, names = [], [], [], []
+    any_profile = next(iter(profiles.values()))
+    for path in paths:
+        frames = [f for f in FrameSource(path, ReplayConfig(), any_profile, every=every)
+                  if GT_SEMANTIC in f.ground_truth]
+        for i, f in enumerate(frames):
+            if not keep(path.stem, i, len(frames)):
+                continue
+            rgb = resize_square(_to_chw_float(f.rgb), size)
+            rgbs.append((rgb * 255).round().clamp(0, 255).to(torch.uint8))
+            depth = f.depth if f.depth is not None else \
+                np.full((f.height, f.width), np.nan, np.float32)
+            d = normalize_depth(depth, enc_cfg.depth_min_m, enc_cfg.depth_max_m)
+            depths.append(resize_square(d[None], size).to(torch.float16))
+            sems.append(torch.from_numpy(cv2.resize(f.ground_truth[GT_SEMANTIC], (size, size),
+                                                    interpolation=cv2.INTER_NEAREST)))
+            names.append(path.stem)
+    if not sems:
+        raise ValueError("no frames with /gt/semantic: pretraining needs catworld recordings")
+    return SemanticFrames(torch.stack(rgbs), torch.stack(depths), torch.stack(sems), names)
+
+
+def _inputs(frames: SemanticFrames, idx: torch.Tensor, gains: torch.Tensor | None,
+            flips: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Normalised rgb (B, 3, S, S), depth-as-3ch (B, 3, S, S) and GT (B, S, S) long."""
+    rgb = frames.rgb[idx].float() / 255.0
+    if gains is not None:
+        rgb = (rgb * gains[:, None, None, None]).clamp(0.0, 1.0)
+    depth = frames.depth[idx].float().expand(-1, 3, -1, -1)
+    sem = frames.semantic[idx].long()
+    if flips is not None and flips.any():
+        rgb[flips] = rgb[flips].flip(-1)
+        depth = depth.clone()
+        depth[flips] = depth[flips].flip(-1)
+        sem[flips] = sem[flips].flip(-1)
+    return imagenet_normalize(rgb), imagenet_normalize(depth), sem
+
+
+def segmenter_targets(sem: torch.Tensor) -> torch.Tensor:
+    """GT class ids (B, S, S) -> segmenter targets: terrain ids, sky/person -> IGNORE."""
+    return torch.where(sem < NUM_TERRAIN_CLASSES, sem, torch.full_like(sem, IGNORE))
+
+
+def patch_histograms(sem: torch.Tensor, patch: int = 16) -> torch.Tensor:
+    """GT ids (B, S, S) -> (B, S/patch, S/patch, 12) share of each GT class per patch."""
+    onehot = F.one_hot(sem.clamp(max=NUM_GT - 1), NUM_GT).permute(0, 3, 1, 2).float()
+    return F.avg_pool2d(onehot, patch).permute(0, 2, 3, 1)
+
+
+def segmenter_logits(seg: LiteSegmenter, pixels: torch.Tensor) -> torch.Tensor:
+    """Batched lite segmenter logits (B, C, s, s) (``seg.logits`` takes one image)."""
+    return seg.net(pixels)
+
+
+def semantic_miou(seg: LiteSegmenter, frames: SemanticFrames, batch: int = 16
+                  ) -> dict[str, float]:
+    """Segmenter argmax vs GT on terrain pixels: pixel accuracy and mean IoU over the
+    terrain classes present (eval mode, at the 224 model frame, as inference resizes)."""
+    seg.eval()
+    inter = np.zeros(NUM_TERRAIN_CLASSES)
+    union = np.zeros(NUM_TERRAIN_CLASSES)
+    correct = total = 0
+    with torch.no_grad():
+        for i in range(0, len(frames), batch):
+            idx = torch.arange(i, min(i + batch, len(frames)))
+            rgb, _, sem = _inputs(frames, idx, None, None)
+            probs = torch.softmax(segmenter_logits(seg, rgb), dim=1)
+            pred = resize_square(probs, sem.shape[-1]).argmax(dim=1)
+            valid = sem < NUM_TERRAIN_CLASSES
+            correct += int((pred[valid] == sem[valid]).sum())
+            total += int(valid.sum())
+            for c in range(NUM_TERRAIN_CLASSES):
+                p, g = (pred == c) & valid, sem == c
+                inter[c] += int((p & g).sum())
+                union[c] += int((p | g).sum())
+    ious = [inter[c] / union[c] if union[c] else math.nan for c in range(NUM_TERRAIN_CLASSES)]
+    return {"pixel_acc": correct / max(total, 1), "miou": nanmean(ious)}
+
+
+@dataclass
+class PretrainResult:
+    """The trained (frozen, eval) lite modules and their curves."""
+
+    encoder: LiteEncoder
+    segmenter: LiteSegmenter
+    history: list[dict[str, float]]
+    seconds: float
+
+
+def pretrain_lite(frames: SemanticFrames, enc_cfg: EncoderConfig, seg_cfg: SegmenterConfig,
+                  cfg: PretrainConfig, val: SemanticFrames | None = None,
+                  log: Callable[[str], None] = print) -> PretrainResult:
+    """Train a fresh lite encoder and lite segmenter jointly on ``frames``."""
+    torch.manual_seed(cfg.seed)
+    enc = LiteEncoder(enc_cfg)
+    seg = LiteSegmenter(seg_cfg)
+    probe_rgb = nn.Linear(enc.dim, NUM_GT)
+    probe_depth = nn.Linear(enc.dim, NUM_GT)
+    params = [*enc.parameters(), *seg.parameters(), *probe_rgb.parameters(),
+              *probe_depth.parameters()]
+    opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    steps_per_epoch = max(len(frames) // cfg.batch_size, 1)
+    total = cfg.epochs * steps_per_epoch
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda s: 0.5 * (1 + math.cos(math.pi * min(s, total) / total)))
+    gen = torch.Generator().manual_seed(cfg.seed)
+    history: list[dict[str, float]] = []
+    t0 = time.perf_counter()
+    for epoch in range(cfg.epochs):
+        enc.train()
+        seg.train()
+        order = torch.randperm(len(frames), generator=gen)
+        sums = {"seg_ce": 0.0, "probe_rgb": 0.0, "probe_depth": 0.0}
+        for s in range(steps_per_epoch):
+            idx = order[s * cfg.batch_size:(s + 1) * cfg.batch_size]
+            lo, hi = cfg.gain_range
+            # log-uniform gain: as likely to darken by x0.5 as to brighten by x2
+            gains = torch.exp(torch.empty(len(idx)).uniform_(math.log(lo), math.log(hi),
+                                                             generator=gen))
+            flips = torch.rand(len(idx), generator=gen) < 0.5
+            rgb, depth, sem = _inputs(frames, idx, gains, flips)
+            logits = F.interpolate(segmenter_logits(seg, rgb), size=sem.shape[-2:],
+                                   mode="bilinear", align_corners=False)
+            seg_ce = F.cross_entropy(logits, segmenter_targets(sem), ignore_index=IGNORE)
+            # one mixed batch through the shared encoder, as encode() does at inference
+            feats = enc(torch.cat([rgb, depth]))  # (2B, h, w, d)
+            hist = patch_histograms(sem)
+            b = len(idx)
+            l_rgb = -(hist * F.log_softmax(probe_rgb(feats[:b]), -1)).sum(-1).mean()
+            l_depth = -(hist * F.log_softmax(probe_depth(feats[b:]), -1)).sum(-1).mean()
+            loss = seg_ce + l_rgb + l_depth
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            sched.step()
+            sums["seg_ce"] += float(seg_ce)
+            sums["probe_rgb"] += float(l_rgb)
+            sums["probe_depth"] += float(l_depth)
+        row = {"epoch": epoch, **{k: v / steps_per_epoch for k, v in sums.items()},
+               "seconds": round(time.perf_counter() - t0, 1)}
+        if val is not None and (epoch == cfg.epochs - 1 or epoch % 4 == 3):
+            row.update({f"val_{k}": v for k, v in semantic_miou(seg, val).items()})
+        history.append(row)
+        log(f"pretrain epoch {epoch}: " + ", ".join(f"{k} {v:.4g}" for k, v in row.items()
+                                                     if k != "epoch"))
+    enc.eval().requires_grad_(False)
+    seg.eval().requires_grad_(False)
+    return PretrainResult(enc, seg, history, time.perf_counter() - t0)
