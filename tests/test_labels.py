@@ -47,6 +47,8 @@ def test_trajectory_seeded_masks_contain_the_seeds() -> None:
     assert step.mask[seeds.foreground].all()  # every seed pixel is in the mask
     assert not step.mask[seeds.background].any()
     assert step.mask.sum() > seeds.foreground.sum()  # and it grew beyond the ribbon
+    again = ClassicBackend().propose(LabelInput(0, frame.stamp_ns, frame.rgb, frame.depth, seeds))
+    assert np.array_equal(again.mask, step.mask)  # reproducible (seeded GrabCut init)
 
 
 def test_grabcut_grows_the_seed_to_its_region() -> None:
