@@ -10,7 +10,10 @@ traversable mask of that robot (``/gt/traversable/<robot>``):
 - false alarms: the share of frames flagged among the frames with IoU >= 0.5.
 
 The health thresholds are the defaults of :mod:`catviz.labels.health` (chosen on
-training runs). Run: ``python benchmarks/labels.py [--every N] [--out DIR]``.
+training runs). The last line repeats the totals over frames that have trajectory seeds
+only (frames without get an empty label, flagged as such).
+
+Run: ``python benchmarks/labels.py [--every N] [--out DIR]``.
 """
 
 from __future__ import annotations
@@ -34,8 +37,8 @@ from catviz.synth import BUNDLED_RUNS, TEST_SPLIT
 FAIL_IOU = 0.5
 
 
-def evaluate(run_name: str, out: Path, every: int) -> list[tuple[float, bool]]:
-    """(label IoU vs GT, flagged) per frame of one run."""
+def evaluate(run_name: str, out: Path, every: int) -> list[tuple[float, bool, bool]]:
+    """(label IoU vs GT, flagged, has trajectory seeds) per frame of one run."""
     run = next(r for r in BUNDLED_RUNS if r.name == run_name)
     profile = get_profile(run.robot)
     config = ReplayConfig(profile=run.robot)
@@ -50,13 +53,14 @@ def evaluate(run_name: str, out: Path, every: int) -> list[tuple[float, bool]]:
         lab = labels.get(frame.stamp_ns)
         if lab is None or gt_topic not in frame.ground_truth:
             continue
-        rows.append((mask_iou(lab.mask, frame.ground_truth[gt_topic] > 0), lab.flagged))
+        rows.append((mask_iou(lab.mask, frame.ground_truth[gt_topic] > 0), lab.flagged,
+                     lab.record.seed_px > 0))
     print(f"{run_name}: {s.computed} frames labelled in {dt:.1f} s "
           f"({1e3 * dt / max(s.computed, 1):.0f} ms/frame), {s.flagged} flagged")
     return rows
 
 
-def summarise(name: str, rows: list[tuple[float, bool]]) -> None:
+def summarise(name: str, rows: list[tuple[float, bool, bool]]) -> None:
     iou = np.array([r[0] for r in rows])
     flag = np.array([r[1] for r in rows])
     bad = iou < FAIL_IOU
@@ -81,7 +85,11 @@ def main() -> None:
         per_run = {name: evaluate(name, root / name, args.every) for name in TEST_SPLIT}
     for name, rows in per_run.items():
         summarise(name, rows)
-    summarise("all held-out", [r for rows in per_run.values() for r in rows])
+    every_row = [r for rows in per_run.values() for r in rows]
+    summarise("all held-out", every_row)
+    # Frames without any visible trajectory get an empty label and are flagged for that
+    # alone; without them the recall measures the health check proper.
+    summarise("all, with seeds only", [r for r in every_row if r[2]])
 
 
 if __name__ == "__main__":
