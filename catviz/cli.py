@@ -266,8 +266,10 @@ def _register_subcommands() -> None:
         review_import_command,
     )
     from catviz.synth.commands import synth_command
+    from catviz.train.commands import train_command
 
     app.command("synth")(synth_command)
+    app.command("train")(train_command)
     app.command("label")(label_command)
     review = typer.Typer(help="Send flagged label frames to a human and merge the edits back.",
                          no_args_is_help=True)
