@@ -1,0 +1,99 @@
+"""Reproduce the shipped ``model/cat-lite`` checkpoint with ONE command::
+
+    python -m catviz.train.reproduce --out model/cat-lite
+
+Steps (all on the catworld TRAINING runs; the held-out ``rocky-passage_*`` runs are
+touched only by the evaluation at the end):
+
+1. ``classic`` labels (GrabCut + optical flow, :mod:`catviz.labels`) of every training
+   run, every 2nd frame, into ``<work>/labels/`` (resumes if already there);
+2. a fresh untrained lite checkpoint (``catviz.cat.presets.lite_preset``) as ``--init``;
+3. :func:`catviz.train.commands.run_training` with ``--pretrain-lite``: lite encoder +
+   segmenter on ``/gt/semantic``, frozen features cached, then the CAT decoder with the
+   InfoNCE objective on trajectory + classic masks, 70/30 train/validation split;
+4. held-out evaluation (:mod:`catviz.train.evaluate`) on the test split, with its own
+   classic labels for the label-IoU line, written to ``<out>/heldout_metrics.json``;
+   curves are copied to ``<out>/curves.csv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import time
+from pathlib import Path
+
+import torch
+
+from catviz.cat.presets import lite_preset, save_untrained
+from catviz.config import ReplayConfig
+from catviz.profiles import load_profiles
+from catviz.synth import BUNDLED_RUNS, RECORDINGS_DIR
+from catviz.train.commands import RunConfig, run_training
+from catviz.train.evaluate import evaluate_recordings, markdown_table
+from catviz.train.loop import TrainConfig
+from catviz.train.pretrain import PretrainConfig
+
+EVERY = 2
+DECODER_EPOCHS = 6
+PRETRAIN_EPOCHS = 10
+SEED = 0
+
+
+def make_labels(runs, root: Path, every: int) -> float:
+    """Classic labels of ``runs`` into ``root/<run>/``; returns seconds."""
+    from catviz.labels.backends import make_backend
+    from catviz.labels.labeler import label_recording
+
+    t0 = time.perf_counter()
+    profiles = load_profiles()
+    for run in runs:
+        s = label_recording(run.path, root / run.name, make_backend("classic"),
+                            ReplayConfig(profile=run.robot), profiles[run.robot], every=every)
+        print(f"labels {run.name}: {s.frames} frames, {s.flagged} flagged, "
+              f"{s.seconds:.0f} s")
+    return time.perf_counter() - t0
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("model/cat-lite"))
+    ap.add_argument("--work", type=Path, default=Path("out/cat-lite-work"),
+                    help="labels, feature cache, curves and resumable state")
+    ap.add_argument("--epochs", type=int, default=DECODER_EPOCHS)
+    ap.add_argument("--pretrain-epochs", type=int, default=PRETRAIN_EPOCHS)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--no-progress", action="store_true")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    t0 = time.perf_counter()
+    work: Path = args.work
+    train_runs = [r for r in BUNDLED_RUNS if r.split == "train"]
+    test_runs = [r for r in BUNDLED_RUNS if r.split == "test"]
+    label_s = make_labels(train_runs, work / "labels", EVERY)
+    init = save_untrained(work / "init", lite_preset(), seed=SEED)
+    cfg = RunConfig(
+        recordings=RECORDINGS_DIR, out=args.out, labels=work / "labels", init=init,
+        run_dir=work / "run", cache_dir=work / "cache", every=EVERY, val_fraction=0.3,
+        pretrain=True, pretrain_config=PretrainConfig(epochs=args.pretrain_epochs, seed=SEED),
+        train_config=TrainConfig(epochs=args.epochs, batch_size=4, seed=SEED),
+        progress=not args.no_progress, threads=args.threads)
+    run_training(cfg)
+    train_s = time.perf_counter() - t0
+    # held-out: labels of the test runs are made only to score the label backend
+    test_label_s = make_labels(test_runs, work / "labels-test", EVERY)
+    metrics = evaluate_recordings(args.out, [r.path for r in test_runs], load_profiles(),
+                                  every=EVERY, labels_root=work / "labels-test")
+    metrics["timing_s"] = {"train_labels": round(label_s, 1),
+                           "labels_pretrain_decoder": round(train_s, 1),
+                           "test_labels": round(test_label_s, 1),
+                           "total": round(time.perf_counter() - t0, 1)}
+    (args.out / "heldout_metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    shutil.copy(work / "run" / "curves.csv", args.out / "curves.csv")
+    print(markdown_table(metrics, lite_preset().cat.profile_names))
+    print(f"total {time.perf_counter() - t0:.0f} s")
+
+
+if __name__ == "__main__":
+    main()

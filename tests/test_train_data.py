@@ -1,0 +1,98 @@
+"""Training data on a real bundled recording: feature cache keyed by recording, frame and
+encoder; dense masks from a labels folder; the held-out split is never listed; the
+command's options."""
+
+import numpy as np
+import pytest
+import torch
+import typer
+from safetensors.torch import load_file
+from typer.testing import CliRunner
+
+from catviz.cat.presets import lite_preset
+from catviz.errors import CatvizError
+from catviz.labels.storage import LabelRecord, LabelStore
+from catviz.perception.encoders import build_encoder
+from catviz.perception.segmenter import build_segmenter
+from catviz.profiles import load_profiles
+from catviz.synth import RECORDINGS_DIR, TEST_SPLIT
+from catviz.train.commands import train_command
+from catviz.train.dataset import encoder_key, find_recordings, load_recording, split_frames
+
+RUN = RECORDINGS_DIR / "stairs-plaza_legged"
+EVERY = 40  # 3 frames: enough to exercise every path, fast
+
+
+def lite_modules(seed: int):
+    torch.manual_seed(seed)
+    p = lite_preset()
+    return build_encoder(p.encoder), build_segmenter(p.segmenter)
+
+
+def test_held_out_runs_are_never_training_recordings():
+    names = [p.name for p in find_recordings(RECORDINGS_DIR)]
+    assert names and not set(names) & set(TEST_SPLIT)
+    assert len(find_recordings(RECORDINGS_DIR, allow_test=True)) == len(names) + len(TEST_SPLIT)
+    with pytest.raises(CatvizError, match="held-out"):
+        find_recordings(RECORDINGS_DIR / TEST_SPLIT[0])
+
+
+def test_feature_cache_and_labels(tmp_path):
+    profiles = load_profiles()
+    enc, seg = lite_modules(0)
+    logs: list[str] = []
+    kw = dict(profiles=profiles, cache_dir=tmp_path / "cache", out_size=224, every=EVERY,
+              log=logs.append)
+    first = load_recording(RUN, encoder=enc, segmenter=seg, **kw)
+    assert first.robot == "legged" and len(first) == 3
+    assert first.f_vis.shape == (3, 14, 14, 256) and first.semantic.shape == (3, 10, 56, 56)
+    assert torch.allclose(first.semantic.sum(1), torch.ones(3, 56, 56), atol=1e-5)
+    # the cached features are exactly what inference computes for that frame
+    from catviz.config import ReplayConfig
+    from catviz.io.sync import FrameSource
+
+    frame = next(iter(FrameSource(RUN, ReplayConfig(), profiles["legged"], every=EVERY)))
+    assert torch.allclose(first.f_vis[0], enc.encode(frame.rgb, frame.depth), atol=1e-5)
+    files = list((tmp_path / "cache").rglob("*.safetensors"))
+    assert len(files) == 1 and files[0].parent.name == encoder_key(enc, seg)
+    assert load_file(str(files[0]))["stamp_ns"].tolist() == first.stamp_ns.tolist()
+    again = load_recording(RUN, encoder=enc, segmenter=seg, **kw)
+    assert "from the cache" in logs[-1] and torch.equal(again.f_vis, first.f_vis)
+    # other encoder weights: another key, recomputed
+    enc2, seg2 = lite_modules(1)
+    assert encoder_key(enc2, seg2) != encoder_key(enc, seg)
+    load_recording(RUN, encoder=enc2, segmenter=seg2, **kw)
+    assert "computed" in logs[-1]
+    # masks: no labels -> buffered trajectory stands in; with a label, the label is used
+    assert first.dense_source == {"labels": 0, "buffered-trajectory": 3}
+    assert torch.equal(first.dense, first.buffered) and first.traj.any()
+    labels = tmp_path / "labels" / RUN.name
+    store = LabelStore(labels)
+    mask = np.zeros((frame.height, frame.width), bool)
+    mask[200:, 100:220] = True
+    store.put(LabelRecord(frame.stamp_ns, frame.index, "classic", "proposed", None, None,
+                          False, None, mask=f"masks/{frame.stamp_ns:019d}.png",
+                          proposal=f"masks/{frame.stamp_ns:019d}.png"), mask=mask)
+    from catviz.train.dataset import labels_reader
+
+    labelled = load_recording(RUN, encoder=enc, segmenter=seg,
+                              dense_reader=labels_reader(tmp_path / "labels"), **kw)
+    assert labelled.dense_source == {"labels": 1, "buffered-trajectory": 2}
+    d = labelled.dense[0]
+    assert d[-1, 112] and not d[0, 0]
+    assert d.float().mean() == pytest.approx(40 * 120 / (240 * 320), abs=0.005)
+    train, val = split_frames([labelled], 0.3)
+    # first 30 % validates; a training frame without any positive pixel is left out
+    has_pos = [bool(labelled.traj[i].any() or labelled.dense[i].any()) for i in (1, 2)]
+    assert [f.position for f in val] == [0]
+    assert [f.position for f in train] == [i for i, h in zip((1, 2), has_pos, strict=True) if h]
+
+
+def test_train_command_options():
+    app = typer.Typer()
+    app.command("train")(train_command)
+    app.command("noop")(lambda: None)
+    result = CliRunner().invoke(app, ["train", "--help"])
+    assert result.exit_code == 0
+    for opt in ("--recordings", "--labels", "--out", "--pretrain-lite", "--resume", "--seed"):
+        assert opt in result.output
