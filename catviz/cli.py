@@ -170,6 +170,8 @@ def replay(
 
     if recording is None:
         recording = _default_recording()
+        if checkpoint is None:
+            checkpoint = _default_checkpoint()
     chosen = [k for k, v in (("--save", save), ("--spawn", spawn), ("--connect", connect),
                              ("--serve", serve)) if v]
     if len(chosen) > 1:
@@ -242,6 +244,25 @@ def print_summary(stats) -> None:
     console.print(table)
     for note in stats.notes:
         console.print(f"note: {note}", highlight=False)
+
+
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[1] / "model" / "cat-lite"
+
+
+def _default_checkpoint() -> Path | None:
+    """The shipped cat-lite checkpoint for the demo, once it holds trained weights."""
+    import json
+
+    config = DEFAULT_CHECKPOINT / "config.json"
+    try:
+        trained = json.loads(config.read_text()).get("provenance", {}).get("trained", False)
+    except (OSError, ValueError):
+        return None
+    if not trained:
+        err_console.print(f"note: {DEFAULT_CHECKPOINT} is not trained yet; replaying without "
+                          "the model", highlight=False)
+        return None
+    return DEFAULT_CHECKPOINT
 
 
 def _default_recording() -> Path:
