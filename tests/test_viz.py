@@ -30,3 +30,17 @@ def test_footprint_image_layers():
     seg = footprint_image(traj)
     assert seg[1].tolist() == [0, 1, 2, 2, 1, 0]
     assert seg[0, 0] == colors.FOOTPRINT_ID_OCCLUDED
+
+
+def test_runs_split_a_path_by_occlusion():
+    import numpy as np
+
+    from catviz.viz.log import _runs
+
+    pts = np.arange(16, dtype=float).reshape(8, 2)
+    flags = np.array([0, 0, 1, 0, 1, 1, 1, 0], bool)
+    visible = _runs(pts, flags, False)
+    occluded = _runs(pts, flags, True)
+    assert [r[:, 0].tolist() for r in visible] == [[0.0, 2.0]]  # single points are dropped
+    assert [r[:, 0].tolist() for r in occluded] == [[8.0, 10.0, 12.0]]
+    assert _runs(pts, np.zeros(8, bool), True) == []

@@ -119,17 +119,12 @@ def log_depth(rec: rr.RecordingStream, frame: Frame, depth_max_m: float) -> None
 
 def _runs(points: np.ndarray, flags: np.ndarray, want: bool) -> list[np.ndarray]:
     """Contiguous runs of points whose flag equals ``want`` (at least two points each)."""
-    runs, current = [], []
-    for p, f in zip(points, flags, strict=True):
-        if f == want:
-            current.append(p)
-        else:
-            if len(current) > 1:
-                runs.append(np.array(current))
-            current = []
-    if len(current) > 1:
-        runs.append(np.array(current))
-    return runs
+    selected = np.asarray(flags, bool) == want
+    if not selected.any():
+        return []
+    # Run boundaries: where the selection switches on or off.
+    edges = np.flatnonzero(np.diff(np.r_[False, selected, False].astype(np.int8)))
+    return [points[a:b] for a, b in zip(edges[::2], edges[1::2], strict=True) if b - a > 1]
 
 
 def log_projected_path(rec: rr.RecordingStream, traj: ProjectedTrajectory | None,
