@@ -111,17 +111,20 @@ def _apply(obj: Any, table: dict[str, Any], where: str) -> None:
             setattr(obj, key, value)
 
 
+def read_toml(path: Path, what: str) -> dict[str, Any]:
+    """Parse a TOML file; a missing or malformed file is a one-line CatvizError."""
+    path = Path(path)
+    if not path.is_file():
+        raise CatvizError(f"{what} not found: {path}")
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise CatvizError(f"{path}: not valid TOML ({exc})") from None
+
+
 def load_config(path: Path | None) -> ReplayConfig:
     """Defaults, overridden by the TOML file at ``path`` when given."""
     config = ReplayConfig()
-    if path is None:
-        return config
-    path = Path(path)
-    if not path.is_file():
-        raise CatvizError(f"config file not found: {path}")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise CatvizError(f"{path}: not valid TOML ({exc})") from None
-    _apply(config, data, str(path))
+    if path is not None:
+        _apply(config, read_toml(path, "config file"), str(path))
     return config

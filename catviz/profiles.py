@@ -8,20 +8,15 @@ one, is caught here rather than silently misaligned.
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from catviz.config import read_toml
 from catviz.errors import CatvizError
 from catviz.geometry.transforms import R_BODY_OPTICAL, make_T, rpy_to_matrix
 from catviz.terrain import TERRAIN_NAMES
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 MODEL_DIR = REPO_ROOT / "model"
@@ -90,12 +85,7 @@ def _parse_profile(name: str, table: dict, source: Path) -> RobotProfile:
 def load_profiles(path: Path | None = None) -> dict[str, RobotProfile]:
     """Read every profile of a profiles TOML file (default ``model/profiles.toml``)."""
     path = Path(path) if path is not None else DEFAULT_PROFILES_PATH
-    if not path.is_file():
-        raise CatvizError(f"profiles file not found: {path} (pass --profiles-file PATH)")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise CatvizError(f"{path}: not valid TOML ({exc})") from None
+    data = read_toml(path, "robot profiles file")
     tables = data.get("profiles")
     if not isinstance(tables, dict) or not tables:
         raise CatvizError(f"{path}: no [profiles.<name>] tables")
