@@ -1,0 +1,42 @@
+"""Robot profiles: defaults, the camera mount, and clear errors for bad files."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from catviz.errors import CatvizError
+from catviz.profiles import get_profile, load_profiles
+from catviz.terrain import TERRAIN_NAMES
+
+
+def test_shipped_profiles_and_footprints():
+    profiles = load_profiles()
+    assert set(profiles) == {"wheeled", "legged", "differential", "atv"}
+    assert profiles["wheeled"].footprint_width_m == 0.5
+    assert profiles["legged"].footprint_width_m == 0.6
+    assert profiles["atv"].footprint_width_m == 1.3
+    for p in profiles.values():
+        assert p.traversability.shape == (len(TERRAIN_NAMES),)
+
+
+def test_camera_mount_gives_an_optical_frame_looking_forward_and_down():
+    T = get_profile("wheeled").T_base_cam
+    z_axis = T[:3, 2]  # optical z (viewing direction) in base_link
+    assert z_axis[0] > 0.9 and z_axis[2] < 0  # forward, pitched down
+    np.testing.assert_allclose(T[:3, 0], [0, -1, 0], atol=1e-12)  # optical x = -base y
+    assert abs(np.linalg.det(T[:3, :3]) - 1) < 1e-12
+
+
+def test_bad_profiles_files(tmp_path):
+    with pytest.raises(CatvizError, match=r"unknown robot profile 'hover'.*wheeled"):
+        get_profile("hover")
+    bad = tmp_path / "p.toml"
+    bad.write_text("[profiles.x]\nfootprint_width_m = 1\n[profiles.x.traversability]\npaved = 1\n")
+    with pytest.raises(CatvizError, match="traversability must list exactly"):
+        load_profiles(bad)
+    bad.write_text("not = [toml")
+    with pytest.raises(CatvizError, match="not valid TOML"):
+        load_profiles(bad)
+    with pytest.raises(CatvizError, match="robot profiles file not found"):
+        load_profiles(tmp_path / "missing.toml")
