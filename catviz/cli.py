@@ -6,6 +6,7 @@ one line and exit code 2; nothing else is caught, so bugs keep their traceback.
 
 from __future__ import annotations
 
+import signal
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -304,6 +305,8 @@ _register_subcommands()
 
 def main() -> None:
     """Console entry point: user errors are one line and exit code 2."""
+    # SIGTERM unwinds like Ctrl-C, so that viewers and servers catviz started are stopped.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     try:
         app(standalone_mode=False)
     except CatvizError as exc:

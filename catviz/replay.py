@@ -20,6 +20,7 @@ from catviz.errors import CatvizError
 from catviz.io.bag import NS_PER_S, recording_name
 from catviz.io.sync import FrameSource, RecordingIndex, ReplayStats
 from catviz.pipeline import Pipeline
+from catviz.procs import start_group, stop_group
 from catviz.profiles import RobotProfile, get_profile, load_profiles
 from catviz.topics import gt_traversable_topic
 from catviz.viz.blueprint import replay_blueprint
@@ -77,18 +78,23 @@ def _start_server(rec: rr.RecordingStream, blueprint) -> subprocess.Popen:
     """
     exe = shutil.which("rerun") or sys.executable
     args = [] if exe != sys.executable else ["-m", "rerun"]
-    proc = subprocess.Popen(
+    proc = start_group(
         [exe, *args, "--bind", "127.0.0.1", "--serve-web", "--port", str(SERVE_GRPC_PORT),
          "--web-viewer-port", str(SERVE_WEB_PORT)],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )
-    time.sleep(1.0)
-    if proc.poll() is not None:
-        raise CatvizError(
-            f"could not start the Rerun server on 127.0.0.1:{SERVE_GRPC_PORT} "
-            "(is another viewer using the port?)"
-        )
-    rec.connect_grpc(f"rerun+http://127.0.0.1:{SERVE_GRPC_PORT}/proxy", default_blueprint=blueprint)
+    try:
+        time.sleep(1.0)
+        if proc.poll() is not None:
+            raise CatvizError(
+                f"could not start the Rerun server on 127.0.0.1:{SERVE_GRPC_PORT} "
+                "(is another viewer using the port?)"
+            )
+        rec.connect_grpc(f"rerun+http://127.0.0.1:{SERVE_GRPC_PORT}/proxy",
+                         default_blueprint=blueprint)
+    except BaseException:  # interrupted or failed while starting: leave nothing behind
+        stop_group(proc)
+        raise
     return proc
 
 
@@ -210,12 +216,12 @@ def run_replay(
     labels = None if labels_dir is None else LabelsView.load(labels_dir)
     blueprint = replay_blueprint(gt_entities, [p.name for p in model_profiles],
                                  labels=labels is not None)
-    rec, tmp, server = open_stream(sink, name, blueprint)
     pipeline = Pipeline(config, profile, runner, model_profiles)
     expected = max(1, index.counts.get(index.choice.rgb, 0) // every)
     past: deque[tuple[int, np.ndarray]] = deque()
     past_ns = int(config.trajectory.past_s * NS_PER_S)
     static_done = False
+    rec, tmp, server = open_stream(sink, name, blueprint)
     t0 = time.perf_counter()
     try:
         with progress_bar() as bar:
@@ -249,6 +255,10 @@ def run_replay(
             raise CatvizError(f"{path}: no frame could be shown ({why}); see: catviz info {path}")
         if tmp is not None:
             os.replace(tmp, Path(sink.target or f"{name}.rrd"))
+    except BaseException:
+        if server is not None:  # a failed or interrupted replay leaves no server behind
+            stop_group(server)
+        raise
     finally:
         if tmp is not None and tmp.exists():
             tmp.unlink()
@@ -273,4 +283,6 @@ def keep_serving(server: subprocess.Popen) -> None:
     try:
         server.wait()
     except KeyboardInterrupt:
-        server.terminate()
+        pass
+    finally:
+        stop_group(server)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -157,5 +156,9 @@ def test_serve_binds_to_localhost_only(tmp_path):
         assert addrs, "server did not start"
         assert set(addrs) == {"0100007F"}, addrs  # 127.0.0.1 only, nothing on 0.0.0.0
     finally:
-        os.killpg(proc.pid, signal.SIGTERM)
+        proc.send_signal(signal.SIGTERM)  # catviz alone: it must stop its server itself
         proc.wait(timeout=30)
+    deadline = time.time() + 15
+    while time.time() < deadline and _listening(SERVE_WEB_PORT):
+        time.sleep(0.2)
+    assert not _listening(SERVE_GRPC_PORT) and not _listening(SERVE_WEB_PORT), "server left"

@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 from catviz.errors import CatvizError
+from catviz.procs import start_group, stop_group
 from catviz.viz.paths import TIMELINE_FRAME
 
 ICD_GLOBS = ("/usr/share/vulkan/icd.d/*.json", "/etc/vulkan/icd.d/*.json")
@@ -67,7 +68,7 @@ def snapshot(rrd: Path, frame: int, out: Path, view_names: list[str] | None = No
     if not vulkan_driver_present():
         raise CatvizError(NO_DRIVER)
     port = _free_port()
-    proc = subprocess.Popen(
+    proc = start_group(
         [*_rerun_command(), "--headless", "--bind", "127.0.0.1", "--port", str(port),
          "--hide-welcome-screen", "--window-size", WINDOW_SIZE],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
@@ -89,11 +90,7 @@ def snapshot(rrd: Path, frame: int, out: Path, view_names: list[str] | None = No
             written[name] = _screenshot(viewer, out.with_suffix(f".{safe}.png"), views[name])
         return written
     finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        stop_group(proc)
 
 
 def _connect(client_cls, port: int, proc: subprocess.Popen):
