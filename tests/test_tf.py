@@ -93,3 +93,12 @@ def test_lookup_many_flags_each_time(buf):
     res = buf.lookup_many("odom", "base_link", np.array([S, 2 * S, 3 * S]))
     assert res.ok.tolist() == [True, True, False]
     assert "no data" in res.reason
+
+
+def test_static_chain_is_cached_until_tf_static_changes():
+    b = TfBuffer()
+    b.add(StampedTransform(0, "base", "cam", make_T(np.eye(3), np.array([1.0, 0, 0]))), static=True)
+    assert b.lookup("base", "cam", 5 * S)[0, 3] == 1.0
+    assert b.lookup("base", "cam", 9 * S)[0, 3] == 1.0  # served from the cache
+    b.add(StampedTransform(0, "base", "cam", make_T(np.eye(3), np.array([2.0, 0, 0]))), static=True)
+    assert b.lookup("base", "cam", 5 * S)[0, 3] == 2.0  # a re-published /tf_static wins

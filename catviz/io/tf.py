@@ -55,6 +55,7 @@ class TfBuffer:
         self._edges: dict[str, _Edge] = {}  # keyed by child frame
         self.conflicts: list[str] = []
         self._frozen = False
+        self._static_cache: dict[tuple[str, str], np.ndarray] = {}  # chains of static edges
 
     # ------------------------------------------------------------------ filling
 
@@ -94,6 +95,7 @@ class TfBuffer:
 
     def freeze(self) -> None:
         """Sort samples into arrays; called lazily before the first lookup."""
+        self._static_cache.clear()
         for edge in self._edges.values():
             order = np.argsort(np.asarray(edge.stamps, dtype=np.int64), kind="stable")
             edge.t_arr = np.asarray(edge.stamps, dtype=np.int64)[order]
@@ -174,6 +176,9 @@ class TfBuffer:
         n = len(times)
         if target == source:
             return LookupResult(np.tile(np.eye(4), (n, 1, 1)), np.ones(n, bool))
+        cached = self._static_cache.get((target, source))
+        if cached is not None:  # e.g. base_link -> camera, looked up for every frame
+            return LookupResult(np.broadcast_to(cached, (n, 4, 4)).copy(), np.ones(n, bool))
         up_src, up_tgt = self._chain(source), self._chain(target)
         common = next((f for f in up_src if f in set(up_tgt)), None)
         if common is None:
@@ -201,6 +206,9 @@ class TfBuffer:
         T_common_source = compose(up_src)
         T_common_target = compose(up_tgt)
         T = inv_T(T_common_target) @ T_common_source
+        path = up_src[: up_src.index(common)] + up_tgt[: up_tgt.index(common)]
+        if n and all(self._edges[f].static for f in path):
+            self._static_cache[(target, source)] = T[0].copy()
         return LookupResult(T, ok, reasons[0] if reasons else "")
 
     def lookup(self, target: str, source: str, t_ns: int) -> np.ndarray:
