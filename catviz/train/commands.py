@@ -92,6 +92,17 @@ def _git_commit() -> str | None:
         return None
 
 
+def json_safe(x: Any) -> Any:
+    """NaN/inf (an undefined metric) -> None, recursively, so config.json is strict JSON."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_safe(v) for v in x]
+    return x
+
+
 def _init_distributed() -> bool:
     """Initialise the process group when launched by torchrun (WORLD_SIZE > 1)."""
     import torch.distributed as dist
@@ -180,7 +191,7 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
         if rank == 0:
             save_pretrained(cfg.out, result.model, enc.config, seg.config, encoder=enc,
                             segmenter=seg, class_names=runner.class_names,
-                            provenance=provenance)
+                            provenance=json_safe(provenance))
             say(f"wrote {cfg.out} in {time.perf_counter() - t_start:.0f} s")
         return provenance
     finally:

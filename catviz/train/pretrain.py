@@ -229,9 +229,9 @@ def pretrain_lite(frames: SemanticFrames, enc_cfg: EncoderConfig, seg_cfg: Segme
             loss.backward()
             opt.step()
             sched.step()
-            sums["seg_ce"] += float(seg_ce)
-            sums["probe_rgb"] += float(l_rgb)
-            sums["probe_depth"] += float(l_depth)
+            sums["seg_ce"] += seg_ce.item()
+            sums["probe_rgb"] += l_rgb.item()
+            sums["probe_depth"] += l_depth.item()
         row = {"epoch": epoch, **{k: v / steps_per_epoch for k, v in sums.items()},
                "seconds": round(time.perf_counter() - t0, 1)}
         if val is not None and (epoch == cfg.epochs - 1 or epoch % 4 == 3):
