@@ -5,7 +5,7 @@ Register with ``app.command("train")(train_command)``. Examples::
     catviz train --recordings recordings/ --labels labels/ --out model/my-cat
     catviz train --recordings recordings/ --labels labels/ --out model/my-cat --pretrain-lite
     catviz train ... --resume                       # continue after the last saved epoch
-    torchrun --nproc-per-node 2 $(which catviz) train ...   # DistributedDataParallel
+    torchrun --nproc-per-node 2 $(which catviz) train ...   # DDP, CPU processes (gloo)
 
 The frozen encoder and segmenter (and the decoder's dims) come from ``--init`` (default
 the shipped ``model/cat-lite``; a DINOv3/CLIPSeg checkpoint works the same way); the
@@ -104,12 +104,14 @@ def json_safe(x: Any) -> Any:
 
 
 def _init_distributed() -> bool:
-    """Initialise the process group when launched by torchrun (WORLD_SIZE > 1)."""
+    """Initialise the process group when launched by torchrun (WORLD_SIZE > 1), CPU/gloo."""
     import torch.distributed as dist
 
     if int(os.environ.get("WORLD_SIZE", "1")) <= 1 or dist.is_initialized():
         return False
-    dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    # gloo: the loop keeps its tensors on the CPU (moving batches to a GPU and NCCL are
+    # not implemented yet), and gloo is what the tests exercise.
+    dist.init_process_group("gloo")
     return True
 
 

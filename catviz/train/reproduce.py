@@ -30,7 +30,7 @@ from catviz.cat.presets import lite_preset, save_untrained
 from catviz.config import ReplayConfig
 from catviz.profiles import load_profiles
 from catviz.synth import BUNDLED_RUNS, RECORDINGS_DIR
-from catviz.train.commands import RunConfig, run_training
+from catviz.train.commands import RunConfig, json_safe, run_training
 from catviz.train.evaluate import evaluate_recordings, markdown_table
 from catviz.train.loop import TrainConfig
 from catviz.train.pretrain import PretrainConfig
@@ -89,7 +89,8 @@ def main(argv: list[str] | None = None) -> None:
                            "labels_pretrain_decoder": round(train_s, 1),
                            "test_labels": round(test_label_s, 1),
                            "total": round(time.perf_counter() - t0, 1)}
-    (args.out / "heldout_metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    (args.out / "heldout_metrics.json").write_text(json.dumps(json_safe(metrics), indent=2)
+                                                   + "\n")
     shutil.copy(work / "run" / "curves.csv", args.out / "curves.csv")
     print(markdown_table(metrics, lite_preset().cat.profile_names))
     print(f"total {time.perf_counter() - t0:.0f} s")
