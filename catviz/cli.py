@@ -288,7 +288,7 @@ def _register_subcommands() -> None:
         review_import_command,
     )
     from catviz.synth.commands import synth_command
-    from catviz.train.commands import train_command
+    from catviz.train.entry import train_command
 
     app.command("synth")(synth_command)
     app.command("train")(train_command)

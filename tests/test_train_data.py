@@ -16,8 +16,8 @@ from catviz.perception.encoders import build_encoder
 from catviz.perception.segmenter import build_segmenter
 from catviz.profiles import load_profiles
 from catviz.synth import RECORDINGS_DIR, TEST_SPLIT
-from catviz.train.commands import train_command
 from catviz.train.dataset import encoder_key, find_recordings, load_recording, split_frames
+from catviz.train.entry import train_command
 
 RUN = RECORDINGS_DIR / "stairs-plaza_legged"
 EVERY = 40  # 3 frames: enough to exercise every path, fast

@@ -1,0 +1,87 @@
+"""The ``catviz train`` command line: only the options, so the CLI starts fast.
+
+The training code (torch, the model, the data pipeline) is imported when the command
+runs, not when ``catviz --help`` or another command starts. The work is done by
+:func:`catviz.train.commands.run_training`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from catviz.profiles import DEFAULT_PROFILES_PATH, MODEL_DIR
+
+DEFAULT_INIT = MODEL_DIR / "cat-lite"
+
+
+def train_command(
+    recordings: Annotated[Path, typer.Option(
+        "--recordings", help="A recording or a folder of recordings (ROS 2 bag folders, "
+                             ".bag files). Held-out test runs inside are skipped.")],
+    out: Annotated[Path, typer.Option(
+        "--out", help="Checkpoint folder to write (config.json + model.safetensors).")],
+    labels: Annotated[Path | None, typer.Option(
+        "--labels", help="Labels root with one `catviz label` folder per recording "
+                         "(labels/<recording>/). Frames without a label use their "
+                         "safety-buffered trajectory as the dense mask.")] = None,
+    init: Annotated[Path, typer.Option(
+        "--init", help="Checkpoint giving the frozen encoder + segmenter and the decoder "
+                       "dims (the decoder itself starts from a seeded random init).")
+    ] = DEFAULT_INIT,
+    pretrain_lite: Annotated[bool, typer.Option(
+        "--pretrain-lite", help="First train a fresh lite encoder and lite segmenter on the "
+                                "recordings' /gt/semantic (catworld).")] = False,
+    epochs: Annotated[int, typer.Option("--epochs", help="Decoder epochs.")] = 6,
+    batch_size: Annotated[int, typer.Option(
+        "--batch-size", help="Frames per global batch (each decoded for every profile).")
+    ] = 4,
+    lr: Annotated[float, typer.Option("--lr", help="AdamW learning rate.")] = 3e-4,
+    weight_decay: Annotated[float, typer.Option(
+        "--weight-decay", help="AdamW weight decay.")] = 1e-2,
+    pretrain_epochs: Annotated[int | None, typer.Option(
+        "--pretrain-epochs", help="Epochs of --pretrain-lite (default: the "
+                                  "pretraining config's).")] = None,
+    seed: Annotated[int, typer.Option("--seed", help="Seed: the same seed, data and "
+                                                     "machine reproduce a run.")] = 0,
+    every: Annotated[int, typer.Option(
+        "--every", help="Keep every N-th frame of each recording.")] = 2,
+    val_fraction: Annotated[float, typer.Option(
+        "--val-fraction", help="First share of each recording used for validation.")] = 0.3,
+    profiles_file: Annotated[Path, typer.Option(
+        "--profiles-file", help="Robot profiles (traversability vectors).")
+    ] = DEFAULT_PROFILES_PATH,
+    cache_dir: Annotated[Path | None, typer.Option(
+        "--cache-dir", help="Feature cache (default ~/.cache/catviz/features).")] = None,
+    run_dir: Annotated[Path | None, typer.Option(
+        "--run-dir", help="Curves (curves.csv, steps.csv) and resumable state; default "
+                          "--out.")] = None,
+    resume: Annotated[bool, typer.Option(
+        "--resume", help="Continue from the state saved after the last finished epoch.")
+    ] = False,
+    threads: Annotated[int | None, typer.Option(
+        "--threads", help="torch CPU threads (default: torch's choice).")] = None,
+    progress: Annotated[bool, typer.Option(
+        "--progress/--no-progress", help="Show a progress bar.")] = True,
+) -> None:
+    """Train a CAT checkpoint: InfoNCE against per-robot prototypes (paper III-C)."""
+    from catviz.train.commands import RunConfig, default_cache_dir, run_training
+    from catviz.train.loop import TrainConfig
+    from catviz.train.losses import LossConfig
+    from catviz.train.pretrain import PretrainConfig
+
+    train_cfg = TrainConfig(epochs=epochs, batch_size=batch_size, lr=lr,
+                            weight_decay=weight_decay, seed=seed, loss=LossConfig())
+    pretrain_cfg = replace(PretrainConfig(), seed=seed)
+    if pretrain_epochs is not None:
+        pretrain_cfg = replace(pretrain_cfg, epochs=pretrain_epochs)
+    cfg = RunConfig(recordings=recordings, out=out, labels=labels, init=init,
+                    profiles_file=profiles_file, run_dir=run_dir,
+                    cache_dir=cache_dir or default_cache_dir(), every=every,
+                    val_fraction=val_fraction, pretrain=pretrain_lite,
+                    pretrain_config=pretrain_cfg, train_config=train_cfg, resume=resume,
+                    progress=progress, threads=threads)
+    run_training(cfg)
