@@ -1,12 +1,12 @@
 """Named model presets and untrained checkpoints built from them.
 
 - ``lite``: lite CNN encoder (d = 128) + lite segmenter + a narrower decoder; the offline
-  default, fast on a CPU. Its shipped checkpoint ``model/cat-lite`` is RANDOM INIT until
-  the training issue trains it (``provenance.trained`` says so).
+  default, fast on a CPU. The shipped ``model/cat-lite`` is trained on catworld by
+  ``python -m catviz.train.reproduce`` (see its MODEL_CARD.md).
 - ``paper``: DINOv3 + CLIPSeg with Table I dims (d' = 384, D = 64); d follows the
   encoder (768 for ViT-B/16 as in the paper, 384 for ViT-S/16).
 
-Write the lite checkpoint with ``python -m catviz.cat.presets model/cat-lite``.
+Write an untrained lite checkpoint with ``python -m catviz.cat.presets DIR``.
 """
 
 from __future__ import annotations
