@@ -28,7 +28,9 @@ from catviz.geometry.camera import in_image, project_points
 from catviz.geometry.transforms import inv_T, transform_points
 from catviz.io.messages import CameraModel
 
-RESAMPLE_STEP_M = 0.1  # spacing of footprint quads along the path
+# Spacing of footprint quads along the path: 20 cm still draws a smooth ribbon at turning
+# radii of about 1 m, at half the polygons of 10 cm.
+RESAMPLE_STEP_M = 0.2
 
 
 @dataclass(frozen=True)
