@@ -27,6 +27,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from catviz.errors import CatvizError
+from catviz.perception.hub import load_frozen
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -162,17 +163,9 @@ class DINOv3Encoder(_EncodeMixin, nn.Module):
         super().__init__()
         from transformers import DINOv3ViTModel
 
-        if not config.source:
-            raise CatvizError("DINOv3 encoder needs a hub id or a local folder (--encoder)")
         self.config = config
-        try:
-            self.backbone = DINOv3ViTModel.from_pretrained(config.source, dtype=dtype)
-        except (OSError, ValueError) as exc:
-            raise CatvizError(
-                f"cannot load DINOv3 encoder {config.source!r}: {str(exc).splitlines()[0]} "
-                "(no network here? pass a local folder saved with save_pretrained)"
-            ) from None
-        self.backbone.eval().requires_grad_(False)
+        self.backbone = load_frozen(DINOv3ViTModel, config.source, dtype, "DINOv3 encoder",
+                                    "--encoder")
         hf = self.backbone.config
         self.patch_size = int(hf.patch_size)
         if config.image_size % self.patch_size:

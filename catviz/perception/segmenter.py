@@ -29,6 +29,7 @@ from torch import nn
 
 from catviz.errors import CatvizError
 from catviz.perception.encoders import _to_chw_float, imagenet_normalize, resize_square
+from catviz.perception.hub import load_frozen
 from catviz.terrain import TERRAIN_PROMPTS
 
 
@@ -102,17 +103,9 @@ class CLIPSegSegmenter(_SegmentMixin, nn.Module):
         super().__init__()
         from transformers import CLIPSegForImageSegmentation
 
-        if not config.source:
-            raise CatvizError("CLIPSeg segmenter needs a hub id or a local folder (--segmenter)")
         self.config = config
-        try:
-            self.model = CLIPSegForImageSegmentation.from_pretrained(config.source, dtype=dtype)
-        except (OSError, ValueError) as exc:
-            raise CatvizError(
-                f"cannot load CLIPSeg segmenter {config.source!r}: {str(exc).splitlines()[0]} "
-                "(no network here? pass a local folder saved with save_pretrained)"
-            ) from None
-        self.model.eval().requires_grad_(False)
+        self.model = load_frozen(CLIPSegForImageSegmentation, config.source, dtype,
+                                 "CLIPSeg segmenter", "--segmenter")
         self.num_classes = len(config.prompts)
         self.extract_layers = [int(i) for i in self.model.config.extract_layers]
         if input_ids is None:

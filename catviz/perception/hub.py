@@ -1,0 +1,28 @@
+"""Loading frozen transformers models by hub id or local folder, with one clear error."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from catviz.errors import CatvizError
+
+
+def load_frozen(model_cls, source: str | None, dtype: torch.dtype, what: str, flag: str
+                ) -> nn.Module:
+    """``model_cls.from_pretrained(source)`` in eval mode with gradients off.
+
+    ``what`` names the model in errors ("DINOv3 encoder"), ``flag`` the option that sets
+    ``source`` ("--encoder"). Nothing can be downloaded on an offline machine, so a hub id
+    that is not cached fails: the error says to pass a local folder instead.
+    """
+    if not source:
+        raise CatvizError(f"{what} needs a hub id or a local folder ({flag})")
+    try:
+        model = model_cls.from_pretrained(source, dtype=dtype)
+    except (OSError, ValueError) as exc:
+        raise CatvizError(
+            f"cannot load {what} {source!r}: {str(exc).splitlines()[0]} "
+            "(no network here? pass a local folder saved with save_pretrained)"
+        ) from None
+    return model.eval().requires_grad_(False)
