@@ -34,6 +34,7 @@ import torch.nn.functional as F
 from catviz.errors import CatvizError
 from catviz.labels.backends import LabelInput, Step, enforce_seeds
 from catviz.labels.propagate import Propagation
+from catviz.perception.hub import load_frozen
 
 IMAGENET_MEAN = torch.tensor([0.485, 0.456, 0.406]).view(3, 1, 1)
 IMAGENET_STD = torch.tensor([0.229, 0.224, 0.225]).view(3, 1, 1)
@@ -57,15 +58,6 @@ def _normalise(rgb: np.ndarray, size: tuple[int, int]) -> torch.Tensor:
     x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float()[None] / 255.0
     x = F.interpolate(x, size=size, mode="bilinear", antialias=True, align_corners=False)[0]
     return (x - IMAGENET_MEAN) / IMAGENET_STD
-
-
-def _load(cls, source: str, what: str, dtype: torch.dtype):
-    try:
-        return cls.from_pretrained(source, dtype=dtype)
-    except (OSError, ValueError) as exc:
-        raise CatvizError(
-            f"cannot load {what} {source!r}: {str(exc).splitlines()[0]} (no network here? pass "
-            "a local folder saved with save_pretrained)") from None
 
 
 class GroundedSam2Backend:
@@ -95,13 +87,14 @@ class GroundedSam2Backend:
         """Load both models (hub ids or local folders) with ``from_pretrained``."""
         from transformers import AutoTokenizer, GroundingDinoForObjectDetection, Sam2VideoModel
 
-        det = _load(GroundingDinoForObjectDetection, detector, "GroundingDINO detector", dtype)
+        det = load_frozen(GroundingDinoForObjectDetection, detector, dtype,
+                          "GroundingDINO detector", "--detector")
         try:
             tok = AutoTokenizer.from_pretrained(detector)
         except (OSError, ValueError) as exc:
             raise CatvizError(f"cannot load the tokenizer of {detector!r}: "
                               f"{str(exc).splitlines()[0]}") from None
-        sam_model = _load(Sam2VideoModel, sam, "SAM 2 video model", dtype)
+        sam_model = load_frozen(Sam2VideoModel, sam, dtype, "SAM 2 video model", "--sam")
         return cls(det, tok, sam_model, params, device)
 
     # ------------------------------------------------------------------ models
