@@ -90,6 +90,17 @@ def _git_commit() -> str | None:
         return None
 
 
+def _command_line() -> str:
+    """The command that ran, with the script as a module name, not this machine's path."""
+    script = Path(sys.argv[0])
+    try:
+        rel = script.resolve().relative_to(Path(__file__).resolve().parents[2])
+        head = "python -m " + ".".join(rel.with_suffix("").parts)
+    except ValueError:
+        head = script.name
+    return " ".join([head, *sys.argv[1:]])
+
+
 def json_safe(x: Any) -> Any:
     """NaN/inf (an undefined metric) -> None, recursively, so config.json is strict JSON."""
     if isinstance(x, float) and not math.isfinite(x):
@@ -131,7 +142,7 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
         enc, seg = runner.encoder, runner.segmenter
         cat_cfg = runner.model.config.with_profiles(profiles)
         provenance: dict[str, Any] = {"trained": True, "commit": _git_commit(),
-                                      "command": " ".join(sys.argv), "init": str(cfg.init)}
+                                      "command": _command_line(), "init": str(cfg.init)}
         if cfg.pretrain:
             if dist.is_initialized():
                 raise CatvizError("--pretrain-lite runs in one process; pretrain first, then "
