@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import os
 import shutil
+import socket
 import subprocess
 import sys
 import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
+from urllib.parse import urlparse
 
 import numpy as np
 import rerun as rr
@@ -42,6 +44,7 @@ MAX_STATIC_PATH_POINTS = 5000
 # The SDK queues logged data for its writer thread without bound; waiting for it every
 # so many frames keeps memory flat when logging outpaces the disk or the viewer.
 FLUSH_EVERY_FRAMES = 50
+FLUSH_TIMEOUT_S = 60.0  # a viewer or server that went away must not hang the replay
 
 
 @dataclass
@@ -52,9 +55,14 @@ class Sink:
     target: str | None = None  # file path for save, URL for connect
 
 
+def has_display() -> bool:
+    """Whether a native viewer window can open here."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
 def default_sink(path: Path) -> Sink:
     """Spawn a viewer when there is a display, else save ``<recording-name>.rrd`` here."""
-    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+    if has_display():
         return Sink("spawn")
     return Sink("save", f"{recording_name(path)}.rrd")
 
@@ -98,6 +106,23 @@ def _start_server(rec: rr.RecordingStream, blueprint) -> subprocess.Popen:
     return proc
 
 
+def _check_listening(url: str) -> None:
+    """Fail fast when nothing listens at a --connect URL (the SDK would retry, then drop
+    everything it logged with only a log line)."""
+    parsed = urlparse(url)
+    if parsed.scheme not in ("rerun", "rerun+http", "rerun+https") or not parsed.hostname:
+        raise CatvizError(f"--connect {url!r}: expected rerun+http://HOST:PORT/proxy")
+    port = parsed.port or SERVE_GRPC_PORT
+    try:
+        with socket.create_connection((parsed.hostname, port), timeout=3.0):
+            pass
+    except OSError as exc:
+        raise CatvizError(
+            f"--connect {url}: nothing answers at {parsed.hostname}:{port} ({exc.strerror or exc});"
+            " start a viewer there (rerun) or use --save FILE.rrd"
+        ) from None
+
+
 def open_stream(sink: Sink, name: str, blueprint) -> tuple[rr.RecordingStream, Path | None,
                                                            subprocess.Popen | None]:
     """A recording stream connected to the sink; for "save", a temp file to rename at the end."""
@@ -112,12 +137,16 @@ def open_stream(sink: Sink, name: str, blueprint) -> tuple[rr.RecordingStream, P
         tmp = final.with_name(f".{final.name}.partial")
         rec.save(tmp, default_blueprint=blueprint)
     elif sink.kind == "spawn":
+        if not has_display():
+            raise CatvizError("--spawn needs a display and none is set (DISPLAY/WAYLAND_DISPLAY);"
+                              " use --save FILE.rrd or --serve instead")
         try:
             rec.spawn(default_blueprint=blueprint)
         except Exception as exc:
             raise CatvizError(f"could not spawn the Rerun viewer ({exc}); use --save FILE.rrd") \
                 from None
     elif sink.kind == "connect":
+        _check_listening(sink.target or "")
         rec.connect_grpc(sink.target, default_blueprint=blueprint)
     elif sink.kind == "serve":
         server = _start_server(rec, blueprint)
@@ -244,10 +273,10 @@ def run_replay(
                     labels.log(rec, result, config.viz.jpeg_quality)
                 _log_skips(rec, source, bar)
                 if frame.index % FLUSH_EVERY_FRAMES == FLUSH_EVERY_FRAMES - 1:
-                    rec.flush()
+                    rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
                 fps = (frame.index + 1) / max(time.perf_counter() - t0, 1e-9)
                 bar.update(task, completed=frame.index + 1, rate=f"{fps:.0f} frames/s")
-        rec.flush()
+        rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
         rec.disconnect()
         stats = source.stats
         if stats.frames_shown == 0:

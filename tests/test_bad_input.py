@@ -179,3 +179,18 @@ def test_two_colour_cameras_rule_names_the_flag(tmp_path):
     assert "camera_info: shares the namespace /rear" in out
     proc = catviz("info", "two", "--rgb-topic", "/front/image_raw", cwd=tmp_path)
     assert "camera_info: shares the namespace /front" in " ".join(proc.stdout.split())
+
+
+def test_spawn_without_a_display_is_a_clear_error(tmp_path):
+    write_flat_bag(tmp_path / "run", "mcap", n_frames=2)
+    assert_one_line_error(catviz("replay", "run", "--spawn", cwd=tmp_path),
+                          "--spawn needs a display", "--save")
+
+
+def test_connect_to_nothing_is_a_clear_error(tmp_path):
+    write_flat_bag(tmp_path / "run", "mcap", n_frames=2)
+    assert_one_line_error(
+        catviz("replay", "run", "--connect", "rerun+http://127.0.0.1:9/proxy", cwd=tmp_path),
+        "nothing answers at 127.0.0.1:9", "--save")
+    assert_one_line_error(catviz("replay", "run", "--connect", "localhost:9876", cwd=tmp_path),
+                          "expected rerun+http://HOST:PORT/proxy")

@@ -162,3 +162,29 @@ def test_serve_binds_to_localhost_only(tmp_path):
     while time.time() < deadline and _listening(SERVE_WEB_PORT):
         time.sleep(0.2)
     assert not _listening(SERVE_GRPC_PORT) and not _listening(SERVE_WEB_PORT), "server left"
+
+
+def test_connect_streams_into_a_running_server(tmp_path):
+    import socket
+
+    from catviz.procs import start_group, stop_group
+    from catviz.viz.snapshot import _rerun_command
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    server = start_group([*_rerun_command(), "--bind", "127.0.0.1", "--serve-grpc", "--port",
+                          str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 30
+        while time.time() < deadline and not _listening(port):
+            time.sleep(0.2)
+        bag = bag_path(tmp_path, "mcap")
+        write_flat_bag(bag, "mcap", n_frames=3)
+        proc = subprocess.run([sys.executable, "-m", "catviz.cli", "replay", str(bag), "-q",
+                               "--connect", f"rerun+http://127.0.0.1:{port}/proxy"],
+                              capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0, proc.stderr
+        assert "frames shown" in proc.stdout and "ERROR" not in proc.stderr
+    finally:
+        stop_group(server)
