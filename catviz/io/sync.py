@@ -77,9 +77,12 @@ class Frame:
         """HxWx3 uint8 RGB, decoded on first use (replay alone never needs the pixels)."""
         return decode_rgb(self.rgb_msg, self.rgb_topic)
 
-    @property
+    @cached_property
     def jpeg_bytes(self) -> bytes | None:
-        """The colour image's JPEG bytes when it was recorded as JPEG, else None."""
+        """The colour image's JPEG bytes when it was recorded as JPEG, else None.
+
+        Cached: replay asks for them once per entity that shows the image.
+        """
         fmt = str(getattr(self.rgb_msg, "format", "")).lower()
         if hasattr(self.rgb_msg, "format") and ("jpeg" in fmt or "jpg" in fmt):
             return np.asarray(self.rgb_msg.data, dtype=np.uint8).tobytes()  # type: ignore[attr-defined]
