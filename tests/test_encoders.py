@@ -85,7 +85,7 @@ def test_depth_normalisation_range_and_invalid():
 
 def test_prepare_pair_replicates_depth_and_normalises():
     rgb, depth = _frame()
-    cfg = EncoderConfig(depth_min_m=0.0, depth_max_m=10.0, image_size=32)
+    cfg = EncoderConfig(kind="lite", depth_min_m=0.0, depth_max_m=10.0, image_size=32)
     pair = prepare_rgbd_pair(rgb, depth, cfg)
     assert pair.shape == (2, 3, 32, 32) and pair.dtype == torch.float32
     mean = torch.tensor(IMAGENET_MEAN).view(3, 1, 1)
