@@ -5,9 +5,12 @@ the encoder and segmenter configs (frozen hub models referenced by id or path, n
 copied), the prompts and class names, the profiles with their traversability vectors,
 training provenance, and the SHA-256 of ``model.safetensors``.
 
-``model.safetensors`` holds the trainable CAT weights and buffers (prefix ``cat.``) and,
-for the lite encoder/segmenter, their weights (prefixes ``encoder.``, ``segmenter.``);
-DINOv3 and CLIPSeg weights are not copied.
+``model.safetensors`` holds the trainable CAT weights and buffers (prefix ``cat.``) and
+the weights trained here: the lite encoder (prefix ``encoder.``) and the lite or
+feature-head segmenter (prefix ``segmenter.``). Pretrained frozen weights (EfficientNet-
+Lite0, DINOv3, CLIPSeg) are never copied: the config references them, and for
+EfficientNet-Lite0 records the package, file and sha256 it needs (``encoder_weights``),
+which :class:`~catviz.perception.encoders.EfficientNetEncoder` checks when it loads.
 
 Every way a checkpoint can be wrong is a :class:`CatvizError` naming the folder: missing
 files, a pickle (.pt/.bin/.pth/.ckpt), a hash that does not match (tampered/corrupt),
@@ -18,7 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +35,9 @@ from catviz.perception.encoders import EncoderConfig
 from catviz.perception.segmenter import SegmenterConfig
 
 FORMAT = "catviz-cat-checkpoint"
+#: encoder / segmenter kinds whose weights are trained here and stored in the checkpoint
+STORED_ENCODERS = ("lite",)
+STORED_SEGMENTERS = ("lite", "head")
 FORMAT_VERSION = 1
 CONFIG_FILE = "config.json"
 WEIGHTS_FILE = "model.safetensors"
@@ -84,13 +90,23 @@ def save_pretrained(path: str | Path, model: CATModel, encoder_config: EncoderCo
                           f"{len(segmenter_config.prompts)} prompts for C={cfg.num_classes}")
     tensors: dict[str, torch.Tensor] = {
         f"cat.{k}": v for k, v in model.state_dict().items()}
-    if encoder_config.kind == "lite":
+    if encoder_config.kind in STORED_ENCODERS:
         if encoder is None:
             raise CatvizError("save_pretrained: a lite encoder's weights must be passed")
         tensors.update({f"encoder.{k}": v for k, v in encoder.state_dict().items()})
-    if segmenter_config.kind == "lite":
+    encoder_weights = None
+    if encoder_config.kind == "efficientnet":
+        from catviz.perception import efficientnet
+
+        encoder_weights = efficientnet.weights_record()
+        if encoder_config.weights_sha256 not in (None, encoder_weights["sha256"]):
+            raise CatvizError("save_pretrained: the encoder config names other EfficientNet "
+                              "weights than the installed ones")
+        encoder_config = replace(encoder_config, weights_sha256=encoder_weights["sha256"])
+    if segmenter_config.kind in STORED_SEGMENTERS:
         if segmenter is None:
-            raise CatvizError("save_pretrained: a lite segmenter's weights must be passed")
+            raise CatvizError(f"save_pretrained: the {segmenter_config.kind} segmenter's "
+                              "weights must be passed")
         tensors.update({f"segmenter.{k}": v for k, v in segmenter.state_dict().items()})
     # contiguous CPU copies: safetensors refuses views and shared storage.
     tensors = {k: v.detach().cpu().contiguous().clone() for k, v in tensors.items()}
@@ -101,6 +117,7 @@ def save_pretrained(path: str | Path, model: CATModel, encoder_config: EncoderCo
         "format_version": FORMAT_VERSION,
         "cat": cfg.to_dict(),
         "encoder": asdict(encoder_config),
+        **({"encoder_weights": encoder_weights} if encoder_weights else {}),
         "segmenter": asdict(segmenter_config),
         "class_names": list(names),
         "prompts": list(segmenter_config.prompts),
@@ -187,10 +204,10 @@ def from_pretrained(path: str | Path, map_location: str | torch.device = "cpu") 
         raise CatvizError(f"{weights}: unexpected tensors {unknown[:5]}")
     enc_state = part("encoder.") or None
     seg_state = part("segmenter.") or None
-    if (enc_cfg.kind == "lite") != (enc_state is not None):
+    if (enc_cfg.kind in STORED_ENCODERS) != (enc_state is not None):
         raise CatvizError(f"{weights}: encoder weights present/absent does not match "
                           f"encoder kind {enc_cfg.kind!r}")
-    if (seg_cfg.kind == "lite") != (seg_state is not None):
+    if (seg_cfg.kind in STORED_SEGMENTERS) != (seg_state is not None):
         raise CatvizError(f"{weights}: segmenter weights present/absent does not match "
                           f"segmenter kind {seg_cfg.kind!r}")
     return Checkpoint(path=p, model=model, encoder_config=enc_cfg, segmenter_config=seg_cfg,

@@ -25,13 +25,15 @@ from catviz.cat.checkpoint import from_pretrained, load_lite_weights
 from catviz.cat.model import CATModel, as_numpy
 from catviz.errors import CatvizError
 from catviz.perception.encoders import (
-    DINOv3Encoder,
+    AnyEncoder,
+    EfficientNetEncoder,
     EncoderConfig,
     LiteEncoder,
     build_encoder,
 )
 from catviz.perception.segmenter import (
-    CLIPSegSegmenter,
+    AnySegmenter,
+    HeadSegmenter,
     LiteSegmenter,
     SegmenterConfig,
     build_segmenter,
@@ -62,8 +64,7 @@ class FrameMaps:
 class CATRunner:
     """Frozen encoder + segmenter + CAT model, in eval mode, on one device and dtype."""
 
-    def __init__(self, model: CATModel, encoder: DINOv3Encoder | LiteEncoder,
-                 segmenter: CLIPSegSegmenter | LiteSegmenter, *,
+    def __init__(self, model: CATModel, encoder: AnyEncoder, segmenter: AnySegmenter, *,
                  class_names: Sequence[str] | None = None) -> None:
         if encoder.dim != model.config.enc_dim:
             raise CatvizError(
@@ -74,6 +75,10 @@ class CATRunner:
             raise CatvizError(f"encoder grid {encoder.grid} != checkpoint grid "
                               f"{model.config.grid}; set the encoder image_size to "
                               f"{model.config.grid * 16}")
+        if isinstance(segmenter, HeadSegmenter) and not isinstance(encoder,
+                                                                     EfficientNetEncoder):
+            raise CatvizError("the feature-head segmenter reads the EfficientNet encoder's "
+                              "maps; use it with encoder kind 'efficientnet'")
         if segmenter.num_classes != model.config.num_classes:
             raise CatvizError(f"segmenter has {segmenter.num_classes} prompts, the "
                               f"checkpoint C={model.config.num_classes}")
@@ -113,14 +118,14 @@ class CATRunner:
         enc_cfg: EncoderConfig = ckpt.encoder_config
         seg_cfg: SegmenterConfig = ckpt.segmenter_config
         if encoder is not None:
-            if enc_cfg.kind == "lite":
-                raise CatvizError(f"{path}: trained with the lite encoder; --encoder "
-                                  "needs a checkpoint trained with DINOv3")
+            if enc_cfg.kind != "dinov3":
+                raise CatvizError(f"{path}: trained with the {enc_cfg.kind} encoder; "
+                                  "--encoder needs a checkpoint trained with DINOv3")
             enc_cfg = replace(enc_cfg, source=encoder)
         if segmenter is not None:
-            if seg_cfg.kind == "lite":
-                raise CatvizError(f"{path}: trained with the lite segmenter; --segmenter "
-                                  "needs a checkpoint trained with CLIPSeg")
+            if seg_cfg.kind != "clipseg":
+                raise CatvizError(f"{path}: trained with the {seg_cfg.kind} segmenter; "
+                                  "--segmenter needs a checkpoint trained with CLIPSeg")
             seg_cfg = replace(seg_cfg, source=segmenter)
         if depth_range_m is not None:
             enc_cfg = replace(enc_cfg, depth_min_m=float(depth_range_m[0]),
@@ -131,8 +136,9 @@ class CATRunner:
             load_lite_weights(enc, ckpt.encoder_state, ckpt.path, "lite encoder")
         seg = build_segmenter(seg_cfg, dtype=torch_dtype, input_ids=clipseg_input_ids,
                               attention_mask=clipseg_attention_mask)
-        if isinstance(seg, LiteSegmenter):
-            load_lite_weights(seg, ckpt.segmenter_state, ckpt.path, "lite segmenter")
+        if isinstance(seg, LiteSegmenter | HeadSegmenter):
+            load_lite_weights(seg, ckpt.segmenter_state, ckpt.path,
+                              f"{seg_cfg.kind} segmenter")
         model = ckpt.model.to(device=device, dtype=torch_dtype)
         return cls(model, enc.to(device), seg.to(device), class_names=ckpt.class_names)
 
@@ -149,9 +155,16 @@ class CATRunner:
             raise CatvizError(f"rgb must be (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")
         idx = self.model.profile_index(list(profiles))
         t0 = time.perf_counter()
-        f_vis = self.encoder.encode(rgb, depth)  # (h, w, 2d)
-        t1 = time.perf_counter()
-        semantic = self.segmenter.segment(rgb)  # (N, N, C) float32
+        if isinstance(self.segmenter, HeadSegmenter):
+            # one backbone pass serves both: the head reads the encoder's maps
+            taps = self.encoder.encode_taps(rgb, depth)  # type: ignore[union-attr]
+            f_vis = taps.f_vis[0]
+            t1 = time.perf_counter()
+            semantic = self.segmenter.segment_taps(taps)
+        else:
+            f_vis = self.encoder.encode(rgb, depth)  # (h, w, 2d)
+            t1 = time.perf_counter()
+            semantic = self.segmenter.segment(rgb)  # (N, N, C) float32
         t2 = time.perf_counter()
         maps = FrameMaps(semantic=as_numpy(semantic))
         if len(idx):  # no profiles: semantics only, the decoder is skipped

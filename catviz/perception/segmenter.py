@@ -1,6 +1,12 @@
 """Terrain segmenters: RGB -> S in [0,1]^{H x W x C}, softmax over the C prompts.
 
-Two implementations share one interface (:class:`Segmenter`):
+Three implementations (the first two share the interface :class:`Segmenter`):
+
+- :class:`HeadSegmenter`, the offline default: a small trained head on the frozen
+  EfficientNet-Lite0 maps of the frame (stride 4, 8 and the 16 x 16 grid of RGB and
+  depth features) plus the normalised depth, so it sees texture, edges, ImageNet
+  semantics and geometry. It reads :class:`~catviz.perception.encoders.EncoderTaps`
+  (``segment_taps``), so the backbone runs once per frame for encoder and segmenter.
 
 - :class:`CLIPSegSegmenter` wraps ``transformers.CLIPSegForImageSegmentation``.
   The documented usage repeats the image once per prompt through the CLIP vision
@@ -25,10 +31,16 @@ from typing import Literal, Protocol, runtime_checkable
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from catviz.errors import CatvizError
-from catviz.perception.encoders import _to_chw_float, imagenet_normalize, resize_square
+from catviz.perception.encoders import (
+    EncoderTaps,
+    _to_chw_float,
+    imagenet_normalize,
+    resize_square,
+)
 from catviz.perception.hub import load_frozen
 from catviz.terrain import TERRAIN_PROMPTS
 
@@ -37,23 +49,30 @@ from catviz.terrain import TERRAIN_PROMPTS
 class SegmenterConfig:
     """Which segmenter to build.
 
-    ``kind``: ``"clipseg"`` (``source`` = hub id or local folder) or ``"lite"``.
+    ``kind``: ``"head"`` (on the EfficientNet encoder's maps), ``"clipseg"`` (``source`` =
+    hub id or local folder) or ``"lite"``.
     ``prompts``: the C text prompts, in the order of the traversability vectors.
     ``image_size``: square input in pixels (CLIPSeg was trained at 352).
     ``out_size``: side of the returned S, the model's square resolution (224).
     ``lite_widths``: hidden widths of the lite CNN.
+    ``head_widths``: (grid, stride-8, stride-4) widths of the feature head;
+    ``head_in``: its input channels (2d of the grid, s8 and s4 channels).
     """
 
-    kind: Literal["clipseg", "lite"] = "lite"
+    kind: Literal["head", "clipseg", "lite"] = "head"
     source: str | None = None
     prompts: tuple[str, ...] = TERRAIN_PROMPTS
     image_size: int = 352
     out_size: int = 224
     lite_widths: tuple[int, ...] = field(default=(16, 32, 48))
+    head_widths: tuple[int, ...] = field(default=(96, 64, 48))
+    head_in: tuple[int, ...] = field(default=(2784, 40, 24))
 
     def __post_init__(self) -> None:
         self.prompts = tuple(str(p) for p in self.prompts)
         self.lite_widths = tuple(int(w) for w in self.lite_widths)
+        self.head_widths = tuple(int(w) for w in self.head_widths)
+        self.head_in = tuple(int(w) for w in self.head_in)
         if len(self.prompts) < 2:
             raise CatvizError("the segmenter needs at least two prompts (softmax over prompts)")
 
@@ -184,18 +203,67 @@ class LiteSegmenter(_SegmentMixin, nn.Module):
         return self.net(pixels)[0]
 
 
+def _conv_bn_relu(fin: int, fout: int, k: int, dilation: int = 1) -> list[nn.Module]:
+    return [nn.Conv2d(fin, fout, k, padding=dilation * (k // 2), dilation=dilation, bias=False),
+            nn.BatchNorm2d(fout), nn.ReLU(inplace=True)]
+
+
+class HeadSegmenter(nn.Module):
+    """Terrain head on frozen backbone maps: taps -> (B, C, S/4, S/4) logits.
+
+    A top-down path, as in FPN: the grid features (RGB and depth, 14 x 14 at 224 px:
+    each cell sees ~200 px of context, a whole step or boulder) are reduced and
+    upsampled onto the stride-8 map, then onto the stride-4 map with the depth image
+    and its vertical and horizontal gradients (a step is a depth discontinuity), and
+    two 3 x 3 convs (one dilated) decide per stride-4 pixel.
+    """
+
+    def __init__(self, config: SegmenterConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.num_classes = len(config.prompts)
+        w16, w8, w4 = config.head_widths
+        c16, c8, c4 = config.head_in
+        self.grid = nn.Sequential(*_conv_bn_relu(c16, w16, 1))
+        self.mid = nn.Sequential(*_conv_bn_relu(w16 + c8, w8, 3))
+        self.fine = nn.Sequential(*_conv_bn_relu(w8 + c4 + 3, w4, 3),
+                                  *_conv_bn_relu(w4, w4, 3, dilation=2),
+                                  nn.Conv2d(w4, self.num_classes, 1))
+
+    def logits_taps(self, taps: EncoderTaps) -> torch.Tensor:
+        """Batched taps -> logits (B, C, S/4, S/4)."""
+        x = self.grid(taps.f_vis.permute(0, 3, 1, 2))
+        x = F.interpolate(x, size=taps.s8.shape[-2:], mode="bilinear", align_corners=False)
+        x = self.mid(torch.cat([x, taps.s8], dim=1))
+        x = F.interpolate(x, size=taps.s4.shape[-2:], mode="bilinear", align_corners=False)
+        d = F.interpolate(taps.depth, size=taps.s4.shape[-2:], mode="area")
+        dy = F.pad(d[..., 1:, :] - d[..., :-1, :], (0, 0, 0, 1))
+        dx = F.pad(d[..., :, 1:] - d[..., :, :-1], (0, 1, 0, 0))
+        # gradients scaled so a 0.2 m step at 10 m range gives ~1
+        return self.fine(torch.cat([x, taps.s4, d, 50 * dy, 50 * dx], dim=1))
+
+    def segment_taps(self, taps: EncoderTaps) -> torch.Tensor:
+        """Taps of ONE frame -> S (out_size, out_size, C), softmax over the prompts."""
+        return probs_from_logits(self.logits_taps(taps)[0], self.config.out_size)
+
+
+AnySegmenter = HeadSegmenter | CLIPSegSegmenter | LiteSegmenter
+
+
 def build_segmenter(config: SegmenterConfig, dtype: torch.dtype = torch.float32,
                     input_ids: torch.Tensor | None = None,
-                    attention_mask: torch.Tensor | None = None
-                    ) -> CLIPSegSegmenter | LiteSegmenter:
+                    attention_mask: torch.Tensor | None = None) -> AnySegmenter:
     """The segmenter named by ``config``, in eval mode with frozen weights."""
-    if config.kind == "clipseg":
-        seg: CLIPSegSegmenter | LiteSegmenter = CLIPSegSegmenter(
+    if config.kind == "head":
+        seg: AnySegmenter = HeadSegmenter(config).to(dtype)
+    elif config.kind == "clipseg":
+        seg = CLIPSegSegmenter(
             config, dtype=dtype, input_ids=input_ids, attention_mask=attention_mask)
     elif config.kind == "lite":
         seg = LiteSegmenter(config).to(dtype)
     else:
-        raise CatvizError(f"unknown segmenter kind {config.kind!r}; use 'clipseg' or 'lite'")
+        raise CatvizError(f"unknown segmenter kind {config.kind!r}; use 'head', 'clipseg' "
+                          "or 'lite'")
     return seg.eval().requires_grad_(False)
 
 
