@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 
 from catviz.config import ReplayConfig
-from catviz.geometry.trajectory import Footprint, project_trajectory
+from catviz.geometry.trajectory import Footprint, ProjectedTrajectory, project_trajectory
 from catviz.io.sync import Frame, index_recording
 
 PositiveSource = Literal["trajectory", "gt", "traces"]
@@ -77,16 +77,35 @@ def route_ahead(route: np.ndarray, T_world_base: np.ndarray, horizon_m: float,
     return ahead if len(ahead) >= 2 else None
 
 
-def route_mask(frame: Frame, route: np.ndarray, footprint: Footprint, horizon_m: float
-               ) -> np.ndarray | None:
-    """The safety-buffered mask (H, W) bool of another robot's ``route`` seen from this
-    frame's camera (depth-tested against this frame's depth); None when the frame has
-    no pose or the route does not pass near."""
+def project_route(frame: Frame, route: np.ndarray, footprint: Footprint, horizon_m: float
+                  ) -> ProjectedTrajectory | None:
+    """Another robot's ``route`` seen from this frame's camera (footprint ribbon and
+    safety-buffered mask, depth-tested against this frame's depth); None when the frame
+    has no pose or the route does not pass near."""
     T_world_cam = frame.T_world_cam
     if T_world_cam is None or frame.T_world_base is None:
         return None
     ahead = route_ahead(route, frame.T_world_base, horizon_m)
     if ahead is None:
         return None
-    return project_trajectory(frame.camera, T_world_cam, ahead, footprint,
-                              frame.depth_lookup).buffered
+    return project_trajectory(frame.camera, T_world_cam, ahead, footprint, frame.depth_lookup)
+
+
+def route_mask(frame: Frame, route: np.ndarray, footprint: Footprint, horizon_m: float
+               ) -> np.ndarray | None:
+    """The safety-buffered mask (H, W) bool of :func:`project_route`, or None."""
+    projected = project_route(frame, route, footprint, horizon_m)
+    return None if projected is None else projected.buffered
+
+
+def paired_run(path: Path, robot: str) -> Path | None:
+    """The other robot's run of the same catworld scene next to ``path``
+    (``<scene>_legged`` for ``<scene>_wheeled`` and back), or None."""
+    other = {"wheeled": "legged", "legged": "wheeled"}.get(robot)
+    stem, _, tail = path.name.rpartition("_")
+    if other is None or tail.split(".")[0] != robot:
+        return None
+    for candidate in (path.with_name(f"{stem}_{other}"), path.with_name(f"{stem}_{other}.bag")):
+        if candidate.exists():
+            return candidate
+    return None

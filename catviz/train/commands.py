@@ -44,7 +44,9 @@ from catviz.train.dataset import (
 from catviz.train.entry import DEFAULT_INIT
 from catviz.train.loop import TrainConfig, TrainData, train
 from catviz.train.pretrain import (
+    HeadFitConfig,
     PretrainConfig,
+    fit_head_segmenter,
     load_semantic_frames,
     pretrain_lite,
     semantic_miou,
@@ -77,6 +79,7 @@ class RunConfig:
     val_fraction: float = 0.3
     pretrain: bool = False
     pretrain_config: PretrainConfig = field(default_factory=PretrainConfig)
+    head_config: HeadFitConfig = field(default_factory=HeadFitConfig)
     train_config: TrainConfig = field(default_factory=TrainConfig)
     resume: bool = False
     progress: bool = True
@@ -187,9 +190,11 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
             if dist.is_initialized():
                 raise CatvizError("--pretrain-lite runs in one process; pretrain first, then "
                                   "launch torchrun with --init on its checkpoint")
-            if enc.config.kind != "lite" or seg.config.kind != "lite":
-                raise CatvizError(f"--pretrain-lite needs a lite --init checkpoint; {cfg.init}"
-                                  " uses pretrained foundation models")
+            kinds = (enc.config.kind, seg.config.kind)
+            if kinds not in (("lite", "lite"), ("efficientnet", "head")):
+                raise CatvizError(f"--pretrain-lite needs an --init checkpoint with the lite "
+                                  f"encoder + segmenter or EfficientNet + head segmenter; "
+                                  f"{cfg.init} has {kinds[0]} + {kinds[1]}")
             vf = cfg.val_fraction
 
             def is_train(name: str, i: int, n: int) -> bool:
@@ -198,15 +203,26 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
             frames = load_semantic_frames(paths, profiles, enc.config, cfg.every, is_train)
             val = load_semantic_frames(paths, profiles, enc.config, cfg.every,
                                        lambda name, i, n: not is_train(name, i, n))
-            say(f"pretraining the lite encoder + segmenter on {len(frames)} frames "
-                f"({len(val)} validation)")
-            pre = pretrain_lite(frames, enc.config, seg.config, cfg.pretrain_config, val,
-                                log=say)
-            enc, seg = pre.encoder, pre.segmenter
-            provenance["pretrain"] = {"config": cfg.pretrain_config.to_dict(),
-                                      "frames": len(frames), "seconds": round(pre.seconds, 1),
-                                      "history": pre.history,
-                                      "val": semantic_miou(seg, val)}
+            if kinds == ("efficientnet", "head"):
+                say(f"fitting the segmenter head on the frozen EfficientNet-Lite0 maps of "
+                    f"{len(frames)} frames ({len(val)} validation)")
+                fit = fit_head_segmenter(frames, enc, seg.config, cfg.head_config, val, log=say)
+                seg = fit.segmenter
+                provenance["pretrain"] = {"config": cfg.head_config.to_dict(),
+                                          "frames": len(frames),
+                                          "seconds": round(fit.seconds, 1),
+                                          "history": fit.history, "val": fit.val}
+            else:
+                say(f"pretraining the lite encoder + segmenter on {len(frames)} frames "
+                    f"({len(val)} validation)")
+                pre = pretrain_lite(frames, enc.config, seg.config, cfg.pretrain_config, val,
+                                    log=say)
+                enc, seg = pre.encoder, pre.segmenter
+                provenance["pretrain"] = {"config": cfg.pretrain_config.to_dict(),
+                                          "frames": len(frames),
+                                          "seconds": round(pre.seconds, 1),
+                                          "history": pre.history,
+                                          "val": semantic_miou(seg, val)}
         reader = labels_reader(cfg.labels)
         recs = [load_recording(p, profiles=profiles, encoder=enc, segmenter=seg,
                                cache_dir=cfg.cache_dir, out_size=cat_cfg.out_size,

@@ -5,13 +5,14 @@ and cached in ``<cache>/<encoder key>/<recording key>.safetensors`` (never a pic
 
 - ``f_vis`` (N, h, w, 2d) float32: concat(F_rgb, F_depth), exactly ``encoder.encode``;
 - ``semantic`` (N, C, s, s) float32: softmax over the prompts at the segmenter's native
-  output resolution (56 x 56 for the lite segmenter; at most the model's 224). The
+  output resolution (56 x 56 for the lite and head segmenters; at most the model's 224). The
   antialiased resize to 224 happens when a batch is built, as ``probs_from_logits`` does
   at inference, so training sees exactly what inference computes;
 - ``stamp_ns`` and ``frame_index`` (N,) int64: which frames these are.
 
-The encoder key hashes the encoder and segmenter configs and (lite) weights, so a
-retrained lite encoder never reads stale features; the recording key is the folder name
+The encoder key hashes the encoder and segmenter configs and the weights trained here
+(lite encoder, lite or head segmenter) or the frozen weights' sha256, so a retrained
+segmenter never reads stale features; the recording key is the folder name
 plus a digest of its file names and sizes.
 
 Label masks are not cached (projecting the trajectory takes ~1 s per 120 frames): the
@@ -40,10 +41,17 @@ from safetensors.torch import load_file, save_file
 
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
-from catviz.eval.masks import to_square
+from catviz.eval.masks import load_route, paired_run, project_route, to_square
 from catviz.io.sync import Frame, FrameSource
-from catviz.perception.encoders import prepare_rgbd_pair, resize_square
-from catviz.pipeline import Pipeline
+from catviz.perception.encoders import (
+    _to_chw_float,
+    imagenet_normalize,
+    prepare_rgbd_pair,
+    resize_square,
+    square_rgbd,
+)
+from catviz.perception.segmenter import HeadSegmenter
+from catviz.pipeline import Pipeline, footprint_for
 from catviz.profiles import RobotProfile
 from catviz.synth import TEST_SPLIT
 
@@ -97,7 +105,8 @@ def encoder_key(encoder: torch.nn.Module, segmenter: torch.nn.Module) -> str:
     h = hashlib.sha256(f"v{CACHE_VERSION}".encode())
     for module in (encoder, segmenter):
         h.update(json.dumps(asdict(module.config), sort_keys=True).encode())  # type: ignore[arg-type]
-        if getattr(module.config, "kind", "") == "lite":
+        h.update(str(getattr(module, "weights_sha256", "")).encode())
+        if getattr(module.config, "kind", "") in ("lite", "head"):
             for k, v in sorted(module.state_dict().items()):
                 h.update(k.encode())
                 h.update(v.detach().cpu().contiguous().numpy().tobytes())
@@ -136,6 +145,22 @@ def atomic_save_safetensors(tensors: dict[str, torch.Tensor], path: Path,
 # ----------------------------------------------------------------------------- data
 
 @dataclass
+class PairedMasks:
+    """Another robot's executed route through the same scene, seen in these frames.
+
+    traj / buffered (N, S, S) bool: that robot's footprint ribbon and safety-buffered
+    mask, projected from the point of its route nearest to this camera over its horizon
+    (:func:`catviz.eval.masks.project_route`); seen (N,) bool: frames where the route
+    passes near and shows at least one pixel (the others carry no label for it).
+    """
+
+    run: str
+    traj: torch.Tensor
+    buffered: torch.Tensor
+    seen: torch.Tensor
+
+
+@dataclass
 class RecordingData:
     """Everything the trainer needs from one recording, N frames, model frame S x S.
 
@@ -143,6 +168,8 @@ class RecordingData:
     traj / buffered / dense (N, S, S) bool; gt_traversable: profile -> (N, S, S) bool
     (catworld only); gt_semantic (N, S, S) uint8 class ids or None. dense_source says
     where the dense masks came from ("labels" or "buffered-trajectory" per frame count).
+    paired: profile -> the other robot's route in these frames (catworld paired runs), so
+    that both robots have labels on the same images.
     """
 
     name: str
@@ -158,6 +185,7 @@ class RecordingData:
     gt_traversable: dict[str, torch.Tensor] = field(default_factory=dict)
     gt_semantic: torch.Tensor | None = None
     dense_source: dict[str, int] = field(default_factory=dict)
+    paired: dict[str, PairedMasks] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.frame_index)
@@ -208,17 +236,19 @@ def compute_features(frames: Sequence[Frame], encoder: torch.nn.Module,
     feats, sems = [], []
     for i in range(0, len(frames), batch):
         chunk = frames[i:i + batch]
+        if isinstance(segmenter, HeadSegmenter):
+            f_vis, probs = _head_features(chunk, encoder, segmenter)
+            feats.append(f_vis)
+            sems.extend(probs)
+            continue
         pairs = []
         for f in chunk:
-            depth = f.depth if f.depth is not None else \
-                np.full((f.height, f.width), np.nan, np.float32)
-            pairs.append(prepare_rgbd_pair(f.rgb, depth, encoder.config))  # type: ignore[arg-type]
+            pairs.append(prepare_rgbd_pair(f.rgb, _depth_or_nan(f), encoder.config))  # type: ignore[arg-type]
         pixels = torch.cat(pairs).to(p.device, p.dtype)  # (2B, 3, S, S): rgb, depth, ...
         out = encoder(pixels)  # (2B, h, w, d)
         feats.append(torch.cat([out[0::2], out[1::2]], dim=-1).float().cpu())
         for f in chunk:
             s = segmenter.config.image_size  # type: ignore[attr-defined]
-            from catviz.perception.encoders import _to_chw_float, imagenet_normalize
             px = imagenet_normalize(resize_square(_to_chw_float(f.rgb), s)[None])
             logits = segmenter.logits(px.to(p.device, p.dtype)).float()  # (C, s', s')
             probs = torch.softmax(logits, dim=0)
@@ -229,6 +259,22 @@ def compute_features(frames: Sequence[Frame], encoder: torch.nn.Module,
     return torch.cat(feats), torch.stack(sems)
 
 
+def _depth_or_nan(f: Frame) -> np.ndarray:
+    """The frame's depth in metres, or all-invalid (NaN) when it has none."""
+    return f.depth if f.depth is not None else np.full((f.height, f.width), np.nan, np.float32)
+
+
+def _head_features(chunk: Sequence[Frame], encoder: torch.nn.Module, segmenter: HeadSegmenter
+                   ) -> tuple[torch.Tensor, list[torch.Tensor]]:
+    """One backbone pass for encoder and feature-head segmenter, as CATRunner does."""
+    squares = [square_rgbd(f.rgb, _depth_or_nan(f), encoder.config)  # type: ignore[arg-type]
+               for f in chunk]
+    taps = encoder.taps(torch.stack([r for r, _ in squares]),  # type: ignore[attr-defined]
+                        torch.stack([d for _, d in squares]))
+    probs = torch.softmax(segmenter.logits_taps(taps).float(), dim=1).cpu()
+    return taps.f_vis.float().cpu(), list(probs)
+
+
 def semantic_to_model(semantic: torch.Tensor, size: int) -> torch.Tensor:
     """(B, C, s, s) cached softmax -> (B, C, size, size), the inference resize."""
     return resize_square(semantic, size)
@@ -237,8 +283,12 @@ def semantic_to_model(semantic: torch.Tensor, size: int) -> torch.Tensor:
 def load_recording(path: Path, *, profiles: dict[str, RobotProfile], encoder: torch.nn.Module,
                    segmenter: torch.nn.Module, cache_dir: Path | None, out_size: int,
                    dense_reader: DenseReader | None = None, every: int = 1,
+                   with_paired: bool = True,
                    log: Callable[[str], None] = lambda s: None) -> RecordingData:
-    """Read one recording into :class:`RecordingData`, using/creating the feature cache."""
+    """Read one recording into :class:`RecordingData`, using/creating the feature cache.
+
+    with_paired: also project the paired run's route (see :class:`PairedMasks`).
+    """
     config = ReplayConfig()
     probe = FrameSource(path, config, next(iter(profiles.values())))
     robot = robot_of(probe, path, profiles)
@@ -300,12 +350,46 @@ def load_recording(path: Path, *, profiles: dict[str, RobotProfile], encoder: to
     def stack(masks: list[np.ndarray]) -> torch.Tensor:
         return torch.from_numpy(np.stack(masks))
 
+    paired = {}
+    if with_paired:
+        pm = paired_masks(path, robot, frames, profiles, config, out_size)
+        if pm is not None:
+            paired[pm[0]] = pm[1]
+            log(f"{path.name}: {pm[1].run}'s route seen in {int(pm[1].seen.sum())} of {n} "
+                f"frames (labels for {pm[0]} on the same images)")
+
     return RecordingData(
         name=path.stem, path=path, robot=robot, frame_index=index, stamp_ns=stamps,
         f_vis=f_vis, semantic=semantic, traj=stack(traj), buffered=stack(buffered),
         dense=stack(dense), gt_traversable={k: stack(v) for k, v in gt_trav.items()
                                             if len(v) == n},
-        gt_semantic=stack(gt_sem) if len(gt_sem) == n else None, dense_source=source_count)
+        gt_semantic=stack(gt_sem) if len(gt_sem) == n else None, dense_source=source_count,
+        paired=paired)
+
+
+def paired_masks(path: Path, robot: str, frames: Sequence[Frame],
+                 profiles: dict[str, RobotProfile], config: ReplayConfig, out_size: int
+                 ) -> tuple[str, PairedMasks] | None:
+    """(other robot, its route's masks in ``frames``) when ``path`` has a paired run."""
+    other_path = paired_run(path, robot)
+    if other_path is None:
+        return None
+    other = "legged" if robot == "wheeled" else "wheeled"
+    if other not in profiles:
+        return None
+    route = load_route(other_path, config)
+    footprint = footprint_for(profiles[other], config)
+    traj, buffered, seen = [], [], []
+    for frame in frames:
+        proj = project_route(frame, route, footprint, profiles[other].horizon_m)
+        empty = np.zeros((out_size, out_size), bool)
+        t = to_square(proj.ribbon, out_size) if proj is not None else empty
+        b = to_square(proj.buffered, out_size) if proj is not None else empty
+        traj.append(t)
+        buffered.append(b)
+        seen.append(bool(t.any()))
+    return other, PairedMasks(other_path.name, torch.from_numpy(np.stack(traj)),
+                              torch.from_numpy(np.stack(buffered)), torch.tensor(seen))
 
 
 # ----------------------------------------------------------------------------- splitting

@@ -85,6 +85,11 @@ class TrainConfig:
     adam_eps: AdamW's epsilon (PyTorch default). Biases that feed a BatchNorm have a zero
         true gradient; Adam turns their rounding noise into steps of about ``lr``, which
         is harmless but not reproducible across different reduction orders.
+    paired_labels: on catworld's paired runs, label each frame for BOTH robots (its own
+        trajectory, and the other robot's route through the same scene). A departure
+        from the paper, where each robot learns from its own frames only: with that, the
+        per-robot prototypes absorb the difference between robots (they end up encoding
+        each robot's training terrain), and the vector moves the map by ~0.002.
     """
 
     epochs: int = 6
@@ -95,6 +100,7 @@ class TrainConfig:
     val_every: int = 1
     max_steps: int | None = None
     adam_eps: float = 1e-8
+    paired_labels: bool = True
     loss: LossConfig = field(default_factory=LossConfig)
 
     def to_dict(self) -> dict[str, Any]:
@@ -177,15 +183,23 @@ class TrainData:
         return {self.recordings[f.recording].robot for f in self.train}
 
 
-def profile_masks(rec: RecordingData, pos: int, profile: str, robots: set[str]
-                  ) -> FrameMasks | None:
+def profile_masks(rec: RecordingData, pos: int, profile: str, robots: set[str],
+                  paired: bool = True) -> FrameMasks | None:
     """The masks profile ``profile`` learns from in this frame, or None.
 
-    Its own recordings' frames: their masks. A profile without any recordings: every
-    frame's masks (its vector demotes the rest). Otherwise (another robot's frame): none.
+    Its own recordings' frames: their masks. Another robot's frame: that robot's
+    executed route through the same scene projected into it (``rec.paired``; the ribbon
+    is both the trajectory and the dense mask), where it is seen and ``paired``;
+    otherwise none. So on a paired scene both robots have labels on the same images and
+    the only things that can tell their maps apart there are the profile vector (through
+    SPADE) and the prototype. A profile without any recordings: every frame's masks
+    (its vector demotes the rest).
     """
     if profile == rec.robot or profile not in robots:
         return FrameMasks(rec.traj[pos], rec.buffered[pos], rec.dense[pos])
+    other = rec.paired.get(profile) if paired else None
+    if other is not None and bool(other.seen[pos]):
+        return FrameMasks(other.traj[pos], other.buffered[pos], other.traj[pos])
     return None
 
 
@@ -207,8 +221,11 @@ def model_device(model: nn.Module) -> torch.device:
 
 def plan_batch(data: TrainData, refs: Sequence[FrameRef], suit: torch.Tensor,
                profile_names: Sequence[str], cfg: LossConfig, seed: int, epoch: int,
-               global_batch: int) -> dict[tuple[int, str], Samples]:
-    """Pixel samples of the local frames for every (profile, term); suit (B, R, N, N)."""
+               global_batch: int, paired: bool = True) -> dict[tuple[int, str], Samples]:
+    """Pixel samples of the local frames for every (profile, term); suit (B, R, N, N).
+
+    paired: label the other robot's route in each frame too (see :func:`profile_masks`).
+    """
     robots = data.robots
     acc: dict[tuple[int, str], list[list[torch.Tensor]]] = {
         (r, t): [[], [], [], []] for r in range(len(profile_names)) for t in TERMS}
@@ -216,7 +233,7 @@ def plan_batch(data: TrainData, refs: Sequence[FrameRef], suit: torch.Tensor,
     for b, ref in enumerate(refs):
         rec = data.recordings[ref.recording]
         for r, name in enumerate(profile_names):
-            masks = profile_masks(rec, ref.position, name, robots)
+            masks = profile_masks(rec, ref.position, name, robots, paired)
             if masks is None:
                 continue
             seeds = (sample_seed(seed, epoch, ref.uid, r, 0),
@@ -324,7 +341,7 @@ def validate(model: CATModel, data: TrainData, refs: Sequence[FrameRef], cfg: Tr
         out = model(f_vis, sem.permute(0, 2, 3, 1), idx)
         suit = suitability(sem, model.traversability).cpu()  # sampling runs on the CPU
         samples = plan_batch(data, chunk, suit, names, cfg.loss, cfg.seed, VAL_EPOCH,
-                             len(chunk))
+                             len(chunk), cfg.paired_labels)
         res = cat_loss(out.features, profile_prototypes(model), samples, cfg.loss, names)
         n_pos = sum(c for k, c in res.counts.items())
         if n_pos:  # a batch without positives has no loss to report
@@ -477,7 +494,7 @@ def train_step(net: nn.Module, model: CATModel, opt: torch.optim.Optimizer, data
     out = net(f_vis, sem.permute(0, 2, 3, 1), idx)
     suit = suitability(sem, model.traversability).cpu()  # sampling runs on the CPU
     samples = plan_batch(data, refs, suit, names, cfg.loss, cfg.seed, epoch,
-                         cfg.batch_size)
+                         cfg.batch_size, cfg.paired_labels)
     res = cat_loss(out.features, profile_prototypes(model), samples, cfg.loss, names, col)
     opt.zero_grad(set_to_none=True)
     res.loss.backward()

@@ -242,3 +242,189 @@ def pretrain_lite(frames: SemanticFrames, enc_cfg: EncoderConfig, seg_cfg: Segme
     enc.eval().requires_grad_(False)
     seg.eval().requires_grad_(False)
     return PretrainResult(enc, seg, history, time.perf_counter() - t0)
+
+
+# ----------------------------------------------------------------------------- feature head
+
+@dataclass
+class HeadFitConfig:
+    """Fitting of the feature-head segmenter on frozen EfficientNet-Lite0 maps.
+
+    ``views``: each training frame enters as its original and ``views - 1`` augmented
+    copies (a random log-uniform colour gain in ``gain_range`` and a random horizontal
+    flip), each run through the frozen backbone once and kept in memory (~1.3 MB a view
+    in float16). ``balance``: class weights of the cross-entropy, median frequency over
+    frequency (SegNet's median-frequency balancing) raised to this power (0 = plain
+    cross-entropy), capped at ``max_weight``; rare legged-only classes (stairs, rocks,
+    mud) would otherwise be swamped by paving and grass.
+    """
+
+    epochs: int = 40
+    batch_size: int = 16
+    lr: float = 3e-3
+    weight_decay: float = 1e-4
+    gain_range: tuple[float, float] = (0.45, 1.9)
+    views: int = 3
+    balance: float = 1.0
+    max_weight: float = 10.0
+    seed: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass
+class TapBank:
+    """Frozen backbone taps of N views, float16 on the CPU, with their GT (N, S, S)."""
+
+    f_vis: torch.Tensor
+    s4: torch.Tensor
+    s8: torch.Tensor
+    depth: torch.Tensor
+    semantic: torch.Tensor
+
+    def __len__(self) -> int:
+        return len(self.semantic)
+
+    def batch(self, idx: torch.Tensor, dtype: torch.dtype = torch.float32):
+        """Views ``idx`` as (EncoderTaps, GT ids (B, S, S) long)."""
+        from catviz.perception.encoders import EncoderTaps
+
+        taps = EncoderTaps(self.f_vis[idx].to(dtype), self.s4[idx].to(dtype),
+                           self.s8[idx].to(dtype), self.depth[idx].to(dtype))
+        return taps, self.semantic[idx].long()
+
+
+@torch.no_grad()
+def build_tap_bank(frames: SemanticFrames, encoder: torch.nn.Module, views: int,
+                   gain_range: tuple[float, float], seed: int, batch: int = 16) -> TapBank:
+    """Run every view of ``frames`` through the frozen backbone once (see HeadFitConfig)."""
+    gen = torch.Generator().manual_seed(seed)
+    parts: dict[str, list[torch.Tensor]] = {k: [] for k in ("f_vis", "s4", "s8", "depth", "sem")}
+    lo, hi = gain_range
+    for view in range(views):
+        for i in range(0, len(frames), batch):
+            idx = torch.arange(i, min(i + batch, len(frames)))
+            rgb = frames.rgb[idx].float() / 255.0
+            depth = frames.depth[idx].float()
+            sem = frames.semantic[idx]
+            if view > 0:  # the first view is the frame as recorded
+                gains = torch.exp(torch.empty(len(idx)).uniform_(math.log(lo), math.log(hi),
+                                                                 generator=gen))
+                rgb = (rgb * gains[:, None, None, None]).clamp(0.0, 1.0)
+                flips = torch.rand(len(idx), generator=gen) < 0.5
+                rgb[flips], depth[flips] = rgb[flips].flip(-1), depth[flips].flip(-1)
+                sem = sem.clone()
+                sem[flips] = sem[flips].flip(-1)
+            taps = encoder.taps(rgb, depth)  # type: ignore[attr-defined]
+            for k in ("f_vis", "s4", "s8", "depth"):
+                parts[k].append(getattr(taps, k).to(torch.float16).cpu())
+            parts["sem"].append(sem)
+    return TapBank(*(torch.cat(parts[k]) for k in ("f_vis", "s4", "s8", "depth", "sem")))
+
+
+def class_weights(sem: torch.Tensor, balance: float, max_weight: float) -> torch.Tensor:
+    """(C,) cross-entropy weights from GT ids: (median freq / freq) ** balance, capped;
+    classes absent from ``sem`` get weight 0 (they have no pixels anyway)."""
+    counts = torch.bincount(sem.flatten().long(), minlength=NUM_GT)[:NUM_TERRAIN_CLASSES]
+    freq = counts.float() / counts.sum().clamp(min=1)
+    present = counts > 0
+    w = torch.zeros(NUM_TERRAIN_CLASSES)
+    med = freq[present].median()
+    w[present] = (med / freq[present]).pow(balance).clamp(max=max_weight)
+    return w
+
+
+def head_confusion(seg: torch.nn.Module, bank: TapBank, batch: int = 32) -> np.ndarray:
+    """(C, C) confusion counts (rows = GT, cols = prediction) on terrain pixels at S."""
+    seg.eval()
+    conf = np.zeros((NUM_TERRAIN_CLASSES, NUM_TERRAIN_CLASSES), np.int64)
+    with torch.no_grad():
+        for i in range(0, len(bank), batch):
+            taps, sem = bank.batch(torch.arange(i, min(i + batch, len(bank))))
+            probs = torch.softmax(seg.logits_taps(taps), dim=1)  # type: ignore[attr-defined]
+            pred = resize_square(probs, sem.shape[-1]).argmax(dim=1)
+            valid = sem < NUM_TERRAIN_CLASSES
+            pairs = sem[valid] * NUM_TERRAIN_CLASSES + pred[valid]
+            conf += torch.bincount(pairs, minlength=NUM_TERRAIN_CLASSES ** 2).reshape(
+                NUM_TERRAIN_CLASSES, NUM_TERRAIN_CLASSES).numpy()
+    return conf
+
+
+def confusion_summary(conf: np.ndarray) -> dict[str, Any]:
+    """Pixel accuracy, mIoU over present classes, and per-class recall (NaN if absent)."""
+    from catviz.terrain import TERRAIN_NAMES
+
+    tp = np.diag(conf).astype(float)
+    gt = conf.sum(1).astype(float)
+    pr = conf.sum(0).astype(float)
+    union = gt + pr - tp
+    ious = [tp[c] / union[c] if gt[c] else math.nan for c in range(len(tp))]
+    recall = {TERRAIN_NAMES[c]: (tp[c] / gt[c] if gt[c] else math.nan) for c in range(len(tp))}
+    return {"pixel_acc": float(tp.sum() / max(gt.sum(), 1)), "miou": nanmean(ious),
+            "recall": recall}
+
+
+@dataclass
+class HeadFitResult:
+    """The fitted (frozen, eval) head, its curves and validation summary."""
+
+    segmenter: torch.nn.Module
+    history: list[dict[str, float]]
+    seconds: float
+    val: dict[str, Any] | None
+
+
+def fit_head_segmenter(frames: SemanticFrames, encoder: torch.nn.Module,
+                       seg_cfg: SegmenterConfig, cfg: HeadFitConfig,
+                       val: SemanticFrames | None = None,
+                       log: Callable[[str], None] = print) -> HeadFitResult:
+    """Train a fresh :class:`~catviz.perception.segmenter.HeadSegmenter` on frozen taps.
+
+    Per-pixel class-weighted cross-entropy between the head's logits (bilinearly
+    upsampled from 56 to 224) and the GT terrain class; sky and person are ignored. AdamW
+    with cosine decay; fixed seed.
+    """
+    from catviz.perception.segmenter import HeadSegmenter
+
+    t0 = time.perf_counter()
+    torch.manual_seed(cfg.seed)
+    bank = build_tap_bank(frames, encoder, cfg.views, cfg.gain_range, cfg.seed)
+    val_bank = build_tap_bank(val, encoder, 1, cfg.gain_range, cfg.seed) if val else None
+    log(f"head segmenter: {len(bank)} training views ({len(frames)} frames x {cfg.views}) "
+        f"through the frozen backbone in {time.perf_counter() - t0:.0f} s")
+    weights = class_weights(segmenter_targets(bank.semantic), cfg.balance, cfg.max_weight)
+    seg = HeadSegmenter(seg_cfg)
+    opt = torch.optim.AdamW(seg.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    steps_per_epoch = max(len(bank) // cfg.batch_size, 1)
+    total = cfg.epochs * steps_per_epoch
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda s: 0.5 * (1 + math.cos(math.pi * min(s, total) / total)))
+    gen = torch.Generator().manual_seed(cfg.seed)
+    history: list[dict[str, float]] = []
+    for epoch in range(cfg.epochs):
+        seg.train()
+        order = torch.randperm(len(bank), generator=gen)
+        loss_sum = 0.0
+        for s in range(steps_per_epoch):
+            taps, sem = bank.batch(order[s * cfg.batch_size:(s + 1) * cfg.batch_size])
+            logits = F.interpolate(seg.logits_taps(taps), size=sem.shape[-2:],
+                                   mode="bilinear", align_corners=False)
+            loss = F.cross_entropy(logits, segmenter_targets(sem), weight=weights,
+                                   ignore_index=IGNORE)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            sched.step()
+            loss_sum += loss.item()
+        row: dict[str, float] = {"epoch": epoch, "seg_ce": loss_sum / steps_per_epoch,
+                                 "seconds": round(time.perf_counter() - t0, 1)}
+        if val_bank is not None and (epoch == cfg.epochs - 1 or epoch % 10 == 9):
+            summary = confusion_summary(head_confusion(seg, val_bank))
+            row.update({"val_pixel_acc": summary["pixel_acc"], "val_miou": summary["miou"]})
+        history.append(row)
+        log(f"head epoch {epoch}: " + ", ".join(f"{k} {v:.4g}" for k, v in row.items()
+                                                if k != "epoch"))
+    seg.eval().requires_grad_(False)
+    val_summary = confusion_summary(head_confusion(seg, val_bank)) if val_bank else None
+    return HeadFitResult(seg, history, time.perf_counter() - t0, val_summary)

@@ -7,10 +7,12 @@ touched only by the evaluation at the end):
 
 1. ``classic`` labels (GrabCut + optical flow, :mod:`catviz.labels`) of every training
    run, every 2nd frame, into ``<work>/labels/`` (resumes if already there);
-2. a fresh untrained lite checkpoint (``catviz.cat.presets.lite_preset``) as ``--init``;
-3. :func:`catviz.train.commands.run_training` with ``--pretrain-lite``: lite encoder +
-   segmenter on ``/gt/semantic``, frozen features cached, then the CAT decoder with the
-   InfoNCE objective on trajectory + classic masks, 70/30 train/validation split;
+2. a fresh untrained checkpoint (``catviz.cat.presets.offline_preset``: the frozen
+   EfficientNet-Lite0 ImageNet encoder + a feature-head segmenter) as ``--init``;
+3. :func:`catviz.train.commands.run_training` with ``--pretrain-lite``: the segmenter
+   head fitted on ``/gt/semantic`` over the frozen backbone maps, frozen features
+   cached, then the CAT decoder with the InfoNCE objective on trajectory + classic
+   masks, 70/30 train/validation split;
 4. held-out evaluation (:mod:`catviz.train.evaluate`) on the test split, with its own
    classic labels for the label-IoU line, written to ``<out>/heldout_metrics.json``;
    curves are copied to ``<out>/curves.csv``.
@@ -26,18 +28,20 @@ from pathlib import Path
 
 import torch
 
-from catviz.cat.presets import lite_preset, save_untrained
+from catviz.cat.presets import offline_preset, save_untrained
 from catviz.config import ReplayConfig
 from catviz.profiles import load_profiles
 from catviz.synth import BUNDLED_RUNS, RECORDINGS_DIR
 from catviz.train.commands import RunConfig, json_safe, run_training
 from catviz.train.evaluate import evaluate_recordings, markdown_table
 from catviz.train.loop import TrainConfig
-from catviz.train.pretrain import PretrainConfig
+from catviz.train.pretrain import HeadFitConfig, PretrainConfig
 
 EVERY = 2
 DECODER_EPOCHS = 6
-PRETRAIN_EPOCHS = 10
+PRETRAIN_EPOCHS = 10  # the earlier lite CNN's pretraining (unused by the offline preset)
+HEAD_EPOCHS = 12
+HEAD_VIEWS = 2
 SEED = 0
 
 
@@ -63,6 +67,7 @@ def main(argv: list[str] | None = None) -> None:
                     help="labels, feature cache, curves and resumable state")
     ap.add_argument("--epochs", type=int, default=DECODER_EPOCHS)
     ap.add_argument("--pretrain-epochs", type=int, default=PRETRAIN_EPOCHS)
+    ap.add_argument("--head-epochs", type=int, default=HEAD_EPOCHS)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
@@ -72,11 +77,12 @@ def main(argv: list[str] | None = None) -> None:
     train_runs = [r for r in BUNDLED_RUNS if r.split == "train"]
     test_runs = [r for r in BUNDLED_RUNS if r.split == "test"]
     label_s = make_labels(train_runs, work / "labels", EVERY)
-    init = save_untrained(work / "init", lite_preset(), seed=SEED)
+    init = save_untrained(work / "init", offline_preset(), seed=SEED)
     cfg = RunConfig(
         recordings=RECORDINGS_DIR, out=args.out, labels=work / "labels", init=init,
         run_dir=work / "run", cache_dir=work / "cache", every=EVERY, val_fraction=0.3,
         pretrain=True, pretrain_config=PretrainConfig(epochs=args.pretrain_epochs, seed=SEED),
+        head_config=HeadFitConfig(epochs=args.head_epochs, views=HEAD_VIEWS, seed=SEED),
         train_config=TrainConfig(epochs=args.epochs, batch_size=4, seed=SEED),
         progress=not args.no_progress, threads=args.threads)
     run_training(cfg)
@@ -92,7 +98,7 @@ def main(argv: list[str] | None = None) -> None:
     (args.out / "heldout_metrics.json").write_text(json.dumps(json_safe(metrics), indent=2)
                                                    + "\n")
     shutil.copy(work / "run" / "curves.csv", args.out / "curves.csv")
-    print(markdown_table(metrics, lite_preset().cat.profile_names))
+    print(markdown_table(metrics, offline_preset().cat.profile_names))
     print(f"total {time.perf_counter() - t0:.0f} s")
 
 

@@ -1,0 +1,97 @@
+"""Terrain segmenter recall per class on the held-out catworld runs, per checkpoint.
+
+For every frame of ``catviz.synth.TEST_SPLIT`` (every ``--every``-th), the checkpoint's
+segmenter (through :class:`catviz.cat.inference.CATRunner`, exactly as replay runs it)
+gives S at 224 x 224; its arg-max is compared with ``/gt/semantic`` resized (nearest) to
+the same square frame, on terrain pixels (sky and person are not prompts). Printed per
+checkpoint: pixel accuracy, mIoU over the classes present, and the recall of each class
+present, with the gate of the capability issue (recall >= 0.7 on stairs, mud, rocks and
+gravel) marked.
+
+Run: ``python benchmarks/segmenter.py [CKPT ...] [--every N] [--json OUT]``
+(default: ``model/cat-lite``). Pass two checkpoints to compare them in one table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from catviz.cat.inference import CATRunner
+from catviz.config import ReplayConfig
+from catviz.io.sync import FrameSource
+from catviz.profiles import get_profile
+from catviz.synth import BUNDLED_RUNS
+from catviz.terrain import NUM_TERRAIN_CLASSES, TERRAIN_NAMES
+from catviz.train.dataset import GT_SEMANTIC
+
+GATED = ("stairs", "mud", "rocks", "gravel")
+GATE = 0.7
+
+
+def confusion(checkpoint: Path, every: int) -> np.ndarray:
+    """(C, C) counts, rows = GT class, columns = predicted class, over the test split."""
+    runner = CATRunner.from_checkpoint(checkpoint)
+    conf = np.zeros((NUM_TERRAIN_CLASSES, NUM_TERRAIN_CLASSES), np.int64)
+    for run in (r for r in BUNDLED_RUNS if r.split == "test"):
+        for frame in FrameSource(run.path, ReplayConfig(), get_profile(run.robot), every=every):
+            gt = frame.ground_truth.get(GT_SEMANTIC)
+            if gt is None:
+                continue
+            depth = frame.depth if frame.depth is not None else \
+                np.full((frame.height, frame.width), np.nan, np.float32)
+            pred = runner(frame.rgb, depth, []).semantic.argmax(-1)
+            size = pred.shape[0]
+            gt = cv2.resize(gt, (size, size), interpolation=cv2.INTER_NEAREST).astype(np.int64)
+            valid = gt < NUM_TERRAIN_CLASSES
+            conf += np.bincount(gt[valid] * NUM_TERRAIN_CLASSES + pred[valid],
+                                minlength=NUM_TERRAIN_CLASSES ** 2).reshape(conf.shape)
+    return conf
+
+
+def summary(conf: np.ndarray) -> dict[str, object]:
+    tp = np.diag(conf).astype(float)
+    gt, pr = conf.sum(1).astype(float), conf.sum(0).astype(float)
+    iou = [tp[c] / (gt[c] + pr[c] - tp[c]) for c in range(len(tp)) if gt[c]]
+    return {"pixel_acc": float(tp.sum() / max(gt.sum(), 1)),
+            "miou": float(np.mean(iou)) if iou else math.nan,
+            "recall": {TERRAIN_NAMES[c]: float(tp[c] / gt[c]) for c in range(len(tp)) if gt[c]},
+            "gt_pixels": {TERRAIN_NAMES[c]: int(gt[c]) for c in range(len(tp)) if gt[c]},
+            "confusion": conf.tolist()}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("checkpoints", nargs="*", type=Path, default=[Path("model/cat-lite")])
+    ap.add_argument("--every", type=int, default=2)
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args(argv)
+    results = {str(c): summary(confusion(c, args.every)) for c in args.checkpoints}
+    classes = sorted({k for r in results.values() for k in r["recall"]},  # type: ignore[union-attr]
+                     key=TERRAIN_NAMES.index)
+    print(f"held-out split, every {args.every}th frame; recall per GT class "
+          f"(* = gated: >= {GATE} needed)")
+    print(f"{'checkpoint':30s} {'acc':>6s} {'mIoU':>6s} | "
+          + " ".join(f"{c + ('*' if c in GATED else ''):>8s}" for c in classes))
+    for name, r in results.items():
+        rec = r["recall"]
+        print(f"{name[-30:]:30s} {r['pixel_acc']:6.3f} {r['miou']:6.3f} | "
+              + " ".join(f"{rec.get(c, math.nan):8.3f}" for c in classes))  # type: ignore[union-attr]
+    for name, r in results.items():
+        missed = [c for c in GATED if r["recall"].get(c, 0.0) < GATE]  # type: ignore[union-attr]
+        absent = [c for c in GATED if c not in r["recall"]]  # type: ignore[operator]
+        print(f"gate {name}: " + ("met" if not missed else
+              f"MISSED on {', '.join(missed)}") + (f" (not in the split: {', '.join(absent)})"
+                                                   if absent else ""))
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
