@@ -3,6 +3,8 @@ the feature-head segmenter fitted on the frozen EfficientNet maps."""
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 import torch
@@ -39,10 +41,9 @@ def test_paired_route_is_the_other_robots_and_labels_it_on_the_same_frames():
     i = int(torch.nonzero(pm.seen)[0])
     assert pm.traj[i].any() and bool((pm.buffered[i] | ~pm.traj[i]).all())  # ribbon ⊆ buffer
 
-    class Rec:  # the fields profile_masks reads
-        robot = "wheeled"
-        traj = buffered = dense = torch.zeros(len(frames), 224, 224, dtype=torch.bool)
-        paired = {"legged": pm}
+    empty = torch.zeros(len(frames), 224, 224, dtype=torch.bool)
+    Rec = SimpleNamespace(robot="wheeled", traj=empty, buffered=empty, dense=empty,
+                          paired={"legged": pm})  # the fields profile_masks reads
 
     robots = {"legged", "wheeled"}
     m = profile_masks(Rec, i, "legged", robots)  # type: ignore[arg-type]
