@@ -117,7 +117,8 @@ def test_eval_command_writes_tables_for_recordings_and_navitrace(tmp_path):
                    "--navitrace", str(nav), "--every", "15", "--out", str(out),
                    "--no-progress")
     assert proc.returncode == 0, proc.stderr
-    for name in ("table2", "table3_recordings", "table3_navitrace", "embodiment_recordings"):
+    for name in ("table2", "table3_recordings", "table3_navitrace", "embodiment_recordings",
+                 "capability_recordings", "planned_paths_recordings"):
         for ext in ("md", "csv", "json"):
             assert (out / f"{name}.{ext}").is_file(), name
     t2 = json.loads((out / "table2.json").read_text())
@@ -134,6 +135,16 @@ def test_eval_command_writes_tables_for_recordings_and_navitrace(tmp_path):
     # both runs see the other robot's route on some frames: Table III is defined
     assert rec["frames_per_metric"]["t3/legged/legged_only"] > 0
     assert "**Table II" in proc.stdout and "| CAT |" in proc.stdout
+    # catworld ground truth: the capability table and the planned-path AUROC, with the
+    # constant map of the training runs (written for --prior to reuse)
+    assert not (out / "capability_navitrace.md").exists()
+    cap = json.loads((out / "capability_recordings.json").read_text())
+    assert {r[0] for r in cap["rows"]} == {"all", "rocky-passage_wheeled",
+                                           "rocky-passage_legged"}
+    assert "Constant map (mean training trajectory mask)" in {r[1] for r in cap["rows"]}
+    assert rec["frames_per_metric"]["pp/cat/emb_w"] > 0
+    assert np.load(out / "constant_map.npy", allow_pickle=False).shape == (224, 224)
+    assert "**Embodiment AUROC on paired planned paths" in proc.stdout
 
 
 def test_eval_errors_are_one_line(tmp_path):

@@ -4,8 +4,9 @@ command runs so that ``catviz --help`` stays fast)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
@@ -14,6 +15,10 @@ from catviz.errors import CatvizError
 from catviz.eval.defaults import ABLATION_EVERY, ABLATION_STEPS, TRACE_WIDTH_FRAC
 from catviz.profiles import DEFAULT_PROFILES_PATH
 from catviz.train.entry import DEFAULT_INIT as DEFAULT_CHECKPOINT
+
+if TYPE_CHECKING:
+    from catviz.eval.capability import ConstantMap
+    from catviz.profiles import RobotProfile
 
 
 def _progress(console: Console, enabled: bool):
@@ -35,8 +40,9 @@ def eval_command(
     checkpoint: Annotated[Path, typer.Option(
         "--checkpoint", help="CAT checkpoint folder.")] = DEFAULT_CHECKPOINT,
     out: Annotated[Path, typer.Option(
-        "--out", help="Results folder: table2/table3/embodiment as .md, .csv, .json and "
-                      "metrics.json.")] = Path("results"),
+        "--out", help="Results folder: table2/table3/embodiment (and on catworld "
+                      "capability/planned_paths) as .md, .csv, .json, metrics.json and "
+                      "constant_map.npy.")] = Path("results"),
     profile: Annotated[str | None, typer.Option(
         "--profile", help="Profile scored in Table II. Default: each recording's own robot "
                           "(recordings), wheeled (NaviTrace, as in the paper).")] = None,
@@ -62,13 +68,32 @@ def eval_command(
     baselines: Annotated[bool, typer.Option(
         "--baselines/--no-baselines", help="Also score the semantic prior and the uniform "
                                            "capability baselines.")] = True,
+    prior: Annotated[Path | None, typer.Option(
+        "--prior", help="The constant-map baseline: a folder of recordings whose training "
+                        "runs (not held-out, not evaluated) give the mean safety-buffered "
+                        "trajectory mask, or an .npy (N, N) array (e.g. a previous "
+                        "OUT/constant_map.npy). Default: recordings/ when it has training "
+                        "runs.")] = None,
+    constant_map: Annotated[bool, typer.Option(
+        "--constant-map/--no-constant-map", help="Score the constant-map baseline on "
+                                                 "recordings.")] = True,
     dtype: Annotated[str, typer.Option("--dtype", help="fp32 or bf16.")] = "fp32",
     progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
 ) -> None:
-    """Score a checkpoint with the paper's metrics and write Tables II and III."""
+    """Score a checkpoint with the paper's metrics and write Tables II and III; on catworld
+    also the capability table and the Embodiment AUROC on paired planned paths."""
     from catviz.cat.inference import CATRunner
     from catviz.eval.evaluate import evaluate_navitrace, evaluate_recordings, timed
-    from catviz.eval.tables import embodiment_table, table2, table3, write_json, write_table
+    from catviz.eval.tables import (
+        capability_table,
+        embodiment_table,
+        has_ground_truth_metrics,
+        planned_path_table,
+        table2,
+        table3,
+        write_json,
+        write_table,
+    )
     from catviz.profiles import load_profiles
 
     paths = [Path(p) for p in recordings or []]
@@ -82,7 +107,12 @@ def eval_command(
     runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype)
     profiles = load_profiles(DEFAULT_PROFILES_PATH)
     datasets = []
+    cmap = None
     with _progress(console, progress) as bar:
+        if paths and constant_map:
+            task = bar.add_task("constant map", total=None)
+            cmap = _constant_map(prior, paths, runner.out_size, profiles, console,
+                                 on_frame=lambda: bar.advance(task))
         if paths:
             from catviz.synth import TEST_SPLIT
 
@@ -98,7 +128,7 @@ def eval_command(
             datasets.append(timed(
                 evaluate_recordings, runner, paths, profiles, positives=positives,
                 profile=profile, robot=robot, every=every, baselines=baselines,
-                on_frame=lambda: bar.advance(task),
+                constant_map=cmap, on_frame=lambda: bar.advance(task),
                 on_recording=add_total,
                 name=name))
         if navitrace is not None:
@@ -111,7 +141,9 @@ def eval_command(
     for d in datasets:
         suffix = "" if len(datasets) == 1 else ("_navitrace" if d.name.startswith("Navi")
                                                  else "_recordings")
-        for t in (table3(d), embodiment_table(d)):
+        extra = [capability_table(d), planned_path_table(d)] \
+            if has_ground_truth_metrics(d) else []
+        for t in (table3(d), embodiment_table(d), *extra):
             t.name += suffix
             tables.append(t)
     for t in tables:
@@ -122,12 +154,36 @@ def eval_command(
     write_json({"command": command_line(), "commit": git_commit(),
                 "checkpoint": portable_path(checkpoint),
                 "datasets": [d.to_dict() for d in datasets]}, out / "metrics.json")
+    if cmap is not None:
+        from catviz.eval.capability import save_constant_map
+
+        save_constant_map(cmap, out / "constant_map.npy")
     for d in datasets:
         for reason, n in sorted(d.skipped_frames.items()):
             console.print(f"[yellow]{d.name}: {n} frames skipped for some metrics: {reason}")
         for note in d.notes:
             console.print(f"{d.name}: {note}")
-    console.print(f"wrote {out}/ (table2, table3, embodiment: .md .csv .json; metrics.json)")
+    console.print(f"wrote {out}/ ({', '.join(t.name for t in tables)}: .md .csv .json; "
+                  "metrics.json" + ("; constant_map.npy" if cmap is not None else "") + ")")
+
+
+def _constant_map(prior: Path | None, evaluated: list[Path], size: int,
+                  profiles: dict[str, RobotProfile], console: Console,
+                  on_frame: Callable[[], None] | None = None) -> ConstantMap | None:
+    """The constant-map baseline from ``--prior``, or from recordings/ by default (None,
+    with a note, when recordings/ has no training runs)."""
+    from catviz.eval.capability import load_constant_map
+    from catviz.synth import RECORDINGS_DIR
+
+    exclude = [n for p in evaluated for n in (p.name, p.stem)]
+    if prior is not None:
+        return load_constant_map(prior, size, profiles, exclude=exclude, on_frame=on_frame)
+    try:
+        return load_constant_map(RECORDINGS_DIR, size, profiles, exclude=exclude,
+                                 on_frame=on_frame)
+    except CatvizError as exc:
+        console.print(f"no constant-map baseline ({exc}); give --prior")
+        return None
 
 
 def ablate_command(

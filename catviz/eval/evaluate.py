@@ -11,13 +11,30 @@ METHOD (:data:`METHODS`) and each scored profile:
   wheeled path, the legged path, and the legged-only pixels (legged path minus wheeled
   path), on frames that have both paths;
 - Embodiment AUROC (``emb/<method>/emb_w``, ``emb_l``): the wheeled (legged) map ranks
-  wheeled-only (legged-only) path pixels above the other profile's exclusive pixels.
+  wheeled-only (legged-only) path pixels above the other profile's exclusive pixels;
+  ``emb_mean`` their mean and ``contrast`` (T_l − T_w ranking the legged path first),
+  both 0.5 for any profile-independent map
+  (:func:`catviz.eval.paired_paths.embodiment_metrics`). On catworld the two paths are
+  the robots' own routes, and the camera's own is always one of them: read the planned
+  paths below instead.
+
+On recordings with catworld ground truth (both ``/gt/traversable/wheeled`` and
+``/gt/traversable/legged``), measurements that the camera's own route cannot fool:
+
+- capability (``cap/<method>/<region>``): mean ΔT = (T_l + 1)/2 − (T_w + 1)/2 on the
+  ground-truth legged-only / wheeled-only / shared / neither pixels, for CAT, CAT with
+  the prototype or the vector held fixed, and the baselines (:mod:`catviz.eval.capability`);
+- Embodiment AUROC on paired planned paths (``pp/<method>/emb_w``, ``emb_l``,
+  ``emb_mean``, ``contrast``): each profile's shortest route to a common goal on its own
+  ground truth, so neither path is the camera's (:mod:`catviz.eval.paired_paths`).
 
 Methods: ``cat`` (T_r of the checkpoint); ``semantic_prior`` (Σ_c Ŝ_r, the segmenter
 scaled by the profile vector, no decoder); ``uniform_capability`` (the same checkpoint
 with every profile vector set to 1 at inference, i.e. the decoder without the robot's
-capabilities). Every number is a per-frame value averaged over the frames where it is
-defined; the frames left out are counted per metric.
+capabilities); with a constant map given, ``constant_map`` (that one per-pixel prior
+for every profile, e.g. the mean training trajectory mask). Every number is a per-frame
+value averaged over the frames where it is defined; the frames left out are counted per
+metric.
 """
 
 from __future__ import annotations
@@ -29,16 +46,30 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import torch
 
 from catviz.cat.inference import CATRunner, FrameMaps
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
+from catviz.eval.capability import (
+    ConstantMap,
+    DecoderCapture,
+    Decomposition,
+    capability_frame_metrics,
+    ground_truth_pair,
+)
 from catviz.eval.defaults import TRACE_WIDTH_FRAC
 from catviz.eval.masks import POSITIVE_SOURCES, load_route, route_mask, to_square
-from catviz.eval.metrics import FrameAverages, embodiment_auroc, mean_inside, path_metrics
-from catviz.io.sync import FrameSource
+from catviz.eval.metrics import FrameAverages, mean_inside, path_metrics
+from catviz.eval.paired_paths import (
+    PlannerConfig,
+    depth_width_fn,
+    embodiment_metrics,
+    plan_paired_paths,
+)
+from catviz.io.sync import Frame, FrameSource
 from catviz.pipeline import Pipeline, footprint_for
 from catviz.profiles import RobotProfile
 from catviz.train.dataset import GT_TRAVERSABLE, robot_of
@@ -89,7 +120,19 @@ class MethodScores:
 
     def __call__(self, rgb: np.ndarray, depth: np.ndarray, profiles: Sequence[str]
                  ) -> dict[str, dict[str, np.ndarray]]:
-        maps: FrameMaps = self.runner(rgb, depth, profiles)
+        return self._scores(self.runner(rgb, depth, profiles), rgb, depth, profiles)
+
+    def scores_and_decomposition(self, rgb: np.ndarray, depth: np.ndarray,
+                                 profiles: Sequence[str]
+                                 ) -> tuple[dict[str, dict[str, np.ndarray]], Decomposition]:
+        """The scores and the capability decomposition of the same decoder pass
+        (``profiles`` must include legged and wheeled)."""
+        with DecoderCapture(self.runner.model) as cap:
+            maps = self.runner(rgb, depth, profiles)
+        return self._scores(maps, rgb, depth, profiles), cap.decomposition()
+
+    def _scores(self, maps: FrameMaps, rgb: np.ndarray, depth: np.ndarray,
+                profiles: Sequence[str]) -> dict[str, dict[str, np.ndarray]]:
         out = {"cat": {p: (maps.traversability[p] + 1.0) / 2.0 for p in profiles}}
         if self.uniform is not None:
             out["semantic_prior"] = dict(maps.suitability)
@@ -124,9 +167,50 @@ def _score_frame(result: DatasetResult, run: str, scores: dict[str, dict[str, np
         result.add(run, f"t3/{p}/wheeled_path", mean_inside(t, w))
         result.add(run, f"t3/{p}/legged_path", mean_inside(t, g))
         result.add(run, f"t3/{p}/legged_only", mean_inside(t, legged_only))
-    for method, per_profile in scores.items():
-        result.add(run, f"emb/{method}/emb_w", embodiment_auroc(per_profile["wheeled"], w, g))
-        result.add(run, f"emb/{method}/emb_l", embodiment_auroc(per_profile["legged"], g, w))
+    for k, v in embodiment_metrics(scores, paths, "emb", PAIR).items():
+        result.add(run, k, v)
+
+
+def _square_depth(depth: np.ndarray, size: int) -> np.ndarray:
+    """(H, W) float32 metres -> (size, size), nearest (NaN stays NaN)."""
+    return cv2.resize(np.ascontiguousarray(depth, np.float32), (size, size),
+                      interpolation=cv2.INTER_NEAREST)
+
+
+def _score_ground_truth(result: DatasetResult, run: str, frame: Frame, depth: np.ndarray,
+                        truth: dict[str, np.ndarray], dec: Decomposition,
+                        scores: dict[str, dict[str, np.ndarray]],
+                        camera_paths: dict[str, np.ndarray] | None, width_m: float,
+                        planner: PlannerConfig | None) -> None:
+    """Add one frame's capability values (``cap/...``) and the Embodiment AUROC on its
+    paired planned paths (``pp/...``).
+
+    truth: both profiles' ground-truth masks in the square frame; dec: the frame's
+    decomposition; width_m: the footprint width (metres) both planned paths are drawn
+    with; camera_paths: this frame's own/other-route masks, when it has them, to score
+    the decomposition there too (``emb/vector_only``, ``emb/prototype_only``).
+    """
+    n = next(iter(truth.values())).shape[0]
+    pair_maps = {m: {p: per[p] for p in PAIR} for m, per in scores.items()}
+    baselines = {m: per for m, per in pair_maps.items() if m != "cat"}
+    for k, v in capability_frame_metrics(dec, baselines, truth).items():
+        result.add(run, k, v)
+    variants = {k: v for k, v in dec.maps.items() if k != "cat"}
+    if camera_paths is not None:
+        for k, v in embodiment_metrics(variants, camera_paths, "emb", PAIR).items():
+            result.add(run, k, v)
+    fx = frame.camera.scaled_to(n, n).K[0, 0]
+    widths = depth_width_fn(_square_depth(depth, n), float(fx), width_m,
+                            TRACE_WIDTH_FRAC * n)
+    plan = plan_paired_paths(truth, widths, planner)
+    if isinstance(plan, str):
+        result.skip(f"planned paths: {plan}")
+        return
+    for k, v in embodiment_metrics({**pair_maps, **variants}, plan.masks, "pp", PAIR).items():
+        result.add(run, k, v)
+    w, g = plan.masks["wheeled"], plan.masks["legged"]
+    for p, own, other in (("wheeled", w, g), ("legged", g, w)):
+        result.add(run, f"pp/exclusive_share/{p}", mean_inside(own & ~other, own))
 
 
 def _paired_run(path: Path, robot: str, profiles: dict[str, RobotProfile]) -> Path | None:
@@ -146,16 +230,23 @@ def evaluate_recordings(runner: CATRunner, recordings: Sequence[Path],
                         profiles: dict[str, RobotProfile], *, positives: str = "trajectory",
                         profile: str | None = None, robot: str | None = None,
                         every: int = 1, baselines: bool = True,
+                        constant_map: ConstantMap | None = None,
+                        ground_truth: bool = True, planner: PlannerConfig | None = None,
                         on_frame: Callable[[], None] | None = None,
                         on_recording: Callable[[int], None] | None = None,
                         name: str = "recordings") -> DatasetResult:
-    """Table II/III and Embodiment AUROC on ``recordings`` (see the module docstring).
+    """Table II/III, Embodiment AUROC, and on catworld frames the capability values and
+    the planned-path Embodiment AUROC on ``recordings`` (see the module docstring).
 
     positives: "trajectory" (the robot's own buffered future path) or "gt" (catworld's
     traversable mask of the queried profile). profile: the queried profile of Table II;
     None = each recording's own robot. robot: the profile of the robot that recorded
     every recording (its footprint makes the trajectory mask); None = from catworld's
-    metadata or the ``_<profile>`` name suffix. on_frame: called after every frame;
+    metadata or the ``_<profile>`` name suffix. constant_map: a per-pixel prior scored
+    as the ``constant_map`` method for every profile (:mod:`catviz.eval.capability`).
+    ground_truth: score the capability table and the planned paths where a frame has
+    both profiles' ground truth (from the same decoder pass; two searches per frame);
+    planner: their planner's settings. on_frame: called after every frame;
     on_recording: called with the number of colour frames a recording will give, before
     its first (for a progress bar's total).
     """
@@ -171,6 +262,14 @@ def evaluate_recordings(runner: CATRunner, recordings: Sequence[Path],
     method_scores = MethodScores(runner, baselines)
     n = runner.out_size
     config = ReplayConfig()
+    if constant_map is not None:
+        if constant_map.values.shape != (n, n):
+            raise CatvizError(f"constant map is {constant_map.values.shape}, the model "
+                              f"frame {(n, n)}")
+        result.notes.append(f"constant map: {constant_map.source}")
+    # both planned paths get the wider of the pair's safety-buffered footprints
+    path_width_m = max(f.width_m + 2 * f.safety_buffer_m
+                       for f in (footprint_for(profiles[p], config) for p in PAIR))
     for path in recordings:
         path = Path(path)
         probe = FrameSource(path, config, profiles[robot or next(iter(profiles))])
@@ -201,7 +300,17 @@ def evaluate_recordings(runner: CATRunner, recordings: Sequence[Path],
             result.frames += 1
             depth = frame.depth if frame.depth is not None else \
                 np.full((frame.height, frame.width), np.nan, np.float32)
-            scores = method_scores(frame.rgb, depth, scored)
+            truth = ground_truth_pair(frame.ground_truth, n) if ground_truth else None
+            if ground_truth and truth is None:
+                result.skip("no catworld ground truth of both wheeled and legged: no "
+                            "capability table or planned paths")
+            dec = None
+            if truth is None:
+                scores = method_scores(frame.rgb, depth, scored)
+            else:
+                scores, dec = method_scores.scores_and_decomposition(frame.rgb, depth, scored)
+            if constant_map is not None:
+                scores["constant_map"] = dict.fromkeys(scored, constant_map.values)
             traj = pipe.process(frame).trajectory
             own = traj.buffered if traj is not None and traj.buffered.any() else None
             if positives == "gt":
@@ -222,6 +331,9 @@ def evaluate_recordings(runner: CATRunner, recordings: Sequence[Path],
                 else:
                     result.skip("the other robot's route is not visible")
             _score_frame(result, path.name, scores, queried, positive, paths)
+            if truth is not None and dec is not None:
+                _score_ground_truth(result, path.name, frame, depth, truth, dec, scores,
+                                    paths, path_width_m, planner)
             if on_frame is not None:
                 on_frame()
     return result

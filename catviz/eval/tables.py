@@ -3,6 +3,11 @@
 - Table II: methods in rows; Mean Trav. / AUROC / AUPRC / Ext.Act.@90R per dataset.
 - Table III: wheeled and legged path means under the wheeled and the legged profile.
 - Table IV: Path-vs-Rest AUROC, Emb-W and Emb-L per ablation variant.
+- Capability: mean ΔT = T_legged − T_wheeled on the (T + 1) / 2 scale per ground-truth
+  region, for CAT, its vector-only and prototype-only decompositions and the baselines,
+  pooled and per recording (:mod:`catviz.eval.capability`).
+- Planned paths: Embodiment AUROC on each profile's planned route to a common goal,
+  next to the same on the robots' own routes (:mod:`catviz.eval.paired_paths`).
 
 A :class:`Table` is a header and rows of cells; :func:`write_table` writes
 ``<name>.md``, ``<name>.csv`` and ``<name>.json`` atomically. Undefined values (no frame
@@ -21,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from catviz.atomic import atomic_write_bytes
+from catviz.eval.capability import CAPABILITY_METHODS, REGIONS, capability_ratio
 from catviz.eval.evaluate import METHODS, PAIR, DatasetResult
 from catviz.eval.metrics import PATH_METRICS, FrameAverages
 from catviz.train.commands import json_safe
@@ -30,6 +36,9 @@ METRIC_HEADERS = {"mean_trav": "Mean Trav. ↑", "auroc": "AUROC ↑", "auprc": 
 MAX_BREAKDOWN_ROWS = 8  # per-recording rows in Table III / Embodiment AUROC
 T3_COLUMNS = {"wheeled_path": "Wheeled Path Mean ↑", "legged_path": "Legged Path Mean ↑",
               "legged_only": "Legged-only Mean ↑"}
+EMB_COLUMNS = {"emb_w": "Emb-W ↑", "emb_l": "Emb-L ↑", "emb_mean": "(Emb-W + Emb-L) / 2 ↑",
+               "contrast": "Contrast ↑"}
+POOLED = "all"  # the "Frames" cell of the pooled rows
 
 
 @dataclass
@@ -145,6 +154,89 @@ def embodiment_table(dataset: DatasetResult) -> Table:
     n = dataset.averages.counts().get("emb/cat/emb_l", 0)
     return Table("embodiment", "Embodiment AUROC", ["Method", "Emb-W ↑", "Emb-L ↑"], rows,
                  [f"{dataset.name}: {n} frames with exclusive pixels of both paths"])
+
+
+def capability_table(dataset: DatasetResult) -> Table:
+    """ΔT = T_legged − T_wheeled ((T + 1) / 2 scale) per ground-truth region: pooled over
+    all frames, then per recording (when there are a few), every method that has it."""
+    header = ["Frames", "Method", *(f"ΔT {label}" for label in REGIONS.values()),
+              "ΔT legged-only / ΔT shared"]
+    scopes = [(POOLED, dataset.averages)]
+    if len(dataset.per_run) > 1:
+        scopes += _per_run(dataset)
+    rows: list[list[str | float]] = []
+    for scope, avg in scopes:
+        means = avg.means()
+        for m, label in CAPABILITY_METHODS.items():
+            if f"cap/{m}/shared" in avg.values:
+                rows.append([scope, label, *(_get(means, f"cap/{m}/{r}") for r in REGIONS),
+                             capability_ratio(means, m)])
+    counts = dataset.averages.counts()
+    means = dataset.averages.means()
+    shares = ", ".join(f"{label} {100 * _get(means, f'cap/share/{r}'):.1f} %"
+                       for r, label in REGIONS.items())
+    dist = ", ".join(f"{label} {_get(means, f'cap/u_cos_dist/{r}'):.4f}"
+                     for r, label in REGIONS.items())
+    notes = [f"{dataset.name}: {counts.get('cap/cat/shared', 0)} frames with both profiles' "
+             f"ground truth, {counts.get('cap/cat/legged_only', 0)} with legged-only pixels",
+             "ΔT = (T_legged + 1) / 2 − (T_wheeled + 1) / 2, the mean over a region's pixels "
+             "per frame, averaged over frames; the ratio divides the averaged ΔTs",
+             "vector only: both maps scored with the wheeled prototype z_w, decoded with "
+             "v_legged vs v_wheeled; prototype only: both decoded with v_wheeled, scored "
+             "with z_legged vs z_wheeled",
+             "constant map: one map for both profiles, so ΔT = 0 by construction",
+             f"regions' mean share of the frame: {shares}",
+             f"mean 1 − cos(u(v_legged), u(v_wheeled)) per region: {dist}"]
+    return Table("capability", "Capability: ΔT = T_legged − T_wheeled per ground-truth "
+                 "region", header, rows, notes)
+
+
+def planned_path_table(dataset: DatasetResult) -> Table:
+    """Embodiment AUROC on the paired planned paths next to the same on the robots' own
+    routes (one of which is always the camera's)."""
+    header = ["Method", *(f"{h} (own routes)" for h in EMB_COLUMNS.values()),
+              *(f"{h} (planned)" for h in EMB_COLUMNS.values())]
+    means = dataset.averages.means()
+
+    def row(label: str, m: str, mm: dict[str, float]) -> list[str | float]:
+        return [label, *(_get(mm, f"emb/{m}/{k}") for k in EMB_COLUMNS),
+                *(_get(mm, f"pp/{m}/{k}") for k in EMB_COLUMNS)]
+
+    rows = [row(label, m, means) for m, label in CAPABILITY_METHODS.items()
+            if f"pp/{m}/emb_w" in dataset.averages.values]
+    if len(dataset.per_run) > 1:
+        for run, avg in _per_run(dataset):
+            mm = avg.means()
+            for m in ("cat", "constant_map"):
+                if f"pp/{m}/emb_w" in avg.values:
+                    rows.append(row(f"{CAPABILITY_METHODS[m]}, frames of {run} only", m, mm))
+    counts = dataset.averages.counts()
+    planned = counts.get("pp/exclusive_share/legged", 0)
+    skipped = "; ".join(f"{n} {reason.removeprefix('planned paths: ')}"
+                        for reason, n in sorted(dataset.skipped_frames.items())
+                        if reason.startswith("planned paths: ")) or "none"
+    notes = [f"{dataset.name}: {planned} frames with planned paths, "
+             f"{counts.get('pp/cat/emb_w', 0)} of them with exclusive pixels of both; "
+             f"{counts.get('emb/cat/emb_w', 0)} frames with both own routes",
+             f"frames without planned paths: {skipped}",
+             "planned: each profile's shortest route on its own ground-truth mask from the "
+             "bottom centre to one goal ahead reachable by both, drawn with one footprint "
+             "width and clipped to the profile's mask (catviz/eval/paired_paths.py); "
+             "own routes: the frame's robot's future path and the other robot's route",
+             "contrast: the AUROC with which T_legged − T_wheeled ranks the legged path's "
+             "exclusive pixels above the wheeled path's; it and (Emb-W + Emb-L) / 2 are "
+             "exactly 0.5 for any map that is the same for both profiles (the constant "
+             "map), wherever its values lie",
+             "share of a planned path's pixels not on the other: wheeled "
+             f"{100 * _get(means, 'pp/exclusive_share/wheeled'):.1f} %, legged "
+             f"{100 * _get(means, 'pp/exclusive_share/legged'):.1f} %"]
+    return Table("planned_paths", "Embodiment AUROC on paired planned paths", header, rows,
+                 notes)
+
+
+def has_ground_truth_metrics(dataset: DatasetResult) -> bool:
+    """Whether any frame gave capability values (catworld ground truth)."""
+    return "cap/cat/shared" in dataset.averages.values
 
 
 def table4(variants: Sequence[tuple[str, DatasetResult]], notes: Sequence[str] = ()) -> Table:
