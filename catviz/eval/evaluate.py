@@ -61,7 +61,7 @@ from catviz.eval.capability import (
     ground_truth_pair,
 )
 from catviz.eval.defaults import TRACE_WIDTH_FRAC
-from catviz.eval.masks import POSITIVE_SOURCES, load_route, route_mask, to_square
+from catviz.eval.masks import POSITIVE_SOURCES, load_route, paired_run, route_mask, to_square
 from catviz.eval.metrics import FrameAverages, mean_inside, path_metrics
 from catviz.eval.paired_paths import (
     PlannerConfig,
@@ -213,19 +213,6 @@ def _score_ground_truth(result: DatasetResult, run: str, frame: Frame, depth: np
         result.add(run, f"pp/exclusive_share/{p}", mean_inside(own & ~other, own))
 
 
-def _paired_run(path: Path, robot: str, profiles: dict[str, RobotProfile]) -> Path | None:
-    """The other robot's run of the same catworld scene, next to ``path``."""
-    other = {"wheeled": "legged", "legged": "wheeled"}.get(robot)
-    stem, _, tail = path.name.rpartition("_")
-    if other is None or tail.split(".")[0] != robot:
-        return None
-    for candidate in (path.with_name(f"{stem}_{other}"),
-                      path.with_name(f"{stem}_{other}.bag")):
-        if candidate.exists():
-            return candidate
-    return None
-
-
 def evaluate_recordings(runner: CATRunner, recordings: Sequence[Path],
                         profiles: dict[str, RobotProfile], *, positives: str = "trajectory",
                         profile: str | None = None, robot: str | None = None,
@@ -288,7 +275,7 @@ def evaluate_recordings(runner: CATRunner, recordings: Sequence[Path],
             idx = probe.index
             on_recording(-(-idx.counts.get(idx.choice.rgb or "", 0) // every))
         pipe = Pipeline(config, profiles[own_robot])
-        pair_path = _paired_run(path, own_robot, profiles)
+        pair_path = paired_run(path, own_robot)
         other = None if pair_path is None else \
             {"wheeled": "legged", "legged": "wheeled"}[own_robot]
         route = load_route(pair_path) if pair_path is not None else None
