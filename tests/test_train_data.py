@@ -57,12 +57,12 @@ def test_feature_cache_and_labels(tmp_path):
     assert len(files) == 1 and files[0].parent.name == encoder_key(enc, seg)
     assert load_file(str(files[0]))["stamp_ns"].tolist() == first.stamp_ns.tolist()
     again = load_recording(RUN, encoder=enc, segmenter=seg, **kw)
-    assert "from the cache" in logs[-1] and torch.equal(again.f_vis, first.f_vis)
+    assert any("from the cache" in s for s in logs[-2:]) and torch.equal(again.f_vis, first.f_vis)
     # other encoder weights: another key, recomputed
     enc2, seg2 = lite_modules(1)
     assert encoder_key(enc2, seg2) != encoder_key(enc, seg)
     load_recording(RUN, encoder=enc2, segmenter=seg2, **kw)
-    assert "computed" in logs[-1]
+    assert any("computed" in s for s in logs[-2:])
     # masks: no labels -> buffered trajectory stands in; with a label, the label is used
     assert first.dense_source == {"labels": 0, "buffered-trajectory": 3}
     assert torch.equal(first.dense, first.buffered) and first.traj.any()

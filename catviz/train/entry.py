@@ -33,8 +33,10 @@ def train_command(
                        "dims (the decoder itself starts from a seeded random init).")
     ] = DEFAULT_INIT,
     pretrain_lite: Annotated[bool, typer.Option(
-        "--pretrain-lite", help="First train a fresh lite encoder and lite segmenter on the "
-                                "recordings' /gt/semantic (catworld).")] = False,
+        "--pretrain-lite", help="First train the segmenter on the recordings' /gt/semantic "
+                                "(catworld): the terrain head on the frozen EfficientNet "
+                                "maps, or a fresh lite encoder + lite segmenter, after the "
+                                "--init checkpoint's kind.")] = False,
     epochs: Annotated[int, typer.Option("--epochs", help="Decoder epochs.")] = 6,
     batch_size: Annotated[int, typer.Option(
         "--batch-size", help="Frames per global batch (each decoded for every profile).")
@@ -45,6 +47,10 @@ def train_command(
     pretrain_epochs: Annotated[int | None, typer.Option(
         "--pretrain-epochs", help="Epochs of --pretrain-lite (default: the "
                                   "pretraining config's).")] = None,
+    no_paired_labels: Annotated[bool, typer.Option(
+        "--no-paired-labels", help="Label each frame for its own robot only (the paper's "
+                                   "setting), not also with the paired run's route.")
+    ] = False,
     seed: Annotated[int, typer.Option("--seed", help="Seed: the same seed, data and "
                                                      "machine reproduce a run.")] = 0,
     every: Annotated[int, typer.Option(
@@ -75,17 +81,21 @@ def train_command(
     from catviz.train.commands import RunConfig, default_cache_dir, run_training
     from catviz.train.loop import TrainConfig
     from catviz.train.losses import LossConfig
-    from catviz.train.pretrain import PretrainConfig
+    from catviz.train.pretrain import HeadFitConfig, PretrainConfig
 
     train_cfg = TrainConfig(epochs=epochs, batch_size=batch_size, lr=lr,
-                            weight_decay=weight_decay, seed=seed, loss=LossConfig())
+                            weight_decay=weight_decay, seed=seed, loss=LossConfig(),
+                            paired_labels=not no_paired_labels)
     pretrain_cfg = replace(PretrainConfig(), seed=seed)
+    head_cfg = replace(HeadFitConfig(), seed=seed)
     if pretrain_epochs is not None:
         pretrain_cfg = replace(pretrain_cfg, epochs=pretrain_epochs)
+        head_cfg = replace(head_cfg, epochs=pretrain_epochs)
     cfg = RunConfig(recordings=recordings, out=out, labels=labels, init=init,
                     profiles_file=profiles_file, run_dir=run_dir,
                     cache_dir=cache_dir or default_cache_dir(), every=every,
                     val_fraction=val_fraction, pretrain=pretrain_lite,
-                    pretrain_config=pretrain_cfg, train_config=train_cfg, resume=resume,
+                    pretrain_config=pretrain_cfg, head_config=head_cfg,
+                    train_config=train_cfg, resume=resume,
                     progress=progress, threads=threads, device=device)
     run_training(cfg)
