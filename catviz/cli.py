@@ -269,8 +269,11 @@ def print_summary(stats, extra: list[tuple[str, str]] | None = None) -> None:
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[1] / "model" / "cat-lite"
 
 
-def _default_checkpoint() -> Path | None:
-    """The shipped cat-lite checkpoint for the demo, once it holds trained weights."""
+def _default_checkpoint(note: bool = True) -> Path | None:
+    """The shipped cat-lite checkpoint for the demo, once it holds trained weights.
+
+    note: say on stderr that the demo replays without the model when it is untrained.
+    """
     import json
 
     config = DEFAULT_CHECKPOINT / "config.json"
@@ -279,6 +282,8 @@ def _default_checkpoint() -> Path | None:
     except (OSError, ValueError):
         return None
     if not trained:
+        if not note:
+            return None
         err_console.print(f"note: {DEFAULT_CHECKPOINT} is not trained yet; replaying without "
                           "the model", highlight=False)
         return None
@@ -302,6 +307,7 @@ def _default_recording() -> Path:
 def _register_subcommands() -> None:
     """Commands that live next to their library code."""
     from catviz.eval.commands import ablate_command, eval_command
+    from catviz.eval.export import export_command
     from catviz.labels.commands import (
         label_command,
         review_export_command,
@@ -314,6 +320,7 @@ def _register_subcommands() -> None:
     app.command("train")(train_command)
     app.command("eval")(eval_command)
     app.command("ablate")(ablate_command)
+    app.command("export")(export_command)
     app.command("label")(label_command)
     review = typer.Typer(help="Send flagged label frames to a human and merge the edits back.",
                          no_args_is_help=True)
@@ -342,7 +349,9 @@ def main() -> None:
     except Exception as exc:
         import click
 
-        if isinstance(exc, click.exceptions.ClickException):
+        # typer >= 0.29 raises its own vendored click's exceptions (typer.TyperException)
+        usage = (click.exceptions.ClickException, getattr(typer, "TyperException", ()))
+        if isinstance(exc, usage) and hasattr(exc, "show"):
             exc.show()
             sys.exit(EXIT_USER_ERROR)
         raise

@@ -1,0 +1,461 @@
+"""``catviz export``: each recording's model maps and masks as one ``.npz`` for notebooks.
+
+Per recording ``<out>/<recording>.npz`` (N frames, all in the model's square frame,
+``out_size`` x ``out_size`` = 224 x 224, the camera image squashed, not cropped; masks
+resized nearest, as :func:`catviz.eval.masks.to_square` does for evaluation):
+
+- ``T/<profile>``: (N, 224, 224) float16, the raw traversability T_r in [-1, 1] of the
+  checkpoint (display value (T + 1) / 2);
+- ``positive/<profile>``: (N, 224, 224) uint8 0/1, the recording's future base path
+  projected with THIS profile's footprint + safety buffer over THIS profile's horizon,
+  depth-tested (:class:`catviz.pipeline.Pipeline`, the ``trajectory`` positives of
+  ``catviz eval``). All zeros on frames without a pose or a visible future path (counted);
+- ``gt/<profile>``: (N, 224, 224) uint8 0/1, catworld's ground-truth traversable mask
+  (``/gt/traversable/<profile>``, > 127 = traversable); only when every exported frame
+  has it, else the key is left out and the summary says why;
+- ``stamp_ns``: (N,) int64, each frame's colour-image stamp, nanoseconds of the
+  recording's clock;
+- ``meta``: a 0-d unicode array holding a JSON object (``json.loads(str(z["meta"]))``):
+  format, recording, robot, checkpoint, profiles, commit, image size, per-profile
+  footprint and horizon, skipped frames and warnings.
+
+Read it with ``np.load(path)`` (no pickle needed). The file is written atomically (temp
+file in the same folder, then a rename).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import io
+import json
+from collections import Counter
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from catviz.atomic import atomic_write_bytes
+from catviz.config import ReplayConfig
+from catviz.errors import CatvizError
+from catviz.eval.masks import to_square
+from catviz.io.bag import NS_PER_S, recording_name
+from catviz.io.sync import Frame, FrameSource
+from catviz.pipeline import Pipeline, footprint_for
+from catviz.profiles import RobotProfile, load_profiles
+from catviz.topics import gt_traversable_topic
+
+if TYPE_CHECKING:
+    from catviz.cat.inference import CATRunner
+
+EXPORT_FORMAT = "catviz-export"
+EXPORT_FORMAT_VERSION = 1
+GT_THRESHOLD = 127  # mono8 ground truth: 255 = traversable, 0 = not
+
+
+@dataclass
+class ExportSummary:
+    """What one recording's export wrote and left out (nothing is dropped silently)."""
+
+    recording: str  # the recording's name (folder name or bag stem)
+    path: Path | None  # the .npz written; None when no frame could be exported
+    frames: int = 0  # frames in the file
+    profiles: tuple[str, ...] = ()
+    gt_profiles: tuple[str, ...] = ()  # profiles with a gt/<profile> key
+    skipped: Counter = field(default_factory=Counter)  # reason -> frames left out
+    warnings: Counter = field(default_factory=Counter)  # kind -> frames (still exported)
+    notes: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"recording": self.recording, "frames": self.frames,
+                "profiles": list(self.profiles), "gt_profiles": list(self.gt_profiles),
+                "skipped": dict(sorted(self.skipped.items())),
+                "warnings": dict(sorted(self.warnings.items())), "notes": self.notes}
+
+
+@dataclass
+class _Arrays:
+    """Per-frame arrays of one recording, stacked when it is written."""
+
+    stamps: list[int] = field(default_factory=list)
+    T: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    positive: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    gt: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    image_size: tuple[int, int] | None = None  # (width, height) of the camera image, px
+
+
+# ----------------------------------------------------------------------------- checks
+
+def check_profiles(names: Sequence[str], runner: CATRunner,
+                   known: dict[str, RobotProfile]) -> list[RobotProfile]:
+    """The requested profiles, deduplicated in order; each must be scored by the
+    checkpoint and have a footprint in the profiles file, else a CatvizError listing
+    the known names."""
+    names = list(dict.fromkeys(n.strip() for n in names if n.strip()))
+    if not names:
+        raise CatvizError(f"--profiles: none given; the checkpoint has "
+                          f"{', '.join(runner.profiles)}")
+    unknown = [n for n in names if n not in runner.profiles]
+    if unknown:
+        raise CatvizError(f"--profiles {','.join(unknown)}: not a profile of the checkpoint "
+                          f"(known: {', '.join(runner.profiles)})")
+    no_footprint = [n for n in names if n not in known]
+    if no_footprint:
+        raise CatvizError(f"--profiles {','.join(no_footprint)}: no footprint/horizon in the "
+                          f"profiles file (known: {', '.join(known)})")
+    return [known[n] for n in names]
+
+
+def check_output(recordings: Sequence[Path], out_dir: Path) -> dict[Path, Path]:
+    """``<out_dir>/<recording>.npz`` for each recording; a CatvizError when ``out_dir``
+    is (or lies inside) an input recording, is a file, or two recordings share a name."""
+    out = Path(out_dir).resolve()
+    if out.exists() and not out.is_dir():
+        raise CatvizError(f"--out {out_dir}: is a file; give a folder")
+    targets: dict[Path, Path] = {}
+    by_name: dict[str, Path] = {}
+    for rec in recordings:
+        src = Path(rec).resolve()
+        if out == src or src in out.parents:
+            raise CatvizError(f"--out {out_dir}: is inside the input recording {rec}; "
+                              "write the export somewhere else")
+        name = recording_name(rec)
+        if name in by_name:
+            raise CatvizError(f"recordings {by_name[name]} and {rec} would both write "
+                              f"{name}.npz; export them to different --out folders")
+        by_name[name] = Path(rec)
+        target = Path(out_dir) / f"{name}.npz"
+        if target.is_dir():
+            raise CatvizError(f"{target}: is a folder; remove it or choose another --out")
+        targets[Path(rec)] = target
+    return targets
+
+
+def resolve_recordings(run: Path) -> list[Path]:
+    """RUN as a list of recordings: RUN itself (ROS 2 bag folder with metadata.yaml, or
+    a ROS 1 .bag) or the recordings directly inside the folder RUN (held-out included)."""
+    from catviz.train.dataset import find_recordings
+
+    if not Path(run).exists():
+        raise CatvizError(f"recording not found: {run} (give a bag, a ROS 2 bag folder or "
+                          "a folder of them)")
+    return find_recordings(run, allow_test=True)
+
+
+# ----------------------------------------------------------------------------- geometry
+
+def future_within(frame: Frame, horizon_s: float, horizon_m: float) -> Frame:
+    """A shallow copy of ``frame`` whose future base path (``future_T_world_base``,
+    T_world_base) is cut to ``horizon_s`` seconds after the frame's stamp and
+    ``horizon_m`` metres of path (the cut :class:`~catviz.io.sync.FrameSource` makes for
+    a profile's own horizon). The decoded images are shared, not copied."""
+    view = copy.copy(frame)  # keeps the cached rgb/depth of frame.__dict__
+    T, stamps = frame.future_T_world_base, frame.future_stamps_ns
+    if T is None or stamps is None:
+        return view
+    keep = stamps <= frame.stamp_ns + int(horizon_s * NS_PER_S)
+    T, stamps = T[keep], stamps[keep]
+    if len(T) > 1 and horizon_m:
+        step = np.linalg.norm(np.diff(T[:, :3, 3], axis=0), axis=1)
+        within = np.concatenate([[0.0], np.cumsum(step)]) <= horizon_m
+        T, stamps = T[within], stamps[within]
+    view.future_T_world_base, view.future_stamps_ns = T, stamps
+    return view
+
+
+def longest_horizon(config: ReplayConfig, profiles: Sequence[RobotProfile]) -> ReplayConfig:
+    """A copy of ``config`` whose horizon (seconds, metres of path) covers every profile's,
+    so one pass over the recording serves them all (each is cut by :func:`future_within`)."""
+    out = copy.deepcopy(config)
+    out.trajectory.horizon_s = max(p.horizon_s for p in profiles)
+    out.trajectory.horizon_m = max(p.horizon_m for p in profiles)
+    return out
+
+
+# ----------------------------------------------------------------------------- per frame
+
+def _frame_arrays(frame: Frame, runner: CATRunner, pipes: dict[str, Pipeline],
+                  profiles: Sequence[RobotProfile], arrays: _Arrays,
+                  summary: ExportSummary) -> None:
+    """Run the model on one frame and append its T, positive and gt arrays."""
+    n = runner.out_size
+    depth = frame.depth
+    if depth is None:  # the encoder treats NaN as "no depth" (as Pipeline does)
+        depth = np.full((frame.height, frame.width), np.nan, np.float32)
+    maps = runner(frame.rgb, depth, [p.name for p in profiles])
+    positives = {}
+    for p in profiles:
+        view = future_within(frame, p.horizon_s, p.horizon_m)
+        traj = pipes[p.name].process(view).trajectory
+        if traj is None or not traj.buffered.any():
+            summary.warnings[f"empty positive/{p.name}"] += 1  # no pose or path not in view
+            positives[p.name] = np.zeros((n, n), np.uint8)
+        else:
+            positives[p.name] = to_square(traj.buffered, n).astype(np.uint8)
+    arrays.stamps.append(frame.stamp_ns)
+    arrays.image_size = arrays.image_size or (frame.width, frame.height)
+    for p in profiles:
+        arrays.T.setdefault(p.name, []).append(maps.traversability[p.name].astype(np.float16))
+        arrays.positive.setdefault(p.name, []).append(positives[p.name])
+        gt = frame.ground_truth.get(gt_traversable_topic(p.name))
+        if gt is not None:
+            arrays.gt.setdefault(p.name, []).append(
+                to_square(gt > GT_THRESHOLD, n).astype(np.uint8))
+
+
+def _frames(source: FrameSource, max_frames: int | None) -> Iterator[Frame]:
+    """The source's frames, at most ``max_frames``; the bag is closed when it stops."""
+    with contextlib.closing(iter(source)) as frames:
+        for i, frame in enumerate(frames):
+            if max_frames is not None and i >= max_frames:
+                return
+            yield frame
+
+
+# ----------------------------------------------------------------------------- writing
+
+def _npz_bytes(arrays: _Arrays, profiles: Sequence[RobotProfile], meta: dict[str, Any],
+               summary: ExportSummary) -> bytes:
+    """The .npz of one recording (zip-deflated); notes in ``summary`` why a gt key is
+    left out."""
+    n_frames = len(arrays.stamps)
+    data: dict[str, np.ndarray] = {"stamp_ns": np.asarray(arrays.stamps, np.int64)}
+    gt_profiles = []
+    for p in profiles:
+        data[f"T/{p.name}"] = np.stack(arrays.T[p.name])
+        data[f"positive/{p.name}"] = np.stack(arrays.positive[p.name])
+        have = len(arrays.gt.get(p.name, []))
+        if have == n_frames:
+            data[f"gt/{p.name}"] = np.stack(arrays.gt[p.name])
+            gt_profiles.append(p.name)
+        elif have == 0:
+            summary.notes.append(f"no gt/{p.name}: the recording has no "
+                                 f"{gt_traversable_topic(p.name)}")
+        else:
+            summary.notes.append(f"no gt/{p.name}: {gt_traversable_topic(p.name)} only on "
+                                 f"{have} of {n_frames} frames")
+    summary.gt_profiles = tuple(gt_profiles)
+    meta = {**meta, **summary.to_dict(), "keys": [*sorted(data), "meta"]}
+    data["meta"] = np.array(json.dumps(meta, sort_keys=True))
+    buf = io.BytesIO()
+    np.savez_compressed(buf, allow_pickle=False, **data)
+    return buf.getvalue()
+
+
+def _meta(path: Path, robot: str, runner: CATRunner, profiles: Sequence[RobotProfile],
+          checkpoint: Path | None, every: int, arrays: _Arrays) -> dict[str, Any]:
+    """Provenance and frame conventions stored as ``meta`` (JSON)."""
+    from catviz import __version__
+    from catviz.train.commands import git_commit, portable_path
+
+    config = ReplayConfig()
+    return {
+        "format": EXPORT_FORMAT, "format_version": EXPORT_FORMAT_VERSION,
+        "catviz_version": __version__, "commit": git_commit(),
+        "recording_path": portable_path(path), "robot": robot,
+        "checkpoint": None if checkpoint is None else portable_path(checkpoint),
+        "out_size": runner.out_size, "every": every,
+        "image_size_wh": list(arrays.image_size) if arrays.image_size else None,
+        "T_range": [-1.0, 1.0],
+        "footprints": {p.name: {"horizon_s": p.horizon_s, "horizon_m": p.horizon_m,
+                                **asdict(footprint_for(p, config))} for p in profiles},
+    }
+
+
+# ----------------------------------------------------------------------------- library
+
+def _open_source(path: Path, profiles: Sequence[RobotProfile], robot: str | None,
+                 every: int) -> tuple[FrameSource, str]:
+    """The recording's frames with the longest of the profiles' horizons, and the robot
+    that recorded it (metadata / name suffix unless given)."""
+    from catviz.train.dataset import robot_of
+
+    known = load_profiles()
+    config = longest_horizon(ReplayConfig(), profiles)
+    probe = FrameSource(path, config, profiles[0])
+    if robot is None:
+        try:
+            robot = robot_of(probe, path, known)
+        except CatvizError as exc:
+            raise CatvizError(f"{exc}; say which with --robot") from None
+    elif robot not in known:
+        raise CatvizError(f"--robot {robot!r}: not a profile ({', '.join(known)})")
+    # the same index, now with the robot's camera mount as the fallback extrinsic
+    return FrameSource(path, config, known[robot], every=every, index=probe.index), robot
+
+
+def export_recording(runner: CATRunner, path: Path, profiles: Sequence[RobotProfile],
+                     target: Path, *, robot: str | None = None, every: int = 1,
+                     max_frames: int | None = None, checkpoint: Path | None = None,
+                     console: Console | None = None,
+                     on_frame: Callable[[], None] | None = None,
+                     on_total: Callable[[int], None] | None = None) -> ExportSummary:
+    """Export one recording to ``target`` (.npz, see the module docstring).
+
+    robot: the profile of the robot that recorded it (its camera mount stands in when TF
+    has no camera frame); None = catworld's metadata or the ``_<profile>`` name suffix.
+    every: keep every N-th colour frame; max_frames: stop after this many. on_total(n)
+    is called once with the number of frames to expect, on_frame() after each.
+    """
+    console = console or Console(stderr=True)
+    path = Path(path)
+    source, robot = _open_source(path, profiles, robot, every)
+    if on_total is not None:
+        expected = -(-source.index.counts.get(source.index.choice.rgb or "", 0) // every)
+        on_total(expected if max_frames is None else min(expected, max_frames))
+    pipes = {p.name: Pipeline(source.config, p) for p in profiles}
+    summary = ExportSummary(recording_name(path), None, profiles=tuple(p.name for p in profiles))
+    arrays = _Arrays()
+    warned: set[str] = set()
+    for frame in _frames(source, max_frames):
+        at = f"frame at {(frame.stamp_ns - source.index.start_ns) / NS_PER_S:.2f} s"
+        _warn_new(console, f"{summary.recording}: {at}", frame, warned)
+        try:
+            _frame_arrays(frame, runner, pipes, profiles, arrays, summary)
+        except CatvizError as exc:
+            summary.skipped[str(exc).split(": ", 1)[-1][:80]] += 1
+            console.print(f"[yellow]warning:[/] {summary.recording}: skipped {at}: {exc}",
+                          highlight=False)
+        _drain_skips(console, summary.recording, source)
+        if on_frame is not None:
+            on_frame()
+    _drain_skips(console, summary.recording, source)
+    summary.skipped.update(source.stats.skipped)
+    summary.warnings.update(source.stats.warnings)
+    summary.notes.extend(source.stats.notes)
+    summary.frames = len(arrays.stamps)
+    if not summary.frames:
+        summary.notes.append("nothing written: no frame could be exported")
+        return summary
+    meta = _meta(path, robot, runner, profiles, checkpoint, every, arrays)
+    atomic_write_bytes(target, _npz_bytes(arrays, profiles, meta, summary))
+    summary.path = target
+    return summary
+
+
+def _drain_skips(console: Console, name: str, source: FrameSource) -> None:
+    """Print the frames the source skipped since the last call (it counts them)."""
+    for line in source.skip_log:
+        console.print(f"[yellow]warning:[/] {name}: {line}", highlight=False)
+    source.skip_log.clear()
+
+
+def _warn_new(console: Console, where: str, frame: Frame, warned: set[str]) -> None:
+    """Print a frame warning the first time its kind shows up (all are counted)."""
+    for kind, message in frame.warnings:
+        if kind not in warned:
+            warned.add(kind)
+            console.print(f"[yellow]warning:[/] {where}: {kind}: {message} (each one "
+                          "counted in the summary)", highlight=False)
+
+
+def export_recordings(runner: CATRunner, recordings: Sequence[Path], profiles: Sequence[str],
+                      out_dir: Path, *, every: int = 1, max_frames: int | None = None,
+                      robot: str | None = None, checkpoint: Path | None = None,
+                      progress: bool = True, console: Console | None = None
+                      ) -> list[ExportSummary]:
+    """One ``<out_dir>/<recording>.npz`` per recording (see the module docstring).
+
+    profiles: profile names the checkpoint scores (each with its footprint and horizon
+    in ``model/profiles.toml``). checkpoint: the folder ``runner`` came from, recorded
+    in ``meta``. Raises CatvizError for unknown profiles, a missing recording or an
+    ``out_dir`` inside an input recording, before any frame is read.
+    """
+    from catviz.eval.commands import _progress
+
+    if every < 1:
+        raise CatvizError(f"--every {every}: must be 1 or more")
+    if max_frames is not None and max_frames < 1:
+        raise CatvizError(f"--max-frames {max_frames}: must be 1 or more")
+    for rec in recordings:
+        if not Path(rec).exists():
+            raise CatvizError(f"recording not found: {rec}")
+    known = load_profiles()
+    chosen = check_profiles(profiles, runner, known)
+    if robot is not None and robot not in known:
+        raise CatvizError(f"--robot {robot!r}: not a profile ({', '.join(known)})")
+    targets = check_output(recordings, out_dir)
+    console = console or Console(stderr=True)
+    summaries = []
+    with _progress(console, progress) as bar:
+        for rec in recordings:
+            task = bar.add_task(recording_name(rec), total=None)
+            summaries.append(export_recording(
+                runner, rec, chosen, targets[Path(rec)], robot=robot, every=every,
+                max_frames=max_frames, checkpoint=checkpoint, console=bar.console,
+                on_frame=lambda task=task: bar.advance(task),
+                on_total=lambda n, task=task: bar.update(task, total=n)))
+    return summaries
+
+
+# ----------------------------------------------------------------------------- command
+
+def summary_table(s: ExportSummary) -> Table:
+    """One recording's end-of-export table: file, frames, gt keys, skips and warnings."""
+    table = Table(title=f"export {s.recording}", show_header=False)
+    table.add_column("what")
+    table.add_column("value", justify="right", overflow="fold")
+    table.add_row("written", str(s.path) if s.path else "nothing")
+    table.add_row("frames exported", str(s.frames))
+    table.add_row("gt/ keys", ",".join(s.gt_profiles) or "none")
+    for reason, n in sorted(s.skipped.items()):
+        table.add_row(f"skipped: {reason}", str(n))
+    for kind, n in sorted(s.warnings.items()):
+        table.add_row(f"warning: {kind}", str(n))
+    return table
+
+
+def export_command(
+    run: Annotated[Path, typer.Argument(
+        help="A recording (ROS 1 .bag, ROS 2 bag folder) or a folder of recordings.")],
+    out: Annotated[Path, typer.Option(
+        "--out", help="Folder for one <recording>.npz each (T/, positive/, gt/, stamp_ns, "
+                      "meta; see the README).")],
+    checkpoint: Annotated[Path | None, typer.Option(
+        "--checkpoint", help="CAT checkpoint folder. Default: the shipped model/cat-lite.")
+    ] = None,
+    profiles: Annotated[str | None, typer.Option(
+        "--profiles", help="Profiles to export, e.g. wheeled,legged. Default: every "
+                           "profile of the checkpoint.")] = None,
+    robot: Annotated[str | None, typer.Option(
+        "--robot", help="The profile of the robot that recorded the recordings (its "
+                        "camera mount when TF has none). Default: catworld's metadata or "
+                        "the name's _<profile> suffix.")] = None,
+    every: Annotated[int, typer.Option("--every", min=1,
+                                       help="Export every N-th frame.")] = 1,
+    max_frames: Annotated[int | None, typer.Option(
+        "--max-frames", min=1, help="At most this many frames per recording.")] = None,
+    dtype: Annotated[str, typer.Option("--dtype", help="fp32 or bf16.")] = "fp32",
+    progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
+) -> None:
+    """Each recording's T_r, positive and ground-truth masks as one .npz for notebooks."""
+    from catviz.cat.inference import CATRunner
+
+    recordings = resolve_recordings(run)
+    if checkpoint is None:
+        from catviz.cli import DEFAULT_CHECKPOINT, _default_checkpoint
+
+        checkpoint = _default_checkpoint(note=False)
+        if checkpoint is None:
+            raise CatvizError(f"no --checkpoint given and the shipped {DEFAULT_CHECKPOINT} "
+                              "is not trained; pass --checkpoint FOLDER")
+    runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype)
+    names = profiles.split(",") if profiles is not None else list(runner.profiles)
+    console = Console(stderr=True)
+    summaries = export_recordings(runner, recordings, names, out, every=every,
+                                  max_frames=max_frames, robot=robot, checkpoint=checkpoint,
+                                  progress=progress, console=console)
+    for s in summaries:
+        Console().print(summary_table(s))
+        for note in s.notes:
+            console.print(f"{s.recording}: {note}", highlight=False)
+    written = [s for s in summaries if s.path is not None]
+    if not written:
+        raise CatvizError(f"{run}: no frame could be exported from any recording")
+    console.print(f"wrote {len(written)} file(s) to {out}/; load one with "
+                  f"np.load('{written[0].path}')", highlight=False)
