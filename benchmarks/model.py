@@ -5,7 +5,9 @@
     python benchmarks/model.py --no-rerun            # skip the Rerun-logging stage
 
 Setups (random weights: the same compute as trained ones; nothing is downloaded):
-  lite  lite encoder + lite segmenter + the narrower lite decoder (model/cat-lite)
+  effnet the real EfficientNet-Lite0 ImageNet encoder + the feature-head segmenter (random)
+        + the narrower lite decoder: what model/cat-lite is now
+  lite  the earlier lite CNN encoder + lite segmenter + the same decoder
   vits  DINOv3 ViT-S/16 (224 px, d = 384) + CLIPSeg rd64-refined (352 px), Table I decoder
         (d' = 384, D = 64), both built from configs, saved and loaded via from_pretrained
 
@@ -40,19 +42,19 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from catviz.cat.inference import DTYPES, CATRunner, FrameMaps
 from catviz.cat.model import CATModel, count_trainable_parameters
-from catviz.cat.presets import Preset, lite_preset, paper_preset
+from catviz.cat.presets import Preset, lite_preset, offline_preset, paper_preset
 from catviz.perception.encoders import build_encoder
 from catviz.perception.random_models import (
     random_prompt_ids,
     save_random_clipseg,
     save_random_dinov3,
 )
-from catviz.perception.segmenter import build_segmenter
+from catviz.perception.segmenter import HeadSegmenter, build_segmenter
 
 PAPER_DECODER_MS = 18.8  # projection + SPADE decoder, Jetson Orin Nano (paper, Sec. IV-F)
 PAPER_BACKBONE_MS = {"dinov3 rgb+depth": 96.9, "clipseg": 53.4}
 PROFILES = ("wheeled", "legged", "differential", "atv")
-TARGET_FPS = {("vits", "bf16", 2): 1.5, ("lite", None, 2): 8.0}
+TARGET_FPS = {("vits", "bf16", 2): 1.5, ("lite", None, 2): 8.0, ("effnet", None, 2): 8.0}
 
 LogHook = Callable[[FrameMaps, list[str]], None]
 
@@ -62,8 +64,10 @@ def build_runner(setup: str, dtype: str, workdir: Path) -> CATRunner:
     torch.manual_seed(0)
     td = DTYPES[dtype]
     ids = mask = None
-    if setup == "lite":
-        preset: Preset = lite_preset()
+    if setup == "effnet":
+        preset: Preset = offline_preset()
+    elif setup == "lite":
+        preset = lite_preset()
     elif setup == "vits":
         dino = workdir / "dinov3-vits16"
         clip = workdir / "clipseg-rd64-refined"
@@ -74,7 +78,7 @@ def build_runner(setup: str, dtype: str, workdir: Path) -> CATRunner:
                               enc_dim=384)
         ids, mask = random_prompt_ids(10, length=6, vocab=49408)
     else:
-        raise SystemExit(f"unknown setup {setup!r}; use lite or vits")
+        raise SystemExit(f"unknown setup {setup!r}; use effnet, lite or vits")
     enc = build_encoder(preset.encoder, dtype=td)
     seg = build_segmenter(preset.segmenter, dtype=td, input_ids=ids, attention_mask=mask)
     model = CATModel(preset.cat).eval().to(td)
@@ -84,10 +88,18 @@ def build_runner(setup: str, dtype: str, workdir: Path) -> CATRunner:
 def count_gflops(runner: CATRunner, rgb: np.ndarray, depth: np.ndarray) -> dict[str, float]:
     """GFLOPs per stage for one frame; the decoder figure is per profile."""
     out: dict[str, float] = {}
+    seg = runner.segmenter
     with torch.inference_mode():
+        if isinstance(seg, HeadSegmenter):  # the head reads the encoder's maps
+            taps = runner.encoder.encode_taps(rgb, depth)  # type: ignore[union-attr]
+            encode = lambda: runner.encoder.encode_taps(rgb, depth)  # noqa: E731
+            segment = lambda: seg.segment_taps(taps)  # noqa: E731
+        else:
+            encode = lambda: runner.encoder.encode(rgb, depth)  # noqa: E731
+            segment = lambda: seg.segment(rgb)  # noqa: E731
         for stage, fn in (
-            ("encoder", lambda: runner.encoder.encode(rgb, depth)),
-            ("segmenter", lambda: runner.segmenter.segment(rgb)),
+            ("encoder", encode),
+            ("segmenter", segment),
             ("decoder", lambda: runner(rgb, depth, ["wheeled"])),
         ):
             counter = FlopCounterMode(display=False)
@@ -109,8 +121,11 @@ def count_passes(runner: CATRunner, rgb: np.ndarray, depth: np.ndarray, n_profil
         return hook
 
     enc_net = getattr(runner.encoder, "backbone", None) or runner.encoder.net
+    if hasattr(enc_net, "_conv_stem"):  # EfficientNet runs through features(), not forward
+        enc_net = enc_net._conv_stem
     seg = runner.segmenter
-    seg_net = seg.model.clip.vision_model.embeddings if hasattr(seg, "model") else seg.net
+    seg_net = seg.model.clip.vision_model.embeddings if hasattr(seg, "model") else \
+        getattr(seg, "net", None) or seg.grid
     handles = [enc_net.register_forward_hook(bump("encoder")),
                seg_net.register_forward_hook(bump("segmenter"))]
     try:
@@ -183,7 +198,7 @@ def _load_hook(spec: str | None) -> LogHook | None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--setups", default="lite,vits")
+    ap.add_argument("--setups", default="effnet,lite,vits")
     ap.add_argument("--dtypes", default="fp32,bf16")
     ap.add_argument("--profiles", default="1,2,4")
     ap.add_argument("--iters", type=int, default=7)
