@@ -40,6 +40,7 @@ from catviz.train.dataset import (
     labels_reader,
     load_recording,
     split_frames,
+    validation_frames,
 )
 from catviz.train.entry import DEFAULT_INIT
 from catviz.train.loop import TrainConfig, TrainData, train
@@ -66,6 +67,9 @@ class RunConfig:
     run_dir: curves (``curves.csv``, ``steps.csv``) and the resumable state
     (``train_state/``); defaults to ``out``. every: keep every N-th frame (neighbouring
     frames at 10 Hz are near duplicates). pretrain: run the lite pretraining first.
+    val_recordings: separate validation recordings (catworld's val seeds: other layouts);
+    when given, every frame of ``recordings`` is a training frame and ``val_fraction`` is
+    not used.
     """
 
     recordings: Path
@@ -77,6 +81,7 @@ class RunConfig:
     cache_dir: Path | None = field(default_factory=default_cache_dir)
     every: int = 2
     val_fraction: float = 0.3
+    val_recordings: Path | None = None
     pretrain: bool = False
     pretrain_config: PretrainConfig = field(default_factory=PretrainConfig)
     head_config: HeadFitConfig = field(default_factory=HeadFitConfig)
@@ -180,6 +185,10 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
         profiles = load_profiles(cfg.profiles_file)
         paths = find_recordings(cfg.recordings)
         say(f"training recordings: {', '.join(p.name for p in paths)}")
+        val_paths = find_recordings(cfg.val_recordings) if cfg.val_recordings else []
+        if val_paths:
+            say(f"validation recordings: {', '.join(p.name for p in val_paths)}")
+        vf = 0.0 if val_paths else cfg.val_fraction
         runner = CATRunner.from_checkpoint(cfg.init)
         enc, seg = runner.encoder, runner.segmenter
         cat_cfg = replace(runner.model.config.with_profiles(profiles), **cfg.cat_overrides)
@@ -195,14 +204,15 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
                 raise CatvizError(f"--pretrain-lite needs an --init checkpoint with the lite "
                                   f"encoder + segmenter or EfficientNet + head segmenter; "
                                   f"{cfg.init} has {kinds[0]} + {kinds[1]}")
-            vf = cfg.val_fraction
 
             def is_train(name: str, i: int, n: int) -> bool:
                 return i >= math.ceil(n * vf)  # the same split as split_frames
 
             frames = load_semantic_frames(paths, profiles, enc.config, cfg.every, is_train)
-            val = load_semantic_frames(paths, profiles, enc.config, cfg.every,
-                                       lambda name, i, n: not is_train(name, i, n))
+            val = load_semantic_frames(val_paths, profiles, enc.config, cfg.every) \
+                if val_paths else load_semantic_frames(
+                    paths, profiles, enc.config, cfg.every,
+                    lambda name, i, n: not is_train(name, i, n))
             if kinds == ("efficientnet", "head"):
                 say(f"fitting the segmenter head on the frozen EfficientNet-Lite0 maps of "
                     f"{len(frames)} frames ({len(val)} validation)")
@@ -227,7 +237,14 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
         recs = [load_recording(p, profiles=profiles, encoder=enc, segmenter=seg,
                                cache_dir=cfg.cache_dir, out_size=cat_cfg.out_size,
                                dense_reader=reader, every=cfg.every, log=say) for p in paths]
-        train_refs, val_refs = split_frames(recs, cfg.val_fraction)
+        train_refs, val_refs = split_frames(recs, vf)
+        if val_paths:
+            val_recs = [load_recording(p, profiles=profiles, encoder=enc, segmenter=seg,
+                                       cache_dir=cfg.cache_dir, out_size=cat_cfg.out_size,
+                                       dense_reader=reader, every=cfg.every, log=say)
+                        for p in val_paths]
+            val_refs = validation_frames(val_recs, len(recs), sum(len(r) for r in recs))
+            recs = recs + val_recs
         data = TrainData(recs, train_refs, val_refs)
         dense = {r.name: r.dense_source for r in recs}
         n_fallback = sum(d["buffered-trajectory"] for d in dense.values())
@@ -246,7 +263,8 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
         provenance.update({
             "data": {"recordings": [r.name for r in recs], "robots": {r.name: r.robot
                                                                       for r in recs},
-                     "every": cfg.every, "val_fraction": cfg.val_fraction,
+                     "every": cfg.every, "val_fraction": vf,
+                     "val_recordings": [p.name for p in val_paths],
                      "train_frames": len(train_refs), "val_frames": len(val_refs),
                      "dense_masks": dense, "labels": str(cfg.labels) if cfg.labels else None},
             "train": {"config": cfg.train_config.to_dict(), "steps": result.steps,

@@ -429,3 +429,15 @@ def split_frames(recordings: Sequence[RecordingData], val_fraction: float
                 train.append(FrameRef(i, j, uid))
             uid += 1
     return train, val
+
+
+def validation_frames(recordings: Sequence[RecordingData], first_recording: int,
+                      first_uid: int) -> list[FrameRef]:
+    """Every frame of separate validation recordings (e.g. catworld's val seeds), which
+    sit in the recording list from ``first_recording`` on, with uids from ``first_uid``."""
+    refs, uid = [], first_uid
+    for i, rec in enumerate(recordings):
+        for j in range(len(rec)):
+            refs.append(FrameRef(first_recording + i, j, uid))
+            uid += 1
+    return refs

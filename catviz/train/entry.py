@@ -57,6 +57,10 @@ def train_command(
         "--every", help="Keep every N-th frame of each recording.")] = 2,
     val_fraction: Annotated[float, typer.Option(
         "--val-fraction", help="First share of each recording used for validation.")] = 0.3,
+    val_recordings: Annotated[Path | None, typer.Option(
+        "--val-recordings", help="Separate validation recordings (e.g. `catviz synth "
+                                 "--split val`); then every frame of --recordings trains "
+                                 "and --val-fraction is not used.")] = None,
     profiles_file: Annotated[Path, typer.Option(
         "--profiles-file", help="Robot profiles (traversability vectors).")
     ] = DEFAULT_PROFILES_PATH,
@@ -94,7 +98,8 @@ def train_command(
     cfg = RunConfig(recordings=recordings, out=out, labels=labels, init=init,
                     profiles_file=profiles_file, run_dir=run_dir,
                     cache_dir=cache_dir or default_cache_dir(), every=every,
-                    val_fraction=val_fraction, pretrain=pretrain_lite,
+                    val_fraction=val_fraction, val_recordings=val_recordings,
+                    pretrain=pretrain_lite,
                     pretrain_config=pretrain_cfg, head_config=head_cfg,
                     train_config=train_cfg, resume=resume,
                     progress=progress, threads=threads, device=device)
