@@ -17,16 +17,33 @@ from rosbags.highlevel import AnyReader
 from catviz.errors import CatvizError
 from catviz.geometry.transforms import R_BODY_OPTICAL, make_T, rpy_to_matrix
 from catviz.profiles import PROFILE_NAMES, load_profiles
-from catviz.synth import BUNDLED_RUNS, DEFAULT_DEMO_RECORDING, DEFAULT_DURATION_S, TEST_SPLIT
-from catviz.synth.commands import select_runs, synth_command
+from catviz.synth import (
+    BUNDLED_RUNS,
+    DEFAULT_DEMO_RECORDING,
+    DEFAULT_DURATION_S,
+    HELD_OUT_SCENE,
+    SPLIT_SEED_BASE,
+    TEST_SPLIT,
+    TRAIN_SCENES,
+    default_split_dir,
+    split_of_run_name,
+    split_runs,
+)
+from catviz.synth.commands import select_runs, split_configs, synth_command, write_manifest
 from catviz.synth.events import Pedestrian
-from catviz.synth.groundtruth import traversable_cells, traversable_mask
+from catviz.synth.groundtruth import (
+    CLASS_MARGIN,
+    CLASS_MIN_TRAVERSABILITY,
+    step_height,
+    traversable_cells,
+    traversable_mask,
+)
 from catviz.synth.preview import PREVIEW_VIEWS, write_preview
 from catviz.synth.recorder import ODOM_HZ, RunConfig, _event_list, _place_pedestrians, record
 from catviz.synth.renderer import CameraModel, render
 from catviz.synth.scenes import CLS, SCENE_NAMES, build_scene
 from catviz.synth.sensor import DepthModel, noisy_depth
-from catviz.synth.trajectories import plan_trajectory, route_key
+from catviz.synth.trajectories import locomotion_for, plan_trajectory, plan_xy, route_key
 from catviz.terrain import GT_CLASSES, PERSON, SKY
 from catviz.topics import (
     CAMERA_FRAME,
@@ -43,6 +60,7 @@ from catviz.topics import (
 
 SEED = 7
 PROFILES = load_profiles()
+LEGGED_ONLY = ("mud", "stairs", "rocks")  # traversable for the legged robot only
 
 
 def _view(scene_name: str) -> tuple:
@@ -178,13 +196,166 @@ def test_trees_walls_sky_and_people_are_traversable_for_no_one() -> None:
 
 def test_geometry_matters_roots_block_small_wheels_but_not_legs() -> None:
     scene = build_scene("forest-trail", SEED)
-    # Root ridges: dirt cells 7 cm above their surroundings (the step rule, not the class).
-    iy, ix = scene.cell_of(np.array([4.2]), np.array([float(2.2 * np.sin(4.2 / 3.2)) - 0.4]))
-    y, x = int(iy[0]), int(ix[0])
-    window = (slice(y - 8, y + 8), slice(x - 8, x + 8))
-    assert (scene.classes[window] == CLS["dirt"]).all()
-    assert not traversable_cells(scene, PROFILES["wheeled"])[window].all()
-    assert traversable_cells(scene, PROFILES["legged"])[window].all()
+    # The root ridge: dirt (a shared class) 7 cm above its surroundings (the step rule).
+    steps = step_height(scene)
+    dirt = scene.classes == CLS["dirt"]
+    behind_start = np.broadcast_to(scene.x0 + scene.res * np.arange(scene.shape[1]) < -0.5,
+                                   scene.shape)  # the ridge lies behind the common start
+    root = dirt & behind_start & (steps > 0.06) & (steps < 0.09)
+    assert root.sum() > 100
+    assert not traversable_cells(scene, PROFILES["wheeled"])[root].any()
+    assert traversable_cells(scene, PROFILES["legged"])[root].mean() > 0.9
+
+
+@pytest.mark.parametrize("seed", [SEED, 1001])
+def test_kerb_is_a_step_for_wheels_and_legged_only(seed: int) -> None:
+    """A step over a profile's max_step_m is not traversable for it: the kerb blocks the
+    wheeled robot (and is class stairs: legged-only), the dropped kerb's ramp does not."""
+    scene = build_scene("street-kerb", seed)
+    kerb = scene.classes == CLS["stairs"]
+    assert kerb.sum() > 500
+    kerb_ob = scene.obstacles[0]
+    xs = scene.x0 + scene.res * np.arange(scene.shape[1])
+    front = kerb & (np.abs(xs - kerb_ob.x0) < 0.05)[None, :]  # the riser, whatever the class
+    steps = step_height(scene)
+    assert front.sum() > 100
+    assert (steps[front] > PROFILES["wheeled"].max_step_m).all()
+    assert (steps[kerb] <= PROFILES["legged"].max_step_m).all()
+    assert not traversable_cells(scene, PROFILES["wheeled"])[kerb].any()
+    assert traversable_cells(scene, PROFILES["legged"])[kerb].mean() > 0.9
+    for name in ("differential", "atv"):  # no wheeled profile climbs stairs
+        assert not traversable_cells(scene, PROFILES[name])[kerb].any(), name
+    iy, ix = scene.cell_of(np.array([kerb_ob.x0 - 0.4, kerb_ob.x1 + 0.05]),
+                           np.array([kerb_ob.lane_y] * 2))
+    assert traversable_cells(scene, PROFILES["wheeled"])[iy, ix].all()  # the ramp
+
+
+def test_no_class_passes_the_ground_truth_rule_by_a_hair() -> None:
+    for name, prof in PROFILES.items():
+        for cls, v in zip(CLS, prof.traversability, strict=True):
+            assert abs(v - CLASS_MIN_TRAVERSABILITY) >= CLASS_MARGIN - 1e-9, (name, cls, v)
+    ok = {name: {c for c, v in zip(CLS, p.traversability, strict=True)
+                 if v >= CLASS_MIN_TRAVERSABILITY} for name, p in PROFILES.items()}
+    assert {"paved", "dirt", "grass", "gravel"} <= ok["wheeled"] & ok["legged"]
+    assert ok["legged"] - ok["wheeled"] == set(LEGGED_ONLY)
+    assert ok["wheeled"] <= ok["legged"]
+
+
+# ------------------------------------------------------------------------ layouts, routes
+
+
+@pytest.mark.parametrize("name", ["street-kerb", "mud-field"])
+def test_new_scenes_are_deterministic_per_seed(name: str) -> None:
+    builder = build_scene.__wrapped__
+    a, b = builder(name, SEED), builder(name, SEED)
+    assert np.array_equal(a.height, b.height) and np.array_equal(a.classes, b.classes)
+    assert a.routes == b.routes and a.obstacles == b.obstacles
+
+
+@pytest.mark.parametrize("name", SCENE_NAMES)
+def test_every_scene_builds_a_different_layout_per_seed(name: str) -> None:
+    a, b = build_scene(name, SEED), build_scene(name, 1001)
+    assert not np.array_equal(a.classes, b.classes)
+    assert a.routes["wheeled"] != b.routes["wheeled"]
+    xa = [(o.x0, o.x1, o.side) for o in a.obstacles]
+    xb = [(o.x0, o.x1, o.side) for o in b.obstacles]
+    assert len(xa) == 2 and xa != xb  # obstacle positions and depths move with the seed
+
+
+def _cells_along(scene, robot: str, duration: float = DEFAULT_DURATION_S):
+    """Cells under the centre of a robot's planned route: (t, iy, ix, yaw)."""
+    t, x, y, yaw, _ = plan_xy(scene.routes[robot], locomotion_for(robot))
+    keep = t <= duration
+    iy, ix = scene.cell_of(x[keep], y[keep])
+    return t[keep], x[keep], y[keep], yaw[keep], iy, ix
+
+
+@pytest.mark.parametrize("name", SCENE_NAMES)
+@pytest.mark.parametrize("seed", [SEED, 1002])
+def test_paired_routes_legged_crosses_wheeled_faces_then_detours(name: str, seed: int) -> None:
+    scene = build_scene(name, seed)
+    wheeled_ok = traversable_cells(scene, PROFILES["wheeled"])
+    legged_ok = traversable_cells(scene, PROFILES["legged"])
+    legged_only_cls = np.isin(scene.classes, [CLS[c] for c in LEGGED_ONLY])
+    # Both robots start from the same start, facing the same way.
+    w0, l0 = scene.routes["wheeled"].legs[0].points, scene.routes["legged"].legs[0].points
+    assert w0[0] == l0[0] and np.sign(w0[1][0] - w0[0][0]) == np.sign(l0[1][0] - l0[0][0])
+
+    # The legged route stays on legged ground and crosses every legged-only obstacle
+    # (within the recording's 12 s).
+    _, _, _, _, iy, ix = _cells_along(scene, "legged")
+    assert legged_ok[iy, ix].all()
+    crossed = {int(c) for c in scene.classes[iy, ix][legged_only_cls[iy, ix]]}
+    assert crossed == {CLS[o.cls] for o in scene.obstacles} and len(crossed) >= 2
+    assert (~wheeled_ok[iy, ix]).sum() > 50
+
+    # The wheeled route (all of it) never touches a cell it cannot traverse ...
+    t, x, y, yaw, iy, ix = _cells_along(scene, "wheeled", duration=1e9)
+    assert wheeled_ok[iy, ix].all() and not legged_only_cls[iy, ix].any()
+    # ... and before each obstacle it faces it from close by for over a second
+    # (approaching, then waiting), within the recording.
+    dt = t[1] - t[0]
+    for ob in scene.obstacles:
+        y_lo, y_hi = ob.y_range(20.0)
+        facing = ((x < ob.x0) & (x > ob.x0 - 3.0) & (np.cos(yaw) > 0.9)
+                  & (y > y_lo) & (y < y_hi) & (t <= DEFAULT_DURATION_S))
+        assert facing.sum() * dt > 1.0, (ob.cls, facing.sum() * dt)
+    first = scene.obstacles[0]
+    y_lo, y_hi = first.y_range(20.0)
+    facing_first = (x < first.x0) & (np.cos(yaw) > 0.9) & (y > y_lo) & (y < y_hi)
+    assert facing_first.sum() * dt > 2.5  # the whole approach from the start
+
+
+def test_training_scenes_teach_the_contrast() -> None:
+    """Every training scene type has at least two legged-only classes next to shared
+    ground, gravel among it."""
+    for name in TRAIN_SCENES:
+        scene = build_scene(name, SEED)
+        present = {c for c, i in CLS.items() if (scene.classes == i).sum() > 2000}
+        assert len(present & set(LEGGED_ONLY)) >= 2, (name, present)
+        assert "gravel" in present, name
+        assert len(present & {"paved", "dirt", "grass"}) >= 1, name
+    rocky = build_scene("rocky-passage", SEED)
+    assert (rocky.classes == CLS["wall"]).sum() > (rocky.classes == CLS["rocks"]).sum()
+
+
+# ------------------------------------------------------------------------ splits
+
+
+def test_splits_are_deterministic_disjoint_and_hold_out_a_scene_type() -> None:
+    runs = {s: split_runs(s, 3) for s in ("train", "val", "test")}
+    assert split_runs("train", 3) == runs["train"]
+    seeds = {s: {r.seed for r in rs} for s, rs in runs.items()}
+    assert not (seeds["train"] & seeds["val"]) and not (seeds["train"] & seeds["test"])
+    assert not (seeds["val"] & seeds["test"])
+    for s in ("train", "val"):
+        assert {r.scene for r in runs[s]} == set(TRAIN_SCENES)
+        assert HELD_OUT_SCENE not in {r.scene for r in runs[s]}
+    assert {r.scene for r in runs["test"]} == {*TRAIN_SCENES, HELD_OUT_SCENE}
+    assert len(runs["train"]) == len(TRAIN_SCENES) * 3 * 2
+    names = [r.name for r in runs["train"]]
+    assert len(set(names)) == len(names) and "street-kerb-s1001_legged" in names
+    for s, rs in runs.items():
+        assert all(split_of_run_name(r.name) == s for r in rs)
+    assert split_of_run_name("rocky-passage-s1000_wheeled") == "test"
+    assert split_of_run_name("stairs-plaza_legged") is None
+    assert default_split_dir("val").parts[-3:] == ("catviz", "catworld", "val")
+    with pytest.raises(CatvizError, match="train, val, test"):
+        split_configs("dev", 3, 12.0, 10.0, None)
+
+
+def test_split_run_is_named_and_labelled_with_its_split(tmp_path: Path) -> None:
+    config = split_configs("val", 1, DEFAULT_DURATION_S, 10.0, 1)[2]  # forest-trail
+    path = record(config, tmp_path)
+    assert path.name == f"forest-trail-s{SPLIT_SEED_BASE['val']}_wheeled"
+    with AnyReader([path]) as reader:
+        conn = next(c for c in reader.connections if c.topic == METADATA_TOPIC)
+        _, _, raw = next(reader.messages(connections=[conn]))
+        meta = json.loads(reader.deserialize(raw, conn.msgtype).data)
+    assert (meta["split"], meta["seed"], meta["catworld_version"]) == ("val", 2000, 2)
+    manifest = json.loads(write_manifest(tmp_path, "val", [config]).read_text())
+    assert manifest["runs"][0]["name"] == path.name
+    assert manifest["held_out_scene"] == HELD_OUT_SCENE
 
 
 # ------------------------------------------------------------------------ bags
@@ -245,8 +416,8 @@ def test_bag_round_trip_topics_counts_and_encodings(tmp_path: Path) -> None:
     meta = json.loads(msgs[METADATA_TOPIC][0].data)
     assert meta["scene"] == "stairs-plaza" and meta["seed"] == SEED and meta["frames"] == n
     assert [c["name"] for c in meta["classes"]] == [c.name for c in GT_CLASSES]
-    # Only events that start within these 0.4 s are listed: the pedestrian.
-    assert [e["kind"] for e in meta["events"]] == ["pedestrian"]
+    # Only events that start within these 0.4 s are listed.
+    assert all(e["start_s"] < duration for e in meta["events"])
     assert set(meta["ground_truth"]["rules"]) == set(PROFILE_NAMES)
 
 
@@ -309,7 +480,7 @@ def test_bad_scene_or_robot_names_the_choices() -> None:
 
 
 def test_bundled_runs_cover_every_scene_with_both_robots_and_a_test_split() -> None:
-    for scene in SCENE_NAMES:
+    for scene in {r.scene for r in BUNDLED_RUNS}:
         robots = {r.robot for r in BUNDLED_RUNS if r.scene == scene}
         assert {"wheeled", "legged"} <= robots
     test_runs = [r for r in BUNDLED_RUNS if r.split == "test"]

@@ -5,20 +5,25 @@ Register with ``app.command("synth")(synth_command)``. Examples::
     catviz synth --scene stairs-plaza --robot legged --out recordings/
     catviz synth --all --out recordings/          # every bundled recording
     catviz synth --preview docs/catworld.png      # only the contact sheet
+    catviz synth --split train --seeds 3    # into ~/.cache/catviz/catworld/train
 
 Selection: ``--scene`` and ``--robot`` together name one run (any of the four robot
 profiles); only one of them selects the bundled runs that match; ``--all`` selects every
-bundled run. Several runs are rendered in parallel (``--jobs``, one process each).
+bundled run. ``--split train|val|test`` selects a seed split instead
+(:func:`catviz.synth.split_runs`: ``--seeds`` seeds of every scene type, wheeled and legged,
+named ``<scene>-s<seed>_<robot>``, plus a ``split.json`` manifest). Several runs are
+rendered in parallel (``--jobs``, one process each).
 """
 
 from __future__ import annotations
 
+import json
 import multiprocessing
 import queue
 import time
 from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
@@ -31,8 +36,17 @@ from catviz.synth import (
     DEFAULT_DURATION_S,
     DEFAULT_RATE_HZ,
     DEFAULT_SEED,
+    DEFAULT_SPLIT_SEEDS,
+    HELD_OUT_SCENE,
+    SPLIT_NAMES,
+    TRAIN_SCENES,
+    default_split_dir,
+    split_runs,
 )
 from catviz.synth.scenes import SCENE_NAMES
+
+if TYPE_CHECKING:  # the recorder imports rosbags and OpenCV: only load it to record
+    from catviz.synth.recorder import RunConfig
 
 
 def select_runs(scene: str | None, robot: str | None, all_: bool) -> list[tuple[str, str]]:
@@ -51,12 +65,41 @@ def select_runs(scene: str | None, robot: str | None, all_: bool) -> list[tuple[
     return []
 
 
-def _record_one(scene: str, robot: str, seed: int, duration: float, rate: float,
-                frames: int | None, out: Path, updates: queue.Queue | None) -> tuple[str, float]:
-    """Worker: record one run, report progress on ``updates``; returns (path, seconds)."""
-    from catviz.synth.recorder import RunConfig, record
+def split_configs(split: str, n_seeds: int, duration: float, rate: float,
+                  frames: int | None) -> list[RunConfig]:
+    """The RunConfigs of a seed split (raises CatvizError for a bad split or count)."""
+    from catviz.synth.recorder import RunConfig
 
-    config = RunConfig(scene, robot, seed, duration, rate, frames)
+    if split not in SPLIT_NAMES:
+        raise CatvizError(f"unknown --split {split!r}; choose one of: {', '.join(SPLIT_NAMES)}")
+    if not 1 <= n_seeds < 1000:
+        raise CatvizError("--seeds must be between 1 and 999")
+    return [RunConfig(r.scene, r.robot, r.seed, duration, rate, frames, split=r.split)
+            for r in split_runs(split, n_seeds)]
+
+
+def write_manifest(out: Path, split: str, configs: list[RunConfig]) -> Path:
+    """``split.json`` beside a split's runs: which scene types, seeds and runs it holds."""
+    doc = {
+        "split": split,
+        "train_scenes": list(TRAIN_SCENES),
+        "held_out_scene": HELD_OUT_SCENE,
+        "scenes": sorted({c.scene for c in configs}),
+        "seeds": sorted({c.seed for c in configs}),
+        "runs": [{"name": c.name, "scene": c.scene, "seed": c.seed, "robot": c.robot,
+                  "frames": c.n_frames} for c in configs],
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "split.json"
+    path.write_text(json.dumps(doc, indent=1) + "\n")
+    return path
+
+
+def _record_one(config: RunConfig, out: Path,
+                updates: queue.Queue | None) -> tuple[str, float]:
+    """Worker: record one run, report progress on ``updates``; returns (path, seconds)."""
+    from catviz.synth.recorder import record
+
     t0 = time.perf_counter()
 
     def progress(done: int, total: int) -> None:
@@ -79,9 +122,9 @@ def synth_command(
                         f"{', '.join(PROFILE_NAMES)}.")] = None,
     all_: Annotated[bool, typer.Option(
         "--all", help="Regenerate every bundled recording (see recordings/README.md).")] = False,
-    out: Annotated[Path, typer.Option(
-        "--out", help="Folder the bag folders <scene>_<robot>/ are written to.")] = Path(
-        "recordings"),
+    out: Annotated[Path | None, typer.Option(
+        "--out", help="Folder the bag folders are written to (default: recordings/, or "
+                      "~/.cache/catviz/catworld/<split> with --split).")] = None,
     seed: Annotated[int, typer.Option(
         "--seed", help="Random seed: the same seed gives byte-identical bags.")] = DEFAULT_SEED,
     preview: Annotated[Path | None, typer.Option(
@@ -96,25 +139,46 @@ def synth_command(
         "--frames", help="Stop after this many camera frames (quick tests).")] = None,
     jobs: Annotated[int, typer.Option(
         "--jobs", help="Recordings rendered in parallel (one process each).")] = 2,
+    split: Annotated[str | None, typer.Option(
+        "--split", help=f"Render a seed split ({', '.join(SPLIT_NAMES)}): --seeds seeds of "
+                        f"every scene type, wheeled and legged, as <scene>-s<seed>_<robot>; "
+                        f"test adds the held-out type {HELD_OUT_SCENE}. --out defaults to "
+                        f"~/.cache/catviz/catworld/<split>.")] = None,
+    seeds: Annotated[int, typer.Option(
+        "--seeds", help="Seeds per scene type in a --split.")] = DEFAULT_SPLIT_SEEDS,
 ) -> None:
     """Render catworld recordings (ROS 2 mcap bags with ground truth) and/or a contact sheet."""
-    runs = select_runs(scene, robot, all_)
-    if not runs and preview is None:
-        raise CatvizError("nothing to do: pass --scene/--robot, --all or --preview FILE.png")
+    from catviz.synth.recorder import RunConfig
+
+    if split is not None and (scene or robot or all_):
+        raise CatvizError("--split renders a whole seed split; leave out --scene, --robot, --all")
     if duration <= 0 or not 0 < rate <= 60:
         raise CatvizError("--duration must be > 0 s and --rate in (0, 60] Hz")
     if frames is not None and frames < 1:
         raise CatvizError("--frames must be at least 1")
     if jobs < 1:
         raise CatvizError("--jobs must be at least 1")
+    if split is not None:
+        configs = split_configs(split, seeds, duration, rate, frames)
+        if out is None:
+            out = default_split_dir(split)
+    else:
+        configs = [RunConfig(s, r, seed, duration, rate, frames)
+                   for s, r in select_runs(scene, robot, all_)]
+    if not configs and preview is None:
+        raise CatvizError("nothing to do: pass --scene/--robot, --all, --split or --preview "
+                          "FILE.png")
+    out = Path("recordings") if out is None else out
     console = Console()
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                TimeElapsedColumn())
     results: list[tuple[str, float]] = []
     t_start = time.perf_counter()
     with Progress(*columns, console=console) as bar:
-        if runs:
-            results = _record_all(runs, seed, duration, rate, frames, out, jobs, bar)
+        if configs:
+            results = _record_all(configs, out, jobs, bar)
+            if split is not None:
+                write_manifest(out, split, configs)
         if preview is not None:
             from catviz.synth.preview import write_preview
 
@@ -130,21 +194,17 @@ def synth_command(
         console.print(f"wrote {preview}")
 
 
-def _record_all(runs: list[tuple[str, str]], seed: int, duration: float, rate: float,
-                frames: int | None, out: Path, jobs: int, bar: Progress) -> list[tuple[str, float]]:
+def _record_all(configs: list[RunConfig], out: Path, jobs: int,
+                bar: Progress) -> list[tuple[str, float]]:
     """Record runs one by one, or in ``jobs`` worker processes with live progress bars."""
-    tasks = {f"{s}_{r}": bar.add_task(f"{s}_{r}", total=None) for s, r in runs}
-    if jobs == 1 or len(runs) == 1:
-        return [_record_inline(s, r, seed, duration, rate, frames, out, bar, tasks[f"{s}_{r}"])
-                for s, r in runs]
+    tasks = {c.name: bar.add_task(c.name, total=None) for c in configs}
+    if jobs == 1 or len(configs) == 1:
+        return [_record_inline(c, out, bar, tasks[c.name]) for c in configs]
     # "spawn": workers start clean instead of forking a process that runs rich's thread.
     ctx = multiprocessing.get_context("spawn")
-    with ctx.Manager() as manager, ProcessPoolExecutor(min(jobs, len(runs)), ctx) as pool:
+    with ctx.Manager() as manager, ProcessPoolExecutor(min(jobs, len(configs)), ctx) as pool:
         updates = manager.Queue()
-        futures: list[Future] = [
-            pool.submit(_record_one, s, r, seed, duration, rate, frames, out, updates)
-            for s, r in runs
-        ]
+        futures: list[Future] = [pool.submit(_record_one, c, out, updates) for c in configs]
         while not all(f.done() for f in futures):
             try:
                 name, done, total = updates.get(timeout=0.2)
@@ -154,11 +214,10 @@ def _record_all(runs: list[tuple[str, str]], seed: int, duration: float, rate: f
         return [f.result() for f in futures]  # re-raises a worker's error here
 
 
-def _record_inline(scene: str, robot: str, seed: int, duration: float, rate: float,
-                   frames: int | None, out: Path, bar: Progress, task: int) -> tuple[str, float]:
-    from catviz.synth.recorder import RunConfig, record
+def _record_inline(config: RunConfig, out: Path, bar: Progress,
+                   task: int) -> tuple[str, float]:
+    from catviz.synth.recorder import record
 
     t0 = time.perf_counter()
-    path = record(RunConfig(scene, robot, seed, duration, rate, frames), out,
-                  lambda done, total: bar.update(task, completed=done, total=total))
+    path = record(config, out, lambda done, total: bar.update(task, completed=done, total=total))
     return str(path), time.perf_counter() - t0

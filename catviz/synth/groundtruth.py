@@ -4,8 +4,10 @@ For each robot profile ``r`` of ``model/profiles.toml`` a scene cell is traversa
 all three hold:
 
 1. **class**: the profile's traversability value for the cell's terrain class is at least
-   :data:`CLASS_MIN_TRAVERSABILITY` (0.5). E.g. the wheeled robot: paved 1.0, gravel 0.5
-   pass; mud 0.1, stairs 0.0 do not. The legged robot: stairs 0.9, rocks 0.6 pass.
+   :data:`CLASS_MIN_TRAVERSABILITY` (0.5). E.g. the wheeled robot: paved 1.0, gravel 0.7
+   pass; mud 0.1, stairs 0.0 do not. The legged robot: stairs 0.9, rocks 0.7, mud 0.7
+   pass. No profile value lies within :data:`CLASS_MARGIN` of the threshold, so no class
+   passes "by a hair" (tests check this).
 2. **slope** ≤ ``max_slope_deg``: the slope of the terrain averaged over a square as wide
    as the robot's footprint (``footprint_width_m``), i.e. the tilt the body would see. A
    flight of 15 cm x 35 cm steps is ~23° under a 0.6 m quadruped. Cells of walls and
@@ -31,6 +33,8 @@ from catviz.synth.scenes import CLS, Scene
 from catviz.terrain import TERRAIN_NAMES
 
 CLASS_MIN_TRAVERSABILITY = 0.5
+# Profile values keep at least this distance from the threshold (model/profiles.toml).
+CLASS_MARGIN = 0.1
 STEP_SPREAD_M = 0.1
 # Classes excluded from the slope average: solid obstacles for every profile.
 _SLOPE_EXCLUDED = (CLS["wall"], CLS["tree"])

@@ -25,10 +25,13 @@ from catviz.synth.trajectories import plan_trajectory, route_key
 from catviz.terrain import GT_CLASSES
 
 # Which camera shows each scene best: (robot, time in s along its route).
+# Every route starts facing its first legged-only obstacle, whatever the seed's layout.
 PREVIEW_VIEWS: dict[str, tuple[str, float]] = {
     "stairs-plaza": ("wheeled", 1.2),
-    "forest-trail": ("legged", 4.0),
-    "rocky-passage": ("legged", 2.0),
+    "forest-trail": ("legged", 1.5),
+    "rocky-passage": ("legged", 1.5),
+    "street-kerb": ("wheeled", 1.0),
+    "mud-field": ("legged", 1.5),
 }
 COLUMNS = ("RGB", "depth", "semantic GT", "wheeled GT", "legged GT")
 _PALETTE = np.array([c.color for c in GT_CLASSES], np.uint8)

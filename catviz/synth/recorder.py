@@ -56,7 +56,7 @@ from rosbags.typesys import Stores, get_typestore
 from catviz.errors import CatvizError
 from catviz.geometry.transforms import matrix_to_quat
 from catviz.profiles import PROFILE_NAMES, RobotProfile, load_profiles
-from catviz.synth import DEFAULT_DURATION_S, DEFAULT_RATE_HZ, split_of
+from catviz.synth import DEFAULT_DURATION_S, DEFAULT_RATE_HZ, split_of, split_run_name
 from catviz.synth.events import Exposure, Occlusion, Pedestrian, active
 from catviz.synth.groundtruth import rules_for, traversable_mask
 from catviz.synth.renderer import CameraModel, Person, render
@@ -79,12 +79,15 @@ from catviz.topics import (
     gt_traversable_topic,
 )
 
-CATWORLD_VERSION = 1
+CATWORLD_VERSION = 2  # 2: seed-dependent layouts, v2 materials, street-kerb and mud-field
 START_NS = 1_767_225_600_000_000_000  # 2026-01-01T00:00:00Z: fixed, so bags are reproducible
 ODOM_HZ = 50.0
 CAMERA_PHASE_S = 0.007  # camera clock offset against odometry (readers must interpolate)
 ROS2_BAG_VERSION = 9
 ZSTD_LEVEL = 19
+# Seed-split runs live in a cache, not in the repository: a fast level (~0.1 s less per
+# frame, ~12 % of the frame time) matters more there than the last 25-50 % of size.
+SPLIT_ZSTD_LEVEL = 6
 
 _TYPESTORE = get_typestore(Stores.ROS2_HUMBLE)
 _T = _TYPESTORE.types
@@ -100,10 +103,13 @@ class RunConfig:
     duration_s: float = DEFAULT_DURATION_S
     rate_hz: float = DEFAULT_RATE_HZ
     frames: int | None = None  # cap on camera frames (None: duration_s * rate_hz)
+    split: str | None = None  # a seed split's run (catviz.synth.split_runs), else None
 
     @property
     def name(self) -> str:
-        """Recording name, also its folder name: ``<scene>_<robot>``."""
+        """Folder name: ``<scene>_<robot>``, or ``<scene>-s<seed>_<robot>`` in a split."""
+        if self.split is not None:
+            return split_run_name(self.scene, self.seed, self.robot)
         return recording_name(self.scene, self.robot)
 
     @property
@@ -210,7 +216,7 @@ _LATCHED = Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.T
 class _Bag:
     """A rosbag2 mcap writer with zstd chunk compression and one connection per topic."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, level: int = ZSTD_LEVEL) -> None:
         self.writer = Writer(path, version=ROS2_BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
         # zstd chunks: ground-truth masks and depth compress well, and any mcap reader
         # (rosbags, ros2 bag, Foxglove) decompresses them transparently.
@@ -222,7 +228,7 @@ class _Bag:
         # version lacks it, the bag is still valid, only larger.
         storage = self.writer.storage
         if getattr(storage, "compression", None) == "zstd" and hasattr(storage, "compressor"):
-            storage.compressor = functools.partial(zstd.compress, level=ZSTD_LEVEL)
+            storage.compressor = functools.partial(zstd.compress, level=level)
         self.connections: dict[str, object] = {}
 
     def write(self, topic: str, t_ns: int, msg: object, latched: bool = False) -> None:
@@ -306,7 +312,8 @@ def metadata(config: RunConfig, scene: Scene, traj: Trajectory, events: tuple,
         "scene_description": scene.description,
         "robot": config.robot,
         "seed": config.seed,
-        "split": split_of(config.scene, config.robot),  # "test": never train on this run
+        # "test": never train on this run
+        "split": config.split or split_of(config.scene, config.robot),
         "start_ns": START_NS,
         "duration_s": config.n_frames / config.rate_hz,
         "camera_rate_hz": config.rate_hz,
@@ -365,7 +372,8 @@ def record(config: RunConfig, out_dir: Path, progress: ProgressFn | None = None,
         shutil.rmtree(stale, ignore_errors=True)
     tmp_root.mkdir()
     try:
-        bag = _Bag(tmp_root / config.name)
+        bag = _Bag(tmp_root / config.name,
+                   ZSTD_LEVEL if config.split is None else SPLIT_ZSTD_LEVEL)
         meta = metadata(config, scene, traj, route.events, profiles, camera, depth_model,
                         color_model)
         bag.write(METADATA_TOPIC, START_NS,

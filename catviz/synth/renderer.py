@@ -15,9 +15,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
-from catviz.synth.noise import fbm
+from catviz.synth.noise import fbm, value_noise
 from catviz.synth.scenes import SUN_DIR, Scene
 from catviz.terrain import GT_CLASSES, PERSON, SKY, TERRAIN_CLASSES
 
@@ -83,8 +84,11 @@ class RenderResult:
 
 
 # Per-class material: two albedo colours mixed by noise at three scales (coarse, medium,
-# fine). Grass and bushes, dirt and mud, paved and stairs deliberately overlap in colour:
-# texture and geometry have to tell them apart.
+# fine), plus class-specific structure in :func:`_albedo` and :func:`render`. Appearance
+# follows the class as it does in the world, so an image can tell the classes apart:
+# stairs are a warmer cut stone than the grey paving, with shaded risers and dark tread
+# edges; mud is darker than dirt, wet and glossy, with puddles that mirror the sky;
+# gravel is finely speckled; rocks are grey stones with dark cracks.
 @dataclass(frozen=True)
 class Material:
     a: tuple[float, float, float]
@@ -96,13 +100,13 @@ class Material:
 
 
 MATERIALS: dict[str, Material] = {
-    "paved": Material((0.52, 0.51, 0.49), (0.62, 0.61, 0.58), 0.3, 0.3, 0.4),
-    "dirt": Material((0.45, 0.34, 0.22), (0.58, 0.45, 0.30), 0.5, 0.5, 0.4),
+    "paved": Material((0.50, 0.50, 0.49), (0.60, 0.60, 0.58), 0.3, 0.3, 0.4),
+    "dirt": Material((0.47, 0.35, 0.22), (0.60, 0.46, 0.30), 0.5, 0.5, 0.4),
     "grass": Material((0.22, 0.40, 0.12), (0.40, 0.55, 0.20), 0.5, 0.4, 0.6, 14.0),
-    "gravel": Material((0.55, 0.52, 0.46), (0.75, 0.72, 0.64), 0.2, 0.3, 1.0, 16.0),
-    "mud": Material((0.26, 0.20, 0.13), (0.42, 0.32, 0.21), 0.6, 0.4, 0.15),
-    "stairs": Material((0.58, 0.56, 0.52), (0.68, 0.66, 0.62), 0.3, 0.2, 0.35),
-    "rocks": Material((0.40, 0.38, 0.40), (0.58, 0.55, 0.55), 0.4, 0.6, 0.5, 6.0),
+    "gravel": Material((0.56, 0.53, 0.47), (0.74, 0.71, 0.63), 0.2, 0.2, 0.6, 16.0),
+    "mud": Material((0.17, 0.12, 0.08), (0.27, 0.20, 0.13), 0.7, 0.3, 0.1),
+    "stairs": Material((0.66, 0.57, 0.44), (0.76, 0.67, 0.52), 0.2, 0.3, 0.5, 12.0),
+    "rocks": Material((0.36, 0.36, 0.38), (0.56, 0.55, 0.54), 0.3, 0.6, 0.5, 6.0),
     "bushes": Material((0.12, 0.28, 0.08), (0.30, 0.46, 0.15), 0.3, 0.8, 0.5, 6.0),
     "tree": Material((0.28, 0.20, 0.13), (0.42, 0.32, 0.22), 0.2, 0.6, 0.4, 5.0),
     "wall": Material((0.60, 0.36, 0.30), (0.72, 0.50, 0.42), 0.3, 0.3, 0.3),
@@ -249,6 +253,16 @@ def _march(scene: Scene, origin: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarr
     return t_hit, inside
 
 
+def _step_edges(scene: Scene) -> np.ndarray:
+    """Per-cell bool: within a cell of a height jump over 4 cm (cached on the scene)."""
+    edges = scene.__dict__.get("_step_edges")
+    if edges is None:
+        k3 = np.ones((3, 3), np.uint8)
+        jump = cv2.dilate(scene.height, k3) - cv2.erode(scene.height, k3)
+        edges = scene.__dict__["_step_edges"] = jump > 0.04
+    return edges
+
+
 def _hit_cell(scene: Scene, p: np.ndarray) -> np.ndarray:
     """Flat index of the cell that owns a surface point.
 
@@ -320,7 +334,42 @@ def _albedo(cls: np.ndarray, p: np.ndarray, t: np.ndarray, seed: int) -> np.ndar
         ang = np.arctan2(p[tree, 1], p[tree, 0])
         stripes = fbm(ang * 40.0, p[tree, 2] * 1.5, seed + 41, 1.0, 2)
         rgb[tree] *= (0.8 + 0.25 * stripes)[:, None]
+    gravel = cls == _CLS["gravel"]
+    if gravel.any():
+        # Speckle: pebble-sized (~2 cm) light and dark grains, fading out with range.
+        g = value_noise(p[gravel, 0] * 45.0, p[gravel, 1] * 45.0, seed + 43)
+        h = value_noise(p[gravel, 0] * 45.0 + 7.7, p[gravel, 1] * 45.0 - 3.1, seed + 47)
+        fade = np.clip(1.6 - t[gravel] / 7.0, 0.25, 1)
+        grain = np.where(g > 0.35, 1.35, np.where(g < -0.35, 0.6, 1.0)) * (1 + 0.12 * h)
+        rgb[gravel] *= (1 + (grain - 1) * fade)[:, None]
+    rocks = cls == _CLS["rocks"]
+    if rocks.any():
+        # Stones: dark cracks and crevices between lighter faces.
+        c = np.abs(fbm(u[rocks] * 3.0, v[rocks] * 3.0, seed + 59, 1.0, 3))
+        rgb[rocks] *= np.where(c < 0.07, 0.55, 1.0)[:, None]
+    mud = cls == _CLS["mud"]
+    if mud.any():
+        # Wet mud: water-filled hollows (low-frequency puddles) and tyre-like ruts.
+        wet = fbm(p[mud, 0], p[mud, 1], seed + 61, 0.7, 2)
+        rgb[mud] *= (0.85 + 0.2 * np.clip(wet, -1, 0) + 0.1 * (wet > 0.15))[:, None]
     return rgb
+
+
+def _gloss(cls: np.ndarray, p: np.ndarray, n: np.ndarray, view: np.ndarray,
+           seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(wetness in [0, 1], sun glint) per hit: mud is wet, its puddles mirror the sky."""
+    wet = np.zeros(len(cls), np.float32)
+    mud = cls == _CLS["mud"]
+    if mud.any():
+        w = fbm(p[mud, 0], p[mud, 1], seed + 61, 0.7, 2)
+        wet[mud] = 0.35 + 0.65 * np.clip((w - 0.0) / 0.25, 0, 1)
+    glint = np.zeros(len(cls), np.float32)
+    if mud.any():
+        d = view[mud] / np.linalg.norm(view[mud], axis=1, keepdims=True)
+        nn = n[mud]
+        r = d - 2 * (d * nn).sum(1, keepdims=True) * nn
+        glint[mud] = np.clip(r @ SUN_DIR.astype(np.float32), 0, 1) ** 24
+    return wet, glint
 
 
 def _sky(dirs: np.ndarray, seed: int) -> np.ndarray:
@@ -390,7 +439,22 @@ def render(scene: Scene, camera: CameraModel, T_world_cam: np.ndarray,
     lambert = np.clip(normal @ SUN_DIR.astype(np.float32), 0, 1)
     shade = scene.shade.ravel()[cells]
     light = AMBIENT * (0.6 + 0.4 * shade) + SUN_LIGHT * lambert * shade
-    rgb[idx] = _albedo(cls, p, t[idx], scene.seed) * light[:, None]
+    albedo = _albedo(cls, p, t[idx], scene.seed)
+    stairs = cls == _CLS["stairs"]
+    if stairs.any():
+        # Risers (steep faces) sit in their own shadow; tread edges (nosings) are dark lines.
+        riser = normal[stairs, 2] < 0.6
+        nosing = _step_edges(scene).ravel()[cells[stairs]] & ~riser & (t[idx][stairs] < 15)
+        albedo[stairs] *= np.where(riser, 0.62, np.where(nosing, 0.5, 1.0))[:, None]
+    rgb[idx] = albedo * light[:, None]
+    wet, glint = _gloss(cls, p, normal, dirs[idx], scene.seed)
+    if wet.any():
+        d = dirs[idx] / np.linalg.norm(dirs[idx], axis=1, keepdims=True)
+        mirrored = d * np.array([1.0, 1.0, -1.0], np.float32)
+        sky = _sky(mirrored[wet > 0], scene.seed) * 0.55
+        k = wet[wet > 0, None] * 0.45
+        rgb[idx[wet > 0]] = rgb[idx[wet > 0]] * (1 - k) + sky * k \
+            + (1.2 * glint[wet > 0] * shade[wet > 0])[:, None]
 
     for person in persons:
         tp = _person_hit(person, origin, dirs)

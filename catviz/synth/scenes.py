@@ -9,15 +9,28 @@ A heightfield cannot overhang, so trees are trunks without canopies.
 Each scene also carries its routes (one for wheeled robots, one for the legged robot,
 see :mod:`catviz.synth.trajectories`) and the events of those runs, because both depend
 on the layout. A scene is a pure function of its name and the seed: both runs of a scene
-see the same world.
+see the same world, and every seed builds a different layout (obstacle positions, depths
+and sides, sizes, counts, scenery, event times).
+
+Every scene is a course from the common start (0, 0) along +x with two legged-only
+obstacle bands (:class:`Obstacle`; classes stairs, rocks or mud) next to shared ground
+(paved, dirt, grass, gravel). The legged robot walks straight through both; the wheeled
+robot approaches each one facing it, waits, turns away fast and detours through a bypass
+lane of shared terrain (see "courses" below). ``rocks`` are crossable stones (5-19 cm);
+impassable rock faces and boulders are ``wall``.
 
 The scenes (see recordings/README.md for pictures):
 
-- ``stairs-plaza``: paved plaza, a flight of six 15 cm steps up to a terrace with a
-  parapet wall, a 10° ramp beside it, benches, grass strips with trees, a building.
-- ``forest-trail``: a winding dirt trail over a gentle hill, grass, bushes, trees, rocks,
-  roots across half the trail (7 cm: a step for small wheels), a mud puddle.
-- ``rocky-passage``: a gravel corridor narrowing between rock walls, boulders, a mud patch.
+- ``stairs-plaza``: paved plaza; a podium of 2-3 steps up and down across it; a rock
+  garden in a gravel bed; grass strips with trees and bushes, benches, a building.
+- ``forest-trail``: a dirt trail over a gentle hill through a wood; a mud band (bypassed
+  on a gravel patch) and a stony stretch across it; a 7 cm root ridge behind the start.
+- ``rocky-passage``: a gravel corridor between rock walls (class wall) with boulders
+  (wall), pebbles, a band of stones and a mud patch. The scene type held out of training.
+- ``street-kerb``: a street, a 12-18 cm kerb (class stairs: a one-step stair) with a
+  dropped-kerb ramp, the pavement, a grass verge with mud and a gravel path, a facade.
+- ``mud-field``: a grass field with a dirt track, a wide mud band (bypassed on a gravel
+  track) and a patch of small boulders, hedges and trees.
 """
 
 from __future__ import annotations
@@ -58,6 +71,7 @@ class Scene:
     routes: dict[str, Route]
     shade: np.ndarray = field(default=None, repr=False)  # (ny, nx) float32 sun visibility * AO
     max_height: float = 0.0
+    obstacles: tuple = ()  # the course's Obstacle bands, in the order the routes meet them
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -100,6 +114,7 @@ class _Canvas:
         self.H = np.zeros((ny, nx), np.float32)
         self.C = np.full((ny, nx), CLS[fill], np.uint8)
         self.seed = seed
+        self.obstacles: tuple = ()
 
     def noise(self, frequency: float, octaves: int, salt: int) -> np.ndarray:
         return fbm(self.xg, self.yg, self.seed + salt, frequency, octaves)
@@ -207,231 +222,407 @@ def _route_points(route: Route) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------
+# courses: the layout every scene shares
+#
+# Every scene is a course along +x from the common start (0, 0): both robots start there,
+# facing +x (paired runs). Two legged-only obstacle bands (see :class:`Obstacle`) lie
+# across the course, each leaving a bypass lane of shared terrain on alternating sides.
+# The legged robot walks straight through both; the wheeled robot approaches each one
+# slowly, facing it, waits in front of it, then turns away fast and detours through the
+# lane. Positions, depths, sides, sizes, counts and the scenery differ with the seed.
+
+STOP_M = 0.8  # the wheeled robot stops this far before an obstacle (kerb: further)
+LANE_MARGIN_M = 0.7  # bypass lane centre beyond the obstacle's inner edge
+EDGE_JITTER_M = 0.15  # obstacle outlines are lumpy, but only ever shrink inwards
+WHEELED_APPROACH_MPS = 0.85
+LEGGED_MPS = 0.9
+PAUSE_S = 0.6  # the wheeled robot waits this long in front of each obstacle
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A legged-only band across the course, as the route planner sees it (metres).
+
+    It covers x in [x0, x1] and, across the course, every y on the side away from
+    ``side`` up to ``inner`` (``side`` = +1: y <= inner; -1: y >= -inner). The wheeled
+    bypass lane runs along y = :attr:`lane_y`. ``cls`` names its terrain class.
+    """
+
+    cls: str
+    x0: float
+    x1: float
+    side: int
+    inner: float
+    stop_m: float = STOP_M
+
+    @property
+    def lane_y(self) -> float:
+        return self.side * (self.inner + LANE_MARGIN_M)
+
+    def y_range(self, outer: float) -> tuple[float, float]:
+        """(y_lo, y_hi) of the band when the course is ``outer`` metres half-wide."""
+        return (-outer, self.inner) if self.side > 0 else (-self.inner, outer)
+
+
+def _layout(rng: np.random.Generator, kinds: list[tuple[str, float, float]],
+            first_x: tuple[float, float] = (1.6, 2.1), gap: tuple[float, float] = (1.2, 1.7),
+            inner: tuple[float, float] = (0.55, 0.8)) -> list[Obstacle]:
+    """Obstacles ``(class, depth, stop_m)`` one after the other along +x, sides alternating."""
+    side = int(rng.choice([-1, 1]))
+    x = float(rng.uniform(*first_x))
+    out = []
+    for cls, depth, stop in kinds:
+        x0 = x + stop - STOP_M  # a kerb's longer stop keeps its approach as long
+        out.append(Obstacle(cls, x0, x0 + depth, side, float(rng.uniform(*inner)), stop))
+        x = x0 + depth + float(rng.uniform(*gap))
+        side = -side
+    return out
+
+
+def _local_corners(points: list[tuple[float, float]], r: float = 0.4) -> tuple:
+    """The polyline with extra points ``r`` either side of each corner, so the planner's
+    corner cutting stays within ``r`` of the corner (it never cuts into an obstacle)."""
+    p = [np.asarray(q, float) for q in points]
+    out = [p[0]]
+    for a, v, b in zip(p[:-2], p[1:-1], p[2:], strict=True):
+        la, lb = np.linalg.norm(v - a), np.linalg.norm(b - v)
+        rr = min(r, 0.3 * la, 0.3 * lb)
+        out += [v - rr * (v - a) / la, v, v + rr * (b - v) / lb]
+    out.append(p[-1])
+    return tuple((float(q[0]), float(q[1])) for q in out)
+
+
+def _course_routes(rng: np.random.Generator, obstacles: list[Obstacle]) -> dict[str, Route]:
+    """Paired routes from (0, 0) over a course of obstacles (see the section comment)."""
+    legs = []
+    pos = (0.0, 0.0)
+    for k, ob in enumerate(obstacles):
+        stop = (ob.x0 - ob.stop_m, pos[1])
+        nxt = obstacles[k + 1] if k + 1 < len(obstacles) else None
+        if k == 0:  # face the first obstacle from the start and drive up to it slowly
+            legs.append(Leg((pos, stop), speed_mps=WHEELED_APPROACH_MPS, pause_s=PAUSE_S))
+        entry = (stop[0] + 0.5, ob.lane_y)
+        exit_ = (ob.x1 + 0.4, ob.lane_y)
+        if nxt is not None:  # the lane leads straight at the next obstacle: stop before it
+            end = (nxt.x0 - nxt.stop_m, ob.lane_y)
+            pts = [stop, entry, exit_, end] if end[0] > exit_[0] + 0.3 else [stop, entry, end]
+            legs.append(Leg(_local_corners(pts),
+                            speed_mps=WHEELED_APPROACH_MPS + 0.1, pause_s=PAUSE_S, fast_turn=True))
+            pos = end
+        else:
+            end = (ob.x1 + 1.5, ob.lane_y)
+            legs.append(Leg(_local_corners([stop, entry, exit_, end]), fast_turn=True))
+    wheeled = Route(legs=tuple(legs), events=_events(rng, 0.0))
+    last = obstacles[-1]
+    away = float(rng.choice([-1, 1]))
+    legged = Route(
+        legs=(Leg(((0.0, 0.0), (last.x1 + 0.6, 0.0)), speed_mps=LEGGED_MPS, pause_s=0.2),
+              Leg(((last.x1 + 0.6, 0.0), (last.x1 + 1.0, away * 1.2)), fast_turn=True)),
+        events=_events(rng, 0.5),
+    )
+    return {"wheeled": wheeled, "legged": legged}
+
+
+def _events(rng: np.random.Generator, shift: float) -> tuple:
+    return (Pedestrian(float(rng.uniform(0.3, 1.2)) + shift, ahead_m=float(rng.uniform(3.5, 5.0)),
+                       direction=int(rng.choice([-1, 1]))),
+            Exposure(float(rng.uniform(5.0, 7.0)), 1.5, float(rng.choice([1.9, 0.45]))),
+            Occlusion(float(rng.uniform(8.0, 9.5))))
+
+
+def _band(cv: _Canvas, ob: Obstacle, y_lo: float, y_hi: float, salt: int) -> np.ndarray:
+    """Cells of an obstacle band with a lumpy outline that only ever shrinks inwards."""
+    a = 0.5 + 0.5 * cv.noise(1.2, 2, salt)
+    b = 0.5 + 0.5 * cv.noise(1.2, 2, salt + 1)
+    j = EDGE_JITTER_M
+    gx, gy = cv.xg, cv.yg
+    return ((gx > ob.x0 + j * a) & (gx < ob.x1 - j * b)
+            & (gy > y_lo + j * b) & (gy < y_hi - j * a))
+
+
+def _paint_mud(cv: _Canvas, ob: Obstacle, y_lo: float, y_hi: float, salt: int) -> np.ndarray:
+    """A mud band, sunk 3 cm with soft edges, with flat puddles in it."""
+    mud = _band(cv, ob, y_lo, y_hi, salt)
+    cv.C[mud] = CLS["mud"]
+    k = round(0.2 / cv.res) | 1
+    cv.H -= 0.03 * cv2.blur(mud.astype(np.float32), (k, k))
+    return mud
+
+
+def _paint_rocks(cv: _Canvas, rng: np.random.Generator, ob: Obstacle, y_lo: float,
+                 y_hi: float, salt: int, max_h: float = 0.16) -> np.ndarray:
+    """A patch of crossable stones (5-19 cm: a step for wheels, not for legs)."""
+    patch = _band(cv, ob, y_lo, y_hi, salt)
+    cv.C[patch] = CLS["rocks"]
+    area = (ob.x1 - ob.x0) * (y_hi - y_lo)
+    pts = _scatter(rng, int(area / 0.22), (ob.x0 + 0.15, ob.x1 - 0.15),
+                   (y_lo + 0.2, y_hi - 0.2), lambda x, y: bool(patch[cv.index(x, y)]), 0.28)
+    for i, (x, y) in enumerate(pts):
+        cv.blob(x, y, float(rng.uniform(0.1, 0.2)), float(rng.uniform(0.05, max_h)), "rocks",
+                0.3, salt + 10 + i)
+    return patch
+
+
+def _paint_stairs(cv: _Canvas, ob: Obstacle, y_lo: float, y_hi: float, steps: int,
+                  rise: float, tread: float) -> None:
+    """A podium across the course: ``steps`` steps up, a paved landing, steps down."""
+    base = float(cv.H[cv.rect(ob.x0 - 0.3, ob.x1 + 0.3, y_lo, y_hi)].mean())
+    for k in range(steps):
+        for x0 in (ob.x0 + k * tread, ob.x1 - (k + 1) * tread):
+            cv.box(cv.rect(x0, x0 + tread, y_lo, y_hi), base + rise * (k + 1), "stairs")
+    landing = cv.rect(ob.x0 + steps * tread, ob.x1 - steps * tread, y_lo, y_hi)
+    cv.box(landing, base + rise * steps, "paved")
+
+
+def _clear_of(lines: list[np.ndarray], clearance: float) -> Callable[[float, float], bool]:
+    def keep(x: float, y: float) -> bool:
+        return all(_dist_to_polyline(x, y, ln) > clearance for ln in lines)
+    return keep
+
+
+def _route_lines(routes: dict[str, Route]) -> list[np.ndarray]:
+    return [_route_points(r) for r in routes.values()]
+
+
+def _obstacle_kinds(rng: np.random.Generator, options: list[tuple[str, float, float]]
+                    ) -> list[tuple[str, float, float]]:
+    """The scene's two obstacles in a seed-dependent order."""
+    return [options[i] for i in rng.permutation(len(options))]
+
+
+# --------------------------------------------------------------------------------------
 # stairs-plaza
 
 
 def _stairs_plaza(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
-    cv = _Canvas((-6.0, 24.0), (-9.0, 11.0), "paved", seed)
+    cv = _Canvas((-4.0, 22.0), (-8.0, 8.0), "paved", seed)
     rng = np.random.default_rng([seed, 1])
-    X, Y = cv.xg, cv.yg
+    gy = cv.yg
     cv.H += 0.003 * cv.noise(1.0, 2, 1)  # a plaza is never perfectly flat
+    half = float(rng.uniform(3.2, 4.2))  # half-width of the plaza
+    steps, rise = int(rng.integers(2, 4)), float(rng.uniform(0.12, 0.17))
+    tread = float(rng.uniform(0.28, 0.35))
+    stairs_depth = 2 * steps * tread + float(rng.uniform(0.3, 0.7))
+    A, B = _layout(rng, [("stairs", stairs_depth, STOP_M),
+                         ("rocks", float(rng.uniform(1.0, 1.6)), STOP_M)])
+    routes = _course_routes(rng, [A, B])
+    cv.obstacles = tuple([A, B])
 
-    # Grass strips left and right of the plaza, slightly raised (a 4 cm curb).
-    grass = (Y < -5.0) | (Y > 7.5)
+    # Grass strips beyond the plaza, raised by a 4 cm curb.
+    grass = np.abs(gy) > half
     cv.C[grass] = CLS["grass"]
     cv.H[grass] = 0.04 + 0.02 * cv.noise(0.7, 3, 2)[grass]
+    _paint_stairs(cv, A, *A.y_range(half), steps, rise, tread)
+    # A rock garden in a gravel bed: the gravel (shared) also covers the bypass lane.
+    g_lo, g_hi = B.y_range(half)
+    lane_edge = B.lane_y + 0.8 * B.side
+    bed = cv.rect(B.x0 - 0.5, B.x1 + 0.5, min(g_lo, lane_edge), max(g_hi, lane_edge)) & ~grass
+    cv.C[bed] = CLS["gravel"]
+    _paint_rocks(cv, rng, B, *B.y_range(half), salt=50)
 
-    # Terrace: 0.9 m up, reached by six 15 cm x 35 cm steps or by a 10° ramp.
-    terrace_h = 0.9
-    terrace = cv.rect(7.1, 20.0, -5.0, 7.5)
-    cv.box(terrace, terrace_h + 0.003 * cv.noise(1.0, 2, 3), "paved")
-    stairs_y = (-1.5, 1.5)
-    for k in range(6):
-        step = cv.rect(5.0 + 0.35 * k, 5.0 + 0.35 * (k + 1), *stairs_y)
-        cv.box(step, 0.15 * (k + 1), "stairs")
-    ramp_y = (3.2, 5.0)
-    ramp = cv.rect(2.0, 7.1, *ramp_y)
-    cv.box(ramp, terrace_h * (X - 2.0) / 5.1, "paved")
-    # Low walls along both sides of the ramp (30 cm above it).
-    for y0, y1 in ((3.0, ramp_y[0]), (ramp_y[1], 5.2)):
-        curb = cv.rect(2.0, 7.1, y0, y1)
-        cv.box(curb, terrace_h * np.clip(X - 2.0, 0, None) / 5.1 + 0.3, "wall")
-    # Parapet (45 cm) along the terrace edge, open at the stairs and the ramp.
-    edge = cv.rect(7.1, 7.3, -5.0, 7.5) & ~cv.rect(7.0, 7.4, *stairs_y) \
-        & ~cv.rect(7.0, 7.4, 3.0, 5.2)
-    edge |= cv.rect(7.1, 20.0, -5.0, -4.8) | cv.rect(7.1, 20.0, 7.3, 7.5)
-    cv.box(edge, terrace_h + 0.45, "wall")
-    # Building at the back of the terrace, with a random roofline.
-    building = cv.rect(20.0, 24.0, -9.0, 11.0)
-    cv.box(building, 4.5 + 1.5 * (cv.noise(0.15, 1, 4) > 0), "wall")
-    # Benches (low wall-class blocks) and a lawn with bushes on the terrace.
-    for bx, by, bz in ((2.6, -3.2, 0.0), (-1.5, -3.2, 0.0), (12.0, 5.8, terrace_h),
-                       (15.5, -3.8, terrace_h)):
-        cv.box(cv.rect(bx - 0.8, bx + 0.8, by - 0.22, by + 0.22), bz + 0.45, "wall")
-    lawn = cv.rect(13.0, 18.0, 1.0, 5.5)
-    cv.C[lawn] = CLS["grass"]
-    cv.H[lawn] += 0.02 * cv.noise(0.8, 3, 5)[lawn]
-    for i, (bx, by) in enumerate(((14.0, 4.6), (16.5, 2.0), (17.3, 4.8), (-3.0, -4.3))):
-        cv.blob(bx, by, 0.7, 0.8, "bushes", 0.35, 100 + i, exponent=0.7)
-    # Trees: rows on the grass strips and two on the terrace.
-    trees = [(x + rng.uniform(-0.6, 0.6), y + rng.uniform(-0.5, 0.5))
-             for x in np.arange(-5.0, 20.0, 3.5) for y in (-7.0, 9.2)]
-    trees += [(10.5, -3.8), (18.5, 6.3)]
-    for tx, ty in trees:
-        cv.trunk(tx, ty, rng.uniform(0.15, 0.28), rng.uniform(5.0, 8.0))
-
-    wheeled = Route(
-        legs=(
-            Leg(((0.0, 0.0), (1.6, 0.0)), pause_s=0.4),  # face the stairs, then...
-            Leg(((1.6, 0.0), (0.9, 1.5), (0.9, 3.2), (1.9, 4.1), (7.1, 4.1), (9.2, 4.1)),
-                fast_turn=True),  # ...turn away fast and take the ramp
-        ),
-        events=(Pedestrian(0.5, ahead_m=4.0), Exposure(7.0, 1.5, 1.9), Occlusion(10.0)),
-    )
-    legged = Route(
-        legs=(
-            Leg(((3.0, 0.0), (4.6, 0.0)), pause_s=0.3),
-            Leg(((4.6, 0.0), (7.6, 0.0)), speed_mps=0.5),  # stair gait
-            Leg(((7.6, 0.0), (7.9, -1.5), (8.5, -2.6)), fast_turn=True),
-        ),
-        events=(Pedestrian(0.3, ahead_m=4.0), Exposure(6.0, 1.5, 0.45), Occlusion(8.5)),
-    )
-    return cv, {"wheeled": wheeled, "legged": legged}, "pavement, stairs and ramp to a terrace"
+    lines = _route_lines(routes)
+    keep = _clear_of(lines, 1.2)
+    # Building at the back with a random roofline and depth.
+    back = float(rng.uniform(16.0, 19.0))
+    cv.box(cv.rect(back, 22.0, -8.0, 8.0), 4.0 + 2.0 * (cv.noise(0.15, 1, 4) > 0), "wall")
+    # Benches (low wall-class blocks) on the plaza, off the routes.
+    for bx, by in _scatter(rng, int(rng.integers(2, 5)), (-2.0, back - 1.0),
+                           (-half + 0.5, half - 0.5), keep, 2.0):
+        if not (A.x0 - 0.5 < bx < A.x1 + 0.5):
+            cv.box(cv.rect(bx - 0.8, bx + 0.8, by - 0.22, by + 0.22), 0.45, "wall")
+    for i, (bx, by) in enumerate(_scatter(rng, int(rng.integers(3, 7)), (-3.0, back - 0.5),
+                                          (-7.5, 7.5), lambda x, y: abs(y) > half + 0.6, 1.5)):
+        cv.blob(bx, by, float(rng.uniform(0.5, 0.8)), float(rng.uniform(0.6, 1.0)), "bushes",
+                0.35, 100 + i, exponent=0.7)
+    for tx, ty in _scatter(rng, int(rng.integers(8, 14)), (-3.5, back - 0.5), (-7.8, 7.8),
+                           lambda x, y: abs(y) > half + 0.8, 2.5):
+        cv.trunk(tx, ty, float(rng.uniform(0.15, 0.28)), float(rng.uniform(5.0, 8.0)))
+    return cv, routes, f"plaza with a {steps}-step podium and a rock garden in gravel"
 
 
 # --------------------------------------------------------------------------------------
 # forest-trail
 
 
-def _trail_y(x: np.ndarray | float) -> np.ndarray | float:
-    """Centre line of the forest trail (y as a function of x, metres)."""
-    return 2.2 * np.sin(np.asarray(x) / 3.2)
-
-
 def _forest_trail(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
-    cv = _Canvas((-6.0, 32.0), (-12.0, 12.0), "grass", seed)
+    cv = _Canvas((-4.0, 22.0), (-9.0, 9.0), "grass", seed)
     rng = np.random.default_rng([seed, 2])
-    X = cv.xg
-    # Rolling ground and a hill (0.8 m over 8 m, up to ~9°) the trail climbs.
-    cv.H += 0.25 * cv.noise(0.07, 3, 1) + 0.03 * cv.noise(0.6, 3, 2)
-    cv.H += 0.8 * np.clip((X - 9.0) / 8.0, 0, 1) ** 2 * (3 - 2 * np.clip((X - 9.0) / 8.0, 0, 1))
-
-    xs = np.arange(-6.0, 32.01, 0.25)
-    centre = np.stack([xs, _trail_y(xs)], 1)
-    trail = cv.band(centre, 0.7) | (cv.band(centre, 0.95) & (cv.noise(1.5, 2, 3) > 0.1))
+    gx, gy = cv.xg, cv.yg
+    # Rolling ground and a gentle hill (up to ~7 degrees) the trail climbs.
+    hill_x, hill_h = float(rng.uniform(4.0, 10.0)), float(rng.uniform(0.2, 0.7))
+    u = np.clip((gx - hill_x) / 8.0, 0, 1)
+    cv.H += 0.2 * cv.noise(0.07, 3, 1) + 0.03 * cv.noise(0.6, 3, 2) + hill_h * u * u * (3 - 2 * u)
+    half = float(rng.uniform(2.4, 3.0))
+    # Lumpy, slowly wandering trail edges (the course itself stays on the trail).
+    phase, period = float(rng.uniform(0, 6)), float(rng.uniform(2.5, 4.0))
+    wobble = float(rng.uniform(0.2, 0.5)) * np.sin(gx / period + phase)
+    trail = np.abs(gy - wobble) < half - 0.3 + 0.25 * cv.noise(0.8, 2, 3)
     cv.C[trail] = CLS["dirt"]
-    # Worn 3 cm into the ground, with soft (blurred) edges rather than a cut.
     k = round(0.3 / cv.res) | 1
     cv.H -= 0.03 * cv2.blur(trail.astype(np.float32), (k, k))
 
-    # Mud puddle on the trail's left half at x ~ 9.5.
-    mx, my = 9.5, float(_trail_y(9.5)) + 0.35
-    puddle = (np.hypot((X - mx) / 0.9, (cv.yg - my) / 0.55) < 1 + 0.15 * cv.noise(2.0, 2, 4))
-    cv.C[puddle] = CLS["mud"]
-    # Water settles flat at the puddle's lowest point.
-    cv.H[puddle] = np.minimum(cv.H[puddle], float(cv.H[puddle].min()) + 0.005)
+    kinds = _obstacle_kinds(rng, [("mud", float(rng.uniform(1.0, 1.6)), STOP_M),
+                                  ("rocks", float(rng.uniform(0.9, 1.4)), STOP_M)])
+    obs = _layout(rng, kinds)
+    routes = _course_routes(rng, obs)
+    cv.obstacles = tuple(obs)
+    for i, ob in enumerate(obs):
+        if ob.cls == "mud":
+            # The trail was patched with gravel where it bypasses the mud.
+            lane = (np.abs(gy - ob.lane_y) < 0.75) & (gx > ob.x0 - 1.0) & (gx < ob.x1 + 1.0)
+            cv.C[lane] = CLS["gravel"]
+            _paint_mud(cv, ob, *ob.y_range(half), salt=60 + 10 * i)
+        else:
+            _paint_rocks(cv, rng, ob, *ob.y_range(half), salt=60 + 10 * i)
 
-    # Roots: sharp 7 cm ridges across the right half of the trail (a step for small wheels).
-    for rx in (4.2, 13.5):
-        yc = float(_trail_y(rx))
-        root = cv.band(np.array([[rx - 0.15, yc - 0.9], [rx + 0.1, yc + 0.05]]), 0.045)
-        cv.H[root] += 0.07
-        cv.C[root] = CLS["dirt"]
-
-    wheeled_pts = []
-    for x in np.arange(0.0, 12.5, 1.0):
-        off = 0.0
-        if 3.2 <= x <= 5.2 or 12.5 <= x <= 14.5:
-            off = 0.45  # pass the roots on their free (left) side
-        if 8.0 <= x <= 11.0:
-            off = -0.6  # pass the puddle on the right
-        wheeled_pts.append((float(x), float(_trail_y(x)) + off))
-    wheeled = Route(
-        legs=(
-            # Start facing off the trail into the bushes, then swing onto the trail fast.
-            Leg(((0.0, -0.6), (0.0, -0.1)), speed_mps=0.4, pause_s=0.3),
-            Leg(((0.0, -0.1), *wheeled_pts[1:]), fast_turn=True, speed_mps=0.9),
-        ),
-        events=(Pedestrian(3.5), Exposure(7.5, 1.5, 0.45), Occlusion(10.0)),
-    )
-    # The legged robot cuts the bend straight across grass and rough ground.
-    legged = Route(
-        legs=(
-            Leg(((0.0, -0.2), (3.0, -0.1), (5.6, 0.3)), pause_s=0.3),
-            Leg(((5.6, 0.3), (6.4, float(_trail_y(6.4))), (8.0, float(_trail_y(8.0)))),
-                fast_turn=True),
-        ),
-        events=(Pedestrian(0.8), Exposure(5.5, 1.5, 1.9), Occlusion(10.5)),
-    )
-    legged_line = _route_points(legged)
-    for i, (rx, ry) in enumerate(((1.5, -0.35), (2.6, 0.25), (5.5, 0.55))):
-        cv.blob(rx, ry, 0.22, 0.13, "rocks", 0.3, 200 + i)  # rough ground on the shortcut
-
-    wheel_line = np.asarray(wheeled_pts)
-
-    def free(x: float, y: float, clearance: float) -> bool:
-        return (abs(y - float(_trail_y(x))) > 1.2 + clearance
-                and _dist_to_polyline(x, y, legged_line) > 0.6 + clearance
-                and _dist_to_polyline(x, y, wheel_line) > 0.6 + clearance)
-
-    for i, (bx, by) in enumerate(_scatter(rng, 45, (-5, 31), (-11, 11),
-                                          lambda x, y: free(x, y, 0.8), 1.3)):
-        cv.blob(bx, by, rng.uniform(0.45, 1.0), rng.uniform(0.5, 1.2), "bushes", 0.35,
-                300 + i, exponent=0.7)
-    for i, (bx, by) in enumerate(_scatter(rng, 25, (-5, 31), (-11, 11),
-                                          lambda x, y: free(x, y, 0.4), 1.0)):
-        cv.blob(bx, by, rng.uniform(0.15, 0.6), rng.uniform(0.1, 0.5), "rocks", 0.3, 400 + i)
-    for tx, ty in _scatter(rng, 70, (-5.5, 31.5), (-11.5, 11.5),
-                           lambda x, y: free(x, y, 1.0), 1.6):
-        cv.trunk(tx, ty, rng.uniform(0.12, 0.32), rng.uniform(6.0, 9.0))
-    return cv, {"wheeled": wheeled, "legged": legged}, "dirt trail through a wood"
+    lines = _route_lines(routes)
+    # Roots: a 7 cm ridge (dirt: blocks small wheels by its step alone) beside the routes.
+    rx = float(rng.uniform(-3.0, -1.0))
+    root = cv.band(np.array([[rx, -half], [rx + 0.3, half]]), 0.045)
+    cv.H[root] += 0.07
+    cv.C[root] = np.where(cv.C[root] == CLS["grass"], CLS["dirt"], cv.C[root])
+    keep_bush = _clear_of(lines, 1.6)
+    for i, (bx, by) in enumerate(_scatter(rng, int(rng.integers(25, 45)), (-3.5, 21.5),
+                                          (-8.5, 8.5), keep_bush, 1.3)):
+        cv.blob(bx, by, float(rng.uniform(0.45, 1.0)), float(rng.uniform(0.5, 1.2)), "bushes",
+                0.35, 300 + i, exponent=0.7)
+    for tx, ty in _scatter(rng, int(rng.integers(40, 70)), (-3.8, 21.8), (-8.8, 8.8),
+                           _clear_of(lines, 2.0), 1.6):
+        cv.trunk(tx, ty, float(rng.uniform(0.12, 0.32)), float(rng.uniform(6.0, 9.0)))
+    return cv, routes, "dirt trail through a wood, with a mud band and a stony stretch"
 
 
 # --------------------------------------------------------------------------------------
-# rocky-passage
-
-
-def _passage_half_width(x: np.ndarray) -> np.ndarray:
-    """Half-width (m) of the rocky corridor: 3 m, narrowing to 1.3 m between x = 4 and 13."""
-    return np.interp(x, [-6, 4, 13, 19, 24, 30], [3.0, 3.0, 1.3, 1.3, 2.5, 2.5])
+# rocky-passage (the scene type held out of training)
 
 
 def _rocky_passage(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
-    cv = _Canvas((-6.0, 30.0), (-9.0, 9.0), "gravel", seed)
+    cv = _Canvas((-4.0, 22.0), (-7.0, 7.0), "gravel", seed)
     rng = np.random.default_rng([seed, 3])
-    X, Y = cv.xg, cv.yg
-    cv.H += 0.02 * X + 0.12 * cv.noise(0.15, 3, 1) + 0.006 * cv.noise(6.0, 2, 2)
+    gx, gy = cv.xg, cv.yg
+    cv.H += 0.015 * gx + 0.1 * cv.noise(0.15, 3, 1) + 0.006 * cv.noise(6.0, 2, 2)
+    kinds = _obstacle_kinds(rng, [("mud", float(rng.uniform(1.0, 1.8)), STOP_M),
+                                  ("rocks", float(rng.uniform(0.9, 1.5)), STOP_M)])
+    obs = _layout(rng, kinds)
+    routes = _course_routes(rng, obs)
+    cv.obstacles = tuple(obs)
+    # Rock walls (class wall: impassable) beyond the corridor, craggy and noisy.
+    half = max(abs(ob.lane_y) for ob in obs) + float(rng.uniform(0.9, 1.5))
     floor = cv.H.copy()
-
-    # Rock walls: rise steeply beyond the corridor edge, with a craggy, noisy face.
-    edge = _passage_half_width(X) + 0.35 * cv.noise(0.5, 3, 3)
-    beyond = np.abs(Y) - edge
-    wall_h = np.clip(beyond / 0.25, 0, 1) * (2.6 + 1.2 * cv.noise(0.3, 3, 4)) \
-        + 0.25 * cv.noise(2.0, 3, 5) * (beyond > 0)
+    beyond = np.abs(gy) - (half + 0.3 * (0.5 + 0.5 * cv.noise(0.5, 3, 3)))
     wall = beyond > 0
+    wall_h = np.clip(beyond / 0.25, 0, 1) * (2.6 + 1.2 * cv.noise(0.3, 3, 4)) \
+        + 0.25 * cv.noise(2.0, 3, 5)
     cv.H[wall] = floor[wall] + np.maximum(wall_h[wall], 0.3)
-    cv.C[wall] = CLS["rocks"]
+    cv.C[wall] = CLS["wall"]
+    for i, ob in enumerate(obs):
+        if ob.cls == "mud":
+            _paint_mud(cv, ob, *ob.y_range(half), salt=70 + 10 * i)
+        else:
+            _paint_rocks(cv, rng, ob, *ob.y_range(half), salt=70 + 10 * i)
+    lines = _route_lines(routes)
+    keep = _clear_of(lines, 1.0)
+    # Boulders (too tall for anyone: class wall) and pebbles (gravel, a few cm) elsewhere.
+    for i, (bx, by) in enumerate(_scatter(rng, int(rng.integers(6, 14)), (-3.5, 21.5),
+                                          (-half, half), keep, 1.2)):
+        cv.blob(bx, by, float(rng.uniform(0.3, 0.7)), float(rng.uniform(0.4, 0.8)), "wall", 0.35,
+                600 + i)
+    free = np.isin(cv.C, [CLS["gravel"]])
+    for i, (bx, by) in enumerate(_scatter(rng, 50, (-3.5, 21.5), (-half, half),
+                                          lambda x, y: bool(free[cv.index(x, y)])
+                                          and _clear_of(lines, 0.5)(x, y), 0.4)):
+        cv.blob(bx, by, float(rng.uniform(0.05, 0.1)), float(rng.uniform(0.02, 0.035)), "gravel",
+                0.2, 700 + i)
+    return cv, routes, "gravel corridor between rock walls, with stones and mud"
 
-    # Mud patch on the left-hand side of the narrowing, slightly sunk.
-    mud = np.hypot((X - 7.2) / 1.7, (Y + 0.55) / 1.15) < 1 + 0.12 * cv.noise(1.5, 2, 6)
-    mud &= ~wall
-    cv.C[mud] = CLS["mud"]
-    cv.H[mud] = floor[mud] - 0.03 + 0.002 * cv.noise(3.0, 1, 7)[mud]
 
-    wheeled = Route(
-        legs=(
-            Leg(((-1.0, 0.0), (2.0, 0.1)), pause_s=0.4),  # stop: mud ahead
-            Leg(((2.0, 0.1), (3.0, 1.0), (5.0, 1.3), (7.5, 1.35), (10.0, 0.6), (12.0, 0.2)),
-                fast_turn=True),
-        ),
-        events=(Pedestrian(3.5, duration_s=3.0, speed_mps=1.0), Exposure(8.0, 1.5, 1.9),
-                Occlusion(10.5)),
-    )
-    legged = Route(
-        legs=(
-            Leg(((1.0, -0.2), (4.0, -0.4), (7.4, -0.55)), pause_s=0.3),  # straight through mud
-            Leg(((7.4, -0.55), (8.0, 0.6), (9.0, 0.8)), fast_turn=True),
-        ),
-        events=(Pedestrian(0.8, duration_s=3.0, speed_mps=1.0), Exposure(5.5, 1.5, 0.45),
-                Occlusion(8.0)),
-    )
-    wheel_line = _route_points(wheeled)
-    legged_line = _route_points(legged)
-    for i, (rx, ry) in enumerate(((3.5, -0.2), (9.0, -0.35), (11.2, 0.1))):
-        cv.blob(rx, ry, 0.2, 0.12, "rocks", 0.3, 500 + i)  # small stones to step over
+# --------------------------------------------------------------------------------------
+# street-kerb
 
-    def keep(x: float, y: float) -> bool:
-        return (abs(y) < float(_passage_half_width(np.array(x))) + 0.2
-                and _dist_to_polyline(x, y, wheel_line) > 1.1
-                and _dist_to_polyline(x, y, legged_line) > 0.9)
 
-    for i, (bx, by) in enumerate(_scatter(rng, 16, (-5, 29), (-3.5, 3.5), keep, 1.0)):
-        cv.blob(bx, by, rng.uniform(0.25, 0.7), rng.uniform(0.2, 0.7), "rocks", 0.35, 600 + i)
-    # Pebbles scattered everywhere on the floor (a few cm: rough but drivable).
-    for i, (bx, by) in enumerate(_scatter(rng, 60, (-5, 29), (-3, 3),
-                                          lambda x, y: not mud[cv.index(x, y)], 0.4)):
-        cv.blob(bx, by, rng.uniform(0.05, 0.1), rng.uniform(0.02, 0.035), "gravel", 0.2, 700 + i)
-    return cv, {"wheeled": wheeled, "legged": legged}, "gravel corridor between rock walls"
+def _street_kerb(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
+    cv = _Canvas((-4.0, 22.0), (-8.0, 8.0), "paved", seed)
+    rng = np.random.default_rng([seed, 4])
+    gx, gy = cv.xg, cv.yg
+    cv.H += 0.003 * cv.noise(1.0, 2, 1)
+    kerb_h, kerb_w = float(rng.uniform(0.12, 0.18)), float(rng.uniform(0.15, 0.2))
+    ramp_len = 0.9
+    A, B = _layout(rng, [("stairs", kerb_w, ramp_len + 0.6),
+                         ("mud", float(rng.uniform(1.0, 1.6)), STOP_M)])
+    routes = _course_routes(rng, [A, B])
+    cv.obstacles = tuple([A, B])
+    # The kerb (a one-step stair) up to the pavement, with a dropped kerb (a paved ramp in
+    # the street) in the wheeled robot's lane.
+    walk = gx >= A.x0
+    cv.H[walk] += kerb_h
+    cv.C[(gx >= A.x0) & (gx < A.x1)] = CLS["stairs"]
+    lane_side = A.side * gy > A.inner
+    ramp = lane_side & (gx >= A.x0 - ramp_len) & (gx < A.x1)
+    cv.H[ramp] = (cv.H - kerb_h * walk)[ramp] + kerb_h * np.clip((gx[ramp] - A.x0 + ramp_len)
+                                                                / ramp_len, 0, 1)
+    cv.C[ramp] = CLS["paved"]
+    # A grass verge across the pavement, a mud patch in it and a gravel path through it.
+    v0, v1 = B.x0 - float(rng.uniform(0.3, 0.8)), B.x1 + float(rng.uniform(0.3, 0.8))
+    verge = (gx >= v0) & (gx < v1)
+    cv.C[verge] = CLS["grass"]
+    cv.H[verge] += 0.01 * cv.noise(0.8, 3, 5)[verge]
+    path = verge & (np.abs(gy - B.lane_y) < 0.75)
+    cv.C[path] = CLS["gravel"]
+    _paint_mud(cv, B, *B.y_range(8.0), salt=80)
+    lines = _route_lines(routes)
+    # Trees in the verge, a building facade with a random roofline at the back, parked
+    # cars (boxes) along the street.
+    for tx, ty in _scatter(rng, int(rng.integers(2, 5)), (v0 + 0.3, v1 - 0.3), (-7.5, 7.5),
+                           _clear_of(lines, 1.5), 2.5):
+        cv.trunk(tx, ty, float(rng.uniform(0.15, 0.25)), float(rng.uniform(5.0, 8.0)))
+    back = float(rng.uniform(max(14.0, v1 + 3.0), 19.0))
+    cv.box(cv.rect(back, 22.0, -8.0, 8.0), kerb_h + 5.0 + 2.0 * (cv.noise(0.2, 1, 6) > 0), "wall")
+    for bx, by in _scatter(rng, int(rng.integers(2, 5)), (-3.5, A.x0 - 2.5), (-7.5, 7.5),
+                           _clear_of(lines, 2.2), 4.5):
+        cv.box(cv.rect(bx - 2.0, bx + 2.0, by - 0.85, by + 0.85), 1.4, "wall")
+    for i, (bx, by) in enumerate(_scatter(rng, int(rng.integers(2, 6)), (v1 + 0.5, back - 0.5),
+                                          (-7.5, 7.5), _clear_of(lines, 1.5), 1.5)):
+        cv.blob(bx, by, float(rng.uniform(0.4, 0.7)), float(rng.uniform(0.5, 0.9)), "bushes",
+                0.35, 400 + i, exponent=0.7)
+    return cv, routes, f"street with a {kerb_h * 100:.0f} cm kerb and a muddy grass verge"
+
+
+# --------------------------------------------------------------------------------------
+# mud-field
+
+
+def _mud_field(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
+    cv = _Canvas((-4.0, 22.0), (-9.0, 9.0), "grass", seed)
+    rng = np.random.default_rng([seed, 5])
+    gx, gy = cv.xg, cv.yg
+    cv.H += 0.15 * cv.noise(0.08, 3, 1) + 0.02 * cv.noise(0.8, 3, 2)
+    half = float(rng.uniform(3.0, 4.0))
+    kinds = _obstacle_kinds(rng, [("mud", float(rng.uniform(1.4, 2.2)), STOP_M),
+                                  ("rocks", float(rng.uniform(1.0, 1.5)), STOP_M)])
+    obs = _layout(rng, kinds)
+    routes = _course_routes(rng, obs)
+    cv.obstacles = tuple(obs)
+    # A dirt farm track along the course; gravel where it skirts the mud.
+    track = np.abs(gy) < 1.1 + 0.2 * cv.noise(0.6, 2, 3)
+    cv.C[track] = CLS["dirt"]
+    for i, ob in enumerate(obs):
+        if ob.cls == "mud":
+            lane = (np.abs(gy - ob.lane_y) < 0.8) & (gx > ob.x0 - 1.5) & (gx < ob.x1 + 1.5)
+            cv.C[lane] = CLS["gravel"]
+            _paint_mud(cv, ob, *ob.y_range(half + 1.0), salt=90 + 10 * i)
+        else:
+            _paint_rocks(cv, rng, ob, *ob.y_range(half), salt=90 + 10 * i, max_h=0.18)
+    lines = _route_lines(routes)
+    # Hedges of bushes along the field's sides, trees beyond them.
+    for i, (bx, by) in enumerate(_scatter(rng, int(rng.integers(14, 24)), (-3.5, 21.5),
+                                          (-8.5, 8.5), lambda x, y: abs(y) > half + 0.8
+                                          and _clear_of(lines, 1.5)(x, y), 1.0)):
+        cv.blob(bx, by, float(rng.uniform(0.5, 0.9)), float(rng.uniform(0.6, 1.1)), "bushes",
+                0.35, 500 + i, exponent=0.7)
+    for tx, ty in _scatter(rng, int(rng.integers(6, 14)), (-3.5, 21.5), (-8.8, 8.8),
+                           lambda x, y: abs(y) > half + 2.0, 3.0):
+        cv.trunk(tx, ty, float(rng.uniform(0.15, 0.3)), float(rng.uniform(6.0, 9.0)))
+    return cv, routes, "field track with a mud band and a patch of small boulders"
 
 
 # --------------------------------------------------------------------------------------
@@ -448,6 +639,8 @@ _BUILDERS: dict[str, Callable[[int], tuple[_Canvas, dict[str, Route], str]]] = {
     "stairs-plaza": _stairs_plaza,
     "forest-trail": _forest_trail,
     "rocky-passage": _rocky_passage,
+    "street-kerb": _street_kerb,
+    "mud-field": _mud_field,
 }
 _HIDDEN: dict[str, Callable[[int], tuple[_Canvas, dict[str, Route], str]]] = {"flat": _flat}
 SCENE_NAMES: tuple[str, ...] = tuple(_BUILDERS)
@@ -486,7 +679,7 @@ def _shade(H: np.ndarray, res: float) -> np.ndarray:
     return (lit * ao).astype(np.float32)
 
 
-@functools.lru_cache(maxsize=4)
+@functools.lru_cache(maxsize=12)
 def build_scene(name: str, seed: int) -> Scene:
     """Build (and cache) scene ``name`` for ``seed``. Raises CatvizError for unknown names."""
     builder = _BUILDERS.get(name) or _HIDDEN.get(name)
@@ -508,4 +701,5 @@ def build_scene(name: str, seed: int) -> Scene:
         routes=routes,
         shade=_shade(H, cv.res),
         max_height=float(H.max()),
+        obstacles=cv.obstacles,
     )
