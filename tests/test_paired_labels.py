@@ -108,3 +108,12 @@ def test_offline_preset_parts_fit_together():
     p = offline_preset()
     enc, seg = build_encoder(p.encoder), build_segmenter(p.segmenter)
     assert enc.dim == p.cat.enc_dim and seg.config.head_in[0] == 2 * enc.dim
+
+
+def test_validation_recordings_follow_the_training_ones_with_fresh_uids():
+    from catviz.train.dataset import validation_frames
+
+    recs = [list(range(3)), list(range(2))]
+    refs = validation_frames(recs, first_recording=4, first_uid=10)  # type: ignore[arg-type]
+    assert [(r.recording, r.position, r.uid) for r in refs] == [
+        (4, 0, 10), (4, 1, 11), (4, 2, 12), (5, 0, 13), (5, 1, 14)]
