@@ -8,8 +8,10 @@ checkpoint: pixel accuracy, mIoU over the classes present, and the recall of eac
 present, with the gate of the capability issue (recall >= 0.7 on stairs, mud, rocks and
 gravel) marked.
 
-Run: ``python benchmarks/segmenter.py [CKPT ...] [--every N] [--json OUT]``
-(default: ``model/cat-lite``). Pass two checkpoints to compare them in one table.
+Run: ``python benchmarks/segmenter.py [CKPT ...] [--recordings DIR] [--every N] [--json OUT]``
+(default: ``model/cat-lite`` on the bundled held-out runs; ``--recordings`` takes another
+folder, e.g. the catworld v2 test split of ``catviz synth --split test``). Pass two
+checkpoints to compare them in one table.
 """
 
 from __future__ import annotations
@@ -28,18 +30,26 @@ from catviz.io.sync import FrameSource
 from catviz.profiles import get_profile
 from catviz.synth import BUNDLED_RUNS
 from catviz.terrain import NUM_TERRAIN_CLASSES, TERRAIN_NAMES
-from catviz.train.dataset import GT_SEMANTIC
+from catviz.train.dataset import GT_SEMANTIC, find_recordings
 
 GATED = ("stairs", "mud", "rocks", "gravel")
 GATE = 0.7
 
 
-def confusion(checkpoint: Path, every: int) -> np.ndarray:
-    """(C, C) counts, rows = GT class, columns = predicted class, over the test split."""
+def test_runs(recordings: Path | None) -> list[tuple[Path, str]]:
+    """(recording, robot) of the bundled held-out runs, or of every run in ``recordings``."""
+    if recordings is None:
+        return [(r.path, r.robot) for r in BUNDLED_RUNS if r.split == "test"]
+    runs = find_recordings(recordings, allow_test=True)
+    return [(p, p.name.rsplit("_", 1)[-1]) for p in runs]
+
+
+def confusion(checkpoint: Path, runs: list[tuple[Path, str]], every: int) -> np.ndarray:
+    """(C, C) counts, rows = GT class, columns = predicted class, over ``runs``."""
     runner = CATRunner.from_checkpoint(checkpoint)
     conf = np.zeros((NUM_TERRAIN_CLASSES, NUM_TERRAIN_CLASSES), np.int64)
-    for run in (r for r in BUNDLED_RUNS if r.split == "test"):
-        for frame in FrameSource(run.path, ReplayConfig(), get_profile(run.robot), every=every):
+    for path, robot in runs:
+        for frame in FrameSource(path, ReplayConfig(), get_profile(robot), every=every):
             gt = frame.ground_truth.get(GT_SEMANTIC)
             if gt is None:
                 continue
@@ -68,13 +78,17 @@ def summary(conf: np.ndarray) -> dict[str, object]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("checkpoints", nargs="*", type=Path, default=[Path("model/cat-lite")])
+    ap.add_argument("--recordings", type=Path, default=None,
+                    help="folder of test recordings (default: the bundled held-out runs)")
     ap.add_argument("--every", type=int, default=2)
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
-    results = {str(c): summary(confusion(c, args.every)) for c in args.checkpoints}
+    runs = test_runs(args.recordings)
+    results = {str(c): summary(confusion(c, runs, args.every)) for c in args.checkpoints}
     classes = sorted({k for r in results.values() for k in r["recall"]},  # type: ignore[union-attr]
                      key=TERRAIN_NAMES.index)
-    print(f"held-out split, every {args.every}th frame; recall per GT class "
+    print(f"{len(runs)} held-out runs ({args.recordings or 'bundled'}), every {args.every}th "
+          "frame; recall per GT class "
           f"(* = gated: >= {GATE} needed)")
     print(f"{'checkpoint':30s} {'acc':>6s} {'mIoU':>6s} | "
           + " ".join(f"{c + ('*' if c in GATED else ''):>8s}" for c in classes))
