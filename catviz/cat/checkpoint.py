@@ -19,7 +19,6 @@ unknown format, missing/unexpected/mis-shaped tensors, inconsistent profiles.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -31,6 +30,7 @@ from safetensors.torch import load_file, save_file
 
 from catviz.cat.model import CATConfig, CATModel
 from catviz.errors import CatvizError
+from catviz.hashing import file_sha256
 from catviz.perception.encoders import EncoderConfig
 from catviz.perception.segmenter import SegmenterConfig
 
@@ -57,14 +57,6 @@ class Checkpoint:
     encoder_state: dict[str, torch.Tensor] | None = None
     segmenter_state: dict[str, torch.Tensor] | None = None
     provenance: dict[str, Any] = field(default_factory=dict)
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def save_pretrained(path: str | Path, model: CATModel, encoder_config: EncoderConfig,
@@ -125,7 +117,7 @@ def save_pretrained(path: str | Path, model: CATModel, encoder_config: EncoderCo
             n: dict(zip(names, v, strict=True))
             for n, v in zip(cfg.profile_names, cfg.profile_vectors, strict=True)},
         "provenance": provenance or {},
-        "weights": {"file": WEIGHTS_FILE, "sha256": _sha256(weights)},
+        "weights": {"file": WEIGHTS_FILE, "sha256": file_sha256(weights)},
     }
     (out / CONFIG_FILE).write_text(json.dumps(config, indent=2) + "\n")
     return out
@@ -164,7 +156,7 @@ def from_pretrained(path: str | Path, map_location: str | torch.device = "cpu") 
         raise CatvizError(f"{cfg_path}: format_version {meta.get('format_version')} is not "
                           f"supported (this catviz reads {FORMAT_VERSION})")
     expected = meta.get("weights", {}).get("sha256")
-    actual = _sha256(weights)
+    actual = file_sha256(weights)
     if expected != actual:
         raise CatvizError(f"{weights}: SHA-256 {actual[:12]}... does not match config.json "
                           f"({str(expected)[:12]}...): tampered or corrupt checkpoint")
