@@ -486,7 +486,7 @@ def test_bundled_runs_cover_every_scene_with_both_robots_and_a_test_split() -> N
     test_runs = [r for r in BUNDLED_RUNS if r.split == "test"]
     assert {r.robot for r in test_runs} >= {"wheeled", "legged"}
     assert len({r.scene for r in test_runs}) == 1 and TEST_SPLIT
-    assert DEFAULT_DEMO_RECORDING.name in {r.name for r in BUNDLED_RUNS}
+    assert (DEFAULT_DEMO_RECORDING / "metadata.yaml").is_file()
 
 
 def test_preview_contact_sheet(tmp_path: Path) -> None:

@@ -15,7 +15,7 @@ from catviz.labels.storage import LabelRecord, LabelStore
 from catviz.perception.encoders import build_encoder
 from catviz.perception.segmenter import build_segmenter
 from catviz.profiles import load_profiles
-from catviz.synth import RECORDINGS_DIR, TEST_SPLIT
+from catviz.synth import DEMO_PAIR, RECORDINGS_DIR, TEST_SPLIT
 from catviz.train.dataset import encoder_key, find_recordings, load_recording, split_frames
 from catviz.train.entry import train_command
 
@@ -32,7 +32,8 @@ def lite_modules(seed: int):
 def test_held_out_runs_are_never_training_recordings():
     names = [p.name for p in find_recordings(RECORDINGS_DIR)]
     assert names and not set(names) & set(TEST_SPLIT)
-    assert len(find_recordings(RECORDINGS_DIR, allow_test=True)) == len(names) + len(TEST_SPLIT)
+    assert len(find_recordings(RECORDINGS_DIR, allow_test=True)) == \
+        len(names) + len(TEST_SPLIT) + len(DEMO_PAIR)  # the demo pair is v2 test-split
     with pytest.raises(CatvizError, match="held-out"):
         find_recordings(RECORDINGS_DIR / TEST_SPLIT[0])
 

@@ -55,9 +55,11 @@ BUNDLED_RUNS: tuple[BundledRun, ...] = (
 )
 TEST_SPLIT: tuple[str, ...] = tuple(r.name for r in BUNDLED_RUNS if r.split == "test")
 
-# What `catviz replay` with no argument shows: the legged robot climbing the stairs
-# (a training run; any bundled run works).
-DEFAULT_DEMO_RECORDING: Path = RECORDINGS_DIR / "stairs-plaza_legged"
+# What `catviz replay` with no argument shows: a catworld v2 test-split run (a layout no
+# model was trained on) where the legged robot steps over a kerb and crosses mud that the
+# wheeled robot must avoid; its paired wheeled run is bundled beside it.
+DEMO_PAIR: tuple[str, ...] = ("street-kerb-s3000_legged", "street-kerb-s3000_wheeled")
+DEFAULT_DEMO_RECORDING: Path = RECORDINGS_DIR / DEMO_PAIR[0]
 
 
 def split_of(scene: str, robot: str) -> str:

@@ -53,7 +53,7 @@ from catviz.perception.encoders import (
 from catviz.perception.segmenter import HeadSegmenter
 from catviz.pipeline import Pipeline, footprint_for
 from catviz.profiles import RobotProfile
-from catviz.synth import TEST_SPLIT
+from catviz.synth import TEST_SPLIT, split_of_run_name
 
 CACHE_VERSION = 1
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
@@ -66,9 +66,9 @@ GT_TRAVERSABLE = "/gt/traversable/"
 def find_recordings(root: str | Path, *, allow_test: bool = False) -> list[Path]:
     """Recordings under ``root``: ROS 2 bag folders (metadata.yaml) and ROS 1 ``.bag`` files.
 
-    ``root`` itself may be one recording. Held-out runs (``catviz.synth.TEST_SPLIT``) are
-    left out unless ``allow_test`` (evaluation only): training on them would leak the test
-    split.
+    ``root`` itself may be one recording. Held-out runs (``catviz.synth.TEST_SPLIT`` and
+    catworld v2 test-split runs, such as the bundled demo pair) are left out unless
+    ``allow_test`` (evaluation only): training on them would leak the test split.
     """
     root = Path(root)
     if not root.exists():
@@ -83,10 +83,11 @@ def find_recordings(root: str | Path, *, allow_test: bool = False) -> list[Path]
     if not found:
         raise CatvizError(f"{root}: no recordings (ROS 2 bag folders or .bag files) inside")
     if not allow_test:
-        found = [p for p in found if p.stem not in TEST_SPLIT and p.name not in TEST_SPLIT]
+        found = [p for p in found if p.stem not in TEST_SPLIT and p.name not in TEST_SPLIT
+                 and split_of_run_name(p.name) != "test"]
         if not found:
-            raise CatvizError(f"{root}: only held-out test recordings ({', '.join(TEST_SPLIT)})"
-                              "; they are never trained on")
+            raise CatvizError(f"{root}: only held-out test recordings ({', '.join(TEST_SPLIT)}"
+                              " or catworld v2 test-split runs); they are never trained on")
     return found
 
 
