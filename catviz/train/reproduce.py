@@ -87,12 +87,13 @@ def main_v2(args: argparse.Namespace) -> None:
     init = save_untrained(work / "init", offline_preset(), seed=SEED)
     cfg = RunConfig(
         recordings=work / "catworld" / "train", val_recordings=work / "catworld" / "val",
-        out=args.out, labels=None, init=init, run_dir=work / "run-v2",
+        out=args.out, labels=None, init=init, run_dir=work / f"run-v2-{args.prototype}",
         cache_dir=work / "cache", every=V2_EVERY, pretrain=True,
         head_config=HeadFitConfig(epochs=args.head_epochs, views=1, seed=SEED),
         train_config=TrainConfig(epochs=args.epochs, batch_size=4, seed=SEED,
                                  paired_labels=not args.no_paired_labels),
-        progress=not args.no_progress, threads=args.threads)
+        progress=not args.no_progress, threads=args.threads,
+        cat_overrides={"prototype": args.prototype})
     run_training(cfg)
     train_s = time.perf_counter() - t0 - sum(render_s.values())
     test = find_recordings(work / "catworld" / "test", allow_test=True)
@@ -102,7 +103,7 @@ def main_v2(args: argparse.Namespace) -> None:
                            "total": round(time.perf_counter() - t0, 1)}
     (args.out / "heldout_metrics.json").write_text(json.dumps(json_safe(metrics), indent=2)
                                                    + "\n")
-    shutil.copy(work / "run-v2" / "curves.csv", args.out / "curves.csv")
+    shutil.copy(work / f"run-v2-{args.prototype}" / "curves.csv", args.out / "curves.csv")
     print(markdown_table(metrics, offline_preset().cat.profile_names))
     print(f"total {time.perf_counter() - t0:.0f} s")
 
@@ -119,6 +120,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--no-paired-labels", action="store_true",
                     help="label each frame for its own robot only (the paper's setting)")
+    ap.add_argument("--prototype", choices=("per-robot", "shared"), default="per-robot",
+                    help="v2: per-robot prototypes (the paper) or one tied prototype")
     ap.add_argument("--data", choices=("v1", "v2"), default="v1",
                     help="v1: the bundled recordings; v2: catworld v2 seed splits rendered "
                          "into --work")
