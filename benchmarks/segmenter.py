@@ -31,6 +31,7 @@ from catviz.profiles import get_profile
 from catviz.synth import BUNDLED_RUNS
 from catviz.terrain import NUM_TERRAIN_CLASSES, TERRAIN_NAMES
 from catviz.train.dataset import GT_SEMANTIC, find_recordings
+from catviz.train.pretrain import confusion_summary
 
 GATED = ("stairs", "mud", "rocks", "gravel")
 GATE = 0.7
@@ -65,14 +66,13 @@ def confusion(checkpoint: Path, runs: list[tuple[Path, str]], every: int) -> np.
 
 
 def summary(conf: np.ndarray) -> dict[str, object]:
-    tp = np.diag(conf).astype(float)
-    gt, pr = conf.sum(1).astype(float), conf.sum(0).astype(float)
-    iou = [tp[c] / (gt[c] + pr[c] - tp[c]) for c in range(len(tp)) if gt[c]]
-    return {"pixel_acc": float(tp.sum() / max(gt.sum(), 1)),
-            "miou": float(np.mean(iou)) if iou else math.nan,
-            "recall": {TERRAIN_NAMES[c]: float(tp[c] / gt[c]) for c in range(len(tp)) if gt[c]},
-            "gt_pixels": {TERRAIN_NAMES[c]: int(gt[c]) for c in range(len(tp)) if gt[c]},
-            "confusion": conf.tolist()}
+    """The training code's confusion summary, only the classes present, plus counts."""
+    out = confusion_summary(conf)
+    gt = conf.sum(1)
+    out["recall"] = {k: v for k, v in out["recall"].items() if not math.isnan(v)}
+    out["gt_pixels"] = {TERRAIN_NAMES[c]: int(gt[c]) for c in range(len(gt)) if gt[c]}
+    out["confusion"] = conf.tolist()
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -116,6 +116,20 @@ def load_semantic_frames(paths: Sequence[Path], profiles: dict[str, RobotProfile
     return SemanticFrames(torch.stack(rgbs), torch.stack(depths), torch.stack(sems), names)
 
 
+def cosine_schedule(opt: torch.optim.Optimizer, total: int
+                    ) -> torch.optim.lr_scheduler.LambdaLR:
+    """Cosine decay of the learning rate to 0 over ``total`` steps."""
+    return torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda s: 0.5 * (1 + math.cos(math.pi * min(s, total) / total)))
+
+
+def random_gains(n: int, gain_range: tuple[float, float], gen: torch.Generator
+                 ) -> torch.Tensor:
+    """(n,) log-uniform colour gains: as likely to darken by x0.5 as to brighten by x2."""
+    lo, hi = gain_range
+    return torch.exp(torch.empty(n).uniform_(math.log(lo), math.log(hi), generator=gen))
+
+
 def _inputs(frames: SemanticFrames, idx: torch.Tensor, gains: torch.Tensor | None,
             flips: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Normalised rgb (B, 3, S, S), depth-as-3ch (B, 3, S, S) and GT (B, S, S) long."""
@@ -197,8 +211,7 @@ def pretrain_lite(frames: SemanticFrames, enc_cfg: EncoderConfig, seg_cfg: Segme
     opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps_per_epoch = max(len(frames) // cfg.batch_size, 1)
     total = cfg.epochs * steps_per_epoch
-    sched = torch.optim.lr_scheduler.LambdaLR(
-        opt, lambda s: 0.5 * (1 + math.cos(math.pi * min(s, total) / total)))
+    sched = cosine_schedule(opt, total)
     gen = torch.Generator().manual_seed(cfg.seed)
     history: list[dict[str, float]] = []
     t0 = time.perf_counter()
@@ -209,10 +222,7 @@ def pretrain_lite(frames: SemanticFrames, enc_cfg: EncoderConfig, seg_cfg: Segme
         sums = {"seg_ce": 0.0, "probe_rgb": 0.0, "probe_depth": 0.0}
         for s in range(steps_per_epoch):
             idx = order[s * cfg.batch_size:(s + 1) * cfg.batch_size]
-            lo, hi = cfg.gain_range
-            # log-uniform gain: as likely to darken by x0.5 as to brighten by x2
-            gains = torch.exp(torch.empty(len(idx)).uniform_(math.log(lo), math.log(hi),
-                                                             generator=gen))
+            gains = random_gains(len(idx), cfg.gain_range, gen)
             flips = torch.rand(len(idx), generator=gen) < 0.5
             rgb, depth, sem = _inputs(frames, idx, gains, flips)
             logits = F.interpolate(segmenter_logits(seg, rgb), size=sem.shape[-2:],
@@ -301,7 +311,6 @@ def build_tap_bank(frames: SemanticFrames, encoder: torch.nn.Module, views: int,
     """Run every view of ``frames`` through the frozen backbone once (see HeadFitConfig)."""
     gen = torch.Generator().manual_seed(seed)
     parts: dict[str, list[torch.Tensor]] = {k: [] for k in ("f_vis", "s4", "s8", "depth", "sem")}
-    lo, hi = gain_range
     for view in range(views):
         for i in range(0, len(frames), batch):
             idx = torch.arange(i, min(i + batch, len(frames)))
@@ -309,8 +318,7 @@ def build_tap_bank(frames: SemanticFrames, encoder: torch.nn.Module, views: int,
             depth = frames.depth[idx].float()
             sem = frames.semantic[idx]
             if view > 0:  # the first view is the frame as recorded
-                gains = torch.exp(torch.empty(len(idx)).uniform_(math.log(lo), math.log(hi),
-                                                                 generator=gen))
+                gains = random_gains(len(idx), gain_range, gen)
                 rgb = (rgb * gains[:, None, None, None]).clamp(0.0, 1.0)
                 flips = torch.rand(len(idx), generator=gen) < 0.5
                 rgb[flips], depth[flips] = rgb[flips].flip(-1), depth[flips].flip(-1)
@@ -398,8 +406,7 @@ def fit_head_segmenter(frames: SemanticFrames, encoder: torch.nn.Module,
     opt = torch.optim.AdamW(seg.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps_per_epoch = max(len(bank) // cfg.batch_size, 1)
     total = cfg.epochs * steps_per_epoch
-    sched = torch.optim.lr_scheduler.LambdaLR(
-        opt, lambda s: 0.5 * (1 + math.cos(math.pi * min(s, total) / total)))
+    sched = cosine_schedule(opt, total)
     gen = torch.Generator().manual_seed(cfg.seed)
     history: list[dict[str, float]] = []
     for epoch in range(cfg.epochs):
