@@ -17,6 +17,7 @@ from catviz.perception.segmenter import build_segmenter
 from catviz.profiles import load_profiles
 from catviz.synth import DEMO_PAIR, RECORDINGS_DIR, TEST_SPLIT
 from catviz.train.dataset import encoder_key, find_recordings, load_recording, split_frames
+from catviz.train.densify import densify
 from catviz.train.entry import train_command
 
 RUN = RECORDINGS_DIR / "stairs-plaza_legged"
@@ -64,9 +65,17 @@ def test_feature_cache_and_labels(tmp_path):
     assert encoder_key(enc2, seg2) != encoder_key(enc, seg)
     load_recording(RUN, encoder=enc2, segmenter=seg2, **kw)
     assert any("computed" in s for s in logs[-2:])
-    # masks: no labels -> buffered trajectory stands in; with a label, the label is used
-    assert first.dense_source == {"labels": 0, "buffered-trajectory": 3}
-    assert torch.equal(first.dense, first.buffered) and first.traj.any()
+    # masks: no labels -> the route grown over segments stands in (it keeps the route);
+    # with a label, the label is used; "buffered-trajectory" is the older stand-in
+    assert first.dense_source == {"labels": 0, "segments": 3}
+    assert first.traj.any() and not (first.traj & ~first.dense).any()
+    assert torch.equal(first.dense, densify(first.traj, first.semantic))
+    plain = load_recording(RUN, encoder=enc, segmenter=seg, dense_fallback="buffered-trajectory",
+                           **kw)
+    assert plain.dense_source == {"labels": 0, "buffered-trajectory": 3}
+    assert torch.equal(plain.dense, plain.buffered)
+    with pytest.raises(CatvizError, match="dense fallback 'sam'"):
+        load_recording(RUN, encoder=enc, segmenter=seg, dense_fallback="sam", **kw)
     labels = tmp_path / "labels" / RUN.name
     store = LabelStore(labels)
     mask = np.zeros((frame.height, frame.width), bool)
@@ -78,7 +87,7 @@ def test_feature_cache_and_labels(tmp_path):
 
     labelled = load_recording(RUN, encoder=enc, segmenter=seg,
                               dense_reader=labels_reader(tmp_path / "labels"), **kw)
-    assert labelled.dense_source == {"labels": 1, "buffered-trajectory": 2}
+    assert labelled.dense_source == {"labels": 1, "segments": 2}
     d = labelled.dense[0]
     assert d[-1, 112] and not d[0, 0]
     assert d.float().mean() == pytest.approx(40 * 120 / (240 * 320), abs=0.005)
@@ -93,7 +102,8 @@ def test_train_command_options():
     app = typer.Typer()
     app.command("train")(train_command)
     app.command("noop")(lambda: None)
-    result = CliRunner().invoke(app, ["train", "--help"])
+    result = CliRunner().invoke(app, ["train", "--help"], env={"COLUMNS": "200"})
     assert result.exit_code == 0
-    for opt in ("--recordings", "--labels", "--out", "--pretrain-lite", "--resume", "--seed"):
+    for opt in ("--recordings", "--labels", "--out", "--pretrain-lite", "--resume", "--seed",
+                "--perturb-vectors", "--dense-fallback", "--bf16", "--lr-schedule"):
         assert opt in result.output

@@ -69,12 +69,14 @@ class RunConfig:
     frames at 10 Hz are near duplicates). pretrain: run the lite pretraining first.
     val_recordings: separate validation recordings (catworld's val seeds: other layouts);
     when given, every frame of ``recordings`` is a training frame and ``val_fraction`` is
-    not used.
+    not used. dense_fallback: the dense mask of a frame without a label
+    (:data:`catviz.train.dataset.DENSE_FALLBACKS`).
     """
 
     recordings: Path
     out: Path
     labels: Path | None = None
+    dense_fallback: str = "segments"  # catviz.train.dataset.DENSE_FALLBACKS
     init: Path = DEFAULT_INIT
     profiles_file: Path = DEFAULT_PROFILES_PATH
     run_dir: Path | None = None
@@ -236,21 +238,25 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
         reader = labels_reader(cfg.labels)
         recs = [load_recording(p, profiles=profiles, encoder=enc, segmenter=seg,
                                cache_dir=cfg.cache_dir, out_size=cat_cfg.out_size,
-                               dense_reader=reader, every=cfg.every, log=say) for p in paths]
+                               dense_reader=reader, every=cfg.every,
+                               dense_fallback=cfg.dense_fallback, log=say) for p in paths]
         train_refs, val_refs = split_frames(recs, vf)
         if val_paths:
             val_recs = [load_recording(p, profiles=profiles, encoder=enc, segmenter=seg,
                                        cache_dir=cfg.cache_dir, out_size=cat_cfg.out_size,
-                                       dense_reader=reader, every=cfg.every, log=say)
+                                       dense_reader=reader, every=cfg.every,
+                                       dense_fallback=cfg.dense_fallback, log=say)
                         for p in val_paths]
             val_refs = validation_frames(val_recs, len(recs), sum(len(r) for r in recs))
             recs = recs + val_recs
         data = TrainData(recs, train_refs, val_refs)
         dense = {r.name: r.dense_source for r in recs}
-        n_fallback = sum(d["buffered-trajectory"] for d in dense.values())
+        n_fallback = sum(d.get(cfg.dense_fallback, 0) for d in dense.values())
         if n_fallback:
-            say(f"note: {n_fallback} frames have no dense label; their buffered trajectory "
-                "is the dense mask" + ("" if cfg.labels else " (no --labels given)"))
+            stand_in = "route grown over the segmenter's segments" \
+                if cfg.dense_fallback == "segments" else "buffered trajectory"
+            say(f"note: {n_fallback} frames have no dense label; their {stand_in} is the "
+                "dense mask" + ("" if cfg.labels else " (no --labels given)"))
         torch.manual_seed(cfg.train_config.seed)
         model = CATModel(cat_cfg).to(device)
         say(f"{len(train_refs)} training / {len(val_refs)} validation frames, profiles "

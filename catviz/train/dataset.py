@@ -18,7 +18,8 @@ plus a digest of its file names and sizes.
 Label masks are not cached (projecting the trajectory takes ~1 s per 120 frames): the
 trajectory ribbon and its safety-buffered widening come from :class:`catviz.pipeline.
 Pipeline`, the dense mask from the labels folder (``classic`` backend) or, when a
-recording has no labels, from the buffered trajectory (counted and reported). All
+frame has no label, from the route grown over the segmenter's segments (or the buffered
+trajectory; :data:`DENSE_FALLBACKS`, counted and reported). All
 masks are resized (nearest) from the camera image to the model's square frame, the same
 squash the encoder applies.
 """
@@ -54,11 +55,17 @@ from catviz.perception.segmenter import HeadSegmenter
 from catviz.pipeline import Pipeline, footprint_for
 from catviz.profiles import RobotProfile
 from catviz.synth import TEST_SPLIT, split_of_run_name
+from catviz.train.densify import densify
 
 CACHE_VERSION = 1
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
 GT_SEMANTIC = "/gt/semantic"
 GT_TRAVERSABLE = "/gt/traversable/"
+#: What stands in for the dense label of a frame without one: "segments" (the route grown
+#: over the frozen segmenter's class segments, :mod:`catviz.train.densify`, the offline
+#: stand-in for the paper's SAM 2 masks) or "buffered-trajectory" (the safety-buffered
+#: ribbon only, the earlier behaviour).
+DENSE_FALLBACKS = ("segments", "buffered-trajectory")
 
 
 # ----------------------------------------------------------------------------- discovery
@@ -153,12 +160,14 @@ class PairedMasks:
     mask, projected from the point of its route nearest to this camera over its horizon
     (:func:`catviz.eval.masks.project_route`); seen (N,) bool: frames where the route
     passes near and shows at least one pixel (the others carry no label for it).
+    dense: the route grown over the segmenter's segments (``dense_fallback="segments"``).
     """
 
     run: str
     traj: torch.Tensor
     buffered: torch.Tensor
     seen: torch.Tensor
+    dense: torch.Tensor | None = None  # (N, S, S) grown over segments; None: traj
 
 
 @dataclass
@@ -168,7 +177,7 @@ class RecordingData:
     f_vis (N, h, w, 2d) float32; semantic (N, C, s, s) float32 softmax (native size);
     traj / buffered / dense (N, S, S) bool; gt_traversable: profile -> (N, S, S) bool
     (catworld only); gt_semantic (N, S, S) uint8 class ids or None. dense_source says
-    where the dense masks came from ("labels" or "buffered-trajectory" per frame count).
+    where the dense masks came from ("labels" or the fallback, per frame count).
     paired: profile -> the other robot's route in these frames (catworld paired runs), so
     that both robots have labels on the same images.
     """
@@ -284,11 +293,12 @@ def semantic_to_model(semantic: torch.Tensor, size: int) -> torch.Tensor:
 def load_recording(path: Path, *, profiles: dict[str, RobotProfile], encoder: torch.nn.Module,
                    segmenter: torch.nn.Module, cache_dir: Path | None, out_size: int,
                    dense_reader: DenseReader | None = None, every: int = 1,
-                   with_paired: bool = True,
+                   with_paired: bool = True, dense_fallback: str = "segments",
                    log: Callable[[str], None] = lambda s: None) -> RecordingData:
     """Read one recording into :class:`RecordingData`, using/creating the feature cache.
 
     with_paired: also project the paired run's route (see :class:`PairedMasks`).
+    dense_fallback: the dense mask of frames without a label (:data:`DENSE_FALLBACKS`).
     """
     config = ReplayConfig()
     probe = FrameSource(path, config, next(iter(profiles.values())))
@@ -337,24 +347,33 @@ def load_recording(path: Path, *, profiles: dict[str, RobotProfile], encoder: to
                  "frame_index": torch.from_numpy(index)}, cache_file,
                 metadata={"recording": path.name, "cache_version": str(CACHE_VERSION)})
 
+    def stack(masks: list[np.ndarray]) -> torch.Tensor:
+        return torch.from_numpy(np.stack(masks))
+
+    # No label for a frame: its route grown over the segmenter's segments, or the
+    # buffered trajectory, stands in (see DENSE_FALLBACKS).
+    if dense_fallback not in DENSE_FALLBACKS:
+        raise CatvizError(f"dense fallback {dense_fallback!r}: choose one of "
+                          f"{', '.join(DENSE_FALLBACKS)}")
+    fallback = densify(stack(traj), semantic) if dense_fallback == "segments" \
+        else stack(buffered)
     dense_masks: list[np.ndarray | None] = dense_reader(path.stem, frames) if dense_reader \
         else [None] * n
-    dense, source_count = [], {"labels": 0, "buffered-trajectory": 0}
-    for m, b in zip(dense_masks, buffered, strict=True):
+    dense, source_count = [], {"labels": 0, dense_fallback: 0}
+    for i, m in enumerate(dense_masks):
         if m is None:
-            dense.append(b)  # no label for this frame: the buffered trajectory stands in
-            source_count["buffered-trajectory"] += 1
+            dense.append(fallback[i].numpy())
+            source_count[dense_fallback] += 1
         else:
             dense.append(to_square(m, out_size))
             source_count["labels"] += 1
-
-    def stack(masks: list[np.ndarray]) -> torch.Tensor:
-        return torch.from_numpy(np.stack(masks))
 
     paired = {}
     if with_paired:
         pm = paired_masks(path, robot, frames, profiles, config, out_size)
         if pm is not None:
+            if dense_fallback == "segments":
+                pm[1].dense = densify(pm[1].traj, semantic)
             paired[pm[0]] = pm[1]
             log(f"{path.name}: {pm[1].run}'s route seen in {int(pm[1].seen.sum())} of {n} "
                 f"frames (labels for {pm[0]} on the same images)")
