@@ -92,9 +92,11 @@ def test_fixed_seed_reproduces_and_resume_continues_exactly(tmp_path):
                   log=lambda s: None)
     for k, v in state(full.model).items():
         assert torch.equal(v, state(again.model)[k]), k
-    # one epoch, then resume for the second
-    train(fresh_model(), data, tiny_train_config(epochs=1), tmp_path / "part", progress=False,
-          log=lambda s: None)
+    # interrupted after the first epoch (of two: the cosine schedule spans both), then
+    # resumed for the second
+    per_epoch = len(data.train) // tiny_train_config().batch_size
+    train(fresh_model(), data, tiny_train_config(max_steps=per_epoch), tmp_path / "part",
+          progress=False, log=lambda s: None)
     resumed = train(fresh_model(seed=99), data, tiny_train_config(), tmp_path / "part",
                     resume=True, progress=False, log=lambda s: None)
     for k, v in state(full.model).items():

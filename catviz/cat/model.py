@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -113,13 +113,61 @@ class CATOutput:
     """Decoder outputs for B frames x R profiles (NCHW inside each profile).
 
     modulated: Ŝ_r (B, R, C, H_s, W_s), the robot-scaled semantic map.
-    features: u (B, R, D, 224, 224), unit norm over D.
-    scores: T_r (B, R, 224, 224) in [-1, 1].
+    features: u (B, R, D, 224, 224), unit norm over D (training's sparse decode: the
+        :class:`HeadFeatures` instead).
+    scores: T_r (B, R, 224, 224) in [-1, 1] (None from the sparse decode).
     """
 
     modulated: torch.Tensor
-    features: torch.Tensor
-    scores: torch.Tensor
+    features: Any
+    scores: Any
+
+
+@dataclass
+class HeadFeatures:
+    """The decoder's feature head before its final x2 bilinear resize and unit norm.
+
+    low: (B, R, D, size/2, size/2). Training reads u only at a few thousand sampled
+    pixels, so it interpolates and normalises just those (:meth:`at`), exactly as
+    :meth:`full` would give them, instead of building (B, R, D, 224, 224) and its
+    gradient: about half the time of a CPU training step.
+    """
+
+    low: torch.Tensor
+    size: int
+
+    def full(self) -> torch.Tensor:
+        """u (B, R, D, size, size), unit norm over D."""
+        b, r = self.low.shape[:2]
+        u = F.interpolate(self.low.flatten(0, 1), size=(self.size, self.size),
+                          mode="bilinear", align_corners=False)
+        return F.normalize(u, dim=1).reshape(b, r, *u.shape[1:])
+
+    def at(self, b: torch.Tensor, r: torch.Tensor, pix: torch.Tensor) -> torch.Tensor:
+        """Unit features (n, D) of frame b, profile r at flat pixels ``pix`` of the full
+        map (row * size + col): the same bilinear weights as ``F.interpolate(...,
+        align_corners=False)`` (source = (dst + 0.5) * h / size - 0.5, clamped to the
+        edge), gathered in one indexing call so the backward fills one gradient."""
+        h, d = self.low.shape[-1], self.low.shape[2]
+        if len(pix) == 0:
+            return self.low.new_zeros(0, d)
+        dev = self.low.device
+        b, r, pix = b.to(dev), r.to(dev), pix.to(dev)
+        scale = h / self.size
+
+        def source(dst: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+            src = ((dst.float() + 0.5) * scale - 0.5).clamp_min(0.0)
+            i0 = src.floor().long().clamp_max(h - 1)
+            return i0, (i0 + 1).clamp_max(h - 1), src - i0
+
+        y0, y1, wy = source(pix // self.size)
+        x0, x1, wx = source(pix % self.size)
+        n = len(pix)
+        corners = self.low[b.repeat(4), r.repeat(4), :, torch.cat([y0, y0, y1, y1]),
+                           torch.cat([x0, x1, x0, x1])].reshape(4, n, d)
+        w = torch.stack([(1 - wy) * (1 - wx), (1 - wy) * wx, wy * (1 - wx), wy * wx])
+        u = (corners * w[..., None].to(corners.dtype)).sum(dim=0)
+        return F.normalize(u, dim=1)
 
 
 class CATModel(nn.Module):
@@ -174,29 +222,38 @@ class CATModel(nn.Module):
         """F_vis (B, h, w, 2d) -> F_fused (B, d', h, w). Once per frame."""
         return self.fuse(f_vis).permute(0, 3, 1, 2)
 
-    def modulate(self, semantic: torch.Tensor, profile_idx: torch.Tensor) -> torch.Tensor:
-        """S (B, C, H, W) x v_r -> Ŝ (B, R, C, H, W). "uniform" uses v_r = 1."""
+    def modulate(self, semantic: torch.Tensor, profile_idx: torch.Tensor,
+                 vectors: torch.Tensor | None = None) -> torch.Tensor:
+        """S (B, C, H, W) x v_r -> Ŝ (B, R, C, H, W). "uniform" uses v_r = 1.
+
+        vectors: (R, C) to use instead of the profiles' own v_r (training's perturbed
+        vectors; the prototypes still follow ``profile_idx``).
+        """
         if self.config.conditioning == "uniform":
             v = torch.ones(len(profile_idx), self.config.num_classes, device=semantic.device,
                            dtype=semantic.dtype)
+        elif vectors is not None:
+            v = vectors.to(semantic.device, semantic.dtype)
         else:
             v = self.traversability[profile_idx].to(semantic.dtype)
         return semantic[:, None] * v[None, :, :, None, None]
 
-    def decode(self, fused: torch.Tensor, semantic: torch.Tensor, profile_idx: torch.Tensor
-               ) -> CATOutput:
+    def decode(self, fused: torch.Tensor, semantic: torch.Tensor, profile_idx: torch.Tensor,
+               vectors: torch.Tensor | None = None, sparse: bool = False) -> CATOutput:
         """F_fused (B, d', h, w) + S (B, C, H, W) -> outputs for R profiles, one batch.
 
         The semantic map is resized to each block's resolution ONCE and modulated per
-        profile there (resize and per-channel scaling commute).
+        profile there (resize and per-channel scaling commute). vectors: see
+        :meth:`modulate`. sparse: return the :class:`HeadFeatures` (to be read at
+        sampled pixels) and no scores: training's path.
         """
         b, r = fused.shape[0], len(profile_idx)
-        modulated = self.modulate(semantic, profile_idx)  # (B, R, C, H, W)
+        modulated = self.modulate(semantic, profile_idx, vectors)  # (B, R, C, H, W)
         x = fused[:, None].expand(b, r, *fused.shape[1:]).reshape(b * r, *fused.shape[1:])
         res = fused.shape[-1]
         for block in self.blocks:
             size = (res, res)
-            cond = self.modulate(resize_condition(semantic, size), profile_idx)
+            cond = self.modulate(resize_condition(semantic, size), profile_idx, vectors)
             cond = cond.reshape(b * r, *cond.shape[2:])
             if self.config.conditioning == "concat":
                 x = torch.cat([x, cond], dim=1)
@@ -204,17 +261,24 @@ class CATModel(nn.Module):
             if block is not self.blocks[-1]:
                 x = F.interpolate(x, scale_factor=2, mode="nearest")
                 res *= 2
-        u = self.head(F.leaky_relu(x, 0.2))
-        u = F.interpolate(u, scale_factor=2, mode="bilinear", align_corners=False)
-        u = F.normalize(u, dim=1)  # unit norm per pixel over D
-        u = u.reshape(b, r, *u.shape[1:])
+        low = self.head(F.leaky_relu(x, 0.2))
+        if torch.is_autocast_enabled(low.device.type):
+            low = low.float()  # training under autocast: unit features (and the loss) in fp32
+        head = HeadFeatures(low.reshape(b, r, *low.shape[1:]), self.config.out_size)
+        if sparse:
+            return CATOutput(modulated=modulated, features=head, scores=None)
+        u = head.full()
         return CATOutput(modulated=modulated, features=u, scores=self.score(u, profile_idx))
 
     def forward(self, f_vis: torch.Tensor, semantic: torch.Tensor,
-                profile_idx: torch.Tensor) -> CATOutput:
-        """F_vis (B, h, w, 2d), S (B, H, W, C) channels-last, profile_idx (R,) -> CATOutput."""
+                profile_idx: torch.Tensor, vectors: torch.Tensor | None = None,
+                sparse: bool = False) -> CATOutput:
+        """F_vis (B, h, w, 2d), S (B, H, W, C) channels-last, profile_idx (R,) -> CATOutput.
+
+        vectors: (R, C) in place of the profiles' own (see :meth:`modulate`); sparse:
+        see :meth:`decode`."""
         return self.decode(self.fuse_features(f_vis), semantic.permute(0, 3, 1, 2),
-                           profile_idx)
+                           profile_idx, vectors, sparse)
 
     def score(self, u: torch.Tensor, profile_idx: torch.Tensor) -> torch.Tensor:
         """u (B, R, D, H, W) unit norm -> T (B, R, H, W) = max_k z_{r,k}ᵀ u ∈ [-1, 1]."""

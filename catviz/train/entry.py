@@ -26,8 +26,12 @@ def train_command(
         "--out", help="Checkpoint folder to write (config.json + model.safetensors).")],
     labels: Annotated[Path | None, typer.Option(
         "--labels", help="Labels root with one `catviz label` folder per recording "
-                         "(labels/<recording>/). Frames without a label use their "
-                         "safety-buffered trajectory as the dense mask.")] = None,
+                         "(labels/<recording>/). Frames without a label use "
+                         "--dense-fallback.")] = None,
+    dense_fallback: Annotated[str, typer.Option(
+        "--dense-fallback", help="Dense mask of a frame without a label: 'segments' (the "
+                                 "route grown over the segmenter's terrain segments) or "
+                                 "'buffered-trajectory'.")] = "segments",
     init: Annotated[Path, typer.Option(
         "--init", help="Checkpoint giving the frozen encoder + segmenter and the decoder "
                        "dims (the decoder itself starts from a seeded random init).")
@@ -51,6 +55,20 @@ def train_command(
         "--no-paired-labels", help="Label each frame for its own robot only (the paper's "
                                    "setting), not also with the paired run's route.")
     ] = False,
+    perturb_vectors: Annotated[float, typer.Option(
+        "--perturb-vectors", min=0.0, max=1.0,
+        help="Per step and profile, the probability of decoding with a random "
+             "traversability vector, labelled by every route in the frame that this "
+             "vector does not demote (0: the profiles' own vectors only).")] = 0.5,
+    bf16: Annotated[bool, typer.Option(
+        "--bf16", help="Decoder forward under bfloat16 autocast (loss and optimizer in "
+                       "float32): ~1.9x faster on CPUs with AMX and on GPUs, slower on "
+                       "CPUs without bf16 units.")] = False,
+    lr_schedule: Annotated[str, typer.Option(
+        "--lr-schedule", help="'cosine' (decay to 0 over the run) or 'constant'.")
+    ] = "cosine",
+    val_every: Annotated[int, typer.Option(
+        "--val-every", min=1, help="Validate after every N-th epoch (and the last).")] = 1,
     seed: Annotated[int, typer.Option("--seed", help="Seed: the same seed, data and "
                                                      "machine reproduce a run.")] = 0,
     every: Annotated[int, typer.Option(
@@ -89,13 +107,16 @@ def train_command(
 
     train_cfg = TrainConfig(epochs=epochs, batch_size=batch_size, lr=lr,
                             weight_decay=weight_decay, seed=seed, loss=LossConfig(),
-                            paired_labels=not no_paired_labels)
+                            paired_labels=not no_paired_labels,
+                            perturb_vectors=perturb_vectors, bf16=bf16,
+                            val_every=val_every, lr_schedule=lr_schedule)
     pretrain_cfg = replace(PretrainConfig(), seed=seed)
     head_cfg = replace(HeadFitConfig(), seed=seed)
     if pretrain_epochs is not None:
         pretrain_cfg = replace(pretrain_cfg, epochs=pretrain_epochs)
         head_cfg = replace(head_cfg, epochs=pretrain_epochs)
-    cfg = RunConfig(recordings=recordings, out=out, labels=labels, init=init,
+    cfg = RunConfig(recordings=recordings, out=out, labels=labels,
+                    dense_fallback=dense_fallback, init=init,
                     profiles_file=profiles_file, run_dir=run_dir,
                     cache_dir=cache_dir or default_cache_dir(), every=every,
                     val_fraction=val_fraction, val_recordings=val_recordings,

@@ -52,6 +52,7 @@ from catviz.errors import CatvizError
 from catviz.eval.metrics import auroc, mean_inside, nanmean
 from catviz.train.dataset import (
     FrameRef,
+    PairedMasks,
     RecordingData,
     atomic_save_safetensors,
     semantic_to_model,
@@ -90,6 +91,16 @@ class TrainConfig:
         from the paper, where each robot learns from its own frames only: with that, the
         per-robot prototypes absorb the difference between robots (they end up encoding
         each robot's training terrain), and the vector moves the map by ~0.002.
+    perturb_vectors: per step and profile, the probability of decoding that profile with
+        a random vector instead of its own (:func:`perturbed_vectors`), labelled by every
+        route in the frame demoted by that vector. Also a departure: it is what asks the
+        decoder to READ the vector (the same pixels, under vectors that differ only in a
+        few classes, get opposite labels), and it ties no prototype to one vector.
+    bf16: run the decoder's forward under bfloat16 autocast (features, loss, BatchNorm
+        statistics and the optimizer stay float32). About 1.9x faster on a CPU with AMX
+        (and on GPUs); slower on CPUs without bf16 units. Validation is always float32.
+    lr_schedule: "cosine" (decay from ``lr`` to 0 over all steps; a function of the step
+        alone, so a resumed run follows it exactly) or "constant".
     """
 
     epochs: int = 6
@@ -101,6 +112,9 @@ class TrainConfig:
     max_steps: int | None = None
     adam_eps: float = 1e-8
     paired_labels: bool = True
+    perturb_vectors: float = 0.5
+    bf16: bool = False
+    lr_schedule: str = "cosine"
     loss: LossConfig = field(default_factory=LossConfig)
 
     def to_dict(self) -> dict[str, Any]:
@@ -127,6 +141,9 @@ class DistBatchNorm2d(nn.BatchNorm2d):
             return super().forward(x)
         c = x.shape[1]
         n_local = x.numel() // c
+        # Statistics in float32 even under bf16 autocast: E[x²] - E[x]² cancels badly
+        # with 8 mantissa bits.
+        out_dtype, x = x.dtype, x.float()
         stats = torch.cat([x.sum(dim=(0, 2, 3)), (x * x).sum(dim=(0, 2, 3)),
                            x.new_full((1,), float(n_local))])
         if self.process_group is not None:
@@ -147,7 +164,7 @@ class DistBatchNorm2d(nn.BatchNorm2d):
         y = (x - mean[None, :, None, None]) * torch.rsqrt(var + self.eps)[None, :, None, None]
         if self.affine:
             y = y * self.weight[None, :, None, None] + self.bias[None, :, None, None]
-        return y
+        return y.to(out_dtype)
 
 
 def use_dist_batchnorm(module: nn.Module, group: Any = None) -> nn.Module:
@@ -199,8 +216,47 @@ def profile_masks(rec: RecordingData, pos: int, profile: str, robots: set[str],
         return FrameMasks(rec.traj[pos], rec.buffered[pos], rec.dense[pos])
     other = rec.paired.get(profile) if paired else None
     if other is not None and bool(other.seen[pos]):
-        return FrameMasks(other.traj[pos], other.buffered[pos], other.traj[pos])
+        return _paired_frame_masks(other, pos)
     return None
+
+
+def _paired_frame_masks(other: PairedMasks, pos: int) -> FrameMasks:
+    dense = other.dense[pos] if other.dense is not None else other.traj[pos]
+    return FrameMasks(other.traj[pos], other.buffered[pos], dense)
+
+
+def route_union_masks(rec: RecordingData, pos: int, paired: bool = True) -> FrameMasks:
+    """Every route seen in this frame at once: the recording robot's own and (``paired``)
+    the paired runs'. The labels of a perturbed vector (see :func:`perturbed_vectors`):
+    ground some robot crossed, which that vector's suitability then keeps or demotes."""
+    traj, buffered, dense = rec.traj[pos], rec.buffered[pos], rec.dense[pos]
+    for other in rec.paired.values() if paired else ():
+        if bool(other.seen[pos]):
+            m = _paired_frame_masks(other, pos)
+            traj, buffered, dense = traj | m.traj, buffered | m.buffered, dense | m.dense
+    return FrameMasks(traj, buffered, dense)
+
+
+def perturbed_vectors(vectors: torch.Tensor, probability: float, seed: int, epoch: int,
+                      step: int) -> tuple[torch.Tensor, list[int]]:
+    """This step's vectors (R, C): each profile's own, or with ``probability`` a random one.
+
+    A random vector gives every class, independently and with even odds, a "cannot"
+    value in [0, 0.3) or a "can" value in [0.6, 1.0): clear of the 0.4 demotion threshold
+    and of catworld's 0.5 rule. Seeded by (seed, epoch, step), so every DDP rank draws
+    the same. Returns (vectors, indices of the perturbed profiles).
+    """
+    if probability <= 0:
+        return vectors, []
+    g = torch.Generator().manual_seed(sample_seed(seed, epoch, step, 0, 5))
+    r, c = vectors.shape
+    chosen = (torch.rand(r, generator=g) < probability).nonzero().flatten().tolist()
+    out = vectors.detach().cpu().clone()
+    for i in chosen:
+        can = torch.rand(c, generator=g) < 0.5
+        low, high = 0.3 * torch.rand(c, generator=g), 0.6 + 0.4 * torch.rand(c, generator=g)
+        out[i] = torch.where(can, high, low)
+    return out.to(vectors.device), chosen
 
 
 def build_batch(data: TrainData, refs: Sequence[FrameRef], out_size: int,
@@ -221,10 +277,13 @@ def model_device(model: nn.Module) -> torch.device:
 
 def plan_batch(data: TrainData, refs: Sequence[FrameRef], suit: torch.Tensor,
                profile_names: Sequence[str], cfg: LossConfig, seed: int, epoch: int,
-               global_batch: int, paired: bool = True) -> dict[tuple[int, str], Samples]:
+               global_batch: int, paired: bool = True, perturbed: Sequence[int] = ()
+               ) -> dict[tuple[int, str], Samples]:
     """Pixel samples of the local frames for every (profile, term); suit (B, R, N, N).
 
     paired: label the other robot's route in each frame too (see :func:`profile_masks`).
+    perturbed: profiles decoded with a random vector this step; they learn from every
+    route in the frame (:func:`route_union_masks`), demoted by that vector's ``suit``.
     """
     robots = data.robots
     acc: dict[tuple[int, str], list[list[torch.Tensor]]] = {
@@ -233,7 +292,8 @@ def plan_batch(data: TrainData, refs: Sequence[FrameRef], suit: torch.Tensor,
     for b, ref in enumerate(refs):
         rec = data.recordings[ref.recording]
         for r, name in enumerate(profile_names):
-            masks = profile_masks(rec, ref.position, name, robots, paired)
+            masks = route_union_masks(rec, ref.position, paired) if r in perturbed \
+                else profile_masks(rec, ref.position, name, robots, paired)
             if masks is None:
                 continue
             seeds = (sample_seed(seed, epoch, ref.uid, r, 0),
@@ -323,7 +383,8 @@ def validate(model: CATModel, data: TrainData, refs: Sequence[FrameRef], cfg: Tr
     - ``<p>/mean_trav``, ``<p>/path_auroc``: (T+1)/2 inside the safety-buffered
       trajectory, and path-vs-rest AUROC, for each profile on its own frames;
     - ``<p>/gt_auroc``: AUROC of T_r against the ground-truth traversable mask of
-      profile p (catworld), over all frames.
+      profile p (catworld), over all frames;
+    - ``dT/legged_only``, ``dT/shared``: the capability gap (:func:`capability_gaps`).
     Per-frame values, averaged over frames.
     """
     if not refs:
@@ -359,9 +420,26 @@ def validate(model: CATModel, data: TrainData, refs: Sequence[FrameRef], cfg: Tr
                 if gt is not None:
                     per.setdefault(f"{name}/gt_auroc", []).append(
                         auroc(scores[b, r], gt[ref.position].numpy()))
+            for region, dt in capability_gaps(rec, ref.position, names, scores[b]).items():
+                per.setdefault(f"dT/{region}", []).append(dt)
     metrics = {"val_loss": float(np.average(losses, weights=weights)) if losses else math.nan}
     metrics.update({k: nanmean(v) for k, v in sorted(per.items())})
     return metrics
+
+
+def capability_gaps(rec: RecordingData, pos: int, names: Sequence[str], scores: np.ndarray
+                    ) -> dict[str, float]:
+    """Mean (T_legged - T_wheeled) on the (T+1)/2 scale over this frame's ground-truth
+    legged-only and shared regions (catworld; NaN where a region is empty); {} without
+    both profiles' ground truth. scores (R, N, N). The training-time view of the
+    capability table of :mod:`catviz.eval.capability`."""
+    gt_l, gt_w = rec.gt_traversable.get("legged"), rec.gt_traversable.get("wheeled")
+    if gt_l is None or gt_w is None or "legged" not in names or "wheeled" not in names:
+        return {}
+    diff = scores[names.index("legged")] - scores[names.index("wheeled")]
+    legged, wheeled = gt_l[pos].numpy(), gt_w[pos].numpy()
+    return {"legged_only": mean_inside(diff, legged & ~wheeled),
+            "shared": mean_inside(diff, legged & wheeled)}
 
 
 # ----------------------------------------------------------------------------- training
@@ -374,6 +452,16 @@ class TrainResult:
     history: dict[str, list[dict[str, Any]]]
     steps: int
     seconds: float
+
+
+LR_SCHEDULES = ("cosine", "constant")
+
+
+def learning_rate(cfg: TrainConfig, step: int, total: int) -> float:
+    """The learning rate of step ``step`` (0-based) of ``total``."""
+    if cfg.lr_schedule == "constant":
+        return cfg.lr
+    return cfg.lr * 0.5 * (1 + math.cos(math.pi * min(step, total) / max(total, 1)))
 
 
 def _rank() -> int:
@@ -395,6 +483,9 @@ def train(model: CATModel, data: TrainData, cfg: TrainConfig, out: Path | None =
     if cfg.batch_size % col.world_size:
         raise CatvizError(f"--batch-size {cfg.batch_size} must be a multiple of the "
                           f"{col.world_size} processes")
+    if cfg.lr_schedule not in LR_SCHEDULES:
+        raise CatvizError(f"lr schedule {cfg.lr_schedule!r}: choose one of "
+                          f"{', '.join(LR_SCHEDULES)}")
     if len(data.train) < cfg.batch_size:
         raise CatvizError(f"{len(data.train)} training frames, fewer than one batch of "
                           f"{cfg.batch_size}; lower --batch-size or add recordings")
@@ -442,9 +533,11 @@ def train(model: CATModel, data: TrainData, cfg: TrainConfig, out: Path | None =
                     break
                 batch = [data.train[i] for i in order[s * cfg.batch_size:(s + 1) * cfg.batch_size]]
                 local = batch[rank::col.world_size]
+                for group in opt.param_groups:
+                    group["lr"] = learning_rate(cfg, step, cfg.epochs * steps_per_epoch)
                 f_vis, sem = build_batch(data, local, out_size, device)
                 res = train_step(net, model, opt, data, local, f_vis, sem, idx, cfg, epoch,
-                                 col)
+                                 col, step)
                 step += 1
                 n_steps += 1
                 for k, v in res.parts.items():
@@ -484,17 +577,22 @@ def train(model: CATModel, data: TrainData, cfg: TrainConfig, out: Path | None =
 
 def train_step(net: nn.Module, model: CATModel, opt: torch.optim.Optimizer, data: TrainData,
                refs: Sequence[FrameRef], f_vis: torch.Tensor, sem: torch.Tensor,
-               idx: torch.Tensor, cfg: TrainConfig, epoch: int, col: Collective):
+               idx: torch.Tensor, cfg: TrainConfig, epoch: int, col: Collective,
+               step: int = 0):
     """One optimisation step on the local frames; returns the :class:`LossOutput`.
 
+    Some profiles may be decoded with a perturbed vector (``cfg.perturb_vectors``).
     Loss with the current prototypes, AdamW step, then the prototype EMA with this
     step's positive features.
     """
     names = model.config.profile_names
-    out = net(f_vis, sem.permute(0, 2, 3, 1), idx)
-    suit = suitability(sem, model.traversability).cpu()  # sampling runs on the CPU
+    vectors, perturbed = perturbed_vectors(model.traversability, cfg.perturb_vectors,
+                                           cfg.seed, epoch, step)
+    with torch.autocast(f_vis.device.type, dtype=torch.bfloat16, enabled=cfg.bf16):
+        out = net(f_vis, sem.permute(0, 2, 3, 1), idx, vectors, sparse=True)
+    suit = suitability(sem, vectors).cpu()  # sampling runs on the CPU
     samples = plan_batch(data, refs, suit, names, cfg.loss, cfg.seed, epoch,
-                         cfg.batch_size, cfg.paired_labels)
+                         cfg.batch_size, cfg.paired_labels, perturbed)
     res = cat_loss(out.features, profile_prototypes(model), samples, cfg.loss, names, col)
     opt.zero_grad(set_to_none=True)
     res.loss.backward()

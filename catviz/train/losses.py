@@ -163,11 +163,20 @@ def plan_frame(masks: FrameMasks, suit: torch.Tensor, cfg: LossConfig, global_ba
     return out
 
 
-def gather_features(features: torch.Tensor, r: int, b: torch.Tensor, pix: torch.Tensor
+def gather_features(features: Any, r: torch.Tensor, b: torch.Tensor, pix: torch.Tensor
                     ) -> torch.Tensor:
-    """features (B, R, D, H, W) -> (len(b), D): profile r's features at (frame b, pixel)."""
-    flat = features[:, r].flatten(2)  # (B, D, H*W)
-    return flat[b.to(flat.device), :, pix.to(flat.device)]
+    """(n, D) unit features of (frame b, profile r, flat pixel) triples, in ONE indexing
+    call (its backward fills one gradient tensor, not one per profile and term).
+
+    features: u (B, R, D, H, W), or the model's :class:`catviz.cat.model.HeadFeatures`
+    (training's sparse decode), which interpolates just these pixels.
+    """
+    if not isinstance(features, torch.Tensor):
+        return features.at(b, r, pix)
+    w = features.shape[-1]
+    dev = features.device
+    b, r, pix = b.to(dev), r.to(dev), pix.to(dev)
+    return features[b, r, :, pix // w, pix % w]
 
 
 # ----------------------------------------------------------------------------- collectives
@@ -250,40 +259,45 @@ class LossOutput:
     counts: dict[str, int] = field(default_factory=dict)
 
 
-def cat_loss(features: torch.Tensor, prototypes: torch.Tensor,
+def cat_loss(features: Any, prototypes: torch.Tensor,
              samples: dict[tuple[int, str], Samples], cfg: LossConfig,
              profile_names: tuple[str, ...], collective: Collective | None = None
              ) -> LossOutput:
     """The combined loss over the profiles of one batch.
 
-    features: u (B_local, R, D, H, W), unit norm over D. prototypes: z (R, D) or
-    (R, K, D) unit norm, in the same profile order as ``features`` (detached: prototypes
-    move by EMA only); with K prototypes a pixel's similarity is the max over them, as
-    the model scores it.
+    features: u (B_local, R, D, H, W), unit norm over D, or the sparse decode's
+    :class:`catviz.cat.model.HeadFeatures` (read at the sampled pixels only).
+    prototypes: z (R, D) or (R, K, D) unit norm, in the same profile order as
+    ``features`` (detached: prototypes move by EMA only); with K prototypes a pixel's
+    similarity is the max over them, as the model scores it.
     samples: (profile index, term) -> :class:`Samples` over the local frames.
     """
     col = collective or Collective()
-    z = prototypes.detach().to(features.dtype)
-    if z.ndim == 2:
-        z = z[:, None]  # (R, 1, D)
-    terms: dict[tuple[int, str], tuple[torch.Tensor, torch.Tensor, int]] = {}
     # Global positive counts first: they decide which terms/profiles are active.
     keys = sorted(samples)
     local_counts = torch.tensor([len(samples[k].pos_b) for k in keys], dtype=torch.float64)
     global_counts = col.sum(local_counts)
     counts = {k: int(c) for k, c in zip(keys, global_counts.tolist(), strict=True)}
     active_profiles = sorted({r for (r, _), c in counts.items() if c > 0})
-    total = features.new_zeros(())
+    gathered = _gather_all(features, samples, keys)
+    z = prototypes.detach().to(gathered.dtype)
+    if z.ndim == 2:
+        z = z[:, None]  # (R, 1, D)
+    terms: dict[tuple[int, str], tuple[torch.Tensor, torch.Tensor, int]] = {}
+    total = gathered.new_zeros(())
     out = LossOutput(loss=total)
-    part_sums = {t: features.new_zeros((), dtype=torch.float64) for t in TERMS}
+    part_sums = {t: torch.zeros((), dtype=torch.float64) for t in TERMS}
+    start = 0
     for r, term in keys:
         s = samples[(r, term)]
+        n_pos, n_neg = len(s.pos_pix), len(s.neg_pix)
+        pos = gathered[start:start + n_pos]  # (P_local, D)
+        neg = gathered[start + n_pos:start + n_pos + n_neg]  # (N_local, D)
+        start += n_pos + n_neg
         n_global = counts[(r, term)]
         out.counts[f"{term}/{profile_names[r]}"] = n_global
         if n_global == 0:
             continue
-        pos = gather_features(features, r, s.pos_b, s.pos_pix)  # (P_local, D)
-        neg = gather_features(features, r, s.neg_b, s.neg_pix)  # (N_local, D)
         pos_sim = (pos @ z[r].T).amax(dim=1)
         neg_sim = col.gather_cat((neg @ z[r].T).amax(dim=1))  # global negatives, with grad
         losses = info_nce(pos_sim, neg_sim, cfg.tau)
@@ -306,6 +320,21 @@ def cat_loss(features: torch.Tensor, prototypes: torch.Tensor,
     out.positives = {r: torch.cat(v) for r, v in out.positives.items()}  # type: ignore[arg-type]
     out.loss = total
     return out
+
+
+def _gather_all(features: Any, samples: dict[tuple[int, str], Samples],
+                keys: list[tuple[int, str]]) -> torch.Tensor:
+    """The positives then negatives of every key in ``keys`` order, stacked (n, D)."""
+    bs, rs, pixs = [], [], []
+    for r, term in keys:
+        s = samples[(r, term)]
+        for b, pix in ((s.pos_b, s.pos_pix), (s.neg_b, s.neg_pix)):
+            bs.append(b)
+            pixs.append(pix)
+            rs.append(torch.full_like(b, r))
+    if not bs:
+        bs = rs = pixs = [torch.empty(0, dtype=torch.long)]
+    return gather_features(features, torch.cat(rs), torch.cat(bs), torch.cat(pixs))
 
 
 # ----------------------------------------------------------------------------- prototypes
