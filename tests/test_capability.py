@@ -251,7 +251,10 @@ def test_evaluate_reports_capability_and_planned_paths_on_catworld():
     assert [r[1] for r in cap.rows if r[0] == "all"] == [
         "CAT", "CAT, prototype fixed (z_wheeled): vector only",
         "CAT, vector fixed (v_wheeled): prototype only",
-        "Constant map (mean training trajectory mask)"]
+        "Constant map (mean training trajectory mask)", "Ground-truth masks as maps (oracle)"]
+    # the oracle: exactly 1 on legged-only ground, 0 on shared ground
+    assert means["cap/ground_truth/legged_only"] == 1.0
+    assert means["cap/ground_truth/shared"] == 0.0
     pp = planned_path_table(res)
     assert pp.header[1:4] == ["Emb-W ↑ (own routes)", "Emb-L ↑ (own routes)",
                               "(Emb-W + Emb-L) / 2 ↑ (own routes)"]

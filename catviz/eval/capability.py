@@ -76,6 +76,7 @@ CAPABILITY_METHODS: dict[str, str] = {
     "semantic_prior": "Semantic prior only (Σ_c Ŝ_r)",
     "uniform_capability": "Uniform capability (v_r = 1)",
     "constant_map": "Constant map (mean training trajectory mask)",
+    "ground_truth": "Ground-truth masks as maps (oracle)",
 }
 GT_THRESHOLD = 127  # /gt/traversable images are 0 / 255 mono8
 PRIOR_EVERY = 3  # the constant map averages every N-th training frame

@@ -192,6 +192,9 @@ def _score_ground_truth(result: DatasetResult, run: str, frame: Frame, depth: np
     """
     n = next(iter(truth.values())).shape[0]
     pair_maps = {m: {p: per[p] for p in PAIR} for m, per in scores.items()}
+    # The oracle: each profile's own ground-truth mask as its map, what a perfect
+    # capability map scores here (planned paths on shared ground tie under it).
+    pair_maps["ground_truth"] = {p: truth[p].astype(np.float64) for p in PAIR}
     baselines = {m: per for m, per in pair_maps.items() if m != "cat"}
     for k, v in capability_frame_metrics(dec, baselines, truth).items():
         result.add(run, k, v)
