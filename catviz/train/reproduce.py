@@ -47,6 +47,8 @@ HEAD_EPOCHS = 12
 HEAD_VIEWS = 2
 V2_TRAIN_SEEDS = 2
 V2_EVERY = 4
+V2_SEEDS = 3
+PERTURB = 0.5
 SEED = 0
 
 
@@ -79,33 +81,121 @@ def render_split(split: str, seeds: int, out: Path) -> float:
 
 
 def main_v2(args: argparse.Namespace) -> None:
-    """catworld v2: layout-randomised seed splits, paired labels, no classic labels."""
+    """catworld v2: layout-randomised seed splits, paired labels, no classic labels.
+
+    Seed 0 is the shipped checkpoint (``--out``); seeds 1.. train the decoder again on
+    the same data with seed 0's segmenter head (so the spread is the decoder's: its init,
+    the frame order, the pixel samples and the perturbed vectors), into ``<work>/seed-N``.
+    Every seed is evaluated on the test split into ``<out>/results/seed-N/``;
+    ``<out>/results/summary.md`` gives mean ± sd over the seeds.
+    """
     t0 = time.perf_counter()
     work: Path = args.work
-    render_s = {s: render_split(s, n, work / "catworld" / s)
-                for s, n in (("train", V2_TRAIN_SEEDS), ("val", 1), ("test", 1))}
+    splits = {s: work / "catworld" / s for s in ("train", "val", "test")}
+    timing = {f"render_{s}": round(render_split(s, n, splits[s]), 1)
+              for s, n in (("train", V2_TRAIN_SEEDS), ("val", 1), ("test", 1))}
     init = save_untrained(work / "init", offline_preset(), seed=SEED)
-    cfg = RunConfig(
-        recordings=work / "catworld" / "train", val_recordings=work / "catworld" / "val",
-        out=args.out, labels=None, init=init, run_dir=work / f"run-v2-{args.prototype}",
-        cache_dir=work / "cache", every=V2_EVERY, pretrain=True,
-        head_config=HeadFitConfig(epochs=args.head_epochs, views=1, seed=SEED),
-        train_config=TrainConfig(epochs=args.epochs, batch_size=4, seed=SEED,
-                                 paired_labels=not args.no_paired_labels),
-        progress=not args.no_progress, threads=args.threads,
-        cat_overrides={"prototype": args.prototype})
-    run_training(cfg)
-    train_s = time.perf_counter() - t0 - sum(render_s.values())
-    test = find_recordings(work / "catworld" / "test", allow_test=True)
-    metrics = evaluate_recordings(args.out, test, load_profiles(), every=V2_EVERY)
-    metrics["timing_s"] = {**{f"render_{k}": round(v, 1) for k, v in render_s.items()},
-                           "pretrain_decoder": round(train_s, 1),
-                           "total": round(time.perf_counter() - t0, 1)}
-    (args.out / "heldout_metrics.json").write_text(json.dumps(json_safe(metrics), indent=2)
-                                                   + "\n")
-    shutil.copy(work / f"run-v2-{args.prototype}" / "curves.csv", args.out / "curves.csv")
-    print(markdown_table(metrics, offline_preset().cat.profile_names))
-    print(f"total {time.perf_counter() - t0:.0f} s")
+    results = args.out / "results"
+    per_seed: dict[int, dict[str, float]] = {}
+    for seed in range(args.seeds):
+        t_seed = time.perf_counter()
+        ckpt = args.out if seed == 0 else work / f"seed-{seed}"
+        cfg = RunConfig(
+            recordings=splits["train"], val_recordings=splits["val"], out=ckpt, labels=None,
+            init=init if seed == 0 else args.out, run_dir=work / f"run-v2-seed{seed}",
+            cache_dir=work / "cache", every=V2_EVERY, pretrain=seed == 0,
+            head_config=HeadFitConfig(epochs=args.head_epochs, views=1, seed=SEED),
+            train_config=TrainConfig(epochs=args.epochs, batch_size=4, seed=seed,
+                                     paired_labels=not args.no_paired_labels,
+                                     perturb_vectors=args.perturb_vectors, bf16=args.bf16,
+                                     val_every=args.epochs),
+            progress=not args.no_progress, threads=args.threads,
+            cat_overrides={"prototype": args.prototype})
+        run_training(cfg)
+        timing[f"train_seed{seed}"] = round(time.perf_counter() - t_seed, 1)
+        t_eval = time.perf_counter()
+        per_seed[seed] = evaluate_v2(ckpt, splits, results / f"seed-{seed}")
+        timing[f"eval_seed{seed}"] = round(time.perf_counter() - t_eval, 1)
+        if seed == 0:
+            shutil.copy(work / "run-v2-seed0" / "curves.csv", args.out / "curves.csv")
+    t_seg = time.perf_counter()
+    subprocess.run([sys.executable, "benchmarks/segmenter.py", str(args.out), "--recordings",
+                    str(splits["test"]), "--every", str(V2_EVERY), "--json",
+                    str(results / "segmenter.json")], check=True)
+    timing["segmenter_benchmark"] = round(time.perf_counter() - t_seg, 1)
+    timing["total"] = round(time.perf_counter() - t0, 1)
+    summary = seed_summary(per_seed)
+    (results / "summary.json").write_text(json.dumps(json_safe(
+        {"seeds": per_seed, "summary": summary, "timing_s": timing}), indent=2) + "\n")
+    (results / "summary.md").write_text(summary_markdown(per_seed, summary, timing))
+    print(summary_markdown(per_seed, summary, timing))
+
+
+#: The numbers the capability issue asks for: name -> key of ``catviz eval``'s
+#: metrics.json means ("cap/": the capability table, "pp/": paired planned paths).
+MUST_SHOW = {
+    "dT_legged_only": "cap/cat/legged_only",
+    "dT_shared": "cap/cat/shared",
+    "vector_only_dT_legged_only": "cap/vector_only/legged_only",
+    "vector_only_dT_shared": "cap/vector_only/shared",
+    "uniform_dT_legged_only": "cap/uniform_capability/legged_only",
+    "uniform_dT_shared": "cap/uniform_capability/shared",
+    "planned_emb_w": "pp/cat/emb_w",
+    "planned_emb_l": "pp/cat/emb_l",
+    "planned_emb_mean": "pp/cat/emb_mean",
+    "planned_contrast": "pp/cat/contrast",
+    "uniform_planned_emb_mean": "pp/uniform_capability/emb_mean",
+    "constant_planned_emb_l": "pp/constant_map/emb_l",
+}
+
+
+def evaluate_v2(ckpt: Path, splits: dict[str, Path], out: Path) -> dict[str, float]:
+    """``catviz eval`` of ``ckpt`` on the test split into ``out`` (capability table,
+    planned paths, Tables II/III) plus the ground-truth AUROCs into
+    ``out/heldout_metrics.json``; returns the :data:`MUST_SHOW` numbers, the ratios
+    ΔT(legged-only) / ΔT(shared) and the AUROCs."""
+    test = find_recordings(splits["test"], allow_test=True)
+    subprocess.run([sys.executable, "-m", "catviz.cli", "eval",
+                    *[str(p) for p in test if p.name.endswith("_wheeled")],
+                    *[str(p) for p in test if p.name.endswith("_legged")],
+                    "--checkpoint", str(ckpt), "--out", str(out), "--every", str(V2_EVERY),
+                    "--prior", str(splits["train"]), "--no-progress"], check=True)
+    means = json.loads((out / "metrics.json").read_text())["datasets"][0]["means"]
+    got = {name: float(means[key]) for name, key in MUST_SHOW.items()}
+    for prefix in ("", "vector_only_", "uniform_"):
+        got[f"{prefix}ratio"] = got[f"{prefix}dT_legged_only"] / got[f"{prefix}dT_shared"]
+    metrics = evaluate_recordings(ckpt, test, load_profiles(), every=V2_EVERY)
+    (out / "heldout_metrics.json").write_text(json.dumps(json_safe(metrics), indent=2) + "\n")
+    for p in offline_preset().cat.profile_names:
+        got[f"gt_auroc_{p}"] = float(metrics[f"gt/{p}/auroc"])
+    return got
+
+
+def seed_summary(per_seed: dict[int, dict[str, float]]) -> dict[str, dict[str, float]]:
+    """name -> {"mean", "sd"} over the seeds (sd with ddof 1; 0 for one seed)."""
+    import numpy as np
+
+    names = next(iter(per_seed.values())).keys()
+    out = {}
+    for k in names:
+        v = np.array([per_seed[s][k] for s in sorted(per_seed)], float)
+        out[k] = {"mean": float(np.mean(v)), "sd": float(np.std(v, ddof=1)) if len(v) > 1
+                  else 0.0}
+    return out
+
+
+def summary_markdown(per_seed: dict[int, dict[str, float]],
+                     summary: dict[str, dict[str, float]], timing: dict[str, float]) -> str:
+    """The per-seed numbers and their mean ± sd as a Markdown table."""
+    seeds = sorted(per_seed)
+    lines = ["# cat-lite over decoder seeds (catviz eval on the catworld v2 test split)", "",
+             "| quantity | " + " | ".join(f"seed {s}" for s in seeds) + " | mean ± sd |",
+             "|---|" + "---|" * (len(seeds) + 1)]
+    for k, ms in summary.items():
+        lines.append(f"| {k} | " + " | ".join(f"{per_seed[s][k]:.3f}" for s in seeds)
+                     + f" | {ms['mean']:.3f} ± {ms['sd']:.3f} |")
+    lines += ["", "Timing (s): " + ", ".join(f"{k} {v:.0f}" for k, v in timing.items()), ""]
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -122,6 +212,12 @@ def main(argv: list[str] | None = None) -> None:
                     help="label each frame for its own robot only (the paper's setting)")
     ap.add_argument("--prototype", choices=("per-robot", "shared"), default="per-robot",
                     help="v2: per-robot prototypes (the paper) or one tied prototype")
+    ap.add_argument("--seeds", type=int, default=V2_SEEDS,
+                    help="v2: decoder seeds to train and evaluate (seed 0 is --out)")
+    ap.add_argument("--perturb-vectors", type=float, default=PERTURB,
+                    help="v2: probability of a random vector per step and profile")
+    ap.add_argument("--bf16", action=argparse.BooleanOptionalAction, default=True,
+                    help="v2: decoder forward under bfloat16 autocast (fast on AMX CPUs)")
     ap.add_argument("--data", choices=("v1", "v2"), default="v1",
                     help="v1: the bundled recordings; v2: catworld v2 seed splits rendered "
                          "into --work")
