@@ -72,12 +72,17 @@ def test_perturbed_vectors_are_seeded_clear_of_the_thresholds_and_optional():
     assert 0.3 < sum(map(len, picks)) / (3 * 40) < 0.7
 
 
-def test_decoder_reads_an_override_vector_and_the_own_vector_is_the_default():
-    torch.manual_seed(0)
+def _tiny_model_and_inputs(seed: int):
+    """A tiny eval-mode CAT model, 2 frames of F_vis and S, and all 3 profiles' indices."""
+    torch.manual_seed(seed)
     model = CATModel(tiny_config()).eval()
     f_vis = torch.randn(2, 2, 2, 16)
     sem = torch.softmax(torch.randn(2, 8, 8, 10), dim=-1)
-    idx = torch.arange(3)
+    return model, f_vis, sem, torch.arange(3)
+
+
+def test_decoder_reads_an_override_vector_and_the_own_vector_is_the_default():
+    model, f_vis, sem, idx = _tiny_model_and_inputs(0)
     own = model(f_vis, sem, idx)
     same = model(f_vis, sem, idx, model.traversability.clone())
     assert torch.equal(own.scores, same.scores)
@@ -147,11 +152,7 @@ def test_capability_gap_per_region_on_a_known_map():
 
 
 def test_sparse_head_features_equal_the_full_map_at_the_sampled_pixels():
-    torch.manual_seed(1)
-    model = CATModel(tiny_config()).eval()
-    f_vis = torch.randn(2, 2, 2, 16)
-    sem = torch.softmax(torch.randn(2, 8, 8, 10), dim=-1)
-    idx = torch.arange(3)
+    model, f_vis, sem, idx = _tiny_model_and_inputs(1)
     full = model(f_vis, sem, idx)
     sparse = model(f_vis, sem, idx, sparse=True)
     assert sparse.scores is None

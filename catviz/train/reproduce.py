@@ -2,20 +2,26 @@
 
     python -m catviz.train.reproduce --out model/cat-lite
 
-Steps (all on the catworld TRAINING runs; the held-out ``rocky-passage_*`` runs are
-touched only by the evaluation at the end):
+``--data v2`` (the default), all in ``--work`` (``out/cat-lite-work``) except the
+checkpoint and its results:
 
-1. ``classic`` labels (GrabCut + optical flow, :mod:`catviz.labels`) of every training
-   run, every 2nd frame, into ``<work>/labels/`` (resumes if already there);
+1. ``catviz synth --split train|val|test`` renders catworld v2 (layout-randomised scenes,
+   paired wheeled/legged runs; skipped when already rendered there);
 2. a fresh untrained checkpoint (``catviz.cat.presets.offline_preset``: the frozen
    EfficientNet-Lite0 ImageNet encoder + a feature-head segmenter) as ``--init``;
-3. :func:`catviz.train.commands.run_training` with ``--pretrain-lite``: the segmenter
-   head fitted on ``/gt/semantic`` over the frozen backbone maps, frozen features
-   cached, then the CAT decoder with the InfoNCE objective on trajectory + classic
-   masks, 70/30 train/validation split;
-4. held-out evaluation (:mod:`catviz.train.evaluate`) on the test split, with its own
-   classic labels for the label-IoU line, written to ``<out>/heldout_metrics.json``;
-   curves are copied to ``<out>/curves.csv``.
+3. seed 0: :func:`catviz.train.commands.run_training` fits the segmenter head on
+   ``/gt/semantic`` of the train split over the frozen backbone maps, caches the frozen
+   features, then trains the decoder (paired labels, dense masks grown over terrain
+   segments, perturbed vectors, bf16 autocast, cosine LR; validation on the val split)
+   into ``--out``; seeds 1 and 2 train the decoder again with seed 0's segmenter into
+   ``<work>/seed-N``;
+4. every seed is evaluated on the test split (``catviz eval`` + ground-truth AUROCs) into
+   ``<out>/results/seed-N/``, the segmenter benchmark into ``results/segmenter.json``,
+   and ``results/summary.md`` / ``summary.json`` hold every seed's numbers, their
+   mean ± sd and the timing.
+
+``--data v1`` rebuilds the earlier checkpoint's recipe on the bundled v1 recordings
+(classic labels, one seed).
 """
 
 from __future__ import annotations
@@ -48,6 +54,7 @@ HEAD_VIEWS = 2
 V2_TRAIN_SEEDS = 2
 V2_EVERY = 4
 V2_SEEDS = 3
+V2_HEAD_EPOCHS = 8
 PERTURB = 0.5
 SEED = 0
 
@@ -205,7 +212,9 @@ def main(argv: list[str] | None = None) -> None:
                     help="labels, feature cache, curves and resumable state")
     ap.add_argument("--epochs", type=int, default=DECODER_EPOCHS)
     ap.add_argument("--pretrain-epochs", type=int, default=PRETRAIN_EPOCHS)
-    ap.add_argument("--head-epochs", type=int, default=HEAD_EPOCHS)
+    ap.add_argument("--head-epochs", type=int, default=None,
+                    help=f"segmenter head epochs (default: v1 {HEAD_EPOCHS}, v2 "
+                         f"{V2_HEAD_EPOCHS})")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--no-paired-labels", action="store_true",
@@ -218,10 +227,12 @@ def main(argv: list[str] | None = None) -> None:
                     help="v2: probability of a random vector per step and profile")
     ap.add_argument("--bf16", action=argparse.BooleanOptionalAction, default=True,
                     help="v2: decoder forward under bfloat16 autocast (fast on AMX CPUs)")
-    ap.add_argument("--data", choices=("v1", "v2"), default="v1",
+    ap.add_argument("--data", choices=("v1", "v2"), default="v2",
                     help="v1: the bundled recordings; v2: catworld v2 seed splits rendered "
                          "into --work")
     args = ap.parse_args(argv)
+    if args.head_epochs is None:
+        args.head_epochs = V2_HEAD_EPOCHS if args.data == "v2" else HEAD_EPOCHS
     torch.set_num_threads(args.threads)
     if args.data == "v2":
         main_v2(args)
