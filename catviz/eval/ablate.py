@@ -137,7 +137,8 @@ def run_ablation(recordings: Path, out: Path, *, init: Path, labels: Path | None
              f"{budget.seed}, lr {budget.lr:g}, every N-th training frame (N = "
              f"{budget.every}); "
              f"frozen encoder + segmenter of {init.name}; "
-             f"dense masks: {'labels in ' + labels.name if labels else 'buffered trajectories'}",
+             "dense masks: " + (f"labels in {labels.name}" if labels else
+                                "routes grown over the segmenter's terrain segments"),
              f"held-out: {', '.join(p.name for p in test_runs)}, every N-th frame (N = "
              f"{budget.eval_every}); AUROC over {counts.get('t2/cat/auroc', 0)} frames (own "
              "trajectory), "

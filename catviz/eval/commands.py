@@ -197,8 +197,8 @@ def ablate_command(
         "--init", help="Checkpoint giving the frozen encoder + segmenter.")
     ] = DEFAULT_CHECKPOINT,
     labels: Annotated[Path | None, typer.Option(
-        "--labels", help="Labels root (labels/<recording>/); default: buffered "
-                         "trajectories as the dense masks.")] = None,
+        "--labels", help="Labels root (labels/<recording>/); default: each route grown "
+                         "over the segmenter's terrain segments as the dense mask.")] = None,
     variants: Annotated[str | None, typer.Option(
         "--variants", help="Comma-separated subset: uniform, concat, global, shared, "
                            "multiple, full (default all).")] = None,
