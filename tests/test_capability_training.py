@@ -187,3 +187,21 @@ def test_seed_summary_mean_and_sample_sd():
     assert seed_summary({0: {"a": 1.0}})["a"]["sd"] == 0.0
     md = summary_markdown(per, s, {"total": 12.0})
     assert "| a | 1.000 | 2.000 | 3.000 | 2.000 ± 1.000 |" in md
+
+
+def test_the_uniform_ablation_is_never_trained_on_perturbed_vectors():
+    from dataclasses import replace
+
+    from catviz.train.loop import train
+    from tests.test_train_loop import tiny_data, tiny_train_config
+
+    def trained(p: float) -> dict[str, torch.Tensor]:
+        torch.manual_seed(0)
+        model = CATModel(replace(tiny_config(), conditioning="uniform"))
+        assert not model.reads_vectors
+        out = train(model, tiny_data(), tiny_train_config(epochs=1, perturb_vectors=p), None,
+                    progress=False, log=lambda s: None)
+        return {k: v.clone() for k, v in out.model.state_dict().items()}
+
+    with_p, without = trained(0.9), trained(0.0)
+    assert all(torch.equal(with_p[k], without[k]) for k in without)

@@ -202,6 +202,11 @@ class CATModel(nn.Module):
         z = torch.randn(max(n_slots, 1), k, c.feat_dim, generator=torch.Generator().manual_seed(0))
         self.register_buffer("prototypes", F.normalize(z, dim=-1))
 
+    @property
+    def reads_vectors(self) -> bool:
+        """Whether the decoder sees the profile vector ("uniform" replaces it by 1s)."""
+        return self.config.conditioning != "uniform"
+
     # -- profiles -------------------------------------------------------------------
     def profile_index(self, names: Sequence[str]) -> torch.Tensor:
         """Profile names -> (R,) long indices into the model's profiles."""

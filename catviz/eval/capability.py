@@ -56,6 +56,7 @@ from catviz.cat.model import CATModel, CATOutput, as_numpy
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
 from catviz.eval.masks import to_square
+from catviz.eval.metrics import region_masks, region_means
 from catviz.io.sync import FrameSource
 from catviz.pipeline import Pipeline
 from catviz.profiles import RobotProfile
@@ -96,22 +97,6 @@ def ground_truth_pair(ground_truth: Mapping[str, np.ndarray], size: int
             return None
         masks[p] = to_square(np.asarray(img) > GT_THRESHOLD, size)
     return masks
-
-
-def region_masks(legged: np.ndarray, wheeled: np.ndarray) -> dict[str, np.ndarray]:
-    """The four :data:`REGIONS` from two bool traversable masks of one shape; they
-    partition the frame."""
-    g, w = np.asarray(legged, bool), np.asarray(wheeled, bool)
-    return {"legged_only": g & ~w, "wheeled_only": w & ~g, "shared": g & w,
-            "neither": ~g & ~w}
-
-
-def region_means(values: np.ndarray, regions: Mapping[str, np.ndarray], prefix: str
-                 ) -> dict[str, float]:
-    """``<prefix>/<region>``: the mean of ``values`` (N, N) in each region (NaN empty)."""
-    v = np.asarray(values, dtype=np.float64)
-    return {f"{prefix}/{name}": float(v[m].mean()) if m.any() else math.nan
-            for name, m in regions.items()}
 
 
 def capability_metrics(maps: Mapping[str, Mapping[str, np.ndarray]],

@@ -16,7 +16,7 @@ frame under 5 ms (``benchmarks/eval_metrics.py``).
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -173,3 +173,19 @@ class FrameAverages:
     def counts(self) -> dict[str, int]:
         """Frames that contributed to each mean."""
         return {k: len(v) for k, v in sorted(self.values.items())}
+
+
+def region_masks(legged: np.ndarray, wheeled: np.ndarray) -> dict[str, np.ndarray]:
+    """The four capability regions (legged-only, wheeled-only, shared, neither) from two
+    bool traversable masks of one shape; they partition the frame."""
+    g, w = np.asarray(legged, bool), np.asarray(wheeled, bool)
+    return {"legged_only": g & ~w, "wheeled_only": w & ~g, "shared": g & w,
+            "neither": ~g & ~w}
+
+
+def region_means(values: np.ndarray, regions: Mapping[str, np.ndarray], prefix: str
+                 ) -> dict[str, float]:
+    """``<prefix>/<region>``: the mean of ``values`` (N, N) in each region (NaN empty)."""
+    v = np.asarray(values, dtype=np.float64)
+    return {f"{prefix}/{name}": float(v[m].mean()) if m.any() else math.nan
+            for name, m in regions.items()}

@@ -355,10 +355,10 @@ def load_recording(path: Path, *, profiles: dict[str, RobotProfile], encoder: to
     if dense_fallback not in DENSE_FALLBACKS:
         raise CatvizError(f"dense fallback {dense_fallback!r}: choose one of "
                           f"{', '.join(DENSE_FALLBACKS)}")
-    fallback = densify(stack(traj), semantic) if dense_fallback == "segments" \
-        else stack(buffered)
     dense_masks: list[np.ndarray | None] = dense_reader(path.stem, frames) if dense_reader \
         else [None] * n
+    fallback = densify(stack(traj), semantic) if dense_fallback == "segments" \
+        else stack(buffered)
     dense, source_count = [], {"labels": 0, dense_fallback: 0}
     for i, m in enumerate(dense_masks):
         if m is None:

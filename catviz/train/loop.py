@@ -49,7 +49,7 @@ from torch import nn
 from catviz.atomic import atomic_write_text
 from catviz.cat.model import CATModel
 from catviz.errors import CatvizError
-from catviz.eval.metrics import auroc, mean_inside, nanmean
+from catviz.eval.metrics import auroc, mean_inside, nanmean, region_masks
 from catviz.train.dataset import (
     FrameRef,
     PairedMasks,
@@ -95,7 +95,8 @@ class TrainConfig:
         a random vector instead of its own (:func:`perturbed_vectors`), labelled by every
         route in the frame demoted by that vector. Also a departure: it is what asks the
         decoder to READ the vector (the same pixels, under vectors that differ only in a
-        few classes, get opposite labels), and it ties no prototype to one vector.
+        few classes, get opposite labels), and it ties no prototype to one vector. Off for
+        the "uniform" ablation, whose decoder never sees a vector.
     bf16: run the decoder's forward under bfloat16 autocast (features, loss, BatchNorm
         statistics and the optimizer stay float32). About 1.9x faster on a CPU with AMX
         (and on GPUs); slower on CPUs without bf16 units. Validation is always float32.
@@ -437,9 +438,8 @@ def capability_gaps(rec: RecordingData, pos: int, names: Sequence[str], scores: 
     if gt_l is None or gt_w is None or "legged" not in names or "wheeled" not in names:
         return {}
     diff = scores[names.index("legged")] - scores[names.index("wheeled")]
-    legged, wheeled = gt_l[pos].numpy(), gt_w[pos].numpy()
-    return {"legged_only": mean_inside(diff, legged & ~wheeled),
-            "shared": mean_inside(diff, legged & wheeled)}
+    regions = region_masks(gt_l[pos].numpy(), gt_w[pos].numpy())
+    return {k: mean_inside(diff, regions[k]) for k in ("legged_only", "shared")}
 
 
 # ----------------------------------------------------------------------------- training
@@ -457,11 +457,15 @@ class TrainResult:
 LR_SCHEDULES = ("cosine", "constant")
 
 
+def cosine_factor(step: int, total: int) -> float:
+    """Cosine decay from 1 at step 0 to 0 at ``total`` (and after): the learning-rate
+    factor of the decoder's and the segmenters' trainings."""
+    return 0.5 * (1 + math.cos(math.pi * min(step, total) / max(total, 1)))
+
+
 def learning_rate(cfg: TrainConfig, step: int, total: int) -> float:
     """The learning rate of step ``step`` (0-based) of ``total``."""
-    if cfg.lr_schedule == "constant":
-        return cfg.lr
-    return cfg.lr * 0.5 * (1 + math.cos(math.pi * min(step, total) / max(total, 1)))
+    return cfg.lr if cfg.lr_schedule == "constant" else cfg.lr * cosine_factor(step, total)
 
 
 def _rank() -> int:
@@ -586,8 +590,10 @@ def train_step(net: nn.Module, model: CATModel, opt: torch.optim.Optimizer, data
     step's positive features.
     """
     names = model.config.profile_names
-    vectors, perturbed = perturbed_vectors(model.traversability, cfg.perturb_vectors,
-                                           cfg.seed, epoch, step)
+    # A decoder blind to the vector ("uniform") would only see its labels scrambled.
+    probability = cfg.perturb_vectors if model.reads_vectors else 0.0
+    vectors, perturbed = perturbed_vectors(model.traversability, probability, cfg.seed,
+                                           epoch, step)
     with torch.autocast(f_vis.device.type, dtype=torch.bfloat16, enabled=cfg.bf16):
         out = net(f_vis, sem.permute(0, 2, 3, 1), idx, vectors, sparse=True)
     suit = suitability(sem, vectors).cpu()  # sampling runs on the CPU

@@ -51,6 +51,7 @@ from catviz.perception.segmenter import LiteSegmenter, SegmenterConfig
 from catviz.profiles import RobotProfile
 from catviz.terrain import GT_CLASSES, NUM_TERRAIN_CLASSES
 from catviz.train.dataset import GT_SEMANTIC
+from catviz.train.loop import cosine_factor
 
 NUM_GT = len(GT_CLASSES)  # 12: the terrain classes + sky + person
 IGNORE = 255
@@ -119,8 +120,7 @@ def load_semantic_frames(paths: Sequence[Path], profiles: dict[str, RobotProfile
 def cosine_schedule(opt: torch.optim.Optimizer, total: int
                     ) -> torch.optim.lr_scheduler.LambdaLR:
     """Cosine decay of the learning rate to 0 over ``total`` steps."""
-    return torch.optim.lr_scheduler.LambdaLR(
-        opt, lambda s: 0.5 * (1 + math.cos(math.pi * min(s, total) / total)))
+    return torch.optim.lr_scheduler.LambdaLR(opt, lambda s: cosine_factor(s, total))
 
 
 def random_gains(n: int, gain_range: tuple[float, float], gen: torch.Generator
