@@ -121,7 +121,9 @@ def main_v2(args: argparse.Namespace) -> None:
         run_training(cfg)
         timing[f"train_seed{seed}"] = round(time.perf_counter() - t_seed, 1)
         t_eval = time.perf_counter()
-        per_seed[seed] = evaluate_v2(ckpt, splits, results / f"seed-{seed}")
+        # The constant map is the same for every seed: seed 0's eval writes it once.
+        prior = splits["train"] if seed == 0 else results / "seed-0" / "constant_map.npy"
+        per_seed[seed] = evaluate_v2(ckpt, splits, results / f"seed-{seed}", prior)
         timing[f"eval_seed{seed}"] = round(time.perf_counter() - t_eval, 1)
         if seed == 0:
             shutil.copy(work / "run-v2-seed0" / "curves.csv", args.out / "curves.csv")
@@ -156,17 +158,19 @@ MUST_SHOW = {
 }
 
 
-def evaluate_v2(ckpt: Path, splits: dict[str, Path], out: Path) -> dict[str, float]:
+def evaluate_v2(ckpt: Path, splits: dict[str, Path], out: Path, prior: Path
+                ) -> dict[str, float]:
     """``catviz eval`` of ``ckpt`` on the test split into ``out`` (capability table,
-    planned paths, Tables II/III) plus the ground-truth AUROCs into
-    ``out/heldout_metrics.json``; returns the :data:`MUST_SHOW` numbers, the ratios
-    ΔT(legged-only) / ΔT(shared) and the AUROCs."""
+    planned paths, Tables II/III; ``prior``: the constant map's training runs or its
+    saved .npy) plus the ground-truth AUROCs into ``out/heldout_metrics.json``; returns
+    the :data:`MUST_SHOW` numbers, the ratios ΔT(legged-only) / ΔT(shared) and the
+    AUROCs."""
     test = find_recordings(splits["test"], allow_test=True)
     subprocess.run([sys.executable, "-m", "catviz.cli", "eval",
                     *[str(p) for p in test if p.name.endswith("_wheeled")],
                     *[str(p) for p in test if p.name.endswith("_legged")],
                     "--checkpoint", str(ckpt), "--out", str(out), "--every", str(V2_EVERY),
-                    "--prior", str(splits["train"]), "--no-progress"], check=True)
+                    "--prior", str(prior), "--no-progress"], check=True)
     means = json.loads((out / "metrics.json").read_text())["datasets"][0]["means"]
     got = {name: float(means[key]) for name, key in MUST_SHOW.items()}
     for prefix in ("", "vector_only_", "uniform_"):
