@@ -106,6 +106,31 @@ def test_sampling_draws_positives_inside_and_negatives_outside_or_demoted():
     assert all(torch.equal(drawn[t][0], again[t][0]) for t in drawn)
 
 
+
+def test_a_share_of_negatives_comes_from_the_demoted_pixels_when_asked():
+    h = w = 16
+    traj = torch.zeros(h, w, dtype=torch.bool)
+    traj[8:, 6:10] = True
+    dense = traj.clone()
+    dense[8:, 4:12] = True
+    suit = torch.ones(h, w)
+    suit[15, :] = 0.1  # one impassable row: 4 of 256 pixels on the ribbon
+    masks = FrameMasks(traj, traj.clone(), dense)
+    uniform = LossConfig(traj_negatives=400, mask_negatives=400, demoted_negatives=0.0)
+    hard = LossConfig(traj_negatives=400, mask_negatives=400, demoted_negatives=0.5)
+    for term in ("traj", "mask"):
+        base = plan_frame(masks, suit, uniform, 1, (3, 4))[term][1]
+        got = plan_frame(masks, suit, hard, 1, (3, 4))[term][1]
+        assert len(got) == len(base) == 400
+        share = float((got // w == 15).float().mean())
+        assert 0.5 <= share < 0.6  # 200 drawn from the row, plus its share of the rest
+        assert float((base // w == 15).float().mean()) < 0.1
+    # no demoted pixels: the same draw as the paper's sampler
+    clear = torch.ones(h, w)
+    for term in ("traj", "mask"):
+        assert torch.equal(plan_frame(masks, clear, hard, 1, (3, 4))[term][1],
+                           plan_frame(masks, clear, uniform, 1, (3, 4))[term][1])
+
 def test_ema_update_matches_its_formula():
     cfg = CATConfig(enc_dim=4, fused_dim=4, feat_dim=3, grid=1, decoder_channels=(4, 4, 4, 4),
                     spade_hidden=4, profile_names=("a", "b"),

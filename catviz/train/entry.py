@@ -59,7 +59,12 @@ def train_command(
         "--perturb-vectors", min=0.0, max=1.0,
         help="Per step and profile, the probability of decoding with a random "
              "traversability vector, labelled by every route in the frame that this "
-             "vector does not demote (0: the profiles' own vectors only).")] = 0.5,
+             "vector does not demote (0: the profiles' own vectors only).")] = 0.2,
+    demoted_negatives: Annotated[float, typer.Option(
+        "--demoted-negatives", min=0.0, max=1.0,
+        help="Share of each frame's negative samples drawn from its demoted pixels (route "
+             "ground the profile's vector forbids), when it has any; 0: the paper's "
+             "uniform draw over all negatives.")] = 0.8,
     bf16: Annotated[bool, typer.Option(
         "--bf16", help="Decoder forward under bfloat16 autocast (loss and optimizer in "
                        "float32): ~1.9x faster on CPUs with AMX and on GPUs, slower on "
@@ -106,7 +111,8 @@ def train_command(
     from catviz.train.pretrain import HeadFitConfig, PretrainConfig
 
     train_cfg = TrainConfig(epochs=epochs, batch_size=batch_size, lr=lr,
-                            weight_decay=weight_decay, seed=seed, loss=LossConfig(),
+                            weight_decay=weight_decay, seed=seed,
+                            loss=LossConfig(demoted_negatives=demoted_negatives),
                             paired_labels=not no_paired_labels,
                             perturb_vectors=perturb_vectors, bf16=bf16,
                             val_every=val_every, lr_schedule=lr_schedule)

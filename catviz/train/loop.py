@@ -113,7 +113,7 @@ class TrainConfig:
     max_steps: int | None = None
     adam_eps: float = 1e-8
     paired_labels: bool = True
-    perturb_vectors: float = 0.5
+    perturb_vectors: float = 0.2
     bf16: bool = False
     lr_schedule: str = "cosine"
     loss: LossConfig = field(default_factory=LossConfig)

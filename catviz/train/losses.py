@@ -53,6 +53,12 @@ class LossConfig:
     mask_positives: int = 512
     mask_negatives: int = 1024
     demote_below: float = 0.4  # Table I "Trav. threshold", on Σ_c Ŝ_r ∈ [0, 1]
+    # Share of each term's negatives drawn from that term's demoted pixels when the frame
+    # has any (the rest uniformly from all negatives, demoted included). 0 is the paper's
+    # uniform draw, in which the few demoted pixels (stairs on the other robot's route)
+    # are a sliver of the negatives, far outnumbered by sky and walls. A departure from
+    # Table I; 0.8 was chosen on the validation split (model card).
+    demoted_negatives: float = 0.8
 
     def counts(self, term: str) -> tuple[int, int]:
         """(positives, negatives) per batch for ``term`` ("traj" or "mask")."""
@@ -147,7 +153,8 @@ def plan_frame(masks: FrameMasks, suit: torch.Tensor, cfg: LossConfig, global_ba
     """Sample one frame for one profile: term -> (positive pix, negative pix, #demoted).
 
     suit: (H, W) suitability of this profile. Negatives = ~(traj | buffered | dense) plus
-    the demoted pixels of the term's positive mask.
+    the demoted pixels of the term's positive mask; ``cfg.demoted_negatives`` of them are
+    drawn from the demoted pixels alone when there are any.
     """
     out: dict[str, tuple[torch.Tensor, torch.Tensor, int]] = {}
     outside = ~(masks.traj | masks.buffered | masks.dense)
@@ -158,7 +165,10 @@ def plan_frame(masks: FrameMasks, suit: torch.Tensor, cfg: LossConfig, global_ba
         n_pos, n_neg = cfg.counts(term)
         gen = torch.Generator().manual_seed(seed)
         pos = _draw(kept, math.ceil(n_pos / global_batch), gen)
-        neg = _draw(outside | demoted, math.ceil(n_neg / global_batch), gen)
+        k_neg = math.ceil(n_neg / global_batch)
+        k_hard = round(cfg.demoted_negatives * k_neg) if demoted.any() else 0
+        neg = torch.cat([_draw(demoted, k_hard, gen),
+                         _draw(outside | demoted, k_neg - k_hard, gen)])
         out[term] = (pos, neg, int(demoted.sum()))
     return out
 

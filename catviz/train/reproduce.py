@@ -44,6 +44,7 @@ from catviz.train.commands import RunConfig, json_safe, run_training
 from catviz.train.dataset import find_recordings
 from catviz.train.evaluate import evaluate_recordings, markdown_table
 from catviz.train.loop import TrainConfig
+from catviz.train.losses import LossConfig
 from catviz.train.pretrain import HeadFitConfig, PretrainConfig
 
 EVERY = 2
@@ -55,7 +56,8 @@ V2_TRAIN_SEEDS = 2
 V2_EVERY = 4
 V2_SEEDS = 3
 V2_HEAD_EPOCHS = 8
-PERTURB = 0.5
+PERTURB = 0.2
+DEMOTED_NEGATIVES = 0.8
 SEED = 0
 
 
@@ -115,7 +117,9 @@ def main_v2(args: argparse.Namespace) -> None:
             train_config=TrainConfig(epochs=args.epochs, batch_size=4, seed=seed,
                                      paired_labels=not args.no_paired_labels,
                                      perturb_vectors=args.perturb_vectors, bf16=args.bf16,
-                                     val_every=args.epochs),
+                                     val_every=args.epochs,
+                                     loss=LossConfig(
+                                         demoted_negatives=args.demoted_negatives)),
             progress=not args.no_progress, threads=args.threads,
             cat_overrides={"prototype": args.prototype})
         run_training(cfg)
@@ -174,7 +178,11 @@ def evaluate_v2(ckpt: Path, splits: dict[str, Path], out: Path, prior: Path
     means = json.loads((out / "metrics.json").read_text())["datasets"][0]["means"]
     got = {name: float(means[key]) for name, key in MUST_SHOW.items()}
     for prefix in ("", "vector_only_", "uniform_"):
-        got[f"{prefix}ratio"] = got[f"{prefix}dT_legged_only"] / got[f"{prefix}dT_shared"]
+        lo, shared = got[f"{prefix}dT_legged_only"], got[f"{prefix}dT_shared"]
+        got[f"{prefix}ratio"] = lo / shared
+        # The plain ratio flips sign and explodes when ΔT(shared) is near 0 from below;
+        # how much more legged-only ground moves than shared ground, in either direction:
+        got[f"{prefix}selectivity"] = lo / abs(shared)
     metrics = evaluate_recordings(ckpt, test, load_profiles(), every=V2_EVERY)
     (out / "heldout_metrics.json").write_text(json.dumps(json_safe(metrics), indent=2) + "\n")
     for p in offline_preset().cat.profile_names:
@@ -229,6 +237,8 @@ def main(argv: list[str] | None = None) -> None:
                     help="v2: decoder seeds to train and evaluate (seed 0 is --out)")
     ap.add_argument("--perturb-vectors", type=float, default=PERTURB,
                     help="v2: probability of a random vector per step and profile")
+    ap.add_argument("--demoted-negatives", type=float, default=DEMOTED_NEGATIVES,
+                    help="v2: share of the negative samples drawn from demoted pixels")
     ap.add_argument("--bf16", action=argparse.BooleanOptionalAction, default=True,
                     help="v2: decoder forward under bfloat16 autocast (fast on AMX CPUs)")
     ap.add_argument("--data", choices=("v1", "v2"), default="v2",
