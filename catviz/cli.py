@@ -132,7 +132,7 @@ def replay(
     camera_info_topic: InfoOpt = None,
     pose_topic: PoseOpt = None,
     intrinsics: Annotated[
-        str | None, typer.Option(help="fx,fy,cx,cy in pixels when the bag has no CameraInfo.")
+        str | None, typer.Option(help="fx,fy,cx,cy in pixels; replaces the bag's CameraInfo.")
     ] = None,
     depth_tolerance: Annotated[
         float | None, typer.Option(help="Max colour-depth stamp difference, seconds [0.05].")
@@ -237,8 +237,10 @@ def snapshot(
     ] = None,
 ) -> None:
     """A PNG of the viewer at one frame, with the recording's blueprint (headless viewer)."""
+    from catviz.paths import check_output_file
     from catviz.viz.snapshot import snapshot as take
 
+    check_output_file(out, "--out", [recording])
     written = take(recording, frame, out, list(view or []))
     for name, path in written.items():
         console.print(f"wrote {path} ({name})", highlight=False)

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from catviz.errors import CatvizError
+from catviz.paths import require_regular_file
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -57,6 +58,10 @@ class SyncConfig:
 
     depth_tolerance_s: float = 0.05  # nearest depth within this of the colour stamp
     pose_max_gap_s: float = 0.5  # a longer gap between two pose samples is a miss
+    # The largest image decoded, width x height as the message declares it (an 8K frame
+    # is 33 MP): a JPEG header can claim 60000 x 60000 in a few bytes, and decoding it
+    # would allocate ~10 GB. A larger image skips its frame (counted).
+    max_image_pixels: int = 40_000_000
 
 
 @dataclass
@@ -114,8 +119,7 @@ def _apply(obj: Any, table: dict[str, Any], where: str) -> None:
 def read_toml(path: Path, what: str) -> dict[str, Any]:
     """Parse a TOML file; a missing or malformed file is a one-line CatvizError."""
     path = Path(path)
-    if not path.is_file():
-        raise CatvizError(f"{what} not found: {path}")
+    require_regular_file(path, what)
     try:
         return tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:

@@ -23,6 +23,7 @@ from catviz.eval.defaults import MIN_AUROC
 from catviz.eval.metrics import FrameAverages
 from catviz.io.bag import NS_PER_S, recording_name
 from catviz.io.sync import FrameSource, RecordingIndex, ReplayStats
+from catviz.paths import check_output_file
 from catviz.pipeline import Pipeline
 from catviz.procs import start_group, stop_group
 from catviz.profiles import RobotProfile, get_profile, load_profiles
@@ -135,9 +136,7 @@ def open_stream(sink: Sink, name: str, blueprint) -> tuple[rr.RecordingStream, P
     tmp: Path | None = None
     server = None
     if sink.kind == "save":
-        final = Path(sink.target or f"{name}.rrd")
-        if final.parent and not final.parent.exists():
-            raise CatvizError(f"--save {final}: folder {final.parent} does not exist")
+        final = check_output_file(Path(sink.target or f"{name}.rrd"), "--save")
         tmp = final.with_name(f".{final.name}.partial")
         rec.save(tmp, default_blueprint=blueprint)
     elif sink.kind == "spawn":
@@ -300,10 +299,12 @@ def run_replay(
     """Replay one recording into ``sink``; returns the counts for the summary.
 
     ``metrics`` (needs ``model``): per-frame path metrics per profile as time series."""
+    name = recording_name(path)
+    if sink.kind == "save":  # before any work, and never onto the recording itself
+        check_output_file(Path(sink.target or f"{name}.rrd"), "--save", [path])
     profile = get_profile(config.profile)
     source = FrameSource(path, config, profile, start_s=start_s, end_s=end_s, every=every)
     index = source.index
-    name = recording_name(path)
     gt_entities = sorted({e for t in index.choice.ground_truth if (e := gt_entity(t))})
     runner, model_profiles = (None, []) if model is None else load_model(model, profile)
     labels = None if labels_dir is None else LabelsView.load(labels_dir)

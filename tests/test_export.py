@@ -154,7 +154,7 @@ def test_a_recording_without_ground_truth_has_no_gt_key(tmp_path, runner):
 def test_bad_input_is_refused_before_any_frame(tmp_path, runner):
     with pytest.raises(CatvizError, match="inside the input recording"):
         check_output([RUN], RUN / "npz")
-    with pytest.raises(CatvizError, match="inside the input recording"):
+    with pytest.raises(CatvizError, match="that is an input recording"):
         check_output([RUN], RUN)
     with pytest.raises(CatvizError, match="recording not found"):
         resolve_recordings(tmp_path / "nope")

@@ -31,6 +31,7 @@ from safetensors.torch import load_file, save_file
 from catviz.cat.model import CATConfig, CATModel
 from catviz.errors import CatvizError
 from catviz.hashing import file_sha256
+from catviz.paths import require_regular_file
 from catviz.perception.encoders import EncoderConfig
 from catviz.perception.segmenter import SegmenterConfig
 
@@ -138,14 +139,16 @@ def from_pretrained(path: str | Path, map_location: str | torch.device = "cpu") 
     if not p.is_dir():
         raise CatvizError(f"{p}: a checkpoint is a folder with {CONFIG_FILE} and {WEIGHTS_FILE}")
     cfg_path, weights = p / CONFIG_FILE, p / WEIGHTS_FILE
-    if not weights.is_file():
+    if not weights.exists():
         pickles = sorted(q.name for q in p.iterdir() if q.suffix.lower() in PICKLE_SUFFIXES)
         if pickles:
             raise CatvizError(f"{p}: holds only pickle weights {pickles}; they are never "
                               f"loaded (they can run code). Save {WEIGHTS_FILE} instead")
         raise CatvizError(f"{p}: {WEIGHTS_FILE} is missing")
-    if not cfg_path.is_file():
+    if not cfg_path.exists():
         raise CatvizError(f"{p}: {CONFIG_FILE} is missing")
+    require_regular_file(cfg_path, "checkpoint config")
+    require_regular_file(weights, "checkpoint weights")
     try:
         meta = json.loads(cfg_path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:

@@ -13,6 +13,7 @@ from rich.console import Console
 
 from catviz.errors import CatvizError
 from catviz.eval.defaults import ABLATION_EVERY, ABLATION_STEPS, TRACE_WIDTH_FRAC
+from catviz.paths import check_output_dir
 from catviz.profiles import DEFAULT_PROFILES_PATH
 from catviz.train.entry import DEFAULT_INIT as DEFAULT_CHECKPOINT
 
@@ -103,6 +104,7 @@ def eval_command(
     for p in paths:
         if not p.exists():
             raise CatvizError(f"recording not found: {p}")
+    check_output_dir(out, "--out", [*paths, *([navitrace] if navitrace else [])])
     console = Console(stderr=True)
     runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype)
     profiles = load_profiles(DEFAULT_PROFILES_PATH)
@@ -215,6 +217,7 @@ def ablate_command(
     from catviz.synth import TEST_SPLIT
 
     chosen = variants_named(variants)
+    check_output_dir(out, "--out", [recordings])
     test_runs = [recordings / name for name in TEST_SPLIT if (recordings / name).exists()]
     if not test_runs:
         raise CatvizError(f"{recordings}: none of the held-out runs "

@@ -46,6 +46,7 @@ from catviz.errors import CatvizError
 from catviz.eval.masks import to_square
 from catviz.io.bag import NS_PER_S, recording_name
 from catviz.io.sync import Frame, FrameSource
+from catviz.paths import check_output_dir, kind_of
 from catviz.pipeline import Pipeline, footprint_for
 from catviz.profiles import RobotProfile, load_profiles
 from catviz.topics import gt_traversable_topic
@@ -114,24 +115,19 @@ def check_profiles(names: Sequence[str], runner: CATRunner,
 def check_output(recordings: Sequence[Path], out_dir: Path) -> dict[Path, Path]:
     """``<out_dir>/<recording>.npz`` for each recording; a CatvizError when ``out_dir``
     is (or lies inside) an input recording, is a file, or two recordings share a name."""
-    out = Path(out_dir).resolve()
-    if out.exists() and not out.is_dir():
-        raise CatvizError(f"--out {out_dir}: is a file; give a folder")
+    check_output_dir(out_dir, "--out", recordings)
     targets: dict[Path, Path] = {}
     by_name: dict[str, Path] = {}
     for rec in recordings:
-        src = Path(rec).resolve()
-        if out == src or src in out.parents:
-            raise CatvizError(f"--out {out_dir}: is inside the input recording {rec}; "
-                              "write the export somewhere else")
         name = recording_name(rec)
         if name in by_name:
             raise CatvizError(f"recordings {by_name[name]} and {rec} would both write "
                               f"{name}.npz; export them to different --out folders")
         by_name[name] = Path(rec)
         target = Path(out_dir) / f"{name}.npz"
-        if target.is_dir():
-            raise CatvizError(f"{target}: is a folder; remove it or choose another --out")
+        kind = kind_of(target)
+        if kind not in (None, "a regular file"):
+            raise CatvizError(f"{target}: is {kind}; remove it or choose another --out")
         targets[Path(rec)] = target
     return targets
 
@@ -437,6 +433,7 @@ def export_command(
     from catviz.cat.inference import CATRunner
 
     recordings = resolve_recordings(run)
+    check_output(recordings, out)  # before the model loads
     if checkpoint is None:
         from catviz.cli import DEFAULT_CHECKPOINT, _default_checkpoint
 

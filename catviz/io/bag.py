@@ -17,6 +17,7 @@ from rosbags.interfaces import Connection
 from rosbags.typesys import Stores, get_typestore
 
 from catviz.errors import CatvizError
+from catviz.paths import kind_of, require_regular_file
 
 NS_PER_S = 1_000_000_000
 
@@ -47,15 +48,23 @@ def recording_name(path: Path) -> str:
 
 
 def _check_path(path: Path) -> None:
-    if not path.exists():
+    """Refuse what is not a recording from its name and ``stat`` alone, before opening it
+    (a FIFO or device named ``x.bag`` would block or never end)."""
+    kind = kind_of(path)
+    if kind is None:
         raise CatvizError(f"recording not found: {path} (check the path)")
-    if path.is_dir():
-        if not (path / "metadata.yaml").is_file():
+    if kind == "a folder":
+        if kind_of(path / "metadata.yaml") is None:
             raise CatvizError(
                 f"{path}: a folder but not a ROS 2 bag (no metadata.yaml); "
                 "pass the bag folder, a .bag, .mcap or .db3 file"
             )
-    elif path.suffix not in (".bag", ".mcap", ".db3"):
+        for part in (path / "metadata.yaml", *sorted(path.glob("*.db3")),
+                     *sorted(path.glob("*.mcap"))):
+            require_regular_file(part, "recording")
+        return
+    require_regular_file(path, "recording")
+    if path.suffix not in (".bag", ".mcap", ".db3"):
         raise CatvizError(
             f"{path}: not a recording catviz can read (expected a ROS 1 .bag, a ROS 2 bag "
             "folder, or a .mcap/.db3 file)"

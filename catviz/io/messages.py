@@ -82,6 +82,57 @@ def image_to_array(msg: object, topic: str) -> np.ndarray:
     return arr[:, :, 0] if channels == 1 else arr
 
 
+def jpeg_or_png_size(data: bytes) -> tuple[int, int] | None:
+    """(width, height) from a JPEG's SOF marker or a PNG's IHDR chunk; None if neither."""
+    if data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) >= 24:
+        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    if data[:2] != b"\xff\xd8":
+        return None
+    i = 2
+    while i + 9 < len(data):
+        if data[i] != 0xFF:
+            return None
+        marker = data[i + 1]
+        if marker == 0xFF:  # fill byte
+            i += 1
+            continue
+        length = int.from_bytes(data[i + 2 : i + 4], "big")
+        # SOF0..SOF15 except DHT (C4), JPG (C8) and DAC (CC) carry the frame size.
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+            h = int.from_bytes(data[i + 5 : i + 7], "big")
+            w = int.from_bytes(data[i + 7 : i + 9], "big")
+            return w, h
+        i += 2 + length
+    return None
+
+
+def declared_size(msg: object, topic: str) -> tuple[int, int]:
+    """(width, height) an Image or CompressedImage (JPEG, PNG, compressedDepth) declares,
+    read from its fields or its header without decoding any pixel."""
+    if hasattr(msg, "width") and not hasattr(msg, "format"):
+        return int(msg.width), int(msg.height)  # type: ignore[attr-defined]
+    data = np.asarray(msg.data, dtype=np.uint8).tobytes()  # type: ignore[attr-defined]
+    if "compresseddepth" in str(getattr(msg, "format", "")).lower() and \
+            not data.startswith(PNG_MAGIC):
+        data = data[COMPRESSED_DEPTH_HEADER_BYTES:]
+    size = jpeg_or_png_size(data)
+    if size is None:
+        raise CatvizError(f"{topic}: compressed image is neither JPEG nor PNG (undecodable)")
+    return size
+
+
+def check_image_size(msg: object, topic: str, max_pixels: int) -> tuple[int, int]:
+    """:func:`declared_size`, refused (CatvizError) when empty or over ``max_pixels``
+    (``[sync] max_image_pixels``): checked before anything is allocated for the pixels."""
+    w, h = declared_size(msg, topic)
+    if w <= 0 or h <= 0:
+        raise CatvizError(f"{topic}: empty image ({w}x{h})")
+    if w * h > max_pixels:
+        raise CatvizError(f"{topic}: image too large ({w}x{h} declared, over the limit of "
+                          f"{max_pixels:,} pixels; raise [sync] max_image_pixels if real)")
+    return w, h
+
+
 def to_rgb(arr: np.ndarray, encoding: str) -> np.ndarray:
     """Convert an image array in a ROS encoding to HxWx3 uint8 RGB."""
     if encoding == "rgb8":
@@ -254,7 +305,11 @@ class CameraModel:
         return bool(self.D.size) and bool(np.any(self.D != 0))
 
     def scaled_to(self, width: int, height: int) -> CameraModel:
-        """The same camera for an image resized to width x height."""
+        """The same camera for an image resized to width x height (a camera of unknown
+        size, 0 x 0, takes that size unscaled)."""
+        if self.width <= 0 or self.height <= 0:
+            return CameraModel(self.K.copy(), self.D, width, height, self.distortion_model,
+                               self.frame_id)
         sx, sy = width / self.width, height / self.height
         K = self.K.copy()
         K[0] *= sx
@@ -263,13 +318,24 @@ class CameraModel:
 
 
 SUPPORTED_DISTORTION = ("plumb_bob", "rational_polynomial", "")
+DISTORTION_LENGTHS = (4, 5, 8, 12, 14)  # the coefficient counts OpenCV accepts
 
 
-def decode_camera_info(msg: object, topic: str) -> CameraModel:
-    """sensor_msgs/CameraInfo (ROS 1 or 2) to a CameraModel."""
+def decode_camera_info(msg: object, topic: str, notes: list[str] | None = None
+                       ) -> CameraModel:
+    """sensor_msgs/CameraInfo (ROS 1 or 2) to a CameraModel.
+
+    K must be finite with fx, fy > 0 (else a CatvizError saying to pass --intrinsics).
+    A distortion vector of a length OpenCV cannot use (3, 6, ...) or with NaN/inf is
+    dropped, with a line added to ``notes``. A size of 0 x 0 ("unknown") is kept as 0 x 0:
+    the intrinsics are then taken as the images' own (:meth:`CameraModel.scaled_to`).
+    """
     K = np.asarray(_field(msg, "k"), dtype=np.float64).reshape(3, 3)
     D = np.asarray(_field(msg, "d"), dtype=np.float64).ravel()
     model = str(msg.distortion_model)  # type: ignore[attr-defined]
+    if not np.isfinite(K).all():
+        raise CatvizError(f"{topic}: CameraInfo K has NaN/inf values; pass --intrinsics "
+                          "fx,fy,cx,cy to replace it")
     if K[0, 0] <= 0 or K[1, 1] <= 0:
         raise CatvizError(f"{topic}: CameraInfo has no intrinsics (K is zero); use --intrinsics")
     if model not in SUPPORTED_DISTORTION and np.any(D != 0):
@@ -277,11 +343,24 @@ def decode_camera_info(msg: object, topic: str) -> CameraModel:
             f"{topic}: distortion model {model!r} is not supported "
             f"(supported: plumb_bob, rational_polynomial)"
         )
+    if D.size and (D.size not in DISTORTION_LENGTHS or not np.isfinite(D).all()):
+        if notes is not None:
+            why = "NaN/inf values" if D.size in DISTORTION_LENGTHS else f"{D.size} values"
+            notes.append(f"{topic}: distortion vector has {why} (OpenCV takes "
+                         f"{', '.join(map(str, DISTORTION_LENGTHS))} finite ones): ignored, "
+                         "the camera is taken as undistorted")
+        D = np.zeros(5)
+    width, height = int(msg.width), int(msg.height)  # type: ignore[attr-defined]
+    if width <= 0 or height <= 0:
+        width = height = 0
+        if notes is not None:
+            notes.append(f"{topic}: CameraInfo gives no image size; its intrinsics are "
+                         "taken as the images' own")
     return CameraModel(
         K=K,
         D=D,
-        width=int(msg.width),  # type: ignore[attr-defined]
-        height=int(msg.height),  # type: ignore[attr-defined]
+        width=width,
+        height=height,
         distortion_model=model,
         frame_id=str(msg.header.frame_id).lstrip("/"),  # type: ignore[attr-defined]
     )
@@ -310,45 +389,65 @@ class StampedTransform:
     parent: str
     child: str
     T: np.ndarray  # 4x4
+    q_norm: float = 1.0  # the recorded quaternion's length (it is normalised in T)
 
 
-def _pose_to_T(pose: object) -> np.ndarray:
-    p, q = pose.position, pose.orientation  # type: ignore[attr-defined]
-    return make_T(quat_to_matrix(np.array([q.x, q.y, q.z, q.w])), np.array([p.x, p.y, p.z]))
+MIN_QUATERNION_NORM = 1e-6  # a shorter quaternion has no direction: the pose is invalid
 
 
-def _transform_to_T(tf: object) -> np.ndarray:
-    t, q = tf.translation, tf.rotation  # type: ignore[attr-defined]
-    return make_T(quat_to_matrix(np.array([q.x, q.y, q.z, q.w])), np.array([t.x, t.y, t.z]))
+def _checked_T(xyz: object, q: object, what: str) -> tuple[np.ndarray, float]:
+    """(T, |q|) from a position/translation and an (x, y, z, w) quaternion; CatvizError
+    for NaN/inf anywhere or a zero quaternion (non-unit ones are normalised)."""
+    t = np.array([xyz.x, xyz.y, xyz.z], np.float64)  # type: ignore[attr-defined]
+    quat = np.array([q.x, q.y, q.z, q.w], np.float64)  # type: ignore[attr-defined]
+    if not (np.isfinite(t).all() and np.isfinite(quat).all()):
+        raise CatvizError(f"{what}: NaN/inf in the position or orientation")
+    norm = float(np.linalg.norm(quat))
+    if norm < MIN_QUATERNION_NORM:
+        raise CatvizError(f"{what}: zero quaternion (no orientation)")
+    return make_T(quat_to_matrix(quat), t), norm
+
+
+def _pose_to_T(pose: object, what: str) -> tuple[np.ndarray, float]:
+    return _checked_T(pose.position, pose.orientation, what)  # type: ignore[attr-defined]
 
 
 def decode_pose(msg: object, msgtype: str, default_child: str) -> StampedTransform:
     """nav_msgs/Odometry, geometry_msgs/PoseStamped or PoseWithCovarianceStamped.
 
     Odometry names its child frame; the two pose types do not, so ``default_child`` (the
-    configured base frame) is used for them.
+    configured base frame) is used for them. A pose with NaN/inf or a zero quaternion is
+    a CatvizError.
     """
     parent = str(msg.header.frame_id).lstrip("/")  # type: ignore[attr-defined]
     if msgtype.endswith("Odometry"):
         child = str(msg.child_frame_id).lstrip("/") or default_child  # type: ignore[attr-defined]
-        T = _pose_to_T(msg.pose.pose)  # type: ignore[attr-defined]
+        pose = msg.pose.pose  # type: ignore[attr-defined]
     elif msgtype.endswith("PoseWithCovarianceStamped"):
-        child, T = default_child, _pose_to_T(msg.pose.pose)  # type: ignore[attr-defined]
+        child, pose = default_child, msg.pose.pose  # type: ignore[attr-defined]
     else:
-        child, T = default_child, _pose_to_T(msg.pose)  # type: ignore[attr-defined]
-    return StampedTransform(stamp_ns(msg), parent, child, T)
+        child, pose = default_child, msg.pose  # type: ignore[attr-defined]
+    T, norm = _pose_to_T(pose, f"pose {parent}->{child}")
+    return StampedTransform(stamp_ns(msg), parent, child, T, norm)
 
 
-def decode_tf(msg: object) -> list[StampedTransform]:
-    """tf2_msgs/TFMessage (ROS 1 tf/tfMessage too) to its list of transforms."""
+def decode_tf(msg: object, rejected: list[str] | None = None) -> list[StampedTransform]:
+    """tf2_msgs/TFMessage (ROS 1 tf/tfMessage too) to its list of transforms.
+
+    A transform with NaN/inf or a zero quaternion is left out and its reason appended to
+    ``rejected`` (None: raised as a CatvizError); the others in the message are kept.
+    """
     out = []
     for ts in msg.transforms:  # type: ignore[attr-defined]
-        out.append(
-            StampedTransform(
-                stamp_ns(ts),
-                str(ts.header.frame_id).lstrip("/"),
-                str(ts.child_frame_id).lstrip("/"),
-                _transform_to_T(ts.transform),
-            )
-        )
+        parent = str(ts.header.frame_id).lstrip("/")
+        child = str(ts.child_frame_id).lstrip("/")
+        try:
+            T, norm = _checked_T(ts.transform.translation, ts.transform.rotation,
+                                 f"transform {parent}->{child}")
+        except CatvizError as exc:
+            if rejected is None:
+                raise
+            rejected.append(str(exc))
+            continue
+        out.append(StampedTransform(stamp_ns(ts), parent, child, T, norm))
     return out

@@ -27,6 +27,7 @@ from catviz.io.discovery import COMPRESSED_TYPES, POSE_SOURCE_TF, StreamChoice, 
 from catviz.io.messages import (
     CameraModel,
     MillimetreDepth,
+    check_image_size,
     decode_camera_info,
     decode_depth_raw,
     decode_image,
@@ -190,16 +191,25 @@ def index_recording(path: Path, config: ReplayConfig) -> RecordingIndex:
         metadata: dict | None = None
         pose_samples = []
         notes: list[str] = []
+        rejected: list[str] = []  # poses and transforms left out, and why
+        q_norms: list[float] = []
         for conn, _t, msg in iter_messages(reader, conns, path):
             topic = conn.topic
             if topic == choice.camera_info:
-                if camera is None:
-                    camera = decode_camera_info(msg, topic)
+                if camera is None and config.intrinsics is None:
+                    camera = decode_camera_info(msg, topic, notes)
             elif topic in choice.tf or topic in choice.tf_static:
-                for st in decode_tf(msg):
+                for st in decode_tf(msg, rejected):
+                    q_norms.append(st.q_norm)
                     tf.add(st, static=topic in choice.tf_static)
             elif topic == choice.pose:
-                pose_samples.append(decode_pose(msg, conn.msgtype, config.frames.base))
+                try:
+                    st = decode_pose(msg, conn.msgtype, config.frames.base)
+                except CatvizError as exc:
+                    rejected.append(str(exc))
+                    continue
+                q_norms.append(st.q_norm)
+                pose_samples.append(st)
             elif topic == choice.metadata and metadata is None:
                 try:
                     metadata = json.loads(msg.data)  # type: ignore[attr-defined]
@@ -207,6 +217,7 @@ def index_recording(path: Path, config: ReplayConfig) -> RecordingIndex:
                     notes.append(f"{topic}: metadata is not JSON; ignored")
         start_ns, end_ns = reader.start_time, reader.end_time
         counts = {name: info.msgcount for name, info in reader.topics.items()}
+    notes.extend(_pose_notes(rejected, q_norms))
 
     if pose_samples:
         parent, child = pose_samples[0].parent, pose_samples[0].child
@@ -275,7 +286,7 @@ class FrameSource:
             frame_id = idx.camera_frame or "camera"
             return intrinsics_camera(self.config.intrinsics or "", width, height, frame_id)
         if (idx.camera.width, idx.camera.height) != (width, height):
-            if not self._resize_note_done:
+            if idx.camera.width and not self._resize_note_done:  # 0 x 0: size unknown
                 self.stats.notes.append(
                     f"camera_info is {idx.camera.width}x{idx.camera.height} but images are "
                     f"{width}x{height}: intrinsics scaled to the images"
@@ -353,7 +364,7 @@ class FrameSource:
     def _emit(self, n: int, stamp: int, msg: object, buffers: dict[str, deque]) -> Frame:
         idx, cfg = self.index, self.config
         topic = idx.choice.rgb
-        width, height = _image_size(msg, topic)
+        width, height = check_image_size(msg, topic, cfg.sync.max_image_pixels)
         frame = Frame(index=n, stamp_ns=stamp, rgb_topic=topic, rgb_msg=msg, width=width,
                       height=height, camera=self._camera_for(width, height))
         if frame.jpeg_bytes is None:
@@ -367,6 +378,7 @@ class FrameSource:
                 dstamp, dmsg = match
                 frame.depth_offset_s = (dstamp - stamp) / NS_PER_S
                 try:
+                    check_image_size(dmsg, idx.choice.depth, cfg.sync.max_image_pixels)
                     depth, is_mm = decode_depth_raw(dmsg, idx.choice.depth)
                     depth = self._depth_for(depth, frame, is_mm)
                     if is_mm:
@@ -379,6 +391,7 @@ class FrameSource:
             match = _nearest(buffers[gt_topic], stamp, tol)
             if match is not None:
                 try:
+                    check_image_size(match[1], gt_topic, cfg.sync.max_image_pixels)
                     frame.ground_truth[gt_topic] = decode_image(match[1], gt_topic)[0]
                 except CatvizError as exc:
                     frame.warn("bad ground truth", str(exc))
@@ -466,6 +479,24 @@ class FrameSource:
         return frame
 
 
+NON_UNIT_QUATERNION = 1e-3  # |q| further from 1 than this gets a note (it is normalised)
+
+
+def _pose_notes(rejected: list[str], q_norms: list[float]) -> list[str]:
+    """The index notes about left-out and normalised poses and transforms."""
+    notes = []
+    if rejected:
+        kinds = Counter(r.split(": ", 1)[-1] for r in rejected)
+        notes.append(f"{len(rejected)} pose/transform samples left out ("
+                     + ", ".join(f"{n} {k}" for k, n in kinds.most_common())
+                     + f"; first: {rejected[0]}); frames at their times get no pose")
+    off = [n for n in q_norms if abs(n - 1.0) > NON_UNIT_QUATERNION]
+    if off:
+        notes.append(f"{len(off)} orientations were not unit quaternions (|q| from "
+                     f"{min(off):.3g} to {max(off):.3g}): normalised")
+    return notes
+
+
 def _reason(exc: CatvizError) -> str:
     """The short reason of a decode error ("topic: reason (details)" → "reason")."""
     return str(exc).split(": ", 1)[-1].split(" (")[0]
@@ -492,41 +523,6 @@ def _stamp_or_log(msg: object, log_ns: int) -> int:
     """Header stamp, or the log time when the publisher left the stamp at zero."""
     s = stamp_ns(msg)
     return s if s > 0 else log_ns
-
-
-def _image_size(msg: object, topic: str) -> tuple[int, int]:
-    """(width, height) of an Image or CompressedImage, without decoding the pixels."""
-    if hasattr(msg, "width") and not hasattr(msg, "format"):
-        return int(msg.width), int(msg.height)  # type: ignore[attr-defined]
-    data = np.asarray(msg.data, dtype=np.uint8).tobytes()  # type: ignore[attr-defined]
-    size = jpeg_or_png_size(data)
-    if size is None:
-        raise CatvizError(f"{topic}: compressed image is neither JPEG nor PNG (undecodable)")
-    return size
-
-
-def jpeg_or_png_size(data: bytes) -> tuple[int, int] | None:
-    """(width, height) from a JPEG's SOF marker or a PNG's IHDR chunk; None if neither."""
-    if data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) >= 24:
-        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
-    if data[:2] != b"\xff\xd8":
-        return None
-    i = 2
-    while i + 9 < len(data):
-        if data[i] != 0xFF:
-            return None
-        marker = data[i + 1]
-        if marker == 0xFF:  # fill byte
-            i += 1
-            continue
-        length = int.from_bytes(data[i + 2 : i + 4], "big")
-        # SOF0..SOF15 except DHT (C4), JPG (C8) and DAC (CC) carry the frame size.
-        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
-            h = int.from_bytes(data[i + 5 : i + 7], "big")
-            w = int.from_bytes(data[i + 7 : i + 9], "big")
-            return w, h
-        i += 2 + length
-    return None
 
 
 __all__ = [

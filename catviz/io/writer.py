@@ -111,7 +111,8 @@ class BagWriter:
         if bigendian and arr.dtype.itemsize > 1:
             arr = arr.astype(arr.dtype.newbyteorder(">"))
         h, w = arr.shape[:2]
-        row = arr.reshape(h, -1).view(np.uint8)
+        # an empty image (0 x 0 is legal in a message, and a fault case) has 0-byte rows
+        row = arr.reshape(h, w * int(np.prod(arr.shape[2:]))).view(np.uint8)
         if pad_bytes:
             row = np.concatenate([row, np.zeros((h, pad_bytes), np.uint8)], axis=1)
         return self._t("sensor_msgs/msg/Image")(

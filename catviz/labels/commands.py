@@ -27,6 +27,7 @@ from catviz.labels.health import DEFAULT_MIN_CONFIDENCE, DEFAULT_MIN_IOU, Health
 from catviz.labels.labeler import label_recording
 from catviz.labels.review import export_review, import_review
 from catviz.labels.seeds import SeedParams
+from catviz.paths import check_output_dir
 from catviz.profiles import PROFILE_NAMES, get_profile
 
 
@@ -72,6 +73,7 @@ def label_command(
 
     if not recording.exists():
         raise CatvizError(f"{recording}: recording not found")
+    check_output_dir(out, "--out", [recording])
     for name, v in (("--min-confidence", min_confidence), ("--min-iou", min_iou)):
         if not 0.0 <= v <= 1.0:
             raise CatvizError(f"{name} {v}: must be between 0 and 1")
@@ -103,6 +105,7 @@ def review_export_command(
         "--recording", help="The recording, if it moved since labelling.")] = None,
 ) -> None:
     """Export flagged frames (image, proposal, empty editable mask) for a human."""
+    check_output_dir(out, "--out", [labels_dir, *([recording] if recording else [])])
     console = Console(stderr=True)
     with console.status("exporting flagged frames"):
         s = export_review(labels_dir, out, recording)

@@ -105,11 +105,13 @@ def train_command(
         "--progress/--no-progress", help="Show a progress bar.")] = True,
 ) -> None:
     """Train a CAT checkpoint: InfoNCE against per-robot prototypes (paper III-C)."""
+    from catviz.paths import check_output_dir
     from catviz.train.commands import RunConfig, default_cache_dir, run_training
     from catviz.train.loop import TrainConfig
     from catviz.train.losses import LossConfig
     from catviz.train.pretrain import HeadFitConfig, PretrainConfig
 
+    check_output_dir(out, "--out", [recordings, *([val_recordings] if val_recordings else [])])
     train_cfg = TrainConfig(epochs=epochs, batch_size=batch_size, lr=lr,
                             weight_decay=weight_decay, seed=seed,
                             loss=LossConfig(demoted_negatives=demoted_negatives),

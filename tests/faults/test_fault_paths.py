@@ -1,0 +1,197 @@
+"""Fault injection: output paths that would destroy data, and inputs that are not files.
+
+Each case runs the real ``catviz`` command in a subprocess on a bag written with the real
+writer, and asserts the documented outcome (docs/faults.md): exit code 2, one line naming
+the path and what to do, and every input and earlier output unchanged (hash before and
+after). Nothing here may hang: each command has a timeout far above its normal run.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import stat
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from catviz.errors import CatvizError
+from catviz.io.flatworld import FlatWorld, write_flat_bag
+from catviz.paths import check_output_dir, check_output_file, kind_of, require_regular_file
+
+TIMEOUT_S = 120
+
+
+def catviz(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "catviz.cli", *args], cwd=cwd,
+                          capture_output=True, text=True, timeout=TIMEOUT_S,
+                          env={"PATH": "/usr/bin:/bin", "COLUMNS": "200",
+                               "HF_HUB_OFFLINE": "1",
+                               "PYTHONPATH": os.environ.get("PYTHONPATH", "")})
+
+
+def one_line_error(proc: subprocess.CompletedProcess, *needles: str) -> str:
+    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
+    assert "Traceback" not in proc.stderr + proc.stdout
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, proc.stderr
+    for needle in needles:
+        assert needle in lines[0], (needle, lines[0])
+    return lines[0]
+
+
+def tree_hash(path: Path) -> str:
+    """SHA-256 over every file's relative name, mode kind and bytes under ``path``."""
+    h = hashlib.sha256()
+    items = sorted(path.rglob("*")) if path.is_dir() else [path]
+    for p in items:
+        mode = os.lstat(p).st_mode
+        h.update(f"{p.relative_to(path) if path.is_dir() else p.name}:{stat.S_IFMT(mode)}"
+                 .encode())
+        if stat.S_ISREG(mode):
+            h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+@pytest.fixture(scope="module")
+def bags(tmp_path_factory) -> dict[str, Path]:
+    """A ROS 1 .bag file and a ROS 2 bag folder (sqlite3), written by the real writer."""
+    root = tmp_path_factory.mktemp("bags")
+    world = FlatWorld(width=64, height=48, fx=50.0)
+    ros1, ros2 = root / "run.bag", root / "run2"
+    write_flat_bag(ros1, "ros1", n_frames=3, world=world)
+    write_flat_bag(ros2, "sqlite3", n_frames=3, world=world)
+    return {"ros1": ros1, "ros2": ros2}
+
+
+# ----------------------------------------------------------------------------- the policy
+
+def test_file_outputs_replace_only_regular_files_or_take_new_paths(tmp_path):
+    (tmp_path / "old.rrd").write_bytes(b"x")
+    assert check_output_file(tmp_path / "old.rrd") == tmp_path / "old.rrd"
+    assert check_output_file(tmp_path / "new.rrd") == tmp_path / "new.rrd"
+    with pytest.raises(CatvizError, match="is a folder; give a file path"):
+        check_output_file(tmp_path, "--save")
+    os.mkfifo(tmp_path / "pipe.rrd")
+    with pytest.raises(CatvizError, match="is a FIFO; catviz replaces only regular files"):
+        check_output_file(tmp_path / "pipe.rrd", "--save")
+    with pytest.raises(CatvizError, match="is a character device"):
+        check_output_file(Path("/dev/null"), "--save")
+    with pytest.raises(CatvizError, match=r"folder .*nowhere does not exist"):
+        check_output_file(tmp_path / "nowhere" / "x.rrd")
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(CatvizError, match="is a regular file, not a folder"):
+        check_output_file(tmp_path / "afile" / "x.rrd")
+
+
+def test_folder_outputs_are_folders_or_new_paths_and_never_inside_an_input(tmp_path):
+    rec = tmp_path / "bagdir"
+    rec.mkdir()
+    (tmp_path / "afile").write_text("x")
+    assert check_output_dir(tmp_path / "a" / "b" / "c") == tmp_path / "a" / "b" / "c"
+    with pytest.raises(CatvizError, match="is a regular file; give a folder"):
+        check_output_dir(tmp_path / "afile")
+    with pytest.raises(CatvizError, match="that is an input recording"):
+        check_output_dir(rec, "--out", [rec])
+    with pytest.raises(CatvizError, match="inside the input recording"):
+        check_output_dir(rec / "labels", "--out", [rec])
+    # next to the inputs is fine, and a symlinked spelling of the input is still caught
+    assert check_output_dir(tmp_path / "out", "--out", [rec])
+    (tmp_path / "link").symlink_to(rec)
+    with pytest.raises(CatvizError, match="that is an input recording"):
+        check_output_dir(tmp_path / "link", "--out", [rec])
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root may write into a read-only folder")
+def test_an_unwritable_folder_is_refused_up_front(tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        with pytest.raises(CatvizError, match="is not writable"):
+            check_output_file(ro / "x.rrd", "--save")
+        with pytest.raises(CatvizError, match="is not writable"):
+            check_output_dir(ro / "new", "--out")
+    finally:
+        ro.chmod(0o700)
+
+
+def test_inputs_that_are_not_regular_files_are_named_without_opening_them(tmp_path):
+    os.mkfifo(tmp_path / "x.bag")
+    assert kind_of(tmp_path / "x.bag") == "a FIFO"
+    assert kind_of(tmp_path / "missing") is None
+    with pytest.raises(CatvizError, match="a FIFO, not a regular file"):
+        require_regular_file(tmp_path / "x.bag", "recording")
+
+
+# ----------------------------------------------------------------------------- commands
+
+def test_replay_never_saves_onto_its_own_recording(bags, tmp_path):
+    for bag in (bags["ros1"], bags["ros2"]):
+        before = tree_hash(bag)
+        target = bag if bag.is_file() else bag / "run2.db3"
+        proc = catviz("replay", str(bag), "--save", str(target), cwd=tmp_path)
+        one_line_error(proc, "--save", "input recording")
+        assert tree_hash(bag) == before
+        assert not list(bag.parent.glob(".*.partial"))
+
+
+def test_replay_refuses_a_fifo_device_or_folder_as_save_target(bags, tmp_path):
+    os.mkfifo(tmp_path / "pipe.rrd")
+    one_line_error(catviz("replay", str(bags["ros1"]), "--save", "pipe.rrd", cwd=tmp_path),
+                   "pipe.rrd", "is a FIFO")
+    assert stat.S_ISFIFO(os.lstat(tmp_path / "pipe.rrd").st_mode)
+    one_line_error(catviz("replay", str(bags["ros1"]), "--save", "/dev/null", cwd=tmp_path),
+                   "/dev/null", "character device")
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+    one_line_error(catviz("replay", str(bags["ros1"]), "--save", str(tmp_path), cwd=tmp_path),
+                   "is a folder")
+
+
+def test_replay_save_replaces_an_earlier_rrd_only_when_done(bags, tmp_path):
+    out = tmp_path / "run.rrd"
+    proc = catviz("replay", str(bags["ros1"]), "--save", str(out), "-q", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert out.stat().st_size > 0 and not list(tmp_path.glob(".*.partial"))
+
+
+def test_info_and_replay_refuse_a_fifo_named_like_a_bag(tmp_path):
+    os.mkfifo(tmp_path / "x.bag")
+    for cmd in ("info", "replay"):
+        extra = ["--save", "o.rrd"] if cmd == "replay" else []
+        one_line_error(catviz(cmd, "x.bag", *extra, cwd=tmp_path), "x.bag",
+                       "a FIFO, not a regular file")
+
+
+def test_a_fifo_inside_a_bag_folder_is_refused(bags, tmp_path):
+    folder = tmp_path / "fake"
+    folder.mkdir()
+    (folder / "metadata.yaml").write_text((bags["ros2"] / "metadata.yaml").read_text())
+    os.mkfifo(folder / "fake_0.db3")
+    one_line_error(catviz("info", str(folder), cwd=tmp_path), "fake_0.db3", "a FIFO")
+
+
+def test_eval_train_and_label_refuse_a_file_as_out_before_any_work(bags, tmp_path):
+    (tmp_path / "results").write_text("earlier results")
+    before = tree_hash(tmp_path / "results")
+    cases = {
+        "eval": ["eval", str(bags["ros1"]), "--out", "results"],
+        "train": ["train", "--recordings", str(bags["ros1"]), "--out", "results"],
+        "label": ["label", str(bags["ros1"]), "--out", "results"],
+        "export": ["export", str(bags["ros1"]), "--out", "results"],
+    }
+    for cmd in cases.values():
+        one_line_error(catviz(*cmd, cwd=tmp_path), "--out results", "give a folder")
+    assert tree_hash(tmp_path / "results") == before
+
+
+def test_label_and_eval_never_write_inside_the_recording(bags, tmp_path):
+    bag = bags["ros2"]
+    before = tree_hash(bag)
+    one_line_error(catviz("label", str(bag), "--out", str(bag / "labels"), cwd=tmp_path),
+                   "inside the input recording")
+    one_line_error(catviz("eval", str(bag), "--out", str(bag), cwd=tmp_path),
+                   "that is an input recording")
+    assert tree_hash(bag) == before

@@ -1,0 +1,144 @@
+"""Fault injection: images whose declared size is a bomb, empty, or absent.
+
+A JPEG or PNG header can claim 60000 x 60000 pixels in a few bytes; decoding it would
+allocate ~10 GB. catviz reads the size from the header (or the Image fields) first and
+skips the frame, with the reason counted, when it is empty or over ``[sync]
+max_image_pixels``. Depth and ground-truth images over it are warned about on the frame.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from catviz.config import ReplayConfig, SyncConfig
+from catviz.errors import CatvizError
+from catviz.io.flatworld import START_NS, FlatWorld
+from catviz.io.messages import check_image_size, declared_size, jpeg_or_png_size
+from catviz.io.sync import FrameSource
+from catviz.io.writer import BagWriter
+from catviz.profiles import get_profile
+
+S = 1_000_000_000
+CAM = "camera_color_optical_frame"
+BOMB = (60000, 60000)
+
+
+def claim_size(data: bytes, width: int, height: int) -> bytes:
+    """A real JPEG or PNG whose header is rewritten to claim ``width`` x ``height``."""
+    b = bytearray(data)
+    if b[:4] == b"\x89PNG":
+        b[16:20], b[20:24] = width.to_bytes(4, "big"), height.to_bytes(4, "big")
+        return bytes(b)
+    i = 2
+    while True:
+        marker, length = b[i + 1], int.from_bytes(b[i + 2:i + 4], "big")
+        if marker == 0xC0:
+            b[i + 5:i + 7], b[i + 7:i + 9] = height.to_bytes(2, "big"), width.to_bytes(2, "big")
+            return bytes(b)
+        i += 2 + length
+
+
+def jpeg(w: int = 64, h: int = 48) -> bytes:
+    ok, buf = cv2.imencode(".jpg", np.full((h, w, 3), 90, np.uint8))
+    assert ok
+    return buf.tobytes()
+
+
+def write_bag(path, colour: list[bytes | np.ndarray], depth_png: list[bytes] | None = None):
+    """Colour frames (JPEG bytes, or raw rgb8 arrays), 10 Hz, with odometry and
+    camera info; optional compressedDepth PNG payloads with the same stamps."""
+    w = FlatWorld(width=64, height=48)
+    with BagWriter(path, "mcap") as bag:
+        bag.write("/camera/color/camera_info", START_NS, bag.camera_info(START_NS, CAM, w.K,
+                                                                         64, 48))
+        bag.write("/tf_static", START_NS, bag.tf([(START_NS, "base_link", CAM, w.T_base_cam)]))
+        for t_s in np.arange(0, 2, 0.05):
+            t = START_NS + int(t_s * S)
+            bag.write("/odom", t, bag.odometry(t, "odom", "base_link", w.T_odom_base(t_s)))
+        for i, img in enumerate(colour):
+            t = START_NS + int(i * 0.1 * S)
+            if isinstance(img, bytes):
+                bag.write("/camera/color/image_raw/compressed", t,
+                          bag.compressed(t, CAM, img, "jpeg"))
+            else:
+                bag.write("/camera/color/image_raw", t, bag.image(t, CAM, img, "rgb8"))
+            if depth_png is not None:
+                bag.write("/camera/depth/image_raw/compressedDepth", t,
+                          bag.compressed(t, CAM, depth_png[i], "16UC1; compressedDepth png"))
+
+
+def frames_of(path, **sync):
+    src = FrameSource(path, ReplayConfig(sync=SyncConfig(**sync)), get_profile("wheeled"))
+    return list(src), src.stats
+
+
+def test_a_jpeg_claiming_60000x60000_is_skipped_and_counted(tmp_path):
+    good = jpeg()
+    write_bag(tmp_path / "b.mcap", [good, claim_size(good, *BOMB), good])
+    frames, stats = frames_of(tmp_path / "b.mcap")
+    assert len(frames) == 2 and stats.frames_read == 3
+    assert stats.skipped == {"image too large": 1}
+
+
+def test_the_limit_is_configurable(tmp_path):
+    write_bag(tmp_path / "b.mcap", [jpeg(), jpeg()])
+    frames, stats = frames_of(tmp_path / "b.mcap", max_image_pixels=64 * 48 - 1)
+    assert frames == [] and stats.skipped == {"image too large": 2}
+
+
+def test_empty_raw_frames_are_skipped_not_a_crash(tmp_path):
+    ok = np.full((48, 64, 3), 100, np.uint8)
+    write_bag(tmp_path / "b.mcap", [ok, np.zeros((0, 0, 3), np.uint8), ok])
+    frames, stats = frames_of(tmp_path / "b.mcap")
+    assert len(frames) == 2 and stats.skipped == {"empty image": 1}
+
+
+def test_a_depth_png_bomb_is_a_warning_on_its_frame(tmp_path):
+    ok, png = cv2.imencode(".png", np.full((48, 64), 2000, np.uint16))
+    assert ok
+    good = png.tobytes()
+    write_bag(tmp_path / "b.mcap", [jpeg(), jpeg()], [good, claim_size(good, *BOMB)])
+    frames, stats = frames_of(tmp_path / "b.mcap")
+    assert len(frames) == 2
+    assert frames[0].has_depth and not frames[1].has_depth
+    assert stats.warnings["bad depth"] == 1
+
+
+def test_header_sizes_are_read_without_decoding():
+    data = claim_size(jpeg(), 123, 45)
+    assert jpeg_or_png_size(data) == (123, 45)
+    _, png = cv2.imencode(".png", np.zeros((7, 9), np.uint8))
+    assert jpeg_or_png_size(claim_size(png.tobytes(), 11, 13)) == (11, 13)
+
+
+class _Msg:  # a message as rosbags deserialises it: attributes only
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(max_size=64), st.sampled_from(["jpeg", "png", "16UC1; compressedDepth"]))
+def test_arbitrary_compressed_bytes_give_a_size_or_one_catviz_error(data, fmt):
+    msg = _Msg(format=fmt, data=np.frombuffer(data, np.uint8))
+    try:
+        w, h = check_image_size(msg, "/t", 1_000_000)
+    except CatvizError as exc:
+        assert str(exc).startswith("/t: ") and "\n" not in str(exc)
+    else:
+        assert 0 < w * h <= 1_000_000
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(-(2**31), 2**31), st.integers(-(2**31), 2**31))
+def test_raw_image_fields_are_checked_whatever_they_say(width, height):
+    msg = _Msg(width=width, height=height, encoding="rgb8", data=b"")
+    assert declared_size(msg, "/t") == (width, height)
+    if width > 0 and height > 0 and width * height <= 10**6:
+        assert check_image_size(msg, "/t", 10**6) == (width, height)
+    else:
+        with pytest.raises(CatvizError, match=r"^/t: (empty image|image too large)"):
+            check_image_size(msg, "/t", 10**6)

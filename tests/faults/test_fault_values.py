@@ -1,0 +1,146 @@
+"""Fault injection: non-finite poses, zero quaternions, bad extrinsics and intrinsics.
+
+Written with the real bag writer, then read by the real reader. The documented outcomes
+(docs/faults.md): a pose or transform with NaN/inf or a zero quaternion is left out with
+a note (frames at its time get no pose and are not counted as synced); a non-unit
+quaternion is normalised with a note; NaN/inf intrinsics are a one-line error that
+names ``--intrinsics``, which replaces them; a distortion vector OpenCV cannot use is
+dropped with a note; a 0 x 0 CameraInfo takes the images' size.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from catviz.config import ReplayConfig
+from catviz.errors import CatvizError
+from catviz.io.flatworld import START_NS, FlatWorld
+from catviz.io.sync import FrameSource
+from catviz.io.writer import BagWriter
+from catviz.profiles import get_profile
+
+S = 1_000_000_000
+CAM = "camera_color_optical_frame"
+N_FRAMES = 10
+
+
+def write_bag(path: Path, *, bad_odom: dict[int, str] | None = None, K=None, D=None,
+              info_size=(64, 48), bad_extrinsic: bool = False, q_scale: float = 1.0) -> None:
+    """10 colour + depth frames at 10 Hz, odometry at 20 Hz. ``bad_odom``: odometry
+    sample index -> "nan" | "inf" | "zero_q" (that sample is corrupted)."""
+    w = FlatWorld(width=64, height=48)
+    bad_odom = bad_odom or {}
+    with BagWriter(path, "mcap") as bag:
+        bag.write("/camera/color/camera_info", START_NS, bag.camera_info(
+            START_NS, CAM, w.K if K is None else np.asarray(K, float), *info_size, D=D))
+        T_bc = w.T_base_cam.copy()
+        if bad_extrinsic:
+            T_bc[0, 3] = np.nan
+        bag.write("/tf_static", START_NS, bag.tf([(START_NS, "base_link", CAM, T_bc)]))
+        for i, t_s in enumerate(np.arange(0, 1.2, 0.05)):
+            t = START_NS + int(t_s * S)
+            msg = bag.odometry(t, "odom", "base_link", w.T_odom_base(t_s))
+            pose = msg.pose.pose
+            q = pose.orientation
+            pose = dataclasses.replace(pose, orientation=dataclasses.replace(
+                q, x=q.x * q_scale, y=q.y * q_scale, z=q.z * q_scale, w=q.w * q_scale))
+            kind = bad_odom.get(i)
+            if kind in ("nan", "inf"):
+                pose = dataclasses.replace(pose, position=dataclasses.replace(
+                    pose.position, x=float(kind)))
+            elif kind == "zero_q":
+                pose = dataclasses.replace(pose, orientation=dataclasses.replace(
+                    pose.orientation, x=0.0, y=0.0, z=0.0, w=0.0))
+            msg = dataclasses.replace(msg, pose=dataclasses.replace(msg.pose, pose=pose))
+            bag.write("/odom", t, msg)
+        for i in range(N_FRAMES):
+            t = START_NS + int(i * 0.1 * S)
+            bag.write("/camera/color/image_raw", t,
+                      bag.image(t, CAM, np.full((48, 64, 3), 100, np.uint8), "rgb8"))
+            bag.write("/camera/depth/image_raw", t,
+                      bag.image(t, CAM, np.full((48, 64), 2.0, np.float32), "32FC1"))
+
+
+def read(path: Path, **config):
+    src = FrameSource(path, ReplayConfig(**config), get_profile("wheeled"))
+    return list(src), src.stats
+
+
+def test_clean_bag_is_fully_synced(tmp_path):
+    write_bag(tmp_path / "ok.mcap")
+    frames, stats = read(tmp_path / "ok.mcap")
+    assert len(frames) == N_FRAMES and stats.frames_synced == N_FRAMES
+    assert not any("left out" in n or "normalised" in n for n in stats.notes)
+
+
+@pytest.mark.parametrize("kind", ["nan", "inf", "zero_q"])
+def test_bad_pose_samples_are_left_out_and_their_frames_not_synced(tmp_path, kind):
+    # odometry samples 8..23 corrupted: frames from t = 0.4 s on have no pose around them
+    write_bag(tmp_path / "b.mcap", bad_odom=dict.fromkeys(range(8, 24), kind))
+    frames, stats = read(tmp_path / "b.mcap")
+    assert len(frames) == N_FRAMES  # shown, with the reason
+    assert stats.frames_synced < N_FRAMES
+    unposed = [f for f in frames if f.T_world_base is None]
+    assert unposed and all("no pose" in dict(f.warnings) for f in unposed)
+    for f in frames:
+        if f.T_world_base is not None:
+            assert np.isfinite(f.T_world_base).all()
+    note = next(n for n in stats.notes if "left out" in n)
+    want = "zero quaternion" if kind == "zero_q" else "NaN/inf"
+    assert "16 pose/transform samples left out" in note and want in note
+
+
+def test_non_unit_quaternions_are_normalised_with_a_note(tmp_path):
+    write_bag(tmp_path / "b.mcap", q_scale=1.5)
+    frames, stats = read(tmp_path / "b.mcap")
+    assert stats.frames_synced == N_FRAMES
+    R = frames[3].T_world_base[:3, :3]
+    assert np.allclose(R @ R.T, np.eye(3), atol=1e-9)
+    assert any("not unit quaternions" in n and "1.5" in n for n in stats.notes)
+
+
+def test_a_nan_camera_extrinsic_is_left_out_and_the_profile_mount_used(tmp_path):
+    write_bag(tmp_path / "b.mcap", bad_extrinsic=True)
+    frames, stats = read(tmp_path / "b.mcap")
+    assert len(frames) == N_FRAMES
+    assert all(f.T_base_cam is None or np.isfinite(f.T_base_cam).all() for f in frames)
+    assert any("transform base_link->" in n for n in stats.notes)
+
+
+def test_nan_intrinsics_are_one_line_naming_the_flag_that_replaces_them(tmp_path):
+    K = FlatWorld(width=64, height=48).K.copy()
+    K[0, 2] = np.nan
+    write_bag(tmp_path / "b.mcap", K=K)
+    with pytest.raises(CatvizError, match="K has NaN/inf values; pass --intrinsics"):
+        read(tmp_path / "b.mcap")
+    frames, _ = read(tmp_path / "b.mcap", intrinsics="50,50,32,24")
+    assert len(frames) == N_FRAMES and frames[0].camera.K[0, 2] == 32
+    proc = subprocess.run([sys.executable, "-m", "catviz.cli", "replay", "b.mcap", "--save",
+                           "o.rrd"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "--intrinsics" in proc.stderr
+
+
+@pytest.mark.parametrize("n", [3, 6])
+def test_a_distortion_vector_opencv_cannot_use_is_dropped_with_a_note(tmp_path, n):
+    write_bag(tmp_path / "b.mcap", D=np.full(n, 0.01))
+    frames, stats = read(tmp_path / "b.mcap")
+    assert len(frames) == N_FRAMES and stats.frames_synced == N_FRAMES
+    assert not frames[0].camera.has_distortion
+    assert any(f"distortion vector has {n} values" in note for note in stats.notes)
+
+
+def test_a_zero_size_camera_info_takes_the_images_size(tmp_path):
+    write_bag(tmp_path / "b.mcap", info_size=(0, 0))
+    frames, stats = read(tmp_path / "b.mcap")
+    assert len(frames) == N_FRAMES
+    cam = frames[0].camera
+    assert (cam.width, cam.height) == (64, 48)
+    assert np.allclose(cam.K, FlatWorld(width=64, height=48).K)
+    assert any("gives no image size" in n for n in stats.notes)
