@@ -19,6 +19,7 @@ are an error, so a typo does not silently fall back to a default.
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -102,6 +103,70 @@ class ReplayConfig:
     intrinsics: str | None = None  # "fx,fy,cx,cy" when the bag has no CameraInfo
 
 
+# section.key -> (low, high, low is exclusive) for the numbers; every float must also be
+# finite. None: unbounded on that side.
+RANGES: dict[str, tuple[float | None, float | None, bool]] = {
+    "sync.depth_tolerance_s": (0.0, None, False),
+    "sync.pose_max_gap_s": (0.0, None, True),
+    "sync.max_image_pixels": (1, None, False),
+    "trajectory.horizon_s": (0.0, None, True),
+    "trajectory.horizon_m": (0.0, None, True),
+    "trajectory.footprint_width_m": (0.0, None, True),
+    "trajectory.safety_buffer_m": (0.0, None, False),
+    "trajectory.occlusion_tolerance_m": (0.0, None, False),
+    "trajectory.occlusion_tolerance_rel": (0.0, None, False),
+    "trajectory.near_m": (0.0, None, False),
+    "trajectory.past_s": (0.0, None, False),
+    "viz.depth_max_m": (0.0, None, True),
+    "viz.jpeg_quality": (1, 100, False),
+    "viz.points_stride": (1, None, False),
+}
+_TYPES = {"str": str, "int": int, "float": float, "bool": bool}
+
+
+def config_problems(obj: Any, where: str = "") -> list[str]:
+    """Every value of ``obj`` (a config dataclass) of the wrong type, not finite, or out
+    of :data:`RANGES`, as ``section.key: what is wrong`` lines (empty when all is well)."""
+    problems: list[str] = []
+    for f in dataclasses.fields(obj):
+        name = f"{where}.{f.name}" if where else f.name
+        value = getattr(obj, f.name)
+        if dataclasses.is_dataclass(value):
+            problems.extend(config_problems(value, name))
+            continue
+        allowed = [t.strip() for t in str(f.type).split("|")]
+        if value is None:
+            if "None" not in allowed:
+                problems.append(f"{name}: must be set")
+            continue
+        kinds = [_TYPES[t] for t in allowed if t in _TYPES]
+        ok = any(isinstance(value, k) and not (k is not bool and isinstance(value, bool))
+                 for k in kinds) or (float in kinds and isinstance(value, int)
+                                     and not isinstance(value, bool))
+        if not ok:
+            shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
+            problems.append(f"{name}: {shown} is not {' or '.join(allowed)}")
+            continue
+        if isinstance(value, float) and not math.isfinite(value):
+            problems.append(f"{name}: {value} is not finite")
+            continue
+        if name in RANGES and not isinstance(value, bool):
+            low, high, exclusive = RANGES[name]
+            if low is not None and (value <= low if exclusive else value < low):
+                problems.append(f"{name}: {value} must be {'>' if exclusive else '>='} {low}")
+            elif high is not None and value > high:
+                problems.append(f"{name}: {value} must be <= {high}")
+    return problems
+
+
+def validate_config(config: ReplayConfig, where: str = "config") -> ReplayConfig:
+    """``config``, or one CatvizError listing every problem (:func:`config_problems`)."""
+    problems = config_problems(config)
+    if problems:
+        raise CatvizError(f"{where}: {len(problems)} invalid value(s): {'; '.join(problems)}")
+    return config
+
+
 def _apply(obj: Any, table: dict[str, Any], where: str) -> None:
     names = {f.name: f for f in dataclasses.fields(obj)}
     for key, value in table.items():
@@ -131,4 +196,5 @@ def load_config(path: Path | None) -> ReplayConfig:
     config = ReplayConfig()
     if path is not None:
         _apply(config, read_toml(path, "config file"), str(path))
+        validate_config(config, str(path))
     return config

@@ -11,6 +11,7 @@ images is ever held in memory, whatever the length of the bag.
 from __future__ import annotations
 
 import json
+import math
 from collections import Counter, deque
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -20,7 +21,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from catviz.config import ReplayConfig
+from catviz.config import ReplayConfig, validate_config
 from catviz.errors import CatvizError
 from catviz.io.bag import NS_PER_S, iter_messages, open_bag
 from catviz.io.discovery import COMPRESSED_TYPES, POSE_SOURCE_TF, StreamChoice, discover_streams
@@ -255,6 +256,10 @@ class FrameSource:
         already (it is the costly first pass, independent of the profile)."""
         if every < 1:
             raise CatvizError(f"--every {every}: must be 1 or more")
+        validate_config(config)  # flags and files alike, before the bag is opened
+        for flag, v in (("--start", start_s), ("--end", end_s)):
+            if v is not None and not math.isfinite(v):
+                raise CatvizError(f"{flag} {v}: must be a finite number of seconds")
         if start_s is not None and end_s is not None and end_s <= start_s:
             raise CatvizError(f"--end {end_s} must be after --start {start_s}")
         self.path = Path(path)
@@ -422,6 +427,8 @@ class FrameSource:
         tol = int(self.config.sync.depth_tolerance_s * NS_PER_S)
         last_rgb = -1
         shown = 0
+        guards = {t: StampGuard() for t in (choice.rgb, *aux)}
+        dropped: Counter[str] = Counter()
         with open_bag(self.path) as reader:
             conns = [c for c in reader.connections if c.topic in (choice.rgb, *aux)]
             stream = iter_messages(reader, conns, self.path, self.start_ns, self.stop_ns)
@@ -429,6 +436,17 @@ class FrameSource:
                 if conn.topic == choice.rgb:
                     stats.frames_read += 1
                     stamp = _stamp_or_log(msg, log_ns)
+                    jumps = guards[conn.topic].jumps
+                    if not guards[conn.topic].accept(stamp, log_ns):
+                        stats.skipped["timestamp far from its log time"] += 1
+                        self.skip_log.append(
+                            f"skipped frame stamped t={stamp / NS_PER_S:.3f} s, logged at "
+                            f"{log_ns / NS_PER_S:.3f} s: a stamp {MAX_STAMP_JUMP_S:.0f}+ s away "
+                            "from the stream's clock"
+                        )
+                        continue
+                    if guards[conn.topic].jumps != jumps:
+                        last_rgb = -1  # a new clock: "in order" starts again
                     if stamp <= last_rgb:
                         stats.skipped["timestamp out of order"] += 1
                         self.skip_log.append(
@@ -443,6 +461,9 @@ class FrameSource:
                     pending.append((stamp, msg))
                 else:
                     stamp = _stamp_or_log(msg, log_ns)
+                    if not guards[conn.topic].accept(stamp, log_ns):
+                        dropped[conn.topic] += 1
+                        continue
                     buffers[conn.topic].append((stamp, msg))
                     latest[conn.topic] = max(latest[conn.topic], stamp)
                 while pending and _ready(pending[0][0], latest, tol, log_ns):
@@ -461,6 +482,13 @@ class FrameSource:
                 if frame is not None:
                     shown += 1
                     yield frame
+        for topic, n in sorted(dropped.items()):
+            stats.notes.append(f"{topic}: {n} messages stamped {MAX_STAMP_JUMP_S:.0f}+ s away "
+                               "from the stream's clock were dropped")
+        for topic, g in guards.items():
+            if g.jumps:
+                stats.notes.append(f"{topic}: the stamps' clock jumped {g.jumps} time(s) "
+                                   "(stamp - log time changed for good); followed it")
 
     def _finish(self, n: int, stamp: int, msg: object, buffers: dict[str, deque]) -> Frame | None:
         """Assemble one frame, or count it as skipped when its colour image is unusable."""
@@ -477,6 +505,44 @@ class FrameSource:
         for kind in kinds:
             self.stats.warnings[kind] += 1
         return frame
+
+
+MAX_STAMP_JUMP_S = 60.0  # a stamp this far off its stream's (stamp - log time) is bad
+CLOCK_JUMP_CONFIRM = 5  # ... unless this many in a row agree: then the clock jumped
+
+
+@dataclass
+class StampGuard:
+    """Keeps one wrongly stamped message from derailing a stream.
+
+    Header stamps and log times may differ by any constant (sim time, a clock set wrong at
+    recording), so each message is judged by its offset = stamp - log time against the
+    stream's: the median offset of its last accepted messages. One image stamped five
+    years ahead is then one bad message, not a stamp every later frame is "before". When
+    ``CLOCK_JUMP_CONFIRM`` rejected messages in a row agree with each other, the clock
+    really changed: the guard follows it (counted in ``jumps``).
+    """
+
+    recent: deque = field(default_factory=lambda: deque(maxlen=5))
+    rejected: list[int] = field(default_factory=list)
+    jumps: int = 0
+
+    def accept(self, stamp_ns: int, log_ns: int) -> bool:
+        offset = stamp_ns - log_ns
+        limit = MAX_STAMP_JUMP_S * NS_PER_S
+        if not self.recent or abs(offset - float(np.median(self.recent))) <= limit:
+            self.recent.append(offset)
+            self.rejected.clear()
+            return True
+        self.rejected.append(offset)
+        if len(self.rejected) >= CLOCK_JUMP_CONFIRM and \
+                max(self.rejected) - min(self.rejected) <= limit:
+            self.recent.clear()
+            self.recent.extend(self.rejected)
+            self.rejected.clear()
+            self.jumps += 1
+            return True
+        return False
 
 
 NON_UNIT_QUATERNION = 1e-3  # |q| further from 1 than this gets a note (it is normalised)

@@ -144,3 +144,87 @@ def test_a_zero_size_camera_info_takes_the_images_size(tmp_path):
     assert (cam.width, cam.height) == (64, 48)
     assert np.allclose(cam.K, FlatWorld(width=64, height=48).K)
     assert any("gives no image size" in n for n in stats.notes)
+
+
+def write_stamped(path: Path, stamps_s: list[float]) -> None:
+    """Colour + depth frames logged 0.1 s apart, header-stamped ``stamps_s``."""
+    w = FlatWorld(width=64, height=48)
+    with BagWriter(path, "mcap") as bag:
+        bag.write("/camera/color/camera_info", START_NS,
+                  bag.camera_info(START_NS, CAM, w.K, 64, 48))
+        bag.write("/tf_static", START_NS, bag.tf([(START_NS, "base_link", CAM, w.T_base_cam)]))
+        for t_s in np.arange(0, 0.1 * len(stamps_s) + 1, 0.05):
+            t = START_NS + int(t_s * S)
+            bag.write("/odom", t, bag.odometry(t, "odom", "base_link", w.T_odom_base(t_s)))
+        for i, stamp_s in enumerate(stamps_s):
+            log_t, t = START_NS + int(i * 0.1 * S), START_NS + int(stamp_s * S)
+            bag.write("/camera/color/image_raw", log_t,
+                      bag.image(t, CAM, np.full((48, 64, 3), 100, np.uint8), "rgb8"))
+            bag.write("/camera/depth/image_raw", log_t,
+                      bag.image(t, CAM, np.full((48, 64), 2.0, np.float32), "32FC1"))
+
+
+FIVE_YEARS_S = 5 * 365 * 86400.0
+
+
+def test_one_image_stamped_five_years_ahead_is_one_bad_frame(tmp_path):
+    stamps = [0.1 * i for i in range(N_FRAMES)]
+    stamps[3] += FIVE_YEARS_S
+    write_stamped(tmp_path / "b.mcap", stamps)
+    frames, stats = read(tmp_path / "b.mcap")
+    assert len(frames) == N_FRAMES - 1
+    assert stats.skipped == {"timestamp far from its log time": 1}
+    # the bad depth at the same log time is dropped too, and every other frame has depth
+    assert all(f.has_depth for f in frames)
+    assert any("were dropped" in n for n in stats.notes)
+
+
+def test_a_clock_that_really_jumps_is_followed(tmp_path):
+    stamps = [0.1 * i for i in range(4)] + [1000.0 + 0.1 * i for i in range(12)]
+    write_stamped(tmp_path / "b.mcap", stamps)
+    frames, stats = read(tmp_path / "b.mcap")
+    # the new clock's first 4 frames are held as suspect; the 5th confirms it
+    assert len(frames) == 12
+    assert stats.skipped == {"timestamp far from its log time": 4}
+    assert any("clock jumped" in n for n in stats.notes)
+    assert "timestamp out of order" not in stats.skipped
+
+
+# ----------------------------------------------------------------------------- config
+
+def test_config_values_are_type_finiteness_and_range_checked_all_at_once(tmp_path):
+    from catviz.config import load_config
+
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text('[trajectory]\nhorizon_s = "abc"\nhorizon_m = nan\n'
+                   '[sync]\ndepth_tolerance_s = -0.1\n[viz]\npoints_stride = 0\n'
+                   'jpeg_quality = 101\npoints = 1\n')
+    with pytest.raises(CatvizError) as err:
+        load_config(cfg)
+    msg = str(err.value)
+    assert "\n" not in msg and "6 invalid value(s)" in msg
+    for part in ("trajectory.horizon_s: 'abc' is not float or None",
+                 "trajectory.horizon_m: nan is not finite",
+                 "sync.depth_tolerance_s: -0.1 must be >= 0.0",
+                 "viz.points_stride: 0 must be >= 1", "viz.jpeg_quality: 101 must be <= 100",
+                 "viz.points: 1 is not bool"):
+        assert part in msg, part
+    # an integer where a float is expected is fine
+    cfg.write_text("[trajectory]\nhorizon_s = 4\n")
+    assert load_config(cfg).trajectory.horizon_s == 4
+
+
+def test_flags_are_checked_like_the_file(tmp_path):
+    write_bag(tmp_path / "b.mcap")
+    cases = [(["--depth-tolerance", "-1"], "sync.depth_tolerance_s: -1.0 must be >= 0.0"),
+             (["--horizon-s", "nan"], "trajectory.horizon_s: nan is not finite"),
+             (["--horizon-m", "0"], "trajectory.horizon_m: 0.0 must be > 0.0"),
+             (["--every", "0"], "--every"),
+             (["--start", "inf"], "--start inf: must be a finite number")]
+    for flags, needle in cases:
+        proc = subprocess.run([sys.executable, "-m", "catviz.cli", "replay", "b.mcap",
+                               "--save", "o.rrd", *flags], cwd=tmp_path, capture_output=True,
+                              text=True, timeout=120)
+        assert proc.returncode == 2 and "Traceback" not in proc.stderr, (flags, proc.stderr)
+        assert needle in proc.stderr, (flags, proc.stderr)
+    assert not (tmp_path / "o.rrd").exists()
