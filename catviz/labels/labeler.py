@@ -34,7 +34,7 @@ from catviz.labels.backends import LabelBackend, LabelInput
 from catviz.labels.health import Health, HealthThresholds, assess, mask_iou
 from catviz.labels.propagate import propagate, to_gray
 from catviz.labels.seeds import SeedParams, Seeds, make_seeds
-from catviz.labels.storage import LabelRecord, LabelStore, stamp_name
+from catviz.labels.storage import LabelRecord, LabelStore, folder_lock, stamp_name
 from catviz.pipeline import Pipeline
 from catviz.profiles import RobotProfile
 
@@ -104,7 +104,31 @@ def label_recording(
     N-th colour image. ``redo``: recompute stored machine-made frames (never human ones).
     ``progress(done, total)`` is called after each frame (total may be None).
     ``frame_hook`` may replace a frame before labelling (tests inject failures with it).
+    The folder is locked for the whole run (:func:`catviz.labels.storage.folder_lock`).
     """
+    if Path(out).exists() and not Path(out).is_dir():
+        raise CatvizError(f"{out}: exists and is not a folder; pick another --out")
+    with folder_lock(out, "catviz label"):
+        return _label_recording(recording, out, backend, config, profile, thresholds,
+                                seed_params, start_s, end_s, every, redo, progress,
+                                frame_hook)
+
+
+def _label_recording(
+    recording: Path,
+    out: Path,
+    backend: LabelBackend,
+    config: ReplayConfig | None,
+    profile: RobotProfile | None,
+    thresholds: HealthThresholds | None,
+    seed_params: SeedParams | None,
+    start_s: float | None,
+    end_s: float | None,
+    every: int,
+    redo: bool,
+    progress: Callable[[int, int | None], None] | None,
+    frame_hook: Callable[[Frame], Frame] | None,
+) -> LabelSummary:
     from catviz.profiles import get_profile
 
     config = config or ReplayConfig()

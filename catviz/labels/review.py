@@ -42,11 +42,13 @@ from catviz.labels.storage import (
     INDEX,
     LabelStore,
     encode_png,
+    folder_lock,
     load_manifest,
     read_index,
     read_mask,
     stamp_name,
 )
+from catviz.paths import require_regular_file
 from catviz.profiles import get_profile
 
 REVIEW_MANIFEST = "review.json"
@@ -80,6 +82,13 @@ def export_review(labels_dir: Path, out: Path, recording: Path | None = None) ->
     the recording path stored in ``labels.json`` (for a moved bag).
     """
     labels_dir, out = Path(labels_dir), Path(out)
+    if not labels_dir.is_dir():
+        raise CatvizError(f"{labels_dir}: not a labels folder (made by `catviz label`)")
+    with folder_lock(labels_dir, "catviz review export"):
+        return _export(labels_dir, out, recording)
+
+
+def _export(labels_dir: Path, out: Path, recording: Path | None) -> ExportSummary:
     manifest = load_manifest(labels_dir)
     records = read_index(labels_dir)
     flagged = {s: r for s, r in records.items() if r.flagged and r.provenance != "human"}
@@ -148,16 +157,45 @@ def read_edited_mask(path: Path, width: int, height: int) -> np.ndarray:
     return img == 255
 
 
+def _edit_path(review_dir: Path, entry: dict, mpath: Path) -> Path:
+    """The ``edit.png`` of one review.json entry: only ever a file inside ``review_dir``
+    (a ``folder`` of ``../x`` or ``/abs`` would import masks from anywhere)."""
+    folder = entry.get("folder")
+    if not isinstance(folder, str) or not folder or Path(folder).is_absolute():
+        raise CatvizError(f"{mpath}: frame folder {folder!r} must be a relative name "
+                          "inside the review folder")
+    path = review_dir / folder / EDIT
+    root = review_dir.resolve()
+    if root not in path.resolve().parents:
+        raise CatvizError(f"{mpath}: frame folder {folder!r} points outside {review_dir}")
+    return path
+
+
 def import_review(review_dir: Path, into: Path) -> ImportSummary:
-    """Merge the edited masks of ``review_dir`` into the labels folder ``into``."""
+    """Merge the edited masks of ``review_dir`` into the labels folder ``into`` (locked
+    while it runs, see :func:`catviz.labels.storage.folder_lock`)."""
     review_dir, into = Path(review_dir), Path(into)
     mpath = review_dir / REVIEW_MANIFEST
-    if not mpath.is_file():
+    if not mpath.exists():
         raise CatvizError(f"{review_dir}: no {REVIEW_MANIFEST}; export with `catviz review "
                           "export LABELS --out DIR` first")
-    review = json.loads(mpath.read_text())
+    require_regular_file(mpath, "review manifest")
+    try:
+        review = json.loads(mpath.read_text())
+        frames = list(review.get("frames", []))
+        for e in frames:
+            int(e["stamp_ns"]), int(e["frame"]), int(e["width"]), int(e["height"])
+    except (ValueError, UnicodeDecodeError, AttributeError, TypeError, KeyError) as exc:
+        raise CatvizError(f"{mpath}: not a review manifest ({type(exc).__name__}: {exc}); "
+                          "export again with `catviz review export`") from None
     if not (into / INDEX).is_file():
         raise CatvizError(f"{into}: no {INDEX}; --into must be the labels folder exported from")
+    with folder_lock(into, "catviz review import"):
+        return _import(review_dir, into, review, frames, mpath)
+
+
+def _import(review_dir: Path, into: Path, review: dict, frames: list[dict], mpath: Path
+            ) -> ImportSummary:
     manifest = load_manifest(into)
     if manifest.get("recording") != review.get("recording"):
         raise CatvizError(f"{review_dir} was exported from labels of {review.get('recording')!r}, "
@@ -166,8 +204,8 @@ def import_review(review_dir: Path, into: Path) -> ImportSummary:
     # Validate everything before writing anything: all or nothing.
     accepted: list[tuple[dict, np.ndarray, Path]] = []
     unreviewed = already = 0
-    for e in review.get("frames", []):
-        path = review_dir / e["folder"] / EDIT
+    for e in frames:
+        path = _edit_path(review_dir, e, mpath)
         rec = store.records.get(int(e["stamp_ns"]))
         if rec is None:
             raise CatvizError(f"{path}: frame {e['frame']} ({e['stamp_ns']}) is not in "

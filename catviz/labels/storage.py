@@ -25,12 +25,20 @@ stamp, in time order) by temp + rename.
 Resume: a rerun skips every frame that already has a record whose PNG exists, and a frame
 with a human mask is never relabelled, even with ``redo``: its human mask becomes the
 state that propagation continues from.
+
+One writer at a time: ``catviz label``, ``review import`` and ``review export`` hold
+:func:`folder_lock` on the labels folder (an ``flock`` on ``.catviz.lock``, released by
+the kernel when the process ends, however it ends), so a second one fails at once with a
+message naming the first, instead of two runs interleaving their index lines.
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import os
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -130,6 +138,35 @@ def read_index(folder: Path) -> dict[int, LabelRecord]:
             raise CatvizError(f"{path}:{n + 1}: not a label record ({exc})") from None
         out[rec.stamp_ns] = rec
     return out
+
+
+LOCK_FILE = ".catviz.lock"
+
+
+@contextlib.contextmanager
+def folder_lock(folder: Path, what: str) -> Iterator[None]:
+    """Hold the labels folder ``folder`` (created if needed) for ``what`` (e.g. "catviz
+    label"); a CatvizError naming the holder when another process has it."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / LOCK_FILE, "a+") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            holder = f.read().strip() or "another process"
+            raise CatvizError(f"{folder}: in use by {holder}; wait for it to finish (two "
+                              "writers would interleave the labels)") from None
+        f.seek(0)
+        f.truncate()
+        f.write(f"{what} (pid {os.getpid()})")
+        f.flush()
+        try:
+            yield
+        finally:
+            f.seek(0)
+            f.truncate()
+            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 class LabelStore:
