@@ -6,6 +6,8 @@ one line and exit code 2; nothing else is caught, so bugs keep their traceback.
 
 from __future__ import annotations
 
+import errno
+import os
 import signal
 import sys
 from pathlib import Path
@@ -334,10 +336,18 @@ def _register_subcommands() -> None:
 _register_subcommands()
 
 
+# errno values of a write that cannot succeed where it is: a user error, not a crash
+WRITE_FAULTS = frozenset({errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS, errno.EACCES,
+                          errno.EPERM})
+
+
 def main() -> None:
     """Console entry point: user errors are one line and exit code 2."""
     # SIGTERM unwinds like Ctrl-C, so that viewers and servers catviz started are stopped.
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    # Rerun's own log lines would repeat what catviz reports as its one error line (a
+    # sink that stopped, a viewer gone); RUST_LOG=warn brings them back.
+    os.environ.setdefault("RUST_LOG", "off")
     try:
         app(standalone_mode=False)
     except CatvizError as exc:
@@ -348,6 +358,16 @@ def main() -> None:
     except typer.Abort:
         err_console.print("aborted")
         sys.exit(130)
+    except OSError as exc:
+        if exc.errno not in WRITE_FAULTS:
+            raise
+        # Files are written through temporary files + rename, so the earlier state is
+        # still in place; say which file could not be written and why.
+        where = f"{exc.filename}: " if exc.filename else ""
+        err_console.print(f"[red]error:[/] {where}cannot write ({exc.strerror}); free some "
+                          "space or choose another output folder", highlight=False,
+                          soft_wrap=True)
+        sys.exit(EXIT_USER_ERROR)
     except Exception as exc:
         import click
 

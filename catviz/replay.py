@@ -128,6 +128,20 @@ def _check_listening(url: str) -> None:
         ) from None
 
 
+def flush(rec: rr.RecordingStream, sink: Sink) -> None:
+    """Wait (at most ``FLUSH_TIMEOUT_S``) until the sink has everything logged so far; a
+    sink that stopped accepting data (a full disk, a file over its size limit, a viewer
+    that went away) is one CatvizError instead of a traceback or a hang."""
+    try:
+        rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+    except RuntimeError as exc:
+        where = f"--save {sink.target}" if sink.kind == "save" else f"the {sink.kind} sink"
+        hint = "is the disk full or the file too large for it?" if sink.kind == "save" \
+            else "did the viewer close?"
+        raise CatvizError(f"{where}: writing stopped ({str(exc).splitlines()[0]}); "
+                          f"{hint}") from None
+
+
 def open_stream(sink: Sink, name: str, blueprint) -> tuple[rr.RecordingStream, Path | None,
                                                            subprocess.Popen | None]:
     """A recording stream connected to the sink; for "save", a temp file to rename at the end."""
@@ -350,12 +364,12 @@ def run_replay(
                 if frame.index % FLUSH_EVERY_FRAMES == FLUSH_EVERY_FRAMES - 1:
                     if columns is not None:
                         columns.send(rec)
-                    rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+                    flush(rec, sink)
                 fps = (frame.index + 1) / max(time.perf_counter() - t0, 1e-9)
                 bar.update(task, completed=frame.index + 1, rate=f"{fps:.0f} frames/s")
         if columns is not None:
             columns.send(rec)
-        rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+        flush(rec, sink)
         rec.disconnect()
         stats = source.stats
         if stats.frames_shown == 0:

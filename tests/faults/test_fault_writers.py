@@ -1,0 +1,91 @@
+"""Fault injection: the disk fills up (a file size limit) while catviz writes.
+
+``RLIMIT_FSIZE`` in the child process makes every write past N bytes fail (EFBIG), as a
+full disk does (ENOSPC), without root or a special file system. Outcomes (docs/faults.md):
+exit 2 within seconds with one line, no ``.partial``/temporary file left behind, earlier
+outputs untouched, and a label run resumes to the same result once there is room.
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from catviz.io.flatworld import FlatWorld, write_flat_bag
+from catviz.labels.storage import read_index
+
+TIMEOUT_S = 120
+
+
+def catviz_limited(limit_bytes: int | None, *args: str, cwd: Path
+                   ) -> tuple[subprocess.CompletedProcess, float]:
+    def limit() -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG instead of being killed
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "catviz.cli", *args], cwd=cwd,
+                          preexec_fn=None if limit_bytes is None else limit,
+                          capture_output=True, text=True, timeout=TIMEOUT_S,
+                          env={**os.environ, "COLUMNS": "200"})
+    return proc, time.perf_counter() - t0
+
+
+def one_line(proc: subprocess.CompletedProcess) -> str:
+    assert proc.returncode == 2, (proc.returncode, proc.stderr)
+    assert "Traceback" not in proc.stderr
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, proc.stderr
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("b") / "run.bag"
+    write_flat_bag(path, "ros1", n_frames=40, world=FlatWorld(width=160, height=120))
+    return path
+
+
+def test_replay_save_on_a_full_disk_ends_in_one_line_and_leaves_nothing(bag, tmp_path):
+    (tmp_path / "run.rrd").write_bytes(b"an earlier recording")
+    proc, seconds = catviz_limited(50_000, "replay", str(bag), "--save", "run.rrd", "-q",
+                                   cwd=tmp_path)
+    line = one_line(proc)
+    assert "--save run.rrd: writing stopped" in line and "disk full" in line
+    assert seconds < 60
+    assert (tmp_path / "run.rrd").read_bytes() == b"an earlier recording"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.rrd"]
+
+
+def test_label_on_a_full_disk_stops_cleanly_and_resumes_to_the_same_labels(bag, tmp_path):
+    full = tmp_path / "full"
+    proc, _ = catviz_limited(3_000, "label", str(bag), "--out", str(full), cwd=tmp_path)
+    assert "cannot write (File too large)" in one_line(proc)
+    assert not list(full.rglob("*.tmp"))  # temporary files of atomic writes are gone
+    proc, _ = catviz_limited(None, "label", str(bag), "--out", str(full), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    clean = tmp_path / "clean"
+    proc, _ = catviz_limited(None, "label", str(bag), "--out", str(clean), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    a, b = read_index(full), read_index(clean)
+    assert a.keys() == b.keys() and len(a) > 0
+    for stamp in a:
+        assert (full / a[stamp].mask).read_bytes() == (clean / b[stamp].mask).read_bytes()
+
+
+def test_files_written_atomically_get_the_usual_permissions(tmp_path):
+    from catviz.atomic import atomic_write_text
+
+    old = os.umask(0o022)
+    try:
+        atomic_write_text(tmp_path / "x.json", "{}")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "x.json").stat().st_mode & 0o777 == 0o644
