@@ -86,8 +86,8 @@ def test_review_manifest_folders_must_stay_inside_the_review_folder(labelled, tm
     manifest["frames"][0]["folder"] = folder
     (review / "review.json").write_text(json.dumps(manifest))
     before = folder_hash(labels)
-    with pytest.raises(CatvizError, match="frame folder .* (must be a relative name|points "
-                                          "outside)"):
+    with pytest.raises(CatvizError, match=r"frame folder .* (must be a relative name|points "
+                                          r"outside)"):
         import_review(review, labels)
     assert folder_hash(labels) == before
     assert all(r.provenance != "human" for r in read_index(labels).values())
