@@ -19,7 +19,9 @@ unknown format, missing/unexpected/mis-shaped tensors, inconsistent profiles.
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -124,6 +126,34 @@ def save_pretrained(path: str | Path, model: CATModel, encoder_config: EncoderCo
     return out
 
 
+MAX_DIM = 16_384  # the largest width, size or count a checkpoint config may ask for
+
+
+def size_problems(config: object) -> list[str]:
+    """Every int (and int in a tuple) of a config dataclass outside [1, MAX_DIM], every
+    float not finite, every float that must be a probability (profile vectors, EMA) outside
+    [0, 1]: what would otherwise allocate terabytes or NaN before any check."""
+    problems = []
+    name = type(config).__name__
+    for f in dataclasses.fields(config):  # type: ignore[arg-type]
+        value = getattr(config, f.name)
+        values = value if isinstance(value, tuple) else (value,)
+        flat = [v for x in values for v in (x if isinstance(x, tuple) else (x,))]
+        for v in flat:
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                continue
+            if isinstance(v, int) and not 1 <= v <= MAX_DIM:
+                problems.append(f"{name}.{f.name} = {v} (must be 1..{MAX_DIM})")
+                break
+            if isinstance(v, float) and not math.isfinite(v):
+                problems.append(f"{name}.{f.name} = {v} (must be finite)")
+                break
+            if f.name in ("profile_vectors", "ema_momentum") and not 0.0 <= v <= 1.0:
+                problems.append(f"{name}.{f.name} has {v} (must be in [0, 1])")
+                break
+    return problems
+
+
 def _refuse_pickles(p: Path) -> None:
     if p.is_file() and p.suffix.lower() in PICKLE_SUFFIXES:
         raise CatvizError(f"{p}: pickle checkpoints are never loaded (they can run code); "
@@ -169,8 +199,11 @@ def from_pretrained(path: str | Path, map_location: str | torch.device = "cpu") 
         seg_cfg = SegmenterConfig(**meta["segmenter"])
         class_names = tuple(meta["class_names"])
         profiles = meta["profiles"]
-    except (KeyError, TypeError) as exc:
+    except (KeyError, TypeError, ValueError) as exc:
         raise CatvizError(f"{cfg_path}: missing or unknown field ({exc})") from None
+    problems = [p for c in (cat_cfg, enc_cfg, seg_cfg) for p in size_problems(c)]
+    if problems:  # before CATModel or an encoder allocates anything from these numbers
+        raise CatvizError(f"{cfg_path}: {'; '.join(problems)}")
     if len(class_names) != cat_cfg.num_classes or len(seg_cfg.prompts) != cat_cfg.num_classes:
         raise CatvizError(f"{cfg_path}: {len(class_names)} classes and {len(seg_cfg.prompts)} "
                           f"prompts for C={cat_cfg.num_classes}")

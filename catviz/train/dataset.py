@@ -38,6 +38,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
+from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from catviz.config import ReplayConfig
@@ -290,6 +291,25 @@ def semantic_to_model(semantic: torch.Tensor, size: int) -> torch.Tensor:
     return resize_square(semantic, size)
 
 
+def _read_cache(cache_file: Path, stamps: np.ndarray, log: Callable[[str], None]
+                ) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+    """(f_vis, semantic) of a feature-cache entry made for these frames, or (None, None)
+    when it is for other frames or unreadable (a truncated write, a damaged disk): then
+    the features are computed again and the entry replaced, with a note."""
+    try:
+        cached = load_file(str(cache_file))
+        f_vis, semantic = cached["f_vis"], cached["semantic"]
+        same = np.array_equal(cached["stamp_ns"].numpy(), stamps)
+        if same and (len(f_vis) != len(stamps) or len(semantic) != len(stamps)
+                     or not (torch.isfinite(f_vis).all() and torch.isfinite(semantic).all())):
+            raise ValueError("shapes or values do not match its frames")
+    except (SafetensorError, OSError, KeyError, ValueError, RuntimeError) as exc:
+        log(f"note: feature cache entry {cache_file} is unreadable ({type(exc).__name__}: "
+            f"{str(exc).splitlines()[0] if str(exc) else ''}); recomputing it")
+        return None, None
+    return (f_vis, semantic) if same else (None, None)
+
+
 def load_recording(path: Path, *, profiles: dict[str, RobotProfile], encoder: torch.nn.Module,
                    segmenter: torch.nn.Module, cache_dir: Path | None, out_size: int,
                    dense_reader: DenseReader | None = None, every: int = 1,
@@ -334,9 +354,8 @@ def load_recording(path: Path, *, profiles: dict[str, RobotProfile], encoder: to
         cache_file = Path(cache_dir) / encoder_key(encoder, segmenter) / \
             f"{recording_key(path)}-every{every}.safetensors"
         if cache_file.is_file():
-            cached = load_file(str(cache_file))
-            if np.array_equal(cached["stamp_ns"].numpy(), stamps):
-                f_vis, semantic = cached["f_vis"], cached["semantic"]
+            f_vis, semantic = _read_cache(cache_file, stamps, log)
+            if f_vis is not None:
                 log(f"{path.name}: {n} frames of features from the cache")
     if f_vis is None or semantic is None:
         f_vis, semantic = compute_features(frames, encoder, segmenter)
