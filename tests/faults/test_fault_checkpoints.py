@@ -51,7 +51,7 @@ def tampered(ckpt: Path, tmp_path: Path, section: str, key: str, value) -> Path:
 def test_absurd_sizes_are_refused_before_any_tensor(ckpt, tmp_path, section, key, value,
                                                      needle):
     bad = tampered(ckpt, tmp_path, section, key, value)
-    with pytest.raises(CatvizError, match="config.json: ") as err:
+    with pytest.raises(CatvizError, match=r"config\.json: ") as err:
         from_pretrained(bad)
     assert needle in str(err.value)
 

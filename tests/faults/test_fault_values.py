@@ -11,12 +11,15 @@ dropped with a note; a 0 x 0 CameraInfo takes the images' size.
 from __future__ import annotations
 
 import dataclasses
+import json
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
@@ -228,3 +231,44 @@ def test_flags_are_checked_like_the_file(tmp_path):
         assert proc.returncode == 2 and "Traceback" not in proc.stderr, (flags, proc.stderr)
         assert needle in proc.stderr, (flags, proc.stderr)
     assert not (tmp_path / "o.rrd").exists()
+
+
+_TOML_VALUES = st.one_of(st.none(), st.booleans(), st.integers(-10**12, 10**12),
+                         st.floats(allow_nan=True, allow_infinity=True),
+                         st.text(max_size=20), st.lists(st.integers(), max_size=3))
+
+
+def _toml(value) -> str | None:
+    if value is None:
+        return None
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return {"nan": "nan", "inf": "inf", "-inf": "-inf"}.get(str(value), repr(value))
+    if isinstance(value, str):
+        return json.dumps(value)
+    return json.dumps(value) if isinstance(value, list) else str(value)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from(sorted(f"{s}.{k}" for s, k in (
+    ("sync", "depth_tolerance_s"), ("sync", "pose_max_gap_s"), ("sync", "max_image_pixels"),
+    ("trajectory", "horizon_s"), ("trajectory", "near_m"), ("trajectory", "past_s"),
+    ("viz", "jpeg_quality"), ("viz", "points"), ("viz", "points_stride"),
+    ("frames", "base"), ("topics", "rgb")))), _TOML_VALUES)
+def test_any_config_value_loads_or_is_one_catviz_error(tmp_path_factory, key, value):
+    from catviz.config import load_config
+
+    text = _toml(value)
+    if text is None:
+        return
+    section, name = key.split(".")
+    path = tmp_path_factory.mktemp("cfg") / "c.toml"
+    path.write_text(f"[{section}]\n{name} = {text}\n")
+    try:
+        cfg = load_config(path)
+    except CatvizError as exc:
+        assert "\n" not in str(exc) and str(exc).startswith(str(path))
+    else:
+        got = getattr(getattr(cfg, section), name)
+        assert got == value or (isinstance(value, int) and got == float(value))
