@@ -7,15 +7,33 @@ runs, not when ``catviz --help`` or another command starts. The work is done by
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
+from catviz.errors import CatvizError
 from catviz.profiles import DEFAULT_PROFILES_PATH, MODEL_DIR
 
 DEFAULT_INIT = MODEL_DIR / "cat-lite"
+
+
+def flag_problems(*, epochs: int, batch_size: int, lr: float, weight_decay: float,
+                  every: int, val_fraction: float, threads: int | None) -> list[str]:
+    """Every out-of-range training flag, as "--flag value: what it must be" lines."""
+    problems = [f"--{name.replace('_', '-')} {v}: must be 1 or more"
+                for name, v in (("epochs", epochs), ("batch_size", batch_size),
+                                ("every", every), ("threads", threads))
+                if v is not None and v < 1]
+    if not (math.isfinite(lr) and lr > 0):
+        problems.append(f"--lr {lr}: must be a finite number > 0")
+    if not (math.isfinite(weight_decay) and weight_decay >= 0):
+        problems.append(f"--weight-decay {weight_decay}: must be a finite number >= 0")
+    if not 0 <= val_fraction < 1:
+        problems.append(f"--val-fraction {val_fraction}: must be in [0, 1)")
+    return problems
 
 
 def train_command(
@@ -111,6 +129,11 @@ def train_command(
     from catviz.train.losses import LossConfig
     from catviz.train.pretrain import HeadFitConfig, PretrainConfig
 
+    problems = flag_problems(epochs=epochs, batch_size=batch_size, lr=lr,
+                             weight_decay=weight_decay, every=every, val_fraction=val_fraction,
+                             threads=threads)
+    if problems:
+        raise CatvizError(f"{len(problems)} invalid flag(s): {'; '.join(problems)}")
     check_output_dir(out, "--out", [recordings, *([val_recordings] if val_recordings else [])])
     train_cfg = TrainConfig(epochs=epochs, batch_size=batch_size, lr=lr,
                             weight_decay=weight_decay, seed=seed,

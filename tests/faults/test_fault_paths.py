@@ -195,3 +195,13 @@ def test_label_and_eval_never_write_inside_the_recording(bags, tmp_path):
     one_line_error(catviz("eval", str(bag), "--out", str(bag), cwd=tmp_path),
                    "that is an input recording")
     assert tree_hash(bag) == before
+
+
+def test_train_flags_are_all_checked_before_any_work(bags, tmp_path):
+    proc = catviz("train", "--recordings", str(bags["ros1"]), "--out", "ck", "--epochs", "0",
+                  "--lr", "nan", "--batch-size", "0", "--val-fraction", "1.5", cwd=tmp_path)
+    line = one_line_error(proc, "4 invalid flag(s)")
+    for part in ("--epochs 0: must be 1 or more", "--batch-size 0", "--lr nan",
+                 "--val-fraction 1.5"):
+        assert part in line
+    assert not (tmp_path / "ck").exists()
