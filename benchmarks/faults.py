@@ -25,25 +25,12 @@ import cv2
 import numpy as np
 
 from catviz.io.flatworld import START_NS, FlatWorld
-from catviz.io.writer import BagWriter
+from catviz.io.writer import BagWriter, claim_size
 
 S = 1_000_000_000
 CAM = "camera_color_optical_frame"
 BOMB = (60000, 60000)
 TARGET_MB = 1024.0
-
-
-def claim_size(data: bytes, width: int, height: int) -> bytes:
-    """A real JPEG/PNG whose header now claims ``width`` x ``height``."""
-    b = bytearray(data)
-    if b[:4] == b"\x89PNG":
-        b[16:20], b[20:24] = width.to_bytes(4, "big"), height.to_bytes(4, "big")
-        return bytes(b)
-    i = 2
-    while b[i + 1] != 0xC0:
-        i += 2 + int.from_bytes(b[i + 2:i + 4], "big")
-    b[i + 5:i + 7], b[i + 7:i + 9] = height.to_bytes(2, "big"), width.to_bytes(2, "big")
-    return bytes(b)
 
 
 def write_bag(path: Path, frames: int, bombs: bool) -> None:

@@ -193,3 +193,17 @@ class BagWriter:
 
     def string(self, text: str) -> object:
         return self._t("std_msgs/msg/String")(data=text)
+
+
+def claim_size(data: bytes, width: int, height: int) -> bytes:
+    """A JPEG or PNG whose header is rewritten to claim ``width`` x ``height`` (the pixel
+    data stays as it is): the size-bomb images of fault-injection tests and benchmarks."""
+    b = bytearray(data)
+    if b[:4] == b"\x89PNG":
+        b[16:20], b[20:24] = width.to_bytes(4, "big"), height.to_bytes(4, "big")
+        return bytes(b)
+    i = 2
+    while b[i + 1] != 0xC0:  # to the baseline SOF marker, segment by segment
+        i += 2 + int.from_bytes(b[i + 2:i + 4], "big")
+    b[i + 5:i + 7], b[i + 7:i + 9] = height.to_bytes(2, "big"), width.to_bytes(2, "big")
+    return bytes(b)

@@ -20,6 +20,7 @@ import pytest
 from catviz.errors import CatvizError
 from catviz.io.flatworld import FlatWorld, write_flat_bag
 from catviz.paths import check_output_dir, check_output_file, kind_of, require_regular_file
+from tests.test_bad_input import assert_one_line_error as one_line_error
 
 TIMEOUT_S = 120
 
@@ -30,16 +31,6 @@ def catviz(*args: str, cwd: Path) -> subprocess.CompletedProcess:
                           env={"PATH": "/usr/bin:/bin", "COLUMNS": "200",
                                "HF_HUB_OFFLINE": "1",
                                "PYTHONPATH": os.environ.get("PYTHONPATH", "")})
-
-
-def one_line_error(proc: subprocess.CompletedProcess, *needles: str) -> str:
-    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
-    assert "Traceback" not in proc.stderr + proc.stdout
-    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1, proc.stderr
-    for needle in needles:
-        assert needle in lines[0], (needle, lines[0])
-    return lines[0]
 
 
 def tree_hash(path: Path) -> str:

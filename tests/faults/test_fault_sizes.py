@@ -19,27 +19,12 @@ from catviz.errors import CatvizError
 from catviz.io.flatworld import START_NS, FlatWorld
 from catviz.io.messages import check_image_size, declared_size, jpeg_or_png_size
 from catviz.io.sync import FrameSource
-from catviz.io.writer import BagWriter
+from catviz.io.writer import BagWriter, claim_size
 from catviz.profiles import get_profile
 
 S = 1_000_000_000
 CAM = "camera_color_optical_frame"
 BOMB = (60000, 60000)
-
-
-def claim_size(data: bytes, width: int, height: int) -> bytes:
-    """A real JPEG or PNG whose header is rewritten to claim ``width`` x ``height``."""
-    b = bytearray(data)
-    if b[:4] == b"\x89PNG":
-        b[16:20], b[20:24] = width.to_bytes(4, "big"), height.to_bytes(4, "big")
-        return bytes(b)
-    i = 2
-    while True:
-        marker, length = b[i + 1], int.from_bytes(b[i + 2:i + 4], "big")
-        if marker == 0xC0:
-            b[i + 5:i + 7], b[i + 7:i + 9] = height.to_bytes(2, "big"), width.to_bytes(2, "big")
-            return bytes(b)
-        i += 2 + length
 
 
 def jpeg(w: int = 64, h: int = 48) -> bytes:
