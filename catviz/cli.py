@@ -190,6 +190,8 @@ def replay(
         recording = _default_recording()
         if checkpoint is None:
             checkpoint = _default_checkpoint()
+    if dtype not in ("fp32", "bf16"):
+        raise CatvizError(f"--dtype {dtype!r}: fp32 or bf16")
     chosen = [k for k, v in (("--save", save), ("--spawn", spawn), ("--connect", connect),
                              ("--serve", serve)) if v]
     if len(chosen) > 1:

@@ -374,6 +374,9 @@ def intrinsics_camera(spec: str, width: int, height: int, frame_id: str) -> Came
         raise CatvizError(
             f"--intrinsics {spec!r}: expected four numbers fx,fy,cx,cy in pixels"
         ) from None
+    if not (np.isfinite([fx, fy, cx, cy]).all() and fx > 0 and fy > 0):
+        raise CatvizError(f"--intrinsics {spec!r}: fx and fy must be > 0 and all four "
+                          "finite (pixels)")
     K = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1]], dtype=np.float64)
     return CameraModel(K, np.zeros(5), width, height, "plumb_bob", frame_id)
 

@@ -257,9 +257,12 @@ class FrameSource:
         if every < 1:
             raise CatvizError(f"--every {every}: must be 1 or more")
         validate_config(config)  # flags and files alike, before the bag is opened
+        if config.intrinsics is not None:
+            intrinsics_camera(config.intrinsics, 1, 1, "")  # the format, once, up front
         for flag, v in (("--start", start_s), ("--end", end_s)):
-            if v is not None and not math.isfinite(v):
-                raise CatvizError(f"{flag} {v}: must be a finite number of seconds")
+            if v is not None and not (math.isfinite(v) and v >= 0):
+                raise CatvizError(f"{flag} {v}: must be a finite number of seconds >= 0 "
+                                  "(from the bag's first message)")
         if start_s is not None and end_s is not None and end_s <= start_s:
             raise CatvizError(f"--end {end_s} must be after --start {start_s}")
         self.path = Path(path)

@@ -223,7 +223,11 @@ def test_flags_are_checked_like_the_file(tmp_path):
              (["--horizon-s", "nan"], "trajectory.horizon_s: nan is not finite"),
              (["--horizon-m", "0"], "trajectory.horizon_m: 0.0 must be > 0.0"),
              (["--every", "0"], "--every"),
-             (["--start", "inf"], "--start inf: must be a finite number")]
+             (["--start", "inf"], "--start inf: must be a finite number"),
+             (["--start", "-5"], "--start -5.0: must be a finite number of seconds >= 0"),
+             (["--intrinsics", "50,50,32,nan"], "fx and fy must be > 0 and all four finite"),
+             (["--intrinsics", "0,0,32,24"], "fx and fy must be > 0"),
+             (["--dtype", "fp8"], "--dtype 'fp8': fp32 or bf16")]
     for flags, needle in cases:
         proc = subprocess.run([sys.executable, "-m", "catviz.cli", "replay", "b.mcap",
                                "--save", "o.rrd", *flags], cwd=tmp_path, capture_output=True,
