@@ -28,9 +28,10 @@ from catviz.cat.inference import CATRunner
 from catviz.config import ReplayConfig
 from catviz.io.sync import FrameSource
 from catviz.profiles import get_profile
+from catviz.recordings import find_recordings
 from catviz.synth import BUNDLED_RUNS
 from catviz.terrain import NUM_TERRAIN_CLASSES, TERRAIN_NAMES
-from catviz.train.dataset import GT_SEMANTIC, find_recordings
+from catviz.topics import GT_SEMANTIC_TOPIC as GT_SEMANTIC
 from catviz.train.pretrain import confusion_summary
 
 GATED = ("stairs", "mud", "rocks", "gravel")

@@ -17,6 +17,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from catviz.assets import SHIPPED_CHECKPOINT, trained_checkpoint
 from catviz.config import ReplayConfig, load_config
 from catviz.errors import EXIT_USER_ERROR, CatvizError
 from catviz.eval.defaults import MIN_AUROC
@@ -272,28 +273,14 @@ def print_summary(stats, extra: list[tuple[str, str]] | None = None) -> None:
         console.print(f"note: {note}", highlight=False)
 
 
-DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[1] / "model" / "cat-lite"
-
-
-def _default_checkpoint(note: bool = True) -> Path | None:
-    """The shipped cat-lite checkpoint for the demo, once it holds trained weights.
-
-    note: say on stderr that the demo replays without the model when it is untrained.
-    """
-    import json
-
-    config = DEFAULT_CHECKPOINT / "config.json"
-    try:
-        trained = json.loads(config.read_text()).get("provenance", {}).get("trained", False)
-    except (OSError, ValueError):
-        return None
-    if not trained:
-        if not note:
-            return None
-        err_console.print(f"note: {DEFAULT_CHECKPOINT} is not trained yet; replaying without "
+def _default_checkpoint() -> Path | None:
+    """The shipped cat-lite checkpoint for the demo, once it holds trained weights (else
+    a note on stderr: the demo replays without the model)."""
+    trained = trained_checkpoint()
+    if trained is None:
+        err_console.print(f"note: {SHIPPED_CHECKPOINT} is not trained yet; replaying without "
                           "the model", highlight=False)
-        return None
-    return DEFAULT_CHECKPOINT
+    return trained
 
 
 def _default_recording() -> Path:
@@ -312,8 +299,9 @@ def _default_recording() -> Path:
 
 def _register_subcommands() -> None:
     """Commands that live next to their library code."""
-    from catviz.eval.commands import ablate_command, eval_command
+    from catviz.eval.commands import eval_command
     from catviz.eval.export import export_command
+    from catviz.experiments.commands import ablate_command
     from catviz.labels.commands import (
         label_command,
         review_export_command,

@@ -13,13 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
+from catviz.assets import MODEL_DIR
 from catviz.config import read_toml
 from catviz.errors import CatvizError
 from catviz.geometry.transforms import R_BODY_OPTICAL, make_T, rpy_to_matrix
 from catviz.terrain import TERRAIN_NAMES
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-MODEL_DIR = REPO_ROOT / "model"
 DEFAULT_PROFILES_PATH = MODEL_DIR / "profiles.toml"
 PROFILE_NAMES = ("wheeled", "legged", "differential", "atv")
 

@@ -17,12 +17,12 @@ from _rrd import rows_per_entity
 from catviz.cat.inference import CATRunner
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
-from catviz.eval.ablate import AblationBudget, run_ablation, variants_named
 from catviz.eval.evaluate import DatasetResult, evaluate_navitrace
 from catviz.eval.masks import route_ahead, to_square
 from catviz.eval.metrics import path_metrics
 from catviz.eval.navitrace import trace_mask
 from catviz.eval.tables import table3
+from catviz.experiments.ablate import AblationBudget, run_ablation, variants_named
 from catviz.io.sync import FrameSource
 from catviz.profiles import get_profile
 from catviz.replay import MetricsView, ModelOptions, Sink, run_replay
@@ -206,7 +206,7 @@ def test_ablate_trains_and_scores_a_variant_with_the_shared_budget(tmp_path):
 def test_gt_positives_score_the_queried_profile_against_its_ground_truth(runner):
     from catviz.eval.evaluate import evaluate_recordings
     from catviz.profiles import load_profiles
-    from catviz.train.dataset import GT_TRAVERSABLE
+    from catviz.topics import GT_TRAVERSABLE_PREFIX as GT_TRAVERSABLE
 
     res = evaluate_recordings(runner, [WHEELED_RUN], load_profiles(), positives="gt",
                               profile="legged", every=40, baselines=False)

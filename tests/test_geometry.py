@@ -6,10 +6,14 @@ import cv2
 import numpy as np
 import pytest
 
-from catviz.geometry.camera import project_points
+from catviz.geometry.camera import (
+    CameraModel,
+    MillimetreDepth,
+    millimetres_to_metres,
+    project_points,
+)
 from catviz.geometry.trajectory import Footprint, OcclusionTest, project_trajectory
 from catviz.geometry.transforms import R_BODY_OPTICAL, make_T
-from catviz.io.messages import CameraModel, MillimetreDepth, millimetres_to_metres
 
 FX, FY, CX, CY = 200.0, 210.0, 160.0, 120.0
 W, H = 320, 240

@@ -15,8 +15,9 @@ from catviz.errors import CatvizError
 from catviz.io.flatworld import write_flat_bag
 from catviz.io.sync import FrameSource
 from catviz.labels import load_labels
-from catviz.labels.backends import ClassicBackend, LabelInput, make_backend
+from catviz.labels.backends import ClassicBackend, make_backend
 from catviz.labels.health import HealthThresholds, assess, mask_iou
+from catviz.labels.interface import LabelInput
 from catviz.labels.labeler import label_recording
 from catviz.labels.propagate import propagate, to_gray
 from catviz.labels.review import export_review, import_review

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from catviz.errors import CatvizError
-from catviz.labels.backends import LabelInput, make_backend
+from catviz.labels.backends import make_backend
+from catviz.labels.interface import LabelInput
 from catviz.labels.labeler import label_recording
 from catviz.labels.random_models import save_tiny_grounding_dino, save_tiny_sam2_video
 from catviz.labels.seeds import Seeds

@@ -15,8 +15,9 @@ from catviz.labels.storage import LabelRecord, LabelStore
 from catviz.perception.encoders import build_encoder
 from catviz.perception.segmenter import build_segmenter
 from catviz.profiles import load_profiles
+from catviz.recordings import find_recordings
 from catviz.synth import DEMO_PAIR, RECORDINGS_DIR, TEST_SPLIT
-from catviz.train.dataset import encoder_key, find_recordings, load_recording, split_frames
+from catviz.train.dataset import encoder_key, load_recording, split_frames
 from catviz.train.densify import densify
 from catviz.train.entry import train_command
 

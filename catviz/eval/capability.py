@@ -60,7 +60,8 @@ from catviz.eval.metrics import region_masks, region_means
 from catviz.io.sync import FrameSource
 from catviz.pipeline import Pipeline
 from catviz.profiles import RobotProfile
-from catviz.train.dataset import GT_TRAVERSABLE, find_recordings, robot_of
+from catviz.recordings import find_recordings, robot_of
+from catviz.topics import GT_TRAVERSABLE_PREFIX as GT_TRAVERSABLE
 
 WHEELED, LEGGED = "wheeled", "legged"
 ANCHOR = WHEELED  # the profile whose prototype / vector is held fixed

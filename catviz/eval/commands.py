@@ -1,6 +1,6 @@
-"""``catviz eval`` and ``catviz ablate``: thin command wrappers (options only here; the
-work is in :mod:`catviz.eval.evaluate` and :mod:`catviz.eval.ablate`, imported when the
-command runs so that ``catviz --help`` stays fast)."""
+"""``catviz eval``: a thin command wrapper (options only here; the work is in
+:mod:`catviz.eval.evaluate`, imported when the command runs so that ``catviz --help``
+stays fast)."""
 
 from __future__ import annotations
 
@@ -11,11 +11,11 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 from rich.console import Console
 
+from catviz.assets import SHIPPED_CHECKPOINT
 from catviz.errors import CatvizError
-from catviz.eval.defaults import ABLATION_EVERY, ABLATION_STEPS, TRACE_WIDTH_FRAC
+from catviz.eval.defaults import TRACE_WIDTH_FRAC
 from catviz.paths import check_output_dir
 from catviz.profiles import DEFAULT_PROFILES_PATH
-from catviz.train.entry import DEFAULT_INIT as DEFAULT_CHECKPOINT
 
 if TYPE_CHECKING:
     from catviz.eval.capability import ConstantMap
@@ -39,7 +39,7 @@ def eval_command(
     recordings: Annotated[list[Path] | None, typer.Argument(
         help="Recordings (ROS 1 .bag, ROS 2 bag folders) to evaluate on.")] = None,
     checkpoint: Annotated[Path, typer.Option(
-        "--checkpoint", help="CAT checkpoint folder.")] = DEFAULT_CHECKPOINT,
+        "--checkpoint", help="CAT checkpoint folder.")] = SHIPPED_CHECKPOINT,
     out: Annotated[Path, typer.Option(
         "--out", help="Results folder: table2/table3/embodiment (and on catworld "
                       "capability/planned_paths) as .md, .csv, .json, metrics.json and "
@@ -151,7 +151,7 @@ def eval_command(
     for t in tables:
         write_table(t, out)
         print(t.markdown())  # stdout, unwrapped: pipe it into a report
-    from catviz.train.commands import command_line, git_commit, portable_path
+    from catviz.provenance import command_line, git_commit, portable_path
 
     write_json({"command": command_line(), "commit": git_commit(),
                 "checkpoint": portable_path(checkpoint),
@@ -186,45 +186,3 @@ def _constant_map(prior: Path | None, evaluated: list[Path], size: int,
     except CatvizError as exc:
         console.print(f"no constant-map baseline ({exc}); give --prior")
         return None
-
-
-def ablate_command(
-    recordings: Annotated[Path, typer.Option(
-        "--recordings", help="Folder of catworld recordings (training runs are trained on, "
-                             "the held-out split is evaluated).")] = Path("recordings"),
-    out: Annotated[Path, typer.Option(
-        "--out", help="One checkpoint folder per variant, table4.md/.csv/.json, "
-                      "ablation.json.")] = Path("results/ablation"),
-    init: Annotated[Path, typer.Option(
-        "--init", help="Checkpoint giving the frozen encoder + segmenter.")
-    ] = DEFAULT_CHECKPOINT,
-    labels: Annotated[Path | None, typer.Option(
-        "--labels", help="Labels root (labels/<recording>/); default: each route grown "
-                         "over the segmenter's terrain segments as the dense mask.")] = None,
-    variants: Annotated[str | None, typer.Option(
-        "--variants", help="Comma-separated subset: uniform, concat, global, shared, "
-                           "multiple, full (default all).")] = None,
-    steps: Annotated[int, typer.Option("--steps", min=1,
-                                       help="Training steps per variant.")] = ABLATION_STEPS,
-    every: Annotated[int, typer.Option("--every", min=1,
-                                       help="Keep every N-th frame.")] = ABLATION_EVERY,
-    seed: Annotated[int, typer.Option("--seed")] = 0,
-    threads: Annotated[int | None, typer.Option("--threads")] = None,
-    progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
-) -> None:
-    """Table IV: train every ablation variant with one small budget, evaluate each."""
-    from catviz.eval.ablate import AblationBudget, run_ablation, variants_named
-    from catviz.synth import TEST_SPLIT
-
-    chosen = variants_named(variants)
-    check_output_dir(out, "--out", [recordings])
-    test_runs = [recordings / name for name in TEST_SPLIT if (recordings / name).exists()]
-    if not test_runs:
-        raise CatvizError(f"{recordings}: none of the held-out runs "
-                          f"({', '.join(TEST_SPLIT)}) inside; run `catviz synth --all`")
-    budget = AblationBudget(max_steps=steps, every=every, eval_every=every, seed=seed)
-    table = run_ablation(recordings, out, init=init, labels=labels, budget=budget,
-                         variants=chosen, test_runs=test_runs, progress=progress,
-                         threads=threads)
-    print(table.markdown())
-    print(f"wrote {out}/table4.md (.csv, .json) and ablation.json")

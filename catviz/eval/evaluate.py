@@ -72,7 +72,8 @@ from catviz.eval.paired_paths import (
 from catviz.io.sync import Frame, FrameSource
 from catviz.pipeline import Pipeline, footprint_for
 from catviz.profiles import RobotProfile
-from catviz.train.dataset import GT_TRAVERSABLE, robot_of
+from catviz.recordings import robot_of
+from catviz.topics import GT_TRAVERSABLE_PREFIX as GT_TRAVERSABLE
 
 METHODS: dict[str, str] = {
     "cat": "CAT",

@@ -40,6 +40,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from catviz.assets import SHIPPED_CHECKPOINT, trained_checkpoint
 from catviz.atomic import atomic_write_bytes
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
@@ -135,7 +136,7 @@ def check_output(recordings: Sequence[Path], out_dir: Path) -> dict[Path, Path]:
 def resolve_recordings(run: Path) -> list[Path]:
     """RUN as a list of recordings: RUN itself (ROS 2 bag folder with metadata.yaml, or
     a ROS 1 .bag) or the recordings directly inside the folder RUN (held-out included)."""
-    from catviz.train.dataset import find_recordings
+    from catviz.recordings import find_recordings
 
     if not Path(run).exists():
         raise CatvizError(f"recording not found: {run} (give a bag, a ROS 2 bag folder or "
@@ -247,7 +248,7 @@ def _meta(path: Path, robot: str, runner: CATRunner, profiles: Sequence[RobotPro
           checkpoint: Path | None, every: int, arrays: _Arrays) -> dict[str, Any]:
     """Provenance and frame conventions stored as ``meta`` (JSON)."""
     from catviz import __version__
-    from catviz.train.commands import git_commit, portable_path
+    from catviz.provenance import git_commit, portable_path
 
     config = ReplayConfig()
     return {
@@ -269,7 +270,7 @@ def _open_source(path: Path, profiles: Sequence[RobotProfile], robot: str | None
                  every: int) -> tuple[FrameSource, str]:
     """The recording's frames with the longest of the profiles' horizons, and the robot
     that recorded it (metadata / name suffix unless given)."""
-    from catviz.train.dataset import robot_of
+    from catviz.recordings import robot_of
 
     known = load_profiles()
     config = longest_horizon(ReplayConfig(), profiles)
@@ -435,11 +436,9 @@ def export_command(
     recordings = resolve_recordings(run)
     check_output(recordings, out)  # before the model loads
     if checkpoint is None:
-        from catviz.cli import DEFAULT_CHECKPOINT, _default_checkpoint
-
-        checkpoint = _default_checkpoint(note=False)
+        checkpoint = trained_checkpoint()
         if checkpoint is None:
-            raise CatvizError(f"no --checkpoint given and the shipped {DEFAULT_CHECKPOINT} "
+            raise CatvizError(f"no --checkpoint given and the shipped {SHIPPED_CHECKPOINT} "
                               "is not trained; pass --checkpoint FOLDER")
     runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype)
     names = profiles.split(",") if profiles is not None else list(runner.profiles)

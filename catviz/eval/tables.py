@@ -29,7 +29,7 @@ from catviz.atomic import atomic_write_bytes
 from catviz.eval.capability import CAPABILITY_METHODS, REGIONS, capability_ratio
 from catviz.eval.evaluate import METHODS, PAIR, DatasetResult
 from catviz.eval.metrics import PATH_METRICS, FrameAverages
-from catviz.train.commands import json_safe
+from catviz.provenance import json_safe
 
 METRIC_HEADERS = {"mean_trav": "Mean Trav. ↑", "auroc": "AUROC ↑", "auprc": "AUPRC ↑",
                   "ext_act_90r": "Ext.Act.@90R ↓"}

@@ -9,10 +9,74 @@ blur it, and the model would then see images unlike the ones it was trained on.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from functools import cached_property
+
 import cv2
 import numpy as np
 
-from catviz.io.messages import CameraModel
+MM_PER_M = 1000.0
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """Pinhole intrinsics of the colour camera (pixels), distortion and image size.
+
+    ``distortion_model`` is the ROS name ("plumb_bob", "rational_polynomial", ...); ``D`` its
+    coefficients in OpenCV order (k1, k2, p1, p2, k3, ...). ``frame_id`` is the optical frame.
+    """
+
+    K: np.ndarray
+    D: np.ndarray
+    width: int
+    height: int
+    distortion_model: str
+    frame_id: str
+
+    @cached_property
+    def has_distortion(self) -> bool:
+        return bool(self.D.size) and bool(np.any(self.D != 0))
+
+    def scaled_to(self, width: int, height: int) -> CameraModel:
+        """The same camera for an image resized to width x height (a camera of unknown
+        size, 0 x 0, takes that size unscaled)."""
+        if self.width <= 0 or self.height <= 0:
+            return CameraModel(self.K.copy(), self.D, width, height, self.distortion_model,
+                               self.frame_id)
+        sx, sy = width / self.width, height / self.height
+        K = self.K.copy()
+        K[0] *= sx
+        K[1] *= sy
+        return CameraModel(K, self.D, width, height, self.distortion_model, self.frame_id)
+
+
+
+def millimetres_to_metres(mm: np.ndarray) -> np.ndarray:
+    """uint16 millimetres (0 = invalid) to float32 metres, NaN invalid."""
+    depth = mm.astype(np.float32)
+    depth *= 1.0 / MM_PER_M
+    depth[mm == 0] = np.nan  # integers: only 0 can be invalid
+    return depth
+
+
+class MillimetreDepth:
+    """uint16 millimetre depth that reads as float32 metres (NaN invalid) where indexed.
+
+    ``d[roi]`` and ``d[rows, cols]`` convert only what they select, so the trajectory's
+    occlusion test needs no full-image conversion.
+    """
+
+    def __init__(self, mm: np.ndarray) -> None:
+        self.mm = mm
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return self.mm.shape
+
+    def __getitem__(self, key) -> np.ndarray:
+        return millimetres_to_metres(np.asarray(self.mm[key]))
+
+
 
 
 def project_points(camera: CameraModel, points_cam: np.ndarray) -> np.ndarray:

@@ -24,9 +24,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from catviz.geometry.camera import in_image, project_points
+from catviz.geometry.camera import CameraModel, MillimetreDepth, in_image, project_points
 from catviz.geometry.transforms import inv_T, transform_points
-from catviz.io.messages import CameraModel, MillimetreDepth
 
 # Spacing of footprint quads along the path: 20 cm still draws a smooth ribbon at turning
 # radii of about 1 m, at half the polygons of 10 cm.

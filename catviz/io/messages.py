@@ -8,12 +8,12 @@ fields differently (``K`` vs ``k``); the helpers here accept both.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
 
 import cv2
 import numpy as np
 
 from catviz.errors import CatvizError
+from catviz.geometry.camera import CameraModel, millimetres_to_metres
 from catviz.geometry.transforms import make_T, quat_to_matrix
 
 # sensor_msgs/Image encodings: (numpy dtype, channels).
@@ -29,7 +29,6 @@ IMAGE_ENCODINGS: dict[str, tuple[str, int]] = {
     "32FC1": ("f4", 1),
 }
 DEPTH_ENCODINGS = ("16UC1", "mono16", "32FC1")
-MM_PER_M = 1000.0
 PNG_MAGIC = b"\x89PNG"
 COMPRESSED_DEPTH_HEADER_BYTES = 12  # int32 format + float32 depthParam[2]
 
@@ -156,10 +155,7 @@ def depth_to_metres(arr: np.ndarray, encoding: str, topic: str) -> np.ndarray:
     Zero, negative, NaN and inf are all invalid: drivers use each of them for "no return".
     """
     if encoding in ("16UC1", "mono16"):
-        depth = arr.astype(np.float32)
-        depth *= 1.0 / MM_PER_M
-        depth[arr == 0] = np.nan  # integers: only 0 can be invalid
-        return depth
+        return millimetres_to_metres(arr)
     if encoding == "32FC1":
         depth = arr.astype(np.float32, copy=True)
     else:
@@ -221,29 +217,6 @@ def decode_depth_raw(msg: object, topic: str) -> tuple[np.ndarray, bool]:
     return decode_depth(msg, topic), False
 
 
-def millimetres_to_metres(mm: np.ndarray) -> np.ndarray:
-    """uint16 millimetres (0 = invalid) to float32 metres, NaN invalid."""
-    return depth_to_metres(mm, "16UC1", "")
-
-
-class MillimetreDepth:
-    """uint16 millimetre depth that reads as float32 metres (NaN invalid) where indexed.
-
-    ``d[roi]`` and ``d[rows, cols]`` convert only what they select, so the trajectory's
-    occlusion test needs no full-image conversion.
-    """
-
-    def __init__(self, mm: np.ndarray) -> None:
-        self.mm = mm
-
-    @property
-    def shape(self) -> tuple[int, ...]:
-        return self.mm.shape
-
-    def __getitem__(self, key) -> np.ndarray:
-        return millimetres_to_metres(np.asarray(self.mm[key]))
-
-
 def decode_compressed_depth(msg: object, topic: str) -> np.ndarray:
     """image_transport ``compressedDepth`` (PNG) to float32 metres, NaN invalid.
 
@@ -283,38 +256,6 @@ def decode_compressed_depth(msg: object, topic: str) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------- camera info
-
-
-@dataclass(frozen=True)
-class CameraModel:
-    """Pinhole intrinsics of the colour camera (pixels), distortion and image size.
-
-    ``distortion_model`` is the ROS name ("plumb_bob", "rational_polynomial", ...); ``D`` its
-    coefficients in OpenCV order (k1, k2, p1, p2, k3, ...). ``frame_id`` is the optical frame.
-    """
-
-    K: np.ndarray
-    D: np.ndarray
-    width: int
-    height: int
-    distortion_model: str
-    frame_id: str
-
-    @cached_property
-    def has_distortion(self) -> bool:
-        return bool(self.D.size) and bool(np.any(self.D != 0))
-
-    def scaled_to(self, width: int, height: int) -> CameraModel:
-        """The same camera for an image resized to width x height (a camera of unknown
-        size, 0 x 0, takes that size unscaled)."""
-        if self.width <= 0 or self.height <= 0:
-            return CameraModel(self.K.copy(), self.D, width, height, self.distortion_model,
-                               self.frame_id)
-        sx, sy = width / self.width, height / self.height
-        K = self.K.copy()
-        K[0] *= sx
-        K[1] *= sy
-        return CameraModel(K, self.D, width, height, self.distortion_model, self.frame_id)
 
 
 SUPPORTED_DISTORTION = ("plumb_bob", "rational_polynomial", "")

@@ -23,11 +23,10 @@ import numpy as np
 
 from catviz.config import ReplayConfig, validate_config
 from catviz.errors import CatvizError
+from catviz.geometry.camera import CameraModel, MillimetreDepth, millimetres_to_metres
 from catviz.io.bag import NS_PER_S, iter_messages, open_bag
 from catviz.io.discovery import COMPRESSED_TYPES, POSE_SOURCE_TF, StreamChoice, discover_streams
 from catviz.io.messages import (
-    CameraModel,
-    MillimetreDepth,
     check_image_size,
     decode_camera_info,
     decode_depth_raw,
@@ -36,7 +35,6 @@ from catviz.io.messages import (
     decode_rgb,
     decode_tf,
     intrinsics_camera,
-    millimetres_to_metres,
     stamp_ns,
 )
 from catviz.io.tf import TfBuffer

@@ -30,8 +30,8 @@ import numpy as np
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
 from catviz.io.sync import Frame, FrameSource
-from catviz.labels.backends import LabelBackend, LabelInput
 from catviz.labels.health import Health, HealthThresholds, assess, mask_iou
+from catviz.labels.interface import LabelBackend, LabelInput
 from catviz.labels.propagate import propagate, to_gray
 from catviz.labels.seeds import SeedParams, Seeds, make_seeds
 from catviz.labels.storage import LabelRecord, LabelStore, folder_lock, stamp_name

@@ -18,8 +18,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-RECORDINGS_DIR = REPO_ROOT / "recordings"
+from catviz.assets import RECORDINGS_DIR as RECORDINGS_DIR  # its home; named here too
+
 DEFAULT_SEED = 7
 DEFAULT_DURATION_S = 12.0
 DEFAULT_RATE_HZ = 10.0

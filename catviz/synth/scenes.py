@@ -45,7 +45,7 @@ import numpy as np
 from catviz.errors import CatvizError
 from catviz.synth.events import Exposure, Occlusion, Pedestrian
 from catviz.synth.noise import fbm
-from catviz.synth.trajectories import Leg, Route
+from catviz.synth.routes import Leg, Route
 from catviz.terrain import TERRAIN_CLASSES
 
 CLS = {c.name: c.id for c in TERRAIN_CLASSES}

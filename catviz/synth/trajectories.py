@@ -16,40 +16,16 @@ also bobs and rolls with its gait.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from catviz.geometry.transforms import make_T, rpy_to_matrix
-
-if TYPE_CHECKING:
-    from catviz.synth.scenes import Scene
+from catviz.synth.routes import Route
+from catviz.synth.scenes import Scene
 
 # Planner resolution: the timeline is sampled at this rate before being interpolated to
 # the odometry and camera rates.
 PLAN_HZ = 200.0
-
-
-@dataclass(frozen=True)
-class Leg:
-    """One drive segment: a polyline in ``odom`` (metres), driven without stopping.
-
-    ``speed_mps`` caps the cruise speed (None = the locomotion default); ``pause_s`` is a
-    wait at the end of the leg; ``fast_turn`` makes the spot turn *before* this leg fast.
-    """
-
-    points: tuple[tuple[float, float], ...]
-    speed_mps: float | None = None
-    pause_s: float = 0.0
-    fast_turn: bool = False
-
-
-@dataclass(frozen=True)
-class Route:
-    """Legs driven one after the other, starting at rest at ``legs[0].points[0]``."""
-
-    legs: tuple[Leg, ...]
-    events: tuple = ()  # catviz.synth.events.Event instances, times in s from the start
 
 
 @dataclass(frozen=True)

@@ -21,8 +21,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import subprocess
-import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -30,19 +28,20 @@ from typing import Any
 
 import torch
 
+from catviz.assets import SHIPPED_CHECKPOINT
 from catviz.cat.checkpoint import save_pretrained
 from catviz.cat.inference import CATRunner
 from catviz.cat.model import CATModel, count_trainable_parameters
 from catviz.errors import CatvizError
 from catviz.profiles import DEFAULT_PROFILES_PATH, load_profiles
+from catviz.provenance import command_line, git_commit, json_safe, portable_path
+from catviz.recordings import find_recordings
 from catviz.train.dataset import (
-    find_recordings,
     labels_reader,
     load_recording,
     split_frames,
     validation_frames,
 )
-from catviz.train.entry import DEFAULT_INIT
 from catviz.train.loop import TrainConfig, TrainData, train
 from catviz.train.pretrain import (
     HeadFitConfig,
@@ -77,7 +76,7 @@ class RunConfig:
     out: Path
     labels: Path | None = None
     dense_fallback: str = "segments"  # catviz.train.dataset.DENSE_FALLBACKS
-    init: Path = DEFAULT_INIT
+    init: Path = SHIPPED_CHECKPOINT
     profiles_file: Path = DEFAULT_PROFILES_PATH
     run_dir: Path | None = None
     cache_dir: Path | None = field(default_factory=default_cache_dir)
@@ -97,45 +96,6 @@ class RunConfig:
     # CATConfig fields to change from --init's (the ablation variants: conditioning,
     # prototype, num_prototypes); empty = the init checkpoint's architecture.
     cat_overrides: dict[str, Any] = field(default_factory=dict)
-
-
-def git_commit() -> str | None:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                              cwd=Path(__file__).parent, timeout=5).stdout.strip() or None
-    except (OSError, subprocess.SubprocessError):
-        return None
-
-
-def portable_path(path: Path | str) -> str:
-    """``path`` relative to the repository when it lies inside it (provenance written
-    into shipped files must not carry this machine's folders), else as given."""
-    try:
-        return str(Path(path).resolve().relative_to(Path(__file__).resolve().parents[2]))
-    except ValueError:
-        return str(path)
-
-
-def command_line() -> str:
-    """The command that ran, with the script as a module name, not this machine's path."""
-    script = Path(sys.argv[0])
-    try:
-        rel = script.resolve().relative_to(Path(__file__).resolve().parents[2])
-        head = "python -m " + ".".join(rel.with_suffix("").parts)
-    except ValueError:
-        head = script.name
-    return " ".join([head, *sys.argv[1:]])
-
-
-def json_safe(x: Any) -> Any:
-    """NaN/inf (an undefined metric) -> None, recursively, so config.json is strict JSON."""
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {k: json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [json_safe(v) for v in x]
-    return x
 
 
 def resolve_device(requested: str) -> torch.device:

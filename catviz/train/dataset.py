@@ -55,13 +55,13 @@ from catviz.perception.encoders import (
 from catviz.perception.segmenter import HeadSegmenter
 from catviz.pipeline import Pipeline, footprint_for
 from catviz.profiles import RobotProfile
-from catviz.synth import TEST_SPLIT, split_of_run_name
+from catviz.recordings import robot_of
+from catviz.topics import GT_SEMANTIC_TOPIC, GT_TRAVERSABLE_PREFIX
 from catviz.train.densify import densify
 
 CACHE_VERSION = 1
-BAG_SUFFIXES = (".bag", ".mcap", ".db3")
-GT_SEMANTIC = "/gt/semantic"
-GT_TRAVERSABLE = "/gt/traversable/"
+GT_SEMANTIC = GT_SEMANTIC_TOPIC
+GT_TRAVERSABLE = GT_TRAVERSABLE_PREFIX
 #: What stands in for the dense label of a frame without one: "segments" (the route grown
 #: over the frozen segmenter's class segments, :mod:`catviz.train.densify`, the offline
 #: stand-in for the paper's SAM 2 masks) or "buffered-trajectory" (the safety-buffered
@@ -70,34 +70,6 @@ DENSE_FALLBACKS = ("segments", "buffered-trajectory")
 
 
 # ----------------------------------------------------------------------------- discovery
-
-def find_recordings(root: str | Path, *, allow_test: bool = False) -> list[Path]:
-    """Recordings under ``root``: ROS 2 bag folders (metadata.yaml) and ROS 1 ``.bag`` files.
-
-    ``root`` itself may be one recording. Held-out runs (``catviz.synth.TEST_SPLIT`` and
-    catworld v2 test-split runs, such as the bundled demo pair) are left out unless
-    ``allow_test`` (evaluation only): training on them would leak the test split.
-    """
-    root = Path(root)
-    if not root.exists():
-        raise CatvizError(f"recordings not found: {root} (pass --recordings FOLDER)")
-
-    def is_recording(p: Path) -> bool:
-        return (p.is_dir() and (p / "metadata.yaml").is_file()) or \
-            (p.is_file() and p.suffix == ".bag")
-
-    found = [root] if is_recording(root) else sorted(p for p in root.iterdir()
-                                                    if is_recording(p))
-    if not found:
-        raise CatvizError(f"{root}: no recordings (ROS 2 bag folders or .bag files) inside")
-    if not allow_test:
-        found = [p for p in found if p.stem not in TEST_SPLIT and p.name not in TEST_SPLIT
-                 and split_of_run_name(p.name) != "test"]
-        if not found:
-            raise CatvizError(f"{root}: only held-out test recordings ({', '.join(TEST_SPLIT)}"
-                              " or catworld v2 test-split runs); they are never trained on")
-    return found
-
 
 def recording_key(path: Path) -> str:
     """Folder/file name + a digest of its files' names and sizes (stable across copies)."""
@@ -120,19 +92,6 @@ def encoder_key(encoder: torch.nn.Module, segmenter: torch.nn.Module) -> str:
                 h.update(k.encode())
                 h.update(v.detach().cpu().contiguous().numpy().tobytes())
     return h.hexdigest()[:16]
-
-
-def robot_of(source: FrameSource, path: Path, profiles: dict[str, RobotProfile]) -> str:
-    """The recording's robot profile: catworld metadata, else the ``_<robot>`` name suffix."""
-    meta = source.index.metadata or {}
-    robot = meta.get("robot")
-    if robot is None:
-        tail = path.stem.rsplit("_", 1)[-1]
-        robot = tail if tail in profiles else None
-    if robot not in profiles:
-        raise CatvizError(f"{path}: cannot tell which robot recorded it (no catworld metadata,"
-                          f" name not ending in _<profile>); known: {', '.join(profiles)}")
-    return str(robot)
 
 
 # ----------------------------------------------------------------------------- io helpers

@@ -14,10 +14,11 @@ from typing import Annotated
 
 import typer
 
+from catviz.assets import SHIPPED_CHECKPOINT
 from catviz.errors import CatvizError
-from catviz.profiles import DEFAULT_PROFILES_PATH, MODEL_DIR
+from catviz.profiles import DEFAULT_PROFILES_PATH
 
-DEFAULT_INIT = MODEL_DIR / "cat-lite"
+DEFAULT_INIT = SHIPPED_CHECKPOINT
 
 
 def flag_problems(*, epochs: int, batch_size: int, lr: float, weight_decay: float,

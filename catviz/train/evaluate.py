@@ -35,8 +35,9 @@ from catviz.eval.metrics import auroc, average_precision, iou, nanmean, path_met
 from catviz.io.sync import FrameSource
 from catviz.pipeline import Pipeline
 from catviz.profiles import RobotProfile
+from catviz.recordings import robot_of
 from catviz.terrain import NUM_TERRAIN_CLASSES
-from catviz.train.dataset import GT_SEMANTIC, GT_TRAVERSABLE, robot_of
+from catviz.train.dataset import GT_SEMANTIC, GT_TRAVERSABLE
 from catviz.train.labels_io import read_dense_masks
 
 

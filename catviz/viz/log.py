@@ -15,10 +15,9 @@ import numpy as np
 import rerun as rr
 
 from catviz.config import VizConfig
-from catviz.geometry.camera import backproject_depth
+from catviz.geometry.camera import MM_PER_M, CameraModel, backproject_depth
 from catviz.geometry.trajectory import ProjectedTrajectory
 from catviz.geometry.transforms import transform_points
-from catviz.io.messages import MM_PER_M, CameraModel
 from catviz.io.sync import Frame
 from catviz.pipeline import FrameResult, ModelMaps
 from catviz.terrain import TERRAIN_CLASSES

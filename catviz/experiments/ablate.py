@@ -88,13 +88,8 @@ def run_ablation(recordings: Path, out: Path, *, init: Path, labels: Path | None
 
     from catviz.cat.inference import CATRunner
     from catviz.profiles import load_profiles
-    from catviz.train.commands import (
-        RunConfig,
-        command_line,
-        git_commit,
-        portable_path,
-        run_training,
-    )
+    from catviz.provenance import command_line, git_commit, portable_path
+    from catviz.train.commands import RunConfig, run_training
     from catviz.train.loop import TrainConfig
 
     if threads:

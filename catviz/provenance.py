@@ -1,0 +1,57 @@
+"""What a written result says about how it was made: the commit, the command, paths
+relative to the checkout (never this machine's folders), strict JSON.
+
+A leaf module: training, evaluation and export all record provenance through it.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+from catviz.assets import REPO_ROOT
+
+
+def git_commit() -> str | None:
+    """The checkout's commit (None outside a git checkout or without git)."""
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                              cwd=REPO_ROOT, timeout=5).stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def portable_path(path: Path | str) -> str:
+    """``path`` relative to the repository when it lies inside it (provenance written
+    into shipped files must not carry this machine's folders), else as given."""
+    try:
+        return str(Path(path).resolve().relative_to(REPO_ROOT))
+    except ValueError:
+        return str(path)
+
+
+def command_line() -> str:
+    """The command that ran, with the script as a module name, not this machine's path."""
+    script = Path(sys.argv[0])
+    head = script.name  # a console script (catviz), wherever its venv is
+    if script.suffix == ".py":  # python path/to/script.py inside the checkout
+        try:
+            rel = script.resolve().relative_to(REPO_ROOT)
+            head = "python -m " + ".".join(rel.with_suffix("").parts)
+        except ValueError:
+            pass
+    return " ".join([head, *sys.argv[1:]])
+
+
+def json_safe(x: Any) -> Any:
+    """NaN/inf (an undefined metric) -> None, recursively, so config.json is strict JSON."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_safe(v) for v in x]
+    return x
