@@ -91,7 +91,7 @@ def test_no_import_circles():
         seen[node] = 1
         for nxt in sorted(g[node]):
             if seen.get(nxt) == 1:
-                loops.append(stack[stack.index(nxt):] + [nxt])
+                loops.append([*stack[stack.index(nxt):], nxt])
             elif nxt not in seen:
                 visit(nxt, [*stack, nxt])
         seen[node] = 2
