@@ -6,6 +6,8 @@ one line and exit code 2; nothing else is caught, so bugs keep their traceback.
 
 from __future__ import annotations
 
+import errno
+import os
 import signal
 import sys
 from pathlib import Path
@@ -15,6 +17,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from catviz.assets import SHIPPED_CHECKPOINT, trained_checkpoint
 from catviz.config import ReplayConfig, load_config
 from catviz.errors import EXIT_USER_ERROR, CatvizError
 from catviz.eval.defaults import MIN_AUROC
@@ -132,7 +135,7 @@ def replay(
     camera_info_topic: InfoOpt = None,
     pose_topic: PoseOpt = None,
     intrinsics: Annotated[
-        str | None, typer.Option(help="fx,fy,cx,cy in pixels when the bag has no CameraInfo.")
+        str | None, typer.Option(help="fx,fy,cx,cy in pixels; replaces the bag's CameraInfo.")
     ] = None,
     depth_tolerance: Annotated[
         float | None, typer.Option(help="Max colour-depth stamp difference, seconds [0.05].")
@@ -188,6 +191,8 @@ def replay(
         recording = _default_recording()
         if checkpoint is None:
             checkpoint = _default_checkpoint()
+    if dtype not in ("fp32", "bf16"):
+        raise CatvizError(f"--dtype {dtype!r}: fp32 or bf16")
     chosen = [k for k, v in (("--save", save), ("--spawn", spawn), ("--connect", connect),
                              ("--serve", serve)) if v]
     if len(chosen) > 1:
@@ -237,8 +242,10 @@ def snapshot(
     ] = None,
 ) -> None:
     """A PNG of the viewer at one frame, with the recording's blueprint (headless viewer)."""
+    from catviz.paths import check_output_file
     from catviz.viz.snapshot import snapshot as take
 
+    check_output_file(out, "--out", [recording])
     written = take(recording, frame, out, list(view or []))
     for name, path in written.items():
         console.print(f"wrote {path} ({name})", highlight=False)
@@ -266,28 +273,14 @@ def print_summary(stats, extra: list[tuple[str, str]] | None = None) -> None:
         console.print(f"note: {note}", highlight=False)
 
 
-DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[1] / "model" / "cat-lite"
-
-
-def _default_checkpoint(note: bool = True) -> Path | None:
-    """The shipped cat-lite checkpoint for the demo, once it holds trained weights.
-
-    note: say on stderr that the demo replays without the model when it is untrained.
-    """
-    import json
-
-    config = DEFAULT_CHECKPOINT / "config.json"
-    try:
-        trained = json.loads(config.read_text()).get("provenance", {}).get("trained", False)
-    except (OSError, ValueError):
-        return None
-    if not trained:
-        if not note:
-            return None
-        err_console.print(f"note: {DEFAULT_CHECKPOINT} is not trained yet; replaying without "
+def _default_checkpoint() -> Path | None:
+    """The shipped cat-lite checkpoint for the demo, once it holds trained weights (else
+    a note on stderr: the demo replays without the model)."""
+    trained = trained_checkpoint()
+    if trained is None:
+        err_console.print(f"note: {SHIPPED_CHECKPOINT} is not trained yet; replaying without "
                           "the model", highlight=False)
-        return None
-    return DEFAULT_CHECKPOINT
+    return trained
 
 
 def _default_recording() -> Path:
@@ -306,8 +299,9 @@ def _default_recording() -> Path:
 
 def _register_subcommands() -> None:
     """Commands that live next to their library code."""
-    from catviz.eval.commands import ablate_command, eval_command
+    from catviz.eval.commands import eval_command
     from catviz.eval.export import export_command
+    from catviz.experiments.commands import ablate_command
     from catviz.labels.commands import (
         label_command,
         review_export_command,
@@ -332,10 +326,18 @@ def _register_subcommands() -> None:
 _register_subcommands()
 
 
+# errno values of a write that cannot succeed where it is: a user error, not a crash
+WRITE_FAULTS = frozenset({errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS, errno.EACCES,
+                          errno.EPERM})
+
+
 def main() -> None:
     """Console entry point: user errors are one line and exit code 2."""
     # SIGTERM unwinds like Ctrl-C, so that viewers and servers catviz started are stopped.
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    # Rerun's own log lines would repeat what catviz reports as its one error line (a
+    # sink that stopped, a viewer gone); RUST_LOG=warn brings them back.
+    os.environ.setdefault("RUST_LOG", "off")
     try:
         app(standalone_mode=False)
     except CatvizError as exc:
@@ -346,6 +348,16 @@ def main() -> None:
     except typer.Abort:
         err_console.print("aborted")
         sys.exit(130)
+    except OSError as exc:
+        if exc.errno not in WRITE_FAULTS:
+            raise
+        # Files are written through temporary files + rename, so the earlier state is
+        # still in place; say which file could not be written and why.
+        where = f"{exc.filename}: " if exc.filename else ""
+        err_console.print(f"[red]error:[/] {where}cannot write ({exc.strerror}); free some "
+                          "space or choose another output folder", highlight=False,
+                          soft_wrap=True)
+        sys.exit(EXIT_USER_ERROR)
     except Exception as exc:
         import click
 

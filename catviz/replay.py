@@ -23,6 +23,7 @@ from catviz.eval.defaults import MIN_AUROC
 from catviz.eval.metrics import FrameAverages
 from catviz.io.bag import NS_PER_S, recording_name
 from catviz.io.sync import FrameSource, RecordingIndex, ReplayStats
+from catviz.paths import check_output_file
 from catviz.pipeline import Pipeline
 from catviz.procs import start_group, stop_group
 from catviz.profiles import RobotProfile, get_profile, load_profiles
@@ -127,6 +128,20 @@ def _check_listening(url: str) -> None:
         ) from None
 
 
+def flush(rec: rr.RecordingStream, sink: Sink) -> None:
+    """Wait (at most ``FLUSH_TIMEOUT_S``) until the sink has everything logged so far; a
+    sink that stopped accepting data (a full disk, a file over its size limit, a viewer
+    that went away) is one CatvizError instead of a traceback or a hang."""
+    try:
+        rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+    except RuntimeError as exc:
+        where = f"--save {sink.target}" if sink.kind == "save" else f"the {sink.kind} sink"
+        hint = "is the disk full or the file too large for it?" if sink.kind == "save" \
+            else "did the viewer close?"
+        raise CatvizError(f"{where}: writing stopped ({str(exc).splitlines()[0]}); "
+                          f"{hint}") from None
+
+
 def open_stream(sink: Sink, name: str, blueprint) -> tuple[rr.RecordingStream, Path | None,
                                                            subprocess.Popen | None]:
     """A recording stream connected to the sink; for "save", a temp file to rename at the end."""
@@ -135,9 +150,7 @@ def open_stream(sink: Sink, name: str, blueprint) -> tuple[rr.RecordingStream, P
     tmp: Path | None = None
     server = None
     if sink.kind == "save":
-        final = Path(sink.target or f"{name}.rrd")
-        if final.parent and not final.parent.exists():
-            raise CatvizError(f"--save {final}: folder {final.parent} does not exist")
+        final = check_output_file(Path(sink.target or f"{name}.rrd"), "--save")
         tmp = final.with_name(f".{final.name}.partial")
         rec.save(tmp, default_blueprint=blueprint)
     elif sink.kind == "spawn":
@@ -300,10 +313,12 @@ def run_replay(
     """Replay one recording into ``sink``; returns the counts for the summary.
 
     ``metrics`` (needs ``model``): per-frame path metrics per profile as time series."""
+    name = recording_name(path)
+    if sink.kind == "save":  # before any work, and never onto the recording itself
+        check_output_file(Path(sink.target or f"{name}.rrd"), "--save", [path])
     profile = get_profile(config.profile)
     source = FrameSource(path, config, profile, start_s=start_s, end_s=end_s, every=every)
     index = source.index
-    name = recording_name(path)
     gt_entities = sorted({e for t in index.choice.ground_truth if (e := gt_entity(t))})
     runner, model_profiles = (None, []) if model is None else load_model(model, profile)
     labels = None if labels_dir is None else LabelsView.load(labels_dir)
@@ -349,12 +364,12 @@ def run_replay(
                 if frame.index % FLUSH_EVERY_FRAMES == FLUSH_EVERY_FRAMES - 1:
                     if columns is not None:
                         columns.send(rec)
-                    rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+                    flush(rec, sink)
                 fps = (frame.index + 1) / max(time.perf_counter() - t0, 1e-9)
                 bar.update(task, completed=frame.index + 1, rate=f"{fps:.0f} frames/s")
         if columns is not None:
             columns.send(rec)
-        rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+        flush(rec, sink)
         rec.disconnect()
         stats = source.stats
         if stats.frames_shown == 0:

@@ -40,12 +40,14 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from catviz.assets import SHIPPED_CHECKPOINT, trained_checkpoint
 from catviz.atomic import atomic_write_bytes
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
 from catviz.eval.masks import to_square
 from catviz.io.bag import NS_PER_S, recording_name
 from catviz.io.sync import Frame, FrameSource
+from catviz.paths import check_output_dir, kind_of
 from catviz.pipeline import Pipeline, footprint_for
 from catviz.profiles import RobotProfile, load_profiles
 from catviz.topics import gt_traversable_topic
@@ -114,24 +116,19 @@ def check_profiles(names: Sequence[str], runner: CATRunner,
 def check_output(recordings: Sequence[Path], out_dir: Path) -> dict[Path, Path]:
     """``<out_dir>/<recording>.npz`` for each recording; a CatvizError when ``out_dir``
     is (or lies inside) an input recording, is a file, or two recordings share a name."""
-    out = Path(out_dir).resolve()
-    if out.exists() and not out.is_dir():
-        raise CatvizError(f"--out {out_dir}: is a file; give a folder")
+    check_output_dir(out_dir, "--out", recordings)
     targets: dict[Path, Path] = {}
     by_name: dict[str, Path] = {}
     for rec in recordings:
-        src = Path(rec).resolve()
-        if out == src or src in out.parents:
-            raise CatvizError(f"--out {out_dir}: is inside the input recording {rec}; "
-                              "write the export somewhere else")
         name = recording_name(rec)
         if name in by_name:
             raise CatvizError(f"recordings {by_name[name]} and {rec} would both write "
                               f"{name}.npz; export them to different --out folders")
         by_name[name] = Path(rec)
         target = Path(out_dir) / f"{name}.npz"
-        if target.is_dir():
-            raise CatvizError(f"{target}: is a folder; remove it or choose another --out")
+        kind = kind_of(target)
+        if kind not in (None, "a regular file"):
+            raise CatvizError(f"{target}: is {kind}; remove it or choose another --out")
         targets[Path(rec)] = target
     return targets
 
@@ -139,7 +136,7 @@ def check_output(recordings: Sequence[Path], out_dir: Path) -> dict[Path, Path]:
 def resolve_recordings(run: Path) -> list[Path]:
     """RUN as a list of recordings: RUN itself (ROS 2 bag folder with metadata.yaml, or
     a ROS 1 .bag) or the recordings directly inside the folder RUN (held-out included)."""
-    from catviz.train.dataset import find_recordings
+    from catviz.recordings import find_recordings
 
     if not Path(run).exists():
         raise CatvizError(f"recording not found: {run} (give a bag, a ROS 2 bag folder or "
@@ -251,7 +248,7 @@ def _meta(path: Path, robot: str, runner: CATRunner, profiles: Sequence[RobotPro
           checkpoint: Path | None, every: int, arrays: _Arrays) -> dict[str, Any]:
     """Provenance and frame conventions stored as ``meta`` (JSON)."""
     from catviz import __version__
-    from catviz.train.commands import git_commit, portable_path
+    from catviz.provenance import git_commit, portable_path
 
     config = ReplayConfig()
     return {
@@ -273,7 +270,7 @@ def _open_source(path: Path, profiles: Sequence[RobotProfile], robot: str | None
                  every: int) -> tuple[FrameSource, str]:
     """The recording's frames with the longest of the profiles' horizons, and the robot
     that recorded it (metadata / name suffix unless given)."""
-    from catviz.train.dataset import robot_of
+    from catviz.recordings import robot_of
 
     known = load_profiles()
     config = longest_horizon(ReplayConfig(), profiles)
@@ -437,12 +434,11 @@ def export_command(
     from catviz.cat.inference import CATRunner
 
     recordings = resolve_recordings(run)
+    check_output(recordings, out)  # before the model loads
     if checkpoint is None:
-        from catviz.cli import DEFAULT_CHECKPOINT, _default_checkpoint
-
-        checkpoint = _default_checkpoint(note=False)
+        checkpoint = trained_checkpoint()
         if checkpoint is None:
-            raise CatvizError(f"no --checkpoint given and the shipped {DEFAULT_CHECKPOINT} "
+            raise CatvizError(f"no --checkpoint given and the shipped {SHIPPED_CHECKPOINT} "
                               "is not trained; pass --checkpoint FOLDER")
     runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype)
     names = profiles.split(",") if profiles is not None else list(runner.profiles)

@@ -11,6 +11,7 @@ images is ever held in memory, whatever the length of the bag.
 from __future__ import annotations
 
 import json
+import math
 from collections import Counter, deque
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -20,13 +21,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from catviz.config import ReplayConfig
+from catviz.config import ReplayConfig, validate_config
 from catviz.errors import CatvizError
+from catviz.geometry.camera import CameraModel, MillimetreDepth, millimetres_to_metres
 from catviz.io.bag import NS_PER_S, iter_messages, open_bag
 from catviz.io.discovery import COMPRESSED_TYPES, POSE_SOURCE_TF, StreamChoice, discover_streams
 from catviz.io.messages import (
-    CameraModel,
-    MillimetreDepth,
+    check_image_size,
     decode_camera_info,
     decode_depth_raw,
     decode_image,
@@ -34,7 +35,6 @@ from catviz.io.messages import (
     decode_rgb,
     decode_tf,
     intrinsics_camera,
-    millimetres_to_metres,
     stamp_ns,
 )
 from catviz.io.tf import TfBuffer
@@ -190,16 +190,25 @@ def index_recording(path: Path, config: ReplayConfig) -> RecordingIndex:
         metadata: dict | None = None
         pose_samples = []
         notes: list[str] = []
+        rejected: list[str] = []  # poses and transforms left out, and why
+        q_norms: list[float] = []
         for conn, _t, msg in iter_messages(reader, conns, path):
             topic = conn.topic
             if topic == choice.camera_info:
-                if camera is None:
-                    camera = decode_camera_info(msg, topic)
+                if camera is None and config.intrinsics is None:
+                    camera = decode_camera_info(msg, topic, notes)
             elif topic in choice.tf or topic in choice.tf_static:
-                for st in decode_tf(msg):
+                for st in decode_tf(msg, rejected):
+                    q_norms.append(st.q_norm)
                     tf.add(st, static=topic in choice.tf_static)
             elif topic == choice.pose:
-                pose_samples.append(decode_pose(msg, conn.msgtype, config.frames.base))
+                try:
+                    st = decode_pose(msg, conn.msgtype, config.frames.base)
+                except CatvizError as exc:
+                    rejected.append(str(exc))
+                    continue
+                q_norms.append(st.q_norm)
+                pose_samples.append(st)
             elif topic == choice.metadata and metadata is None:
                 try:
                     metadata = json.loads(msg.data)  # type: ignore[attr-defined]
@@ -207,6 +216,7 @@ def index_recording(path: Path, config: ReplayConfig) -> RecordingIndex:
                     notes.append(f"{topic}: metadata is not JSON; ignored")
         start_ns, end_ns = reader.start_time, reader.end_time
         counts = {name: info.msgcount for name, info in reader.topics.items()}
+    notes.extend(_pose_notes(rejected, q_norms))
 
     if pose_samples:
         parent, child = pose_samples[0].parent, pose_samples[0].child
@@ -244,6 +254,13 @@ class FrameSource:
         already (it is the costly first pass, independent of the profile)."""
         if every < 1:
             raise CatvizError(f"--every {every}: must be 1 or more")
+        validate_config(config)  # flags and files alike, before the bag is opened
+        if config.intrinsics is not None:
+            intrinsics_camera(config.intrinsics, 1, 1, "")  # the format, once, up front
+        for flag, v in (("--start", start_s), ("--end", end_s)):
+            if v is not None and not (math.isfinite(v) and v >= 0):
+                raise CatvizError(f"{flag} {v}: must be a finite number of seconds >= 0 "
+                                  "(from the bag's first message)")
         if start_s is not None and end_s is not None and end_s <= start_s:
             raise CatvizError(f"--end {end_s} must be after --start {start_s}")
         self.path = Path(path)
@@ -275,7 +292,7 @@ class FrameSource:
             frame_id = idx.camera_frame or "camera"
             return intrinsics_camera(self.config.intrinsics or "", width, height, frame_id)
         if (idx.camera.width, idx.camera.height) != (width, height):
-            if not self._resize_note_done:
+            if idx.camera.width and not self._resize_note_done:  # 0 x 0: size unknown
                 self.stats.notes.append(
                     f"camera_info is {idx.camera.width}x{idx.camera.height} but images are "
                     f"{width}x{height}: intrinsics scaled to the images"
@@ -353,7 +370,7 @@ class FrameSource:
     def _emit(self, n: int, stamp: int, msg: object, buffers: dict[str, deque]) -> Frame:
         idx, cfg = self.index, self.config
         topic = idx.choice.rgb
-        width, height = _image_size(msg, topic)
+        width, height = check_image_size(msg, topic, cfg.sync.max_image_pixels)
         frame = Frame(index=n, stamp_ns=stamp, rgb_topic=topic, rgb_msg=msg, width=width,
                       height=height, camera=self._camera_for(width, height))
         if frame.jpeg_bytes is None:
@@ -367,6 +384,7 @@ class FrameSource:
                 dstamp, dmsg = match
                 frame.depth_offset_s = (dstamp - stamp) / NS_PER_S
                 try:
+                    check_image_size(dmsg, idx.choice.depth, cfg.sync.max_image_pixels)
                     depth, is_mm = decode_depth_raw(dmsg, idx.choice.depth)
                     depth = self._depth_for(depth, frame, is_mm)
                     if is_mm:
@@ -379,6 +397,7 @@ class FrameSource:
             match = _nearest(buffers[gt_topic], stamp, tol)
             if match is not None:
                 try:
+                    check_image_size(match[1], gt_topic, cfg.sync.max_image_pixels)
                     frame.ground_truth[gt_topic] = decode_image(match[1], gt_topic)[0]
                 except CatvizError as exc:
                     frame.warn("bad ground truth", str(exc))
@@ -409,6 +428,8 @@ class FrameSource:
         tol = int(self.config.sync.depth_tolerance_s * NS_PER_S)
         last_rgb = -1
         shown = 0
+        guards = {t: StampGuard() for t in (choice.rgb, *aux)}
+        dropped: Counter[str] = Counter()
         with open_bag(self.path) as reader:
             conns = [c for c in reader.connections if c.topic in (choice.rgb, *aux)]
             stream = iter_messages(reader, conns, self.path, self.start_ns, self.stop_ns)
@@ -416,6 +437,17 @@ class FrameSource:
                 if conn.topic == choice.rgb:
                     stats.frames_read += 1
                     stamp = _stamp_or_log(msg, log_ns)
+                    jumps = guards[conn.topic].jumps
+                    if not guards[conn.topic].accept(stamp, log_ns):
+                        stats.skipped["timestamp far from its log time"] += 1
+                        self.skip_log.append(
+                            f"skipped frame stamped t={stamp / NS_PER_S:.3f} s, logged at "
+                            f"{log_ns / NS_PER_S:.3f} s: a stamp {MAX_STAMP_JUMP_S:.0f}+ s away "
+                            "from the stream's clock"
+                        )
+                        continue
+                    if guards[conn.topic].jumps != jumps:
+                        last_rgb = -1  # a new clock: "in order" starts again
                     if stamp <= last_rgb:
                         stats.skipped["timestamp out of order"] += 1
                         self.skip_log.append(
@@ -430,6 +462,9 @@ class FrameSource:
                     pending.append((stamp, msg))
                 else:
                     stamp = _stamp_or_log(msg, log_ns)
+                    if not guards[conn.topic].accept(stamp, log_ns):
+                        dropped[conn.topic] += 1
+                        continue
                     buffers[conn.topic].append((stamp, msg))
                     latest[conn.topic] = max(latest[conn.topic], stamp)
                 while pending and _ready(pending[0][0], latest, tol, log_ns):
@@ -448,6 +483,13 @@ class FrameSource:
                 if frame is not None:
                     shown += 1
                     yield frame
+        for topic, n in sorted(dropped.items()):
+            stats.notes.append(f"{topic}: {n} messages stamped {MAX_STAMP_JUMP_S:.0f}+ s away "
+                               "from the stream's clock were dropped")
+        for topic, g in guards.items():
+            if g.jumps:
+                stats.notes.append(f"{topic}: the stamps' clock jumped {g.jumps} time(s) "
+                                   "(stamp - log time changed for good); followed it")
 
     def _finish(self, n: int, stamp: int, msg: object, buffers: dict[str, deque]) -> Frame | None:
         """Assemble one frame, or count it as skipped when its colour image is unusable."""
@@ -464,6 +506,62 @@ class FrameSource:
         for kind in kinds:
             self.stats.warnings[kind] += 1
         return frame
+
+
+MAX_STAMP_JUMP_S = 60.0  # a stamp this far off its stream's (stamp - log time) is bad
+CLOCK_JUMP_CONFIRM = 5  # ... unless this many in a row agree: then the clock jumped
+
+
+@dataclass
+class StampGuard:
+    """Keeps one wrongly stamped message from derailing a stream.
+
+    Header stamps and log times may differ by any constant (sim time, a clock set wrong at
+    recording), so each message is judged by its offset = stamp - log time against the
+    stream's: the median offset of its last accepted messages. One image stamped five
+    years ahead is then one bad message, not a stamp every later frame is "before". When
+    ``CLOCK_JUMP_CONFIRM`` rejected messages in a row agree with each other, the clock
+    really changed: the guard follows it (counted in ``jumps``).
+    """
+
+    recent: deque = field(default_factory=lambda: deque(maxlen=5))
+    rejected: list[int] = field(default_factory=list)
+    jumps: int = 0
+
+    def accept(self, stamp_ns: int, log_ns: int) -> bool:
+        offset = stamp_ns - log_ns
+        limit = MAX_STAMP_JUMP_S * NS_PER_S
+        if not self.recent or abs(offset - float(np.median(self.recent))) <= limit:
+            self.recent.append(offset)
+            self.rejected.clear()
+            return True
+        self.rejected.append(offset)
+        if len(self.rejected) >= CLOCK_JUMP_CONFIRM and \
+                max(self.rejected) - min(self.rejected) <= limit:
+            self.recent.clear()
+            self.recent.extend(self.rejected)
+            self.rejected.clear()
+            self.jumps += 1
+            return True
+        return False
+
+
+NON_UNIT_QUATERNION = 1e-3  # |q| further from 1 than this gets a note (it is normalised)
+
+
+def _pose_notes(rejected: list[str], q_norms: list[float]) -> list[str]:
+    """The index notes about left-out and normalised poses and transforms."""
+    notes = []
+    if rejected:
+        kinds = Counter(r.split(": ", 1)[-1] for r in rejected)
+        notes.append(f"{len(rejected)} pose/transform samples left out ("
+                     + ", ".join(f"{n} {k}" for k, n in kinds.most_common())
+                     + f"; first: {rejected[0]}); frames at their times get no pose")
+    off = [n for n in q_norms if abs(n - 1.0) > NON_UNIT_QUATERNION]
+    if off:
+        notes.append(f"{len(off)} orientations were not unit quaternions (|q| from "
+                     f"{min(off):.3g} to {max(off):.3g}): normalised")
+    return notes
 
 
 def _reason(exc: CatvizError) -> str:
@@ -492,41 +590,6 @@ def _stamp_or_log(msg: object, log_ns: int) -> int:
     """Header stamp, or the log time when the publisher left the stamp at zero."""
     s = stamp_ns(msg)
     return s if s > 0 else log_ns
-
-
-def _image_size(msg: object, topic: str) -> tuple[int, int]:
-    """(width, height) of an Image or CompressedImage, without decoding the pixels."""
-    if hasattr(msg, "width") and not hasattr(msg, "format"):
-        return int(msg.width), int(msg.height)  # type: ignore[attr-defined]
-    data = np.asarray(msg.data, dtype=np.uint8).tobytes()  # type: ignore[attr-defined]
-    size = jpeg_or_png_size(data)
-    if size is None:
-        raise CatvizError(f"{topic}: compressed image is neither JPEG nor PNG (undecodable)")
-    return size
-
-
-def jpeg_or_png_size(data: bytes) -> tuple[int, int] | None:
-    """(width, height) from a JPEG's SOF marker or a PNG's IHDR chunk; None if neither."""
-    if data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) >= 24:
-        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
-    if data[:2] != b"\xff\xd8":
-        return None
-    i = 2
-    while i + 9 < len(data):
-        if data[i] != 0xFF:
-            return None
-        marker = data[i + 1]
-        if marker == 0xFF:  # fill byte
-            i += 1
-            continue
-        length = int.from_bytes(data[i + 2 : i + 4], "big")
-        # SOF0..SOF15 except DHT (C4), JPG (C8) and DAC (CC) carry the frame size.
-        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
-            h = int.from_bytes(data[i + 5 : i + 7], "big")
-            w = int.from_bytes(data[i + 7 : i + 9], "big")
-            return w, h
-        i += 2 + length
-    return None
 
 
 __all__ = [
