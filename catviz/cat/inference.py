@@ -83,7 +83,10 @@ class CATRunner:
             raise CatvizError(f"segmenter has {segmenter.num_classes} prompts, the "
                               f"checkpoint C={model.config.num_classes}")
         self.model = model.eval()
-        self.encoder = encoder
+        # The EfficientNet backbone runs ~1.25x faster on the CPU with NHWC weights
+        # (oneDNN's native layout; benchmarks/model.py); the maps agree to ~1e-6.
+        self.encoder = encoder.to(memory_format=torch.channels_last) \
+            if isinstance(encoder, EfficientNetEncoder) else encoder
         self.segmenter = segmenter
         self.class_names = tuple(class_names or segmenter.config.prompts)
 
