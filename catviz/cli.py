@@ -18,9 +18,11 @@ from rich.console import Console
 from rich.table import Table
 
 from catviz.assets import SHIPPED_CHECKPOINT, trained_checkpoint
-from catviz.config import ReplayConfig, load_config
+from catviz.config import load_config
 from catviz.errors import EXIT_USER_ERROR, CatvizError
 from catviz.eval.defaults import MIN_AUROC
+from catviz.options import ConfigOpt, DepthOpt, InfoOpt, IntrinsicsOpt, PoseOpt, RgbOpt
+from catviz.options import apply_overrides as _apply_overrides
 
 app = typer.Typer(
     name="catviz",
@@ -32,42 +34,6 @@ app = typer.Typer(
 console = Console()
 err_console = Console(stderr=True)
 
-ConfigOpt = Annotated[
-    Path | None, typer.Option("--config", "-c", help="TOML config file (see catviz/config.py).")
-]
-
-
-def _apply_overrides(config: ReplayConfig, **flags: object) -> ReplayConfig:
-    """Command-line flags win over the config file; None means "not given"."""
-    t = config.topics
-    for name in ("rgb", "depth", "camera_info", "pose"):
-        value = flags.get(f"{name}_topic")
-        if value is not None:
-            setattr(t, name, value)
-    for key, target, attr in (
-        ("profile", config, "profile"),
-        ("intrinsics", config, "intrinsics"),
-        ("depth_tolerance", config.sync, "depth_tolerance_s"),
-        ("horizon_s", config.trajectory, "horizon_s"),
-        ("horizon_m", config.trajectory, "horizon_m"),
-        ("world_frame", config.frames, "world"),
-        ("base_frame", config.frames, "base"),
-        ("camera_frame", config.frames, "camera"),
-        ("points", config.viz, "points"),
-    ):
-        value = flags.get(key)
-        if value is not None:
-            setattr(target, attr, value)
-    return config
-
-
-# Shared stream-selection options of info and replay.
-RgbOpt = Annotated[str | None, typer.Option("--rgb-topic", help="Colour image topic.")]
-DepthOpt = Annotated[str | None, typer.Option("--depth-topic", help="Depth image topic.")]
-InfoOpt = Annotated[str | None, typer.Option("--camera-info-topic", help="CameraInfo topic.")]
-PoseOpt = Annotated[
-    str | None, typer.Option("--pose-topic", help="Odometry/PoseStamped topic, or 'tf'.")
-]
 
 
 @app.command()
@@ -134,9 +100,7 @@ def replay(
     depth_topic: DepthOpt = None,
     camera_info_topic: InfoOpt = None,
     pose_topic: PoseOpt = None,
-    intrinsics: Annotated[
-        str | None, typer.Option(help="fx,fy,cx,cy in pixels; replaces the bag's CameraInfo.")
-    ] = None,
+    intrinsics: IntrinsicsOpt = None,
     depth_tolerance: Annotated[
         float | None, typer.Option(help="Max colour-depth stamp difference, seconds [0.05].")
     ] = None,

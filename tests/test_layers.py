@@ -21,7 +21,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("__init__", "errors", "atomic", "hashing", "procs", "topics", "terrain", "assets"),
     ("paths", "geometry", "provenance"),
     ("config", "perception"),
-    ("profiles",),
+    ("profiles", "options"),
     ("io", "cat"),
     ("synth", "pipeline"),
     ("recordings",),

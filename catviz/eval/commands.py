@@ -14,6 +14,15 @@ from rich.console import Console
 from catviz.assets import SHIPPED_CHECKPOINT
 from catviz.errors import CatvizError
 from catviz.eval.defaults import TRACE_WIDTH_FRAC
+from catviz.options import (
+    ConfigOpt,
+    DepthOpt,
+    InfoOpt,
+    IntrinsicsOpt,
+    PoseOpt,
+    RgbOpt,
+    recording_config,
+)
 from catviz.paths import check_output_dir
 from catviz.profiles import DEFAULT_PROFILES_PATH
 
@@ -80,6 +89,12 @@ def eval_command(
                                                  "recordings.")] = True,
     dtype: Annotated[str, typer.Option("--dtype", help="fp32 or bf16.")] = "fp32",
     progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
+    config_file: ConfigOpt = None,
+    rgb_topic: RgbOpt = None,
+    depth_topic: DepthOpt = None,
+    camera_info_topic: InfoOpt = None,
+    pose_topic: PoseOpt = None,
+    intrinsics: IntrinsicsOpt = None,
 ) -> None:
     """Score a checkpoint with the paper's metrics and write Tables II and III; on catworld
     also the capability table and the Embodiment AUROC on paired planned paths."""
@@ -105,6 +120,9 @@ def eval_command(
         if not p.exists():
             raise CatvizError(f"recording not found: {p}")
     check_output_dir(out, "--out", [*paths, *([navitrace] if navitrace else [])])
+    config = recording_config(config_file, rgb_topic=rgb_topic, depth_topic=depth_topic,
+                              camera_info_topic=camera_info_topic, pose_topic=pose_topic,
+                              intrinsics=intrinsics)
     console = Console(stderr=True)
     runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype)
     profiles = load_profiles(DEFAULT_PROFILES_PATH)
@@ -131,7 +149,7 @@ def eval_command(
                 evaluate_recordings, runner, paths, profiles, positives=positives,
                 profile=profile, robot=robot, every=every, baselines=baselines,
                 constant_map=cmap, on_frame=lambda: bar.advance(task),
-                on_recording=add_total,
+                on_recording=add_total, config=config,
                 name=name))
         if navitrace is not None:
             task = bar.add_task("NaviTrace", total=None)

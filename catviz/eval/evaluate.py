@@ -225,7 +225,8 @@ def evaluate_recordings(runner: CATRunner, recordings: Sequence[Path],
                         ground_truth: bool = True, planner: PlannerConfig | None = None,
                         on_frame: Callable[[], None] | None = None,
                         on_recording: Callable[[int], None] | None = None,
-                        name: str = "recordings") -> DatasetResult:
+                        name: str = "recordings",
+                        config: ReplayConfig | None = None) -> DatasetResult:
     """Table II/III, Embodiment AUROC, and on catworld frames the capability values and
     the planned-path Embodiment AUROC on ``recordings`` (see the module docstring).
 
@@ -239,7 +240,8 @@ def evaluate_recordings(runner: CATRunner, recordings: Sequence[Path],
     both profiles' ground truth (from the same decoder pass; two searches per frame);
     planner: their planner's settings. on_frame: called after every frame;
     on_recording: called with the number of colour frames a recording will give, before
-    its first (for a progress bar's total).
+    its first (for a progress bar's total). config: the recording options (topics,
+    intrinsics, ...; ``--config`` and its flags), default :class:`ReplayConfig`.
     """
     if robot is not None and robot not in profiles:
         raise CatvizError(f"--robot {robot!r}: not a profile ({', '.join(profiles)})")
@@ -252,7 +254,7 @@ def evaluate_recordings(runner: CATRunner, recordings: Sequence[Path],
     result = DatasetResult(name, POSITIVE_SOURCES[positives], profile or "own")
     method_scores = MethodScores(runner, baselines)
     n = runner.out_size
-    config = ReplayConfig()
+    config = config or ReplayConfig()
     if constant_map is not None:
         if constant_map.values.shape != (n, n):
             raise CatvizError(f"constant map is {constant_map.values.shape}, the model "

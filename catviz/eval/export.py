@@ -47,6 +47,15 @@ from catviz.errors import CatvizError
 from catviz.eval.masks import to_square
 from catviz.io.bag import NS_PER_S, recording_name
 from catviz.io.sync import Frame, FrameSource
+from catviz.options import (
+    ConfigOpt,
+    DepthOpt,
+    InfoOpt,
+    IntrinsicsOpt,
+    PoseOpt,
+    RgbOpt,
+    recording_config,
+)
 from catviz.paths import check_output_dir, kind_of
 from catviz.pipeline import Pipeline, footprint_for
 from catviz.profiles import RobotProfile, load_profiles
@@ -267,13 +276,13 @@ def _meta(path: Path, robot: str, runner: CATRunner, profiles: Sequence[RobotPro
 # ----------------------------------------------------------------------------- library
 
 def _open_source(path: Path, profiles: Sequence[RobotProfile], robot: str | None,
-                 every: int) -> tuple[FrameSource, str]:
+                 every: int, config: ReplayConfig | None = None) -> tuple[FrameSource, str]:
     """The recording's frames with the longest of the profiles' horizons, and the robot
     that recorded it (metadata / name suffix unless given)."""
     from catviz.recordings import robot_of
 
     known = load_profiles()
-    config = longest_horizon(ReplayConfig(), profiles)
+    config = longest_horizon(config or ReplayConfig(), profiles)
     probe = FrameSource(path, config, profiles[0])
     if robot is None:
         try:
@@ -291,7 +300,8 @@ def export_recording(runner: CATRunner, path: Path, profiles: Sequence[RobotProf
                      max_frames: int | None = None, checkpoint: Path | None = None,
                      console: Console | None = None,
                      on_frame: Callable[[], None] | None = None,
-                     on_total: Callable[[int], None] | None = None) -> ExportSummary:
+                     on_total: Callable[[int], None] | None = None,
+                     config: ReplayConfig | None = None) -> ExportSummary:
     """Export one recording to ``target`` (.npz, see the module docstring).
 
     robot: the profile of the robot that recorded it (its camera mount stands in when TF
@@ -301,7 +311,7 @@ def export_recording(runner: CATRunner, path: Path, profiles: Sequence[RobotProf
     """
     console = console or Console(stderr=True)
     path = Path(path)
-    source, robot = _open_source(path, profiles, robot, every)
+    source, robot = _open_source(path, profiles, robot, every, config)
     if on_total is not None:
         expected = -(-source.index.counts.get(source.index.choice.rgb or "", 0) // every)
         on_total(expected if max_frames is None else min(expected, max_frames))
@@ -354,8 +364,8 @@ def _warn_new(console: Console, where: str, frame: Frame, warned: set[str]) -> N
 def export_recordings(runner: CATRunner, recordings: Sequence[Path], profiles: Sequence[str],
                       out_dir: Path, *, every: int = 1, max_frames: int | None = None,
                       robot: str | None = None, checkpoint: Path | None = None,
-                      progress: bool = True, console: Console | None = None
-                      ) -> list[ExportSummary]:
+                      progress: bool = True, console: Console | None = None,
+                      config: ReplayConfig | None = None) -> list[ExportSummary]:
     """One ``<out_dir>/<recording>.npz`` per recording (see the module docstring).
 
     profiles: profile names the checkpoint scores (each with its footprint and horizon
@@ -386,7 +396,7 @@ def export_recordings(runner: CATRunner, recordings: Sequence[Path], profiles: S
                 runner, rec, chosen, targets[Path(rec)], robot=robot, every=every,
                 max_frames=max_frames, checkpoint=checkpoint, console=bar.console,
                 on_frame=lambda task=task: bar.advance(task),
-                on_total=lambda n, task=task: bar.update(task, total=n)))
+                on_total=lambda n, task=task: bar.update(task, total=n), config=config))
     return summaries
 
 
@@ -429,6 +439,12 @@ def export_command(
         "--max-frames", min=1, help="At most this many frames per recording.")] = None,
     dtype: Annotated[str, typer.Option("--dtype", help="fp32 or bf16.")] = "fp32",
     progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
+    config_file: ConfigOpt = None,
+    rgb_topic: RgbOpt = None,
+    depth_topic: DepthOpt = None,
+    camera_info_topic: InfoOpt = None,
+    pose_topic: PoseOpt = None,
+    intrinsics: IntrinsicsOpt = None,
 ) -> None:
     """Each recording's T_r, positive and ground-truth masks as one .npz for notebooks."""
     from catviz.cat.inference import CATRunner
@@ -445,7 +461,12 @@ def export_command(
     console = Console(stderr=True)
     summaries = export_recordings(runner, recordings, names, out, every=every,
                                   max_frames=max_frames, robot=robot, checkpoint=checkpoint,
-                                  progress=progress, console=console)
+                                  progress=progress, console=console,
+                                  config=recording_config(
+                                      config_file, rgb_topic=rgb_topic,
+                                      depth_topic=depth_topic,
+                                      camera_info_topic=camera_info_topic,
+                                      pose_topic=pose_topic, intrinsics=intrinsics))
     for s in summaries:
         Console().print(summary_table(s))
         for note in s.notes:

@@ -27,6 +27,15 @@ from catviz.labels.health import DEFAULT_MIN_CONFIDENCE, DEFAULT_MIN_IOU, Health
 from catviz.labels.labeler import label_recording
 from catviz.labels.review import export_review, import_review
 from catviz.labels.seeds import SeedParams
+from catviz.options import (
+    ConfigOpt,
+    DepthOpt,
+    InfoOpt,
+    IntrinsicsOpt,
+    PoseOpt,
+    RgbOpt,
+    recording_config,
+)
 from catviz.paths import check_output_dir
 from catviz.profiles import PROFILE_NAMES, get_profile
 
@@ -67,10 +76,14 @@ def label_command(
     ] = SeedParams.bg_height_m,
     redo: Annotated[bool, typer.Option(
         "--redo", help="Recompute stored machine-made frames (human masks are kept).")] = False,
+    config_file: ConfigOpt = None,
+    rgb_topic: RgbOpt = None,
+    depth_topic: DepthOpt = None,
+    camera_info_topic: InfoOpt = None,
+    pose_topic: PoseOpt = None,
+    intrinsics: IntrinsicsOpt = None,
 ) -> None:
     """Dense positive masks from the robot's trajectory, with health, for every frame."""
-    from catviz.config import ReplayConfig
-
     if not recording.exists():
         raise CatvizError(f"{recording}: recording not found")
     check_output_dir(out, "--out", [recording])
@@ -78,7 +91,9 @@ def label_command(
         if not 0.0 <= v <= 1.0:
             raise CatvizError(f"{name} {v}: must be between 0 and 1")
     prof = get_profile(profile)
-    config = ReplayConfig(profile=profile)
+    config = recording_config(config_file, profile=profile, rgb_topic=rgb_topic,
+                              depth_topic=depth_topic, camera_info_topic=camera_info_topic,
+                              pose_topic=pose_topic, intrinsics=intrinsics)
     be = make_backend(backend, detector=detector, sam=sam)
     console = Console(stderr=True)
     with _progress(console) as bar:

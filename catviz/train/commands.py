@@ -32,6 +32,7 @@ from catviz.assets import SHIPPED_CHECKPOINT
 from catviz.cat.checkpoint import save_pretrained
 from catviz.cat.inference import CATRunner
 from catviz.cat.model import CATModel, count_trainable_parameters
+from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
 from catviz.profiles import DEFAULT_PROFILES_PATH, load_profiles
 from catviz.provenance import command_line, git_commit, json_safe, portable_path
@@ -96,6 +97,8 @@ class RunConfig:
     # CATConfig fields to change from --init's (the ablation variants: conditioning,
     # prototype, num_prototypes); empty = the init checkpoint's architecture.
     cat_overrides: dict[str, Any] = field(default_factory=dict)
+    # How the recordings are read: topics, intrinsics, sync (--config and its flags).
+    recording: ReplayConfig = field(default_factory=ReplayConfig)
 
 
 def resolve_device(requested: str) -> torch.device:
@@ -170,11 +173,13 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
             def is_train(name: str, i: int, n: int) -> bool:
                 return i >= math.ceil(n * vf)  # the same split as split_frames
 
-            frames = load_semantic_frames(paths, profiles, enc.config, cfg.every, is_train)
-            val = load_semantic_frames(val_paths, profiles, enc.config, cfg.every) \
+            frames = load_semantic_frames(paths, profiles, enc.config, cfg.every, is_train,
+                                          config=cfg.recording)
+            val = load_semantic_frames(val_paths, profiles, enc.config, cfg.every,
+                                       config=cfg.recording) \
                 if val_paths else load_semantic_frames(
                     paths, profiles, enc.config, cfg.every,
-                    lambda name, i, n: not is_train(name, i, n))
+                    lambda name, i, n: not is_train(name, i, n), config=cfg.recording)
             if kinds == ("efficientnet", "head"):
                 say(f"fitting the segmenter head on the frozen EfficientNet-Lite0 maps of "
                     f"{len(frames)} frames ({len(val)} validation)")
@@ -199,13 +204,15 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
         recs = [load_recording(p, profiles=profiles, encoder=enc, segmenter=seg,
                                cache_dir=cfg.cache_dir, out_size=cat_cfg.out_size,
                                dense_reader=reader, every=cfg.every,
-                               dense_fallback=cfg.dense_fallback, log=say) for p in paths]
+                               dense_fallback=cfg.dense_fallback, log=say,
+                               config=cfg.recording) for p in paths]
         train_refs, val_refs = split_frames(recs, vf)
         if val_paths:
             val_recs = [load_recording(p, profiles=profiles, encoder=enc, segmenter=seg,
                                        cache_dir=cfg.cache_dir, out_size=cat_cfg.out_size,
                                        dense_reader=reader, every=cfg.every,
-                                       dense_fallback=cfg.dense_fallback, log=say)
+                                       dense_fallback=cfg.dense_fallback, log=say,
+                               config=cfg.recording)
                         for p in val_paths]
             val_refs = validation_frames(val_recs, len(recs), sum(len(r) for r in recs))
             recs = recs + val_recs

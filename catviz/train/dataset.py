@@ -273,13 +273,15 @@ def load_recording(path: Path, *, profiles: dict[str, RobotProfile], encoder: to
                    segmenter: torch.nn.Module, cache_dir: Path | None, out_size: int,
                    dense_reader: DenseReader | None = None, every: int = 1,
                    with_paired: bool = True, dense_fallback: str = "segments",
-                   log: Callable[[str], None] = lambda s: None) -> RecordingData:
+                   log: Callable[[str], None] = lambda s: None,
+                   config: ReplayConfig | None = None) -> RecordingData:
     """Read one recording into :class:`RecordingData`, using/creating the feature cache.
 
     with_paired: also project the paired run's route (see :class:`PairedMasks`).
     dense_fallback: the dense mask of frames without a label (:data:`DENSE_FALLBACKS`).
+    config: the recording options (topics, intrinsics, ...), default ReplayConfig().
     """
-    config = ReplayConfig()
+    config = config or ReplayConfig()
     probe = FrameSource(path, config, next(iter(profiles.values())))
     robot = robot_of(probe, path, profiles)
     source = FrameSource(path, config, profiles[robot], every=every)

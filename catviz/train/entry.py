@@ -16,6 +16,15 @@ import typer
 
 from catviz.assets import SHIPPED_CHECKPOINT
 from catviz.errors import CatvizError
+from catviz.options import (
+    ConfigOpt,
+    DepthOpt,
+    InfoOpt,
+    IntrinsicsOpt,
+    PoseOpt,
+    RgbOpt,
+    recording_config,
+)
 from catviz.profiles import DEFAULT_PROFILES_PATH
 
 DEFAULT_INIT = SHIPPED_CHECKPOINT
@@ -122,6 +131,12 @@ def train_command(
         "--threads", help="torch CPU threads (default: torch's choice).")] = None,
     progress: Annotated[bool, typer.Option(
         "--progress/--no-progress", help="Show a progress bar.")] = True,
+    config_file: ConfigOpt = None,
+    rgb_topic: RgbOpt = None,
+    depth_topic: DepthOpt = None,
+    camera_info_topic: InfoOpt = None,
+    pose_topic: PoseOpt = None,
+    intrinsics: IntrinsicsOpt = None,
 ) -> None:
     """Train a CAT checkpoint: InfoNCE against per-robot prototypes (paper III-C)."""
     from catviz.paths import check_output_dir
@@ -155,5 +170,9 @@ def train_command(
                     pretrain=pretrain_lite,
                     pretrain_config=pretrain_cfg, head_config=head_cfg,
                     train_config=train_cfg, resume=resume,
-                    progress=progress, threads=threads, device=device)
+                    progress=progress, threads=threads, device=device,
+                    recording=recording_config(
+                        config_file, rgb_topic=rgb_topic, depth_topic=depth_topic,
+                        camera_info_topic=camera_info_topic, pose_topic=pose_topic,
+                        intrinsics=intrinsics))
     run_training(cfg)

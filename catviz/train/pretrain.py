@@ -91,14 +91,16 @@ class SemanticFrames:
 
 def load_semantic_frames(paths: Sequence[Path], profiles: dict[str, RobotProfile],
                          enc_cfg: EncoderConfig, every: int = 1,
-                         keep: Callable[[str, int, int], bool] = lambda name, i, n: True
-                         ) -> SemanticFrames:
-    """RGB, depth and ``/gt/semantic`` of the frames ``keep(recording, i, n)`` selects."""
+                         keep: Callable[[str, int, int], bool] = lambda name, i, n: True,
+                         config: ReplayConfig | None = None) -> SemanticFrames:
+    """RGB, depth and ``/gt/semantic`` of the frames ``keep(recording, i, n)`` selects
+    (``config``: the recording options, default ReplayConfig())."""
     size = enc_cfg.image_size
     rgbs, depths, sems, names = [], [], [], []
     any_profile = next(iter(profiles.values()))
     for path in paths:
-        frames = [f for f in FrameSource(path, ReplayConfig(), any_profile, every=every)
+        frames = [f for f in FrameSource(path, config or ReplayConfig(), any_profile,
+                                         every=every)
                   if GT_SEMANTIC in f.ground_truth]
         for i, f in enumerate(frames):
             if not keep(path.stem, i, len(frames)):

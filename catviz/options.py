@@ -1,0 +1,59 @@
+"""The options every command that reads a bag shares: one config file and the stream and
+camera overrides, named, typed and documented once.
+
+``replay``, ``info``, ``label``, ``eval``, ``export`` and ``train`` take them the same way:
+flags win over ``--config FILE``, which wins over the defaults of
+:class:`catviz.config.ReplayConfig`. :func:`recording_config` builds the result.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from catviz.config import ReplayConfig, load_config
+
+ConfigOpt = Annotated[
+    Path | None, typer.Option("--config", "-c", help="TOML config file (see catviz/config.py).")
+]
+RgbOpt = Annotated[str | None, typer.Option("--rgb-topic", help="Colour image topic.")]
+DepthOpt = Annotated[str | None, typer.Option("--depth-topic", help="Depth image topic.")]
+InfoOpt = Annotated[str | None, typer.Option("--camera-info-topic", help="CameraInfo topic.")]
+PoseOpt = Annotated[
+    str | None, typer.Option("--pose-topic", help="Odometry/PoseStamped topic, or 'tf'.")
+]
+IntrinsicsOpt = Annotated[
+    str | None, typer.Option("--intrinsics",
+                             help="fx,fy,cx,cy in pixels; replaces the bag's CameraInfo.")
+]
+
+
+def apply_overrides(config: ReplayConfig, **flags: object) -> ReplayConfig:
+    """Command-line flags win over the config file; None means "not given"."""
+    t = config.topics
+    for name in ("rgb", "depth", "camera_info", "pose"):
+        value = flags.get(f"{name}_topic")
+        if value is not None:
+            setattr(t, name, value)
+    for key, target, attr in (
+        ("profile", config, "profile"),
+        ("intrinsics", config, "intrinsics"),
+        ("depth_tolerance", config.sync, "depth_tolerance_s"),
+        ("horizon_s", config.trajectory, "horizon_s"),
+        ("horizon_m", config.trajectory, "horizon_m"),
+        ("world_frame", config.frames, "world"),
+        ("base_frame", config.frames, "base"),
+        ("camera_frame", config.frames, "camera"),
+        ("points", config.viz, "points"),
+    ):
+        value = flags.get(key)
+        if value is not None:
+            setattr(target, attr, value)
+    return config
+
+
+def recording_config(config_file: Path | None, **flags: object) -> ReplayConfig:
+    """``--config FILE`` (or the defaults) with the given flags applied on top."""
+    return apply_overrides(load_config(config_file), **flags)

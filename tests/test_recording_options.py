@@ -1,0 +1,58 @@
+"""Every command that reads a bag takes the same recording options (``--config``,
+``--rgb-topic``, ``--depth-topic``, ``--camera-info-topic``, ``--pose-topic``,
+``--intrinsics``): a bag that needs one can be labelled, trained on, evaluated and
+exported, not only replayed. Real commands in a subprocess on real bags."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from catviz.io.flatworld import write_flat_bag
+from tests.test_bad_input import assert_one_line_error
+
+INTRINSICS = "250,250,160,120"
+
+
+def catviz(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "catviz.cli", *args], cwd=cwd,
+                          capture_output=True, text=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def noinfo(tmp_path_factory) -> Path:
+    """A bag without CameraInfo: nothing can read it without --intrinsics."""
+    root = tmp_path_factory.mktemp("noinfo")
+    write_flat_bag(root / "noinfo_wheeled", "mcap", n_frames=6, with_camera_info=False)
+    return root
+
+
+COMMANDS = {
+    "label": ["label", "noinfo_wheeled", "--out", "l"],
+    "eval": ["eval", "noinfo_wheeled", "--out", "e", "--no-constant-map", "--no-progress"],
+    "export": ["export", "noinfo_wheeled", "--out", "x", "--no-progress"],
+    "train": ["train", "--recordings", "noinfo_wheeled", "--out", "c", "--epochs", "1",
+              "--every", "1", "--no-progress", "--cache-dir", "cache"],
+}
+
+
+@pytest.mark.parametrize("name", sorted(COMMANDS))
+def test_intrinsics_flag_and_config_file_reach_the_reader(noinfo, name):
+    args = COMMANDS[name]
+    assert_one_line_error(catviz(*args, cwd=noinfo), "no CameraInfo", "--intrinsics")
+    ok = catviz(*args, "--intrinsics", INTRINSICS, cwd=noinfo)
+    assert ok.returncode == 0, ok.stderr[-2000:]
+    (noinfo / f"{name}.toml").write_text(f'intrinsics = "{INTRINSICS}"\n')
+    args = [a if a not in ("l", "e", "x", "c") else a + "2" for a in args]
+    ok = catviz(*args, "--config", f"{name}.toml", cwd=noinfo)
+    assert ok.returncode == 0, ok.stderr[-2000:]
+
+
+@pytest.mark.parametrize("name", sorted(COMMANDS))
+def test_a_wrong_topic_flag_is_named(noinfo, name):
+    proc = catviz(*COMMANDS[name], "--rgb-topic", "/nope", "--intrinsics", INTRINSICS,
+                  cwd=noinfo)
+    assert_one_line_error(proc, "--rgb-topic '/nope' is not in the bag")
