@@ -179,11 +179,16 @@ def replay(
         camera_frame=camera_frame, points=points,
     )
     model = None
+    if checkpoint is None and profiles:  # --profiles alone: the shipped model scores them
+        checkpoint = trained_checkpoint()
+        if checkpoint is None:
+            raise CatvizError(f"--profiles needs a model: the shipped {SHIPPED_CHECKPOINT} is "
+                              "not trained; pass --checkpoint FOLDER")
     if checkpoint is not None:
         names = [p.strip() for p in (profiles or "wheeled,legged").split(",") if p.strip()]
         model = ModelOptions(checkpoint, names, encoder, segmenter, dtype)
-    elif profiles or encoder or segmenter:
-        raise CatvizError("--profiles/--encoder/--segmenter need --checkpoint FOLDER")
+    elif encoder or segmenter:
+        raise CatvizError("--encoder/--segmenter need --checkpoint FOLDER")
     result = run_replay(recording, config, sink, start_s=start, end_s=end, every=every,
                         show_progress=not quiet, model=model, labels_dir=labels,
                         metrics=MetricsView(metrics_min_auroc) if metrics else None)

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from catviz.io.flatworld import write_flat_bag
+from tests._rrd import rows_per_entity
 from tests.test_bad_input import assert_one_line_error
 
 INTRINSICS = "250,250,160,120"
@@ -56,3 +57,17 @@ def test_a_wrong_topic_flag_is_named(noinfo, name):
     proc = catviz(*COMMANDS[name], "--rgb-topic", "/nope", "--intrinsics", INTRINSICS,
                   cwd=noinfo)
     assert_one_line_error(proc, "--rgb-topic '/nope' is not in the bag")
+
+
+def test_replay_profiles_alone_use_the_shipped_model(noinfo):
+    from catviz.assets import trained_checkpoint
+
+    if trained_checkpoint() is None:
+        pytest.skip("the shipped model/cat-lite is not trained in this checkout")
+    proc = catviz("replay", "noinfo_wheeled", "--intrinsics", INTRINSICS, "--profiles",
+                  "wheeled,legged", "--save", "p.rrd", "-q", cwd=noinfo)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    temporal, _ = rows_per_entity(noinfo / "p.rrd")  # read back with Rerun's own reader
+    entities = set(temporal)
+    assert {"/profiles/wheeled/traversability", "/profiles/legged/traversability",
+            "/compare/wheeled_vs_legged"} <= entities, sorted(entities)

@@ -117,8 +117,3 @@ def slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray | float) -> np.ndarray:
     w1 = np.where(near, u, np.sin(u * theta) / safe)
     q = w0 * q0 + w1 * q1
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
-
-
-def yaw_of(T: np.ndarray) -> float:
-    """Heading (rad) of a 4x4 pose's x axis in the xy-plane of its parent frame."""
-    return float(np.arctan2(T[1, 0], T[0, 0]))

@@ -18,11 +18,10 @@ Held-out recordings (``catviz.synth.TEST_SPLIT``) are never trained on.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -257,8 +256,3 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
     finally:
         if started_dist:
             dist.destroy_process_group()
-
-
-def describe(cfg: RunConfig) -> str:
-    """The run's configuration as JSON (for logs and the model card)."""
-    return json.dumps(asdict(cfg), default=str, indent=2)

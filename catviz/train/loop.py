@@ -42,7 +42,6 @@ from typing import Any
 import numpy as np
 import torch
 import torch.distributed as dist
-import torch.nn.functional as F
 from safetensors.torch import load_file
 from torch import nn
 
@@ -633,9 +632,3 @@ def profile_prototypes(model: CATModel) -> torch.Tensor:
     slots = torch.zeros(r, dtype=torch.long) if model.config.prototype == "shared" \
         else torch.arange(r)
     return model.prototypes[slots.to(model.prototypes.device)]
-
-
-def prototype_similarity(model: CATModel) -> torch.Tensor:
-    """(R, R) cosine similarities between the profiles' (first) prototypes (a diagnostic)."""
-    z = F.normalize(profile_prototypes(model)[:, 0], dim=-1)
-    return z @ z.T
