@@ -19,7 +19,7 @@ from rich.table import Table
 
 from catviz.assets import SHIPPED_CHECKPOINT, trained_checkpoint
 from catviz.config import load_config
-from catviz.errors import EXIT_USER_ERROR, CatvizError
+from catviz.errors import EXIT_USER_ERROR, CatvizError, SinkError
 from catviz.eval.defaults import MIN_AUROC
 from catviz.options import ConfigOpt, DepthOpt, InfoOpt, IntrinsicsOpt, PoseOpt, RgbOpt
 from catviz.options import apply_overrides as _apply_overrides
@@ -309,6 +309,12 @@ def main() -> None:
     os.environ.setdefault("RUST_LOG", "off")
     try:
         app(standalone_mode=False)
+    except SinkError as exc:
+        # Rerun would wait for its dead sink at interpreter exit: print, then end now.
+        err_console.print(f"[red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(EXIT_USER_ERROR)
     except CatvizError as exc:
         err_console.print(f"[red]error:[/] {exc}", highlight=False, soft_wrap=True)
         sys.exit(EXIT_USER_ERROR)

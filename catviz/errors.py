@@ -11,4 +11,10 @@ class CatvizError(Exception):
     """Bad input or a user mistake; the message names what is wrong and how to fix it."""
 
 
+class SinkError(CatvizError):
+    """The output stream stopped accepting data (a full disk, a viewer gone). Its
+    library may still hold unsent data and wait for it at interpreter exit, so the CLI
+    ends the process at once after printing the line (partial files are already gone)."""
+
+
 EXIT_USER_ERROR = 2

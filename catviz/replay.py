@@ -18,7 +18,7 @@ import rerun as rr
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
+from catviz.errors import CatvizError, SinkError
 from catviz.eval.defaults import MIN_AUROC
 from catviz.eval.metrics import FrameAverages
 from catviz.io.bag import NS_PER_S, recording_name
@@ -50,6 +50,7 @@ MAX_STATIC_PATH_POINTS = 5000
 # so many frames keeps memory flat when logging outpaces the disk or the viewer.
 FLUSH_EVERY_FRAMES = 50
 FLUSH_TIMEOUT_S = 60.0  # a viewer or server that went away must not hang the replay
+SAVE_FLUSH_TIMEOUT_S = 20.0  # a local file that takes longer has stopped (a full disk)
 
 
 @dataclass
@@ -129,17 +130,19 @@ def _check_listening(url: str) -> None:
 
 
 def flush(rec: rr.RecordingStream, sink: Sink) -> None:
-    """Wait (at most ``FLUSH_TIMEOUT_S``) until the sink has everything logged so far; a
-    sink that stopped accepting data (a full disk, a file over its size limit, a viewer
-    that went away) is one CatvizError instead of a traceback or a hang."""
+    """Wait (at most ``SAVE_FLUSH_TIMEOUT_S`` for a file, ``FLUSH_TIMEOUT_S`` for a
+    viewer) until the sink has everything logged so far; a sink that stopped accepting
+    data (a full disk, a file over its size limit, a viewer that went away) is a
+    :class:`SinkError` (one line, the process ends) instead of a traceback or a hang."""
+    timeout = SAVE_FLUSH_TIMEOUT_S if sink.kind == "save" else FLUSH_TIMEOUT_S
     try:
-        rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+        rec.flush(timeout_sec=timeout)
     except RuntimeError as exc:
         where = f"--save {sink.target}" if sink.kind == "save" else f"the {sink.kind} sink"
         hint = "is the disk full or the file too large for it?" if sink.kind == "save" \
             else "did the viewer close?"
-        raise CatvizError(f"{where}: writing stopped ({str(exc).splitlines()[0]}); "
-                          f"{hint}") from None
+        raise SinkError(f"{where}: writing stopped ({str(exc).splitlines()[0]}); "
+                        f"{hint}") from None
 
 
 def open_stream(sink: Sink, name: str, blueprint) -> tuple[rr.RecordingStream, Path | None,
