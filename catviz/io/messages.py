@@ -105,6 +105,19 @@ def jpeg_or_png_size(data: bytes) -> tuple[int, int] | None:
     return None
 
 
+def check_jpeg_structure(data: bytes, topic: str) -> None:
+    """A CatvizError for a JPEG without its scan (SOS) or its end marker (EOI): a header
+    with nothing decodable behind it, or a truncated file. Replay passes JPEGs to the
+    viewer undecoded (decoding costs ~3 ms a frame), so this byte check is what stands
+    between a broken image and the viewer; corrupt entropy data inside a complete file
+    is not caught here (decoding catches it where catviz decodes: model, label, train)."""
+    sos = data.find(b"\xff\xda")
+    if sos < 0:
+        raise CatvizError(f"{topic}: JPEG has no image data (no scan after its header)")
+    if data.rfind(b"\xff\xd9") < sos:
+        raise CatvizError(f"{topic}: JPEG is truncated (no end marker)")
+
+
 def declared_size(msg: object, topic: str) -> tuple[int, int]:
     """(width, height) an Image or CompressedImage (JPEG, PNG, compressedDepth) declares,
     read from its fields or its header without decoding any pixel."""

@@ -28,6 +28,7 @@ from catviz.io.bag import NS_PER_S, iter_messages, open_bag
 from catviz.io.discovery import COMPRESSED_TYPES, POSE_SOURCE_TF, StreamChoice, discover_streams
 from catviz.io.messages import (
     check_image_size,
+    check_jpeg_structure,
     decode_camera_info,
     decode_depth_raw,
     decode_image,
@@ -375,6 +376,8 @@ class FrameSource:
                       height=height, camera=self._camera_for(width, height))
         if frame.jpeg_bytes is None:
             _ = frame.rgb  # decode now: a bad colour image skips the frame here, not in viz
+        else:  # passed to the viewer as is: at least its structure must be whole
+            check_jpeg_structure(frame.jpeg_bytes, topic)
         tol = int(cfg.sync.depth_tolerance_s * NS_PER_S)
         if idx.choice.depth:
             match = _nearest(buffers[idx.choice.depth], stamp, tol)

@@ -127,3 +127,14 @@ def test_raw_image_fields_are_checked_whatever_they_say(width, height):
     else:
         with pytest.raises(CatvizError, match=r"^/t: (empty image|image too large)"):
             check_image_size(msg, "/t", 10**6)
+
+
+def test_truncated_and_headless_jpegs_are_skipped_even_when_not_decoded(tmp_path):
+    good = jpeg()
+    sos = good.index(b"\xff\xda")
+    headless = good[:sos] + b"\x00" * 200  # a valid header, then nothing decodable
+    truncated = good[: sos + (len(good) - sos) // 2]  # its scan cut in half
+    write_bag(tmp_path / "b.mcap", [good, headless, truncated, good])
+    frames, stats = frames_of(tmp_path / "b.mcap")
+    assert len(frames) == 2 and all(f.jpeg_bytes is not None for f in frames)
+    assert stats.skipped == {"JPEG has no image data": 1, "JPEG is truncated": 1}
