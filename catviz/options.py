@@ -54,6 +54,12 @@ def apply_overrides(config: ReplayConfig, **flags: object) -> ReplayConfig:
     return config
 
 
-def recording_config(config_file: Path | None, **flags: object) -> ReplayConfig:
-    """``--config FILE`` (or the defaults) with the given flags applied on top."""
-    return apply_overrides(load_config(config_file), **flags)
+def recording_config(config_file: Path | None, rgb_topic: str | None = None,
+                     depth_topic: str | None = None, camera_info_topic: str | None = None,
+                     pose_topic: str | None = None, intrinsics: str | None = None,
+                     **flags: object) -> ReplayConfig:
+    """``--config FILE`` (or the defaults) with the shared options (in the order a
+    command declares them) and any other ``flags`` of :func:`apply_overrides` on top."""
+    return apply_overrides(load_config(config_file), rgb_topic=rgb_topic,
+                           depth_topic=depth_topic, camera_info_topic=camera_info_topic,
+                           pose_topic=pose_topic, intrinsics=intrinsics, **flags)

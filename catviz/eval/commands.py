@@ -11,18 +11,10 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 from rich.console import Console
 
+from catviz import options as opts
 from catviz.assets import SHIPPED_CHECKPOINT
 from catviz.errors import CatvizError
 from catviz.eval.defaults import TRACE_WIDTH_FRAC
-from catviz.options import (
-    ConfigOpt,
-    DepthOpt,
-    InfoOpt,
-    IntrinsicsOpt,
-    PoseOpt,
-    RgbOpt,
-    recording_config,
-)
 from catviz.paths import check_output_dir
 from catviz.profiles import DEFAULT_PROFILES_PATH
 
@@ -89,12 +81,12 @@ def eval_command(
                                                  "recordings.")] = True,
     dtype: Annotated[str, typer.Option("--dtype", help="fp32 or bf16.")] = "fp32",
     progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
-    config_file: ConfigOpt = None,
-    rgb_topic: RgbOpt = None,
-    depth_topic: DepthOpt = None,
-    camera_info_topic: InfoOpt = None,
-    pose_topic: PoseOpt = None,
-    intrinsics: IntrinsicsOpt = None,
+    config_file: opts.ConfigOpt = None,
+    rgb_topic: opts.RgbOpt = None,
+    depth_topic: opts.DepthOpt = None,
+    camera_info_topic: opts.InfoOpt = None,
+    pose_topic: opts.PoseOpt = None,
+    intrinsics: opts.IntrinsicsOpt = None,
 ) -> None:
     """Score a checkpoint with the paper's metrics and write Tables II and III; on catworld
     also the capability table and the Embodiment AUROC on paired planned paths."""
@@ -120,9 +112,8 @@ def eval_command(
         if not p.exists():
             raise CatvizError(f"recording not found: {p}")
     check_output_dir(out, "--out", [*paths, *([navitrace] if navitrace else [])])
-    config = recording_config(config_file, rgb_topic=rgb_topic, depth_topic=depth_topic,
-                              camera_info_topic=camera_info_topic, pose_topic=pose_topic,
-                              intrinsics=intrinsics)
+    config = opts.recording_config(config_file, rgb_topic, depth_topic, camera_info_topic,
+                                   pose_topic, intrinsics)
     console = Console(stderr=True)
     runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype)
     profiles = load_profiles(DEFAULT_PROFILES_PATH)

@@ -40,6 +40,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from catviz import options as opts
 from catviz.assets import SHIPPED_CHECKPOINT, trained_checkpoint
 from catviz.atomic import atomic_write_bytes
 from catviz.config import ReplayConfig
@@ -47,15 +48,6 @@ from catviz.errors import CatvizError
 from catviz.eval.masks import to_square
 from catviz.io.bag import NS_PER_S, recording_name
 from catviz.io.sync import Frame, FrameSource
-from catviz.options import (
-    ConfigOpt,
-    DepthOpt,
-    InfoOpt,
-    IntrinsicsOpt,
-    PoseOpt,
-    RgbOpt,
-    recording_config,
-)
 from catviz.paths import check_output_dir, kind_of
 from catviz.pipeline import Pipeline, footprint_for
 from catviz.profiles import RobotProfile, load_profiles
@@ -439,12 +431,12 @@ def export_command(
         "--max-frames", min=1, help="At most this many frames per recording.")] = None,
     dtype: Annotated[str, typer.Option("--dtype", help="fp32 or bf16.")] = "fp32",
     progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
-    config_file: ConfigOpt = None,
-    rgb_topic: RgbOpt = None,
-    depth_topic: DepthOpt = None,
-    camera_info_topic: InfoOpt = None,
-    pose_topic: PoseOpt = None,
-    intrinsics: IntrinsicsOpt = None,
+    config_file: opts.ConfigOpt = None,
+    rgb_topic: opts.RgbOpt = None,
+    depth_topic: opts.DepthOpt = None,
+    camera_info_topic: opts.InfoOpt = None,
+    pose_topic: opts.PoseOpt = None,
+    intrinsics: opts.IntrinsicsOpt = None,
 ) -> None:
     """Each recording's T_r, positive and ground-truth masks as one .npz for notebooks."""
     from catviz.cat.inference import CATRunner
@@ -462,11 +454,9 @@ def export_command(
     summaries = export_recordings(runner, recordings, names, out, every=every,
                                   max_frames=max_frames, robot=robot, checkpoint=checkpoint,
                                   progress=progress, console=console,
-                                  config=recording_config(
-                                      config_file, rgb_topic=rgb_topic,
-                                      depth_topic=depth_topic,
-                                      camera_info_topic=camera_info_topic,
-                                      pose_topic=pose_topic, intrinsics=intrinsics))
+                                  config=opts.recording_config(
+                                      config_file, rgb_topic, depth_topic,
+                                      camera_info_topic, pose_topic, intrinsics))
     for s in summaries:
         Console().print(summary_table(s))
         for note in s.notes:

@@ -21,21 +21,13 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+from catviz import options as opts
 from catviz.errors import CatvizError
 from catviz.labels.backends import BACKENDS, make_backend
 from catviz.labels.health import DEFAULT_MIN_CONFIDENCE, DEFAULT_MIN_IOU, HealthThresholds
 from catviz.labels.labeler import label_recording
 from catviz.labels.review import export_review, import_review
 from catviz.labels.seeds import SeedParams
-from catviz.options import (
-    ConfigOpt,
-    DepthOpt,
-    InfoOpt,
-    IntrinsicsOpt,
-    PoseOpt,
-    RgbOpt,
-    recording_config,
-)
 from catviz.paths import check_output_dir
 from catviz.profiles import PROFILE_NAMES, get_profile
 
@@ -76,12 +68,12 @@ def label_command(
     ] = SeedParams.bg_height_m,
     redo: Annotated[bool, typer.Option(
         "--redo", help="Recompute stored machine-made frames (human masks are kept).")] = False,
-    config_file: ConfigOpt = None,
-    rgb_topic: RgbOpt = None,
-    depth_topic: DepthOpt = None,
-    camera_info_topic: InfoOpt = None,
-    pose_topic: PoseOpt = None,
-    intrinsics: IntrinsicsOpt = None,
+    config_file: opts.ConfigOpt = None,
+    rgb_topic: opts.RgbOpt = None,
+    depth_topic: opts.DepthOpt = None,
+    camera_info_topic: opts.InfoOpt = None,
+    pose_topic: opts.PoseOpt = None,
+    intrinsics: opts.IntrinsicsOpt = None,
 ) -> None:
     """Dense positive masks from the robot's trajectory, with health, for every frame."""
     if not recording.exists():
@@ -91,9 +83,8 @@ def label_command(
         if not 0.0 <= v <= 1.0:
             raise CatvizError(f"{name} {v}: must be between 0 and 1")
     prof = get_profile(profile)
-    config = recording_config(config_file, profile=profile, rgb_topic=rgb_topic,
-                              depth_topic=depth_topic, camera_info_topic=camera_info_topic,
-                              pose_topic=pose_topic, intrinsics=intrinsics)
+    config = opts.recording_config(config_file, rgb_topic, depth_topic, camera_info_topic,
+                                   pose_topic, intrinsics, profile=profile)
     be = make_backend(backend, detector=detector, sam=sam)
     console = Console(stderr=True)
     with _progress(console) as bar:

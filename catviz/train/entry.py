@@ -14,17 +14,9 @@ from typing import Annotated
 
 import typer
 
+from catviz import options as opts
 from catviz.assets import SHIPPED_CHECKPOINT
 from catviz.errors import CatvizError
-from catviz.options import (
-    ConfigOpt,
-    DepthOpt,
-    InfoOpt,
-    IntrinsicsOpt,
-    PoseOpt,
-    RgbOpt,
-    recording_config,
-)
 from catviz.profiles import DEFAULT_PROFILES_PATH
 
 DEFAULT_INIT = SHIPPED_CHECKPOINT
@@ -131,12 +123,12 @@ def train_command(
         "--threads", help="torch CPU threads (default: torch's choice).")] = None,
     progress: Annotated[bool, typer.Option(
         "--progress/--no-progress", help="Show a progress bar.")] = True,
-    config_file: ConfigOpt = None,
-    rgb_topic: RgbOpt = None,
-    depth_topic: DepthOpt = None,
-    camera_info_topic: InfoOpt = None,
-    pose_topic: PoseOpt = None,
-    intrinsics: IntrinsicsOpt = None,
+    config_file: opts.ConfigOpt = None,
+    rgb_topic: opts.RgbOpt = None,
+    depth_topic: opts.DepthOpt = None,
+    camera_info_topic: opts.InfoOpt = None,
+    pose_topic: opts.PoseOpt = None,
+    intrinsics: opts.IntrinsicsOpt = None,
 ) -> None:
     """Train a CAT checkpoint: InfoNCE against per-robot prototypes (paper III-C)."""
     from catviz.paths import check_output_dir
@@ -171,8 +163,7 @@ def train_command(
                     pretrain_config=pretrain_cfg, head_config=head_cfg,
                     train_config=train_cfg, resume=resume,
                     progress=progress, threads=threads, device=device,
-                    recording=recording_config(
-                        config_file, rgb_topic=rgb_topic, depth_topic=depth_topic,
-                        camera_info_topic=camera_info_topic, pose_topic=pose_topic,
-                        intrinsics=intrinsics))
+                    recording=opts.recording_config(
+                        config_file, rgb_topic, depth_topic, camera_info_topic,
+                        pose_topic, intrinsics))
     run_training(cfg)
