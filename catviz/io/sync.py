@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import statistics
 from collections import Counter, deque
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -192,7 +193,7 @@ def index_recording(path: Path, config: ReplayConfig) -> RecordingIndex:
         pose_samples = []
         notes: list[str] = []
         rejected: list[str] = []  # poses and transforms left out, and why
-        q_norms: list[float] = []
+        q_norms = NormRange()
         for conn, _t, msg in iter_messages(reader, conns, path):
             topic = conn.topic
             if topic == choice.camera_info:
@@ -200,7 +201,7 @@ def index_recording(path: Path, config: ReplayConfig) -> RecordingIndex:
                     camera = decode_camera_info(msg, topic, notes)
             elif topic in choice.tf or topic in choice.tf_static:
                 for st in decode_tf(msg, rejected):
-                    q_norms.append(st.q_norm)
+                    q_norms.add(st.q_norm)
                     tf.add(st, static=topic in choice.tf_static)
             elif topic == choice.pose:
                 try:
@@ -208,7 +209,7 @@ def index_recording(path: Path, config: ReplayConfig) -> RecordingIndex:
                 except CatvizError as exc:
                     rejected.append(str(exc))
                     continue
-                q_norms.append(st.q_norm)
+                q_norms.add(st.q_norm)
                 pose_samples.append(st)
             elif topic == choice.metadata and metadata is None:
                 try:
@@ -512,6 +513,7 @@ class FrameSource:
 
 
 MAX_STAMP_JUMP_S = 60.0  # a stamp this far off its stream's (stamp - log time) is bad
+STAMP_WINDOW = 5  # the stream's clock: the median offset of this many accepted messages
 CLOCK_JUMP_CONFIRM = 5  # ... unless this many in a row agree: then the clock jumped
 
 
@@ -527,14 +529,14 @@ class StampGuard:
     really changed: the guard follows it (counted in ``jumps``).
     """
 
-    recent: deque = field(default_factory=lambda: deque(maxlen=5))
+    recent: deque = field(default_factory=lambda: deque(maxlen=STAMP_WINDOW))
     rejected: list[int] = field(default_factory=list)
     jumps: int = 0
 
     def accept(self, stamp_ns: int, log_ns: int) -> bool:
         offset = stamp_ns - log_ns
         limit = MAX_STAMP_JUMP_S * NS_PER_S
-        if not self.recent or abs(offset - float(np.median(self.recent))) <= limit:
+        if not self.recent or abs(offset - statistics.median(self.recent)) <= limit:
             self.recent.append(offset)
             self.rejected.clear()
             return True
@@ -552,7 +554,22 @@ class StampGuard:
 NON_UNIT_QUATERNION = 1e-3  # |q| further from 1 than this gets a note (it is normalised)
 
 
-def _pose_notes(rejected: list[str], q_norms: list[float]) -> list[str]:
+@dataclass
+class NormRange:
+    """How many recorded quaternions were off unit length, and their range (bounded
+    memory however long the bag)."""
+
+    off: int = 0
+    low: float = math.inf
+    high: float = -math.inf
+
+    def add(self, norm: float) -> None:
+        if abs(norm - 1.0) > NON_UNIT_QUATERNION:
+            self.off += 1
+            self.low, self.high = min(self.low, norm), max(self.high, norm)
+
+
+def _pose_notes(rejected: list[str], q_norms: NormRange) -> list[str]:
     """The index notes about left-out and normalised poses and transforms."""
     notes = []
     if rejected:
@@ -560,10 +577,9 @@ def _pose_notes(rejected: list[str], q_norms: list[float]) -> list[str]:
         notes.append(f"{len(rejected)} pose/transform samples left out ("
                      + ", ".join(f"{n} {k}" for k, n in kinds.most_common())
                      + f"; first: {rejected[0]}); frames at their times get no pose")
-    off = [n for n in q_norms if abs(n - 1.0) > NON_UNIT_QUATERNION]
-    if off:
-        notes.append(f"{len(off)} orientations were not unit quaternions (|q| from "
-                     f"{min(off):.3g} to {max(off):.3g}): normalised")
+    if q_norms.off:
+        notes.append(f"{q_norms.off} orientations were not unit quaternions (|q| from "
+                     f"{q_norms.low:.3g} to {q_norms.high:.3g}): normalised")
     return notes
 
 
