@@ -90,6 +90,26 @@ def render_split(split: str, seeds: int, out: Path) -> float:
     return time.perf_counter() - t0
 
 
+def v2_run_config(args: argparse.Namespace, splits: dict[str, Path], *, seed: int, out: Path,
+                  init: Path, run_dir: Path, pretrain: bool,
+                  cat_overrides: dict[str, object]) -> RunConfig:
+    """The shipped recipe's training run for one decoder seed. ``pretrain``: fit the
+    segmenter head first (seed 0, from an untrained ``init``); otherwise ``init``'s head
+    is kept. The Table IV variants (``catviz.experiments.table4``) train with exactly
+    this budget."""
+    return RunConfig(
+        recordings=splits["train"], val_recordings=splits["val"], out=out, labels=None,
+        init=init, run_dir=run_dir, cache_dir=args.work / "cache", every=V2_EVERY,
+        pretrain=pretrain,
+        head_config=HeadFitConfig(epochs=args.head_epochs, views=1, seed=SEED),
+        train_config=TrainConfig(epochs=args.epochs, batch_size=4, seed=seed,
+                                 paired_labels=not args.no_paired_labels,
+                                 perturb_vectors=args.perturb_vectors, bf16=args.bf16,
+                                 val_every=args.epochs,
+                                 loss=LossConfig(demoted_negatives=args.demoted_negatives)),
+        progress=not args.no_progress, threads=args.threads, cat_overrides=cat_overrides)
+
+
 def main_v2(args: argparse.Namespace) -> None:
     """catworld v2: layout-randomised seed splits, paired labels, no classic labels.
 
@@ -110,19 +130,10 @@ def main_v2(args: argparse.Namespace) -> None:
     for seed in range(args.seeds):
         t_seed = time.perf_counter()
         ckpt = args.out if seed == 0 else work / f"seed-{seed}"
-        cfg = RunConfig(
-            recordings=splits["train"], val_recordings=splits["val"], out=ckpt, labels=None,
-            init=init if seed == 0 else args.out, run_dir=work / f"run-v2-seed{seed}",
-            cache_dir=work / "cache", every=V2_EVERY, pretrain=seed == 0,
-            head_config=HeadFitConfig(epochs=args.head_epochs, views=1, seed=SEED),
-            train_config=TrainConfig(epochs=args.epochs, batch_size=4, seed=seed,
-                                     paired_labels=not args.no_paired_labels,
-                                     perturb_vectors=args.perturb_vectors, bf16=args.bf16,
-                                     val_every=args.epochs,
-                                     loss=LossConfig(
-                                         demoted_negatives=args.demoted_negatives)),
-            progress=not args.no_progress, threads=args.threads,
-            cat_overrides={"prototype": args.prototype})
+        cfg = v2_run_config(args, splits, seed=seed, out=ckpt,
+                            init=init if seed == 0 else args.out,
+                            run_dir=work / f"run-v2-seed{seed}", pretrain=seed == 0,
+                            cat_overrides={"prototype": args.prototype})
         run_training(cfg)
         timing[f"train_seed{seed}"] = round(time.perf_counter() - t_seed, 1)
         t_eval = time.perf_counter()
@@ -218,7 +229,8 @@ def summary_markdown(per_seed: dict[int, dict[str, float]],
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> None:
+def parser() -> argparse.ArgumentParser:
+    """The recipe's options (``catviz.experiments.table4`` parses the same ones)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("model/cat-lite"))
     ap.add_argument("--work", type=Path, default=Path("out/cat-lite-work"),
@@ -245,7 +257,11 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--data", choices=("v1", "v2"), default="v2",
                     help="v1: the bundled recordings; v2: catworld v2 seed splits rendered "
                          "into --work")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parser().parse_args(argv)
     if args.head_epochs is None:
         args.head_epochs = V2_HEAD_EPOCHS if args.data == "v2" else HEAD_EPOCHS
     torch.set_num_threads(args.threads)

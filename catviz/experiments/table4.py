@@ -1,0 +1,178 @@
+"""Table IV with the shipped model's budget: each ablation variant trained by the shipped
+recipe (``catviz.train.reproduce``), three decoder seeds, mean ± sd::
+
+    python -m catviz.experiments.table4 --work out/cat-lite-work
+
+Every variant of :data:`catviz.experiments.ablate.VARIANTS` except the full model is
+trained exactly as ``model/cat-lite``'s seeds 1 and 2 were (:func:`v2_run_config`: the
+same catworld v2 train split and cached frozen features, paired labels, perturbed
+vectors, demoted negatives, epochs, batch, bf16), from the shipped checkpoint's frozen
+encoder and segmenter head with a freshly seeded decoder of the variant's architecture.
+Each checkpoint is scored by ``catviz eval`` on the test split. The full model's row is
+the shipped seeds' own results (``model/cat-lite/results/seed-N``), so reproduce must
+have run first in the same ``--work``.
+
+Resumable: a (variant, seed) whose result file exists in ``<out>/results/table4/`` is
+not redone; a checkpoint already trained in ``<work>/table4/`` is only re-evaluated.
+Seeds go outermost, so an interrupted run leaves whole seeds of every variant.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from catviz.atomic import atomic_write_bytes
+from catviz.experiments.ablate import VARIANTS, Variant
+from catviz.provenance import command_line, git_commit, json_safe
+from catviz.recordings import find_recordings
+
+#: Table IV's columns: header -> key of ``catviz eval``'s metrics.json means.
+COLUMNS = {
+    "Path-vs-Rest AUROC ↑": "t2/cat/auroc",
+    "Emb-W ↑": "pp/cat/emb_w",
+    "Emb-L ↑": "pp/cat/emb_l",
+    "ΔT legged-only ↑": "cap/cat/legged_only",
+    "ΔT shared (→ 0)": "cap/cat/shared",
+}
+FULL = "full"
+
+
+def result_path(results: Path, variant: str, seed: int) -> Path:
+    """Where one (variant, seed)'s numbers are kept: ``results/table4/<variant>-seed-N``."""
+    return results / "table4" / f"{variant}-seed-{seed}.json"
+
+
+def eval_means(ckpt: Path, test: Path, out: Path, prior: Path, every: int) -> dict[str, float]:
+    """``catviz eval`` of ``ckpt`` on the test split into ``out``; the :data:`COLUMNS`
+    numbers of its pooled means."""
+    runs = find_recordings(test, allow_test=True)
+    subprocess.run([sys.executable, "-m", "catviz.cli", "eval",
+                    *[str(p) for p in runs if p.name.endswith("_wheeled")],
+                    *[str(p) for p in runs if p.name.endswith("_legged")],
+                    "--checkpoint", str(ckpt), "--out", str(out), "--every", str(every),
+                    "--prior", str(prior), "--no-progress"], check=True)
+    means = json.loads((out / "metrics.json").read_text())["datasets"][0]["means"]
+    return {key: float(means[key]) for key in COLUMNS.values()}
+
+
+def full_model_means(results: Path, seed: int) -> dict[str, float] | None:
+    """The shipped model's seed ``seed`` numbers from reproduce's own eval, if present."""
+    path = results / f"seed-{seed}" / "metrics.json"
+    if not path.is_file():
+        return None
+    means = json.loads(path.read_text())["datasets"][0]["means"]
+    return {key: float(means[key]) for key in COLUMNS.values()}
+
+
+def collect(results: Path, seeds: int) -> dict[str, dict[int, dict[str, float]]]:
+    """variant -> seed -> numbers, for every (variant, seed) measured so far."""
+    got: dict[str, dict[int, dict[str, float]]] = {}
+    for v in VARIANTS:
+        for seed in range(seeds):
+            if v.name == FULL:
+                m = full_model_means(results, seed)
+            else:
+                p = result_path(results, v.name, seed)
+                m = json.loads(p.read_text())["means"] if p.is_file() else None
+            if m is not None:
+                got.setdefault(v.name, {})[seed] = m
+    return got
+
+
+def mean_sd(values: list[float]) -> str:
+    """``0.712 ± 0.005`` (sample sd); one value alone has no ± part."""
+    if len(values) == 1:
+        return f"{values[0]:.3f}"
+    return f"{statistics.mean(values):.3f} ± {statistics.stdev(values):.3f}"
+
+
+def table_markdown(got: dict[str, dict[int, dict[str, float]]], seeds: int,
+                   notes: list[str]) -> str:
+    """Table IV as Markdown: one row per variant, each cell mean ± sd over its seeds."""
+    header = ["Variant", "seeds", *COLUMNS]
+    lines = ["**Table IV: ablation of the capability conditioning (catworld v2 test split, "
+             "the shipped budget)**", "", "| " + " | ".join(header) + " |",
+             "|" + "---|" * len(header)]
+    for v in VARIANTS:
+        per_seed = got.get(v.name, {})
+        label = f"{v.group}: {v.label}" if v.group else v.label
+        if not per_seed:
+            lines.append(f"| {label} | 0/{seeds} |" + " – |" * len(COLUMNS))
+            continue
+        cells = [mean_sd([per_seed[s][key] for s in sorted(per_seed)])
+                 for key in COLUMNS.values()]
+        lines.append(f"| {label} | {len(per_seed)}/{seeds} | " + " | ".join(cells) + " |")
+    return "\n".join([*lines, "", *notes, ""])
+
+
+def run_one(args: argparse.Namespace, v: Variant, seed: int, splits: dict[str, Path],
+            results: Path) -> dict[str, object]:
+    """Train (unless already trained) and evaluate one (variant, seed); returns its record."""
+    from catviz.train.commands import run_training
+    from catviz.train.reproduce import V2_EVERY, v2_run_config
+
+    folder = args.work / "table4" / v.name
+    ckpt = folder / f"seed-{seed}"
+    t0 = time.perf_counter()
+    if not (ckpt / "model.safetensors").is_file():
+        run_training(v2_run_config(args, splits, seed=seed, out=ckpt, init=args.out,
+                                   run_dir=folder / f"run-seed{seed}", pretrain=False,
+                                   cat_overrides=v.overrides))
+    train_s = time.perf_counter() - t0
+    means = eval_means(ckpt, splits["test"], folder / f"eval-seed{seed}",
+                       results / "seed-0" / "constant_map.npy", V2_EVERY)
+    return {"variant": v.name, "label": v.label, "overrides": v.overrides, "seed": seed,
+            "means": means, "train_s": round(train_s, 1),
+            "eval_s": round(time.perf_counter() - t0 - train_s, 1),
+            "command": command_line(), "commit": git_commit()}
+
+
+def main(argv: list[str] | None = None) -> None:
+    import torch
+
+    from catviz.train.reproduce import V2_EVERY, V2_HEAD_EPOCHS, parser
+
+    ap = parser()
+    ap.description = __doc__.splitlines()[0]
+    ap.add_argument("--variants", default=None,
+                    help="comma-separated variant names (default: every one)")
+    args = ap.parse_args(argv)
+    args.head_epochs = args.head_epochs or V2_HEAD_EPOCHS
+    torch.set_num_threads(args.threads)
+    results = args.out / "results"
+    splits = {s: args.work / "catworld" / s for s in ("train", "val", "test")}
+    missing = [str(p) for p in (*splits.values(), results / "seed-0" / "constant_map.npy")
+               if not p.exists()]
+    if missing:
+        sys.exit(f"error: {', '.join(missing)} missing: run `python -m "
+                 f"catviz.train.reproduce --out {args.out} --work {args.work}` first")
+    wanted = [v for v in VARIANTS if v.name != FULL
+              and (not args.variants or v.name in args.variants.split(","))]
+    notes = [f"Every variant: the shipped recipe (`catviz.train.reproduce` defaults: "
+             f"{args.epochs} epochs of batch 4 over every {V2_EVERY}th train frame, paired labels, "
+             f"perturbation {args.perturb_vectors:g}, demoted negatives "
+             f"{args.demoted_negatives:g}, bf16 {args.bf16}), decoder seeds 0..{args.seeds - 1}"
+             f", frozen encoder and segmenter head of {args.out.name}. CAT (full): the "
+             "shipped seeds. Emb-W/L on paired planned paths; ΔT = T_legged − T_wheeled on "
+             "the (T+1)/2 scale per ground-truth region."]
+    for seed in range(args.seeds):
+        for v in wanted:
+            path = result_path(results, v.name, seed)
+            if path.is_file():
+                continue
+            print(f"table4: {v.name} seed {seed}", flush=True)
+            record = run_one(args, v, seed, splits, results)
+            atomic_write_bytes(path, (json.dumps(json_safe(record), indent=2) + "\n").encode())
+            md = table_markdown(collect(results, args.seeds), args.seeds, notes)
+            atomic_write_bytes(results / "table4" / "table4.md", md.encode())
+            print(md, flush=True)
+
+
+if __name__ == "__main__":
+    main()
