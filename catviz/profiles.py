@@ -8,6 +8,7 @@ one, is caught here rather than silently misaligned.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,6 +22,25 @@ from catviz.terrain import TERRAIN_NAMES
 
 DEFAULT_PROFILES_PATH = MODEL_DIR / "profiles.toml"
 PROFILE_NAMES = ("wheeled", "legged", "differential", "atv")
+
+
+@dataclass(frozen=True)
+class PlannerLimits:
+    """What the greedy pure-pursuit planner (:mod:`catviz.planner`) may ask of a profile.
+
+    ``threshold``: a pixel is traversable when its map value (T + 1) / 2 is at least this
+    (0.5 is T = 0: nearer the prototype than orthogonal to it). ``lookahead_m``: the
+    pursuit's lookahead distance; ``speed_mps``: forward speed along the arc;
+    ``min_turn_radius_m``: the tightest arc the robot can drive (caps the curvature).
+    """
+
+    threshold: float = 0.5
+    lookahead_m: float = 2.0
+    speed_mps: float = 1.0
+    min_turn_radius_m: float = 0.5
+
+
+PLANNER_KEYS = tuple(PlannerLimits.__dataclass_fields__)
 
 
 @dataclass(frozen=True)
@@ -39,6 +59,7 @@ class RobotProfile:
     camera_xyz: tuple[float, float, float]
     camera_rpy_deg: tuple[float, float, float]
     traversability: np.ndarray = field(repr=False)  # (C,) in the order of TERRAIN_NAMES
+    planner: PlannerLimits = PlannerLimits()
 
     @property
     def T_base_cam(self) -> np.ndarray:
@@ -76,9 +97,29 @@ def _parse_profile(name: str, table: dict, source: Path) -> RobotProfile:
             camera_xyz=tuple(float(v) for v in mount["xyz"]),
             camera_rpy_deg=tuple(float(v) for v in mount["rpy_deg"]),
             traversability=vector,
+            planner=_parse_planner(table.get("planner", {}), where),
         )
     except KeyError as exc:
         raise CatvizError(f"{where}: missing key {exc.args[0]!r}") from None
+
+
+def _parse_planner(table: dict, where: str) -> PlannerLimits:
+    """``[profiles.<name>.planner]``; a key left out takes :class:`PlannerLimits`' default."""
+    unknown = [k for k in table if k not in PLANNER_KEYS]
+    if unknown:
+        raise CatvizError(f"{where}.planner: unknown key(s) {unknown}; known: "
+                          f"{list(PLANNER_KEYS)}")
+    try:
+        limits = PlannerLimits(**{k: float(v) for k, v in table.items()})
+    except (TypeError, ValueError):
+        raise CatvizError(f"{where}.planner: every value must be a number") from None
+    if not 0.0 <= limits.threshold <= 1.0:
+        raise CatvizError(f"{where}.planner: threshold must lie in [0, 1]")
+    bad = [k for k in ("lookahead_m", "speed_mps", "min_turn_radius_m")
+           if not (math.isfinite(getattr(limits, k)) and getattr(limits, k) > 0)]
+    if bad:
+        raise CatvizError(f"{where}.planner: {', '.join(bad)} must be positive numbers")
+    return limits
 
 
 def load_profiles(path: Path | None = None) -> dict[str, RobotProfile]:

@@ -22,7 +22,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("paths", "geometry", "provenance"),
     ("config", "perception"),
     ("profiles", "options"),
-    ("io", "cat"),
+    ("io", "cat", "planner"),
     ("synth", "pipeline"),
     ("recordings",),
     ("labels", "viz"),
