@@ -135,6 +135,11 @@ def replay(
     metrics_min_auroc: Annotated[float, typer.Option(
         "--metrics-min-auroc", help="--metrics: warn in the log on frames whose AUROC is "
                                     "below this.")] = MIN_AUROC,
+    plan: Annotated[bool, typer.Option(
+        "--plan", help="Plan on each profile's map with the paper's greedy pure pursuit "
+                       "(profiles.toml [planner]): arc and target over each profile's view "
+                       "and in 3D, health/plan/* series, a warning when an arc crosses "
+                       "masked ground. Uses the shipped model without --checkpoint.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Stream RGB, depth, camera, poses and the projected trajectory into Rerun.
@@ -145,6 +150,7 @@ def replay(
     from catviz.replay import (
         MetricsView,
         ModelOptions,
+        PlanView,
         Sink,
         default_sink,
         keep_serving,
@@ -179,10 +185,11 @@ def replay(
         camera_frame=camera_frame, points=points,
     )
     model = None
-    if checkpoint is None and profiles:  # --profiles alone: the shipped model scores them
+    if checkpoint is None and (profiles or plan):  # alone: the shipped model scores them
         checkpoint = trained_checkpoint()
         if checkpoint is None:
-            raise CatvizError(f"--profiles needs a model: the shipped {SHIPPED_CHECKPOINT} is "
+            flag = "--profiles" if profiles else "--plan"
+            raise CatvizError(f"{flag} needs a model: the shipped {SHIPPED_CHECKPOINT} is "
                               "not trained; pass --checkpoint FOLDER")
     if checkpoint is not None:
         names = [p.strip() for p in (profiles or "wheeled,legged").split(",") if p.strip()]
@@ -191,8 +198,10 @@ def replay(
         raise CatvizError("--encoder/--segmenter need --checkpoint FOLDER")
     result = run_replay(recording, config, sink, start_s=start, end_s=end, every=every,
                         show_progress=not quiet, model=model, labels_dir=labels,
-                        metrics=MetricsView(metrics_min_auroc) if metrics else None)
-    print_summary(result.stats, result.metrics.summary() if result.metrics else [])
+                        metrics=MetricsView(metrics_min_auroc) if metrics else None,
+                        plans=PlanView() if plan else None)
+    print_summary(result.stats, [*(result.metrics.summary() if result.metrics else []),
+                                 *(result.plans.summary() if result.plans else [])])
     if sink.kind == "save":
         target = sink.target
         console.print(f"saved {target}; open it with: rerun {target}   (or, in a browser: "

@@ -19,6 +19,7 @@ from catviz.geometry.trajectory import (
     project_trajectory,
 )
 from catviz.io.sync import Frame
+from catviz.planner.pursuit import Plan, plan_on_map
 from catviz.profiles import RobotProfile
 
 
@@ -48,6 +49,9 @@ class FrameResult:
     maps: ModelMaps | None = None
     # The future path with each model profile's own footprint (for the profile views).
     profile_trajectories: dict[str, ProjectedTrajectory | None] = field(default_factory=dict)
+    # With planning on: each model profile's pure-pursuit plan on its own map (none for a
+    # frame without the camera's pose in the base frame).
+    plans: dict[str, Plan] = field(default_factory=dict)
 
 
 def footprint_for(profile: RobotProfile, config: ReplayConfig) -> Footprint:
@@ -67,11 +71,12 @@ class Pipeline:
     """Per-frame processing: the projected trajectory and, with a model, its maps.
 
     ``runner`` is a :class:`catviz.cat.inference.CATRunner` (or None for replay without a
-    model); ``model_profiles`` the profiles it scores, all in one batched decoder pass.
+    model); ``model_profiles`` the profiles it scores, all in one batched decoder pass;
+    ``plan``: also plan each of them on its map (:mod:`catviz.planner`).
     """
 
     def __init__(self, config: ReplayConfig, profile: RobotProfile, runner=None,
-                 model_profiles: Sequence[RobotProfile] = ()) -> None:
+                 model_profiles: Sequence[RobotProfile] = (), plan: bool = False) -> None:
         self.config = config
         self.profile = profile
         self.footprint = footprint_for(profile, config)
@@ -81,6 +86,7 @@ class Pipeline:
         self.runner = runner
         self.model_profiles = list(model_profiles)
         self.model_footprints = {p.name: footprint_for(p, config) for p in self.model_profiles}
+        self.plan = plan
 
     def _project(self, frame: Frame, footprint: Footprint) -> ProjectedTrajectory | None:
         T_world_cam = frame.T_world_cam
@@ -99,7 +105,15 @@ class Pipeline:
                     result.trajectory if footprint == self.footprint
                     else self._project(frame, footprint)
                 )
+            if self.plan and frame.T_base_cam is not None:
+                result.plans = self._plans(frame, result.maps)
         return result
+
+    def _plans(self, frame: Frame, maps: ModelMaps) -> dict[str, Plan]:
+        return {p.name: plan_on_map(maps.traversability[p.name], frame.camera,
+                                    frame.T_base_cam, frame.depth, p.planner,
+                                    self.model_footprints[p.name], p.horizon_m)
+                for p in self.model_profiles}
 
     def _run_model(self, frame: Frame) -> ModelMaps:
         depth = frame.depth

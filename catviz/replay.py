@@ -36,6 +36,7 @@ from catviz.viz.log import (
     log_labels,
     log_labels_static,
     log_model_static,
+    log_plan_static,
     log_scalar,
     log_static,
     rgb_archetype,
@@ -293,12 +294,54 @@ class MetricsView:
 
 
 @dataclass
+class PlanView:
+    """``--plan``: per frame and model profile, the greedy pure-pursuit plan on the
+    profile's map (:mod:`catviz.planner`), drawn over its view and in 3D, with its health
+    series; a frame whose arc crosses ground the map masks is a warning in the log."""
+
+    planned: dict[str, int] = field(default_factory=dict)  # profile -> frames with a target
+    no_target: dict[str, int] = field(default_factory=dict)  # profile -> frames without
+    crossing: dict[str, int] = field(default_factory=dict)  # profile -> arcs over a hazard
+    shares: dict[str, list[float]] = field(default_factory=dict)  # profile -> hazard shares
+
+    def log(self, rec: rr.RecordingStream, result) -> None:
+        frame = result.frame
+        for name, plan in result.plans.items():
+            if plan.target_base is None:
+                self.no_target[name] = self.no_target.get(name, 0) + 1
+                continue
+            self.planned[name] = self.planned.get(name, 0) + 1
+            self.shares.setdefault(name, []).append(plan.hazard_share)
+            if plan.hazard_length_m > 0:
+                self.crossing[name] = self.crossing.get(name, 0) + 1
+                rec.log(LOG, rr.TextLog(
+                    f"frame {frame.index} ({frame.stamp_s:.2f} s): {name}'s arc crosses "
+                    f"{plan.hazard_length_m:.1f} m of ground its map masks (hazard share "
+                    f"{plan.hazard_share:.0%}, target {plan.target_distance_m:.1f} m)",
+                    level=rr.TextLogLevel.WARN))
+
+    def summary(self) -> list[tuple[str, str]]:
+        """(label, value) rows for the replay summary."""
+        rows = []
+        for name in sorted({*self.planned, *self.no_target}):
+            planned = self.planned.get(name, 0)
+            shares = [v for v in self.shares.get(name, []) if np.isfinite(v)]
+            rows.append((f"{name}: plans (frames with a target / without)",
+                         f"{planned} / {self.no_target.get(name, 0)}"))
+            rows.append((f"{name}: arcs crossing masked ground",
+                         f"{self.crossing.get(name, 0)} of {planned} (mean hazard share "
+                         f"{np.mean(shares) if shares else float('nan'):.1%})"))
+        return rows
+
+
+@dataclass
 class ReplayResult:
     """Counts for the summary, and the local server process when serving (--serve)."""
 
     stats: ReplayStats
     server: subprocess.Popen | None = None
     metrics: MetricsView | None = None
+    plans: PlanView | None = None
 
 
 def run_replay(
@@ -312,10 +355,12 @@ def run_replay(
     model: ModelOptions | None = None,
     labels_dir: Path | None = None,
     metrics: MetricsView | None = None,
+    plans: PlanView | None = None,
 ) -> ReplayResult:
     """Replay one recording into ``sink``; returns the counts for the summary.
 
-    ``metrics`` (needs ``model``): per-frame path metrics per profile as time series."""
+    ``metrics`` (needs ``model``): per-frame path metrics per profile as time series;
+    ``plans`` (needs ``model``): each profile's pure-pursuit plan on its map."""
     name = recording_name(path)
     if sink.kind == "save":  # before any work, and never onto the recording itself
         check_output_file(Path(sink.target or f"{name}.rrd"), "--save", [path])
@@ -327,9 +372,12 @@ def run_replay(
     labels = None if labels_dir is None else LabelsView.load(labels_dir)
     if metrics is not None and model is None:
         raise CatvizError("--metrics scores the model's maps: add --checkpoint FOLDER")
+    if plans is not None and model is None:
+        raise CatvizError("--plan plans on the model's maps: add --checkpoint FOLDER")
     blueprint = replay_blueprint(gt_entities, [p.name for p in model_profiles],
-                                 labels=labels is not None, metrics=metrics is not None)
-    pipeline = Pipeline(config, profile, runner, model_profiles)
+                                 labels=labels is not None, metrics=metrics is not None,
+                                 plan=plans is not None)
+    pipeline = Pipeline(config, profile, runner, model_profiles, plan=plans is not None)
     expected = max(1, index.counts.get(index.choice.rgb, 0) // every)
     past: deque[tuple[int, np.ndarray]] = deque()
     past_ns = int(config.trajectory.past_s * NS_PER_S)
@@ -352,17 +400,22 @@ def run_replay(
                                          (frame.width, frame.height), runner.out_size)
                     if labels is not None:
                         log_labels_static(rec, labels.min_confidence, labels.min_iou)
+                    if plans is not None:
+                        log_plan_static(rec, [p.name for p in model_profiles])
                     static_done = True
                 result = pipeline.process(frame)
                 if frame.T_world_base is not None:
                     past.append((frame.stamp_ns, frame.T_world_base[:3, 3]))
                 while past and past[0][0] < frame.stamp_ns - past_ns:
                     past.popleft()
-                log_frame(rec, result, np.array([p for _, p in past]), config.viz, columns)
+                log_frame(rec, result, np.array([p for _, p in past]), config.viz, columns,
+                          planning=plans is not None)
                 if labels is not None:
                     labels.log(rec, result, config.viz.jpeg_quality)
                 if metrics is not None:
                     metrics.log(rec, result, columns)
+                if plans is not None:
+                    plans.log(rec, result)
                 _log_skips(rec, source, bar)
                 if frame.index % FLUSH_EVERY_FRAMES == FLUSH_EVERY_FRAMES - 1:
                     if columns is not None:
@@ -387,7 +440,7 @@ def run_replay(
     finally:
         if tmp is not None and tmp.exists():
             tmp.unlink()
-    return ReplayResult(stats, server, metrics)
+    return ReplayResult(stats, server, metrics, plans)
 
 
 def _log_skips(rec: rr.RecordingStream, source: FrameSource, bar: Progress) -> None:

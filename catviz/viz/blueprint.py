@@ -33,7 +33,8 @@ def _spine_views(ground_truth_entities: list[str]) -> tuple[rrb.Container, rrb.C
                       f"- {paths.CAMERA_TRAJECTORY}/**"],
         ),
         rrb.TimeSeriesView(name="Health", origin="health",
-                           contents=["$origin/**", "- $origin/labels/**"]),
+                           contents=["$origin/**", "- $origin/labels/**",
+                                     f"- {paths.HEALTH_PLAN}/**"]),
         rrb.TextLogView(name="Log", origin=paths.LOG),
         row_shares=[3, 2, 1],
     )
@@ -58,13 +59,15 @@ def _labels_row(with_ground_truth: bool) -> rrb.Container:
 
 def replay_blueprint(ground_truth_entities: list[str] | None = None,
                      model_profiles: list[str] | None = None,
-                     labels: bool = False, metrics: bool = False) -> rrb.Blueprint:
+                     labels: bool = False, metrics: bool = False,
+                     plan: bool = False) -> rrb.Blueprint:
     """The default layout.
 
     Without a model: camera with the projected path, depth and ground truth on the left;
     3D, health and log on the right. With a model: the profiles' traversability side by
     side over the same RGB on top, the semantic map and the difference beside them, and
-    the spine's views in tabs below, all on one timeline.
+    the spine's views in tabs below, all on one timeline. With ``plan`` each profile's
+    view also shows its plan (arc and target), and a tab plots the plans' health.
     """
     left, right = _spine_views(ground_truth_entities or [])
     if labels and not model_profiles:
@@ -78,7 +81,8 @@ def replay_blueprint(ground_truth_entities: list[str] | None = None,
     profile_views = [
         rrb.Spatial2DView(
             name=f"{name}: traversability", origin=paths.profile_root(name),
-            contents=["$origin/rgb", "$origin/traversability", "$origin/trajectory/**"],
+            contents=["$origin/rgb", "$origin/traversability", "$origin/trajectory/**",
+                      *(["$origin/plan/**"] if plan else [])],
         )
         for name in model_profiles
     ]
@@ -103,6 +107,8 @@ def replay_blueprint(ground_truth_entities: list[str] | None = None,
         rrb.Horizontal(*modulated, name="modulated maps"),
         *([rrb.TimeSeriesView(name="path metrics", origin=paths.METRICS_PATH)]
           if metrics else []),
+        *([rrb.TimeSeriesView(name="plans: hazard and target distance",
+                              origin=paths.HEALTH_PLAN)] if plan else []),
         rrb.TimeSeriesView(name="stage timings (ms)", origin=paths.METRICS_TIMING),
     )
     return rrb.Blueprint(rrb.Vertical(top, bottom, row_shares=[3, 2]), collapse_panels=True)

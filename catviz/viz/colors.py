@@ -12,6 +12,9 @@ FOOTPRINT_BUFFER = (255, 220, 40, 70)  # safety margin around the footprint
 PATH_RECORDED = (150, 150, 150, 255)
 PATH_PAST = (255, 170, 40, 255)
 PATH_FUTURE = (40, 220, 255, 255)
+PLAN_ARC = (120, 255, 80, 255)  # green: the planned arc over ground the map calls traversable
+PLAN_HAZARD = (255, 30, 30, 255)  # red: its steps over ground the map masks (the hazard)
+PLAN_TARGET = (255, 240, 0, 255)  # yellow: the furthest reachable point it steers to
 
 # Class ids of the footprint SegmentationImage.
 FOOTPRINT_NONE, FOOTPRINT_ID_BUFFER, FOOTPRINT_ID_VISIBLE, FOOTPRINT_ID_OCCLUDED = 0, 1, 2, 3

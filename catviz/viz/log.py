@@ -20,12 +20,17 @@ from catviz.geometry.trajectory import ProjectedTrajectory
 from catviz.geometry.transforms import transform_points
 from catviz.io.sync import Frame
 from catviz.pipeline import FrameResult, ModelMaps
+from catviz.planner.pursuit import Plan
 from catviz.terrain import TERRAIN_CLASSES
 from catviz.topics import GT_SEMANTIC_TOPIC, GT_TRAVERSABLE_PREFIX
 from catviz.viz import colors, paths
 from catviz.viz.colormaps import difference_rgb, traversability_rgb
 
 PATH_RADIUS_PX = 2.0
+PLAN_RADIUS_PX = 3.0
+PLAN_TARGET_RADIUS_PX = 7.0
+PLAN_DRAW_ORDER = 40.0  # plans over the paths
+PLAN_SERIES = ("hazard_share", "hazard_length_m", "target_distance_m")
 PATH_DRAW_ORDER = 30.0  # paths over every image
 FOOTPRINT_OPACITY = 0.6
 FOOTPRINT_DRAW_ORDER = 2.0
@@ -309,9 +314,82 @@ def log_compare(rec: rr.RecordingStream, a: str, b: str, maps: ModelMaps) -> Non
     rec.log(paths.compare(a, b), jpeg_image(difference_rgb(diff)))
 
 
+def plan_strips(plan: Plan) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The arc's image polyline split into (clear, hazard) runs: a step belongs to the
+    hazard runs when it crosses ground the map masks; steps with an end out of view are
+    left out."""
+    px, crossing = plan.arc_px, plan.arc_crossing
+    ok = np.isfinite(px).all(axis=1)
+    clear: list[np.ndarray] = []
+    hazard: list[np.ndarray] = []
+    start = None
+    for i in range(len(px) - 1):
+        kind = None if not (ok[i] and ok[i + 1]) else bool(crossing[i])
+        if start is not None and kind != start[1]:
+            (hazard if start[1] else clear).append(px[start[0]: i + 1])
+            start = None
+        if start is None and kind is not None:
+            start = (i, kind)
+    if start is not None:
+        (hazard if start[1] else clear).append(px[start[0]:])
+    return clear, hazard
+
+
+def log_plan(rec: rr.RecordingStream, frame: Frame, name: str, plan: Plan | None,
+             columns: ScalarColumns | None = None) -> None:
+    """One profile's plan: the arc (green, red where it crosses masked ground) and its
+    target over the profile's view, both on the ground in 3D, and its health series.
+    ``plan`` None (no camera pose this frame) logs them empty."""
+    root, world = paths.profile_plan(name), paths.world_plan(name)
+    clear, hazard = plan_strips(plan) if plan is not None else ([], [])
+    rec.log(f"{root}/arc", rr.LineStrips2D(clear))  # styles: log_plan_static
+    rec.log(f"{root}/hazard", rr.LineStrips2D(hazard))
+    has_target = plan is not None and plan.target_px is not None
+    rec.log(f"{root}/target", rr.Points2D([plan.target_px] if has_target else []))
+    arc_world: list[np.ndarray] = []
+    target_world: list[np.ndarray] = []
+    if has_target and frame.T_world_base is not None:
+        ground = plan.arc_base[:, :3, 3].copy()
+        ground[:, 2] = plan.target_base[2]
+        arc_world = [transform_points(frame.T_world_base, ground)]
+        target_world = [transform_points(frame.T_world_base, plan.target_base[None])[0]]
+    rec.log(f"{world}/arc", rr.LineStrips3D(arc_world))
+    rec.log(f"{world}/target", rr.Points3D(target_world))
+    if plan is None:
+        return
+    values = (plan.hazard_share, plan.hazard_length_m, plan.target_distance_m)
+    for series, value in zip(PLAN_SERIES, values, strict=True):
+        if np.isfinite(value):
+            log_scalar(rec, paths.plan_series(name, series), frame, value, columns)
+
+
+def log_plan_static(rec: rr.RecordingStream, profiles: list[str] | tuple[str, ...]) -> None:
+    """Colours, widths and draw order of every profile's plan, and its series names."""
+    for name in profiles:
+        root, world = paths.profile_plan(name), paths.world_plan(name)
+        for entity, color in ((f"{root}/arc", colors.PLAN_ARC),
+                              (f"{root}/hazard", colors.PLAN_HAZARD)):
+            rec.log(entity, rr.LineStrips2D.from_fields(
+                colors=[color], radii=[PLAN_RADIUS_PX], draw_order=PLAN_DRAW_ORDER),
+                static=True)
+        rec.log(f"{root}/target", rr.Points2D.from_fields(
+            colors=[colors.PLAN_TARGET], radii=[PLAN_TARGET_RADIUS_PX],
+            draw_order=PLAN_DRAW_ORDER + 1), static=True)
+        rec.log(f"{world}/arc", rr.LineStrips3D.from_fields(colors=[colors.PLAN_ARC]),
+                static=True)
+        rec.log(f"{world}/target", rr.Points3D.from_fields(colors=[colors.PLAN_TARGET],
+                                                           radii=[0.15]), static=True)
+        for series in PLAN_SERIES:
+            rec.log(paths.plan_series(name, series),
+                    rr.SeriesLines(names=[f"{name}: {series.replace('_', ' ')}"]),
+                    static=True)
+
+
 def log_model(rec: rr.RecordingStream, result: FrameResult,
-              image: rr.EncodedImage | rr.Image, columns: ScalarColumns | None = None) -> None:
-    """Every model output of one frame: semantics, each profile, each pair, stage timings."""
+              image: rr.EncodedImage | rr.Image, columns: ScalarColumns | None = None,
+              planning: bool = False) -> None:
+    """Every model output of one frame: semantics, each profile, each pair, stage timings,
+    and with ``planning`` each profile's plan."""
     maps = result.maps
     if maps is None:
         return
@@ -321,6 +399,9 @@ def log_model(rec: rr.RecordingStream, result: FrameResult,
         log_profile(rec, name, maps, image, result.profile_trajectories.get(name))
     for a, b in paths.compare_pairs(names):
         log_compare(rec, a, b, maps)
+    if planning:
+        for name in names:
+            log_plan(rec, result.frame, name, result.plans.get(name), columns)
     for stage, ms in maps.timings_ms.items():
         log_scalar(rec, f"{paths.METRICS_TIMING}/{stage}_ms", result.frame, ms, columns)
 
@@ -352,16 +433,18 @@ def log_model_static(rec: rr.RecordingStream, class_names: tuple[str, ...],
 
 
 def log_frame(rec: rr.RecordingStream, result: FrameResult, past: np.ndarray,
-              config: VizConfig, columns: ScalarColumns | None = None) -> None:
+              config: VizConfig, columns: ScalarColumns | None = None,
+              planning: bool = False) -> None:
     """Everything replay shows for one frame; ``past`` is the trail (N, 3) in the world.
 
-    ``columns``: hold the time series back for sending in batches (file sinks)."""
+    ``columns``: hold the time series back for sending in batches (file sinks);
+    ``planning``: the profiles' plans too (replay --plan)."""
     frame, traj = result.frame, result.trajectory
     set_frame_time(rec, frame)
     log_camera_pose(rec, frame)
     image = rgb_archetype(frame, config.jpeg_quality)
     log_rgb(rec, frame, image)
-    log_model(rec, result, image, columns)
+    log_model(rec, result, image, columns, planning)
     log_depth(rec, frame)
     log_projected_path(rec, traj)
     log_footprint(rec, frame, traj)

@@ -78,6 +78,25 @@ def profile_path(profile: str, occluded: bool) -> str:
     return f"{profile_root(profile)}/trajectory/path_{'occluded' if occluded else 'visible'}"
 
 
+def profile_plan(profile: str) -> str:
+    """A profile's pure-pursuit plan over its view: ``/arc``, ``/hazard`` (the arc's
+    steps over ground its map masks) and ``/target``."""
+    return f"{profile_root(profile)}/plan"
+
+
+WORLD_PLAN = "world/plan"  # + "/<profile>/arc|target", the plans on the ground in 3D
+HEALTH_PLAN = "health/plan"  # + "/<profile>/<series>" (replay --plan)
+
+
+def world_plan(profile: str) -> str:
+    return f"{WORLD_PLAN}/{profile}"
+
+
+def plan_series(profile: str, series: str) -> str:
+    """Per-frame plan health: hazard_share, hazard_length_m, target_distance_m."""
+    return f"{HEALTH_PLAN}/{profile}/{series}"
+
+
 def compare(a: str, b: str) -> str:
     return f"{COMPARE}/{a}_vs_{b}"
 
