@@ -277,6 +277,7 @@ def _default_recording() -> Path:
 
 def _register_subcommands() -> None:
     """Commands that live next to their library code."""
+    from catviz.drive.commands import drive_command
     from catviz.eval.commands import eval_command
     from catviz.eval.export import export_command
     from catviz.experiments.commands import ablate_command
@@ -294,6 +295,7 @@ def _register_subcommands() -> None:
     app.command("ablate")(ablate_command)
     app.command("export")(export_command)
     app.command("label")(label_command)
+    app.command("drive")(drive_command)
     review = typer.Typer(help="Send flagged label frames to a human and merge the edits back.",
                          no_args_is_help=True)
     review.command("export")(review_export_command)

@@ -28,7 +28,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("labels", "viz"),
     ("eval",),
     ("train",),
-    ("experiments", "replay"),
+    ("experiments", "replay", "drive"),
     ("cli",),
 )
 

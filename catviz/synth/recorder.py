@@ -213,8 +213,10 @@ _LATCHED = Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.T
                QosTime(0, 0), QosTime(0, 0), QosLiveliness.AUTOMATIC, QosTime(0, 0), False)
 
 
-class _Bag:
-    """A rosbag2 mcap writer with zstd chunk compression and one connection per topic."""
+class CatworldBag:
+    """A rosbag2 mcap writer with zstd chunk compression and one connection per topic,
+    with one method per kind of catworld message (``catviz synth`` and ``catviz drive``
+    write the same topics through it)."""
 
     def __init__(self, path: Path, level: int = ZSTD_LEVEL) -> None:
         self.writer = Writer(path, version=ROS2_BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
@@ -239,6 +241,42 @@ class _Bag:
                 offered_qos_profiles=[_LATCHED] if latched else [])
         data = _TYPESTORE.serialize_cdr(msg, msgtype)
         self.writer.write(self.connections[topic], t_ns, data)  # type: ignore[arg-type]
+
+    def write_static(self, meta: dict, T_base_cam: np.ndarray) -> None:
+        """The metadata JSON and the base -> camera extrinsic, latched, at the start."""
+        self.write(METADATA_TOPIC, START_NS,
+                   _T["std_msgs/msg/String"](data=json.dumps(meta, sort_keys=True)), latched=True)
+        self.write(TF_STATIC_TOPIC, START_NS, _T["tf2_msgs/msg/TFMessage"](
+            transforms=[_transform(START_NS, BASE_FRAME, CAMERA_FRAME, T_base_cam)]),
+            latched=True)
+
+    def write_pose(self, t_ns: int, T_world_base: np.ndarray, speed: float,
+                   yaw_rate: float) -> None:
+        """Odometry and the odom -> base_link TF at ``t_ns``."""
+        self.write(ODOM_TOPIC, t_ns, _odometry(t_ns, T_world_base, speed, yaw_rate))
+        self.write(TF_TOPIC, t_ns, _T["tf2_msgs/msg/TFMessage"](
+            transforms=[_transform(t_ns, WORLD_FRAME, BASE_FRAME, T_world_base)]))
+
+    def write_camera(self, t_ns: int, rgb: np.ndarray, depth_mm: np.ndarray,
+                     camera: CameraModel, semantic: np.ndarray,
+                     traversable: dict[str, np.ndarray], jpeg_quality: int) -> None:
+        """One camera frame: JPEG colour, millimetre depth, camera info, and the ground
+        truth (class ids, each profile's 0/255 traversable mask)."""
+        self.write(COLOR_TOPIC, t_ns, _jpeg(t_ns, rgb, jpeg_quality))
+        self.write(DEPTH_TOPIC, t_ns, _image(t_ns, depth_mm, "16UC1"))
+        self.write(CAMERA_INFO_TOPIC, t_ns, _camera_info(t_ns, camera))
+        self.write(GT_SEMANTIC_TOPIC, t_ns, _image(t_ns, semantic, "mono8"))
+        for name, mask in traversable.items():
+            self.write(gt_traversable_topic(name), t_ns, _image(t_ns, mask, "mono8"))
+
+    def write_path(self, topic: str, t_ns: int, T_world: np.ndarray) -> None:
+        """A nav_msgs/Path of poses (N, 4, 4) in the world (``odom``) frame."""
+        header = _header(t_ns, WORLD_FRAME)
+        poses = [_T["geometry_msgs/msg/PoseStamped"](header=header, pose=_T[
+            "geometry_msgs/msg/Pose"](position=_T["geometry_msgs/msg/Point"](
+                x=float(T[0, 3]), y=float(T[1, 3]), z=float(T[2, 3])),
+            orientation=_quat(T[:3, :3]))) for T in T_world]
+        self.write(topic, t_ns, _T["nav_msgs/msg/Path"](header=header, poses=poses))
 
     def close(self) -> None:
         self.writer.close()
@@ -372,14 +410,10 @@ def record(config: RunConfig, out_dir: Path, progress: ProgressFn | None = None,
         shutil.rmtree(stale, ignore_errors=True)
     tmp_root.mkdir()
     try:
-        bag = _Bag(tmp_root / config.name,
-                   ZSTD_LEVEL if config.split is None else SPLIT_ZSTD_LEVEL)
-        meta = metadata(config, scene, traj, route.events, profiles, camera, depth_model,
-                        color_model)
-        bag.write(METADATA_TOPIC, START_NS,
-                  _T["std_msgs/msg/String"](data=json.dumps(meta, sort_keys=True)), latched=True)
-        bag.write(TF_STATIC_TOPIC, START_NS, _T["tf2_msgs/msg/TFMessage"](
-            transforms=[_transform(START_NS, BASE_FRAME, CAMERA_FRAME, T_base_cam)]), latched=True)
+        bag = CatworldBag(tmp_root / config.name,
+                          ZSTD_LEVEL if config.split is None else SPLIT_ZSTD_LEVEL)
+        bag.write_static(metadata(config, scene, traj, route.events, profiles, camera,
+                                  depth_model, color_model), T_base_cam)
 
         n_odom = int(np.floor(duration * ODOM_HZ)) + 1
         next_odom = 0
@@ -390,10 +424,7 @@ def record(config: RunConfig, out_dir: Path, progress: ProgressFn | None = None,
                 t = next_odom / ODOM_HZ
                 t_ns = START_NS + round(t * 1e9)
                 _, _, speed, yaw_rate = traj.sample(t)
-                T = traj.pose(t)
-                bag.write(ODOM_TOPIC, t_ns, _odometry(t_ns, T, speed, yaw_rate))
-                bag.write(TF_TOPIC, t_ns, _T["tf2_msgs/msg/TFMessage"](
-                    transforms=[_transform(t_ns, WORLD_FRAME, BASE_FRAME, T)]))
+                bag.write_pose(t_ns, traj.pose(t), speed, yaw_rate)
                 next_odom += 1
 
         for k in range(config.n_frames):
@@ -413,13 +444,9 @@ def record(config: RunConfig, out_dir: Path, progress: ProgressFn | None = None,
             else:
                 rgb = sensor_rgb(clean.rgb, gain, color_model, rng)
                 depth_mm = noisy_depth(clean.depth, camera.fx, depth_model, rng)
-            bag.write(COLOR_TOPIC, t_ns, _jpeg(t_ns, rgb, color_model.jpeg_quality))
-            bag.write(DEPTH_TOPIC, t_ns, _image(t_ns, depth_mm, "16UC1"))
-            bag.write(CAMERA_INFO_TOPIC, t_ns, _camera_info(t_ns, camera))
-            bag.write(GT_SEMANTIC_TOPIC, t_ns, _image(t_ns, clean.semantic, "mono8"))
-            for name, prof in profiles.items():
-                mask = traversable_mask(scene, prof, clean.cell)
-                bag.write(gt_traversable_topic(name), t_ns, _image(t_ns, mask, "mono8"))
+            bag.write_camera(t_ns, rgb, depth_mm, camera, clean.semantic,
+                             {name: traversable_mask(scene, prof, clean.cell)
+                              for name, prof in profiles.items()}, color_model.jpeg_quality)
             if progress is not None:
                 progress(k + 1, config.n_frames)
         write_odom_until(duration)

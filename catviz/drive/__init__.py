@@ -1,0 +1,1 @@
+"""``catviz drive``: closed-loop trials in catworld (render, model, planner, move)."""

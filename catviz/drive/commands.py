@@ -1,0 +1,64 @@
+"""The ``catviz drive`` command line: only the options, so the CLI starts fast; the work
+is :func:`catviz.drive.trial.drive_trial`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from catviz.assets import trained_checkpoint
+from catviz.errors import CatvizError
+from catviz.paths import check_output_dir
+
+MAP_HELP = ("Map the planner drives on: cat (the model), prior (its semantic prior alone: "
+            "segmenter x vector) or gt (the ground-truth mask: the planner's own ceiling).")
+
+
+def drive_command(
+    scene: Annotated[str, typer.Option("--scene", help="catworld scene type, e.g. "
+                                                       "street-kerb.")] = "street-kerb",
+    seed: Annotated[int, typer.Option("--seed", help="Layout seed (3000+: held-out "
+                                                     "layouts).")] = 3000,
+    profile: Annotated[str, typer.Option("--profile", help="Robot profile that drives.")
+                       ] = "wheeled",
+    map_source: Annotated[str, typer.Option("--map", help=MAP_HELP)] = "cat",
+    checkpoint: Annotated[Path | None, typer.Option(
+        "--checkpoint", help="CAT checkpoint (default: the shipped model/cat-lite).")] = None,
+    out: Annotated[Path, typer.Option(
+        "--out", help="Folder for the trial's ROS 2 bag (replay it with catviz replay).")
+    ] = Path("drives"),
+    rate: Annotated[float, typer.Option("--rate", min=0.5, max=30.0,
+                                        help="Control steps per second.")] = 5.0,
+    timeout: Annotated[float, typer.Option("--timeout", min=0.5, max=600.0,
+                                           help="Trial time limit, seconds.")] = 40.0,
+    start_y: Annotated[float, typer.Option("--start-y", min=-5.0, max=5.0,
+                                           help="Start offset to the left, metres.")] = 0.0,
+    progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
+) -> None:
+    """A closed-loop trial in catworld: render, map, plan (greedy pure pursuit), move; one
+    ROS 2 bag per trial, with the plan on /catviz/plan."""
+    from rich.progress import Progress
+
+    from catviz.drive.trial import TrialConfig, drive_trial
+
+    check_output_dir(out, "--out")
+    runner = None
+    if map_source != "gt":
+        from catviz.cat.inference import CATRunner
+
+        checkpoint = checkpoint or trained_checkpoint()
+        if checkpoint is None:
+            raise CatvizError("--map cat/prior needs a model: pass --checkpoint FOLDER")
+        runner = CATRunner.from_checkpoint(checkpoint)
+    config = TrialConfig(scene, seed, profile, map_source, rate, timeout, start_y)
+    with Progress(disable=not progress) as bar:
+        task = bar.add_task(f"drive {config.name}", total=round(timeout * rate))
+        result = drive_trial(config, out, runner,
+                             progress=lambda done, total: bar.update(task, completed=done))
+    print(f"{config.name}: {result.outcome} after {result.time_s:.1f} s, "
+          f"{result.distance_m:.1f} m driven, {result.crossing_steps} of {result.steps} "
+          "planned arcs crossed ground the map masks")
+    print(f"wrote {result.bag}; replay it with: catviz replay {result.bag} --plan "
+          f"--profiles {profile}")
