@@ -96,3 +96,24 @@ def test_cli_drive_runs_and_says_where_the_bag_is(tmp_path):
     assert out.returncode == 0, out.stderr
     assert "timeout after 0.6 s" in out.stdout and "catviz replay" in out.stdout
     assert (tmp_path / "drive_flat-s0_wheeled_gt" / "metadata.yaml").is_file()
+
+
+def test_trials_table_counts_successes_and_failure_reasons(tmp_path):
+    from catviz.drive.trial import TrialResult
+    from catviz.drive.trials import start_offsets, trials_table
+
+    def result(profile, m, outcome, y=0.0):
+        return TrialResult(TrialConfig("street-kerb", 3000, profile, m, start_y_m=y),
+                           outcome, 10.0, 5.0, 50, 5 if outcome == "hazard" else 0)
+
+    results = [result("wheeled", "cat", "success"), result("wheeled", "cat", "hazard", 0.3),
+               result("wheeled", "gt", "success"), result("wheeled", "gt", "success", 0.3),
+               result("legged", "cat", "stuck"), result("legged", "gt", "timeout")]
+    table = trials_table(results, ["cat", "gt"])
+    rows = {(r[0], r[1]): r[2:] for r in table.rows}
+    assert rows[("street-kerb", "wheeled")] == ["1/2 (hazard 1)", "2/2"]
+    assert rows[("street-kerb", "legged")] == ["0/1 (stuck 1)", "0/1 (timeout 1)"]
+    assert rows[("all", "wheeled + legged")] == ["1/3", "2/3"]
+    assert "CAT 3%" in table.notes[1]  # 5 crossing steps of 150
+    assert start_offsets(3, 0) == start_offsets(3, 0) != start_offsets(3, 1)
+    assert all(abs(y) <= 0.6 for y in start_offsets(10, 0))

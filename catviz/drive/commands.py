@@ -35,23 +35,53 @@ def drive_command(
                                            help="Trial time limit, seconds.")] = 40.0,
     start_y: Annotated[float, typer.Option("--start-y", min=-5.0, max=5.0,
                                            help="Start offset to the left, metres.")] = 0.0,
+    trials: Annotated[bool, typer.Option(
+        "--trials", help="The trials table instead of one trial: every --scenes x "
+                         "--profiles x --maps from --starts seeded starts; --out gets "
+                         "trials.md/.csv/.json and trials-runs.json.")] = False,
+    scenes: Annotated[str | None, typer.Option(
+        "--scenes", help="--trials: comma-separated scene types (default: every held-out "
+                         "type of the test split).")] = None,
+    profiles: Annotated[str, typer.Option("--profiles", help="--trials: profiles.")
+                        ] = "wheeled,legged",
+    maps: Annotated[str, typer.Option("--maps", help="--trials: maps (cat, prior, gt).")
+                    ] = "cat,prior,gt",
+    starts: Annotated[int, typer.Option("--starts", min=1, max=50,
+                                        help="--trials: seeded starts per cell.")] = 3,
+    bags: Annotated[Path | None, typer.Option(
+        "--bags", help="--trials: also write every trial's bag into this folder.")] = None,
     progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
 ) -> None:
     """A closed-loop trial in catworld: render, map, plan (greedy pure pursuit), move; one
-    ROS 2 bag per trial, with the plan on /catviz/plan."""
+    ROS 2 bag per trial, with the plan on /catviz/plan. --trials: the success table."""
     from rich.progress import Progress
 
-    from catviz.drive.trial import TrialConfig, drive_trial
+    from catviz.drive.trial import MAP_SOURCES, TrialConfig, drive_trial
 
     check_output_dir(out, "--out")
+    names = [m.strip() for m in (maps if trials else map_source).split(",") if m.strip()]
+    bad = [m for m in names if m not in MAP_SOURCES]
+    if bad:
+        raise CatvizError(f"--map(s) {', '.join(bad)}: choose from {', '.join(MAP_SOURCES)}")
     runner = None
-    if map_source != "gt":
+    if any(m != "gt" for m in names):
         from catviz.cat.inference import CATRunner
 
         checkpoint = checkpoint or trained_checkpoint()
         if checkpoint is None:
             raise CatvizError("--map cat/prior needs a model: pass --checkpoint FOLDER")
         runner = CATRunner.from_checkpoint(checkpoint)
+    if trials:
+        from catviz.drive.trials import run_trials
+        from catviz.synth import HELD_OUT_SCENE, TRAIN_SCENES
+
+        chosen = ([s.strip() for s in scenes.split(",") if s.strip()] if scenes
+                  else [*TRAIN_SCENES, HELD_OUT_SCENE])
+        table = run_trials(chosen, seed, [p.strip() for p in profiles.split(",")], names,
+                           starts, out, runner, timeout_s=timeout, rate_hz=rate, bags=bags)
+        print(table.markdown())
+        print(f"wrote {out}/trials.md (.csv, .json) and trials-runs.json")
+        return
     config = TrialConfig(scene, seed, profile, map_source, rate, timeout, start_y)
     with Progress(disable=not progress) as bar:
         task = bar.add_task(f"drive {config.name}", total=round(timeout * rate))
