@@ -8,7 +8,7 @@ the ground (height from the scene, roll and pitch left at 0: the camera's pose i
 the planner needs). The trial ends with one outcome:
 
 - ``success``: the base reached the scene's goal region (past the end of its course);
-- ``hazard``: the footprint entered ground the profile cannot traverse, by the scene's
+- ``hazard``: the base entered ground the profile cannot traverse, by the scene's
   ground truth (class, step height and slope over the profile's limits);
 - ``stuck``: no reachable target for ``STUCK_S`` seconds in a row;
 - ``left scene``: the base left the scene's grid;
@@ -49,8 +49,8 @@ PLAN_TOPIC = "/catviz/plan"
 MAP_SOURCES = ("cat", "prior", "gt")
 STUCK_S = 3.0
 GOAL_MARGIN_M = 0.5  # the goal region starts this far before the end of the course
-BODY_LENGTH_M = 0.5  # footprint length checked against the ground truth
-FOOTPRINT_SAMPLES = 5  # per side of the footprint grid checked each step
+BODY_LENGTH_M = 0.5  # the base's length checked against the ground truth
+CENTRE_SAMPLES = 3  # front, centre, back
 MapFn = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
 
@@ -111,15 +111,14 @@ def base_pose(scene: Scene, x: float, y: float, yaw: float,
 
 def footprint_on_hazard(scene: Scene, profile: RobotProfile, x: float, y: float,
                         yaw: float) -> bool:
-    """Whether the footprint (width x :data:`BODY_LENGTH_M`, centred on the base) covers a
-    cell the profile cannot traverse by the ground truth."""
+    """Whether the base's centre line (front, centre and back of a
+    :data:`BODY_LENGTH_M` body) stands on a cell the profile cannot traverse by the
+    ground truth. The centre line, not the whole footprint: each ground-truth cell
+    already accounts for the footprint's width (slope over a footprint-wide window, step
+    heights spread around each edge, :mod:`catviz.synth.groundtruth`)."""
     grid = traversable_cells(scene, profile)
-    a = np.linspace(-BODY_LENGTH_M / 2, BODY_LENGTH_M / 2, FOOTPRINT_SAMPLES)
-    b = np.linspace(-profile.footprint_width_m / 2, profile.footprint_width_m / 2,
-                    FOOTPRINT_SAMPLES)
-    da, db = np.meshgrid(a, b)
-    c, s = np.cos(yaw), np.sin(yaw)
-    iy, ix = scene.cell_of(x + c * da - s * db, y + s * da + c * db)
+    along = np.linspace(-BODY_LENGTH_M / 2, BODY_LENGTH_M / 2, CENTRE_SAMPLES)
+    iy, ix = scene.cell_of(x + np.cos(yaw) * along, y + np.sin(yaw) * along)
     return not bool(grid[iy, ix].all())
 
 
