@@ -37,9 +37,11 @@ TERRAIN_CLASSES: tuple[TerrainClass, ...] = (
     TerrainClass(9, "wall", "wall or building", (200, 80, 80)),
 )
 
-# Ground-truth-only labels (not prompts): ids follow the terrain classes.
-SKY = TerrainClass(10, "sky", "sky", (135, 190, 235))
-PERSON = TerrainClass(11, "person", "person", (255, 0, 255))
+# Ground-truth-only labels (not prompts): their ids follow the terrain classes, so a new
+# terrain class appended above moves them up instead of colliding with them (catworld
+# recordings name every id in their metadata; re-render them after adding a class).
+SKY = TerrainClass(len(TERRAIN_CLASSES), "sky", "sky", (135, 190, 235))
+PERSON = TerrainClass(len(TERRAIN_CLASSES) + 1, "person", "person", (255, 0, 255))
 GT_CLASSES: tuple[TerrainClass, ...] = (*TERRAIN_CLASSES, SKY, PERSON)
 
 NUM_TERRAIN_CLASSES = len(TERRAIN_CLASSES)

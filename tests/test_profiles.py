@@ -40,3 +40,11 @@ def test_bad_profiles_files(tmp_path):
         load_profiles(bad)
     with pytest.raises(CatvizError, match="robot profiles file not found"):
         load_profiles(tmp_path / "missing.toml")
+
+
+def test_ground_truth_only_ids_follow_the_terrain_classes():
+    from catviz.terrain import GT_CLASSES, PERSON, SKY, TERRAIN_CLASSES
+
+    assert [c.id for c in TERRAIN_CLASSES] == list(range(len(TERRAIN_CLASSES)))
+    assert (SKY.id, PERSON.id) == (len(TERRAIN_CLASSES), len(TERRAIN_CLASSES) + 1)
+    assert len({c.id for c in GT_CLASSES}) == len(GT_CLASSES)
