@@ -11,7 +11,6 @@ WORLD = "world"
 WORLD_PATH_ALL = "world/trajectory/recorded"  # the whole recorded base path, static
 WORLD_PATH_PAST = "world/trajectory/past"
 WORLD_PATH_FUTURE = "world/trajectory/future"
-WORLD_FOOTPRINT = "world/trajectory/footprint"
 WORLD_ROBOT = "world/robot"
 WORLD_POINTS = "world/points"
 
