@@ -135,6 +135,10 @@ def replay(
     metrics_min_auroc: Annotated[float, typer.Option(
         "--metrics-min-auroc", help="--metrics: warn in the log on frames whose AUROC is "
                                     "below this.")] = MIN_AUROC,
+    profiles_file: Annotated[Path | None, typer.Option(
+        "--profiles-file", help="Profiles TOML whose vectors replace the checkpoint's for "
+                                "the profiles it names (e.g. from `catviz profiles "
+                                "derive`).")] = None,
     plan: Annotated[bool, typer.Option(
         "--plan", help="Plan on each profile's map with the paper's greedy pure pursuit "
                        "(profiles.toml [planner]): arc and target over each profile's view "
@@ -193,9 +197,10 @@ def replay(
                               "not trained; pass --checkpoint FOLDER")
     if checkpoint is not None:
         names = [p.strip() for p in (profiles or "wheeled,legged").split(",") if p.strip()]
-        model = ModelOptions(checkpoint, names, encoder, segmenter, dtype)
-    elif encoder or segmenter:
-        raise CatvizError("--encoder/--segmenter need --checkpoint FOLDER")
+        model = ModelOptions(checkpoint, names, encoder, segmenter, dtype, profiles_file)
+    elif encoder or segmenter or profiles_file:
+        raise CatvizError("--encoder/--segmenter/--profiles-file need --checkpoint FOLDER "
+                          "or --profiles")
     result = run_replay(recording, config, sink, start_s=start, end_s=end, every=every,
                         show_progress=not quiet, model=model, labels_dir=labels,
                         metrics=MetricsView(metrics_min_auroc) if metrics else None,
@@ -288,6 +293,7 @@ def _register_subcommands() -> None:
     )
     from catviz.synth.commands import synth_command
     from catviz.train.entry import train_command
+    from catviz.vlm.commands import derive_command, show_command
 
     app.command("synth")(synth_command)
     app.command("train")(train_command)
@@ -301,6 +307,11 @@ def _register_subcommands() -> None:
     review.command("export")(review_export_command)
     review.command("import")(review_import_command)
     app.add_typer(review, name="review")
+    profiles = typer.Typer(help="Robot profiles: show their vectors; derive one with a VLM.",
+                           no_args_is_help=True)
+    profiles.command("show")(show_command)
+    profiles.command("derive")(derive_command)
+    app.add_typer(profiles, name="profiles")
 
 
 _register_subcommands()

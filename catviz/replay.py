@@ -192,6 +192,9 @@ class ModelOptions:
     encoder: str | None = None  # override the checkpoint's encoder id or folder
     segmenter: str | None = None  # override the checkpoint's segmenter id or folder
     dtype: str = "fp32"
+    # A profiles file whose vectors replace the checkpoint's for the profiles it names
+    # (e.g. from ``catviz profiles derive``), and whose footprints the views use.
+    profiles_file: Path | None = None
 
 
 def load_model(options: ModelOptions, fallback: RobotProfile):
@@ -200,13 +203,17 @@ def load_model(options: ModelOptions, fallback: RobotProfile):
 
     runner = CATRunner.from_checkpoint(options.checkpoint, encoder=options.encoder,
                                        segmenter=options.segmenter, dtype=options.dtype)
+    known = load_profiles(options.profiles_file)
+    if options.profiles_file is not None:
+        replaced = runner.model.set_vectors(known)
+        print(f"note: vectors of {', '.join(replaced) or 'no profile'} from "
+              f"{options.profiles_file} replace the checkpoint's")
     unknown = [p for p in options.profiles if p not in runner.profiles]
     if unknown:
         raise CatvizError(
             f"--profiles {','.join(unknown)}: not in checkpoint {options.checkpoint} "
             f"(it has {', '.join(runner.profiles)})"
         )
-    known = load_profiles()
     return runner, [known.get(name, fallback) for name in options.profiles]
 
 

@@ -47,3 +47,19 @@ GT_CLASSES: tuple[TerrainClass, ...] = (*TERRAIN_CLASSES, SKY, PERSON)
 NUM_TERRAIN_CLASSES = len(TERRAIN_CLASSES)
 TERRAIN_NAMES: tuple[str, ...] = tuple(c.name for c in TERRAIN_CLASSES)
 TERRAIN_PROMPTS: tuple[str, ...] = tuple(c.prompt for c in TERRAIN_CLASSES)
+
+# One line per class for a vision-language model deriving a robot's vector
+# (catviz profiles derive): what the class covers, so that scores mean the same to it.
+TERRAIN_DEFINITIONS: dict[str, str] = {
+    "paved": "asphalt, concrete, paving stones or any sealed, flat, firm surface",
+    "dirt": "bare packed earth or a dirt trail, firm when dry",
+    "grass": "lawn or short meadow grass over firm ground",
+    "gravel": "loose small stones on a path or verge",
+    "mud": "wet, soft, sticky ground a wheel or foot sinks into",
+    "stairs": "steps, stairs or a kerb: vertical rises of 10 cm or more",
+    "rocks": "crossable stones and small boulders on uneven ground",
+    "bushes": "low shrubs and dense vegetation a robot would have to push through",
+    "tree": "a tree trunk: a solid obstacle",
+    "wall": "a wall, building facade or other solid vertical structure",
+}
+assert tuple(TERRAIN_DEFINITIONS) == TERRAIN_NAMES, "one definition per terrain class"

@@ -25,7 +25,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("io", "cat", "planner"),
     ("synth", "pipeline"),
     ("recordings",),
-    ("labels", "viz"),
+    ("labels", "viz", "vlm"),
     ("eval",),
     ("train",),
     ("experiments", "replay", "drive"),

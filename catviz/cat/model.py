@@ -218,6 +218,20 @@ class CATModel(nn.Module):
         return torch.tensor([known.index(n) for n in names], dtype=torch.long,
                             device=self.traversability.device)
 
+    def set_vectors(self, profiles: Mapping[str, RobotProfile]) -> list[str]:
+        """Replace the traversability vector of every profile this model knows that is in
+        ``profiles`` (e.g. one derived by ``catviz profiles derive``); the prototypes stay.
+        Returns the names replaced."""
+        names = [n for n in self.config.profile_names if n in profiles]
+        vectors = list(self.config.profile_vectors)
+        for name in names:
+            v = np.asarray(profiles[name].traversability, np.float32)
+            i = self.config.profile_names.index(name)
+            self.traversability[i] = torch.from_numpy(v).to(self.traversability)
+            vectors[i] = tuple(float(x) for x in v)
+        self.config.profile_vectors = tuple(vectors)
+        return names
+
     def _slots(self, profile_idx: torch.Tensor) -> torch.Tensor:
         return torch.zeros_like(profile_idx) if self.config.prototype == "shared" \
             else profile_idx

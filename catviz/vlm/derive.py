@@ -1,0 +1,137 @@
+"""``catviz profiles derive``: a profile's traversability vector from a VLM.
+
+Samples frames uniformly over the recordings (:mod:`catviz.vlm.frames`), asks the VLM
+(:mod:`catviz.vlm.model`) the question of :mod:`catviz.vlm.prompt` several times,
+parses each answer (:mod:`catviz.vlm.parse`) and takes the median per class
+(:mod:`catviz.vlm.aggregate`). Writes, each atomically:
+
+- ``out``: the profiles file with that profile's ``traversability`` table replaced (every
+  other line kept as it was), checked by loading it back before it replaces anything;
+- ``<out>.<profile>.vlm.json``: provenance: the VLM id, revision and commit, the prompt
+  and its sha256, the frames used, every raw answer with its parsed scores or its error,
+  the median, spread and flagged classes per class.
+
+When no answer can be read, the provenance file is still written (the raw answers are
+what a user needs to see) and the command fails with one line naming the first problem.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from catviz.atomic import atomic_write_bytes
+from catviz.config import ReplayConfig
+from catviz.errors import CatvizError
+from catviz.profiles import load_profiles
+from catviz.provenance import command_line, git_commit, json_safe
+from catviz.terrain import TERRAIN_NAMES
+from catviz.vlm.aggregate import ClassScore, aggregate
+from catviz.vlm.frames import sample_frames
+from catviz.vlm.parse import parse_answer
+from catviz.vlm.prompt import build_prompt, prompt_hash
+
+
+@dataclass(frozen=True)
+class DeriveConfig:
+    """frames: images sampled over the recordings; samples: answers per query (their
+    median is the vector); seed: frame sampling and generation."""
+
+    frames: int = 8
+    samples: int = 3
+    seed: int = 0
+    max_new_tokens: int = 256
+    temperature: float = 0.7
+
+
+def provenance_path(out: Path, profile: str) -> Path:
+    return out.with_name(f"{out.name}.{profile}.vlm.json")
+
+
+def with_vector(toml_text: str, profile: str, scores: dict[str, float]) -> str:
+    """``toml_text`` with the ``[profiles.<profile>.traversability]`` table's body
+    replaced by ``scores`` (two decimals, in class order); nothing else changes."""
+    header = f"[profiles.{profile}.traversability]"
+    start = toml_text.find(header)
+    if start == -1:
+        raise CatvizError(f"the profiles file has no {header} table to replace")
+    body = start + len(header)
+    nxt = re.search(r"^\s*\[", toml_text[body:], re.MULTILINE)
+    end = body + nxt.start() if nxt else len(toml_text)
+    table = "\n".join(f"{name} = {scores[name]:.2f}" for name in TERRAIN_NAMES)
+    return toml_text[:body] + "\n" + table + "\n" + ("\n" if nxt else "") + \
+        toml_text[end:].lstrip("\n")
+
+
+def derive_profile(profile: str, recordings: list[Path], vlm: str, profiles_file: Path,
+                   out: Path, config: DeriveConfig = DeriveConfig(),
+                   description: str | None = None, revision: str | None = None,
+                   recording_config: ReplayConfig | None = None, runner=None,
+                   log: Callable[[str], None] = print) -> dict[str, ClassScore]:
+    """Derive ``profile``'s vector (see the module docstring); returns the per-class
+    median, spread and flag. ``runner``: an already loaded VlmRunner (else ``vlm`` is
+    loaded)."""
+    from catviz.vlm.model import VlmRunner
+
+    profiles = load_profiles(profiles_file)
+    if profile not in profiles:
+        raise CatvizError(f"--profile {profile}: not in {profiles_file} (it has "
+                          f"{', '.join(profiles)}); add its table (geometry, description) "
+                          "first")
+    text_description = description or profiles[profile].description
+    if not text_description:
+        raise CatvizError(f"--profile {profile} has no description: pass --description")
+    frames, unreadable = sample_frames(recordings, config.frames, config.seed,
+                                       recording_config)
+    if not frames:
+        raise CatvizError("no frame could be sampled from the recordings (no colour images)")
+    if unreadable:
+        log(f"warning: {unreadable} sampled frame(s) could not be decoded and were left out")
+    prompt = build_prompt(profile, text_description)
+    runner = runner or VlmRunner.from_pretrained(vlm, revision)
+    answers = runner.answers(prompt, [f.rgb for f in frames], config.samples, config.seed,
+                             config.max_new_tokens, config.temperature)
+    parsed, records = [], []
+    for k, answer in enumerate(answers):
+        try:
+            p = parse_answer(answer)
+        except CatvizError as exc:
+            records.append({"sample": k, "answer": answer, "error": str(exc)})
+            continue
+        parsed.append(p.scores)
+        records.append({"sample": k, "answer": answer, "scores": p.scores, "notes": p.notes})
+    record = {"profile": profile, "description": text_description, "vlm": vlm,
+              "revision": revision, "vlm_commit": runner.commit, "prompt": prompt,
+              "prompt_sha256": prompt_hash(prompt), "config": asdict(config),
+              "frames": [f.to_dict() for f in frames], "unreadable_frames": unreadable,
+              "answers": records, "command": command_line(), "commit": git_commit()}
+    prov = provenance_path(out, profile)
+    if not parsed:
+        record["result"] = None
+        atomic_write_bytes(prov, _json(record))
+        raise CatvizError(f"no answer of {vlm} could be read ({records[0]['error']}); the "
+                          f"raw answers are in {prov}")
+    result = aggregate(parsed, TERRAIN_NAMES)
+    record["result"] = {c: asdict(s) for c, s in result.items()}
+    record["samples_read"] = len(parsed)
+    text = with_vector(profiles_file.read_text(), profile,
+                       {c: s.median for c, s in result.items()})
+    tmp = out.with_name(f".{out.name}.check.toml")
+    try:  # the new file must load before it replaces anything
+        atomic_write_bytes(tmp, text.encode())
+        load_profiles(tmp)
+    finally:
+        tmp.unlink(missing_ok=True)
+    atomic_write_bytes(out, text.encode())
+    atomic_write_bytes(prov, _json(record))
+    for c in (c for c, s in result.items() if s.flagged):
+        log(f"warning: the samples disagree on {c!r} (spread {result[c].spread:.2f})")
+    return result
+
+
+def _json(record: dict) -> bytes:
+    import json
+
+    return (json.dumps(json_safe(record), indent=2) + "\n").encode()
