@@ -15,9 +15,10 @@ from urllib.parse import urlparse
 
 import numpy as np
 import rerun as rr
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.progress import Progress
 
 from catviz.config import ReplayConfig
+from catviz.console import progress_bar
 from catviz.errors import CatvizError, SinkError
 from catviz.eval.defaults import MIN_AUROC
 from catviz.eval.metrics import FrameAverages
@@ -174,13 +175,6 @@ def open_stream(sink: Sink, name: str, blueprint) -> tuple[rr.RecordingStream, P
     else:  # pragma: no cover - the CLI only builds the kinds above
         raise ValueError(sink.kind)
     return rec, tmp, server
-
-
-def progress_bar() -> Progress:
-    return Progress(
-        TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-        TextColumn("{task.fields[rate]}"), TimeRemainingColumn(), transient=False,
-    )
 
 
 @dataclass
@@ -395,7 +389,7 @@ def run_replay(
     columns = ScalarColumns() if sink.kind == "save" else None
     t0 = time.perf_counter()
     try:
-        with progress_bar() as bar:
+        with progress_bar(fields="{task.fields[rate]}", remaining=True) as bar:
             task = bar.add_task(f"replay {name}", total=expected, rate="", visible=show_progress)
             for frame in source:
                 if not static_done:

@@ -18,7 +18,8 @@ PACKAGE = Path(__file__).resolve().parents[1] / "catviz"
 #: package itself, which holds only ``__version__``); a unit may import units of its own
 #: layer or below, never above.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("__init__", "errors", "atomic", "hashing", "procs", "topics", "terrain", "assets"),
+    ("__init__", "errors", "atomic", "hashing", "procs", "topics", "terrain", "assets",
+     "console"),
     ("paths", "geometry", "provenance"),
     ("config", "perception"),
     ("profiles", "options"),

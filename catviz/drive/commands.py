@@ -54,8 +54,7 @@ def drive_command(
 ) -> None:
     """A closed-loop trial in catworld: render, map, plan (greedy pure pursuit), move; one
     ROS 2 bag per trial, with the plan on /catviz/plan. --trials: the success table."""
-    from rich.progress import Progress
-
+    from catviz.console import progress_bar
     from catviz.drive.trial import MAP_SOURCES, TrialConfig, drive_trial
 
     check_output_dir(out, "--out")
@@ -83,7 +82,7 @@ def drive_command(
         print(f"wrote {out}/trials.md (.csv, .json) and trials-runs.json")
         return
     config = TrialConfig(scene, seed, profile, map_source, rate, timeout, start_y)
-    with Progress(disable=not progress) as bar:
+    with progress_bar(enabled=progress) as bar:
         task = bar.add_task(f"drive {config.name}", total=round(timeout * rate))
         result = drive_trial(config, out, runner,
                              progress=lambda done, total: bar.update(task, completed=done))

@@ -24,16 +24,9 @@ if TYPE_CHECKING:
 
 
 def _progress(console: Console, enabled: bool):
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-    )
+    from catviz.console import progress_bar
 
-    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TimeElapsedColumn(), console=console, transient=True, disable=not enabled)
+    return progress_bar(console, transient=True, enabled=enabled)
 
 
 def eval_command(

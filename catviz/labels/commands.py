@@ -19,9 +19,9 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from catviz import options as opts
+from catviz.console import progress_bar
 from catviz.errors import CatvizError
 from catviz.labels.backends import BACKENDS, make_backend
 from catviz.labels.health import DEFAULT_MIN_CONFIDENCE, DEFAULT_MIN_IOU, HealthThresholds
@@ -30,11 +30,6 @@ from catviz.labels.review import export_review, import_review
 from catviz.labels.seeds import SeedParams
 from catviz.paths import check_output_dir
 from catviz.profiles import PROFILE_NAMES, get_profile
-
-
-def _progress(console: Console) -> Progress:
-    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TimeElapsedColumn(), console=console, transient=True)
 
 
 def label_command(
@@ -87,7 +82,7 @@ def label_command(
                                    pose_topic, intrinsics, profile=profile)
     be = make_backend(backend, detector=detector, sam=sam)
     console = Console(stderr=True)
-    with _progress(console) as bar:
+    with progress_bar(console, transient=True) as bar:
         task = bar.add_task(f"label {recording.name}", total=None)
 
         def tick(done: int, total: int | None) -> None:

@@ -27,8 +27,9 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import Progress
 
+from catviz.console import progress_bar
 from catviz.errors import CatvizError
 from catviz.profiles import PROFILE_NAMES
 from catviz.synth import (
@@ -170,11 +171,9 @@ def synth_command(
                           "FILE.png")
     out = Path("recordings") if out is None else out
     console = Console()
-    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-               TimeElapsedColumn())
     results: list[tuple[str, float]] = []
     t_start = time.perf_counter()
-    with Progress(*columns, console=console) as bar:
+    with progress_bar(console) as bar:
         if configs:
             results = _record_all(configs, out, jobs, bar)
             if split is not None:

@@ -610,17 +610,9 @@ def _progress(enabled: bool):
     """A rich progress bar (or None): steps, loss, elapsed and remaining time."""
     if not enabled:
         return None
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-    bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                   TextColumn("loss {task.fields[loss]:.4f}"), TimeElapsedColumn(),
-                   TimeRemainingColumn())
+    from catviz.console import progress_bar
+
+    bar = progress_bar(fields="loss {task.fields[loss]:.4f}", remaining=True)
     bar.start()
     return bar
 

@@ -1,0 +1,29 @@
+"""The one progress bar every long command shows (replay, synth, label, train, eval,
+export, drive): description, bar, done/total, elapsed; optional extra fields."""
+
+from __future__ import annotations
+
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+
+
+def progress_bar(console: Console | None = None, *, fields: str | None = None,
+                 remaining: bool = False, transient: bool = False,
+                 enabled: bool = True) -> Progress:
+    """A rich Progress. ``fields``: a format of the task's own fields shown after the
+    count (e.g. ``"loss {task.fields[loss]:.4f}"``); ``remaining``: an estimate of the time
+    left; ``transient``: the bar disappears when done; ``enabled`` False: nothing drawn."""
+    columns = [TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn()]
+    if fields:
+        columns.append(TextColumn(fields))
+    columns.append(TimeElapsedColumn())
+    if remaining:
+        columns.append(TimeRemainingColumn())
+    return Progress(*columns, console=console, transient=transient, disable=not enabled)
