@@ -16,7 +16,7 @@ from catviz.io.flatworld import write_flat_bag
 from catviz.io.sync import FrameSource
 from catviz.labels import load_labels
 from catviz.labels.backends import ClassicBackend, make_backend
-from catviz.labels.health import HealthThresholds, assess, mask_iou
+from catviz.labels.health import HealthThresholds, assess, temporal_iou
 from catviz.labels.interface import LabelInput
 from catviz.labels.labeler import label_recording
 from catviz.labels.propagate import propagate, to_gray
@@ -67,7 +67,7 @@ def test_grabcut_grows_the_seed_to_its_region() -> None:
     bg = np.zeros((h, w), bool)
     bg[:20] = True
     step = ClassicBackend().propose(LabelInput(0, 0, img, None, Seeds(fg, bg, np.zeros((0, 2)))))
-    assert mask_iou(step.mask, road) > 0.9
+    assert temporal_iou(step.mask, road) > 0.9
 
 
 def test_flow_propagation_moves_a_mask_by_a_known_shift() -> None:
@@ -80,7 +80,7 @@ def test_flow_propagation_moves_a_mask_by_a_known_shift() -> None:
     expected = np.zeros_like(mask)
     expected[40 + dy:80 + dy, 50 + dx:100 + dx] = True
     prop = propagate(to_gray(prev), to_gray(cur), mask)
-    assert mask_iou(prop.mask, expected) > 0.95
+    assert temporal_iou(prop.mask, expected) > 0.95
     rows, cols = np.nonzero(prop.mask)
     assert abs(cols.mean() - (74.5 + dx)) < 0.5 and abs(rows.mean() - (59.5 + dy)) < 0.5
     assert prop.consistency > 0.9

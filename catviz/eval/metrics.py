@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from catviz.scores import mask_iou
+
 EXT_ACT_RECALL = 0.9  # "Ext. Act.@90R": the share of positives the threshold keeps
 PATH_METRICS = ("mean_trav", "auroc", "auprc", "ext_act_90r")
 
@@ -132,10 +134,8 @@ def embodiment_auroc(scores: np.ndarray, queried: np.ndarray, other: np.ndarray)
 
 
 def iou(a: np.ndarray, b: np.ndarray) -> float:
-    """IoU of two bool masks; NaN when both are empty."""
-    a, b = np.asarray(a, bool), np.asarray(b, bool)
-    union = int((a | b).sum())
-    return math.nan if union == 0 else float((a & b).sum()) / union
+    """IoU of two bool masks; NaN when both are empty (undefined: left out of means)."""
+    return mask_iou(a, b, empty=math.nan)
 
 
 def nanmean(values: Iterable[float]) -> float:

@@ -25,6 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from catviz.scores import mask_iou
+
 DEFAULT_MIN_CONFIDENCE = 0.6
 DEFAULT_MIN_IOU = 0.75
 
@@ -47,10 +49,9 @@ class Health:
     reason: str | None
 
 
-def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
+def temporal_iou(a: np.ndarray, b: np.ndarray) -> float:
     """IoU of two (H, W) bool masks; 1.0 when both are empty (they agree)."""
-    union = int((a | b).sum())
-    return 1.0 if union == 0 else float((a & b).sum()) / union
+    return mask_iou(a, b, empty=1.0)
 
 
 def assess(confidence: float | None, iou: float | None,

@@ -30,7 +30,7 @@ import numpy as np
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
 from catviz.io.sync import Frame, FrameSource
-from catviz.labels.health import Health, HealthThresholds, assess, mask_iou
+from catviz.labels.health import Health, HealthThresholds, assess, temporal_iou
 from catviz.labels.interface import LabelBackend, LabelInput
 from catviz.labels.propagate import propagate, to_gray
 from catviz.labels.seeds import SeedParams, Seeds, make_seeds
@@ -178,7 +178,7 @@ def _label_recording(
                     pending = None
                 prop = propagate(prev_gray, gray, prev_mask)
                 step = backend.track(inp, prop)
-                health = assess(step.confidence, mask_iou(prop.mask, step.mask), thresholds)
+                health = assess(step.confidence, temporal_iou(prop.mask, step.mask), thresholds)
                 provenance = "propagated"
                 propagated = prop.mask
                 if health.flagged:

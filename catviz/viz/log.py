@@ -21,6 +21,7 @@ from catviz.geometry.transforms import transform_points
 from catviz.io.sync import Frame
 from catviz.pipeline import FrameResult, ModelMaps
 from catviz.planner.pursuit import Plan
+from catviz.scores import mask_iou
 from catviz.terrain import TERRAIN_CLASSES
 from catviz.topics import GT_SEMANTIC_TOPIC, GT_TRAVERSABLE_PREFIX
 from catviz.viz import colors, paths
@@ -511,7 +512,6 @@ def log_labels(rec: rr.RecordingStream, frame: Frame, image: rr.EncodedImage | r
             f"({labels.provenance})", level=rr.TextLogLevel.WARN))
     if gt_mask is None or gt_mask.shape != mask.shape:
         return None
-    union = np.logical_or(mask, gt_mask).sum()
-    iou = float(np.logical_and(mask, gt_mask).sum() / union) if union else 1.0
+    iou = mask_iou(mask, gt_mask, empty=1.0)
     rec.log(paths.HEALTH_GT_IOU, rr.Scalars(iou))
     return iou
