@@ -41,9 +41,9 @@ from catviz.train.dataset import GT_SEMANTIC, GT_TRAVERSABLE
 from catviz.train.labels_io import read_dense_masks
 
 
-def evaluate_recordings(checkpoint: str | Path, recordings: Sequence[Path],
-                        profiles: dict[str, RobotProfile], *, every: int = 1,
-                        labels_root: Path | None = None) -> dict[str, Any]:
+def heldout_metrics(checkpoint: str | Path, recordings: Sequence[Path],
+                    profiles: dict[str, RobotProfile], *, every: int = 1,
+                    labels_root: Path | None = None) -> dict[str, Any]:
     """Metrics of ``checkpoint`` on ``recordings`` (see the module docstring)."""
     t0 = time.perf_counter()
     runner = CATRunner.from_checkpoint(checkpoint)

@@ -43,7 +43,7 @@ from catviz.provenance import json_safe
 from catviz.recordings import find_recordings
 from catviz.synth import BUNDLED_RUNS, RECORDINGS_DIR, split_runs
 from catviz.train.commands import RunConfig, run_training
-from catviz.train.evaluate import evaluate_recordings, markdown_table
+from catviz.train.evaluate import heldout_metrics, markdown_table
 from catviz.train.loop import TrainConfig
 from catviz.train.losses import LossConfig
 from catviz.train.pretrain import HeadFitConfig, PretrainConfig
@@ -195,7 +195,7 @@ def evaluate_v2(ckpt: Path, splits: dict[str, Path], out: Path, prior: Path
         # The plain ratio flips sign and explodes when ΔT(shared) is near 0 from below;
         # how much more legged-only ground moves than shared ground, in either direction:
         got[f"{prefix}selectivity"] = lo / abs(shared)
-    metrics = evaluate_recordings(ckpt, test, load_profiles(), every=V2_EVERY)
+    metrics = heldout_metrics(ckpt, test, load_profiles(), every=V2_EVERY)
     (out / "heldout_metrics.json").write_text(json.dumps(json_safe(metrics), indent=2) + "\n")
     for p in offline_preset().cat.profile_names:
         got[f"gt_auroc_{p}"] = float(metrics[f"gt/{p}/auroc"])
@@ -286,8 +286,8 @@ def main(argv: list[str] | None = None) -> None:
     train_s = time.perf_counter() - t0
     # held-out: labels of the test runs are made only to score the label backend
     test_label_s = make_labels(test_runs, work / "labels-test", EVERY)
-    metrics = evaluate_recordings(args.out, [r.path for r in test_runs], load_profiles(),
-                                  every=EVERY, labels_root=work / "labels-test")
+    metrics = heldout_metrics(args.out, [r.path for r in test_runs], load_profiles(),
+                              every=EVERY, labels_root=work / "labels-test")
     metrics["timing_s"] = {"train_labels": round(label_s, 1),
                            "labels_pretrain_decoder": round(train_s, 1),
                            "test_labels": round(test_label_s, 1),
