@@ -58,8 +58,9 @@ def eval_command(
     every: Annotated[int, typer.Option("--every", min=1,
                                        help="Evaluate every N-th frame.")] = 1,
     trace_width: Annotated[float, typer.Option(
-        "--trace-width", help="NaviTrace traces: width drawn, as a share of the image "
-                              "width (the safety buffer).")] = TRACE_WIDTH_FRAC,
+        "--trace-width", min=0.001, max=1.0,
+        help="NaviTrace traces: width drawn, as a share of the image width (the safety "
+             "buffer).")] = TRACE_WIDTH_FRAC,
     baselines: Annotated[bool, typer.Option(
         "--baselines/--no-baselines", help="Also score the semantic prior and the uniform "
                                            "capability baselines.")] = True,

@@ -50,7 +50,8 @@ def label_command(
         "--start", help="Start, seconds from the bag's first message.")] = None,
     end: Annotated[float | None, typer.Option(
         "--end", help="End, seconds from the bag's first message.")] = None,
-    every: Annotated[int, typer.Option("--every", help="Keep every N-th colour image.")] = 1,
+    every: Annotated[int, typer.Option("--every", min=1,
+                                       help="Keep every N-th colour image.")] = 1,
     min_confidence: Annotated[float, typer.Option(
         "--min-confidence", help="Flag a frame whose backend confidence is below this "
                                  "(classic: forward-backward flow consistency; SAM 2: "
@@ -59,7 +60,8 @@ def label_command(
         "--min-iou", help="Flag a frame whose IoU with the flow-propagated previous mask is "
                           "below this.")] = DEFAULT_MIN_IOU,
     bg_height: Annotated[float, typer.Option(
-        "--bg-height", help="Points this many metres above the path are sure background.")
+        "--bg-height", min=0.01, max=100.0,
+        help="Points this many metres above the path are sure background.")
     ] = SeedParams.bg_height_m,
     redo: Annotated[bool, typer.Option(
         "--redo", help="Recompute stored machine-made frames (human masks are kept).")] = False,
