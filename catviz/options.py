@@ -24,10 +24,29 @@ InfoOpt = Annotated[str | None, typer.Option("--camera-info-topic", help="Camera
 PoseOpt = Annotated[
     str | None, typer.Option("--pose-topic", help="Odometry/PoseStamped topic, or 'tf'.")
 ]
+ProfilesFileOpt = Annotated[
+    Path | None, typer.Option(
+        "--profiles-file", help="Robot profiles TOML (default model/profiles.toml): "
+                                "footprints, horizons and, with a model, vectors that "
+                                "replace the checkpoint's for the profiles it names.")
+]
 IntrinsicsOpt = Annotated[
     str | None, typer.Option("--intrinsics",
                              help="fx,fy,cx,cy in pixels; replaces the bag's CameraInfo.")
 ]
+
+
+def use_profiles_file(runner, profiles_file: Path | None) -> list[str]:
+    """With ``--profiles-file``: its vectors replace ``runner``'s checkpoint vectors for
+    the profiles it names (e.g. a vector from ``catviz profiles derive``); returns them."""
+    if profiles_file is None:
+        return []
+    from catviz.profiles import load_profiles
+
+    replaced = runner.model.set_vectors(load_profiles(profiles_file))
+    print(f"note: vectors of {', '.join(replaced) or 'no profile'} from {profiles_file} "
+          "replace the checkpoint's")
+    return replaced
 
 
 def apply_overrides(config: ReplayConfig, **flags: object) -> ReplayConfig:

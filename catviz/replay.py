@@ -24,6 +24,7 @@ from catviz.eval.defaults import MIN_AUROC
 from catviz.eval.metrics import FrameAverages
 from catviz.io.bag import NS_PER_S, recording_name
 from catviz.io.sync import FrameSource, RecordingIndex, ReplayStats
+from catviz.options import use_profiles_file
 from catviz.paths import check_output_file
 from catviz.pipeline import Pipeline
 from catviz.procs import start_group, stop_group
@@ -197,11 +198,8 @@ def load_model(options: ModelOptions, fallback: RobotProfile):
 
     runner = CATRunner.from_checkpoint(options.checkpoint, encoder=options.encoder,
                                        segmenter=options.segmenter, dtype=options.dtype)
+    use_profiles_file(runner, options.profiles_file)
     known = load_profiles(options.profiles_file)
-    if options.profiles_file is not None:
-        replaced = runner.model.set_vectors(known)
-        print(f"note: vectors of {', '.join(replaced) or 'no profile'} from "
-              f"{options.profiles_file} replace the checkpoint's")
     unknown = [p for p in options.profiles if p not in runner.profiles]
     if unknown:
         raise CatvizError(

@@ -71,3 +71,33 @@ def test_replay_profiles_alone_use_the_shipped_model(noinfo):
     entities = set(temporal)
     assert {"/profiles/wheeled/traversability", "/profiles/legged/traversability",
             "/compare/wheeled_vs_legged"} <= entities, sorted(entities)
+
+
+@pytest.mark.parametrize("name", ["label", "eval", "export"])
+def test_profiles_file_reaches_every_command_that_uses_profiles(noinfo, name):
+    """A profiles file that adds a robot ("rover", wheeled geometry and a vector that
+    drives anywhere): label can use it as --profile, eval and export take the file (its
+    vectors replace the checkpoint's for the profiles it names)."""
+    from catviz.profiles import DEFAULT_PROFILES_PATH
+
+    text = DEFAULT_PROFILES_PATH.read_text()
+    rover = text[text.index("[profiles.wheeled]"):text.index("[profiles.legged]")]
+    (noinfo / "rover.toml").write_text(text + rover.replace("profiles.wheeled", "profiles.rover"))
+    args = [a if a not in ("l", "e", "x") else a + "-rover" for a in COMMANDS[name]]
+    extra = ["--profile", "rover"] if name == "label" else []
+    ok = catviz(*args, "--intrinsics", INTRINSICS, "--profiles-file", "rover.toml", *extra,
+                cwd=noinfo)
+    assert ok.returncode == 0, ok.stderr[-2000:]
+    if name != "label":
+        assert "from rover.toml replace the checkpoint's" in ok.stdout
+    missing = catviz(*args, "--intrinsics", INTRINSICS, "--profiles-file", "nope.toml",
+                     cwd=noinfo)
+    assert missing.returncode != 0 and "nope.toml" in missing.stderr
+
+
+def test_replay_drive_and_train_list_profiles_file():
+    for cmd in ("replay", "drive", "train", "label", "eval", "export"):
+        out = subprocess.run([sys.executable, "-m", "catviz.cli", cmd, "--help"],
+                             capture_output=True, text=True, timeout=120,
+                             env={**__import__("os").environ, "COLUMNS": "200"})
+        assert "--profiles-file" in out.stdout, cmd

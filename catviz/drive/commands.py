@@ -8,6 +8,7 @@ from typing import Annotated
 
 import typer
 
+from catviz import options as opts
 from catviz.assets import trained_checkpoint
 from catviz.errors import CatvizError
 from catviz.paths import check_output_dir
@@ -50,6 +51,7 @@ def drive_command(
                                         help="--trials: seeded starts per cell.")] = 3,
     bags: Annotated[Path | None, typer.Option(
         "--bags", help="--trials: also write every trial's bag into this folder.")] = None,
+    profiles_file: opts.ProfilesFileOpt = None,
     progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
 ) -> None:
     """A closed-loop trial in catworld: render, map, plan (greedy pure pursuit), move; one
@@ -70,6 +72,7 @@ def drive_command(
         if checkpoint is None:
             raise CatvizError("--map cat/prior needs a model: pass --checkpoint FOLDER")
         runner = CATRunner.from_checkpoint(checkpoint)
+        opts.use_profiles_file(runner, profiles_file)
     if trials:
         from catviz.drive.trials import run_trials
         from catviz.synth import HELD_OUT_SCENE, TRAIN_SCENES
@@ -77,7 +80,8 @@ def drive_command(
         chosen = ([s.strip() for s in scenes.split(",") if s.strip()] if scenes
                   else [*TRAIN_SCENES, HELD_OUT_SCENE])
         table = run_trials(chosen, seed, [p.strip() for p in profiles.split(",")], names,
-                           starts, out, runner, timeout_s=timeout, rate_hz=rate, bags=bags)
+                           starts, out, runner, timeout_s=timeout, rate_hz=rate, bags=bags,
+                           profiles_file=profiles_file)
         print(table.markdown())
         print(f"wrote {out}/trials.md (.csv, .json) and trials-runs.json")
         return
@@ -85,7 +89,8 @@ def drive_command(
     with progress_bar(enabled=progress) as bar:
         task = bar.add_task(f"drive {config.name}", total=round(timeout * rate))
         result = drive_trial(config, out, runner,
-                             progress=lambda done, total: bar.update(task, completed=done))
+                             progress=lambda done, total: bar.update(task, completed=done),
+                             profiles_file=profiles_file)
     print(f"{config.name}: {result.outcome} after {result.time_s:.1f} s, "
           f"{result.distance_m:.1f} m driven, {result.crossing_steps} of {result.steps} "
           "planned arcs crossed ground the map masks")

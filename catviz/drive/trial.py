@@ -150,13 +150,16 @@ def model_map(runner, profile: str, source: str) -> MapFn:
 
 
 def drive_trial(config: TrialConfig, out_dir: Path | None, runner=None,
-                progress: Callable[[int, int], None] | None = None) -> TrialResult:
-    """Run one trial; with ``out_dir`` write its bag to ``out_dir/<config.name>/``."""
+                progress: Callable[[int, int], None] | None = None,
+                profiles_file: Path | None = None) -> TrialResult:
+    """Run one trial; with ``out_dir`` write its bag to ``out_dir/<config.name>/``.
+    ``profiles_file``: the profiles (geometry, planner, ground-truth rules) to drive with
+    (default model/profiles.toml)."""
     if config.map_source not in MAP_SOURCES:
         raise CatvizError(f"--map {config.map_source!r}: choose one of {', '.join(MAP_SOURCES)}")
     if not config.rate_hz > 0 or not config.timeout_s > 0:
         raise CatvizError("--rate and --timeout must be positive")
-    profiles = load_profiles()
+    profiles = load_profiles(profiles_file)
     if config.profile not in profiles:
         raise CatvizError(f"unknown robot profile {config.profile!r}; known: "
                           f"{', '.join(profiles)}")

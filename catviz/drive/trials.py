@@ -66,7 +66,8 @@ def trials_table(results: list[TrialResult], maps: list[str]) -> Table:
 
 def run_trials(scenes: list[str], seed: int, profiles: list[str], maps: list[str],
                starts: int, out: Path, runner, *, timeout_s: float, rate_hz: float,
-               bags: Path | None, log: Callable[[str], None] = print) -> Table:
+               bags: Path | None, profiles_file: Path | None = None,
+               log: Callable[[str], None] = print) -> Table:
     """Every (scene, profile, map, start) trial; writes ``out/trials.md|csv|json`` and
     ``out/trials-runs.json`` (each trial's outcome, the command and the commit)."""
     results: list[TrialResult] = []
@@ -75,7 +76,8 @@ def run_trials(scenes: list[str], seed: int, profiles: list[str], maps: list[str
             for m in maps:
                 for y in start_offsets(starts, seed):
                     config = TrialConfig(scene, seed, profile, m, rate_hz, timeout_s, y)
-                    r = drive_trial(config, bags, runner if m != "gt" else None)
+                    r = drive_trial(config, bags, runner if m != "gt" else None,
+                                    profiles_file=profiles_file)
                     log(f"{config.name}: {r.outcome} after {r.time_s:.1f} s")
                     results.append(r)
     table = trials_table(results, maps)

@@ -81,6 +81,7 @@ def eval_command(
     camera_info_topic: opts.InfoOpt = None,
     pose_topic: opts.PoseOpt = None,
     intrinsics: opts.IntrinsicsOpt = None,
+    profiles_file: opts.ProfilesFileOpt = None,
 ) -> None:
     """Score a checkpoint with the paper's metrics and write Tables II and III; on catworld
     also the capability table and the Embodiment AUROC on paired planned paths."""
@@ -110,7 +111,8 @@ def eval_command(
                                    pose_topic, intrinsics)
     console = Console(stderr=True)
     runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype)
-    profiles = load_profiles(DEFAULT_PROFILES_PATH)
+    opts.use_profiles_file(runner, profiles_file)
+    profiles = load_profiles(profiles_file or DEFAULT_PROFILES_PATH)
     datasets = []
     cmap = None
     with _progress(console, progress) as bar:

@@ -268,12 +268,13 @@ def _meta(path: Path, robot: str, runner: CATRunner, profiles: Sequence[RobotPro
 # ----------------------------------------------------------------------------- library
 
 def _open_source(path: Path, profiles: Sequence[RobotProfile], robot: str | None,
-                 every: int, config: ReplayConfig | None = None) -> tuple[FrameSource, str]:
+                 every: int, config: ReplayConfig | None = None,
+                 profiles_file: Path | None = None) -> tuple[FrameSource, str]:
     """The recording's frames with the longest of the profiles' horizons, and the robot
     that recorded it (metadata / name suffix unless given)."""
     from catviz.recordings import robot_of
 
-    known = load_profiles()
+    known = load_profiles(profiles_file)
     config = longest_horizon(config or ReplayConfig(), profiles)
     probe = FrameSource(path, config, profiles[0])
     if robot is None:
@@ -293,7 +294,8 @@ def export_recording(runner: CATRunner, path: Path, profiles: Sequence[RobotProf
                      console: Console | None = None,
                      on_frame: Callable[[], None] | None = None,
                      on_total: Callable[[int], None] | None = None,
-                     config: ReplayConfig | None = None) -> ExportSummary:
+                     config: ReplayConfig | None = None,
+                     profiles_file: Path | None = None) -> ExportSummary:
     """Export one recording to ``target`` (.npz, see the module docstring).
 
     robot: the profile of the robot that recorded it (its camera mount stands in when TF
@@ -303,7 +305,7 @@ def export_recording(runner: CATRunner, path: Path, profiles: Sequence[RobotProf
     """
     console = console or Console(stderr=True)
     path = Path(path)
-    source, robot = _open_source(path, profiles, robot, every, config)
+    source, robot = _open_source(path, profiles, robot, every, config, profiles_file)
     if on_total is not None:
         expected = -(-source.index.counts.get(source.index.choice.rgb or "", 0) // every)
         on_total(expected if max_frames is None else min(expected, max_frames))
@@ -357,7 +359,8 @@ def export_recordings(runner: CATRunner, recordings: Sequence[Path], profiles: S
                       out_dir: Path, *, every: int = 1, max_frames: int | None = None,
                       robot: str | None = None, checkpoint: Path | None = None,
                       progress: bool = True, console: Console | None = None,
-                      config: ReplayConfig | None = None) -> list[ExportSummary]:
+                      config: ReplayConfig | None = None,
+                      profiles_file: Path | None = None) -> list[ExportSummary]:
     """One ``<out_dir>/<recording>.npz`` per recording (see the module docstring).
 
     profiles: profile names the checkpoint scores (each with its footprint and horizon
@@ -374,7 +377,7 @@ def export_recordings(runner: CATRunner, recordings: Sequence[Path], profiles: S
     for rec in recordings:
         if not Path(rec).exists():
             raise CatvizError(f"recording not found: {rec}")
-    known = load_profiles()
+    known = load_profiles(profiles_file)
     chosen = check_profiles(profiles, runner, known)
     if robot is not None and robot not in known:
         raise CatvizError(f"--robot {robot!r}: not a profile ({', '.join(known)})")
@@ -388,7 +391,8 @@ def export_recordings(runner: CATRunner, recordings: Sequence[Path], profiles: S
                 runner, rec, chosen, targets[Path(rec)], robot=robot, every=every,
                 max_frames=max_frames, checkpoint=checkpoint, console=bar.console,
                 on_frame=lambda task=task: bar.advance(task),
-                on_total=lambda n, task=task: bar.update(task, total=n), config=config))
+                on_total=lambda n, task=task: bar.update(task, total=n), config=config,
+                profiles_file=profiles_file))
     return summaries
 
 
@@ -437,6 +441,7 @@ def export_command(
     camera_info_topic: opts.InfoOpt = None,
     pose_topic: opts.PoseOpt = None,
     intrinsics: opts.IntrinsicsOpt = None,
+    profiles_file: opts.ProfilesFileOpt = None,
 ) -> None:
     """Each recording's T_r, positive and ground-truth masks as one .npz for notebooks."""
     from catviz.cat.inference import CATRunner
@@ -449,6 +454,7 @@ def export_command(
             raise CatvizError(f"no --checkpoint given and the shipped {SHIPPED_CHECKPOINT} "
                               "is not trained; pass --checkpoint FOLDER")
     runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype)
+    opts.use_profiles_file(runner, profiles_file)
     names = profiles.split(",") if profiles is not None else list(runner.profiles)
     console = Console(stderr=True)
     summaries = export_recordings(runner, recordings, names, out, every=every,
@@ -456,7 +462,8 @@ def export_command(
                                   progress=progress, console=console,
                                   config=opts.recording_config(
                                       config_file, rgb_topic, depth_topic,
-                                      camera_info_topic, pose_topic, intrinsics))
+                                      camera_info_topic, pose_topic, intrinsics),
+                                  profiles_file=profiles_file)
     for s in summaries:
         Console().print(summary_table(s))
         for note in s.notes:

@@ -71,6 +71,7 @@ def label_command(
     camera_info_topic: opts.InfoOpt = None,
     pose_topic: opts.PoseOpt = None,
     intrinsics: opts.IntrinsicsOpt = None,
+    profiles_file: opts.ProfilesFileOpt = None,
 ) -> None:
     """Dense positive masks from the robot's trajectory, with health, for every frame."""
     if not recording.exists():
@@ -79,7 +80,7 @@ def label_command(
     for name, v in (("--min-confidence", min_confidence), ("--min-iou", min_iou)):
         if not 0.0 <= v <= 1.0:
             raise CatvizError(f"{name} {v}: must be between 0 and 1")
-    prof = get_profile(profile)
+    prof = get_profile(profile, profiles_file)
     config = opts.recording_config(config_file, rgb_topic, depth_topic, camera_info_topic,
                                    pose_topic, intrinsics, profile=profile)
     be = make_backend(backend, detector=detector, sam=sam)
