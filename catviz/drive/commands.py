@@ -36,6 +36,10 @@ def drive_command(
                                            help="Trial time limit, seconds.")] = 40.0,
     start_y: Annotated[float, typer.Option("--start-y", min=-5.0, max=5.0,
                                            help="Start offset to the left, metres.")] = 0.0,
+    start_back: Annotated[float, typer.Option(
+        "--start-back", min=0.0, max=4.0,
+        help="Start this many metres before the course's start (x = 0, facing the first "
+             "obstacle).")] = 0.0,
     trials: Annotated[bool, typer.Option(
         "--trials", help="The trials table instead of one trial: every --scenes x "
                          "--profiles x --maps from --starts seeded starts; --out gets "
@@ -85,7 +89,7 @@ def drive_command(
         print(table.markdown())
         print(f"wrote {out}/trials.md (.csv, .json) and trials-runs.json")
         return
-    config = TrialConfig(scene, seed, profile, map_source, rate, timeout, start_y)
+    config = TrialConfig(scene, seed, profile, map_source, rate, timeout, start_y, start_back)
     with progress_bar(enabled=progress) as bar:
         task = bar.add_task(f"drive {config.name}", total=round(timeout * rate))
         result = drive_trial(config, out, runner,

@@ -57,7 +57,9 @@ MapFn = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 @dataclass(frozen=True)
 class TrialConfig:
     """One trial: scene and layout seed, profile, which map it drives on, the control
-    rate (Hz), the time limit (s) and the start offset to the left (m, base y)."""
+    rate (Hz), the time limit (s), the start offset to the left (m, world y) and the
+    start's distance before the course's start (m: the routes start at x = 0, facing
+    the first obstacle; a start further back lets the planner see it coming)."""
 
     scene: str
     seed: int
@@ -66,11 +68,13 @@ class TrialConfig:
     rate_hz: float = 5.0
     timeout_s: float = 40.0
     start_y_m: float = 0.0
+    start_back_m: float = 0.0
 
     @property
     def name(self) -> str:
         y = f"_y{self.start_y_m:+.1f}" if self.start_y_m else ""
-        return f"drive_{self.scene}-s{self.seed}{y}_{self.profile}_{self.map_source}"
+        x = f"_back{self.start_back_m:.1f}" if self.start_back_m else ""
+        return f"drive_{self.scene}-s{self.seed}{x}{y}_{self.profile}_{self.map_source}"
 
 
 @dataclass
@@ -174,7 +178,7 @@ def drive_trial(config: TrialConfig, out_dir: Path | None, runner=None,
     rng = np.random.default_rng([config.seed, len(config.name)])
     dt = 1.0 / config.rate_hz
     n_steps = round(config.timeout_s * config.rate_hz)
-    x, y, yaw = 0.0, config.start_y_m, 0.0
+    x, y, yaw = -config.start_back_m, config.start_y_m, 0.0
     goal = goal_x(scene)
 
     bag = tmp = None

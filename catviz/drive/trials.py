@@ -53,9 +53,9 @@ def trials_table(results: list[TrialResult], maps: list[str]) -> Table:
                 for m in maps}
     steps = {m: sum(r.steps for r in results if r.config.map_source == m) for m in maps}
     notes = ["Successes / trials per scene and profile (failure reasons in brackets): "
-             "hazard = the footprint entered ground the profile cannot traverse by the "
-             "scene's ground truth; stuck = no reachable target for 3 s; timeout = goal not "
-             "reached in time.",
+             "hazard = the base stood on ground the profile cannot traverse by the "
+             "scene's ground truth; stuck = no reachable target for 3 s; left scene = drove "
+             "off the scene's grid; timeout = goal not reached in time.",
              "Planned arcs crossing ground the map masks (the greedy planner's failure "
              "mode), share of control steps: " + ", ".join(
                  f"{MAP_LABELS[m]} {crossing[m] / max(steps[m], 1):.0%}" for m in maps)]

@@ -14,8 +14,8 @@ One plan, per frame and profile:
    the image (the lowest rows of a straight footprint ribbon projected from the base);
 3. every reachable cell is lifted to the ground: with depth, the back-projected point
    dropped to the ground; without it, the camera ray meets the ground plane;
-4. target = the furthest reachable ground point within the profile's horizon (the middle
-   of the band of points within 2 % of the furthest);
+4. target = the reachable ground point furthest ahead within the profile's horizon (the
+   middle of the band of points within 2 % of the furthest);
 5. the pure-pursuit path: the robot follows the straight line from where it stands to the
    target; at every step of ``ARC_STEP_M`` the goal point is on that line at the
    lookahead distance ahead of the robot's projection onto it (the target itself at the
@@ -216,15 +216,18 @@ def reachable_cells(traversability: np.ndarray, threshold: float,
 
 def choose_target(reachable: np.ndarray, ground_xy: np.ndarray,
                   max_range_m: float) -> tuple[int, int] | None:
-    """The furthest reachable cell on the ground within ``max_range_m``. Among the cells
-    within :data:`TARGET_TIE_FRAC` of the furthest (a far edge is a band of cells), the one
-    at their median bearing: the middle of the far edge, not a corner of it."""
-    dist = np.hypot(ground_xy[..., 0], ground_xy[..., 1])
-    ok = reachable & np.isfinite(dist) & (dist <= max_range_m) & (ground_xy[..., 0] > 0)
+    """The reachable cell furthest ahead (largest base-frame x) on the ground within
+    ``max_range_m``. Ahead, not furthest in any direction: when an obstacle blocks the way,
+    the furthest point is often far to one side, and steering there leaves the course.
+    Among the cells within :data:`TARGET_TIE_FRAC` of the furthest (a far edge is a band
+    of cells), the one at their median bearing: the middle of the far edge."""
+    x = ground_xy[..., 0]
+    dist = np.hypot(x, ground_xy[..., 1])
+    ok = reachable & np.isfinite(dist) & (dist <= max_range_m) & (x > 0)
     if not ok.any():
         return None
-    far = dist[ok].max()
-    near_far = ok & (dist >= far * (1.0 - TARGET_TIE_FRAC))
+    far = x[ok].max()
+    near_far = ok & (x >= far * (1.0 - TARGET_TIE_FRAC))
     rows, cols = np.nonzero(near_far)
     bearing = np.arctan2(ground_xy[rows, cols, 1], ground_xy[rows, cols, 0])
     i = int(np.argmin(np.abs(bearing - np.median(bearing))))
