@@ -24,8 +24,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from catviz.io.flatworld import START_NS, FlatWorld
 from catviz.io.writer import BagWriter, claim_size
+
+# The test helpers (synthetic bags, random-weight models) live in tests/: the repo root
+# goes on the path when this runs as a script.
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from tests._flatworld import START_NS, FlatWorld
 
 S = 1_000_000_000
 CAM = "camera_color_optical_frame"

@@ -44,12 +44,16 @@ from catviz.cat.inference import DTYPES, CATRunner, FrameMaps
 from catviz.cat.model import CATModel, count_trainable_parameters
 from catviz.cat.presets import Preset, lite_preset, offline_preset, paper_preset
 from catviz.perception.encoders import build_encoder
-from catviz.perception.random_models import (
+from catviz.perception.segmenter import HeadSegmenter, build_segmenter
+
+# The test helpers (synthetic bags, random-weight models) live in tests/: the repo root
+# goes on the path when this runs as a script.
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from tests._random_perception import (
     random_prompt_ids,
     save_random_clipseg,
     save_random_dinov3,
 )
-from catviz.perception.segmenter import HeadSegmenter, build_segmenter
 
 PAPER_DECODER_MS = 18.8  # projection + SPADE decoder, Jetson Orin Nano (paper, Sec. IV-F)
 PAPER_BACKBONE_MS = {"dinov3 rgb+depth": 96.9, "clipseg": 53.4}

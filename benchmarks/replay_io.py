@@ -20,7 +20,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from catviz.io.flatworld import FlatWorld, write_flat_bag
+# The test helpers (synthetic bags, random-weight models) live in tests/: the repo root
+# goes on the path when this runs as a script.
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from tests._flatworld import FlatWorld, write_flat_bag
 
 CHILD = r"""
 import json, resource, sys, time

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from catviz.config import ReplayConfig
-from catviz.io.flatworld import START_NS, FlatWorld, write_flat_bag
 from catviz.io.writer import BagWriter
 from catviz.replay import Sink, run_replay
+from tests._flatworld import START_NS, FlatWorld, write_flat_bag
 
 S = 1_000_000_000
 CAM = "camera_color_optical_frame"

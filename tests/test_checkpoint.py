@@ -19,14 +19,14 @@ from catviz.cat.model import CATConfig, CATModel
 from catviz.cat.presets import Preset, lite_preset, save_untrained
 from catviz.errors import CatvizError
 from catviz.perception.encoders import EncoderConfig, build_encoder
-from catviz.perception.random_models import (
+from catviz.perception.segmenter import SegmenterConfig, build_segmenter
+from catviz.profiles import load_profiles
+from tests._random_perception import (
     TINY_CLIPSEG_SIZE,
     random_prompt_ids,
     save_random_clipseg,
     save_random_dinov3,
 )
-from catviz.perception.segmenter import SegmenterConfig, build_segmenter
-from catviz.profiles import load_profiles
 
 
 def _tiny_lite_preset() -> Preset:

@@ -18,7 +18,7 @@ from catviz.perception.encoders import (
     normalize_depth,
     prepare_rgbd_pair,
 )
-from catviz.perception.random_models import save_random_dinov3
+from tests._random_perception import save_random_dinov3
 
 
 @pytest.fixture(scope="module")

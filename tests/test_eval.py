@@ -224,8 +224,8 @@ def test_gt_positives_score_the_queried_profile_against_its_ground_truth(runner)
 
 def test_a_bag_of_unknown_robot_needs_robot(tmp_path, runner):
     from catviz.eval.evaluate import evaluate_recordings
-    from catviz.io.flatworld import FlatWorld, write_flat_bag
     from catviz.profiles import load_profiles
+    from tests._flatworld import FlatWorld, write_flat_bag
 
     bag = tmp_path / "run"
     write_flat_bag(bag, "mcap", n_frames=3, world=FlatWorld(width=64, height=48, fx=50.0))

@@ -25,13 +25,13 @@ from catviz.eval.export import (
     resolve_recordings,
 )
 from catviz.eval.masks import to_square
-from catviz.io.flatworld import FlatWorld, write_flat_bag
 from catviz.io.sync import FrameSource
 from catviz.pipeline import Pipeline
 from catviz.profiles import load_profiles
 from catviz.synth import RECORDINGS_DIR, TEST_SPLIT
 from catviz.topics import gt_traversable_topic
 from catviz.train.entry import DEFAULT_INIT
+from tests._flatworld import FlatWorld, write_flat_bag
 
 RUN = RECORDINGS_DIR / "stairs-plaza_legged"
 PROFILES = ("legged", "atv")  # the ATV: another horizon (5 s, 15 m) and footprint

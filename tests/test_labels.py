@@ -12,7 +12,6 @@ import pytest
 
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
-from catviz.io.flatworld import write_flat_bag
 from catviz.io.sync import FrameSource
 from catviz.labels import load_labels
 from catviz.labels.backends import ClassicBackend, make_backend
@@ -26,6 +25,7 @@ from catviz.labels.storage import LabelStore, read_index, stamp_name
 from catviz.pipeline import Pipeline
 from catviz.profiles import get_profile
 from catviz.synth import RECORDINGS_DIR
+from tests._flatworld import write_flat_bag
 
 RUN = RECORDINGS_DIR / "forest-trail_wheeled"  # a training run; any catworld run works
 WHEELED = get_profile("wheeled")

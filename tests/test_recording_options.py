@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from catviz.io.flatworld import write_flat_bag
+from tests._flatworld import write_flat_bag
 from tests._rrd import rows_per_entity
 from tests.test_bad_input import assert_one_line_error
 

@@ -13,8 +13,8 @@ from _rrd import rows_per_entity
 
 from catviz.config import ReplayConfig, load_config
 from catviz.errors import CatvizError
-from catviz.io.flatworld import FlatWorld, write_flat_bag
 from catviz.replay import Sink, run_replay
+from tests._flatworld import FlatWorld, write_flat_bag
 
 N = 12
 PER_FRAME = [

@@ -9,10 +9,10 @@ from _rrd import rows_per_entity, static_values
 from catviz.cat.presets import lite_preset, save_untrained
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
-from catviz.io.flatworld import FlatWorld, write_flat_bag
 from catviz.replay import ModelOptions, Sink, run_replay
 from catviz.synth import DEFAULT_DEMO_RECORDING
 from catviz.viz.colormaps import difference_rgb, traversability_rgb
+from tests._flatworld import FlatWorld, write_flat_bag
 
 N = 3
 MODEL_ENTITIES = [

@@ -7,13 +7,13 @@ import pytest
 import torch
 
 from catviz.errors import CatvizError
-from catviz.perception.random_models import (
+from catviz.perception.segmenter import Segmenter, SegmenterConfig, build_segmenter
+from catviz.terrain import NUM_TERRAIN_CLASSES, TERRAIN_PROMPTS
+from tests._random_perception import (
     TINY_CLIPSEG_SIZE,
     random_prompt_ids,
     save_random_clipseg,
 )
-from catviz.perception.segmenter import Segmenter, SegmenterConfig, build_segmenter
-from catviz.terrain import NUM_TERRAIN_CLASSES, TERRAIN_PROMPTS
 
 
 @pytest.fixture(scope="module")

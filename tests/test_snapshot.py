@@ -11,9 +11,9 @@ import pytest
 
 from catviz.cat.presets import lite_preset, save_untrained
 from catviz.config import ReplayConfig
-from catviz.io.flatworld import FlatWorld, write_flat_bag
 from catviz.replay import ModelOptions, Sink, run_replay
 from catviz.viz.snapshot import NO_DRIVER, vulkan_driver_present
+from tests._flatworld import FlatWorld, write_flat_bag
 
 pytestmark = pytest.mark.skipif(not vulkan_driver_present(), reason=NO_DRIVER)
 

@@ -20,13 +20,13 @@ import numpy as np
 import pytest
 
 from catviz.errors import CatvizError
-from catviz.io.flatworld import write_flat_bag
 from catviz.labels.backends import ClassicBackend
 from catviz.labels.health import HealthThresholds
 from catviz.labels.labeler import label_recording
 from catviz.labels.review import export_review, import_review
 from catviz.labels.storage import folder_lock, read_index
 from catviz.profiles import get_profile
+from tests._flatworld import write_flat_bag
 
 
 def folder_hash(folder: Path) -> str:

@@ -18,8 +18,8 @@ from pathlib import Path
 import pytest
 
 from catviz.errors import CatvizError
-from catviz.io.flatworld import FlatWorld, write_flat_bag
 from catviz.paths import check_output_dir, check_output_file, kind_of, require_regular_file
+from tests._flatworld import FlatWorld, write_flat_bag
 from tests.test_bad_input import assert_one_line_error as one_line_error
 
 TIMEOUT_S = 120

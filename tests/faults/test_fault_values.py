@@ -23,10 +23,10 @@ from hypothesis import strategies as st
 
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
-from catviz.io.flatworld import START_NS, FlatWorld
 from catviz.io.sync import FrameSource
 from catviz.io.writer import BagWriter
 from catviz.profiles import get_profile
+from tests._flatworld import START_NS, FlatWorld
 
 S = 1_000_000_000
 CAM = "camera_color_optical_frame"

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from catviz.io.flatworld import FlatWorld, write_flat_bag
 from catviz.labels.storage import read_index
+from tests._flatworld import FlatWorld, write_flat_bag
 
 TIMEOUT_S = 120
 
