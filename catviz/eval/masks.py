@@ -50,13 +50,7 @@ def to_square(mask: np.ndarray, size: int) -> np.ndarray:
 def load_route(path: Path, config: ReplayConfig | None = None) -> np.ndarray:
     """A recording's whole base path in its world frame: (N, 4, 4) T_world_base at
     ``ROUTE_STEP_S`` steps from its pose stream (empty when it has no poses)."""
-    idx = index_recording(Path(path), config or ReplayConfig())
-    samples = idx.tf.samples(idx.base_frame)
-    if not len(samples) or idx.world_frame is None:
-        return np.zeros((0, 4, 4))
-    times = np.arange(samples[0], samples[-1], int(ROUTE_STEP_S * 1e9), dtype=np.int64)
-    res = idx.tf.lookup_many(idx.world_frame, idx.base_frame, times)
-    return res.T[res.ok]
+    return index_recording(Path(path), config or ReplayConfig()).base_path(step_s=ROUTE_STEP_S)
 
 
 def route_ahead(route: np.ndarray, T_world_base: np.ndarray, horizon_m: float,

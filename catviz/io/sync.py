@@ -158,6 +158,22 @@ class RecordingIndex:
     notes: list[str]
     counts: dict[str, int]  # messages per topic
 
+    def base_path(self, step_s: float | None = None, max_points: int | None = None
+                  ) -> np.ndarray:
+        """T_world_base (N, 4, 4) over the whole recording where the pose is known: at the
+        pose stream's own samples (thinned to at most about ``max_points``), or every
+        ``step_s`` seconds from its first sample to its last. Empty without a world frame
+        or poses."""
+        samples = self.tf.samples(self.base_frame)
+        if self.world_frame is None or len(samples) == 0:
+            return np.zeros((0, 4, 4))
+        if step_s is not None:
+            stamps = np.arange(samples[0], samples[-1], int(step_s * NS_PER_S), dtype=np.int64)
+        else:
+            stamps = samples[:: max(1, len(samples) // max_points)] if max_points else samples
+        res = self.tf.lookup_many(self.world_frame, self.base_frame, stamps)
+        return res.T[res.ok]
+
 
 def _pose_frames(choice: StreamChoice, config: ReplayConfig, tf: TfBuffer,
                  pose_samples: list) -> tuple[str | None, str]:

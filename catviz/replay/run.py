@@ -44,14 +44,7 @@ FLUSH_EVERY_FRAMES = 50
 
 def _recorded_path(index: RecordingIndex) -> np.ndarray:
     """Positions (N, 3) of the base over the whole recording, for the static 3D path."""
-    if index.world_frame is None:
-        return np.zeros((0, 3))
-    stamps = index.tf.samples(index.base_frame)
-    if len(stamps) == 0:
-        return np.zeros((0, 3))
-    stamps = stamps[:: max(1, len(stamps) // MAX_STATIC_PATH_POINTS)]
-    res = index.tf.lookup_many(index.world_frame, index.base_frame, stamps)
-    return res.T[res.ok, :3, 3]
+    return index.base_path(max_points=MAX_STATIC_PATH_POINTS)[:, :3, 3]
 
 @dataclass
 class ReplayResult:
