@@ -127,3 +127,21 @@ def test_frames_without_positives_or_negatives_are_skipped_and_counted():
 def test_mismatched_shapes_are_an_error():
     with pytest.raises(ValueError, match="differ"):
         auroc(np.zeros((4, 4)), np.zeros((4, 5), bool))
+
+
+def test_semantic_scores_against_sklearn():
+    from sklearn.metrics import jaccard_score
+
+    from catviz.scores import SemanticScores
+
+    rng = np.random.default_rng(0)
+    gt = rng.integers(0, 6, (3, 20, 20))  # 5 = not a terrain class (left out)
+    pred = np.where(rng.random(gt.shape) < 0.7, gt, rng.integers(0, 5, gt.shape))
+    s = SemanticScores(5)
+    for p, g in zip(pred, gt, strict=True):
+        s.add(p, g)
+    valid = gt < 5
+    assert s.pixel_acc == pytest.approx(np.mean(pred[valid] == gt[valid]))
+    # on the terrain pixels only: predictions on left-out pixels count nowhere
+    per_class = jaccard_score(gt[valid], pred[valid], labels=range(5), average=None)
+    assert s.miou == pytest.approx(per_class.mean())

@@ -36,6 +36,7 @@ from catviz.io.sync import FrameSource
 from catviz.pipeline import Pipeline
 from catviz.profiles import RobotProfile
 from catviz.recordings import robot_of
+from catviz.scores import SemanticScores
 from catviz.terrain import NUM_TERRAIN_CLASSES
 from catviz.train.dataset import GT_SEMANTIC, GT_TRAVERSABLE
 from catviz.train.labels_io import read_dense_masks
@@ -50,9 +51,8 @@ def heldout_metrics(checkpoint: str | Path, recordings: Sequence[Path],
     names = list(runner.profiles)
     n = runner.out_size
     per: dict[str, list[float]] = {}
-    inter = np.zeros(NUM_TERRAIN_CLASSES)
-    union = np.zeros(NUM_TERRAIN_CLASSES)
-    correct = total = frames = 0
+    semantic = SemanticScores(NUM_TERRAIN_CLASSES)
+    frames = 0
 
     def add(key: str, value: float) -> None:
         per.setdefault(key, []).append(value)
@@ -85,23 +85,15 @@ def heldout_metrics(checkpoint: str | Path, recordings: Sequence[Path],
             if GT_SEMANTIC in gt:
                 import cv2
                 g = cv2.resize(gt[GT_SEMANTIC], (n, n), interpolation=cv2.INTER_NEAREST)
-                pred = maps.semantic.argmax(axis=-1)
-                valid = g < NUM_TERRAIN_CLASSES
-                correct += int((pred[valid] == g[valid]).sum())
-                total += int(valid.sum())
-                for c in range(NUM_TERRAIN_CLASSES):
-                    inter[c] += int(((pred == c) & (g == c) & valid).sum())
-                    union[c] += int((((pred == c) & valid) | (g == c)).sum())
+                semantic.add(maps.semantic.argmax(axis=-1), g)
             if label_dir is not None and label_dir.is_dir():
                 topic = GT_TRAVERSABLE + robot
                 mask = read_dense_masks(label_dir, [frame.stamp_ns],
                                         [(frame.height, frame.width)])[0]
                 if mask is not None and topic in gt:
                     add(f"labels/{robot}/iou", iou(mask, gt[topic] > 127))
-    ious = [inter[c] / union[c] for c in range(NUM_TERRAIN_CLASSES) if union[c]]
     out: dict[str, Any] = {k: nanmean(v) for k, v in sorted(per.items())}
-    out.update({"semantic/pixel_acc": correct / max(total, 1),
-                "semantic/miou": float(np.mean(ious)) if ious else float("nan"),
+    out.update({"semantic/pixel_acc": semantic.pixel_acc, "semantic/miou": semantic.miou,
                 "frames": frames, "recordings": [p.stem for p in recordings],
                 "every": every, "seconds": round(time.perf_counter() - t0, 1)})
     return out

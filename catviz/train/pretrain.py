@@ -49,6 +49,7 @@ from catviz.perception.encoders import (
 )
 from catviz.perception.segmenter import LiteSegmenter, SegmenterConfig
 from catviz.profiles import RobotProfile
+from catviz.scores import SemanticScores
 from catviz.terrain import GT_CLASSES, NUM_TERRAIN_CLASSES
 from catviz.train.dataset import GT_SEMANTIC
 from catviz.train.loop import cosine_factor
@@ -169,24 +170,15 @@ def semantic_miou(seg: LiteSegmenter, frames: SemanticFrames, batch: int = 16
     """Segmenter argmax vs GT on terrain pixels: pixel accuracy and mean IoU over the
     terrain classes present (eval mode, at the 224 model frame, as inference resizes)."""
     seg.eval()
-    inter = np.zeros(NUM_TERRAIN_CLASSES)
-    union = np.zeros(NUM_TERRAIN_CLASSES)
-    correct = total = 0
+    scores = SemanticScores(NUM_TERRAIN_CLASSES)
     with torch.no_grad():
         for i in range(0, len(frames), batch):
             idx = torch.arange(i, min(i + batch, len(frames)))
             rgb, _, sem = _inputs(frames, idx, None, None)
             probs = torch.softmax(segmenter_logits(seg, rgb), dim=1)
             pred = resize_square(probs, sem.shape[-1]).argmax(dim=1)
-            valid = sem < NUM_TERRAIN_CLASSES
-            correct += int((pred[valid] == sem[valid]).sum())
-            total += int(valid.sum())
-            for c in range(NUM_TERRAIN_CLASSES):
-                p, g = (pred == c) & valid, sem == c
-                inter[c] += int((p & g).sum())
-                union[c] += int((p | g).sum())
-    ious = [inter[c] / union[c] if union[c] else math.nan for c in range(NUM_TERRAIN_CLASSES)]
-    return {"pixel_acc": correct / max(total, 1), "miou": nanmean(ious)}
+            scores.add(pred.numpy(), sem.numpy())
+    return {"pixel_acc": scores.pixel_acc, "miou": scores.miou}
 
 
 @dataclass
