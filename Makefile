@@ -20,6 +20,7 @@ demo: $(BIN)/catviz
 	$(BIN)/catviz replay
 
 test: $(BIN)/catviz
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest
 
 lint: $(BIN)/catviz
