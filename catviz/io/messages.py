@@ -106,16 +106,20 @@ def jpeg_or_png_size(data: bytes) -> tuple[int, int] | None:
 
 
 def check_jpeg_structure(data: bytes, topic: str) -> None:
-    """A CatvizError for a JPEG without its scan (SOS) or its end marker (EOI): a header
-    with nothing decodable behind it, or a truncated file. Replay passes JPEGs to the
-    viewer undecoded (decoding costs ~3 ms a frame), so this byte check is what stands
-    between a broken image and the viewer; corrupt entropy data inside a complete file
-    is not caught here (decoding catches it where catviz decodes: model, label, train)."""
+    """A CatvizError for a JPEG that the viewer would get broken: no scan (SOS) after its
+    header, no end marker (EOI), or entropy data libjpeg cannot decode. Replay passes
+    JPEGs to the viewer undecoded, so this is what stands between a broken image and the
+    viewer. The decode runs at 1/8 scale in grey (the entropy data is read whole, the
+    inverse DCT mostly skipped: ~0.25 ms on 640x480 against ~0.7 ms for a full decode)
+    and fails exactly where the full decode of label, eval and train fails; corruption
+    libjpeg tolerates (a warning, a garbled patch) passes in every command alike."""
     sos = data.find(b"\xff\xda")
     if sos < 0:
         raise CatvizError(f"{topic}: JPEG has no image data (no scan after its header)")
     if data.rfind(b"\xff\xd9") < sos:
         raise CatvizError(f"{topic}: JPEG is truncated (no end marker)")
+    if cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_REDUCED_GRAYSCALE_8) is None:
+        raise CatvizError(f"{topic}: JPEG could not be decoded (corrupt image data)")
 
 
 def declared_size(msg: object, topic: str) -> tuple[int, int]:

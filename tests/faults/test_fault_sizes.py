@@ -138,3 +138,17 @@ def test_truncated_and_headless_jpegs_are_skipped_even_when_not_decoded(tmp_path
     frames, stats = frames_of(tmp_path / "b.mcap")
     assert len(frames) == 2 and all(f.jpeg_bytes is not None for f in frames)
     assert stats.skipped == {"JPEG has no image data": 1, "JPEG is truncated": 1}
+
+
+def test_complete_jpegs_with_undecodable_data_are_skipped_like_label_skips_them(tmp_path):
+    """Size, scan and end marker in place but the Huffman tables zeroed: replay without a
+    model (JPEGs passed to the viewer as they are) skips and counts the frame, exactly
+    where a full decode (what label, eval and train do) fails too."""
+    good = jpeg(320, 240)
+    dht = good.index(b"\xff\xc4")
+    broken = good[: dht + 4] + bytes(26) + good[dht + 30:]
+    assert cv2.imdecode(np.frombuffer(broken, np.uint8), cv2.IMREAD_COLOR) is None
+    write_bag(tmp_path / "b.mcap", [good, broken, good])
+    frames, stats = frames_of(tmp_path / "b.mcap")
+    assert len(frames) == 2 and all(f.jpeg_bytes is not None for f in frames)
+    assert stats.skipped == {"JPEG could not be decoded": 1}

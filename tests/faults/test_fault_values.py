@@ -276,3 +276,22 @@ def test_any_config_value_loads_or_is_one_catviz_error(tmp_path_factory, key, va
     else:
         got = getattr(getattr(cfg, section), name)
         assert got == value or (isinstance(value, int) and got == float(value))
+
+
+@pytest.mark.parametrize("args, flag", [
+    (["label", "RUN", "--out", "l", "--bg-height", "-1"], "--bg-height"),
+    (["label", "RUN", "--out", "l", "--bg-height", "nan"], "--bg-height"),
+    (["label", "RUN", "--out", "l", "--every", "0"], "--every"),
+    (["eval", "RUN", "--out", "e", "--trace-width", "5"], "--trace-width"),
+    (["export", "RUN", "--out", "x", "--max-frames", "0"], "--max-frames"),
+    (["drive", "--map", "gt", "--rate", "0"], "--rate"),
+])
+def test_label_eval_export_drive_flag_ranges(tmp_path, args, flag):
+    """Out-of-range numbers are refused by the option itself (exit 2, the flag named),
+    before any recording is read or anything is written."""
+    write_bag(tmp_path / "RUN")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    proc = subprocess.run([sys.executable, "-m", "catviz.cli", *args], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and flag in proc.stderr and "Traceback" not in proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
