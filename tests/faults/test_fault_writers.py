@@ -89,3 +89,57 @@ def test_files_written_atomically_get_the_usual_permissions(tmp_path):
     finally:
         os.umask(old)
     assert (tmp_path / "x.json").stat().st_mode & 0o777 == 0o644
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait_listening(port: int, timeout_s: float = 20.0) -> None:
+    import socket
+
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+            return
+        except OSError:
+            time.sleep(0.1)
+    raise AssertionError(f"nothing listens on {port}")
+
+
+def test_a_viewer_killed_mid_replay_ends_it_in_one_line_within_seconds(tmp_path_factory):
+    """A real Rerun gRPC server (rerun --serve-grpc) fed by replay --connect is killed with
+    SIGKILL mid-replay: the replay ends with exit 2 and one line naming the sink, within
+    seconds, instead of a hang or a traceback."""
+    root = tmp_path_factory.mktemp("connect")
+    long_bag = root / "long"
+    write_flat_bag(long_bag, "mcap", n_frames=900, world=FlatWorld(width=640, height=480,
+                                                                    fx=500.0))
+    port = _free_port()
+    server = subprocess.Popen([sys.executable, "-m", "rerun", "--serve-grpc", "--bind",
+                               "127.0.0.1", "--port", str(port)], stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        _wait_listening(port)
+        replay = subprocess.Popen(
+            [sys.executable, "-m", "catviz.cli", "replay", str(long_bag), "--connect",
+             f"rerun+http://127.0.0.1:{port}/proxy", "-q"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        time.sleep(3.0)
+        assert replay.poll() is None, "the replay ended before the viewer was killed"
+        os.killpg(server.pid, signal.SIGKILL)
+        killed = time.monotonic()
+        out, err = replay.communicate(timeout=90)
+        took = time.monotonic() - killed
+    finally:
+        if server.poll() is None:
+            os.killpg(server.pid, signal.SIGKILL)
+    assert replay.returncode == 2, (out, err)
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and "the connect sink: writing stopped" in lines[0], err
+    assert took < 25, f"took {took:.0f} s after the viewer died"
