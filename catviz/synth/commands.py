@@ -31,6 +31,7 @@ from rich.progress import Progress
 
 from catviz.console import progress_bar
 from catviz.errors import CatvizError
+from catviz.paths import check_output_dir
 from catviz.profiles import PROFILE_NAMES
 from catviz.synth import (
     BUNDLED_RUNS,
@@ -170,6 +171,8 @@ def synth_command(
         raise CatvizError("nothing to do: pass --scene/--robot, --all, --split or --preview "
                           "FILE.png")
     out = Path("recordings") if out is None else out
+    if configs:
+        check_output_dir(out, "--out")  # a file, a device or an unwritable place: one line
     console = Console()
     results: list[tuple[str, float]] = []
     t_start = time.perf_counter()

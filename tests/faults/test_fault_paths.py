@@ -196,3 +196,14 @@ def test_train_flags_are_all_checked_before_any_work(bags, tmp_path):
                  "--val-fraction 1.5"):
         assert part in line
     assert not (tmp_path / "ck").exists()
+
+
+@pytest.mark.parametrize("target, says", [("afile", "is a regular file"),
+                                          ("/dev/null", "is a character device")])
+def test_synth_out_goes_through_the_output_policy(tmp_path, target, says):
+    (tmp_path / "afile").write_text("keep me")
+    proc = subprocess.run([sys.executable, "-m", "catviz.cli", "synth", "--scene",
+                           "stairs-plaza", "--robot", "wheeled", "--out", target],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and says in proc.stderr and "Traceback" not in proc.stderr
+    assert (tmp_path / "afile").read_text() == "keep me"
