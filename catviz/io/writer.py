@@ -24,7 +24,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from catviz.geometry.transforms import matrix_to_quat
 
 Storage = Literal["ros1", "sqlite3", "mcap"]
-ROS2_BAG_VERSION = 8
+ROS2_BAG_VERSION: Literal[8, 9] = 8
 # rosbags' Noetic store lacks tf2_msgs; its definition is one line.
 TF_MESSAGE_MSG = "geometry_msgs/TransformStamped[] transforms"
 

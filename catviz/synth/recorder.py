@@ -34,6 +34,7 @@ import shutil
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any, Literal
 
 import cv2
 import numpy as np
@@ -83,13 +84,15 @@ CATWORLD_VERSION = 2  # 2: seed-dependent layouts, v2 materials, street-kerb and
 START_NS = 1_767_225_600_000_000_000  # 2026-01-01T00:00:00Z: fixed, so bags are reproducible
 ODOM_HZ = 50.0
 CAMERA_PHASE_S = 0.007  # camera clock offset against odometry (readers must interpolate)
-ROS2_BAG_VERSION = 9
+ROS2_BAG_VERSION: Literal[8, 9] = 9
 ZSTD_LEVEL = 19
 # Seed-split runs live in a cache, not in the repository: a fast level (~0.1 s less per
 # frame, ~12 % of the frame time) matters more there than the last 25-50 % of size.
 SPLIT_ZSTD_LEVEL = 6
 
 _TYPESTORE = get_typestore(Stores.ROS2_HUMBLE)
+# A rosbags message instance: its classes are made at run time from the type store.
+RosMsg = Any
 _T = _TYPESTORE.types
 
 
@@ -134,16 +137,16 @@ def validate(scene: str, robot: str) -> None:
 # ---------------------------------------------------------------------------- messages
 
 
-def _stamp(t_ns: int) -> object:
+def _stamp(t_ns: int) -> RosMsg:
     return _T["builtin_interfaces/msg/Time"](sec=t_ns // 1_000_000_000,
                                              nanosec=t_ns % 1_000_000_000)
 
 
-def _header(t_ns: int, frame_id: str) -> object:
+def _header(t_ns: int, frame_id: str) -> RosMsg:
     return _T["std_msgs/msg/Header"](stamp=_stamp(t_ns), frame_id=frame_id)
 
 
-def _image(t_ns: int, array: np.ndarray, encoding: str) -> object:
+def _image(t_ns: int, array: np.ndarray, encoding: str) -> RosMsg:
     arr = np.ascontiguousarray(array)
     h, w = arr.shape[:2]
     data = arr.reshape(h, -1).view(np.uint8)
@@ -153,7 +156,7 @@ def _image(t_ns: int, array: np.ndarray, encoding: str) -> object:
     )
 
 
-def _jpeg(t_ns: int, rgb: np.ndarray, quality: int) -> object:
+def _jpeg(t_ns: int, rgb: np.ndarray, quality: int) -> RosMsg:
     ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(rgb[..., ::-1]),
                            [cv2.IMWRITE_JPEG_QUALITY, quality])
     if not ok:  # pragma: no cover - OpenCV always encodes a valid uint8 image
@@ -163,7 +166,7 @@ def _jpeg(t_ns: int, rgb: np.ndarray, quality: int) -> object:
                                                  data=buf.ravel())
 
 
-def _camera_info(t_ns: int, camera: CameraModel) -> object:
+def _camera_info(t_ns: int, camera: CameraModel) -> RosMsg:
     P = np.zeros((3, 4))
     P[:, :3] = camera.K
     return _T["sensor_msgs/msg/CameraInfo"](
@@ -175,16 +178,16 @@ def _camera_info(t_ns: int, camera: CameraModel) -> object:
     )
 
 
-def _vec3(v: np.ndarray) -> object:
+def _vec3(v: np.ndarray) -> RosMsg:
     return _T["geometry_msgs/msg/Vector3"](x=float(v[0]), y=float(v[1]), z=float(v[2]))
 
 
-def _quat(R: np.ndarray) -> object:
+def _quat(R: np.ndarray) -> RosMsg:
     q = matrix_to_quat(R)
     return _T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3])
 
 
-def _transform(t_ns: int, parent: str, child: str, T: np.ndarray) -> object:
+def _transform(t_ns: int, parent: str, child: str, T: np.ndarray) -> RosMsg:
     return _T["geometry_msgs/msg/TransformStamped"](
         header=_header(t_ns, parent), child_frame_id=child,
         transform=_T["geometry_msgs/msg/Transform"](translation=_vec3(T[:3, 3]),
@@ -197,7 +200,7 @@ _POSE_COV = np.diag([0.01, 0.01, 0.02, 0.005, 0.005, 0.01]).ravel() ** 2
 _TWIST_COV = np.diag([0.02, 0.02, 0.02, 0.01, 0.01, 0.02]).ravel() ** 2
 
 
-def _odometry(t_ns: int, T: np.ndarray, speed: float, yaw_rate: float) -> object:
+def _odometry(t_ns: int, T: np.ndarray, speed: float, yaw_rate: float) -> RosMsg:
     point = _T["geometry_msgs/msg/Point"](x=float(T[0, 3]), y=float(T[1, 3]), z=float(T[2, 3]))
     pose = _T["geometry_msgs/msg/Pose"](position=point, orientation=_quat(T[:3, :3]))
     twist = _T["geometry_msgs/msg/Twist"](linear=_vec3(np.array([speed, 0.0, 0.0])),
@@ -228,12 +231,12 @@ class CatworldBag:
         # ground truth ~25-50 % smaller at ~0.05 s per frame, which keeps recordings/ in
         # its size budget. The hook is rosbags 0.11's mcap storage attribute; if a future
         # version lacks it, the bag is still valid, only larger.
-        storage = self.writer.storage
+        storage: Any = self.writer.storage
         if getattr(storage, "compression", None) == "zstd" and hasattr(storage, "compressor"):
             storage.compressor = functools.partial(zstd.compress, level=level)
         self.connections: dict[str, object] = {}
 
-    def write(self, topic: str, t_ns: int, msg: object, latched: bool = False) -> None:
+    def write(self, topic: str, t_ns: int, msg: RosMsg, latched: bool = False) -> None:
         msgtype = msg.__msgtype__  # type: ignore[attr-defined]
         if topic not in self.connections:
             self.connections[topic] = self.writer.add_connection(
