@@ -51,6 +51,7 @@ from catviz.train.pretrain import (
     pretrain_lite,
     semantic_miou,
 )
+from catviz.train.settings import DENSE_FALLBACK, EVERY, VAL_FRACTION
 
 
 def default_cache_dir() -> Path:
@@ -75,13 +76,13 @@ class RunConfig:
     recordings: Path
     out: Path
     labels: Path | None = None
-    dense_fallback: str = "segments"  # catviz.train.dataset.DENSE_FALLBACKS
+    dense_fallback: str = DENSE_FALLBACK
     init: Path = SHIPPED_CHECKPOINT
     profiles_file: Path = DEFAULT_PROFILES_PATH
     run_dir: Path | None = None
     cache_dir: Path | None = field(default_factory=default_cache_dir)
-    every: int = 2
-    val_fraction: float = 0.3
+    every: int = EVERY
+    val_fraction: float = VAL_FRACTION
     val_recordings: Path | None = None
     pretrain: bool = False
     pretrain_config: PretrainConfig = field(default_factory=PretrainConfig)

@@ -18,8 +18,10 @@ from catviz import options as opts
 from catviz.assets import SHIPPED_CHECKPOINT
 from catviz.errors import CatvizError
 from catviz.profiles import DEFAULT_PROFILES_PATH
+from catviz.train.settings import DENSE_FALLBACK, EVERY, VAL_FRACTION, TrainConfig
 
 DEFAULT_INIT = SHIPPED_CHECKPOINT
+_T = TrainConfig()  # every option's default is read from the dataclasses, never retyped
 
 
 def flag_problems(*, epochs: int, batch_size: int, lr: float, weight_decay: float,
@@ -51,7 +53,7 @@ def train_command(
     dense_fallback: Annotated[str, typer.Option(
         "--dense-fallback", help="Dense mask of a frame without a label: 'segments' (the "
                                  "route grown over the segmenter's terrain segments) or "
-                                 "'buffered-trajectory'.")] = "segments",
+                                 "'buffered-trajectory'.")] = DENSE_FALLBACK,
     init: Annotated[Path, typer.Option(
         "--init", help="Checkpoint giving the frozen encoder + segmenter and the decoder "
                        "dims (the decoder itself starts from a seeded random init).")
@@ -61,13 +63,13 @@ def train_command(
                                 "(catworld): the terrain head on the frozen EfficientNet "
                                 "maps, or a fresh lite encoder + lite segmenter, after the "
                                 "--init checkpoint's kind.")] = False,
-    epochs: Annotated[int, typer.Option("--epochs", help="Decoder epochs.")] = 6,
+    epochs: Annotated[int, typer.Option("--epochs", help="Decoder epochs.")] = _T.epochs,
     batch_size: Annotated[int, typer.Option(
         "--batch-size", help="Frames per global batch (each decoded for every profile).")
-    ] = 4,
-    lr: Annotated[float, typer.Option("--lr", help="AdamW learning rate.")] = 3e-4,
+    ] = _T.batch_size,
+    lr: Annotated[float, typer.Option("--lr", help="AdamW learning rate.")] = _T.lr,
     weight_decay: Annotated[float, typer.Option(
-        "--weight-decay", help="AdamW weight decay.")] = 1e-2,
+        "--weight-decay", help="AdamW weight decay.")] = _T.weight_decay,
     pretrain_epochs: Annotated[int | None, typer.Option(
         "--pretrain-epochs", help="Epochs of --pretrain-lite (default: the "
                                   "pretraining config's).")] = None,
@@ -79,27 +81,30 @@ def train_command(
         "--perturb-vectors", min=0.0, max=1.0,
         help="Per step and profile, the probability of decoding with a random "
              "traversability vector, labelled by every route in the frame that this "
-             "vector does not demote (0: the profiles' own vectors only).")] = 0.2,
+             "vector does not demote (0: the profiles' own vectors only).")
+    ] = _T.perturb_vectors,
     demoted_negatives: Annotated[float, typer.Option(
         "--demoted-negatives", min=0.0, max=1.0,
         help="Share of each frame's negative samples drawn from its demoted pixels (route "
              "ground the profile's vector forbids), when it has any; 0: the paper's "
-             "uniform draw over all negatives.")] = 0.8,
+             "uniform draw over all negatives.")] = _T.loss.demoted_negatives,
     bf16: Annotated[bool, typer.Option(
         "--bf16", help="Decoder forward under bfloat16 autocast (loss and optimizer in "
                        "float32): ~1.9x faster on CPUs with AMX and on GPUs, slower on "
-                       "CPUs without bf16 units.")] = False,
+                       "CPUs without bf16 units.")] = _T.bf16,
     lr_schedule: Annotated[str, typer.Option(
         "--lr-schedule", help="'cosine' (decay to 0 over the run) or 'constant'.")
-    ] = "cosine",
+    ] = _T.lr_schedule,
     val_every: Annotated[int, typer.Option(
-        "--val-every", min=1, help="Validate after every N-th epoch (and the last).")] = 1,
+        "--val-every", min=1, help="Validate after every N-th epoch (and the last).")
+    ] = _T.val_every,
     seed: Annotated[int, typer.Option("--seed", help="Seed: the same seed, data and "
-                                                     "machine reproduce a run.")] = 0,
+                                                     "machine reproduce a run.")] = _T.seed,
     every: Annotated[int, typer.Option(
-        "--every", help="Keep every N-th frame of each recording.")] = 2,
+        "--every", help="Keep every N-th frame of each recording.")] = EVERY,
     val_fraction: Annotated[float, typer.Option(
-        "--val-fraction", help="First share of each recording used for validation.")] = 0.3,
+        "--val-fraction", help="First share of each recording used for validation.")
+    ] = VAL_FRACTION,
     val_recordings: Annotated[Path | None, typer.Option(
         "--val-recordings", help="Separate validation recordings (e.g. `catviz synth "
                                  "--split val`); then every frame of --recordings trains "

@@ -35,7 +35,7 @@ import math
 import time
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -68,57 +68,10 @@ from catviz.train.losses import (
     sample_seed,
     suitability,
 )
+from catviz.train.settings import TrainConfig
 
 STATE_DIR = "train_state"
 VAL_EPOCH = 1_000_000  # the sampling "epoch" of validation: the same pixels every epoch
-
-
-@dataclass
-class TrainConfig:
-    """Decoder training hyperparameters (Table I unless noted).
-
-    batch_size: frames per global batch (each frame is decoded for every profile, so a
-        step decodes batch_size x R maps; the paper's 128 does not fit a 2-core CPU).
-    epochs: passes over the training frames.
-    val_every: validate after every n-th epoch (and always after the last).
-    max_steps: stop after this many steps in total (tests; None = all epochs).
-    adam_eps: AdamW's epsilon (PyTorch default). Biases that feed a BatchNorm have a zero
-        true gradient; Adam turns their rounding noise into steps of about ``lr``, which
-        is harmless but not reproducible across different reduction orders.
-    paired_labels: on catworld's paired runs, label each frame for BOTH robots (its own
-        trajectory, and the other robot's route through the same scene). A departure
-        from the paper, where each robot learns from its own frames only: with that, the
-        per-robot prototypes absorb the difference between robots (they end up encoding
-        each robot's training terrain), and the vector moves the map by ~0.002.
-    perturb_vectors: per step and profile, the probability of decoding that profile with
-        a random vector instead of its own (:func:`perturbed_vectors`), labelled by every
-        route in the frame demoted by that vector. Also a departure: it is what asks the
-        decoder to READ the vector (the same pixels, under vectors that differ only in a
-        few classes, get opposite labels), and it ties no prototype to one vector. Off for
-        the "uniform" ablation, whose decoder never sees a vector.
-    bf16: run the decoder's forward under bfloat16 autocast (features, loss, BatchNorm
-        statistics and the optimizer stay float32). About 1.9x faster on a CPU with AMX
-        (and on GPUs); slower on CPUs without bf16 units. Validation is always float32.
-    lr_schedule: "cosine" (decay from ``lr`` to 0 over all steps; a function of the step
-        alone, so a resumed run follows it exactly) or "constant".
-    """
-
-    epochs: int = 6
-    batch_size: int = 4
-    lr: float = 3e-4
-    weight_decay: float = 1e-2
-    seed: int = 0
-    val_every: int = 1
-    max_steps: int | None = None
-    adam_eps: float = 1e-8
-    paired_labels: bool = True
-    perturb_vectors: float = 0.2
-    bf16: bool = False
-    lr_schedule: str = "cosine"
-    loss: LossConfig = field(default_factory=LossConfig)
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 # ----------------------------------------------------------------------------- batch norm

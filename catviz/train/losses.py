@@ -39,37 +39,7 @@ import torch
 import torch.distributed as dist
 import torch.nn.functional as F
 
-TERMS = ("traj", "mask")
-
-
-@dataclass
-class LossConfig:
-    """Table I / Sec. IV-A values. Counts are per profile per (global) batch."""
-
-    tau: float = 0.07
-    omega: float = 0.05
-    traj_positives: int = 256
-    traj_negatives: int = 1024
-    mask_positives: int = 512
-    mask_negatives: int = 1024
-    demote_below: float = 0.4  # Table I "Trav. threshold", on Σ_c Ŝ_r ∈ [0, 1]
-    # Share of each term's negatives drawn from that term's demoted pixels when the frame
-    # has any (the rest uniformly from all negatives, demoted included). 0 is the paper's
-    # uniform draw, in which the few demoted pixels (stairs on the other robot's route)
-    # are a sliver of the negatives, far outnumbered by sky and walls. A departure from
-    # Table I; 0.8 was chosen on the validation split (model card).
-    demoted_negatives: float = 0.8
-
-    def counts(self, term: str) -> tuple[int, int]:
-        """(positives, negatives) per batch for ``term`` ("traj" or "mask")."""
-        if term == "traj":
-            return self.traj_positives, self.traj_negatives
-        return self.mask_positives, self.mask_negatives
-
-    def weight(self, term: str) -> float:
-        """(1 - ω) for the trajectory term, ω for the mask term."""
-        return 1.0 - self.omega if term == "traj" else self.omega
-
+from catviz.train.settings import TERMS, LossConfig
 
 # ----------------------------------------------------------------------------- core math
 
