@@ -30,6 +30,14 @@ ProfilesFileOpt = Annotated[
                                 "footprints, horizons and, with a model, vectors that "
                                 "replace the checkpoint's for the profiles it names.")
 ]
+WorkersOpt = Annotated[int, typer.Option(
+    "--workers", min=1, max=512,
+    help="Recordings processed at once: 1 runs here without Ray; more runs one Ray task "
+         "per recording on a local Ray (pip install 'catviz[ray]').")]
+RayAddressOpt = Annotated[str | None, typer.Option(
+    "--ray-address", help="An existing Ray cluster (e.g. ray://HEAD:10001 or auto) to run "
+                          "the recordings' tasks on; every worker needs the same catviz "
+                          "install and the recordings at the same paths.")]
 IntrinsicsOpt = Annotated[
     str | None, typer.Option("--intrinsics",
                              help="fx,fy,cx,cy in pixels; replaces the bag's CameraInfo.")

@@ -4,6 +4,7 @@ stays fast)."""
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -82,11 +83,22 @@ def eval_command(
     pose_topic: opts.PoseOpt = None,
     intrinsics: opts.IntrinsicsOpt = None,
     profiles_file: opts.ProfilesFileOpt = None,
+    workers: opts.WorkersOpt = 1,
+    ray_address: opts.RayAddressOpt = None,
 ) -> None:
     """Score a checkpoint with the paper's metrics and write Tables II and III; on catworld
     also the capability table and the Embodiment AUROC on paired planned paths."""
+    import torch
+
     from catviz.cat.inference import CATRunner
-    from catviz.eval.evaluate import evaluate_navitrace, evaluate_recordings, timed
+    from catviz.eval.evaluate import (
+        _RUNNERS,
+        EvalJob,
+        evaluate_job,
+        evaluate_navitrace,
+        merge_results,
+        timed,
+    )
     from catviz.eval.tables import (
         capability_table,
         embodiment_table,
@@ -97,6 +109,7 @@ def eval_command(
         write_json,
         write_table,
     )
+    from catviz.fanout import fan_out, summary_rows
     from catviz.profiles import load_profiles
 
     paths = [Path(p) for p in recordings or []]
@@ -115,6 +128,7 @@ def eval_command(
     profiles = load_profiles(profiles_file or DEFAULT_PROFILES_PATH)
     datasets = []
     cmap = None
+    stats: list = []
     with _progress(console, progress) as bar:
         if paths and constant_map:
             task = bar.add_task("constant map", total=None)
@@ -125,19 +139,33 @@ def eval_command(
 
             held_out = all(p.name in TEST_SPLIT or p.stem in TEST_SPLIT for p in paths)
             name = "Held-out split" if held_out else "Recordings"
-            task = bar.add_task("recordings", total=0)
-            frames_total = [0]
+            options = dict(positives=positives, profile=profile, robot=robot, every=every,
+                           baselines=baselines, constant_map=cmap, config=config, name=name)
+            jobs = [EvalJob(checkpoint, dtype, profiles_file, p, options, i == 0,
+                            torch.get_num_threads()) for i, p in enumerate(paths)]
+            t0 = time.perf_counter()
+            if workers == 1 and ray_address is None:
+                # here: a bar over every frame, the checkpoint already loaded
+                _RUNNERS[(str(checkpoint), dtype, str(profiles_file))] = runner
+                task = bar.add_task("recordings", total=0)
+                frames_total = [0]
 
-            def add_total(n: int) -> None:  # each recording's frames, once it is indexed
-                frames_total[0] += n
-                bar.update(task, total=frames_total[0])
+                def add_total(n: int) -> None:  # each recording's frames, once indexed
+                    frames_total[0] += n
+                    bar.update(task, total=frames_total[0])
 
-            datasets.append(timed(
-                evaluate_recordings, runner, paths, profiles, positives=positives,
-                profile=profile, robot=robot, every=every, baselines=baselines,
-                constant_map=cmap, on_frame=lambda: bar.advance(task),
-                on_recording=add_total, config=config,
-                name=name))
+                parts = [evaluate_job(j, lambda: bar.advance(task), add_total) for j in jobs]
+                stats = []
+            else:
+                parts, stats = fan_out(evaluate_job, jobs, [p.name for p in paths],
+                                       workers=workers, address=ray_address,
+                                       num_gpus=1.0 if runs_on_cuda(runner) else 0.0,
+                                       what="recordings to evaluate", progress=progress,
+                                       log=lambda line: console.print(line, highlight=False))
+            merged = merge_results(parts)
+            merged.notes.append(f"evaluated {merged.frames} frames in "
+                                f"{time.perf_counter() - t0:.0f} s")
+            datasets.append(merged)
         if navitrace is not None:
             task = bar.add_task("NaviTrace", total=None)
             datasets.append(timed(
@@ -170,8 +198,16 @@ def eval_command(
             console.print(f"[yellow]{d.name}: {n} frames skipped for some metrics: {reason}")
         for note in d.notes:
             console.print(f"{d.name}: {note}")
+    for label, value in summary_rows(stats):
+        console.print(f"{label}: {value}", highlight=False)
     console.print(f"wrote {out}/ ({', '.join(t.name for t in tables)}: .md .csv .json; "
                   "metrics.json" + ("; constant_map.npy" if cmap is not None else "") + ")")
+
+
+def runs_on_cuda(runner) -> bool:
+    """Whether the runner's model sits on a CUDA device (its Ray tasks then ask for a
+    GPU each)."""
+    return any(p.is_cuda for p in runner.model.parameters())
 
 
 def _constant_map(prior: Path | None, evaluated: list[Path], size: int,

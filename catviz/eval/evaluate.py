@@ -226,7 +226,8 @@ def evaluate_recordings(runner: CATRunner, recordings: Sequence[Path],
                         on_frame: Callable[[], None] | None = None,
                         on_recording: Callable[[int], None] | None = None,
                         name: str = "recordings",
-                        config: ReplayConfig | None = None) -> DatasetResult:
+                        config: ReplayConfig | None = None,
+                        note_constant_map: bool = True) -> DatasetResult:
     """Table II/III, Embodiment AUROC, and on catworld frames the capability values and
     the planned-path Embodiment AUROC on ``recordings`` (see the module docstring).
 
@@ -242,6 +243,8 @@ def evaluate_recordings(runner: CATRunner, recordings: Sequence[Path],
     on_recording: called with the number of colour frames a recording will give, before
     its first (for a progress bar's total). config: the recording options (topics,
     intrinsics, ...; ``--config`` and its flags), default :class:`ReplayConfig`.
+    note_constant_map: note the constant map's source (once per dataset: a fan-out notes
+    it in its first recording's part only).
     """
     if robot is not None and robot not in profiles:
         raise CatvizError(f"--robot {robot!r}: not a profile ({', '.join(profiles)})")
@@ -259,7 +262,8 @@ def evaluate_recordings(runner: CATRunner, recordings: Sequence[Path],
         if constant_map.values.shape != (n, n):
             raise CatvizError(f"constant map is {constant_map.values.shape}, the model "
                               f"frame {(n, n)}")
-        result.notes.append(f"constant map: {constant_map.source}")
+        if note_constant_map:
+            result.notes.append(f"constant map: {constant_map.source}")
     # both planned paths get the wider of the pair's safety-buffered footprints
     path_width_m = max(f.width_m + 2 * f.safety_buffer_m
                        for f in (footprint_for(profiles[p], config) for p in PAIR))
@@ -373,6 +377,77 @@ def evaluate_navitrace(runner: CATRunner, root: Path, *, profile: str = "wheeled
         if on_frame is not None:
             on_frame()
     return result
+
+
+def merge_results(parts: Sequence[DatasetResult]) -> DatasetResult:
+    """One dataset from per-recording parts, in their order: the per-frame values, counts,
+    skips and notes laid end to end, exactly as one call over all the recordings would
+    have gathered them (so its tables are the same, byte for byte)."""
+    first = parts[0]
+    out = DatasetResult(first.name, first.positives, first.queried)
+    for part in parts:
+        for k, v in part.averages.values.items():
+            out.averages.values.setdefault(k, []).extend(v)
+        for k, n in part.averages.skipped.items():
+            out.averages.skipped[k] = out.averages.skipped.get(k, 0) + n
+        for run, avg in part.per_run.items():
+            mine = out.per_run.setdefault(run, FrameAverages())
+            for k, v in avg.values.items():
+                mine.values.setdefault(k, []).extend(v)
+            for k, n in avg.skipped.items():
+                mine.skipped[k] = mine.skipped.get(k, 0) + n
+        out.frames += part.frames
+        for reason, n in part.skipped_frames.items():
+            out.skipped_frames[reason] = out.skipped_frames.get(reason, 0) + n
+        out.notes.extend(part.notes)
+    return out
+
+
+@dataclass(frozen=True)
+class EvalJob:
+    """One recording's share of ``catviz eval``, as a picklable job for the fan-out: the
+    checkpoint is loaded where the job runs (once per process)."""
+
+    checkpoint: Path
+    dtype: str
+    profiles_file: Path | None
+    recording: Path
+    options: dict[str, Any]  # evaluate_recordings' keyword arguments
+    first: bool  # the dataset's first recording (notes the constant map)
+    # torch's intra-op threads: float sums depend on how work is split between threads,
+    # so every job uses the driver's count and the maps are the same in any worker
+    threads: int
+
+
+_RUNNERS: dict[tuple[str, str, str], CATRunner] = {}  # per process, by checkpoint
+
+
+def job_runner(checkpoint: Path, dtype: str, profiles_file: Path | None) -> CATRunner:
+    """The process's runner for this checkpoint (loaded once), with ``--profiles-file``'s
+    vectors in place."""
+    key = (str(checkpoint), dtype, str(profiles_file))
+    if key not in _RUNNERS:
+        runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype)
+        if profiles_file is not None:
+            from catviz.profiles import load_profiles
+
+            runner.model.set_vectors(load_profiles(profiles_file))
+        _RUNNERS[key] = runner
+    return _RUNNERS[key]
+
+
+def evaluate_job(job: EvalJob, on_frame: Callable[[], None] | None = None,
+                 on_recording: Callable[[int], None] | None = None) -> DatasetResult:
+    """:func:`evaluate_recordings` on the job's one recording: the same code path in
+    this process and in a Ray worker."""
+    from catviz.profiles import DEFAULT_PROFILES_PATH, load_profiles
+
+    torch.set_num_threads(job.threads)
+    runner = job_runner(job.checkpoint, job.dtype, job.profiles_file)
+    profiles = load_profiles(job.profiles_file or DEFAULT_PROFILES_PATH)
+    return evaluate_recordings(runner, [job.recording], profiles, on_frame=on_frame,
+                               on_recording=on_recording, note_constant_map=job.first,
+                               **job.options)
 
 
 def timed(fn: Callable[..., DatasetResult], *args: Any, **kwargs: Any) -> DatasetResult:

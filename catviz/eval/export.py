@@ -29,6 +29,7 @@ import contextlib
 import copy
 import io
 import json
+import zipfile
 from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
@@ -240,8 +241,20 @@ def _npz_bytes(arrays: _Arrays, profiles: Sequence[RobotProfile], meta: dict[str
     summary.gt_profiles = tuple(gt_profiles)
     meta = {**meta, **summary.to_dict(), "keys": [*sorted(data), "meta"]}
     data["meta"] = np.array(json.dumps(meta, sort_keys=True))
+    return npz_bytes(data)
+
+
+def npz_bytes(data: dict[str, np.ndarray]) -> bytes:
+    """``np.savez_compressed``'s format, with every entry dated 1980-01-01: numpy stamps
+    entries with the time of writing, so the same arrays would give other bytes on
+    every run (and per worker)."""
     buf = io.BytesIO()
-    np.savez_compressed(buf, allow_pickle=False, **data)
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for key, array in data.items():
+            info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            with zf.open(info, "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(array), allow_pickle=False)
     return buf.getvalue()
 
 
@@ -360,13 +373,18 @@ def export_recordings(runner: CATRunner, recordings: Sequence[Path], profiles: S
                       robot: str | None = None, checkpoint: Path | None = None,
                       progress: bool = True, console: Console | None = None,
                       config: ReplayConfig | None = None,
-                      profiles_file: Path | None = None) -> list[ExportSummary]:
+                      profiles_file: Path | None = None, workers: int = 1,
+                      address: str | None = None, dtype: str = "fp32",
+                      log: Callable[[str], None] | None = None,
+                      on_stats: Callable[[list], None] | None = None) -> list[ExportSummary]:
     """One ``<out_dir>/<recording>.npz`` per recording (see the module docstring).
 
     profiles: profile names the checkpoint scores (each with its footprint and horizon
     in ``model/profiles.toml``). checkpoint: the folder ``runner`` came from, recorded
-    in ``meta``. Raises CatvizError for unknown profiles, a missing recording or an
-    ``out_dir`` inside an input recording, before any frame is read.
+    in ``meta``. workers / address: one Ray task per recording (:mod:`catviz.fanout`;
+    needs ``checkpoint``, loaded once per worker with ``dtype``). Raises CatvizError
+    for unknown profiles, a missing recording or an ``out_dir`` inside an input
+    recording, before any frame is read.
     """
     from catviz.eval.commands import _progress
 
@@ -383,17 +401,70 @@ def export_recordings(runner: CATRunner, recordings: Sequence[Path], profiles: S
         raise CatvizError(f"--robot {robot!r}: not a profile ({', '.join(known)})")
     targets = check_output(recordings, out_dir)
     console = console or Console(stderr=True)
-    summaries = []
-    with _progress(console, progress) as bar:
-        for rec in recordings:
-            task = bar.add_task(recording_name(rec), total=None)
-            summaries.append(export_recording(
-                runner, rec, chosen, targets[Path(rec)], robot=robot, every=every,
-                max_frames=max_frames, checkpoint=checkpoint, console=bar.console,
-                on_frame=lambda task=task: bar.advance(task),
-                on_total=lambda n, task=task: bar.update(task, total=n), config=config,
-                profiles_file=profiles_file))
+    import torch
+
+    jobs = [ExportJob(checkpoint, dtype, profiles_file, torch.get_num_threads(), Path(rec),
+                      tuple(chosen), targets[Path(rec)], robot, every, max_frames, config)
+            for rec in recordings]
+    if workers == 1 and address is None:
+        summaries = []
+        with _progress(console, progress) as bar:
+            for job in jobs:
+                task = bar.add_task(recording_name(job.recording), total=None)
+                summaries.append(export_job(
+                    job, runner, console=bar.console,
+                    on_frame=lambda task=task: bar.advance(task),
+                    on_total=lambda n, task=task: bar.update(task, total=n)))
+        return summaries
+    if checkpoint is None:
+        raise CatvizError("--workers needs the checkpoint folder (each worker loads it)")
+    from catviz.fanout import fan_out
+
+    summaries, stats = fan_out(export_job, jobs, [recording_name(j.recording) for j in jobs],
+                               workers=workers, address=address, what="recordings to export",
+                               progress=progress, log=log or console.print)
+    if on_stats is not None:
+        on_stats(stats)  # each worker's share, for the summary
     return summaries
+
+
+@dataclass(frozen=True)
+class ExportJob:
+    """One recording's export, as a picklable job for :func:`catviz.fanout.fan_out`;
+    ``threads``: torch's intra-op threads, the driver's (the maps are then the same in
+    any worker)."""
+
+    checkpoint: Path | None
+    dtype: str
+    profiles_file: Path | None
+    threads: int
+    recording: Path
+    profiles: tuple[RobotProfile, ...]
+    target: Path
+    robot: str | None
+    every: int
+    max_frames: int | None
+    config: ReplayConfig | None
+
+
+def export_job(job: ExportJob, runner: CATRunner | None = None,
+               console: Console | None = None, on_frame: Callable[[], None] | None = None,
+               on_total: Callable[[int], None] | None = None) -> ExportSummary:
+    """:func:`export_recording` of the job: the same code path here (``runner`` given)
+    and in a Ray worker (the checkpoint loaded once per process)."""
+    import torch
+
+    from catviz.eval.evaluate import job_runner
+
+    torch.set_num_threads(job.threads)
+    if runner is None:
+        assert job.checkpoint is not None
+        runner = job_runner(job.checkpoint, job.dtype, job.profiles_file)
+    return export_recording(runner, job.recording, job.profiles, job.target, robot=job.robot,
+                            every=job.every, max_frames=job.max_frames,
+                            checkpoint=job.checkpoint, console=console, on_frame=on_frame,
+                            on_total=on_total, config=job.config,
+                            profiles_file=job.profiles_file)
 
 
 # ----------------------------------------------------------------------------- command
@@ -442,9 +513,12 @@ def export_command(
     pose_topic: opts.PoseOpt = None,
     intrinsics: opts.IntrinsicsOpt = None,
     profiles_file: opts.ProfilesFileOpt = None,
+    workers: opts.WorkersOpt = 1,
+    ray_address: opts.RayAddressOpt = None,
 ) -> None:
     """Each recording's T_r, positive and ground-truth masks as one .npz for notebooks."""
     from catviz.cat.inference import CATRunner
+    from catviz.fanout import summary_rows
 
     recordings = resolve_recordings(run)
     check_output(recordings, out)  # before the model loads
@@ -457,13 +531,20 @@ def export_command(
     opts.use_profiles_file(runner, profiles_file)
     names = profiles.split(",") if profiles is not None else list(runner.profiles)
     console = Console(stderr=True)
+    worker_rows: list[tuple[str, str]] = []
     summaries = export_recordings(runner, recordings, names, out, every=every,
                                   max_frames=max_frames, robot=robot, checkpoint=checkpoint,
                                   progress=progress, console=console,
                                   config=opts.recording_config(
                                       config_file, rgb_topic, depth_topic,
                                       camera_info_topic, pose_topic, intrinsics),
-                                  profiles_file=profiles_file)
+                                  profiles_file=profiles_file, workers=workers,
+                                  address=ray_address, dtype=dtype,
+                                  log=lambda line: console.print(line, highlight=False),
+                                  on_stats=lambda stats: worker_rows.extend(
+                                      summary_rows(stats)))
+    for label, value in worker_rows:
+        console.print(f"{label}: {value}", highlight=False)
     for s in summaries:
         Console().print(summary_table(s))
         for note in s.notes:

@@ -14,6 +14,7 @@ and exits 2) and prints a one-paragraph summary at the end.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated
 
@@ -21,21 +22,54 @@ import typer
 from rich.console import Console
 
 from catviz import options as opts
+from catviz.config import ReplayConfig
 from catviz.console import progress_bar
 from catviz.errors import CatvizError
+from catviz.fanout import fan_out, summary_rows
+from catviz.io.bag import recording_name
 from catviz.labels.backends import BACKENDS, make_backend
 from catviz.labels.health import DEFAULT_MIN_CONFIDENCE, DEFAULT_MIN_IOU, HealthThresholds
-from catviz.labels.labeler import label_recording
+from catviz.labels.labeler import LabelSummary, label_recording
 from catviz.labels.review import export_review, import_review
 from catviz.labels.seeds import SeedParams
 from catviz.paths import check_output_dir
-from catviz.profiles import PROFILE_NAMES, get_profile
+from catviz.profiles import PROFILE_NAMES, RobotProfile, get_profile
+
+
+@dataclass(frozen=True)
+class LabelJob:
+    """One recording's ``catviz label`` run, as a picklable job for :func:`fan_out`."""
+
+    recording: Path
+    out: Path
+    backend: str
+    detector: str | None
+    sam: str | None
+    config: ReplayConfig
+    profile: RobotProfile
+    thresholds: HealthThresholds
+    seed_params: SeedParams
+    start: float | None
+    end: float | None
+    every: int
+    redo: bool
+
+
+def label_job(job: LabelJob, progress=None) -> LabelSummary:
+    """Label one recording: the same code path in this process and in a Ray worker (the
+    backend is built where it runs). ``progress(done, total)`` after every frame."""
+    be = make_backend(job.backend, detector=job.detector, sam=job.sam)
+    return label_recording(job.recording, job.out, be, job.config, job.profile,
+                           job.thresholds, job.seed_params, job.start, job.end, job.every,
+                           job.redo, progress)
 
 
 def label_command(
-    recording: Annotated[Path, typer.Argument(help="Recording: ROS 1 .bag or ROS 2 bag folder.")],
+    recordings: Annotated[list[Path], typer.Argument(
+        help="Recordings: ROS 1 .bag or ROS 2 bag folders.")],
     out: Annotated[Path, typer.Option("--out", help="Labels folder (created; a rerun resumes "
-                                      "and never overwrites human masks).")],
+                                      "and never overwrites human masks). With several "
+                                      "recordings: one folder each, <out>/<recording>/.")],
     backend: Annotated[str, typer.Option(
         "--backend", help=f"Mask backend: {', '.join(BACKENDS)}. classic = GrabCut + optical "
                           "flow, offline; grounded-sam2 = GroundingDINO + SAM 2.")] = "classic",
@@ -65,6 +99,8 @@ def label_command(
     ] = SeedParams.bg_height_m,
     redo: Annotated[bool, typer.Option(
         "--redo", help="Recompute stored machine-made frames (human masks are kept).")] = False,
+    workers: opts.WorkersOpt = 1,
+    ray_address: opts.RayAddressOpt = None,
     config_file: opts.ConfigOpt = None,
     rgb_topic: opts.RgbOpt = None,
     depth_topic: opts.DepthOpt = None,
@@ -74,32 +110,48 @@ def label_command(
     profiles_file: opts.ProfilesFileOpt = None,
 ) -> None:
     """Dense positive masks from the robot's trajectory, with health, for every frame."""
-    if not recording.exists():
-        raise CatvizError(f"{recording}: recording not found")
-    check_output_dir(out, "--out", [recording])
+    missing = [str(r) for r in recordings if not r.exists()]
+    if missing:
+        raise CatvizError(f"{', '.join(missing)}: recording not found")
+    names = [recording_name(r) for r in recordings]
+    if len(set(names)) != len(names):
+        raise CatvizError("two recordings share a name; their label folders would collide")
+    check_output_dir(out, "--out", recordings)
     for name, v in (("--min-confidence", min_confidence), ("--min-iou", min_iou)):
         if not 0.0 <= v <= 1.0:
             raise CatvizError(f"{name} {v}: must be between 0 and 1")
     prof = get_profile(profile, profiles_file)
     config = opts.recording_config(config_file, rgb_topic, depth_topic, camera_info_topic,
                                    pose_topic, intrinsics, profile=profile)
-    be = make_backend(backend, detector=detector, sam=sam)
+    make_backend(backend, detector=detector, sam=sam)  # a bad backend: one line, up front
+    folders = [out] if len(recordings) == 1 else [out / n for n in names]
+    jobs = [LabelJob(r, f, backend, detector, sam, config, prof,
+                     HealthThresholds(min_confidence, min_iou),
+                     SeedParams(bg_height_m=bg_height), start, end, every, redo)
+            for r, f in zip(recordings, folders, strict=True)]
     console = Console(stderr=True)
-    with progress_bar(console, transient=True) as bar:
-        task = bar.add_task(f"label {recording.name}", total=None)
-
-        def tick(done: int, total: int | None) -> None:
-            bar.update(task, completed=done, total=total)
-
-        s = label_recording(recording, out, be, config, prof,
-                            HealthThresholds(min_confidence, min_iou),
-                            SeedParams(bg_height_m=bg_height), start, end, every, redo, tick)
-    skipped = sum(s.skipped.values())
-    console.print(
-        f"{s.folder}: {s.frames} frames, {s.computed} labelled ({s.proposed} fresh proposals), "
-        f"{s.resumed} resumed, {s.human} human kept, [bold]{s.flagged} flagged[/bold]"
-        + (f", {skipped} skipped by the reader ({dict(s.skipped)})" if skipped else "")
-        + f" in {s.seconds:.1f} s. Review: catviz review export {s.folder} --out review/")
+    if len(jobs) == 1 and workers == 1 and ray_address is None:
+        # one recording here: a bar over its frames (the fan-out's counts recordings)
+        with progress_bar(console, transient=True) as bar:
+            task = bar.add_task(f"label {names[0]}", total=None)
+            summaries = [label_job(jobs[0], lambda done, total: bar.update(
+                task, completed=done, total=total))]
+        stats = []
+    else:
+        summaries, stats = fan_out(label_job, jobs, names, workers=workers,
+                                   address=ray_address, what="recordings to label",
+                                   log=lambda line: console.print(line, highlight=False))
+    for s in summaries:
+        skipped = sum(s.skipped.values())
+        console.print(
+            f"{s.folder}: {s.frames} frames, {s.computed} labelled ({s.proposed} fresh "
+            f"proposals), {s.resumed} resumed, {s.human} human kept, [bold]{s.flagged} "
+            "flagged[/bold]"
+            + (f", {skipped} skipped by the reader ({dict(s.skipped)})" if skipped else "")
+            + f" in {s.seconds:.1f} s. Review: catviz review export {s.folder} --out review/")
+    if len(stats) > 1 or workers > 1:
+        for label, value in summary_rows(stats):
+            console.print(f"{label}: {value}", highlight=False)
 
 
 def review_export_command(

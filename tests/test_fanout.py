@@ -1,0 +1,132 @@
+"""label, eval and export over many recordings, in one process and on a local Ray with 2
+workers: every output byte the same; a job that fails once is retried; a run cut short
+resumes from what it wrote. Real commands in subprocesses, a real local Ray."""
+
+from __future__ import annotations
+
+import filecmp
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from catviz.errors import CatvizError
+from catviz.fanout import fan_out
+from tests._flatworld import write_flat_bag
+
+ray = pytest.importorskip("ray", reason="Ray is the optional extra catviz[ray]")
+RUNS = ("a_wheeled", "b_wheeled", "c_wheeled")
+
+
+def catviz(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    proc = subprocess.run([sys.executable, "-m", "catviz.cli", *args], cwd=cwd,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc
+
+
+@pytest.fixture(scope="module")
+def recs(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("fanout")
+    for name in RUNS:
+        write_flat_bag(root / "recs" / name, "mcap", n_frames=8)
+    return root
+
+
+def same_tree(a: Path, b: Path) -> None:
+    """Every file under a and b: the same names and the same bytes (the label lock file
+    aside, which names the process that held it)."""
+    files_a = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
+    files_b = sorted(p.relative_to(b) for p in b.rglob("*") if p.is_file())
+    assert files_a == files_b
+    for rel in files_a:
+        if rel.name != ".catviz.lock":
+            assert filecmp.cmp(a / rel, b / rel, shallow=False), rel
+
+
+def test_label_with_two_workers_writes_what_one_process_writes(recs):
+    bags = [f"recs/{n}" for n in RUNS]
+    catviz("label", *bags, "--out", "lab1", cwd=recs)
+    two = catviz("label", *bags, "--out", "lab2", "--workers", "2", cwd=recs)
+    same_tree(recs / "lab1", recs / "lab2")
+    assert sorted(p.name for p in (recs / "lab2").iterdir()) == list(RUNS)
+    workers = [line for line in two.stderr.splitlines() if line.startswith("worker ")]
+    assert len(workers) == 2 and all("frames/s" in w for w in workers)
+
+
+def test_an_interrupted_label_run_resumes_from_what_it_wrote(recs):
+    bags = [f"recs/{n}" for n in RUNS]
+    if not (recs / "lab1").exists():
+        catviz("label", *bags, "--out", "lab1", cwd=recs)
+    shutil.copytree(recs / "lab1", recs / "cut")
+    shutil.rmtree(recs / "cut" / "c_wheeled")  # the run stopped before its last recording
+    again = catviz("label", *bags, "--out", "cut", "--workers", "2", cwd=recs)
+    assert "cut/a_wheeled: 8 frames, 0 labelled" in again.stderr.replace("\n", " ")
+    assert "8 resumed" in again.stderr
+    same_tree(recs / "lab1", recs / "cut")
+
+
+def test_eval_tables_are_the_same_with_two_workers(recs):
+    bags = [f"recs/{n}" for n in RUNS]
+    args = ["eval", *bags, "--no-constant-map", "--no-progress"]
+    catviz(*args, "--out", "ev1", cwd=recs)
+    catviz(*args, "--out", "ev2", "--workers", "2", cwd=recs)
+    tables = sorted(p.name for p in (recs / "ev1").iterdir() if p.name != "metrics.json")
+    assert tables and tables == sorted(p.name for p in (recs / "ev2").iterdir()
+                                       if p.name != "metrics.json")
+    for name in tables:
+        assert filecmp.cmp(recs / "ev1" / name, recs / "ev2" / name, shallow=False), name
+    m1, m2 = (json.loads((recs / d / "metrics.json").read_text())["datasets"]
+              for d in ("ev1", "ev2"))
+    for d in (m1, m2):  # the wall time of the run is the one note that differs
+        d[0]["notes"] = [n for n in d[0]["notes"] if not n.startswith("evaluated ")]
+    assert m1 == m2
+
+
+def test_export_files_are_the_same_bytes_with_two_workers(recs):
+    catviz("export", "recs", "--out", "x1", "--no-progress", cwd=recs)
+    catviz("export", "recs", "--out", "x2", "--no-progress", "--workers", "2", cwd=recs)
+    same_tree(recs / "x1", recs / "x2")
+    assert sorted(p.name for p in (recs / "x1").iterdir()) == [f"{n}.npz" for n in RUNS]
+
+
+def flaky(job: tuple[Path, int]) -> int:
+    """Fails the first time it runs for a marker, then works: a transient fault."""
+    marker, value = job
+    if not marker.exists():
+        marker.write_text("failed once")
+        raise RuntimeError("transient: the first attempt fails")
+    return value * 2
+
+
+def always_fails(job: int) -> int:
+    """Job 1 is broken for good; the others work."""
+    if job == 1:
+        raise RuntimeError(f"job {job} is broken")
+    return job
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_job_that_fails_once_is_retried_and_one_that_always_fails_is_named(tmp_path,
+                                                                              workers):
+    ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])  # for Ray's workers
+    lines: list[str] = []
+    jobs = [(tmp_path / f"m{i}", i) for i in range(3)]
+    out, stats = fan_out(flaky, jobs, ["r0", "r1", "r2"], workers=workers, progress=False,
+                         log=lines.append)
+    assert out == [0, 2, 4]
+    assert sorted(line.split()[1] for line in lines) == ["r0", "r1", "r2"]
+    assert all("retrying once" in line for line in lines)
+    assert sum(s.jobs for s in stats) == 3
+    with pytest.raises(CatvizError, match=r"r1: failed twice \(job 1 is broken\)"):
+        fan_out(always_fails, [0, 1], ["r0", "r1"], workers=workers, progress=False,
+                log=lines.append)
+
+
+def test_workers_without_ray_say_how_to_install_it(recs, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if the extra were not installed
+    with pytest.raises(CatvizError, match=r"pip install 'catviz\[ray\]'"):
+        fan_out(flaky, [], [], workers=2, progress=False)
