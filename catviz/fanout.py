@@ -25,6 +25,10 @@ from catviz.console import progress_bar
 from catviz.errors import CatvizError
 
 RETRY_DELAY_S = 1.0
+# Jobs keep the driver's torch thread count (so their float sums match the one-process
+# run's), so on a small machine several workers share cores: OpenMP threads that sleep
+# while they wait, instead of spinning, keep that from stalling every worker.
+WORKER_ENV = {"OMP_WAIT_POLICY": "PASSIVE"}
 RAY_INSTALL = "pip install 'catviz[ray]'"
 
 J = TypeVar("J")
@@ -118,7 +122,8 @@ def _on_ray(fn, jobs, names, workers, address, num_gpus, finished, log) -> list[
     started = not ray.is_initialized()
     if started:
         ray.init(address=address, num_cpus=None if address else workers,
-                 include_dashboard=False, log_to_driver=False, configure_logging=False)
+                 include_dashboard=False, log_to_driver=False, configure_logging=False,
+                 runtime_env={"env_vars": WORKER_ENV})
     try:
         remote = ray.remote(num_cpus=1, num_gpus=num_gpus, max_retries=0)(run_job)
         refs = {remote.remote(fn, job): i for i, job in enumerate(jobs)}
