@@ -19,7 +19,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "catviz"
 #: layer or below, never above.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("__init__", "errors", "atomic", "hashing", "procs", "topics", "terrain", "assets",
-     "console", "scores"),
+     "console", "scores", "fanout"),
     ("paths", "geometry", "provenance"),
     ("config", "perception"),
     ("profiles", "options"),
