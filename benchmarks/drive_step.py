@@ -50,8 +50,7 @@ def main() -> None:
     rows = []
     for dtype in ("fp32", "bf16"):
         runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype)
-        times: dict[str, list[float]] = {"render": [], "sensor": [], "model": [],
-                                         "planner": []}
+        times: dict[str, list[float]] = {"render": [], "sensor": [], "model": [], "planner": []}
         for k in range(args.steps + 2):  # the first two warm up
             T = base_pose(scene, 0.1 * k, 0.0, 0.0, profile) @ profile.T_base_cam
             t0 = time.perf_counter()
@@ -62,8 +61,15 @@ def main() -> None:
             t2 = time.perf_counter()
             out = runner(rgb, depth, [profile.name])
             t3 = time.perf_counter()
-            plan_on_map((out.traversability[profile.name] + 1) / 2, camera, profile.T_base_cam,
-                        depth, profile.planner, footprint, profile.horizon_m)
+            plan_on_map(
+                (out.traversability[profile.name] + 1) / 2,
+                camera,
+                profile.T_base_cam,
+                depth,
+                profile.planner,
+                footprint,
+                profile.horizon_m,
+            )
             t4 = time.perf_counter()
             if k >= 2:
                 for name, dt in zip(times, (t1 - t0, t2 - t1, t3 - t2, t4 - t3), strict=True):

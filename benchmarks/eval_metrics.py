@@ -43,18 +43,32 @@ def main() -> None:
     path = np.broadcast_to((cols > n * 0.35) & (cols < n * 0.65), (n, n)).copy()
     path[: n // 3] = False  # a corridor in the lower two thirds
     other = np.roll(path, n // 6, axis=1)
-    rows = [("path_metrics (4 metrics)", _median_ms(lambda i: path_metrics(scores[i], path),
-                                                    args.frames)),
-            ("embodiment_auroc", _median_ms(lambda i: embodiment_auroc(scores[i], path, other),
-                                            args.frames))]
+    rows = [
+        (
+            "path_metrics (4 metrics)",
+            _median_ms(lambda i: path_metrics(scores[i], path), args.frames),
+        ),
+        (
+            "embodiment_auroc",
+            _median_ms(lambda i: embodiment_auroc(scores[i], path, other), args.frames),
+        ),
+    ]
     try:
         from sklearn.metrics import average_precision_score, roc_auc_score
 
         y = path.ravel()
-        rows.append(("sklearn roc_auc + average_precision",
-                     _median_ms(lambda i: (roc_auc_score(y, scores[i].ravel()),
-                                           average_precision_score(y, scores[i].ravel())),
-                                args.frames)))
+        rows.append(
+            (
+                "sklearn roc_auc + average_precision",
+                _median_ms(
+                    lambda i: (
+                        roc_auc_score(y, scores[i].ravel()),
+                        average_precision_score(y, scores[i].ravel()),
+                    ),
+                    args.frames,
+                ),
+            )
+        )
     except ImportError:
         pass
     print(f"{n}x{n} frame, median of {args.frames} frames, target < {TARGET_MS:g} ms")

@@ -23,8 +23,13 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def run(args: list[str], cwd: Path) -> float:
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "catviz.cli", *args], cwd=cwd, check=True,
-                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(
+        [sys.executable, "-m", "catviz.cli", *args],
+        cwd=cwd,
+        check=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     return time.perf_counter() - t0
 
 
@@ -42,11 +47,23 @@ def main() -> None:
             for k in range(args.repeats):
                 for workers in (1, 2):
                     out = work / f"{what}-{workers}-{k}"
-                    extra = (["--no-constant-map", "--no-progress"] if what == "eval"
-                             else [])
-                    times[workers].append(run([what, *map(str, recs), "--out", str(out),
-                                               "--every", str(args.every),
-                                               "--workers", str(workers), *extra], work))
+                    extra = ["--no-constant-map", "--no-progress"] if what == "eval" else []
+                    times[workers].append(
+                        run(
+                            [
+                                what,
+                                *map(str, recs),
+                                "--out",
+                                str(out),
+                                "--every",
+                                str(args.every),
+                                "--workers",
+                                str(workers),
+                                *extra,
+                            ],
+                            work,
+                        )
+                    )
             t1, t2 = statistics.median(times[1]), statistics.median(times[2])
             rows.append((what, len(recs), t1, t2, t1 / t2))
     print(f"{len(recs)} recordings, every {args.every}, median of {args.repeats}")

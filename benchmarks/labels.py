@@ -43,8 +43,9 @@ def evaluate(run_name: str, out: Path, every: int) -> list[tuple[float, bool, bo
     profile = get_profile(run.robot)
     config = ReplayConfig(profile=run.robot)
     t0 = time.perf_counter()
-    s = label_recording(run.path, out, ClassicBackend(), config, profile, HealthThresholds(),
-                        every=every, redo=True)
+    s = label_recording(
+        run.path, out, ClassicBackend(), config, profile, HealthThresholds(), every=every, redo=True
+    )
     dt = time.perf_counter() - t0
     labels = load_labels(out)
     rows = []
@@ -53,10 +54,17 @@ def evaluate(run_name: str, out: Path, every: int) -> list[tuple[float, bool, bo
         lab = labels.get(frame.stamp_ns)
         if lab is None or gt_topic not in frame.ground_truth:
             continue
-        rows.append((mask_iou(lab.mask, frame.ground_truth[gt_topic] > 0), lab.flagged,
-                     lab.record.seed_px > 0))
-    print(f"{run_name}: {s.computed} frames labelled in {dt:.1f} s "
-          f"({1e3 * dt / max(s.computed, 1):.0f} ms/frame), {s.flagged} flagged")
+        rows.append(
+            (
+                mask_iou(lab.mask, frame.ground_truth[gt_topic] > 0),
+                lab.flagged,
+                lab.record.seed_px > 0,
+            )
+        )
+    print(
+        f"{run_name}: {s.computed} frames labelled in {dt:.1f} s "
+        f"({1e3 * dt / max(s.computed, 1):.0f} ms/frame), {s.flagged} flagged"
+    )
     return rows
 
 
@@ -66,10 +74,12 @@ def summarise(name: str, rows: list[tuple[float, bool, bool]]) -> None:
     bad = iou < FAIL_IOU
     recall = flag[bad].mean() if bad.any() else float("nan")
     false_alarm = flag[~bad].mean() if (~bad).any() else float("nan")
-    print(f"  {name:24s} frames {len(rows):4d}  label IoU vs GT mean {iou.mean():.3f} "
-          f"median {np.median(iou):.3f}  IoU<{FAIL_IOU}: {bad.sum():3d} ({bad.mean():.1%})  "
-          f"flagged {flag.sum():3d}  recall of failures {recall:.1%} ({flag[bad].sum()}/"
-          f"{bad.sum()})  false alarms {false_alarm:.1%} ({flag[~bad].sum()}/{(~bad).sum()})")
+    print(
+        f"  {name:24s} frames {len(rows):4d}  label IoU vs GT mean {iou.mean():.3f} "
+        f"median {np.median(iou):.3f}  IoU<{FAIL_IOU}: {bad.sum():3d} ({bad.mean():.1%})  "
+        f"flagged {flag.sum():3d}  recall of failures {recall:.1%} ({flag[bad].sum()}/"
+        f"{bad.sum()})  false alarms {false_alarm:.1%} ({flag[~bad].sum()}/{(~bad).sum()})"
+    )
 
 
 def main() -> None:
@@ -78,8 +88,10 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=None, help="keep the labels here")
     args = ap.parse_args()
     t = HealthThresholds()
-    print(f"classic backend, thresholds: min_confidence {t.min_confidence}, "
-          f"min_iou {t.min_iou}; failure = label IoU vs GT < {FAIL_IOU}")
+    print(
+        f"classic backend, thresholds: min_confidence {t.min_confidence}, "
+        f"min_iou {t.min_iou}; failure = label IoU vs GT < {FAIL_IOU}"
+    )
     with tempfile.TemporaryDirectory() as tmp:
         root = args.out or Path(tmp)
         per_run = {name: evaluate(name, root / name, args.every) for name in TEST_SPLIT}

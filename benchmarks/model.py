@@ -78,8 +78,7 @@ def build_runner(setup: str, dtype: str, workdir: Path) -> CATRunner:
         if not dino.exists():
             save_random_dinov3(dino, "vits16")
             save_random_clipseg(clip, "rd64-refined")
-        preset = paper_preset(encoder_source=str(dino), segmenter_source=str(clip),
-                              enc_dim=384)
+        preset = paper_preset(encoder_source=str(dino), segmenter_source=str(clip), enc_dim=384)
         ids, mask = random_prompt_ids(10, length=6, vocab=49408)
     else:
         raise SystemExit(f"unknown setup {setup!r}; use effnet, lite or vits")
@@ -114,24 +113,31 @@ def count_gflops(runner: CATRunner, rgb: np.ndarray, depth: np.ndarray) -> dict[
     return out
 
 
-def count_passes(runner: CATRunner, rgb: np.ndarray, depth: np.ndarray, n_profiles: int
-                 ) -> dict[str, float]:
+def count_passes(
+    runner: CATRunner, rgb: np.ndarray, depth: np.ndarray, n_profiles: int
+) -> dict[str, float]:
     """Forward calls of the encoder network and the segmenter's image path in one frame."""
     calls = {"encoder": 0, "segmenter": 0}
 
     def bump(key: str):
         def hook(*_):
             calls[key] += 1
+
         return hook
 
     enc_net = getattr(runner.encoder, "backbone", None) or runner.encoder.net
     if hasattr(enc_net, "_conv_stem"):  # EfficientNet runs through features(), not forward
         enc_net = enc_net._conv_stem
     seg = runner.segmenter
-    seg_net = seg.model.clip.vision_model.embeddings if hasattr(seg, "model") else \
-        getattr(seg, "net", None) or seg.grid
-    handles = [enc_net.register_forward_hook(bump("encoder")),
-               seg_net.register_forward_hook(bump("segmenter"))]
+    seg_net = (
+        seg.model.clip.vision_model.embeddings
+        if hasattr(seg, "model")
+        else getattr(seg, "net", None) or seg.grid
+    )
+    handles = [
+        enc_net.register_forward_hook(bump("encoder")),
+        seg_net.register_forward_hook(bump("segmenter")),
+    ]
     try:
         runner(rgb, depth, list(PROFILES[:n_profiles]))
     finally:
@@ -140,9 +146,16 @@ def count_passes(runner: CATRunner, rgb: np.ndarray, depth: np.ndarray, n_profil
     return {k: float(v) for k, v in calls.items()}
 
 
-def time_settings(runner: CATRunner, rgb: np.ndarray, depth: np.ndarray, counts: list[int],
-                  iters: int, warmup: int, log_hook: LogHook | None, stat: str = "median"
-                  ) -> dict[int, dict[str, float]]:
+def time_settings(
+    runner: CATRunner,
+    rgb: np.ndarray,
+    depth: np.ndarray,
+    counts: list[int],
+    iters: int,
+    warmup: int,
+    log_hook: LogHook | None,
+    stat: str = "median",
+) -> dict[int, dict[str, float]]:
     """ms per stage (median, or min with --stat min) for each profile count.
 
     The profile counts are interleaved frame by frame so that load from other processes
@@ -207,8 +220,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profiles", default="1,2,4")
     ap.add_argument("--iters", type=int, default=7)
     ap.add_argument("--warmup", type=int, default=3)
-    ap.add_argument("--stat", choices=("median", "min"), default="median",
-                    help="per-stage statistic over the timed frames (min: on a busy CPU)")
+    ap.add_argument(
+        "--stat",
+        choices=("median", "min"),
+        default="median",
+        help="per-stage statistic over the timed frames (min: on a busy CPU)",
+    )
     ap.add_argument("--size", default="480x640", help="camera image HxW")
     ap.add_argument("--log-hook", default=None, help="module:function timed as rerun_log")
     ap.add_argument("--no-rerun", action="store_true", help="do not time Rerun logging")
@@ -225,8 +242,10 @@ def main(argv: list[str] | None = None) -> int:
     if hook is None and not args.no_rerun:
         hook = replay_log_hook(rgb, Path(log_dir.name))
     counts = [int(v) for v in args.profiles.split(",")]
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, frame {h}x{w}, "
-          f"{args.stat} of {args.iters} after {args.warmup} warm-up; random weights")
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads, frame {h}x{w}, "
+        f"{args.stat} of {args.iters} after {args.warmup} warm-up; random weights"
+    )
     results = []
     with tempfile.TemporaryDirectory() as tmp:
         for setup in args.setups.split(","):
@@ -235,13 +254,22 @@ def main(argv: list[str] | None = None) -> int:
                 gflops = count_gflops(runner, rgb, depth) if dtype == "fp32" else None
                 params = count_trainable_parameters(runner.model.requires_grad_(True))
                 runner.model.requires_grad_(False)
-                timed = time_settings(runner, rgb, depth, counts, args.iters, args.warmup, hook,
-                                      args.stat)
+                timed = time_settings(
+                    runner, rgb, depth, counts, args.iters, args.warmup, hook, args.stat
+                )
                 for r, t in timed.items():
-                    results.append({"setup": setup, "dtype": dtype, "profiles": r,
-                                    "passes": count_passes(runner, rgb, depth, r),
-                                    "ms": t, "fps": 1e3 / t["frame"], "gflops": gflops,
-                                    "trainable_params": params})
+                    results.append(
+                        {
+                            "setup": setup,
+                            "dtype": dtype,
+                            "profiles": r,
+                            "passes": count_passes(runner, rgb, depth, r),
+                            "ms": t,
+                            "fps": 1e3 / t["frame"],
+                            "gflops": gflops,
+                            "trainable_params": params,
+                        }
+                    )
                     print(f"  {setup:4s} {dtype} R={r}: {t['frame']:.0f} ms", file=sys.stderr)
                 del runner
     _print_table(results, counts)
@@ -252,20 +280,27 @@ def main(argv: list[str] | None = None) -> int:
 
 def _print_table(results: list[dict], counts: list[int]) -> None:
     print()
-    print(f"{'setup':5s} {'dtype':5s} {'R':>2s} | {'encoder':>8s} {'segment':>8s} "
-          f"{'decoder':>8s} {'dec/R':>7s} {'rerun':>6s} | {'frame':>7s} {'fps':>6s} | target")
+    print(
+        f"{'setup':5s} {'dtype':5s} {'R':>2s} | {'encoder':>8s} {'segment':>8s} "
+        f"{'decoder':>8s} {'dec/R':>7s} {'rerun':>6s} | {'frame':>7s} {'fps':>6s} | target"
+    )
     for res in results:
         t = res["ms"]
-        target = TARGET_FPS.get((res["setup"], res["dtype"], res["profiles"])) or \
-            TARGET_FPS.get((res["setup"], None, res["profiles"]))
+        target = TARGET_FPS.get((res["setup"], res["dtype"], res["profiles"])) or TARGET_FPS.get(
+            (res["setup"], None, res["profiles"])
+        )
         tgt = f">= {target:g} {'ok' if res['fps'] >= target else 'MISSED'}" if target else ""
         rerun = f"{t['rerun_log']:6.1f}" if "rerun_log" in t else "   n/a"
-        print(f"{res['setup']:5s} {res['dtype']:5s} {res['profiles']:2d} | "
-              f"{t['encoder']:8.1f} {t['segmenter']:8.1f} {t['decoder']:8.1f} "
-              f"{t['decoder'] / res['profiles']:7.1f} {rerun} | {t['frame']:7.1f} "
-              f"{res['fps']:6.2f} | {tgt}")
-    print("(ms; dec/R = decoder ms per profile; rerun = logging the maps as replay does;"
-          " n/a with --no-rerun)")
+        print(
+            f"{res['setup']:5s} {res['dtype']:5s} {res['profiles']:2d} | "
+            f"{t['encoder']:8.1f} {t['segmenter']:8.1f} {t['decoder']:8.1f} "
+            f"{t['decoder'] / res['profiles']:7.1f} {rerun} | {t['frame']:7.1f} "
+            f"{res['fps']:6.2f} | {tgt}"
+        )
+    print(
+        "(ms; dec/R = decoder ms per profile; rerun = logging the maps as replay does;"
+        " n/a with --no-rerun)"
+    )
     print()
     seen = set()
     for res in results:
@@ -273,9 +308,11 @@ def _print_table(results: list[dict], counts: list[int]) -> None:
         if res["gflops"] and key not in seen:
             seen.add(key)
             g = res["gflops"]
-            print(f"GFLOPs per frame, {key}: encoder {g['encoder']:.2f} (RGB + depth), "
-                  f"segmenter {g['segmenter']:.2f}, decoder {g['decoder']:.2f} per profile; "
-                  f"trainable parameters {res['trainable_params'] / 1e6:.2f} M")
+            print(
+                f"GFLOPs per frame, {key}: encoder {g['encoder']:.2f} (RGB + depth), "
+                f"segmenter {g['segmenter']:.2f}, decoder {g['decoder']:.2f} per profile; "
+                f"trainable parameters {res['trainable_params'] / 1e6:.2f} M"
+            )
     print()
     if 1 in counts and 4 in counts:
         print("Encoders + segmenter once per frame: T(4) - T(1) vs 3 x decoder(1 profile),")
@@ -283,8 +320,9 @@ def _print_table(results: list[dict], counts: list[int]) -> None:
         print("decoder time when nothing else runs per profile)")
         for setup in dict.fromkeys(r["setup"] for r in results):
             for dtype in dict.fromkeys(r["dtype"] for r in results):
-                sel = {r["profiles"]: r for r in results
-                       if r["setup"] == setup and r["dtype"] == dtype}
+                sel = {
+                    r["profiles"]: r for r in results if r["setup"] == setup and r["dtype"] == dtype
+                }
                 if 1 not in sel or 4 not in sel:
                     continue
                 t1, t4 = sel[1]["ms"], sel[4]["ms"]
@@ -293,19 +331,25 @@ def _print_table(results: list[dict], counts: list[int]) -> None:
                 growth = t4["decoder"] - t1["decoder"]
                 ratio = extra / three
                 verdict = "within 15%" if abs(ratio - 1) <= 0.15 else "outside 15%"
-                print(f"  {setup:4s} {dtype}: T(4)-T(1) = {extra:6.1f} ms; 3 x dec(1) = "
-                      f"{three:6.1f} ms (ratio {ratio:.2f}, {verdict}); dec(4)-dec(1) = "
-                      f"{growth:6.1f} ms (ratio {extra / growth:.2f}); backbone passes per "
-                      f"frame at R=4: encoder {sel[4]['passes']['encoder']:g}, segmenter "
-                      f"{sel[4]['passes']['segmenter']:g}")
+                print(
+                    f"  {setup:4s} {dtype}: T(4)-T(1) = {extra:6.1f} ms; 3 x dec(1) = "
+                    f"{three:6.1f} ms (ratio {ratio:.2f}, {verdict}); dec(4)-dec(1) = "
+                    f"{growth:6.1f} ms (ratio {extra / growth:.2f}); backbone passes per "
+                    f"frame at R=4: encoder {sel[4]['passes']['encoder']:g}, segmenter "
+                    f"{sel[4]['passes']['segmenter']:g}"
+                )
     print()
-    print(f"Paper (Jetson Orin Nano): projection + decoder {PAPER_DECODER_MS} ms, DINOv3 "
-          f"RGB+depth {PAPER_BACKBONE_MS['dinov3 rgb+depth']} ms, CLIPSeg "
-          f"{PAPER_BACKBONE_MS['clipseg']} ms (one profile, ViT-B/16 d = 768).")
+    print(
+        f"Paper (Jetson Orin Nano): projection + decoder {PAPER_DECODER_MS} ms, DINOv3 "
+        f"RGB+depth {PAPER_BACKBONE_MS['dinov3 rgb+depth']} ms, CLIPSeg "
+        f"{PAPER_BACKBONE_MS['clipseg']} ms (one profile, ViT-B/16 d = 768)."
+    )
     for res in results:
         if res["setup"] == "vits" and res["profiles"] == 1:
-            print(f"  here, vits {res['dtype']}: decoder {res['ms']['decoder']:.1f} ms = "
-                  f"{res['ms']['decoder'] / PAPER_DECODER_MS:.1f} x the paper's")
+            print(
+                f"  here, vits {res['dtype']}: decoder {res['ms']['decoder']:.1f} ms = "
+                f"{res['ms']['decoder'] / PAPER_DECODER_MS:.1f} x the paper's"
+            )
 
 
 if __name__ == "__main__":

@@ -44,8 +44,7 @@ from catviz.profiles import load_profiles
 from catviz.recordings import find_recordings, robot_of
 
 METHODS = ("cat", "semantic_prior", "uniform_capability")
-COLUMNS = ("embw", "embl", "embw_haz", "embw_shr", "Tw_wex", "Tw_haz", "Tw_shr", "Tl_lex",
-           "Tl_wex")
+COLUMNS = ("embw", "embl", "embw_haz", "embw_shr", "Tw_wex", "Tw_haz", "Tw_shr", "Tl_lex", "Tl_wex")
 
 
 def frame_values(scores: dict, masks: dict, wheeled_gt: np.ndarray) -> dict | None:
@@ -56,8 +55,13 @@ def frame_values(scores: dict, masks: dict, wheeled_gt: np.ndarray) -> dict | No
         return None
     haz, shr = lex & ~wheeled_gt, lex & wheeled_gt
     tw, tl = scores["wheeled"], scores["legged"]
-    out = {"embw": embodiment_auroc(tw, w, g), "embl": embodiment_auroc(tl, g, w),
-           "Tw_wex": tw[wex].mean(), "Tl_lex": tl[lex].mean(), "Tl_wex": tl[wex].mean()}
+    out = {
+        "embw": embodiment_auroc(tw, w, g),
+        "embl": embodiment_auroc(tl, g, w),
+        "Tw_wex": tw[wex].mean(),
+        "Tl_lex": tl[lex].mean(),
+        "Tl_wex": tl[wex].mean(),
+    }
     if haz.any():
         out |= {"embw_haz": embodiment_auroc(tw, wex, haz), "Tw_haz": tw[haz].mean()}
     if shr.any():
@@ -66,38 +70,50 @@ def frame_values(scores: dict, masks: dict, wheeled_gt: np.ndarray) -> dict | No
     return out
 
 
-def column(acc: dict[tuple[str, str, str], list[float]], method: str, scene: str,
-           key: str) -> list[float]:
+def column(
+    acc: dict[tuple[str, str, str], list[float]], method: str, scene: str, key: str
+) -> list[float]:
     """Every frame's value of ``key`` for ``method`` in ``scene`` ("ALL": every scene)."""
-    return [v for (s, m, k), vs in acc.items() for v in vs
-            if m == method and k == key and scene in (s, "ALL")]
+    return [
+        v
+        for (s, m, k), vs in acc.items()
+        for v in vs
+        if m == method and k == key and scene in (s, "ALL")
+    ]
 
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("checkpoint", type=Path)
-    ap.add_argument("--recordings", type=Path, required=True,
-                    help="a folder of catworld runs (held-out included)")
+    ap.add_argument(
+        "--recordings",
+        type=Path,
+        required=True,
+        help="a folder of catworld runs (held-out included)",
+    )
     ap.add_argument("--every", type=int, default=8)
     args = ap.parse_args(argv)
     runner = CATRunner.from_checkpoint(args.checkpoint)
     scores_of = MethodScores(runner, baselines=True)
     profiles, config, n = load_profiles(), ReplayConfig(), runner.out_size
-    width_m = max(f.width_m + 2 * f.safety_buffer_m
-                  for f in (footprint_for(profiles[p], config) for p in PAIR))
+    width_m = max(
+        f.width_m + 2 * f.safety_buffer_m
+        for f in (footprint_for(profiles[p], config) for p in PAIR)
+    )
     acc: dict[tuple[str, str, str], list[float]] = defaultdict(list)
     for rec in find_recordings(args.recordings, allow_test=True):
         probe = FrameSource(rec, config, next(iter(profiles.values())))
         robot = robot_of(probe, rec, profiles)
         scene = rec.name.split("-s")[0]
-        for frame in FrameSource(rec, config, profiles[robot], every=args.every,
-                                 index=probe.index):
+        for frame in FrameSource(rec, config, profiles[robot], every=args.every, index=probe.index):
             truth = ground_truth_pair(frame.ground_truth, n)
             if truth is None or frame.depth is None:
                 continue
             fx = float(frame.camera.scaled_to(n, n).K[0, 0])
-            plan = plan_paired_paths(truth, depth_width_fn(_square_depth(frame.depth, n), fx,
-                                                           width_m, TRACE_WIDTH_FRAC * n))
+            plan = plan_paired_paths(
+                truth,
+                depth_width_fn(_square_depth(frame.depth, n), fx, width_m, TRACE_WIDTH_FRAC * n),
+            )
             if isinstance(plan, str):
                 continue
             scores = scores_of(frame.rgb, frame.depth, list(PAIR))
@@ -112,8 +128,11 @@ def main(argv: list[str] | None = None) -> None:
         for scene in [*scenes, "ALL"]:
             cols = {k: column(acc, method, scene, k) for k in (*COLUMNS, "haz")}
             cells = [np.nanmean(cols[c]) if cols[c] else float("nan") for c in COLUMNS]
-            print(f"{scene:16} {len(cols['embw']):>4} " + " ".join(f"{c:9.3f}" for c in cells)
-                  + f"  {np.mean(cols['haz']):.2f}")
+            print(
+                f"{scene:16} {len(cols['embw']):>4} "
+                + " ".join(f"{c:9.3f}" for c in cells)
+                + f"  {np.mean(cols['haz']):.2f}"
+            )
 
 
 if __name__ == "__main__":

@@ -41,8 +41,12 @@ print(json.dumps({"frames": stats.frames_shown, "seconds": dt, "cpu_seconds": cp
 
 
 def replay_once(bag: Path, out: Path) -> dict:
-    proc = subprocess.run([sys.executable, "-c", CHILD, str(bag), str(out)],
-                          capture_output=True, text=True, check=True)
+    proc = subprocess.run(
+        [sys.executable, "-c", CHILD, str(bag), str(out)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
@@ -66,33 +70,45 @@ def main() -> None:
             runs = [replay_once(bag, work / f"out_{n}.rrd") for _ in range(args.repeats)]
             fps = [r["frames"] / r["seconds"] for r in runs]
             cpu_ms = [1e3 * r["cpu_seconds"] / r["frames"] for r in runs]
-            rows.append({
-                "frames": n,
-                "fps_median": statistics.median(fps),
-                "fps_min": min(fps),
-                "cpu_ms_median": statistics.median(cpu_ms),
-                "peak_mb_median": statistics.median(r["peak_mb"] for r in runs),
-                "rrd_mb": (work / f"out_{n}.rrd").stat().st_size / 1e6,
-            })
+            rows.append(
+                {
+                    "frames": n,
+                    "fps_median": statistics.median(fps),
+                    "fps_min": min(fps),
+                    "cpu_ms_median": statistics.median(cpu_ms),
+                    "peak_mb_median": statistics.median(r["peak_mb"] for r in runs),
+                    "rrd_mb": (work / f"out_{n}.rrd").stat().st_size / 1e6,
+                }
+            )
     finally:
         if args.keep is None:
             shutil.rmtree(work, ignore_errors=True)
 
     print(f"\nreplay --save, 640x480 JPEG + 16UC1 depth, no model, {args.repeats} runs each")
-    print(f"{'frames':>7} {'frames/s (median)':>18} {'frames/s (min)':>15} "
-          f"{'CPU ms/frame':>13} {'peak RSS MB':>12} {'.rrd MB':>8}")
+    print(
+        f"{'frames':>7} {'frames/s (median)':>18} {'frames/s (min)':>15} "
+        f"{'CPU ms/frame':>13} {'peak RSS MB':>12} {'.rrd MB':>8}"
+    )
     for r in rows:
-        print(f"{r['frames']:>7} {r['fps_median']:>18.1f} {r['fps_min']:>15.1f} "
-              f"{r['cpu_ms_median']:>13.2f} {r['peak_mb_median']:>12.0f} {r['rrd_mb']:>8.0f}")
-    print("(CPU ms/frame counts every thread of the replay process, Rerun's writer included;"
-          " wall-clock frames/s depend on what else the machine runs)")
+        print(
+            f"{r['frames']:>7} {r['fps_median']:>18.1f} {r['fps_min']:>15.1f} "
+            f"{r['cpu_ms_median']:>13.2f} {r['peak_mb_median']:>12.0f} {r['rrd_mb']:>8.0f}"
+        )
+    print(
+        "(CPU ms/frame counts every thread of the replay process, Rerun's writer included;"
+        " wall-clock frames/s depend on what else the machine runs)"
+    )
     base = rows[0]
-    print(f"\ntarget >= 100 frames/s: {'met' if base['fps_median'] >= 100 else 'NOT met'} "
-          f"({base['fps_median']:.0f} at {base['frames']} frames)")
+    print(
+        f"\ntarget >= 100 frames/s: {'met' if base['fps_median'] >= 100 else 'NOT met'} "
+        f"({base['fps_median']:.0f} at {base['frames']} frames)"
+    )
     if len(rows) > 1:
         ratio = rows[-1]["peak_mb_median"] / base["peak_mb_median"]
-        print(f"peak memory {rows[-1]['frames']} vs {base['frames']} frames: {ratio:.2f}x "
-              f"(target <= 1.2x: {'met' if ratio <= 1.2 else 'NOT met'})")
+        print(
+            f"peak memory {rows[-1]['frames']} vs {base['frames']} frames: {ratio:.2f}x "
+            f"(target <= 1.2x: {'met' if ratio <= 1.2 else 'NOT met'})"
+        )
 
 
 if __name__ == "__main__":

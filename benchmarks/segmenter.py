@@ -55,14 +55,18 @@ def confusion(checkpoint: Path, runs: list[tuple[Path, str]], every: int) -> np.
             gt = frame.ground_truth.get(GT_SEMANTIC)
             if gt is None:
                 continue
-            depth = frame.depth if frame.depth is not None else \
-                np.full((frame.height, frame.width), np.nan, np.float32)
+            depth = (
+                frame.depth
+                if frame.depth is not None
+                else np.full((frame.height, frame.width), np.nan, np.float32)
+            )
             pred = runner(frame.rgb, depth, []).semantic.argmax(-1)
             size = pred.shape[0]
             gt = cv2.resize(gt, (size, size), interpolation=cv2.INTER_NEAREST).astype(np.int64)
             valid = gt < NUM_TERRAIN_CLASSES
-            conf += np.bincount(gt[valid] * NUM_TERRAIN_CLASSES + pred[valid],
-                                minlength=NUM_TERRAIN_CLASSES ** 2).reshape(conf.shape)
+            conf += np.bincount(
+                gt[valid] * NUM_TERRAIN_CLASSES + pred[valid], minlength=NUM_TERRAIN_CLASSES**2
+            ).reshape(conf.shape)
     return conf
 
 
@@ -79,30 +83,44 @@ def summary(conf: np.ndarray) -> dict[str, object]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("checkpoints", nargs="*", type=Path, default=[Path("model/cat-lite")])
-    ap.add_argument("--recordings", type=Path, default=None,
-                    help="folder of test recordings (default: the bundled held-out runs)")
+    ap.add_argument(
+        "--recordings",
+        type=Path,
+        default=None,
+        help="folder of test recordings (default: the bundled held-out runs)",
+    )
     ap.add_argument("--every", type=int, default=2)
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
     runs = test_runs(args.recordings)
     results = {str(c): summary(confusion(c, runs, args.every)) for c in args.checkpoints}
-    classes = sorted({k for r in results.values() for k in r["recall"]},  # type: ignore[union-attr]
-                     key=TERRAIN_NAMES.index)
-    print(f"{len(runs)} held-out runs ({args.recordings or 'bundled'}), every {args.every}th "
-          "frame; recall per GT class "
-          f"(* = gated: >= {GATE} needed)")
-    print(f"{'checkpoint':30s} {'acc':>6s} {'mIoU':>6s} | "
-          + " ".join(f"{c + ('*' if c in GATED else ''):>8s}" for c in classes))
+    classes = sorted(
+        {k for r in results.values() for k in r["recall"]},  # type: ignore[union-attr]
+        key=TERRAIN_NAMES.index,
+    )
+    print(
+        f"{len(runs)} held-out runs ({args.recordings or 'bundled'}), every {args.every}th "
+        "frame; recall per GT class "
+        f"(* = gated: >= {GATE} needed)"
+    )
+    print(
+        f"{'checkpoint':30s} {'acc':>6s} {'mIoU':>6s} | "
+        + " ".join(f"{c + ('*' if c in GATED else ''):>8s}" for c in classes)
+    )
     for name, r in results.items():
         rec = r["recall"]
-        print(f"{name[-30:]:30s} {r['pixel_acc']:6.3f} {r['miou']:6.3f} | "
-              + " ".join(f"{rec.get(c, math.nan):8.3f}" for c in classes))  # type: ignore[union-attr]
+        print(
+            f"{name[-30:]:30s} {r['pixel_acc']:6.3f} {r['miou']:6.3f} | "
+            + " ".join(f"{rec.get(c, math.nan):8.3f}" for c in classes)
+        )  # type: ignore[union-attr]
     for name, r in results.items():
         missed = [c for c in GATED if r["recall"].get(c, 0.0) < GATE]  # type: ignore[union-attr]
         absent = [c for c in GATED if c not in r["recall"]]  # type: ignore[operator]
-        print(f"gate {name}: " + ("met" if not missed else
-              f"MISSED on {', '.join(missed)}") + (f" (not in the split: {', '.join(absent)})"
-                                                   if absent else ""))
+        print(
+            f"gate {name}: "
+            + ("met" if not missed else f"MISSED on {', '.join(missed)}")
+            + (f" (not in the split: {', '.join(absent)})" if absent else "")
+        )
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + "\n")
     return 0

@@ -33,8 +33,9 @@ def main() -> None:
         scene = build_scene(name, DEFAULT_SEED)
         t_build = time.perf_counter() - t0
         prof = profiles["legged"]
-        traj = plan_trajectory(scene, scene.routes[route_key("legged")], "legged",
-                               prof.footprint_width_m, 5.0)
+        traj = plan_trajectory(
+            scene, scene.routes[route_key("legged")], "legged", prof.footprint_width_m, 5.0
+        )
         t0 = time.perf_counter()
         for k in range(5):
             render(scene, camera, traj.pose(0.5 * k) @ prof.T_base_cam)
@@ -44,12 +45,16 @@ def main() -> None:
             record(RunConfig(name, "legged", DEFAULT_SEED, frames=args.frames), Path(tmp))
             t_frame = (time.perf_counter() - t0) / args.frames
         per_frame.append(t_frame)
-        print(f"{name:14s} build {t_build:5.2f} s  render {t_render * 1000:5.0f} ms  "
-              f"recorded frame {t_frame * 1000:5.0f} ms")
+        print(
+            f"{name:14s} build {t_build:5.2f} s  render {t_render * 1000:5.0f} ms  "
+            f"recorded frame {t_frame * 1000:5.0f} ms"
+        )
     frames = DEFAULT_DURATION_S * DEFAULT_RATE_HZ * len(BUNDLED_RUNS)
     mean = sum(per_frame) / len(per_frame)
-    print(f"estimated --all regeneration: {frames * mean / 60:.1f} min on one core, "
-          f"~{frames * mean / 120:.1f} min with --jobs 2")
+    print(
+        f"estimated --all regeneration: {frames * mean / 60:.1f} min on one core, "
+        f"~{frames * mean / 120:.1f} min with --jobs 2"
+    )
 
 
 if __name__ == "__main__":

@@ -34,17 +34,20 @@ from catviz.train.loop import use_dist_batchnorm
 from catviz.train.losses import TERMS, LossConfig, Samples, cat_loss
 
 
-def random_samples(b: int, r: int, size: int, cfg: LossConfig, gen: torch.Generator
-                   ) -> dict[tuple[int, str], Samples]:
+def random_samples(
+    b: int, r: int, size: int, cfg: LossConfig, gen: torch.Generator
+) -> dict[tuple[int, str], Samples]:
     """Table I sample counts per (profile, term), spread over ``b`` frames."""
     out = {}
     for p in range(r):
         for term in TERMS:
             n_pos, n_neg = cfg.counts(term)
-            out[(p, term)] = Samples(torch.randint(b, (n_pos,), generator=gen),
-                                     torch.randint(size * size, (n_pos,), generator=gen),
-                                     torch.randint(b, (n_neg,), generator=gen),
-                                     torch.randint(size * size, (n_neg,), generator=gen))
+            out[(p, term)] = Samples(
+                torch.randint(b, (n_pos,), generator=gen),
+                torch.randint(size * size, (n_pos,), generator=gen),
+                torch.randint(b, (n_neg,), generator=gen),
+                torch.randint(size * size, (n_neg,), generator=gen),
+            )
     return out
 
 
@@ -56,8 +59,9 @@ def time_variant(sparse: bool, bf16: bool, iters: int, batch: int) -> list[float
     opt = torch.optim.AdamW(model.parameters(), lr=3e-4)
     gen = torch.Generator().manual_seed(0)
     f_vis = torch.randn(batch, cfg.grid, cfg.grid, 2 * cfg.enc_dim, generator=gen)
-    sem = torch.softmax(torch.randn(batch, cfg.out_size, cfg.out_size, cfg.num_classes,
-                                    generator=gen), dim=-1)
+    sem = torch.softmax(
+        torch.randn(batch, cfg.out_size, cfg.out_size, cfg.num_classes, generator=gen), dim=-1
+    )
     idx = torch.arange(len(cfg.profile_names))
     loss_cfg = LossConfig()
     samples = random_samples(batch, len(idx), cfg.out_size, loss_cfg, gen)
@@ -83,13 +87,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
-    variants = {"dense fp32": (False, False), "sparse fp32": (True, False),
-                "sparse bf16": (True, True)}
-    results = {name: time_variant(s, b, args.iters, args.batch)
-               for name, (s, b) in variants.items()}
+    variants = {
+        "dense fp32": (False, False),
+        "sparse fp32": (True, False),
+        "sparse bf16": (True, True),
+    }
+    results = {
+        name: time_variant(s, b, args.iters, args.batch) for name, (s, b) in variants.items()
+    }
     base = statistics.median(results["dense fp32"])
-    print(f"decoder training step, batch {args.batch} frames x 4 profiles, {args.iters} "
-          f"timed steps, {args.threads} threads")
+    print(
+        f"decoder training step, batch {args.batch} frames x 4 profiles, {args.iters} "
+        f"timed steps, {args.threads} threads"
+    )
     print(f"{'variant':14s} {'median s':>9s} {'min s':>7s} {'speed-up':>9s}")
     for name, ts in results.items():
         med = statistics.median(ts)

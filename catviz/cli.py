@@ -35,7 +35,6 @@ console = Console()
 err_console = Console(stderr=True)
 
 
-
 @app.command()
 def info(
     recording: Annotated[Path, typer.Argument(help="A .bag, .mcap, .db3 or ROS 2 bag folder.")],
@@ -49,26 +48,41 @@ def info(
     from catviz.io.bag import open_bag, summarize_topics
     from catviz.io.discovery import discover_streams
 
-    config = _apply_overrides(load_config(config_file), rgb_topic=rgb_topic,
-                              depth_topic=depth_topic, camera_info_topic=camera_info_topic,
-                              pose_topic=pose_topic)
+    config = _apply_overrides(
+        load_config(config_file),
+        rgb_topic=rgb_topic,
+        depth_topic=depth_topic,
+        camera_info_topic=camera_info_topic,
+        pose_topic=pose_topic,
+    )
     with open_bag(recording) as reader:
         topics = summarize_topics(reader, recording)
         choice = discover_streams(reader, recording, config)
         duration = reader.duration / 1e9
     table = Table(title=f"{recording}  ({duration:.1f} s)")
     for col in ("topic", "type", "count", "rate (Hz)", "used as"):
-        table.add_column(col, justify="right" if col in ("count", "rate (Hz)") else "left",
-                         overflow="fold")
-    roles = {choice.rgb: "colour", choice.depth: "depth", choice.camera_info: "camera_info",
-             choice.pose: "pose", choice.metadata: "metadata"}
+        table.add_column(
+            col, justify="right" if col in ("count", "rate (Hz)") else "left", overflow="fold"
+        )
+    roles = {
+        choice.rgb: "colour",
+        choice.depth: "depth",
+        choice.camera_info: "camera_info",
+        choice.pose: "pose",
+        choice.metadata: "metadata",
+    }
     roles.update({t: "tf" for t in choice.tf})
     roles.update({t: "tf_static" for t in choice.tf_static})
     roles.update({t: "ground truth" for t in choice.ground_truth})
     for t in topics:
         rate = t.rate_hz
-        table.add_row(t.name, t.msgtype, str(t.count), "-" if rate is None else f"{rate:.1f}",
-                      roles.get(t.name, ""))
+        table.add_row(
+            t.name,
+            t.msgtype,
+            str(t.count),
+            "-" if rate is None else f"{rate:.1f}",
+            roles.get(t.name, ""),
+        )
     console.print(table)
     for role, why in choice.reasons.items():
         console.print(f"[bold]{role}[/]: {why}", highlight=False)
@@ -128,22 +142,41 @@ def replay(
     labels: Annotated[
         Path | None, typer.Option(help="Labels folder from `catviz label`: show its stages.")
     ] = None,
-    metrics: Annotated[bool, typer.Option(
-        "--metrics", help="Per-frame AUROC / AUPRC / Ext.Act.@90R of each profile's map "
-                          "against its buffered future path, as time series (needs "
-                          "--checkpoint).")] = False,
-    metrics_min_auroc: Annotated[float, typer.Option(
-        "--metrics-min-auroc", help="--metrics: warn in the log on frames whose AUROC is "
-                                    "below this.")] = MIN_AUROC,
-    profiles_file: Annotated[Path | None, typer.Option(
-        "--profiles-file", help="Profiles TOML whose vectors replace the checkpoint's for "
-                                "the profiles it names (e.g. from `catviz profiles "
-                                "derive`).")] = None,
-    plan: Annotated[bool, typer.Option(
-        "--plan", help="Plan on each profile's map with the paper's greedy pure pursuit "
-                       "(profiles.toml [planner]): arc and target over each profile's view "
-                       "and in 3D, health/plan/* series, a warning when an arc crosses "
-                       "masked ground. Uses the shipped model without --checkpoint.")] = False,
+    metrics: Annotated[
+        bool,
+        typer.Option(
+            "--metrics",
+            help="Per-frame AUROC / AUPRC / Ext.Act.@90R of each profile's map "
+            "against its buffered future path, as time series (needs "
+            "--checkpoint).",
+        ),
+    ] = False,
+    metrics_min_auroc: Annotated[
+        float,
+        typer.Option(
+            "--metrics-min-auroc",
+            help="--metrics: warn in the log on frames whose AUROC is below this.",
+        ),
+    ] = MIN_AUROC,
+    profiles_file: Annotated[
+        Path | None,
+        typer.Option(
+            "--profiles-file",
+            help="Profiles TOML whose vectors replace the checkpoint's for "
+            "the profiles it names (e.g. from `catviz profiles "
+            "derive`).",
+        ),
+    ] = None,
+    plan: Annotated[
+        bool,
+        typer.Option(
+            "--plan",
+            help="Plan on each profile's map with the paper's greedy pure pursuit "
+            "(profiles.toml [planner]): arc and target over each profile's view "
+            "and in 3D, health/plan/* series, a warning when an arc crosses "
+            "masked ground. Uses the shipped model without --checkpoint.",
+        ),
+    ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Stream RGB, depth, camera, poses and the projected trajectory into Rerun.
@@ -167,8 +200,16 @@ def replay(
             checkpoint = _default_checkpoint()
     if dtype not in ("fp32", "bf16"):
         raise CatvizError(f"--dtype {dtype!r}: fp32 or bf16")
-    chosen = [k for k, v in (("--save", save), ("--spawn", spawn), ("--connect", connect),
-                             ("--serve", serve)) if v]
+    chosen = [
+        k
+        for k, v in (
+            ("--save", save),
+            ("--spawn", spawn),
+            ("--connect", connect),
+            ("--serve", serve),
+        )
+        if v
+    ]
     if len(chosen) > 1:
         raise CatvizError(f"choose one sink, not {' and '.join(chosen)}")
     if save is not None:
@@ -182,35 +223,64 @@ def replay(
     else:
         sink = default_sink(recording)
     config = _apply_overrides(
-        load_config(config_file), rgb_topic=rgb_topic, depth_topic=depth_topic,
-        camera_info_topic=camera_info_topic, pose_topic=pose_topic, profile=profile,
-        intrinsics=intrinsics, depth_tolerance=depth_tolerance, horizon_s=horizon_s,
-        horizon_m=horizon_m, world_frame=world_frame, base_frame=base_frame,
-        camera_frame=camera_frame, points=points,
+        load_config(config_file),
+        rgb_topic=rgb_topic,
+        depth_topic=depth_topic,
+        camera_info_topic=camera_info_topic,
+        pose_topic=pose_topic,
+        profile=profile,
+        intrinsics=intrinsics,
+        depth_tolerance=depth_tolerance,
+        horizon_s=horizon_s,
+        horizon_m=horizon_m,
+        world_frame=world_frame,
+        base_frame=base_frame,
+        camera_frame=camera_frame,
+        points=points,
     )
     model = None
     if checkpoint is None and (profiles or plan):  # alone: the shipped model scores them
         checkpoint = trained_checkpoint()
         if checkpoint is None:
             flag = "--profiles" if profiles else "--plan"
-            raise CatvizError(f"{flag} needs a model: the shipped {SHIPPED_CHECKPOINT} is "
-                              "not trained; pass --checkpoint FOLDER")
+            raise CatvizError(
+                f"{flag} needs a model: the shipped {SHIPPED_CHECKPOINT} is "
+                "not trained; pass --checkpoint FOLDER"
+            )
     if checkpoint is not None:
         names = [p.strip() for p in (profiles or "wheeled,legged").split(",") if p.strip()]
         model = ModelOptions(checkpoint, names, encoder, segmenter, dtype, profiles_file)
     elif encoder or segmenter or profiles_file:
-        raise CatvizError("--encoder/--segmenter/--profiles-file need --checkpoint FOLDER "
-                          "or --profiles")
-    result = run_replay(recording, config, sink, start_s=start, end_s=end, every=every,
-                        show_progress=not quiet, model=model, labels_dir=labels,
-                        metrics=MetricsView(metrics_min_auroc) if metrics else None,
-                        plans=PlanView() if plan else None)
-    print_summary(result.stats, [*(result.metrics.summary() if result.metrics else []),
-                                 *(result.plans.summary() if result.plans else [])])
+        raise CatvizError(
+            "--encoder/--segmenter/--profiles-file need --checkpoint FOLDER or --profiles"
+        )
+    result = run_replay(
+        recording,
+        config,
+        sink,
+        start_s=start,
+        end_s=end,
+        every=every,
+        show_progress=not quiet,
+        model=model,
+        labels_dir=labels,
+        metrics=MetricsView(metrics_min_auroc) if metrics else None,
+        plans=PlanView() if plan else None,
+    )
+    print_summary(
+        result.stats,
+        [
+            *(result.metrics.summary() if result.metrics else []),
+            *(result.plans.summary() if result.plans else []),
+        ],
+    )
     if sink.kind == "save":
         target = sink.target
-        console.print(f"saved {target}; open it with: rerun {target}   (or, in a browser: "
-                      f"rerun --bind 127.0.0.1 --serve-web {target})", highlight=False)
+        console.print(
+            f"saved {target}; open it with: rerun {target}   (or, in a browser: "
+            f"rerun --bind 127.0.0.1 --serve-web {target})",
+            highlight=False,
+        )
     if result.server is not None:
         keep_serving(result.server)
 
@@ -261,8 +331,10 @@ def _default_checkpoint() -> Path | None:
     a note on stderr: the demo replays without the model)."""
     trained = trained_checkpoint()
     if trained is None:
-        err_console.print(f"note: {SHIPPED_CHECKPOINT} is not trained yet; replaying without "
-                          "the model", highlight=False)
+        err_console.print(
+            f"note: {SHIPPED_CHECKPOINT} is not trained yet; replaying without the model",
+            highlight=False,
+        )
     return trained
 
 
@@ -302,13 +374,15 @@ def _register_subcommands() -> None:
     app.command("export")(export_command)
     app.command("label")(label_command)
     app.command("drive")(drive_command)
-    review = typer.Typer(help="Send flagged label frames to a human and merge the edits back.",
-                         no_args_is_help=True)
+    review = typer.Typer(
+        help="Send flagged label frames to a human and merge the edits back.", no_args_is_help=True
+    )
     review.command("export")(review_export_command)
     review.command("import")(review_import_command)
     app.add_typer(review, name="review")
-    profiles = typer.Typer(help="Robot profiles: show their vectors; derive one with a VLM.",
-                           no_args_is_help=True)
+    profiles = typer.Typer(
+        help="Robot profiles: show their vectors; derive one with a VLM.", no_args_is_help=True
+    )
     profiles.command("show")(show_command)
     profiles.command("derive")(derive_command)
     app.add_typer(profiles, name="profiles")
@@ -318,8 +392,9 @@ _register_subcommands()
 
 
 # errno values of a write that cannot succeed where it is: a user error, not a crash
-WRITE_FAULTS = frozenset({errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS, errno.EACCES,
-                          errno.EPERM})
+WRITE_FAULTS = frozenset(
+    {errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM}
+)
 
 
 def main() -> None:
@@ -351,9 +426,12 @@ def main() -> None:
         # Files are written through temporary files + rename, so the earlier state is
         # still in place; say which file could not be written and why.
         where = f"{exc.filename}: " if exc.filename else ""
-        err_console.print(f"[red]error:[/] {where}cannot write ({exc.strerror}); free some "
-                          "space or choose another output folder", highlight=False,
-                          soft_wrap=True)
+        err_console.print(
+            f"[red]error:[/] {where}cannot write ({exc.strerror}); free some "
+            "space or choose another output folder",
+            highlight=False,
+            soft_wrap=True,
+        )
         sys.exit(EXIT_USER_ERROR)
     except Exception as exc:
         import click

@@ -140,9 +140,9 @@ def config_problems(obj: Any, where: str = "") -> list[str]:
                 problems.append(f"{name}: must be set")
             continue
         kinds = [_TYPES[t] for t in allowed if t in _TYPES]
-        ok = any(isinstance(value, k) and not (k is not bool and isinstance(value, bool))
-                 for k in kinds) or (float in kinds and isinstance(value, int)
-                                     and not isinstance(value, bool))
+        ok = any(
+            isinstance(value, k) and not (k is not bool and isinstance(value, bool)) for k in kinds
+        ) or (float in kinds and isinstance(value, int) and not isinstance(value, bool))
         if not ok:
             shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
             problems.append(f"{name}: {shown} is not {' or '.join(allowed)}")

@@ -14,9 +14,14 @@ from rich.progress import (
 )
 
 
-def progress_bar(console: Console | None = None, *, fields: str | None = None,
-                 remaining: bool = False, transient: bool = False,
-                 enabled: bool = True) -> Progress:
+def progress_bar(
+    console: Console | None = None,
+    *,
+    fields: str | None = None,
+    remaining: bool = False,
+    transient: bool = False,
+    enabled: bool = True,
+) -> Progress:
     """A rich Progress. ``fields``: a format of the task's own fields shown after the
     count (e.g. ``"loss {task.fields[loss]:.4f}"``); ``remaining``: an estimate of the time
     left; ``transient``: the bar disappears when done; ``enabled`` False: nothing drawn."""

@@ -77,10 +77,18 @@ def worker_stats(done: Sequence[Done]) -> list[WorkerStats]:
     return list(stats.values())
 
 
-def fan_out(fn: Callable[[J], R], jobs: Sequence[J], names: Sequence[str], *,
-            workers: int = 1, address: str | None = None, num_gpus: float = 0.0,
-            what: str = "recordings", progress: bool = True,
-            log: Callable[[str], None] = print) -> tuple[list[R], list[WorkerStats]]:
+def fan_out(
+    fn: Callable[[J], R],
+    jobs: Sequence[J],
+    names: Sequence[str],
+    *,
+    workers: int = 1,
+    address: str | None = None,
+    num_gpus: float = 0.0,
+    what: str = "recordings",
+    progress: bool = True,
+    log: Callable[[str], None] = print,
+) -> tuple[list[R], list[WorkerStats]]:
     """Every ``fn(job)``, results in the jobs' order, and each worker's share."""
     if workers < 1:
         raise CatvizError(f"--workers {workers}: must be 1 or more")
@@ -117,13 +125,17 @@ def _on_ray(fn, jobs, names, workers, address, num_gpus, finished, log) -> list[
     try:
         import ray
     except ImportError:
-        raise CatvizError(f"--workers {workers}/--ray-address need Ray: {RAY_INSTALL}") \
-            from None
+        raise CatvizError(f"--workers {workers}/--ray-address need Ray: {RAY_INSTALL}") from None
     started = not ray.is_initialized()
     if started:
-        ray.init(address=address, num_cpus=None if address else workers,
-                 include_dashboard=False, log_to_driver=False, configure_logging=False,
-                 runtime_env={"env_vars": WORKER_ENV})
+        ray.init(
+            address=address,
+            num_cpus=None if address else workers,
+            include_dashboard=False,
+            log_to_driver=False,
+            configure_logging=False,
+            runtime_env={"env_vars": WORKER_ENV},
+        )
     try:
         remote = ray.remote(num_cpus=1, num_gpus=num_gpus, max_retries=0)(run_job)
         refs = {remote.remote(fn, job): i for i, job in enumerate(jobs)}
@@ -139,8 +151,7 @@ def _on_ray(fn, jobs, names, workers, address, num_gpus, finished, log) -> list[
                 if i in retried:
                     for ref in refs:
                         ray.cancel(ref)
-                    raise CatvizError(f"{names[i]}: failed twice ({_first_line(cause)})") \
-                        from None
+                    raise CatvizError(f"{names[i]}: failed twice ({_first_line(cause)})") from None
                 log(f"warning: {names[i]} failed ({_first_line(cause)}); retrying once")
                 retried.add(i)
                 time.sleep(RETRY_DELAY_S)
@@ -160,5 +171,11 @@ def _first_line(exc: BaseException) -> str:
 
 def summary_rows(stats: Sequence[WorkerStats]) -> list[tuple[str, str]]:
     """(label, value) rows: each worker's jobs and throughput."""
-    return [(f"worker {s.worker}", f"{s.jobs} job(s), {s.frames} frames in {s.seconds:.1f} s"
-             f" ({s.frames_per_s:.1f} frames/s)") for s in stats]
+    return [
+        (
+            f"worker {s.worker}",
+            f"{s.jobs} job(s), {s.frames} frames in {s.seconds:.1f} s"
+            f" ({s.frames_per_s:.1f} frames/s)",
+        )
+        for s in stats
+    ]

@@ -25,22 +25,36 @@ PoseOpt = Annotated[
     str | None, typer.Option("--pose-topic", help="Odometry/PoseStamped topic, or 'tf'.")
 ]
 ProfilesFileOpt = Annotated[
-    Path | None, typer.Option(
-        "--profiles-file", help="Robot profiles TOML (default model/profiles.toml): "
-                                "footprints, horizons and, with a model, vectors that "
-                                "replace the checkpoint's for the profiles it names.")
+    Path | None,
+    typer.Option(
+        "--profiles-file",
+        help="Robot profiles TOML (default model/profiles.toml): "
+        "footprints, horizons and, with a model, vectors that "
+        "replace the checkpoint's for the profiles it names.",
+    ),
 ]
-WorkersOpt = Annotated[int, typer.Option(
-    "--workers", min=1, max=512,
-    help="Recordings processed at once: 1 runs here without Ray; more runs one Ray task "
-         "per recording on a local Ray (pip install 'catviz[ray]').")]
-RayAddressOpt = Annotated[str | None, typer.Option(
-    "--ray-address", help="An existing Ray cluster (e.g. ray://HEAD:10001 or auto) to run "
-                          "the recordings' tasks on; every worker needs the same catviz "
-                          "install and the recordings at the same paths.")]
+WorkersOpt = Annotated[
+    int,
+    typer.Option(
+        "--workers",
+        min=1,
+        max=512,
+        help="Recordings processed at once: 1 runs here without Ray; more runs one Ray task "
+        "per recording on a local Ray (pip install 'catviz[ray]').",
+    ),
+]
+RayAddressOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--ray-address",
+        help="An existing Ray cluster (e.g. ray://HEAD:10001 or auto) to run "
+        "the recordings' tasks on; every worker needs the same catviz "
+        "install and the recordings at the same paths.",
+    ),
+]
 IntrinsicsOpt = Annotated[
-    str | None, typer.Option("--intrinsics",
-                             help="fx,fy,cx,cy in pixels; replaces the bag's CameraInfo.")
+    str | None,
+    typer.Option("--intrinsics", help="fx,fy,cx,cy in pixels; replaces the bag's CameraInfo."),
 ]
 
 
@@ -52,8 +66,10 @@ def use_profiles_file(runner, profiles_file: Path | None) -> list[str]:
     from catviz.profiles import load_profiles
 
     replaced = runner.model.set_vectors(load_profiles(profiles_file))
-    print(f"note: vectors of {', '.join(replaced) or 'no profile'} from {profiles_file} "
-          "replace the checkpoint's")
+    print(
+        f"note: vectors of {', '.join(replaced) or 'no profile'} from {profiles_file} "
+        "replace the checkpoint's"
+    )
     return replaced
 
 
@@ -81,12 +97,23 @@ def apply_overrides(config: ReplayConfig, **flags: object) -> ReplayConfig:
     return config
 
 
-def recording_config(config_file: Path | None, rgb_topic: str | None = None,
-                     depth_topic: str | None = None, camera_info_topic: str | None = None,
-                     pose_topic: str | None = None, intrinsics: str | None = None,
-                     **flags: object) -> ReplayConfig:
+def recording_config(
+    config_file: Path | None,
+    rgb_topic: str | None = None,
+    depth_topic: str | None = None,
+    camera_info_topic: str | None = None,
+    pose_topic: str | None = None,
+    intrinsics: str | None = None,
+    **flags: object,
+) -> ReplayConfig:
     """``--config FILE`` (or the defaults) with the shared options (in the order a
     command declares them) and any other ``flags`` of :func:`apply_overrides` on top."""
-    return apply_overrides(load_config(config_file), rgb_topic=rgb_topic,
-                           depth_topic=depth_topic, camera_info_topic=camera_info_topic,
-                           pose_topic=pose_topic, intrinsics=intrinsics, **flags)
+    return apply_overrides(
+        load_config(config_file),
+        rgb_topic=rgb_topic,
+        depth_topic=depth_topic,
+        camera_info_topic=camera_info_topic,
+        pose_topic=pose_topic,
+        intrinsics=intrinsics,
+        **flags,
+    )

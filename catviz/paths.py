@@ -60,8 +60,9 @@ def require_regular_file(path: Path, what: str = "input") -> None:
     if kind is None:
         raise CatvizError(f"{what} not found: {path} (check the path)")
     if kind != "a regular file":
-        raise CatvizError(f"{path}: {kind}, not a regular file; catviz reads {what}s only "
-                          "from regular files")
+        raise CatvizError(
+            f"{path}: {kind}, not a regular file; catviz reads {what}s only from regular files"
+        )
 
 
 def _resolved(path: Path) -> Path:
@@ -77,11 +78,14 @@ def _check_not_input(path: Path, option: str, inputs: Iterable[Path]) -> None:
     for inp in inputs:
         src = _resolved(inp)
         if target == src:
-            raise CatvizError(f"{option} {path}: that is an input recording; writing there "
-                              "would destroy it. Give another path")
+            raise CatvizError(
+                f"{option} {path}: that is an input recording; writing there "
+                "would destroy it. Give another path"
+            )
         if src.is_dir() and _inside(target, src):
-            raise CatvizError(f"{option} {path}: inside the input recording {inp}; give a "
-                              "path outside it")
+            raise CatvizError(
+                f"{option} {path}: inside the input recording {inp}; give a path outside it"
+            )
 
 
 def _check_writable(folder: Path, option: str, path: Path) -> None:
@@ -89,8 +93,7 @@ def _check_writable(folder: Path, option: str, path: Path) -> None:
         raise CatvizError(f"{option} {path}: folder {folder} is not writable")
 
 
-def check_output_file(path: Path, option: str = "--out",
-                      inputs: Iterable[Path] = ()) -> Path:
+def check_output_file(path: Path, option: str = "--out", inputs: Iterable[Path] = ()) -> Path:
     """Check a file output before any work (module docstring); returns ``path``."""
     path = Path(path)
     _check_not_input(path, option, inputs)
@@ -109,8 +112,7 @@ def check_output_file(path: Path, option: str = "--out",
     return path
 
 
-def check_output_dir(path: Path, option: str = "--out", inputs: Iterable[Path] = ()
-                     ) -> Path:
+def check_output_dir(path: Path, option: str = "--out", inputs: Iterable[Path] = ()) -> Path:
     """Check a folder output before any work (module docstring); returns ``path``.
 
     The folder itself may not exist yet (it is created later); its nearest existing

@@ -58,11 +58,14 @@ def footprint_for(profile: RobotProfile, config: ReplayConfig) -> Footprint:
     """The profile's footprint with any config overrides applied."""
     t = config.trajectory
     return Footprint(
-        width_m=t.footprint_width_m if t.footprint_width_m is not None
+        width_m=t.footprint_width_m
+        if t.footprint_width_m is not None
         else profile.footprint_width_m,
-        safety_buffer_m=t.safety_buffer_m if t.safety_buffer_m is not None
+        safety_buffer_m=t.safety_buffer_m
+        if t.safety_buffer_m is not None
         else profile.safety_buffer_m,
-        ground_offset_m=t.ground_offset_m if t.ground_offset_m is not None
+        ground_offset_m=t.ground_offset_m
+        if t.ground_offset_m is not None
         else profile.ground_offset_m,
     )
 
@@ -75,14 +78,19 @@ class Pipeline:
     ``plan``: also plan each of them on its map (:mod:`catviz.planner`).
     """
 
-    def __init__(self, config: ReplayConfig, profile: RobotProfile, runner=None,
-                 model_profiles: Sequence[RobotProfile] = (), plan: bool = False) -> None:
+    def __init__(
+        self,
+        config: ReplayConfig,
+        profile: RobotProfile,
+        runner=None,
+        model_profiles: Sequence[RobotProfile] = (),
+        plan: bool = False,
+    ) -> None:
         self.config = config
         self.profile = profile
         self.footprint = footprint_for(profile, config)
         t = config.trajectory
-        self.occlusion = OcclusionTest(t.occlusion_tolerance_m, t.occlusion_tolerance_rel,
-                                       t.near_m)
+        self.occlusion = OcclusionTest(t.occlusion_tolerance_m, t.occlusion_tolerance_rel, t.near_m)
         self.runner = runner
         self.model_profiles = list(model_profiles)
         self.model_footprints = {p.name: footprint_for(p, config) for p in self.model_profiles}
@@ -92,8 +100,14 @@ class Pipeline:
         T_world_cam = frame.T_world_cam
         if T_world_cam is None or frame.future_T_world_base is None:
             return None
-        return project_trajectory(frame.camera, T_world_cam, frame.future_T_world_base,
-                                  footprint, frame.depth_lookup, self.occlusion)
+        return project_trajectory(
+            frame.camera,
+            T_world_cam,
+            frame.future_T_world_base,
+            footprint,
+            frame.depth_lookup,
+            self.occlusion,
+        )
 
     def process(self, frame: Frame) -> FrameResult:
         result = FrameResult(frame=frame, trajectory=self._project(frame, self.footprint))
@@ -102,7 +116,8 @@ class Pipeline:
             for p in self.model_profiles:
                 footprint = self.model_footprints[p.name]
                 result.profile_trajectories[p.name] = (
-                    result.trajectory if footprint == self.footprint
+                    result.trajectory
+                    if footprint == self.footprint
                     else self._project(frame, footprint)
                 )
             if self.plan and frame.T_base_cam is not None:
@@ -110,10 +125,18 @@ class Pipeline:
         return result
 
     def _plans(self, frame: Frame, maps: ModelMaps) -> dict[str, Plan]:
-        return {p.name: plan_on_map(maps.traversability[p.name], frame.camera,
-                                    frame.T_base_cam, frame.depth, p.planner,
-                                    self.model_footprints[p.name], p.horizon_m)
-                for p in self.model_profiles}
+        return {
+            p.name: plan_on_map(
+                maps.traversability[p.name],
+                frame.camera,
+                frame.T_base_cam,
+                frame.depth,
+                p.planner,
+                self.model_footprints[p.name],
+                p.horizon_m,
+            )
+            for p in self.model_profiles
+        }
 
     def _run_model(self, frame: Frame) -> ModelMaps:
         depth = frame.depth

@@ -107,16 +107,18 @@ def _parse_planner(table: dict, where: str) -> PlannerLimits:
     """``[profiles.<name>.planner]``; a key left out takes :class:`PlannerLimits`' default."""
     unknown = [k for k in table if k not in PLANNER_KEYS]
     if unknown:
-        raise CatvizError(f"{where}.planner: unknown key(s) {unknown}; known: "
-                          f"{list(PLANNER_KEYS)}")
+        raise CatvizError(f"{where}.planner: unknown key(s) {unknown}; known: {list(PLANNER_KEYS)}")
     try:
         limits = PlannerLimits(**{k: float(v) for k, v in table.items()})
     except (TypeError, ValueError):
         raise CatvizError(f"{where}.planner: every value must be a number") from None
     if not 0.0 <= limits.threshold <= 1.0:
         raise CatvizError(f"{where}.planner: threshold must lie in [0, 1]")
-    bad = [k for k in ("lookahead_m", "speed_mps", "min_turn_radius_m")
-           if not (math.isfinite(getattr(limits, k)) and getattr(limits, k) > 0)]
+    bad = [
+        k
+        for k in ("lookahead_m", "speed_mps", "min_turn_radius_m")
+        if not (math.isfinite(getattr(limits, k)) and getattr(limits, k) > 0)
+    ]
     if bad:
         raise CatvizError(f"{where}.planner: {', '.join(bad)} must be positive numbers")
     return limits

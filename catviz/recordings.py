@@ -26,19 +26,26 @@ def find_recordings(root: str | Path, *, allow_test: bool = False) -> list[Path]
         raise CatvizError(f"recordings not found: {root} (pass --recordings FOLDER)")
 
     def is_recording(p: Path) -> bool:
-        return (p.is_dir() and (p / "metadata.yaml").is_file()) or \
-            (p.is_file() and p.suffix == ".bag")
+        return (p.is_dir() and (p / "metadata.yaml").is_file()) or (
+            p.is_file() and p.suffix == ".bag"
+        )
 
-    found = [root] if is_recording(root) else sorted(p for p in root.iterdir()
-                                                    if is_recording(p))
+    found = [root] if is_recording(root) else sorted(p for p in root.iterdir() if is_recording(p))
     if not found:
         raise CatvizError(f"{root}: no recordings (ROS 2 bag folders or .bag files) inside")
     if not allow_test:
-        found = [p for p in found if p.stem not in TEST_SPLIT and p.name not in TEST_SPLIT
-                 and split_of_run_name(p.name) != "test"]
+        found = [
+            p
+            for p in found
+            if p.stem not in TEST_SPLIT
+            and p.name not in TEST_SPLIT
+            and split_of_run_name(p.name) != "test"
+        ]
         if not found:
-            raise CatvizError(f"{root}: only held-out test recordings ({', '.join(TEST_SPLIT)}"
-                              " or catworld v2 test-split runs); they are never trained on")
+            raise CatvizError(
+                f"{root}: only held-out test recordings ({', '.join(TEST_SPLIT)}"
+                " or catworld v2 test-split runs); they are never trained on"
+            )
     return found
 
 
@@ -50,6 +57,8 @@ def robot_of(source: FrameSource, path: Path, profiles: dict[str, RobotProfile])
         tail = path.stem.rsplit("_", 1)[-1]
         robot = tail if tail in profiles else None
     if robot not in profiles:
-        raise CatvizError(f"{path}: cannot tell which robot recorded it (no catworld metadata,"
-                          f" name not ending in _<profile>); known: {', '.join(profiles)}")
+        raise CatvizError(
+            f"{path}: cannot tell which robot recorded it (no catworld metadata,"
+            f" name not ending in _<profile>); known: {', '.join(profiles)}"
+        )
     return str(robot)

@@ -43,5 +43,4 @@ class SemanticScores:
     @property
     def miou(self) -> float:
         seen = self.union > 0
-        return float(np.mean(self.inter[seen] / self.union[seen])) if seen.any() \
-            else float("nan")
+        return float(np.mean(self.inter[seen] / self.union[seen])) if seen.any() else float("nan")

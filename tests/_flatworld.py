@@ -97,13 +97,17 @@ def write_flat_bag(
     duration_ns = n_frames * dt_ns
     with BagWriter(Path(path), storage) as bag:
         if tf_camera:
-            bag.write("/tf_static", START_NS, bag.tf([(START_NS, "base_link",
-                                                       "camera_color_optical_frame",
-                                                       w.T_base_cam)]))
+            bag.write(
+                "/tf_static",
+                START_NS,
+                bag.tf([(START_NS, "base_link", "camera_color_optical_frame", w.T_base_cam)]),
+            )
         if with_camera_info:
-            bag.write("/camera/color/camera_info", START_NS,
-                      bag.camera_info(START_NS, "camera_color_optical_frame", w.K, w.width,
-                                      w.height))
+            bag.write(
+                "/camera/color/camera_info",
+                START_NS,
+                bag.camera_info(START_NS, "camera_color_optical_frame", w.K, w.width, w.height),
+            )
         # Poses cover the images plus the look-ahead horizon.
         for t in range(START_NS, START_NS + duration_ns + int(8e9), odom_dt_ns):
             T = w.T_odom_base((t - START_NS) / 1e9)
@@ -118,27 +122,47 @@ def write_flat_bag(
             t = START_NS + i * dt_ns
             rgb = w.rgb(i)
             if color in ("jpeg", "png"):
-                ok, buf = cv2.imencode(f".{'jpg' if color == 'jpeg' else 'png'}",
-                                       cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+                ok, buf = cv2.imencode(
+                    f".{'jpg' if color == 'jpeg' else 'png'}", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
+                )
                 assert ok
-                bag.write("/camera/color/image_raw/compressed", t,
-                          bag.compressed(t, "camera_color_optical_frame", buf.tobytes(), color))
+                bag.write(
+                    "/camera/color/image_raw/compressed",
+                    t,
+                    bag.compressed(t, "camera_color_optical_frame", buf.tobytes(), color),
+                )
             else:
                 arr = rgb if color == "rgb8" else cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
-                bag.write("/camera/color/image_raw", t,
-                          bag.image(t, "camera_color_optical_frame", arr, color))
+                bag.write(
+                    "/camera/color/image_raw",
+                    t,
+                    bag.image(t, "camera_color_optical_frame", arr, color),
+                )
             if depth == "16UC1":
                 mm = np.nan_to_num(d * 1000.0, nan=0.0).astype(np.uint16)
-                bag.write("/camera/aligned_depth_to_color/image_raw", t,
-                          bag.image(t, "camera_color_optical_frame", mm, "16UC1"))
+                bag.write(
+                    "/camera/aligned_depth_to_color/image_raw",
+                    t,
+                    bag.image(t, "camera_color_optical_frame", mm, "16UC1"),
+                )
             elif depth == "32FC1":
-                bag.write("/camera/aligned_depth_to_color/image_raw", t,
-                          bag.image(t, "camera_color_optical_frame", d, "32FC1"))
+                bag.write(
+                    "/camera/aligned_depth_to_color/image_raw",
+                    t,
+                    bag.image(t, "camera_color_optical_frame", d, "32FC1"),
+                )
             elif depth == "compressed16":
                 mm = np.nan_to_num(d * 1000.0, nan=0.0).astype(np.uint16)
                 ok, buf = cv2.imencode(".png", mm)
                 header = np.array([(0, 0.0, 0.0)], dtype="<i4,<f4,<f4").tobytes()
-                bag.write("/camera/aligned_depth_to_color/image_raw/compressedDepth", t,
-                          bag.compressed(t, "camera_color_optical_frame",
-                                         header + buf.tobytes(), "16UC1; compressedDepth png"))
+                bag.write(
+                    "/camera/aligned_depth_to_color/image_raw/compressedDepth",
+                    t,
+                    bag.compressed(
+                        t,
+                        "camera_color_optical_frame",
+                        header + buf.tobytes(),
+                        "16UC1; compressedDepth png",
+                    ),
+                )
     return w

@@ -23,9 +23,14 @@ CAM = "camera_color_optical_frame"
 
 
 def catviz(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "catviz.cli", *args], cwd=cwd,
-                          capture_output=True, text=True, timeout=120,
-                          env={"PATH": "/usr/bin:/bin", "COLUMNS": "200"})
+    return subprocess.run(
+        [sys.executable, "-m", "catviz.cli", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={"PATH": "/usr/bin:/bin", "COLUMNS": "200"},
+    )
 
 
 def assert_one_line_error(proc: subprocess.CompletedProcess, *needles: str) -> str:
@@ -40,18 +45,27 @@ def assert_one_line_error(proc: subprocess.CompletedProcess, *needles: str) -> s
 
 
 def replay(bag: Path, tmp_path: Path, **config) -> object:
-    return run_replay(bag, ReplayConfig(**config), Sink("save", str(tmp_path / "o.rrd")),
-                      show_progress=False).stats
+    return run_replay(
+        bag, ReplayConfig(**config), Sink("save", str(tmp_path / "o.rrd")), show_progress=False
+    ).stats
 
 
-def write_frames(path: Path, stamps_s: list[float], *, rgb_size=(64, 48), depth_size=(64, 48),
-                 depth_value: float | None = 2.0, encoding: str = "rgb8",
-                 odom_s: list[float] | None = None) -> None:
+def write_frames(
+    path: Path,
+    stamps_s: list[float],
+    *,
+    rgb_size=(64, 48),
+    depth_size=(64, 48),
+    depth_value: float | None = 2.0,
+    encoding: str = "rgb8",
+    odom_s: list[float] | None = None,
+) -> None:
     """A small bag with raw colour + 32FC1 depth at the given stamps and odometry."""
     w = FlatWorld(width=rgb_size[0], height=rgb_size[1])
     with BagWriter(path, "mcap") as bag:
-        bag.write("/camera/color/camera_info", START_NS,
-                  bag.camera_info(START_NS, CAM, w.K, *rgb_size))
+        bag.write(
+            "/camera/color/camera_info", START_NS, bag.camera_info(START_NS, CAM, w.K, *rgb_size)
+        )
         bag.write("/tf_static", START_NS, bag.tf([(START_NS, "base_link", CAM, w.T_base_cam)]))
         for t_s in odom_s if odom_s is not None else np.arange(0, 12, 0.05):
             t = START_NS + int(t_s * S)
@@ -94,8 +108,9 @@ def test_truncated_bag(tmp_path, storage):
 def test_bag_without_image_topic(tmp_path):
     with BagWriter(tmp_path / "noimg", "mcap") as bag:
         bag.write("/odom", START_NS, bag.odometry(START_NS, "odom", "base_link", np.eye(4)))
-    assert_one_line_error(catviz("replay", "noimg", cwd=tmp_path), "no colour image topic",
-                          "--rgb-topic")
+    assert_one_line_error(
+        catviz("replay", "noimg", cwd=tmp_path), "no colour image topic", "--rgb-topic"
+    )
 
 
 def test_unknown_image_encoding(tmp_path):
@@ -104,7 +119,8 @@ def test_unknown_image_encoding(tmp_path):
     # forcing the topic: every frame is skipped and counted, then a clear error
     assert_one_line_error(
         catviz("replay", "yuv", "--rgb-topic", "/camera/color/image_raw", cwd=tmp_path),
-        "no frame could be shown", "2 unsupported image encoding 'yuv422'",
+        "no frame could be shown",
+        "2 unsupported image encoding 'yuv422'",
     )
 
 
@@ -113,8 +129,9 @@ def test_missing_camera_info_names_intrinsics(tmp_path):
     assert_one_line_error(catviz("replay", "noinfo", cwd=tmp_path), "--intrinsics")
     ok = catviz("replay", "noinfo", "--intrinsics", "250,250,160,120", "-q", cwd=tmp_path)
     assert ok.returncode == 0, ok.stderr
-    assert_one_line_error(catviz("replay", "noinfo", "--intrinsics", "250,250", cwd=tmp_path),
-                          "fx,fy,cx,cy")
+    assert_one_line_error(
+        catviz("replay", "noinfo", "--intrinsics", "250,250", cwd=tmp_path), "fx,fy,cx,cy"
+    )
 
 
 def test_nan_inf_zero_depth_is_invalid_not_fatal(tmp_path):
@@ -151,15 +168,22 @@ def test_pose_gap_frames_are_shown_with_a_counted_warning(tmp_path):
 def test_depth_outside_tolerance_is_a_counted_warning(tmp_path):
     w = FlatWorld(width=32, height=24)
     with BagWriter(tmp_path / "tol", "mcap") as bag:
-        bag.write("/camera/color/camera_info", START_NS,
-                  bag.camera_info(START_NS, CAM, w.K, 32, 24))
+        bag.write(
+            "/camera/color/camera_info", START_NS, bag.camera_info(START_NS, CAM, w.K, 32, 24)
+        )
         for i, offset_ms in enumerate([10, 40, 60, 120]):
             t = START_NS + i * S
-            bag.write("/camera/color/image_raw", t,
-                      bag.image(t, CAM, np.zeros((24, 32, 3), np.uint8), "rgb8"))
+            bag.write(
+                "/camera/color/image_raw",
+                t,
+                bag.image(t, CAM, np.zeros((24, 32, 3), np.uint8), "rgb8"),
+            )
             td = t + offset_ms * 1_000_000
-            bag.write("/camera/depth/image_raw", td,
-                      bag.image(td, CAM, np.full((24, 32), 1500, np.uint16), "16UC1"))
+            bag.write(
+                "/camera/depth/image_raw",
+                td,
+                bag.image(td, CAM, np.full((24, 32), 1500, np.uint16), "16UC1"),
+            )
     stats = replay(tmp_path / "tol", tmp_path)
     assert stats.frames_shown == 4
     assert stats.warnings["no depth"] == 2  # 60 and 120 ms > 50 ms
@@ -185,14 +209,19 @@ def test_two_colour_cameras_rule_names_the_flag(tmp_path):
 
 def test_spawn_without_a_display_is_a_clear_error(tmp_path):
     write_flat_bag(tmp_path / "run", "mcap", n_frames=2)
-    assert_one_line_error(catviz("replay", "run", "--spawn", cwd=tmp_path),
-                          "--spawn needs a display", "--save")
+    assert_one_line_error(
+        catviz("replay", "run", "--spawn", cwd=tmp_path), "--spawn needs a display", "--save"
+    )
 
 
 def test_connect_to_nothing_is_a_clear_error(tmp_path):
     write_flat_bag(tmp_path / "run", "mcap", n_frames=2)
     assert_one_line_error(
         catviz("replay", "run", "--connect", "rerun+http://127.0.0.1:9/proxy", cwd=tmp_path),
-        "nothing answers at 127.0.0.1:9", "--save")
-    assert_one_line_error(catviz("replay", "run", "--connect", "localhost:9876", cwd=tmp_path),
-                          "expected rerun+http://HOST:PORT/proxy")
+        "nothing answers at 127.0.0.1:9",
+        "--save",
+    )
+    assert_one_line_error(
+        catviz("replay", "run", "--connect", "localhost:9876", cwd=tmp_path),
+        "expected rerun+http://HOST:PORT/proxy",
+    )

@@ -37,8 +37,12 @@ WHEELED = np.array([[0, 1, 1, 1], [0, 1, 0, 0]], bool)
 T_LEGGED = np.array([[0.9, 0.8, 0.6, 0.2], [0.7, 0.5, 0.1, 0.3]])
 T_WHEELED = np.array([[0.1, 0.6, 0.6, 0.8], [0.3, 0.5, 0.3, 0.1]])
 # ΔT = [[0.8, 0.2, 0.0, -0.6], [0.4, 0.0, -0.2, 0.2]]
-WANT = {"legged_only": (0.8 + 0.4) / 2, "wheeled_only": -0.6, "shared": (0.2 + 0 + 0) / 3,
-        "neither": (-0.2 + 0.2) / 2}
+WANT = {
+    "legged_only": (0.8 + 0.4) / 2,
+    "wheeled_only": -0.6,
+    "shared": (0.2 + 0 + 0) / 3,
+    "neither": (-0.2 + 0.2) / 2,
+}
 
 
 def test_regions_partition_the_frame():
@@ -62,8 +66,10 @@ def test_ground_truth_pair_squashes_both_masks_or_none():
 
 
 def test_capability_metrics_and_ratio_by_hand():
-    maps = {"cat": {"legged": T_LEGGED, "wheeled": T_WHEELED},
-            "constant_map": {"legged": T_LEGGED, "wheeled": T_LEGGED}}
+    maps = {
+        "cat": {"legged": T_LEGGED, "wheeled": T_WHEELED},
+        "constant_map": {"legged": T_LEGGED, "wheeled": T_LEGGED},
+    }
     m = capability_metrics(maps, region_masks(LEGGED, WHEELED))
     for region, want in WANT.items():
         assert m[f"cap/cat/{region}"] == pytest.approx(want)
@@ -79,14 +85,17 @@ def test_capability_table_pooled_and_per_recording_rows():
     res = DatasetResult("held-out", "p", "own")
     regions = region_masks(LEGGED, WHEELED)
     for run, scale in (("a", 1.0), ("b", 0.5)):
-        maps = {"cat": {"legged": T_LEGGED * scale, "wheeled": T_WHEELED * scale},
-                "uniform_capability": {"legged": T_LEGGED, "wheeled": T_LEGGED}}
+        maps = {
+            "cat": {"legged": T_LEGGED * scale, "wheeled": T_WHEELED * scale},
+            "uniform_capability": {"legged": T_LEGGED, "wheeled": T_LEGGED},
+        }
         for k, v in capability_metrics(maps, regions).items():
             res.add(run, k, v)
     t = capability_table(res)
     by = {(r[0], r[1]): r[2:] for r in t.rows}
     assert by[("all", "CAT")] == pytest.approx(
-        [0.75 * WANT[r] for r in WANT] + [9.0])  # the mean of scale 1 and 0.5
+        [0.75 * WANT[r] for r in WANT] + [9.0]
+    )  # the mean of scale 1 and 0.5
     assert by[("a", "CAT")] == pytest.approx([WANT[r] for r in WANT] + [9.0])
     assert by[("b", "CAT")][0] == pytest.approx(0.3)
     uniform = by[("all", "Uniform capability (v_r = 1)")]
@@ -99,11 +108,19 @@ def test_capability_table_pooled_and_per_recording_rows():
 
 # ----------------------------------------------------------------------------- decomposition
 
+
 def _tiny_model(**kw) -> CATModel:
     from catviz.cat.model import CATConfig
 
-    cfg = CATConfig(enc_dim=8, fused_dim=8, feat_dim=4, grid=1, decoder_channels=(8, 8, 4, 4),
-                    spade_hidden=4, **kw).with_profiles(load_profiles())
+    cfg = CATConfig(
+        enc_dim=8,
+        fused_dim=8,
+        feat_dim=4,
+        grid=1,
+        decoder_channels=(8, 8, 4, 4),
+        spade_hidden=4,
+        **kw,
+    ).with_profiles(load_profiles())
     return CATModel(cfg).eval()
 
 
@@ -111,8 +128,9 @@ def _inputs(model: CATModel, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]
     g = torch.Generator().manual_seed(seed)
     c = model.config
     f_vis = torch.randn(1, c.grid, c.grid, 2 * c.enc_dim, generator=g)
-    s = torch.softmax(3 * torch.randn(1, c.out_size, c.out_size, c.num_classes, generator=g),
-                      dim=-1)
+    s = torch.softmax(
+        3 * torch.randn(1, c.out_size, c.out_size, c.num_classes, generator=g), dim=-1
+    )
     return f_vis, s
 
 
@@ -150,8 +168,7 @@ def test_holding_a_factor_fixed_removes_exactly_its_share():
     with DecoderCapture(model) as cap, torch.no_grad():
         full = model(f_vis, s, model.profile_index(["legged", "wheeled"])).scores
     dec = cap.decomposition()
-    np.testing.assert_allclose(dec.maps["cat"]["legged"], (full[0, 0].numpy() + 1) / 2,
-                               atol=1e-6)
+    np.testing.assert_allclose(dec.maps["cat"]["legged"], (full[0, 0].numpy() + 1) / 2, atol=1e-6)
     assert np.abs(_delta(dec, "vector_only")).max() > 1e-4  # the two vectors differ
     assert np.abs(_delta(dec, "prototype_only")).max() > 1e-4  # the two prototypes differ
 
@@ -203,11 +220,11 @@ def test_decompose_through_the_runner_gives_the_runner_maps():
     dec = decompose(runner, rgb, depth)
     maps = runner(rgb, depth, ["wheeled", "legged"])
     for p in ("wheeled", "legged"):
-        np.testing.assert_allclose(dec.maps["cat"][p], (maps.traversability[p] + 1) / 2,
-                                   atol=1e-5)
+        np.testing.assert_allclose(dec.maps["cat"][p], (maps.traversability[p] + 1) / 2, atol=1e-5)
 
 
 # ----------------------------------------------------------------------------- constant map
+
 
 def test_constant_map_from_training_trajectories_and_from_an_array(tmp_path):
     profiles = load_profiles()
@@ -234,28 +251,42 @@ def test_evaluate_reports_capability_and_planned_paths_on_catworld():
     runner = CATRunner.from_checkpoint(DEFAULT_INIT)
     n = runner.out_size
     prior = ConstantMap(np.linspace(0, 1, n * n).reshape(n, n), "a ramp")
-    res = evaluate_recordings(runner, [RECORDINGS_DIR / "rocky-passage_legged"],
-                              load_profiles(), every=40, baselines=False, constant_map=prior)
+    res = evaluate_recordings(
+        runner,
+        [RECORDINGS_DIR / "rocky-passage_legged"],
+        load_profiles(),
+        every=40,
+        baselines=False,
+        constant_map=prior,
+    )
     means, counts = res.averages.means(), res.averages.counts()
     assert counts["cap/cat/shared"] == res.frames == 3
     for r in WANT:  # one map for both profiles: no difference anywhere
         v = means[f"cap/constant_map/{r}"]
         assert math.isnan(v) or v == 0.0
     planned = counts["pp/exclusive_share/legged"]
-    assert planned + sum(v for k, v in res.skipped_frames.items()
-                         if k.startswith("planned paths")) == res.frames
+    assert (
+        planned + sum(v for k, v in res.skipped_frames.items() if k.startswith("planned paths"))
+        == res.frames
+    )
     if counts["pp/constant_map/emb_mean"]:  # a profile-blind map: exactly 0.5
         assert means["pp/constant_map/emb_mean"] == pytest.approx(0.5)
     assert "constant map: a ramp" in res.notes
     cap = capability_table(res)
     assert [r[1] for r in cap.rows if r[0] == "all"] == [
-        "CAT", "CAT, prototype fixed (z_wheeled): vector only",
+        "CAT",
+        "CAT, prototype fixed (z_wheeled): vector only",
         "CAT, vector fixed (v_wheeled): prototype only",
-        "Constant map (mean training trajectory mask)", "Ground-truth masks as maps (oracle)"]
+        "Constant map (mean training trajectory mask)",
+        "Ground-truth masks as maps (oracle)",
+    ]
     # the oracle: exactly 1 on legged-only ground, 0 on shared ground
     assert means["cap/ground_truth/legged_only"] == 1.0
     assert means["cap/ground_truth/shared"] == 0.0
     pp = planned_path_table(res)
-    assert pp.header[1:4] == ["Emb-W ↑ (own routes)", "Emb-L ↑ (own routes)",
-                              "(Emb-W + Emb-L) / 2 ↑ (own routes)"]
+    assert pp.header[1:4] == [
+        "Emb-W ↑ (own routes)",
+        "Emb-L ↑ (own routes)",
+        "(Emb-W + Emb-L) / 2 ↑ (own routes)",
+    ]
     assert f"{planned} frames with planned paths" in pp.notes[0]

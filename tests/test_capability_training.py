@@ -25,34 +25,34 @@ from tests.test_train_loop import VECTORS, tiny_config
 
 def test_segment_mask_takes_whole_segments_the_route_covers_and_nothing_else():
     classes = np.zeros((6, 6), int)
-    classes[:, 3:] = 1          # class 1 on the right half
-    classes[0, :3] = 2          # a strip of class 2 splits class 0 ...
+    classes[:, 3:] = 1  # class 1 on the right half
+    classes[0, :3] = 2  # a strip of class 2 splits class 0 ...
     classes[1, :] = 2
-    classes[0, 0] = 0           # ... leaving a lone class-0 cell not connected below
+    classes[0, 0] = 0  # ... leaving a lone class-0 cell not connected below
     seed = np.zeros((6, 6), bool)
-    seed[4:, 1:3] = True        # 4 cells of the lower class-0 block
+    seed[4:, 1:3] = True  # 4 cells of the lower class-0 block
     out = segment_mask(seed, classes, min_cells=3)
     expected = np.zeros((6, 6), bool)
-    expected[2:, :3] = True     # the whole lower class-0 block
+    expected[2:, :3] = True  # the whole lower class-0 block
     assert np.array_equal(out, expected)
     # a route touching class 1 with fewer cells than min_cells does not add it
     seed[5, 3:5] = True
     assert np.array_equal(segment_mask(seed, classes, min_cells=3), expected)
-    seed[4, 3] = True           # now 3 cells of class 1
+    seed[4, 3] = True  # now 3 cells of class 1
     assert segment_mask(seed, classes, min_cells=3)[:, 3:][2:].all()
     assert not segment_mask(np.zeros_like(seed), classes).any()
 
 
 def test_densify_works_across_resolutions_and_keeps_the_route():
     sem = torch.zeros(1, 10, 4, 4)
-    sem[0, 0, 2:] = 1.0         # paved: bottom half of the 4 x 4 class map
-    sem[0, 9, :2] = 1.0         # wall: top half
+    sem[0, 0, 2:] = 1.0  # paved: bottom half of the 4 x 4 class map
+    sem[0, 9, :2] = 1.0  # wall: top half
     route = torch.zeros(1, 16, 16, dtype=torch.bool)
-    route[0, 8:, 6:10] = True   # covers 2 x 2 cells of the bottom half
-    route[0, 7, 7] = True       # one wall cell: under min_cells, not grown
+    route[0, 8:, 6:10] = True  # covers 2 x 2 cells of the bottom half
+    route[0, 7, 7] = True  # one wall cell: under min_cells, not grown
     dense = densify(route, sem, min_cells=3)
-    assert dense[0, 8:].all()   # the whole paved half
-    assert dense[0, 7, 7]       # the route itself is always kept
+    assert dense[0, 8:].all()  # the whole paved half
+    assert dense[0, 7, 7]  # the route itself is always kept
     assert int(dense[0, :8].sum()) == 1
 
 
@@ -89,8 +89,10 @@ def test_decoder_reads_an_override_vector_and_the_own_vector_is_the_default():
     flipped = model(f_vis, sem, idx, 1.0 - model.traversability)
     assert not torch.allclose(own.scores, flipped.scores)
     # the override changes the modulation, not which prototype scores it
-    assert torch.allclose(flipped.modulated[:, 0], sem.permute(0, 3, 1, 2) *
-                          (1.0 - model.traversability[0])[None, :, None, None])
+    assert torch.allclose(
+        flipped.modulated[:, 0],
+        sem.permute(0, 3, 1, 2) * (1.0 - model.traversability[0])[None, :, None, None],
+    )
 
 
 def _two_route_recording() -> RecordingData:
@@ -98,9 +100,9 @@ def _two_route_recording() -> RecordingData:
     (right). Ground truth: legged may go everywhere below, wheeled only on the right."""
     n, s = 1, 8
     sem = torch.zeros(n, 10, s, s)
-    sem[:, 4, 4:, :4] = 1.0     # mud lower left
-    sem[:, 0, 4:, 4:] = 1.0     # paved lower right
-    sem[:, 9, :4] = 1.0         # wall above
+    sem[:, 4, 4:, :4] = 1.0  # mud lower left
+    sem[:, 0, 4:, 4:] = 1.0  # paved lower right
+    sem[:, 9, :4] = 1.0  # wall above
     own = torch.zeros(n, s, s, dtype=torch.bool)
     own[:, 5:, 1:3] = True
     other = torch.zeros_like(own)
@@ -110,12 +112,23 @@ def _two_route_recording() -> RecordingData:
     wheeled = ground.clone()
     wheeled[:, :, :4] = False
     return RecordingData(
-        name="x_legged", path=Path("x_legged"), robot="legged", frame_index=np.arange(n),
-        stamp_ns=np.arange(n), f_vis=torch.zeros(n, 2, 2, 16), semantic=sem, traj=own,
-        buffered=own.clone(), dense=own.clone(),
+        name="x_legged",
+        path=Path("x_legged"),
+        robot="legged",
+        frame_index=np.arange(n),
+        stamp_ns=np.arange(n),
+        f_vis=torch.zeros(n, 2, 2, 16),
+        semantic=sem,
+        traj=own,
+        buffered=own.clone(),
+        dense=own.clone(),
         gt_traversable={"legged": ground, "wheeled": wheeled},
-        paired={"wheeled": PairedMasks("x_wheeled", other, other.clone(),
-                                       torch.ones(n, dtype=torch.bool))})
+        paired={
+            "wheeled": PairedMasks(
+                "x_wheeled", other, other.clone(), torch.ones(n, dtype=torch.bool)
+            )
+        },
+    )
 
 
 def test_a_perturbed_profile_learns_every_route_minus_what_its_vector_demotes():
@@ -124,10 +137,9 @@ def test_a_perturbed_profile_learns_every_route_minus_what_its_vector_demotes():
     assert torch.equal(union.traj, rec.traj[0] | rec.paired["wheeled"].traj[0])
     data = _TrainData([rec], [FrameRef(0, 0, 0)], [])
     names = ("wheeled", "legged")
-    cfg = LossConfig(traj_positives=64, traj_negatives=64, mask_positives=8,
-                     mask_negatives=8)
+    cfg = LossConfig(traj_positives=64, traj_negatives=64, mask_positives=8, mask_negatives=8)
     no_mud = torch.ones(2, 10)
-    no_mud[:, 4] = 0.0          # a vector that cannot cross mud, for both profiles
+    no_mud[:, 4] = 0.0  # a vector that cannot cross mud, for both profiles
     suit = suitability(rec.semantic, no_mud)
     own = plan_batch(data, data.train, suit, names, cfg, 0, 0, 1, perturbed=())
     pert = plan_batch(data, data.train, suit, names, cfg, 0, 0, 1, perturbed=(1,))
@@ -142,9 +154,9 @@ def test_a_perturbed_profile_learns_every_route_minus_what_its_vector_demotes():
 def test_capability_gap_per_region_on_a_known_map():
     rec = _two_route_recording()
     scores = np.zeros((2, 8, 8))
-    scores[1, :, :4] = 0.9      # legged high on the mud (legged-only)
-    scores[1, :, 4:] = 0.6      # legged on paved (shared)
-    scores[0, :, 4:] = 0.5      # wheeled on paved
+    scores[1, :, :4] = 0.9  # legged high on the mud (legged-only)
+    scores[1, :, 4:] = 0.6  # legged on paved (shared)
+    scores[0, :, 4:] = 0.5  # wheeled on paved
     gaps = capability_gaps(rec, 0, ("wheeled", "legged"), scores)
     assert gaps["legged_only"] == np.float64(0.9)
     assert abs(gaps["shared"] - 0.1) < 1e-9
@@ -199,8 +211,14 @@ def test_the_uniform_ablation_is_never_trained_on_perturbed_vectors():
         torch.manual_seed(0)
         model = CATModel(replace(tiny_config(), conditioning="uniform"))
         assert not model.reads_vectors
-        out = train(model, tiny_data(), tiny_train_config(epochs=1, perturb_vectors=p), None,
-                    progress=False, log=lambda s: None)
+        out = train(
+            model,
+            tiny_data(),
+            tiny_train_config(epochs=1, perturb_vectors=p),
+            None,
+            progress=False,
+            log=lambda s: None,
+        )
         return {k: v.clone() for k, v in out.model.state_dict().items()}
 
     with_p, without = trained(0.9), trained(0.0)

@@ -22,8 +22,15 @@ from catviz.profiles import load_profiles
 
 def tiny_cat_config(enc_dim: int = 16, grid: int = 2, **kw) -> CATConfig:
     """All four profiles, tiny widths; output side = 16 * grid (32 px)."""
-    cfg = CATConfig(enc_dim=enc_dim, fused_dim=16, feat_dim=8, grid=grid,
-                    decoder_channels=(16, 8, 8, 8), spade_hidden=8, **kw)
+    cfg = CATConfig(
+        enc_dim=enc_dim,
+        fused_dim=16,
+        feat_dim=8,
+        grid=grid,
+        decoder_channels=(16, 8, 8, 8),
+        spade_hidden=8,
+        **kw,
+    )
     return cfg.with_profiles(load_profiles())
 
 
@@ -93,8 +100,9 @@ def test_profiles_batched_equal_one_at_a_time():
     torch.testing.assert_close(batched, torch.stack(single, dim=1), atol=1e-5, rtol=1e-5)
 
 
-@pytest.mark.parametrize(("conditioning", "prototype"),
-                         list(itertools.product(CONDITIONINGS, PROTOTYPES)))
+@pytest.mark.parametrize(
+    ("conditioning", "prototype"), list(itertools.product(CONDITIONINGS, PROTOTYPES))
+)
 def test_every_ablation_variant_runs_forward_and_backward(conditioning, prototype):
     cfg = tiny_cat_config(conditioning=conditioning, prototype=prototype)
     model = CATModel(cfg).train()

@@ -30,12 +30,14 @@ from tests._random_perception import (
 
 
 def _tiny_lite_preset() -> Preset:
-    cat = CATConfig(enc_dim=16, fused_dim=16, feat_dim=8, grid=4,
-                    decoder_channels=(16, 8, 8, 8), spade_hidden=8)
-    return Preset(cat=cat.with_profiles(load_profiles()),
-                  encoder=EncoderConfig(kind="lite", lite_dim=16, lite_widths=(8, 8, 16),
-                                        image_size=64),
-                  segmenter=SegmenterConfig(kind="lite", image_size=64, lite_widths=(8, 8, 8)))
+    cat = CATConfig(
+        enc_dim=16, fused_dim=16, feat_dim=8, grid=4, decoder_channels=(16, 8, 8, 8), spade_hidden=8
+    )
+    return Preset(
+        cat=cat.with_profiles(load_profiles()),
+        encoder=EncoderConfig(kind="lite", lite_dim=16, lite_widths=(8, 8, 16), image_size=64),
+        segmenter=SegmenterConfig(kind="lite", image_size=64, lite_widths=(8, 8, 8)),
+    )
 
 
 @pytest.fixture
@@ -57,8 +59,15 @@ def test_round_trip_is_bit_exact(tmp_path):
     with torch.no_grad():  # make the buffers non-trivial too
         model.update_prototype("legged", torch.randn(10, 8))
     enc, seg = build_encoder(preset.encoder), build_segmenter(preset.segmenter)
-    folder = save_pretrained(tmp_path / "c", model, preset.encoder, preset.segmenter,
-                             encoder=enc, segmenter=seg, provenance={"epochs": 0})
+    folder = save_pretrained(
+        tmp_path / "c",
+        model,
+        preset.encoder,
+        preset.segmenter,
+        encoder=enc,
+        segmenter=seg,
+        provenance={"epochs": 0},
+    )
     assert sorted(p.name for p in folder.iterdir()) == ["config.json", "model.safetensors"]
     ck = from_pretrained(folder)
     assert ck.model.config == model.config
@@ -74,8 +83,9 @@ def test_round_trip_is_bit_exact(tmp_path):
     assert meta["profiles"]["wheeled"]["paved"] == 1.0
     assert meta["prompts"][0] == "paved ground" and meta["cat"]["conditioning"] == "spade"
     # And saving the loaded checkpoint again gives identical weights.
-    again = save_pretrained(tmp_path / "d", ck.model, ck.encoder_config, ck.segmenter_config,
-                            encoder=enc, segmenter=seg)
+    again = save_pretrained(
+        tmp_path / "d", ck.model, ck.encoder_config, ck.segmenter_config, encoder=enc, segmenter=seg
+    )
     a, b = load_file(folder / "model.safetensors"), load_file(again / "model.safetensors")
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
@@ -173,25 +183,26 @@ def test_runner_dinov3_clipseg_checkpoint_and_override(tmp_path):
     """A checkpoint that references tiny DINOv3/CLIPSeg folders by path (not copied)."""
     dino = save_random_dinov3(tmp_path / "dino", hidden=32)
     clipseg = save_random_clipseg(tmp_path / "clipseg")
-    cat = CATConfig(enc_dim=32, fused_dim=16, feat_dim=8, grid=14,
-                    decoder_channels=(8, 8, 8, 8), spade_hidden=8
-                    ).with_profiles(load_profiles())
+    cat = CATConfig(
+        enc_dim=32, fused_dim=16, feat_dim=8, grid=14, decoder_channels=(8, 8, 8, 8), spade_hidden=8
+    ).with_profiles(load_profiles())
     enc_cfg = EncoderConfig(kind="dinov3", source=str(dino))
     seg_cfg = SegmenterConfig(kind="clipseg", source=str(clipseg), image_size=TINY_CLIPSEG_SIZE)
     folder = save_pretrained(tmp_path / "ck", CATModel(cat), enc_cfg, seg_cfg)
     assert set(load_file(folder / "model.safetensors")) == {
-        f"cat.{k}" for k in CATModel(cat).state_dict()}  # frozen models not copied
+        f"cat.{k}" for k in CATModel(cat).state_dict()
+    }  # frozen models not copied
     ids, mask = random_prompt_ids()
-    runner = CATRunner.from_checkpoint(folder, clipseg_input_ids=ids,
-                                       clipseg_attention_mask=mask)
+    runner = CATRunner.from_checkpoint(folder, clipseg_input_ids=ids, clipseg_attention_mask=mask)
     maps = runner(*_frame(), ["atv"])
     assert maps.traversability["atv"].shape == (224, 224)  # the real 14x14 -> 224 shapes
     assert maps.semantic.shape == (224, 224, 10)
     # --encoder with another width than the checkpoint's d: a clear error.
     other = save_random_dinov3(tmp_path / "dino16", hidden=16)
     with pytest.raises(CatvizError, match="expects d=32"):
-        CATRunner.from_checkpoint(folder, encoder=str(other), clipseg_input_ids=ids,
-                                  clipseg_attention_mask=mask)
+        CATRunner.from_checkpoint(
+            folder, encoder=str(other), clipseg_input_ids=ids, clipseg_attention_mask=mask
+        )
 
 
 def test_lite_preset_saves_and_loads(tmp_path):

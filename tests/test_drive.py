@@ -61,8 +61,9 @@ def test_the_trial_bag_reads_back_with_rosbags(trial):
 
 
 def test_the_trial_bag_replays_with_the_recordings_topics(trial, tmp_path):
-    stats = run_replay(trial.bag, ReplayConfig(), Sink("save", str(tmp_path / "t.rrd")),
-                       show_progress=False).stats
+    stats = run_replay(
+        trial.bag, ReplayConfig(), Sink("save", str(tmp_path / "t.rrd")), show_progress=False
+    ).stats
     assert stats.frames_shown == 10 and stats.frames_synced == 10
 
 
@@ -89,10 +90,28 @@ def test_bad_options_are_clear_errors(tmp_path):
 
 
 def test_cli_drive_runs_and_says_where_the_bag_is(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "catviz.cli", "drive", "--scene", "flat",
-                          "--seed", "0", "--map", "gt", "--timeout", "0.6", "--out",
-                          str(tmp_path), "--no-progress"], capture_output=True, text=True,
-                         timeout=300)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "catviz.cli",
+            "drive",
+            "--scene",
+            "flat",
+            "--seed",
+            "0",
+            "--map",
+            "gt",
+            "--timeout",
+            "0.6",
+            "--out",
+            str(tmp_path),
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stderr
     assert "timeout after 0.6 s" in out.stdout and "catviz replay" in out.stdout
     assert (tmp_path / "drive_flat-s0_wheeled_gt" / "metadata.yaml").is_file()
@@ -103,12 +122,23 @@ def test_trials_table_counts_successes_and_failure_reasons(tmp_path):
     from catviz.drive.trials import start_offsets, trials_table
 
     def result(profile, m, outcome, y=0.0):
-        return TrialResult(TrialConfig("street-kerb", 3000, profile, m, start_y_m=y),
-                           outcome, 10.0, 5.0, 50, 5 if outcome == "hazard" else 0)
+        return TrialResult(
+            TrialConfig("street-kerb", 3000, profile, m, start_y_m=y),
+            outcome,
+            10.0,
+            5.0,
+            50,
+            5 if outcome == "hazard" else 0,
+        )
 
-    results = [result("wheeled", "cat", "success"), result("wheeled", "cat", "hazard", 0.3),
-               result("wheeled", "gt", "success"), result("wheeled", "gt", "success", 0.3),
-               result("legged", "cat", "stuck"), result("legged", "gt", "timeout")]
+    results = [
+        result("wheeled", "cat", "success"),
+        result("wheeled", "cat", "hazard", 0.3),
+        result("wheeled", "gt", "success"),
+        result("wheeled", "gt", "success", 0.3),
+        result("legged", "cat", "stuck"),
+        result("legged", "gt", "timeout"),
+    ]
     table = trials_table(results, ["cat", "gt"])
     rows = {(r[0], r[1]): r[2:] for r in table.rows}
     assert rows[("street-kerb", "wheeled")] == ["1/2 (hazard 1)", "2/2"]

@@ -57,14 +57,20 @@ def test_fixed_output_on_a_fixed_input(lite0):
         x = lite_normalize(_pattern())
         logits = lite0(x)[0]
         maps = lite0.features(x)
-    torch.testing.assert_close(logits[:5], torch.tensor([-0.2976, 0.2499, 1.0630, 0.0780,
-                                                         1.1007]), atol=2e-3, rtol=0)
+    torch.testing.assert_close(
+        logits[:5], torch.tensor([-0.2976, 0.2499, 1.0630, 0.0780, 1.1007]), atol=2e-3, rtol=0
+    )
     assert int(logits.argmax()) == 818
     means = {k: float(v.mean()) for k, v in maps.items()}
-    assert means == pytest.approx({"s4": 0.76882, "s8": -0.05742, "s16": -0.31436,
-                                   "head": 0.07193}, abs=2e-4)
+    assert means == pytest.approx(
+        {"s4": 0.76882, "s8": -0.05742, "s16": -0.31436, "head": 0.07193}, abs=2e-4
+    )
     assert {k: tuple(v.shape[1:]) for k, v in maps.items()} == {
-        "s4": (24, 56, 56), "s8": (40, 28, 28), "s16": (112, 14, 14), "head": (1280, 7, 7)}
+        "s4": (24, 56, 56),
+        "s8": (40, 28, 28),
+        "s16": (112, 14, 14),
+        "head": (1280, 7, 7),
+    }
 
 
 def test_a_wrong_state_file_is_refused_in_one_line(tmp_path):
@@ -114,9 +120,11 @@ def test_encoder_grid_and_one_batch_for_rgb_and_depth():
 def test_checkpoint_records_the_weights_and_refuses_others(tmp_path):
     ckpt = save_untrained(tmp_path / "ckpt", offline_preset())
     meta = json.loads((ckpt / "config.json").read_text())
-    assert meta["encoder_weights"] == {"package": efficientnet.WEIGHTS_PACKAGE,
-                                       "file": efficientnet.WEIGHTS_FILE,
-                                       "sha256": efficientnet.WEIGHTS_SHA256}
+    assert meta["encoder_weights"] == {
+        "package": efficientnet.WEIGHTS_PACKAGE,
+        "file": efficientnet.WEIGHTS_FILE,
+        "sha256": efficientnet.WEIGHTS_SHA256,
+    }
     assert meta["encoder"]["weights_sha256"] == efficientnet.WEIGHTS_SHA256
     assert from_pretrained(ckpt).encoder_state is None  # frozen weights are never copied
     runner = CATRunner.from_checkpoint(ckpt)

@@ -51,8 +51,12 @@ def test_dinov3_shapes_and_register_tokens(dino_dir):
 
 
 def test_dinov3_without_registers(tmp_path):
-    enc = build_encoder(EncoderConfig(kind="dinov3", source=str(
-        save_random_dinov3(tmp_path, num_register_tokens=0, hidden=16))))
+    enc = build_encoder(
+        EncoderConfig(
+            kind="dinov3",
+            source=str(save_random_dinov3(tmp_path, num_register_tokens=0, hidden=16)),
+        )
+    )
     assert enc.num_prefix_tokens == 1
     with torch.no_grad():
         assert enc(torch.randn(1, 3, 224, 224)).shape == (1, 14, 14, 16)
@@ -61,9 +65,9 @@ def test_dinov3_without_registers(tmp_path):
 def test_encode_runs_rgb_and_depth_as_one_batch(dino_dir):
     enc = build_encoder(EncoderConfig(kind="dinov3", source=str(dino_dir)))
     calls: list[int] = []
-    enc.backbone.register_forward_hook(lambda m, a, kw, out: calls.append(kw["pixel_values"]
-                                                                        .shape[0]),
-                                       with_kwargs=True)
+    enc.backbone.register_forward_hook(
+        lambda m, a, kw, out: calls.append(kw["pixel_values"].shape[0]), with_kwargs=True
+    )
     rgb, depth = _frame()
     with torch.no_grad():
         f_vis = enc.encode(rgb, depth)

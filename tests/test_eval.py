@@ -77,9 +77,12 @@ def _navitrace_sample(root: Path, n: int = 3) -> list[tuple[np.ndarray, dict]]:
         assert cv2.imwrite(str(root / f"s{i}.png"), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
         wheeled = [[w * 0.5, h - 1.0], [w * 0.45, h * 0.6]]
         legged = [[w * 0.5, h - 1.0], [w * 0.7, h * 0.55]]
-        row = {"sample_id": f"s{i}", "image": f"s{i}.png",
-               "embodiments": ["Wheeled Robot", "Legged Robot"],
-               "ground_truth": {"Wheeled Robot": [wheeled], "Legged Robot": [legged]}}
+        row = {
+            "sample_id": f"s{i}",
+            "image": f"s{i}.png",
+            "embodiments": ["Wheeled Robot", "Legged Robot"],
+            "ground_truth": {"Wheeled Robot": [wheeled], "Legged Robot": [legged]},
+        }
         rows.append(row)
         out.append((rgb, row))
     (root / "index.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
@@ -104,8 +107,9 @@ def test_navitrace_eval_matches_the_metrics_computed_by_hand(tmp_path, runner):
 
 
 def _catviz(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "catviz.cli", *args], capture_output=True,
-                          text=True, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "catviz.cli", *args], capture_output=True, text=True, timeout=600
+    )
 
 
 def test_eval_command_writes_tables_for_recordings_and_navitrace(tmp_path):
@@ -113,17 +117,35 @@ def test_eval_command_writes_tables_for_recordings_and_navitrace(tmp_path):
     nav.mkdir()
     _navitrace_sample(nav, n=2)
     out = tmp_path / "results"
-    proc = _catviz("eval", str(WHEELED_RUN), str(RECORDINGS_DIR / "rocky-passage_legged"),
-                   "--navitrace", str(nav), "--every", "15", "--out", str(out),
-                   "--no-progress")
+    proc = _catviz(
+        "eval",
+        str(WHEELED_RUN),
+        str(RECORDINGS_DIR / "rocky-passage_legged"),
+        "--navitrace",
+        str(nav),
+        "--every",
+        "15",
+        "--out",
+        str(out),
+        "--no-progress",
+    )
     assert proc.returncode == 0, proc.stderr
-    for name in ("table2", "table3_recordings", "table3_navitrace", "embodiment_recordings",
-                 "capability_recordings", "planned_paths_recordings"):
+    for name in (
+        "table2",
+        "table3_recordings",
+        "table3_navitrace",
+        "embodiment_recordings",
+        "capability_recordings",
+        "planned_paths_recordings",
+    ):
         for ext in ("md", "csv", "json"):
             assert (out / f"{name}.{ext}").is_file(), name
     t2 = json.loads((out / "table2.json").read_text())
-    assert [r[0] for r in t2["rows"]] == ["CAT", "Semantic prior only (Σ_c Ŝ_r)",
-                                          "Uniform capability (v_r = 1)"]
+    assert [r[0] for r in t2["rows"]] == [
+        "CAT",
+        "Semantic prior only (Σ_c Ŝ_r)",
+        "Uniform capability (v_r = 1)",
+    ]
     assert len(t2["header"]) == 1 + 2 * 4  # two datasets x four metrics
     cat = t2["rows"][0]
     assert all(v is not None and 0.0 <= v <= 1.0 for v in cat[1:])
@@ -139,8 +161,7 @@ def test_eval_command_writes_tables_for_recordings_and_navitrace(tmp_path):
     # constant map of the training runs (written for --prior to reuse)
     assert not (out / "capability_navitrace.md").exists()
     cap = json.loads((out / "capability_recordings.json").read_text())
-    assert {r[0] for r in cap["rows"]} == {"all", "rocky-passage_wheeled",
-                                           "rocky-passage_legged"}
+    assert {r[0] for r in cap["rows"]} == {"all", "rocky-passage_wheeled", "rocky-passage_legged"}
     assert "Constant map (mean training trajectory mask)" in {r[1] for r in cap["rows"]}
     assert rec["frames_per_metric"]["pp/cat/emb_w"] > 0
     assert np.load(out / "constant_map.npy", allow_pickle=False).shape == (224, 224)
@@ -148,10 +169,14 @@ def test_eval_command_writes_tables_for_recordings_and_navitrace(tmp_path):
 
 
 def test_eval_errors_are_one_line(tmp_path):
-    for argv, msg in ((["eval", "--out", str(tmp_path)], "nothing to evaluate"),
-                      (["eval", str(tmp_path / "nope")], "recording not found"),
-                      (["eval", str(WHEELED_RUN), "--positives", "vibes", "--out",
-                        str(tmp_path)], "--positives 'vibes'")):
+    for argv, msg in (
+        (["eval", "--out", str(tmp_path)], "nothing to evaluate"),
+        (["eval", str(tmp_path / "nope")], "recording not found"),
+        (
+            ["eval", str(WHEELED_RUN), "--positives", "vibes", "--out", str(tmp_path)],
+            "--positives 'vibes'",
+        ),
+    ):
         proc = _catviz(*argv)
         err = proc.stderr.strip()
         assert proc.returncode == 2 and msg in err and "\n" not in err, err
@@ -160,9 +185,16 @@ def test_eval_errors_are_one_line(tmp_path):
 def test_replay_metrics_logs_series_and_warns_on_low_auroc(tmp_path):
     out = tmp_path / "m.rrd"
     view = MetricsView(min_auroc=1.01)  # every defined frame is "low"
-    result = run_replay(WHEELED_RUN, ReplayConfig(), Sink("save", str(out)), end_s=0.95,
-                        every=2, show_progress=False,
-                        model=ModelOptions(DEFAULT_INIT, ["wheeled", "legged"]), metrics=view)
+    result = run_replay(
+        WHEELED_RUN,
+        ReplayConfig(),
+        Sink("save", str(out)),
+        end_s=0.95,
+        every=2,
+        show_progress=False,
+        model=ModelOptions(DEFAULT_INIT, ["wheeled", "legged"]),
+        metrics=view,
+    )
     shown = result.stats.frames_shown
     temporal, _ = rows_per_entity(out)
     for p in ("wheeled", "legged"):
@@ -178,25 +210,37 @@ def test_replay_metrics_logs_series_and_warns_on_low_auroc(tmp_path):
 
 def test_replay_metrics_needs_a_checkpoint(tmp_path):
     with pytest.raises(CatvizError, match="--metrics scores the model"):
-        run_replay(WHEELED_RUN, ReplayConfig(), Sink("save", str(tmp_path / "x.rrd")),
-                   show_progress=False, metrics=MetricsView())
+        run_replay(
+            WHEELED_RUN,
+            ReplayConfig(),
+            Sink("save", str(tmp_path / "x.rrd")),
+            show_progress=False,
+            metrics=MetricsView(),
+        )
 
 
 def test_ablate_trains_and_scores_a_variant_with_the_shared_budget(tmp_path):
     """One variant, one step on every 10th frame: the real training and evaluation path."""
     out = tmp_path / "abl"
-    table = run_ablation(RECORDINGS_DIR, out, init=DEFAULT_INIT, labels=None,
-                         budget=AblationBudget(max_steps=1, every=10, eval_every=15),
-                         variants=variants_named("shared"),
-                         test_runs=[WHEELED_RUN, RECORDINGS_DIR / "rocky-passage_legged"],
-                         progress=False, log=lambda s: None)
+    table = run_ablation(
+        RECORDINGS_DIR,
+        out,
+        init=DEFAULT_INIT,
+        labels=None,
+        budget=AblationBudget(max_steps=1, every=10, eval_every=15),
+        variants=variants_named("shared"),
+        test_runs=[WHEELED_RUN, RECORDINGS_DIR / "rocky-passage_legged"],
+        progress=False,
+        log=lambda s: None,
+    )
     assert [r[0] for r in table.rows] == ["Prototype: Shared prototype"]
     auroc, emb_w, emb_l = table.rows[0][1:]
     assert 0.0 <= auroc <= 1.0 and not math.isnan(emb_l) and not math.isnan(emb_w)
     config = json.loads((out / "shared" / "config.json").read_text())
     assert config["cat"]["prototype"] == "shared"
-    assert json.loads((out / "table4.json").read_text())["rows"][0][0] == \
-        "Prototype: Shared prototype"
+    assert (
+        json.loads((out / "table4.json").read_text())["rows"][0][0] == "Prototype: Shared prototype"
+    )
     record = json.loads((out / "ablation.json").read_text())
     assert record["init"] == "model/cat-lite"  # no folder of this machine in the results
     with pytest.raises(CatvizError, match="unknown variant"):
@@ -208,8 +252,15 @@ def test_gt_positives_score_the_queried_profile_against_its_ground_truth(runner)
     from catviz.profiles import load_profiles
     from catviz.topics import GT_TRAVERSABLE_PREFIX as GT_TRAVERSABLE
 
-    res = evaluate_recordings(runner, [WHEELED_RUN], load_profiles(), positives="gt",
-                              profile="legged", every=40, baselines=False)
+    res = evaluate_recordings(
+        runner,
+        [WHEELED_RUN],
+        load_profiles(),
+        positives="gt",
+        profile="legged",
+        every=40,
+        baselines=False,
+    )
     assert res.queried == "legged" and res.positives.startswith("catworld")
     want = []
     source = FrameSource(WHEELED_RUN, ReplayConfig(), get_profile("wheeled"), every=40)

@@ -39,8 +39,7 @@ def test_auroc_and_ap_match_scikit_learn(scores, pos):
         pytest.skip("degenerate draw")
     y, s = pos.ravel(), scores.ravel()
     assert auroc(scores, pos) == pytest.approx(roc_auc_score(y, s), abs=1e-10)
-    assert average_precision(scores, pos) == pytest.approx(
-        average_precision_score(y, s), abs=1e-10)
+    assert average_precision(scores, pos) == pytest.approx(average_precision_score(y, s), abs=1e-10)
     m = path_metrics(scores, pos)
     assert m["auroc"] == pytest.approx(roc_auc_score(y, s), abs=1e-10)
     assert m["auprc"] == pytest.approx(average_precision_score(y, s), abs=1e-10)

@@ -47,10 +47,24 @@ def runner() -> CATRunner:
 def exported(tmp_path_factory) -> tuple[Path, str]:
     """The command run in-process on two frames of a legged catworld run."""
     out = tmp_path_factory.mktemp("export")
-    res = CliRunner().invoke(app, ["export", str(RUN), "--out", str(out), "--checkpoint",
-                                   str(DEFAULT_INIT), "--profiles", ",".join(PROFILES),
-                                   "--every", str(EVERY), "--max-frames", str(MAX_FRAMES),
-                                   "--no-progress"])
+    res = CliRunner().invoke(
+        app,
+        [
+            "export",
+            str(RUN),
+            "--out",
+            str(out),
+            "--checkpoint",
+            str(DEFAULT_INIT),
+            "--profiles",
+            ",".join(PROFILES),
+            "--every",
+            str(EVERY),
+            "--max-frames",
+            str(MAX_FRAMES),
+            "--no-progress",
+        ],
+    )
     assert res.exit_code == 0, (res.output, res.exception)
     return out / f"{RUN.name}.npz", res.output
 
@@ -64,8 +78,7 @@ def test_keys_shapes_and_dtypes(exported):
     path, output = exported
     assert sorted(p.name for p in path.parent.iterdir()) == [path.name]  # no temp file left
     data = _load(path)
-    want = {"stamp_ns", "meta"} | {f"{k}/{p}" for k in ("T", "positive", "gt")
-                                   for p in PROFILES}
+    want = {"stamp_ns", "meta"} | {f"{k}/{p}" for k in ("T", "positive", "gt") for p in PROFILES}
     assert set(data) == want
     n = MAX_FRAMES
     assert data["stamp_ns"].dtype == np.int64 and data["stamp_ns"].shape == (n,)
@@ -124,15 +137,15 @@ def test_each_profile_gets_its_own_horizon():
     horizon reads (profiles.toml gives them different horizons in seconds and metres)."""
     profiles = load_profiles()
     chosen = [profiles[p] for p in ("legged", "atv", "differential")]
-    longest = FrameSource(RUN, longest_horizon(ReplayConfig(), chosen), profiles["legged"],
-                          every=40)
+    longest = FrameSource(
+        RUN, longest_horizon(ReplayConfig(), chosen), profiles["legged"], every=40
+    )
     frames = list(longest)
     for p in chosen:
         own = list(FrameSource(RUN, ReplayConfig(), p, every=40))
         for long_frame, own_frame in zip(frames, own, strict=True):
             cut = future_within(long_frame, p.horizon_s, p.horizon_m)
-            np.testing.assert_array_equal(cut.future_T_world_base,
-                                          own_frame.future_T_world_base)
+            np.testing.assert_array_equal(cut.future_T_world_base, own_frame.future_T_world_base)
             np.testing.assert_array_equal(cut.future_stamps_ns, own_frame.future_stamps_ns)
 
 
@@ -140,8 +153,7 @@ def test_a_recording_without_ground_truth_has_no_gt_key(tmp_path, runner):
     bag = tmp_path / "flat.bag"
     write_flat_bag(bag, "ros1", n_frames=2, world=FlatWorld(width=64, height=48, fx=50.0))
     out = tmp_path / "out"
-    [summary] = export_recordings(runner, [bag], ["wheeled"], out, robot="wheeled",
-                                  progress=False)
+    [summary] = export_recordings(runner, [bag], ["wheeled"], out, robot="wheeled", progress=False)
     data = _load(out / "flat.npz")
     assert set(data) == {"stamp_ns", "meta", "T/wheeled", "positive/wheeled"}
     assert summary.frames == 2 and summary.gt_profiles == ()
@@ -169,9 +181,22 @@ def test_a_folder_of_recordings_includes_the_held_out_runs():
 
 
 def test_unknown_profile_is_one_line_and_exit_code_2(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "catviz.cli", "export", str(RUN), "--out",
-                           str(tmp_path), "--profiles", "legged,hover"],
-                          capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "catviz.cli",
+            "export",
+            str(RUN),
+            "--out",
+            str(tmp_path),
+            "--profiles",
+            "legged,hover",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     err = proc.stderr.strip()
     assert proc.returncode == 2, (proc.returncode, proc.stderr)
     assert "\n" not in err and "Traceback" not in err, err

@@ -22,8 +22,13 @@ RUNS = ("a_wheeled", "b_wheeled", "c_wheeled")
 
 
 def catviz(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    proc = subprocess.run([sys.executable, "-m", "catviz.cli", *args], cwd=cwd,
-                          capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, "-m", "catviz.cli", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     return proc
 
@@ -75,12 +80,14 @@ def test_eval_tables_are_the_same_with_two_workers(recs):
     catviz(*args, "--out", "ev1", cwd=recs)
     catviz(*args, "--out", "ev2", "--workers", "2", cwd=recs)
     tables = sorted(p.name for p in (recs / "ev1").iterdir() if p.name != "metrics.json")
-    assert tables and tables == sorted(p.name for p in (recs / "ev2").iterdir()
-                                       if p.name != "metrics.json")
+    assert tables and tables == sorted(
+        p.name for p in (recs / "ev2").iterdir() if p.name != "metrics.json"
+    )
     for name in tables:
         assert filecmp.cmp(recs / "ev1" / name, recs / "ev2" / name, shallow=False), name
-    m1, m2 = (json.loads((recs / d / "metrics.json").read_text())["datasets"]
-              for d in ("ev1", "ev2"))
+    m1, m2 = (
+        json.loads((recs / d / "metrics.json").read_text())["datasets"] for d in ("ev1", "ev2")
+    )
     for d in (m1, m2):  # the wall time of the run is the one note that differs
         d[0]["notes"] = [n for n in d[0]["notes"] if not n.startswith("evaluated ")]
     assert m1 == m2
@@ -110,20 +117,21 @@ def always_fails(job: int) -> int:
 
 
 @pytest.mark.parametrize("workers", [1, 2])
-def test_a_job_that_fails_once_is_retried_and_one_that_always_fails_is_named(tmp_path,
-                                                                              workers):
+def test_a_job_that_fails_once_is_retried_and_one_that_always_fails_is_named(tmp_path, workers):
     ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])  # for Ray's workers
     lines: list[str] = []
     jobs = [(tmp_path / f"m{i}", i) for i in range(3)]
-    out, stats = fan_out(flaky, jobs, ["r0", "r1", "r2"], workers=workers, progress=False,
-                         log=lines.append)
+    out, stats = fan_out(
+        flaky, jobs, ["r0", "r1", "r2"], workers=workers, progress=False, log=lines.append
+    )
     assert out == [0, 2, 4]
     assert sorted(line.split()[1] for line in lines) == ["r0", "r1", "r2"]
     assert all("retrying once" in line for line in lines)
     assert sum(s.jobs for s in stats) == 3
     with pytest.raises(CatvizError, match=r"r1: failed twice \(job 1 is broken\)"):
-        fan_out(always_fails, [0, 1], ["r0", "r1"], workers=workers, progress=False,
-                log=lines.append)
+        fan_out(
+            always_fails, [0, 1], ["r0", "r1"], workers=workers, progress=False, log=lines.append
+        )
 
 
 def test_workers_without_ray_say_how_to_install_it(recs, monkeypatch):

@@ -22,8 +22,9 @@ CAM_HEIGHT = 0.5
 
 def camera(D=None) -> CameraModel:
     K = np.array([[FX, 0, CX], [0, FY, CY], [0, 0, 1.0]])
-    return CameraModel(K, np.zeros(5) if D is None else np.asarray(D, float), W, H, "plumb_bob",
-                       "cam")
+    return CameraModel(
+        K, np.zeros(5) if D is None else np.asarray(D, float), W, H, "plumb_bob", "cam"
+    )
 
 
 def straight_path(x0: float, x1: float, n: int = 60) -> np.ndarray:
@@ -53,8 +54,7 @@ def test_plumb_bob_distortion_by_hand():
 
 
 def test_ground_point_lands_on_the_row_of_its_distance():
-    traj = project_trajectory(camera(), T_world_cam(), straight_path(0.0, 8.0),
-                              Footprint(0.5, 0.1))
+    traj = project_trajectory(camera(), T_world_cam(), straight_path(0.0, 8.0), Footprint(0.5, 0.1))
     # Ground at distance z is seen at row v = cy + fy * h / z.
     for z, u, v in zip(traj.path_depth, traj.path_px[:, 0], traj.path_px[:, 1], strict=True):
         assert abs(u - CX) < 1e-6
@@ -63,8 +63,9 @@ def test_ground_point_lands_on_the_row_of_its_distance():
 
 def test_ribbon_width_in_pixels_at_a_known_distance():
     width = 0.6
-    traj = project_trajectory(camera(), T_world_cam(), straight_path(0.0, 10.0, 200),
-                              Footprint(width, 0.2))
+    traj = project_trajectory(
+        camera(), T_world_cam(), straight_path(0.0, 10.0, 200), Footprint(width, 0.2)
+    )
     for z in (2.0, 4.0):
         row = round(CY + FY * CAM_HEIGHT / z)
         z_row = FY * CAM_HEIGHT / (row + 0.5 - CY)  # pixel centres sit at row + 0.5
@@ -75,8 +76,9 @@ def test_ribbon_width_in_pixels_at_a_known_distance():
 
 
 def test_points_behind_the_camera_are_dropped():
-    traj = project_trajectory(camera(), T_world_cam(), straight_path(-5.0, 5.0, 101),
-                              Footprint(0.5, 0.1))
+    traj = project_trajectory(
+        camera(), T_world_cam(), straight_path(-5.0, 5.0, 101), Footprint(0.5, 0.1)
+    )
     assert traj.n_behind > 0
     assert np.all(traj.path_depth > 0)
     assert traj.ribbon.any()
@@ -90,10 +92,17 @@ def test_occlusion_by_a_nearer_obstacle():
     depth = np.broadcast_to(ground, (H, W)).astype(np.float32).copy()
     depth[:, : int(CX) - 20] = np.minimum(depth[:, : int(CX) - 20], 3.0)
     # a path veering left so part of it runs behind the wall
-    poses = np.stack([make_T(np.eye(3), np.array([x, 0.15 * x, 0.0]))
-                      for x in np.linspace(0.5, 8.0, 80)])
-    traj = project_trajectory(camera(), T_world_cam(), poses, Footprint(0.5, 0.1), depth,
-                              OcclusionTest(tolerance_m=0.3, tolerance_rel=0.05))
+    poses = np.stack(
+        [make_T(np.eye(3), np.array([x, 0.15 * x, 0.0])) for x in np.linspace(0.5, 8.0, 80)]
+    )
+    traj = project_trajectory(
+        camera(),
+        T_world_cam(),
+        poses,
+        Footprint(0.5, 0.1),
+        depth,
+        OcclusionTest(tolerance_m=0.3, tolerance_rel=0.05),
+    )
     occluded_z = traj.path_depth[traj.path_occluded]
     visible_z = traj.path_depth[~traj.path_occluded]
     assert len(occluded_z) > 0 and len(visible_z) > 0
@@ -109,12 +118,22 @@ def test_occlusion_by_a_nearer_obstacle():
     assert not plain.path_occluded.any() and not plain.ribbon_occluded.any()
     # the same depth recorded as 16UC1 millimetres (0 = no return), read lazily
     mm = np.nan_to_num(np.round(depth * 1000), nan=0).clip(0, 65535).astype(np.uint16)
-    lazy = project_trajectory(camera(), T_world_cam(), poses, Footprint(0.5, 0.1),
-                              MillimetreDepth(mm),
-                              OcclusionTest(tolerance_m=0.3, tolerance_rel=0.05))
-    full = project_trajectory(camera(), T_world_cam(), poses, Footprint(0.5, 0.1),
-                              millimetres_to_metres(mm),
-                              OcclusionTest(tolerance_m=0.3, tolerance_rel=0.05))
+    lazy = project_trajectory(
+        camera(),
+        T_world_cam(),
+        poses,
+        Footprint(0.5, 0.1),
+        MillimetreDepth(mm),
+        OcclusionTest(tolerance_m=0.3, tolerance_rel=0.05),
+    )
+    full = project_trajectory(
+        camera(),
+        T_world_cam(),
+        poses,
+        Footprint(0.5, 0.1),
+        millimetres_to_metres(mm),
+        OcclusionTest(tolerance_m=0.3, tolerance_rel=0.05),
+    )
     for name in ("path_occluded", "ribbon", "ribbon_occluded", "buffered"):
         np.testing.assert_array_equal(getattr(lazy, name), getattr(full, name))
     assert lazy.ribbon_occluded.any()
@@ -125,8 +144,9 @@ def test_millimetre_depth_reads_as_metres_where_indexed():
     lazy = MillimetreDepth(mm)
     want = np.array([[np.nan, 1.0, 2.5], [65.535, 0.001, np.nan]], np.float32)
     np.testing.assert_array_equal(lazy[:, :], want)
-    np.testing.assert_array_equal(lazy[np.array([1, 0]), np.array([0, 2])],
-                                  np.array([65.535, 2.5], np.float32))
+    np.testing.assert_array_equal(
+        lazy[np.array([1, 0]), np.array([0, 2])], np.array([65.535, 2.5], np.float32)
+    )
     assert lazy.shape == (2, 3) and lazy[(slice(0, 1), slice(1, 3))].dtype == np.float32
 
 
@@ -139,14 +159,15 @@ def test_buffered_mask_is_clipped_to_the_image():
     assert cv2.countNonZero(traj.buffered.astype(np.uint8)) < W * H
 
 
-@pytest.mark.parametrize("offset", [(0.0, 30.0, 0.0), (0.0, 0.0, 30.0)],
-                         ids=["beside", "above"])
+@pytest.mark.parametrize("offset", [(0.0, 30.0, 0.0), (0.0, 0.0, 30.0)], ids=["beside", "above"])
 def test_path_entirely_outside_the_image_gives_empty_masks(offset):
     """Beside the camera (columns off the image) or far above it (rows off the image)."""
-    poses = np.stack([make_T(np.eye(3), np.array([x, 0.0, 0.0]) + offset)
-                      for x in np.linspace(-2, 3, 30)])
-    traj = project_trajectory(camera(), T_world_cam(), poses, Footprint(0.6, 0.2),
-                              np.full((H, W), 5.0, np.float32))
+    poses = np.stack(
+        [make_T(np.eye(3), np.array([x, 0.0, 0.0]) + offset) for x in np.linspace(-2, 3, 30)]
+    )
+    traj = project_trajectory(
+        camera(), T_world_cam(), poses, Footprint(0.6, 0.2), np.full((H, W), 5.0, np.float32)
+    )
     assert len(traj.path_px) == 0
     assert not traj.ribbon.any() and not traj.buffered.any() and not traj.ribbon_occluded.any()
     assert traj.visible_fraction == 1.0

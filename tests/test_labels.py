@@ -78,7 +78,7 @@ def test_flow_propagation_moves_a_mask_by_a_known_shift() -> None:
     mask = np.zeros(prev.shape[:2], bool)
     mask[40:80, 50:100] = True
     expected = np.zeros_like(mask)
-    expected[40 + dy:80 + dy, 50 + dx:100 + dx] = True
+    expected[40 + dy : 80 + dy, 50 + dx : 100 + dx] = True
     prop = propagate(to_gray(prev), to_gray(cur), mask)
     assert temporal_iou(prop.mask, expected) > 0.95
     rows, cols = np.nonzero(prop.mask)
@@ -103,12 +103,19 @@ def _noise_at(index: int):
             rng = np.random.default_rng(index)
             frame.rgb = rng.integers(0, 255, (frame.height, frame.width, 3), dtype=np.uint8)
         return frame
+
     return hook
 
 
 def test_a_noise_frame_is_flagged_with_its_reason(tmp_path: Path) -> None:
-    s = label_recording(RUN, tmp_path / "labels", ClassicBackend(), profile=WHEELED,
-                        end_s=0.75, frame_hook=_noise_at(5))
+    s = label_recording(
+        RUN,
+        tmp_path / "labels",
+        ClassicBackend(),
+        profile=WHEELED,
+        end_s=0.75,
+        frame_hook=_noise_at(5),
+    )
     assert s.computed == 8
     recs = sorted(read_index(tmp_path / "labels").values(), key=lambda r: r.stamp_ns)
     assert not any(r.flagged for r in recs[:5]), [r.reason for r in recs[:5]]
@@ -130,8 +137,12 @@ def test_resume_keeps_human_masks(tmp_path: Path) -> None:
     human = np.zeros((240, 320), bool)
     human[150:, :] = True
     rec = store.records[stamp]
-    store.put(replace(rec, provenance="human", mask=f"human/{stamp_name(stamp)}.png",
-                      machine=rec.provenance), human=human)
+    store.put(
+        replace(
+            rec, provenance="human", mask=f"human/{stamp_name(stamp)}.png", machine=rec.provenance
+        ),
+        human=human,
+    )
     human_png = (out / "human" / f"{stamp_name(stamp)}.png").read_bytes()
     with pytest.raises(CatvizError, match="never overwrites"):
         store.put(rec, mask=human)
@@ -157,8 +168,13 @@ def test_review_round_trip_on_a_generated_bag(tmp_path: Path) -> None:
     write_flat_bag(bag, n_frames=6)
     labels = tmp_path / "labels"
     # A strict IoU threshold flags every tracked frame of the flat world.
-    label_recording(bag, labels, ClassicBackend(), profile=WHEELED,
-                    thresholds=HealthThresholds(min_confidence=0.0, min_iou=0.999))
+    label_recording(
+        bag,
+        labels,
+        ClassicBackend(),
+        profile=WHEELED,
+        thresholds=HealthThresholds(min_confidence=0.0, min_iou=0.999),
+    )
     flagged = [r for r in read_index(labels).values() if r.flagged]
     assert len(flagged) >= 2
 
@@ -194,13 +210,20 @@ def test_review_round_trip_on_a_generated_bag(tmp_path: Path) -> None:
     got = load_labels(labels)[stamp]
     assert got.provenance == "human" and got.record.machine in ("proposed", "propagated")
     assert np.array_equal(got.mask, painted > 0)
-    assert np.array_equal(got.proposal,
-                          cv2.imread(str(first / "proposal.png"), cv2.IMREAD_UNCHANGED) > 0)
+    assert np.array_equal(
+        got.proposal, cv2.imread(str(first / "proposal.png"), cv2.IMREAD_UNCHANGED) > 0
+    )
     assert got.record.human_source.endswith("edit.png")
     assert second.name != first.name
     # Relabelling keeps the human mask; the human frame is not exported again.
-    label_recording(bag, labels, ClassicBackend(), profile=WHEELED, redo=True,
-                    thresholds=HealthThresholds(min_confidence=0.0, min_iou=0.999))
+    label_recording(
+        bag,
+        labels,
+        ClassicBackend(),
+        profile=WHEELED,
+        redo=True,
+        thresholds=HealthThresholds(min_confidence=0.0, min_iou=0.999),
+    )
     assert np.array_equal(load_labels(labels)[stamp].mask, painted > 0)
     assert export_review(labels, tmp_path / "review2").frames == len(flagged) - 1
 
@@ -234,6 +257,7 @@ def test_commands_run_under_typer(tmp_path: Path) -> None:
     lab, rev = str(tmp_path / "l"), str(tmp_path / "r")
     res = runner.invoke(app, ["label", str(bag), "--out", lab, "--min-iou", "0.999"])
     assert res.exit_code == 0, res.output
+
     def said(r) -> str:  # rich wraps long lines
         return " ".join(r.output.split())
 

@@ -50,8 +50,13 @@ def test_grounded_sam2_loads_from_pretrained_and_keeps_seeds(folders) -> None:
 def test_grounded_sam2_labels_a_recording(folders, tmp_path: Path) -> None:
     detector, sam = folders
     be = make_backend("grounded-sam2", detector=detector, sam=sam)
-    s = label_recording(RECORDINGS_DIR / "forest-trail_wheeled", tmp_path / "l", be,
-                        profile=get_profile("wheeled"), end_s=0.25)
+    s = label_recording(
+        RECORDINGS_DIR / "forest-trail_wheeled",
+        tmp_path / "l",
+        be,
+        profile=get_profile("wheeled"),
+        end_s=0.25,
+    )
     assert s.computed == 3
     labels = list(load_labels(tmp_path / "l").values())
     assert all(lab.record.backend == "grounded-sam2" for lab in labels)

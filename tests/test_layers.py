@@ -18,8 +18,19 @@ PACKAGE = Path(__file__).resolve().parents[1] / "catviz"
 #: package itself, which holds only ``__version__``); a unit may import units of its own
 #: layer or below, never above.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("__init__", "errors", "atomic", "hashing", "procs", "topics", "terrain", "assets",
-     "console", "scores", "fanout"),
+    (
+        "__init__",
+        "errors",
+        "atomic",
+        "hashing",
+        "procs",
+        "topics",
+        "terrain",
+        "assets",
+        "console",
+        "scores",
+        "fanout",
+    ),
     ("paths", "geometry", "provenance"),
     ("config", "perception"),
     ("profiles", "options"),
@@ -47,8 +58,12 @@ def imports(path: Path) -> set[str]:
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
             out |= {a.name for a in node.names if a.name.startswith("catviz")}
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module and \
-                node.module.startswith("catviz"):
+        elif (
+            isinstance(node, ast.ImportFrom)
+            and node.level == 0
+            and node.module
+            and node.module.startswith("catviz")
+        ):
             out.add(node.module)
             for a in node.names:
                 sub = PACKAGE.parent / Path(*f"{node.module}.{a.name}".split("."))
@@ -75,8 +90,12 @@ def test_every_unit_is_in_one_layer():
 
 def test_packages_import_downward_only():
     rank = {u: i for i, layer in enumerate(LAYERS) for u in layer}
-    upward = sorted(f"{a} -> {b}" for a, bs in graph().items() for b in bs
-                    if unit(a) != unit(b) and rank[unit(b)] > rank[unit(a)])
+    upward = sorted(
+        f"{a} -> {b}"
+        for a, bs in graph().items()
+        for b in bs
+        if unit(a) != unit(b) and rank[unit(b)] > rank[unit(a)]
+    )
     assert not upward, "imports from a lower layer to a higher one:\n" + "\n".join(upward)
 
 
@@ -92,7 +111,7 @@ def test_no_import_circles():
         seen[node] = 1
         for nxt in sorted(g[node]):
             if seen.get(nxt) == 1:
-                loops.append([*stack[stack.index(nxt):], nxt])
+                loops.append([*stack[stack.index(nxt) :], nxt])
             elif nxt not in seen:
                 visit(nxt, [*stack, nxt])
         seen[node] = 2
@@ -106,8 +125,11 @@ def test_no_import_circles():
 def test_the_checker_sees_a_planted_upward_import_and_circle(tmp_path, monkeypatch):
     """The checks above can fail: a fake package with one upward import and one loop."""
     fake = tmp_path / "catviz"
-    for name, body in {"__init__.py": "", "errors.py": "import catviz.cli\n",
-                       "cli.py": "from catviz import errors\n"}.items():
+    for name, body in {
+        "__init__.py": "",
+        "errors.py": "import catviz.cli\n",
+        "cli.py": "from catviz import errors\n",
+    }.items():
         (fake / name).parent.mkdir(parents=True, exist_ok=True)
         (fake / name).write_text(body)
     monkeypatch.setattr(__import__(__name__), "PACKAGE", fake)

@@ -36,8 +36,9 @@ def _bag_name(storage: str) -> str:
 
 def _read_all(path: Path) -> dict[str, object]:
     with open_bag(path) as reader:
-        return {c.topic: (c.msgtype, m) for c, _t, m in iter_messages(reader, reader.connections,
-                                                                      path)}
+        return {
+            c.topic: (c.msgtype, m) for c, _t, m in iter_messages(reader, reader.connections, path)
+        }
 
 
 @pytest.fixture(scope="module", params=STORAGES)
@@ -57,6 +58,7 @@ def image_bag(request, tmp_path_factory) -> tuple[Path, dict[str, np.ndarray]]:
     expected = {}
     path = tmp_path_factory.mktemp(request.param) / _bag_name(request.param)
     with BagWriter(path, request.param) as bag:
+
         def put(name: str, arr: np.ndarray, enc: str, exp: np.ndarray, **kw) -> None:
             bag.write(f"/img/{name}", T0, bag.image(T0, "cam", arr, enc, **kw))
             expected[f"/img/{name}"] = exp
@@ -78,8 +80,9 @@ def image_bag(request, tmp_path_factory) -> tuple[Path, dict[str, np.ndarray]]:
         smooth[..., 0], smooth[..., 1] = 200, 100
         smooth[..., 2] = np.linspace(20, 60, W, dtype=np.uint8)
         _, jpg = cv2.imencode(".jpg", smooth[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 100])
-        bag.write("/cmp/jpeg", T0, bag.compressed(T0, "cam", jpg.tobytes(),
-                                                  "rgb8; jpeg compressed bgr8"))
+        bag.write(
+            "/cmp/jpeg", T0, bag.compressed(T0, "cam", jpg.tobytes(), "rgb8; jpeg compressed bgr8")
+        )
         expected["/cmp/jpeg"] = smooth
         _, png = cv2.imencode(".png", rgb[:, :, ::-1])
         bag.write("/cmp/png", T0, bag.compressed(T0, "cam", png.tobytes(), "png"))
@@ -87,11 +90,17 @@ def image_bag(request, tmp_path_factory) -> tuple[Path, dict[str, np.ndarray]]:
         # compressedDepth 16UC1 with the 12-byte ConfigHeader, and without (old publishers).
         _, dpng = cv2.imencode(".png", mm)
         header = np.array([(0, 0.0, 0.0)], dtype="<i4,<f4,<f4").tobytes()
-        bag.write("/cmp/depth16", T0, bag.compressed(T0, "cam", header + dpng.tobytes(),
-                                                     "16UC1; compressedDepth png"))
+        bag.write(
+            "/cmp/depth16",
+            T0,
+            bag.compressed(T0, "cam", header + dpng.tobytes(), "16UC1; compressedDepth png"),
+        )
         expected["/cmp/depth16"] = metres
-        bag.write("/cmp/depth16_noheader", T0,
-                  bag.compressed(T0, "cam", dpng.tobytes(), "16UC1; compressedDepth"))
+        bag.write(
+            "/cmp/depth16_noheader",
+            T0,
+            bag.compressed(T0, "cam", dpng.tobytes(), "16UC1; compressedDepth"),
+        )
         expected["/cmp/depth16_noheader"] = metres
         # compressedDepth 32FC1: quantised inverse depth v = A / d + B (0 = invalid), with
         # image_transport's defaults: depth_quantization 100, depth_max 10 m.
@@ -102,16 +111,33 @@ def image_bag(request, tmp_path_factory) -> tuple[Path, dict[str, np.ndarray]]:
         v[valid] = np.round(quant_a / metres[valid] + quant_b).astype(np.uint16)
         _, qpng = cv2.imencode(".png", v)
         qheader = np.array([(0, quant_a, quant_b)], dtype="<i4,<f4,<f4").tobytes()
-        bag.write("/cmp/depth32", T0, bag.compressed(T0, "cam", qheader + qpng.tobytes(),
-                                                     "32FC1; compressedDepth png"))
+        bag.write(
+            "/cmp/depth32",
+            T0,
+            bag.compressed(T0, "cam", qheader + qpng.tobytes(), "32FC1; compressedDepth png"),
+        )
         expected["/cmp/depth32"] = metres
     return path, expected
 
 
-COLOR_TOPICS = ["/img/rgb8", "/img/bgr8", "/img/rgba8", "/img/bgra8", "/img/mono8",
-                "/img/mono16", "/img/rgb8_padded", "/cmp/png"]
-DEPTH_TOPICS = ["/img/depth16", "/img/depth16_padded_bigendian", "/img/depth32",
-                "/img/depth32_bigendian", "/cmp/depth16", "/cmp/depth16_noheader"]
+COLOR_TOPICS = [
+    "/img/rgb8",
+    "/img/bgr8",
+    "/img/rgba8",
+    "/img/bgra8",
+    "/img/mono8",
+    "/img/mono16",
+    "/img/rgb8_padded",
+    "/cmp/png",
+]
+DEPTH_TOPICS = [
+    "/img/depth16",
+    "/img/depth16_padded_bigendian",
+    "/img/depth32",
+    "/img/depth32_bigendian",
+    "/cmp/depth16",
+    "/cmp/depth16_noheader",
+]
 
 
 def test_colour_encodings_decode_exactly(image_bag):
@@ -180,7 +206,11 @@ def test_camera_info_and_poses(tmp_path, storage):
     np.testing.assert_allclose(cam.K, K)
     np.testing.assert_allclose(cam.D, D)
     assert (cam.width, cam.height, cam.distortion_model, cam.frame_id) == (
-        640, 480, "plumb_bob", "cam_optical")
+        640,
+        480,
+        "plumb_bob",
+        "cam_optical",
+    )
     odom = decode_pose(msgs["/odom"][1], msgs["/odom"][0], "base_link")
     assert (odom.parent, odom.child, odom.stamp_ns) == ("odom", "base", T0)
     np.testing.assert_allclose(odom.T, T, atol=1e-12)
@@ -189,8 +219,10 @@ def test_camera_info_and_poses(tmp_path, storage):
         assert (st.parent, st.child) == ("map", "base_link")
         np.testing.assert_allclose(st.T, T, atol=1e-12)
     tfs = decode_tf(msgs["/tf"][1])
-    assert [(s.parent, s.child, s.stamp_ns) for s in tfs] == [("map", "odom", T0),
-                                                              ("odom", "base", T0 + 5)]
+    assert [(s.parent, s.child, s.stamp_ns) for s in tfs] == [
+        ("map", "odom", T0),
+        ("odom", "base", T0 + 5),
+    ]
     np.testing.assert_allclose(tfs[1].T, T, atol=1e-12)
 
 

@@ -42,8 +42,9 @@ def test_paired_route_is_the_other_robots_and_labels_it_on_the_same_frames():
     assert pm.traj[i].any() and bool((pm.buffered[i] | ~pm.traj[i]).all())  # ribbon ⊆ buffer
 
     empty = torch.zeros(len(frames), 224, 224, dtype=torch.bool)
-    Rec = SimpleNamespace(robot="wheeled", traj=empty, buffered=empty, dense=empty,
-                          paired={"legged": pm})  # the fields profile_masks reads
+    Rec = SimpleNamespace(
+        robot="wheeled", traj=empty, buffered=empty, dense=empty, paired={"legged": pm}
+    )  # the fields profile_masks reads
 
     robots = {"legged", "wheeled"}
     m = profile_masks(Rec, i, "legged", robots)  # type: ignore[arg-type]
@@ -84,22 +85,31 @@ def two_class_frames() -> SemanticFrames:
         top = int(rng.integers(40, 120))
         rows = slice(top, top + 60)
         rgb[i, :, rows] = 200
-        rgb[i, :, top:top + 60:8] = 40  # tread edges
+        rgb[i, :, top : top + 60 : 8] = 40  # tread edges
         sem[i, rows] = 5
         depth[i, 0, rows] -= 0.05
-    return SemanticFrames(torch.from_numpy(rgb), torch.from_numpy(depth).half(),
-                          torch.from_numpy(sem), ["synthetic"] * n)
+    return SemanticFrames(
+        torch.from_numpy(rgb),
+        torch.from_numpy(depth).half(),
+        torch.from_numpy(sem),
+        ["synthetic"] * n,
+    )
 
 
 def test_head_learns_a_class_the_colour_alone_would_confuse(two_class_frames):
     enc = build_encoder(EncoderConfig(kind="efficientnet"))
     cfg = SegmenterConfig(kind="head", image_size=224)
-    fit = fit_head_segmenter(two_class_frames, enc, cfg,
-                             HeadFitConfig(epochs=6, batch_size=4, views=1, lr=1e-2),
-                             log=lambda s: None)
+    fit = fit_head_segmenter(
+        two_class_frames,
+        enc,
+        cfg,
+        HeadFitConfig(epochs=6, batch_size=4, views=1, lr=1e-2),
+        log=lambda s: None,
+    )
     assert isinstance(fit.segmenter, HeadSegmenter) and not fit.segmenter.training
-    summary = confusion_summary(head_confusion(
-        fit.segmenter, build_tap_bank(two_class_frames, enc, 1, (1.0, 1.0), 0)))
+    summary = confusion_summary(
+        head_confusion(fit.segmenter, build_tap_bank(two_class_frames, enc, 1, (1.0, 1.0), 0))
+    )
     assert summary["recall"]["stairs"] > 0.8 and summary["recall"]["paved"] > 0.8
     assert fit.history[-1]["seg_ce"] < fit.history[0]["seg_ce"]
 
@@ -116,4 +126,9 @@ def test_validation_recordings_follow_the_training_ones_with_fresh_uids():
     recs = [list(range(3)), list(range(2))]
     refs = validation_frames(recs, first_recording=4, first_uid=10)  # type: ignore[arg-type]
     assert [(r.recording, r.position, r.uid) for r in refs] == [
-        (4, 0, 10), (4, 1, 11), (4, 2, 12), (5, 0, 13), (5, 1, 14)]
+        (4, 0, 10),
+        (4, 1, 11),
+        (4, 2, 12),
+        (5, 0, 13),
+        (5, 1, 14),
+    ]

@@ -53,8 +53,13 @@ def test_shortest_routes_around_the_wall_and_over_the_stairs():
     # wall), then a side step and two diagonals to the goal: 4√2 + 3
     assert plan.lengths["wheeled"] == pytest.approx(4 * math.sqrt(2) + 3)
     wheeled = plan.cells["wheeled"].tolist()
-    assert wheeled[0] == [6, 2] and [4, 0] in wheeled and [3, 0] in wheeled \
-        and [2, 0] in wheeled and wheeled[-1] == [0, 3]
+    assert (
+        wheeled[0] == [6, 2]
+        and [4, 0] in wheeled
+        and [3, 0] in wheeled
+        and [2, 0] in wheeled
+        and wheeled[-1] == [0, 3]
+    )
     assert not any(WALL[r, c] for r, c in wheeled)
     # the footprint masks follow the cells (width 1 px = one cell here)
     assert plan.masks["legged"][3, 3] and not plan.masks["wheeled"][3, 3]
@@ -92,8 +97,9 @@ def test_planned_paths_in_pixels_and_their_embodiment_auroc():
     assert g[12:16, 12:16].any() and not w[12:16, 8:20].any()  # only legged on the stairs
     ramp = np.linspace(0.0, 1.0, w.size).reshape(w.shape)  # a profile-blind map
     perfect = {"wheeled": w_px.astype(float), "legged": l_px.astype(float)}
-    m = embodiment_metrics({"constant_map": {"wheeled": ramp, "legged": ramp},
-                            "truth": perfect}, plan.masks, "pp")
+    m = embodiment_metrics(
+        {"constant_map": {"wheeled": ramp, "legged": ramp}, "truth": perfect}, plan.masks, "pp"
+    )
     assert m["pp/constant_map/emb_mean"] == pytest.approx(0.5)
     assert m["pp/constant_map/emb_w"] + m["pp/constant_map/emb_l"] == pytest.approx(1.0)
     assert m["pp/constant_map/contrast"] == 0.5  # T_l − T_w = 0: all ties

@@ -24,10 +24,17 @@ from catviz.planner.pursuit import (
 from catviz.profiles import DEFAULT_PROFILES_PATH, PlannerLimits, load_profiles
 
 N = 224
-CAMERA = CameraModel(np.array([[200.0, 0, 160], [0, 200.0, 120], [0, 0, 1]]), np.zeros(0),
-                     320, 240, "plumb_bob", "camera_optical")
-T_BASE_CAM = make_T(rpy_to_matrix(0.0, np.radians(12.0), 0.0) @ R_BODY_OPTICAL,
-                    np.array([0.2, 0.0, 0.5]))
+CAMERA = CameraModel(
+    np.array([[200.0, 0, 160], [0, 200.0, 120], [0, 0, 1]]),
+    np.zeros(0),
+    320,
+    240,
+    "plumb_bob",
+    "camera_optical",
+)
+T_BASE_CAM = make_T(
+    rpy_to_matrix(0.0, np.radians(12.0), 0.0) @ R_BODY_OPTICAL, np.array([0.2, 0.0, 0.5])
+)
 FOOTPRINT = Footprint(width_m=0.5, safety_buffer_m=0.1)
 LIMITS = PlannerLimits(threshold=0.5, lookahead_m=2.0, speed_mps=1.0, min_turn_radius_m=0.5)
 HIGH, LOW = 0.9, 0.1
@@ -136,13 +143,15 @@ def test_arc_geometry_is_a_circle_of_the_given_curvature():
     # every pose 1/kappa from the centre (0, 1/kappa), heading = kappa * arc length
     np.testing.assert_allclose(np.hypot(xy[:, 0], xy[:, 1] - 1 / kappa), 1 / kappa, atol=1e-9)
     s = 3.0
-    np.testing.assert_allclose(xy[-1], [np.sin(kappa * s) / kappa,
-                                        (1 - np.cos(kappa * s)) / kappa], atol=1e-9)
+    np.testing.assert_allclose(
+        xy[-1], [np.sin(kappa * s) / kappa, (1 - np.cos(kappa * s)) / kappa], atol=1e-9
+    )
     yaw = np.arctan2(T[-1, 1, 0], T[-1, 0, 0])
     assert yaw == pytest.approx(kappa * s)
     # composing two advances is one advance of the summed length
-    np.testing.assert_allclose(advance(kappa, 1.0) @ advance(kappa, 2.0), advance(kappa, 3.0),
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        advance(kappa, 1.0) @ advance(kappa, 2.0), advance(kappa, 3.0), atol=1e-9
+    )
 
 
 def test_pure_pursuit_curvature_passes_the_arc_through_the_goal_point():
@@ -166,7 +175,7 @@ def test_pursuit_path_converges_onto_the_line_and_ends_at_the_target():
     # it starts heading +x, so it lags the line at first, then joins it
     u = target / np.hypot(*target)
     off = np.abs(path[:, 0, 3] * u[1] - path[:, 1, 3] * u[0])
-    assert off[len(off) // 2:].max() < 0.15
+    assert off[len(off) // 2 :].max() < 0.15
     # steps of ARC_STEP_M of arc length: their chords are a hair shorter on the bends
     steps = np.hypot(*np.diff(path[:, :2, 3], axis=0).T)
     np.testing.assert_allclose(steps, 0.1, atol=1e-5)

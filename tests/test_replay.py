@@ -18,10 +18,18 @@ from tests._flatworld import FlatWorld, write_flat_bag
 
 N = 12
 PER_FRAME = [
-    "/camera", "/camera/rgb", "/camera/depth", "/camera/trajectory/path_visible",
-    "/camera/trajectory/path_occluded", "/camera/trajectory/footprint",
-    "/world/trajectory/future", "/world/trajectory/past", "/world/robot",
-    "/health/sync/depth_offset_ms", "/health/tf/pose_ok", "/health/trajectory/visible_fraction",
+    "/camera",
+    "/camera/rgb",
+    "/camera/depth",
+    "/camera/trajectory/path_visible",
+    "/camera/trajectory/path_occluded",
+    "/camera/trajectory/footprint",
+    "/world/trajectory/future",
+    "/world/trajectory/past",
+    "/world/robot",
+    "/health/sync/depth_offset_ms",
+    "/health/tf/pose_ok",
+    "/health/trajectory/visible_fraction",
 ]
 STATIC = ["/camera", "/world", "/world/trajectory/recorded", "/camera/trajectory/footprint"]
 
@@ -50,8 +58,15 @@ def test_replay_selects_time_range_and_every(tmp_path):
     bag = bag_path(tmp_path, "mcap")
     write_flat_bag(bag, "mcap", n_frames=30)  # 10 Hz, poses start with the images
     out = tmp_path / "sel.rrd"
-    stats = run_replay(bag, ReplayConfig(), Sink("save", str(out)), start_s=0.95, end_s=2.05,
-                       every=2, show_progress=False).stats
+    stats = run_replay(
+        bag,
+        ReplayConfig(),
+        Sink("save", str(out)),
+        start_s=0.95,
+        end_s=2.05,
+        every=2,
+        show_progress=False,
+    ).stats
     # stamps 1.0 .. 2.0 s → 11 images, every 2nd → 6
     assert stats.frames_read == 11
     assert stats.frames_shown == 6
@@ -71,17 +86,23 @@ def test_raw_image_and_pose_stamped_and_tf_pose(tmp_path):
     for i, (color, pose) in enumerate([("bgr8", "pose"), ("rgb8", "tf")]):
         bag = tmp_path / f"b{i}"
         write_flat_bag(bag, "sqlite3", n_frames=5, color=color, pose=pose, depth="compressed16")
-        stats = run_replay(bag, ReplayConfig(), Sink("save", str(tmp_path / f"{i}.rrd")),
-                           show_progress=False).stats
+        stats = run_replay(
+            bag, ReplayConfig(), Sink("save", str(tmp_path / f"{i}.rrd")), show_progress=False
+        ).stats
         assert stats.frames_synced == 5, (color, pose, stats)
 
 
 def test_cli_replay_prints_summary_and_how_to_open(tmp_path):
     bag = bag_path(tmp_path, "mcap")
     write_flat_bag(bag, "mcap", n_frames=5)
-    proc = subprocess.run([sys.executable, "-m", "catviz.cli", "replay", str(bag), "-q"],
-                          cwd=tmp_path, capture_output=True, text=True, timeout=120,
-                          env={"PATH": "/usr/bin:/bin", "COLUMNS": "120"})
+    proc = subprocess.run(
+        [sys.executable, "-m", "catviz.cli", "replay", str(bag), "-q"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={"PATH": "/usr/bin:/bin", "COLUMNS": "120"},
+    )
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "run.rrd").is_file()  # default sink: <recording-name>.rrd here
     assert "frames read" in proc.stdout and "5" in proc.stdout
@@ -93,19 +114,25 @@ def test_config_file_overrides_defaults_and_flags_override_the_file(tmp_path):
     bag = bag_path(tmp_path, "mcap")
     write_flat_bag(bag, "mcap", n_frames=6)
     cfg = tmp_path / "catviz.toml"
-    cfg.write_text('profile = "atv"\n[sync]\ndepth_tolerance_s = 0.0\n'
-                   '[trajectory]\nhorizon_s = 2.0\n')
+    cfg.write_text(
+        'profile = "atv"\n[sync]\ndepth_tolerance_s = 0.0\n[trajectory]\nhorizon_s = 2.0\n'
+    )
     config = load_config(cfg)
     assert config.profile == "atv" and config.trajectory.horizon_s == 2.0
     # zero tolerance still matches depth recorded at the same stamp
-    stats = run_replay(bag, config, Sink("save", str(tmp_path / "c.rrd")),
-                       show_progress=False).stats
+    stats = run_replay(
+        bag, config, Sink("save", str(tmp_path / "c.rrd")), show_progress=False
+    ).stats
     assert stats.frames_synced == 6
     cfg.write_text("[sync]\ndepth_tolerance = 1\n")
     with pytest.raises(CatvizError, match="unknown key 'depth_tolerance'"):
         load_config(cfg)
-    proc = subprocess.run([sys.executable, "-m", "catviz.cli", "replay", str(bag), "-q",
-                           "--config", str(cfg)], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "catviz.cli", "replay", str(bag), "-q", "--config", str(cfg)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2 and "unknown key" in proc.stderr
 
 
@@ -113,13 +140,24 @@ def test_config_file_overrides_defaults_and_flags_override_the_file(tmp_path):
 def test_info_lists_topics_and_the_choice(tmp_path, storage):
     bag = bag_path(tmp_path, storage)
     write_flat_bag(bag, storage, n_frames=5)
-    proc = subprocess.run([sys.executable, "-m", "catviz.cli", "info", str(bag)],
-                          capture_output=True, text=True, timeout=120,
-                          env={"PATH": "/usr/bin:/bin", "COLUMNS": "200"})
+    proc = subprocess.run(
+        [sys.executable, "-m", "catviz.cli", "info", str(bag)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={"PATH": "/usr/bin:/bin", "COLUMNS": "200"},
+    )
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
-    for needle in ("/camera/color/image_raw/compressed", "colour", "depth", "camera_info",
-                   "nav_msgs/msg/Odometry", "10.0", "rgb: the only colour image topic"):
+    for needle in (
+        "/camera/color/image_raw/compressed",
+        "colour",
+        "depth",
+        "camera_info",
+        "nav_msgs/msg/Odometry",
+        "10.0",
+        "rgb: the only colour image topic",
+    ):
         assert needle in out, needle
 
 
@@ -145,9 +183,13 @@ def test_serve_binds_to_localhost_only(tmp_path):
         pytest.skip("Rerun's default ports are in use on this machine")
     bag = bag_path(tmp_path, "mcap")
     write_flat_bag(bag, "mcap", n_frames=3)
-    proc = subprocess.Popen([sys.executable, "-m", "catviz.cli", "replay", str(bag), "--serve",
-                             "-q"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "catviz.cli", "replay", str(bag), "--serve", "-q"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     try:
         deadline = time.time() + 60
         while time.time() < deadline and not _listening(SERVE_WEB_PORT):
@@ -173,17 +215,32 @@ def test_connect_streams_into_a_running_server(tmp_path):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    server = start_group([*_rerun_command(), "--bind", "127.0.0.1", "--serve-grpc", "--port",
-                          str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    server = start_group(
+        [*_rerun_command(), "--bind", "127.0.0.1", "--serve-grpc", "--port", str(port)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         deadline = time.time() + 30
         while time.time() < deadline and not _listening(port):
             time.sleep(0.2)
         bag = bag_path(tmp_path, "mcap")
         write_flat_bag(bag, "mcap", n_frames=3)
-        proc = subprocess.run([sys.executable, "-m", "catviz.cli", "replay", str(bag), "-q",
-                               "--connect", f"rerun+http://127.0.0.1:{port}/proxy"],
-                              capture_output=True, text=True, timeout=120)
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "catviz.cli",
+                "replay",
+                str(bag),
+                "-q",
+                "--connect",
+                f"rerun+http://127.0.0.1:{port}/proxy",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert proc.returncode == 0, proc.stderr
         assert "frames shown" in proc.stdout and "ERROR" not in proc.stderr
     finally:

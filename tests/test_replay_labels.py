@@ -12,23 +12,49 @@ from catviz.replay import Sink, run_replay
 from catviz.synth import RECORDINGS_DIR
 
 N = 5
-PER_FRAME = ["/labels/rgb", "/labels/mask", "/labels/proposal", "/labels/ground_truth",
-             "/labels/trajectory/path_visible", "/health/labels/flagged",
-             "/health/labels/iou_vs_ground_truth", "/health/labels/confidence_threshold",
-             "/health/labels/iou_threshold"]
+PER_FRAME = [
+    "/labels/rgb",
+    "/labels/mask",
+    "/labels/proposal",
+    "/labels/ground_truth",
+    "/labels/trajectory/path_visible",
+    "/health/labels/flagged",
+    "/health/labels/iou_vs_ground_truth",
+    "/health/labels/confidence_threshold",
+    "/health/labels/iou_threshold",
+]
 
 
 def test_replay_shows_labels_health_and_ground_truth_iou(tmp_path):
     recording = RECORDINGS_DIR / "rocky-passage_wheeled"
     labels = tmp_path / "labels"
     end = f"{(N - 0.5) / 10:.2f}"  # 10 Hz: the first N frames
-    proc = subprocess.run([sys.executable, "-m", "catviz.cli", "label", str(recording),
-                           "--out", str(labels), "--end", end],
-                          capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "catviz.cli",
+            "label",
+            str(recording),
+            "--out",
+            str(labels),
+            "--end",
+            end,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
     out = tmp_path / "l.rrd"
-    stats = run_replay(recording, ReplayConfig(), Sink("save", str(out)), end_s=float(end),
-                       show_progress=False, labels_dir=labels).stats
+    stats = run_replay(
+        recording,
+        ReplayConfig(),
+        Sink("save", str(out)),
+        end_s=float(end),
+        show_progress=False,
+        labels_dir=labels,
+    ).stats
     assert stats.frames_shown == N
     temporal, static = rows_per_entity(out)
     for entity in PER_FRAME:

@@ -16,14 +16,27 @@ from tests._flatworld import FlatWorld, write_flat_bag
 
 N = 3
 MODEL_ENTITIES = [
-    "/semantic/classes", "/semantic/probabilities", "/compare/wheeled_vs_legged",
-    *[f"/profiles/{p}/{e}" for p in ("wheeled", "legged")
-      for e in ("rgb", "modulated", "traversability", "trajectory/path_visible",
-                "trajectory/path_occluded")],
+    "/semantic/classes",
+    "/semantic/probabilities",
+    "/compare/wheeled_vs_legged",
+    *[
+        f"/profiles/{p}/{e}"
+        for p in ("wheeled", "legged")
+        for e in (
+            "rgb",
+            "modulated",
+            "traversability",
+            "trajectory/path_visible",
+            "trajectory/path_occluded",
+        )
+    ],
 ]
 
-GROUND_TRUTH = ["/ground_truth/semantic", "/ground_truth/traversable/wheeled",
-                "/ground_truth/traversable/legged"]
+GROUND_TRUTH = [
+    "/ground_truth/semantic",
+    "/ground_truth/traversable/wheeled",
+    "/ground_truth/traversable/legged",
+]
 
 
 @pytest.fixture(scope="module")
@@ -35,8 +48,14 @@ def test_replay_with_model_logs_every_entity_per_frame(tmp_path, checkpoint):
     """On a bundled catworld recording: the first N frames (10 Hz), two profiles."""
     out = tmp_path / "m.rrd"
     model = ModelOptions(checkpoint, ["wheeled", "legged"])
-    stats = run_replay(DEFAULT_DEMO_RECORDING, ReplayConfig(), Sink("save", str(out)),
-                       end_s=(N - 0.5) / 10, show_progress=False, model=model).stats
+    stats = run_replay(
+        DEFAULT_DEMO_RECORDING,
+        ReplayConfig(),
+        Sink("save", str(out)),
+        end_s=(N - 0.5) / 10,
+        show_progress=False,
+        model=model,
+    ).stats
     assert stats.frames_shown == N
     temporal, static = rows_per_entity(out)
     for entity in MODEL_ENTITIES + GROUND_TRUTH:
@@ -45,8 +64,12 @@ def test_replay_with_model_logs_every_entity_per_frame(tmp_path, checkpoint):
     assert static["/semantic/classes"] == 2
     # the maps are logged at the model's 224 x 224 with a static scale to the camera image
     w, h = camera_size(DEFAULT_DEMO_RECORDING)
-    for entity in ("/profiles/wheeled/traversability", "/profiles/legged/modulated",
-                   "/compare/wheeled_vs_legged", "/semantic/classes"):
+    for entity in (
+        "/profiles/wheeled/traversability",
+        "/profiles/legged/modulated",
+        "/compare/wheeled_vs_legged",
+        "/semantic/classes",
+    ):
         (scale,) = static_values(out, entity, "Transform3D:scale")[0]
         assert scale == pytest.approx([w / 224, h / 224, 1.0], rel=1e-5), entity
 
@@ -62,8 +85,13 @@ def test_unknown_profile_is_a_clear_error(tmp_path, checkpoint):
     bag = tmp_path / "run"
     write_flat_bag(bag, "mcap", n_frames=2, world=FlatWorld(width=64, height=48, fx=50.0))
     with pytest.raises(CatvizError, match="--profiles hovercraft: not in checkpoint"):
-        run_replay(bag, ReplayConfig(), Sink("save", str(tmp_path / "x.rrd")),
-                   show_progress=False, model=ModelOptions(checkpoint, ["hovercraft"]))
+        run_replay(
+            bag,
+            ReplayConfig(),
+            Sink("save", str(tmp_path / "x.rrd")),
+            show_progress=False,
+            model=ModelOptions(checkpoint, ["hovercraft"]),
+        )
 
 
 def test_colormaps_are_fixed_blue_traversable_red_obstacle():

@@ -24,8 +24,11 @@ START_S, END_S = 2.0, 2.65  # frames 20..26 at 10 Hz
 
 
 def kerb_run():
-    runs = [p for p in find_recordings(RECORDINGS_DIR, allow_test=True)
-            if p.name.startswith("street-kerb") and p.name.endswith("_wheeled")]
+    runs = [
+        p
+        for p in find_recordings(RECORDINGS_DIR, allow_test=True)
+        if p.name.startswith("street-kerb") and p.name.endswith("_wheeled")
+    ]
     assert runs, "the bundled held-out street-kerb run is missing"
     return runs[0]
 
@@ -48,9 +51,16 @@ def replayed(tmp_path_factory):
         pytest.skip("the shipped model/cat-lite is not trained in this checkout")
     out = tmp_path_factory.mktemp("plan") / "plan.rrd"
     plans = PlanView()
-    result = run_replay(kerb_run(), ReplayConfig(), Sink("save", str(out)), start_s=START_S,
-                        end_s=END_S, show_progress=False,
-                        model=ModelOptions(checkpoint, list(PROFILES)), plans=plans)
+    result = run_replay(
+        kerb_run(),
+        ReplayConfig(),
+        Sink("save", str(out)),
+        start_s=START_S,
+        end_s=END_S,
+        show_progress=False,
+        model=ModelOptions(checkpoint, list(PROFILES)),
+        plans=plans,
+    )
     return out, result
 
 
@@ -60,9 +70,13 @@ def test_every_plan_entity_is_logged_per_frame(replayed):
     assert n == 7
     temporal, static = rows_per_entity(out)
     for p in PROFILES:
-        for entity in (f"/profiles/{p}/plan/arc", f"/profiles/{p}/plan/hazard",
-                       f"/profiles/{p}/plan/target", f"/world/plan/{p}/arc",
-                       f"/world/plan/{p}/target"):
+        for entity in (
+            f"/profiles/{p}/plan/arc",
+            f"/profiles/{p}/plan/hazard",
+            f"/profiles/{p}/plan/target",
+            f"/world/plan/{p}/arc",
+            f"/world/plan/{p}/target",
+        ):
             assert temporal[entity] == n, entity
             assert static[entity] >= 1, f"{entity}: its style is logged once, static"
         for series in ("hazard_share", "hazard_length_m", "target_distance_m"):
@@ -84,5 +98,11 @@ def test_the_wheeled_arc_over_the_kerb_is_flagged_and_the_legged_arc_is_not(repl
 
 def test_plan_without_a_model_is_a_clear_error(tmp_path):
     with pytest.raises(CatvizError, match="--plan plans on the model's maps"):
-        run_replay(kerb_run(), ReplayConfig(), Sink("save", str(tmp_path / "x.rrd")),
-                   end_s=0.1, show_progress=False, plans=PlanView())
+        run_replay(
+            kerb_run(),
+            ReplayConfig(),
+            Sink("save", str(tmp_path / "x.rrd")),
+            end_s=0.1,
+            show_progress=False,
+            plans=PlanView(),
+        )

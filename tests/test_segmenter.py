@@ -24,8 +24,9 @@ def clipseg_dir(tmp_path_factory):
 @pytest.fixture(scope="module")
 def clipseg(clipseg_dir):
     ids, mask = random_prompt_ids(NUM_TERRAIN_CLASSES)
-    cfg = SegmenterConfig(kind="clipseg", source=str(clipseg_dir),
-                          image_size=TINY_CLIPSEG_SIZE, out_size=32)
+    cfg = SegmenterConfig(
+        kind="clipseg", source=str(clipseg_dir), image_size=TINY_CLIPSEG_SIZE, out_size=32
+    )
     return build_segmenter(cfg, input_ids=ids, attention_mask=mask)
 
 
@@ -39,9 +40,11 @@ def test_shared_vision_equals_documented_per_prompt_path(clipseg):
     pixels = torch.randn(1, 3, TINY_CLIPSEG_SIZE, TINY_CLIPSEG_SIZE)
     with torch.no_grad():
         shared = clipseg.logits(pixels)
-        documented = clipseg.model(input_ids=ids, attention_mask=mask,
-                                   pixel_values=pixels.expand(NUM_TERRAIN_CLASSES, -1, -1, -1)
-                                   ).logits
+        documented = clipseg.model(
+            input_ids=ids,
+            attention_mask=mask,
+            pixel_values=pixels.expand(NUM_TERRAIN_CLASSES, -1, -1, -1),
+        ).logits
     assert shared.shape == documented.shape == (10, TINY_CLIPSEG_SIZE, TINY_CLIPSEG_SIZE)
     torch.testing.assert_close(shared, documented, atol=1e-5, rtol=1e-5)
 
@@ -50,9 +53,9 @@ def test_vision_tower_runs_once_and_text_never_per_frame(clipseg):
     vision_batches: list[int] = []
     text_calls: list[int] = []
     h1 = clipseg.model.clip.vision_model.embeddings.register_forward_hook(
-        lambda m, a, out: vision_batches.append(out.shape[0]))
-    h2 = clipseg.model.clip.text_model.register_forward_hook(
-        lambda m, a, out: text_calls.append(1))
+        lambda m, a, out: vision_batches.append(out.shape[0])
+    )
+    h2 = clipseg.model.clip.text_model.register_forward_hook(lambda m, a, out: text_calls.append(1))
     try:
         rgb = np.random.default_rng(0).integers(0, 256, (40, 56, 3), dtype=np.uint8)
         with torch.no_grad():

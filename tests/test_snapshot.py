@@ -21,16 +21,40 @@ pytestmark = pytest.mark.skipif(not vulkan_driver_present(), reason=NO_DRIVER)
 def test_snapshot_shows_two_different_profile_views(tmp_path):
     ckpt = save_untrained(tmp_path / "ckpt", lite_preset())
     bag = tmp_path / "run"
-    write_flat_bag(bag, "mcap", n_frames=3, world=FlatWorld(width=160, height=120, fx=125.0,
-                                                              wall_distance_m=2.0))
+    write_flat_bag(
+        bag,
+        "mcap",
+        n_frames=3,
+        world=FlatWorld(width=160, height=120, fx=125.0, wall_distance_m=2.0),
+    )
     rrd = tmp_path / "run.rrd"
-    run_replay(bag, ReplayConfig(), Sink("save", str(rrd)), show_progress=False,
-               model=ModelOptions(ckpt, ["wheeled", "legged"]))
+    run_replay(
+        bag,
+        ReplayConfig(),
+        Sink("save", str(rrd)),
+        show_progress=False,
+        model=ModelOptions(ckpt, ["wheeled", "legged"]),
+    )
     out = tmp_path / "snap.png"
     proc = subprocess.run(
-        [sys.executable, "-m", "catviz.cli", "snapshot", str(rrd), "--frame", "1", "--out",
-         str(out), "--view", "wheeled: traversability", "--view", "legged: traversability"],
-        capture_output=True, text=True, timeout=180,
+        [
+            sys.executable,
+            "-m",
+            "catviz.cli",
+            "snapshot",
+            str(rrd),
+            "--frame",
+            "1",
+            "--out",
+            str(out),
+            "--view",
+            "wheeled: traversability",
+            "--view",
+            "legged: traversability",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=180,
     )
     assert proc.returncode == 0, proc.stderr
     full = cv2.imread(str(out))
@@ -49,8 +73,21 @@ def test_snapshot_frame_out_of_range_is_a_clear_error(tmp_path):
     write_flat_bag(bag, "mcap", n_frames=2, world=FlatWorld(width=64, height=48, fx=50.0))
     rrd = tmp_path / "run.rrd"
     run_replay(bag, ReplayConfig(), Sink("save", str(rrd)), show_progress=False)
-    proc = subprocess.run([sys.executable, "-m", "catviz.cli", "snapshot", str(rrd), "--frame",
-                           "99", "--out", str(tmp_path / "x.png")],
-                          capture_output=True, text=True, timeout=180)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "catviz.cli",
+            "snapshot",
+            str(rrd),
+            "--frame",
+            "99",
+            "--out",
+            str(tmp_path / "x.png"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
     assert proc.returncode == 2
     assert "outside the recording" in proc.stderr and "Traceback" not in proc.stderr

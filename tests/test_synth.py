@@ -68,8 +68,9 @@ def _view(scene_name: str) -> tuple:
     robot, t = PREVIEW_VIEWS[scene_name]
     scene = build_scene(scene_name, SEED)
     prof = PROFILES[robot]
-    traj = plan_trajectory(scene, scene.routes[route_key(robot)], robot,
-                           prof.footprint_width_m, t + 1)
+    traj = plan_trajectory(
+        scene, scene.routes[route_key(robot)], robot, prof.footprint_width_m, t + 1
+    )
     return scene, traj.pose(t) @ prof.T_base_cam
 
 
@@ -109,8 +110,9 @@ def test_same_seed_gives_byte_identical_bags(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(("height_m", "pitch_deg"), [(0.5, 12.0), (0.6, 20.0)])
-def test_flat_ground_depth_matches_the_analytic_depth_per_row(height_m: float,
-                                                              pitch_deg: float) -> None:
+def test_flat_ground_depth_matches_the_analytic_depth_per_row(
+    height_m: float, pitch_deg: float
+) -> None:
     """On the plane z = 0 a camera at height h pitched down by θ sees, in pixel row v,
     z-depth h / (sin θ + cos θ (v - cy) / fy), the same across the row."""
     scene = build_scene("flat", SEED)
@@ -199,8 +201,9 @@ def test_geometry_matters_roots_block_small_wheels_but_not_legs() -> None:
     # The root ridge: dirt (a shared class) 7 cm above its surroundings (the step rule).
     steps = step_height(scene)
     dirt = scene.classes == CLS["dirt"]
-    behind_start = np.broadcast_to(scene.x0 + scene.res * np.arange(scene.shape[1]) < -0.5,
-                                   scene.shape)  # the ridge lies behind the common start
+    behind_start = np.broadcast_to(
+        scene.x0 + scene.res * np.arange(scene.shape[1]) < -0.5, scene.shape
+    )  # the ridge lies behind the common start
     root = dirt & behind_start & (steps > 0.06) & (steps < 0.09)
     assert root.sum() > 100
     assert not traversable_cells(scene, PROFILES["wheeled"])[root].any()
@@ -225,8 +228,9 @@ def test_kerb_is_a_step_for_wheels_and_legged_only(seed: int) -> None:
     assert traversable_cells(scene, PROFILES["legged"])[kerb].mean() > 0.9
     for name in ("differential", "atv"):  # no wheeled profile climbs stairs
         assert not traversable_cells(scene, PROFILES[name])[kerb].any(), name
-    iy, ix = scene.cell_of(np.array([kerb_ob.x0 - 0.4, kerb_ob.x1 + 0.05]),
-                           np.array([kerb_ob.lane_y] * 2))
+    iy, ix = scene.cell_of(
+        np.array([kerb_ob.x0 - 0.4, kerb_ob.x1 + 0.05]), np.array([kerb_ob.lane_y] * 2)
+    )
     assert traversable_cells(scene, PROFILES["wheeled"])[iy, ix].all()  # the ramp
 
 
@@ -234,8 +238,12 @@ def test_no_class_passes_the_ground_truth_rule_by_a_hair() -> None:
     for name, prof in PROFILES.items():
         for cls, v in zip(CLS, prof.traversability, strict=True):
             assert abs(v - CLASS_MIN_TRAVERSABILITY) >= CLASS_MARGIN - 1e-9, (name, cls, v)
-    ok = {name: {c for c, v in zip(CLS, p.traversability, strict=True)
-                 if v >= CLASS_MIN_TRAVERSABILITY} for name, p in PROFILES.items()}
+    ok = {
+        name: {
+            c for c, v in zip(CLS, p.traversability, strict=True) if v >= CLASS_MIN_TRAVERSABILITY
+        }
+        for name, p in PROFILES.items()
+    }
     assert {"paved", "dirt", "grass", "gravel"} <= ok["wheeled"] & ok["legged"]
     assert ok["legged"] - ok["wheeled"] == set(LEGGED_ONLY)
     assert ok["wheeled"] <= ok["legged"]
@@ -297,8 +305,14 @@ def test_paired_routes_legged_crosses_wheeled_faces_then_detours(name: str, seed
     dt = t[1] - t[0]
     for ob in scene.obstacles:
         y_lo, y_hi = ob.y_range(20.0)
-        facing = ((x < ob.x0) & (x > ob.x0 - 3.0) & (np.cos(yaw) > 0.9)
-                  & (y > y_lo) & (y < y_hi) & (t <= DEFAULT_DURATION_S))
+        facing = (
+            (x < ob.x0)
+            & (x > ob.x0 - 3.0)
+            & (np.cos(yaw) > 0.9)
+            & (y > y_lo)
+            & (y < y_hi)
+            & (t <= DEFAULT_DURATION_S)
+        )
         assert facing.sum() * dt > 1.0, (ob.cls, facing.sum() * dt)
     first = scene.obstacles[0]
     y_lo, y_hi = first.y_range(20.0)
@@ -393,8 +407,13 @@ def test_bag_round_trip_topics_counts_and_encodings(tmp_path: Path) -> None:
     rgb = cv2.imdecode(color.data, cv2.IMREAD_COLOR)
     assert rgb.shape == (240, 320, 3)
     depth = msgs[DEPTH_TOPIC][0]
-    assert (depth.encoding, depth.height, depth.width, depth.step, depth.is_bigendian) == \
-        ("16UC1", 240, 320, 640, 0)
+    assert (depth.encoding, depth.height, depth.width, depth.step, depth.is_bigendian) == (
+        "16UC1",
+        240,
+        320,
+        640,
+        0,
+    )
     mm = depth.data.view("<u2").reshape(240, 320)
     assert 0 < (mm > 0).mean() < 1 and mm.max() <= 12_500  # some invalid (sky), none > range
     semantic = msgs[GT_SEMANTIC_TOPIC][0]
@@ -405,8 +424,10 @@ def test_bag_round_trip_topics_counts_and_encodings(tmp_path: Path) -> None:
         assert mask.encoding == "mono8" and set(np.unique(mask.data)) <= {0, 255}
     # Every camera-rate message of one frame shares the colour image's stamp.
     for topic in (DEPTH_TOPIC, CAMERA_INFO_TOPIC, GT_SEMANTIC_TOPIC):
-        assert msgs[topic][1].header.stamp == color.header.stamp or \
-            msgs[topic][0].header.stamp == color.header.stamp
+        assert (
+            msgs[topic][1].header.stamp == color.header.stamp
+            or msgs[topic][0].header.stamp == color.header.stamp
+        )
     info = msgs[CAMERA_INFO_TOPIC][0]
     np.testing.assert_allclose(info.k.reshape(3, 3), CameraModel().K)
     odom = msgs[ODOM_TOPIC][0]
@@ -456,8 +477,9 @@ def test_every_bundled_run_has_all_four_events_within_its_duration() -> None:
     for run in BUNDLED_RUNS:
         scene = build_scene(run.scene, SEED)
         route = scene.routes[route_key(run.robot)]
-        traj = plan_trajectory(scene, route, run.robot, PROFILES[run.robot].footprint_width_m,
-                               DEFAULT_DURATION_S)
+        traj = plan_trajectory(
+            scene, route, run.robot, PROFILES[run.robot].footprint_width_m, DEFAULT_DURATION_S
+        )
         events = _event_list(route.events, traj, DEFAULT_DURATION_S)
         kinds = {e["kind"] for e in events}
         assert kinds == {"pedestrian", "exposure_change", "occlusion", "fast_turn"}, run.name
@@ -475,8 +497,10 @@ def test_bad_scene_or_robot_names_the_choices() -> None:
     with pytest.raises(CatvizError, match="nothing to do"):
         synth_command(scene=None, robot=None, all_=False, out=Path("x"), seed=1, preview=None)
     assert len(select_runs(None, None, True)) == len(BUNDLED_RUNS)
-    assert select_runs("forest-trail", None, False) == [("forest-trail", "wheeled"),
-                                                        ("forest-trail", "legged")]
+    assert select_runs("forest-trail", None, False) == [
+        ("forest-trail", "wheeled"),
+        ("forest-trail", "legged"),
+    ]
 
 
 def test_bundled_runs_cover_every_scene_with_both_robots_and_a_test_split() -> None:

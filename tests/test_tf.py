@@ -24,18 +24,24 @@ def buf() -> TfBuffer:
     b.add(StampedTransform(1 * S, "odom", "base_link", make_T(rz(0), np.array([0.0, 0, 0]))))
     b.add(StampedTransform(2 * S // 1, "odom", "base_link", make_T(rz(0), np.array([0.0, 0, 0]))))
     b.add(StampedTransform(2 * S, "odom", "base_link", make_T(rz(90), np.array([2.0, 0, 0]))))
-    b.add(StampedTransform(0, "base_link", "camera", make_T(np.eye(3), np.array([0.5, 0, 1.0]))),
-          static=True)
+    b.add(
+        StampedTransform(0, "base_link", "camera", make_T(np.eye(3), np.array([0.5, 0, 1.0]))),
+        static=True,
+    )
     return b
 
 
 def test_chain_composes_edges_in_order():
     b = TfBuffer()
     b.add(StampedTransform(0, "map", "odom", make_T(rz(90), np.array([10.0, 0, 0]))), static=True)
-    b.add(StampedTransform(0, "odom", "base_link", make_T(np.eye(3), np.array([1.0, 0, 0]))),
-          static=True)
-    b.add(StampedTransform(0, "base_link", "camera", make_T(np.eye(3), np.array([0.5, 0, 1.0]))),
-          static=True)
+    b.add(
+        StampedTransform(0, "odom", "base_link", make_T(np.eye(3), np.array([1.0, 0, 0]))),
+        static=True,
+    )
+    b.add(
+        StampedTransform(0, "base_link", "camera", make_T(np.eye(3), np.array([0.5, 0, 1.0]))),
+        static=True,
+    )
     T = b.lookup("map", "camera", 5 * S)
     # camera at base (1.5, 0, 1) in odom; odom rotated 90° about z and shifted by 10 in x:
     # (x, y) → (-y, x) + (10, 0) → (10, 1.5)

@@ -34,8 +34,9 @@ def lite_modules(seed: int):
 def test_held_out_runs_are_never_training_recordings():
     names = [p.name for p in find_recordings(RECORDINGS_DIR)]
     assert names and not set(names) & set(TEST_SPLIT)
-    assert len(find_recordings(RECORDINGS_DIR, allow_test=True)) == \
-        len(names) + len(TEST_SPLIT) + len(DEMO_PAIR)  # the demo pair is v2 test-split
+    assert len(find_recordings(RECORDINGS_DIR, allow_test=True)) == len(names) + len(
+        TEST_SPLIT
+    ) + len(DEMO_PAIR)  # the demo pair is v2 test-split
     with pytest.raises(CatvizError, match="held-out"):
         find_recordings(RECORDINGS_DIR / TEST_SPLIT[0])
 
@@ -44,8 +45,9 @@ def test_feature_cache_and_labels(tmp_path):
     profiles = load_profiles()
     enc, seg = lite_modules(0)
     logs: list[str] = []
-    kw = dict(profiles=profiles, cache_dir=tmp_path / "cache", out_size=224, every=EVERY,
-              log=logs.append)
+    kw = dict(
+        profiles=profiles, cache_dir=tmp_path / "cache", out_size=224, every=EVERY, log=logs.append
+    )
     first = load_recording(RUN, encoder=enc, segmenter=seg, **kw)
     assert first.robot == "legged" and len(first) == 3
     assert first.f_vis.shape == (3, 14, 14, 256) and first.semantic.shape == (3, 10, 56, 56)
@@ -71,8 +73,9 @@ def test_feature_cache_and_labels(tmp_path):
     assert first.dense_source == {"labels": 0, "segments": 3}
     assert first.traj.any() and not (first.traj & ~first.dense).any()
     assert torch.equal(first.dense, densify(first.traj, first.semantic))
-    plain = load_recording(RUN, encoder=enc, segmenter=seg, dense_fallback="buffered-trajectory",
-                           **kw)
+    plain = load_recording(
+        RUN, encoder=enc, segmenter=seg, dense_fallback="buffered-trajectory", **kw
+    )
     assert plain.dense_source == {"labels": 0, "buffered-trajectory": 3}
     assert torch.equal(plain.dense, plain.buffered)
     with pytest.raises(CatvizError, match="dense fallback 'sam'"):
@@ -81,13 +84,26 @@ def test_feature_cache_and_labels(tmp_path):
     store = LabelStore(labels)
     mask = np.zeros((frame.height, frame.width), bool)
     mask[200:, 100:220] = True
-    store.put(LabelRecord(frame.stamp_ns, frame.index, "classic", "proposed", None, None,
-                          False, None, mask=f"masks/{frame.stamp_ns:019d}.png",
-                          proposal=f"masks/{frame.stamp_ns:019d}.png"), mask=mask)
+    store.put(
+        LabelRecord(
+            frame.stamp_ns,
+            frame.index,
+            "classic",
+            "proposed",
+            None,
+            None,
+            False,
+            None,
+            mask=f"masks/{frame.stamp_ns:019d}.png",
+            proposal=f"masks/{frame.stamp_ns:019d}.png",
+        ),
+        mask=mask,
+    )
     from catviz.train.dataset import labels_reader
 
-    labelled = load_recording(RUN, encoder=enc, segmenter=seg,
-                              dense_reader=labels_reader(tmp_path / "labels"), **kw)
+    labelled = load_recording(
+        RUN, encoder=enc, segmenter=seg, dense_reader=labels_reader(tmp_path / "labels"), **kw
+    )
     assert labelled.dense_source == {"labels": 1, "segments": 2}
     d = labelled.dense[0]
     assert d[-1, 112] and not d[0, 0]
@@ -105,6 +121,16 @@ def test_train_command_options():
     app.command("noop")(lambda: None)
     result = CliRunner().invoke(app, ["train", "--help"], env={"COLUMNS": "200"})
     assert result.exit_code == 0
-    for opt in ("--recordings", "--labels", "--out", "--pretrain-lite", "--resume", "--seed",
-                "--perturb-vectors", "--dense-fallback", "--bf16", "--lr-schedule"):
+    for opt in (
+        "--recordings",
+        "--labels",
+        "--out",
+        "--pretrain-lite",
+        "--resume",
+        "--seed",
+        "--perturb-vectors",
+        "--dense-fallback",
+        "--bf16",
+        "--lr-schedule",
+    ):
         assert opt in result.output

@@ -15,15 +15,24 @@ from catviz.train.loop import TrainConfig, TrainData, train, write_csv
 from catviz.train.losses import LossConfig
 
 N = 32  # tiny model: grid 2 -> 32 x 32 output
-VECTORS = {"wheeled": (1.0, 0.8, 0.6, 0.5, 0.1, 0.0, 0.05, 0.1, 0.0, 0.0),
-           "legged": (1.0, 0.9, 0.9, 0.8, 0.5, 0.9, 0.6, 0.3, 0.0, 0.0),
-           "differential": (1.0, 0.5, 0.3, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)}
+VECTORS = {
+    "wheeled": (1.0, 0.8, 0.6, 0.5, 0.1, 0.0, 0.05, 0.1, 0.0, 0.0),
+    "legged": (1.0, 0.9, 0.9, 0.8, 0.5, 0.9, 0.6, 0.3, 0.0, 0.0),
+    "differential": (1.0, 0.5, 0.3, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+}
 
 
 def tiny_config() -> CATConfig:
-    return CATConfig(enc_dim=8, fused_dim=8, feat_dim=8, grid=2, decoder_channels=(8, 8, 8, 8),
-                     spade_hidden=8, profile_names=tuple(VECTORS),
-                     profile_vectors=tuple(VECTORS.values()))
+    return CATConfig(
+        enc_dim=8,
+        fused_dim=8,
+        feat_dim=8,
+        grid=2,
+        decoder_channels=(8, 8, 8, 8),
+        spade_hidden=8,
+        profile_names=tuple(VECTORS),
+        profile_vectors=tuple(VECTORS.values()),
+    )
 
 
 def tiny_recording(name: str, robot: str, n: int, seed: int) -> RecordingData:
@@ -42,23 +51,38 @@ def tiny_recording(name: str, robot: str, n: int, seed: int) -> RecordingData:
     buffered[:, 18:, 8:24] = True
     dense = torch.zeros_like(traj)
     dense[:, 16:, :] = True
-    return RecordingData(name=name, path=Path(name), robot=robot,
-                         frame_index=np.arange(n), stamp_ns=np.arange(n) * 10**8,
-                         f_vis=f_vis, semantic=semantic, traj=traj, buffered=buffered,
-                         dense=dense, gt_traversable={"wheeled": dense.clone()})
+    return RecordingData(
+        name=name,
+        path=Path(name),
+        robot=robot,
+        frame_index=np.arange(n),
+        stamp_ns=np.arange(n) * 10**8,
+        f_vis=f_vis,
+        semantic=semantic,
+        traj=traj,
+        buffered=buffered,
+        dense=dense,
+        gt_traversable={"wheeled": dense.clone()},
+    )
 
 
 def tiny_data() -> TrainData:
-    recs = [tiny_recording("a_wheeled", "wheeled", 6, 1),
-            tiny_recording("b_legged", "legged", 6, 2)]
+    recs = [
+        tiny_recording("a_wheeled", "wheeled", 6, 1),
+        tiny_recording("b_legged", "legged", 6, 2),
+    ]
     train_refs, val_refs = split_frames(recs, 0.3)
     return TrainData(recs, train_refs, val_refs)
 
 
 def tiny_train_config(**kw) -> TrainConfig:
-    base = dict(epochs=2, batch_size=4, lr=3e-3, seed=3,
-                loss=LossConfig(traj_positives=32, traj_negatives=64, mask_positives=32,
-                                mask_negatives=64))
+    base = dict(
+        epochs=2,
+        batch_size=4,
+        lr=3e-3,
+        seed=3,
+        loss=LossConfig(traj_positives=32, traj_negatives=64, mask_positives=32, mask_negatives=64),
+    )
     base.update(kw)
     return TrainConfig(**base)
 
@@ -75,8 +99,9 @@ def state(model: CATModel) -> dict[str, torch.Tensor]:
 def test_a_few_steps_lower_the_loss():
     data = tiny_data()
     assert len(data.train) == 8 and len(data.val) == 4  # first 30 % of each run validates
-    result = train(fresh_model(), data, tiny_train_config(epochs=6), progress=False,
-                   log=lambda s: None)
+    result = train(
+        fresh_model(), data, tiny_train_config(epochs=6), progress=False, log=lambda s: None
+    )
     steps = [s["total"] for s in result.history["steps"]]
     assert len(steps) == 12
     assert np.mean(steps[-3:]) < 0.7 * np.mean(steps[:3])
@@ -86,19 +111,39 @@ def test_a_few_steps_lower_the_loss():
 
 def test_fixed_seed_reproduces_and_resume_continues_exactly(tmp_path):
     data = tiny_data()
-    full = train(fresh_model(), data, tiny_train_config(), tmp_path / "full", progress=False,
-                 log=lambda s: None)
-    again = train(fresh_model(), data, tiny_train_config(), None, progress=False,
-                  log=lambda s: None)
+    full = train(
+        fresh_model(),
+        data,
+        tiny_train_config(),
+        tmp_path / "full",
+        progress=False,
+        log=lambda s: None,
+    )
+    again = train(
+        fresh_model(), data, tiny_train_config(), None, progress=False, log=lambda s: None
+    )
     for k, v in state(full.model).items():
         assert torch.equal(v, state(again.model)[k]), k
     # interrupted after the first epoch (of two: the cosine schedule spans both), then
     # resumed for the second
     per_epoch = len(data.train) // tiny_train_config().batch_size
-    train(fresh_model(), data, tiny_train_config(max_steps=per_epoch), tmp_path / "part",
-          progress=False, log=lambda s: None)
-    resumed = train(fresh_model(seed=99), data, tiny_train_config(), tmp_path / "part",
-                    resume=True, progress=False, log=lambda s: None)
+    train(
+        fresh_model(),
+        data,
+        tiny_train_config(max_steps=per_epoch),
+        tmp_path / "part",
+        progress=False,
+        log=lambda s: None,
+    )
+    resumed = train(
+        fresh_model(seed=99),
+        data,
+        tiny_train_config(),
+        tmp_path / "part",
+        resume=True,
+        progress=False,
+        log=lambda s: None,
+    )
     for k, v in state(full.model).items():
         assert torch.allclose(v.float(), state(resumed.model)[k].float(), atol=1e-6), k
     curves = (tmp_path / "part" / "curves.csv").read_text().splitlines()
@@ -126,12 +171,15 @@ def _ddp_worker(rank: int, world: int, rdv: str, out: str) -> None:
     torch.set_num_threads(1)
     dist.init_process_group("gloo", init_method=rdv, rank=rank, world_size=world)
     try:
-        result = train(fresh_model(), tiny_data(), ddp_config(), None, progress=False,
-                       log=lambda s: None)
+        result = train(
+            fresh_model(), tiny_data(), ddp_config(), None, progress=False, log=lambda s: None
+        )
         if rank == 0:
             losses = torch.tensor([s["total"] for s in result.history["steps"]])
-            save_file({**{k: v.contiguous() for k, v in state(result.model).items()},
-                       "_losses": losses}, out)
+            save_file(
+                {**{k: v.contiguous() for k, v in state(result.model).items()}, "_losses": losses},
+                out,
+            )
         # every rank ends with the same prototypes and weights
         z = result.model.prototypes.clone()
         zs = [torch.zeros_like(z) for _ in range(world)]
@@ -143,15 +191,12 @@ def _ddp_worker(rank: int, world: int, rdv: str, out: str) -> None:
 
 def test_gloo_ddp_two_processes_match_one_process(tmp_path):
     torch.set_num_threads(1)
-    one = train(fresh_model(), tiny_data(), ddp_config(), None, progress=False,
-                log=lambda s: None)
+    one = train(fresh_model(), tiny_data(), ddp_config(), None, progress=False, log=lambda s: None)
     out = tmp_path / "ddp.safetensors"
-    mp.spawn(_ddp_worker, args=(2, f"file://{tmp_path / 'rdv'}", str(out)), nprocs=2,
-             join=True)
+    mp.spawn(_ddp_worker, args=(2, f"file://{tmp_path / 'rdv'}", str(out)), nprocs=2, join=True)
     ddp = load_file(str(out))
     losses = ddp.pop("_losses")
-    assert losses.tolist() == pytest.approx([s["total"] for s in one.history["steps"]],
-                                            rel=1e-5)
+    assert losses.tolist() == pytest.approx([s["total"] for s in one.history["steps"]], rel=1e-5)
     ref = state(one.model)
     assert set(ddp) == set(ref)
     for k, v in ref.items():

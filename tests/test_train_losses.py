@@ -27,8 +27,12 @@ def test_info_nce_equals_hand_computed_value():
     tau = 0.07
     got = info_nce(pos, neg, tau)
     # -log(e^{s/τ} / (e^{s/τ} + Σ e^{n/τ})) written out for each positive
-    want = [-math.log(math.exp(s / tau) / (math.exp(s / tau) + math.exp(0.1 / tau)
-                                           + math.exp(-0.2 / tau))) for s in (0.5, 0.2)]
+    want = [
+        -math.log(
+            math.exp(s / tau) / (math.exp(s / tau) + math.exp(0.1 / tau) + math.exp(-0.2 / tau))
+        )
+        for s in (0.5, 0.2)
+    ]
     assert got.tolist() == pytest.approx(want, rel=1e-6)
     assert want[0] == pytest.approx(math.log(1 + math.exp(-0.4 / tau) + math.exp(-0.7 / tau)))
 
@@ -44,18 +48,23 @@ def test_combined_loss_on_a_small_example():
     z = torch.tensor([_unit(0)], dtype=torch.float64)  # prototype along x
     cfg = LossConfig()
     samples = {
-        (0, "traj"): Samples(torch.tensor([0]), torch.tensor([0]),
-                             torch.tensor([0, 0]), torch.tensor([2, 3])),
-        (0, "mask"): Samples(torch.tensor([0, 0]), torch.tensor([0, 1]),
-                             torch.tensor([0]), torch.tensor([3])),
+        (0, "traj"): Samples(
+            torch.tensor([0]), torch.tensor([0]), torch.tensor([0, 0]), torch.tensor([2, 3])
+        ),
+        (0, "mask"): Samples(
+            torch.tensor([0, 0]), torch.tensor([0, 1]), torch.tensor([0]), torch.tensor([3])
+        ),
     }
     out = cat_loss(u, z, samples, cfg, ("p",))
     tau = cfg.tau
     cos = [math.cos(math.radians(a)) for a in angles]
-    l_traj = math.log(math.exp(cos[0] / tau) + math.exp(cos[2] / tau)
-                      + math.exp(cos[3] / tau)) - cos[0] / tau
-    l_mask = np.mean([math.log(math.exp(cos[i] / tau) + math.exp(cos[3] / tau)) - cos[i] / tau
-                      for i in (0, 1)])
+    l_traj = (
+        math.log(math.exp(cos[0] / tau) + math.exp(cos[2] / tau) + math.exp(cos[3] / tau))
+        - cos[0] / tau
+    )
+    l_mask = np.mean(
+        [math.log(math.exp(cos[i] / tau) + math.exp(cos[3] / tau)) - cos[i] / tau for i in (0, 1)]
+    )
     want = (1 - cfg.omega) * l_traj + cfg.omega * l_mask
     assert float(out.loss) == pytest.approx(want, rel=1e-5)
     assert out.parts["total"] == pytest.approx(want, rel=1e-5)
@@ -89,8 +98,7 @@ def test_sampling_draws_positives_inside_and_negatives_outside_or_demoted():
     dense[4:, :] = True
     suit = torch.ones(h, w)
     suit[7, :] = 0.1  # the bottom row is impassable for this robot
-    cfg = LossConfig(traj_positives=64, traj_negatives=256, mask_positives=64,
-                     mask_negatives=256)
+    cfg = LossConfig(traj_positives=64, traj_negatives=256, mask_positives=64, mask_negatives=256)
     drawn = plan_frame(FrameMasks(traj, buffered, dense), suit, cfg, 1, (1, 2))
     for term, positive in (("traj", traj), ("mask", dense)):
         pos, neg, n_dem = drawn[term]
@@ -104,7 +112,6 @@ def test_sampling_draws_positives_inside_and_negatives_outside_or_demoted():
     # same seeds, same sample
     again = plan_frame(FrameMasks(traj, buffered, dense), suit, cfg, 1, (1, 2))
     assert all(torch.equal(drawn[t][0], again[t][0]) for t in drawn)
-
 
 
 def test_a_share_of_negatives_comes_from_the_demoted_pixels_when_asked():
@@ -128,13 +135,23 @@ def test_a_share_of_negatives_comes_from_the_demoted_pixels_when_asked():
     # no demoted pixels: the same draw as the paper's sampler
     clear = torch.ones(h, w)
     for term in ("traj", "mask"):
-        assert torch.equal(plan_frame(masks, clear, hard, 1, (3, 4))[term][1],
-                           plan_frame(masks, clear, uniform, 1, (3, 4))[term][1])
+        assert torch.equal(
+            plan_frame(masks, clear, hard, 1, (3, 4))[term][1],
+            plan_frame(masks, clear, uniform, 1, (3, 4))[term][1],
+        )
+
 
 def test_ema_update_matches_its_formula():
-    cfg = CATConfig(enc_dim=4, fused_dim=4, feat_dim=3, grid=1, decoder_channels=(4, 4, 4, 4),
-                    spade_hidden=4, profile_names=("a", "b"),
-                    profile_vectors=((1.0,) * 10, (0.5,) * 10))
+    cfg = CATConfig(
+        enc_dim=4,
+        fused_dim=4,
+        feat_dim=3,
+        grid=1,
+        decoder_channels=(4, 4, 4, 4),
+        spade_hidden=4,
+        profile_names=("a", "b"),
+        profile_vectors=((1.0,) * 10, (0.5,) * 10),
+    )
     model = CATModel(cfg)
     z0 = model.prototypes.clone()
     pos = F.normalize(torch.tensor([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 1.0]]), dim=-1)

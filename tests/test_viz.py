@@ -25,8 +25,16 @@ def test_footprint_image_layers():
     buffered[:, 1:5] = True
     ribbon[:, 2:4] = True
     occluded[0, 0] = True  # occluded pixels lie outside the visible masks
-    traj = ProjectedTrajectory(np.zeros((0, 3)), np.zeros((0, 2)), np.zeros(0, bool),
-                               np.zeros(0), ribbon, occluded, buffered, 0)
+    traj = ProjectedTrajectory(
+        np.zeros((0, 3)),
+        np.zeros((0, 2)),
+        np.zeros(0, bool),
+        np.zeros(0),
+        ribbon,
+        occluded,
+        buffered,
+        0,
+    )
     seg = footprint_image(traj)
     assert seg[1].tolist() == [0, 1, 2, 2, 1, 0]
     assert seg[0, 0] == colors.FOOTPRINT_ID_OCCLUDED

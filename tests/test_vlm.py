@@ -23,8 +23,18 @@ from catviz.vlm.parse import parse_answer
 from catviz.vlm.prompt import build_prompt, prompt_hash
 
 RUNS = [RECORDINGS_DIR / "street-kerb-s3000_wheeled", RECORDINGS_DIR / "forest-trail_legged"]
-GOOD = {"paved": 1.0, "dirt": 0.8, "grass": 0.6, "gravel": 0.5, "mud": 0.2, "stairs": 0.0,
-        "rocks": 0.1, "bushes": 0.1, "tree": 0.0, "wall": 0.0}
+GOOD = {
+    "paved": 1.0,
+    "dirt": 0.8,
+    "grass": 0.6,
+    "gravel": 0.5,
+    "mud": 0.2,
+    "stairs": 0.0,
+    "rocks": 0.1,
+    "bushes": 0.1,
+    "tree": 0.0,
+    "wall": 0.0,
+}
 
 
 def test_prompt_has_every_class_its_definition_and_the_description():
@@ -33,8 +43,9 @@ def test_prompt_has_every_class_its_definition_and_the_description():
     for name in TERRAIN_NAMES:
         assert f"- {name}: {TERRAIN_DEFINITIONS[name]}" in p
         assert f'"{name}": 0.5' in p  # the answer format lists every class
-    assert prompt_hash(p) == prompt_hash(build_prompt("differential",
-                                                      "A small robot for flat ground."))
+    assert prompt_hash(p) == prompt_hash(
+        build_prompt("differential", "A small robot for flat ground.")
+    )
 
 
 def test_parse_json_anywhere_in_the_text_and_in_a_code_fence():
@@ -43,9 +54,20 @@ def test_parse_json_anywhere_in_the_text_and_in_a_code_fence():
 
 
 def test_parse_class_score_lines_with_synonyms_and_case():
-    text = "\n".join(["- Pavement: 1.0", "DIRT = 0.8", "Lawn: 0.6", "gravel: 0.5",
-                      "Mud - 0.2", "Staircase: 0", "stones: 0.1", "Shrubs: 0.1",
-                      "Trees: 0", "Building: 0"])
+    text = "\n".join(
+        [
+            "- Pavement: 1.0",
+            "DIRT = 0.8",
+            "Lawn: 0.6",
+            "gravel: 0.5",
+            "Mud - 0.2",
+            "Staircase: 0",
+            "stones: 0.1",
+            "Shrubs: 0.1",
+            "Trees: 0",
+            "Building: 0",
+        ]
+    )
     got = parse_answer(text)
     assert got.scores == GOOD
     assert "read 'Pavement' as 'paved'" in got.notes
@@ -65,13 +87,16 @@ def test_parse_extra_class_is_ignored_with_a_note():
     assert got.scores == GOOD and "ignored 'lava': not a terrain class" in got.notes
 
 
-@pytest.mark.parametrize("answer, message", [
-    ({k: v for k, v in GOOD.items() if k != "mud"}, "no score for 'mud'"),
-    ({**GOOD, "stairs": -0.5}, "'stairs' is negative"),
-    ({**GOOD, "rocks": 250}, "'rocks' is 250: on no scale"),
-    ({**GOOD, "grass": "lots"}, "'grass' is not a number"),
-    ({**GOOD, "grass": "120%"}, "'grass' is 120%: outside 0-100"),
-])
+@pytest.mark.parametrize(
+    "answer, message",
+    [
+        ({k: v for k, v in GOOD.items() if k != "mud"}, "no score for 'mud'"),
+        ({**GOOD, "stairs": -0.5}, "'stairs' is negative"),
+        ({**GOOD, "rocks": 250}, "'rocks' is 250: on no scale"),
+        ({**GOOD, "grass": "lots"}, "'grass' is not a number"),
+        ({**GOOD, "grass": "120%"}, "'grass' is 120%: outside 0-100"),
+    ],
+)
 def test_parse_unreadable_scores_name_the_class(answer, message):
     with pytest.raises(CatvizError, match=message):
         parse_answer(json.dumps(answer))
@@ -81,8 +106,11 @@ def test_parse_garbage_and_conflicts_are_errors():
     with pytest.raises(CatvizError, match="neither a JSON object"):
         parse_answer("the robot the terrain assistant")
     with pytest.raises(CatvizError, match="scores 'paved' twice"):
-        parse_answer("paved: 1\n" + "\n".join(f"{k}: {v}" for k, v in GOOD.items()
-                                              if k != "paved") + "\nasphalt: 0.2")
+        parse_answer(
+            "paved: 1\n"
+            + "\n".join(f"{k}: {v}" for k, v in GOOD.items() if k != "paved")
+            + "\nasphalt: 0.2"
+        )
 
 
 def test_aggregate_median_spread_and_flag():
@@ -136,16 +164,30 @@ class RecordedAnswers:
 
 def test_derive_writes_the_vector_and_provenance_atomically(tmp_path):
     out = tmp_path / "derived.toml"
-    answers = [json.dumps(GOOD), json.dumps({**GOOD, "grass": 0.2}),
-               "no idea, sorry", json.dumps({**GOOD, "grass": 0.4})]
-    result = derive_profile("differential", RUNS, "recorded", DEFAULT_PROFILES_PATH, out,
-                            DeriveConfig(frames=4, samples=4), runner=RecordedAnswers(answers))
+    answers = [
+        json.dumps(GOOD),
+        json.dumps({**GOOD, "grass": 0.2}),
+        "no idea, sorry",
+        json.dumps({**GOOD, "grass": 0.4}),
+    ]
+    result = derive_profile(
+        "differential",
+        RUNS,
+        "recorded",
+        DEFAULT_PROFILES_PATH,
+        out,
+        DeriveConfig(frames=4, samples=4),
+        runner=RecordedAnswers(answers),
+    )
     assert result["grass"].median == pytest.approx(0.4) and result["grass"].flagged
     derived = load_profiles(out)
-    assert derived["differential"].traversability[TERRAIN_NAMES.index("grass")] == \
-        pytest.approx(0.4)
-    assert derived["wheeled"].traversability.tolist() == \
-        load_profiles()["wheeled"].traversability.tolist()
+    assert derived["differential"].traversability[TERRAIN_NAMES.index("grass")] == pytest.approx(
+        0.4
+    )
+    assert (
+        derived["wheeled"].traversability.tolist()
+        == load_profiles()["wheeled"].traversability.tolist()
+    )
     prov = json.loads(provenance_path(out, "differential").read_text())
     assert prov["samples_read"] == 3 and "neither a JSON object" in prov["answers"][2]["error"]
     assert prov["prompt_sha256"] == prompt_hash(prov["prompt"])
@@ -157,8 +199,14 @@ def test_tiny_random_qwen2_vl_loads_generates_and_is_rejected_cleanly(tmp_path):
     folder = save_tiny_qwen2_vl(tmp_path / "tiny-qwen2-vl")
     out = tmp_path / "derived.toml"
     with pytest.raises(CatvizError, match=r"no answer of .* could be read .* raw answers"):
-        derive_profile("differential", RUNS, str(folder), DEFAULT_PROFILES_PATH, out,
-                       DeriveConfig(frames=2, samples=2, max_new_tokens=8))
+        derive_profile(
+            "differential",
+            RUNS,
+            str(folder),
+            DEFAULT_PROFILES_PATH,
+            out,
+            DeriveConfig(frames=2, samples=2, max_new_tokens=8),
+        )
     assert not out.exists()  # nothing derived, nothing written over
     prov = json.loads(provenance_path(out, "differential").read_text())
     assert len(prov["answers"]) == 2 and prov["result"] is None
@@ -167,14 +215,35 @@ def test_tiny_random_qwen2_vl_loads_generates_and_is_rejected_cleanly(tmp_path):
 
 def test_cli_show_diff_and_unknown_vlm(tmp_path):
     cmd = [sys.executable, "-m", "catviz.cli", "profiles"]
-    shown = subprocess.run([*cmd, "show", "--diff", "wheeled", "legged"], capture_output=True,
-                           text=True, timeout=120, env={"COLUMNS": "120", **_env()})
+    shown = subprocess.run(
+        [*cmd, "show", "--diff", "wheeled", "legged"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={"COLUMNS": "120", **_env()},
+    )
     assert shown.returncode == 0, shown.stderr
     assert "legged − wheeled" in shown.stdout and "+0.90" in shown.stdout  # stairs
-    bad = subprocess.run([*cmd, "derive", "--profile", "differential", "--recordings",
-                          str(RUNS[0]), "--vlm", "nobody/no-such-vlm", "--frames", "1",
-                          "--out", str(tmp_path / "d.toml")], capture_output=True, text=True,
-                         timeout=300, env=_env())
+    bad = subprocess.run(
+        [
+            *cmd,
+            "derive",
+            "--profile",
+            "differential",
+            "--recordings",
+            str(RUNS[0]),
+            "--vlm",
+            "nobody/no-such-vlm",
+            "--frames",
+            "1",
+            "--out",
+            str(tmp_path / "d.toml"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=_env(),
+    )
     assert bad.returncode != 0
     assert "--vlm nobody/no-such-vlm: could not load it" in bad.stderr + bad.stdout
     assert "Traceback" not in bad.stderr
@@ -196,10 +265,15 @@ def test_a_derived_vector_changes_that_profiles_map_in_replay(tmp_path):
     if checkpoint is None:
         pytest.skip("the shipped model/cat-lite is not trained in this checkout")
     out = tmp_path / "derived.toml"
-    derive_profile("differential", RUNS, "recorded", DEFAULT_PROFILES_PATH, out,
-                   DeriveConfig(frames=4, samples=1),
-                   runner=RecordedAnswers([json.dumps({**GOOD, "stairs": 1.0,
-                                                       "grass": 1.0})]))
+    derive_profile(
+        "differential",
+        RUNS,
+        "recorded",
+        DEFAULT_PROFILES_PATH,
+        out,
+        DeriveConfig(frames=4, samples=1),
+        runner=RecordedAnswers([json.dumps({**GOOD, "stairs": 1.0, "grass": 1.0})]),
+    )
     rgb = np.full((240, 320, 3), 120, np.uint8)
     depth = np.full((240, 320), 3.0, np.float32)
     runner = CATRunner.from_checkpoint(checkpoint)
@@ -208,8 +282,12 @@ def test_a_derived_vector_changes_that_profiles_map_in_replay(tmp_path):
     after = runner(rgb, depth, ["differential", "wheeled"]).traversability
     assert np.abs(after["differential"] - before["differential"]).max() > 1e-3
     np.testing.assert_allclose(after["wheeled"], before["wheeled"], atol=1e-6)
-    stats = run_replay(RUNS[0], ReplayConfig(), Sink("save", str(tmp_path / "r.rrd")),
-                       end_s=0.15, show_progress=False,
-                       model=ModelOptions(checkpoint, ["differential"], profiles_file=out)
-                       ).stats
+    stats = run_replay(
+        RUNS[0],
+        ReplayConfig(),
+        Sink("save", str(tmp_path / "r.rrd")),
+        end_s=0.15,
+        show_progress=False,
+        model=ModelOptions(checkpoint, ["differential"], profiles_file=out),
+    ).stats
     assert stats.frames_shown == 2

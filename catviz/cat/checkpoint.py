@@ -62,12 +62,17 @@ class Checkpoint:
     provenance: dict[str, Any] = field(default_factory=dict)
 
 
-def save_pretrained(path: str | Path, model: CATModel, encoder_config: EncoderConfig,
-                    segmenter_config: SegmenterConfig, *,
-                    class_names: tuple[str, ...] | None = None,
-                    encoder: torch.nn.Module | None = None,
-                    segmenter: torch.nn.Module | None = None,
-                    provenance: dict[str, Any] | None = None) -> Path:
+def save_pretrained(
+    path: str | Path,
+    model: CATModel,
+    encoder_config: EncoderConfig,
+    segmenter_config: SegmenterConfig,
+    *,
+    class_names: tuple[str, ...] | None = None,
+    encoder: torch.nn.Module | None = None,
+    segmenter: torch.nn.Module | None = None,
+    provenance: dict[str, Any] | None = None,
+) -> Path:
     """Write ``path/config.json`` and ``path/model.safetensors``; returns the folder.
 
     ``encoder``/``segmenter``: pass the lite modules so their weights are stored; the
@@ -81,10 +86,11 @@ def save_pretrained(path: str | Path, model: CATModel, encoder_config: EncoderCo
     cfg = model.config
     names = tuple(class_names) if class_names is not None else TERRAIN_NAMES[: cfg.num_classes]
     if len(names) != cfg.num_classes or len(segmenter_config.prompts) != cfg.num_classes:
-        raise CatvizError(f"{out}: {len(names)} class names and "
-                          f"{len(segmenter_config.prompts)} prompts for C={cfg.num_classes}")
-    tensors: dict[str, torch.Tensor] = {
-        f"cat.{k}": v for k, v in model.state_dict().items()}
+        raise CatvizError(
+            f"{out}: {len(names)} class names and "
+            f"{len(segmenter_config.prompts)} prompts for C={cfg.num_classes}"
+        )
+    tensors: dict[str, torch.Tensor] = {f"cat.{k}": v for k, v in model.state_dict().items()}
     if encoder_config.kind in STORED_ENCODERS:
         if encoder is None:
             raise CatvizError("save_pretrained: a lite encoder's weights must be passed")
@@ -95,13 +101,16 @@ def save_pretrained(path: str | Path, model: CATModel, encoder_config: EncoderCo
 
         encoder_weights = efficientnet.weights_record()
         if encoder_config.weights_sha256 not in (None, encoder_weights["sha256"]):
-            raise CatvizError("save_pretrained: the encoder config names other EfficientNet "
-                              "weights than the installed ones")
+            raise CatvizError(
+                "save_pretrained: the encoder config names other EfficientNet "
+                "weights than the installed ones"
+            )
         encoder_config = replace(encoder_config, weights_sha256=encoder_weights["sha256"])
     if segmenter_config.kind in STORED_SEGMENTERS:
         if segmenter is None:
-            raise CatvizError(f"save_pretrained: the {segmenter_config.kind} segmenter's "
-                              "weights must be passed")
+            raise CatvizError(
+                f"save_pretrained: the {segmenter_config.kind} segmenter's weights must be passed"
+            )
         tensors.update({f"segmenter.{k}": v for k, v in segmenter.state_dict().items()})
     # contiguous CPU copies: safetensors refuses views and shared storage.
     tensors = {k: v.detach().cpu().contiguous().clone() for k, v in tensors.items()}
@@ -118,7 +127,8 @@ def save_pretrained(path: str | Path, model: CATModel, encoder_config: EncoderCo
         "prompts": list(segmenter_config.prompts),
         "profiles": {
             n: dict(zip(names, v, strict=True))
-            for n, v in zip(cfg.profile_names, cfg.profile_vectors, strict=True)},
+            for n, v in zip(cfg.profile_names, cfg.profile_vectors, strict=True)
+        },
         "provenance": provenance or {},
         "weights": {"file": WEIGHTS_FILE, "sha256": file_sha256(weights)},
     }
@@ -156,8 +166,10 @@ def size_problems(config: object) -> list[str]:
 
 def _refuse_pickles(p: Path) -> None:
     if p.is_file() and p.suffix.lower() in PICKLE_SUFFIXES:
-        raise CatvizError(f"{p}: pickle checkpoints are never loaded (they can run code); "
-                          "convert it to a folder with config.json + model.safetensors")
+        raise CatvizError(
+            f"{p}: pickle checkpoints are never loaded (they can run code); "
+            "convert it to a folder with config.json + model.safetensors"
+        )
 
 
 def from_pretrained(path: str | Path, map_location: str | torch.device = "cpu") -> Checkpoint:
@@ -172,8 +184,10 @@ def from_pretrained(path: str | Path, map_location: str | torch.device = "cpu") 
     if not weights.exists():
         pickles = sorted(q.name for q in p.iterdir() if q.suffix.lower() in PICKLE_SUFFIXES)
         if pickles:
-            raise CatvizError(f"{p}: holds only pickle weights {pickles}; they are never "
-                              f"loaded (they can run code). Save {WEIGHTS_FILE} instead")
+            raise CatvizError(
+                f"{p}: holds only pickle weights {pickles}; they are never "
+                f"loaded (they can run code). Save {WEIGHTS_FILE} instead"
+            )
         raise CatvizError(f"{p}: {WEIGHTS_FILE} is missing")
     if not cfg_path.exists():
         raise CatvizError(f"{p}: {CONFIG_FILE} is missing")
@@ -186,13 +200,17 @@ def from_pretrained(path: str | Path, map_location: str | torch.device = "cpu") 
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise CatvizError(f"{cfg_path}: not a catviz CAT checkpoint (format != {FORMAT!r})")
     if meta.get("format_version") != FORMAT_VERSION:
-        raise CatvizError(f"{cfg_path}: format_version {meta.get('format_version')} is not "
-                          f"supported (this catviz reads {FORMAT_VERSION})")
+        raise CatvizError(
+            f"{cfg_path}: format_version {meta.get('format_version')} is not "
+            f"supported (this catviz reads {FORMAT_VERSION})"
+        )
     expected = meta.get("weights", {}).get("sha256")
     actual = file_sha256(weights)
     if expected != actual:
-        raise CatvizError(f"{weights}: SHA-256 {actual[:12]}... does not match config.json "
-                          f"({str(expected)[:12]}...): tampered or corrupt checkpoint")
+        raise CatvizError(
+            f"{weights}: SHA-256 {actual[:12]}... does not match config.json "
+            f"({str(expected)[:12]}...): tampered or corrupt checkpoint"
+        )
     try:
         cat_cfg = CATConfig(**meta["cat"])
         enc_cfg = EncoderConfig(**meta["encoder"])
@@ -205,26 +223,30 @@ def from_pretrained(path: str | Path, map_location: str | torch.device = "cpu") 
     if problems:  # before CATModel or an encoder allocates anything from these numbers
         raise CatvizError(f"{cfg_path}: {'; '.join(problems)}")
     if len(class_names) != cat_cfg.num_classes or len(seg_cfg.prompts) != cat_cfg.num_classes:
-        raise CatvizError(f"{cfg_path}: {len(class_names)} classes and {len(seg_cfg.prompts)} "
-                          f"prompts for C={cat_cfg.num_classes}")
+        raise CatvizError(
+            f"{cfg_path}: {len(class_names)} classes and {len(seg_cfg.prompts)} "
+            f"prompts for C={cat_cfg.num_classes}"
+        )
     for name, vec in zip(cat_cfg.profile_names, cat_cfg.profile_vectors, strict=True):
         listed = profiles.get(name, {})
         if [listed.get(c) for c in class_names] != list(vec):
-            raise CatvizError(f"{cfg_path}: profile {name!r} differs between 'profiles' and "
-                              "'cat.profile_vectors'")
+            raise CatvizError(
+                f"{cfg_path}: profile {name!r} differs between 'profiles' and 'cat.profile_vectors'"
+            )
     try:
         tensors = load_file(str(weights), device=str(map_location))
     except (SafetensorError, OSError) as exc:
         raise CatvizError(f"{weights}: not a readable safetensors file ({exc})") from None
 
     def part(prefix: str) -> dict[str, torch.Tensor]:
-        return {k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)}
+        return {k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}
 
     model = CATModel(cat_cfg)
     _load_strict(model, part("cat."), weights, "CAT model")
-    if not torch.equal(model.traversability.cpu(),
-                       torch.tensor(cat_cfg.profile_vectors, dtype=torch.float32
-                                    ).reshape_as(model.traversability)):
+    if not torch.equal(
+        model.traversability.cpu(),
+        torch.tensor(cat_cfg.profile_vectors, dtype=torch.float32).reshape_as(model.traversability),
+    ):
         raise CatvizError(f"{weights}: stored traversability vectors differ from config.json")
     model.to(map_location)
     unknown = [k for k in tensors if not k.startswith(("cat.", "encoder.", "segmenter."))]
@@ -233,18 +255,30 @@ def from_pretrained(path: str | Path, map_location: str | torch.device = "cpu") 
     enc_state = part("encoder.") or None
     seg_state = part("segmenter.") or None
     if (enc_cfg.kind in STORED_ENCODERS) != (enc_state is not None):
-        raise CatvizError(f"{weights}: encoder weights present/absent does not match "
-                          f"encoder kind {enc_cfg.kind!r}")
+        raise CatvizError(
+            f"{weights}: encoder weights present/absent does not match "
+            f"encoder kind {enc_cfg.kind!r}"
+        )
     if (seg_cfg.kind in STORED_SEGMENTERS) != (seg_state is not None):
-        raise CatvizError(f"{weights}: segmenter weights present/absent does not match "
-                          f"segmenter kind {seg_cfg.kind!r}")
-    return Checkpoint(path=p, model=model, encoder_config=enc_cfg, segmenter_config=seg_cfg,
-                      class_names=class_names, encoder_state=enc_state,
-                      segmenter_state=seg_state, provenance=dict(meta.get("provenance", {})))
+        raise CatvizError(
+            f"{weights}: segmenter weights present/absent does not match "
+            f"segmenter kind {seg_cfg.kind!r}"
+        )
+    return Checkpoint(
+        path=p,
+        model=model,
+        encoder_config=enc_cfg,
+        segmenter_config=seg_cfg,
+        class_names=class_names,
+        encoder_state=enc_state,
+        segmenter_state=seg_state,
+        provenance=dict(meta.get("provenance", {})),
+    )
 
 
-def _load_strict(module: torch.nn.Module, state: dict[str, torch.Tensor], where: Path,
-                 what: str) -> None:
+def _load_strict(
+    module: torch.nn.Module, state: dict[str, torch.Tensor], where: Path, what: str
+) -> None:
     """``load_state_dict(strict=True)`` with a one-line CatvizError instead of a traceback."""
     own = module.state_dict()
     missing = sorted(set(own) - set(state))
@@ -253,12 +287,14 @@ def _load_strict(module: torch.nn.Module, state: dict[str, torch.Tensor], where:
     if missing or unexpected or shapes:
         raise CatvizError(
             f"{where}: {what} weights do not fit its config (missing {missing[:3]}, "
-            f"unexpected {unexpected[:3]}, wrong shape {shapes[:3]}); mismatched checkpoint")
+            f"unexpected {unexpected[:3]}, wrong shape {shapes[:3]}); mismatched checkpoint"
+        )
     module.load_state_dict(state, strict=True)
 
 
-def load_lite_weights(module: torch.nn.Module, state: dict[str, torch.Tensor] | None,
-                      where: Path, what: str) -> None:
+def load_lite_weights(
+    module: torch.nn.Module, state: dict[str, torch.Tensor] | None, where: Path, what: str
+) -> None:
     """Load a lite encoder/segmenter state dict from a checkpoint, strictly."""
     if state is None:
         raise CatvizError(f"{where}: no {what} weights in the checkpoint")

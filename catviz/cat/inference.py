@@ -64,29 +64,44 @@ class FrameMaps:
 class CATRunner:
     """Frozen encoder + segmenter + CAT model, in eval mode, on one device and dtype."""
 
-    def __init__(self, model: CATModel, encoder: AnyEncoder, segmenter: AnySegmenter, *,
-                 class_names: Sequence[str] | None = None) -> None:
+    def __init__(
+        self,
+        model: CATModel,
+        encoder: AnyEncoder,
+        segmenter: AnySegmenter,
+        *,
+        class_names: Sequence[str] | None = None,
+    ) -> None:
         if encoder.dim != model.config.enc_dim:
             raise CatvizError(
                 f"encoder {encoder.config.source or encoder.config.kind!r} gives d="
                 f"{encoder.dim} but the checkpoint expects d={model.config.enc_dim}; "
-                "use the encoder the checkpoint was trained with")
+                "use the encoder the checkpoint was trained with"
+            )
         if encoder.grid != (model.config.grid, model.config.grid):
-            raise CatvizError(f"encoder grid {encoder.grid} != checkpoint grid "
-                              f"{model.config.grid}; set the encoder image_size to "
-                              f"{model.config.grid * 16}")
-        if isinstance(segmenter, HeadSegmenter) and not isinstance(encoder,
-                                                                     EfficientNetEncoder):
-            raise CatvizError("the feature-head segmenter reads the EfficientNet encoder's "
-                              "maps; use it with encoder kind 'efficientnet'")
+            raise CatvizError(
+                f"encoder grid {encoder.grid} != checkpoint grid "
+                f"{model.config.grid}; set the encoder image_size to "
+                f"{model.config.grid * 16}"
+            )
+        if isinstance(segmenter, HeadSegmenter) and not isinstance(encoder, EfficientNetEncoder):
+            raise CatvizError(
+                "the feature-head segmenter reads the EfficientNet encoder's "
+                "maps; use it with encoder kind 'efficientnet'"
+            )
         if segmenter.num_classes != model.config.num_classes:
-            raise CatvizError(f"segmenter has {segmenter.num_classes} prompts, the "
-                              f"checkpoint C={model.config.num_classes}")
+            raise CatvizError(
+                f"segmenter has {segmenter.num_classes} prompts, the "
+                f"checkpoint C={model.config.num_classes}"
+            )
         self.model = model.eval()
         # The EfficientNet backbone runs ~1.25x faster on the CPU with NHWC weights
         # (oneDNN's native layout; benchmarks/model.py); the maps agree to ~1e-6.
-        self.encoder = encoder.to(memory_format=torch.channels_last) \
-            if isinstance(encoder, EfficientNetEncoder) else encoder
+        self.encoder = (
+            encoder.to(memory_format=torch.channels_last)
+            if isinstance(encoder, EfficientNetEncoder)
+            else encoder
+        )
         self.segmenter = segmenter
         self.class_names = tuple(class_names or segmenter.config.prompts)
 
@@ -101,11 +116,18 @@ class CATRunner:
         return self.model.config.out_size
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path, *, encoder: str | None = None,
-                        segmenter: str | None = None, dtype: str = "fp32",
-                        device: str = "cpu", depth_range_m: tuple[float, float] | None = None,
-                        clipseg_input_ids: torch.Tensor | None = None,
-                        clipseg_attention_mask: torch.Tensor | None = None) -> CATRunner:
+    def from_checkpoint(
+        cls,
+        path: str | Path,
+        *,
+        encoder: str | None = None,
+        segmenter: str | None = None,
+        dtype: str = "fp32",
+        device: str = "cpu",
+        depth_range_m: tuple[float, float] | None = None,
+        clipseg_input_ids: torch.Tensor | None = None,
+        clipseg_attention_mask: torch.Tensor | None = None,
+    ) -> CATRunner:
         """Load a checkpoint folder and build its frozen encoder and segmenter.
 
         encoder / segmenter: override the hub id or local folder stored in the checkpoint
@@ -122,32 +144,39 @@ class CATRunner:
         seg_cfg: SegmenterConfig = ckpt.segmenter_config
         if encoder is not None:
             if enc_cfg.kind != "dinov3":
-                raise CatvizError(f"{path}: trained with the {enc_cfg.kind} encoder; "
-                                  "--encoder needs a checkpoint trained with DINOv3")
+                raise CatvizError(
+                    f"{path}: trained with the {enc_cfg.kind} encoder; "
+                    "--encoder needs a checkpoint trained with DINOv3"
+                )
             enc_cfg = replace(enc_cfg, source=encoder)
         if segmenter is not None:
             if seg_cfg.kind != "clipseg":
-                raise CatvizError(f"{path}: trained with the {seg_cfg.kind} segmenter; "
-                                  "--segmenter needs a checkpoint trained with CLIPSeg")
+                raise CatvizError(
+                    f"{path}: trained with the {seg_cfg.kind} segmenter; "
+                    "--segmenter needs a checkpoint trained with CLIPSeg"
+                )
             seg_cfg = replace(seg_cfg, source=segmenter)
         if depth_range_m is not None:
-            enc_cfg = replace(enc_cfg, depth_min_m=float(depth_range_m[0]),
-                              depth_max_m=float(depth_range_m[1]))
+            enc_cfg = replace(
+                enc_cfg, depth_min_m=float(depth_range_m[0]), depth_max_m=float(depth_range_m[1])
+            )
         seg_cfg = replace(seg_cfg, out_size=ckpt.model.config.out_size)
         enc = build_encoder(enc_cfg, dtype=torch_dtype)
         if isinstance(enc, LiteEncoder):
             load_lite_weights(enc, ckpt.encoder_state, ckpt.path, "lite encoder")
-        seg = build_segmenter(seg_cfg, dtype=torch_dtype, input_ids=clipseg_input_ids,
-                              attention_mask=clipseg_attention_mask)
+        seg = build_segmenter(
+            seg_cfg,
+            dtype=torch_dtype,
+            input_ids=clipseg_input_ids,
+            attention_mask=clipseg_attention_mask,
+        )
         if isinstance(seg, LiteSegmenter | HeadSegmenter):
-            load_lite_weights(seg, ckpt.segmenter_state, ckpt.path,
-                              f"{seg_cfg.kind} segmenter")
+            load_lite_weights(seg, ckpt.segmenter_state, ckpt.path, f"{seg_cfg.kind} segmenter")
         model = ckpt.model.to(device=device, dtype=torch_dtype)
         return cls(model, enc.to(device), seg.to(device), class_names=ckpt.class_names)
 
     @torch.inference_mode()
-    def __call__(self, rgb: np.ndarray, depth: np.ndarray, profiles: Sequence[str]
-                 ) -> FrameMaps:
+    def __call__(self, rgb: np.ndarray, depth: np.ndarray, profiles: Sequence[str]) -> FrameMaps:
         """rgb (H, W, 3) uint8, depth (H, W) float32 metres (NaN invalid), profile names.
 
         Returns :class:`FrameMaps` at ``out_size`` x ``out_size``. The encoder and the
@@ -180,6 +209,10 @@ class CATRunner:
                 maps.suitability[name] = modulated[i].sum(axis=-1)
                 maps.traversability[name] = scores[i]
         t3 = time.perf_counter()
-        maps.timings_ms = {"encoder": (t1 - t0) * 1e3, "segmenter": (t2 - t1) * 1e3,
-                           "decoder": (t3 - t2) * 1e3, "total": (t3 - t0) * 1e3}
+        maps.timings_ms = {
+            "encoder": (t1 - t0) * 1e3,
+            "segmenter": (t2 - t1) * 1e3,
+            "decoder": (t3 - t2) * 1e3,
+            "total": (t3 - t0) * 1e3,
+        }
         return maps

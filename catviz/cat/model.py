@@ -86,8 +86,9 @@ class CATConfig:
             raise CatvizError(f"duplicate profile names in {self.profile_names}")
         for name, vec in zip(self.profile_names, self.profile_vectors, strict=True):
             if len(vec) != self.num_classes:
-                raise CatvizError(f"profile {name!r}: {len(vec)} values for "
-                                  f"{self.num_classes} terrain classes")
+                raise CatvizError(
+                    f"profile {name!r}: {len(vec)} values for {self.num_classes} terrain classes"
+                )
 
     @property
     def out_size(self) -> int:
@@ -98,8 +99,9 @@ class CATConfig:
         """JSON-ready dict (tuples become lists)."""
         return asdict(self)
 
-    def with_profiles(self, profiles: Mapping[str, RobotProfile] | Sequence[RobotProfile]
-                      ) -> CATConfig:
+    def with_profiles(
+        self, profiles: Mapping[str, RobotProfile] | Sequence[RobotProfile]
+    ) -> CATConfig:
         """A copy that knows these profiles (vectors from ``RobotProfile.traversability``)."""
         items = list(profiles.values()) if isinstance(profiles, Mapping) else list(profiles)
         d = asdict(self)
@@ -139,8 +141,12 @@ class HeadFeatures:
     def full(self) -> torch.Tensor:
         """u (B, R, D, size, size), unit norm over D."""
         b, r = self.low.shape[:2]
-        u = F.interpolate(self.low.flatten(0, 1), size=(self.size, self.size),
-                          mode="bilinear", align_corners=False)
+        u = F.interpolate(
+            self.low.flatten(0, 1),
+            size=(self.size, self.size),
+            mode="bilinear",
+            align_corners=False,
+        )
         return F.normalize(u, dim=1).reshape(b, r, *u.shape[1:])
 
     def at(self, b: torch.Tensor, r: torch.Tensor, pix: torch.Tensor) -> torch.Tensor:
@@ -163,8 +169,9 @@ class HeadFeatures:
         y0, y1, wy = source(pix // self.size)
         x0, x1, wx = source(pix % self.size)
         n = len(pix)
-        corners = self.low[b.repeat(4), r.repeat(4), :, torch.cat([y0, y0, y1, y1]),
-                           torch.cat([x0, x1, x0, x1])].reshape(4, n, d)
+        corners = self.low[
+            b.repeat(4), r.repeat(4), :, torch.cat([y0, y0, y1, y1]), torch.cat([x0, x1, x0, x1])
+        ].reshape(4, n, d)
         w = torch.stack([(1 - wy) * (1 - wx), (1 - wy) * wx, wy * (1 - wx), wy * wx])
         u = (corners * w[..., None].to(corners.dtype)).sum(dim=0)
         return F.normalize(u, dim=1)
@@ -178,14 +185,16 @@ class CATModel(nn.Module):
         self.config = config
         c = config
         self.fuse = nn.Linear(2 * c.enc_dim, c.fused_dim)
-        norm = {"spade": "spade", "uniform": "spade", "global": "global",
-                "concat": "plain"}[c.conditioning]
+        norm = {"spade": "spade", "uniform": "spade", "global": "global", "concat": "plain"}[
+            c.conditioning
+        ]
         extra_in = c.num_classes if c.conditioning == "concat" else 0
         blocks = []
         fin = c.fused_dim
         for fout in c.decoder_channels:
-            blocks.append(SPADEResnetBlock(fin + extra_in, fout, c.num_classes,
-                                           c.spade_hidden, norm=norm))
+            blocks.append(
+                SPADEResnetBlock(fin + extra_in, fout, c.num_classes, c.spade_hidden, norm=norm)
+            )
             fin = fout
         self.blocks = nn.ModuleList(blocks)
         # Output head at 112x112, then a bilinear x2 to 224: a 1x1 conv and the
@@ -194,7 +203,8 @@ class CATModel(nn.Module):
         self.head = nn.Conv2d(fin, c.feat_dim, 1)
 
         vectors = torch.tensor(c.profile_vectors, dtype=torch.float32).reshape(
-            len(c.profile_names), c.num_classes)
+            len(c.profile_names), c.num_classes
+        )
         self.register_buffer("traversability", vectors)
         n_slots = 1 if c.prototype == "shared" else len(c.profile_names)
         k = c.num_prototypes if c.prototype == "multiple" else 1
@@ -213,10 +223,13 @@ class CATModel(nn.Module):
         known = self.config.profile_names
         missing = [n for n in names if n not in known]
         if missing:
-            raise CatvizError(f"profiles {missing} are not in this checkpoint; it has "
-                              f"{', '.join(known) or 'none'}")
-        return torch.tensor([known.index(n) for n in names], dtype=torch.long,
-                            device=self.traversability.device)
+            raise CatvizError(
+                f"profiles {missing} are not in this checkpoint; it has "
+                f"{', '.join(known) or 'none'}"
+            )
+        return torch.tensor(
+            [known.index(n) for n in names], dtype=torch.long, device=self.traversability.device
+        )
 
     def set_vectors(self, profiles: Mapping[str, RobotProfile]) -> list[str]:
         """Replace the traversability vector of every profile this model knows that is in
@@ -233,32 +246,42 @@ class CATModel(nn.Module):
         return names
 
     def _slots(self, profile_idx: torch.Tensor) -> torch.Tensor:
-        return torch.zeros_like(profile_idx) if self.config.prototype == "shared" \
-            else profile_idx
+        return torch.zeros_like(profile_idx) if self.config.prototype == "shared" else profile_idx
 
     # -- forward --------------------------------------------------------------------
     def fuse_features(self, f_vis: torch.Tensor) -> torch.Tensor:
         """F_vis (B, h, w, 2d) -> F_fused (B, d', h, w). Once per frame."""
         return self.fuse(f_vis).permute(0, 3, 1, 2)
 
-    def modulate(self, semantic: torch.Tensor, profile_idx: torch.Tensor,
-                 vectors: torch.Tensor | None = None) -> torch.Tensor:
+    def modulate(
+        self, semantic: torch.Tensor, profile_idx: torch.Tensor, vectors: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """S (B, C, H, W) x v_r -> Ŝ (B, R, C, H, W). "uniform" uses v_r = 1.
 
         vectors: (R, C) to use instead of the profiles' own v_r (training's perturbed
         vectors; the prototypes still follow ``profile_idx``).
         """
         if self.config.conditioning == "uniform":
-            v = torch.ones(len(profile_idx), self.config.num_classes, device=semantic.device,
-                           dtype=semantic.dtype)
+            v = torch.ones(
+                len(profile_idx),
+                self.config.num_classes,
+                device=semantic.device,
+                dtype=semantic.dtype,
+            )
         elif vectors is not None:
             v = vectors.to(semantic.device, semantic.dtype)
         else:
             v = self.traversability[profile_idx].to(semantic.dtype)
         return semantic[:, None] * v[None, :, :, None, None]
 
-    def decode(self, fused: torch.Tensor, semantic: torch.Tensor, profile_idx: torch.Tensor,
-               vectors: torch.Tensor | None = None, sparse: bool = False) -> CATOutput:
+    def decode(
+        self,
+        fused: torch.Tensor,
+        semantic: torch.Tensor,
+        profile_idx: torch.Tensor,
+        vectors: torch.Tensor | None = None,
+        sparse: bool = False,
+    ) -> CATOutput:
         """F_fused (B, d', h, w) + S (B, C, H, W) -> outputs for R profiles, one batch.
 
         The semantic map is resized to each block's resolution ONCE and modulated per
@@ -289,15 +312,21 @@ class CATModel(nn.Module):
         u = head.full()
         return CATOutput(modulated=modulated, features=u, scores=self.score(u, profile_idx))
 
-    def forward(self, f_vis: torch.Tensor, semantic: torch.Tensor,
-                profile_idx: torch.Tensor, vectors: torch.Tensor | None = None,
-                sparse: bool = False) -> CATOutput:
+    def forward(
+        self,
+        f_vis: torch.Tensor,
+        semantic: torch.Tensor,
+        profile_idx: torch.Tensor,
+        vectors: torch.Tensor | None = None,
+        sparse: bool = False,
+    ) -> CATOutput:
         """F_vis (B, h, w, 2d), S (B, H, W, C) channels-last, profile_idx (R,) -> CATOutput.
 
         vectors: (R, C) in place of the profiles' own (see :meth:`modulate`); sparse:
         see :meth:`decode`."""
-        return self.decode(self.fuse_features(f_vis), semantic.permute(0, 3, 1, 2),
-                           profile_idx, vectors, sparse)
+        return self.decode(
+            self.fuse_features(f_vis), semantic.permute(0, 3, 1, 2), profile_idx, vectors, sparse
+        )
 
     def score(self, u: torch.Tensor, profile_idx: torch.Tensor) -> torch.Tensor:
         """u (B, R, D, H, W) unit norm -> T (B, R, H, W) = max_k z_{r,k}ᵀ u ∈ [-1, 1]."""

@@ -42,31 +42,47 @@ class Preset:
 
 def lite_preset(profiles: dict[str, RobotProfile] | None = None) -> Preset:
     """Lite encoder/segmenter, decoder (128, 64, 32, 32), SPADE hidden 32, D = 32."""
-    cat = CATConfig(enc_dim=128, fused_dim=128, feat_dim=32,
-                    decoder_channels=(128, 64, 32, 32), spade_hidden=32)
-    return Preset(cat=cat.with_profiles(profiles or load_profiles()),
-                  encoder=EncoderConfig(kind="lite", lite_dim=128),
-                  segmenter=SegmenterConfig(kind="lite", image_size=224))
+    cat = CATConfig(
+        enc_dim=128, fused_dim=128, feat_dim=32, decoder_channels=(128, 64, 32, 32), spade_hidden=32
+    )
+    return Preset(
+        cat=cat.with_profiles(profiles or load_profiles()),
+        encoder=EncoderConfig(kind="lite", lite_dim=128),
+        segmenter=SegmenterConfig(kind="lite", image_size=224),
+    )
 
 
 def offline_preset(profiles: dict[str, RobotProfile] | None = None) -> Preset:
     """EfficientNet-Lite0 + feature-head segmenter, the lite decoder (d' = 128, D = 32)."""
-    cat = CATConfig(enc_dim=1392, fused_dim=128, feat_dim=32,
-                    decoder_channels=(128, 64, 32, 32), spade_hidden=32)
-    return Preset(cat=cat.with_profiles(profiles or load_profiles()),
-                  encoder=EncoderConfig(kind="efficientnet"),
-                  segmenter=SegmenterConfig(kind="head", image_size=224))
+    cat = CATConfig(
+        enc_dim=1392,
+        fused_dim=128,
+        feat_dim=32,
+        decoder_channels=(128, 64, 32, 32),
+        spade_hidden=32,
+    )
+    return Preset(
+        cat=cat.with_profiles(profiles or load_profiles()),
+        encoder=EncoderConfig(kind="efficientnet"),
+        segmenter=SegmenterConfig(kind="head", image_size=224),
+    )
 
 
-def paper_preset(profiles: dict[str, RobotProfile] | None = None, *,
-                 encoder_source: str = DINOV3_VITB16, segmenter_source: str = CLIPSEG_RD64,
-                 enc_dim: int = 768) -> Preset:
+def paper_preset(
+    profiles: dict[str, RobotProfile] | None = None,
+    *,
+    encoder_source: str = DINOV3_VITB16,
+    segmenter_source: str = CLIPSEG_RD64,
+    enc_dim: int = 768,
+) -> Preset:
     """DINOv3 + CLIPSeg (352 px input) + the Table I decoder; enc_dim must be the
     encoder's hidden size (ViT-S/16: 384, ViT-B/16: 768)."""
     cat = CATConfig(enc_dim=enc_dim)
-    return Preset(cat=cat.with_profiles(profiles or load_profiles()),
-                  encoder=EncoderConfig(kind="dinov3", source=encoder_source),
-                  segmenter=SegmenterConfig(kind="clipseg", source=segmenter_source))
+    return Preset(
+        cat=cat.with_profiles(profiles or load_profiles()),
+        encoder=EncoderConfig(kind="dinov3", source=encoder_source),
+        segmenter=SegmenterConfig(kind="clipseg", source=segmenter_source),
+    )
 
 
 def save_untrained(path: str | Path, preset: Preset, seed: int = 0) -> Path:
@@ -75,15 +91,22 @@ def save_untrained(path: str | Path, preset: Preset, seed: int = 0) -> Path:
     torch.manual_seed(seed)
     model = CATModel(preset.cat)
     enc = build_encoder(preset.encoder) if preset.encoder.kind in STORED_ENCODERS else None
-    seg = build_segmenter(preset.segmenter) if preset.segmenter.kind in STORED_SEGMENTERS \
-        else None
+    seg = build_segmenter(preset.segmenter) if preset.segmenter.kind in STORED_SEGMENTERS else None
     return save_pretrained(
-        path, model, preset.encoder, preset.segmenter, encoder=enc, segmenter=seg,
-        provenance={"trained": False, "seed": seed,
-                    "note": "random init; weights come from the training issue"})
+        path,
+        model,
+        preset.encoder,
+        preset.segmenter,
+        encoder=enc,
+        segmenter=seg,
+        provenance={
+            "trained": False,
+            "seed": seed,
+            "note": "random init; weights come from the training issue",
+        },
+    )
 
 
 if __name__ == "__main__":  # pragma: no cover - a maintenance command
-    out = save_untrained(sys.argv[1] if len(sys.argv) > 1 else "model/cat-lite",
-                         offline_preset())
+    out = save_untrained(sys.argv[1] if len(sys.argv) > 1 else "model/cat-lite", offline_preset())
     print(f"wrote {out}")

@@ -84,8 +84,7 @@ class PlainNorm(nn.Module):
         return self.norm(x)
 
 
-NORMS: dict[str, type[nn.Module]] = {"spade": SPADE, "global": GlobalModulation,
-                                     "plain": PlainNorm}
+NORMS: dict[str, type[nn.Module]] = {"spade": SPADE, "global": GlobalModulation, "plain": PlainNorm}
 
 
 class SPADEResnetBlock(nn.Module):
@@ -97,8 +96,9 @@ class SPADEResnetBlock(nn.Module):
     ``"global"`` and ``"plain"`` (see :data:`NORMS`).
     """
 
-    def __init__(self, fin: int, fout: int, label_nc: int, hidden: int = 128,
-                 norm: str = "spade") -> None:
+    def __init__(
+        self, fin: int, fout: int, label_nc: int, hidden: int = 128, norm: str = "spade"
+    ) -> None:
         super().__init__()
         norm_cls = NORMS[norm]
         self.learned_shortcut = fin != fout

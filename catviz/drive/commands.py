@@ -13,48 +13,83 @@ from catviz.assets import trained_checkpoint
 from catviz.errors import CatvizError
 from catviz.paths import check_output_dir
 
-MAP_HELP = ("Map the planner drives on: cat (the model), prior (its semantic prior alone: "
-            "segmenter x vector) or gt (the ground-truth mask: the planner's own ceiling).")
+MAP_HELP = (
+    "Map the planner drives on: cat (the model), prior (its semantic prior alone: "
+    "segmenter x vector) or gt (the ground-truth mask: the planner's own ceiling)."
+)
 
 
 def drive_command(
-    scene: Annotated[str, typer.Option("--scene", help="catworld scene type, e.g. "
-                                                       "street-kerb.")] = "street-kerb",
-    seed: Annotated[int, typer.Option("--seed", help="Layout seed (3000+: held-out "
-                                                     "layouts).")] = 3000,
-    profile: Annotated[str, typer.Option("--profile", help="Robot profile that drives.")
-                       ] = "wheeled",
+    scene: Annotated[
+        str, typer.Option("--scene", help="catworld scene type, e.g. street-kerb.")
+    ] = "street-kerb",
+    seed: Annotated[
+        int, typer.Option("--seed", help="Layout seed (3000+: held-out layouts).")
+    ] = 3000,
+    profile: Annotated[
+        str, typer.Option("--profile", help="Robot profile that drives.")
+    ] = "wheeled",
     map_source: Annotated[str, typer.Option("--map", help=MAP_HELP)] = "cat",
-    checkpoint: Annotated[Path | None, typer.Option(
-        "--checkpoint", help="CAT checkpoint (default: the shipped model/cat-lite).")] = None,
-    out: Annotated[Path, typer.Option(
-        "--out", help="Folder for the trial's ROS 2 bag (replay it with catviz replay).")
+    checkpoint: Annotated[
+        Path | None,
+        typer.Option("--checkpoint", help="CAT checkpoint (default: the shipped model/cat-lite)."),
+    ] = None,
+    out: Annotated[
+        Path,
+        typer.Option(
+            "--out", help="Folder for the trial's ROS 2 bag (replay it with catviz replay)."
+        ),
     ] = Path("drives"),
-    rate: Annotated[float, typer.Option("--rate", min=0.5, max=30.0,
-                                        help="Control steps per second.")] = 5.0,
-    timeout: Annotated[float, typer.Option("--timeout", min=0.5, max=600.0,
-                                           help="Trial time limit, seconds.")] = 40.0,
-    start_y: Annotated[float, typer.Option("--start-y", min=-5.0, max=5.0,
-                                           help="Start offset to the left, metres.")] = 0.0,
-    start_back: Annotated[float, typer.Option(
-        "--start-back", min=0.0, max=4.0,
-        help="Start this many metres before the course's start (x = 0, facing the first "
-             "obstacle).")] = 0.0,
-    trials: Annotated[bool, typer.Option(
-        "--trials", help="The trials table instead of one trial: every --scenes x "
-                         "--profiles x --maps from --starts seeded starts; --out gets "
-                         "trials.md/.csv/.json and trials-runs.json.")] = False,
-    scenes: Annotated[str | None, typer.Option(
-        "--scenes", help="--trials: comma-separated scene types (default: every held-out "
-                         "type of the test split).")] = None,
-    profiles: Annotated[str, typer.Option("--profiles", help="--trials: profiles.")
-                        ] = "wheeled,legged",
-    maps: Annotated[str, typer.Option("--maps", help="--trials: maps (cat, prior, gt).")
-                    ] = "cat,prior,gt",
-    starts: Annotated[int, typer.Option("--starts", min=1, max=50,
-                                        help="--trials: seeded starts per cell.")] = 3,
-    bags: Annotated[Path | None, typer.Option(
-        "--bags", help="--trials: also write every trial's bag into this folder.")] = None,
+    rate: Annotated[
+        float, typer.Option("--rate", min=0.5, max=30.0, help="Control steps per second.")
+    ] = 5.0,
+    timeout: Annotated[
+        float, typer.Option("--timeout", min=0.5, max=600.0, help="Trial time limit, seconds.")
+    ] = 40.0,
+    start_y: Annotated[
+        float,
+        typer.Option("--start-y", min=-5.0, max=5.0, help="Start offset to the left, metres."),
+    ] = 0.0,
+    start_back: Annotated[
+        float,
+        typer.Option(
+            "--start-back",
+            min=0.0,
+            max=4.0,
+            help="Start this many metres before the course's start (x = 0, facing the first "
+            "obstacle).",
+        ),
+    ] = 0.0,
+    trials: Annotated[
+        bool,
+        typer.Option(
+            "--trials",
+            help="The trials table instead of one trial: every --scenes x "
+            "--profiles x --maps from --starts seeded starts; --out gets "
+            "trials.md/.csv/.json and trials-runs.json.",
+        ),
+    ] = False,
+    scenes: Annotated[
+        str | None,
+        typer.Option(
+            "--scenes",
+            help="--trials: comma-separated scene types (default: every held-out "
+            "type of the test split).",
+        ),
+    ] = None,
+    profiles: Annotated[
+        str, typer.Option("--profiles", help="--trials: profiles.")
+    ] = "wheeled,legged",
+    maps: Annotated[
+        str, typer.Option("--maps", help="--trials: maps (cat, prior, gt).")
+    ] = "cat,prior,gt",
+    starts: Annotated[
+        int, typer.Option("--starts", min=1, max=50, help="--trials: seeded starts per cell.")
+    ] = 3,
+    bags: Annotated[
+        Path | None,
+        typer.Option("--bags", help="--trials: also write every trial's bag into this folder."),
+    ] = None,
     profiles_file: opts.ProfilesFileOpt = None,
     progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
 ) -> None:
@@ -81,22 +116,43 @@ def drive_command(
         from catviz.drive.trials import run_trials
         from catviz.synth import HELD_OUT_SCENE, TRAIN_SCENES
 
-        chosen = ([s.strip() for s in scenes.split(",") if s.strip()] if scenes
-                  else [*TRAIN_SCENES, HELD_OUT_SCENE])
-        table = run_trials(chosen, seed, [p.strip() for p in profiles.split(",")], names,
-                           starts, out, runner, timeout_s=timeout, rate_hz=rate, bags=bags,
-                           profiles_file=profiles_file)
+        chosen = (
+            [s.strip() for s in scenes.split(",") if s.strip()]
+            if scenes
+            else [*TRAIN_SCENES, HELD_OUT_SCENE]
+        )
+        table = run_trials(
+            chosen,
+            seed,
+            [p.strip() for p in profiles.split(",")],
+            names,
+            starts,
+            out,
+            runner,
+            timeout_s=timeout,
+            rate_hz=rate,
+            bags=bags,
+            profiles_file=profiles_file,
+        )
         print(table.markdown())
         print(f"wrote {out}/trials.md (.csv, .json) and trials-runs.json")
         return
     config = TrialConfig(scene, seed, profile, map_source, rate, timeout, start_y, start_back)
     with progress_bar(enabled=progress) as bar:
         task = bar.add_task(f"drive {config.name}", total=round(timeout * rate))
-        result = drive_trial(config, out, runner,
-                             progress=lambda done, total: bar.update(task, completed=done),
-                             profiles_file=profiles_file)
-    print(f"{config.name}: {result.outcome} after {result.time_s:.1f} s, "
-          f"{result.distance_m:.1f} m driven, {result.crossing_steps} of {result.steps} "
-          "planned arcs crossed ground the map masks")
-    print(f"wrote {result.bag}; replay it with: catviz replay {result.bag} --plan "
-          f"--profiles {profile}")
+        result = drive_trial(
+            config,
+            out,
+            runner,
+            progress=lambda done, total: bar.update(task, completed=done),
+            profiles_file=profiles_file,
+        )
+    print(
+        f"{config.name}: {result.outcome} after {result.time_s:.1f} s, "
+        f"{result.distance_m:.1f} m driven, {result.crossing_steps} of {result.steps} "
+        "planned arcs crossed ground the map masks"
+    )
+    print(
+        f"wrote {result.bag}; replay it with: catviz replay {result.bag} --plan "
+        f"--profiles {profile}"
+    )

@@ -90,10 +90,15 @@ class TrialResult:
     bag: Path | None = None
 
     def to_dict(self) -> dict:
-        return {**asdict(self.config), "outcome": self.outcome, "time_s": self.time_s,
-                "distance_m": self.distance_m, "steps": self.steps,
-                "crossing_steps": self.crossing_steps,
-                "bag": None if self.bag is None else self.bag.name}
+        return {
+            **asdict(self.config),
+            "outcome": self.outcome,
+            "time_s": self.time_s,
+            "distance_m": self.distance_m,
+            "steps": self.steps,
+            "crossing_steps": self.crossing_steps,
+            "bag": None if self.bag is None else self.bag.name,
+        }
 
 
 def goal_x(scene: Scene) -> float:
@@ -103,8 +108,7 @@ def goal_x(scene: Scene) -> float:
     return min(ends) - GOAL_MARGIN_M
 
 
-def base_pose(scene: Scene, x: float, y: float, yaw: float,
-              profile: RobotProfile) -> np.ndarray:
+def base_pose(scene: Scene, x: float, y: float, yaw: float, profile: RobotProfile) -> np.ndarray:
     """T_world_base on the ground at (x, y) heading ``yaw`` (roll and pitch 0)."""
     c, s = np.cos(yaw), np.sin(yaw)
     T = np.eye(4)
@@ -113,8 +117,9 @@ def base_pose(scene: Scene, x: float, y: float, yaw: float,
     return T
 
 
-def footprint_on_hazard(scene: Scene, profile: RobotProfile, x: float, y: float,
-                        yaw: float) -> bool:
+def footprint_on_hazard(
+    scene: Scene, profile: RobotProfile, x: float, y: float, yaw: float
+) -> bool:
     """Whether the base's centre line (front, centre and back of a
     :data:`BODY_LENGTH_M` body) stands on a cell the profile cannot traverse by the
     ground truth. The centre line, not the whole footprint: each ground-truth cell
@@ -128,8 +133,10 @@ def footprint_on_hazard(scene: Scene, profile: RobotProfile, x: float, y: float,
 
 def inside(scene: Scene, x: float, y: float) -> bool:
     ny, nx = scene.shape
-    return (scene.x0 <= x <= scene.x0 + (nx - 1) * scene.res
-            and scene.y0 <= y <= scene.y0 + (ny - 1) * scene.res)
+    return (
+        scene.x0 <= x <= scene.x0 + (nx - 1) * scene.res
+        and scene.y0 <= y <= scene.y0 + (ny - 1) * scene.res
+    )
 
 
 def model_map(runner, profile: str, source: str) -> MapFn:
@@ -141,6 +148,7 @@ def model_map(runner, profile: str, source: str) -> MapFn:
 
         def gt(rgb, depth, mask):
             return cv2.resize(mask, (n, n), interpolation=cv2.INTER_NEAREST) / 255.0
+
         return gt
     if runner is None:
         raise CatvizError(f"--map {source} needs a model checkpoint")
@@ -150,12 +158,17 @@ def model_map(runner, profile: str, source: str) -> MapFn:
         if source == "prior":
             return out.suitability[profile]
         return (out.traversability[profile] + 1.0) / 2.0
+
     return run
 
 
-def drive_trial(config: TrialConfig, out_dir: Path | None, runner=None,
-                progress: Callable[[int, int], None] | None = None,
-                profiles_file: Path | None = None) -> TrialResult:
+def drive_trial(
+    config: TrialConfig,
+    out_dir: Path | None,
+    runner=None,
+    progress: Callable[[int, int], None] | None = None,
+    profiles_file: Path | None = None,
+) -> TrialResult:
     """Run one trial; with ``out_dir`` write its bag to ``out_dir/<config.name>/``.
     ``profiles_file``: the profiles (geometry, planner, ground-truth rules) to drive with
     (default model/profiles.toml)."""
@@ -165,14 +178,19 @@ def drive_trial(config: TrialConfig, out_dir: Path | None, runner=None,
         raise CatvizError("--rate and --timeout must be positive")
     profiles = load_profiles(profiles_file)
     if config.profile not in profiles:
-        raise CatvizError(f"unknown robot profile {config.profile!r}; known: "
-                          f"{', '.join(profiles)}")
+        raise CatvizError(f"unknown robot profile {config.profile!r}; known: {', '.join(profiles)}")
     profile = profiles[config.profile]
     scene = build_scene(config.scene, config.seed)
     make_map = model_map(runner, profile.name, config.map_source)
     render_camera = RenderCamera()
-    camera = CameraModel(render_camera.K, np.zeros(5), render_camera.width,
-                         render_camera.height, "plumb_bob", CAMERA_FRAME)
+    camera = CameraModel(
+        render_camera.K,
+        np.zeros(5),
+        render_camera.width,
+        render_camera.height,
+        "plumb_bob",
+        CAMERA_FRAME,
+    )
     footprint = footprint_for(profile, ReplayConfig())
     depth_model, color_model = DepthModel(), ColorModel()
     rng = np.random.default_rng([config.seed, len(config.name)])
@@ -189,8 +207,9 @@ def drive_trial(config: TrialConfig, out_dir: Path | None, runner=None,
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir()
         bag = CatworldBag(tmp / config.name, level=6)
-        bag.write_static(trial_metadata(config, scene, profiles, render_camera, goal),
-                         profile.T_base_cam)
+        bag.write_static(
+            trial_metadata(config, scene, profiles, render_camera, goal), profile.T_base_cam
+        )
     outcome, distance, crossing, stuck_since = "timeout", 0.0, 0, None
     step = 0
     try:
@@ -212,16 +231,30 @@ def drive_trial(config: TrialConfig, out_dir: Path | None, runner=None,
             rgb = sensor_rgb(clean.rgb, 1.0, color_model, rng)
             depth_mm = noisy_depth(clean.depth, render_camera.fx, depth_model, rng)
             depth = millimetres_to_metres(depth_mm)
-            masks = {name: traversable_mask(scene, prof, clean.cell)
-                     for name, prof in profiles.items()}
-            plan = plan_on_map(make_map(rgb, depth, masks[profile.name]), camera,
-                               profile.T_base_cam, depth, profile.planner, footprint,
-                               profile.horizon_m)
+            masks = {
+                name: traversable_mask(scene, prof, clean.cell) for name, prof in profiles.items()
+            }
+            plan = plan_on_map(
+                make_map(rgb, depth, masks[profile.name]),
+                camera,
+                profile.T_base_cam,
+                depth,
+                profile.planner,
+                footprint,
+                profile.horizon_m,
+            )
             speed = profile.planner.speed_mps if plan.target_base is not None else 0.0
             if bag is not None:
                 bag.write_pose(t_ns, T_world_base, speed, speed * plan.curvature)
-                bag.write_camera(t_ns, rgb, depth_mm, render_camera, clean.semantic, masks,
-                                 color_model.jpeg_quality)
+                bag.write_camera(
+                    t_ns,
+                    rgb,
+                    depth_mm,
+                    render_camera,
+                    clean.semantic,
+                    masks,
+                    color_model.jpeg_quality,
+                )
                 bag.write_path(PLAN_TOPIC, t_ns, T_world_base @ plan_poses(plan))
             if progress is not None:
                 progress(step + 1, n_steps)
@@ -234,8 +267,10 @@ def drive_trial(config: TrialConfig, out_dir: Path | None, runner=None,
             stuck_since = None
             crossing += plan.hazard_length_m > 0
             move = advance(plan.curvature, speed * dt)
-            x, y = x + np.cos(yaw) * move[0, 3] - np.sin(yaw) * move[1, 3], \
-                y + np.sin(yaw) * move[0, 3] + np.cos(yaw) * move[1, 3]
+            x, y = (
+                x + np.cos(yaw) * move[0, 3] - np.sin(yaw) * move[1, 3],
+                y + np.sin(yaw) * move[0, 3] + np.cos(yaw) * move[1, 3],
+            )
             yaw += np.arctan2(move[1, 0], move[0, 0])
             distance += speed * dt
         final = None
@@ -251,8 +286,9 @@ def drive_trial(config: TrialConfig, out_dir: Path | None, runner=None,
             bag.close()
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
-    return TrialResult(config, outcome, round(step * dt, 2), round(distance, 2), step,
-                       crossing, final)
+    return TrialResult(
+        config, outcome, round(step * dt, 2), round(distance, 2), step, crossing, final
+    )
 
 
 def plan_poses(plan: Plan) -> np.ndarray:
@@ -260,8 +296,13 @@ def plan_poses(plan: Plan) -> np.ndarray:
     return plan.arc_base if plan.target_base is not None else np.eye(4)[None]
 
 
-def trial_metadata(config: TrialConfig, scene: Scene, profiles: dict[str, RobotProfile],
-                   camera: RenderCamera, goal: float) -> dict:
+def trial_metadata(
+    config: TrialConfig,
+    scene: Scene,
+    profiles: dict[str, RobotProfile],
+    camera: RenderCamera,
+    goal: float,
+) -> dict:
     """The ``/catworld/metadata`` document of a trial: the recordings' keys that replay
     and eval read, and the trial's own settings."""
     return {
@@ -279,6 +320,10 @@ def trial_metadata(config: TrialConfig, scene: Scene, profiles: dict[str, RobotP
             "traversable_encoding": "mono8, 255 = traversable, 0 = not",
             "rules": {p: asdict(rules_for(prof)) for p, prof in profiles.items()},
         },
-        "camera": {"width": camera.width, "height": camera.height,
-                   "K": camera.K.ravel().tolist(), "frame_id": CAMERA_FRAME},
+        "camera": {
+            "width": camera.width,
+            "height": camera.height,
+            "K": camera.K.ravel().tolist(),
+            "frame_id": CAMERA_FRAME,
+        },
     }

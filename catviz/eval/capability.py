@@ -87,8 +87,10 @@ RATIO_MIN_DENOMINATOR = 1e-9  # |ΔT(shared)| below this: the ratio is undefined
 
 # ----------------------------------------------------------------------------- regions
 
-def ground_truth_pair(ground_truth: Mapping[str, np.ndarray], size: int
-                      ) -> dict[str, np.ndarray] | None:
+
+def ground_truth_pair(
+    ground_truth: Mapping[str, np.ndarray], size: int
+) -> dict[str, np.ndarray] | None:
     """A frame's wheeled and legged traversable masks, (size, size) bool in the square
     model frame; None unless the frame has both (catworld frames do)."""
     masks = {}
@@ -100,8 +102,9 @@ def ground_truth_pair(ground_truth: Mapping[str, np.ndarray], size: int
     return masks
 
 
-def capability_metrics(maps: Mapping[str, Mapping[str, np.ndarray]],
-                       regions: Mapping[str, np.ndarray]) -> dict[str, float]:
+def capability_metrics(
+    maps: Mapping[str, Mapping[str, np.ndarray]], regions: Mapping[str, np.ndarray]
+) -> dict[str, float]:
     """One frame's ``cap/<method>/<region>`` = mean ΔT per region, and
     ``cap/share/<region>`` = the region's share of the frame.
 
@@ -110,8 +113,9 @@ def capability_metrics(maps: Mapping[str, Mapping[str, np.ndarray]],
     """
     out: dict[str, float] = {}
     for method, per_profile in maps.items():
-        delta = np.asarray(per_profile[LEGGED], np.float64) - \
-            np.asarray(per_profile[WHEELED], np.float64)
+        delta = np.asarray(per_profile[LEGGED], np.float64) - np.asarray(
+            per_profile[WHEELED], np.float64
+        )
         out.update(region_means(delta, regions, f"cap/{method}"))
     total = max(sum(int(m.sum()) for m in regions.values()), 1)
     out.update({f"cap/share/{name}": float(m.sum()) / total for name, m in regions.items()})
@@ -130,6 +134,7 @@ def capability_ratio(means: Mapping[str, float], method: str) -> float:
 
 # ----------------------------------------------------------------------------- decomposition
 
+
 @dataclass
 class Decomposition:
     """One frame's legged and wheeled maps, with and without each factor held fixed.
@@ -144,8 +149,9 @@ class Decomposition:
     anchor: str = ANCHOR
 
 
-def decompose_output(model: CATModel, profile_idx: torch.Tensor, output: CATOutput,
-                     anchor: str = ANCHOR) -> Decomposition:
+def decompose_output(
+    model: CATModel, profile_idx: torch.Tensor, output: CATOutput, anchor: str = ANCHOR
+) -> Decomposition:
     """The decomposition from one decoder pass that scored (at least) legged and wheeled.
 
     profile_idx (R,) and output (:class:`CATOutput`, batch 1) of ``model`` for those
@@ -167,9 +173,11 @@ def decompose_output(model: CATModel, profile_idx: torch.Tensor, output: CATOutp
     a = names.index(anchor)
     with torch.inference_mode():
         u = output.features[:, pos]  # (1, 2, D, N, N), unit norm over D
-        scores = {"cat": output.scores[:, pos],
-                  "vector_only": model.score(u, idx[[a, a]]),
-                  "prototype_only": model.score(u[:, [a, a]], idx)}
+        scores = {
+            "cat": output.scores[:, pos],
+            "vector_only": model.score(u, idx[[a, a]]),
+            "prototype_only": model.score(u[:, [a, a]], idx),
+        }
         dist = 1.0 - (u[0, 0] * u[0, 1]).sum(dim=0)
     dec = Decomposition(anchor=anchor, u_cos_distance=as_numpy(dist))
     for variant, t in scores.items():
@@ -205,8 +213,7 @@ class DecoderCapture:
             self._handle.remove()
             self._handle = None
 
-    def _hook(self, module: torch.nn.Module, args: tuple, kwargs: dict,
-              output: CATOutput) -> None:
+    def _hook(self, module: torch.nn.Module, args: tuple, kwargs: dict, output: CATOutput) -> None:
         idx = args[2] if len(args) > 2 else kwargs["profile_idx"]
         self.calls.append((idx.detach(), output))
 
@@ -214,15 +221,18 @@ class DecoderCapture:
         """:func:`decompose_output` of the one decoder pass seen (CatvizError unless
         exactly one pass of batch 1 was seen)."""
         if len(self.calls) != 1 or self.calls[0][1].features.shape[0] != 1:
-            raise CatvizError(f"expected one CAT decoder pass of one frame, saw "
-                              f"{len(self.calls)}; the runner no longer calls the model "
-                              "once per frame")
+            raise CatvizError(
+                f"expected one CAT decoder pass of one frame, saw "
+                f"{len(self.calls)}; the runner no longer calls the model "
+                "once per frame"
+            )
         idx, out = self.calls[0]
         return decompose_output(self.model, idx, out, anchor)
 
 
-def decompose(runner: CATRunner, rgb: np.ndarray, depth: np.ndarray,
-              anchor: str = ANCHOR) -> Decomposition:
+def decompose(
+    runner: CATRunner, rgb: np.ndarray, depth: np.ndarray, anchor: str = ANCHOR
+) -> Decomposition:
     """The decomposition of one frame: rgb (H, W, 3) uint8, depth (H, W) float32 metres
     (NaN invalid), through ``runner`` itself (its ``cat`` maps are the runner's)."""
     with DecoderCapture(runner.model) as cap:
@@ -230,9 +240,11 @@ def decompose(runner: CATRunner, rgb: np.ndarray, depth: np.ndarray,
     return cap.decomposition(anchor)
 
 
-def capability_frame_metrics(dec: Decomposition,
-                             baselines: Mapping[str, Mapping[str, np.ndarray]],
-                             truth: Mapping[str, np.ndarray]) -> dict[str, float]:
+def capability_frame_metrics(
+    dec: Decomposition,
+    baselines: Mapping[str, Mapping[str, np.ndarray]],
+    truth: Mapping[str, np.ndarray],
+) -> dict[str, float]:
     """All capability values of one frame: ΔT per region of the decomposition and of
     ``baselines`` (method -> profile -> display-scale map), region shares and the mean
     feature distance ``cap/u_cos_dist/<region>``. truth: :func:`ground_truth_pair`."""
@@ -245,6 +257,7 @@ def capability_frame_metrics(dec: Decomposition,
 
 # ----------------------------------------------------------------------------- constant map
 
+
 @dataclass(frozen=True)
 class ConstantMap:
     """A per-pixel prior used as every profile's map: values (N, N) float64 in [0, 1]
@@ -254,9 +267,15 @@ class ConstantMap:
     source: str
 
 
-def trajectory_prior(recordings: Sequence[Path], profiles: Mapping[str, RobotProfile],
-                     size: int, *, every: int = PRIOR_EVERY, config: ReplayConfig | None = None,
-                     on_frame: Callable[[], None] | None = None) -> ConstantMap:
+def trajectory_prior(
+    recordings: Sequence[Path],
+    profiles: Mapping[str, RobotProfile],
+    size: int,
+    *,
+    every: int = PRIOR_EVERY,
+    config: ReplayConfig | None = None,
+    on_frame: Callable[[], None] | None = None,
+) -> ConstantMap:
     """The mean safety-buffered trajectory mask (the training positives) over every
     ``every``-th frame of ``recordings``, each with its own robot's footprint, squashed to
     (size, size). Frames without a visible trajectory count as empty masks."""
@@ -278,13 +297,20 @@ def trajectory_prior(recordings: Sequence[Path], profiles: Mapping[str, RobotPro
     if n == 0:
         raise CatvizError("constant map: the training recordings gave no frames")
     names = ", ".join(Path(p).name for p in recordings)
-    return ConstantMap(total / n, f"mean safety-buffered trajectory mask of {n} frames "
-                                  f"(one in {every}) of {names}")
+    return ConstantMap(
+        total / n, f"mean safety-buffered trajectory mask of {n} frames (one in {every}) of {names}"
+    )
 
 
-def load_constant_map(path: Path, size: int, profiles: Mapping[str, RobotProfile], *,
-                      exclude: Sequence[str] = (), every: int = PRIOR_EVERY,
-                      on_frame: Callable[[], None] | None = None) -> ConstantMap:
+def load_constant_map(
+    path: Path,
+    size: int,
+    profiles: Mapping[str, RobotProfile],
+    *,
+    exclude: Sequence[str] = (),
+    every: int = PRIOR_EVERY,
+    on_frame: Callable[[], None] | None = None,
+) -> ConstantMap:
     """The constant map from ``path``: an ``.npy`` (N, N) float array (loaded without
     pickle, resized to size x size with area averaging when it has another size), or a
     folder of recordings whose training runs (not :data:`catviz.synth.TEST_SPLIT`, not
@@ -294,22 +320,21 @@ def load_constant_map(path: Path, size: int, profiles: Mapping[str, RobotProfile
         try:
             values = np.load(path, allow_pickle=False)
         except (OSError, ValueError) as exc:
-            raise CatvizError(f"--prior {path}: cannot read it as a .npy array ({exc})") \
-                from None
+            raise CatvizError(f"--prior {path}: cannot read it as a .npy array ({exc})") from None
         if values.ndim != 2 or not np.all(np.isfinite(values)):
-            raise CatvizError(f"--prior {path}: needs a finite 2-D array, got shape "
-                              f"{values.shape}")
+            raise CatvizError(f"--prior {path}: needs a finite 2-D array, got shape {values.shape}")
         values = values.astype(np.float64)
         if values.shape != (size, size):
             values = cv2.resize(values, (size, size), interpolation=cv2.INTER_AREA)
         return ConstantMap(values, f"the array in {path.name}")
     if not path.exists():
         raise CatvizError(f"--prior {path}: not found (a folder of recordings or an .npy)")
-    runs = [p for p in find_recordings(path)
-            if p.name not in exclude and p.stem not in exclude]
+    runs = [p for p in find_recordings(path) if p.name not in exclude and p.stem not in exclude]
     if not runs:
-        raise CatvizError(f"--prior {path}: no training recording inside (held-out and "
-                          "evaluated ones are left out)")
+        raise CatvizError(
+            f"--prior {path}: no training recording inside (held-out and "
+            "evaluated ones are left out)"
+        )
     return trajectory_prior(runs, profiles, size, every=every, on_frame=on_frame)
 
 

@@ -31,49 +31,100 @@ def _progress(console: Console, enabled: bool):
 
 
 def eval_command(
-    recordings: Annotated[list[Path] | None, typer.Argument(
-        help="Recordings (ROS 1 .bag, ROS 2 bag folders) to evaluate on.")] = None,
-    checkpoint: Annotated[Path, typer.Option(
-        "--checkpoint", help="CAT checkpoint folder.")] = SHIPPED_CHECKPOINT,
-    out: Annotated[Path, typer.Option(
-        "--out", help="Results folder: table2/table3/embodiment (and on catworld "
-                      "capability/planned_paths) as .md, .csv, .json, metrics.json and "
-                      "constant_map.npy.")] = Path("results"),
-    profile: Annotated[str | None, typer.Option(
-        "--profile", help="Profile scored in Table II. Default: each recording's own robot "
-                          "(recordings), wheeled (NaviTrace, as in the paper).")] = None,
-    robot: Annotated[str | None, typer.Option(
-        "--robot", help="The profile of the robot that recorded the recordings (its "
-                        "footprint makes the trajectory mask). Default: catworld's metadata "
-                        "or the name's _<profile> suffix.")] = None,
-    navitrace: Annotated[Path | None, typer.Option(
-        "--navitrace", help="A NaviTrace-format folder (images + JSON/JSONL/Parquet index) "
-                            "to evaluate on as well.")] = None,
-    navitrace_split: Annotated[str | None, typer.Option(
-        "--navitrace-split", help="Only index files of this split (the hub's 'validation'; "
-                                  "its 'test' split has no public traces).")] = None,
-    positives: Annotated[str, typer.Option(
-        "--positives", help="Positive masks on recordings: 'trajectory' (the robot's own "
-                            "safety-buffered future path) or 'gt' (catworld's ground-truth "
-                            "traversable mask of the profile).")] = "trajectory",
-    every: Annotated[int, typer.Option("--every", min=1,
-                                       help="Evaluate every N-th frame.")] = 1,
-    trace_width: Annotated[float, typer.Option(
-        "--trace-width", min=0.001, max=1.0,
-        help="NaviTrace traces: width drawn, as a share of the image width (the safety "
-             "buffer).")] = TRACE_WIDTH_FRAC,
-    baselines: Annotated[bool, typer.Option(
-        "--baselines/--no-baselines", help="Also score the semantic prior and the uniform "
-                                           "capability baselines.")] = True,
-    prior: Annotated[Path | None, typer.Option(
-        "--prior", help="The constant-map baseline: a folder of recordings whose training "
-                        "runs (not held-out, not evaluated) give the mean safety-buffered "
-                        "trajectory mask, or an .npy (N, N) array (e.g. a previous "
-                        "OUT/constant_map.npy). Default: recordings/ when it has training "
-                        "runs.")] = None,
-    constant_map: Annotated[bool, typer.Option(
-        "--constant-map/--no-constant-map", help="Score the constant-map baseline on "
-                                                 "recordings.")] = True,
+    recordings: Annotated[
+        list[Path] | None,
+        typer.Argument(help="Recordings (ROS 1 .bag, ROS 2 bag folders) to evaluate on."),
+    ] = None,
+    checkpoint: Annotated[
+        Path, typer.Option("--checkpoint", help="CAT checkpoint folder.")
+    ] = SHIPPED_CHECKPOINT,
+    out: Annotated[
+        Path,
+        typer.Option(
+            "--out",
+            help="Results folder: table2/table3/embodiment (and on catworld "
+            "capability/planned_paths) as .md, .csv, .json, metrics.json and "
+            "constant_map.npy.",
+        ),
+    ] = Path("results"),
+    profile: Annotated[
+        str | None,
+        typer.Option(
+            "--profile",
+            help="Profile scored in Table II. Default: each recording's own robot "
+            "(recordings), wheeled (NaviTrace, as in the paper).",
+        ),
+    ] = None,
+    robot: Annotated[
+        str | None,
+        typer.Option(
+            "--robot",
+            help="The profile of the robot that recorded the recordings (its "
+            "footprint makes the trajectory mask). Default: catworld's metadata "
+            "or the name's _<profile> suffix.",
+        ),
+    ] = None,
+    navitrace: Annotated[
+        Path | None,
+        typer.Option(
+            "--navitrace",
+            help="A NaviTrace-format folder (images + JSON/JSONL/Parquet index) "
+            "to evaluate on as well.",
+        ),
+    ] = None,
+    navitrace_split: Annotated[
+        str | None,
+        typer.Option(
+            "--navitrace-split",
+            help="Only index files of this split (the hub's 'validation'; "
+            "its 'test' split has no public traces).",
+        ),
+    ] = None,
+    positives: Annotated[
+        str,
+        typer.Option(
+            "--positives",
+            help="Positive masks on recordings: 'trajectory' (the robot's own "
+            "safety-buffered future path) or 'gt' (catworld's ground-truth "
+            "traversable mask of the profile).",
+        ),
+    ] = "trajectory",
+    every: Annotated[int, typer.Option("--every", min=1, help="Evaluate every N-th frame.")] = 1,
+    trace_width: Annotated[
+        float,
+        typer.Option(
+            "--trace-width",
+            min=0.001,
+            max=1.0,
+            help="NaviTrace traces: width drawn, as a share of the image width (the safety "
+            "buffer).",
+        ),
+    ] = TRACE_WIDTH_FRAC,
+    baselines: Annotated[
+        bool,
+        typer.Option(
+            "--baselines/--no-baselines",
+            help="Also score the semantic prior and the uniform capability baselines.",
+        ),
+    ] = True,
+    prior: Annotated[
+        Path | None,
+        typer.Option(
+            "--prior",
+            help="The constant-map baseline: a folder of recordings whose training "
+            "runs (not held-out, not evaluated) give the mean safety-buffered "
+            "trajectory mask, or an .npy (N, N) array (e.g. a previous "
+            "OUT/constant_map.npy). Default: recordings/ when it has training "
+            "runs.",
+        ),
+    ] = None,
+    constant_map: Annotated[
+        bool,
+        typer.Option(
+            "--constant-map/--no-constant-map",
+            help="Score the constant-map baseline on recordings.",
+        ),
+    ] = True,
     dtype: Annotated[str, typer.Option("--dtype", help="fp32 or bf16.")] = "fp32",
     progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
     config_file: opts.ConfigOpt = None,
@@ -114,14 +165,17 @@ def eval_command(
 
     paths = [Path(p) for p in recordings or []]
     if not paths and navitrace is None:
-        raise CatvizError("nothing to evaluate: give recordings (catviz eval RUN.bag ...) "
-                          "and/or --navitrace DATA_DIR")
+        raise CatvizError(
+            "nothing to evaluate: give recordings (catviz eval RUN.bag ...) "
+            "and/or --navitrace DATA_DIR"
+        )
     for p in paths:
         if not p.exists():
             raise CatvizError(f"recording not found: {p}")
     check_output_dir(out, "--out", [*paths, *([navitrace] if navitrace else [])])
-    config = opts.recording_config(config_file, rgb_topic, depth_topic, camera_info_topic,
-                                   pose_topic, intrinsics)
+    config = opts.recording_config(
+        config_file, rgb_topic, depth_topic, camera_info_topic, pose_topic, intrinsics
+    )
     console = Console(stderr=True)
     runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype)
     opts.use_profiles_file(runner, profiles_file)
@@ -132,17 +186,30 @@ def eval_command(
     with _progress(console, progress) as bar:
         if paths and constant_map:
             task = bar.add_task("constant map", total=None)
-            cmap = _constant_map(prior, paths, runner.out_size, profiles, console,
-                                 on_frame=lambda: bar.advance(task))
+            cmap = _constant_map(
+                prior, paths, runner.out_size, profiles, console, on_frame=lambda: bar.advance(task)
+            )
         if paths:
             from catviz.synth import TEST_SPLIT
 
             held_out = all(p.name in TEST_SPLIT or p.stem in TEST_SPLIT for p in paths)
             name = "Held-out split" if held_out else "Recordings"
-            options = dict(positives=positives, profile=profile, robot=robot, every=every,
-                           baselines=baselines, constant_map=cmap, config=config, name=name)
-            jobs = [EvalJob(checkpoint, dtype, profiles_file, p, options, i == 0,
-                            torch.get_num_threads()) for i, p in enumerate(paths)]
+            options = dict(
+                positives=positives,
+                profile=profile,
+                robot=robot,
+                every=every,
+                baselines=baselines,
+                constant_map=cmap,
+                config=config,
+                name=name,
+            )
+            jobs = [
+                EvalJob(
+                    checkpoint, dtype, profiles_file, p, options, i == 0, torch.get_num_threads()
+                )
+                for i, p in enumerate(paths)
+            ]
             t0 = time.perf_counter()
             if workers == 1 and ray_address is None:
                 # here: a bar over every frame, the checkpoint already loaded
@@ -157,27 +224,44 @@ def eval_command(
                 parts = [evaluate_job(j, lambda: bar.advance(task), add_total) for j in jobs]
                 stats = []
             else:
-                parts, stats = fan_out(evaluate_job, jobs, [p.name for p in paths],
-                                       workers=workers, address=ray_address,
-                                       num_gpus=1.0 if runs_on_cuda(runner) else 0.0,
-                                       what="recordings to evaluate", progress=progress,
-                                       log=lambda line: console.print(line, highlight=False))
+                parts, stats = fan_out(
+                    evaluate_job,
+                    jobs,
+                    [p.name for p in paths],
+                    workers=workers,
+                    address=ray_address,
+                    num_gpus=1.0 if runs_on_cuda(runner) else 0.0,
+                    what="recordings to evaluate",
+                    progress=progress,
+                    log=lambda line: console.print(line, highlight=False),
+                )
             merged = merge_results(parts)
-            merged.notes.append(f"evaluated {merged.frames} frames in "
-                                f"{time.perf_counter() - t0:.0f} s")
+            merged.notes.append(
+                f"evaluated {merged.frames} frames in {time.perf_counter() - t0:.0f} s"
+            )
             datasets.append(merged)
         if navitrace is not None:
             task = bar.add_task("NaviTrace", total=None)
-            datasets.append(timed(
-                evaluate_navitrace, runner, navitrace, profile=profile or "wheeled",
-                trace_width_frac=trace_width, baselines=baselines, split=navitrace_split,
-                on_frame=lambda: bar.advance(task)))
+            datasets.append(
+                timed(
+                    evaluate_navitrace,
+                    runner,
+                    navitrace,
+                    profile=profile or "wheeled",
+                    trace_width_frac=trace_width,
+                    baselines=baselines,
+                    split=navitrace_split,
+                    on_frame=lambda: bar.advance(task),
+                )
+            )
     tables = [table2(datasets)]
     for d in datasets:
-        suffix = "" if len(datasets) == 1 else ("_navitrace" if d.name.startswith("Navi")
-                                                 else "_recordings")
-        extra = [capability_table(d), planned_path_table(d)] \
-            if has_ground_truth_metrics(d) else []
+        suffix = (
+            ""
+            if len(datasets) == 1
+            else ("_navitrace" if d.name.startswith("Navi") else "_recordings")
+        )
+        extra = [capability_table(d), planned_path_table(d)] if has_ground_truth_metrics(d) else []
         for t in (table3(d), embodiment_table(d), *extra):
             t.name += suffix
             tables.append(t)
@@ -186,9 +270,15 @@ def eval_command(
         print(t.markdown())  # stdout, unwrapped: pipe it into a report
     from catviz.provenance import command_line, git_commit, portable_path
 
-    write_json({"command": command_line(), "commit": git_commit(),
-                "checkpoint": portable_path(checkpoint),
-                "datasets": [d.to_dict() for d in datasets]}, out / "metrics.json")
+    write_json(
+        {
+            "command": command_line(),
+            "commit": git_commit(),
+            "checkpoint": portable_path(checkpoint),
+            "datasets": [d.to_dict() for d in datasets],
+        },
+        out / "metrics.json",
+    )
     if cmap is not None:
         from catviz.eval.capability import save_constant_map
 
@@ -200,8 +290,10 @@ def eval_command(
             console.print(f"{d.name}: {note}")
     for label, value in summary_rows(stats):
         console.print(f"{label}: {value}", highlight=False)
-    console.print(f"wrote {out}/ ({', '.join(t.name for t in tables)}: .md .csv .json; "
-                  "metrics.json" + ("; constant_map.npy" if cmap is not None else "") + ")")
+    console.print(
+        f"wrote {out}/ ({', '.join(t.name for t in tables)}: .md .csv .json; "
+        "metrics.json" + ("; constant_map.npy" if cmap is not None else "") + ")"
+    )
 
 
 def runs_on_cuda(runner) -> bool:
@@ -210,9 +302,14 @@ def runs_on_cuda(runner) -> bool:
     return any(p.is_cuda for p in runner.model.parameters())
 
 
-def _constant_map(prior: Path | None, evaluated: list[Path], size: int,
-                  profiles: dict[str, RobotProfile], console: Console,
-                  on_frame: Callable[[], None] | None = None) -> ConstantMap | None:
+def _constant_map(
+    prior: Path | None,
+    evaluated: list[Path],
+    size: int,
+    profiles: dict[str, RobotProfile],
+    console: Console,
+    on_frame: Callable[[], None] | None = None,
+) -> ConstantMap | None:
     """The constant-map baseline from ``--prior``, or from recordings/ by default (None,
     with a note, when recordings/ has no training runs)."""
     from catviz.eval.capability import load_constant_map
@@ -222,8 +319,7 @@ def _constant_map(prior: Path | None, evaluated: list[Path], size: int,
     if prior is not None:
         return load_constant_map(prior, size, profiles, exclude=exclude, on_frame=on_frame)
     try:
-        return load_constant_map(RECORDINGS_DIR, size, profiles, exclude=exclude,
-                                 on_frame=on_frame)
+        return load_constant_map(RECORDINGS_DIR, size, profiles, exclude=exclude, on_frame=on_frame)
     except CatvizError as exc:
         console.print(f"no constant-map baseline ({exc}); give --prior")
         return None

@@ -104,12 +104,18 @@ class DatasetResult:
         self.skipped_frames[reason] = self.skipped_frames.get(reason, 0) + 1
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "positives": self.positives, "queried_profile": self.queried,
-                "frames": self.frames, "skipped_frames": self.skipped_frames,
-                "means": self.averages.means(), "frames_per_metric": self.averages.counts(),
-                "skipped_per_metric": dict(sorted(self.averages.skipped.items())),
-                "per_run": {r: a.means() for r, a in sorted(self.per_run.items())},
-                "notes": self.notes}
+        return {
+            "name": self.name,
+            "positives": self.positives,
+            "queried_profile": self.queried,
+            "frames": self.frames,
+            "skipped_frames": self.skipped_frames,
+            "means": self.averages.means(),
+            "frames_per_metric": self.averages.counts(),
+            "skipped_per_metric": dict(sorted(self.averages.skipped.items())),
+            "per_run": {r: a.means() for r, a in sorted(self.per_run.items())},
+            "notes": self.notes,
+        }
 
 
 class MethodScores:
@@ -119,27 +125,28 @@ class MethodScores:
         self.runner = runner
         self.uniform = uniform_runner(runner) if baselines else None
 
-    def __call__(self, rgb: np.ndarray, depth: np.ndarray, profiles: Sequence[str]
-                 ) -> dict[str, dict[str, np.ndarray]]:
+    def __call__(
+        self, rgb: np.ndarray, depth: np.ndarray, profiles: Sequence[str]
+    ) -> dict[str, dict[str, np.ndarray]]:
         return self._scores(self.runner(rgb, depth, profiles), rgb, depth, profiles)
 
-    def scores_and_decomposition(self, rgb: np.ndarray, depth: np.ndarray,
-                                 profiles: Sequence[str]
-                                 ) -> tuple[dict[str, dict[str, np.ndarray]], Decomposition]:
+    def scores_and_decomposition(
+        self, rgb: np.ndarray, depth: np.ndarray, profiles: Sequence[str]
+    ) -> tuple[dict[str, dict[str, np.ndarray]], Decomposition]:
         """The scores and the capability decomposition of the same decoder pass
         (``profiles`` must include legged and wheeled)."""
         with DecoderCapture(self.runner.model) as cap:
             maps = self.runner(rgb, depth, profiles)
         return self._scores(maps, rgb, depth, profiles), cap.decomposition()
 
-    def _scores(self, maps: FrameMaps, rgb: np.ndarray, depth: np.ndarray,
-                profiles: Sequence[str]) -> dict[str, dict[str, np.ndarray]]:
+    def _scores(
+        self, maps: FrameMaps, rgb: np.ndarray, depth: np.ndarray, profiles: Sequence[str]
+    ) -> dict[str, dict[str, np.ndarray]]:
         out = {"cat": {p: (maps.traversability[p] + 1.0) / 2.0 for p in profiles}}
         if self.uniform is not None:
             out["semantic_prior"] = dict(maps.suitability)
             u = self.uniform(rgb, depth, profiles)
-            out["uniform_capability"] = {p: (u.traversability[p] + 1.0) / 2.0
-                                         for p in profiles}
+            out["uniform_capability"] = {p: (u.traversability[p] + 1.0) / 2.0 for p in profiles}
         return out
 
 
@@ -151,9 +158,14 @@ def uniform_runner(runner: CATRunner) -> CATRunner:
     return CATRunner(model, runner.encoder, runner.segmenter, class_names=runner.class_names)
 
 
-def _score_frame(result: DatasetResult, run: str, scores: dict[str, dict[str, np.ndarray]],
-                 queried: str, positive: np.ndarray | None,
-                 paths: dict[str, np.ndarray] | None) -> None:
+def _score_frame(
+    result: DatasetResult,
+    run: str,
+    scores: dict[str, dict[str, np.ndarray]],
+    queried: str,
+    positive: np.ndarray | None,
+    paths: dict[str, np.ndarray] | None,
+) -> None:
     """Add one frame's Table II, Table III and Embodiment AUROC values."""
     if positive is not None:
         for method, per_profile in scores.items():
@@ -174,15 +186,23 @@ def _score_frame(result: DatasetResult, run: str, scores: dict[str, dict[str, np
 
 def _square_depth(depth: np.ndarray, size: int) -> np.ndarray:
     """(H, W) float32 metres -> (size, size), nearest (NaN stays NaN)."""
-    return cv2.resize(np.ascontiguousarray(depth, np.float32), (size, size),
-                      interpolation=cv2.INTER_NEAREST)
+    return cv2.resize(
+        np.ascontiguousarray(depth, np.float32), (size, size), interpolation=cv2.INTER_NEAREST
+    )
 
 
-def _score_ground_truth(result: DatasetResult, run: str, frame: Frame, depth: np.ndarray,
-                        truth: dict[str, np.ndarray], dec: Decomposition,
-                        scores: dict[str, dict[str, np.ndarray]],
-                        camera_paths: dict[str, np.ndarray] | None, width_m: float,
-                        planner: PlannerConfig | None) -> None:
+def _score_ground_truth(
+    result: DatasetResult,
+    run: str,
+    frame: Frame,
+    depth: np.ndarray,
+    truth: dict[str, np.ndarray],
+    dec: Decomposition,
+    scores: dict[str, dict[str, np.ndarray]],
+    camera_paths: dict[str, np.ndarray] | None,
+    width_m: float,
+    planner: PlannerConfig | None,
+) -> None:
     """Add one frame's capability values (``cap/...``) and the Embodiment AUROC on its
     paired planned paths (``pp/...``).
 
@@ -204,8 +224,7 @@ def _score_ground_truth(result: DatasetResult, run: str, frame: Frame, depth: np
         for k, v in embodiment_metrics(variants, camera_paths, "emb", PAIR).items():
             result.add(run, k, v)
     fx = frame.camera.scaled_to(n, n).K[0, 0]
-    widths = depth_width_fn(_square_depth(depth, n), float(fx), width_m,
-                            TRACE_WIDTH_FRAC * n)
+    widths = depth_width_fn(_square_depth(depth, n), float(fx), width_m, TRACE_WIDTH_FRAC * n)
     plan = plan_paired_paths(truth, widths, planner)
     if isinstance(plan, str):
         result.skip(f"planned paths: {plan}")
@@ -217,17 +236,25 @@ def _score_ground_truth(result: DatasetResult, run: str, frame: Frame, depth: np
         result.add(run, f"pp/exclusive_share/{p}", mean_inside(own & ~other, own))
 
 
-def evaluate_recordings(runner: CATRunner, recordings: Sequence[Path],
-                        profiles: dict[str, RobotProfile], *, positives: str = "trajectory",
-                        profile: str | None = None, robot: str | None = None,
-                        every: int = 1, baselines: bool = True,
-                        constant_map: ConstantMap | None = None,
-                        ground_truth: bool = True, planner: PlannerConfig | None = None,
-                        on_frame: Callable[[], None] | None = None,
-                        on_recording: Callable[[int], None] | None = None,
-                        name: str = "recordings",
-                        config: ReplayConfig | None = None,
-                        note_constant_map: bool = True) -> DatasetResult:
+def evaluate_recordings(
+    runner: CATRunner,
+    recordings: Sequence[Path],
+    profiles: dict[str, RobotProfile],
+    *,
+    positives: str = "trajectory",
+    profile: str | None = None,
+    robot: str | None = None,
+    every: int = 1,
+    baselines: bool = True,
+    constant_map: ConstantMap | None = None,
+    ground_truth: bool = True,
+    planner: PlannerConfig | None = None,
+    on_frame: Callable[[], None] | None = None,
+    on_recording: Callable[[int], None] | None = None,
+    name: str = "recordings",
+    config: ReplayConfig | None = None,
+    note_constant_map: bool = True,
+) -> DatasetResult:
     """Table II/III, Embodiment AUROC, and on catworld frames the capability values and
     the planned-path Embodiment AUROC on ``recordings`` (see the module docstring).
 
@@ -252,21 +279,25 @@ def evaluate_recordings(runner: CATRunner, recordings: Sequence[Path],
         raise CatvizError(f"--positives {positives!r}: recordings use 'trajectory' or 'gt'")
     missing = [p for p in (*PAIR, *([profile] if profile else [])) if p not in runner.profiles]
     if missing:
-        raise CatvizError(f"checkpoint has no profile {', '.join(missing)}; it has "
-                          f"{', '.join(runner.profiles)}")
+        raise CatvizError(
+            f"checkpoint has no profile {', '.join(missing)}; it has {', '.join(runner.profiles)}"
+        )
     result = DatasetResult(name, POSITIVE_SOURCES[positives], profile or "own")
     method_scores = MethodScores(runner, baselines)
     n = runner.out_size
     config = config or ReplayConfig()
     if constant_map is not None:
         if constant_map.values.shape != (n, n):
-            raise CatvizError(f"constant map is {constant_map.values.shape}, the model "
-                              f"frame {(n, n)}")
+            raise CatvizError(
+                f"constant map is {constant_map.values.shape}, the model frame {(n, n)}"
+            )
         if note_constant_map:
             result.notes.append(f"constant map: {constant_map.source}")
     # both planned paths get the wider of the pair's safety-buffered footprints
-    path_width_m = max(f.width_m + 2 * f.safety_buffer_m
-                       for f in (footprint_for(profiles[p], config) for p in PAIR))
+    path_width_m = max(
+        f.width_m + 2 * f.safety_buffer_m
+        for f in (footprint_for(profiles[p], config) for p in PAIR)
+    )
     for path in recordings:
         path = Path(path)
         probe = FrameSource(path, config, profiles[robot or next(iter(profiles))])
@@ -279,28 +310,33 @@ def evaluate_recordings(runner: CATRunner, recordings: Sequence[Path],
             own_robot = robot
         queried = profile or own_robot
         # the same index, now with the robot's own horizon and camera mount
-        source = FrameSource(path, config, profiles[own_robot], every=every,
-                             index=probe.index)
+        source = FrameSource(path, config, profiles[own_robot], every=every, index=probe.index)
         if on_recording is not None:
             idx = probe.index
             on_recording(-(-idx.counts.get(idx.choice.rgb or "", 0) // every))
         pipe = Pipeline(config, profiles[own_robot])
         pair_path = paired_run(path, own_robot)
-        other = None if pair_path is None else \
-            {"wheeled": "legged", "legged": "wheeled"}[own_robot]
+        other = None if pair_path is None else {"wheeled": "legged", "legged": "wheeled"}[own_robot]
         route = load_route(pair_path) if pair_path is not None else None
         if route is None:
-            result.notes.append(f"{path.name}: no paired run of the other robot next to it;"
-                                " no Table III / Embodiment AUROC from this recording")
+            result.notes.append(
+                f"{path.name}: no paired run of the other robot next to it;"
+                " no Table III / Embodiment AUROC from this recording"
+            )
         scored = sorted({*PAIR, queried})
         for frame in source:
             result.frames += 1
-            depth = frame.depth if frame.depth is not None else \
-                np.full((frame.height, frame.width), np.nan, np.float32)
+            depth = (
+                frame.depth
+                if frame.depth is not None
+                else np.full((frame.height, frame.width), np.nan, np.float32)
+            )
             truth = ground_truth_pair(frame.ground_truth, n) if ground_truth else None
             if ground_truth and truth is None:
-                result.skip("no catworld ground truth of both wheeled and legged: no "
-                            "capability table or planned paths")
+                result.skip(
+                    "no catworld ground truth of both wheeled and legged: no "
+                    "capability table or planned paths"
+                )
             dec = None
             if truth is None:
                 scores = method_scores(frame.rgb, depth, scored)
@@ -321,25 +357,42 @@ def evaluate_recordings(runner: CATRunner, recordings: Sequence[Path],
                     result.skip("no visible future trajectory")
             paths = None
             if route is not None and own is not None and other is not None:
-                seen = route_mask(frame, route, footprint_for(profiles[other], config),
-                                  profiles[other].horizon_m)
+                seen = route_mask(
+                    frame, route, footprint_for(profiles[other], config), profiles[other].horizon_m
+                )
                 if seen is not None and seen.any():
                     paths = {own_robot: to_square(own, n), other: to_square(seen, n)}
                 else:
                     result.skip("the other robot's route is not visible")
             _score_frame(result, path.name, scores, queried, positive, paths)
             if truth is not None and dec is not None:
-                _score_ground_truth(result, path.name, frame, depth, truth, dec, scores,
-                                    paths, path_width_m, planner)
+                _score_ground_truth(
+                    result,
+                    path.name,
+                    frame,
+                    depth,
+                    truth,
+                    dec,
+                    scores,
+                    paths,
+                    path_width_m,
+                    planner,
+                )
             if on_frame is not None:
                 on_frame()
     return result
 
 
-def evaluate_navitrace(runner: CATRunner, root: Path, *, profile: str = "wheeled",
-                       trace_width_frac: float = TRACE_WIDTH_FRAC, baselines: bool = True,
-                       split: str | None = None,
-                       on_frame: Callable[[], None] | None = None) -> DatasetResult:
+def evaluate_navitrace(
+    runner: CATRunner,
+    root: Path,
+    *,
+    profile: str = "wheeled",
+    trace_width_frac: float = TRACE_WIDTH_FRAC,
+    baselines: bool = True,
+    split: str | None = None,
+    on_frame: Callable[[], None] | None = None,
+) -> DatasetResult:
     """Table II/III and Embodiment AUROC on a NaviTrace-format folder.
 
     Positives are the human traces of ``profile`` drawn ``trace_width_frac`` x image
@@ -349,13 +402,17 @@ def evaluate_navitrace(runner: CATRunner, root: Path, *, profile: str = "wheeled
 
     samples, bad = load_navitrace_report(Path(root), split=split)
     if not samples:
-        raise CatvizError(f"{root}: no usable NaviTrace sample ({len(bad)} skipped"
-                          + (f"; first: {bad[0]}" if bad else "") + ")")
-    result = DatasetResult(f"NaviTrace ({Path(root).name})", POSITIVE_SOURCES["traces"],
-                           profile)
+        raise CatvizError(
+            f"{root}: no usable NaviTrace sample ({len(bad)} skipped"
+            + (f"; first: {bad[0]}" if bad else "")
+            + ")"
+        )
+    result = DatasetResult(f"NaviTrace ({Path(root).name})", POSITIVE_SOURCES["traces"], profile)
     result.notes += [f"skipped sample: {b}" for b in bad]
-    result.notes.append(f"traces drawn {trace_width_frac:.0%} of the image width wide; "
-                        "no depth (the encoder sees all-invalid depth)")
+    result.notes.append(
+        f"traces drawn {trace_width_frac:.0%} of the image width wide; "
+        "no depth (the encoder sees all-invalid depth)"
+    )
     method_scores = MethodScores(runner, baselines)
     n = runner.out_size
     scored = sorted({*PAIR, profile})
@@ -364,8 +421,11 @@ def evaluate_navitrace(runner: CATRunner, root: Path, *, profile: str = "wheeled
         rgb = sample.load_image()
         h, w = rgb.shape[:2]
         width_px = max(1.0, trace_width_frac * w)
-        masks = {p: to_square(trace_mask(lines, (h, w), width_px), n)
-                 for p, lines in sample.traces.items() if len(lines)}
+        masks = {
+            p: to_square(trace_mask(lines, (h, w), width_px), n)
+            for p, lines in sample.traces.items()
+            if len(lines)
+        }
         scores = method_scores(rgb, np.full((h, w), np.nan, np.float32), scored)
         positive = masks.get(profile)
         if positive is None:
@@ -436,8 +496,11 @@ def job_runner(checkpoint: Path, dtype: str, profiles_file: Path | None) -> CATR
     return _RUNNERS[key]
 
 
-def evaluate_job(job: EvalJob, on_frame: Callable[[], None] | None = None,
-                 on_recording: Callable[[int], None] | None = None) -> DatasetResult:
+def evaluate_job(
+    job: EvalJob,
+    on_frame: Callable[[], None] | None = None,
+    on_recording: Callable[[int], None] | None = None,
+) -> DatasetResult:
     """:func:`evaluate_recordings` on the job's one recording: the same code path in
     this process and in a Ray worker."""
     from catviz.profiles import DEFAULT_PROFILES_PATH, load_profiles
@@ -445,15 +508,20 @@ def evaluate_job(job: EvalJob, on_frame: Callable[[], None] | None = None,
     torch.set_num_threads(job.threads)
     runner = job_runner(job.checkpoint, job.dtype, job.profiles_file)
     profiles = load_profiles(job.profiles_file or DEFAULT_PROFILES_PATH)
-    return evaluate_recordings(runner, [job.recording], profiles, on_frame=on_frame,
-                               on_recording=on_recording, note_constant_map=job.first,
-                               **job.options)
+    return evaluate_recordings(
+        runner,
+        [job.recording],
+        profiles,
+        on_frame=on_frame,
+        on_recording=on_recording,
+        note_constant_map=job.first,
+        **job.options,
+    )
 
 
 def timed(fn: Callable[..., DatasetResult], *args: Any, **kwargs: Any) -> DatasetResult:
     """``fn(*args, **kwargs)`` with its wall time noted in the result."""
     t0 = time.perf_counter()
     result = fn(*args, **kwargs)
-    result.notes.append(f"evaluated {result.frames} frames in "
-                        f"{time.perf_counter() - t0:.0f} s")
+    result.notes.append(f"evaluated {result.frames} frames in {time.perf_counter() - t0:.0f} s")
     return result

@@ -76,10 +76,15 @@ class ExportSummary:
     notes: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"recording": self.recording, "frames": self.frames,
-                "profiles": list(self.profiles), "gt_profiles": list(self.gt_profiles),
-                "skipped": dict(sorted(self.skipped.items())),
-                "warnings": dict(sorted(self.warnings.items())), "notes": self.notes}
+        return {
+            "recording": self.recording,
+            "frames": self.frames,
+            "profiles": list(self.profiles),
+            "gt_profiles": list(self.gt_profiles),
+            "skipped": dict(sorted(self.skipped.items())),
+            "warnings": dict(sorted(self.warnings.items())),
+            "notes": self.notes,
+        }
 
 
 @dataclass
@@ -95,23 +100,30 @@ class _Arrays:
 
 # ----------------------------------------------------------------------------- checks
 
-def check_profiles(names: Sequence[str], runner: CATRunner,
-                   known: dict[str, RobotProfile]) -> list[RobotProfile]:
+
+def check_profiles(
+    names: Sequence[str], runner: CATRunner, known: dict[str, RobotProfile]
+) -> list[RobotProfile]:
     """The requested profiles, deduplicated in order; each must be scored by the
     checkpoint and have a footprint in the profiles file, else a CatvizError listing
     the known names."""
     names = list(dict.fromkeys(n.strip() for n in names if n.strip()))
     if not names:
-        raise CatvizError(f"--profiles: none given; the checkpoint has "
-                          f"{', '.join(runner.profiles)}")
+        raise CatvizError(
+            f"--profiles: none given; the checkpoint has {', '.join(runner.profiles)}"
+        )
     unknown = [n for n in names if n not in runner.profiles]
     if unknown:
-        raise CatvizError(f"--profiles {','.join(unknown)}: not a profile of the checkpoint "
-                          f"(known: {', '.join(runner.profiles)})")
+        raise CatvizError(
+            f"--profiles {','.join(unknown)}: not a profile of the checkpoint "
+            f"(known: {', '.join(runner.profiles)})"
+        )
     no_footprint = [n for n in names if n not in known]
     if no_footprint:
-        raise CatvizError(f"--profiles {','.join(no_footprint)}: no footprint/horizon in the "
-                          f"profiles file (known: {', '.join(known)})")
+        raise CatvizError(
+            f"--profiles {','.join(no_footprint)}: no footprint/horizon in the "
+            f"profiles file (known: {', '.join(known)})"
+        )
     return [known[n] for n in names]
 
 
@@ -124,8 +136,10 @@ def check_output(recordings: Sequence[Path], out_dir: Path) -> dict[Path, Path]:
     for rec in recordings:
         name = recording_name(rec)
         if name in by_name:
-            raise CatvizError(f"recordings {by_name[name]} and {rec} would both write "
-                              f"{name}.npz; export them to different --out folders")
+            raise CatvizError(
+                f"recordings {by_name[name]} and {rec} would both write "
+                f"{name}.npz; export them to different --out folders"
+            )
         by_name[name] = Path(rec)
         target = Path(out_dir) / f"{name}.npz"
         kind = kind_of(target)
@@ -141,12 +155,14 @@ def resolve_recordings(run: Path) -> list[Path]:
     from catviz.recordings import find_recordings
 
     if not Path(run).exists():
-        raise CatvizError(f"recording not found: {run} (give a bag, a ROS 2 bag folder or "
-                          "a folder of them)")
+        raise CatvizError(
+            f"recording not found: {run} (give a bag, a ROS 2 bag folder or a folder of them)"
+        )
     return find_recordings(run, allow_test=True)
 
 
 # ----------------------------------------------------------------------------- geometry
+
 
 def future_within(frame: Frame, horizon_s: float, horizon_m: float) -> Frame:
     """A shallow copy of ``frame`` whose future base path (``future_T_world_base``,
@@ -178,9 +194,15 @@ def longest_horizon(config: ReplayConfig, profiles: Sequence[RobotProfile]) -> R
 
 # ----------------------------------------------------------------------------- per frame
 
-def _frame_arrays(frame: Frame, runner: CATRunner, pipes: dict[str, Pipeline],
-                  profiles: Sequence[RobotProfile], arrays: _Arrays,
-                  summary: ExportSummary) -> None:
+
+def _frame_arrays(
+    frame: Frame,
+    runner: CATRunner,
+    pipes: dict[str, Pipeline],
+    profiles: Sequence[RobotProfile],
+    arrays: _Arrays,
+    summary: ExportSummary,
+) -> None:
     """Run the model on one frame and append its T, positive and gt arrays."""
     n = runner.out_size
     depth = frame.depth
@@ -204,7 +226,8 @@ def _frame_arrays(frame: Frame, runner: CATRunner, pipes: dict[str, Pipeline],
         gt = frame.ground_truth.get(gt_traversable_topic(p.name))
         if gt is not None:
             arrays.gt.setdefault(p.name, []).append(
-                to_square(gt > GT_THRESHOLD, n).astype(np.uint8))
+                to_square(gt > GT_THRESHOLD, n).astype(np.uint8)
+            )
 
 
 def _frames(source: FrameSource, max_frames: int | None) -> Iterator[Frame]:
@@ -218,8 +241,10 @@ def _frames(source: FrameSource, max_frames: int | None) -> Iterator[Frame]:
 
 # ----------------------------------------------------------------------------- writing
 
-def _npz_bytes(arrays: _Arrays, profiles: Sequence[RobotProfile], meta: dict[str, Any],
-               summary: ExportSummary) -> bytes:
+
+def _npz_bytes(
+    arrays: _Arrays, profiles: Sequence[RobotProfile], meta: dict[str, Any], summary: ExportSummary
+) -> bytes:
     """The .npz of one recording (zip-deflated); notes in ``summary`` why a gt key is
     left out."""
     n_frames = len(arrays.stamps)
@@ -233,11 +258,14 @@ def _npz_bytes(arrays: _Arrays, profiles: Sequence[RobotProfile], meta: dict[str
             data[f"gt/{p.name}"] = np.stack(arrays.gt[p.name])
             gt_profiles.append(p.name)
         elif have == 0:
-            summary.notes.append(f"no gt/{p.name}: the recording has no "
-                                 f"{gt_traversable_topic(p.name)}")
+            summary.notes.append(
+                f"no gt/{p.name}: the recording has no {gt_traversable_topic(p.name)}"
+            )
         else:
-            summary.notes.append(f"no gt/{p.name}: {gt_traversable_topic(p.name)} only on "
-                                 f"{have} of {n_frames} frames")
+            summary.notes.append(
+                f"no gt/{p.name}: {gt_traversable_topic(p.name)} only on "
+                f"{have} of {n_frames} frames"
+            )
     summary.gt_profiles = tuple(gt_profiles)
     meta = {**meta, **summary.to_dict(), "keys": [*sorted(data), "meta"]}
     data["meta"] = np.array(json.dumps(meta, sort_keys=True))
@@ -258,31 +286,54 @@ def npz_bytes(data: dict[str, np.ndarray]) -> bytes:
     return buf.getvalue()
 
 
-def _meta(path: Path, robot: str, runner: CATRunner, profiles: Sequence[RobotProfile],
-          checkpoint: Path | None, every: int, arrays: _Arrays) -> dict[str, Any]:
+def _meta(
+    path: Path,
+    robot: str,
+    runner: CATRunner,
+    profiles: Sequence[RobotProfile],
+    checkpoint: Path | None,
+    every: int,
+    arrays: _Arrays,
+) -> dict[str, Any]:
     """Provenance and frame conventions stored as ``meta`` (JSON)."""
     from catviz import __version__
     from catviz.provenance import git_commit, portable_path
 
     config = ReplayConfig()
     return {
-        "format": EXPORT_FORMAT, "format_version": EXPORT_FORMAT_VERSION,
-        "catviz_version": __version__, "commit": git_commit(),
-        "recording_path": portable_path(path), "robot": robot,
+        "format": EXPORT_FORMAT,
+        "format_version": EXPORT_FORMAT_VERSION,
+        "catviz_version": __version__,
+        "commit": git_commit(),
+        "recording_path": portable_path(path),
+        "robot": robot,
         "checkpoint": None if checkpoint is None else portable_path(checkpoint),
-        "out_size": runner.out_size, "every": every,
+        "out_size": runner.out_size,
+        "every": every,
         "image_size_wh": list(arrays.image_size) if arrays.image_size else None,
         "T_range": [-1.0, 1.0],
-        "footprints": {p.name: {"horizon_s": p.horizon_s, "horizon_m": p.horizon_m,
-                                **asdict(footprint_for(p, config))} for p in profiles},
+        "footprints": {
+            p.name: {
+                "horizon_s": p.horizon_s,
+                "horizon_m": p.horizon_m,
+                **asdict(footprint_for(p, config)),
+            }
+            for p in profiles
+        },
     }
 
 
 # ----------------------------------------------------------------------------- library
 
-def _open_source(path: Path, profiles: Sequence[RobotProfile], robot: str | None,
-                 every: int, config: ReplayConfig | None = None,
-                 profiles_file: Path | None = None) -> tuple[FrameSource, str]:
+
+def _open_source(
+    path: Path,
+    profiles: Sequence[RobotProfile],
+    robot: str | None,
+    every: int,
+    config: ReplayConfig | None = None,
+    profiles_file: Path | None = None,
+) -> tuple[FrameSource, str]:
     """The recording's frames with the longest of the profiles' horizons, and the robot
     that recorded it (metadata / name suffix unless given)."""
     from catviz.recordings import robot_of
@@ -301,14 +352,22 @@ def _open_source(path: Path, profiles: Sequence[RobotProfile], robot: str | None
     return FrameSource(path, config, known[robot], every=every, index=probe.index), robot
 
 
-def export_recording(runner: CATRunner, path: Path, profiles: Sequence[RobotProfile],
-                     target: Path, *, robot: str | None = None, every: int = 1,
-                     max_frames: int | None = None, checkpoint: Path | None = None,
-                     console: Console | None = None,
-                     on_frame: Callable[[], None] | None = None,
-                     on_total: Callable[[int], None] | None = None,
-                     config: ReplayConfig | None = None,
-                     profiles_file: Path | None = None) -> ExportSummary:
+def export_recording(
+    runner: CATRunner,
+    path: Path,
+    profiles: Sequence[RobotProfile],
+    target: Path,
+    *,
+    robot: str | None = None,
+    every: int = 1,
+    max_frames: int | None = None,
+    checkpoint: Path | None = None,
+    console: Console | None = None,
+    on_frame: Callable[[], None] | None = None,
+    on_total: Callable[[int], None] | None = None,
+    config: ReplayConfig | None = None,
+    profiles_file: Path | None = None,
+) -> ExportSummary:
     """Export one recording to ``target`` (.npz, see the module docstring).
 
     robot: the profile of the robot that recorded it (its camera mount stands in when TF
@@ -333,8 +392,9 @@ def export_recording(runner: CATRunner, path: Path, profiles: Sequence[RobotProf
             _frame_arrays(frame, runner, pipes, profiles, arrays, summary)
         except CatvizError as exc:
             summary.skipped[str(exc).split(": ", 1)[-1][:80]] += 1
-            console.print(f"[yellow]warning:[/] {summary.recording}: skipped {at}: {exc}",
-                          highlight=False)
+            console.print(
+                f"[yellow]warning:[/] {summary.recording}: skipped {at}: {exc}", highlight=False
+            )
         _drain_skips(console, summary.recording, source)
         if on_frame is not None:
             on_frame()
@@ -364,19 +424,32 @@ def _warn_new(console: Console, where: str, frame: Frame, warned: set[str]) -> N
     for kind, message in frame.warnings:
         if kind not in warned:
             warned.add(kind)
-            console.print(f"[yellow]warning:[/] {where}: {kind}: {message} (each one "
-                          "counted in the summary)", highlight=False)
+            console.print(
+                f"[yellow]warning:[/] {where}: {kind}: {message} (each one counted in the summary)",
+                highlight=False,
+            )
 
 
-def export_recordings(runner: CATRunner, recordings: Sequence[Path], profiles: Sequence[str],
-                      out_dir: Path, *, every: int = 1, max_frames: int | None = None,
-                      robot: str | None = None, checkpoint: Path | None = None,
-                      progress: bool = True, console: Console | None = None,
-                      config: ReplayConfig | None = None,
-                      profiles_file: Path | None = None, workers: int = 1,
-                      address: str | None = None, dtype: str = "fp32",
-                      log: Callable[[str], None] | None = None,
-                      on_stats: Callable[[list], None] | None = None) -> list[ExportSummary]:
+def export_recordings(
+    runner: CATRunner,
+    recordings: Sequence[Path],
+    profiles: Sequence[str],
+    out_dir: Path,
+    *,
+    every: int = 1,
+    max_frames: int | None = None,
+    robot: str | None = None,
+    checkpoint: Path | None = None,
+    progress: bool = True,
+    console: Console | None = None,
+    config: ReplayConfig | None = None,
+    profiles_file: Path | None = None,
+    workers: int = 1,
+    address: str | None = None,
+    dtype: str = "fp32",
+    log: Callable[[str], None] | None = None,
+    on_stats: Callable[[list], None] | None = None,
+) -> list[ExportSummary]:
     """One ``<out_dir>/<recording>.npz`` per recording (see the module docstring).
 
     profiles: profile names the checkpoint scores (each with its footprint and horizon
@@ -403,26 +476,51 @@ def export_recordings(runner: CATRunner, recordings: Sequence[Path], profiles: S
     console = console or Console(stderr=True)
     import torch
 
-    jobs = [ExportJob(checkpoint, dtype, profiles_file, torch.get_num_threads(), Path(rec),
-                      tuple(chosen), targets[Path(rec)], robot, every, max_frames, config)
-            for rec in recordings]
+    jobs = [
+        ExportJob(
+            checkpoint,
+            dtype,
+            profiles_file,
+            torch.get_num_threads(),
+            Path(rec),
+            tuple(chosen),
+            targets[Path(rec)],
+            robot,
+            every,
+            max_frames,
+            config,
+        )
+        for rec in recordings
+    ]
     if workers == 1 and address is None:
         summaries = []
         with _progress(console, progress) as bar:
             for job in jobs:
                 task = bar.add_task(recording_name(job.recording), total=None)
-                summaries.append(export_job(
-                    job, runner, console=bar.console,
-                    on_frame=lambda task=task: bar.advance(task),
-                    on_total=lambda n, task=task: bar.update(task, total=n)))
+                summaries.append(
+                    export_job(
+                        job,
+                        runner,
+                        console=bar.console,
+                        on_frame=lambda task=task: bar.advance(task),
+                        on_total=lambda n, task=task: bar.update(task, total=n),
+                    )
+                )
         return summaries
     if checkpoint is None:
         raise CatvizError("--workers needs the checkpoint folder (each worker loads it)")
     from catviz.fanout import fan_out
 
-    summaries, stats = fan_out(export_job, jobs, [recording_name(j.recording) for j in jobs],
-                               workers=workers, address=address, what="recordings to export",
-                               progress=progress, log=log or console.print)
+    summaries, stats = fan_out(
+        export_job,
+        jobs,
+        [recording_name(j.recording) for j in jobs],
+        workers=workers,
+        address=address,
+        what="recordings to export",
+        progress=progress,
+        log=log or console.print,
+    )
     if on_stats is not None:
         on_stats(stats)  # each worker's share, for the summary
     return summaries
@@ -447,9 +545,13 @@ class ExportJob:
     config: ReplayConfig | None
 
 
-def export_job(job: ExportJob, runner: CATRunner | None = None,
-               console: Console | None = None, on_frame: Callable[[], None] | None = None,
-               on_total: Callable[[int], None] | None = None) -> ExportSummary:
+def export_job(
+    job: ExportJob,
+    runner: CATRunner | None = None,
+    console: Console | None = None,
+    on_frame: Callable[[], None] | None = None,
+    on_total: Callable[[int], None] | None = None,
+) -> ExportSummary:
     """:func:`export_recording` of the job: the same code path here (``runner`` given)
     and in a Ray worker (the checkpoint loaded once per process)."""
     import torch
@@ -460,14 +562,25 @@ def export_job(job: ExportJob, runner: CATRunner | None = None,
     if runner is None:
         assert job.checkpoint is not None
         runner = job_runner(job.checkpoint, job.dtype, job.profiles_file)
-    return export_recording(runner, job.recording, job.profiles, job.target, robot=job.robot,
-                            every=job.every, max_frames=job.max_frames,
-                            checkpoint=job.checkpoint, console=console, on_frame=on_frame,
-                            on_total=on_total, config=job.config,
-                            profiles_file=job.profiles_file)
+    return export_recording(
+        runner,
+        job.recording,
+        job.profiles,
+        job.target,
+        robot=job.robot,
+        every=job.every,
+        max_frames=job.max_frames,
+        checkpoint=job.checkpoint,
+        console=console,
+        on_frame=on_frame,
+        on_total=on_total,
+        config=job.config,
+        profiles_file=job.profiles_file,
+    )
 
 
 # ----------------------------------------------------------------------------- command
+
 
 def summary_table(s: ExportSummary) -> Table:
     """One recording's end-of-export table: file, frames, gt keys, skips and warnings."""
@@ -485,25 +598,48 @@ def summary_table(s: ExportSummary) -> Table:
 
 
 def export_command(
-    run: Annotated[Path, typer.Argument(
-        help="A recording (ROS 1 .bag, ROS 2 bag folder) or a folder of recordings.")],
-    out: Annotated[Path, typer.Option(
-        "--out", help="Folder for one <recording>.npz each (T/, positive/, gt/, stamp_ns, "
-                      "meta; see the README).")],
-    checkpoint: Annotated[Path | None, typer.Option(
-        "--checkpoint", help="CAT checkpoint folder. Default: the shipped model/cat-lite.")
+    run: Annotated[
+        Path,
+        typer.Argument(
+            help="A recording (ROS 1 .bag, ROS 2 bag folder) or a folder of recordings."
+        ),
+    ],
+    out: Annotated[
+        Path,
+        typer.Option(
+            "--out",
+            help="Folder for one <recording>.npz each (T/, positive/, gt/, stamp_ns, "
+            "meta; see the README).",
+        ),
+    ],
+    checkpoint: Annotated[
+        Path | None,
+        typer.Option(
+            "--checkpoint", help="CAT checkpoint folder. Default: the shipped model/cat-lite."
+        ),
     ] = None,
-    profiles: Annotated[str | None, typer.Option(
-        "--profiles", help="Profiles to export, e.g. wheeled,legged. Default: every "
-                           "profile of the checkpoint.")] = None,
-    robot: Annotated[str | None, typer.Option(
-        "--robot", help="The profile of the robot that recorded the recordings (its "
-                        "camera mount when TF has none). Default: catworld's metadata or "
-                        "the name's _<profile> suffix.")] = None,
-    every: Annotated[int, typer.Option("--every", min=1,
-                                       help="Export every N-th frame.")] = 1,
-    max_frames: Annotated[int | None, typer.Option(
-        "--max-frames", min=1, help="At most this many frames per recording.")] = None,
+    profiles: Annotated[
+        str | None,
+        typer.Option(
+            "--profiles",
+            help="Profiles to export, e.g. wheeled,legged. Default: every "
+            "profile of the checkpoint.",
+        ),
+    ] = None,
+    robot: Annotated[
+        str | None,
+        typer.Option(
+            "--robot",
+            help="The profile of the robot that recorded the recordings (its "
+            "camera mount when TF has none). Default: catworld's metadata or "
+            "the name's _<profile> suffix.",
+        ),
+    ] = None,
+    every: Annotated[int, typer.Option("--every", min=1, help="Export every N-th frame.")] = 1,
+    max_frames: Annotated[
+        int | None,
+        typer.Option("--max-frames", min=1, help="At most this many frames per recording."),
+    ] = None,
     dtype: Annotated[str, typer.Option("--dtype", help="fp32 or bf16.")] = "fp32",
     progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
     config_file: opts.ConfigOpt = None,
@@ -525,24 +661,36 @@ def export_command(
     if checkpoint is None:
         checkpoint = trained_checkpoint()
         if checkpoint is None:
-            raise CatvizError(f"no --checkpoint given and the shipped {SHIPPED_CHECKPOINT} "
-                              "is not trained; pass --checkpoint FOLDER")
+            raise CatvizError(
+                f"no --checkpoint given and the shipped {SHIPPED_CHECKPOINT} "
+                "is not trained; pass --checkpoint FOLDER"
+            )
     runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype)
     opts.use_profiles_file(runner, profiles_file)
     names = profiles.split(",") if profiles is not None else list(runner.profiles)
     console = Console(stderr=True)
     worker_rows: list[tuple[str, str]] = []
-    summaries = export_recordings(runner, recordings, names, out, every=every,
-                                  max_frames=max_frames, robot=robot, checkpoint=checkpoint,
-                                  progress=progress, console=console,
-                                  config=opts.recording_config(
-                                      config_file, rgb_topic, depth_topic,
-                                      camera_info_topic, pose_topic, intrinsics),
-                                  profiles_file=profiles_file, workers=workers,
-                                  address=ray_address, dtype=dtype,
-                                  log=lambda line: console.print(line, highlight=False),
-                                  on_stats=lambda stats: worker_rows.extend(
-                                      summary_rows(stats)))
+    summaries = export_recordings(
+        runner,
+        recordings,
+        names,
+        out,
+        every=every,
+        max_frames=max_frames,
+        robot=robot,
+        checkpoint=checkpoint,
+        progress=progress,
+        console=console,
+        config=opts.recording_config(
+            config_file, rgb_topic, depth_topic, camera_info_topic, pose_topic, intrinsics
+        ),
+        profiles_file=profiles_file,
+        workers=workers,
+        address=ray_address,
+        dtype=dtype,
+        log=lambda line: console.print(line, highlight=False),
+        on_stats=lambda stats: worker_rows.extend(summary_rows(stats)),
+    )
     for label, value in worker_rows:
         console.print(f"{label}: {value}", highlight=False)
     for s in summaries:
@@ -552,5 +700,7 @@ def export_command(
     written = [s for s in summaries if s.path is not None]
     if not written:
         raise CatvizError(f"{run}: no frame could be exported from any recording")
-    console.print(f"wrote {len(written)} file(s) to {out}/; load one with "
-                  f"np.load('{written[0].path}')", highlight=False)
+    console.print(
+        f"wrote {len(written)} file(s) to {out}/; load one with np.load('{written[0].path}')",
+        highlight=False,
+    )

@@ -53,8 +53,12 @@ def load_route(path: Path, config: ReplayConfig | None = None) -> np.ndarray:
     return index_recording(Path(path), config or ReplayConfig()).base_path(step_s=ROUTE_STEP_S)
 
 
-def route_ahead(route: np.ndarray, T_world_base: np.ndarray, horizon_m: float,
-                max_offset_m: float = ROUTE_MAX_OFFSET_M) -> np.ndarray | None:
+def route_ahead(
+    route: np.ndarray,
+    T_world_base: np.ndarray,
+    horizon_m: float,
+    max_offset_m: float = ROUTE_MAX_OFFSET_M,
+) -> np.ndarray | None:
     """The part of ``route`` (N, 4, 4) that starts at its point nearest to the robot
     (xy distance, metres) and runs ``horizon_m`` along it; None when the route never
     comes within ``max_offset_m`` of the robot."""
@@ -71,8 +75,9 @@ def route_ahead(route: np.ndarray, T_world_base: np.ndarray, horizon_m: float,
     return ahead if len(ahead) >= 2 else None
 
 
-def project_route(frame: Frame, route: np.ndarray, footprint: Footprint, horizon_m: float
-                  ) -> ProjectedTrajectory | None:
+def project_route(
+    frame: Frame, route: np.ndarray, footprint: Footprint, horizon_m: float
+) -> ProjectedTrajectory | None:
     """Another robot's ``route`` seen from this frame's camera (footprint ribbon and
     safety-buffered mask, depth-tested against this frame's depth); None when the frame
     has no pose or the route does not pass near."""
@@ -85,8 +90,9 @@ def project_route(frame: Frame, route: np.ndarray, footprint: Footprint, horizon
     return project_trajectory(frame.camera, T_world_cam, ahead, footprint, frame.depth_lookup)
 
 
-def route_mask(frame: Frame, route: np.ndarray, footprint: Footprint, horizon_m: float
-               ) -> np.ndarray | None:
+def route_mask(
+    frame: Frame, route: np.ndarray, footprint: Footprint, horizon_m: float
+) -> np.ndarray | None:
     """The safety-buffered mask (H, W) bool of :func:`project_route`, or None."""
     projected = project_route(frame, route, footprint, horizon_m)
     return None if projected is None else projected.buffered

@@ -89,8 +89,9 @@ def average_precision(scores: np.ndarray, positive: np.ndarray) -> float:
     return math.nan if c is None else _average_precision(c)
 
 
-def exterior_activation(scores: np.ndarray, positive: np.ndarray,
-                        recall: float = EXT_ACT_RECALL) -> float:
+def exterior_activation(
+    scores: np.ndarray, positive: np.ndarray, recall: float = EXT_ACT_RECALL
+) -> float:
     """Ext. Act.@90R (lower is better): the threshold is the highest score that keeps at
     least ``recall`` of the positive pixels at or above it; the result is the share of
     exterior (non-positive) pixels at or above that threshold."""
@@ -107,8 +108,9 @@ def mean_inside(scores: np.ndarray, positive: np.ndarray) -> float:
     return float(np.asarray(scores, dtype=np.float64)[p].mean())
 
 
-def path_metrics(scores: np.ndarray, positive: np.ndarray,
-                 recall: float = EXT_ACT_RECALL) -> dict[str, float]:
+def path_metrics(
+    scores: np.ndarray, positive: np.ndarray, recall: float = EXT_ACT_RECALL
+) -> dict[str, float]:
     """The four Table II metrics of one frame (keys :data:`PATH_METRICS`).
 
     ``scores`` on the display scale (T_r + 1) / 2 in [0, 1], so that Mean Trav. reads as
@@ -117,8 +119,12 @@ def path_metrics(scores: np.ndarray, positive: np.ndarray,
     c = _curve(scores, positive)
     if c is None:
         return dict.fromkeys(PATH_METRICS, math.nan)
-    return {"mean_trav": mean_inside(scores, positive), "auroc": _auroc(c),
-            "auprc": _average_precision(c), "ext_act_90r": _exterior_activation(c, recall)}
+    return {
+        "mean_trav": mean_inside(scores, positive),
+        "auroc": _auroc(c),
+        "auprc": _average_precision(c),
+        "ext_act_90r": _exterior_activation(c, recall),
+    }
 
 
 def embodiment_auroc(scores: np.ndarray, queried: np.ndarray, other: np.ndarray) -> float:
@@ -179,13 +185,15 @@ def region_masks(legged: np.ndarray, wheeled: np.ndarray) -> dict[str, np.ndarra
     """The four capability regions (legged-only, wheeled-only, shared, neither) from two
     bool traversable masks of one shape; they partition the frame."""
     g, w = np.asarray(legged, bool), np.asarray(wheeled, bool)
-    return {"legged_only": g & ~w, "wheeled_only": w & ~g, "shared": g & w,
-            "neither": ~g & ~w}
+    return {"legged_only": g & ~w, "wheeled_only": w & ~g, "shared": g & w, "neither": ~g & ~w}
 
 
-def region_means(values: np.ndarray, regions: Mapping[str, np.ndarray], prefix: str
-                 ) -> dict[str, float]:
+def region_means(
+    values: np.ndarray, regions: Mapping[str, np.ndarray], prefix: str
+) -> dict[str, float]:
     """``<prefix>/<region>``: the mean of ``values`` (N, N) in each region (NaN empty)."""
     v = np.asarray(values, dtype=np.float64)
-    return {f"{prefix}/{name}": float(v[m].mean()) if m.any() else math.nan
-            for name, m in regions.items()}
+    return {
+        f"{prefix}/{name}": float(v[m].mean()) if m.any() else math.nan
+        for name, m in regions.items()
+    }

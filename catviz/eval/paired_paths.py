@@ -73,9 +73,15 @@ MIN_WIDTH_PX = 3.0  # narrowest drawn footprint, pixels (far away or no depth)
 DIAGONAL_STEP = math.sqrt(2.0)
 # 8-connected neighbourhood: (d_row, d_col, cost in cells)
 _STEPS: tuple[tuple[int, int, float], ...] = (
-    (-1, 0, 1.0), (1, 0, 1.0), (0, -1, 1.0), (0, 1, 1.0),
-    (-1, -1, DIAGONAL_STEP), (-1, 1, DIAGONAL_STEP), (1, -1, DIAGONAL_STEP),
-    (1, 1, DIAGONAL_STEP))
+    (-1, 0, 1.0),
+    (1, 0, 1.0),
+    (0, -1, 1.0),
+    (0, 1, 1.0),
+    (-1, -1, DIAGONAL_STEP),
+    (-1, 1, DIAGONAL_STEP),
+    (1, -1, DIAGONAL_STEP),
+    (1, 1, DIAGONAL_STEP),
+)
 
 #: centreline points (K, 2) (u, v) pixels -> widths (K,) pixels
 WidthFn = Callable[[np.ndarray], np.ndarray]
@@ -94,8 +100,7 @@ class PlannerConfig:
     def __post_init__(self) -> None:
         if self.cell_px < 1:
             raise ValueError(f"cell_px {self.cell_px} must be >= 1")
-        for name in ("cell_min_frac", "start_band_frac", "start_rows_frac",
-                     "min_goal_rise_frac"):
+        for name in ("cell_min_frac", "start_band_frac", "start_rows_frac", "min_goal_rise_frac"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} {getattr(self, name)} must lie in [0, 1]")
 
@@ -120,8 +125,10 @@ class PlannedPaths:
 
 # ----------------------------------------------------------------------------- grid
 
-def cell_grid(mask: np.ndarray, cell_px: int = CELL_PX,
-              min_frac: float = CELL_MIN_FRAC) -> np.ndarray:
+
+def cell_grid(
+    mask: np.ndarray, cell_px: int = CELL_PX, min_frac: float = CELL_MIN_FRAC
+) -> np.ndarray:
     """(H, W) bool pixel mask -> (ceil(H / cell_px), ceil(W / cell_px)) bool cells,
     traversable where at least ``min_frac`` of the cell's pixels are (edge cells count
     only their pixels inside the image)."""
@@ -135,8 +142,9 @@ def cell_grid(mask: np.ndarray, cell_px: int = CELL_PX,
     return share >= min_frac - 1e-12
 
 
-def start_cells(grid: np.ndarray, band_frac: float = START_BAND_FRAC,
-                rows_frac: float = START_ROWS_FRAC) -> np.ndarray:
+def start_cells(
+    grid: np.ndarray, band_frac: float = START_BAND_FRAC, rows_frac: float = START_ROWS_FRAC
+) -> np.ndarray:
     """(K, 2) (row, col) traversable cells of the bottom ``rows_frac`` of the rows (at
     least one) whose centres lie within the central ``band_frac`` of the width (at least
     the centre cell)."""
@@ -144,12 +152,11 @@ def start_cells(grid: np.ndarray, band_frac: float = START_BAND_FRAC,
     centres = np.arange(cols) + 0.5
     in_band = np.abs(centres - cols / 2.0) <= max(band_frac * cols / 2.0, 0.5)
     region = np.zeros_like(grid, dtype=bool)
-    region[rows - max(1, math.ceil(rows_frac * rows)):, in_band] = True
+    region[rows - max(1, math.ceil(rows_frac * rows)) :, in_band] = True
     return np.argwhere(region & grid).astype(np.int64)
 
 
-def shortest_paths(grid: np.ndarray, sources: np.ndarray
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def shortest_paths(grid: np.ndarray, sources: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Dijkstra from all ``sources`` (K, 2) (row, col) at once over traversable cells.
 
     Returns dist (rows, cols) float in cells (inf = unreachable) and parent (rows, cols)
@@ -211,8 +218,9 @@ def trace_back(parent: np.ndarray, goal: tuple[int, int]) -> np.ndarray:
 def route_length(cells: np.ndarray) -> float:
     """Length of a cell route in cells (1 per side step, √2 per diagonal)."""
     steps = np.abs(np.diff(np.asarray(cells), axis=0))
-    return float(np.sum(np.where(steps.sum(axis=1) == 2, DIAGONAL_STEP, 1.0))) \
-        if len(steps) else 0.0
+    return (
+        float(np.sum(np.where(steps.sum(axis=1) == 2, DIAGONAL_STEP, 1.0))) if len(steps) else 0.0
+    )
 
 
 def cell_centres(cells: np.ndarray, cell_px: int) -> np.ndarray:
@@ -223,8 +231,14 @@ def cell_centres(cells: np.ndarray, cell_px: int) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- footprint
 
-def footprint_widths_px(points_uv: np.ndarray, depth: np.ndarray | None, fx_px: float,
-                        width_m: float, fallback_px: float) -> np.ndarray:
+
+def footprint_widths_px(
+    points_uv: np.ndarray,
+    depth: np.ndarray | None,
+    fx_px: float,
+    width_m: float,
+    fallback_px: float,
+) -> np.ndarray:
     """The footprint's width (pixels) at each centreline point: fx * width / z.
 
     depth: (N, N) float32 metres in the square frame (NaN invalid), fx_px: focal length
@@ -250,16 +264,23 @@ def footprint_widths_px(points_uv: np.ndarray, depth: np.ndarray | None, fx_px: 
     return np.clip(w, MIN_WIDTH_PX, n / 2.0)
 
 
-def depth_width_fn(depth: np.ndarray | None, fx_px: float, width_m: float,
-                   fallback_px: float) -> WidthFn:
+def depth_width_fn(
+    depth: np.ndarray | None, fx_px: float, width_m: float, fallback_px: float
+) -> WidthFn:
     """:func:`footprint_widths_px` for one frame's square-frame depth (N, N) metres."""
+
     def widths(points_uv: np.ndarray) -> np.ndarray:
         return footprint_widths_px(points_uv, depth, fx_px, width_m, fallback_px)
+
     return widths
 
 
-def footprint_mask(points_uv: np.ndarray, widths_px: np.ndarray | float,
-                   shape: tuple[int, int], clip: np.ndarray | None = None) -> np.ndarray:
+def footprint_mask(
+    points_uv: np.ndarray,
+    widths_px: np.ndarray | float,
+    shape: tuple[int, int],
+    clip: np.ndarray | None = None,
+) -> np.ndarray:
     """A polyline (K, 2) (u, v) drawn with a width per point (pixels) -> (H, W) bool,
     ANDed with ``clip`` when given. Each segment takes the mean of its ends' widths."""
     pts = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
@@ -271,17 +292,25 @@ def footprint_mask(points_uv: np.ndarray, widths_px: np.ndarray | float,
         cv2.circle(canvas, (int(ij[k, 0]), int(ij[k, 1])), radius, 1, -1)
         if k:
             thick = max(int((widths[k] + widths[k - 1]) / 2.0 + 0.5), 1)
-            cv2.line(canvas, (int(ij[k - 1, 0]), int(ij[k - 1, 1])),
-                     (int(ij[k, 0]), int(ij[k, 1])), 1, thick)
+            cv2.line(
+                canvas,
+                (int(ij[k - 1, 0]), int(ij[k - 1, 1])),
+                (int(ij[k, 0]), int(ij[k, 1])),
+                1,
+                thick,
+            )
     mask = canvas.astype(bool)
     return mask & np.asarray(clip, bool) if clip is not None else mask
 
 
 # ----------------------------------------------------------------------------- planning
 
-def plan_paired_paths(traversable: Mapping[str, np.ndarray],
-                      widths: WidthFn | float = MIN_WIDTH_PX,
-                      config: PlannerConfig | None = None) -> PlannedPaths | str:
+
+def plan_paired_paths(
+    traversable: Mapping[str, np.ndarray],
+    widths: WidthFn | float = MIN_WIDTH_PX,
+    config: PlannerConfig | None = None,
+) -> PlannedPaths | str:
     """Each profile's shortest route to one common goal ahead (module docstring, 1-6).
 
     traversable: profile -> (N, M) bool ground-truth mask in the square frame.
@@ -316,9 +345,12 @@ def plan_paired_paths(traversable: Mapping[str, np.ndarray],
     return out
 
 
-def embodiment_metrics(maps: Mapping[str, Mapping[str, np.ndarray]],
-                       paths: Mapping[str, np.ndarray], prefix: str,
-                       pair: tuple[str, str] = ("wheeled", "legged")) -> dict[str, float]:
+def embodiment_metrics(
+    maps: Mapping[str, Mapping[str, np.ndarray]],
+    paths: Mapping[str, np.ndarray],
+    prefix: str,
+    pair: tuple[str, str] = ("wheeled", "legged"),
+) -> dict[str, float]:
     """Emb-W, Emb-L, their mean and the contrast AUROC of every method in ``maps``
     (method -> profile -> (N, N) score) on two path masks (profile -> (N, N) bool):
     ``<prefix>/<method>/emb_w|emb_l|emb_mean|contrast``.

@@ -31,13 +31,24 @@ from catviz.eval.evaluate import METHODS, PAIR, DatasetResult
 from catviz.eval.metrics import PATH_METRICS, FrameAverages
 from catviz.provenance import json_safe
 
-METRIC_HEADERS = {"mean_trav": "Mean Trav. ↑", "auroc": "AUROC ↑", "auprc": "AUPRC ↑",
-                  "ext_act_90r": "Ext.Act.@90R ↓"}
+METRIC_HEADERS = {
+    "mean_trav": "Mean Trav. ↑",
+    "auroc": "AUROC ↑",
+    "auprc": "AUPRC ↑",
+    "ext_act_90r": "Ext.Act.@90R ↓",
+}
 MAX_BREAKDOWN_ROWS = 8  # per-recording rows in Table III / Embodiment AUROC
-T3_COLUMNS = {"wheeled_path": "Wheeled Path Mean ↑", "legged_path": "Legged Path Mean ↑",
-              "legged_only": "Legged-only Mean ↑"}
-EMB_COLUMNS = {"emb_w": "Emb-W ↑", "emb_l": "Emb-L ↑", "emb_mean": "(Emb-W + Emb-L) / 2 ↑",
-               "contrast": "Contrast ↑"}
+T3_COLUMNS = {
+    "wheeled_path": "Wheeled Path Mean ↑",
+    "legged_path": "Legged Path Mean ↑",
+    "legged_only": "Legged-only Mean ↑",
+}
+EMB_COLUMNS = {
+    "emb_w": "Emb-W ↑",
+    "emb_l": "Emb-L ↑",
+    "emb_mean": "(Emb-W + Emb-L) / 2 ↑",
+    "contrast": "Contrast ↑",
+}
 POOLED = "all"  # the "Frames" cell of the pooled rows
 
 
@@ -52,8 +63,12 @@ class Table:
     notes: list[str] = field(default_factory=list)
 
     def markdown(self) -> str:
-        lines = [f"**{self.title}**", "", "| " + " | ".join(self.header) + " |",
-                 "|" + "|".join("---" for _ in self.header) + "|"]
+        lines = [
+            f"**{self.title}**",
+            "",
+            "| " + " | ".join(self.header) + " |",
+            "|" + "|".join("---" for _ in self.header) + "|",
+        ]
         lines += ["| " + " | ".join(_fmt(c) for c in row) + " |" for row in self.rows]
         if self.notes:
             lines += [""] + [f"- {n}" for n in self.notes]
@@ -64,13 +79,20 @@ class Table:
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(self.header)
         for row in self.rows:
-            w.writerow(["" if isinstance(c, float) and math.isnan(c) else
-                        (f"{c:.6f}" if isinstance(c, float) else c) for c in row])
+            w.writerow(
+                [
+                    ""
+                    if isinstance(c, float) and math.isnan(c)
+                    else (f"{c:.6f}" if isinstance(c, float) else c)
+                    for c in row
+                ]
+            )
         return buf.getvalue()
 
     def to_json(self) -> dict[str, Any]:
-        return json_safe({"title": self.title, "header": self.header, "notes": self.notes,
-                          "rows": self.rows})
+        return json_safe(
+            {"title": self.title, "header": self.header, "notes": self.notes, "rows": self.rows}
+        )
 
 
 def _fmt(c: str | float) -> str:
@@ -85,19 +107,19 @@ def _get(means: dict[str, float], key: str) -> float:
 
 def table2(datasets: Sequence[DatasetResult]) -> Table:
     """Table II: each method's four path metrics on each dataset."""
-    header = ["Method"] + [f"{d.name}: {METRIC_HEADERS[m]}" for d in datasets
-                           for m in PATH_METRICS]
-    methods = [m for m in METHODS if any(f"t2/{m}/auroc" in d.averages.values
-                                         for d in datasets)]
+    header = ["Method"] + [f"{d.name}: {METRIC_HEADERS[m]}" for d in datasets for m in PATH_METRICS]
+    methods = [m for m in METHODS if any(f"t2/{m}/auroc" in d.averages.values for d in datasets)]
     rows: list[list[str | float]] = []
     for m in methods:
         means = [d.averages.means() for d in datasets]
-        rows.append([METHODS[m]] + [_get(mm, f"t2/{m}/{k}") for mm in means
-                                    for k in PATH_METRICS])
-    notes = [f"{d.name}: {', '.join(sorted(d.per_run))}; positives = {d.positives}; "
-             f"queried profile = {d.queried}; "
-             f"{d.frames} frames, {d.averages.counts().get('t2/cat/auroc', 0)} with "
-             "positive and exterior pixels" for d in datasets]
+        rows.append([METHODS[m]] + [_get(mm, f"t2/{m}/{k}") for mm in means for k in PATH_METRICS])
+    notes = [
+        f"{d.name}: {', '.join(sorted(d.per_run))}; positives = {d.positives}; "
+        f"queried profile = {d.queried}; "
+        f"{d.frames} frames, {d.averages.counts().get('t2/cat/auroc', 0)} with "
+        "positive and exterior pixels"
+        for d in datasets
+    ]
     return Table("table2", "Table II: traversability prediction", header, rows, notes)
 
 
@@ -106,14 +128,17 @@ def table3(dataset: DatasetResult) -> Table:
     means = dataset.averages.means()
     rows: list[list[str | float]] = [
         [f"{p.capitalize()} profile"] + [_get(means, f"t3/{p}/{c}") for c in T3_COLUMNS]
-        for p in PAIR]
+        for p in PAIR
+    ]
     n = dataset.averages.counts().get("t3/wheeled/wheeled_path", 0)
     n_only = dataset.averages.counts().get("t3/wheeled/legged_only", 0)
     w0, w1 = _get(means, "t3/wheeled/wheeled_path"), _get(means, "t3/legged/wheeled_path")
     g0, g1 = _get(means, "t3/wheeled/legged_only"), _get(means, "t3/legged/legged_only")
-    notes = [f"{dataset.name}: {n} frames with both paths, {n_only} with legged-only pixels",
-             f"wheeled -> legged profile: wheeled path {_change(w0, w1)}, "
-             f"legged-only pixels {_change(g0, g1)}"]
+    notes = [
+        f"{dataset.name}: {n} frames with both paths, {n_only} with legged-only pixels",
+        f"wheeled -> legged profile: wheeled path {_change(w0, w1)}, "
+        f"legged-only pixels {_change(g0, g1)}",
+    ]
     for run, avg in _per_run(dataset):
         m = avg.means()
         if "t3/wheeled/wheeled_path" in m:
@@ -121,9 +146,15 @@ def table3(dataset: DatasetResult) -> Table:
                 f"frames of {run} only: wheeled path "
                 f"{_change(_get(m, 't3/wheeled/wheeled_path'), _get(m, 't3/legged/wheeled_path'))}"
                 f", legged-only pixels "
-                f"{_change(_get(m, 't3/wheeled/legged_only'), _get(m, 't3/legged/legged_only'))}")
-    return Table("table3", "Table III: modulation on embodiment-specific paths",
-                 ["Profile", *T3_COLUMNS.values()], rows, notes)
+                f"{_change(_get(m, 't3/wheeled/legged_only'), _get(m, 't3/legged/legged_only'))}"
+            )
+    return Table(
+        "table3",
+        "Table III: modulation on embodiment-specific paths",
+        ["Profile", *T3_COLUMNS.values()],
+        rows,
+        notes,
+    )
 
 
 def _per_run(dataset: DatasetResult) -> list[tuple[str, FrameAverages]]:
@@ -144,23 +175,39 @@ def embodiment_table(dataset: DatasetResult) -> Table:
     means = dataset.averages.means()
     rows: list[list[str | float]] = [
         [METHODS[m], _get(means, f"emb/{m}/emb_w"), _get(means, f"emb/{m}/emb_l")]
-        for m in METHODS if f"emb/{m}/emb_w" in dataset.averages.values]
+        for m in METHODS
+        if f"emb/{m}/emb_w" in dataset.averages.values
+    ]
     if len(dataset.per_run) > 1:  # which robot's camera a frame comes from matters
         for run, avg in _per_run(dataset):
             m = avg.means()
             if "emb/cat/emb_w" in m:
-                rows.append([f"CAT, frames of {run} only", _get(m, "emb/cat/emb_w"),
-                             _get(m, "emb/cat/emb_l")])
+                rows.append(
+                    [
+                        f"CAT, frames of {run} only",
+                        _get(m, "emb/cat/emb_w"),
+                        _get(m, "emb/cat/emb_l"),
+                    ]
+                )
     n = dataset.averages.counts().get("emb/cat/emb_l", 0)
-    return Table("embodiment", "Embodiment AUROC", ["Method", "Emb-W ↑", "Emb-L ↑"], rows,
-                 [f"{dataset.name}: {n} frames with exclusive pixels of both paths"])
+    return Table(
+        "embodiment",
+        "Embodiment AUROC",
+        ["Method", "Emb-W ↑", "Emb-L ↑"],
+        rows,
+        [f"{dataset.name}: {n} frames with exclusive pixels of both paths"],
+    )
 
 
 def capability_table(dataset: DatasetResult) -> Table:
     """ΔT = T_legged − T_wheeled ((T + 1) / 2 scale) per ground-truth region: pooled over
     all frames, then per recording (when there are a few), every method that has it."""
-    header = ["Frames", "Method", *(f"ΔT {label}" for label in REGIONS.values()),
-              "ΔT legged-only / ΔT shared"]
+    header = [
+        "Frames",
+        "Method",
+        *(f"ΔT {label}" for label in REGIONS.values()),
+        "ΔT legged-only / ΔT shared",
+    ]
     scopes = [(POOLED, dataset.averages)]
     if len(dataset.per_run) > 1:
         scopes += _per_run(dataset)
@@ -169,41 +216,65 @@ def capability_table(dataset: DatasetResult) -> Table:
         means = avg.means()
         for m, label in CAPABILITY_METHODS.items():
             if f"cap/{m}/shared" in avg.values:
-                rows.append([scope, label, *(_get(means, f"cap/{m}/{r}") for r in REGIONS),
-                             capability_ratio(means, m)])
+                rows.append(
+                    [
+                        scope,
+                        label,
+                        *(_get(means, f"cap/{m}/{r}") for r in REGIONS),
+                        capability_ratio(means, m),
+                    ]
+                )
     counts = dataset.averages.counts()
     means = dataset.averages.means()
-    shares = ", ".join(f"{label} {100 * _get(means, f'cap/share/{r}'):.1f} %"
-                       for r, label in REGIONS.items())
-    dist = ", ".join(f"{label} {_get(means, f'cap/u_cos_dist/{r}'):.4f}"
-                     for r, label in REGIONS.items())
-    notes = [f"{dataset.name}: {counts.get('cap/cat/shared', 0)} frames with both profiles' "
-             f"ground truth, {counts.get('cap/cat/legged_only', 0)} with legged-only pixels",
-             "ΔT = (T_legged + 1) / 2 − (T_wheeled + 1) / 2, the mean over a region's pixels "
-             "per frame, averaged over frames; the ratio divides the averaged ΔTs",
-             "vector only: both maps scored with the wheeled prototype z_w, decoded with "
-             "v_legged vs v_wheeled; prototype only: both decoded with v_wheeled, scored "
-             "with z_legged vs z_wheeled",
-             "constant map: one map for both profiles, so ΔT = 0 by construction",
-             f"regions' mean share of the frame: {shares}",
-             f"mean 1 − cos(u(v_legged), u(v_wheeled)) per region: {dist}"]
-    return Table("capability", "Capability: ΔT = T_legged − T_wheeled per ground-truth "
-                 "region", header, rows, notes)
+    shares = ", ".join(
+        f"{label} {100 * _get(means, f'cap/share/{r}'):.1f} %" for r, label in REGIONS.items()
+    )
+    dist = ", ".join(
+        f"{label} {_get(means, f'cap/u_cos_dist/{r}'):.4f}" for r, label in REGIONS.items()
+    )
+    notes = [
+        f"{dataset.name}: {counts.get('cap/cat/shared', 0)} frames with both profiles' "
+        f"ground truth, {counts.get('cap/cat/legged_only', 0)} with legged-only pixels",
+        "ΔT = (T_legged + 1) / 2 − (T_wheeled + 1) / 2, the mean over a region's pixels "
+        "per frame, averaged over frames; the ratio divides the averaged ΔTs",
+        "vector only: both maps scored with the wheeled prototype z_w, decoded with "
+        "v_legged vs v_wheeled; prototype only: both decoded with v_wheeled, scored "
+        "with z_legged vs z_wheeled",
+        "constant map: one map for both profiles, so ΔT = 0 by construction",
+        f"regions' mean share of the frame: {shares}",
+        f"mean 1 − cos(u(v_legged), u(v_wheeled)) per region: {dist}",
+    ]
+    return Table(
+        "capability",
+        "Capability: ΔT = T_legged − T_wheeled per ground-truth region",
+        header,
+        rows,
+        notes,
+    )
 
 
 def planned_path_table(dataset: DatasetResult) -> Table:
     """Embodiment AUROC on the paired planned paths next to the same on the robots' own
     routes (one of which is always the camera's)."""
-    header = ["Method", *(f"{h} (own routes)" for h in EMB_COLUMNS.values()),
-              *(f"{h} (planned)" for h in EMB_COLUMNS.values())]
+    header = [
+        "Method",
+        *(f"{h} (own routes)" for h in EMB_COLUMNS.values()),
+        *(f"{h} (planned)" for h in EMB_COLUMNS.values()),
+    ]
     means = dataset.averages.means()
 
     def row(label: str, m: str, mm: dict[str, float]) -> list[str | float]:
-        return [label, *(_get(mm, f"emb/{m}/{k}") for k in EMB_COLUMNS),
-                *(_get(mm, f"pp/{m}/{k}") for k in EMB_COLUMNS)]
+        return [
+            label,
+            *(_get(mm, f"emb/{m}/{k}") for k in EMB_COLUMNS),
+            *(_get(mm, f"pp/{m}/{k}") for k in EMB_COLUMNS),
+        ]
 
-    rows = [row(label, m, means) for m, label in CAPABILITY_METHODS.items()
-            if f"pp/{m}/emb_w" in dataset.averages.values]
+    rows = [
+        row(label, m, means)
+        for m, label in CAPABILITY_METHODS.items()
+        if f"pp/{m}/emb_w" in dataset.averages.values
+    ]
     if len(dataset.per_run) > 1:
         for run, avg in _per_run(dataset):
             mm = avg.means()
@@ -212,26 +283,32 @@ def planned_path_table(dataset: DatasetResult) -> Table:
                     rows.append(row(f"{CAPABILITY_METHODS[m]}, frames of {run} only", m, mm))
     counts = dataset.averages.counts()
     planned = counts.get("pp/exclusive_share/legged", 0)
-    skipped = "; ".join(f"{n} {reason.removeprefix('planned paths: ')}"
-                        for reason, n in sorted(dataset.skipped_frames.items())
-                        if reason.startswith("planned paths: ")) or "none"
-    notes = [f"{dataset.name}: {planned} frames with planned paths, "
-             f"{counts.get('pp/cat/emb_w', 0)} of them with exclusive pixels of both; "
-             f"{counts.get('emb/cat/emb_w', 0)} frames with both own routes",
-             f"frames without planned paths: {skipped}",
-             "planned: each profile's shortest route on its own ground-truth mask from the "
-             "bottom centre to one goal ahead reachable by both, drawn with one footprint "
-             "width and clipped to the profile's mask (catviz/eval/paired_paths.py); "
-             "own routes: the frame's robot's future path and the other robot's route",
-             "contrast: the AUROC with which T_legged − T_wheeled ranks the legged path's "
-             "exclusive pixels above the wheeled path's; it and (Emb-W + Emb-L) / 2 are "
-             "exactly 0.5 for any map that is the same for both profiles (the constant "
-             "map), wherever its values lie",
-             "share of a planned path's pixels not on the other: wheeled "
-             f"{100 * _get(means, 'pp/exclusive_share/wheeled'):.1f} %, legged "
-             f"{100 * _get(means, 'pp/exclusive_share/legged'):.1f} %"]
-    return Table("planned_paths", "Embodiment AUROC on paired planned paths", header, rows,
-                 notes)
+    skipped = (
+        "; ".join(
+            f"{n} {reason.removeprefix('planned paths: ')}"
+            for reason, n in sorted(dataset.skipped_frames.items())
+            if reason.startswith("planned paths: ")
+        )
+        or "none"
+    )
+    notes = [
+        f"{dataset.name}: {planned} frames with planned paths, "
+        f"{counts.get('pp/cat/emb_w', 0)} of them with exclusive pixels of both; "
+        f"{counts.get('emb/cat/emb_w', 0)} frames with both own routes",
+        f"frames without planned paths: {skipped}",
+        "planned: each profile's shortest route on its own ground-truth mask from the "
+        "bottom centre to one goal ahead reachable by both, drawn with one footprint "
+        "width and clipped to the profile's mask (catviz/eval/paired_paths.py); "
+        "own routes: the frame's robot's future path and the other robot's route",
+        "contrast: the AUROC with which T_legged − T_wheeled ranks the legged path's "
+        "exclusive pixels above the wheeled path's; it and (Emb-W + Emb-L) / 2 are "
+        "exactly 0.5 for any map that is the same for both profiles (the constant "
+        "map), wherever its values lie",
+        "share of a planned path's pixels not on the other: wheeled "
+        f"{100 * _get(means, 'pp/exclusive_share/wheeled'):.1f} %, legged "
+        f"{100 * _get(means, 'pp/exclusive_share/legged'):.1f} %",
+    ]
+    return Table("planned_paths", "Embodiment AUROC on paired planned paths", header, rows, notes)
 
 
 def has_ground_truth_metrics(dataset: DatasetResult) -> bool:
@@ -244,10 +321,16 @@ def table4(variants: Sequence[tuple[str, DatasetResult]], notes: Sequence[str] =
     rows: list[list[str | float]] = []
     for label, res in variants:
         m = res.averages.means()
-        rows.append([label, _get(m, "t2/cat/auroc"), _get(m, "emb/cat/emb_w"),
-                     _get(m, "emb/cat/emb_l")])
-    return Table("table4", "Table IV: ablation of the capability conditioning",
-                 ["Variant", "AUROC ↑", "Emb-W ↑", "Emb-L ↑"], rows, list(notes))
+        rows.append(
+            [label, _get(m, "t2/cat/auroc"), _get(m, "emb/cat/emb_w"), _get(m, "emb/cat/emb_l")]
+        )
+    return Table(
+        "table4",
+        "Table IV: ablation of the capability conditioning",
+        ["Variant", "AUROC ↑", "Emb-W ↑", "Emb-L ↑"],
+        rows,
+        list(notes),
+    )
 
 
 def write_table(table: Table, out: Path) -> list[Path]:

@@ -43,8 +43,12 @@ VARIANTS: tuple[Variant, ...] = (
     Variant("concat", "Concatenation", {"conditioning": "concat"}, "Conditioning"),
     Variant("global", "Global modulation", {"conditioning": "global"}, "Conditioning"),
     Variant("shared", "Shared prototype", {"prototype": "shared"}, "Prototype"),
-    Variant("multiple", "Multiple prototypes (k = 3)",
-            {"prototype": "multiple", "num_prototypes": 3}, "Prototype"),
+    Variant(
+        "multiple",
+        "Multiple prototypes (k = 3)",
+        {"prototype": "multiple", "num_prototypes": 3},
+        "Prototype",
+    ),
     Variant("full", "CAT (full)", {}, ""),
 )
 
@@ -71,15 +75,23 @@ def variants_named(names: str | None) -> list[Variant]:
     known = {v.name: v for v in VARIANTS}
     bad = [n for n in wanted if n not in known]
     if bad:
-        raise CatvizError(f"unknown variant(s) {', '.join(bad)}; choose from "
-                          f"{', '.join(known)}")
+        raise CatvizError(f"unknown variant(s) {', '.join(bad)}; choose from {', '.join(known)}")
     return [v for v in VARIANTS if v.name in wanted]
 
 
-def run_ablation(recordings: Path, out: Path, *, init: Path, labels: Path | None,
-                 budget: AblationBudget, variants: list[Variant], test_runs: list[Path],
-                 progress: bool = True, threads: int | None = None,
-                 log: Callable[[str], None] = print) -> Table:
+def run_ablation(
+    recordings: Path,
+    out: Path,
+    *,
+    init: Path,
+    labels: Path | None,
+    budget: AblationBudget,
+    variants: list[Variant],
+    test_runs: list[Path],
+    progress: bool = True,
+    threads: int | None = None,
+    log: Callable[[str], None] = print,
+) -> Table:
     """Train (or reuse) each variant's checkpoint under ``out/``, evaluate it on
     ``test_runs`` and write Table IV (``out/table4.md|csv|json``, ``out/ablation.json``)."""
     import math
@@ -97,10 +109,15 @@ def run_ablation(recordings: Path, out: Path, *, init: Path, labels: Path | None
     profiles = load_profiles()
     epochs = max(1, math.ceil(budget.max_steps / 10))  # an upper bound; max_steps stops it
     results: list[tuple[str, DatasetResult]] = []
-    record: dict[str, Any] = {"command": command_line(), "commit": git_commit(),
-                              "budget": asdict(budget), "init": portable_path(init),
-                              "labels": str(labels) if labels else None,
-                              "test_runs": [p.name for p in test_runs], "variants": {}}
+    record: dict[str, Any] = {
+        "command": command_line(),
+        "commit": git_commit(),
+        "budget": asdict(budget),
+        "init": portable_path(init),
+        "labels": str(labels) if labels else None,
+        "test_runs": [p.name for p in test_runs],
+        "variants": {},
+    }
     for v in variants:
         ckpt = out / v.name
         t0 = time.perf_counter()
@@ -109,35 +126,63 @@ def run_ablation(recordings: Path, out: Path, *, init: Path, labels: Path | None
             trained_s = None
         else:
             log(f"{v.name}: training ({v.label}, {budget.max_steps} steps)")
-            run_training(RunConfig(
-                recordings=recordings, out=ckpt, labels=labels, init=init,
-                run_dir=out / "runs" / v.name, cache_dir=out / "cache", every=budget.every,
-                train_config=TrainConfig(epochs=epochs, batch_size=budget.batch_size,
-                                         lr=budget.lr, seed=budget.seed,
-                                         max_steps=budget.max_steps),
-                cat_overrides=v.overrides, progress=progress, threads=threads), log=log)
+            run_training(
+                RunConfig(
+                    recordings=recordings,
+                    out=ckpt,
+                    labels=labels,
+                    init=init,
+                    run_dir=out / "runs" / v.name,
+                    cache_dir=out / "cache",
+                    every=budget.every,
+                    train_config=TrainConfig(
+                        epochs=epochs,
+                        batch_size=budget.batch_size,
+                        lr=budget.lr,
+                        seed=budget.seed,
+                        max_steps=budget.max_steps,
+                    ),
+                    cat_overrides=v.overrides,
+                    progress=progress,
+                    threads=threads,
+                ),
+                log=log,
+            )
             trained_s = round(time.perf_counter() - t0, 1)
         runner = CATRunner.from_checkpoint(ckpt)
-        res = evaluate_recordings(runner, test_runs, profiles, every=budget.eval_every,
-                                  baselines=False, name="held-out")
+        res = evaluate_recordings(
+            runner, test_runs, profiles, every=budget.eval_every, baselines=False, name="held-out"
+        )
         results.append((f"{v.group}: {v.label}" if v.group else v.label, res))
         m = res.averages.means()
-        record["variants"][v.name] = {"label": v.label, "overrides": v.overrides,
-                                      "train_seconds": trained_s, "result": res.to_dict()}
-        log(f"{v.name}: AUROC {m.get('t2/cat/auroc', math.nan):.3f}  Emb-W "
+        record["variants"][v.name] = {
+            "label": v.label,
+            "overrides": v.overrides,
+            "train_seconds": trained_s,
+            "result": res.to_dict(),
+        }
+        log(
+            f"{v.name}: AUROC {m.get('t2/cat/auroc', math.nan):.3f}  Emb-W "
             f"{m.get('emb/cat/emb_w', math.nan):.3f}  Emb-L "
-            f"{m.get('emb/cat/emb_l', math.nan):.3f}")
+            f"{m.get('emb/cat/emb_l', math.nan):.3f}"
+        )
     counts = results[0][1].averages.counts() if results else {}
-    notes = [f"every variant: {budget.max_steps} steps of {budget.batch_size} frames, seed "
-             f"{budget.seed}, lr {budget.lr:g}, every N-th training frame (N = "
-             f"{budget.every}); "
-             f"frozen encoder + segmenter of {init.name}; "
-             "dense masks: " + (f"labels in {labels.name}" if labels else
-                                "routes grown over the segmenter's terrain segments"),
-             f"held-out: {', '.join(p.name for p in test_runs)}, every N-th frame (N = "
-             f"{budget.eval_every}); AUROC over {counts.get('t2/cat/auroc', 0)} frames (own "
-             "trajectory), "
-             f"Emb-W/L over {counts.get('emb/cat/emb_l', 0)} frames (both routes visible)"]
+    notes = [
+        f"every variant: {budget.max_steps} steps of {budget.batch_size} frames, seed "
+        f"{budget.seed}, lr {budget.lr:g}, every N-th training frame (N = "
+        f"{budget.every}); "
+        f"frozen encoder + segmenter of {init.name}; "
+        "dense masks: "
+        + (
+            f"labels in {labels.name}"
+            if labels
+            else "routes grown over the segmenter's terrain segments"
+        ),
+        f"held-out: {', '.join(p.name for p in test_runs)}, every N-th frame (N = "
+        f"{budget.eval_every}); AUROC over {counts.get('t2/cat/auroc', 0)} frames (own "
+        "trajectory), "
+        f"Emb-W/L over {counts.get('emb/cat/emb_l', 0)} frames (both routes visible)",
+    ]
     table = table4(results, notes)
     write_table(table, out)
     write_json(record, out / "ablation.json")

@@ -52,11 +52,26 @@ def eval_means(ckpt: Path, test: Path, out: Path, prior: Path, every: int) -> di
     """``catviz eval`` of ``ckpt`` on the test split into ``out``; the :data:`COLUMNS`
     numbers of its pooled means."""
     runs = find_recordings(test, allow_test=True)
-    subprocess.run([sys.executable, "-m", "catviz.cli", "eval",
-                    *[str(p) for p in runs if p.name.endswith("_wheeled")],
-                    *[str(p) for p in runs if p.name.endswith("_legged")],
-                    "--checkpoint", str(ckpt), "--out", str(out), "--every", str(every),
-                    "--prior", str(prior), "--no-progress"], check=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "catviz.cli",
+            "eval",
+            *[str(p) for p in runs if p.name.endswith("_wheeled")],
+            *[str(p) for p in runs if p.name.endswith("_legged")],
+            "--checkpoint",
+            str(ckpt),
+            "--out",
+            str(out),
+            "--every",
+            str(every),
+            "--prior",
+            str(prior),
+            "--no-progress",
+        ],
+        check=True,
+    )
     means = json.loads((out / "metrics.json").read_text())["datasets"][0]["means"]
     return {key: float(means[key]) for key in COLUMNS.values()}
 
@@ -92,27 +107,32 @@ def mean_sd(values: list[float]) -> str:
     return f"{statistics.mean(values):.3f} ± {statistics.stdev(values):.3f}"
 
 
-def table_markdown(got: dict[str, dict[int, dict[str, float]]], seeds: int,
-                   notes: list[str]) -> str:
+def table_markdown(
+    got: dict[str, dict[int, dict[str, float]]], seeds: int, notes: list[str]
+) -> str:
     """Table IV as Markdown: one row per variant, each cell mean ± sd over its seeds."""
     header = ["Variant", "seeds", *COLUMNS]
-    lines = ["**Table IV: ablation of the capability conditioning (catworld v2 test split, "
-             "the shipped budget)**", "", "| " + " | ".join(header) + " |",
-             "|" + "---|" * len(header)]
+    lines = [
+        "**Table IV: ablation of the capability conditioning (catworld v2 test split, "
+        "the shipped budget)**",
+        "",
+        "| " + " | ".join(header) + " |",
+        "|" + "---|" * len(header),
+    ]
     for v in VARIANTS:
         per_seed = got.get(v.name, {})
         label = f"{v.group}: {v.label}" if v.group else v.label
         if not per_seed:
             lines.append(f"| {label} | 0/{seeds} |" + " – |" * len(COLUMNS))
             continue
-        cells = [mean_sd([per_seed[s][key] for s in sorted(per_seed)])
-                 for key in COLUMNS.values()]
+        cells = [mean_sd([per_seed[s][key] for s in sorted(per_seed)]) for key in COLUMNS.values()]
         lines.append(f"| {label} | {len(per_seed)}/{seeds} | " + " | ".join(cells) + " |")
     return "\n".join([*lines, "", *notes, ""])
 
 
-def run_one(args: argparse.Namespace, v: Variant, seed: int, splits: dict[str, Path],
-            results: Path) -> dict[str, object]:
+def run_one(
+    args: argparse.Namespace, v: Variant, seed: int, splits: dict[str, Path], results: Path
+) -> dict[str, object]:
     """Train (unless already trained) and evaluate one (variant, seed); returns its record."""
     from catviz.train.commands import run_training
     from catviz.train.reproduce import V2_EVERY, v2_run_config
@@ -121,16 +141,37 @@ def run_one(args: argparse.Namespace, v: Variant, seed: int, splits: dict[str, P
     ckpt = folder / f"seed-{seed}"
     t0 = time.perf_counter()
     if not (ckpt / "model.safetensors").is_file():
-        run_training(v2_run_config(args, splits, seed=seed, out=ckpt, init=args.out,
-                                   run_dir=folder / f"run-seed{seed}", pretrain=False,
-                                   cat_overrides=v.overrides))
+        run_training(
+            v2_run_config(
+                args,
+                splits,
+                seed=seed,
+                out=ckpt,
+                init=args.out,
+                run_dir=folder / f"run-seed{seed}",
+                pretrain=False,
+                cat_overrides=v.overrides,
+            )
+        )
     train_s = time.perf_counter() - t0
-    means = eval_means(ckpt, splits["test"], folder / f"eval-seed{seed}",
-                       results / "seed-0" / "constant_map.npy", V2_EVERY)
-    return {"variant": v.name, "label": v.label, "overrides": v.overrides, "seed": seed,
-            "means": means, "train_s": round(train_s, 1),
-            "eval_s": round(time.perf_counter() - t0 - train_s, 1),
-            "command": command_line(), "commit": git_commit()}
+    means = eval_means(
+        ckpt,
+        splits["test"],
+        folder / f"eval-seed{seed}",
+        results / "seed-0" / "constant_map.npy",
+        V2_EVERY,
+    )
+    return {
+        "variant": v.name,
+        "label": v.label,
+        "overrides": v.overrides,
+        "seed": seed,
+        "means": means,
+        "train_s": round(train_s, 1),
+        "eval_s": round(time.perf_counter() - t0 - train_s, 1),
+        "command": command_line(),
+        "commit": git_commit(),
+    }
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -140,27 +181,38 @@ def main(argv: list[str] | None = None) -> None:
 
     ap = parser()
     ap.description = __doc__.splitlines()[0]
-    ap.add_argument("--variants", default=None,
-                    help="comma-separated variant names (default: every one)")
+    ap.add_argument(
+        "--variants", default=None, help="comma-separated variant names (default: every one)"
+    )
     args = ap.parse_args(argv)
     args.head_epochs = args.head_epochs or V2_HEAD_EPOCHS
     torch.set_num_threads(args.threads)
     results = args.out / "results"
     splits = {s: args.work / "catworld" / s for s in ("train", "val", "test")}
-    missing = [str(p) for p in (*splits.values(), results / "seed-0" / "constant_map.npy")
-               if not p.exists()]
+    missing = [
+        str(p)
+        for p in (*splits.values(), results / "seed-0" / "constant_map.npy")
+        if not p.exists()
+    ]
     if missing:
-        sys.exit(f"error: {', '.join(missing)} missing: run `python -m "
-                 f"catviz.train.reproduce --out {args.out} --work {args.work}` first")
-    wanted = [v for v in VARIANTS if v.name != FULL
-              and (not args.variants or v.name in args.variants.split(","))]
-    notes = [f"Every variant: the shipped recipe (`catviz.train.reproduce` defaults: "
-             f"{args.epochs} epochs of batch 4 over every {V2_EVERY}th train frame, paired labels, "
-             f"perturbation {args.perturb_vectors:g}, demoted negatives "
-             f"{args.demoted_negatives:g}, bf16 {args.bf16}), decoder seeds 0..{args.seeds - 1}"
-             f", frozen encoder and segmenter head of {args.out.name}. CAT (full): the "
-             "shipped seeds. Emb-W/L on paired planned paths; ΔT = T_legged − T_wheeled on "
-             "the (T+1)/2 scale per ground-truth region."]
+        sys.exit(
+            f"error: {', '.join(missing)} missing: run `python -m "
+            f"catviz.train.reproduce --out {args.out} --work {args.work}` first"
+        )
+    wanted = [
+        v
+        for v in VARIANTS
+        if v.name != FULL and (not args.variants or v.name in args.variants.split(","))
+    ]
+    notes = [
+        f"Every variant: the shipped recipe (`catviz.train.reproduce` defaults: "
+        f"{args.epochs} epochs of batch 4 over every {V2_EVERY}th train frame, paired labels, "
+        f"perturbation {args.perturb_vectors:g}, demoted negatives "
+        f"{args.demoted_negatives:g}, bf16 {args.bf16}), decoder seeds 0..{args.seeds - 1}"
+        f", frozen encoder and segmenter head of {args.out.name}. CAT (full): the "
+        "shipped seeds. Emb-W/L on paired planned paths; ΔT = T_legged − T_wheeled on "
+        "the (T+1)/2 scale per ground-truth region."
+    ]
     for seed in range(args.seeds):
         for v in wanted:
             path = result_path(results, v.name, seed)

@@ -41,14 +41,14 @@ class CameraModel:
         """The same camera for an image resized to width x height (a camera of unknown
         size, 0 x 0, takes that size unscaled)."""
         if self.width <= 0 or self.height <= 0:
-            return CameraModel(self.K.copy(), self.D, width, height, self.distortion_model,
-                               self.frame_id)
+            return CameraModel(
+                self.K.copy(), self.D, width, height, self.distortion_model, self.frame_id
+            )
         sx, sy = width / self.width, height / self.height
         K = self.K.copy()
         K[0] *= sx
         K[1] *= sy
         return CameraModel(K, self.D, width, height, self.distortion_model, self.frame_id)
-
 
 
 def millimetres_to_metres(mm: np.ndarray) -> np.ndarray:
@@ -75,8 +75,6 @@ class MillimetreDepth:
 
     def __getitem__(self, key) -> np.ndarray:
         return millimetres_to_metres(np.asarray(self.mm[key]))
-
-
 
 
 def project_points(camera: CameraModel, points_cam: np.ndarray) -> np.ndarray:

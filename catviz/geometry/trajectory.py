@@ -70,9 +70,7 @@ class ProjectedTrajectory:
         return 1.0 if total == 0 else float(self.ribbon.sum()) / total
 
 
-def ground_path(
-    T_world_base: np.ndarray, footprint: Footprint
-) -> tuple[np.ndarray, np.ndarray]:
+def ground_path(T_world_base: np.ndarray, footprint: Footprint) -> tuple[np.ndarray, np.ndarray]:
     """Ground centre points (N, 3) and unit lateral (left) vectors (N, 3), world frame."""
     origin = T_world_base[:, :3, 3]
     up = T_world_base[:, :3, 2]
@@ -80,8 +78,7 @@ def ground_path(
     return origin - footprint.ground_offset_m * up, left
 
 
-def _resample(centre: np.ndarray, left: np.ndarray, step_m: float
-              ) -> tuple[np.ndarray, np.ndarray]:
+def _resample(centre: np.ndarray, left: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Resample the path every ``step_m`` of arc length (densifies sparse poses, thins dense).
 
     Odometry at 50 Hz gives points 2 cm apart at walking speed; 10 cm quads look the same
@@ -122,7 +119,10 @@ Polygon = tuple[np.ndarray, float]  # (K, 2) pixel vertices, mean optical-frame 
 
 
 def _ribbon_polygons(
-    camera: CameraModel, centre_cam: np.ndarray, left_cam: np.ndarray, half_width: float,
+    camera: CameraModel,
+    centre_cam: np.ndarray,
+    left_cam: np.ndarray,
+    half_width: float,
     near: float,
 ) -> list[Polygon]:
     """The quads between consecutive centre points, projected, clipped at the near plane."""
@@ -183,8 +183,7 @@ def _coverage(polys: list[Polygon], width: int, height: int) -> np.ndarray:
     """(H, W) bool: pixels inside any polygon (one OpenCV call: no depth order needed)."""
     mask = np.zeros((height, width), np.uint8)
     if polys:
-        cv2.fillPoly(mask, _fixed_point(polys, np.zeros(2)), 1, lineType=cv2.LINE_8,
-                     shift=4)
+        cv2.fillPoly(mask, _fixed_point(polys, np.zeros(2)), 1, lineType=cv2.LINE_8, shift=4)
     return mask.view(bool)
 
 
@@ -197,15 +196,20 @@ def _occluded(depth: np.ndarray | None, z_expected: np.ndarray, test: OcclusionT
     """
     if depth is None:
         return np.zeros(z_expected.shape, bool)
-    limit = np.minimum(z_expected - np.float32(test.tolerance_m),
-                       z_expected * np.float32(1.0 - test.tolerance_rel))
+    limit = np.minimum(
+        z_expected - np.float32(test.tolerance_m), z_expected * np.float32(1.0 - test.tolerance_rel)
+    )
     with np.errstate(invalid="ignore"):
         return depth < limit  # NaN compares False
 
 
-def _split_by_occlusion(depth: np.ndarray | None, zbuf: np.ndarray, roi: Roi,
-                        shape: tuple[int, int], test: OcclusionTest
-                        ) -> tuple[np.ndarray, np.ndarray]:
+def _split_by_occlusion(
+    depth: np.ndarray | None,
+    zbuf: np.ndarray,
+    roi: Roi,
+    shape: tuple[int, int],
+    test: OcclusionTest,
+) -> tuple[np.ndarray, np.ndarray]:
     """(visible, occluded) masks of the image ``shape`` from a ribbon z-buffer of ``roi``."""
     visible = np.zeros(shape, bool)
     occluded = np.zeros(shape, bool)
@@ -257,11 +261,11 @@ def project_trajectory(
     half_wide = footprint.width_m / 2 + footprint.safety_buffer_m
     wide = _ribbon_polygons(camera, centre_cam, left_cam, half_wide, test.near_m)
     zbuf, roi = _zbuffer(wide, camera.width, camera.height)
-    buffered, occluded = _split_by_occlusion(depth, zbuf, roi, (camera.height, camera.width),
-                                             test)
+    buffered, occluded = _split_by_occlusion(depth, zbuf, roi, (camera.height, camera.width), test)
     narrow = _coverage(
         _ribbon_polygons(camera, centre_cam, left_cam, footprint.width_m / 2, test.near_m),
-        camera.width, camera.height,
+        camera.width,
+        camera.height,
     )
     ribbon = narrow & buffered
     ribbon_occluded = narrow & occluded

@@ -59,8 +59,11 @@ def _check_path(path: Path) -> None:
                 f"{path}: a folder but not a ROS 2 bag (no metadata.yaml); "
                 "pass the bag folder, a .bag, .mcap or .db3 file"
             )
-        for part in (path / "metadata.yaml", *sorted(path.glob("*.db3")),
-                     *sorted(path.glob("*.mcap"))):
+        for part in (
+            path / "metadata.yaml",
+            *sorted(path.glob("*.db3")),
+            *sorted(path.glob("*.mcap")),
+        ):
             require_regular_file(part, "recording")
         return
     require_regular_file(path, "recording")
@@ -110,8 +113,9 @@ def iter_messages(
     if not connections:
         return
     try:
-        for conn, t_ns, raw in reader.messages(connections=connections, start=start_ns,
-                                               stop=stop_ns):
+        for conn, t_ns, raw in reader.messages(
+            connections=connections, start=start_ns, stop=stop_ns
+        ):
             try:
                 msg = reader.deserialize(raw, conn.msgtype)
             except (AnyReaderError, ValueError, IndexError, KeyError) as exc:

@@ -90,8 +90,9 @@ def _encoding(msg: object | None) -> str:
     return str(getattr(msg, "encoding", None) or getattr(msg, "format", ""))
 
 
-def _image_kind(reader: AnyReader, topic: str, conns: list[Connection], path: Path
-                ) -> tuple[str, str]:
+def _image_kind(
+    reader: AnyReader, topic: str, conns: list[Connection], path: Path
+) -> tuple[str, str]:
     """('depth' | 'color' | 'other', encoding) of an image topic, from name and first message."""
     msg = _peek(reader, conns[0], path)
     return _kind_of(topic, conns[0].msgtype, msg), _encoding(msg)
@@ -138,7 +139,8 @@ def discover_streams(reader: AnyReader, path: Path, config: ReplayConfig) -> Str
     overrides = config.topics
 
     images = [
-        t for t, c in topics.items()
+        t
+        for t, c in topics.items()
         if msgtype[t] in IMAGE_TYPES + COMPRESSED_TYPES and not _is_ground_truth(t)
     ]
     peeked = {t: _image_kind(reader, t, topics[t], path) for t in images}
@@ -156,7 +158,9 @@ def discover_streams(reader: AnyReader, path: Path, config: ReplayConfig) -> Str
             others = [f"{t} has {peeked[t][1]!r}" for t in images if kinds[t] == "other"]
             detail = (
                 f" ({', '.join(others)}: unsupported encoding; supported: "
-                "rgb8, bgr8, rgba8, bgra8, mono8, mono16, JPEG, PNG)" if others else ""
+                "rgb8, bgr8, rgba8, bgra8, mono8, mono16, JPEG, PNG)"
+                if others
+                else ""
             )
             raise CatvizError(
                 f"{path}: no colour image topic (sensor_msgs/Image or CompressedImage) found"
@@ -169,9 +173,14 @@ def discover_streams(reader: AnyReader, path: Path, config: ReplayConfig) -> Str
 
         colors.sort(key=color_rank)
         rgb = colors[0]
-        reasons["rgb"] = "the only colour image topic" if len(colors) == 1 else (
-            f"{len(colors)} colour topics ({', '.join(colors)}); took {rgb} by the rule "
-            "'color/rgb in name, then compressed, then most messages' (override with --rgb-topic)"
+        reasons["rgb"] = (
+            "the only colour image topic"
+            if len(colors) == 1
+            else (
+                f"{len(colors)} colour topics ({', '.join(colors)}); took {rgb} by the rule "
+                "'color/rgb in name, then compressed, then most messages' "
+                "(override with --rgb-topic)"
+            )
         )
 
     # ---- depth
@@ -188,10 +197,14 @@ def discover_streams(reader: AnyReader, path: Path, config: ReplayConfig) -> Str
 
         depths.sort(key=depth_rank)
         depth = depths[0]
-        reasons["depth"] = "the only depth topic" if len(depths) == 1 else (
-            f"{len(depths)} depth topics ({', '.join(depths)}); took {depth} by the rule "
-            "'same namespace as colour, then aligned/registered, then most messages' "
-            "(override with --depth-topic)"
+        reasons["depth"] = (
+            "the only depth topic"
+            if len(depths) == 1
+            else (
+                f"{len(depths)} depth topics ({', '.join(depths)}); took {depth} by the rule "
+                "'same namespace as colour, then aligned/registered, then most messages' "
+                "(override with --depth-topic)"
+            )
         )
     else:
         depth = None

@@ -58,8 +58,7 @@ def image_to_array(msg: object, topic: str) -> np.ndarray:
     enc = str(msg.encoding)  # type: ignore[attr-defined]
     if enc not in IMAGE_ENCODINGS:
         raise CatvizError(
-            f"{topic}: unsupported image encoding {enc!r} "
-            f"(supported: {', '.join(IMAGE_ENCODINGS)})"
+            f"{topic}: unsupported image encoding {enc!r} (supported: {', '.join(IMAGE_ENCODINGS)})"
         )
     kind, channels = IMAGE_ENCODINGS[enc]
     h, w, step = int(msg.height), int(msg.width), int(msg.step)  # type: ignore[attr-defined]
@@ -128,8 +127,9 @@ def declared_size(msg: object, topic: str) -> tuple[int, int]:
     if hasattr(msg, "width") and not hasattr(msg, "format"):
         return int(msg.width), int(msg.height)  # type: ignore[attr-defined]
     data = np.asarray(msg.data, dtype=np.uint8).tobytes()  # type: ignore[attr-defined]
-    if "compresseddepth" in str(getattr(msg, "format", "")).lower() and \
-            not data.startswith(PNG_MAGIC):
+    if "compresseddepth" in str(getattr(msg, "format", "")).lower() and not data.startswith(
+        PNG_MAGIC
+    ):
         data = data[COMPRESSED_DEPTH_HEADER_BYTES:]
     size = jpeg_or_png_size(data)
     if size is None:
@@ -144,8 +144,10 @@ def check_image_size(msg: object, topic: str, max_pixels: int) -> tuple[int, int
     if w <= 0 or h <= 0:
         raise CatvizError(f"{topic}: empty image ({w}x{h})")
     if w * h > max_pixels:
-        raise CatvizError(f"{topic}: image too large ({w}x{h} declared, over the limit of "
-                          f"{max_pixels:,} pixels; raise [sync] max_image_pixels if real)")
+        raise CatvizError(
+            f"{topic}: image too large ({w}x{h} declared, over the limit of "
+            f"{max_pixels:,} pixels; raise [sync] max_image_pixels if real)"
+        )
     return w, h
 
 
@@ -279,8 +281,7 @@ SUPPORTED_DISTORTION = ("plumb_bob", "rational_polynomial", "")
 DISTORTION_LENGTHS = (4, 5, 8, 12, 14)  # the coefficient counts OpenCV accepts
 
 
-def decode_camera_info(msg: object, topic: str, notes: list[str] | None = None
-                       ) -> CameraModel:
+def decode_camera_info(msg: object, topic: str, notes: list[str] | None = None) -> CameraModel:
     """sensor_msgs/CameraInfo (ROS 1 or 2) to a CameraModel.
 
     K must be finite with fx, fy > 0 (else a CatvizError saying to pass --intrinsics).
@@ -292,8 +293,9 @@ def decode_camera_info(msg: object, topic: str, notes: list[str] | None = None
     D = np.asarray(_field(msg, "d"), dtype=np.float64).ravel()
     model = str(msg.distortion_model)  # type: ignore[attr-defined]
     if not np.isfinite(K).all():
-        raise CatvizError(f"{topic}: CameraInfo K has NaN/inf values; pass --intrinsics "
-                          "fx,fy,cx,cy to replace it")
+        raise CatvizError(
+            f"{topic}: CameraInfo K has NaN/inf values; pass --intrinsics fx,fy,cx,cy to replace it"
+        )
     if K[0, 0] <= 0 or K[1, 1] <= 0:
         raise CatvizError(f"{topic}: CameraInfo has no intrinsics (K is zero); use --intrinsics")
     if model not in SUPPORTED_DISTORTION and np.any(D != 0):
@@ -304,16 +306,20 @@ def decode_camera_info(msg: object, topic: str, notes: list[str] | None = None
     if D.size and (D.size not in DISTORTION_LENGTHS or not np.isfinite(D).all()):
         if notes is not None:
             why = "NaN/inf values" if D.size in DISTORTION_LENGTHS else f"{D.size} values"
-            notes.append(f"{topic}: distortion vector has {why} (OpenCV takes "
-                         f"{', '.join(map(str, DISTORTION_LENGTHS))} finite ones): ignored, "
-                         "the camera is taken as undistorted")
+            notes.append(
+                f"{topic}: distortion vector has {why} (OpenCV takes "
+                f"{', '.join(map(str, DISTORTION_LENGTHS))} finite ones): ignored, "
+                "the camera is taken as undistorted"
+            )
         D = np.zeros(5)
     width, height = int(msg.width), int(msg.height)  # type: ignore[attr-defined]
     if width <= 0 or height <= 0:
         width = height = 0
         if notes is not None:
-            notes.append(f"{topic}: CameraInfo gives no image size; its intrinsics are "
-                         "taken as the images' own")
+            notes.append(
+                f"{topic}: CameraInfo gives no image size; its intrinsics are "
+                "taken as the images' own"
+            )
     return CameraModel(
         K=K,
         D=D,
@@ -333,8 +339,9 @@ def intrinsics_camera(spec: str, width: int, height: int, frame_id: str) -> Came
             f"--intrinsics {spec!r}: expected four numbers fx,fy,cx,cy in pixels"
         ) from None
     if not (np.isfinite([fx, fy, cx, cy]).all() and fx > 0 and fy > 0):
-        raise CatvizError(f"--intrinsics {spec!r}: fx and fy must be > 0 and all four "
-                          "finite (pixels)")
+        raise CatvizError(
+            f"--intrinsics {spec!r}: fx and fy must be > 0 and all four finite (pixels)"
+        )
     K = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1]], dtype=np.float64)
     return CameraModel(K, np.zeros(5), width, height, "plumb_bob", frame_id)
 
@@ -403,8 +410,9 @@ def decode_tf(msg: object, rejected: list[str] | None = None) -> list[StampedTra
         parent = str(ts.header.frame_id).lstrip("/")
         child = str(ts.child_frame_id).lstrip("/")
         try:
-            T, norm = _checked_T(ts.transform.translation, ts.transform.rotation,
-                                 f"transform {parent}->{child}")
+            T, norm = _checked_T(
+                ts.transform.translation, ts.transform.rotation, f"transform {parent}->{child}"
+            )
         except CatvizError as exc:
             if rejected is None:
                 raise

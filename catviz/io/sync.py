@@ -158,8 +158,7 @@ class RecordingIndex:
     notes: list[str]
     counts: dict[str, int]  # messages per topic
 
-    def base_path(self, step_s: float | None = None, max_points: int | None = None
-                  ) -> np.ndarray:
+    def base_path(self, step_s: float | None = None, max_points: int | None = None) -> np.ndarray:
         """T_world_base (N, 4, 4) over the whole recording where the pose is known: at the
         pose stream's own samples (thinned to at most about ``max_points``), or every
         ``step_s`` seconds from its first sample to its last. Empty without a world frame
@@ -175,8 +174,9 @@ class RecordingIndex:
         return res.T[res.ok]
 
 
-def _pose_frames(choice: StreamChoice, config: ReplayConfig, tf: TfBuffer,
-                 pose_samples: list) -> tuple[str | None, str]:
+def _pose_frames(
+    choice: StreamChoice, config: ReplayConfig, tf: TfBuffer, pose_samples: list
+) -> tuple[str | None, str]:
     """World and base frame names from the pose source and config."""
     base = config.frames.base
     world = config.frames.world
@@ -198,8 +198,9 @@ def index_recording(path: Path, config: ReplayConfig) -> RecordingIndex:
     path = Path(path)
     with open_bag(path) as reader:
         choice = discover_streams(reader, path, config)
-        small = [t for t in (choice.camera_info, *choice.tf, *choice.tf_static, choice.metadata)
-                 if t]
+        small = [
+            t for t in (choice.camera_info, *choice.tf, *choice.tf_static, choice.metadata) if t
+        ]
         if choice.pose and choice.pose != POSE_SOURCE_TF:
             small.append(choice.pose)
         conns = [c for c in reader.connections if c.topic in small]
@@ -247,8 +248,20 @@ def index_recording(path: Path, config: ReplayConfig) -> RecordingIndex:
     notes.extend(tf.conflicts)
     world, base = _pose_frames(choice, config, tf, pose_samples)
     camera_frame = config.frames.camera or (camera.frame_id if camera else None)
-    return RecordingIndex(path, choice, camera, tf, world, base, camera_frame, start_ns, end_ns,
-                          metadata, notes, counts)
+    return RecordingIndex(
+        path,
+        choice,
+        camera,
+        tf,
+        world,
+        base,
+        camera_frame,
+        start_ns,
+        end_ns,
+        metadata,
+        notes,
+        counts,
+    )
 
 
 class FrameSource:
@@ -277,8 +290,10 @@ class FrameSource:
             intrinsics_camera(config.intrinsics, 1, 1, "")  # the format, once, up front
         for flag, v in (("--start", start_s), ("--end", end_s)):
             if v is not None and not (math.isfinite(v) and v >= 0):
-                raise CatvizError(f"{flag} {v}: must be a finite number of seconds >= 0 "
-                                  "(from the bag's first message)")
+                raise CatvizError(
+                    f"{flag} {v}: must be a finite number of seconds >= 0 "
+                    "(from the bag's first message)"
+                )
         if start_s is not None and end_s is not None and end_s <= start_s:
             raise CatvizError(f"--end {end_s} must be after --start {start_s}")
         self.path = Path(path)
@@ -378,8 +393,9 @@ class FrameSource:
         """T_world_base (N, 4, 4) and ok (N,) at every sample stamp of the base's edge."""
         if self._pose_cache is None:
             idx = self.index
-            res = idx.tf.lookup_many(idx.world_frame or "", idx.base_frame,
-                                     idx.tf.samples(idx.base_frame))
+            res = idx.tf.lookup_many(
+                idx.world_frame or "", idx.base_frame, idx.tf.samples(idx.base_frame)
+            )
             self._pose_cache = (res.T, res.ok)
         return self._pose_cache
 
@@ -389,8 +405,15 @@ class FrameSource:
         idx, cfg = self.index, self.config
         topic = idx.choice.rgb
         width, height = check_image_size(msg, topic, cfg.sync.max_image_pixels)
-        frame = Frame(index=n, stamp_ns=stamp, rgb_topic=topic, rgb_msg=msg, width=width,
-                      height=height, camera=self._camera_for(width, height))
+        frame = Frame(
+            index=n,
+            stamp_ns=stamp,
+            rgb_topic=topic,
+            rgb_msg=msg,
+            width=width,
+            height=height,
+            camera=self._camera_for(width, height),
+        )
         if frame.jpeg_bytes is None:
             _ = frame.rgb  # decode now: a bad colour image skips the frame here, not in viz
         else:  # passed to the viewer as is: at least its structure must be whole
@@ -432,8 +455,7 @@ class FrameSource:
                     f"{frame.height}: depth resized (nearest), assuming registered depth"
                 )
                 self._resize_note_done = True
-            depth = cv2.resize(depth, (frame.width, frame.height),
-                               interpolation=cv2.INTER_NEAREST)
+            depth = cv2.resize(depth, (frame.width, frame.height), interpolation=cv2.INTER_NEAREST)
         if not (depth.any() if is_mm else np.isfinite(depth).any()):
             frame.warn("empty depth", "depth image has no valid pixel (all 0/NaN/inf)")
         return depth
@@ -504,12 +526,16 @@ class FrameSource:
                     shown += 1
                     yield frame
         for topic, n in sorted(dropped.items()):
-            stats.notes.append(f"{topic}: {n} messages stamped {MAX_STAMP_JUMP_S:.0f}+ s away "
-                               "from the stream's clock were dropped")
+            stats.notes.append(
+                f"{topic}: {n} messages stamped {MAX_STAMP_JUMP_S:.0f}+ s away "
+                "from the stream's clock were dropped"
+            )
         for topic, g in guards.items():
             if g.jumps:
-                stats.notes.append(f"{topic}: the stamps' clock jumped {g.jumps} time(s) "
-                                   "(stamp - log time changed for good); followed it")
+                stats.notes.append(
+                    f"{topic}: the stamps' clock jumped {g.jumps} time(s) "
+                    "(stamp - log time changed for good); followed it"
+                )
 
     def _finish(self, n: int, stamp: int, msg: object, buffers: dict[str, deque]) -> Frame | None:
         """Assemble one frame, or count it as skipped when its colour image is unusable."""
@@ -557,8 +583,10 @@ class StampGuard:
             self.rejected.clear()
             return True
         self.rejected.append(offset)
-        if len(self.rejected) >= CLOCK_JUMP_CONFIRM and \
-                max(self.rejected) - min(self.rejected) <= limit:
+        if (
+            len(self.rejected) >= CLOCK_JUMP_CONFIRM
+            and max(self.rejected) - min(self.rejected) <= limit
+        ):
             self.recent.clear()
             self.recent.extend(self.rejected)
             self.rejected.clear()
@@ -590,12 +618,16 @@ def _pose_notes(rejected: list[str], q_norms: NormRange) -> list[str]:
     notes = []
     if rejected:
         kinds = Counter(r.split(": ", 1)[-1] for r in rejected)
-        notes.append(f"{len(rejected)} pose/transform samples left out ("
-                     + ", ".join(f"{n} {k}" for k, n in kinds.most_common())
-                     + f"; first: {rejected[0]}); frames at their times get no pose")
+        notes.append(
+            f"{len(rejected)} pose/transform samples left out ("
+            + ", ".join(f"{n} {k}" for k, n in kinds.most_common())
+            + f"; first: {rejected[0]}); frames at their times get no pose"
+        )
     if q_norms.off:
-        notes.append(f"{q_norms.off} orientations were not unit quaternions (|q| from "
-                     f"{q_norms.low:.3g} to {q_norms.high:.3g}): normalised")
+        notes.append(
+            f"{q_norms.off} orientations were not unit quaternions (|q| from "
+            f"{q_norms.low:.3g} to {q_norms.high:.3g}): normalised"
+        )
     return notes
 
 

@@ -72,9 +72,11 @@ class TfBuffer:
             return
         if edge.static:
             # /tf_static is latched and may be re-published: the last sample wins.
-            edge.stamps, edge.trans, edge.quats = [st.stamp_ns], [st.T[:3, 3]], [
-                matrix_to_quat(st.T[:3, :3])
-            ]
+            edge.stamps, edge.trans, edge.quats = (
+                [st.stamp_ns],
+                [st.T[:3, 3]],
+                [matrix_to_quat(st.T[:3, :3])],
+            )
         else:
             edge.stamps.append(st.stamp_ns)
             edge.trans.append(st.T[:3, 3].copy())

@@ -57,8 +57,12 @@ class BagWriter:
         self._writer.open()
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
         self._writer.close()
         if exc_type is None:
             if self.path.exists():
@@ -71,8 +75,9 @@ class BagWriter:
                 meta = self.path / "metadata.yaml"
                 meta.write_text(meta.read_text().replace(self._tmp.name, self.path.name))
         else:
-            shutil.rmtree(self._tmp, ignore_errors=True) if self._tmp.is_dir() else \
-                self._tmp.unlink(missing_ok=True)
+            shutil.rmtree(
+                self._tmp, ignore_errors=True
+            ) if self._tmp.is_dir() else self._tmp.unlink(missing_ok=True)
 
     # ------------------------------------------------------------------ writing
 
@@ -95,8 +100,9 @@ class BagWriter:
         return self.typestore.types[name]
 
     def time(self, t_ns: int) -> object:
-        return self._t("builtin_interfaces/msg/Time")(sec=t_ns // 1_000_000_000,
-                                                       nanosec=t_ns % 1_000_000_000)
+        return self._t("builtin_interfaces/msg/Time")(
+            sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000
+        )
 
     def header(self, t_ns: int, frame_id: str) -> object:
         Header = self._t("std_msgs/msg/Header")
@@ -104,8 +110,16 @@ class BagWriter:
             return Header(seq=0, stamp=self.time(t_ns), frame_id=frame_id)
         return Header(stamp=self.time(t_ns), frame_id=frame_id)
 
-    def image(self, t_ns: int, frame_id: str, array: np.ndarray, encoding: str, *,
-              pad_bytes: int = 0, bigendian: bool = False) -> object:
+    def image(
+        self,
+        t_ns: int,
+        frame_id: str,
+        array: np.ndarray,
+        encoding: str,
+        *,
+        pad_bytes: int = 0,
+        bigendian: bool = False,
+    ) -> object:
         """sensor_msgs/Image; ``pad_bytes`` extra bytes per row exercise ``step`` handling."""
         arr = np.ascontiguousarray(array)
         if bigendian and arr.dtype.itemsize > 1:
@@ -116,30 +130,47 @@ class BagWriter:
         if pad_bytes:
             row = np.concatenate([row, np.zeros((h, pad_bytes), np.uint8)], axis=1)
         return self._t("sensor_msgs/msg/Image")(
-            header=self.header(t_ns, frame_id), height=h, width=w, encoding=encoding,
-            is_bigendian=int(bigendian), step=row.shape[1], data=row.ravel().copy(),
+            header=self.header(t_ns, frame_id),
+            height=h,
+            width=w,
+            encoding=encoding,
+            is_bigendian=int(bigendian),
+            step=row.shape[1],
+            data=row.ravel().copy(),
         )
 
     def compressed(self, t_ns: int, frame_id: str, data: bytes, fmt: str) -> object:
         """sensor_msgs/CompressedImage with raw payload bytes and a format string."""
         return self._t("sensor_msgs/msg/CompressedImage")(
-            header=self.header(t_ns, frame_id), format=fmt,
+            header=self.header(t_ns, frame_id),
+            format=fmt,
             data=np.frombuffer(data, np.uint8).copy(),
         )
 
-    def camera_info(self, t_ns: int, frame_id: str, K: np.ndarray, width: int, height: int,
-                    D: np.ndarray | None = None, model: str = "plumb_bob") -> object:
+    def camera_info(
+        self,
+        t_ns: int,
+        frame_id: str,
+        K: np.ndarray,
+        width: int,
+        height: int,
+        D: np.ndarray | None = None,
+        model: str = "plumb_bob",
+    ) -> object:
         D = np.zeros(5) if D is None else np.asarray(D, dtype=np.float64)
         P = np.zeros((3, 4))
         P[:, :3] = K
         RegionOfInterest = self._t("sensor_msgs/msg/RegionOfInterest")
         fields = {
-            "header": self.header(t_ns, frame_id), "height": height, "width": width,
-            "distortion_model": model, "binning_x": 0, "binning_y": 0,
+            "header": self.header(t_ns, frame_id),
+            "height": height,
+            "width": width,
+            "distortion_model": model,
+            "binning_x": 0,
+            "binning_y": 0,
             "roi": RegionOfInterest(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False),
         }
-        arrays = {"d": D, "k": np.asarray(K, float).ravel(), "r": np.eye(3).ravel(),
-                  "p": P.ravel()}
+        arrays = {"d": D, "k": np.asarray(K, float).ravel(), "r": np.eye(3).ravel(), "p": P.ravel()}
         for key, value in arrays.items():
             fields[key.upper() if self.is_ros1 else key] = value
         return self._t("sensor_msgs/msg/CameraInfo")(**fields)
@@ -155,24 +186,29 @@ class BagWriter:
         """nav_msgs/Odometry: T is T_parent_child (4x4)."""
         cov = np.zeros(36)
         Vector3 = self._t("geometry_msgs/msg/Vector3")
-        twist = self._t("geometry_msgs/msg/Twist")(linear=Vector3(x=0.0, y=0.0, z=0.0),
-                                                   angular=Vector3(x=0.0, y=0.0, z=0.0))
+        twist = self._t("geometry_msgs/msg/Twist")(
+            linear=Vector3(x=0.0, y=0.0, z=0.0), angular=Vector3(x=0.0, y=0.0, z=0.0)
+        )
         return self._t("nav_msgs/msg/Odometry")(
-            header=self.header(t_ns, parent), child_frame_id=child,
-            pose=self._t("geometry_msgs/msg/PoseWithCovariance")(pose=self._pose(T),
-                                                                 covariance=cov),
+            header=self.header(t_ns, parent),
+            child_frame_id=child,
+            pose=self._t("geometry_msgs/msg/PoseWithCovariance")(
+                pose=self._pose(T), covariance=cov
+            ),
             twist=self._t("geometry_msgs/msg/TwistWithCovariance")(twist=twist, covariance=cov),
         )
 
     def pose_stamped(self, t_ns: int, parent: str, T: np.ndarray) -> object:
-        return self._t("geometry_msgs/msg/PoseStamped")(header=self.header(t_ns, parent),
-                                                        pose=self._pose(T))
+        return self._t("geometry_msgs/msg/PoseStamped")(
+            header=self.header(t_ns, parent), pose=self._pose(T)
+        )
 
     def pose_with_covariance(self, t_ns: int, parent: str, T: np.ndarray) -> object:
         return self._t("geometry_msgs/msg/PoseWithCovarianceStamped")(
             header=self.header(t_ns, parent),
-            pose=self._t("geometry_msgs/msg/PoseWithCovariance")(pose=self._pose(T),
-                                                                 covariance=np.zeros(36)),
+            pose=self._t("geometry_msgs/msg/PoseWithCovariance")(
+                pose=self._pose(T), covariance=np.zeros(36)
+            ),
         )
 
     def tf(self, items: list[tuple[int, str, str, np.ndarray]]) -> object:
@@ -180,15 +216,20 @@ class BagWriter:
         transforms = []
         for t_ns, parent, child, T in items:
             q = matrix_to_quat(T[:3, :3])
-            transforms.append(self._t("geometry_msgs/msg/TransformStamped")(
-                header=self.header(t_ns, parent), child_frame_id=child,
-                transform=self._t("geometry_msgs/msg/Transform")(
-                    translation=self._t("geometry_msgs/msg/Vector3")(x=T[0, 3], y=T[1, 3],
-                                                                     z=T[2, 3]),
-                    rotation=self._t("geometry_msgs/msg/Quaternion")(x=q[0], y=q[1], z=q[2],
-                                                                     w=q[3]),
-                ),
-            ))
+            transforms.append(
+                self._t("geometry_msgs/msg/TransformStamped")(
+                    header=self.header(t_ns, parent),
+                    child_frame_id=child,
+                    transform=self._t("geometry_msgs/msg/Transform")(
+                        translation=self._t("geometry_msgs/msg/Vector3")(
+                            x=T[0, 3], y=T[1, 3], z=T[2, 3]
+                        ),
+                        rotation=self._t("geometry_msgs/msg/Quaternion")(
+                            x=q[0], y=q[1], z=q[2], w=q[3]
+                        ),
+                    ),
+                )
+            )
         return self._t("tf2_msgs/msg/TFMessage")(transforms=transforms)
 
     def string(self, text: str) -> object:
@@ -204,6 +245,6 @@ def claim_size(data: bytes, width: int, height: int) -> bytes:
         return bytes(b)
     i = 2
     while b[i + 1] != 0xC0:  # to the baseline SOF marker, segment by segment
-        i += 2 + int.from_bytes(b[i + 2:i + 4], "big")
-    b[i + 5:i + 7], b[i + 7:i + 9] = height.to_bytes(2, "big"), width.to_bytes(2, "big")
+        i += 2 + int.from_bytes(b[i + 2 : i + 4], "big")
+    b[i + 5 : i + 7], b[i + 7 : i + 9] = height.to_bytes(2, "big"), width.to_bytes(2, "big")
     return bytes(b)

@@ -99,8 +99,9 @@ class ClassicBackend:
         e = self.params.prior_erode_px
         probable = prior.mask
         if e > 0:
-            probable = cv2.erode(probable.astype(np.uint8),
-                                 np.ones((2 * e + 1, 2 * e + 1), np.uint8)) > 0
+            probable = (
+                cv2.erode(probable.astype(np.uint8), np.ones((2 * e + 1, 2 * e + 1), np.uint8)) > 0
+            )
         return Step(self._grabcut(inp.rgb, inp.seeds, probable), prior.consistency)
 
     def restart_from(self, inp: LabelInput, mask: np.ndarray) -> None:
@@ -108,8 +109,9 @@ class ClassicBackend:
         return None
 
 
-def make_backend(name: str, detector: str | None = None, sam: str | None = None,
-                 **kwargs) -> LabelBackend:
+def make_backend(
+    name: str, detector: str | None = None, sam: str | None = None, **kwargs
+) -> LabelBackend:
     """Build a backend by its CLI name. ``detector``/``sam``: hub ids or local folders."""
     if name == "classic":
         return ClassicBackend()

@@ -59,46 +59,93 @@ def label_job(job: LabelJob, progress=None) -> LabelSummary:
     """Label one recording: the same code path in this process and in a Ray worker (the
     backend is built where it runs). ``progress(done, total)`` after every frame."""
     be = make_backend(job.backend, detector=job.detector, sam=job.sam)
-    return label_recording(job.recording, job.out, be, job.config, job.profile,
-                           job.thresholds, job.seed_params, job.start, job.end, job.every,
-                           job.redo, progress)
+    return label_recording(
+        job.recording,
+        job.out,
+        be,
+        job.config,
+        job.profile,
+        job.thresholds,
+        job.seed_params,
+        job.start,
+        job.end,
+        job.every,
+        job.redo,
+        progress,
+    )
 
 
 def label_command(
-    recordings: Annotated[list[Path], typer.Argument(
-        help="Recordings: ROS 1 .bag or ROS 2 bag folders.")],
-    out: Annotated[Path, typer.Option("--out", help="Labels folder (created; a rerun resumes "
-                                      "and never overwrites human masks). With several "
-                                      "recordings: one folder each, <out>/<recording>/.")],
-    backend: Annotated[str, typer.Option(
-        "--backend", help=f"Mask backend: {', '.join(BACKENDS)}. classic = GrabCut + optical "
-                          "flow, offline; grounded-sam2 = GroundingDINO + SAM 2.")] = "classic",
-    detector: Annotated[str | None, typer.Option(
-        "--detector", help="GroundingDINO hub id or local folder (grounded-sam2).")] = None,
-    sam: Annotated[str | None, typer.Option(
-        "--sam", help="SAM 2 hub id or local folder (grounded-sam2).")] = None,
-    profile: Annotated[str, typer.Option(
-        "--profile", help=f"Robot profile for footprint and horizon: "
-                          f"{', '.join(PROFILE_NAMES)}.")] = "wheeled",
-    start: Annotated[float | None, typer.Option(
-        "--start", help="Start, seconds from the bag's first message.")] = None,
-    end: Annotated[float | None, typer.Option(
-        "--end", help="End, seconds from the bag's first message.")] = None,
-    every: Annotated[int, typer.Option("--every", min=1,
-                                       help="Keep every N-th colour image.")] = 1,
-    min_confidence: Annotated[float, typer.Option(
-        "--min-confidence", help="Flag a frame whose backend confidence is below this "
-                                 "(classic: forward-backward flow consistency; SAM 2: "
-                                 "predicted IoU).")] = DEFAULT_MIN_CONFIDENCE,
-    min_iou: Annotated[float, typer.Option(
-        "--min-iou", help="Flag a frame whose IoU with the flow-propagated previous mask is "
-                          "below this.")] = DEFAULT_MIN_IOU,
-    bg_height: Annotated[float, typer.Option(
-        "--bg-height", min=0.01, max=100.0,
-        help="Points this many metres above the path are sure background.")
+    recordings: Annotated[
+        list[Path], typer.Argument(help="Recordings: ROS 1 .bag or ROS 2 bag folders.")
+    ],
+    out: Annotated[
+        Path,
+        typer.Option(
+            "--out",
+            help="Labels folder (created; a rerun resumes "
+            "and never overwrites human masks). With several "
+            "recordings: one folder each, <out>/<recording>/.",
+        ),
+    ],
+    backend: Annotated[
+        str,
+        typer.Option(
+            "--backend",
+            help=f"Mask backend: {', '.join(BACKENDS)}. classic = GrabCut + optical "
+            "flow, offline; grounded-sam2 = GroundingDINO + SAM 2.",
+        ),
+    ] = "classic",
+    detector: Annotated[
+        str | None,
+        typer.Option("--detector", help="GroundingDINO hub id or local folder (grounded-sam2)."),
+    ] = None,
+    sam: Annotated[
+        str | None, typer.Option("--sam", help="SAM 2 hub id or local folder (grounded-sam2).")
+    ] = None,
+    profile: Annotated[
+        str,
+        typer.Option(
+            "--profile",
+            help=f"Robot profile for footprint and horizon: {', '.join(PROFILE_NAMES)}.",
+        ),
+    ] = "wheeled",
+    start: Annotated[
+        float | None, typer.Option("--start", help="Start, seconds from the bag's first message.")
+    ] = None,
+    end: Annotated[
+        float | None, typer.Option("--end", help="End, seconds from the bag's first message.")
+    ] = None,
+    every: Annotated[int, typer.Option("--every", min=1, help="Keep every N-th colour image.")] = 1,
+    min_confidence: Annotated[
+        float,
+        typer.Option(
+            "--min-confidence",
+            help="Flag a frame whose backend confidence is below this "
+            "(classic: forward-backward flow consistency; SAM 2: "
+            "predicted IoU).",
+        ),
+    ] = DEFAULT_MIN_CONFIDENCE,
+    min_iou: Annotated[
+        float,
+        typer.Option(
+            "--min-iou",
+            help="Flag a frame whose IoU with the flow-propagated previous mask is below this.",
+        ),
+    ] = DEFAULT_MIN_IOU,
+    bg_height: Annotated[
+        float,
+        typer.Option(
+            "--bg-height",
+            min=0.01,
+            max=100.0,
+            help="Points this many metres above the path are sure background.",
+        ),
     ] = SeedParams.bg_height_m,
-    redo: Annotated[bool, typer.Option(
-        "--redo", help="Recompute stored machine-made frames (human masks are kept).")] = False,
+    redo: Annotated[
+        bool,
+        typer.Option("--redo", help="Recompute stored machine-made frames (human masks are kept)."),
+    ] = False,
     workers: opts.WorkersOpt = 1,
     ray_address: opts.RayAddressOpt = None,
     config_file: opts.ConfigOpt = None,
@@ -121,26 +168,56 @@ def label_command(
         if not 0.0 <= v <= 1.0:
             raise CatvizError(f"{name} {v}: must be between 0 and 1")
     prof = get_profile(profile, profiles_file)
-    config = opts.recording_config(config_file, rgb_topic, depth_topic, camera_info_topic,
-                                   pose_topic, intrinsics, profile=profile)
+    config = opts.recording_config(
+        config_file,
+        rgb_topic,
+        depth_topic,
+        camera_info_topic,
+        pose_topic,
+        intrinsics,
+        profile=profile,
+    )
     make_backend(backend, detector=detector, sam=sam)  # a bad backend: one line, up front
     folders = [out] if len(recordings) == 1 else [out / n for n in names]
-    jobs = [LabelJob(r, f, backend, detector, sam, config, prof,
-                     HealthThresholds(min_confidence, min_iou),
-                     SeedParams(bg_height_m=bg_height), start, end, every, redo)
-            for r, f in zip(recordings, folders, strict=True)]
+    jobs = [
+        LabelJob(
+            r,
+            f,
+            backend,
+            detector,
+            sam,
+            config,
+            prof,
+            HealthThresholds(min_confidence, min_iou),
+            SeedParams(bg_height_m=bg_height),
+            start,
+            end,
+            every,
+            redo,
+        )
+        for r, f in zip(recordings, folders, strict=True)
+    ]
     console = Console(stderr=True)
     if len(jobs) == 1 and workers == 1 and ray_address is None:
         # one recording here: a bar over its frames (the fan-out's counts recordings)
         with progress_bar(console, transient=True) as bar:
             task = bar.add_task(f"label {names[0]}", total=None)
-            summaries = [label_job(jobs[0], lambda done, total: bar.update(
-                task, completed=done, total=total))]
+            summaries = [
+                label_job(
+                    jobs[0], lambda done, total: bar.update(task, completed=done, total=total)
+                )
+            ]
         stats = []
     else:
-        summaries, stats = fan_out(label_job, jobs, names, workers=workers,
-                                   address=ray_address, what="recordings to label",
-                                   log=lambda line: console.print(line, highlight=False))
+        summaries, stats = fan_out(
+            label_job,
+            jobs,
+            names,
+            workers=workers,
+            address=ray_address,
+            what="recordings to label",
+            log=lambda line: console.print(line, highlight=False),
+        )
     for s in summaries:
         skipped = sum(s.skipped.values())
         console.print(
@@ -148,7 +225,8 @@ def label_command(
             f"proposals), {s.resumed} resumed, {s.human} human kept, [bold]{s.flagged} "
             "flagged[/bold]"
             + (f", {skipped} skipped by the reader ({dict(s.skipped)})" if skipped else "")
-            + f" in {s.seconds:.1f} s. Review: catviz review export {s.folder} --out review/")
+            + f" in {s.seconds:.1f} s. Review: catviz review export {s.folder} --out review/"
+        )
     if len(stats) > 1 or workers > 1:
         for label, value in summary_rows(stats):
             console.print(f"{label}: {value}", highlight=False)
@@ -157,19 +235,21 @@ def label_command(
 def review_export_command(
     labels_dir: Annotated[Path, typer.Argument(help="Labels folder made by `catviz label`.")],
     out: Annotated[Path, typer.Option("--out", help="Review folder to write.")],
-    recording: Annotated[Path | None, typer.Option(
-        "--recording", help="The recording, if it moved since labelling.")] = None,
+    recording: Annotated[
+        Path | None, typer.Option("--recording", help="The recording, if it moved since labelling.")
+    ] = None,
 ) -> None:
     """Export flagged frames (image, proposal, empty editable mask) for a human."""
     check_output_dir(out, "--out", [labels_dir, *([recording] if recording else [])])
     console = Console(stderr=True)
     with console.status("exporting flagged frames"):
         s = export_review(labels_dir, out, recording)
-    console.print(f"{s.folder}: {s.frames} flagged frames exported"
-                  + (f", {s.missing_images} not found in the recording" if s.missing_images
-                     else "")
-                  + f". Paint each */edit.png (see {s.folder / 'README.txt'}), then: "
-                    f"catviz review import {s.folder} --into {labels_dir}")
+    console.print(
+        f"{s.folder}: {s.frames} flagged frames exported"
+        + (f", {s.missing_images} not found in the recording" if s.missing_images else "")
+        + f". Paint each */edit.png (see {s.folder / 'README.txt'}), then: "
+        f"catviz review import {s.folder} --into {labels_dir}"
+    )
 
 
 def review_import_command(
@@ -180,5 +260,7 @@ def review_import_command(
     console = Console(stderr=True)
     with console.status("importing reviewed masks"):
         s = import_review(review_dir, into)
-    console.print(f"{s.folder}: {s.imported} human masks imported, {s.unreviewed} left "
-                  f"unreviewed (all black), {s.already_human} unchanged")
+    console.print(
+        f"{s.folder}: {s.imported} human masks imported, {s.unreviewed} left "
+        f"unreviewed (all black), {s.already_human} unchanged"
+    )

@@ -54,8 +54,7 @@ def temporal_iou(a: np.ndarray, b: np.ndarray) -> float:
     return mask_iou(a, b, empty=1.0)
 
 
-def assess(confidence: float | None, iou: float | None,
-           thresholds: HealthThresholds) -> Health:
+def assess(confidence: float | None, iou: float | None, thresholds: HealthThresholds) -> Health:
     """Compare the two numbers with their thresholds; the reason lists every failure."""
     reasons = []
     if confidence is not None and confidence < thresholds.min_confidence:

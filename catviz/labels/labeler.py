@@ -56,8 +56,13 @@ class LabelSummary:
     seconds: float = 0.0
 
 
-def _manifest(recording: Path, profile: RobotProfile, backend: LabelBackend,
-              thresholds: HealthThresholds, seeds: SeedParams) -> dict:
+def _manifest(
+    recording: Path,
+    profile: RobotProfile,
+    backend: LabelBackend,
+    thresholds: HealthThresholds,
+    seeds: SeedParams,
+) -> dict:
     return {
         "recording": Path(recording).name,
         "recording_path": str(Path(recording).resolve()),
@@ -76,11 +81,13 @@ def _check_manifest(store: LabelStore, new: dict, redo: bool) -> None:
     if old.get("recording") != new["recording"]:
         raise CatvizError(
             f"{store.folder}: holds labels of {old.get('recording')!r}, not "
-            f"{new['recording']!r}; pick another --out")
+            f"{new['recording']!r}; pick another --out"
+        )
     if old.get("backend") != new["backend"] and not redo and store.records:
         raise CatvizError(
             f"{store.folder}: was labelled with --backend {old.get('backend')}; pass --redo to "
-            "relabel the machine-made frames (human masks are kept) or pick another --out")
+            "relabel the machine-made frames (human masks are kept) or pick another --out"
+        )
 
 
 def label_recording(
@@ -109,9 +116,21 @@ def label_recording(
     if Path(out).exists() and not Path(out).is_dir():
         raise CatvizError(f"{out}: exists and is not a folder; pick another --out")
     with folder_lock(out, "catviz label"):
-        return _label_recording(recording, out, backend, config, profile, thresholds,
-                                seed_params, start_s, end_s, every, redo, progress,
-                                frame_hook)
+        return _label_recording(
+            recording,
+            out,
+            backend,
+            config,
+            profile,
+            thresholds,
+            seed_params,
+            start_s,
+            end_s,
+            every,
+            redo,
+            progress,
+            frame_hook,
+        )
 
 
 def _label_recording(
@@ -195,13 +214,22 @@ def _label_recording(
                 health.reason = "; ".join(r for r in (health.reason, NO_SEEDS) if r)
             name = stamp_name(stamp)
             rec = LabelRecord(
-                stamp_ns=stamp, frame=frame.index, backend=backend.name,
-                provenance=provenance, confidence=_round(health.confidence),
-                iou=_round(health.iou), flagged=health.flagged, reason=health.reason,
-                mask=f"masks/{name}.png", proposal=f"masks/{name}.png",
+                stamp_ns=stamp,
+                frame=frame.index,
+                backend=backend.name,
+                provenance=provenance,
+                confidence=_round(health.confidence),
+                iou=_round(health.iou),
+                flagged=health.flagged,
+                reason=health.reason,
+                mask=f"masks/{name}.png",
+                proposal=f"masks/{name}.png",
                 propagated=None if propagated is None else f"propagated/{name}.png",
-                seed_px=int(seeds.foreground.sum()), width=frame.width, height=frame.height,
-                info=step.info)
+                seed_px=int(seeds.foreground.sum()),
+                width=frame.width,
+                height=frame.height,
+                info=step.info,
+            )
             store.put(rec, mask=step.mask, propagated=propagated)
             summary.computed += 1
             summary.flagged += int(health.flagged)

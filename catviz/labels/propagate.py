@@ -31,8 +31,9 @@ def to_gray(rgb: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
 
 
-def dense_flow(src_gray: np.ndarray, dst_gray: np.ndarray,
-               preset: int = DEFAULT_PRESET) -> np.ndarray:
+def dense_flow(
+    src_gray: np.ndarray, dst_gray: np.ndarray, preset: int = DEFAULT_PRESET
+) -> np.ndarray:
     """Flow (H, W, 2) float32 pixels from ``src`` to ``dst`` (both (H, W) uint8)."""
     dis = cv2.DISOpticalFlow_create(preset)
     return dis.calc(src_gray, dst_gray, None)
@@ -42,8 +43,14 @@ def _sample(img: np.ndarray, flow: np.ndarray, interpolation: int) -> np.ndarray
     """img sampled at (u + du, v + dv) for every pixel (u, v) of the flow's grid."""
     h, w = flow.shape[:2]
     grid_u, grid_v = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
-    return cv2.remap(img, grid_u + flow[..., 0], grid_v + flow[..., 1], interpolation,
-                     borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    return cv2.remap(
+        img,
+        grid_u + flow[..., 0],
+        grid_v + flow[..., 1],
+        interpolation,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=0,
+    )
 
 
 def warp_mask(mask: np.ndarray, flow_cur_to_prev: np.ndarray) -> np.ndarray:
@@ -59,11 +66,14 @@ def warp_mask(mask: np.ndarray, flow_cur_to_prev: np.ndarray) -> np.ndarray:
 
 def fb_error(flow_cur_to_prev: np.ndarray, flow_prev_to_cur: np.ndarray) -> np.ndarray:
     """Round-trip error (H, W) pixels at each current pixel: |B(x) + F(x + B(x))|."""
-    fwd_at = np.dstack([
-        _sample(np.ascontiguousarray(flow_prev_to_cur[..., k]), flow_cur_to_prev,
-                cv2.INTER_LINEAR)
-        for k in range(2)
-    ])
+    fwd_at = np.dstack(
+        [
+            _sample(
+                np.ascontiguousarray(flow_prev_to_cur[..., k]), flow_cur_to_prev, cv2.INTER_LINEAR
+            )
+            for k in range(2)
+        ]
+    )
     return np.linalg.norm(flow_cur_to_prev + fwd_at, axis=-1)
 
 
@@ -88,8 +98,9 @@ class Propagation:
     consistent: np.ndarray  # (H, W) bool
 
 
-def propagate(prev_gray: np.ndarray, gray: np.ndarray, prev_mask: np.ndarray,
-              preset: int = DEFAULT_PRESET) -> Propagation:
+def propagate(
+    prev_gray: np.ndarray, gray: np.ndarray, prev_mask: np.ndarray, preset: int = DEFAULT_PRESET
+) -> Propagation:
     """Warp ``prev_mask`` (previous frame) onto the current frame ``gray``, with its score."""
     back = dense_flow(gray, prev_gray, preset)
     fwd = dense_flow(prev_gray, gray, preset)

@@ -109,9 +109,11 @@ def _export(labels_dir: Path, out: Path, recording: Path | None) -> ExportSummar
             d = out / _frame_dir(rec.frame, rec.stamp_ns)
             proposal = read_mask(labels_dir / rec.proposal)
             if proposal.shape != (frame.height, frame.width):
-                raise CatvizError(f"{labels_dir / rec.proposal}: {proposal.shape[1]}x"
-                                  f"{proposal.shape[0]}, recording frame is "
-                                  f"{frame.width}x{frame.height}")
+                raise CatvizError(
+                    f"{labels_dir / rec.proposal}: {proposal.shape[1]}x"
+                    f"{proposal.shape[0]}, recording frame is "
+                    f"{frame.width}x{frame.height}"
+                )
             overlay = frame.rgb.copy()
             tint = np.array([0, 255, 0], np.float32)
             overlay[proposal] = (0.55 * overlay[proposal] + 0.45 * tint).astype(np.uint8)
@@ -120,16 +122,32 @@ def _export(labels_dir: Path, out: Path, recording: Path | None) -> ExportSummar
             atomic_write_bytes(d / "overlay.png", encode_png(overlay))
             atomic_write_bytes(d / "reason.txt", f"{rec.reason}\n".encode())
             atomic_write_bytes(d / EDIT, encode_png(np.zeros(proposal.shape, np.uint8)))
-            entries.append({"stamp_ns": rec.stamp_ns, "frame": rec.frame,
-                            "folder": d.name, "reason": rec.reason,
-                            "width": frame.width, "height": frame.height})
+            entries.append(
+                {
+                    "stamp_ns": rec.stamp_ns,
+                    "frame": rec.frame,
+                    "folder": d.name,
+                    "reason": rec.reason,
+                    "width": frame.width,
+                    "height": frame.height,
+                }
+            )
             found += 1
     entries.sort(key=lambda e: e["stamp_ns"])
-    atomic_write_bytes(out / REVIEW_MANIFEST, (json.dumps({
-        "labels_dir": str(labels_dir.resolve()),
-        "recording": manifest["recording"],
-        "frames": entries,
-    }, indent=2) + "\n").encode())
+    atomic_write_bytes(
+        out / REVIEW_MANIFEST,
+        (
+            json.dumps(
+                {
+                    "labels_dir": str(labels_dir.resolve()),
+                    "recording": manifest["recording"],
+                    "frames": entries,
+                },
+                indent=2,
+            )
+            + "\n"
+        ).encode(),
+    )
     atomic_write_bytes(out / "README.txt", README.encode())
     return ExportSummary(out, found, len(flagged) - found)
 
@@ -142,18 +160,23 @@ def read_edited_mask(path: Path, width: int, height: int) -> np.ndarray:
     if img.dtype != np.uint8:
         raise CatvizError(f"{path}: {img.dtype} pixels; save an 8-bit PNG (values 0 and 255)")
     if img.shape[:2] != (height, width):
-        raise CatvizError(f"{path}: {img.shape[1]}x{img.shape[0]}, expected {width}x{height} "
-                          "(the size of image.png); do not crop or resize it")
+        raise CatvizError(
+            f"{path}: {img.shape[1]}x{img.shape[0]}, expected {width}x{height} "
+            "(the size of image.png); do not crop or resize it"
+        )
     if img.ndim == 3:
         colour = img[..., :3]  # alpha, if any, is ignored
         if not ((colour == colour[..., :1]).all()):
-            raise CatvizError(f"{path}: has coloured pixels; paint in white (255) and black "
-                              "(0) only")
+            raise CatvizError(
+                f"{path}: has coloured pixels; paint in white (255) and black (0) only"
+            )
         img = colour[..., 0]
     bad = int(((img != 0) & (img != 255)).sum())
     if bad:
-        raise CatvizError(f"{path}: {bad} pixels are neither 0 nor 255; switch off "
-                          "anti-aliasing / soft brushes and paint pure white on black")
+        raise CatvizError(
+            f"{path}: {bad} pixels are neither 0 nor 255; switch off "
+            "anti-aliasing / soft brushes and paint pure white on black"
+        )
     return img == 255
 
 
@@ -162,8 +185,9 @@ def _edit_path(review_dir: Path, entry: dict, mpath: Path) -> Path:
     (a ``folder`` of ``../x`` or ``/abs`` would import masks from anywhere)."""
     folder = entry.get("folder")
     if not isinstance(folder, str) or not folder or Path(folder).is_absolute():
-        raise CatvizError(f"{mpath}: frame folder {folder!r} must be a relative name "
-                          "inside the review folder")
+        raise CatvizError(
+            f"{mpath}: frame folder {folder!r} must be a relative name inside the review folder"
+        )
     path = review_dir / folder / EDIT
     root = review_dir.resolve()
     if root not in path.resolve().parents:
@@ -177,8 +201,10 @@ def import_review(review_dir: Path, into: Path) -> ImportSummary:
     review_dir, into = Path(review_dir), Path(into)
     mpath = review_dir / REVIEW_MANIFEST
     if not mpath.exists():
-        raise CatvizError(f"{review_dir}: no {REVIEW_MANIFEST}; export with `catviz review "
-                          "export LABELS --out DIR` first")
+        raise CatvizError(
+            f"{review_dir}: no {REVIEW_MANIFEST}; export with `catviz review "
+            "export LABELS --out DIR` first"
+        )
     require_regular_file(mpath, "review manifest")
     try:
         review = json.loads(mpath.read_text())
@@ -186,20 +212,25 @@ def import_review(review_dir: Path, into: Path) -> ImportSummary:
         for e in frames:
             int(e["stamp_ns"]), int(e["frame"]), int(e["width"]), int(e["height"])
     except (ValueError, UnicodeDecodeError, AttributeError, TypeError, KeyError) as exc:
-        raise CatvizError(f"{mpath}: not a review manifest ({type(exc).__name__}: {exc}); "
-                          "export again with `catviz review export`") from None
+        raise CatvizError(
+            f"{mpath}: not a review manifest ({type(exc).__name__}: {exc}); "
+            "export again with `catviz review export`"
+        ) from None
     if not (into / INDEX).is_file():
         raise CatvizError(f"{into}: no {INDEX}; --into must be the labels folder exported from")
     with folder_lock(into, "catviz review import"):
         return _import(review_dir, into, review, frames, mpath)
 
 
-def _import(review_dir: Path, into: Path, review: dict, frames: list[dict], mpath: Path
-            ) -> ImportSummary:
+def _import(
+    review_dir: Path, into: Path, review: dict, frames: list[dict], mpath: Path
+) -> ImportSummary:
     manifest = load_manifest(into)
     if manifest.get("recording") != review.get("recording"):
-        raise CatvizError(f"{review_dir} was exported from labels of {review.get('recording')!r}, "
-                          f"but {into} holds {manifest.get('recording')!r}")
+        raise CatvizError(
+            f"{review_dir} was exported from labels of {review.get('recording')!r}, "
+            f"but {into} holds {manifest.get('recording')!r}"
+        )
     store = LabelStore(into)
     # Validate everything before writing anything: all or nothing.
     accepted: list[tuple[dict, np.ndarray, Path]] = []
@@ -208,12 +239,12 @@ def _import(review_dir: Path, into: Path, review: dict, frames: list[dict], mpat
         path = _edit_path(review_dir, e, mpath)
         rec = store.records.get(int(e["stamp_ns"]))
         if rec is None:
-            raise CatvizError(f"{path}: frame {e['frame']} ({e['stamp_ns']}) is not in "
-                              f"{into / INDEX}")
+            raise CatvizError(
+                f"{path}: frame {e['frame']} ({e['stamp_ns']}) is not in {into / INDEX}"
+            )
         if not path.is_file():
             raise CatvizError(f"{path}: missing; keep the exported {EDIT} (all black = skip)")
-        mask = read_edited_mask(path, rec.width or int(e["width"]),
-                                rec.height or int(e["height"]))
+        mask = read_edited_mask(path, rec.width or int(e["width"]), rec.height or int(e["height"]))
         if not mask.any():
             unreviewed += 1
             continue
@@ -225,9 +256,14 @@ def _import(review_dir: Path, into: Path, review: dict, frames: list[dict], mpat
             already += 1
             continue
         human = replace(
-            rec, provenance="human", mask=f"human/{stamp_name(stamp)}.png",
+            rec,
+            provenance="human",
+            mask=f"human/{stamp_name(stamp)}.png",
             machine=rec.machine if rec.provenance == "human" else rec.provenance,
-            human_source=str(path.resolve()), flagged=rec.flagged, reason=rec.reason)
+            human_source=str(path.resolve()),
+            flagged=rec.flagged,
+            reason=rec.reason,
+        )
         store.put(human, human=mask)
     store.compact()
     return ImportSummary(into, len(accepted) - already, unreviewed, already)

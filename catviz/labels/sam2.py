@@ -65,8 +65,14 @@ class GroundedSam2Backend:
 
     name = "grounded-sam2"
 
-    def __init__(self, detector, tokenizer, sam, params: GroundedSam2Params | None = None,
-                 device: str = "cpu") -> None:
+    def __init__(
+        self,
+        detector,
+        tokenizer,
+        sam,
+        params: GroundedSam2Params | None = None,
+        device: str = "cpu",
+    ) -> None:
         self.detector = detector.eval().requires_grad_(False).to(device)
         self.tokenizer = tokenizer
         self.sam = sam.eval().requires_grad_(False).to(device)
@@ -81,19 +87,26 @@ class GroundedSam2Backend:
         self.text = {k: v.to(device) for k, v in enc.items()}
 
     @classmethod
-    def from_pretrained(cls, detector: str, sam: str, params: GroundedSam2Params | None = None,
-                        device: str = "cpu", dtype: torch.dtype = torch.float32
-                        ) -> GroundedSam2Backend:
+    def from_pretrained(
+        cls,
+        detector: str,
+        sam: str,
+        params: GroundedSam2Params | None = None,
+        device: str = "cpu",
+        dtype: torch.dtype = torch.float32,
+    ) -> GroundedSam2Backend:
         """Load both models (hub ids or local folders) with ``from_pretrained``."""
         from transformers import AutoTokenizer, GroundingDinoForObjectDetection, Sam2VideoModel
 
-        det = load_frozen(GroundingDinoForObjectDetection, detector, dtype,
-                          "GroundingDINO detector", "--detector")
+        det = load_frozen(
+            GroundingDinoForObjectDetection, detector, dtype, "GroundingDINO detector", "--detector"
+        )
         try:
             tok = AutoTokenizer.from_pretrained(detector)
         except (OSError, ValueError) as exc:
-            raise CatvizError(f"cannot load the tokenizer of {detector!r}: "
-                              f"{str(exc).splitlines()[0]}") from None
+            raise CatvizError(
+                f"cannot load the tokenizer of {detector!r}: {str(exc).splitlines()[0]}"
+            ) from None
         sam_model = load_frozen(Sam2VideoModel, sam, dtype, "SAM 2 video model", "--sam")
         return cls(det, tok, sam_model, params, device)
 
@@ -110,15 +123,17 @@ class GroundedSam2Backend:
         size = (max(1, round(h * scale)), max(1, round(w * scale)))
         dtype = next(self.detector.parameters()).dtype
         px = _normalise(rgb, size)[None].to(self.device, dtype)
-        out = self.detector(pixel_values=px, pixel_mask=torch.ones_like(px[:, 0], dtype=torch.long),
-                            **self.text)
+        out = self.detector(
+            pixel_values=px, pixel_mask=torch.ones_like(px[:, 0], dtype=torch.long), **self.text
+        )
         valid = self.text["attention_mask"][0].bool()
         n_tok = min(int(valid.numel()), out.logits.shape[-1])
         scores = out.logits[0, :, :n_tok].float().sigmoid()
         scores = scores[:, valid[:n_tok]].max(dim=-1).values
         cx, cy, bw, bh = out.pred_boxes[0].float().unbind(-1)
-        boxes = torch.stack([(cx - bw / 2) * w, (cy - bh / 2) * h,
-                             (cx + bw / 2) * w, (cy + bh / 2) * h], -1)
+        boxes = torch.stack(
+            [(cx - bw / 2) * w, (cy - bh / 2) * h, (cx + bw / 2) * w, (cy + bh / 2) * h], -1
+        )
         keep = scores >= p.box_threshold
         return boxes[keep].cpu().numpy(), scores[keep].cpu().numpy()
 
@@ -126,8 +141,11 @@ class GroundedSam2Backend:
         from transformers.models.sam2_video.modeling_sam2_video import Sam2VideoInferenceSession
 
         s = Sam2VideoInferenceSession(
-            inference_device=self.device, inference_state_device=self.device,
-            video_storage_device=self.device, dtype=next(self.sam.parameters()).dtype)
+            inference_device=self.device,
+            inference_state_device=self.device,
+            video_storage_device=self.device,
+            dtype=next(self.sam.parameters()).dtype,
+        )
         s.video_height, s.video_width = height, width
         return s
 
@@ -149,8 +167,9 @@ class GroundedSam2Backend:
         px = _normalise(rgb, (self.size, self.size)).to(self.device, dtype)
         self._iou = None
         out = self.sam(inference_session=self.session, frame=px)
-        logits = F.interpolate(out.pred_masks[:1].float(), size=(h, w), mode="bilinear",
-                               align_corners=False)[0, 0]
+        logits = F.interpolate(
+            out.pred_masks[:1].float(), size=(h, w), mode="bilinear", align_corners=False
+        )[0, 0]
         self._trim()
         iou = None if self._iou is None else float(self._iou.float().max().clamp(0, 1))
         return (logits > 0).cpu().numpy(), iou
@@ -166,13 +185,19 @@ class GroundedSam2Backend:
         # Ground the text boxes in the trajectory: keep those holding a path point.
         if len(pts) and len(boxes):
             u, v = pts[None, :, 0], pts[None, :, 1]
-            inside = ((u >= boxes[:, None, 0]) & (u <= boxes[:, None, 2])
-                      & (v >= boxes[:, None, 1]) & (v <= boxes[:, None, 3])).any(1)
+            inside = (
+                (u >= boxes[:, None, 0])
+                & (u <= boxes[:, None, 2])
+                & (v >= boxes[:, None, 1])
+                & (v <= boxes[:, None, 3])
+            ).any(1)
             boxes, scores = boxes[inside], scores[inside]
         coords, labels = [], []
         if len(boxes):
-            box = np.array([boxes[:, 0].min(), boxes[:, 1].min(), boxes[:, 2].max(),
-                            boxes[:, 3].max()], np.float32).clip(0, [w, h, w, h])
+            box = np.array(
+                [boxes[:, 0].min(), boxes[:, 1].min(), boxes[:, 2].max(), boxes[:, 3].max()],
+                np.float32,
+            ).clip(0, [w, h, w, h])
             coords.append(self._to_model(box.reshape(2, 2), h, w))
             labels += [2, 3]  # SAM's box corner labels (top-left, bottom-right)
         if len(pts):
@@ -181,17 +206,27 @@ class GroundedSam2Backend:
         self.session = self._new_session(h, w)
         if not labels:
             # No box and no path point: nothing to prompt SAM 2 with.
-            return Step(enforce_seeds(np.zeros((h, w), bool), inp.seeds), None,
-                        {"boxes": [], "points": 0})
+            return Step(
+                enforce_seeds(np.zeros((h, w), bool), inp.seeds), None, {"boxes": [], "points": 0}
+            )
         obj = self.session.obj_id_to_idx(OBJ_ID)
-        self.session.add_point_inputs(obj, 0, {
-            "point_coords": torch.from_numpy(np.concatenate(coords))[None, None].to(self.device),
-            "point_labels": torch.tensor(labels, dtype=torch.int32)[None, None].to(self.device),
-        })
+        self.session.add_point_inputs(
+            obj,
+            0,
+            {
+                "point_coords": torch.from_numpy(np.concatenate(coords))[None, None].to(
+                    self.device
+                ),
+                "point_labels": torch.tensor(labels, dtype=torch.int32)[None, None].to(self.device),
+            },
+        )
         self.session.obj_with_new_inputs = [OBJ_ID]
         mask, iou = self._run(inp.rgb)
-        info = {"boxes": [[round(float(v), 1) for v in b] for b in boxes],
-                "box_scores": [round(float(s), 3) for s in scores], "points": len(pts)}
+        info = {
+            "boxes": [[round(float(v), 1) for v in b] for b in boxes],
+            "box_scores": [round(float(s), 3) for s in scores],
+            "points": len(pts),
+        }
         return Step(enforce_seeds(mask, inp.seeds), iou, info)
 
     def track(self, inp: LabelInput, prior: Propagation) -> Step:
@@ -206,8 +241,12 @@ class GroundedSam2Backend:
         self.session = self._new_session(h, w)
         obj = self.session.obj_id_to_idx(OBJ_ID)
         m = torch.from_numpy(mask.astype(np.float32))[None, None]
-        m = (F.interpolate(m, size=(self.size, self.size), mode="bilinear", antialias=True,
-                           align_corners=False) >= 0.5).float()
+        m = (
+            F.interpolate(
+                m, size=(self.size, self.size), mode="bilinear", antialias=True, align_corners=False
+            )
+            >= 0.5
+        ).float()
         self.session.add_mask_inputs(obj, 0, m.to(self.device))
         self.session.obj_with_new_inputs = [OBJ_ID]
         self._run(inp.rgb)

@@ -50,8 +50,9 @@ class Seeds:
         return bool(self.foreground.any())
 
 
-def above_horizon(K: np.ndarray, T_world_cam: np.ndarray, width: int, height: int,
-                  margin_deg: float) -> np.ndarray:
+def above_horizon(
+    K: np.ndarray, T_world_cam: np.ndarray, width: int, height: int, margin_deg: float
+) -> np.ndarray:
     """(H, W) bool: the ray of the pixel rises more than ``margin_deg`` above horizontal.
 
     ``K`` 3x3 intrinsics (pixels); ``T_world_cam`` the optical frame's pose in the world.
@@ -62,8 +63,9 @@ def above_horizon(K: np.ndarray, T_world_cam: np.ndarray, width: int, height: in
     return up > np.sin(np.radians(margin_deg)) * np.linalg.norm(rays, axis=-1)
 
 
-def height_above_path(K: np.ndarray, T_world_cam: np.ndarray, depth: np.ndarray,
-                      ground_world: np.ndarray) -> np.ndarray:
+def height_above_path(
+    K: np.ndarray, T_world_cam: np.ndarray, depth: np.ndarray, ground_world: np.ndarray
+) -> np.ndarray:
     """(H, W) float32 metres: world-z height of each depth pixel over the nearest path point.
 
     Nearest in the horizontal (x, y) plane; NaN where depth is invalid or there is no path.
@@ -75,8 +77,9 @@ def height_above_path(K: np.ndarray, T_world_cam: np.ndarray, depth: np.ndarray,
         return out
     rows, cols = np.nonzero(valid)
     z = depth[rows, cols].astype(np.float64)
-    pts = np.stack([(cols + 0.5 - K[0, 2]) * z / K[0, 0],
-                    (rows + 0.5 - K[1, 2]) * z / K[1, 1], z], axis=1)
+    pts = np.stack(
+        [(cols + 0.5 - K[0, 2]) * z / K[0, 0], (rows + 0.5 - K[1, 2]) * z / K[1, 1], z], axis=1
+    )
     world = pts @ T_world_cam[:3, :3].T + T_world_cam[:3, 3]
     # Nearest of at most 32 path points (10 cm apart on the path: plenty for "nearest"),
     # by |w|^2 - 2 w.p + |p|^2 as one small matmul instead of an (N, P, 2) difference.

@@ -96,8 +96,6 @@ class LabelRecord:
         return cls(**{k: v for k, v in d.items() if k in names})
 
 
-
-
 def encode_png(img: np.ndarray) -> bytes:
     """PNG bytes of a mono8 (H, W) or RGB (H, W, 3) uint8 image."""
     arr = img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_RGB2BGR)
@@ -155,8 +153,10 @@ def folder_lock(folder: Path, what: str) -> Iterator[None]:
         except BlockingIOError:
             f.seek(0)
             holder = f.read().strip() or "another process"
-            raise CatvizError(f"{folder}: in use by {holder}; wait for it to finish (two "
-                              "writers would interleave the labels)") from None
+            raise CatvizError(
+                f"{folder}: in use by {holder}; wait for it to finish (two "
+                "writers would interleave the labels)"
+            ) from None
         f.seek(0)
         f.truncate()
         f.write(f"{what} (pid {os.getpid()})")
@@ -190,8 +190,9 @@ class LabelStore:
             raise CatvizError(f"{path}: not valid JSON; remove it or pick another --out") from None
 
     def write_manifest(self, data: dict) -> None:
-        atomic_write_bytes(self.folder / MANIFEST,
-                           (json.dumps(data, indent=2, sort_keys=True) + "\n").encode())
+        atomic_write_bytes(
+            self.folder / MANIFEST, (json.dumps(data, indent=2, sort_keys=True) + "\n").encode()
+        )
 
     # ------------------------------------------------------------------ frames
     def path(self, rel: str) -> Path:
@@ -209,8 +210,13 @@ class LabelStore:
     def mask_of(self, stamp_ns: int) -> np.ndarray:
         return read_mask(self.path(self.records[stamp_ns].mask))
 
-    def put(self, record: LabelRecord, mask: np.ndarray | None = None,
-            propagated: np.ndarray | None = None, human: np.ndarray | None = None) -> None:
+    def put(
+        self,
+        record: LabelRecord,
+        mask: np.ndarray | None = None,
+        propagated: np.ndarray | None = None,
+        human: np.ndarray | None = None,
+    ) -> None:
         """Write the PNGs given, then append the record (so it never names a missing file).
 
         Refuses to replace a human record with a machine one: human masks are final.
@@ -219,7 +225,8 @@ class LabelStore:
         if old is not None and old.provenance == "human" and record.provenance != "human":
             raise CatvizError(
                 f"frame {record.frame} ({record.stamp_ns}): has a human-refined mask; "
-                "catviz never overwrites it")
+                "catviz never overwrites it"
+            )
         name = stamp_name(record.stamp_ns)
         if mask is not None:
             write_mask(self.folder / "masks" / f"{name}.png", mask)
@@ -299,8 +306,9 @@ def load_labels(folder: Path) -> dict[int, FrameLabels]:
     """
     folder = Path(folder)
     if not (folder / INDEX).is_file():
-        raise CatvizError(f"{folder}: no {INDEX}; make labels with `catviz label RUN --out "
-                          f"{folder}`")
+        raise CatvizError(
+            f"{folder}: no {INDEX}; make labels with `catviz label RUN --out {folder}`"
+        )
     recs = read_index(folder)
     return {s: FrameLabels(folder, recs[s]) for s in sorted(recs)}
 

@@ -8,8 +8,9 @@ from torch import nn
 from catviz.errors import CatvizError
 
 
-def load_frozen(model_cls, source: str | None, dtype: torch.dtype, what: str, flag: str
-                ) -> nn.Module:
+def load_frozen(
+    model_cls, source: str | None, dtype: torch.dtype, what: str, flag: str
+) -> nn.Module:
     """``model_cls.from_pretrained(source)`` in eval mode with gradients off.
 
     ``what`` names the model in errors ("DINOv3 encoder"), ``flag`` the option that sets

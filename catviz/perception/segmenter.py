@@ -116,25 +116,32 @@ class CLIPSegSegmenter(_SegmentMixin, nn.Module):
     with ``CLIPSegProcessor.from_pretrained(source)``.
     """
 
-    def __init__(self, config: SegmenterConfig, dtype: torch.dtype = torch.float32,
-                 input_ids: torch.Tensor | None = None,
-                 attention_mask: torch.Tensor | None = None) -> None:
+    def __init__(
+        self,
+        config: SegmenterConfig,
+        dtype: torch.dtype = torch.float32,
+        input_ids: torch.Tensor | None = None,
+        attention_mask: torch.Tensor | None = None,
+    ) -> None:
         super().__init__()
         from transformers import CLIPSegForImageSegmentation
 
         self.config = config
-        self.model = load_frozen(CLIPSegForImageSegmentation, config.source, dtype,
-                                 "CLIPSeg segmenter", "--segmenter")
+        self.model = load_frozen(
+            CLIPSegForImageSegmentation, config.source, dtype, "CLIPSeg segmenter", "--segmenter"
+        )
         self.num_classes = len(config.prompts)
         self.extract_layers = [int(i) for i in self.model.config.extract_layers]
         if input_ids is None:
             input_ids, attention_mask = self._tokenize(config.source, config.prompts)
         if input_ids.shape[0] != self.num_classes:
-            raise CatvizError(f"{input_ids.shape[0]} tokenised prompts for "
-                              f"{self.num_classes} prompts")
+            raise CatvizError(
+                f"{input_ids.shape[0]} tokenised prompts for {self.num_classes} prompts"
+            )
         with torch.no_grad():
             emb = self.model.get_conditional_embeddings(
-                batch_size=self.num_classes, input_ids=input_ids, attention_mask=attention_mask)
+                batch_size=self.num_classes, input_ids=input_ids, attention_mask=attention_mask
+            )
         # Fixed prompts: their embeddings are a per-run constant, not recomputed per frame.
         self.register_buffer("prompt_embeddings", emb.to(dtype), persistent=False)
 
@@ -188,12 +195,15 @@ class LiteSegmenter(_SegmentMixin, nn.Module):
         self.num_classes = len(config.prompts)
         w1, w2, w3 = config.lite_widths
         self.net = nn.Sequential(
-            nn.Conv2d(3, w1, 3, stride=2, padding=1, bias=False), nn.BatchNorm2d(w1),
+            nn.Conv2d(3, w1, 3, stride=2, padding=1, bias=False),
+            nn.BatchNorm2d(w1),
             nn.ReLU(inplace=True),
-            nn.Conv2d(w1, w2, 3, stride=2, padding=1, bias=False), nn.BatchNorm2d(w2),
+            nn.Conv2d(w1, w2, 3, stride=2, padding=1, bias=False),
+            nn.BatchNorm2d(w2),
             nn.ReLU(inplace=True),
             # Dilated 3x3: a wider context at stride 4 without another downsampling.
-            nn.Conv2d(w2, w3, 3, padding=2, dilation=2, bias=False), nn.BatchNorm2d(w3),
+            nn.Conv2d(w2, w3, 3, padding=2, dilation=2, bias=False),
+            nn.BatchNorm2d(w3),
             nn.ReLU(inplace=True),
             nn.Conv2d(w3, self.num_classes, 1),
         )
@@ -204,8 +214,11 @@ class LiteSegmenter(_SegmentMixin, nn.Module):
 
 
 def _conv_bn_relu(fin: int, fout: int, k: int, dilation: int = 1) -> list[nn.Module]:
-    return [nn.Conv2d(fin, fout, k, padding=dilation * (k // 2), dilation=dilation, bias=False),
-            nn.BatchNorm2d(fout), nn.ReLU(inplace=True)]
+    return [
+        nn.Conv2d(fin, fout, k, padding=dilation * (k // 2), dilation=dilation, bias=False),
+        nn.BatchNorm2d(fout),
+        nn.ReLU(inplace=True),
+    ]
 
 
 class HeadSegmenter(nn.Module):
@@ -226,9 +239,11 @@ class HeadSegmenter(nn.Module):
         c16, c8, c4 = config.head_in
         self.grid = nn.Sequential(*_conv_bn_relu(c16, w16, 1))
         self.mid = nn.Sequential(*_conv_bn_relu(w16 + c8, w8, 3))
-        self.fine = nn.Sequential(*_conv_bn_relu(w8 + c4 + 3, w4, 3),
-                                  *_conv_bn_relu(w4, w4, 3, dilation=2),
-                                  nn.Conv2d(w4, self.num_classes, 1))
+        self.fine = nn.Sequential(
+            *_conv_bn_relu(w8 + c4 + 3, w4, 3),
+            *_conv_bn_relu(w4, w4, 3, dilation=2),
+            nn.Conv2d(w4, self.num_classes, 1),
+        )
 
     def logits_taps(self, taps: EncoderTaps) -> torch.Tensor:
         """Batched taps -> logits (B, C, S/4, S/4)."""
@@ -250,20 +265,25 @@ class HeadSegmenter(nn.Module):
 AnySegmenter = HeadSegmenter | CLIPSegSegmenter | LiteSegmenter
 
 
-def build_segmenter(config: SegmenterConfig, dtype: torch.dtype = torch.float32,
-                    input_ids: torch.Tensor | None = None,
-                    attention_mask: torch.Tensor | None = None) -> AnySegmenter:
+def build_segmenter(
+    config: SegmenterConfig,
+    dtype: torch.dtype = torch.float32,
+    input_ids: torch.Tensor | None = None,
+    attention_mask: torch.Tensor | None = None,
+) -> AnySegmenter:
     """The segmenter named by ``config``, in eval mode with frozen weights."""
     if config.kind == "head":
         seg: AnySegmenter = HeadSegmenter(config).to(dtype)
     elif config.kind == "clipseg":
         seg = CLIPSegSegmenter(
-            config, dtype=dtype, input_ids=input_ids, attention_mask=attention_mask)
+            config, dtype=dtype, input_ids=input_ids, attention_mask=attention_mask
+        )
     elif config.kind == "lite":
         seg = LiteSegmenter(config).to(dtype)
     else:
-        raise CatvizError(f"unknown segmenter kind {config.kind!r}; use 'head', 'clipseg' "
-                          "or 'lite'")
+        raise CatvizError(
+            f"unknown segmenter kind {config.kind!r}; use 'head', 'clipseg' or 'lite'"
+        )
     return seg.eval().requires_grad_(False)
 
 
@@ -271,5 +291,3 @@ def probs_from_logits(logits: torch.Tensor, out_size: int) -> torch.Tensor:
     """(C, s, s) logits -> (out_size, out_size, C) float32 softmax over the C prompts."""
     probs = torch.softmax(logits.float(), dim=0)
     return resize_square(probs[None], out_size)[0].permute(1, 2, 0)
-
-

@@ -85,8 +85,9 @@ def camera_pixels(camera: CameraModel, n: int) -> tuple[np.ndarray, np.ndarray]:
     return np.meshgrid(c, r)
 
 
-def ground_points(camera: CameraModel, T_base_cam: np.ndarray, depth: np.ndarray | None,
-                  n: int, ground_z: float) -> np.ndarray:
+def ground_points(
+    camera: CameraModel, T_base_cam: np.ndarray, depth: np.ndarray | None, n: int, ground_z: float
+) -> np.ndarray:
     """(n, n, 2) base-frame (x, y) on the ground under each map cell, NaN where there is
     none (no depth and the ray misses the ground, or beyond :data:`MAX_RANGE_M`).
 
@@ -122,8 +123,12 @@ def arc_poses(curvature: float, length_m: float, step_m: float = ARC_STEP_M) -> 
     else:
         x, y = np.sin(yaw) / curvature, (1.0 - np.cos(yaw)) / curvature
     T = np.tile(np.eye(4), (len(s), 1, 1))
-    T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = np.cos(yaw), -np.sin(yaw), np.sin(yaw), \
-        np.cos(yaw)
+    T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = (
+        np.cos(yaw),
+        -np.sin(yaw),
+        np.sin(yaw),
+        np.cos(yaw),
+    )
     T[:, 0, 3], T[:, 1, 3] = x, y
     return T
 
@@ -135,8 +140,7 @@ def pursuit_curvature(target_xy: np.ndarray, limits: PlannerLimits) -> float:
     d = float(np.hypot(*target_xy))
     if d < 1e-9:
         return 0.0
-    return curvature_to(np.asarray(target_xy, float) * min(1.0, limits.lookahead_m / d),
-                        limits)
+    return curvature_to(np.asarray(target_xy, float) * min(1.0, limits.lookahead_m / d), limits)
 
 
 def curvature_to(goal_xy: np.ndarray, limits: PlannerLimits) -> float:
@@ -155,8 +159,9 @@ def advance(curvature: float, distance_m: float) -> np.ndarray:
     return arc_poses(curvature, distance_m, step_m=max(distance_m, 1e-9))[-1]
 
 
-def pursuit_path(target_xy: np.ndarray, limits: PlannerLimits,
-                 step_m: float = ARC_STEP_M) -> np.ndarray:
+def pursuit_path(
+    target_xy: np.ndarray, limits: PlannerLimits, step_m: float = ARC_STEP_M
+) -> np.ndarray:
     """(M, 4, 4) base-frame poses that pure pursuit drives from the origin (heading +x)
     along the straight line to ``target_xy``, every ``step_m``, until it is within one
     step of the target (or has driven three times the distance: a target it cannot turn
@@ -184,28 +189,28 @@ def _to_square(mask: np.ndarray, n: int) -> np.ndarray:
 
 
 def _to_image(square: np.ndarray, camera: CameraModel) -> np.ndarray:
-    return cv2.resize(np.ascontiguousarray(square), (camera.width, camera.height),
-                      interpolation=cv2.INTER_NEAREST)
+    return cv2.resize(
+        np.ascontiguousarray(square), (camera.width, camera.height), interpolation=cv2.INTER_NEAREST
+    )
 
 
-def seed_cells(camera: CameraModel, T_base_cam: np.ndarray, footprint: Footprint,
-               n: int) -> np.ndarray:
+def seed_cells(
+    camera: CameraModel, T_base_cam: np.ndarray, footprint: Footprint, n: int
+) -> np.ndarray:
     """(n, n) bool: the robot's footprint at the bottom of the image, the lowest rows of a
     straight ribbon of its width from the base; the bottom row's middle half when that
     ribbon is not in view (a camera that sees no ground ahead)."""
-    ribbon = project_trajectory(camera, T_base_cam, arc_poses(0.0, SEED_LENGTH_M),
-                                footprint).ribbon
+    ribbon = project_trajectory(camera, T_base_cam, arc_poses(0.0, SEED_LENGTH_M), footprint).ribbon
     seeds = _to_square(ribbon, n)
     rows = np.nonzero(seeds.any(axis=1))[0]
     if len(rows) == 0:
-        seeds[-1, n // 4: n - n // 4] = True
+        seeds[-1, n // 4 : n - n // 4] = True
         return seeds
     seeds[: rows.max() - max(1, round(SEED_ROWS_FRAC * n)) + 1] = False
     return seeds
 
 
-def reachable_cells(traversability: np.ndarray, threshold: float,
-                    seeds: np.ndarray) -> np.ndarray:
+def reachable_cells(traversability: np.ndarray, threshold: float, seeds: np.ndarray) -> np.ndarray:
     """(N, N) bool: traversable cells (eroded 3 x 3) 4-connected to a traversable seed."""
     trav = (traversability >= threshold).astype(np.uint8)
     trav = cv2.erode(trav, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
@@ -214,8 +219,9 @@ def reachable_cells(traversability: np.ndarray, threshold: float,
     return np.isin(labels, touching[touching > 0])
 
 
-def choose_target(reachable: np.ndarray, ground_xy: np.ndarray,
-                  max_range_m: float) -> tuple[int, int] | None:
+def choose_target(
+    reachable: np.ndarray, ground_xy: np.ndarray, max_range_m: float
+) -> tuple[int, int] | None:
     """The reachable cell furthest ahead (largest base-frame x) on the ground within
     ``max_range_m``. Ahead, not furthest in any direction: when an obstacle blocks the way,
     the furthest point is often far to one side, and steering there leaves the course.
@@ -234,9 +240,14 @@ def choose_target(reachable: np.ndarray, ground_xy: np.ndarray,
     return int(rows[i]), int(cols[i])
 
 
-def arc_on_map(traversability: np.ndarray, threshold: float, camera: CameraModel,
-               T_base_cam: np.ndarray, arc: np.ndarray, footprint: Footprint
-               ) -> tuple[np.ndarray, np.ndarray]:
+def arc_on_map(
+    traversability: np.ndarray,
+    threshold: float,
+    camera: CameraModel,
+    T_base_cam: np.ndarray,
+    arc: np.ndarray,
+    footprint: Footprint,
+) -> tuple[np.ndarray, np.ndarray]:
     """Where each arc pose's ground point is in the image, (M, 2) pixels with NaN out of
     view, and which poses' footprints cross a map cell below ``threshold``, (M,) bool:
     pose i stands for the step to pose i + 1 and counts when any of
@@ -264,9 +275,15 @@ def arc_on_map(traversability: np.ndarray, threshold: float, camera: CameraModel
     return uv.reshape(m, len(across), 2)[:, 0], crossing
 
 
-def plan_on_map(traversability: np.ndarray, camera: CameraModel, T_base_cam: np.ndarray,
-                depth: np.ndarray | None, limits: PlannerLimits, footprint: Footprint,
-                max_range_m: float) -> Plan:
+def plan_on_map(
+    traversability: np.ndarray,
+    camera: CameraModel,
+    T_base_cam: np.ndarray,
+    depth: np.ndarray | None,
+    limits: PlannerLimits,
+    footprint: Footprint,
+    max_range_m: float,
+) -> Plan:
     """The greedy pure-pursuit plan of one profile on its map (see the module docstring).
 
     ``traversability``: (N, N) on the (T + 1) / 2 scale; ``T_base_cam``: the optical
@@ -274,8 +291,9 @@ def plan_on_map(traversability: np.ndarray, camera: CameraModel, T_base_cam: np.
     ``max_range_m``: the furthest a target may be (the profile's horizon)."""
     n = traversability.shape[0]
     ground_z = -footprint.ground_offset_m
-    reachable = reachable_cells(traversability, limits.threshold,
-                                seed_cells(camera, T_base_cam, footprint, n))
+    reachable = reachable_cells(
+        traversability, limits.threshold, seed_cells(camera, T_base_cam, footprint, n)
+    )
     empty = np.zeros((camera.height, camera.width), bool)
     cell = None
     ground_xy = None
@@ -283,11 +301,26 @@ def plan_on_map(traversability: np.ndarray, camera: CameraModel, T_base_cam: np.
         ground_xy = ground_points(camera, T_base_cam, depth, n, ground_z)
         cell = choose_target(reachable, ground_xy, max_range_m)
     if cell is None or ground_xy is None:
-        note = ("no traversable ground at the robot's footprint" if not reachable.any()
-                else f"nothing reachable on the ground within {max_range_m:g} m")
-        return Plan(reachable, None, None, None, 0.0, arc_poses(0.0, 0.0),
-                    np.full((1, 2), np.nan), np.zeros(1, bool), empty, empty.copy(),
-                    float("nan"), 0.0, note)
+        note = (
+            "no traversable ground at the robot's footprint"
+            if not reachable.any()
+            else f"nothing reachable on the ground within {max_range_m:g} m"
+        )
+        return Plan(
+            reachable,
+            None,
+            None,
+            None,
+            0.0,
+            arc_poses(0.0, 0.0),
+            np.full((1, 2), np.nan),
+            np.zeros(1, bool),
+            empty,
+            empty.copy(),
+            float("nan"),
+            0.0,
+            note,
+        )
     target = np.array([*ground_xy[cell], ground_z])
     arc = pursuit_path(target[:2], limits)
     kappa = pursuit_curvature(target[:2], limits)
@@ -298,8 +331,21 @@ def plan_on_map(traversability: np.ndarray, camera: CameraModel, T_base_cam: np.
     n_cov = int(covered.sum())
     share = float(hazard.sum()) / n_cov if n_cov else float("nan")
     u, v = camera_pixels(camera, n)
-    arc_px, crossing = arc_on_map(traversability, limits.threshold, camera, T_base_cam, arc,
-                                  footprint)
+    arc_px, crossing = arc_on_map(
+        traversability, limits.threshold, camera, T_base_cam, arc, footprint
+    )
     steps = np.append(np.hypot(*np.diff(arc[:, :2, 3], axis=0).T), 0.0)
-    return Plan(reachable, cell, np.array([u[cell], v[cell]]), target, kappa, arc, arc_px,
-                crossing, covered, hazard, share, float(steps[crossing].sum()))
+    return Plan(
+        reachable,
+        cell,
+        np.array([u[cell], v[cell]]),
+        target,
+        kappa,
+        arc,
+        arc_px,
+        crossing,
+        covered,
+        hazard,
+        share,
+        float(steps[crossing].sum()),
+    )

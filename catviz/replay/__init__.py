@@ -16,6 +16,18 @@ from catviz.replay.sink import (
 )
 from catviz.replay.views import LabelsView, MetricsView, ModelOptions, PlanView, load_model
 
-__all__ = ["SERVE_GRPC_PORT", "SERVE_WEB_PORT", "LabelsView", "MetricsView", "ModelOptions",
-           "PlanView", "ReplayResult", "Sink", "default_sink", "has_display", "keep_serving",
-           "load_model", "run_replay"]
+__all__ = [
+    "SERVE_GRPC_PORT",
+    "SERVE_WEB_PORT",
+    "LabelsView",
+    "MetricsView",
+    "ModelOptions",
+    "PlanView",
+    "ReplayResult",
+    "Sink",
+    "default_sink",
+    "has_display",
+    "keep_serving",
+    "load_model",
+    "run_replay",
+]

@@ -46,6 +46,7 @@ def _recorded_path(index: RecordingIndex) -> np.ndarray:
     """Positions (N, 3) of the base over the whole recording, for the static 3D path."""
     return index.base_path(max_points=MAX_STATIC_PATH_POINTS)[:, :3, 3]
 
+
 @dataclass
 class ReplayResult:
     """Counts for the summary, and the local server process when serving (--serve)."""
@@ -86,9 +87,13 @@ def run_replay(
         raise CatvizError("--metrics scores the model's maps: add --checkpoint FOLDER")
     if plans is not None and model is None:
         raise CatvizError("--plan plans on the model's maps: add --checkpoint FOLDER")
-    blueprint = replay_blueprint(gt_entities, [p.name for p in model_profiles],
-                                 labels=labels is not None, metrics=metrics is not None,
-                                 plan=plans is not None)
+    blueprint = replay_blueprint(
+        gt_entities,
+        [p.name for p in model_profiles],
+        labels=labels is not None,
+        metrics=metrics is not None,
+        plan=plans is not None,
+    )
     pipeline = Pipeline(config, profile, runner, model_profiles, plan=plans is not None)
     expected = max(1, index.counts.get(index.choice.rgb, 0) // every)
     past: deque[tuple[int, np.ndarray]] = deque()
@@ -104,12 +109,21 @@ def run_replay(
             task = bar.add_task(f"replay {name}", total=expected, rate="", visible=show_progress)
             for frame in source:
                 if not static_done:
-                    log_static(rec, frame.camera, _recorded_path(index), bool(gt_entities),
-                               config.viz.depth_max_m)
+                    log_static(
+                        rec,
+                        frame.camera,
+                        _recorded_path(index),
+                        bool(gt_entities),
+                        config.viz.depth_max_m,
+                    )
                     if runner is not None:
-                        log_model_static(rec, runner.class_names,
-                                         [p.name for p in model_profiles],
-                                         (frame.width, frame.height), runner.out_size)
+                        log_model_static(
+                            rec,
+                            runner.class_names,
+                            [p.name for p in model_profiles],
+                            (frame.width, frame.height),
+                            runner.out_size,
+                        )
                     if labels is not None:
                         log_labels_static(rec, labels.min_confidence, labels.min_iou)
                     if plans is not None:
@@ -120,8 +134,14 @@ def run_replay(
                     past.append((frame.stamp_ns, frame.T_world_base[:3, 3]))
                 while past and past[0][0] < frame.stamp_ns - past_ns:
                     past.popleft()
-                log_frame(rec, result, np.array([p for _, p in past]), config.viz, columns,
-                          planning=plans is not None)
+                log_frame(
+                    rec,
+                    result,
+                    np.array([p for _, p in past]),
+                    config.viz,
+                    columns,
+                    planning=plans is not None,
+                )
                 if labels is not None:
                     labels.log(rec, result, config.viz.jpeg_quality)
                 if metrics is not None:

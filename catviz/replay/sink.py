@@ -46,6 +46,7 @@ def default_sink(path: Path) -> Sink:
         return Sink("spawn")
     return Sink("save", f"{recording_name(path)}.rrd")
 
+
 def _start_server(rec: rr.RecordingStream, blueprint) -> subprocess.Popen:
     """A gRPC + web viewer server bound to 127.0.0.1 only, fed by this recording stream.
 
@@ -54,9 +55,19 @@ def _start_server(rec: rr.RecordingStream, blueprint) -> subprocess.Popen:
     exe = shutil.which("rerun") or sys.executable
     args = [] if exe != sys.executable else ["-m", "rerun"]
     proc = start_group(
-        [exe, *args, "--bind", "127.0.0.1", "--serve-web", "--port", str(SERVE_GRPC_PORT),
-         "--web-viewer-port", str(SERVE_WEB_PORT)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        [
+            exe,
+            *args,
+            "--bind",
+            "127.0.0.1",
+            "--serve-web",
+            "--port",
+            str(SERVE_GRPC_PORT),
+            "--web-viewer-port",
+            str(SERVE_WEB_PORT),
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
     )
     try:
         time.sleep(1.0)
@@ -65,8 +76,9 @@ def _start_server(rec: rr.RecordingStream, blueprint) -> subprocess.Popen:
                 f"could not start the Rerun server on 127.0.0.1:{SERVE_GRPC_PORT} "
                 "(is another viewer using the port?)"
             )
-        rec.connect_grpc(f"rerun+http://127.0.0.1:{SERVE_GRPC_PORT}/proxy",
-                         default_blueprint=blueprint)
+        rec.connect_grpc(
+            f"rerun+http://127.0.0.1:{SERVE_GRPC_PORT}/proxy", default_blueprint=blueprint
+        )
     except BaseException:  # interrupted or failed while starting: leave nothing behind
         stop_group(proc)
         raise
@@ -100,14 +112,17 @@ def flush(rec: rr.RecordingStream, sink: Sink) -> None:
         rec.flush(timeout_sec=timeout)
     except RuntimeError as exc:
         where = f"--save {sink.target}" if sink.kind == "save" else f"the {sink.kind} sink"
-        hint = "is the disk full or the file too large for it?" if sink.kind == "save" \
+        hint = (
+            "is the disk full or the file too large for it?"
+            if sink.kind == "save"
             else "did the viewer close?"
-        raise SinkError(f"{where}: writing stopped ({str(exc).splitlines()[0]}); "
-                        f"{hint}") from None
+        )
+        raise SinkError(f"{where}: writing stopped ({str(exc).splitlines()[0]}); {hint}") from None
 
 
-def open_stream(sink: Sink, name: str, blueprint) -> tuple[rr.RecordingStream, Path | None,
-                                                           subprocess.Popen | None]:
+def open_stream(
+    sink: Sink, name: str, blueprint
+) -> tuple[rr.RecordingStream, Path | None, subprocess.Popen | None]:
     """A recording stream connected to the sink; for "save", a temp file to rename at the end."""
     rec = rr.RecordingStream(APP_ID, recording_id=name)
     rec.send_recording_name(name)
@@ -119,13 +134,16 @@ def open_stream(sink: Sink, name: str, blueprint) -> tuple[rr.RecordingStream, P
         rec.save(tmp, default_blueprint=blueprint)
     elif sink.kind == "spawn":
         if not has_display():
-            raise CatvizError("--spawn needs a display and none is set (DISPLAY/WAYLAND_DISPLAY);"
-                              " use --save FILE.rrd or --serve instead")
+            raise CatvizError(
+                "--spawn needs a display and none is set (DISPLAY/WAYLAND_DISPLAY);"
+                " use --save FILE.rrd or --serve instead"
+            )
         try:
             rec.spawn(default_blueprint=blueprint)
         except Exception as exc:
-            raise CatvizError(f"could not spawn the Rerun viewer ({exc}); use --save FILE.rrd") \
-                from None
+            raise CatvizError(
+                f"could not spawn the Rerun viewer ({exc}); use --save FILE.rrd"
+            ) from None
     elif sink.kind == "connect":
         _check_listening(sink.target or "")
         rec.connect_grpc(sink.target, default_blueprint=blueprint)
@@ -134,6 +152,7 @@ def open_stream(sink: Sink, name: str, blueprint) -> tuple[rr.RecordingStream, P
     else:  # pragma: no cover - the CLI only builds the kinds above
         raise ValueError(sink.kind)
     return rec, tmp, server
+
 
 def keep_serving(server: subprocess.Popen) -> None:
     """Block until Ctrl-C, so viewers can keep loading from the local server."""

@@ -38,8 +38,12 @@ def load_model(options: ModelOptions, fallback: RobotProfile):
     """The CATRunner and the RobotProfile (footprint) of each requested profile."""
     from catviz.cat.inference import CATRunner
 
-    runner = CATRunner.from_checkpoint(options.checkpoint, encoder=options.encoder,
-                                       segmenter=options.segmenter, dtype=options.dtype)
+    runner = CATRunner.from_checkpoint(
+        options.checkpoint,
+        encoder=options.encoder,
+        segmenter=options.segmenter,
+        dtype=options.dtype,
+    )
     use_profiles_file(runner, options.profiles_file)
     known = load_profiles(options.profiles_file)
     unknown = [p for p in options.profiles if p not in runner.profiles]
@@ -66,16 +70,26 @@ class LabelsView:
 
         manifest = load_manifest(folder)
         thresholds = manifest.get("thresholds", {})
-        return cls(load_labels(folder), str(manifest.get("profile", "wheeled")),
-                   float(thresholds.get("min_confidence", 0.0)),
-                   float(thresholds.get("min_iou", 0.0)))
+        return cls(
+            load_labels(folder),
+            str(manifest.get("profile", "wheeled")),
+            float(thresholds.get("min_confidence", 0.0)),
+            float(thresholds.get("min_iou", 0.0)),
+        )
 
     def log(self, rec: rr.RecordingStream, result, jpeg_quality: int) -> None:
         frame = result.frame
         gt = frame.ground_truth.get(gt_traversable_topic(self.profile))
-        log_labels(rec, frame, rgb_archetype(frame, jpeg_quality),
-                   self.by_stamp.get(frame.stamp_ns), result.trajectory,
-                   None if gt is None else gt > 0, self.min_confidence, self.min_iou)
+        log_labels(
+            rec,
+            frame,
+            rgb_archetype(frame, jpeg_quality),
+            self.by_stamp.get(frame.stamp_ns),
+            result.trajectory,
+            None if gt is None else gt > 0,
+            self.min_confidence,
+            self.min_iou,
+        )
 
 
 @dataclass
@@ -92,8 +106,7 @@ class MetricsView:
     values: dict[str, FrameAverages] = field(default_factory=dict)  # profile -> averages
     low: dict[str, int] = field(default_factory=dict)  # profile -> frames below min_auroc
 
-    def log(self, rec: rr.RecordingStream, result, columns: ScalarColumns | None = None
-            ) -> None:
+    def log(self, rec: rr.RecordingStream, result, columns: ScalarColumns | None = None) -> None:
         from catviz.eval.masks import to_square
         from catviz.eval.metrics import path_metrics
 
@@ -113,24 +126,33 @@ class MetricsView:
                     log_scalar(rec, path_metric(name, key), result.frame, value, columns)
             if m["auroc"] < self.min_auroc:
                 self.low[name] = self.low.get(name, 0) + 1
-                rec.log(LOG, rr.TextLog(
-                    f"frame {result.frame.index} ({result.frame.stamp_s:.2f} s): {name} "
-                    f"AUROC {m['auroc']:.2f} < {self.min_auroc:.2f}",
-                    level=rr.TextLogLevel.WARN))
+                rec.log(
+                    LOG,
+                    rr.TextLog(
+                        f"frame {result.frame.index} ({result.frame.stamp_s:.2f} s): {name} "
+                        f"AUROC {m['auroc']:.2f} < {self.min_auroc:.2f}",
+                        level=rr.TextLogLevel.WARN,
+                    ),
+                )
 
     def summary(self) -> list[tuple[str, str]]:
         """(label, value) rows for the replay summary."""
         rows = []
         for name, avg in self.values.items():
             means, counts = avg.means(), avg.counts()
-            rows.append((f"{name}: mean AUROC / AUPRC / Ext.Act.@90R",
-                         f"{means.get(f'{name}/auroc', float('nan')):.3f} / "
-                         f"{means.get(f'{name}/auprc', float('nan')):.3f} / "
-                         f"{means.get(f'{name}/ext_act_90r', float('nan')):.3f} over "
-                         f"{counts.get(f'{name}/auroc', 0)} frames "
-                         f"({avg.skipped.get(f'{name}/auroc', 0)} without a path)"))
-            rows.append((f"{name}: frames with AUROC < {self.min_auroc:.2f}",
-                         str(self.low.get(name, 0))))
+            rows.append(
+                (
+                    f"{name}: mean AUROC / AUPRC / Ext.Act.@90R",
+                    f"{means.get(f'{name}/auroc', float('nan')):.3f} / "
+                    f"{means.get(f'{name}/auprc', float('nan')):.3f} / "
+                    f"{means.get(f'{name}/ext_act_90r', float('nan')):.3f} over "
+                    f"{counts.get(f'{name}/auroc', 0)} frames "
+                    f"({avg.skipped.get(f'{name}/auroc', 0)} without a path)",
+                )
+            )
+            rows.append(
+                (f"{name}: frames with AUROC < {self.min_auroc:.2f}", str(self.low.get(name, 0)))
+            )
         return rows
 
 
@@ -155,11 +177,15 @@ class PlanView:
             self.shares.setdefault(name, []).append(plan.hazard_share)
             if plan.hazard_length_m > 0:
                 self.crossing[name] = self.crossing.get(name, 0) + 1
-                rec.log(LOG, rr.TextLog(
-                    f"frame {frame.index} ({frame.stamp_s:.2f} s): {name}'s arc crosses "
-                    f"{plan.hazard_length_m:.1f} m of ground its map masks (hazard share "
-                    f"{plan.hazard_share:.0%}, target {plan.target_distance_m:.1f} m)",
-                    level=rr.TextLogLevel.WARN))
+                rec.log(
+                    LOG,
+                    rr.TextLog(
+                        f"frame {frame.index} ({frame.stamp_s:.2f} s): {name}'s arc crosses "
+                        f"{plan.hazard_length_m:.1f} m of ground its map masks (hazard share "
+                        f"{plan.hazard_share:.0%}, target {plan.target_distance_m:.1f} m)",
+                        level=rr.TextLogLevel.WARN,
+                    ),
+                )
 
     def summary(self) -> list[tuple[str, str]]:
         """(label, value) rows for the replay summary."""
@@ -167,9 +193,17 @@ class PlanView:
         for name in sorted({*self.planned, *self.no_target}):
             planned = self.planned.get(name, 0)
             shares = [v for v in self.shares.get(name, []) if np.isfinite(v)]
-            rows.append((f"{name}: plans (frames with a target / without)",
-                         f"{planned} / {self.no_target.get(name, 0)}"))
-            rows.append((f"{name}: arcs crossing masked ground",
-                         f"{self.crossing.get(name, 0)} of {planned} (mean hazard share "
-                         f"{np.mean(shares) if shares else float('nan'):.1%})"))
+            rows.append(
+                (
+                    f"{name}: plans (frames with a target / without)",
+                    f"{planned} / {self.no_target.get(name, 0)}",
+                )
+            )
+            rows.append(
+                (
+                    f"{name}: arcs crossing masked ground",
+                    f"{self.crossing.get(name, 0)} of {planned} (mean hazard share "
+                    f"{np.mean(shares) if shares else float('nan'):.1%})",
+                )
+            )
         return rows

@@ -119,8 +119,12 @@ def split_runs(split: str, n_seeds: int = DEFAULT_SPLIT_SEEDS) -> list[SplitRun]
     if split not in SPLIT_SEED_BASE:
         raise ValueError(f"unknown split {split!r}; choose one of: {', '.join(SPLIT_NAMES)}")
     base = SPLIT_SEED_BASE[split]
-    return [SplitRun(scene, base + i, robot, split)
-            for scene in split_scenes(split) for i in range(n_seeds) for robot in SPLIT_ROBOTS]
+    return [
+        SplitRun(scene, base + i, robot, split)
+        for scene in split_scenes(split)
+        for i in range(n_seeds)
+        for robot in SPLIT_ROBOTS
+    ]
 
 
 def split_of_run_name(name: str) -> str | None:

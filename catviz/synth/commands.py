@@ -62,13 +62,17 @@ def select_runs(scene: str | None, robot: str | None, all_: bool) -> list[tuple[
     if scene and robot:
         return [(scene, robot)]
     if all_ or scene or robot:
-        return [(r.scene, r.robot) for r in BUNDLED_RUNS
-                if scene in (None, r.scene) and robot in (None, r.robot)]
+        return [
+            (r.scene, r.robot)
+            for r in BUNDLED_RUNS
+            if scene in (None, r.scene) and robot in (None, r.robot)
+        ]
     return []
 
 
-def split_configs(split: str, n_seeds: int, duration: float, rate: float,
-                  frames: int | None) -> list[RunConfig]:
+def split_configs(
+    split: str, n_seeds: int, duration: float, rate: float, frames: int | None
+) -> list[RunConfig]:
     """The RunConfigs of a seed split (raises CatvizError for a bad split or count)."""
     from catviz.synth.recorder import RunConfig
 
@@ -76,8 +80,10 @@ def split_configs(split: str, n_seeds: int, duration: float, rate: float,
         raise CatvizError(f"unknown --split {split!r}; choose one of: {', '.join(SPLIT_NAMES)}")
     if not 1 <= n_seeds < 1000:
         raise CatvizError("--seeds must be between 1 and 999")
-    return [RunConfig(r.scene, r.robot, r.seed, duration, rate, frames, split=r.split)
-            for r in split_runs(split, n_seeds)]
+    return [
+        RunConfig(r.scene, r.robot, r.seed, duration, rate, frames, split=r.split)
+        for r in split_runs(split, n_seeds)
+    ]
 
 
 def write_manifest(out: Path, split: str, configs: list[RunConfig]) -> Path:
@@ -88,8 +94,16 @@ def write_manifest(out: Path, split: str, configs: list[RunConfig]) -> Path:
         "held_out_scene": HELD_OUT_SCENE,
         "scenes": sorted({c.scene for c in configs}),
         "seeds": sorted({c.seed for c in configs}),
-        "runs": [{"name": c.name, "scene": c.scene, "seed": c.seed, "robot": c.robot,
-                  "frames": c.n_frames} for c in configs],
+        "runs": [
+            {
+                "name": c.name,
+                "scene": c.scene,
+                "seed": c.seed,
+                "robot": c.robot,
+                "frames": c.n_frames,
+            }
+            for c in configs
+        ],
     }
     out.mkdir(parents=True, exist_ok=True)
     path = out / "split.json"
@@ -97,8 +111,7 @@ def write_manifest(out: Path, split: str, configs: list[RunConfig]) -> Path:
     return path
 
 
-def _record_one(config: RunConfig, out: Path,
-                updates: queue.Queue | None) -> tuple[str, float]:
+def _record_one(config: RunConfig, out: Path, updates: queue.Queue | None) -> tuple[str, float]:
     """Worker: record one run, report progress on ``updates``; returns (path, seconds)."""
     from catviz.synth.recorder import record
 
@@ -117,37 +130,68 @@ def _folder_mb(path: Path) -> float:
 
 
 def synth_command(
-    scene: Annotated[str | None, typer.Option(
-        "--scene", help=f"Scene to render: {', '.join(SCENE_NAMES)}.")] = None,
-    robot: Annotated[str | None, typer.Option(
-        "--robot", help=f"Robot profile whose route and camera to use: "
-                        f"{', '.join(PROFILE_NAMES)}.")] = None,
-    all_: Annotated[bool, typer.Option(
-        "--all", help="Regenerate every bundled recording (see recordings/README.md).")] = False,
-    out: Annotated[Path | None, typer.Option(
-        "--out", help="Folder the bag folders are written to (default: recordings/, or "
-                      "~/.cache/catviz/catworld/<split> with --split).")] = None,
-    seed: Annotated[int, typer.Option(
-        "--seed", help="Random seed: the same seed gives byte-identical bags.")] = DEFAULT_SEED,
-    preview: Annotated[Path | None, typer.Option(
-        "--preview", help="Also write a contact sheet PNG: one row per scene with RGB, "
-                          "depth, semantic GT and the wheeled and legged GT masks.")] = None,
-    duration: Annotated[float, typer.Option(
-        "--duration", help="Length of each recording in seconds.")] = DEFAULT_DURATION_S,
-    rate: Annotated[float, typer.Option(
-        "--rate", help="Camera frame rate in Hz (odometry and TF run at 50 Hz).")] = (
-        DEFAULT_RATE_HZ),
-    frames: Annotated[int | None, typer.Option(
-        "--frames", help="Stop after this many camera frames (quick tests).")] = None,
-    jobs: Annotated[int, typer.Option(
-        "--jobs", help="Recordings rendered in parallel (one process each).")] = 2,
-    split: Annotated[str | None, typer.Option(
-        "--split", help=f"Render a seed split ({', '.join(SPLIT_NAMES)}): --seeds seeds of "
-                        f"every scene type, wheeled and legged, as <scene>-s<seed>_<robot>; "
-                        f"test adds the held-out type {HELD_OUT_SCENE}. --out defaults to "
-                        f"~/.cache/catviz/catworld/<split>.")] = None,
-    seeds: Annotated[int, typer.Option(
-        "--seeds", help="Seeds per scene type in a --split.")] = DEFAULT_SPLIT_SEEDS,
+    scene: Annotated[
+        str | None, typer.Option("--scene", help=f"Scene to render: {', '.join(SCENE_NAMES)}.")
+    ] = None,
+    robot: Annotated[
+        str | None,
+        typer.Option(
+            "--robot",
+            help=f"Robot profile whose route and camera to use: {', '.join(PROFILE_NAMES)}.",
+        ),
+    ] = None,
+    all_: Annotated[
+        bool,
+        typer.Option(
+            "--all", help="Regenerate every bundled recording (see recordings/README.md)."
+        ),
+    ] = False,
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            "--out",
+            help="Folder the bag folders are written to (default: recordings/, or "
+            "~/.cache/catviz/catworld/<split> with --split).",
+        ),
+    ] = None,
+    seed: Annotated[
+        int, typer.Option("--seed", help="Random seed: the same seed gives byte-identical bags.")
+    ] = DEFAULT_SEED,
+    preview: Annotated[
+        Path | None,
+        typer.Option(
+            "--preview",
+            help="Also write a contact sheet PNG: one row per scene with RGB, "
+            "depth, semantic GT and the wheeled and legged GT masks.",
+        ),
+    ] = None,
+    duration: Annotated[
+        float, typer.Option("--duration", help="Length of each recording in seconds.")
+    ] = DEFAULT_DURATION_S,
+    rate: Annotated[
+        float,
+        typer.Option("--rate", help="Camera frame rate in Hz (odometry and TF run at 50 Hz)."),
+    ] = (DEFAULT_RATE_HZ),
+    frames: Annotated[
+        int | None,
+        typer.Option("--frames", help="Stop after this many camera frames (quick tests)."),
+    ] = None,
+    jobs: Annotated[
+        int, typer.Option("--jobs", help="Recordings rendered in parallel (one process each).")
+    ] = 2,
+    split: Annotated[
+        str | None,
+        typer.Option(
+            "--split",
+            help=f"Render a seed split ({', '.join(SPLIT_NAMES)}): --seeds seeds of "
+            f"every scene type, wheeled and legged, as <scene>-s<seed>_<robot>; "
+            f"test adds the held-out type {HELD_OUT_SCENE}. --out defaults to "
+            f"~/.cache/catviz/catworld/<split>.",
+        ),
+    ] = None,
+    seeds: Annotated[
+        int, typer.Option("--seeds", help="Seeds per scene type in a --split.")
+    ] = DEFAULT_SPLIT_SEEDS,
 ) -> None:
     """Render catworld recordings (ROS 2 mcap bags with ground truth) and/or a contact sheet."""
     from catviz.synth.recorder import RunConfig
@@ -165,11 +209,14 @@ def synth_command(
         if out is None:
             out = default_split_dir(split)
     else:
-        configs = [RunConfig(s, r, seed, duration, rate, frames)
-                   for s, r in select_runs(scene, robot, all_)]
+        configs = [
+            RunConfig(s, r, seed, duration, rate, frames)
+            for s, r in select_runs(scene, robot, all_)
+        ]
     if not configs and preview is None:
-        raise CatvizError("nothing to do: pass --scene/--robot, --all, --split or --preview "
-                          "FILE.png")
+        raise CatvizError(
+            "nothing to do: pass --scene/--robot, --all, --split or --preview FILE.png"
+        )
     out = Path("recordings") if out is None else out
     if configs:
         check_output_dir(out, "--out")  # a file, a device or an unwritable place: one line
@@ -190,14 +237,17 @@ def synth_command(
         console.print(f"wrote {path}  ({_folder_mb(Path(path)):.2f} MB, {seconds:.0f} s)")
     if results:
         total = sum(_folder_mb(Path(p)) for p, _ in results)
-        console.print(f"{len(results)} recording(s), {total:.1f} MB, "
-                      f"{time.perf_counter() - t_start:.0f} s in all")
+        console.print(
+            f"{len(results)} recording(s), {total:.1f} MB, "
+            f"{time.perf_counter() - t_start:.0f} s in all"
+        )
     if preview is not None:
         console.print(f"wrote {preview}")
 
 
-def _record_all(configs: list[RunConfig], out: Path, jobs: int,
-                bar: Progress) -> list[tuple[str, float]]:
+def _record_all(
+    configs: list[RunConfig], out: Path, jobs: int, bar: Progress
+) -> list[tuple[str, float]]:
     """Record runs one by one, or in ``jobs`` worker processes with live progress bars."""
     tasks = {c.name: bar.add_task(c.name, total=None) for c in configs}
     if jobs == 1 or len(configs) == 1:
@@ -216,8 +266,7 @@ def _record_all(configs: list[RunConfig], out: Path, jobs: int,
         return [f.result() for f in futures]  # re-raises a worker's error here
 
 
-def _record_inline(config: RunConfig, out: Path, bar: Progress,
-                   task: int) -> tuple[str, float]:
+def _record_inline(config: RunConfig, out: Path, bar: Progress, task: int) -> tuple[str, float]:
     from catviz.synth.recorder import record
 
     t0 = time.perf_counter()

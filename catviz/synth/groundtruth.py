@@ -55,8 +55,11 @@ class GroundTruthRules:
 
 def rules_for(profile: RobotProfile) -> GroundTruthRules:
     """The ground-truth rules of a profile (see the module docstring)."""
-    ok = tuple(n for n, v in zip(TERRAIN_NAMES, profile.traversability, strict=True)
-               if v >= CLASS_MIN_TRAVERSABILITY)
+    ok = tuple(
+        n
+        for n, v in zip(TERRAIN_NAMES, profile.traversability, strict=True)
+        if v >= CLASS_MIN_TRAVERSABILITY
+    )
     return GroundTruthRules(
         profile=profile.name,
         class_min_traversability=CLASS_MIN_TRAVERSABILITY,

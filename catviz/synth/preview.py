@@ -51,8 +51,7 @@ def _label(img: np.ndarray, text: str) -> np.ndarray:
     # A 1-pixel dark shadow under white text: readable on any tile. (A thicker outline
     # would change OpenCV's glyph advance and misalign the two layers.)
     cv2.putText(out, text, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(out, text, (5, 15), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1,
-                cv2.LINE_AA)
+    cv2.putText(out, text, (5, 15), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
     return out
 
 
@@ -65,8 +64,16 @@ def _legend(width: int) -> np.ndarray:
     for i, c in enumerate(GT_CLASSES):
         x, y = (i % per_row) * cell_w + 6, (i // per_row) * 22 + 6
         cv2.rectangle(img, (x, y), (x + 16, y + 16), c.color, -1)
-        cv2.putText(img, f"{c.id} {c.name}", (x + 22, y + 13), cv2.FONT_HERSHEY_SIMPLEX, 0.42,
-                    (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.putText(
+            img,
+            f"{c.id} {c.name}",
+            (x + 22, y + 13),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.42,
+            (0, 0, 0),
+            1,
+            cv2.LINE_AA,
+        )
     return img
 
 
@@ -77,20 +84,24 @@ def preview_row(scene_name: str, seed: int, camera: CameraModel | None = None) -
     robot, t = PREVIEW_VIEWS[scene_name]
     scene = build_scene(scene_name, seed)
     profile = profiles[robot]
-    traj = plan_trajectory(scene, scene.routes[route_key(robot)], robot,
-                           profile.footprint_width_m, t + 1.0)
+    traj = plan_trajectory(
+        scene, scene.routes[route_key(robot)], robot, profile.footprint_width_m, t + 1.0
+    )
     clean = render(scene, camera, traj.pose(t) @ profile.T_base_cam)
     rng = np.random.default_rng([seed, SCENE_NAMES.index(scene_name), 1000])
     depth_model = DepthModel()
     rgb = sensor_rgb(clean.rgb, 1.0, ColorModel(), rng)
-    depth = depth_to_color(noisy_depth(clean.depth, camera.fx, depth_model, rng),
-                           depth_model.max_range_m)
+    depth = depth_to_color(
+        noisy_depth(clean.depth, camera.fx, depth_model, rng), depth_model.max_range_m
+    )
     tiles = [rgb, depth, _PALETTE[clean.semantic]]
     for name in ("wheeled", "legged"):
         mask = traversable_mask(scene, profiles[name], clean.cell)
         tiles.append(np.repeat(mask[..., None], 3, axis=2))
-    tiles = [_label(tile, f"{scene_name}: {col}" if i == 0 else col)
-             for i, (tile, col) in enumerate(zip(tiles, COLUMNS, strict=True))]
+    tiles = [
+        _label(tile, f"{scene_name}: {col}" if i == 0 else col)
+        for i, (tile, col) in enumerate(zip(tiles, COLUMNS, strict=True))
+    ]
     gap = np.full((camera.height, 4, 3), 255, np.uint8)
     parts: list[np.ndarray] = []
     for tile in tiles:
@@ -98,8 +109,12 @@ def preview_row(scene_name: str, seed: int, camera: CameraModel | None = None) -
     return np.hstack(parts[:-1])
 
 
-def write_preview(path: Path, seed: int, scenes: tuple[str, ...] = SCENE_NAMES,
-                  on_row: Callable[[str], None] | None = None) -> Path:
+def write_preview(
+    path: Path,
+    seed: int,
+    scenes: tuple[str, ...] = SCENE_NAMES,
+    on_row: Callable[[str], None] | None = None,
+) -> Path:
     """Render the contact sheet for ``scenes`` and write it as a PNG (atomically)."""
     path = Path(path)
     if path.suffix.lower() != ".png":

@@ -138,8 +138,9 @@ def validate(scene: str, robot: str) -> None:
 
 
 def _stamp(t_ns: int) -> RosMsg:
-    return _T["builtin_interfaces/msg/Time"](sec=t_ns // 1_000_000_000,
-                                             nanosec=t_ns % 1_000_000_000)
+    return _T["builtin_interfaces/msg/Time"](
+        sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000
+    )
 
 
 def _header(t_ns: int, frame_id: str) -> RosMsg:
@@ -151,30 +152,44 @@ def _image(t_ns: int, array: np.ndarray, encoding: str) -> RosMsg:
     h, w = arr.shape[:2]
     data = arr.reshape(h, -1).view(np.uint8)
     return _T["sensor_msgs/msg/Image"](
-        header=_header(t_ns, CAMERA_FRAME), height=h, width=w, encoding=encoding,
-        is_bigendian=0, step=data.shape[1], data=data.ravel(),
+        header=_header(t_ns, CAMERA_FRAME),
+        height=h,
+        width=w,
+        encoding=encoding,
+        is_bigendian=0,
+        step=data.shape[1],
+        data=data.ravel(),
     )
 
 
 def _jpeg(t_ns: int, rgb: np.ndarray, quality: int) -> RosMsg:
-    ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(rgb[..., ::-1]),
-                           [cv2.IMWRITE_JPEG_QUALITY, quality])
+    ok, buf = cv2.imencode(
+        ".jpg", np.ascontiguousarray(rgb[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, quality]
+    )
     if not ok:  # pragma: no cover - OpenCV always encodes a valid uint8 image
         raise RuntimeError("JPEG encoding failed")
-    return _T["sensor_msgs/msg/CompressedImage"](header=_header(t_ns, CAMERA_FRAME),
-                                                 format="rgb8; jpeg compressed bgr8",
-                                                 data=buf.ravel())
+    return _T["sensor_msgs/msg/CompressedImage"](
+        header=_header(t_ns, CAMERA_FRAME), format="rgb8; jpeg compressed bgr8", data=buf.ravel()
+    )
 
 
 def _camera_info(t_ns: int, camera: CameraModel) -> RosMsg:
     P = np.zeros((3, 4))
     P[:, :3] = camera.K
     return _T["sensor_msgs/msg/CameraInfo"](
-        header=_header(t_ns, CAMERA_FRAME), height=camera.height, width=camera.width,
-        distortion_model="plumb_bob", d=np.zeros(5), k=camera.K.ravel(),
-        r=np.eye(3).ravel(), p=P.ravel(), binning_x=0, binning_y=0,
-        roi=_T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
-                                                   do_rectify=False),
+        header=_header(t_ns, CAMERA_FRAME),
+        height=camera.height,
+        width=camera.width,
+        distortion_model="plumb_bob",
+        d=np.zeros(5),
+        k=camera.K.ravel(),
+        r=np.eye(3).ravel(),
+        p=P.ravel(),
+        binning_x=0,
+        binning_y=0,
+        roi=_T["sensor_msgs/msg/RegionOfInterest"](
+            x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
+        ),
     )
 
 
@@ -189,9 +204,11 @@ def _quat(R: np.ndarray) -> RosMsg:
 
 def _transform(t_ns: int, parent: str, child: str, T: np.ndarray) -> RosMsg:
     return _T["geometry_msgs/msg/TransformStamped"](
-        header=_header(t_ns, parent), child_frame_id=child,
-        transform=_T["geometry_msgs/msg/Transform"](translation=_vec3(T[:3, 3]),
-                                                    rotation=_quat(T[:3, :3])),
+        header=_header(t_ns, parent),
+        child_frame_id=child,
+        transform=_T["geometry_msgs/msg/Transform"](
+            translation=_vec3(T[:3, 3]), rotation=_quat(T[:3, :3])
+        ),
     )
 
 
@@ -203,17 +220,28 @@ _TWIST_COV = np.diag([0.02, 0.02, 0.02, 0.01, 0.01, 0.02]).ravel() ** 2
 def _odometry(t_ns: int, T: np.ndarray, speed: float, yaw_rate: float) -> RosMsg:
     point = _T["geometry_msgs/msg/Point"](x=float(T[0, 3]), y=float(T[1, 3]), z=float(T[2, 3]))
     pose = _T["geometry_msgs/msg/Pose"](position=point, orientation=_quat(T[:3, :3]))
-    twist = _T["geometry_msgs/msg/Twist"](linear=_vec3(np.array([speed, 0.0, 0.0])),
-                                          angular=_vec3(np.array([0.0, 0.0, yaw_rate])))
+    twist = _T["geometry_msgs/msg/Twist"](
+        linear=_vec3(np.array([speed, 0.0, 0.0])), angular=_vec3(np.array([0.0, 0.0, yaw_rate]))
+    )
     return _T["nav_msgs/msg/Odometry"](
-        header=_header(t_ns, WORLD_FRAME), child_frame_id=BASE_FRAME,
+        header=_header(t_ns, WORLD_FRAME),
+        child_frame_id=BASE_FRAME,
         pose=_T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=_POSE_COV),
         twist=_T["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=_TWIST_COV),
     )
 
 
-_LATCHED = Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL,
-               QosTime(0, 0), QosTime(0, 0), QosLiveliness.AUTOMATIC, QosTime(0, 0), False)
+_LATCHED = Qos(
+    QosHistory.KEEP_LAST,
+    1,
+    QosReliability.RELIABLE,
+    QosDurability.TRANSIENT_LOCAL,
+    QosTime(0, 0),
+    QosTime(0, 0),
+    QosLiveliness.AUTOMATIC,
+    QosTime(0, 0),
+    False,
+)
 
 
 class CatworldBag:
@@ -240,29 +268,54 @@ class CatworldBag:
         msgtype = msg.__msgtype__  # type: ignore[attr-defined]
         if topic not in self.connections:
             self.connections[topic] = self.writer.add_connection(
-                topic, msgtype, typestore=_TYPESTORE,
-                offered_qos_profiles=[_LATCHED] if latched else [])
+                topic,
+                msgtype,
+                typestore=_TYPESTORE,
+                offered_qos_profiles=[_LATCHED] if latched else [],
+            )
         data = _TYPESTORE.serialize_cdr(msg, msgtype)
         self.writer.write(self.connections[topic], t_ns, data)  # type: ignore[arg-type]
 
     def write_static(self, meta: dict, T_base_cam: np.ndarray) -> None:
         """The metadata JSON and the base -> camera extrinsic, latched, at the start."""
-        self.write(METADATA_TOPIC, START_NS,
-                   _T["std_msgs/msg/String"](data=json.dumps(meta, sort_keys=True)), latched=True)
-        self.write(TF_STATIC_TOPIC, START_NS, _T["tf2_msgs/msg/TFMessage"](
-            transforms=[_transform(START_NS, BASE_FRAME, CAMERA_FRAME, T_base_cam)]),
-            latched=True)
+        self.write(
+            METADATA_TOPIC,
+            START_NS,
+            _T["std_msgs/msg/String"](data=json.dumps(meta, sort_keys=True)),
+            latched=True,
+        )
+        self.write(
+            TF_STATIC_TOPIC,
+            START_NS,
+            _T["tf2_msgs/msg/TFMessage"](
+                transforms=[_transform(START_NS, BASE_FRAME, CAMERA_FRAME, T_base_cam)]
+            ),
+            latched=True,
+        )
 
-    def write_pose(self, t_ns: int, T_world_base: np.ndarray, speed: float,
-                   yaw_rate: float) -> None:
+    def write_pose(
+        self, t_ns: int, T_world_base: np.ndarray, speed: float, yaw_rate: float
+    ) -> None:
         """Odometry and the odom -> base_link TF at ``t_ns``."""
         self.write(ODOM_TOPIC, t_ns, _odometry(t_ns, T_world_base, speed, yaw_rate))
-        self.write(TF_TOPIC, t_ns, _T["tf2_msgs/msg/TFMessage"](
-            transforms=[_transform(t_ns, WORLD_FRAME, BASE_FRAME, T_world_base)]))
+        self.write(
+            TF_TOPIC,
+            t_ns,
+            _T["tf2_msgs/msg/TFMessage"](
+                transforms=[_transform(t_ns, WORLD_FRAME, BASE_FRAME, T_world_base)]
+            ),
+        )
 
-    def write_camera(self, t_ns: int, rgb: np.ndarray, depth_mm: np.ndarray,
-                     camera: CameraModel, semantic: np.ndarray,
-                     traversable: dict[str, np.ndarray], jpeg_quality: int) -> None:
+    def write_camera(
+        self,
+        t_ns: int,
+        rgb: np.ndarray,
+        depth_mm: np.ndarray,
+        camera: CameraModel,
+        semantic: np.ndarray,
+        traversable: dict[str, np.ndarray],
+        jpeg_quality: int,
+    ) -> None:
         """One camera frame: JPEG colour, millimetre depth, camera info, and the ground
         truth (class ids, each profile's 0/255 traversable mask)."""
         self.write(COLOR_TOPIC, t_ns, _jpeg(t_ns, rgb, jpeg_quality))
@@ -275,10 +328,18 @@ class CatworldBag:
     def write_path(self, topic: str, t_ns: int, T_world: np.ndarray) -> None:
         """A nav_msgs/Path of poses (N, 4, 4) in the world (``odom``) frame."""
         header = _header(t_ns, WORLD_FRAME)
-        poses = [_T["geometry_msgs/msg/PoseStamped"](header=header, pose=_T[
-            "geometry_msgs/msg/Pose"](position=_T["geometry_msgs/msg/Point"](
-                x=float(T[0, 3]), y=float(T[1, 3]), z=float(T[2, 3])),
-            orientation=_quat(T[:3, :3]))) for T in T_world]
+        poses = [
+            _T["geometry_msgs/msg/PoseStamped"](
+                header=header,
+                pose=_T["geometry_msgs/msg/Pose"](
+                    position=_T["geometry_msgs/msg/Point"](
+                        x=float(T[0, 3]), y=float(T[1, 3]), z=float(T[2, 3])
+                    ),
+                    orientation=_quat(T[:3, :3]),
+                ),
+            )
+            for T in T_world
+        ]
         self.write(topic, t_ns, _T["nav_msgs/msg/Path"](header=header, poses=poses))
 
     def close(self) -> None:
@@ -333,18 +394,29 @@ def _event_list(events: tuple, traj: Trajectory, duration_s: float) -> list[dict
     for kind, start, dur, params in sorted(items, key=lambda e: (e[1], e[0])):
         if start >= duration_s:
             continue
-        out.append({
-            "kind": kind, "start_s": round(start, 4), "end_s": round(start + dur, 4),
-            "start_ns": START_NS + round(start * 1e9),
-            "end_ns": START_NS + round((start + dur) * 1e9),
-            **params,
-        })
+        out.append(
+            {
+                "kind": kind,
+                "start_s": round(start, 4),
+                "end_s": round(start + dur, 4),
+                "start_ns": START_NS + round(start * 1e9),
+                "end_ns": START_NS + round((start + dur) * 1e9),
+                **params,
+            }
+        )
     return out
 
 
-def metadata(config: RunConfig, scene: Scene, traj: Trajectory, events: tuple,
-             profiles: dict[str, RobotProfile], camera: CameraModel, depth: DepthModel,
-             color: ColorModel) -> dict:
+def metadata(
+    config: RunConfig,
+    scene: Scene,
+    traj: Trajectory,
+    events: tuple,
+    profiles: dict[str, RobotProfile],
+    camera: CameraModel,
+    depth: DepthModel,
+    color: ColorModel,
+) -> dict:
     """The JSON document published on /catworld/metadata (see recordings/README.md)."""
     terrain_ids = {c.id for c in TERRAIN_CLASSES}
     return {
@@ -361,8 +433,13 @@ def metadata(config: RunConfig, scene: Scene, traj: Trajectory, events: tuple,
         "odom_rate_hz": ODOM_HZ,
         "frames": config.n_frames,
         "classes": [
-            {"id": c.id, "name": c.name, "prompt": c.prompt, "color": list(c.color),
-             "terrain": c.id in terrain_ids}
+            {
+                "id": c.id,
+                "name": c.name,
+                "prompt": c.prompt,
+                "color": list(c.color),
+                "terrain": c.id in terrain_ids,
+            }
             for c in GT_CLASSES
         ],
         "events": _event_list(events, traj, config.n_frames / config.rate_hz),
@@ -373,8 +450,12 @@ def metadata(config: RunConfig, scene: Scene, traj: Trajectory, events: tuple,
             "rules": {p: asdict(rules_for(prof)) for p, prof in profiles.items()},
             "note": "during an occlusion event the ground truth shows the scene behind the cover",
         },
-        "camera": {"width": camera.width, "height": camera.height,
-                   "K": camera.K.ravel().tolist(), "frame_id": CAMERA_FRAME},
+        "camera": {
+            "width": camera.width,
+            "height": camera.height,
+            "K": camera.K.ravel().tolist(),
+            "frame_id": CAMERA_FRAME,
+        },
         "depth_model": depth.to_dict(),
         "color_model": color.to_dict(),
         "frames_ids": {"world": WORLD_FRAME, "base": BASE_FRAME, "camera": CAMERA_FRAME},
@@ -384,8 +465,12 @@ def metadata(config: RunConfig, scene: Scene, traj: Trajectory, events: tuple,
 ProgressFn = Callable[[int, int], None]
 
 
-def record(config: RunConfig, out_dir: Path, progress: ProgressFn | None = None,
-           camera: CameraModel | None = None) -> Path:
+def record(
+    config: RunConfig,
+    out_dir: Path,
+    progress: ProgressFn | None = None,
+    camera: CameraModel | None = None,
+) -> Path:
     """Render and write one recording to ``out_dir/<scene>_<robot>/``; returns that folder.
 
     An existing recording of the same name is replaced only once the new one is complete.
@@ -413,10 +498,13 @@ def record(config: RunConfig, out_dir: Path, progress: ProgressFn | None = None,
         shutil.rmtree(stale, ignore_errors=True)
     tmp_root.mkdir()
     try:
-        bag = CatworldBag(tmp_root / config.name,
-                          ZSTD_LEVEL if config.split is None else SPLIT_ZSTD_LEVEL)
-        bag.write_static(metadata(config, scene, traj, route.events, profiles, camera,
-                                  depth_model, color_model), T_base_cam)
+        bag = CatworldBag(
+            tmp_root / config.name, ZSTD_LEVEL if config.split is None else SPLIT_ZSTD_LEVEL
+        )
+        bag.write_static(
+            metadata(config, scene, traj, route.events, profiles, camera, depth_model, color_model),
+            T_base_cam,
+        )
 
         n_odom = int(np.floor(duration * ODOM_HZ)) + 1
         next_odom = 0
@@ -447,9 +535,18 @@ def record(config: RunConfig, out_dir: Path, progress: ProgressFn | None = None,
             else:
                 rgb = sensor_rgb(clean.rgb, gain, color_model, rng)
                 depth_mm = noisy_depth(clean.depth, camera.fx, depth_model, rng)
-            bag.write_camera(t_ns, rgb, depth_mm, camera, clean.semantic,
-                             {name: traversable_mask(scene, prof, clean.cell)
-                              for name, prof in profiles.items()}, color_model.jpeg_quality)
+            bag.write_camera(
+                t_ns,
+                rgb,
+                depth_mm,
+                camera,
+                clean.semantic,
+                {
+                    name: traversable_mask(scene, prof, clean.cell)
+                    for name, prof in profiles.items()
+                },
+                color_model.jpeg_quality,
+            )
             if progress is not None:
                 progress(k + 1, config.n_frames)
         write_odom_until(duration)

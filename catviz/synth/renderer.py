@@ -51,8 +51,13 @@ class CameraModel:
         """(H*W, 3) ray directions in the optical frame with z = 1, row-major pixels."""
         v, u = np.mgrid[0 : self.height, 0 : self.width].astype(np.float32)
         return np.stack(
-            [((u - self.cx) / self.fx).ravel(), ((v - self.cy) / self.fy).ravel(),
-             np.ones(u.size, np.float32)], 1)
+            [
+                ((u - self.cx) / self.fx).ravel(),
+                ((v - self.cy) / self.fy).ravel(),
+                np.ones(u.size, np.float32),
+            ],
+            1,
+        )
 
 
 @dataclass(frozen=True)
@@ -113,8 +118,13 @@ MATERIALS: dict[str, Material] = {
 }
 _MAT_A = np.array([MATERIALS[c.name].a for c in TERRAIN_CLASSES], np.float32)
 _MAT_B = np.array([MATERIALS[c.name].b for c in TERRAIN_CLASSES], np.float32)
-_MAT_W = np.array([[MATERIALS[c.name].coarse, MATERIALS[c.name].medium,
-                    MATERIALS[c.name].fine] for c in TERRAIN_CLASSES], np.float32)
+_MAT_W = np.array(
+    [
+        [MATERIALS[c.name].coarse, MATERIALS[c.name].medium, MATERIALS[c.name].fine]
+        for c in TERRAIN_CLASSES
+    ],
+    np.float32,
+)
 _MAT_FF = np.array([MATERIALS[c.name].fine_freq for c in TERRAIN_CLASSES], np.float32)
 _CLS = {c.name: c.id for c in GT_CLASSES}
 
@@ -355,8 +365,9 @@ def _albedo(cls: np.ndarray, p: np.ndarray, t: np.ndarray, seed: int) -> np.ndar
     return rgb
 
 
-def _gloss(cls: np.ndarray, p: np.ndarray, n: np.ndarray, view: np.ndarray,
-           seed: int) -> tuple[np.ndarray, np.ndarray]:
+def _gloss(
+    cls: np.ndarray, p: np.ndarray, n: np.ndarray, view: np.ndarray, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
     """(wetness in [0, 1], sun glint) per hit: mud is wet, its puddles mirror the sky."""
     wet = np.zeros(len(cls), np.float32)
     mud = cls == _CLS["mud"]
@@ -412,8 +423,9 @@ def _person_color(person: Person, p: np.ndarray) -> np.ndarray:
     return rgb
 
 
-def render(scene: Scene, camera: CameraModel, T_world_cam: np.ndarray,
-           persons: tuple[Person, ...] = ()) -> RenderResult:
+def render(
+    scene: Scene, camera: CameraModel, T_world_cam: np.ndarray, persons: tuple[Person, ...] = ()
+) -> RenderResult:
     """Render one clean view of ``scene``.
 
     ``T_world_cam`` is the 4x4 pose of the camera *optical* frame in the scene's world
@@ -453,8 +465,9 @@ def render(scene: Scene, camera: CameraModel, T_world_cam: np.ndarray,
         mirrored = d * np.array([1.0, 1.0, -1.0], np.float32)
         sky = _sky(mirrored[wet > 0], scene.seed) * 0.55
         k = wet[wet > 0, None] * 0.45
-        rgb[idx[wet > 0]] = rgb[idx[wet > 0]] * (1 - k) + sky * k \
-            + (1.2 * glint[wet > 0] * shade[wet > 0])[:, None]
+        rgb[idx[wet > 0]] = (
+            rgb[idx[wet > 0]] * (1 - k) + sky * k + (1.2 * glint[wet > 0] * shade[wet > 0])[:, None]
+        )
 
     for person in persons:
         tp = _person_hit(person, origin, dirs)

@@ -102,8 +102,9 @@ class Scene:
 class _Canvas:
     """Drawing helpers on a scene grid while it is being built."""
 
-    def __init__(self, x_range: tuple[float, float], y_range: tuple[float, float],
-                 fill: str, seed: int) -> None:
+    def __init__(
+        self, x_range: tuple[float, float], y_range: tuple[float, float], fill: str, seed: int
+    ) -> None:
         self.res = GRID_RES_M
         self.x0, self.y0 = x_range[0], y_range[0]
         nx = round((x_range[1] - x_range[0]) / self.res) + 1
@@ -139,8 +140,10 @@ class _Canvas:
     def index(self, x: float, y: float) -> tuple[int, int]:
         """(row, column) of the cell nearest to world point (x, y), clamped to the grid."""
         ny, nx = self.H.shape
-        return (min(ny - 1, max(0, round((y - self.y0) / self.res))),
-                min(nx - 1, max(0, round((x - self.x0) / self.res))))
+        return (
+            min(ny - 1, max(0, round((y - self.y0) / self.res))),
+            min(nx - 1, max(0, round((x - self.x0) / self.res))),
+        )
 
     def rect(self, x0: float, x1: float, y0: float, y1: float) -> np.ndarray:
         return (self.xg >= x0) & (self.xg < x1) & (self.yg >= y0) & (self.yg < y1)
@@ -154,8 +157,17 @@ class _Canvas:
         j1 = min(nx, int((cx + r - self.x0) / self.res) + 2)
         return slice(i0, i1), slice(j0, j1)
 
-    def blob(self, cx: float, cy: float, radius: float, height: float, cls: str,
-             lumpiness: float, salt: int, exponent: float = 0.5) -> None:
+    def blob(
+        self,
+        cx: float,
+        cy: float,
+        radius: float,
+        height: float,
+        cls: str,
+        lumpiness: float,
+        salt: int,
+        exponent: float = 0.5,
+    ) -> None:
         """A rounded mound (rock, bush) on top of the current surface.
 
         Its outline is distorted by noise (``lumpiness`` × radius) so no two look alike;
@@ -193,9 +205,14 @@ class _Canvas:
         self.C[mask] = CLS[cls]
 
 
-def _scatter(rng: np.random.Generator, n: int, x_range: tuple[float, float],
-             y_range: tuple[float, float], keep: Callable[[float, float], bool],
-             min_gap: float) -> list[tuple[float, float]]:
+def _scatter(
+    rng: np.random.Generator,
+    n: int,
+    x_range: tuple[float, float],
+    y_range: tuple[float, float],
+    keep: Callable[[float, float], bool],
+    min_gap: float,
+) -> list[tuple[float, float]]:
     """``n`` random points (or fewer) that pass ``keep`` and are ``min_gap`` apart."""
     pts: list[tuple[float, float]] = []
     for _ in range(n * 30):
@@ -210,8 +227,11 @@ def _scatter(rng: np.random.Generator, n: int, x_range: tuple[float, float],
 def _dist_to_polyline(x: float, y: float, pts: np.ndarray) -> float:
     a, b = pts[:-1], pts[1:]
     ab = b - a
-    u = np.clip(((x - a[:, 0]) * ab[:, 0] + (y - a[:, 1]) * ab[:, 1])
-                / np.maximum((ab**2).sum(1), 1e-9), 0, 1)
+    u = np.clip(
+        ((x - a[:, 0]) * ab[:, 0] + (y - a[:, 1]) * ab[:, 1]) / np.maximum((ab**2).sum(1), 1e-9),
+        0,
+        1,
+    )
     px = a[:, 0] + u * ab[:, 0]
     py = a[:, 1] + u * ab[:, 1]
     return float(np.min(np.hypot(px - x, py - y)))
@@ -264,9 +284,13 @@ class Obstacle:
         return (-outer, self.inner) if self.side > 0 else (-self.inner, outer)
 
 
-def _layout(rng: np.random.Generator, kinds: list[tuple[str, float, float]],
-            first_x: tuple[float, float] = (1.6, 2.1), gap: tuple[float, float] = (1.2, 1.7),
-            inner: tuple[float, float] = (0.55, 0.8)) -> list[Obstacle]:
+def _layout(
+    rng: np.random.Generator,
+    kinds: list[tuple[str, float, float]],
+    first_x: tuple[float, float] = (1.6, 2.1),
+    gap: tuple[float, float] = (1.2, 1.7),
+    inner: tuple[float, float] = (0.55, 0.8),
+) -> list[Obstacle]:
     """Obstacles ``(class, depth, stop_m)`` one after the other along +x, sides alternating."""
     side = int(rng.choice([-1, 1]))
     x = float(rng.uniform(*first_x))
@@ -306,8 +330,14 @@ def _course_routes(rng: np.random.Generator, obstacles: list[Obstacle]) -> dict[
         if nxt is not None:  # the lane leads straight at the next obstacle: stop before it
             end = (nxt.x0 - nxt.stop_m, ob.lane_y)
             pts = [stop, entry, exit_, end] if end[0] > exit_[0] + 0.3 else [stop, entry, end]
-            legs.append(Leg(_local_corners(pts),
-                            speed_mps=WHEELED_APPROACH_MPS + 0.1, pause_s=PAUSE_S, fast_turn=True))
+            legs.append(
+                Leg(
+                    _local_corners(pts),
+                    speed_mps=WHEELED_APPROACH_MPS + 0.1,
+                    pause_s=PAUSE_S,
+                    fast_turn=True,
+                )
+            )
             pos = end
         else:
             end = (ob.x1 + 1.5, ob.lane_y)
@@ -316,18 +346,25 @@ def _course_routes(rng: np.random.Generator, obstacles: list[Obstacle]) -> dict[
     last = obstacles[-1]
     away = float(rng.choice([-1, 1]))
     legged = Route(
-        legs=(Leg(((0.0, 0.0), (last.x1 + 0.6, 0.0)), speed_mps=LEGGED_MPS, pause_s=0.2),
-              Leg(((last.x1 + 0.6, 0.0), (last.x1 + 1.0, away * 1.2)), fast_turn=True)),
+        legs=(
+            Leg(((0.0, 0.0), (last.x1 + 0.6, 0.0)), speed_mps=LEGGED_MPS, pause_s=0.2),
+            Leg(((last.x1 + 0.6, 0.0), (last.x1 + 1.0, away * 1.2)), fast_turn=True),
+        ),
         events=_events(rng, 0.5),
     )
     return {"wheeled": wheeled, "legged": legged}
 
 
 def _events(rng: np.random.Generator, shift: float) -> tuple:
-    return (Pedestrian(float(rng.uniform(0.3, 1.2)) + shift, ahead_m=float(rng.uniform(3.5, 5.0)),
-                       direction=int(rng.choice([-1, 1]))),
-            Exposure(float(rng.uniform(5.0, 7.0)), 1.5, float(rng.choice([1.9, 0.45]))),
-            Occlusion(float(rng.uniform(8.0, 9.5))))
+    return (
+        Pedestrian(
+            float(rng.uniform(0.3, 1.2)) + shift,
+            ahead_m=float(rng.uniform(3.5, 5.0)),
+            direction=int(rng.choice([-1, 1])),
+        ),
+        Exposure(float(rng.uniform(5.0, 7.0)), 1.5, float(rng.choice([1.9, 0.45]))),
+        Occlusion(float(rng.uniform(8.0, 9.5))),
+    )
 
 
 def _band(cv: _Canvas, ob: Obstacle, y_lo: float, y_hi: float, salt: int) -> np.ndarray:
@@ -336,8 +373,7 @@ def _band(cv: _Canvas, ob: Obstacle, y_lo: float, y_hi: float, salt: int) -> np.
     b = 0.5 + 0.5 * cv.noise(1.2, 2, salt + 1)
     j = EDGE_JITTER_M
     gx, gy = cv.xg, cv.yg
-    return ((gx > ob.x0 + j * a) & (gx < ob.x1 - j * b)
-            & (gy > y_lo + j * b) & (gy < y_hi - j * a))
+    return (gx > ob.x0 + j * a) & (gx < ob.x1 - j * b) & (gy > y_lo + j * b) & (gy < y_hi - j * a)
 
 
 def _paint_mud(cv: _Canvas, ob: Obstacle, y_lo: float, y_hi: float, salt: int) -> np.ndarray:
@@ -349,22 +385,43 @@ def _paint_mud(cv: _Canvas, ob: Obstacle, y_lo: float, y_hi: float, salt: int) -
     return mud
 
 
-def _paint_rocks(cv: _Canvas, rng: np.random.Generator, ob: Obstacle, y_lo: float,
-                 y_hi: float, salt: int, max_h: float = 0.16) -> np.ndarray:
+def _paint_rocks(
+    cv: _Canvas,
+    rng: np.random.Generator,
+    ob: Obstacle,
+    y_lo: float,
+    y_hi: float,
+    salt: int,
+    max_h: float = 0.16,
+) -> np.ndarray:
     """A patch of crossable stones (5-19 cm: a step for wheels, not for legs)."""
     patch = _band(cv, ob, y_lo, y_hi, salt)
     cv.C[patch] = CLS["rocks"]
     area = (ob.x1 - ob.x0) * (y_hi - y_lo)
-    pts = _scatter(rng, int(area / 0.22), (ob.x0 + 0.15, ob.x1 - 0.15),
-                   (y_lo + 0.2, y_hi - 0.2), lambda x, y: bool(patch[cv.index(x, y)]), 0.28)
+    pts = _scatter(
+        rng,
+        int(area / 0.22),
+        (ob.x0 + 0.15, ob.x1 - 0.15),
+        (y_lo + 0.2, y_hi - 0.2),
+        lambda x, y: bool(patch[cv.index(x, y)]),
+        0.28,
+    )
     for i, (x, y) in enumerate(pts):
-        cv.blob(x, y, float(rng.uniform(0.1, 0.2)), float(rng.uniform(0.05, max_h)), "rocks",
-                0.3, salt + 10 + i)
+        cv.blob(
+            x,
+            y,
+            float(rng.uniform(0.1, 0.2)),
+            float(rng.uniform(0.05, max_h)),
+            "rocks",
+            0.3,
+            salt + 10 + i,
+        )
     return patch
 
 
-def _paint_stairs(cv: _Canvas, ob: Obstacle, y_lo: float, y_hi: float, steps: int,
-                  rise: float, tread: float) -> None:
+def _paint_stairs(
+    cv: _Canvas, ob: Obstacle, y_lo: float, y_hi: float, steps: int, rise: float, tread: float
+) -> None:
     """A podium across the course: ``steps`` steps up, a paved landing, steps down."""
     base = float(cv.H[cv.rect(ob.x0 - 0.3, ob.x1 + 0.3, y_lo, y_hi)].mean())
     for k in range(steps):
@@ -377,6 +434,7 @@ def _paint_stairs(cv: _Canvas, ob: Obstacle, y_lo: float, y_hi: float, steps: in
 def _clear_of(lines: list[np.ndarray], clearance: float) -> Callable[[float, float], bool]:
     def keep(x: float, y: float) -> bool:
         return all(_dist_to_polyline(x, y, ln) > clearance for ln in lines)
+
     return keep
 
 
@@ -384,8 +442,9 @@ def _route_lines(routes: dict[str, Route]) -> list[np.ndarray]:
     return [_route_points(r) for r in routes.values()]
 
 
-def _obstacle_kinds(rng: np.random.Generator, options: list[tuple[str, float, float]]
-                    ) -> list[tuple[str, float, float]]:
+def _obstacle_kinds(
+    rng: np.random.Generator, options: list[tuple[str, float, float]]
+) -> list[tuple[str, float, float]]:
     """The scene's two obstacles in a seed-dependent order."""
     return [options[i] for i in rng.permutation(len(options))]
 
@@ -403,8 +462,9 @@ def _stairs_plaza(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
     steps, rise = int(rng.integers(2, 4)), float(rng.uniform(0.12, 0.17))
     tread = float(rng.uniform(0.28, 0.35))
     stairs_depth = 2 * steps * tread + float(rng.uniform(0.3, 0.7))
-    A, B = _layout(rng, [("stairs", stairs_depth, STOP_M),
-                         ("rocks", float(rng.uniform(1.0, 1.6)), STOP_M)])
+    A, B = _layout(
+        rng, [("stairs", stairs_depth, STOP_M), ("rocks", float(rng.uniform(1.0, 1.6)), STOP_M)]
+    )
     routes = _course_routes(rng, [A, B])
     cv.obstacles = tuple([A, B])
 
@@ -426,16 +486,39 @@ def _stairs_plaza(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
     back = float(rng.uniform(16.0, 19.0))
     cv.box(cv.rect(back, 22.0, -8.0, 8.0), 4.0 + 2.0 * (cv.noise(0.15, 1, 4) > 0), "wall")
     # Benches (low wall-class blocks) on the plaza, off the routes.
-    for bx, by in _scatter(rng, int(rng.integers(2, 5)), (-2.0, back - 1.0),
-                           (-half + 0.5, half - 0.5), keep, 2.0):
+    for bx, by in _scatter(
+        rng, int(rng.integers(2, 5)), (-2.0, back - 1.0), (-half + 0.5, half - 0.5), keep, 2.0
+    ):
         if not (A.x0 - 0.5 < bx < A.x1 + 0.5):
             cv.box(cv.rect(bx - 0.8, bx + 0.8, by - 0.22, by + 0.22), 0.45, "wall")
-    for i, (bx, by) in enumerate(_scatter(rng, int(rng.integers(3, 7)), (-3.0, back - 0.5),
-                                          (-7.5, 7.5), lambda x, y: abs(y) > half + 0.6, 1.5)):
-        cv.blob(bx, by, float(rng.uniform(0.5, 0.8)), float(rng.uniform(0.6, 1.0)), "bushes",
-                0.35, 100 + i, exponent=0.7)
-    for tx, ty in _scatter(rng, int(rng.integers(8, 14)), (-3.5, back - 0.5), (-7.8, 7.8),
-                           lambda x, y: abs(y) > half + 0.8, 2.5):
+    for i, (bx, by) in enumerate(
+        _scatter(
+            rng,
+            int(rng.integers(3, 7)),
+            (-3.0, back - 0.5),
+            (-7.5, 7.5),
+            lambda x, y: abs(y) > half + 0.6,
+            1.5,
+        )
+    ):
+        cv.blob(
+            bx,
+            by,
+            float(rng.uniform(0.5, 0.8)),
+            float(rng.uniform(0.6, 1.0)),
+            "bushes",
+            0.35,
+            100 + i,
+            exponent=0.7,
+        )
+    for tx, ty in _scatter(
+        rng,
+        int(rng.integers(8, 14)),
+        (-3.5, back - 0.5),
+        (-7.8, 7.8),
+        lambda x, y: abs(y) > half + 0.8,
+        2.5,
+    ):
         cv.trunk(tx, ty, float(rng.uniform(0.15, 0.28)), float(rng.uniform(5.0, 8.0)))
     return cv, routes, f"plaza with a {steps}-step podium and a rock garden in gravel"
 
@@ -461,8 +544,13 @@ def _forest_trail(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
     k = round(0.3 / cv.res) | 1
     cv.H -= 0.03 * cv2.blur(trail.astype(np.float32), (k, k))
 
-    kinds = _obstacle_kinds(rng, [("mud", float(rng.uniform(1.0, 1.6)), STOP_M),
-                                  ("rocks", float(rng.uniform(0.9, 1.4)), STOP_M)])
+    kinds = _obstacle_kinds(
+        rng,
+        [
+            ("mud", float(rng.uniform(1.0, 1.6)), STOP_M),
+            ("rocks", float(rng.uniform(0.9, 1.4)), STOP_M),
+        ],
+    )
     obs = _layout(rng, kinds)
     routes = _course_routes(rng, obs)
     cv.obstacles = tuple(obs)
@@ -482,12 +570,22 @@ def _forest_trail(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
     cv.H[root] += 0.07
     cv.C[root] = np.where(cv.C[root] == CLS["grass"], CLS["dirt"], cv.C[root])
     keep_bush = _clear_of(lines, 1.6)
-    for i, (bx, by) in enumerate(_scatter(rng, int(rng.integers(25, 45)), (-3.5, 21.5),
-                                          (-8.5, 8.5), keep_bush, 1.3)):
-        cv.blob(bx, by, float(rng.uniform(0.45, 1.0)), float(rng.uniform(0.5, 1.2)), "bushes",
-                0.35, 300 + i, exponent=0.7)
-    for tx, ty in _scatter(rng, int(rng.integers(40, 70)), (-3.8, 21.8), (-8.8, 8.8),
-                           _clear_of(lines, 2.0), 1.6):
+    for i, (bx, by) in enumerate(
+        _scatter(rng, int(rng.integers(25, 45)), (-3.5, 21.5), (-8.5, 8.5), keep_bush, 1.3)
+    ):
+        cv.blob(
+            bx,
+            by,
+            float(rng.uniform(0.45, 1.0)),
+            float(rng.uniform(0.5, 1.2)),
+            "bushes",
+            0.35,
+            300 + i,
+            exponent=0.7,
+        )
+    for tx, ty in _scatter(
+        rng, int(rng.integers(40, 70)), (-3.8, 21.8), (-8.8, 8.8), _clear_of(lines, 2.0), 1.6
+    ):
         cv.trunk(tx, ty, float(rng.uniform(0.12, 0.32)), float(rng.uniform(6.0, 9.0)))
     return cv, routes, "dirt trail through a wood, with a mud band and a stony stretch"
 
@@ -501,8 +599,13 @@ def _rocky_passage(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
     rng = np.random.default_rng([seed, 3])
     gx, gy = cv.xg, cv.yg
     cv.H += 0.015 * gx + 0.1 * cv.noise(0.15, 3, 1) + 0.006 * cv.noise(6.0, 2, 2)
-    kinds = _obstacle_kinds(rng, [("mud", float(rng.uniform(1.0, 1.8)), STOP_M),
-                                  ("rocks", float(rng.uniform(0.9, 1.5)), STOP_M)])
+    kinds = _obstacle_kinds(
+        rng,
+        [
+            ("mud", float(rng.uniform(1.0, 1.8)), STOP_M),
+            ("rocks", float(rng.uniform(0.9, 1.5)), STOP_M),
+        ],
+    )
     obs = _layout(rng, kinds)
     routes = _course_routes(rng, obs)
     cv.obstacles = tuple(obs)
@@ -511,8 +614,9 @@ def _rocky_passage(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
     floor = cv.H.copy()
     beyond = np.abs(gy) - (half + 0.3 * (0.5 + 0.5 * cv.noise(0.5, 3, 3)))
     wall = beyond > 0
-    wall_h = np.clip(beyond / 0.25, 0, 1) * (2.6 + 1.2 * cv.noise(0.3, 3, 4)) \
-        + 0.25 * cv.noise(2.0, 3, 5)
+    wall_h = np.clip(beyond / 0.25, 0, 1) * (2.6 + 1.2 * cv.noise(0.3, 3, 4)) + 0.25 * cv.noise(
+        2.0, 3, 5
+    )
     cv.H[wall] = floor[wall] + np.maximum(wall_h[wall], 0.3)
     cv.C[wall] = CLS["wall"]
     for i, ob in enumerate(obs):
@@ -523,16 +627,38 @@ def _rocky_passage(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
     lines = _route_lines(routes)
     keep = _clear_of(lines, 1.0)
     # Boulders (too tall for anyone: class wall) and pebbles (gravel, a few cm) elsewhere.
-    for i, (bx, by) in enumerate(_scatter(rng, int(rng.integers(6, 14)), (-3.5, 21.5),
-                                          (-half, half), keep, 1.2)):
-        cv.blob(bx, by, float(rng.uniform(0.3, 0.7)), float(rng.uniform(0.4, 0.8)), "wall", 0.35,
-                600 + i)
+    for i, (bx, by) in enumerate(
+        _scatter(rng, int(rng.integers(6, 14)), (-3.5, 21.5), (-half, half), keep, 1.2)
+    ):
+        cv.blob(
+            bx,
+            by,
+            float(rng.uniform(0.3, 0.7)),
+            float(rng.uniform(0.4, 0.8)),
+            "wall",
+            0.35,
+            600 + i,
+        )
     free = np.isin(cv.C, [CLS["gravel"]])
-    for i, (bx, by) in enumerate(_scatter(rng, 50, (-3.5, 21.5), (-half, half),
-                                          lambda x, y: bool(free[cv.index(x, y)])
-                                          and _clear_of(lines, 0.5)(x, y), 0.4)):
-        cv.blob(bx, by, float(rng.uniform(0.05, 0.1)), float(rng.uniform(0.02, 0.035)), "gravel",
-                0.2, 700 + i)
+    for i, (bx, by) in enumerate(
+        _scatter(
+            rng,
+            50,
+            (-3.5, 21.5),
+            (-half, half),
+            lambda x, y: bool(free[cv.index(x, y)]) and _clear_of(lines, 0.5)(x, y),
+            0.4,
+        )
+    ):
+        cv.blob(
+            bx,
+            by,
+            float(rng.uniform(0.05, 0.1)),
+            float(rng.uniform(0.02, 0.035)),
+            "gravel",
+            0.2,
+            700 + i,
+        )
     return cv, routes, "gravel corridor between rock walls, with stones and mud"
 
 
@@ -547,8 +673,9 @@ def _street_kerb(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
     cv.H += 0.003 * cv.noise(1.0, 2, 1)
     kerb_h, kerb_w = float(rng.uniform(0.12, 0.18)), float(rng.uniform(0.15, 0.2))
     ramp_len = 0.9
-    A, B = _layout(rng, [("stairs", kerb_w, ramp_len + 0.6),
-                         ("mud", float(rng.uniform(1.0, 1.6)), STOP_M)])
+    A, B = _layout(
+        rng, [("stairs", kerb_w, ramp_len + 0.6), ("mud", float(rng.uniform(1.0, 1.6)), STOP_M)]
+    )
     routes = _course_routes(rng, [A, B])
     cv.obstacles = tuple([A, B])
     # The kerb (a one-step stair) up to the pavement, with a dropped kerb (a paved ramp in
@@ -558,8 +685,9 @@ def _street_kerb(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
     cv.C[(gx >= A.x0) & (gx < A.x1)] = CLS["stairs"]
     lane_side = A.side * gy > A.inner
     ramp = lane_side & (gx >= A.x0 - ramp_len) & (gx < A.x1)
-    cv.H[ramp] = (cv.H - kerb_h * walk)[ramp] + kerb_h * np.clip((gx[ramp] - A.x0 + ramp_len)
-                                                                / ramp_len, 0, 1)
+    cv.H[ramp] = (cv.H - kerb_h * walk)[ramp] + kerb_h * np.clip(
+        (gx[ramp] - A.x0 + ramp_len) / ramp_len, 0, 1
+    )
     cv.C[ramp] = CLS["paved"]
     # A grass verge across the pavement, a mud patch in it and a gravel path through it.
     v0, v1 = B.x0 - float(rng.uniform(0.3, 0.8)), B.x1 + float(rng.uniform(0.3, 0.8))
@@ -572,18 +700,36 @@ def _street_kerb(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
     lines = _route_lines(routes)
     # Trees in the verge, a building facade with a random roofline at the back, parked
     # cars (boxes) along the street.
-    for tx, ty in _scatter(rng, int(rng.integers(2, 5)), (v0 + 0.3, v1 - 0.3), (-7.5, 7.5),
-                           _clear_of(lines, 1.5), 2.5):
+    for tx, ty in _scatter(
+        rng, int(rng.integers(2, 5)), (v0 + 0.3, v1 - 0.3), (-7.5, 7.5), _clear_of(lines, 1.5), 2.5
+    ):
         cv.trunk(tx, ty, float(rng.uniform(0.15, 0.25)), float(rng.uniform(5.0, 8.0)))
     back = float(rng.uniform(max(14.0, v1 + 3.0), 19.0))
     cv.box(cv.rect(back, 22.0, -8.0, 8.0), kerb_h + 5.0 + 2.0 * (cv.noise(0.2, 1, 6) > 0), "wall")
-    for bx, by in _scatter(rng, int(rng.integers(2, 5)), (-3.5, A.x0 - 2.5), (-7.5, 7.5),
-                           _clear_of(lines, 2.2), 4.5):
+    for bx, by in _scatter(
+        rng, int(rng.integers(2, 5)), (-3.5, A.x0 - 2.5), (-7.5, 7.5), _clear_of(lines, 2.2), 4.5
+    ):
         cv.box(cv.rect(bx - 2.0, bx + 2.0, by - 0.85, by + 0.85), 1.4, "wall")
-    for i, (bx, by) in enumerate(_scatter(rng, int(rng.integers(2, 6)), (v1 + 0.5, back - 0.5),
-                                          (-7.5, 7.5), _clear_of(lines, 1.5), 1.5)):
-        cv.blob(bx, by, float(rng.uniform(0.4, 0.7)), float(rng.uniform(0.5, 0.9)), "bushes",
-                0.35, 400 + i, exponent=0.7)
+    for i, (bx, by) in enumerate(
+        _scatter(
+            rng,
+            int(rng.integers(2, 6)),
+            (v1 + 0.5, back - 0.5),
+            (-7.5, 7.5),
+            _clear_of(lines, 1.5),
+            1.5,
+        )
+    ):
+        cv.blob(
+            bx,
+            by,
+            float(rng.uniform(0.4, 0.7)),
+            float(rng.uniform(0.5, 0.9)),
+            "bushes",
+            0.35,
+            400 + i,
+            exponent=0.7,
+        )
     return cv, routes, f"street with a {kerb_h * 100:.0f} cm kerb and a muddy grass verge"
 
 
@@ -597,8 +743,13 @@ def _mud_field(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
     gx, gy = cv.xg, cv.yg
     cv.H += 0.15 * cv.noise(0.08, 3, 1) + 0.02 * cv.noise(0.8, 3, 2)
     half = float(rng.uniform(3.0, 4.0))
-    kinds = _obstacle_kinds(rng, [("mud", float(rng.uniform(1.4, 2.2)), STOP_M),
-                                  ("rocks", float(rng.uniform(1.0, 1.5)), STOP_M)])
+    kinds = _obstacle_kinds(
+        rng,
+        [
+            ("mud", float(rng.uniform(1.4, 2.2)), STOP_M),
+            ("rocks", float(rng.uniform(1.0, 1.5)), STOP_M),
+        ],
+    )
     obs = _layout(rng, kinds)
     routes = _course_routes(rng, obs)
     cv.obstacles = tuple(obs)
@@ -614,13 +765,34 @@ def _mud_field(seed: int) -> tuple[_Canvas, dict[str, Route], str]:
             _paint_rocks(cv, rng, ob, *ob.y_range(half), salt=90 + 10 * i, max_h=0.18)
     lines = _route_lines(routes)
     # Hedges of bushes along the field's sides, trees beyond them.
-    for i, (bx, by) in enumerate(_scatter(rng, int(rng.integers(14, 24)), (-3.5, 21.5),
-                                          (-8.5, 8.5), lambda x, y: abs(y) > half + 0.8
-                                          and _clear_of(lines, 1.5)(x, y), 1.0)):
-        cv.blob(bx, by, float(rng.uniform(0.5, 0.9)), float(rng.uniform(0.6, 1.1)), "bushes",
-                0.35, 500 + i, exponent=0.7)
-    for tx, ty in _scatter(rng, int(rng.integers(6, 14)), (-3.5, 21.5), (-8.8, 8.8),
-                           lambda x, y: abs(y) > half + 2.0, 3.0):
+    for i, (bx, by) in enumerate(
+        _scatter(
+            rng,
+            int(rng.integers(14, 24)),
+            (-3.5, 21.5),
+            (-8.5, 8.5),
+            lambda x, y: abs(y) > half + 0.8 and _clear_of(lines, 1.5)(x, y),
+            1.0,
+        )
+    ):
+        cv.blob(
+            bx,
+            by,
+            float(rng.uniform(0.5, 0.9)),
+            float(rng.uniform(0.6, 1.1)),
+            "bushes",
+            0.35,
+            500 + i,
+            exponent=0.7,
+        )
+    for tx, ty in _scatter(
+        rng,
+        int(rng.integers(6, 14)),
+        (-3.5, 21.5),
+        (-8.8, 8.8),
+        lambda x, y: abs(y) > half + 2.0,
+        3.0,
+    ):
         cv.trunk(tx, ty, float(rng.uniform(0.15, 0.3)), float(rng.uniform(6.0, 9.0)))
     return cv, routes, "field track with a mud band and a patch of small boulders"
 

@@ -60,8 +60,9 @@ class ColorModel:
         return asdict(self)
 
 
-def noisy_depth(depth_m: np.ndarray, fx: float, model: DepthModel,
-                rng: np.random.Generator) -> np.ndarray:
+def noisy_depth(
+    depth_m: np.ndarray, fx: float, model: DepthModel, rng: np.random.Generator
+) -> np.ndarray:
     """Sensor depth as uint16 millimetres (0 = invalid) from a clean z-depth (NaN = no hit)."""
     valid = np.isfinite(depth_m) & (depth_m >= model.min_range_m) & (depth_m <= model.max_range_m)
     z = np.where(valid, depth_m, 1.0).astype(np.float64)
@@ -99,8 +100,9 @@ def vignette(height: int, width: int, strength: float) -> np.ndarray:
     return 1.0 - strength * r2 / 2.0
 
 
-def sensor_rgb(rgb: np.ndarray, gain: float, model: ColorModel,
-               rng: np.random.Generator) -> np.ndarray:
+def sensor_rgb(
+    rgb: np.ndarray, gain: float, model: ColorModel, rng: np.random.Generator
+) -> np.ndarray:
     """8-bit colour image (H, W, 3 RGB) from a clean render in [0, 1]."""
     h, w = rgb.shape[:2]
     img = rgb * (gain * vignette(h, w, model.vignetting))[..., None]
@@ -108,8 +110,9 @@ def sensor_rgb(rgb: np.ndarray, gain: float, model: ColorModel,
     return np.clip(np.round(img * 255.0), 0, 255).astype(np.uint8)
 
 
-def covered_lens(height: int, width: int, model: ColorModel,
-                 rng: np.random.Generator) -> np.ndarray:
+def covered_lens(
+    height: int, width: int, model: ColorModel, rng: np.random.Generator
+) -> np.ndarray:
     """What the camera sees through a hand over the lens: dark, warm, almost uniform."""
     base = np.array([0.07, 0.05, 0.04])
     img = np.broadcast_to(base, (height, width, 3)) * vignette(height, width, 0.5)[..., None]

@@ -46,8 +46,16 @@ class Locomotion:
 
 WHEELED = Locomotion(1.0, 0.6, 0.5, 0.9, 2.0, body_length_m=0.7, suspension_s=0.06)
 LEGGED = Locomotion(
-    0.7, 0.5, 0.4, 0.7, 1.8, gait_hz=2.0, bob_m=0.012, sway_rad=np.radians(1.8),
-    body_length_m=0.8, suspension_s=0.15,
+    0.7,
+    0.5,
+    0.4,
+    0.7,
+    1.8,
+    gait_hz=2.0,
+    bob_m=0.012,
+    sway_rad=np.radians(1.8),
+    body_length_m=0.8,
+    suspension_s=0.15,
 )
 
 
@@ -213,8 +221,9 @@ def _lowpass(x: np.ndarray, tau_s: float) -> np.ndarray:
     return y
 
 
-def plan_trajectory(scene: Scene, route: Route, robot: str, width_m: float,
-                    duration_s: float) -> Trajectory:
+def plan_trajectory(
+    scene: Scene, route: Route, robot: str, width_m: float, duration_s: float
+) -> Trajectory:
     """Full 6-DoF base trajectory of ``robot`` on ``scene`` for ``duration_s`` seconds.
 
     ``width_m`` is the footprint width (profile ``footprint_width_m``), used with the

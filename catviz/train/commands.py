@@ -109,12 +109,16 @@ def resolve_device(requested: str) -> torch.device:
     if requested == "cpu" or (requested == "auto" and not torch.cuda.is_available()):
         return torch.device("cpu")
     if not torch.cuda.is_available():
-        raise CatvizError("--device cuda: torch sees no CUDA GPU (torch "
-                          f"{torch.__version__}); use --device cpu or a CUDA build of torch")
+        raise CatvizError(
+            "--device cuda: torch sees no CUDA GPU (torch "
+            f"{torch.__version__}); use --device cpu or a CUDA build of torch"
+        )
     local = int(os.environ.get("LOCAL_RANK", "0"))
     if local >= torch.cuda.device_count():
-        raise CatvizError(f"LOCAL_RANK {local} but only {torch.cuda.device_count()} GPUs; "
-                          "launch at most one process per GPU")
+        raise CatvizError(
+            f"LOCAL_RANK {local} but only {torch.cuda.device_count()} GPUs; "
+            "launch at most one process per GPU"
+        )
     return torch.device("cuda", local)
 
 
@@ -157,101 +161,179 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
         runner = CATRunner.from_checkpoint(cfg.init)
         enc, seg = runner.encoder, runner.segmenter
         cat_cfg = replace(runner.model.config.with_profiles(profiles), **cfg.cat_overrides)
-        provenance: dict[str, Any] = {"trained": True, "commit": git_commit(),
-                                      "command": command_line(),
-                                      "init": portable_path(cfg.init)}
+        provenance: dict[str, Any] = {
+            "trained": True,
+            "commit": git_commit(),
+            "command": command_line(),
+            "init": portable_path(cfg.init),
+        }
         if cfg.pretrain:
             if dist.is_initialized():
-                raise CatvizError("--pretrain-lite runs in one process; pretrain first, then "
-                                  "launch torchrun with --init on its checkpoint")
+                raise CatvizError(
+                    "--pretrain-lite runs in one process; pretrain first, then "
+                    "launch torchrun with --init on its checkpoint"
+                )
             kinds = (enc.config.kind, seg.config.kind)
             if kinds not in (("lite", "lite"), ("efficientnet", "head")):
-                raise CatvizError(f"--pretrain-lite needs an --init checkpoint with the lite "
-                                  f"encoder + segmenter or EfficientNet + head segmenter; "
-                                  f"{cfg.init} has {kinds[0]} + {kinds[1]}")
+                raise CatvizError(
+                    f"--pretrain-lite needs an --init checkpoint with the lite "
+                    f"encoder + segmenter or EfficientNet + head segmenter; "
+                    f"{cfg.init} has {kinds[0]} + {kinds[1]}"
+                )
 
             def is_train(name: str, i: int, n: int) -> bool:
                 return i >= math.ceil(n * vf)  # the same split as split_frames
 
-            frames = load_semantic_frames(paths, profiles, enc.config, cfg.every, is_train,
-                                          config=cfg.recording)
-            val = load_semantic_frames(val_paths, profiles, enc.config, cfg.every,
-                                       config=cfg.recording) \
-                if val_paths else load_semantic_frames(
-                    paths, profiles, enc.config, cfg.every,
-                    lambda name, i, n: not is_train(name, i, n), config=cfg.recording)
+            frames = load_semantic_frames(
+                paths, profiles, enc.config, cfg.every, is_train, config=cfg.recording
+            )
+            val = (
+                load_semantic_frames(
+                    val_paths, profiles, enc.config, cfg.every, config=cfg.recording
+                )
+                if val_paths
+                else load_semantic_frames(
+                    paths,
+                    profiles,
+                    enc.config,
+                    cfg.every,
+                    lambda name, i, n: not is_train(name, i, n),
+                    config=cfg.recording,
+                )
+            )
             if kinds == ("efficientnet", "head"):
-                say(f"fitting the segmenter head on the frozen EfficientNet-Lite0 maps of "
-                    f"{len(frames)} frames ({len(val)} validation)")
+                say(
+                    f"fitting the segmenter head on the frozen EfficientNet-Lite0 maps of "
+                    f"{len(frames)} frames ({len(val)} validation)"
+                )
                 fit = fit_head_segmenter(frames, enc, seg.config, cfg.head_config, val, log=say)
                 seg = fit.segmenter
-                provenance["pretrain"] = {"config": cfg.head_config.to_dict(),
-                                          "frames": len(frames),
-                                          "seconds": round(fit.seconds, 1),
-                                          "history": fit.history, "val": fit.val}
+                provenance["pretrain"] = {
+                    "config": cfg.head_config.to_dict(),
+                    "frames": len(frames),
+                    "seconds": round(fit.seconds, 1),
+                    "history": fit.history,
+                    "val": fit.val,
+                }
             else:
-                say(f"pretraining the lite encoder + segmenter on {len(frames)} frames "
-                    f"({len(val)} validation)")
-                pre = pretrain_lite(frames, enc.config, seg.config, cfg.pretrain_config, val,
-                                    log=say)
+                say(
+                    f"pretraining the lite encoder + segmenter on {len(frames)} frames "
+                    f"({len(val)} validation)"
+                )
+                pre = pretrain_lite(
+                    frames, enc.config, seg.config, cfg.pretrain_config, val, log=say
+                )
                 enc, seg = pre.encoder, pre.segmenter
-                provenance["pretrain"] = {"config": cfg.pretrain_config.to_dict(),
-                                          "frames": len(frames),
-                                          "seconds": round(pre.seconds, 1),
-                                          "history": pre.history,
-                                          "val": semantic_miou(seg, val)}
+                provenance["pretrain"] = {
+                    "config": cfg.pretrain_config.to_dict(),
+                    "frames": len(frames),
+                    "seconds": round(pre.seconds, 1),
+                    "history": pre.history,
+                    "val": semantic_miou(seg, val),
+                }
         reader = labels_reader(cfg.labels)
-        recs = [load_recording(p, profiles=profiles, encoder=enc, segmenter=seg,
-                               cache_dir=cfg.cache_dir, out_size=cat_cfg.out_size,
-                               dense_reader=reader, every=cfg.every,
-                               dense_fallback=cfg.dense_fallback, log=say,
-                               config=cfg.recording) for p in paths]
+        recs = [
+            load_recording(
+                p,
+                profiles=profiles,
+                encoder=enc,
+                segmenter=seg,
+                cache_dir=cfg.cache_dir,
+                out_size=cat_cfg.out_size,
+                dense_reader=reader,
+                every=cfg.every,
+                dense_fallback=cfg.dense_fallback,
+                log=say,
+                config=cfg.recording,
+            )
+            for p in paths
+        ]
         train_refs, val_refs = split_frames(recs, vf)
         if val_paths:
-            val_recs = [load_recording(p, profiles=profiles, encoder=enc, segmenter=seg,
-                                       cache_dir=cfg.cache_dir, out_size=cat_cfg.out_size,
-                                       dense_reader=reader, every=cfg.every,
-                                       dense_fallback=cfg.dense_fallback, log=say,
-                               config=cfg.recording)
-                        for p in val_paths]
+            val_recs = [
+                load_recording(
+                    p,
+                    profiles=profiles,
+                    encoder=enc,
+                    segmenter=seg,
+                    cache_dir=cfg.cache_dir,
+                    out_size=cat_cfg.out_size,
+                    dense_reader=reader,
+                    every=cfg.every,
+                    dense_fallback=cfg.dense_fallback,
+                    log=say,
+                    config=cfg.recording,
+                )
+                for p in val_paths
+            ]
             val_refs = validation_frames(val_recs, len(recs), sum(len(r) for r in recs))
             recs = recs + val_recs
         data = TrainData(recs, train_refs, val_refs)
         dense = {r.name: r.dense_source for r in recs}
         n_fallback = sum(d.get(cfg.dense_fallback, 0) for d in dense.values())
         if n_fallback:
-            stand_in = "route grown over the segmenter's segments" \
-                if cfg.dense_fallback == "segments" else "buffered trajectory"
-            say(f"note: {n_fallback} frames have no dense label; their {stand_in} is the "
-                "dense mask" + ("" if cfg.labels else " (no --labels given)"))
+            stand_in = (
+                "route grown over the segmenter's segments"
+                if cfg.dense_fallback == "segments"
+                else "buffered trajectory"
+            )
+            say(
+                f"note: {n_fallback} frames have no dense label; their {stand_in} is the "
+                "dense mask" + ("" if cfg.labels else " (no --labels given)")
+            )
         torch.manual_seed(cfg.train_config.seed)
         model = CATModel(cat_cfg).to(device)
-        say(f"{len(train_refs)} training / {len(val_refs)} validation frames, profiles "
+        say(
+            f"{len(train_refs)} training / {len(val_refs)} validation frames, profiles "
             f"{', '.join(cat_cfg.profile_names)} (with recordings: "
             f"{', '.join(sorted(data.robots))}); {count_trainable_parameters(model):,} "
-            f"trainable parameters, on {device}")
+            f"trainable parameters, on {device}"
+        )
         run_dir = cfg.run_dir or cfg.out
-        result = train(model, data, cfg.train_config, run_dir, resume=cfg.resume,
-                       progress=cfg.progress, log=say)
-        provenance.update({
-            "data": {"recordings": [r.name for r in recs], "robots": {r.name: r.robot
-                                                                      for r in recs},
-                     "every": cfg.every, "val_fraction": vf,
-                     "val_recordings": [p.name for p in val_paths],
-                     "train_frames": len(train_refs), "val_frames": len(val_refs),
-                     "dense_masks": dense, "labels": str(cfg.labels) if cfg.labels else None},
-            "train": {"config": cfg.train_config.to_dict(), "steps": result.steps,
-                      "seconds": round(result.seconds, 1),
-                      "final": result.history["epochs"][-1] if result.history["epochs"]
-                      else {}},
-            "device": str(device),
-            "world_size": dist.get_world_size() if dist.is_initialized() else 1,
-            "seconds_total": round(time.perf_counter() - t_start, 1),
-        })
+        result = train(
+            model,
+            data,
+            cfg.train_config,
+            run_dir,
+            resume=cfg.resume,
+            progress=cfg.progress,
+            log=say,
+        )
+        provenance.update(
+            {
+                "data": {
+                    "recordings": [r.name for r in recs],
+                    "robots": {r.name: r.robot for r in recs},
+                    "every": cfg.every,
+                    "val_fraction": vf,
+                    "val_recordings": [p.name for p in val_paths],
+                    "train_frames": len(train_refs),
+                    "val_frames": len(val_refs),
+                    "dense_masks": dense,
+                    "labels": str(cfg.labels) if cfg.labels else None,
+                },
+                "train": {
+                    "config": cfg.train_config.to_dict(),
+                    "steps": result.steps,
+                    "seconds": round(result.seconds, 1),
+                    "final": result.history["epochs"][-1] if result.history["epochs"] else {},
+                },
+                "device": str(device),
+                "world_size": dist.get_world_size() if dist.is_initialized() else 1,
+                "seconds_total": round(time.perf_counter() - t_start, 1),
+            }
+        )
         if rank == 0:
-            save_pretrained(cfg.out, result.model.cpu(), enc.config, seg.config, encoder=enc,
-                            segmenter=seg, class_names=runner.class_names,
-                            provenance=json_safe(provenance))
+            save_pretrained(
+                cfg.out,
+                result.model.cpu(),
+                enc.config,
+                seg.config,
+                encoder=enc,
+                segmenter=seg,
+                class_names=runner.class_names,
+                provenance=json_safe(provenance),
+            )
             say(f"wrote {cfg.out} in {time.perf_counter() - t_start:.0f} s")
         return provenance
     finally:

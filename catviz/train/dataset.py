@@ -71,6 +71,7 @@ DENSE_FALLBACKS = ("segments", "buffered-trajectory")
 
 # ----------------------------------------------------------------------------- discovery
 
+
 def recording_key(path: Path) -> str:
     """Folder/file name + a digest of its files' names and sizes (stable across copies)."""
     files = sorted(path.rglob("*")) if path.is_dir() else [path]
@@ -96,8 +97,10 @@ def encoder_key(encoder: torch.nn.Module, segmenter: torch.nn.Module) -> str:
 
 # ----------------------------------------------------------------------------- io helpers
 
-def atomic_save_safetensors(tensors: dict[str, torch.Tensor], path: Path,
-                            metadata: dict[str, str] | None = None) -> None:
+
+def atomic_save_safetensors(
+    tensors: dict[str, torch.Tensor], path: Path, metadata: dict[str, str] | None = None
+) -> None:
     """Write a safetensors file so that a reader never sees a half-written one."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
@@ -111,6 +114,7 @@ def atomic_save_safetensors(tensors: dict[str, torch.Tensor], path: Path,
 
 
 # ----------------------------------------------------------------------------- data
+
 
 @dataclass
 class PairedMasks:
@@ -176,24 +180,27 @@ def labels_reader(labels_root: Path | None) -> DenseReader | None:
         return None
     root = Path(labels_root)
     if not root.is_dir():
-        raise CatvizError(f"labels folder not found: {root} (run `catviz label` first, or "
-                          "leave out --labels to train on trajectory masks only)")
+        raise CatvizError(
+            f"labels folder not found: {root} (run `catviz label` first, or "
+            "leave out --labels to train on trajectory masks only)"
+        )
     from catviz.train.labels_io import read_dense_masks
 
     def read(name: str, frames: Sequence[Frame]) -> list[np.ndarray | None]:
         folder = root / name
         if not folder.is_dir():
             return [None] * len(frames)
-        return read_dense_masks(folder, [f.stamp_ns for f in frames],
-                                [(f.height, f.width) for f in frames])
+        return read_dense_masks(
+            folder, [f.stamp_ns for f in frames], [(f.height, f.width) for f in frames]
+        )
 
     return read
 
 
 @torch.no_grad()
-def compute_features(frames: Sequence[Frame], encoder: torch.nn.Module,
-                     segmenter: torch.nn.Module, batch: int = 8
-                     ) -> tuple[torch.Tensor, torch.Tensor]:
+def compute_features(
+    frames: Sequence[Frame], encoder: torch.nn.Module, segmenter: torch.nn.Module, batch: int = 8
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Frozen features of frames: (N, h, w, 2d) F_vis and (N, C, s, s) softmax S.
 
     Batches the encoder (RGB and depth of each frame, as ``encode`` does) and the
@@ -205,7 +212,7 @@ def compute_features(frames: Sequence[Frame], encoder: torch.nn.Module,
     p = next(encoder.parameters())
     feats, sems = [], []
     for i in range(0, len(frames), batch):
-        chunk = frames[i:i + batch]
+        chunk = frames[i : i + batch]
         if isinstance(segmenter, HeadSegmenter):
             f_vis, probs = _head_features(chunk, encoder, segmenter)
             feats.append(f_vis)
@@ -234,13 +241,18 @@ def _depth_or_nan(f: Frame) -> np.ndarray:
     return f.depth if f.depth is not None else np.full((f.height, f.width), np.nan, np.float32)
 
 
-def _head_features(chunk: Sequence[Frame], encoder: torch.nn.Module, segmenter: HeadSegmenter
-                   ) -> tuple[torch.Tensor, list[torch.Tensor]]:
+def _head_features(
+    chunk: Sequence[Frame], encoder: torch.nn.Module, segmenter: HeadSegmenter
+) -> tuple[torch.Tensor, list[torch.Tensor]]:
     """One backbone pass for encoder and feature-head segmenter, as CATRunner does."""
-    squares = [square_rgbd(f.rgb, _depth_or_nan(f), encoder.config)  # type: ignore[arg-type]
-               for f in chunk]
-    taps = encoder.taps(torch.stack([r for r, _ in squares]),  # type: ignore[attr-defined]
-                        torch.stack([d for _, d in squares]))
+    squares = [
+        square_rgbd(f.rgb, _depth_or_nan(f), encoder.config)  # type: ignore[arg-type]
+        for f in chunk
+    ]
+    taps = encoder.taps(
+        torch.stack([r for r, _ in squares]),  # type: ignore[attr-defined]
+        torch.stack([d for _, d in squares]),
+    )
     probs = torch.softmax(segmenter.logits_taps(taps).float(), dim=1).cpu()
     return taps.f_vis.float().cpu(), list(probs)
 
@@ -250,8 +262,9 @@ def semantic_to_model(semantic: torch.Tensor, size: int) -> torch.Tensor:
     return resize_square(semantic, size)
 
 
-def _read_cache(cache_file: Path, stamps: np.ndarray, log: Callable[[str], None]
-                ) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+def _read_cache(
+    cache_file: Path, stamps: np.ndarray, log: Callable[[str], None]
+) -> tuple[torch.Tensor | None, torch.Tensor | None]:
     """(f_vis, semantic) of a feature-cache entry made for these frames, or (None, None)
     when it is for other frames or unreadable (a truncated write, a damaged disk): then
     the features are computed again and the entry replaced, with a note."""
@@ -259,22 +272,36 @@ def _read_cache(cache_file: Path, stamps: np.ndarray, log: Callable[[str], None]
         cached = load_file(str(cache_file))
         f_vis, semantic = cached["f_vis"], cached["semantic"]
         same = np.array_equal(cached["stamp_ns"].numpy(), stamps)
-        if same and (len(f_vis) != len(stamps) or len(semantic) != len(stamps)
-                     or not (torch.isfinite(f_vis).all() and torch.isfinite(semantic).all())):
+        if same and (
+            len(f_vis) != len(stamps)
+            or len(semantic) != len(stamps)
+            or not (torch.isfinite(f_vis).all() and torch.isfinite(semantic).all())
+        ):
             raise ValueError("shapes or values do not match its frames")
     except (SafetensorError, OSError, KeyError, ValueError, RuntimeError) as exc:
-        log(f"note: feature cache entry {cache_file} is unreadable ({type(exc).__name__}: "
-            f"{str(exc).splitlines()[0] if str(exc) else ''}); recomputing it")
+        log(
+            f"note: feature cache entry {cache_file} is unreadable ({type(exc).__name__}: "
+            f"{str(exc).splitlines()[0] if str(exc) else ''}); recomputing it"
+        )
         return None, None
     return (f_vis, semantic) if same else (None, None)
 
 
-def load_recording(path: Path, *, profiles: dict[str, RobotProfile], encoder: torch.nn.Module,
-                   segmenter: torch.nn.Module, cache_dir: Path | None, out_size: int,
-                   dense_reader: DenseReader | None = None, every: int = 1,
-                   with_paired: bool = True, dense_fallback: str = "segments",
-                   log: Callable[[str], None] = lambda s: None,
-                   config: ReplayConfig | None = None) -> RecordingData:
+def load_recording(
+    path: Path,
+    *,
+    profiles: dict[str, RobotProfile],
+    encoder: torch.nn.Module,
+    segmenter: torch.nn.Module,
+    cache_dir: Path | None,
+    out_size: int,
+    dense_reader: DenseReader | None = None,
+    every: int = 1,
+    with_paired: bool = True,
+    dense_fallback: str = "segments",
+    log: Callable[[str], None] = lambda s: None,
+    config: ReplayConfig | None = None,
+) -> RecordingData:
     """Read one recording into :class:`RecordingData`, using/creating the feature cache.
 
     with_paired: also project the paired run's route (see :class:`PairedMasks`).
@@ -296,12 +323,14 @@ def load_recording(path: Path, *, profiles: dict[str, RobotProfile], encoder: to
         buffered.append(to_square(tr.buffered if tr is not None else empty, out_size))
         gt = frame.ground_truth
         if GT_SEMANTIC in gt:
-            gt_sem.append(cv2.resize(gt[GT_SEMANTIC], (out_size, out_size),
-                                     interpolation=cv2.INTER_NEAREST))
+            gt_sem.append(
+                cv2.resize(gt[GT_SEMANTIC], (out_size, out_size), interpolation=cv2.INTER_NEAREST)
+            )
         for topic, img in gt.items():
             if topic.startswith(GT_TRAVERSABLE):
-                gt_trav.setdefault(topic[len(GT_TRAVERSABLE):], []).append(
-                    to_square(img > 127, out_size))
+                gt_trav.setdefault(topic[len(GT_TRAVERSABLE) :], []).append(
+                    to_square(img > 127, out_size)
+                )
         frames.append(frame)
     if not frames:
         raise CatvizError(f"{path}: no frames with images")
@@ -312,8 +341,11 @@ def load_recording(path: Path, *, profiles: dict[str, RobotProfile], encoder: to
     f_vis = semantic = None
     cache_file = None
     if cache_dir is not None:
-        cache_file = Path(cache_dir) / encoder_key(encoder, segmenter) / \
-            f"{recording_key(path)}-every{every}.safetensors"
+        cache_file = (
+            Path(cache_dir)
+            / encoder_key(encoder, segmenter)
+            / f"{recording_key(path)}-every{every}.safetensors"
+        )
         if cache_file.is_file():
             f_vis, semantic = _read_cache(cache_file, stamps, log)
             if f_vis is not None:
@@ -323,9 +355,15 @@ def load_recording(path: Path, *, profiles: dict[str, RobotProfile], encoder: to
         log(f"{path.name}: computed features of {n} frames")
         if cache_file is not None:
             atomic_save_safetensors(
-                {"f_vis": f_vis, "semantic": semantic, "stamp_ns": torch.from_numpy(stamps),
-                 "frame_index": torch.from_numpy(index)}, cache_file,
-                metadata={"recording": path.name, "cache_version": str(CACHE_VERSION)})
+                {
+                    "f_vis": f_vis,
+                    "semantic": semantic,
+                    "stamp_ns": torch.from_numpy(stamps),
+                    "frame_index": torch.from_numpy(index),
+                },
+                cache_file,
+                metadata={"recording": path.name, "cache_version": str(CACHE_VERSION)},
+            )
 
     def stack(masks: list[np.ndarray]) -> torch.Tensor:
         return torch.from_numpy(np.stack(masks))
@@ -333,12 +371,13 @@ def load_recording(path: Path, *, profiles: dict[str, RobotProfile], encoder: to
     # No label for a frame: its route grown over the segmenter's segments, or the
     # buffered trajectory, stands in (see DENSE_FALLBACKS).
     if dense_fallback not in DENSE_FALLBACKS:
-        raise CatvizError(f"dense fallback {dense_fallback!r}: choose one of "
-                          f"{', '.join(DENSE_FALLBACKS)}")
-    dense_masks: list[np.ndarray | None] = dense_reader(path.stem, frames) if dense_reader \
-        else [None] * n
-    fallback = densify(stack(traj), semantic) if dense_fallback == "segments" \
-        else stack(buffered)
+        raise CatvizError(
+            f"dense fallback {dense_fallback!r}: choose one of {', '.join(DENSE_FALLBACKS)}"
+        )
+    dense_masks: list[np.ndarray | None] = (
+        dense_reader(path.stem, frames) if dense_reader else [None] * n
+    )
+    fallback = densify(stack(traj), semantic) if dense_fallback == "segments" else stack(buffered)
     dense, source_count = [], {"labels": 0, dense_fallback: 0}
     for i, m in enumerate(dense_masks):
         if m is None:
@@ -355,21 +394,37 @@ def load_recording(path: Path, *, profiles: dict[str, RobotProfile], encoder: to
             if dense_fallback == "segments":
                 pm[1].dense = densify(pm[1].traj, semantic)
             paired[pm[0]] = pm[1]
-            log(f"{path.name}: {pm[1].run}'s route seen in {int(pm[1].seen.sum())} of {n} "
-                f"frames (labels for {pm[0]} on the same images)")
+            log(
+                f"{path.name}: {pm[1].run}'s route seen in {int(pm[1].seen.sum())} of {n} "
+                f"frames (labels for {pm[0]} on the same images)"
+            )
 
     return RecordingData(
-        name=path.stem, path=path, robot=robot, frame_index=index, stamp_ns=stamps,
-        f_vis=f_vis, semantic=semantic, traj=stack(traj), buffered=stack(buffered),
-        dense=stack(dense), gt_traversable={k: stack(v) for k, v in gt_trav.items()
-                                            if len(v) == n},
-        gt_semantic=stack(gt_sem) if len(gt_sem) == n else None, dense_source=source_count,
-        paired=paired)
+        name=path.stem,
+        path=path,
+        robot=robot,
+        frame_index=index,
+        stamp_ns=stamps,
+        f_vis=f_vis,
+        semantic=semantic,
+        traj=stack(traj),
+        buffered=stack(buffered),
+        dense=stack(dense),
+        gt_traversable={k: stack(v) for k, v in gt_trav.items() if len(v) == n},
+        gt_semantic=stack(gt_sem) if len(gt_sem) == n else None,
+        dense_source=source_count,
+        paired=paired,
+    )
 
 
-def paired_masks(path: Path, robot: str, frames: Sequence[Frame],
-                 profiles: dict[str, RobotProfile], config: ReplayConfig, out_size: int
-                 ) -> tuple[str, PairedMasks] | None:
+def paired_masks(
+    path: Path,
+    robot: str,
+    frames: Sequence[Frame],
+    profiles: dict[str, RobotProfile],
+    config: ReplayConfig,
+    out_size: int,
+) -> tuple[str, PairedMasks] | None:
     """(other robot, its route's masks in ``frames``) when ``path`` has a paired run."""
     other_path = paired_run(path, robot)
     if other_path is None:
@@ -388,11 +443,16 @@ def paired_masks(path: Path, robot: str, frames: Sequence[Frame],
         traj.append(t)
         buffered.append(b)
         seen.append(bool(t.any()))
-    return other, PairedMasks(other_path.name, torch.from_numpy(np.stack(traj)),
-                              torch.from_numpy(np.stack(buffered)), torch.tensor(seen))
+    return other, PairedMasks(
+        other_path.name,
+        torch.from_numpy(np.stack(traj)),
+        torch.from_numpy(np.stack(buffered)),
+        torch.tensor(seen),
+    )
 
 
 # ----------------------------------------------------------------------------- splitting
+
 
 @dataclass
 class FrameRef:
@@ -404,8 +464,9 @@ class FrameRef:
     uid: int
 
 
-def split_frames(recordings: Sequence[RecordingData], val_fraction: float
-                 ) -> tuple[list[FrameRef], list[FrameRef]]:
+def split_frames(
+    recordings: Sequence[RecordingData], val_fraction: float
+) -> tuple[list[FrameRef], list[FrameRef]]:
     """Train/validation split: the FIRST ``val_fraction`` of each recording is validation.
 
     A contiguous block, not a random subset: neighbouring frames at 10 Hz are nearly the
@@ -431,8 +492,9 @@ def split_frames(recordings: Sequence[RecordingData], val_fraction: float
     return train, val
 
 
-def validation_frames(recordings: Sequence[RecordingData], first_recording: int,
-                      first_uid: int) -> list[FrameRef]:
+def validation_frames(
+    recordings: Sequence[RecordingData], first_recording: int, first_uid: int
+) -> list[FrameRef]:
     """Every frame of separate validation recordings (e.g. catworld's val seeds), which
     sit in the recording list from ``first_recording`` on, with uids from ``first_uid``."""
     refs, uid = [], first_uid

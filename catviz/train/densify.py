@@ -29,8 +29,7 @@ import torch.nn.functional as F
 MIN_CELLS = 3  # segment cells (at the segmenter's side) the route must cover
 
 
-def segment_mask(seed: np.ndarray, classes: np.ndarray, min_cells: int = MIN_CELLS
-                 ) -> np.ndarray:
+def segment_mask(seed: np.ndarray, classes: np.ndarray, min_cells: int = MIN_CELLS) -> np.ndarray:
     """Union of the class segments that ``seed`` covers, at the class map's side.
 
     seed (s, s) bool: the route's cells; classes (s, s) int: the class map. A segment is a
@@ -50,8 +49,9 @@ def segment_mask(seed: np.ndarray, classes: np.ndarray, min_cells: int = MIN_CEL
     return out
 
 
-def densify(route: torch.Tensor, semantic: torch.Tensor, min_cells: int = MIN_CELLS
-            ) -> torch.Tensor:
+def densify(
+    route: torch.Tensor, semantic: torch.Tensor, min_cells: int = MIN_CELLS
+) -> torch.Tensor:
     """Dense masks for N frames: route (N, S, S) bool, semantic (N, C, s, s) softmax.
 
     Each frame's route is reduced to the class map's grid (a cell is a route cell when
@@ -65,6 +65,10 @@ def densify(route: torch.Tensor, semantic: torch.Tensor, min_cells: int = MIN_CE
     out = np.zeros((n, side, side), bool)
     for i in range(n):
         out[i] = segment_mask(cells[i], classes[i], min_cells)
-    up = F.interpolate(torch.from_numpy(out)[:, None].float(), size=(size, size),
-                       mode="nearest")[:, 0] > 0
+    up = (
+        F.interpolate(torch.from_numpy(out)[:, None].float(), size=(size, size), mode="nearest")[
+            :, 0
+        ]
+        > 0
+    )
     return up | route

@@ -24,13 +24,27 @@ DEFAULT_INIT = SHIPPED_CHECKPOINT
 _T = TrainConfig()  # every option's default is read from the dataclasses, never retyped
 
 
-def flag_problems(*, epochs: int, batch_size: int, lr: float, weight_decay: float,
-                  every: int, val_fraction: float, threads: int | None) -> list[str]:
+def flag_problems(
+    *,
+    epochs: int,
+    batch_size: int,
+    lr: float,
+    weight_decay: float,
+    every: int,
+    val_fraction: float,
+    threads: int | None,
+) -> list[str]:
     """Every out-of-range training flag, as "--flag value: what it must be" lines."""
-    problems = [f"--{name.replace('_', '-')} {v}: must be 1 or more"
-                for name, v in (("epochs", epochs), ("batch_size", batch_size),
-                                ("every", every), ("threads", threads))
-                if v is not None and v < 1]
+    problems = [
+        f"--{name.replace('_', '-')} {v}: must be 1 or more"
+        for name, v in (
+            ("epochs", epochs),
+            ("batch_size", batch_size),
+            ("every", every),
+            ("threads", threads),
+        )
+        if v is not None and v < 1
+    ]
     if not (math.isfinite(lr) and lr > 0):
         problems.append(f"--lr {lr}: must be a finite number > 0")
     if not (math.isfinite(weight_decay) and weight_decay >= 0):
@@ -41,93 +55,171 @@ def flag_problems(*, epochs: int, batch_size: int, lr: float, weight_decay: floa
 
 
 def train_command(
-    recordings: Annotated[Path, typer.Option(
-        "--recordings", help="A recording or a folder of recordings (ROS 2 bag folders, "
-                             ".bag files). Held-out test runs inside are skipped.")],
-    out: Annotated[Path, typer.Option(
-        "--out", help="Checkpoint folder to write (config.json + model.safetensors).")],
-    labels: Annotated[Path | None, typer.Option(
-        "--labels", help="Labels root with one `catviz label` folder per recording "
-                         "(labels/<recording>/). Frames without a label use "
-                         "--dense-fallback.")] = None,
-    dense_fallback: Annotated[str, typer.Option(
-        "--dense-fallback", help="Dense mask of a frame without a label: 'segments' (the "
-                                 "route grown over the segmenter's terrain segments) or "
-                                 "'buffered-trajectory'.")] = DENSE_FALLBACK,
-    init: Annotated[Path, typer.Option(
-        "--init", help="Checkpoint giving the frozen encoder + segmenter and the decoder "
-                       "dims (the decoder itself starts from a seeded random init).")
+    recordings: Annotated[
+        Path,
+        typer.Option(
+            "--recordings",
+            help="A recording or a folder of recordings (ROS 2 bag folders, "
+            ".bag files). Held-out test runs inside are skipped.",
+        ),
+    ],
+    out: Annotated[
+        Path,
+        typer.Option("--out", help="Checkpoint folder to write (config.json + model.safetensors)."),
+    ],
+    labels: Annotated[
+        Path | None,
+        typer.Option(
+            "--labels",
+            help="Labels root with one `catviz label` folder per recording "
+            "(labels/<recording>/). Frames without a label use "
+            "--dense-fallback.",
+        ),
+    ] = None,
+    dense_fallback: Annotated[
+        str,
+        typer.Option(
+            "--dense-fallback",
+            help="Dense mask of a frame without a label: 'segments' (the "
+            "route grown over the segmenter's terrain segments) or "
+            "'buffered-trajectory'.",
+        ),
+    ] = DENSE_FALLBACK,
+    init: Annotated[
+        Path,
+        typer.Option(
+            "--init",
+            help="Checkpoint giving the frozen encoder + segmenter and the decoder "
+            "dims (the decoder itself starts from a seeded random init).",
+        ),
     ] = DEFAULT_INIT,
-    pretrain_lite: Annotated[bool, typer.Option(
-        "--pretrain-lite", help="First train the segmenter on the recordings' /gt/semantic "
-                                "(catworld): the terrain head on the frozen EfficientNet "
-                                "maps, or a fresh lite encoder + lite segmenter, after the "
-                                "--init checkpoint's kind.")] = False,
+    pretrain_lite: Annotated[
+        bool,
+        typer.Option(
+            "--pretrain-lite",
+            help="First train the segmenter on the recordings' /gt/semantic "
+            "(catworld): the terrain head on the frozen EfficientNet "
+            "maps, or a fresh lite encoder + lite segmenter, after the "
+            "--init checkpoint's kind.",
+        ),
+    ] = False,
     epochs: Annotated[int, typer.Option("--epochs", help="Decoder epochs.")] = _T.epochs,
-    batch_size: Annotated[int, typer.Option(
-        "--batch-size", help="Frames per global batch (each decoded for every profile).")
+    batch_size: Annotated[
+        int,
+        typer.Option(
+            "--batch-size", help="Frames per global batch (each decoded for every profile)."
+        ),
     ] = _T.batch_size,
     lr: Annotated[float, typer.Option("--lr", help="AdamW learning rate.")] = _T.lr,
-    weight_decay: Annotated[float, typer.Option(
-        "--weight-decay", help="AdamW weight decay.")] = _T.weight_decay,
-    pretrain_epochs: Annotated[int | None, typer.Option(
-        "--pretrain-epochs", help="Epochs of --pretrain-lite (default: the "
-                                  "pretraining config's).")] = None,
-    no_paired_labels: Annotated[bool, typer.Option(
-        "--no-paired-labels", help="Label each frame for its own robot only (the paper's "
-                                   "setting), not also with the paired run's route.")
+    weight_decay: Annotated[
+        float, typer.Option("--weight-decay", help="AdamW weight decay.")
+    ] = _T.weight_decay,
+    pretrain_epochs: Annotated[
+        int | None,
+        typer.Option(
+            "--pretrain-epochs",
+            help="Epochs of --pretrain-lite (default: the pretraining config's).",
+        ),
+    ] = None,
+    no_paired_labels: Annotated[
+        bool,
+        typer.Option(
+            "--no-paired-labels",
+            help="Label each frame for its own robot only (the paper's "
+            "setting), not also with the paired run's route.",
+        ),
     ] = False,
-    perturb_vectors: Annotated[float, typer.Option(
-        "--perturb-vectors", min=0.0, max=1.0,
-        help="Per step and profile, the probability of decoding with a random "
-             "traversability vector, labelled by every route in the frame that this "
-             "vector does not demote (0: the profiles' own vectors only).")
+    perturb_vectors: Annotated[
+        float,
+        typer.Option(
+            "--perturb-vectors",
+            min=0.0,
+            max=1.0,
+            help="Per step and profile, the probability of decoding with a random "
+            "traversability vector, labelled by every route in the frame that this "
+            "vector does not demote (0: the profiles' own vectors only).",
+        ),
     ] = _T.perturb_vectors,
-    demoted_negatives: Annotated[float, typer.Option(
-        "--demoted-negatives", min=0.0, max=1.0,
-        help="Share of each frame's negative samples drawn from its demoted pixels (route "
-             "ground the profile's vector forbids), when it has any; 0: the paper's "
-             "uniform draw over all negatives.")] = _T.loss.demoted_negatives,
-    bf16: Annotated[bool, typer.Option(
-        "--bf16", help="Decoder forward under bfloat16 autocast (loss and optimizer in "
-                       "float32): ~1.9x faster on CPUs with AMX and on GPUs, slower on "
-                       "CPUs without bf16 units.")] = _T.bf16,
-    lr_schedule: Annotated[str, typer.Option(
-        "--lr-schedule", help="'cosine' (decay to 0 over the run) or 'constant'.")
+    demoted_negatives: Annotated[
+        float,
+        typer.Option(
+            "--demoted-negatives",
+            min=0.0,
+            max=1.0,
+            help="Share of each frame's negative samples drawn from its demoted pixels (route "
+            "ground the profile's vector forbids), when it has any; 0: the paper's "
+            "uniform draw over all negatives.",
+        ),
+    ] = _T.loss.demoted_negatives,
+    bf16: Annotated[
+        bool,
+        typer.Option(
+            "--bf16",
+            help="Decoder forward under bfloat16 autocast (loss and optimizer in "
+            "float32): ~1.9x faster on CPUs with AMX and on GPUs, slower on "
+            "CPUs without bf16 units.",
+        ),
+    ] = _T.bf16,
+    lr_schedule: Annotated[
+        str, typer.Option("--lr-schedule", help="'cosine' (decay to 0 over the run) or 'constant'.")
     ] = _T.lr_schedule,
-    val_every: Annotated[int, typer.Option(
-        "--val-every", min=1, help="Validate after every N-th epoch (and the last).")
+    val_every: Annotated[
+        int,
+        typer.Option("--val-every", min=1, help="Validate after every N-th epoch (and the last)."),
     ] = _T.val_every,
-    seed: Annotated[int, typer.Option("--seed", help="Seed: the same seed, data and "
-                                                     "machine reproduce a run.")] = _T.seed,
-    every: Annotated[int, typer.Option(
-        "--every", help="Keep every N-th frame of each recording.")] = EVERY,
-    val_fraction: Annotated[float, typer.Option(
-        "--val-fraction", help="First share of each recording used for validation.")
+    seed: Annotated[
+        int, typer.Option("--seed", help="Seed: the same seed, data and machine reproduce a run.")
+    ] = _T.seed,
+    every: Annotated[
+        int, typer.Option("--every", help="Keep every N-th frame of each recording.")
+    ] = EVERY,
+    val_fraction: Annotated[
+        float,
+        typer.Option("--val-fraction", help="First share of each recording used for validation."),
     ] = VAL_FRACTION,
-    val_recordings: Annotated[Path | None, typer.Option(
-        "--val-recordings", help="Separate validation recordings (e.g. `catviz synth "
-                                 "--split val`); then every frame of --recordings trains "
-                                 "and --val-fraction is not used.")] = None,
-    profiles_file: Annotated[Path, typer.Option(
-        "--profiles-file", help="Robot profiles (traversability vectors).")
+    val_recordings: Annotated[
+        Path | None,
+        typer.Option(
+            "--val-recordings",
+            help="Separate validation recordings (e.g. `catviz synth "
+            "--split val`); then every frame of --recordings trains "
+            "and --val-fraction is not used.",
+        ),
+    ] = None,
+    profiles_file: Annotated[
+        Path, typer.Option("--profiles-file", help="Robot profiles (traversability vectors).")
     ] = DEFAULT_PROFILES_PATH,
-    cache_dir: Annotated[Path | None, typer.Option(
-        "--cache-dir", help="Feature cache (default ~/.cache/catviz/features).")] = None,
-    run_dir: Annotated[Path | None, typer.Option(
-        "--run-dir", help="Curves (curves.csv, steps.csv) and resumable state; default "
-                          "--out.")] = None,
-    resume: Annotated[bool, typer.Option(
-        "--resume", help="Continue from the state saved after the last finished epoch.")
+    cache_dir: Annotated[
+        Path | None,
+        typer.Option("--cache-dir", help="Feature cache (default ~/.cache/catviz/features)."),
+    ] = None,
+    run_dir: Annotated[
+        Path | None,
+        typer.Option(
+            "--run-dir", help="Curves (curves.csv, steps.csv) and resumable state; default --out."
+        ),
+    ] = None,
+    resume: Annotated[
+        bool,
+        typer.Option(
+            "--resume", help="Continue from the state saved after the last finished epoch."
+        ),
     ] = False,
-    device: Annotated[str, typer.Option(
-        "--device", help="auto (a GPU when torch sees one, else the CPU), cuda or cpu. Under "
-                         "torchrun each process takes the GPU of its LOCAL_RANK and the "
-                         "processes talk over NCCL (gloo on the CPU).")] = "auto",
-    threads: Annotated[int | None, typer.Option(
-        "--threads", help="torch CPU threads (default: torch's choice).")] = None,
-    progress: Annotated[bool, typer.Option(
-        "--progress/--no-progress", help="Show a progress bar.")] = True,
+    device: Annotated[
+        str,
+        typer.Option(
+            "--device",
+            help="auto (a GPU when torch sees one, else the CPU), cuda or cpu. Under "
+            "torchrun each process takes the GPU of its LOCAL_RANK and the "
+            "processes talk over NCCL (gloo on the CPU).",
+        ),
+    ] = "auto",
+    threads: Annotated[
+        int | None, typer.Option("--threads", help="torch CPU threads (default: torch's choice).")
+    ] = None,
+    progress: Annotated[
+        bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")
+    ] = True,
     config_file: opts.ConfigOpt = None,
     rgb_topic: opts.RgbOpt = None,
     depth_topic: opts.DepthOpt = None,
@@ -142,33 +234,58 @@ def train_command(
     from catviz.train.losses import LossConfig
     from catviz.train.pretrain import HeadFitConfig, PretrainConfig
 
-    problems = flag_problems(epochs=epochs, batch_size=batch_size, lr=lr,
-                             weight_decay=weight_decay, every=every, val_fraction=val_fraction,
-                             threads=threads)
+    problems = flag_problems(
+        epochs=epochs,
+        batch_size=batch_size,
+        lr=lr,
+        weight_decay=weight_decay,
+        every=every,
+        val_fraction=val_fraction,
+        threads=threads,
+    )
     if problems:
         raise CatvizError(f"{len(problems)} invalid flag(s): {'; '.join(problems)}")
     check_output_dir(out, "--out", [recordings, *([val_recordings] if val_recordings else [])])
-    train_cfg = TrainConfig(epochs=epochs, batch_size=batch_size, lr=lr,
-                            weight_decay=weight_decay, seed=seed,
-                            loss=LossConfig(demoted_negatives=demoted_negatives),
-                            paired_labels=not no_paired_labels,
-                            perturb_vectors=perturb_vectors, bf16=bf16,
-                            val_every=val_every, lr_schedule=lr_schedule)
+    train_cfg = TrainConfig(
+        epochs=epochs,
+        batch_size=batch_size,
+        lr=lr,
+        weight_decay=weight_decay,
+        seed=seed,
+        loss=LossConfig(demoted_negatives=demoted_negatives),
+        paired_labels=not no_paired_labels,
+        perturb_vectors=perturb_vectors,
+        bf16=bf16,
+        val_every=val_every,
+        lr_schedule=lr_schedule,
+    )
     pretrain_cfg = replace(PretrainConfig(), seed=seed)
     head_cfg = replace(HeadFitConfig(), seed=seed)
     if pretrain_epochs is not None:
         pretrain_cfg = replace(pretrain_cfg, epochs=pretrain_epochs)
         head_cfg = replace(head_cfg, epochs=pretrain_epochs)
-    cfg = RunConfig(recordings=recordings, out=out, labels=labels,
-                    dense_fallback=dense_fallback, init=init,
-                    profiles_file=profiles_file, run_dir=run_dir,
-                    cache_dir=cache_dir or default_cache_dir(), every=every,
-                    val_fraction=val_fraction, val_recordings=val_recordings,
-                    pretrain=pretrain_lite,
-                    pretrain_config=pretrain_cfg, head_config=head_cfg,
-                    train_config=train_cfg, resume=resume,
-                    progress=progress, threads=threads, device=device,
-                    recording=opts.recording_config(
-                        config_file, rgb_topic, depth_topic, camera_info_topic,
-                        pose_topic, intrinsics))
+    cfg = RunConfig(
+        recordings=recordings,
+        out=out,
+        labels=labels,
+        dense_fallback=dense_fallback,
+        init=init,
+        profiles_file=profiles_file,
+        run_dir=run_dir,
+        cache_dir=cache_dir or default_cache_dir(),
+        every=every,
+        val_fraction=val_fraction,
+        val_recordings=val_recordings,
+        pretrain=pretrain_lite,
+        pretrain_config=pretrain_cfg,
+        head_config=head_cfg,
+        train_config=train_cfg,
+        resume=resume,
+        progress=progress,
+        threads=threads,
+        device=device,
+        recording=opts.recording_config(
+            config_file, rgb_topic, depth_topic, camera_info_topic, pose_topic, intrinsics
+        ),
+    )
     run_training(cfg)

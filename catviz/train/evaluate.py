@@ -42,9 +42,14 @@ from catviz.train.dataset import GT_SEMANTIC, GT_TRAVERSABLE
 from catviz.train.labels_io import read_dense_masks
 
 
-def heldout_metrics(checkpoint: str | Path, recordings: Sequence[Path],
-                    profiles: dict[str, RobotProfile], *, every: int = 1,
-                    labels_root: Path | None = None) -> dict[str, Any]:
+def heldout_metrics(
+    checkpoint: str | Path,
+    recordings: Sequence[Path],
+    profiles: dict[str, RobotProfile],
+    *,
+    every: int = 1,
+    labels_root: Path | None = None,
+) -> dict[str, Any]:
     """Metrics of ``checkpoint`` on ``recordings`` (see the module docstring)."""
     t0 = time.perf_counter()
     runner = CATRunner.from_checkpoint(checkpoint)
@@ -65,8 +70,11 @@ def heldout_metrics(checkpoint: str | Path, recordings: Sequence[Path],
         label_dir = labels_root / path.stem if labels_root is not None else None
         for frame in source:
             frames += 1
-            depth = frame.depth if frame.depth is not None else \
-                np.full((frame.height, frame.width), np.nan, np.float32)
+            depth = (
+                frame.depth
+                if frame.depth is not None
+                else np.full((frame.height, frame.width), np.nan, np.float32)
+            )
             maps = runner(frame.rgb, depth, names)
             gt = frame.ground_truth
             for name in names:
@@ -84,39 +92,60 @@ def heldout_metrics(checkpoint: str | Path, recordings: Sequence[Path],
                     add(f"path/{robot}/{k}", v)
             if GT_SEMANTIC in gt:
                 import cv2
+
                 g = cv2.resize(gt[GT_SEMANTIC], (n, n), interpolation=cv2.INTER_NEAREST)
                 semantic.add(maps.semantic.argmax(axis=-1), g)
             if label_dir is not None and label_dir.is_dir():
                 topic = GT_TRAVERSABLE + robot
-                mask = read_dense_masks(label_dir, [frame.stamp_ns],
-                                        [(frame.height, frame.width)])[0]
+                mask = read_dense_masks(label_dir, [frame.stamp_ns], [(frame.height, frame.width)])[
+                    0
+                ]
                 if mask is not None and topic in gt:
                     add(f"labels/{robot}/iou", iou(mask, gt[topic] > 127))
     out: dict[str, Any] = {k: nanmean(v) for k, v in sorted(per.items())}
-    out.update({"semantic/pixel_acc": semantic.pixel_acc, "semantic/miou": semantic.miou,
-                "frames": frames, "recordings": [p.stem for p in recordings],
-                "every": every, "seconds": round(time.perf_counter() - t0, 1)})
+    out.update(
+        {
+            "semantic/pixel_acc": semantic.pixel_acc,
+            "semantic/miou": semantic.miou,
+            "frames": frames,
+            "recordings": [p.stem for p in recordings],
+            "every": every,
+            "seconds": round(time.perf_counter() - t0, 1),
+        }
+    )
     return out
 
 
 def markdown_table(metrics: dict[str, Any], profiles: Sequence[str]) -> str:
     """The held-out numbers as Markdown tables (for the model card)."""
-    lines = ["| profile | AUROC T_r vs GT | AUPRC T_r vs GT | AUROC suitability only |",
-             "|---|---|---|---|"]
+    lines = [
+        "| profile | AUROC T_r vs GT | AUPRC T_r vs GT | AUROC suitability only |",
+        "|---|---|---|---|",
+    ]
     for p in profiles:
         if f"gt/{p}/auroc" in metrics:
-            lines.append(f"| {p} | {metrics[f'gt/{p}/auroc']:.3f} | "
-                         f"{metrics[f'gt/{p}/auprc']:.3f} | "
-                         f"{metrics[f'gt/{p}/suitability_auroc']:.3f} |")
-    lines += ["", "| robot (own run) | Mean Trav. | AUROC | AUPRC | Ext.Act.@90R "
-                  "| label IoU vs GT |", "|---|---|---|---|---|---|"]
+            lines.append(
+                f"| {p} | {metrics[f'gt/{p}/auroc']:.3f} | "
+                f"{metrics[f'gt/{p}/auprc']:.3f} | "
+                f"{metrics[f'gt/{p}/suitability_auroc']:.3f} |"
+            )
+    lines += [
+        "",
+        "| robot (own run) | Mean Trav. | AUROC | AUPRC | Ext.Act.@90R | label IoU vs GT |",
+        "|---|---|---|---|---|---|",
+    ]
     for p in profiles:
         if f"path/{p}/auroc" in metrics:
             lab = metrics.get(f"labels/{p}/iou")
-            lines.append(f"| {p} | {metrics[f'path/{p}/mean_trav']:.3f} | "
-                         f"{metrics[f'path/{p}/auroc']:.3f} | {metrics[f'path/{p}/auprc']:.3f} | "
-                         f"{metrics[f'path/{p}/ext_act_90r']:.3f} | "
-                         f"{'-' if lab is None else f'{lab:.3f}'} |")
-    lines += ["", f"Semantic (segmenter argmax vs GT, terrain pixels): pixel accuracy "
-              f"{metrics['semantic/pixel_acc']:.3f}, mIoU {metrics['semantic/miou']:.3f}."]
+            lines.append(
+                f"| {p} | {metrics[f'path/{p}/mean_trav']:.3f} | "
+                f"{metrics[f'path/{p}/auroc']:.3f} | {metrics[f'path/{p}/auprc']:.3f} | "
+                f"{metrics[f'path/{p}/ext_act_90r']:.3f} | "
+                f"{'-' if lab is None else f'{lab:.3f}'} |"
+            )
+    lines += [
+        "",
+        f"Semantic (segmenter argmax vs GT, terrain pixels): pixel accuracy "
+        f"{metrics['semantic/pixel_acc']:.3f}, mIoU {metrics['semantic/miou']:.3f}.",
+    ]
     return "\n".join(lines)

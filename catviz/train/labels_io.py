@@ -16,8 +16,9 @@ import numpy as np
 from catviz.errors import CatvizError
 
 
-def read_dense_masks(folder: Path, stamps_ns: Sequence[int],
-                     sizes: Sequence[tuple[int, int]]) -> list[np.ndarray | None]:
+def read_dense_masks(
+    folder: Path, stamps_ns: Sequence[int], sizes: Sequence[tuple[int, int]]
+) -> list[np.ndarray | None]:
     """Per requested stamp, the (H, W) bool mask of ``folder`` or None when unlabelled.
 
     sizes: (H, W) of each frame's camera image; a stored mask of another size is a
@@ -26,8 +27,9 @@ def read_dense_masks(folder: Path, stamps_ns: Sequence[int],
     try:
         from catviz.labels.storage import load_labels
     except ImportError as exc:  # pragma: no cover - the labels package ships with catviz
-        raise CatvizError(f"cannot read labels in {folder}: catviz.labels is missing "
-                          f"({exc})") from None
+        raise CatvizError(
+            f"cannot read labels in {folder}: catviz.labels is missing ({exc})"
+        ) from None
     labels = load_labels(Path(folder))
     out: list[np.ndarray | None] = []
     for stamp, size in zip(stamps_ns, sizes, strict=True):
@@ -37,7 +39,9 @@ def read_dense_masks(folder: Path, stamps_ns: Sequence[int],
             continue
         mask = np.asarray(lab.mask, dtype=bool)
         if mask.shape != tuple(size):
-            raise CatvizError(f"{folder}: mask of stamp {stamp} is {mask.shape[::-1]} (W, H), "
-                              f"the image is {tuple(size)[::-1]}: labels of another recording?")
+            raise CatvizError(
+                f"{folder}: mask of stamp {stamp} is {mask.shape[::-1]} (W, H), "
+                f"the image is {tuple(size)[::-1]}: labels of another recording?"
+            )
         out.append(mask)
     return out

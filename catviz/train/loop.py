@@ -76,6 +76,7 @@ VAL_EPOCH = 1_000_000  # the sampling "epoch" of validation: the same pixels eve
 
 # ----------------------------------------------------------------------------- batch norm
 
+
 class DistBatchNorm2d(nn.BatchNorm2d):
     """BatchNorm2d whose training statistics are those of the GLOBAL batch.
 
@@ -97,16 +98,18 @@ class DistBatchNorm2d(nn.BatchNorm2d):
         # Statistics in float32 even under bf16 autocast: E[x²] - E[x]² cancels badly
         # with 8 mantissa bits.
         out_dtype, x = x.dtype, x.float()
-        stats = torch.cat([x.sum(dim=(0, 2, 3)), (x * x).sum(dim=(0, 2, 3)),
-                           x.new_full((1,), float(n_local))])
+        stats = torch.cat(
+            [x.sum(dim=(0, 2, 3)), (x * x).sum(dim=(0, 2, 3)), x.new_full((1,), float(n_local))]
+        )
         if self.process_group is not None:
             from torch.distributed.nn.functional import all_reduce
+
             with warnings.catch_warnings():  # deprecated, but the autograd-aware one on gloo
                 warnings.simplefilter("ignore", FutureWarning)
                 stats = all_reduce(stats, group=self.process_group)
         n = stats[-1]
         mean = stats[:c] / n
-        var = (stats[c:2 * c] / n - mean * mean).clamp_min(0.0)
+        var = (stats[c : 2 * c] / n - mean * mean).clamp_min(0.0)
         if self.track_running_stats:
             with torch.no_grad():
                 m = self.momentum if self.momentum is not None else 0.1
@@ -127,8 +130,13 @@ def use_dist_batchnorm(module: nn.Module, group: Any = None) -> nn.Module:
         if isinstance(child, DistBatchNorm2d):
             child.process_group = group
         elif type(child) is nn.BatchNorm2d:
-            new = DistBatchNorm2d(child.num_features, child.eps, child.momentum,
-                                  child.affine, child.track_running_stats)
+            new = DistBatchNorm2d(
+                child.num_features,
+                child.eps,
+                child.momentum,
+                child.affine,
+                child.track_running_stats,
+            )
             new.load_state_dict(child.state_dict())
             new.process_group = group
             setattr(module, name, new)
@@ -138,6 +146,7 @@ def use_dist_batchnorm(module: nn.Module, group: Any = None) -> nn.Module:
 
 
 # ----------------------------------------------------------------------------- data
+
 
 @dataclass
 class TrainData:
@@ -153,8 +162,9 @@ class TrainData:
         return {self.recordings[f.recording].robot for f in self.train}
 
 
-def profile_masks(rec: RecordingData, pos: int, profile: str, robots: set[str],
-                  paired: bool = True) -> FrameMasks | None:
+def profile_masks(
+    rec: RecordingData, pos: int, profile: str, robots: set[str], paired: bool = True
+) -> FrameMasks | None:
     """The masks profile ``profile`` learns from in this frame, or None.
 
     Its own recordings' frames: their masks. Another robot's frame: that robot's
@@ -190,8 +200,9 @@ def route_union_masks(rec: RecordingData, pos: int, paired: bool = True) -> Fram
     return FrameMasks(traj, buffered, dense)
 
 
-def perturbed_vectors(vectors: torch.Tensor, probability: float, seed: int, epoch: int,
-                      step: int) -> tuple[torch.Tensor, list[int]]:
+def perturbed_vectors(
+    vectors: torch.Tensor, probability: float, seed: int, epoch: int, step: int
+) -> tuple[torch.Tensor, list[int]]:
     """This step's vectors (R, C): each profile's own, or with ``probability`` a random one.
 
     A random vector gives every class, independently and with even odds, a "cannot"
@@ -212,8 +223,9 @@ def perturbed_vectors(vectors: torch.Tensor, probability: float, seed: int, epoc
     return out.to(vectors.device), chosen
 
 
-def build_batch(data: TrainData, refs: Sequence[FrameRef], out_size: int,
-                device: torch.device | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+def build_batch(
+    data: TrainData, refs: Sequence[FrameRef], out_size: int, device: torch.device | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
     """F_vis (B, h, w, 2d) and S (B, C, N, N) at the model's resolution N for ``refs``,
     on ``device`` (the cached features live on the CPU)."""
     f_vis = torch.stack([data.recordings[r.recording].f_vis[r.position] for r in refs])
@@ -228,10 +240,18 @@ def model_device(model: nn.Module) -> torch.device:
     return next(model.parameters()).device
 
 
-def plan_batch(data: TrainData, refs: Sequence[FrameRef], suit: torch.Tensor,
-               profile_names: Sequence[str], cfg: LossConfig, seed: int, epoch: int,
-               global_batch: int, paired: bool = True, perturbed: Sequence[int] = ()
-               ) -> dict[tuple[int, str], Samples]:
+def plan_batch(
+    data: TrainData,
+    refs: Sequence[FrameRef],
+    suit: torch.Tensor,
+    profile_names: Sequence[str],
+    cfg: LossConfig,
+    seed: int,
+    epoch: int,
+    global_batch: int,
+    paired: bool = True,
+    perturbed: Sequence[int] = (),
+) -> dict[tuple[int, str], Samples]:
     """Pixel samples of the local frames for every (profile, term); suit (B, R, N, N).
 
     paired: label the other robot's route in each frame too (see :func:`profile_masks`).
@@ -240,17 +260,23 @@ def plan_batch(data: TrainData, refs: Sequence[FrameRef], suit: torch.Tensor,
     """
     robots = data.robots
     acc: dict[tuple[int, str], list[list[torch.Tensor]]] = {
-        (r, t): [[], [], [], []] for r in range(len(profile_names)) for t in TERMS}
+        (r, t): [[], [], [], []] for r in range(len(profile_names)) for t in TERMS
+    }
     demoted = dict.fromkeys(acc, 0)
     for b, ref in enumerate(refs):
         rec = data.recordings[ref.recording]
         for r, name in enumerate(profile_names):
-            masks = route_union_masks(rec, ref.position, paired) if r in perturbed \
+            masks = (
+                route_union_masks(rec, ref.position, paired)
+                if r in perturbed
                 else profile_masks(rec, ref.position, name, robots, paired)
+            )
             if masks is None:
                 continue
-            seeds = (sample_seed(seed, epoch, ref.uid, r, 0),
-                     sample_seed(seed, epoch, ref.uid, r, 1))
+            seeds = (
+                sample_seed(seed, epoch, ref.uid, r, 0),
+                sample_seed(seed, epoch, ref.uid, r, 1),
+            )
             drawn = plan_frame(masks, suit[b, r], cfg, global_batch, seeds)
             for term, (pos, neg, n_dem) in drawn.items():
                 lists = acc[(r, term)]
@@ -263,8 +289,9 @@ def plan_batch(data: TrainData, refs: Sequence[FrameRef], suit: torch.Tensor,
     def cat(xs: list[torch.Tensor]) -> torch.Tensor:
         return torch.cat(xs) if xs else torch.empty(0, dtype=torch.long)
 
-    return {k: Samples(cat(v[0]), cat(v[1]), cat(v[2]), cat(v[3]), demoted[k])
-            for k, v in acc.items()}
+    return {
+        k: Samples(cat(v[0]), cat(v[1]), cat(v[2]), cat(v[3]), demoted[k]) for k, v in acc.items()
+    }
 
 
 def epoch_order(n: int, seed: int, epoch: int) -> list[int]:
@@ -274,6 +301,7 @@ def epoch_order(n: int, seed: int, epoch: int) -> list[int]:
 
 
 # ----------------------------------------------------------------------------- io
+
 
 def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     """All rows (union of keys as columns, in first-seen order), atomically."""
@@ -288,9 +316,15 @@ def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     atomic_write_text(path, buf.getvalue())
 
 
-def save_state(folder: Path, model: CATModel, opt: torch.optim.Optimizer, epoch: int,
-               step: int, history: dict[str, list[dict[str, Any]]], config: TrainConfig
-               ) -> None:
+def save_state(
+    folder: Path,
+    model: CATModel,
+    opt: torch.optim.Optimizer,
+    epoch: int,
+    step: int,
+    history: dict[str, list[dict[str, Any]]],
+    config: TrainConfig,
+) -> None:
     """Everything needed to resume after ``epoch``: weights, AdamW moments, curves."""
     tensors = {f"model.{k}": v.detach().cpu().clone() for k, v in model.state_dict().items()}
     sd = opt.state_dict()
@@ -298,21 +332,29 @@ def save_state(folder: Path, model: CATModel, opt: torch.optim.Optimizer, epoch:
         for k, v in st.items():
             tensors[f"opt.{pid}.{k}"] = torch.as_tensor(v).detach().cpu().clone().reshape(-1)
     atomic_save_safetensors(tensors, folder / "state.safetensors")
-    meta = {"epoch": epoch, "step": step, "param_groups": sd["param_groups"],
-            "history": history, "config": config.to_dict()}
+    meta = {
+        "epoch": epoch,
+        "step": step,
+        "param_groups": sd["param_groups"],
+        "history": history,
+        "config": config.to_dict(),
+    }
     atomic_write_text(folder / "state.json", json.dumps(meta))
 
 
-def load_state(folder: Path, model: CATModel, opt: torch.optim.Optimizer
-               ) -> tuple[int, int, dict[str, list[dict[str, Any]]]]:
+def load_state(
+    folder: Path, model: CATModel, opt: torch.optim.Optimizer
+) -> tuple[int, int, dict[str, list[dict[str, Any]]]]:
     """Restore a :func:`save_state` folder; returns (finished epoch, step, history)."""
     meta_path, weights = folder / "state.json", folder / "state.safetensors"
     if not meta_path.is_file() or not weights.is_file():
-        raise CatvizError(f"{folder}: no training state to resume from (state.json + "
-                          "state.safetensors); leave out --resume to start afresh")
+        raise CatvizError(
+            f"{folder}: no training state to resume from (state.json + "
+            "state.safetensors); leave out --resume to start afresh"
+        )
     meta = json.loads(meta_path.read_text())
     tensors = load_file(str(weights))
-    state = {k[len("model."):]: v for k, v in tensors.items() if k.startswith("model.")}
+    state = {k[len("model.") :]: v for k, v in tensors.items() if k.startswith("model.")}
     model.load_state_dict(state, strict=True)
     opt_state: dict[int, dict[str, torch.Tensor]] = {}
     params = [p for g in opt.param_groups for p in g["params"]]
@@ -327,9 +369,15 @@ def load_state(folder: Path, model: CATModel, opt: torch.optim.Optimizer
 
 # ----------------------------------------------------------------------------- validation
 
+
 @torch.no_grad()
-def validate(model: CATModel, data: TrainData, refs: Sequence[FrameRef], cfg: TrainConfig,
-             batch_size: int = 4) -> dict[str, float]:
+def validate(
+    model: CATModel,
+    data: TrainData,
+    refs: Sequence[FrameRef],
+    cfg: TrainConfig,
+    batch_size: int = 4,
+) -> dict[str, float]:
     """Validation loss and per-profile metrics on ``refs`` (eval mode, one process).
 
     - ``val_loss``: the training objective with a fixed pixel sample;
@@ -350,12 +398,13 @@ def validate(model: CATModel, data: TrainData, refs: Sequence[FrameRef], cfg: Tr
     losses, weights = [], []
     per: dict[str, list[float]] = {}
     for i in range(0, len(refs), batch_size):
-        chunk = refs[i:i + batch_size]
+        chunk = refs[i : i + batch_size]
         f_vis, sem = build_batch(data, chunk, out_size, device)
         out = model(f_vis, sem.permute(0, 2, 3, 1), idx)
         suit = suitability(sem, model.traversability).cpu()  # sampling runs on the CPU
-        samples = plan_batch(data, chunk, suit, names, cfg.loss, cfg.seed, VAL_EPOCH,
-                             len(chunk), cfg.paired_labels)
+        samples = plan_batch(
+            data, chunk, suit, names, cfg.loss, cfg.seed, VAL_EPOCH, len(chunk), cfg.paired_labels
+        )
         res = cat_loss(out.features, profile_prototypes(model), samples, cfg.loss, names)
         n_pos = sum(c for k, c in res.counts.items())
         if n_pos:  # a batch without positives has no loss to report
@@ -372,7 +421,8 @@ def validate(model: CATModel, data: TrainData, refs: Sequence[FrameRef], cfg: Tr
                 gt = rec.gt_traversable.get(name)
                 if gt is not None:
                     per.setdefault(f"{name}/gt_auroc", []).append(
-                        auroc(scores[b, r], gt[ref.position].numpy()))
+                        auroc(scores[b, r], gt[ref.position].numpy())
+                    )
             for region, dt in capability_gaps(rec, ref.position, names, scores[b]).items():
                 per.setdefault(f"dT/{region}", []).append(dt)
     metrics = {"val_loss": float(np.average(losses, weights=weights)) if losses else math.nan}
@@ -380,8 +430,9 @@ def validate(model: CATModel, data: TrainData, refs: Sequence[FrameRef], cfg: Tr
     return metrics
 
 
-def capability_gaps(rec: RecordingData, pos: int, names: Sequence[str], scores: np.ndarray
-                    ) -> dict[str, float]:
+def capability_gaps(
+    rec: RecordingData, pos: int, names: Sequence[str], scores: np.ndarray
+) -> dict[str, float]:
     """Mean (T_legged - T_wheeled) on the (T+1)/2 scale over this frame's ground-truth
     legged-only and shared regions (catworld; NaN where a region is empty); {} without
     both profiles' ground truth. scores (R, N, N). The training-time view of the
@@ -395,6 +446,7 @@ def capability_gaps(rec: RecordingData, pos: int, names: Sequence[str], scores: 
 
 
 # ----------------------------------------------------------------------------- training
+
 
 @dataclass
 class TrainResult:
@@ -424,9 +476,16 @@ def _rank() -> int:
     return dist.get_rank() if dist.is_available() and dist.is_initialized() else 0
 
 
-def train(model: CATModel, data: TrainData, cfg: TrainConfig, out: Path | None = None, *,
-          resume: bool = False, progress: bool = True,
-          log: Callable[[str], None] = print) -> TrainResult:
+def train(
+    model: CATModel,
+    data: TrainData,
+    cfg: TrainConfig,
+    out: Path | None = None,
+    *,
+    resume: bool = False,
+    progress: bool = True,
+    log: Callable[[str], None] = print,
+) -> TrainResult:
     """Train ``model`` (decoder + fusion; prototypes by EMA) on ``data``.
 
     ``out``: where curves and the resumable state go (None: nowhere, tests). In a
@@ -437,14 +496,18 @@ def train(model: CATModel, data: TrainData, cfg: TrainConfig, out: Path | None =
     col = Collective.current(device)
     rank = _rank()
     if cfg.batch_size % col.world_size:
-        raise CatvizError(f"--batch-size {cfg.batch_size} must be a multiple of the "
-                          f"{col.world_size} processes")
+        raise CatvizError(
+            f"--batch-size {cfg.batch_size} must be a multiple of the {col.world_size} processes"
+        )
     if cfg.lr_schedule not in LR_SCHEDULES:
-        raise CatvizError(f"lr schedule {cfg.lr_schedule!r}: choose one of "
-                          f"{', '.join(LR_SCHEDULES)}")
+        raise CatvizError(
+            f"lr schedule {cfg.lr_schedule!r}: choose one of {', '.join(LR_SCHEDULES)}"
+        )
     if len(data.train) < cfg.batch_size:
-        raise CatvizError(f"{len(data.train)} training frames, fewer than one batch of "
-                          f"{cfg.batch_size}; lower --batch-size or add recordings")
+        raise CatvizError(
+            f"{len(data.train)} training frames, fewer than one batch of "
+            f"{cfg.batch_size}; lower --batch-size or add recordings"
+        )
     torch.manual_seed(cfg.seed)
     # BN statistics on a group of their own too (see Collective.group)
     bn_group = dist.new_group() if col.world_size > 1 else None
@@ -453,8 +516,9 @@ def train(model: CATModel, data: TrainData, cfg: TrainConfig, out: Path | None =
     names = model.config.profile_names
     idx = torch.arange(len(names), device=device)
     out_size = model.config.out_size
-    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay,
-                            eps=cfg.adam_eps)
+    opt = torch.optim.AdamW(
+        model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, eps=cfg.adam_eps
+    )
     history: dict[str, list[dict[str, Any]]] = {"epochs": [], "steps": []}
     start_epoch, step = 0, 0
     state_dir = out / STATE_DIR if out is not None else None
@@ -468,16 +532,23 @@ def train(model: CATModel, data: TrainData, cfg: TrainConfig, out: Path | None =
     net: nn.Module = model
     if col.world_size > 1:
         from torch.nn.parallel import DistributedDataParallel as DDP
+
         # Buffers (prototypes, BN statistics) get identical updates on every rank.
         with warnings.catch_warnings():  # its replacement would sync buffers at init
             warnings.simplefilter("ignore", FutureWarning)
-            net = DDP(model, broadcast_buffers=False,
-                      device_ids=[device.index] if device.type == "cuda" else None)
+            net = DDP(
+                model,
+                broadcast_buffers=False,
+                device_ids=[device.index] if device.type == "cuda" else None,
+            )
     steps_per_epoch = len(data.train) // cfg.batch_size  # drop_last: equal shards
     t0 = time.perf_counter()
     bar = _progress(progress and rank == 0)
-    task = bar.add_task("train", total=(cfg.epochs - start_epoch) * steps_per_epoch,
-                        loss=math.nan) if bar else None
+    task = (
+        bar.add_task("train", total=(cfg.epochs - start_epoch) * steps_per_epoch, loss=math.nan)
+        if bar
+        else None
+    )
     try:
         for epoch in range(start_epoch, cfg.epochs):
             model.train()
@@ -487,13 +558,16 @@ def train(model: CATModel, data: TrainData, cfg: TrainConfig, out: Path | None =
             for s in range(steps_per_epoch):
                 if cfg.max_steps is not None and step >= cfg.max_steps:
                     break
-                batch = [data.train[i] for i in order[s * cfg.batch_size:(s + 1) * cfg.batch_size]]
-                local = batch[rank::col.world_size]
+                batch = [
+                    data.train[i] for i in order[s * cfg.batch_size : (s + 1) * cfg.batch_size]
+                ]
+                local = batch[rank :: col.world_size]
                 for group in opt.param_groups:
                     group["lr"] = learning_rate(cfg, step, cfg.epochs * steps_per_epoch)
                 f_vis, sem = build_batch(data, local, out_size, device)
-                res = train_step(net, model, opt, data, local, f_vis, sem, idx, cfg, epoch,
-                                 col, step)
+                res = train_step(
+                    net, model, opt, data, local, f_vis, sem, idx, cfg, epoch, col, step
+                )
                 step += 1
                 n_steps += 1
                 for k, v in res.parts.items():
@@ -501,20 +575,26 @@ def train(model: CATModel, data: TrainData, cfg: TrainConfig, out: Path | None =
                 history["steps"].append({"step": step, "epoch": epoch, **res.parts})
                 if bar is not None and task is not None:
                     bar.update(task, advance=1, loss=res.parts["total"])
-            row: dict[str, Any] = {"epoch": epoch, "step": step,
-                                   "seconds": round(time.perf_counter() - t0, 1)}
-            row.update({f"train_{k}": v / max(n_steps, 1) for k, v in sums.items()
-                        if "/" not in k})
-            last = epoch == cfg.epochs - 1 or (cfg.max_steps is not None
-                                                and step >= cfg.max_steps)
+            row: dict[str, Any] = {
+                "epoch": epoch,
+                "step": step,
+                "seconds": round(time.perf_counter() - t0, 1),
+            }
+            row.update({f"train_{k}": v / max(n_steps, 1) for k, v in sums.items() if "/" not in k})
+            last = epoch == cfg.epochs - 1 or (cfg.max_steps is not None and step >= cfg.max_steps)
             if rank == 0 and ((epoch + 1) % cfg.val_every == 0 or last):
                 row.update(validate(model, data, data.val, cfg))
                 model.train()
             history["epochs"].append(row)
             if rank == 0:
-                log(f"epoch {epoch}: " + ", ".join(
-                    f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
-                    for k, v in row.items() if k != "epoch"))
+                log(
+                    f"epoch {epoch}: "
+                    + ", ".join(
+                        f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
+                        for k, v in row.items()
+                        if k != "epoch"
+                    )
+                )
                 if out is not None and state_dir is not None:
                     write_csv(out / "curves.csv", history["epochs"])
                     write_csv(out / "steps.csv", history["steps"])
@@ -527,14 +607,23 @@ def train(model: CATModel, data: TrainData, cfg: TrainConfig, out: Path | None =
         if bar is not None:
             bar.stop()
     model.eval()
-    return TrainResult(model=model, history=history, steps=step,
-                       seconds=time.perf_counter() - t0)
+    return TrainResult(model=model, history=history, steps=step, seconds=time.perf_counter() - t0)
 
 
-def train_step(net: nn.Module, model: CATModel, opt: torch.optim.Optimizer, data: TrainData,
-               refs: Sequence[FrameRef], f_vis: torch.Tensor, sem: torch.Tensor,
-               idx: torch.Tensor, cfg: TrainConfig, epoch: int, col: Collective,
-               step: int = 0):
+def train_step(
+    net: nn.Module,
+    model: CATModel,
+    opt: torch.optim.Optimizer,
+    data: TrainData,
+    refs: Sequence[FrameRef],
+    f_vis: torch.Tensor,
+    sem: torch.Tensor,
+    idx: torch.Tensor,
+    cfg: TrainConfig,
+    epoch: int,
+    col: Collective,
+    step: int = 0,
+):
     """One optimisation step on the local frames; returns the :class:`LossOutput`.
 
     Some profiles may be decoded with a perturbed vector (``cfg.perturb_vectors``).
@@ -544,13 +633,22 @@ def train_step(net: nn.Module, model: CATModel, opt: torch.optim.Optimizer, data
     names = model.config.profile_names
     # A decoder blind to the vector ("uniform") would only see its labels scrambled.
     probability = cfg.perturb_vectors if model.reads_vectors else 0.0
-    vectors, perturbed = perturbed_vectors(model.traversability, probability, cfg.seed,
-                                           epoch, step)
+    vectors, perturbed = perturbed_vectors(model.traversability, probability, cfg.seed, epoch, step)
     with torch.autocast(f_vis.device.type, dtype=torch.bfloat16, enabled=cfg.bf16):
         out = net(f_vis, sem.permute(0, 2, 3, 1), idx, vectors, sparse=True)
     suit = suitability(sem, vectors).cpu()  # sampling runs on the CPU
-    samples = plan_batch(data, refs, suit, names, cfg.loss, cfg.seed, epoch,
-                         cfg.batch_size, cfg.paired_labels, perturbed)
+    samples = plan_batch(
+        data,
+        refs,
+        suit,
+        names,
+        cfg.loss,
+        cfg.seed,
+        epoch,
+        cfg.batch_size,
+        cfg.paired_labels,
+        perturbed,
+    )
     res = cat_loss(out.features, profile_prototypes(model), samples, cfg.loss, names, col)
     opt.zero_grad(set_to_none=True)
     res.loss.backward()
@@ -574,6 +672,7 @@ def profile_prototypes(model: CATModel) -> torch.Tensor:
     """(R, K, D) the prototypes each profile is scored against ("shared": the same slot
     for all; K = 1 unless "multiple")."""
     r = len(model.config.profile_names)
-    slots = torch.zeros(r, dtype=torch.long) if model.config.prototype == "shared" \
-        else torch.arange(r)
+    slots = (
+        torch.zeros(r, dtype=torch.long) if model.config.prototype == "shared" else torch.arange(r)
+    )
     return model.prototypes[slots.to(model.prototypes.device)]

@@ -43,6 +43,7 @@ from catviz.train.settings import TERMS, LossConfig
 
 # ----------------------------------------------------------------------------- core math
 
+
 def info_nce(pos_sim: torch.Tensor, neg_sim: torch.Tensor, tau: float) -> torch.Tensor:
     """Per-positive InfoNCE against one prototype.
 
@@ -59,8 +60,9 @@ def suitability(semantic: torch.Tensor, vectors: torch.Tensor) -> torch.Tensor:
     return torch.einsum("bchw,rc->brhw", semantic, vectors.to(semantic.dtype))
 
 
-def demote(positive: torch.Tensor, suit: torch.Tensor, threshold: float
-           ) -> tuple[torch.Tensor, torch.Tensor]:
+def demote(
+    positive: torch.Tensor, suit: torch.Tensor, threshold: float
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Split a positive mask by the robot's suitability.
 
     positive (..., H, W) bool, suit (..., H, W) float. Returns (kept, demoted): kept =
@@ -72,6 +74,7 @@ def demote(positive: torch.Tensor, suit: torch.Tensor, threshold: float
 
 
 # ----------------------------------------------------------------------------- sampling
+
 
 @dataclass
 class FrameMasks:
@@ -118,8 +121,13 @@ def _draw(mask: torch.Tensor, k: int, gen: torch.Generator) -> torch.Tensor:
     return eligible[torch.randint(len(eligible), (k,), generator=gen)]
 
 
-def plan_frame(masks: FrameMasks, suit: torch.Tensor, cfg: LossConfig, global_batch: int,
-               gen_seeds: tuple[int, int]) -> dict[str, tuple[torch.Tensor, torch.Tensor, int]]:
+def plan_frame(
+    masks: FrameMasks,
+    suit: torch.Tensor,
+    cfg: LossConfig,
+    global_batch: int,
+    gen_seeds: tuple[int, int],
+) -> dict[str, tuple[torch.Tensor, torch.Tensor, int]]:
     """Sample one frame for one profile: term -> (positive pix, negative pix, #demoted).
 
     suit: (H, W) suitability of this profile. Negatives = ~(traj | buffered | dense) plus
@@ -137,14 +145,16 @@ def plan_frame(masks: FrameMasks, suit: torch.Tensor, cfg: LossConfig, global_ba
         pos = _draw(kept, math.ceil(n_pos / global_batch), gen)
         k_neg = math.ceil(n_neg / global_batch)
         k_hard = round(cfg.demoted_negatives * k_neg) if demoted.any() else 0
-        neg = torch.cat([_draw(demoted, k_hard, gen),
-                         _draw(outside | demoted, k_neg - k_hard, gen)])
+        neg = torch.cat(
+            [_draw(demoted, k_hard, gen), _draw(outside | demoted, k_neg - k_hard, gen)]
+        )
         out[term] = (pos, neg, int(demoted.sum()))
     return out
 
 
-def gather_features(features: Any, r: torch.Tensor, b: torch.Tensor, pix: torch.Tensor
-                    ) -> torch.Tensor:
+def gather_features(
+    features: Any, r: torch.Tensor, b: torch.Tensor, pix: torch.Tensor
+) -> torch.Tensor:
     """(n, D) unit features of (frame b, profile r, flat pixel) triples, in ONE indexing
     call (its backward fills one gradient tensor, not one per profile and term).
 
@@ -160,6 +170,7 @@ def gather_features(features: Any, r: torch.Tensor, b: torch.Tensor, pix: torch.
 
 
 # ----------------------------------------------------------------------------- collectives
+
 
 @dataclass
 class Collective:
@@ -188,8 +199,7 @@ class Collective:
         communicated tensors must live (a CUDA device for NCCL, the CPU for gloo)."""
         device = device or torch.device("cpu")
         if dist.is_available() and dist.is_initialized() and dist.get_world_size() > 1:
-            return cls(world_size=dist.get_world_size(), group=dist.new_group(),
-                       device=device)
+            return cls(world_size=dist.get_world_size(), group=dist.new_group(), device=device)
         return cls(device=device)
 
     def gather_cat(self, t: torch.Tensor) -> torch.Tensor:
@@ -223,6 +233,7 @@ class Collective:
 
 # ----------------------------------------------------------------------------- the loss
 
+
 @dataclass
 class LossOutput:
     """loss: the local loss to backpropagate (scaled for DDP, see :class:`Collective`).
@@ -239,10 +250,14 @@ class LossOutput:
     counts: dict[str, int] = field(default_factory=dict)
 
 
-def cat_loss(features: Any, prototypes: torch.Tensor,
-             samples: dict[tuple[int, str], Samples], cfg: LossConfig,
-             profile_names: tuple[str, ...], collective: Collective | None = None
-             ) -> LossOutput:
+def cat_loss(
+    features: Any,
+    prototypes: torch.Tensor,
+    samples: dict[tuple[int, str], Samples],
+    cfg: LossConfig,
+    profile_names: tuple[str, ...],
+    collective: Collective | None = None,
+) -> LossOutput:
     """The combined loss over the profiles of one batch.
 
     features: u (B_local, R, D, H, W), unit norm over D, or the sparse decode's
@@ -271,8 +286,8 @@ def cat_loss(features: Any, prototypes: torch.Tensor,
     for r, term in keys:
         s = samples[(r, term)]
         n_pos, n_neg = len(s.pos_pix), len(s.neg_pix)
-        pos = gathered[start:start + n_pos]  # (P_local, D)
-        neg = gathered[start + n_pos:start + n_pos + n_neg]  # (N_local, D)
+        pos = gathered[start : start + n_pos]  # (P_local, D)
+        neg = gathered[start + n_pos : start + n_pos + n_neg]  # (N_local, D)
         start += n_pos + n_neg
         n_global = counts[(r, term)]
         out.counts[f"{term}/{profile_names[r]}"] = n_global
@@ -302,8 +317,9 @@ def cat_loss(features: Any, prototypes: torch.Tensor,
     return out
 
 
-def _gather_all(features: Any, samples: dict[tuple[int, str], Samples],
-                keys: list[tuple[int, str]]) -> torch.Tensor:
+def _gather_all(
+    features: Any, samples: dict[tuple[int, str], Samples], keys: list[tuple[int, str]]
+) -> torch.Tensor:
     """The positives then negatives of every key in ``keys`` order, stacked (n, D)."""
     bs, rs, pixs = [], [], []
     for r, term in keys:
@@ -319,9 +335,11 @@ def _gather_all(features: Any, samples: dict[tuple[int, str], Samples],
 
 # ----------------------------------------------------------------------------- prototypes
 
+
 @torch.no_grad()
-def ema_update(model: torch.nn.Module, positives: dict[int, torch.Tensor],
-               collective: Collective | None = None) -> None:
+def ema_update(
+    model: torch.nn.Module, positives: dict[int, torch.Tensor], collective: Collective | None = None
+) -> None:
     """Move each profile's prototype towards its positives (EMA, Table I: m = 0.99).
 
     ``model`` is a :class:`catviz.cat.model.CATModel`; its ``update_prototype`` applies

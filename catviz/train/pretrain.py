@@ -90,51 +90,65 @@ class SemanticFrames:
         return len(self.semantic)
 
 
-def load_semantic_frames(paths: Sequence[Path], profiles: dict[str, RobotProfile],
-                         enc_cfg: EncoderConfig, every: int = 1,
-                         keep: Callable[[str, int, int], bool] = lambda name, i, n: True,
-                         config: ReplayConfig | None = None) -> SemanticFrames:
+def load_semantic_frames(
+    paths: Sequence[Path],
+    profiles: dict[str, RobotProfile],
+    enc_cfg: EncoderConfig,
+    every: int = 1,
+    keep: Callable[[str, int, int], bool] = lambda name, i, n: True,
+    config: ReplayConfig | None = None,
+) -> SemanticFrames:
     """RGB, depth and ``/gt/semantic`` of the frames ``keep(recording, i, n)`` selects
     (``config``: the recording options, default ReplayConfig())."""
     size = enc_cfg.image_size
     rgbs, depths, sems, names = [], [], [], []
     any_profile = next(iter(profiles.values()))
     for path in paths:
-        frames = [f for f in FrameSource(path, config or ReplayConfig(), any_profile,
-                                         every=every)
-                  if GT_SEMANTIC in f.ground_truth]
+        frames = [
+            f
+            for f in FrameSource(path, config or ReplayConfig(), any_profile, every=every)
+            if GT_SEMANTIC in f.ground_truth
+        ]
         for i, f in enumerate(frames):
             if not keep(path.stem, i, len(frames)):
                 continue
             rgb = resize_square(_to_chw_float(f.rgb), size)
             rgbs.append((rgb * 255).round().clamp(0, 255).to(torch.uint8))
-            depth = f.depth if f.depth is not None else \
-                np.full((f.height, f.width), np.nan, np.float32)
+            depth = (
+                f.depth if f.depth is not None else np.full((f.height, f.width), np.nan, np.float32)
+            )
             d = normalize_depth(depth, enc_cfg.depth_min_m, enc_cfg.depth_max_m)
             depths.append(resize_square(d[None], size).to(torch.float16))
-            sems.append(torch.from_numpy(cv2.resize(f.ground_truth[GT_SEMANTIC], (size, size),
-                                                    interpolation=cv2.INTER_NEAREST)))
+            sems.append(
+                torch.from_numpy(
+                    cv2.resize(
+                        f.ground_truth[GT_SEMANTIC], (size, size), interpolation=cv2.INTER_NEAREST
+                    )
+                )
+            )
             names.append(path.stem)
     if not sems:
         raise ValueError("no frames with /gt/semantic: pretraining needs catworld recordings")
     return SemanticFrames(torch.stack(rgbs), torch.stack(depths), torch.stack(sems), names)
 
 
-def cosine_schedule(opt: torch.optim.Optimizer, total: int
-                    ) -> torch.optim.lr_scheduler.LambdaLR:
+def cosine_schedule(opt: torch.optim.Optimizer, total: int) -> torch.optim.lr_scheduler.LambdaLR:
     """Cosine decay of the learning rate to 0 over ``total`` steps."""
     return torch.optim.lr_scheduler.LambdaLR(opt, lambda s: cosine_factor(s, total))
 
 
-def random_gains(n: int, gain_range: tuple[float, float], gen: torch.Generator
-                 ) -> torch.Tensor:
+def random_gains(n: int, gain_range: tuple[float, float], gen: torch.Generator) -> torch.Tensor:
     """(n,) log-uniform colour gains: as likely to darken by x0.5 as to brighten by x2."""
     lo, hi = gain_range
     return torch.exp(torch.empty(n).uniform_(math.log(lo), math.log(hi), generator=gen))
 
 
-def _inputs(frames: SemanticFrames, idx: torch.Tensor, gains: torch.Tensor | None,
-            flips: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def _inputs(
+    frames: SemanticFrames,
+    idx: torch.Tensor,
+    gains: torch.Tensor | None,
+    flips: torch.Tensor | None,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Normalised rgb (B, 3, S, S), depth-as-3ch (B, 3, S, S) and GT (B, S, S) long."""
     rgb = frames.rgb[idx].float() / 255.0
     if gains is not None:
@@ -165,8 +179,7 @@ def segmenter_logits(seg: LiteSegmenter, pixels: torch.Tensor) -> torch.Tensor:
     return seg.net(pixels)
 
 
-def semantic_miou(seg: LiteSegmenter, frames: SemanticFrames, batch: int = 16
-                  ) -> dict[str, float]:
+def semantic_miou(seg: LiteSegmenter, frames: SemanticFrames, batch: int = 16) -> dict[str, float]:
     """Segmenter argmax vs GT on terrain pixels: pixel accuracy and mean IoU over the
     terrain classes present (eval mode, at the 224 model frame, as inference resizes)."""
     seg.eval()
@@ -191,17 +204,26 @@ class PretrainResult:
     seconds: float
 
 
-def pretrain_lite(frames: SemanticFrames, enc_cfg: EncoderConfig, seg_cfg: SegmenterConfig,
-                  cfg: PretrainConfig, val: SemanticFrames | None = None,
-                  log: Callable[[str], None] = print) -> PretrainResult:
+def pretrain_lite(
+    frames: SemanticFrames,
+    enc_cfg: EncoderConfig,
+    seg_cfg: SegmenterConfig,
+    cfg: PretrainConfig,
+    val: SemanticFrames | None = None,
+    log: Callable[[str], None] = print,
+) -> PretrainResult:
     """Train a fresh lite encoder and lite segmenter jointly on ``frames``."""
     torch.manual_seed(cfg.seed)
     enc = LiteEncoder(enc_cfg)
     seg = LiteSegmenter(seg_cfg)
     probe_rgb = nn.Linear(enc.dim, NUM_GT)
     probe_depth = nn.Linear(enc.dim, NUM_GT)
-    params = [*enc.parameters(), *seg.parameters(), *probe_rgb.parameters(),
-              *probe_depth.parameters()]
+    params = [
+        *enc.parameters(),
+        *seg.parameters(),
+        *probe_rgb.parameters(),
+        *probe_depth.parameters(),
+    ]
     opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps_per_epoch = max(len(frames) // cfg.batch_size, 1)
     total = cfg.epochs * steps_per_epoch
@@ -215,12 +237,16 @@ def pretrain_lite(frames: SemanticFrames, enc_cfg: EncoderConfig, seg_cfg: Segme
         order = torch.randperm(len(frames), generator=gen)
         sums = {"seg_ce": 0.0, "probe_rgb": 0.0, "probe_depth": 0.0}
         for s in range(steps_per_epoch):
-            idx = order[s * cfg.batch_size:(s + 1) * cfg.batch_size]
+            idx = order[s * cfg.batch_size : (s + 1) * cfg.batch_size]
             gains = random_gains(len(idx), cfg.gain_range, gen)
             flips = torch.rand(len(idx), generator=gen) < 0.5
             rgb, depth, sem = _inputs(frames, idx, gains, flips)
-            logits = F.interpolate(segmenter_logits(seg, rgb), size=sem.shape[-2:],
-                                   mode="bilinear", align_corners=False)
+            logits = F.interpolate(
+                segmenter_logits(seg, rgb),
+                size=sem.shape[-2:],
+                mode="bilinear",
+                align_corners=False,
+            )
             seg_ce = F.cross_entropy(logits, segmenter_targets(sem), ignore_index=IGNORE)
             # one mixed batch through the shared encoder, as encode() does at inference
             feats = enc(torch.cat([rgb, depth]))  # (2B, h, w, d)
@@ -236,19 +262,25 @@ def pretrain_lite(frames: SemanticFrames, enc_cfg: EncoderConfig, seg_cfg: Segme
             sums["seg_ce"] += seg_ce.item()
             sums["probe_rgb"] += l_rgb.item()
             sums["probe_depth"] += l_depth.item()
-        row = {"epoch": epoch, **{k: v / steps_per_epoch for k, v in sums.items()},
-               "seconds": round(time.perf_counter() - t0, 1)}
+        row = {
+            "epoch": epoch,
+            **{k: v / steps_per_epoch for k, v in sums.items()},
+            "seconds": round(time.perf_counter() - t0, 1),
+        }
         if val is not None and (epoch == cfg.epochs - 1 or epoch % 4 == 3):
             row.update({f"val_{k}": v for k, v in semantic_miou(seg, val).items()})
         history.append(row)
-        log(f"pretrain epoch {epoch}: " + ", ".join(f"{k} {v:.4g}" for k, v in row.items()
-                                                     if k != "epoch"))
+        log(
+            f"pretrain epoch {epoch}: "
+            + ", ".join(f"{k} {v:.4g}" for k, v in row.items() if k != "epoch")
+        )
     enc.eval().requires_grad_(False)
     seg.eval().requires_grad_(False)
     return PretrainResult(enc, seg, history, time.perf_counter() - t0)
 
 
 # ----------------------------------------------------------------------------- feature head
+
 
 @dataclass
 class HeadFitConfig:
@@ -294,14 +326,24 @@ class TapBank:
         """Views ``idx`` as (EncoderTaps, GT ids (B, S, S) long)."""
         from catviz.perception.encoders import EncoderTaps
 
-        taps = EncoderTaps(self.f_vis[idx].to(dtype), self.s4[idx].to(dtype),
-                           self.s8[idx].to(dtype), self.depth[idx].to(dtype))
+        taps = EncoderTaps(
+            self.f_vis[idx].to(dtype),
+            self.s4[idx].to(dtype),
+            self.s8[idx].to(dtype),
+            self.depth[idx].to(dtype),
+        )
         return taps, self.semantic[idx].long()
 
 
 @torch.no_grad()
-def build_tap_bank(frames: SemanticFrames, encoder: torch.nn.Module, views: int,
-                   gain_range: tuple[float, float], seed: int, batch: int = 16) -> TapBank:
+def build_tap_bank(
+    frames: SemanticFrames,
+    encoder: torch.nn.Module,
+    views: int,
+    gain_range: tuple[float, float],
+    seed: int,
+    batch: int = 16,
+) -> TapBank:
     """Run every view of ``frames`` through the frozen backbone once (see HeadFitConfig)."""
     gen = torch.Generator().manual_seed(seed)
     parts: dict[str, list[torch.Tensor]] = {k: [] for k in ("f_vis", "s4", "s8", "depth", "sem")}
@@ -348,8 +390,11 @@ def head_confusion(seg: torch.nn.Module, bank: TapBank, batch: int = 32) -> np.n
             pred = resize_square(probs, sem.shape[-1]).argmax(dim=1)
             valid = sem < NUM_TERRAIN_CLASSES
             pairs = sem[valid] * NUM_TERRAIN_CLASSES + pred[valid]
-            conf += torch.bincount(pairs, minlength=NUM_TERRAIN_CLASSES ** 2).reshape(
-                NUM_TERRAIN_CLASSES, NUM_TERRAIN_CLASSES).numpy()
+            conf += (
+                torch.bincount(pairs, minlength=NUM_TERRAIN_CLASSES**2)
+                .reshape(NUM_TERRAIN_CLASSES, NUM_TERRAIN_CLASSES)
+                .numpy()
+            )
     return conf
 
 
@@ -363,8 +408,11 @@ def confusion_summary(conf: np.ndarray) -> dict[str, Any]:
     union = gt + pr - tp
     ious = [tp[c] / union[c] if gt[c] else math.nan for c in range(len(tp))]
     recall = {TERRAIN_NAMES[c]: (tp[c] / gt[c] if gt[c] else math.nan) for c in range(len(tp))}
-    return {"pixel_acc": float(tp.sum() / max(gt.sum(), 1)), "miou": nanmean(ious),
-            "recall": recall}
+    return {
+        "pixel_acc": float(tp.sum() / max(gt.sum(), 1)),
+        "miou": nanmean(ious),
+        "recall": recall,
+    }
 
 
 @dataclass
@@ -377,10 +425,14 @@ class HeadFitResult:
     val: dict[str, Any] | None
 
 
-def fit_head_segmenter(frames: SemanticFrames, encoder: torch.nn.Module,
-                       seg_cfg: SegmenterConfig, cfg: HeadFitConfig,
-                       val: SemanticFrames | None = None,
-                       log: Callable[[str], None] = print) -> HeadFitResult:
+def fit_head_segmenter(
+    frames: SemanticFrames,
+    encoder: torch.nn.Module,
+    seg_cfg: SegmenterConfig,
+    cfg: HeadFitConfig,
+    val: SemanticFrames | None = None,
+    log: Callable[[str], None] = print,
+) -> HeadFitResult:
     """Train a fresh :class:`~catviz.perception.segmenter.HeadSegmenter` on frozen taps.
 
     Per-pixel class-weighted cross-entropy between the head's logits (bilinearly
@@ -393,8 +445,10 @@ def fit_head_segmenter(frames: SemanticFrames, encoder: torch.nn.Module,
     torch.manual_seed(cfg.seed)
     bank = build_tap_bank(frames, encoder, cfg.views, cfg.gain_range, cfg.seed)
     val_bank = build_tap_bank(val, encoder, 1, cfg.gain_range, cfg.seed) if val else None
-    log(f"head segmenter: {len(bank)} training views ({len(frames)} frames x {cfg.views}) "
-        f"through the frozen backbone in {time.perf_counter() - t0:.0f} s")
+    log(
+        f"head segmenter: {len(bank)} training views ({len(frames)} frames x {cfg.views}) "
+        f"through the frozen backbone in {time.perf_counter() - t0:.0f} s"
+    )
     weights = class_weights(segmenter_targets(bank.semantic), cfg.balance, cfg.max_weight)
     seg = HeadSegmenter(seg_cfg)
     opt = torch.optim.AdamW(seg.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -408,24 +462,31 @@ def fit_head_segmenter(frames: SemanticFrames, encoder: torch.nn.Module,
         order = torch.randperm(len(bank), generator=gen)
         loss_sum = 0.0
         for s in range(steps_per_epoch):
-            taps, sem = bank.batch(order[s * cfg.batch_size:(s + 1) * cfg.batch_size])
-            logits = F.interpolate(seg.logits_taps(taps), size=sem.shape[-2:],
-                                   mode="bilinear", align_corners=False)
-            loss = F.cross_entropy(logits, segmenter_targets(sem), weight=weights,
-                                   ignore_index=IGNORE)
+            taps, sem = bank.batch(order[s * cfg.batch_size : (s + 1) * cfg.batch_size])
+            logits = F.interpolate(
+                seg.logits_taps(taps), size=sem.shape[-2:], mode="bilinear", align_corners=False
+            )
+            loss = F.cross_entropy(
+                logits, segmenter_targets(sem), weight=weights, ignore_index=IGNORE
+            )
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
             sched.step()
             loss_sum += loss.item()
-        row: dict[str, float] = {"epoch": epoch, "seg_ce": loss_sum / steps_per_epoch,
-                                 "seconds": round(time.perf_counter() - t0, 1)}
+        row: dict[str, float] = {
+            "epoch": epoch,
+            "seg_ce": loss_sum / steps_per_epoch,
+            "seconds": round(time.perf_counter() - t0, 1),
+        }
         if val_bank is not None and (epoch == cfg.epochs - 1 or epoch % 10 == 9):
             summary = confusion_summary(head_confusion(seg, val_bank))
             row.update({"val_pixel_acc": summary["pixel_acc"], "val_miou": summary["miou"]})
         history.append(row)
-        log(f"head epoch {epoch}: " + ", ".join(f"{k} {v:.4g}" for k, v in row.items()
-                                                if k != "epoch"))
+        log(
+            f"head epoch {epoch}: "
+            + ", ".join(f"{k} {v:.4g}" for k, v in row.items() if k != "epoch")
+        )
     seg.eval().requires_grad_(False)
     val_summary = confusion_summary(head_confusion(seg, val_bank)) if val_bank else None
     return HeadFitResult(seg, history, time.perf_counter() - t0, val_summary)

@@ -70,44 +70,85 @@ def make_labels(runs, root: Path, every: int) -> float:
     t0 = time.perf_counter()
     profiles = load_profiles()
     for run in runs:
-        s = label_recording(run.path, root / run.name, make_backend("classic"),
-                            ReplayConfig(profile=run.robot), profiles[run.robot], every=every)
-        print(f"labels {run.name}: {s.frames} frames, {s.flagged} flagged, "
-              f"{s.seconds:.0f} s")
+        s = label_recording(
+            run.path,
+            root / run.name,
+            make_backend("classic"),
+            ReplayConfig(profile=run.robot),
+            profiles[run.robot],
+            every=every,
+        )
+        print(f"labels {run.name}: {s.frames} frames, {s.flagged} flagged, {s.seconds:.0f} s")
     return time.perf_counter() - t0
 
 
 def render_split(split: str, seeds: int, out: Path) -> float:
     """``catviz synth --split SPLIT --seeds N --out OUT`` unless OUT already holds it."""
     manifest = out / "split.json"
-    if manifest.is_file() and len(json.loads(manifest.read_text())["seeds"]) == \
-            len({r.seed for r in split_runs(split, seeds)}):
+    if manifest.is_file() and len(json.loads(manifest.read_text())["seeds"]) == len(
+        {r.seed for r in split_runs(split, seeds)}
+    ):
         print(f"catworld {split} split already in {out}")
         return 0.0
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "catviz.cli", "synth", "--split", split,
-                    "--seeds", str(seeds), "--out", str(out)], check=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "catviz.cli",
+            "synth",
+            "--split",
+            split,
+            "--seeds",
+            str(seeds),
+            "--out",
+            str(out),
+        ],
+        check=True,
+    )
     return time.perf_counter() - t0
 
 
-def v2_run_config(args: argparse.Namespace, splits: dict[str, Path], *, seed: int, out: Path,
-                  init: Path, run_dir: Path, pretrain: bool,
-                  cat_overrides: dict[str, object]) -> RunConfig:
+def v2_run_config(
+    args: argparse.Namespace,
+    splits: dict[str, Path],
+    *,
+    seed: int,
+    out: Path,
+    init: Path,
+    run_dir: Path,
+    pretrain: bool,
+    cat_overrides: dict[str, object],
+) -> RunConfig:
     """The shipped recipe's training run for one decoder seed. ``pretrain``: fit the
     segmenter head first (seed 0, from an untrained ``init``); otherwise ``init``'s head
     is kept. The Table IV variants (``catviz.experiments.table4``) train with exactly
     this budget."""
     return RunConfig(
-        recordings=splits["train"], val_recordings=splits["val"], out=out, labels=None,
-        init=init, run_dir=run_dir, cache_dir=args.work / "cache", every=V2_EVERY,
+        recordings=splits["train"],
+        val_recordings=splits["val"],
+        out=out,
+        labels=None,
+        init=init,
+        run_dir=run_dir,
+        cache_dir=args.work / "cache",
+        every=V2_EVERY,
         pretrain=pretrain,
         head_config=HeadFitConfig(epochs=args.head_epochs, views=1, seed=SEED),
-        train_config=TrainConfig(epochs=args.epochs, batch_size=4, seed=seed,
-                                 paired_labels=not args.no_paired_labels,
-                                 perturb_vectors=args.perturb_vectors, bf16=args.bf16,
-                                 val_every=args.epochs,
-                                 loss=LossConfig(demoted_negatives=args.demoted_negatives)),
-        progress=not args.no_progress, threads=args.threads, cat_overrides=cat_overrides)
+        train_config=TrainConfig(
+            epochs=args.epochs,
+            batch_size=4,
+            seed=seed,
+            paired_labels=not args.no_paired_labels,
+            perturb_vectors=args.perturb_vectors,
+            bf16=args.bf16,
+            val_every=args.epochs,
+            loss=LossConfig(demoted_negatives=args.demoted_negatives),
+        ),
+        progress=not args.no_progress,
+        threads=args.threads,
+        cat_overrides=cat_overrides,
+    )
 
 
 def main_v2(args: argparse.Namespace) -> None:
@@ -122,18 +163,26 @@ def main_v2(args: argparse.Namespace) -> None:
     t0 = time.perf_counter()
     work: Path = args.work
     splits = {s: work / "catworld" / s for s in ("train", "val", "test")}
-    timing = {f"render_{s}": round(render_split(s, n, splits[s]), 1)
-              for s, n in (("train", V2_TRAIN_SEEDS), ("val", 1), ("test", 1))}
+    timing = {
+        f"render_{s}": round(render_split(s, n, splits[s]), 1)
+        for s, n in (("train", V2_TRAIN_SEEDS), ("val", 1), ("test", 1))
+    }
     init = save_untrained(work / "init", offline_preset(), seed=SEED)
     results = args.out / "results"
     per_seed: dict[int, dict[str, float]] = {}
     for seed in range(args.seeds):
         t_seed = time.perf_counter()
         ckpt = args.out if seed == 0 else work / f"seed-{seed}"
-        cfg = v2_run_config(args, splits, seed=seed, out=ckpt,
-                            init=init if seed == 0 else args.out,
-                            run_dir=work / f"run-v2-seed{seed}", pretrain=seed == 0,
-                            cat_overrides={"prototype": args.prototype})
+        cfg = v2_run_config(
+            args,
+            splits,
+            seed=seed,
+            out=ckpt,
+            init=init if seed == 0 else args.out,
+            run_dir=work / f"run-v2-seed{seed}",
+            pretrain=seed == 0,
+            cat_overrides={"prototype": args.prototype},
+        )
         run_training(cfg)
         timing[f"train_seed{seed}"] = round(time.perf_counter() - t_seed, 1)
         t_eval = time.perf_counter()
@@ -144,14 +193,27 @@ def main_v2(args: argparse.Namespace) -> None:
         if seed == 0:
             shutil.copy(work / "run-v2-seed0" / "curves.csv", args.out / "curves.csv")
     t_seg = time.perf_counter()
-    subprocess.run([sys.executable, "benchmarks/segmenter.py", str(args.out), "--recordings",
-                    str(splits["test"]), "--every", str(V2_EVERY), "--json",
-                    str(results / "segmenter.json")], check=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "benchmarks/segmenter.py",
+            str(args.out),
+            "--recordings",
+            str(splits["test"]),
+            "--every",
+            str(V2_EVERY),
+            "--json",
+            str(results / "segmenter.json"),
+        ],
+        check=True,
+    )
     timing["segmenter_benchmark"] = round(time.perf_counter() - t_seg, 1)
     timing["total"] = round(time.perf_counter() - t0, 1)
     summary = seed_summary(per_seed)
-    (results / "summary.json").write_text(json.dumps(json_safe(
-        {"seeds": per_seed, "summary": summary, "timing_s": timing}), indent=2) + "\n")
+    (results / "summary.json").write_text(
+        json.dumps(json_safe({"seeds": per_seed, "summary": summary, "timing_s": timing}), indent=2)
+        + "\n"
+    )
     (results / "summary.md").write_text(summary_markdown(per_seed, summary, timing))
     print(summary_markdown(per_seed, summary, timing))
 
@@ -174,19 +236,33 @@ MUST_SHOW = {
 }
 
 
-def evaluate_v2(ckpt: Path, splits: dict[str, Path], out: Path, prior: Path
-                ) -> dict[str, float]:
+def evaluate_v2(ckpt: Path, splits: dict[str, Path], out: Path, prior: Path) -> dict[str, float]:
     """``catviz eval`` of ``ckpt`` on the test split into ``out`` (capability table,
     planned paths, Tables II/III; ``prior``: the constant map's training runs or its
     saved .npy) plus the ground-truth AUROCs into ``out/heldout_metrics.json``; returns
     the :data:`MUST_SHOW` numbers, the ratios ΔT(legged-only) / ΔT(shared) and the
     AUROCs."""
     test = find_recordings(splits["test"], allow_test=True)
-    subprocess.run([sys.executable, "-m", "catviz.cli", "eval",
-                    *[str(p) for p in test if p.name.endswith("_wheeled")],
-                    *[str(p) for p in test if p.name.endswith("_legged")],
-                    "--checkpoint", str(ckpt), "--out", str(out), "--every", str(V2_EVERY),
-                    "--prior", str(prior), "--no-progress"], check=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "catviz.cli",
+            "eval",
+            *[str(p) for p in test if p.name.endswith("_wheeled")],
+            *[str(p) for p in test if p.name.endswith("_legged")],
+            "--checkpoint",
+            str(ckpt),
+            "--out",
+            str(out),
+            "--every",
+            str(V2_EVERY),
+            "--prior",
+            str(prior),
+            "--no-progress",
+        ],
+        check=True,
+    )
     means = json.loads((out / "metrics.json").read_text())["datasets"][0]["means"]
     got = {name: float(means[key]) for name, key in MUST_SHOW.items()}
     for prefix in ("", "vector_only_", "uniform_"):
@@ -210,21 +286,29 @@ def seed_summary(per_seed: dict[int, dict[str, float]]) -> dict[str, dict[str, f
     out = {}
     for k in names:
         v = np.array([per_seed[s][k] for s in sorted(per_seed)], float)
-        out[k] = {"mean": float(np.mean(v)), "sd": float(np.std(v, ddof=1)) if len(v) > 1
-                  else 0.0}
+        out[k] = {"mean": float(np.mean(v)), "sd": float(np.std(v, ddof=1)) if len(v) > 1 else 0.0}
     return out
 
 
-def summary_markdown(per_seed: dict[int, dict[str, float]],
-                     summary: dict[str, dict[str, float]], timing: dict[str, float]) -> str:
+def summary_markdown(
+    per_seed: dict[int, dict[str, float]],
+    summary: dict[str, dict[str, float]],
+    timing: dict[str, float],
+) -> str:
     """The per-seed numbers and their mean ± sd as a Markdown table."""
     seeds = sorted(per_seed)
-    lines = ["# cat-lite over decoder seeds (catviz eval on the catworld v2 test split)", "",
-             "| quantity | " + " | ".join(f"seed {s}" for s in seeds) + " | mean ± sd |",
-             "|---|" + "---|" * (len(seeds) + 1)]
+    lines = [
+        "# cat-lite over decoder seeds (catviz eval on the catworld v2 test split)",
+        "",
+        "| quantity | " + " | ".join(f"seed {s}" for s in seeds) + " | mean ± sd |",
+        "|---|" + "---|" * (len(seeds) + 1),
+    ]
     for k, ms in summary.items():
-        lines.append(f"| {k} | " + " | ".join(f"{per_seed[s][k]:.3f}" for s in seeds)
-                     + f" | {ms['mean']:.3f} ± {ms['sd']:.3f} |")
+        lines.append(
+            f"| {k} | "
+            + " | ".join(f"{per_seed[s][k]:.3f}" for s in seeds)
+            + f" | {ms['mean']:.3f} ± {ms['sd']:.3f} |"
+        )
     lines += ["", "Timing (s): " + ", ".join(f"{k} {v:.0f}" for k, v in timing.items()), ""]
     return "\n".join(lines)
 
@@ -233,30 +317,63 @@ def parser() -> argparse.ArgumentParser:
     """The recipe's options (``catviz.experiments.table4`` parses the same ones)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("model/cat-lite"))
-    ap.add_argument("--work", type=Path, default=Path("out/cat-lite-work"),
-                    help="labels, feature cache, curves and resumable state")
+    ap.add_argument(
+        "--work",
+        type=Path,
+        default=Path("out/cat-lite-work"),
+        help="labels, feature cache, curves and resumable state",
+    )
     ap.add_argument("--epochs", type=int, default=DECODER_EPOCHS)
     ap.add_argument("--pretrain-epochs", type=int, default=PRETRAIN_EPOCHS)
-    ap.add_argument("--head-epochs", type=int, default=None,
-                    help=f"segmenter head epochs (default: v1 {HEAD_EPOCHS}, v2 "
-                         f"{V2_HEAD_EPOCHS})")
+    ap.add_argument(
+        "--head-epochs",
+        type=int,
+        default=None,
+        help=f"segmenter head epochs (default: v1 {HEAD_EPOCHS}, v2 {V2_HEAD_EPOCHS})",
+    )
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--no-progress", action="store_true")
-    ap.add_argument("--no-paired-labels", action="store_true",
-                    help="label each frame for its own robot only (the paper's setting)")
-    ap.add_argument("--prototype", choices=("per-robot", "shared"), default="per-robot",
-                    help="v2: per-robot prototypes (the paper) or one tied prototype")
-    ap.add_argument("--seeds", type=int, default=V2_SEEDS,
-                    help="v2: decoder seeds to train and evaluate (seed 0 is --out)")
-    ap.add_argument("--perturb-vectors", type=float, default=PERTURB,
-                    help="v2: probability of a random vector per step and profile")
-    ap.add_argument("--demoted-negatives", type=float, default=DEMOTED_NEGATIVES,
-                    help="v2: share of the negative samples drawn from demoted pixels")
-    ap.add_argument("--bf16", action=argparse.BooleanOptionalAction, default=True,
-                    help="v2: decoder forward under bfloat16 autocast (fast on AMX CPUs)")
-    ap.add_argument("--data", choices=("v1", "v2"), default="v2",
-                    help="v1: the bundled recordings; v2: catworld v2 seed splits rendered "
-                         "into --work")
+    ap.add_argument(
+        "--no-paired-labels",
+        action="store_true",
+        help="label each frame for its own robot only (the paper's setting)",
+    )
+    ap.add_argument(
+        "--prototype",
+        choices=("per-robot", "shared"),
+        default="per-robot",
+        help="v2: per-robot prototypes (the paper) or one tied prototype",
+    )
+    ap.add_argument(
+        "--seeds",
+        type=int,
+        default=V2_SEEDS,
+        help="v2: decoder seeds to train and evaluate (seed 0 is --out)",
+    )
+    ap.add_argument(
+        "--perturb-vectors",
+        type=float,
+        default=PERTURB,
+        help="v2: probability of a random vector per step and profile",
+    )
+    ap.add_argument(
+        "--demoted-negatives",
+        type=float,
+        default=DEMOTED_NEGATIVES,
+        help="v2: share of the negative samples drawn from demoted pixels",
+    )
+    ap.add_argument(
+        "--bf16",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="v2: decoder forward under bfloat16 autocast (fast on AMX CPUs)",
+    )
+    ap.add_argument(
+        "--data",
+        choices=("v1", "v2"),
+        default="v2",
+        help="v1: the bundled recordings; v2: catworld v2 seed splits rendered into --work",
+    )
     return ap
 
 
@@ -275,25 +392,41 @@ def main(argv: list[str] | None = None) -> None:
     label_s = make_labels(train_runs, work / "labels", EVERY)
     init = save_untrained(work / "init", offline_preset(), seed=SEED)
     cfg = RunConfig(
-        recordings=RECORDINGS_DIR, out=args.out, labels=work / "labels", init=init,
-        run_dir=work / "run", cache_dir=work / "cache", every=EVERY, val_fraction=0.3,
-        pretrain=True, pretrain_config=PretrainConfig(epochs=args.pretrain_epochs, seed=SEED),
+        recordings=RECORDINGS_DIR,
+        out=args.out,
+        labels=work / "labels",
+        init=init,
+        run_dir=work / "run",
+        cache_dir=work / "cache",
+        every=EVERY,
+        val_fraction=0.3,
+        pretrain=True,
+        pretrain_config=PretrainConfig(epochs=args.pretrain_epochs, seed=SEED),
         head_config=HeadFitConfig(epochs=args.head_epochs, views=HEAD_VIEWS, seed=SEED),
-        train_config=TrainConfig(epochs=args.epochs, batch_size=4, seed=SEED,
-                                 paired_labels=not args.no_paired_labels),
-        progress=not args.no_progress, threads=args.threads)
+        train_config=TrainConfig(
+            epochs=args.epochs, batch_size=4, seed=SEED, paired_labels=not args.no_paired_labels
+        ),
+        progress=not args.no_progress,
+        threads=args.threads,
+    )
     run_training(cfg)
     train_s = time.perf_counter() - t0
     # held-out: labels of the test runs are made only to score the label backend
     test_label_s = make_labels(test_runs, work / "labels-test", EVERY)
-    metrics = heldout_metrics(args.out, [r.path for r in test_runs], load_profiles(),
-                              every=EVERY, labels_root=work / "labels-test")
-    metrics["timing_s"] = {"train_labels": round(label_s, 1),
-                           "labels_pretrain_decoder": round(train_s, 1),
-                           "test_labels": round(test_label_s, 1),
-                           "total": round(time.perf_counter() - t0, 1)}
-    (args.out / "heldout_metrics.json").write_text(json.dumps(json_safe(metrics), indent=2)
-                                                   + "\n")
+    metrics = heldout_metrics(
+        args.out,
+        [r.path for r in test_runs],
+        load_profiles(),
+        every=EVERY,
+        labels_root=work / "labels-test",
+    )
+    metrics["timing_s"] = {
+        "train_labels": round(label_s, 1),
+        "labels_pretrain_decoder": round(train_s, 1),
+        "test_labels": round(test_label_s, 1),
+        "total": round(time.perf_counter() - t0, 1),
+    }
+    (args.out / "heldout_metrics.json").write_text(json.dumps(json_safe(metrics), indent=2) + "\n")
     shutil.copy(work / "run" / "curves.csv", args.out / "curves.csv")
     print(markdown_table(metrics, offline_preset().cat.profile_names))
     print(f"total {time.perf_counter() - t0:.0f} s")

@@ -15,7 +15,6 @@ VAL_FRACTION = 0.3  # the first share of each recording validates
 TERMS = ("traj", "mask")
 
 
-
 @dataclass
 class LossConfig:
     """Table I / Sec. IV-A values. Counts are per profile per (global) batch."""
@@ -43,7 +42,6 @@ class LossConfig:
     def weight(self, term: str) -> float:
         """(1 - ω) for the trajectory term, ω for the mask term."""
         return 1.0 - self.omega if term == "traj" else self.omega
-
 
 
 @dataclass

@@ -50,8 +50,13 @@ def gt_entity(topic: str) -> str | None:
     return None
 
 
-def log_static(rec: rr.RecordingStream, camera: CameraModel, recorded_path: np.ndarray,
-               ground_truth: bool, depth_max_m: float) -> None:
+def log_static(
+    rec: rr.RecordingStream,
+    camera: CameraModel,
+    recorded_path: np.ndarray,
+    ground_truth: bool,
+    depth_max_m: float,
+) -> None:
     """Once per recording: view coordinates, intrinsics, class colours, the whole path,
     and the styles of what is logged per frame."""
     rec.log(paths.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
@@ -68,12 +73,23 @@ def log_static(rec: rr.RecordingStream, camera: CameraModel, recorded_path: np.n
         )
     log_path_style(rec, paths.CAMERA_PATH_VISIBLE, paths.CAMERA_PATH_OCCLUDED)
     log_depth_style(rec, depth_max_m)
-    rec.log(paths.CAMERA_FOOTPRINT, rr.SegmentationImage.from_fields(
-        opacity=FOOTPRINT_OPACITY, draw_order=FOOTPRINT_DRAW_ORDER), static=True)
-    rec.log(paths.WORLD_PATH_FUTURE, rr.LineStrips3D.from_fields(
-        colors=[colors.PATH_FUTURE], radii=[0.03]), static=True)
-    rec.log(paths.WORLD_PATH_PAST, rr.LineStrips3D.from_fields(
-        colors=[colors.PATH_PAST], radii=[0.02]), static=True)
+    rec.log(
+        paths.CAMERA_FOOTPRINT,
+        rr.SegmentationImage.from_fields(
+            opacity=FOOTPRINT_OPACITY, draw_order=FOOTPRINT_DRAW_ORDER
+        ),
+        static=True,
+    )
+    rec.log(
+        paths.WORLD_PATH_FUTURE,
+        rr.LineStrips3D.from_fields(colors=[colors.PATH_FUTURE], radii=[0.03]),
+        static=True,
+    )
+    rec.log(
+        paths.WORLD_PATH_PAST,
+        rr.LineStrips3D.from_fields(colors=[colors.PATH_PAST], radii=[0.02]),
+        static=True,
+    )
     for entity, name in (
         (paths.HEALTH_DEPTH_OFFSET, "depth - colour stamp (ms)"),
         (paths.HEALTH_TF_OK, "pose available (1/0)"),
@@ -86,17 +102,28 @@ def log_static(rec: rr.RecordingStream, camera: CameraModel, recorded_path: np.n
 def log_path_style(rec: rr.RecordingStream, visible_entity: str, occluded_entity: str) -> None:
     """Colours, width and draw order of a projected path, once (static): per frame only
     the strips are logged, which costs a fraction of the whole archetype."""
-    for entity, color in ((visible_entity, colors.PATH_VISIBLE),
-                          (occluded_entity, colors.PATH_OCCLUDED)):
-        rec.log(entity, rr.LineStrips2D.from_fields(colors=[color], radii=[PATH_RADIUS_PX],
-                                                    draw_order=PATH_DRAW_ORDER), static=True)
+    for entity, color in (
+        (visible_entity, colors.PATH_VISIBLE),
+        (occluded_entity, colors.PATH_OCCLUDED),
+    ):
+        rec.log(
+            entity,
+            rr.LineStrips2D.from_fields(
+                colors=[color], radii=[PATH_RADIUS_PX], draw_order=PATH_DRAW_ORDER
+            ),
+            static=True,
+        )
 
 
 def log_depth_style(rec: rr.RecordingStream, depth_max_m: float) -> None:
     """Depth is logged as millimetres, shown in metres over a fixed range (static)."""
-    rec.log(paths.CAMERA_DEPTH, rr.DepthImage.from_fields(
-        meter=MM_PER_M, depth_range=(0.0, depth_max_m * MM_PER_M), colormap="turbo"),
-        static=True)
+    rec.log(
+        paths.CAMERA_DEPTH,
+        rr.DepthImage.from_fields(
+            meter=MM_PER_M, depth_range=(0.0, depth_max_m * MM_PER_M), colormap="turbo"
+        ),
+        static=True,
+    )
 
 
 def log_pinhole(rec: rr.RecordingStream, camera: CameraModel) -> None:
@@ -135,15 +162,20 @@ class ScalarColumns:
             index, stamp, value = zip(*rows, strict=True)
             rec.send_columns(
                 entity,
-                indexes=[rr.TimeColumn(paths.TIMELINE_FRAME, sequence=index),
-                         rr.TimeColumn(paths.TIMELINE_TIME,
-                                       timestamp=np.array(stamp, dtype="datetime64[ns]"))],
-                columns=rr.Scalars.columns(scalars=value))
+                indexes=[
+                    rr.TimeColumn(paths.TIMELINE_FRAME, sequence=index),
+                    rr.TimeColumn(
+                        paths.TIMELINE_TIME, timestamp=np.array(stamp, dtype="datetime64[ns]")
+                    ),
+                ],
+                columns=rr.Scalars.columns(scalars=value),
+            )
         self.rows.clear()
 
 
-def log_scalar(rec: rr.RecordingStream, entity: str, frame: Frame, value: float,
-               columns: ScalarColumns | None) -> None:
+def log_scalar(
+    rec: rr.RecordingStream, entity: str, frame: Frame, value: float, columns: ScalarColumns | None
+) -> None:
     """One time-series value now, or held back in ``columns`` (sent by the caller)."""
     if columns is None:
         rec.log(entity, rr.Scalars(value))
@@ -190,9 +222,12 @@ def _runs(points: np.ndarray, flags: np.ndarray, want: bool) -> list[np.ndarray]
     return [points[a:b] for a, b in zip(edges[::2], edges[1::2], strict=True) if b - a > 1]
 
 
-def log_projected_path(rec: rr.RecordingStream, traj: ProjectedTrajectory | None,
-                       visible_entity: str = paths.CAMERA_PATH_VISIBLE,
-                       occluded_entity: str = paths.CAMERA_PATH_OCCLUDED) -> None:
+def log_projected_path(
+    rec: rr.RecordingStream,
+    traj: ProjectedTrajectory | None,
+    visible_entity: str = paths.CAMERA_PATH_VISIBLE,
+    occluded_entity: str = paths.CAMERA_PATH_OCCLUDED,
+) -> None:
     """Centre line on the image: visible and occluded runs in their own colours."""
     if traj is None:
         visible: list[np.ndarray] = []
@@ -211,21 +246,24 @@ def footprint_image(traj: ProjectedTrajectory) -> np.ndarray:
     # several times faster than boolean-mask assignment.
     seg = traj.buffered.view(np.uint8) * np.uint8(colors.FOOTPRINT_ID_BUFFER)
     np.maximum(seg, traj.ribbon.view(np.uint8) * np.uint8(colors.FOOTPRINT_ID_VISIBLE), out=seg)
-    np.maximum(seg, traj.ribbon_occluded.view(np.uint8) * np.uint8(colors.FOOTPRINT_ID_OCCLUDED),
-               out=seg)
+    np.maximum(
+        seg, traj.ribbon_occluded.view(np.uint8) * np.uint8(colors.FOOTPRINT_ID_OCCLUDED), out=seg
+    )
     return seg
 
 
 def log_footprint(rec: rr.RecordingStream, frame: Frame, traj: ProjectedTrajectory | None) -> None:
     seg = (
-        footprint_image(traj) if traj is not None
+        footprint_image(traj)
+        if traj is not None
         else np.zeros((frame.height, frame.width), np.uint8)
     )
     rec.log(paths.CAMERA_FOOTPRINT, rr.SegmentationImage(seg))  # style: static
 
 
-def log_trajectory_3d(rec: rr.RecordingStream, frame: Frame, past: np.ndarray,
-                      traj: ProjectedTrajectory | None) -> None:
+def log_trajectory_3d(
+    rec: rr.RecordingStream, frame: Frame, past: np.ndarray, traj: ProjectedTrajectory | None
+) -> None:
     """Future ground path, the past trail and the robot's position in the 3D view."""
     future = [] if traj is None or len(traj.ground_world) < 2 else [traj.ground_world]
     rec.log(paths.WORLD_PATH_FUTURE, rr.LineStrips3D(future))  # style: static
@@ -235,8 +273,12 @@ def log_trajectory_3d(rec: rr.RecordingStream, frame: Frame, past: np.ndarray,
         rec.log(paths.WORLD_ROBOT, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
 
 
-def log_health(rec: rr.RecordingStream, frame: Frame, traj: ProjectedTrajectory | None,
-               columns: ScalarColumns | None = None) -> None:
+def log_health(
+    rec: rr.RecordingStream,
+    frame: Frame,
+    traj: ProjectedTrajectory | None,
+    columns: ScalarColumns | None = None,
+) -> None:
     """Sync offset, TF status and trajectory visibility as time series."""
     if frame.depth_offset_s is not None:
         log_scalar(rec, paths.HEALTH_DEPTH_OFFSET, frame, frame.depth_offset_s * 1e3, columns)
@@ -250,8 +292,10 @@ def log_health(rec: rr.RecordingStream, frame: Frame, traj: ProjectedTrajectory 
 
 def log_warnings(rec: rr.RecordingStream, frame: Frame) -> None:
     for kind, message in frame.warnings:
-        rec.log(paths.LOG, rr.TextLog(f"frame {frame.index}: {kind}: {message}",
-                                      level=rr.TextLogLevel.WARN))
+        rec.log(
+            paths.LOG,
+            rr.TextLog(f"frame {frame.index}: {kind}: {message}", level=rr.TextLogLevel.WARN),
+        )
 
 
 def log_ground_truth(rec: rr.RecordingStream, frame: Frame) -> None:
@@ -285,8 +329,9 @@ MAP_DRAW_ORDER = 10.0  # the traversability map over the profile's RGB
 def jpeg_image(rgb: np.ndarray, quality: int = MAP_JPEG_QUALITY) -> rr.EncodedImage:
     """An RGB uint8 image as JPEG; opacity and draw order are logged once, static
     (:func:`log_model_static`)."""
-    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR),
-                           [cv2.IMWRITE_JPEG_QUALITY, quality])
+    ok, buf = cv2.imencode(
+        ".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality]
+    )
     assert ok, "OpenCV failed to encode a JPEG"
     return rr.EncodedImage(contents=buf.tobytes(), media_type="image/jpeg")
 
@@ -299,12 +344,19 @@ def log_semantic(rec: rr.RecordingStream, maps: ModelMaps) -> None:
     rec.log(paths.SEMANTIC_PROBS, rr.Tensor(probs, dim_names=("height", "width", "class")))
 
 
-def log_profile(rec: rr.RecordingStream, name: str, maps: ModelMaps,
-                image: rr.EncodedImage | rr.Image, traj: ProjectedTrajectory | None) -> None:
+def log_profile(
+    rec: rr.RecordingStream,
+    name: str,
+    maps: ModelMaps,
+    image: rr.EncodedImage | rr.Image,
+    traj: ProjectedTrajectory | None,
+) -> None:
     """One profile's view: the RGB, its traversability over it, its modulated map, its path."""
     rec.log(paths.profile_rgb(name), image)
-    rec.log(paths.profile_traversability(name),  # opacity, draw order: log_model_static
-            jpeg_image(traversability_rgb(maps.traversability[name])))
+    rec.log(
+        paths.profile_traversability(name),  # opacity, draw order: log_model_static
+        jpeg_image(traversability_rgb(maps.traversability[name])),
+    )
     rec.log(paths.profile_modulated(name), jpeg_image(traversability_rgb(maps.suitability[name])))
     log_projected_path(rec, traj, paths.profile_path(name, False), paths.profile_path(name, True))
 
@@ -327,17 +379,22 @@ def plan_strips(plan: Plan) -> tuple[list[np.ndarray], list[np.ndarray]]:
     for i in range(len(px) - 1):
         kind = None if not (ok[i] and ok[i + 1]) else bool(crossing[i])
         if start is not None and kind != start[1]:
-            (hazard if start[1] else clear).append(px[start[0]: i + 1])
+            (hazard if start[1] else clear).append(px[start[0] : i + 1])
             start = None
         if start is None and kind is not None:
             start = (i, kind)
     if start is not None:
-        (hazard if start[1] else clear).append(px[start[0]:])
+        (hazard if start[1] else clear).append(px[start[0] :])
     return clear, hazard
 
 
-def log_plan(rec: rr.RecordingStream, frame: Frame, name: str, plan: Plan | None,
-             columns: ScalarColumns | None = None) -> None:
+def log_plan(
+    rec: rr.RecordingStream,
+    frame: Frame,
+    name: str,
+    plan: Plan | None,
+    columns: ScalarColumns | None = None,
+) -> None:
     """One profile's plan: the arc (green, red where it crosses masked ground) and its
     target over the profile's view, both on the ground in 3D, and its health series.
     ``plan`` None (no camera pose this frame) logs them empty."""
@@ -368,27 +425,47 @@ def log_plan_static(rec: rr.RecordingStream, profiles: list[str] | tuple[str, ..
     """Colours, widths and draw order of every profile's plan, and its series names."""
     for name in profiles:
         root, world = paths.profile_plan(name), paths.world_plan(name)
-        for entity, color in ((f"{root}/arc", colors.PLAN_ARC),
-                              (f"{root}/hazard", colors.PLAN_HAZARD)):
-            rec.log(entity, rr.LineStrips2D.from_fields(
-                colors=[color], radii=[PLAN_RADIUS_PX], draw_order=PLAN_DRAW_ORDER),
-                static=True)
-        rec.log(f"{root}/target", rr.Points2D.from_fields(
-            colors=[colors.PLAN_TARGET], radii=[PLAN_TARGET_RADIUS_PX],
-            draw_order=PLAN_DRAW_ORDER + 1), static=True)
-        rec.log(f"{world}/arc", rr.LineStrips3D.from_fields(colors=[colors.PLAN_ARC]),
-                static=True)
-        rec.log(f"{world}/target", rr.Points3D.from_fields(colors=[colors.PLAN_TARGET],
-                                                           radii=[0.15]), static=True)
+        for entity, color in (
+            (f"{root}/arc", colors.PLAN_ARC),
+            (f"{root}/hazard", colors.PLAN_HAZARD),
+        ):
+            rec.log(
+                entity,
+                rr.LineStrips2D.from_fields(
+                    colors=[color], radii=[PLAN_RADIUS_PX], draw_order=PLAN_DRAW_ORDER
+                ),
+                static=True,
+            )
+        rec.log(
+            f"{root}/target",
+            rr.Points2D.from_fields(
+                colors=[colors.PLAN_TARGET],
+                radii=[PLAN_TARGET_RADIUS_PX],
+                draw_order=PLAN_DRAW_ORDER + 1,
+            ),
+            static=True,
+        )
+        rec.log(f"{world}/arc", rr.LineStrips3D.from_fields(colors=[colors.PLAN_ARC]), static=True)
+        rec.log(
+            f"{world}/target",
+            rr.Points3D.from_fields(colors=[colors.PLAN_TARGET], radii=[0.15]),
+            static=True,
+        )
         for series in PLAN_SERIES:
-            rec.log(paths.plan_series(name, series),
-                    rr.SeriesLines(names=[f"{name}: {series.replace('_', ' ')}"]),
-                    static=True)
+            rec.log(
+                paths.plan_series(name, series),
+                rr.SeriesLines(names=[f"{name}: {series.replace('_', ' ')}"]),
+                static=True,
+            )
 
 
-def log_model(rec: rr.RecordingStream, result: FrameResult,
-              image: rr.EncodedImage | rr.Image, columns: ScalarColumns | None = None,
-              planning: bool = False) -> None:
+def log_model(
+    rec: rr.RecordingStream,
+    result: FrameResult,
+    image: rr.EncodedImage | rr.Image,
+    columns: ScalarColumns | None = None,
+    planning: bool = False,
+) -> None:
     """Every model output of one frame: semantics, each profile, each pair, stage timings,
     and with ``planning`` each profile's plan."""
     maps = result.maps
@@ -407,9 +484,13 @@ def log_model(rec: rr.RecordingStream, result: FrameResult,
         log_scalar(rec, f"{paths.METRICS_TIMING}/{stage}_ms", result.frame, ms, columns)
 
 
-def log_model_static(rec: rr.RecordingStream, class_names: tuple[str, ...],
-                     profiles: list[str] | tuple[str, ...], image_size: tuple[int, int],
-                     map_size: int) -> None:
+def log_model_static(
+    rec: rr.RecordingStream,
+    class_names: tuple[str, ...],
+    profiles: list[str] | tuple[str, ...],
+    image_size: tuple[int, int],
+    map_size: int,
+) -> None:
     """Names and colours of the C prompt classes for the semantic map; for every map, the
     scale that lays its ``map_size`` square over the ``image_size`` (W, H) camera image
     and its filtering; each profile's map opacity and path style."""
@@ -419,8 +500,11 @@ def log_model_static(rec: rr.RecordingStream, class_names: tuple[str, ...],
     for name in profiles:
         for entity in (paths.profile_traversability(name), paths.profile_modulated(name)):
             rec.log(entity, scale, smooth, static=True)
-        rec.log(paths.profile_traversability(name), rr.EncodedImage.from_fields(
-            opacity=MAP_OPACITY, draw_order=MAP_DRAW_ORDER), static=True)
+        rec.log(
+            paths.profile_traversability(name),
+            rr.EncodedImage.from_fields(opacity=MAP_OPACITY, draw_order=MAP_DRAW_ORDER),
+            static=True,
+        )
         log_path_style(rec, paths.profile_path(name, False), paths.profile_path(name, True))
     for a, b in paths.compare_pairs(list(profiles)):
         rec.log(paths.compare(a, b), scale, smooth, static=True)
@@ -433,9 +517,14 @@ def log_model_static(rec: rr.RecordingStream, class_names: tuple[str, ...],
     rec.log(paths.SEMANTIC_CLASSES, rr.AnnotationContext(infos), static=True)
 
 
-def log_frame(rec: rr.RecordingStream, result: FrameResult, past: np.ndarray,
-              config: VizConfig, columns: ScalarColumns | None = None,
-              planning: bool = False) -> None:
+def log_frame(
+    rec: rr.RecordingStream,
+    result: FrameResult,
+    past: np.ndarray,
+    config: VizConfig,
+    columns: ScalarColumns | None = None,
+    planning: bool = False,
+) -> None:
     """Everything replay shows for one frame; ``past`` is the trail (N, 3) in the world.
 
     ``columns``: hold the time series back for sending in batches (file sinks);
@@ -462,8 +551,9 @@ def log_frame(rec: rr.RecordingStream, result: FrameResult, past: np.ndarray,
 
 def log_labels_static(rec: rr.RecordingStream, min_confidence: float, min_iou: float) -> None:
     """Mask colours, the path style and the series styles of the label health plots."""
-    log_path_style(rec, f"{paths.LABELS_TRAJECTORY}/path_visible",
-                   f"{paths.LABELS_TRAJECTORY}/path_occluded")
+    log_path_style(
+        rec, f"{paths.LABELS_TRAJECTORY}/path_visible", f"{paths.LABELS_TRAJECTORY}/path_occluded"
+    )
     rec.log(paths.LABELS_MASK, _annotation(colors.LABEL_CLASSES), static=True)
     rec.log(paths.LABELS_PROPOSAL, _annotation(colors.PROPOSAL_CLASSES), static=True)
     rec.log(paths.LABELS_GT, _annotation(colors.GT_LABEL_CLASSES), static=True)
@@ -478,38 +568,58 @@ def log_labels_static(rec: rr.RecordingStream, min_confidence: float, min_iou: f
         rec.log(entity, rr.SeriesLines(names=[name]), static=True)
 
 
-def log_labels(rec: rr.RecordingStream, frame: Frame, image: rr.EncodedImage | rr.Image,
-               labels, traj: ProjectedTrajectory | None, gt_mask: np.ndarray | None,
-               min_confidence: float, min_iou: float) -> float | None:
+def log_labels(
+    rec: rr.RecordingStream,
+    frame: Frame,
+    image: rr.EncodedImage | rr.Image,
+    labels,
+    traj: ProjectedTrajectory | None,
+    gt_mask: np.ndarray | None,
+    min_confidence: float,
+    min_iou: float,
+) -> float | None:
     """One frame's label decision: masks over the RGB, health series, a warning if flagged.
 
     ``labels`` is a :class:`catviz.labels.storage.FrameLabels` or None (frame not labelled).
     Returns the label's IoU against ``gt_mask`` when both exist.
     """
     rec.log(paths.LABELS_RGB, image)
-    log_projected_path(rec, traj, f"{paths.LABELS_TRAJECTORY}/path_visible",
-                       f"{paths.LABELS_TRAJECTORY}/path_occluded")
+    log_projected_path(
+        rec,
+        traj,
+        f"{paths.LABELS_TRAJECTORY}/path_visible",
+        f"{paths.LABELS_TRAJECTORY}/path_occluded",
+    )
     rec.log(paths.HEALTH_CONFIDENCE_MIN, rr.Scalars(min_confidence))
     rec.log(paths.HEALTH_IOU_MIN, rr.Scalars(min_iou))
     if gt_mask is not None:
         rec.log(paths.LABELS_GT, rr.SegmentationImage(gt_mask.astype(np.uint8)))
     if labels is None:
-        rec.log(paths.LOG, rr.TextLog(f"frame {frame.index}: no label for this frame",
-                                      level=rr.TextLogLevel.WARN))
+        rec.log(
+            paths.LOG,
+            rr.TextLog(f"frame {frame.index}: no label for this frame", level=rr.TextLogLevel.WARN),
+        )
         return None
     mask = labels.mask
     rec.log(paths.LABELS_MASK, rr.SegmentationImage(mask.astype(np.uint8), draw_order=5.0))
-    rec.log(paths.LABELS_PROPOSAL,
-            rr.SegmentationImage(labels.proposal.astype(np.uint8), draw_order=4.0))
+    rec.log(
+        paths.LABELS_PROPOSAL,
+        rr.SegmentationImage(labels.proposal.astype(np.uint8), draw_order=4.0),
+    )
     if labels.confidence is not None:
         rec.log(paths.HEALTH_CONFIDENCE, rr.Scalars(labels.confidence))
     if labels.iou is not None:
         rec.log(paths.HEALTH_IOU, rr.Scalars(labels.iou))
     rec.log(paths.HEALTH_FLAGGED, rr.Scalars(float(labels.flagged)))
     if labels.flagged:
-        rec.log(paths.LOG, rr.TextLog(
-            f"frame {frame.index}: label flagged for review: {labels.reason} "
-            f"({labels.provenance})", level=rr.TextLogLevel.WARN))
+        rec.log(
+            paths.LOG,
+            rr.TextLog(
+                f"frame {frame.index}: label flagged for review: {labels.reason} "
+                f"({labels.provenance})",
+                level=rr.TextLogLevel.WARN,
+            ),
+        )
     if gt_mask is None or gt_mask.shape != mask.shape:
         return None
     iou = mask_iou(mask, gt_mask, empty=1.0)

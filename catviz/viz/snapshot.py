@@ -51,8 +51,9 @@ def _rerun_command() -> list[str]:
     return [exe] if Path(exe).exists() else [sys.executable, "-m", "rerun"]
 
 
-def snapshot(rrd: Path, frame: int, out: Path, view_names: list[str] | None = None
-             ) -> dict[str, Path]:
+def snapshot(
+    rrd: Path, frame: int, out: Path, view_names: list[str] | None = None
+) -> dict[str, Path]:
     """Write a PNG of ``rrd`` at sequence ``frame`` on the ``frame`` timeline to ``out``.
 
     ``view_names``: also write one PNG per named view (``out`` with ``.<view>.png``).
@@ -69,9 +70,20 @@ def snapshot(rrd: Path, frame: int, out: Path, view_names: list[str] | None = No
         raise CatvizError(NO_DRIVER)
     port = _free_port()
     proc = start_group(
-        [*_rerun_command(), "--headless", "--bind", "127.0.0.1", "--port", str(port),
-         "--hide-welcome-screen", "--window-size", WINDOW_SIZE],
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        [
+            *_rerun_command(),
+            "--headless",
+            "--bind",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--hide-welcome-screen",
+            "--window-size",
+            WINDOW_SIZE,
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
         env={**os.environ, "XDG_RUNTIME_DIR": os.environ.get("XDG_RUNTIME_DIR", "/tmp")},
     )
     try:
@@ -124,8 +136,10 @@ def _check_frame(state, frame: int, rrd: Path) -> None:
         for timeline in recording.timelines:
             if timeline.name == TIMELINE_FRAME:
                 if not timeline.start <= frame <= timeline.end:
-                    raise CatvizError(f"{rrd}: --frame {frame} is outside the recording "
-                                      f"(frames {timeline.start}..{timeline.end})")
+                    raise CatvizError(
+                        f"{rrd}: --frame {frame} is outside the recording "
+                        f"(frames {timeline.start}..{timeline.end})"
+                    )
                 return
     raise CatvizError(f"{rrd}: no '{TIMELINE_FRAME}' timeline (not a catviz replay?)")
 

@@ -18,8 +18,7 @@ class ClassScore:
     flagged: bool
 
 
-def aggregate(samples: list[dict[str, float]], classes: tuple[str, ...]
-              ) -> dict[str, ClassScore]:
+def aggregate(samples: list[dict[str, float]], classes: tuple[str, ...]) -> dict[str, ClassScore]:
     """Per class, the median and spread over ``samples`` (each a full score dict)."""
     if not samples:
         raise ValueError("no samples to aggregate")

@@ -14,8 +14,7 @@ from catviz.terrain import TERRAIN_NAMES
 
 BAR_CELLS = 10  # a full bar: score 1.0
 
-ProfilesFileOpt = Annotated[Path, typer.Option(
-    "--profiles-file", help="Robot profiles TOML.")]
+ProfilesFileOpt = Annotated[Path, typer.Option("--profiles-file", help="Robot profiles TOML.")]
 
 
 def bar(value: float) -> str:
@@ -33,8 +32,10 @@ def vector_table(profiles_file: Path, diff: tuple[str, str] | None = None):
     if diff is not None:
         unknown = [p for p in diff if p not in profiles]
         if unknown:
-            raise CatvizError(f"--diff {', '.join(unknown)}: not in {profiles_file} (it has "
-                              f"{', '.join(profiles)})")
+            raise CatvizError(
+                f"--diff {', '.join(unknown)}: not in {profiles_file} (it has "
+                f"{', '.join(profiles)})"
+            )
         names = list(diff)
     else:
         names = list(profiles)
@@ -56,8 +57,10 @@ def vector_table(profiles_file: Path, diff: tuple[str, str] | None = None):
 
 def show_command(
     profiles_file: ProfilesFileOpt = DEFAULT_PROFILES_PATH,
-    diff: Annotated[tuple[str, str] | None, typer.Option(
-        "--diff", help="Two profiles side by side with their difference.")] = None,
+    diff: Annotated[
+        tuple[str, str] | None,
+        typer.Option("--diff", help="Two profiles side by side with their difference."),
+    ] = None,
 ) -> None:
     """Every profile's traversability vector side by side, a bar per class."""
     from rich.console import Console
@@ -66,28 +69,47 @@ def show_command(
 
 
 def derive_command(
-    profile: Annotated[str, typer.Option("--profile", help="Profile whose vector to "
-                                                           "derive (its table must exist).")],
-    recordings: Annotated[list[Path], typer.Option(
-        "--recordings", help="Recordings to sample frames from (repeatable).")],
-    vlm: Annotated[str, typer.Option(
-        "--vlm", help="Chat VLM: a hub id (e.g. Qwen/Qwen3-VL-8B-Instruct, from the local "
-                      "cache) or a local folder.")],
-    description: Annotated[str | None, typer.Option(
-        "--description", help="The robot in words (default: the profile's description).")
+    profile: Annotated[
+        str,
+        typer.Option("--profile", help="Profile whose vector to derive (its table must exist)."),
+    ],
+    recordings: Annotated[
+        list[Path],
+        typer.Option("--recordings", help="Recordings to sample frames from (repeatable)."),
+    ],
+    vlm: Annotated[
+        str,
+        typer.Option(
+            "--vlm",
+            help="Chat VLM: a hub id (e.g. Qwen/Qwen3-VL-8B-Instruct, from the local "
+            "cache) or a local folder.",
+        ),
+    ],
+    description: Annotated[
+        str | None,
+        typer.Option(
+            "--description", help="The robot in words (default: the profile's description)."
+        ),
     ] = None,
     profiles_file: ProfilesFileOpt = DEFAULT_PROFILES_PATH,
-    out: Annotated[Path, typer.Option(
-        "--out", help="Profiles file to write (the input with this profile's vector "
-                      "replaced), plus <out>.<profile>.vlm.json provenance.")
+    out: Annotated[
+        Path,
+        typer.Option(
+            "--out",
+            help="Profiles file to write (the input with this profile's vector "
+            "replaced), plus <out>.<profile>.vlm.json provenance.",
+        ),
     ] = Path("profiles-derived.toml"),
-    frames: Annotated[int, typer.Option("--frames", min=1, max=64,
-                                        help="Frames sampled uniformly.")] = 8,
-    samples: Annotated[int, typer.Option("--samples", min=1, max=32,
-                                         help="Answers per query (median).")] = 3,
+    frames: Annotated[
+        int, typer.Option("--frames", min=1, max=64, help="Frames sampled uniformly.")
+    ] = 8,
+    samples: Annotated[
+        int, typer.Option("--samples", min=1, max=32, help="Answers per query (median).")
+    ] = 3,
     seed: Annotated[int, typer.Option("--seed")] = 0,
-    revision: Annotated[str | None, typer.Option("--revision",
-                                                 help="Hub revision of --vlm.")] = None,
+    revision: Annotated[
+        str | None, typer.Option("--revision", help="Hub revision of --vlm.")
+    ] = None,
 ) -> None:
     """A profile's traversability vector from a vision-language model (the paper's way):
     uniformly sampled frames + the robot's description, several answers, the median."""
@@ -95,11 +117,17 @@ def derive_command(
     from catviz.vlm.derive import DeriveConfig, derive_profile, provenance_path
 
     check_output_file(out, "--out", [*recordings, profiles_file])
-    result = derive_profile(profile, recordings, vlm, profiles_file, out,
-                            DeriveConfig(frames=frames, samples=samples, seed=seed),
-                            description=description, revision=revision)
+    result = derive_profile(
+        profile,
+        recordings,
+        vlm,
+        profiles_file,
+        out,
+        DeriveConfig(frames=frames, samples=samples, seed=seed),
+        description=description,
+        revision=revision,
+    )
     for cls, s in result.items():
         flag = "  (samples disagree)" if s.flagged else ""
         print(f"{cls:8s} {bar(s.median)}  spread {s.spread:.2f}{flag}")
-    print(f"wrote {out} and {provenance_path(out, profile)}; use it with "
-          f"--profiles-file {out}")
+    print(f"wrote {out} and {provenance_path(out, profile)}; use it with --profiles-file {out}")

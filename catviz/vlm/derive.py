@@ -61,15 +61,29 @@ def with_vector(toml_text: str, profile: str, scores: dict[str, float]) -> str:
     nxt = re.search(r"^\s*\[", toml_text[body:], re.MULTILINE)
     end = body + nxt.start() if nxt else len(toml_text)
     table = "\n".join(f"{name} = {scores[name]:.2f}" for name in TERRAIN_NAMES)
-    return toml_text[:body] + "\n" + table + "\n" + ("\n" if nxt else "") + \
-        toml_text[end:].lstrip("\n")
+    return (
+        toml_text[:body]
+        + "\n"
+        + table
+        + "\n"
+        + ("\n" if nxt else "")
+        + toml_text[end:].lstrip("\n")
+    )
 
 
-def derive_profile(profile: str, recordings: list[Path], vlm: str, profiles_file: Path,
-                   out: Path, config: DeriveConfig = DeriveConfig(),
-                   description: str | None = None, revision: str | None = None,
-                   recording_config: ReplayConfig | None = None, runner=None,
-                   log: Callable[[str], None] = print) -> dict[str, ClassScore]:
+def derive_profile(
+    profile: str,
+    recordings: list[Path],
+    vlm: str,
+    profiles_file: Path,
+    out: Path,
+    config: DeriveConfig = DeriveConfig(),
+    description: str | None = None,
+    revision: str | None = None,
+    recording_config: ReplayConfig | None = None,
+    runner=None,
+    log: Callable[[str], None] = print,
+) -> dict[str, ClassScore]:
     """Derive ``profile``'s vector (see the module docstring); returns the per-class
     median, spread and flag. ``runner``: an already loaded VlmRunner (else ``vlm`` is
     loaded)."""
@@ -77,22 +91,29 @@ def derive_profile(profile: str, recordings: list[Path], vlm: str, profiles_file
 
     profiles = load_profiles(profiles_file)
     if profile not in profiles:
-        raise CatvizError(f"--profile {profile}: not in {profiles_file} (it has "
-                          f"{', '.join(profiles)}); add its table (geometry, description) "
-                          "first")
+        raise CatvizError(
+            f"--profile {profile}: not in {profiles_file} (it has "
+            f"{', '.join(profiles)}); add its table (geometry, description) "
+            "first"
+        )
     text_description = description or profiles[profile].description
     if not text_description:
         raise CatvizError(f"--profile {profile} has no description: pass --description")
-    frames, unreadable = sample_frames(recordings, config.frames, config.seed,
-                                       recording_config)
+    frames, unreadable = sample_frames(recordings, config.frames, config.seed, recording_config)
     if not frames:
         raise CatvizError("no frame could be sampled from the recordings (no colour images)")
     if unreadable:
         log(f"warning: {unreadable} sampled frame(s) could not be decoded and were left out")
     prompt = build_prompt(profile, text_description)
     runner = runner or VlmRunner.from_pretrained(vlm, revision)
-    answers = runner.answers(prompt, [f.rgb for f in frames], config.samples, config.seed,
-                             config.max_new_tokens, config.temperature)
+    answers = runner.answers(
+        prompt,
+        [f.rgb for f in frames],
+        config.samples,
+        config.seed,
+        config.max_new_tokens,
+        config.temperature,
+    )
     parsed, records = [], []
     for k, answer in enumerate(answers):
         try:
@@ -102,22 +123,33 @@ def derive_profile(profile: str, recordings: list[Path], vlm: str, profiles_file
             continue
         parsed.append(p.scores)
         records.append({"sample": k, "answer": answer, "scores": p.scores, "notes": p.notes})
-    record = {"profile": profile, "description": text_description, "vlm": vlm,
-              "revision": revision, "vlm_commit": runner.commit, "prompt": prompt,
-              "prompt_sha256": prompt_hash(prompt), "config": asdict(config),
-              "frames": [f.to_dict() for f in frames], "unreadable_frames": unreadable,
-              "answers": records, "command": command_line(), "commit": git_commit()}
+    record = {
+        "profile": profile,
+        "description": text_description,
+        "vlm": vlm,
+        "revision": revision,
+        "vlm_commit": runner.commit,
+        "prompt": prompt,
+        "prompt_sha256": prompt_hash(prompt),
+        "config": asdict(config),
+        "frames": [f.to_dict() for f in frames],
+        "unreadable_frames": unreadable,
+        "answers": records,
+        "command": command_line(),
+        "commit": git_commit(),
+    }
     prov = provenance_path(out, profile)
     if not parsed:
         record["result"] = None
         atomic_write_bytes(prov, _json(record))
-        raise CatvizError(f"no answer of {vlm} could be read ({records[0]['error']}); the "
-                          f"raw answers are in {prov}")
+        raise CatvizError(
+            f"no answer of {vlm} could be read ({records[0]['error']}); the "
+            f"raw answers are in {prov}"
+        )
     result = aggregate(parsed, TERRAIN_NAMES)
     record["result"] = {c: asdict(s) for c, s in result.items()}
     record["samples_read"] = len(parsed)
-    text = with_vector(profiles_file.read_text(), profile,
-                       {c: s.median for c, s in result.items()})
+    text = with_vector(profiles_file.read_text(), profile, {c: s.median for c, s in result.items()})
     tmp = out.with_name(f".{out.name}.check.toml")
     try:  # the new file must load before it replaces anything
         atomic_write_bytes(tmp, text.encode())

@@ -40,8 +40,9 @@ def sample_positions(counts: list[int], n: int, seed: int) -> list[tuple[int, in
     return [(int(r), int(f - starts[r])) for r, f in zip(rec, flat, strict=True)]
 
 
-def sample_frames(recordings: list[Path], n: int, seed: int,
-                  config: ReplayConfig | None = None) -> tuple[list[SampledFrame], int]:
+def sample_frames(
+    recordings: list[Path], n: int, seed: int, config: ReplayConfig | None = None
+) -> tuple[list[SampledFrame], int]:
     """The sampled frames with their images, and how many sampled images could not be
     decoded (left out, never replaced silently by another)."""
     config = config or ReplayConfig()
@@ -56,8 +57,9 @@ def sample_frames(recordings: list[Path], n: int, seed: int,
         source = FrameSource(Path(recordings[r]), config, profile, index=indexes[r])
         for frame in source:
             if frame.index in want:
-                frames.append(SampledFrame(Path(recordings[r]).name, frame.index,
-                                           frame.stamp_ns, frame.rgb))
+                frames.append(
+                    SampledFrame(Path(recordings[r]).name, frame.index, frame.stamp_ns, frame.rgb)
+                )
             if frame.index >= max(want):
                 break
     return frames, sum(len(w) for w in wanted.values()) - len(frames)

@@ -44,11 +44,16 @@ class VlmRunner:
         try:
             model = tf.AutoModelForImageTextToText.from_pretrained(source, **kwargs).eval()
         except (OSError, ValueError) as exc:
-            hint = ("" if local else "; no network here: pass a local folder or a hub id "
-                    "already in the Hugging Face cache")
-            raise CatvizError(f"--vlm {source}: could not load it as a chat "
-                              f"vision-language model ({str(exc).splitlines()[0]}){hint}") \
-                from None
+            hint = (
+                ""
+                if local
+                else "; no network here: pass a local folder or a hub id "
+                "already in the Hugging Face cache"
+            )
+            raise CatvizError(
+                f"--vlm {source}: could not load it as a chat "
+                f"vision-language model ({str(exc).splitlines()[0]}){hint}"
+            ) from None
         processor = image_processor = None
         try:
             processor = tf.AutoProcessor.from_pretrained(source, **kwargs)
@@ -63,20 +68,27 @@ class VlmRunner:
         from PIL import Image
 
         pil = [Image.fromarray(im) for im in images]
-        messages = [{"role": "user", "content": [*({"type": "image"} for _ in pil),
-                                                  {"type": "text", "text": prompt}]}]
+        messages = [
+            {
+                "role": "user",
+                "content": [*({"type": "image"} for _ in pil), {"type": "text", "text": prompt}],
+            }
+        ]
         if self.processor is not None:
             text = self.processor.apply_chat_template(messages, add_generation_prompt=True)
             return dict(self.processor(text=[text], images=pil, return_tensors="pt"))
-        text = self.tokenizer.apply_chat_template(messages, add_generation_prompt=True,
-                                                  tokenize=False)
+        text = self.tokenizer.apply_chat_template(
+            messages, add_generation_prompt=True, tokenize=False
+        )
         vision = self.image_processor(images=pil, return_tensors="pt")
         token = self._image_token()
         merge = getattr(self.image_processor, "merge_size", 1) ** 2
         parts = text.split(token)
         if len(parts) - 1 != len(pil):
-            raise CatvizError(f"--vlm {self.source}: its chat template gave {len(parts) - 1} "
-                              f"image placeholders for {len(pil)} images")
+            raise CatvizError(
+                f"--vlm {self.source}: its chat template gave {len(parts) - 1} "
+                f"image placeholders for {len(pil)} images"
+            )
         expanded = parts[0]
         for grid, rest in zip(vision["image_grid_thw"], parts[1:], strict=True):
             expanded += token * (int(grid.prod()) // merge) + rest
@@ -86,13 +98,21 @@ class VlmRunner:
     def _image_token(self) -> str:
         token_id = getattr(self.model.config, "image_token_id", None)
         if token_id is None:
-            raise CatvizError(f"--vlm {self.source}: its processor could not be built and "
-                              "its config names no image token")
+            raise CatvizError(
+                f"--vlm {self.source}: its processor could not be built and "
+                "its config names no image token"
+            )
         return self.tokenizer.convert_ids_to_tokens(int(token_id))
 
-    def answers(self, prompt: str, images: list[np.ndarray], samples: int, seed: int,
-                max_new_tokens: int = MAX_NEW_TOKENS, temperature: float = TEMPERATURE
-                ) -> list[str]:
+    def answers(
+        self,
+        prompt: str,
+        images: list[np.ndarray],
+        samples: int,
+        seed: int,
+        max_new_tokens: int = MAX_NEW_TOKENS,
+        temperature: float = TEMPERATURE,
+    ) -> list[str]:
         """``samples`` sampled answers (seeds ``seed``, ``seed + 1``, ...)."""
         import torch
 
@@ -102,7 +122,8 @@ class VlmRunner:
         for k in range(samples):
             torch.manual_seed(seed + k)
             with torch.inference_mode():
-                ids = self.model.generate(**inputs, max_new_tokens=max_new_tokens,
-                                          do_sample=True, temperature=temperature)
+                ids = self.model.generate(
+                    **inputs, max_new_tokens=max_new_tokens, do_sample=True, temperature=temperature
+                )
             out.append(self.tokenizer.decode(ids[0, n:], skip_special_tokens=True))
         return out

@@ -20,21 +20,50 @@ from catviz.errors import CatvizError
 from catviz.terrain import TERRAIN_NAMES
 
 SYNONYMS: dict[str, str] = {
-    "pavement": "paved", "paving": "paved", "asphalt": "paved", "concrete": "paved",
-    "road": "paved", "sidewalk": "paved", "paved ground": "paved",
-    "soil": "dirt", "earth": "dirt", "dirt trail": "dirt", "trail": "dirt",
-    "lawn": "grass", "meadow": "grass",
-    "pebbles": "gravel", "loose gravel": "gravel",
-    "swamp": "mud", "wet ground": "mud",
-    "stair": "stairs", "steps": "stairs", "step": "stairs", "staircase": "stairs",
-    "kerb": "stairs", "curb": "stairs",
-    "rock": "rocks", "stones": "rocks", "stone": "rocks", "boulders": "rocks",
-    "bush": "bushes", "shrubs": "bushes", "shrub": "bushes", "vegetation": "bushes",
-    "trees": "tree", "tree trunk": "tree", "trunk": "tree",
-    "walls": "wall", "building": "wall", "buildings": "wall", "wall or building": "wall",
+    "pavement": "paved",
+    "paving": "paved",
+    "asphalt": "paved",
+    "concrete": "paved",
+    "road": "paved",
+    "sidewalk": "paved",
+    "paved ground": "paved",
+    "soil": "dirt",
+    "earth": "dirt",
+    "dirt trail": "dirt",
+    "trail": "dirt",
+    "lawn": "grass",
+    "meadow": "grass",
+    "pebbles": "gravel",
+    "loose gravel": "gravel",
+    "swamp": "mud",
+    "wet ground": "mud",
+    "stair": "stairs",
+    "steps": "stairs",
+    "step": "stairs",
+    "staircase": "stairs",
+    "kerb": "stairs",
+    "curb": "stairs",
+    "rock": "rocks",
+    "stones": "rocks",
+    "stone": "rocks",
+    "boulders": "rocks",
+    "bush": "bushes",
+    "shrubs": "bushes",
+    "shrub": "bushes",
+    "vegetation": "bushes",
+    "trees": "tree",
+    "tree trunk": "tree",
+    "trunk": "tree",
+    "walls": "wall",
+    "building": "wall",
+    "buildings": "wall",
+    "wall or building": "wall",
 }
-_LINE = re.compile(r"^\s*(?:[-*•]\s*)?[\"']?([A-Za-z][A-Za-z _/-]*?)[\"']?\s*[:=–-]\s*"
-                   r"([-+]?\d+(?:\.\d+)?)\s*(%|/\s*10\b|/\s*100\b)?", re.MULTILINE)
+_LINE = re.compile(
+    r"^\s*(?:[-*•]\s*)?[\"']?([A-Za-z][A-Za-z _/-]*?)[\"']?\s*[:=–-]\s*"
+    r"([-+]?\d+(?:\.\d+)?)\s*(%|/\s*10\b|/\s*100\b)?",
+    re.MULTILINE,
+)
 
 
 @dataclass
@@ -70,7 +99,7 @@ def _json_object(text: str) -> dict | None:
                 depth -= 1
                 if depth == 0:
                     try:
-                        value = json.loads(text[start: i + 1])
+                        value = json.loads(text[start : i + 1])
                     except json.JSONDecodeError:
                         break
                     return value if isinstance(value, dict) else None
@@ -89,8 +118,9 @@ def _raw_pairs(text: str) -> list[tuple[str, object, str]]:
                 v, unit = v.strip()[:-1], "%"
             pairs.append((str(k), v, unit))
         return pairs
-    return [(m.group(1), m.group(2), re.sub(r"\s", "", m.group(3) or ""))
-            for m in _LINE.finditer(text)]
+    return [
+        (m.group(1), m.group(2), re.sub(r"\s", "", m.group(3) or "")) for m in _LINE.finditer(text)
+    ]
 
 
 def parse_answer(text: str, classes: tuple[str, ...] = TERRAIN_NAMES) -> ParsedAnswer:
@@ -98,8 +128,10 @@ def parse_answer(text: str, classes: tuple[str, ...] = TERRAIN_NAMES) -> ParsedA
     docstring); a CatvizError naming the class when one cannot be read."""
     pairs = _raw_pairs(text)
     if not pairs:
-        raise CatvizError("the VLM's answer has neither a JSON object nor 'class: score' "
-                          f"lines: {text.strip()[:120]!r}")
+        raise CatvizError(
+            "the VLM's answer has neither a JSON object nor 'class: score' "
+            f"lines: {text.strip()[:120]!r}"
+        )
     notes: list[str] = []
     values: dict[str, float] = {}
     units: dict[str, str] = {}
@@ -115,8 +147,10 @@ def parse_answer(text: str, classes: tuple[str, ...] = TERRAIN_NAMES) -> ParsedA
         if not math.isfinite(value):
             raise CatvizError(f"the VLM's score for {cls!r} is not finite: {raw!r}")
         if cls in values and values[cls] != value:
-            raise CatvizError(f"the VLM's answer scores {cls!r} twice ({values[cls]:g} and "
-                              f"{value:g}, as {name!r})")
+            raise CatvizError(
+                f"the VLM's answer scores {cls!r} twice ({values[cls]:g} and "
+                f"{value:g}, as {name!r})"
+            )
         if name.strip().lower() != cls:
             notes.append(f"read {name!r} as {cls!r}")
         values[cls], units[cls] = value, unit
@@ -126,8 +160,9 @@ def parse_answer(text: str, classes: tuple[str, ...] = TERRAIN_NAMES) -> ParsedA
     return ParsedAnswer(_to_unit_scale(values, units, notes), notes)
 
 
-def _to_unit_scale(values: dict[str, float], units: dict[str, str],
-                   notes: list[str]) -> dict[str, float]:
+def _to_unit_scale(
+    values: dict[str, float], units: dict[str, str], notes: list[str]
+) -> dict[str, float]:
     """Map every score to [0, 1]: '%' and '/100' as percent, '/10' as tenths, then one
     scale for the unmarked ones (the smallest of 1, 10, 100 that holds them all)."""
     out: dict[str, float] = {}
@@ -138,8 +173,9 @@ def _to_unit_scale(values: dict[str, float], units: dict[str, str],
             plain[cls] = v
             continue
         if not 0 <= v <= divisor:
-            raise CatvizError(f"the VLM's score for {cls!r} is {v:g}{units[cls]}: outside "
-                              f"0-{divisor:g}")
+            raise CatvizError(
+                f"the VLM's score for {cls!r} is {v:g}{units[cls]}: outside 0-{divisor:g}"
+            )
         out[cls] = v / divisor
     if plain:
         low = min(plain, key=plain.__getitem__)
@@ -148,10 +184,11 @@ def _to_unit_scale(values: dict[str, float], units: dict[str, str],
         top = max(plain, key=plain.__getitem__)
         scale = next((s for s in (1.0, 10.0, 100.0) if plain[top] <= s), None)
         if scale is None:
-            raise CatvizError(f"the VLM's score for {top!r} is {plain[top]:g}: on no scale "
-                              "catviz reads (0-1, 0-10 or 0-100)")
+            raise CatvizError(
+                f"the VLM's score for {top!r} is {plain[top]:g}: on no scale "
+                "catviz reads (0-1, 0-10 or 0-100)"
+            )
         if scale != 1.0:
-            notes.append(f"scores read on a 0-{scale:g} scale (largest: {top!r} "
-                         f"{plain[top]:g})")
+            notes.append(f"scores read on a 0-{scale:g} scale (largest: {top!r} {plain[top]:g})")
         out.update({cls: v / scale for cls, v in plain.items()})
     return {cls: out[cls] for cls in values}

@@ -7,14 +7,13 @@ import hashlib
 from catviz.terrain import TERRAIN_DEFINITIONS, TERRAIN_NAMES
 
 
-def build_prompt(profile: str, description: str,
-                 classes: tuple[str, ...] = TERRAIN_NAMES) -> str:
+def build_prompt(profile: str, description: str, classes: tuple[str, ...] = TERRAIN_NAMES) -> str:
     """The text that goes with the sampled images: the robot, every class with its
     one-line definition, and the answer format (one JSON object, a score in [0, 1] per
     class)."""
     lines = [
         "The images were recorded by robots on the terrain a robot will have to drive.",
-        f"The robot \"{profile}\": {description.strip()}",
+        f'The robot "{profile}": {description.strip()}',
         "",
         "For each terrain class below, score how well THIS robot can traverse it, from 0 "
         "(impossible or unsafe) to 1 (easy and safe). Judge the robot's abilities, not how "

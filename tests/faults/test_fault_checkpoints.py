@@ -40,16 +40,18 @@ def tampered(ckpt: Path, tmp_path: Path, section: str, key: str, value) -> Path:
     return out
 
 
-@pytest.mark.parametrize(("section", "key", "value", "needle"), [
-    ("cat", "enc_dim", 10**9, "CATConfig.enc_dim = 1000000000 (must be 1..16384)"),
-    ("cat", "feat_dim", -3, "CATConfig.feat_dim = -3"),
-    ("cat", "decoder_channels", [64, 0, 32, 32], "CATConfig.decoder_channels = 0"),
-    ("cat", "ema_momentum", float("nan"), "CATConfig.ema_momentum = nan (must be finite)"),
-    ("encoder", "image_size", 10**7, "EncoderConfig.image_size = 10000000"),
-    ("segmenter", "head_widths", [96, 64, 10**6], "SegmenterConfig.head_widths = 1000000"),
-])
-def test_absurd_sizes_are_refused_before_any_tensor(ckpt, tmp_path, section, key, value,
-                                                     needle):
+@pytest.mark.parametrize(
+    ("section", "key", "value", "needle"),
+    [
+        ("cat", "enc_dim", 10**9, "CATConfig.enc_dim = 1000000000 (must be 1..16384)"),
+        ("cat", "feat_dim", -3, "CATConfig.feat_dim = -3"),
+        ("cat", "decoder_channels", [64, 0, 32, 32], "CATConfig.decoder_channels = 0"),
+        ("cat", "ema_momentum", float("nan"), "CATConfig.ema_momentum = nan (must be finite)"),
+        ("encoder", "image_size", 10**7, "EncoderConfig.image_size = 10000000"),
+        ("segmenter", "head_widths", [96, 64, 10**6], "SegmenterConfig.head_widths = 1000000"),
+    ],
+)
+def test_absurd_sizes_are_refused_before_any_tensor(ckpt, tmp_path, section, key, value, needle):
     bad = tampered(ckpt, tmp_path, section, key, value)
     with pytest.raises(CatvizError, match=r"config\.json: ") as err:
         from_pretrained(bad)
@@ -65,9 +67,15 @@ def test_a_damaged_feature_cache_entry_is_recomputed_with_a_note(ckpt, tmp_path)
     cache = tmp_path / "cache"
 
     def load(log):
-        return load_recording(bag, profiles=load_profiles(), encoder=runner.encoder,
-                              segmenter=runner.segmenter, cache_dir=cache, out_size=224,
-                              log=log)
+        return load_recording(
+            bag,
+            profiles=load_profiles(),
+            encoder=runner.encoder,
+            segmenter=runner.segmenter,
+            cache_dir=cache,
+            out_size=224,
+            log=log,
+        )
 
     first = load(lambda s: None)
     [entry] = list(cache.rglob("*.safetensors"))
@@ -78,5 +86,4 @@ def test_a_damaged_feature_cache_entry_is_recomputed_with_a_note(ckpt, tmp_path)
     assert torch.equal(first.f_vis, again.f_vis)
     notes.clear()
     load(notes.append)  # the entry was replaced: read from the cache, no note
-    assert any("from the cache" in n for n in notes) and not any("unreadable" in n
-                                                                  for n in notes)
+    assert any("from the cache" in n for n in notes) and not any("unreadable" in n for n in notes)

@@ -43,25 +43,37 @@ def labelled(tmp_path) -> tuple[Path, Path, Path]:
     bag = tmp_path / "flat"
     write_flat_bag(bag, n_frames=4)
     labels = tmp_path / "labels"
-    label_recording(bag, labels, ClassicBackend(), profile=get_profile("wheeled"),
-                    thresholds=HealthThresholds(min_confidence=0.0, min_iou=0.999))
+    label_recording(
+        bag,
+        labels,
+        ClassicBackend(),
+        profile=get_profile("wheeled"),
+        thresholds=HealthThresholds(min_confidence=0.0, min_iou=0.999),
+    )
     review = tmp_path / "review"
     assert export_review(labels, review).frames >= 1
     return bag, labels, review
 
 
 def run(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "catviz.cli", *args], cwd=cwd,
-                          capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "catviz.cli", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 def test_a_second_writer_fails_at_once_and_changes_nothing(labelled, tmp_path):
     bag, labels, review = labelled
     before = folder_hash(labels)
     with folder_lock(labels, "catviz label"):
-        for args in (["review", "import", str(review), "--into", str(labels)],
-                     ["label", str(bag), "--out", str(labels), "--redo"],
-                     ["review", "export", str(labels), "--out", str(tmp_path / "r2")]):
+        for args in (
+            ["review", "import", str(review), "--into", str(labels)],
+            ["label", str(bag), "--out", str(labels), "--redo"],
+            ["review", "export", str(labels), "--out", str(tmp_path / "r2")],
+        ):
             proc = run(*args, cwd=tmp_path)
             assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
             lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
@@ -70,14 +82,13 @@ def test_a_second_writer_fails_at_once_and_changes_nothing(labelled, tmp_path):
     # released: the import now goes through
     first = json.loads((review / "review.json").read_text())["frames"][0]
     painted = np.zeros((first["height"], first["width"]), np.uint8)
-    painted[first["height"] // 2:, :] = 255
+    painted[first["height"] // 2 :, :] = 255
     cv2.imwrite(str(review / first["folder"] / "edit.png"), painted)
     assert import_review(review, labels).imported == 1
 
 
 @pytest.mark.parametrize("folder", ["../../somewhere", "/etc", "", None, "a/../../x"])
-def test_review_manifest_folders_must_stay_inside_the_review_folder(labelled, tmp_path,
-                                                                    folder):
+def test_review_manifest_folders_must_stay_inside_the_review_folder(labelled, tmp_path, folder):
     _, labels, review = labelled
     outside = tmp_path / "somewhere"
     outside.mkdir(exist_ok=True)
@@ -86,8 +97,11 @@ def test_review_manifest_folders_must_stay_inside_the_review_folder(labelled, tm
     manifest["frames"][0]["folder"] = folder
     (review / "review.json").write_text(json.dumps(manifest))
     before = folder_hash(labels)
-    with pytest.raises(CatvizError, match=r"frame folder .* (must be a relative name|points "
-                                          r"outside)"):
+    with pytest.raises(
+        CatvizError,
+        match=r"frame folder .* (must be a relative name|points "
+        r"outside)",
+    ):
         import_review(review, labels)
     assert folder_hash(labels) == before
     assert all(r.provenance != "human" for r in read_index(labels).values())

@@ -26,11 +26,19 @@ TIMEOUT_S = 120
 
 
 def catviz(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "catviz.cli", *args], cwd=cwd,
-                          capture_output=True, text=True, timeout=TIMEOUT_S,
-                          env={"PATH": "/usr/bin:/bin", "COLUMNS": "200",
-                               "HF_HUB_OFFLINE": "1",
-                               "PYTHONPATH": os.environ.get("PYTHONPATH", "")})
+    return subprocess.run(
+        [sys.executable, "-m", "catviz.cli", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+        env={
+            "PATH": "/usr/bin:/bin",
+            "COLUMNS": "200",
+            "HF_HUB_OFFLINE": "1",
+            "PYTHONPATH": os.environ.get("PYTHONPATH", ""),
+        },
+    )
 
 
 def tree_hash(path: Path) -> str:
@@ -39,8 +47,7 @@ def tree_hash(path: Path) -> str:
     items = sorted(path.rglob("*")) if path.is_dir() else [path]
     for p in items:
         mode = os.lstat(p).st_mode
-        h.update(f"{p.relative_to(path) if path.is_dir() else p.name}:{stat.S_IFMT(mode)}"
-                 .encode())
+        h.update(f"{p.relative_to(path) if path.is_dir() else p.name}:{stat.S_IFMT(mode)}".encode())
         if stat.S_ISREG(mode):
             h.update(p.read_bytes())
     return h.hexdigest()
@@ -58,6 +65,7 @@ def bags(tmp_path_factory) -> dict[str, Path]:
 
 
 # ----------------------------------------------------------------------------- the policy
+
 
 def test_file_outputs_replace_only_regular_files_or_take_new_paths(tmp_path):
     (tmp_path / "old.rrd").write_bytes(b"x")
@@ -119,6 +127,7 @@ def test_inputs_that_are_not_regular_files_are_named_without_opening_them(tmp_pa
 
 # ----------------------------------------------------------------------------- commands
 
+
 def test_replay_never_saves_onto_its_own_recording(bags, tmp_path):
     for bag in (bags["ros1"], bags["ros2"]):
         before = tree_hash(bag)
@@ -131,14 +140,21 @@ def test_replay_never_saves_onto_its_own_recording(bags, tmp_path):
 
 def test_replay_refuses_a_fifo_device_or_folder_as_save_target(bags, tmp_path):
     os.mkfifo(tmp_path / "pipe.rrd")
-    one_line_error(catviz("replay", str(bags["ros1"]), "--save", "pipe.rrd", cwd=tmp_path),
-                   "pipe.rrd", "is a FIFO")
+    one_line_error(
+        catviz("replay", str(bags["ros1"]), "--save", "pipe.rrd", cwd=tmp_path),
+        "pipe.rrd",
+        "is a FIFO",
+    )
     assert stat.S_ISFIFO(os.lstat(tmp_path / "pipe.rrd").st_mode)
-    one_line_error(catviz("replay", str(bags["ros1"]), "--save", "/dev/null", cwd=tmp_path),
-                   "/dev/null", "character device")
+    one_line_error(
+        catviz("replay", str(bags["ros1"]), "--save", "/dev/null", cwd=tmp_path),
+        "/dev/null",
+        "character device",
+    )
     assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
-    one_line_error(catviz("replay", str(bags["ros1"]), "--save", str(tmp_path), cwd=tmp_path),
-                   "is a folder")
+    one_line_error(
+        catviz("replay", str(bags["ros1"]), "--save", str(tmp_path), cwd=tmp_path), "is a folder"
+    )
 
 
 def test_replay_save_replaces_an_earlier_rrd_only_when_done(bags, tmp_path):
@@ -152,8 +168,9 @@ def test_info_and_replay_refuse_a_fifo_named_like_a_bag(tmp_path):
     os.mkfifo(tmp_path / "x.bag")
     for cmd in ("info", "replay"):
         extra = ["--save", "o.rrd"] if cmd == "replay" else []
-        one_line_error(catviz(cmd, "x.bag", *extra, cwd=tmp_path), "x.bag",
-                       "a FIFO, not a regular file")
+        one_line_error(
+            catviz(cmd, "x.bag", *extra, cwd=tmp_path), "x.bag", "a FIFO, not a regular file"
+        )
 
 
 def test_a_fifo_inside_a_bag_folder_is_refused(bags, tmp_path):
@@ -181,29 +198,66 @@ def test_eval_train_and_label_refuse_a_file_as_out_before_any_work(bags, tmp_pat
 def test_label_and_eval_never_write_inside_the_recording(bags, tmp_path):
     bag = bags["ros2"]
     before = tree_hash(bag)
-    one_line_error(catviz("label", str(bag), "--out", str(bag / "labels"), cwd=tmp_path),
-                   "inside the input recording")
-    one_line_error(catviz("eval", str(bag), "--out", str(bag), cwd=tmp_path),
-                   "that is an input recording")
+    one_line_error(
+        catviz("label", str(bag), "--out", str(bag / "labels"), cwd=tmp_path),
+        "inside the input recording",
+    )
+    one_line_error(
+        catviz("eval", str(bag), "--out", str(bag), cwd=tmp_path), "that is an input recording"
+    )
     assert tree_hash(bag) == before
 
 
 def test_train_flags_are_all_checked_before_any_work(bags, tmp_path):
-    proc = catviz("train", "--recordings", str(bags["ros1"]), "--out", "ck", "--epochs", "0",
-                  "--lr", "nan", "--batch-size", "0", "--val-fraction", "1.5", cwd=tmp_path)
+    proc = catviz(
+        "train",
+        "--recordings",
+        str(bags["ros1"]),
+        "--out",
+        "ck",
+        "--epochs",
+        "0",
+        "--lr",
+        "nan",
+        "--batch-size",
+        "0",
+        "--val-fraction",
+        "1.5",
+        cwd=tmp_path,
+    )
     line = one_line_error(proc, "4 invalid flag(s)")
-    for part in ("--epochs 0: must be 1 or more", "--batch-size 0", "--lr nan",
-                 "--val-fraction 1.5"):
+    for part in (
+        "--epochs 0: must be 1 or more",
+        "--batch-size 0",
+        "--lr nan",
+        "--val-fraction 1.5",
+    ):
         assert part in line
     assert not (tmp_path / "ck").exists()
 
 
-@pytest.mark.parametrize("target, says", [("afile", "is a regular file"),
-                                          ("/dev/null", "is a character device")])
+@pytest.mark.parametrize(
+    "target, says", [("afile", "is a regular file"), ("/dev/null", "is a character device")]
+)
 def test_synth_out_goes_through_the_output_policy(tmp_path, target, says):
     (tmp_path / "afile").write_text("keep me")
-    proc = subprocess.run([sys.executable, "-m", "catviz.cli", "synth", "--scene",
-                           "stairs-plaza", "--robot", "wheeled", "--out", target],
-                          cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "catviz.cli",
+            "synth",
+            "--scene",
+            "stairs-plaza",
+            "--robot",
+            "wheeled",
+            "--out",
+            target,
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2 and says in proc.stderr and "Traceback" not in proc.stderr
     assert (tmp_path / "afile").read_text() == "keep me"

@@ -38,8 +38,9 @@ def write_bag(path, colour: list[bytes | np.ndarray], depth_png: list[bytes] | N
     camera info; optional compressedDepth PNG payloads with the same stamps."""
     w = FlatWorld(width=64, height=48)
     with BagWriter(path, "mcap") as bag:
-        bag.write("/camera/color/camera_info", START_NS, bag.camera_info(START_NS, CAM, w.K,
-                                                                         64, 48))
+        bag.write(
+            "/camera/color/camera_info", START_NS, bag.camera_info(START_NS, CAM, w.K, 64, 48)
+        )
         bag.write("/tf_static", START_NS, bag.tf([(START_NS, "base_link", CAM, w.T_base_cam)]))
         for t_s in np.arange(0, 2, 0.05):
             t = START_NS + int(t_s * S)
@@ -47,13 +48,17 @@ def write_bag(path, colour: list[bytes | np.ndarray], depth_png: list[bytes] | N
         for i, img in enumerate(colour):
             t = START_NS + int(i * 0.1 * S)
             if isinstance(img, bytes):
-                bag.write("/camera/color/image_raw/compressed", t,
-                          bag.compressed(t, CAM, img, "jpeg"))
+                bag.write(
+                    "/camera/color/image_raw/compressed", t, bag.compressed(t, CAM, img, "jpeg")
+                )
             else:
                 bag.write("/camera/color/image_raw", t, bag.image(t, CAM, img, "rgb8"))
             if depth_png is not None:
-                bag.write("/camera/depth/image_raw/compressedDepth", t,
-                          bag.compressed(t, CAM, depth_png[i], "16UC1; compressedDepth png"))
+                bag.write(
+                    "/camera/depth/image_raw/compressedDepth",
+                    t,
+                    bag.compressed(t, CAM, depth_png[i], "16UC1; compressedDepth png"),
+                )
 
 
 def frames_of(path, **sync):
@@ -146,7 +151,7 @@ def test_complete_jpegs_with_undecodable_data_are_skipped_like_label_skips_them(
     where a full decode (what label, eval and train do) fails too."""
     good = jpeg(320, 240)
     dht = good.index(b"\xff\xc4")
-    broken = good[: dht + 4] + bytes(26) + good[dht + 30:]
+    broken = good[: dht + 4] + bytes(26) + good[dht + 30 :]
     assert cv2.imdecode(np.frombuffer(broken, np.uint8), cv2.IMREAD_COLOR) is None
     write_bag(tmp_path / "b.mcap", [good, broken, good])
     frames, stats = frames_of(tmp_path / "b.mcap")

@@ -33,15 +33,28 @@ CAM = "camera_color_optical_frame"
 N_FRAMES = 10
 
 
-def write_bag(path: Path, *, bad_odom: dict[int, str] | None = None, K=None, D=None,
-              info_size=(64, 48), bad_extrinsic: bool = False, q_scale: float = 1.0) -> None:
+def write_bag(
+    path: Path,
+    *,
+    bad_odom: dict[int, str] | None = None,
+    K=None,
+    D=None,
+    info_size=(64, 48),
+    bad_extrinsic: bool = False,
+    q_scale: float = 1.0,
+) -> None:
     """10 colour + depth frames at 10 Hz, odometry at 20 Hz. ``bad_odom``: odometry
     sample index -> "nan" | "inf" | "zero_q" (that sample is corrupted)."""
     w = FlatWorld(width=64, height=48)
     bad_odom = bad_odom or {}
     with BagWriter(path, "mcap") as bag:
-        bag.write("/camera/color/camera_info", START_NS, bag.camera_info(
-            START_NS, CAM, w.K if K is None else np.asarray(K, float), *info_size, D=D))
+        bag.write(
+            "/camera/color/camera_info",
+            START_NS,
+            bag.camera_info(
+                START_NS, CAM, w.K if K is None else np.asarray(K, float), *info_size, D=D
+            ),
+        )
         T_bc = w.T_base_cam.copy()
         if bad_extrinsic:
             T_bc[0, 3] = np.nan
@@ -51,23 +64,36 @@ def write_bag(path: Path, *, bad_odom: dict[int, str] | None = None, K=None, D=N
             msg = bag.odometry(t, "odom", "base_link", w.T_odom_base(t_s))
             pose = msg.pose.pose
             q = pose.orientation
-            pose = dataclasses.replace(pose, orientation=dataclasses.replace(
-                q, x=q.x * q_scale, y=q.y * q_scale, z=q.z * q_scale, w=q.w * q_scale))
+            pose = dataclasses.replace(
+                pose,
+                orientation=dataclasses.replace(
+                    q, x=q.x * q_scale, y=q.y * q_scale, z=q.z * q_scale, w=q.w * q_scale
+                ),
+            )
             kind = bad_odom.get(i)
             if kind in ("nan", "inf"):
-                pose = dataclasses.replace(pose, position=dataclasses.replace(
-                    pose.position, x=float(kind)))
+                pose = dataclasses.replace(
+                    pose, position=dataclasses.replace(pose.position, x=float(kind))
+                )
             elif kind == "zero_q":
-                pose = dataclasses.replace(pose, orientation=dataclasses.replace(
-                    pose.orientation, x=0.0, y=0.0, z=0.0, w=0.0))
+                pose = dataclasses.replace(
+                    pose,
+                    orientation=dataclasses.replace(pose.orientation, x=0.0, y=0.0, z=0.0, w=0.0),
+                )
             msg = dataclasses.replace(msg, pose=dataclasses.replace(msg.pose, pose=pose))
             bag.write("/odom", t, msg)
         for i in range(N_FRAMES):
             t = START_NS + int(i * 0.1 * S)
-            bag.write("/camera/color/image_raw", t,
-                      bag.image(t, CAM, np.full((48, 64, 3), 100, np.uint8), "rgb8"))
-            bag.write("/camera/depth/image_raw", t,
-                      bag.image(t, CAM, np.full((48, 64), 2.0, np.float32), "32FC1"))
+            bag.write(
+                "/camera/color/image_raw",
+                t,
+                bag.image(t, CAM, np.full((48, 64, 3), 100, np.uint8), "rgb8"),
+            )
+            bag.write(
+                "/camera/depth/image_raw",
+                t,
+                bag.image(t, CAM, np.full((48, 64), 2.0, np.float32), "32FC1"),
+            )
 
 
 def read(path: Path, **config):
@@ -124,8 +150,13 @@ def test_nan_intrinsics_are_one_line_naming_the_flag_that_replaces_them(tmp_path
         read(tmp_path / "b.mcap")
     frames, _ = read(tmp_path / "b.mcap", intrinsics="50,50,32,24")
     assert len(frames) == N_FRAMES and frames[0].camera.K[0, 2] == 32
-    proc = subprocess.run([sys.executable, "-m", "catviz.cli", "replay", "b.mcap", "--save",
-                           "o.rrd"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "catviz.cli", "replay", "b.mcap", "--save", "o.rrd"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and "--intrinsics" in proc.stderr
 
@@ -153,18 +184,25 @@ def write_stamped(path: Path, stamps_s: list[float]) -> None:
     """Colour + depth frames logged 0.1 s apart, header-stamped ``stamps_s``."""
     w = FlatWorld(width=64, height=48)
     with BagWriter(path, "mcap") as bag:
-        bag.write("/camera/color/camera_info", START_NS,
-                  bag.camera_info(START_NS, CAM, w.K, 64, 48))
+        bag.write(
+            "/camera/color/camera_info", START_NS, bag.camera_info(START_NS, CAM, w.K, 64, 48)
+        )
         bag.write("/tf_static", START_NS, bag.tf([(START_NS, "base_link", CAM, w.T_base_cam)]))
         for t_s in np.arange(0, 0.1 * len(stamps_s) + 1, 0.05):
             t = START_NS + int(t_s * S)
             bag.write("/odom", t, bag.odometry(t, "odom", "base_link", w.T_odom_base(t_s)))
         for i, stamp_s in enumerate(stamps_s):
             log_t, t = START_NS + int(i * 0.1 * S), START_NS + int(stamp_s * S)
-            bag.write("/camera/color/image_raw", log_t,
-                      bag.image(t, CAM, np.full((48, 64, 3), 100, np.uint8), "rgb8"))
-            bag.write("/camera/depth/image_raw", log_t,
-                      bag.image(t, CAM, np.full((48, 64), 2.0, np.float32), "32FC1"))
+            bag.write(
+                "/camera/color/image_raw",
+                log_t,
+                bag.image(t, CAM, np.full((48, 64, 3), 100, np.uint8), "rgb8"),
+            )
+            bag.write(
+                "/camera/depth/image_raw",
+                log_t,
+                bag.image(t, CAM, np.full((48, 64), 2.0, np.float32), "32FC1"),
+            )
 
 
 FIVE_YEARS_S = 5 * 365 * 86400.0
@@ -195,22 +233,28 @@ def test_a_clock_that_really_jumps_is_followed(tmp_path):
 
 # ----------------------------------------------------------------------------- config
 
+
 def test_config_values_are_type_finiteness_and_range_checked_all_at_once(tmp_path):
     from catviz.config import load_config
 
     cfg = tmp_path / "bad.toml"
-    cfg.write_text('[trajectory]\nhorizon_s = "abc"\nhorizon_m = nan\n'
-                   '[sync]\ndepth_tolerance_s = -0.1\n[viz]\npoints_stride = 0\n'
-                   'jpeg_quality = 101\npoints = 1\n')
+    cfg.write_text(
+        '[trajectory]\nhorizon_s = "abc"\nhorizon_m = nan\n'
+        "[sync]\ndepth_tolerance_s = -0.1\n[viz]\npoints_stride = 0\n"
+        "jpeg_quality = 101\npoints = 1\n"
+    )
     with pytest.raises(CatvizError) as err:
         load_config(cfg)
     msg = str(err.value)
     assert "\n" not in msg and "6 invalid value(s)" in msg
-    for part in ("trajectory.horizon_s: 'abc' is not float or None",
-                 "trajectory.horizon_m: nan is not finite",
-                 "sync.depth_tolerance_s: -0.1 must be >= 0.0",
-                 "viz.points_stride: 0 must be >= 1", "viz.jpeg_quality: 101 must be <= 100",
-                 "viz.points: 1 is not bool"):
+    for part in (
+        "trajectory.horizon_s: 'abc' is not float or None",
+        "trajectory.horizon_m: nan is not finite",
+        "sync.depth_tolerance_s: -0.1 must be >= 0.0",
+        "viz.points_stride: 0 must be >= 1",
+        "viz.jpeg_quality: 101 must be <= 100",
+        "viz.points: 1 is not bool",
+    ):
         assert part in msg, part
     # an integer where a float is expected is fine
     cfg.write_text("[trajectory]\nhorizon_s = 4\n")
@@ -219,27 +263,38 @@ def test_config_values_are_type_finiteness_and_range_checked_all_at_once(tmp_pat
 
 def test_flags_are_checked_like_the_file(tmp_path):
     write_bag(tmp_path / "b.mcap")
-    cases = [(["--depth-tolerance", "-1"], "sync.depth_tolerance_s: -1.0 must be >= 0.0"),
-             (["--horizon-s", "nan"], "trajectory.horizon_s: nan is not finite"),
-             (["--horizon-m", "0"], "trajectory.horizon_m: 0.0 must be > 0.0"),
-             (["--every", "0"], "--every"),
-             (["--start", "inf"], "--start inf: must be a finite number"),
-             (["--start", "-5"], "--start -5.0: must be a finite number of seconds >= 0"),
-             (["--intrinsics", "50,50,32,nan"], "fx and fy must be > 0 and all four finite"),
-             (["--intrinsics", "0,0,32,24"], "fx and fy must be > 0"),
-             (["--dtype", "fp8"], "--dtype 'fp8': fp32 or bf16")]
+    cases = [
+        (["--depth-tolerance", "-1"], "sync.depth_tolerance_s: -1.0 must be >= 0.0"),
+        (["--horizon-s", "nan"], "trajectory.horizon_s: nan is not finite"),
+        (["--horizon-m", "0"], "trajectory.horizon_m: 0.0 must be > 0.0"),
+        (["--every", "0"], "--every"),
+        (["--start", "inf"], "--start inf: must be a finite number"),
+        (["--start", "-5"], "--start -5.0: must be a finite number of seconds >= 0"),
+        (["--intrinsics", "50,50,32,nan"], "fx and fy must be > 0 and all four finite"),
+        (["--intrinsics", "0,0,32,24"], "fx and fy must be > 0"),
+        (["--dtype", "fp8"], "--dtype 'fp8': fp32 or bf16"),
+    ]
     for flags, needle in cases:
-        proc = subprocess.run([sys.executable, "-m", "catviz.cli", "replay", "b.mcap",
-                               "--save", "o.rrd", *flags], cwd=tmp_path, capture_output=True,
-                              text=True, timeout=120)
+        proc = subprocess.run(
+            [sys.executable, "-m", "catviz.cli", "replay", "b.mcap", "--save", "o.rrd", *flags],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert proc.returncode == 2 and "Traceback" not in proc.stderr, (flags, proc.stderr)
         assert needle in proc.stderr, (flags, proc.stderr)
     assert not (tmp_path / "o.rrd").exists()
 
 
-_TOML_VALUES = st.one_of(st.none(), st.booleans(), st.integers(-10**12, 10**12),
-                         st.floats(allow_nan=True, allow_infinity=True),
-                         st.text(max_size=20), st.lists(st.integers(), max_size=3))
+_TOML_VALUES = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(-(10**12), 10**12),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=20),
+    st.lists(st.integers(), max_size=3),
+)
 
 
 def _toml(value) -> str | None:
@@ -255,11 +310,27 @@ def _toml(value) -> str | None:
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.sampled_from(sorted(f"{s}.{k}" for s, k in (
-    ("sync", "depth_tolerance_s"), ("sync", "pose_max_gap_s"), ("sync", "max_image_pixels"),
-    ("trajectory", "horizon_s"), ("trajectory", "near_m"), ("trajectory", "past_s"),
-    ("viz", "jpeg_quality"), ("viz", "points"), ("viz", "points_stride"),
-    ("frames", "base"), ("topics", "rgb")))), _TOML_VALUES)
+@given(
+    st.sampled_from(
+        sorted(
+            f"{s}.{k}"
+            for s, k in (
+                ("sync", "depth_tolerance_s"),
+                ("sync", "pose_max_gap_s"),
+                ("sync", "max_image_pixels"),
+                ("trajectory", "horizon_s"),
+                ("trajectory", "near_m"),
+                ("trajectory", "past_s"),
+                ("viz", "jpeg_quality"),
+                ("viz", "points"),
+                ("viz", "points_stride"),
+                ("frames", "base"),
+                ("topics", "rgb"),
+            )
+        )
+    ),
+    _TOML_VALUES,
+)
 def test_any_config_value_loads_or_is_one_catviz_error(tmp_path_factory, key, value):
     from catviz.config import load_config
 
@@ -278,20 +349,28 @@ def test_any_config_value_loads_or_is_one_catviz_error(tmp_path_factory, key, va
         assert got == value or (isinstance(value, int) and got == float(value))
 
 
-@pytest.mark.parametrize("args, flag", [
-    (["label", "RUN", "--out", "l", "--bg-height", "-1"], "--bg-height"),
-    (["label", "RUN", "--out", "l", "--bg-height", "nan"], "--bg-height"),
-    (["label", "RUN", "--out", "l", "--every", "0"], "--every"),
-    (["eval", "RUN", "--out", "e", "--trace-width", "5"], "--trace-width"),
-    (["export", "RUN", "--out", "x", "--max-frames", "0"], "--max-frames"),
-    (["drive", "--map", "gt", "--rate", "0"], "--rate"),
-])
+@pytest.mark.parametrize(
+    "args, flag",
+    [
+        (["label", "RUN", "--out", "l", "--bg-height", "-1"], "--bg-height"),
+        (["label", "RUN", "--out", "l", "--bg-height", "nan"], "--bg-height"),
+        (["label", "RUN", "--out", "l", "--every", "0"], "--every"),
+        (["eval", "RUN", "--out", "e", "--trace-width", "5"], "--trace-width"),
+        (["export", "RUN", "--out", "x", "--max-frames", "0"], "--max-frames"),
+        (["drive", "--map", "gt", "--rate", "0"], "--rate"),
+    ],
+)
 def test_label_eval_export_drive_flag_ranges(tmp_path, args, flag):
     """Out-of-range numbers are refused by the option itself (exit 2, the flag named),
     before any recording is read or anything is written."""
     write_bag(tmp_path / "RUN")
     before = sorted(p.name for p in tmp_path.iterdir())
-    proc = subprocess.run([sys.executable, "-m", "catviz.cli", *args], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "catviz.cli", *args],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2 and flag in proc.stderr and "Traceback" not in proc.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == before

@@ -24,17 +24,23 @@ from tests._flatworld import FlatWorld, write_flat_bag
 TIMEOUT_S = 120
 
 
-def catviz_limited(limit_bytes: int | None, *args: str, cwd: Path
-                   ) -> tuple[subprocess.CompletedProcess, float]:
+def catviz_limited(
+    limit_bytes: int | None, *args: str, cwd: Path
+) -> tuple[subprocess.CompletedProcess, float]:
     def limit() -> None:
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG instead of being killed
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
 
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "catviz.cli", *args], cwd=cwd,
-                          preexec_fn=None if limit_bytes is None else limit,
-                          capture_output=True, text=True, timeout=TIMEOUT_S,
-                          env={**os.environ, "COLUMNS": "200"})
+    proc = subprocess.run(
+        [sys.executable, "-m", "catviz.cli", *args],
+        cwd=cwd,
+        preexec_fn=None if limit_bytes is None else limit,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+        env={**os.environ, "COLUMNS": "200"},
+    )
     return proc, time.perf_counter() - t0
 
 
@@ -55,8 +61,9 @@ def bag(tmp_path_factory) -> Path:
 
 def test_replay_save_on_a_full_disk_ends_in_one_line_and_leaves_nothing(bag, tmp_path):
     (tmp_path / "run.rrd").write_bytes(b"an earlier recording")
-    proc, seconds = catviz_limited(50_000, "replay", str(bag), "--save", "run.rrd", "-q",
-                                   cwd=tmp_path)
+    proc, seconds = catviz_limited(
+        50_000, "replay", str(bag), "--save", "run.rrd", "-q", cwd=tmp_path
+    )
     line = one_line(proc)
     assert "--save run.rrd: writing stopped" in line and "disk full" in line
     assert seconds < 60
@@ -118,18 +125,31 @@ def test_a_viewer_killed_mid_replay_ends_it_in_one_line_within_seconds(tmp_path_
     seconds, instead of a hang or a traceback."""
     root = tmp_path_factory.mktemp("connect")
     long_bag = root / "long"
-    write_flat_bag(long_bag, "mcap", n_frames=900, world=FlatWorld(width=640, height=480,
-                                                                    fx=500.0))
+    write_flat_bag(long_bag, "mcap", n_frames=900, world=FlatWorld(width=640, height=480, fx=500.0))
     port = _free_port()
-    server = subprocess.Popen([sys.executable, "-m", "rerun", "--serve-grpc", "--bind",
-                               "127.0.0.1", "--port", str(port)], stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL, start_new_session=True)
+    server = subprocess.Popen(
+        [sys.executable, "-m", "rerun", "--serve-grpc", "--bind", "127.0.0.1", "--port", str(port)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     try:
         _wait_listening(port)
         replay = subprocess.Popen(
-            [sys.executable, "-m", "catviz.cli", "replay", str(long_bag), "--connect",
-             f"rerun+http://127.0.0.1:{port}/proxy", "-q"],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            [
+                sys.executable,
+                "-m",
+                "catviz.cli",
+                "replay",
+                str(long_bag),
+                "--connect",
+                f"rerun+http://127.0.0.1:{port}/proxy",
+                "-q",
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         time.sleep(3.0)
         assert replay.poll() is None, "the replay ended before the viewer was killed"
         os.killpg(server.pid, signal.SIGKILL)
