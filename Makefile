@@ -19,12 +19,14 @@ $(BIN)/catviz: pyproject.toml
 demo: $(BIN)/catviz
 	$(BIN)/catviz replay
 
-test: $(BIN)/catviz
-	$(BIN)/ruff check .
+test: lint
 	$(BIN)/python -m pytest
 
+# ruff's lint rules and formatting, and mypy over the package (defaults of pyproject.toml)
 lint: $(BIN)/catviz
 	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy catviz
 
 bench: $(BIN)/catviz
 	$(BIN)/python benchmarks/replay_io.py

@@ -340,6 +340,7 @@ def _default_checkpoint() -> Path | None:
 
 def _default_recording() -> Path:
     """The bundled demo recording, with a clear error when the checkout lacks it."""
+    DEFAULT_DEMO_RECORDING: Path | None
     try:
         from catviz.synth import DEFAULT_DEMO_RECORDING
     except ImportError:

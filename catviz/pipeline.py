@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from catviz.config import ReplayConfig
+from catviz.errors import CatvizError
 from catviz.geometry.trajectory import (
     Footprint,
     OcclusionTest,
@@ -125,11 +126,14 @@ class Pipeline:
         return result
 
     def _plans(self, frame: Frame, maps: ModelMaps) -> dict[str, Plan]:
+        T_base_cam = frame.T_base_cam
+        if T_base_cam is None:  # process() plans only frames with a camera extrinsic
+            raise CatvizError(f"frame {frame.index}: no camera extrinsic to plan with")
         return {
             p.name: plan_on_map(
                 maps.traversability[p.name],
                 frame.camera,
-                frame.T_base_cam,
+                T_base_cam,
                 frame.depth,
                 p.planner,
                 self.model_footprints[p.name],

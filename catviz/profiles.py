@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -94,8 +95,11 @@ def _parse_profile(name: str, table: dict, source: Path) -> RobotProfile:
             safety_buffer_m=float(table["safety_buffer_m"]),
             max_step_m=float(table["max_step_m"]),
             max_slope_deg=float(table["max_slope_deg"]),
-            camera_xyz=tuple(float(v) for v in mount["xyz"]),
-            camera_rpy_deg=tuple(float(v) for v in mount["rpy_deg"]),
+            # three values each in profiles.toml (their length is not checked here)
+            camera_xyz=cast(tuple[float, float, float], tuple(float(v) for v in mount["xyz"])),
+            camera_rpy_deg=cast(
+                tuple[float, float, float], tuple(float(v) for v in mount["rpy_deg"])
+            ),
             traversability=vector,
             planner=_parse_planner(table.get("planner", {}), where),
         )

@@ -98,7 +98,8 @@ class CATRunner:
         # The EfficientNet backbone runs ~1.25x faster on the CPU with NHWC weights
         # (oneDNN's native layout; benchmarks/model.py); the maps agree to ~1e-6.
         self.encoder = (
-            encoder.to(memory_format=torch.channels_last)
+            # Module.to takes memory_format at runtime; torch's stubs omit it.
+            encoder.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
             if isinstance(encoder, EfficientNetEncoder)
             else encoder
         )
@@ -189,7 +190,9 @@ class CATRunner:
         t0 = time.perf_counter()
         if isinstance(self.segmenter, HeadSegmenter):
             # one backbone pass serves both: the head reads the encoder's maps
-            taps = self.encoder.encode_taps(rgb, depth)  # type: ignore[union-attr]
+            # (__init__ refused a head segmenter without the EfficientNet encoder)
+            assert isinstance(self.encoder, EfficientNetEncoder)
+            taps = self.encoder.encode_taps(rgb, depth)
             f_vis = taps.f_vis[0]
             t1 = time.perf_counter()
             semantic = self.segmenter.segment_taps(taps)

@@ -180,6 +180,10 @@ class HeadFeatures:
 class CATModel(nn.Module):
     """Linear fusion + capability-conditioned SPADE decoder + prototypes."""
 
+    # Buffers (registered in __init__), declared for the type checker.
+    traversability: torch.Tensor  # (R, C) profile vectors
+    prototypes: torch.Tensor  # (slots, K, D) unit-norm prototypes
+
     def __init__(self, config: CATConfig) -> None:
         super().__init__()
         self.config = config

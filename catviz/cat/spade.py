@@ -46,7 +46,7 @@ class SPADE(nn.Module):
 
     def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
         normalized = self.param_free_norm(x)
-        cond = resize_condition(cond, tuple(x.shape[-2:]))
+        cond = resize_condition(cond, (x.shape[-2], x.shape[-1]))
         actv = self.mlp_shared(cond)
         return normalized * (1 + self.mlp_gamma(actv)) + self.mlp_beta(actv)
 

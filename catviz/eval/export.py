@@ -502,8 +502,9 @@ def export_recordings(
                         job,
                         runner,
                         console=bar.console,
-                        on_frame=lambda task=task: bar.advance(task),
-                        on_total=lambda n, task=task: bar.update(task, total=n),
+                        # mypy cannot infer a lambda whose default binds the loop's task
+                        on_frame=lambda task=task: bar.advance(task),  # type: ignore[misc]
+                        on_total=lambda n, task=task: bar.update(task, total=n),  # type: ignore[misc]
                     )
                 )
         return summaries

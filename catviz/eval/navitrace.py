@@ -280,7 +280,7 @@ def trace_mask(
 # --- reading ---------------------------------------------------------------------------------
 
 
-def _read_index(path: Path) -> list[dict[str, Any] | CatvizError]:
+def _read_index(path: Path) -> Sequence[dict[str, Any] | CatvizError]:
     """The rows of one index file; a JSONL line that is not an object becomes an error."""
     suffix = path.suffix.lower()
     if suffix == ".parquet":

@@ -204,7 +204,7 @@ def _occluded(depth: np.ndarray | None, z_expected: np.ndarray, test: OcclusionT
 
 
 def _split_by_occlusion(
-    depth: np.ndarray | None,
+    depth: np.ndarray | MillimetreDepth | None,
     zbuf: np.ndarray,
     roi: Roi,
     shape: tuple[int, int],

@@ -204,7 +204,7 @@ def decode_compressed_rgb(msg: object, topic: str) -> np.ndarray:
     if "compresseddepth" in fmt:
         raise CatvizError(f"{topic}: compressedDepth image on a colour topic (use --depth-topic)")
     buf = np.asarray(msg.data, dtype=np.uint8)  # type: ignore[attr-defined]
-    img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    img: np.ndarray | None = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
     if img is None:
         raise CatvizError(f"{topic}: compressed image (format {fmt!r}) cannot be decoded")
     if img.ndim == 2:

@@ -14,7 +14,7 @@ import json
 import math
 import statistics
 from collections import Counter, deque
-from collections.abc import Iterator
+from collections.abc import Generator
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -460,7 +460,7 @@ class FrameSource:
             frame.warn("empty depth", "depth image has no valid pixel (all 0/NaN/inf)")
         return depth
 
-    def __iter__(self) -> Iterator[Frame]:
+    def __iter__(self) -> Generator[Frame, None, None]:
         idx, stats = self.index, self.stats
         choice = idx.choice
         aux = [t for t in (choice.depth, *choice.ground_truth) if t]

@@ -82,7 +82,9 @@ class ClassicBackend:
         bgr = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)
         cv2.setRNGSeed(self.params.seed)
         try:
-            cv2.grabCut(bgr, gc, None, bgd, fgd, self.params.iterations, cv2.GC_INIT_WITH_MASK)
+            # rect is unused with GC_INIT_WITH_MASK: the empty Rect (what None converts to)
+            rect = (0, 0, 0, 0)
+            cv2.grabCut(bgr, gc, rect, bgd, fgd, self.params.iterations, cv2.GC_INIT_WITH_MASK)
         except cv2.error:
             # GrabCut refuses a mask with only one class of samples (e.g. a frame that
             # is all ribbon and no background): keep the seeds as they are.

@@ -25,7 +25,7 @@ from catviz import options as opts
 from catviz.config import ReplayConfig
 from catviz.console import progress_bar
 from catviz.errors import CatvizError
-from catviz.fanout import fan_out, summary_rows
+from catviz.fanout import WorkerStats, fan_out, summary_rows
 from catviz.io.bag import recording_name
 from catviz.labels.backends import BACKENDS, make_backend
 from catviz.labels.health import DEFAULT_MIN_CONFIDENCE, DEFAULT_MIN_IOU, HealthThresholds
@@ -207,7 +207,7 @@ def label_command(
                     jobs[0], lambda done, total: bar.update(task, completed=done, total=total)
                 )
             ]
-        stats = []
+        stats: list[WorkerStats] = []
     else:
         summaries, stats = fan_out(
             label_job,

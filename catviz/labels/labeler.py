@@ -195,6 +195,8 @@ def _label_recording(
                 if pending is not None:
                     backend.restart_from(*pending)
                     pending = None
+                if prev_gray is None:  # set with prev_mask
+                    raise CatvizError(f"frame {frame.index}: a previous mask without its image")
                 prop = propagate(prev_gray, gray, prev_mask)
                 step = backend.track(inp, prop)
                 health = assess(step.confidence, temporal_iou(prop.mask, step.mask), thresholds)

@@ -35,7 +35,8 @@ def dense_flow(
     src_gray: np.ndarray, dst_gray: np.ndarray, preset: int = DEFAULT_PRESET
 ) -> np.ndarray:
     """Flow (H, W, 2) float32 pixels from ``src`` to ``dst`` (both (H, W) uint8)."""
-    dis = cv2.DISOpticalFlow_create(preset)
+    # cv2's stubs omit DISOpticalFlow_create (they list DISOpticalFlow.create)
+    dis = cv2.DISOpticalFlow_create(preset)  # type: ignore[attr-defined]
     return dis.calc(src_gray, dst_gray, None)
 
 

@@ -31,6 +31,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -96,7 +97,7 @@ def _export(labels_dir: Path, out: Path, recording: Path | None) -> ExportSummar
     if flagged and not rec_path.exists():
         raise CatvizError(f"{rec_path}: recording of {labels_dir} not found; pass --recording")
     out.mkdir(parents=True, exist_ok=True)
-    entries = []
+    entries: list[dict[str, Any]] = []
     found = 0
     if flagged:
         from catviz.config import ReplayConfig

@@ -26,6 +26,7 @@ over a long recording.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -35,6 +36,9 @@ from catviz.errors import CatvizError
 from catviz.labels.interface import LabelInput, Step, enforce_seeds
 from catviz.labels.propagate import Propagation
 from catviz.perception.hub import load_frozen
+
+if TYPE_CHECKING:
+    from transformers.models.sam2_video.modeling_sam2_video import Sam2VideoInferenceSession
 
 IMAGENET_MEAN = torch.tensor([0.485, 0.456, 0.406]).view(3, 1, 1)
 IMAGENET_STD = torch.tensor([0.229, 0.224, 0.225]).view(3, 1, 1)
@@ -79,7 +83,7 @@ class GroundedSam2Backend:
         self.params = params or GroundedSam2Params()
         self.device = device
         self.size = int(self.sam.config.image_size)
-        self.session = None
+        self.session: Sam2VideoInferenceSession | None = None
         self._iou: torch.Tensor | None = None
         self.sam.mask_decoder.register_forward_hook(self._capture_iou)
         text = " . ".join(self.params.prompts) + " ."
@@ -137,7 +141,7 @@ class GroundedSam2Backend:
         keep = scores >= p.box_threshold
         return boxes[keep].cpu().numpy(), scores[keep].cpu().numpy()
 
-    def _new_session(self, height: int, width: int):
+    def _new_session(self, height: int, width: int) -> Sam2VideoInferenceSession:
         from transformers.models.sam2_video.modeling_sam2_video import Sam2VideoInferenceSession
 
         s = Sam2VideoInferenceSession(

@@ -2,15 +2,22 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, TypeVar
+
 import torch
-from torch import nn
 
 from catviz.errors import CatvizError
 
+if TYPE_CHECKING:  # transformers is imported lazily: it takes seconds
+    from transformers import PreTrainedModel
+
+
+M = TypeVar("M", bound="PreTrainedModel")
+
 
 def load_frozen(
-    model_cls, source: str | None, dtype: torch.dtype, what: str, flag: str
-) -> nn.Module:
+    model_cls: type[M], source: str | None, dtype: torch.dtype, what: str, flag: str
+) -> M:
     """``model_cls.from_pretrained(source)`` in eval mode with gradients off.
 
     ``what`` names the model in errors ("DINOv3 encoder"), ``flag`` the option that sets

@@ -96,6 +96,10 @@ class Segmenter(Protocol):
 class _SegmentMixin:
     config: SegmenterConfig
 
+    def logits(self, pixels: torch.Tensor) -> torch.Tensor:
+        """pixels (1, 3, S, S) -> logits (C, s, s); each segmenter defines it."""
+        raise NotImplementedError
+
     def segment(self, rgb: np.ndarray | torch.Tensor) -> torch.Tensor:
         """rgb (H, W, 3) uint8 -> S (out_size, out_size, C) float, softmax over prompts.
 
@@ -133,6 +137,7 @@ class CLIPSegSegmenter(_SegmentMixin, nn.Module):
         self.num_classes = len(config.prompts)
         self.extract_layers = [int(i) for i in self.model.config.extract_layers]
         if input_ids is None:
+            assert config.source  # load_frozen refused a missing source
             input_ids, attention_mask = self._tokenize(config.source, config.prompts)
         if input_ids.shape[0] != self.num_classes:
             raise CatvizError(

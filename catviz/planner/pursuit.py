@@ -33,6 +33,7 @@ One plan, per frame and profile:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import cv2
 import numpy as np
@@ -212,7 +213,7 @@ def seed_cells(
 
 def reachable_cells(traversability: np.ndarray, threshold: float, seeds: np.ndarray) -> np.ndarray:
     """(N, N) bool: traversable cells (eroded 3 x 3) 4-connected to a traversable seed."""
-    trav = (traversability >= threshold).astype(np.uint8)
+    trav: np.ndarray = (traversability >= threshold).astype(np.uint8)
     trav = cv2.erode(trav, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
     _, labels = cv2.connectedComponents(trav, connectivity=4)
     touching = np.unique(labels[seeds & (trav > 0)])
@@ -270,7 +271,8 @@ def arc_on_map(
     cols = np.clip(((uv[idx, 0] + 0.5) * n / camera.width).astype(int), 0, n - 1)
     rows = np.clip(((uv[idx, 1] + 0.5) * n / camera.height).astype(int), 0, n - 1)
     low[idx] = traversability[rows, cols] < threshold
-    crossing = low.reshape(m, len(across))[:, 1:].any(axis=1)
+    # (M, A) -> (M,): an array, not the scalar numpy's stubs also allow for
+    crossing = cast(np.ndarray, low.reshape(m, len(across))[:, 1:].any(axis=1))
     crossing[-1] = False
     return uv.reshape(m, len(across), 2)[:, 0], crossing
 

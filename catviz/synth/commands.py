@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
-from rich.progress import Progress
+from rich.progress import Progress, TaskID
 
 from catviz.console import progress_bar
 from catviz.errors import CatvizError
@@ -266,7 +266,7 @@ def _record_all(
         return [f.result() for f in futures]  # re-raises a worker's error here
 
 
-def _record_inline(config: RunConfig, out: Path, bar: Progress, task: int) -> tuple[str, float]:
+def _record_inline(config: RunConfig, out: Path, bar: Progress, task: TaskID) -> tuple[str, float]:
     from catviz.synth.recorder import record
 
     t0 = time.perf_counter()

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from catviz.errors import CatvizError
 from catviz.synth.noise import fbm, value_noise
 from catviz.synth.scenes import SUN_DIR, Scene
 from catviz.terrain import GT_CLASSES, PERSON, SKY, TERRAIN_CLASSES
@@ -449,6 +450,8 @@ def render(
     semantic[idx] = cls
     normal = _normals(scene, inside[idx])
     lambert = np.clip(normal @ SUN_DIR.astype(np.float32), 0, 1)
+    if scene.shade is None:
+        raise CatvizError(f"scene {scene.name!r} has no shade map; build it with build_scene")
     shade = scene.shade.ravel()[cells]
     light = AMBIENT * (0.6 + 0.4 * shade) + SUN_LIGHT * lambert * shade
     albedo = _albedo(cls, p, t[idx], scene.seed)
@@ -463,7 +466,7 @@ def render(
     if wet.any():
         d = dirs[idx] / np.linalg.norm(dirs[idx], axis=1, keepdims=True)
         mirrored = d * np.array([1.0, 1.0, -1.0], np.float32)
-        sky = _sky(mirrored[wet > 0], scene.seed) * 0.55
+        sky: np.ndarray = _sky(mirrored[wet > 0], scene.seed) * 0.55
         k = wet[wet > 0, None] * 0.45
         rgb[idx[wet > 0]] = (
             rgb[idx[wet > 0]] * (1 - k) + sky * k + (1.2 * glint[wet > 0] * shade[wet > 0])[:, None]

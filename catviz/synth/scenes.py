@@ -69,7 +69,8 @@ class Scene:
     height: np.ndarray  # (ny, nx) float32, metres
     classes: np.ndarray  # (ny, nx) uint8, terrain class ids
     routes: dict[str, Route]
-    shade: np.ndarray = field(default=None, repr=False)  # (ny, nx) float32 sun visibility * AO
+    # (ny, nx) float32 sun visibility * AO; build_scene always sets it
+    shade: np.ndarray | None = field(default=None, repr=False)
     max_height: float = 0.0
     obstacles: tuple = ()  # the course's Obstacle bands, in the order the routes meet them
 
@@ -84,7 +85,7 @@ class Scene:
         iy = np.clip(np.rint((np.asarray(y) - self.y0) / self.res), 0, ny - 1).astype(np.int32)
         return iy, ix
 
-    def height_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    def height_at(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
         """Bilinearly interpolated surface height (m) at world points (x, y)."""
         ny, nx = self.shape
         gx = np.clip((np.asarray(x, dtype=np.float32) - self.x0) / self.res, 0, nx - 1.001)
@@ -120,7 +121,7 @@ class _Canvas:
     def noise(self, frequency: float, octaves: int, salt: int) -> np.ndarray:
         return fbm(self.xg, self.yg, self.seed + salt, frequency, octaves)
 
-    def _px(self, pts: np.ndarray) -> np.ndarray:
+    def _px(self, pts: np.ndarray | list[tuple[float, float]]) -> np.ndarray:
         g = (np.asarray(pts, float) - [self.x0, self.y0]) / self.res
         return np.round(g * 4).astype(np.int32)  # cv2 fixed point, shift=2
 

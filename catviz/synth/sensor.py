@@ -69,7 +69,9 @@ def noisy_depth(
     fb = fx * model.baseline_m
     h, w = z.shape
     cells = rng.normal(0.0, 1.0, (-(-h // model.noise_cell_px), -(-w // model.noise_cell_px)))
-    smooth = cv2.resize(cells.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
+    smooth: np.ndarray = cv2.resize(
+        cells.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR
+    )
     smooth /= max(float(smooth.std()), 1e-6)  # interpolation shrinks the variance back to 1
     c = model.noise_correlation
     unit = c * smooth + np.sqrt(1 - c * c) * rng.normal(0.0, 1.0, z.shape)

@@ -166,7 +166,9 @@ def _turn(yaw0: float, yaw1: float, rate: float) -> np.ndarray:
     return yaw0 + delta * 0.5 * (1 - np.cos(np.pi * u))
 
 
-def plan_xy(route: Route, loco: Locomotion) -> tuple[np.ndarray, ...]:
+def plan_xy(
+    route: Route, loco: Locomotion
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[tuple[float, float]]]:
     """Planar timeline (t, x, y, yaw) of a route at PLAN_HZ, plus fast-turn intervals."""
     xs: list[np.ndarray] = []
     ys: list[np.ndarray] = []

@@ -33,6 +33,7 @@ from catviz.cat.inference import CATRunner
 from catviz.cat.model import CATModel, count_trainable_parameters
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
+from catviz.perception.encoders import EfficientNetEncoder
 from catviz.profiles import DEFAULT_PROFILES_PATH, load_profiles
 from catviz.provenance import command_line, git_commit, json_safe, portable_path
 from catviz.recordings import find_recordings
@@ -206,6 +207,7 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
                     f"fitting the segmenter head on the frozen EfficientNet-Lite0 maps of "
                     f"{len(frames)} frames ({len(val)} validation)"
                 )
+                assert isinstance(enc, EfficientNetEncoder)  # what kind "efficientnet" builds
                 fit = fit_head_segmenter(frames, enc, seg.config, cfg.head_config, val, log=say)
                 seg = fit.segmenter
                 provenance["pretrain"] = {

@@ -46,13 +46,15 @@ from catviz.errors import CatvizError
 from catviz.eval.masks import load_route, paired_run, project_route, to_square
 from catviz.io.sync import Frame, FrameSource
 from catviz.perception.encoders import (
+    AnyEncoder,
+    EfficientNetEncoder,
     _to_chw_float,
     imagenet_normalize,
     prepare_rgbd_pair,
     resize_square,
     square_rgbd,
 )
-from catviz.perception.segmenter import HeadSegmenter
+from catviz.perception.segmenter import AnySegmenter, HeadSegmenter
 from catviz.pipeline import Pipeline, footprint_for
 from catviz.profiles import RobotProfile
 from catviz.recordings import robot_of
@@ -82,11 +84,11 @@ def recording_key(path: Path) -> str:
     return f"{path.stem}-{h.hexdigest()[:10]}"
 
 
-def encoder_key(encoder: torch.nn.Module, segmenter: torch.nn.Module) -> str:
+def encoder_key(encoder: AnyEncoder, segmenter: AnySegmenter) -> str:
     """Digest of the encoder and segmenter configs and weights (16 hex chars)."""
     h = hashlib.sha256(f"v{CACHE_VERSION}".encode())
     for module in (encoder, segmenter):
-        h.update(json.dumps(asdict(module.config), sort_keys=True).encode())  # type: ignore[arg-type]
+        h.update(json.dumps(asdict(module.config), sort_keys=True).encode())
         h.update(str(getattr(module, "weights_sha256", "")).encode())
         if getattr(module.config, "kind", "") in ("lite", "head"):
             for k, v in sorted(module.state_dict().items()):
@@ -199,7 +201,7 @@ def labels_reader(labels_root: Path | None) -> DenseReader | None:
 
 @torch.no_grad()
 def compute_features(
-    frames: Sequence[Frame], encoder: torch.nn.Module, segmenter: torch.nn.Module, batch: int = 8
+    frames: Sequence[Frame], encoder: AnyEncoder, segmenter: AnySegmenter, batch: int = 8
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Frozen features of frames: (N, h, w, 2d) F_vis and (N, C, s, s) softmax S.
 
@@ -214,22 +216,27 @@ def compute_features(
     for i in range(0, len(frames), batch):
         chunk = frames[i : i + batch]
         if isinstance(segmenter, HeadSegmenter):
-            f_vis, probs = _head_features(chunk, encoder, segmenter)
+            if not isinstance(encoder, EfficientNetEncoder):
+                raise CatvizError(
+                    "the feature-head segmenter reads the EfficientNet encoder's "
+                    "maps; use it with encoder kind 'efficientnet'"
+                )
+            f_vis, head_probs = _head_features(chunk, encoder, segmenter)
             feats.append(f_vis)
-            sems.extend(probs)
+            sems.extend(head_probs)
             continue
         pairs = []
         for f in chunk:
-            pairs.append(prepare_rgbd_pair(f.rgb, _depth_or_nan(f), encoder.config))  # type: ignore[arg-type]
+            pairs.append(prepare_rgbd_pair(f.rgb, _depth_or_nan(f), encoder.config))
         pixels = torch.cat(pairs).to(p.device, p.dtype)  # (2B, 3, S, S): rgb, depth, ...
         out = encoder(pixels)  # (2B, h, w, d)
         feats.append(torch.cat([out[0::2], out[1::2]], dim=-1).float().cpu())
         for f in chunk:
-            s = segmenter.config.image_size  # type: ignore[attr-defined]
+            s = segmenter.config.image_size
             px = imagenet_normalize(resize_square(_to_chw_float(f.rgb), s)[None])
             logits = segmenter.logits(px.to(p.device, p.dtype)).float()  # (C, s', s')
             probs = torch.softmax(logits, dim=0)
-            out_size = segmenter.config.out_size  # type: ignore[attr-defined]
+            out_size = segmenter.config.out_size
             if probs.shape[-1] > out_size:  # CLIPSeg: store at the model size, not 352
                 probs = resize_square(probs[None], out_size)[0]
             sems.append(probs.cpu())
@@ -242,15 +249,12 @@ def _depth_or_nan(f: Frame) -> np.ndarray:
 
 
 def _head_features(
-    chunk: Sequence[Frame], encoder: torch.nn.Module, segmenter: HeadSegmenter
+    chunk: Sequence[Frame], encoder: EfficientNetEncoder, segmenter: HeadSegmenter
 ) -> tuple[torch.Tensor, list[torch.Tensor]]:
     """One backbone pass for encoder and feature-head segmenter, as CATRunner does."""
-    squares = [
-        square_rgbd(f.rgb, _depth_or_nan(f), encoder.config)  # type: ignore[arg-type]
-        for f in chunk
-    ]
+    squares = [square_rgbd(f.rgb, _depth_or_nan(f), encoder.config) for f in chunk]
     taps = encoder.taps(
-        torch.stack([r for r, _ in squares]),  # type: ignore[attr-defined]
+        torch.stack([r for r, _ in squares]),
         torch.stack([d for _, d in squares]),
     )
     probs = torch.softmax(segmenter.logits_taps(taps).float(), dim=1).cpu()
@@ -291,8 +295,8 @@ def load_recording(
     path: Path,
     *,
     profiles: dict[str, RobotProfile],
-    encoder: torch.nn.Module,
-    segmenter: torch.nn.Module,
+    encoder: AnyEncoder,
+    segmenter: AnySegmenter,
     cache_dir: Path | None,
     out_size: int,
     dense_reader: DenseReader | None = None,

@@ -111,6 +111,12 @@ class DistBatchNorm2d(nn.BatchNorm2d):
         mean = stats[:c] / n
         var = (stats[c : 2 * c] / n - mean * mean).clamp_min(0.0)
         if self.track_running_stats:
+            if (
+                self.running_mean is None
+                or self.running_var is None
+                or self.num_batches_tracked is None
+            ):  # BatchNorm2d allocates them when it tracks running statistics
+                raise CatvizError("DistBatchNorm2d: track_running_stats without running buffers")
             with torch.no_grad():
                 m = self.momentum if self.momentum is not None else 0.1
                 self.running_mean.mul_(1 - m).add_(m * mean.detach())

@@ -33,13 +33,16 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 import torch.distributed as dist
 import torch.nn.functional as F
 
 from catviz.train.settings import TERMS, LossConfig
+
+if TYPE_CHECKING:
+    from catviz.cat.model import CATModel
 
 # ----------------------------------------------------------------------------- core math
 
@@ -281,6 +284,7 @@ def cat_loss(
     terms: dict[tuple[int, str], tuple[torch.Tensor, torch.Tensor, int]] = {}
     total = gathered.new_zeros(())
     out = LossOutput(loss=total)
+    positives: dict[int, list[torch.Tensor]] = {}  # per profile, concatenated at the end
     part_sums = {t: torch.zeros((), dtype=torch.float64) for t in TERMS}
     start = 0
     for r, term in keys:
@@ -302,17 +306,17 @@ def cat_loss(
         weight = cfg.weight(term) / len(active_profiles)
         total = total + weight * term_loss
         if len(pos):
-            out.positives.setdefault(r, []).append(pos.detach())  # type: ignore[arg-type]
+            positives.setdefault(r, []).append(pos.detach())
         terms[(r, term)] = (local_sum.detach(), torch.tensor(n_global), s.demoted)
     # Logging values, global: sum of the per-positive losses over ranks / global count.
-    for (r, term), (local_sum, n_global, _) in terms.items():
-        value = float(col.sum(local_sum.double().reshape(1))[0] / n_global)
+    for (r, term), (local_sum, n_total, _) in terms.items():
+        value = float(col.sum(local_sum.double().reshape(1))[0] / n_total)
         out.parts[f"{term}/{profile_names[r]}"] = value
         part_sums[term] = part_sums[term] + value / len(active_profiles)
     for t in TERMS:
         out.parts[t] = float(part_sums[t])
     out.parts["total"] = sum(cfg.weight(t) * out.parts[t] for t in TERMS)
-    out.positives = {r: torch.cat(v) for r, v in out.positives.items()}  # type: ignore[arg-type]
+    out.positives = {r: torch.cat(v) for r, v in positives.items()}
     out.loss = total
     return out
 
@@ -338,7 +342,7 @@ def _gather_all(
 
 @torch.no_grad()
 def ema_update(
-    model: torch.nn.Module, positives: dict[int, torch.Tensor], collective: Collective | None = None
+    model: CATModel, positives: dict[int, torch.Tensor], collective: Collective | None = None
 ) -> None:
     """Move each profile's prototype towards its positives (EMA, Table I: m = 0.99).
 

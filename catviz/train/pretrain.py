@@ -28,7 +28,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
@@ -53,6 +53,10 @@ from catviz.scores import SemanticScores
 from catviz.terrain import GT_CLASSES, NUM_TERRAIN_CLASSES
 from catviz.train.dataset import GT_SEMANTIC
 from catviz.train.loop import cosine_factor
+
+if TYPE_CHECKING:
+    from catviz.perception.encoders import EfficientNetEncoder
+    from catviz.perception.segmenter import HeadSegmenter
 
 NUM_GT = len(GT_CLASSES)  # 12: the terrain classes + sky + person
 IGNORE = 255
@@ -338,7 +342,7 @@ class TapBank:
 @torch.no_grad()
 def build_tap_bank(
     frames: SemanticFrames,
-    encoder: torch.nn.Module,
+    encoder: EfficientNetEncoder,
     views: int,
     gain_range: tuple[float, float],
     seed: int,
@@ -360,7 +364,7 @@ def build_tap_bank(
                 rgb[flips], depth[flips] = rgb[flips].flip(-1), depth[flips].flip(-1)
                 sem = sem.clone()
                 sem[flips] = sem[flips].flip(-1)
-            taps = encoder.taps(rgb, depth)  # type: ignore[attr-defined]
+            taps = encoder.taps(rgb, depth)
             for k in ("f_vis", "s4", "s8", "depth"):
                 parts[k].append(getattr(taps, k).to(torch.float16).cpu())
             parts["sem"].append(sem)
@@ -379,14 +383,14 @@ def class_weights(sem: torch.Tensor, balance: float, max_weight: float) -> torch
     return w
 
 
-def head_confusion(seg: torch.nn.Module, bank: TapBank, batch: int = 32) -> np.ndarray:
+def head_confusion(seg: HeadSegmenter, bank: TapBank, batch: int = 32) -> np.ndarray:
     """(C, C) confusion counts (rows = GT, cols = prediction) on terrain pixels at S."""
     seg.eval()
     conf = np.zeros((NUM_TERRAIN_CLASSES, NUM_TERRAIN_CLASSES), np.int64)
     with torch.no_grad():
         for i in range(0, len(bank), batch):
             taps, sem = bank.batch(torch.arange(i, min(i + batch, len(bank))))
-            probs = torch.softmax(seg.logits_taps(taps), dim=1)  # type: ignore[attr-defined]
+            probs = torch.softmax(seg.logits_taps(taps), dim=1)
             pred = resize_square(probs, sem.shape[-1]).argmax(dim=1)
             valid = sem < NUM_TERRAIN_CLASSES
             pairs = sem[valid] * NUM_TERRAIN_CLASSES + pred[valid]
@@ -419,7 +423,7 @@ def confusion_summary(conf: np.ndarray) -> dict[str, Any]:
 class HeadFitResult:
     """The fitted (frozen, eval) head, its curves and validation summary."""
 
-    segmenter: torch.nn.Module
+    segmenter: HeadSegmenter
     history: list[dict[str, float]]
     seconds: float
     val: dict[str, Any] | None
@@ -427,7 +431,7 @@ class HeadFitResult:
 
 def fit_head_segmenter(
     frames: SemanticFrames,
-    encoder: torch.nn.Module,
+    encoder: EfficientNetEncoder,
     seg_cfg: SegmenterConfig,
     cfg: HeadFitConfig,
     val: SemanticFrames | None = None,

@@ -44,7 +44,7 @@ def _spine_views(ground_truth_entities: list[str]) -> tuple[rrb.Container, rrb.C
 
 def _labels_row(with_ground_truth: bool) -> rrb.Container:
     """The label over the RGB, the ground truth beside it, and the label health."""
-    views = [
+    views: list[rrb.Container | rrb.View] = [
         rrb.Spatial2DView(
             name="label (green), proposal (orange), path",
             origin=paths.LABELS,

@@ -15,6 +15,7 @@ import numpy as np
 import rerun as rr
 
 from catviz.config import VizConfig
+from catviz.errors import CatvizError
 from catviz.geometry.camera import MM_PER_M, CameraModel, backproject_depth
 from catviz.geometry.trajectory import ProjectedTrajectory
 from catviz.geometry.transforms import transform_points
@@ -207,7 +208,10 @@ def log_depth(rec: rr.RecordingStream, frame: Frame) -> None:
         return
     mm = frame.depth_mm
     if mm is None:
-        mm = np.nan_to_num(frame.depth * MM_PER_M, nan=0.0, posinf=0.0)
+        depth = frame.depth
+        if depth is None:  # has_depth: depth_m or depth_mm is set
+            raise CatvizError(f"frame {frame.index}: has_depth but no depth")
+        mm = np.nan_to_num(depth * MM_PER_M, nan=0.0, posinf=0.0)
         mm = np.clip(mm, 0, 65535).astype(np.uint16)
     rec.log(paths.CAMERA_DEPTH, rr.DepthImage(mm))  # meter, range, colormap: static
 
@@ -402,15 +406,18 @@ def log_plan(
     clear, hazard = plan_strips(plan) if plan is not None else ([], [])
     rec.log(f"{root}/arc", rr.LineStrips2D(clear))  # styles: log_plan_static
     rec.log(f"{root}/hazard", rr.LineStrips2D(hazard))
-    has_target = plan is not None and plan.target_px is not None
-    rec.log(f"{root}/target", rr.Points2D([plan.target_px] if has_target else []))
+    target_px = plan.target_px if plan is not None else None
+    rec.log(f"{root}/target", rr.Points2D([target_px] if target_px is not None else []))
     arc_world: list[np.ndarray] = []
     target_world: list[np.ndarray] = []
-    if has_target and frame.T_world_base is not None:
+    if plan is not None and target_px is not None and frame.T_world_base is not None:
+        target_base = plan.target_base
+        if target_base is None:  # plan_on_map sets target_px and target_base together
+            raise CatvizError(f"plan of {name!r}: a target pixel without its ground point")
         ground = plan.arc_base[:, :3, 3].copy()
-        ground[:, 2] = plan.target_base[2]
+        ground[:, 2] = target_base[2]
         arc_world = [transform_points(frame.T_world_base, ground)]
-        target_world = [transform_points(frame.T_world_base, plan.target_base[None])[0]]
+        target_world = [transform_points(frame.T_world_base, target_base[None])[0]]
     rec.log(f"{world}/arc", rr.LineStrips3D(arc_world))
     rec.log(f"{world}/target", rr.Points3D(target_world))
     if plan is None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -26,10 +27,11 @@ class VlmRunner:
     """A loaded VLM; ``source`` the hub id or folder, ``revision`` what was asked for,
     ``commit`` the hub commit the files came from (None for a plain folder)."""
 
-    model: object
-    processor: object | None  # the model's AutoProcessor, when it could be built
-    image_processor: object | None
-    tokenizer: object
+    # Any: what transformers' Auto* classes load depends on the checkpoint
+    model: Any
+    processor: Any | None  # the model's AutoProcessor, when it could be built
+    image_processor: Any | None
+    tokenizer: Any
     source: str
     revision: str | None
     commit: str | None
@@ -40,7 +42,7 @@ class VlmRunner:
         import transformers as tf
 
         local = Path(source).is_dir()
-        kwargs = {"revision": revision, "local_files_only": local}
+        kwargs: dict[str, Any] = {"revision": revision, "local_files_only": local}
         try:
             model = tf.AutoModelForImageTextToText.from_pretrained(source, **kwargs).eval()
         except (OSError, ValueError) as exc:
@@ -80,6 +82,10 @@ class VlmRunner:
         text = self.tokenizer.apply_chat_template(
             messages, add_generation_prompt=True, tokenize=False
         )
+        if self.image_processor is None:  # from_pretrained loads it when the processor fails
+            raise CatvizError(
+                f"--vlm {self.source}: neither its processor nor its image processor was loaded"
+            )
         vision = self.image_processor(images=pil, return_tensors="pt")
         token = self._image_token()
         merge = getattr(self.image_processor, "merge_size", 1) ** 2
