@@ -73,6 +73,38 @@ def test_fixed_output_on_a_fixed_input(lite0):
     }
 
 
+def test_folded_batchnorm_gives_the_same_features(lite0):
+    # The encoder runs the network with BatchNorm folded into the convolutions; the
+    # features must be those of the weights file's network, to float rounding.
+    import copy
+
+    folded = efficientnet.fold_batchnorm(copy.deepcopy(lite0))
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in folded.modules())
+    with torch.no_grad():
+        x = lite_normalize(_pattern())
+        ref, got = lite0.features(x), folded.features(x)
+        torch.testing.assert_close(folded(x), lite0(x), atol=1e-3, rtol=1e-4)
+    for k in ref:
+        torch.testing.assert_close(got[k], ref[k], atol=1e-3, rtol=1e-4)
+
+
+@pytest.mark.parametrize(
+    "kernel,stride,size", [(3, 1, 15), (5, 1, 14), (1, 1, 9), (3, 2, 14), (5, 2, 15)]
+)
+def test_same_conv_pads_like_tensorflow(kernel, stride, size):
+    # Output ceil(size / stride); the symmetric path (conv's own padding) and the padded
+    # copy agree with an explicit F.pad of TensorFlow's SAME amounts.
+    conv = efficientnet.SameConv2d(2, 3, kernel, stride=stride, bias=False)
+    x = torch.randn(1, 2, size, size, generator=torch.Generator().manual_seed(kernel))
+    total = max((-(-size // stride) - 1) * stride + kernel - size, 0)
+    pads = [total // 2, total - total // 2] * 2
+    want = torch.nn.functional.conv2d(torch.nn.functional.pad(x, pads), conv.weight, stride=stride)
+    with torch.no_grad():
+        got = conv(x)
+    assert got.shape[-1] == -(-size // stride)
+    torch.testing.assert_close(got, want)
+
+
 def test_a_wrong_state_file_is_refused_in_one_line(tmp_path):
     bad = tmp_path / "other.pth"
     torch.save({"_conv_stem.weight": torch.zeros(8, 3, 3, 3)}, bad)

@@ -98,12 +98,16 @@ class SameConv2d(nn.Conv2d):
     """
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        pads: list[int] = []
+        pads: list[int] = []  # (left, right, top, bottom)
         for size, k, s in zip(
             reversed(x.shape[-2:]), reversed(self.kernel_size), reversed(self.stride), strict=True
         ):
             total = max((math.ceil(size / s) - 1) * s + k - size, 0)
             pads += [total // 2, total - total // 2]
+        if pads[0] == pads[1] and pads[2] == pads[3]:
+            # Symmetric (every stride-1 and 1x1 conv): the conv pads itself, no padded copy.
+            padding = (pads[2], pads[0])
+            return F.conv2d(x, self.weight, self.bias, self.stride, padding, 1, self.groups)
         return F.conv2d(F.pad(x, pads), self.weight, self.bias, self.stride, 0, 1, self.groups)
 
 
@@ -119,11 +123,11 @@ class MBConv(nn.Module):
         self.has_expand = expand != 1
         if self.has_expand:
             self._expand_conv = SameConv2d(fin, mid, 1, bias=False)
-            self._bn0 = _bn(mid)
+            self._bn0: nn.Module = _bn(mid)  # nn.Identity once folded
         self._depthwise_conv = SameConv2d(mid, mid, kernel, stride=stride, groups=mid, bias=False)
-        self._bn1 = _bn(mid)
+        self._bn1: nn.Module = _bn(mid)
         self._project_conv = SameConv2d(mid, fout, 1, bias=False)
-        self._bn2 = _bn(fout)
+        self._bn2: nn.Module = _bn(fout)
         self.act = nn.ReLU6(inplace=True)
         self.skip = stride == 1 and fin == fout
 
@@ -140,7 +144,7 @@ class EfficientNetLite0(nn.Module):
     def __init__(self) -> None:
         super().__init__()
         self._conv_stem = SameConv2d(3, STEM_CHANNELS, 3, stride=2, bias=False)
-        self._bn0 = _bn(STEM_CHANNELS)
+        self._bn0: nn.Module = _bn(STEM_CHANNELS)  # nn.Identity once folded
         blocks: list[nn.Module] = []
         fin = STEM_CHANNELS
         self.stage_ends: list[int] = []  # index of each stage's last block
@@ -153,7 +157,7 @@ class EfficientNetLite0(nn.Module):
             self.stage_ends.append(len(blocks) - 1)
         self._blocks = nn.ModuleList(blocks)
         self._conv_head = SameConv2d(fin, HEAD_CHANNELS, 1, bias=False)
-        self._bn1 = _bn(HEAD_CHANNELS)
+        self._bn1: nn.Module = _bn(HEAD_CHANNELS)
         self._fc = nn.Linear(HEAD_CHANNELS, NUM_IMAGENET_CLASSES)
         self.act = nn.ReLU6(inplace=True)
 
@@ -177,6 +181,40 @@ class EfficientNetLite0(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(B, 3, S, S) -> ImageNet logits (B, 1000)."""
         return self._fc(self.features(x)["head"].mean(dim=(2, 3)))
+
+
+def _fold(conv: nn.Conv2d, bn: nn.Module) -> None:
+    """Fold an eval-mode BatchNorm into the bias-free convolution before it, in place."""
+    assert isinstance(bn, nn.BatchNorm2d) and bn.running_var is not None
+    assert bn.running_mean is not None
+    scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+    conv.weight = nn.Parameter(conv.weight * scale[:, None, None, None], requires_grad=False)
+    conv.bias = nn.Parameter(bn.bias - bn.running_mean * scale, requires_grad=False)
+
+
+def fold_batchnorm(model: EfficientNetLite0) -> EfficientNetLite0:
+    """The frozen network for inference: every BatchNorm folded into its convolution.
+
+    The same function (features agree to ~1e-4 of values up to 6, float rounding) with
+    one pass over each activation fewer; with the symmetric-padding path of
+    :class:`SameConv2d`, the fp32 encoder runs ~1.5x faster on the CPU
+    (``benchmarks/model.py``). Changes ``model`` in place (its BatchNorms become
+    ``nn.Identity``) and returns it; its state dict no longer matches the weights file.
+    """
+    _fold(model._conv_stem, model._bn0)
+    model._bn0 = nn.Identity()
+    for block in model._blocks:
+        assert isinstance(block, MBConv)
+        if block.has_expand:
+            _fold(block._expand_conv, block._bn0)
+            block._bn0 = nn.Identity()
+        _fold(block._depthwise_conv, block._bn1)
+        block._bn1 = nn.Identity()
+        _fold(block._project_conv, block._bn2)
+        block._bn2 = nn.Identity()
+    _fold(model._conv_head, model._bn1)
+    model._bn1 = nn.Identity()
+    return model.eval()
 
 
 def weights_path() -> Path:

@@ -201,7 +201,8 @@ class DINOv3Encoder(_EncodeMixin, nn.Module):
             DINOv3ViTModel, config.source, dtype, "DINOv3 encoder", "--encoder"
         )
         hf = self.backbone.config
-        self.patch_size = int(hf.patch_size)
+        ps = hf.patch_size  # an int for DINOv3; the config type also allows (h, w)
+        self.patch_size = int(ps if isinstance(ps, int) else ps[0])
         if config.image_size % self.patch_size:
             raise CatvizError(
                 f"encoder image_size {config.image_size} is not a multiple of the "
@@ -258,7 +259,8 @@ class EfficientNetEncoder(_EncodeMixin, nn.Module):
                 "==0.1.0 or retrain the checkpoint"
             )
         self.weights_sha256 = sha
-        self.backbone = efficientnet.load_pretrained(path).to(dtype)
+        # Frozen: BatchNorm folded into the convolutions (faster, same features).
+        self.backbone = efficientnet.fold_batchnorm(efficientnet.load_pretrained(path)).to(dtype)
         self.dim = efficientnet.LITE0_STAGES[4].out + efficientnet.HEAD_CHANNELS
         g = config.image_size // 16
         self.grid = (g, g)
