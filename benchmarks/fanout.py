@@ -4,6 +4,7 @@ target of the fan-out issue: >= 1.6x with 2 workers on a 2-core machine.
 
     python benchmarks/fanout.py                        # every bundled recording
     python benchmarks/fanout.py --every 4 --repeats 1
+    python benchmarks/fanout.py --commands label --repeats 3
 
 Run it on an otherwise idle machine.
 """
@@ -37,12 +38,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--every", type=int, default=2, help="every N-th frame")
     ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--commands", default="label,eval", help="comma-separated: label, eval")
     args = ap.parse_args()
     recs = sorted(p for p in (ROOT / "recordings").iterdir() if (p / "metadata.yaml").exists())
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        for what in ("label", "eval"):
+        for what in args.commands.split(","):
             times: dict[int, list[float]] = {1: [], 2: []}
             for k in range(args.repeats):
                 for workers in (1, 2):
