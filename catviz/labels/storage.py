@@ -38,7 +38,7 @@ import contextlib
 import fcntl
 import json
 import os
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -311,6 +311,35 @@ def load_labels(folder: Path) -> dict[int, FrameLabels]:
         )
     recs = read_index(folder)
     return {s: FrameLabels(folder, recs[s]) for s in sorted(recs)}
+
+
+def read_dense_masks(
+    folder: Path, stamps_ns: Sequence[int], sizes: Sequence[tuple[int, int]]
+) -> list[np.ndarray | None]:
+    """Per requested stamp, the (H, W) bool mask to train on or None when unlabelled.
+
+    The human-refined mask when there is one, else the machine's
+    (:attr:`FrameLabels.mask`); frames are matched by the colour image's stamp, so a
+    recording read with ``--every`` still finds its labels.
+
+    sizes: (H, W) of each frame's camera image; a stored mask of another size is a
+    CatvizError (labels made from another recording or resolution).
+    """
+    labels = load_labels(Path(folder))
+    out: list[np.ndarray | None] = []
+    for stamp, size in zip(stamps_ns, sizes, strict=True):
+        lab = labels.get(int(stamp))
+        if lab is None:
+            out.append(None)
+            continue
+        mask = np.asarray(lab.mask, dtype=bool)
+        if mask.shape != tuple(size):
+            raise CatvizError(
+                f"{folder}: mask of stamp {stamp} is {mask.shape[::-1]} (W, H), "
+                f"the image is {tuple(size)[::-1]}: labels of another recording?"
+            )
+        out.append(mask)
+    return out
 
 
 def load_manifest(folder: Path) -> dict:

@@ -186,7 +186,7 @@ def labels_reader(labels_root: Path | None) -> DenseReader | None:
             f"labels folder not found: {root} (run `catviz label` first, or "
             "leave out --labels to train on trajectory masks only)"
         )
-    from catviz.train.labels_io import read_dense_masks
+    from catviz.labels.storage import read_dense_masks
 
     def read(name: str, frames: Sequence[Frame]) -> list[np.ndarray | None]:
         folder = root / name

@@ -38,12 +38,12 @@ import torch
 
 from catviz.cat.presets import offline_preset, save_untrained
 from catviz.config import ReplayConfig
+from catviz.eval.heldout import heldout_metrics, markdown_table
 from catviz.profiles import load_profiles
 from catviz.provenance import json_safe
 from catviz.recordings import find_recordings
 from catviz.synth import BUNDLED_RUNS, RECORDINGS_DIR, split_runs
 from catviz.train.commands import RunConfig, run_training
-from catviz.train.evaluate import heldout_metrics, markdown_table
 from catviz.train.loop import TrainConfig
 from catviz.train.losses import LossConfig
 from catviz.train.pretrain import HeadFitConfig, PretrainConfig

@@ -1,4 +1,6 @@
-"""Held-out evaluation of a checkpoint on catworld recordings (the test split).
+"""Held-out evaluation of a checkpoint on catworld recordings (the test split): the model
+card's ground-truth numbers (``catviz.train.reproduce`` writes them to
+``heldout_metrics.json``); the paper's tables are :mod:`catviz.eval.evaluate`'s.
 
 Runs each frame through the same :class:`~catviz.cat.inference.CATRunner` that replay
 uses and compares, in the model's square frame (224 x 224; masks resized nearest):
@@ -33,13 +35,14 @@ from catviz.config import ReplayConfig
 from catviz.eval.masks import to_square
 from catviz.eval.metrics import auroc, average_precision, iou, nanmean, path_metrics
 from catviz.io.sync import FrameSource
+from catviz.labels.storage import read_dense_masks
 from catviz.pipeline import Pipeline
 from catviz.profiles import RobotProfile
 from catviz.recordings import robot_of
 from catviz.scores import SemanticScores
 from catviz.terrain import NUM_TERRAIN_CLASSES
-from catviz.train.dataset import GT_SEMANTIC, GT_TRAVERSABLE
-from catviz.train.labels_io import read_dense_masks
+from catviz.topics import GT_SEMANTIC_TOPIC as GT_SEMANTIC
+from catviz.topics import GT_TRAVERSABLE_PREFIX as GT_TRAVERSABLE
 
 
 def heldout_metrics(
