@@ -1,5 +1,5 @@
 """Held-out evaluation of a checkpoint on catworld recordings (the test split): the model
-card's ground-truth numbers (``catviz.train.reproduce`` writes them to
+card's ground-truth numbers (``catviz.experiments.reproduce`` writes them to
 ``heldout_metrics.json``); the paper's tables are :mod:`catviz.eval.evaluate`'s.
 
 Runs each frame through the same :class:`~catviz.cat.inference.CATRunner` that replay

@@ -1,2 +1,3 @@
-"""What trains AND evaluates: the ablation table (``catviz ablate``). It sits above both
-:mod:`catviz.train` and :mod:`catviz.eval`, which never import it."""
+"""What trains AND evaluates: the shipped model's reproduce run, the ablation
+(``catviz ablate``) and Table IV. It sits above both :mod:`catviz.train` and
+:mod:`catviz.eval`, which never import it."""

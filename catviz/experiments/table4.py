@@ -1,5 +1,5 @@
 """Table IV with the shipped model's budget: each ablation variant trained by the shipped
-recipe (``catviz.train.reproduce``), three decoder seeds, mean ± sd::
+recipe (``catviz.experiments.reproduce``), three decoder seeds, mean ± sd::
 
     python -m catviz.experiments.table4 --work out/cat-lite-work
 
@@ -134,8 +134,8 @@ def run_one(
     args: argparse.Namespace, v: Variant, seed: int, splits: dict[str, Path], results: Path
 ) -> dict[str, object]:
     """Train (unless already trained) and evaluate one (variant, seed); returns its record."""
+    from catviz.experiments.reproduce import V2_EVERY, v2_run_config
     from catviz.train.commands import run_training
-    from catviz.train.reproduce import V2_EVERY, v2_run_config
 
     folder = args.work / "table4" / v.name
     ckpt = folder / f"seed-{seed}"
@@ -177,7 +177,7 @@ def run_one(
 def main(argv: list[str] | None = None) -> None:
     import torch
 
-    from catviz.train.reproduce import V2_EVERY, V2_HEAD_EPOCHS, parser
+    from catviz.experiments.reproduce import V2_EVERY, V2_HEAD_EPOCHS, parser
 
     ap = parser()
     ap.description = __doc__.splitlines()[0]
@@ -197,7 +197,7 @@ def main(argv: list[str] | None = None) -> None:
     if missing:
         sys.exit(
             f"error: {', '.join(missing)} missing: run `python -m "
-            f"catviz.train.reproduce --out {args.out} --work {args.work}` first"
+            f"catviz.experiments.reproduce --out {args.out} --work {args.work}` first"
         )
     wanted = [
         v
@@ -205,7 +205,7 @@ def main(argv: list[str] | None = None) -> None:
         if v.name != FULL and (not args.variants or v.name in args.variants.split(","))
     ]
     notes = [
-        f"Every variant: the shipped recipe (`catviz.train.reproduce` defaults: "
+        f"Every variant: the shipped recipe (`catviz.experiments.reproduce` defaults: "
         f"{args.epochs} epochs of batch 4 over every {V2_EVERY}th train frame, paired labels, "
         f"perturbation {args.perturb_vectors:g}, demoted negatives "
         f"{args.demoted_negatives:g}, bf16 {args.bf16}), decoder seeds 0..{args.seeds - 1}"

@@ -1,6 +1,6 @@
 """Reproduce the shipped ``model/cat-lite`` checkpoint with ONE command::
 
-    python -m catviz.train.reproduce --out model/cat-lite
+    python -m catviz.experiments.reproduce --out model/cat-lite
 
 ``--data v2`` (the default), all in ``--work`` (``out/cat-lite-work``) except the
 checkpoint and its results:
