@@ -19,7 +19,7 @@ from catviz.geometry.trajectory import (
     ProjectedTrajectory,
     project_trajectory,
 )
-from catviz.io.sync import Frame
+from catviz.io.frame import Frame
 from catviz.planner.pursuit import Plan, plan_on_map
 from catviz.profiles import RobotProfile
 

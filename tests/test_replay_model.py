@@ -75,7 +75,7 @@ def test_replay_with_model_logs_every_entity_per_frame(tmp_path, checkpoint):
 
 
 def camera_size(path) -> tuple[int, int]:
-    from catviz.io.sync import index_recording
+    from catviz.io.index import index_recording
 
     cam = index_recording(path, ReplayConfig()).camera
     return cam.width, cam.height

@@ -69,7 +69,8 @@ from catviz.eval.paired_paths import (
     embodiment_metrics,
     plan_paired_paths,
 )
-from catviz.io.sync import Frame, FrameSource
+from catviz.io.frame import Frame
+from catviz.io.sync import FrameSource
 from catviz.pipeline import Pipeline, footprint_for
 from catviz.profiles import RobotProfile
 from catviz.recordings import robot_of

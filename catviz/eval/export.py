@@ -48,7 +48,8 @@ from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
 from catviz.eval.masks import to_square
 from catviz.io.bag import NS_PER_S, recording_name
-from catviz.io.sync import Frame, FrameSource
+from catviz.io.frame import Frame
+from catviz.io.sync import FrameSource
 from catviz.paths import check_output_dir, kind_of
 from catviz.pipeline import Pipeline, footprint_for
 from catviz.profiles import RobotProfile, load_profiles

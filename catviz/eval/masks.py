@@ -28,7 +28,8 @@ import numpy as np
 
 from catviz.config import ReplayConfig
 from catviz.geometry.trajectory import Footprint, ProjectedTrajectory, project_trajectory
-from catviz.io.sync import Frame, index_recording
+from catviz.io.frame import Frame
+from catviz.io.index import index_recording
 
 PositiveSource = Literal["trajectory", "gt", "traces"]
 POSITIVE_SOURCES: dict[str, str] = {

@@ -1,8 +1,9 @@
 """Turn a recording into a stream of :class:`Frame` objects, one per colour image.
 
-Two passes. The first reads only the small streams (camera_info, /tf, /tf_static and the
-pose topic) into a :class:`TfBuffer`: replay needs the *future* poses of every frame, so
-the pose stream must be indexed before the images are. The second pass streams the
+Two passes. The first (:func:`catviz.io.index.index_recording`) reads only the small
+streams (camera_info, /tf, /tf_static and the pose topic) into a :class:`TfBuffer`:
+replay needs the *future* poses of every frame, so the pose stream must be indexed
+before the images are. The second pass streams the
 colour, depth and ground-truth images in log-time order and pairs each colour image with
 the nearest depth (by header stamp) within the tolerance. Only about one second of
 images is ever held in memory, whatever the length of the bag.
@@ -10,13 +11,11 @@ images is ever held in memory, whatever the length of the bag.
 
 from __future__ import annotations
 
-import json
 import math
 import statistics
 from collections import Counter, deque
 from collections.abc import Generator
 from dataclasses import dataclass, field
-from functools import cached_property
 from pathlib import Path
 
 import cv2
@@ -24,22 +23,18 @@ import numpy as np
 
 from catviz.config import ReplayConfig, validate_config
 from catviz.errors import CatvizError
-from catviz.geometry.camera import CameraModel, MillimetreDepth, millimetres_to_metres
+from catviz.geometry.camera import CameraModel
 from catviz.io.bag import NS_PER_S, iter_messages, open_bag
-from catviz.io.discovery import COMPRESSED_TYPES, POSE_SOURCE_TF, StreamChoice, discover_streams
+from catviz.io.frame import Frame, ReplayStats
+from catviz.io.index import RecordingIndex, index_recording
 from catviz.io.messages import (
     check_image_size,
     check_jpeg_structure,
-    decode_camera_info,
     decode_depth_raw,
     decode_image,
-    decode_pose,
-    decode_rgb,
-    decode_tf,
     intrinsics_camera,
     stamp_ns,
 )
-from catviz.io.tf import TfBuffer
 from catviz.profiles import RobotProfile
 
 # A colour frame waits for its depth at most this long in *log* time past its own stamp
@@ -48,220 +43,6 @@ MAX_WAIT_NS = int(1.0 * NS_PER_S)
 # Hard cap on buffered depth/GT messages per topic (protects memory on broken stamps).
 MAX_BUFFERED = 256
 FUTURE_SAMPLE_HZ = 10.0  # sampling of the future path when the base moves by a static chain
-
-
-@dataclass
-class Frame:
-    """One colour image with everything assembled for it.
-
-    Times are nanoseconds of the recording's own clock. ``T_a_b`` is the pose of b in a.
-    ``depth`` is float32 metres at the colour image's resolution, NaN where invalid.
-    ``future_T_world_base`` starts with the pose at ``stamp_ns`` and runs over the horizon.
-    """
-
-    index: int  # position among the frames replay shows (0, 1, ...)
-    stamp_ns: int
-    rgb_topic: str
-    rgb_msg: object = field(repr=False)
-    width: int
-    height: int
-    camera: CameraModel
-    # The recorded depth: uint16 millimetres (16UC1, 0 = invalid) or float32 metres (NaN
-    # invalid); read it as ``depth`` (metres, converted on first use) or ``depth_lookup``.
-    depth_mm: np.ndarray | None = field(default=None, repr=False)
-    depth_m: np.ndarray | None = field(default=None, repr=False)
-    depth_offset_s: float | None = None  # depth stamp - colour stamp
-    T_world_base: np.ndarray | None = None
-    T_base_cam: np.ndarray | None = None
-    future_T_world_base: np.ndarray | None = field(default=None, repr=False)
-    future_stamps_ns: np.ndarray | None = field(default=None, repr=False)
-    ground_truth: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
-    warnings: list[tuple[str, str]] = field(default_factory=list)  # (kind, message)
-
-    @cached_property
-    def rgb(self) -> np.ndarray:
-        """HxWx3 uint8 RGB, decoded on first use (replay alone never needs the pixels)."""
-        return decode_rgb(self.rgb_msg, self.rgb_topic)
-
-    @cached_property
-    def depth(self) -> np.ndarray | None:
-        """(H, W) float32 metres, NaN invalid; converted from millimetres on first use
-        (replay without a model only ever reads the footprint's box of it)."""
-        if self.depth_m is not None:
-            return self.depth_m
-        return None if self.depth_mm is None else millimetres_to_metres(self.depth_mm)
-
-    @property
-    def has_depth(self) -> bool:
-        return self.depth_m is not None or self.depth_mm is not None
-
-    @property
-    def depth_lookup(self) -> np.ndarray | MillimetreDepth | None:
-        """Depth that reads as float32 metres where indexed (``d[roi]``, ``d[rows, cols]``)
-        without converting the whole image when it was recorded in millimetres."""
-        if "depth" in self.__dict__ or self.depth_mm is None:
-            return self.depth
-        return MillimetreDepth(self.depth_mm)
-
-    @cached_property
-    def jpeg_bytes(self) -> bytes | None:
-        """The colour image's JPEG bytes when it was recorded as JPEG, else None.
-
-        Cached: replay asks for them once per entity that shows the image.
-        """
-        fmt = str(getattr(self.rgb_msg, "format", "")).lower()
-        if hasattr(self.rgb_msg, "format") and ("jpeg" in fmt or "jpg" in fmt):
-            return np.asarray(self.rgb_msg.data, dtype=np.uint8).tobytes()  # type: ignore[attr-defined]
-        return None
-
-    @property
-    def stamp_s(self) -> float:
-        return self.stamp_ns / NS_PER_S
-
-    @property
-    def T_world_cam(self) -> np.ndarray | None:
-        if self.T_world_base is None or self.T_base_cam is None:
-            return None
-        return self.T_world_base @ self.T_base_cam
-
-    def warn(self, kind: str, message: str) -> None:
-        self.warnings.append((kind, message))
-
-
-@dataclass
-class ReplayStats:
-    """Counts for the end-of-run summary."""
-
-    frames_read: int = 0  # colour messages in the selected time range
-    frames_selected: int = 0  # after --every
-    frames_shown: int = 0
-    frames_synced: int = 0  # with depth and pose
-    skipped: Counter = field(default_factory=Counter)  # reason → count
-    warnings: Counter = field(default_factory=Counter)  # kind → count
-    notes: list[str] = field(default_factory=list)  # once-per-run remarks
-
-
-@dataclass
-class RecordingIndex:
-    """What the first pass learns: streams, camera, TF and the names of frames."""
-
-    path: Path
-    choice: StreamChoice
-    camera: CameraModel | None
-    tf: TfBuffer
-    world_frame: str | None
-    base_frame: str
-    camera_frame: str | None
-    start_ns: int  # log time of the bag's first message
-    end_ns: int
-    metadata: dict | None
-    notes: list[str]
-    counts: dict[str, int]  # messages per topic
-
-    def base_path(self, step_s: float | None = None, max_points: int | None = None) -> np.ndarray:
-        """T_world_base (N, 4, 4) over the whole recording where the pose is known: at the
-        pose stream's own samples (thinned to at most about ``max_points``), or every
-        ``step_s`` seconds from its first sample to its last. Empty without a world frame
-        or poses."""
-        samples = self.tf.samples(self.base_frame)
-        if self.world_frame is None or len(samples) == 0:
-            return np.zeros((0, 4, 4))
-        if step_s is not None:
-            stamps = np.arange(samples[0], samples[-1], int(step_s * NS_PER_S), dtype=np.int64)
-        else:
-            stamps = samples[:: max(1, len(samples) // max_points)] if max_points else samples
-        res = self.tf.lookup_many(self.world_frame, self.base_frame, stamps)
-        return res.T[res.ok]
-
-
-def _pose_frames(
-    choice: StreamChoice, config: ReplayConfig, tf: TfBuffer, pose_samples: list
-) -> tuple[str | None, str]:
-    """World and base frame names from the pose source and config."""
-    base = config.frames.base
-    world = config.frames.world
-    if pose_samples:
-        world = world or pose_samples[0].parent
-        base = pose_samples[0].child
-    elif choice.pose == POSE_SOURCE_TF:
-        if not tf.is_dynamic(base) and config.frames.base == "base_link":
-            moving = [f for f in tf.frames() if tf.is_dynamic(f)]
-            if moving:
-                base = sorted(moving)[0]
-        if world is None and base in tf.frames():
-            world = tf._chain(base)[-1]
-    return world, base
-
-
-def index_recording(path: Path, config: ReplayConfig) -> RecordingIndex:
-    """First pass: discover streams, read camera_info, TF, poses and metadata."""
-    path = Path(path)
-    with open_bag(path) as reader:
-        choice = discover_streams(reader, path, config)
-        small = [
-            t for t in (choice.camera_info, *choice.tf, *choice.tf_static, choice.metadata) if t
-        ]
-        if choice.pose and choice.pose != POSE_SOURCE_TF:
-            small.append(choice.pose)
-        conns = [c for c in reader.connections if c.topic in small]
-        tf = TfBuffer(max_gap_s=config.sync.pose_max_gap_s)
-        camera: CameraModel | None = None
-        metadata: dict | None = None
-        pose_samples = []
-        notes: list[str] = []
-        rejected: list[str] = []  # poses and transforms left out, and why
-        q_norms = NormRange()
-        for conn, _t, msg in iter_messages(reader, conns, path):
-            topic = conn.topic
-            if topic == choice.camera_info:
-                if camera is None and config.intrinsics is None:
-                    camera = decode_camera_info(msg, topic, notes)
-            elif topic in choice.tf or topic in choice.tf_static:
-                for st in decode_tf(msg, rejected):
-                    q_norms.add(st.q_norm)
-                    tf.add(st, static=topic in choice.tf_static)
-            elif topic == choice.pose:
-                try:
-                    st = decode_pose(msg, conn.msgtype, config.frames.base)
-                except CatvizError as exc:
-                    rejected.append(str(exc))
-                    continue
-                q_norms.add(st.q_norm)
-                pose_samples.append(st)
-            elif topic == choice.metadata and metadata is None:
-                try:
-                    metadata = json.loads(msg.data)  # type: ignore[attr-defined]
-                except (ValueError, TypeError):
-                    notes.append(f"{topic}: metadata is not JSON; ignored")
-        start_ns, end_ns = reader.start_time, reader.end_time
-        counts = {name: info.msgcount for name, info in reader.topics.items()}
-    notes.extend(_pose_notes(rejected, q_norms))
-
-    if pose_samples:
-        parent, child = pose_samples[0].parent, pose_samples[0].child
-        if tf.is_dynamic(child):
-            notes.append(f"{choice.pose}: {parent}->{child} also on /tf; using /tf for it")
-        else:
-            for st in pose_samples:
-                if st.parent == parent and st.child == child:
-                    tf.add(st)
-    notes.extend(tf.conflicts)
-    world, base = _pose_frames(choice, config, tf, pose_samples)
-    camera_frame = config.frames.camera or (camera.frame_id if camera else None)
-    return RecordingIndex(
-        path,
-        choice,
-        camera,
-        tf,
-        world,
-        base,
-        camera_frame,
-        start_ns,
-        end_ns,
-        metadata,
-        notes,
-        counts,
-    )
 
 
 class FrameSource:
@@ -595,42 +376,6 @@ class StampGuard:
         return False
 
 
-NON_UNIT_QUATERNION = 1e-3  # |q| further from 1 than this gets a note (it is normalised)
-
-
-@dataclass
-class NormRange:
-    """How many recorded quaternions were off unit length, and their range (bounded
-    memory however long the bag)."""
-
-    off: int = 0
-    low: float = math.inf
-    high: float = -math.inf
-
-    def add(self, norm: float) -> None:
-        if abs(norm - 1.0) > NON_UNIT_QUATERNION:
-            self.off += 1
-            self.low, self.high = min(self.low, norm), max(self.high, norm)
-
-
-def _pose_notes(rejected: list[str], q_norms: NormRange) -> list[str]:
-    """The index notes about left-out and normalised poses and transforms."""
-    notes = []
-    if rejected:
-        kinds = Counter(r.split(": ", 1)[-1] for r in rejected)
-        notes.append(
-            f"{len(rejected)} pose/transform samples left out ("
-            + ", ".join(f"{n} {k}" for k, n in kinds.most_common())
-            + f"; first: {rejected[0]}); frames at their times get no pose"
-        )
-    if q_norms.off:
-        notes.append(
-            f"{q_norms.off} orientations were not unit quaternions (|q| from "
-            f"{q_norms.low:.3g} to {q_norms.high:.3g}): normalised"
-        )
-    return notes
-
-
 def _reason(exc: CatvizError) -> str:
     """The short reason of a decode error ("topic: reason (details)" → "reason")."""
     return str(exc).split(": ", 1)[-1].split(" (")[0]
@@ -659,11 +404,4 @@ def _stamp_or_log(msg: object, log_ns: int) -> int:
     return s if s > 0 else log_ns
 
 
-__all__ = [
-    "COMPRESSED_TYPES",
-    "Frame",
-    "FrameSource",
-    "RecordingIndex",
-    "ReplayStats",
-    "index_recording",
-]
+__all__ = ["FrameSource"]

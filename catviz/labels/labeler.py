@@ -29,7 +29,8 @@ import numpy as np
 
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
-from catviz.io.sync import Frame, FrameSource
+from catviz.io.frame import Frame
+from catviz.io.sync import FrameSource
 from catviz.labels.health import Health, HealthThresholds, assess, temporal_iou
 from catviz.labels.interface import LabelBackend, LabelInput
 from catviz.labels.propagate import propagate, to_gray

@@ -17,7 +17,9 @@ from catviz.config import ReplayConfig
 from catviz.console import progress_bar
 from catviz.errors import CatvizError
 from catviz.io.bag import NS_PER_S, recording_name
-from catviz.io.sync import FrameSource, RecordingIndex, ReplayStats
+from catviz.io.frame import ReplayStats
+from catviz.io.index import RecordingIndex
+from catviz.io.sync import FrameSource
 from catviz.paths import check_output_file
 from catviz.pipeline import Pipeline
 from catviz.procs import stop_group

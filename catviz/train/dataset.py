@@ -44,7 +44,8 @@ from safetensors.torch import load_file, save_file
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
 from catviz.eval.masks import load_route, paired_run, project_route, to_square
-from catviz.io.sync import Frame, FrameSource
+from catviz.io.frame import Frame
+from catviz.io.sync import FrameSource
 from catviz.perception.encoders import (
     AnyEncoder,
     EfficientNetEncoder,

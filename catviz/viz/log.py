@@ -19,7 +19,7 @@ from catviz.errors import CatvizError
 from catviz.geometry.camera import MM_PER_M, CameraModel, backproject_depth
 from catviz.geometry.trajectory import ProjectedTrajectory
 from catviz.geometry.transforms import transform_points
-from catviz.io.sync import Frame
+from catviz.io.frame import Frame
 from catviz.pipeline import FrameResult, ModelMaps
 from catviz.planner.pursuit import Plan
 from catviz.scores import mask_iou

@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from catviz.config import ReplayConfig
-from catviz.io.sync import FrameSource, index_recording
+from catviz.io.index import index_recording
+from catviz.io.sync import FrameSource
 from catviz.profiles import get_profile
 
 
