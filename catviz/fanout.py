@@ -17,8 +17,10 @@ from __future__ import annotations
 import os
 import socket
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, TypeVar
 
 from catviz.console import progress_bar
@@ -28,7 +30,9 @@ RETRY_DELAY_S = 1.0
 # Jobs keep the driver's torch thread count (so their float sums match the one-process
 # run's), so on a small machine several workers share cores: OpenMP threads that sleep
 # while they wait, instead of spinning, keep that from stalling every worker.
-WORKER_ENV = {"OMP_WAIT_POLICY": "PASSIVE"}
+# OpenCV (optical flow, GrabCut, resizes) would start a thread per core in every worker:
+# one per task, like the task's num_cpus=1. Its results do not depend on the count.
+WORKER_ENV = {"OMP_WAIT_POLICY": "PASSIVE", "OPENCV_FOR_THREADS_NUM": "1"}
 RAY_INSTALL = "pip install 'catviz[ray]'"
 
 J = TypeVar("J")
@@ -58,6 +62,20 @@ class WorkerStats:
         return self.frames / self.seconds if self.seconds > 0 else float("nan")
 
 
+def largest_first(sizes: Sequence[float]) -> list[int]:
+    """Job indices by decreasing size, ties in the given order (longest-first scheduling:
+    the last jobs to start are the short ones, so the workers finish close together)."""
+    return sorted(range(len(sizes)), key=lambda i: -sizes[i])
+
+
+def path_bytes(path: Path) -> int:
+    """Bytes of a recording: the file, or every file under a bag folder (a job's size)."""
+    path = Path(path)
+    if path.is_dir():
+        return sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
+    return path.stat().st_size if path.exists() else 0
+
+
 def run_job(fn: Callable[[Any], Any], job: Any) -> Done:
     """``fn(job)``, timed, with the name of the process that ran it."""
     t0 = time.perf_counter()
@@ -85,11 +103,16 @@ def fan_out(
     workers: int = 1,
     address: str | None = None,
     num_gpus: float = 0.0,
+    sizes: Sequence[float] | None = None,
     what: str = "recordings",
     progress: bool = True,
     log: Callable[[str], None] = print,
 ) -> tuple[list[R], list[WorkerStats]]:
-    """Every ``fn(job)``, results in the jobs' order, and each worker's share."""
+    """Every ``fn(job)``, results in the jobs' order, and each worker's share.
+
+    ``sizes``: how much work each job is (e.g. bytes of its recording); on Ray the largest
+    are started first, so no worker is left with a big one at the end.
+    """
     if workers < 1:
         raise CatvizError(f"--workers {workers}: must be 1 or more")
     with progress_bar(enabled=progress) as bar:
@@ -101,7 +124,8 @@ def fan_out(
         if workers == 1 and address is None:
             done = _in_process(fn, jobs, names, finished, log)
         else:
-            done = _on_ray(fn, jobs, names, workers, address, num_gpus, finished, log)
+            order = largest_first(sizes) if sizes else None
+            done = _on_ray(fn, jobs, names, workers, address, num_gpus, finished, log, order)
     return [d.result for d in done], worker_stats(done)
 
 
@@ -121,7 +145,7 @@ def _in_process(fn, jobs, names, finished, log) -> list[Done]:
     return done
 
 
-def _on_ray(fn, jobs, names, workers, address, num_gpus, finished, log) -> list[Done]:
+def _on_ray(fn, jobs, names, workers, address, num_gpus, finished, log, order) -> list[Done]:
     try:
         import ray
     except ImportError:
@@ -138,10 +162,17 @@ def _on_ray(fn, jobs, names, workers, address, num_gpus, finished, log) -> list[
         )
     try:
         remote = ray.remote(num_cpus=1, num_gpus=num_gpus, max_retries=0)(run_job)
-        refs = {remote.remote(fn, job): i for i, job in enumerate(jobs)}
+        # Locally, hand out one job per free worker, in ``order``: Ray does not promise to
+        # start tasks in the order they were submitted. On a cluster, submit them all.
+        pending = deque(order or range(len(jobs)))
+        in_flight = workers if address is None else len(jobs)
+        refs: dict[Any, int] = {}
         retried: set[int] = set()
         done: dict[int, Done] = {}
-        while refs:
+        while refs or pending:
+            while pending and len(refs) < in_flight:
+                i = pending.popleft()
+                refs[remote.remote(fn, jobs[i])] = i
             ready, _ = ray.wait(list(refs), num_returns=1)
             i = refs.pop(ready[0])
             try:
@@ -155,7 +186,7 @@ def _on_ray(fn, jobs, names, workers, address, num_gpus, finished, log) -> list[
                 log(f"warning: {names[i]} failed ({_first_line(cause)}); retrying once")
                 retried.add(i)
                 time.sleep(RETRY_DELAY_S)
-                refs[remote.remote(fn, jobs[i])] = i
+                pending.appendleft(i)
                 continue
             finished(i)
         return [done[i] for i in range(len(jobs))]

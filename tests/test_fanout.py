@@ -134,6 +134,31 @@ def test_a_job_that_fails_once_is_retried_and_one_that_always_fails_is_named(tmp
         )
 
 
+def test_largest_jobs_go_first_and_results_keep_the_jobs_order(tmp_path):
+    from catviz.fanout import largest_first
+
+    sizes = [1.0, 5.0, 3.0, 4.0, 2.0, 3.0]
+    assert largest_first(sizes) == [1, 3, 2, 5, 4, 0]  # ties keep their order
+    ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])  # for Ray's workers
+    jobs = [(tmp_path / f"m{i}", i) for i in range(6)]
+    out, stats = fan_out(
+        flaky, jobs, list("abcdef"), workers=2, sizes=sizes, progress=False, log=lambda line: None
+    )
+    assert out == [0, 2, 4, 6, 8, 10]
+    assert sum(s.jobs for s in stats) == 6
+
+
+def test_path_bytes_counts_a_bag_folder(tmp_path):
+    from catviz.fanout import path_bytes
+
+    (tmp_path / "bag").mkdir()
+    (tmp_path / "bag" / "a.db3").write_bytes(b"x" * 10)
+    (tmp_path / "bag" / "metadata.yaml").write_bytes(b"y" * 5)
+    (tmp_path / "one.bag").write_bytes(b"z" * 7)
+    assert path_bytes(tmp_path / "bag") == 15
+    assert path_bytes(tmp_path / "one.bag") == 7
+
+
 def test_workers_without_ray_say_how_to_install_it(recs, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # as if the extra were not installed
     with pytest.raises(CatvizError, match=r"pip install 'catviz\[ray\]'"):

@@ -160,7 +160,7 @@ def eval_command(
         write_json,
         write_table,
     )
-    from catviz.fanout import fan_out, summary_rows
+    from catviz.fanout import fan_out, path_bytes, summary_rows
     from catviz.profiles import load_profiles
 
     paths = [Path(p) for p in recordings or []]
@@ -231,6 +231,7 @@ def eval_command(
                     workers=workers,
                     address=ray_address,
                     num_gpus=1.0 if runs_on_cuda(runner) else 0.0,
+                    sizes=[path_bytes(p) for p in paths],
                     what="recordings to evaluate",
                     progress=progress,
                     log=lambda line: console.print(line, highlight=False),

@@ -511,7 +511,7 @@ def export_recordings(
         return summaries
     if checkpoint is None:
         raise CatvizError("--workers needs the checkpoint folder (each worker loads it)")
-    from catviz.fanout import fan_out
+    from catviz.fanout import fan_out, path_bytes
 
     summaries, stats = fan_out(
         export_job,
@@ -519,6 +519,7 @@ def export_recordings(
         [recording_name(j.recording) for j in jobs],
         workers=workers,
         address=address,
+        sizes=[path_bytes(j.recording) for j in jobs],
         what="recordings to export",
         progress=progress,
         log=log or console.print,

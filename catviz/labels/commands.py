@@ -25,7 +25,7 @@ from catviz import options as opts
 from catviz.config import ReplayConfig
 from catviz.console import progress_bar
 from catviz.errors import CatvizError
-from catviz.fanout import WorkerStats, fan_out, summary_rows
+from catviz.fanout import WorkerStats, fan_out, path_bytes, summary_rows
 from catviz.io.bag import recording_name
 from catviz.labels.backends import BACKENDS, make_backend
 from catviz.labels.health import DEFAULT_MIN_CONFIDENCE, DEFAULT_MIN_IOU, HealthThresholds
@@ -215,6 +215,7 @@ def label_command(
             names,
             workers=workers,
             address=ray_address,
+            sizes=[path_bytes(j.recording) for j in jobs],
             what="recordings to label",
             log=lambda line: console.print(line, highlight=False),
         )
