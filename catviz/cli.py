@@ -15,6 +15,7 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from catviz.assets import SHIPPED_CHECKPOINT, trained_checkpoint
@@ -409,12 +410,12 @@ def main() -> None:
         app(standalone_mode=False)
     except SinkError as exc:
         # Rerun would wait for its dead sink at interpreter exit: print, then end now.
-        err_console.print(f"[red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        err_console.print(f"[red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(EXIT_USER_ERROR)
     except CatvizError as exc:
-        err_console.print(f"[red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        err_console.print(f"[red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)
         sys.exit(EXIT_USER_ERROR)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
@@ -426,7 +427,7 @@ def main() -> None:
             raise
         # Files are written through temporary files + rename, so the earlier state is
         # still in place; say which file could not be written and why.
-        where = f"{exc.filename}: " if exc.filename else ""
+        where = f"{escape(str(exc.filename))}: " if exc.filename else ""
         err_console.print(
             f"[red]error:[/] {where}cannot write ({exc.strerror}); free some "
             "space or choose another output folder",

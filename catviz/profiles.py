@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import cast
 
 import numpy as np
 
@@ -88,23 +87,54 @@ def _parse_profile(name: str, table: dict, source: Path) -> RobotProfile:
         return RobotProfile(
             name=name,
             description=str(table.get("description", "")).strip(),
-            footprint_width_m=float(table["footprint_width_m"]),
-            ground_offset_m=float(table.get("ground_offset_m", 0.0)),
-            horizon_s=float(table["horizon_s"]),
-            horizon_m=float(table["horizon_m"]),
-            safety_buffer_m=float(table["safety_buffer_m"]),
-            max_step_m=float(table["max_step_m"]),
-            max_slope_deg=float(table["max_slope_deg"]),
-            # three values each in profiles.toml (their length is not checked here)
-            camera_xyz=cast(tuple[float, float, float], tuple(float(v) for v in mount["xyz"])),
-            camera_rpy_deg=cast(
-                tuple[float, float, float], tuple(float(v) for v in mount["rpy_deg"])
-            ),
+            footprint_width_m=_number(table, "footprint_width_m", where, low=0.0, open_low=True),
+            ground_offset_m=_number(table, "ground_offset_m", where, default=0.0),
+            horizon_s=_number(table, "horizon_s", where, low=0.0, open_low=True),
+            horizon_m=_number(table, "horizon_m", where, low=0.0, open_low=True),
+            safety_buffer_m=_number(table, "safety_buffer_m", where, low=0.0),
+            max_step_m=_number(table, "max_step_m", where, low=0.0),
+            max_slope_deg=_number(table, "max_slope_deg", where, low=0.0, high=90.0),
+            camera_xyz=_triple(mount, "xyz", f"{where}.camera_mount"),
+            camera_rpy_deg=_triple(mount, "rpy_deg", f"{where}.camera_mount"),
             traversability=vector,
             planner=_parse_planner(table.get("planner", {}), where),
         )
     except KeyError as exc:
         raise CatvizError(f"{where}: missing key {exc.args[0]!r}") from None
+
+
+def _number(
+    table: dict,
+    key: str,
+    where: str,
+    *,
+    default: float | None = None,
+    low: float = -math.inf,
+    high: float = math.inf,
+    open_low: bool = False,
+) -> float:
+    """``table[key]`` as a finite float in [low, high] (or (low, high] when ``open_low``);
+    a one-line CatvizError naming the key otherwise. A missing key raises KeyError unless
+    there is a ``default``."""
+    raw = table[key] if default is None else table.get(key, default)
+    if isinstance(raw, bool) or not isinstance(raw, int | float):
+        raise CatvizError(f"{where}: {key} must be a number, got {raw!r}")
+    value = float(raw)
+    if not math.isfinite(value) or value > high or value < low or (open_low and value == low):
+        if math.isinf(low) and math.isinf(high):
+            raise CatvizError(f"{where}: {key} = {value:g} must be a finite number")
+        bounds = f"{'(' if open_low else '['}{low:g}, {high:g}]"
+        raise CatvizError(f"{where}: {key} = {value:g} must be finite and in {bounds}")
+    return value
+
+
+def _triple(table: dict, key: str, where: str) -> tuple[float, float, float]:
+    """``table[key]`` as three finite floats (a camera position or roll/pitch/yaw)."""
+    raw = table[key]
+    if not isinstance(raw, list | tuple) or len(raw) != 3:
+        raise CatvizError(f"{where}: {key} must be a list of three numbers, got {raw!r}")
+    values = [_number({key: v}, key, where) for v in raw]
+    return values[0], values[1], values[2]
 
 
 def _parse_planner(table: dict, where: str) -> PlannerLimits:

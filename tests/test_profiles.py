@@ -42,6 +42,57 @@ def test_bad_profiles_files(tmp_path):
         load_profiles(tmp_path / "missing.toml")
 
 
+@pytest.mark.parametrize(
+    "old,new,message",
+    [
+        (
+            "footprint_width_m = ",
+            'footprint_width_m = "wide" #',
+            "footprint_width_m must be a number",
+        ),
+        ("footprint_width_m = ", "footprint_width_m = -1 #", r"footprint_width_m = -1 must be"),
+        ("max_slope_deg = ", "max_slope_deg = 120 #", r"max_slope_deg = 120 must be finite and in"),
+        ("horizon_s = ", "horizon_s = nan #", "horizon_s = nan must be finite"),
+        (
+            "xyz = [0.20, 0.0, 0.50]",
+            "xyz = [0.1, 0.2]",
+            r"camera_mount: xyz must be a list of three",
+        ),
+        ("rpy_deg = [0.0, 12.0, 0.0]", "rpy_deg = [0, inf, 0]", r"rpy_deg = inf must be a finite"),
+    ],
+)
+def test_profile_values_are_checked_one_line_each(tmp_path, old, new, message):
+    from catviz.profiles import DEFAULT_PROFILES_PATH as PROFILES_FILE
+
+    text = PROFILES_FILE.read_text()
+    assert old in text
+    bad = tmp_path / "p.toml"
+    bad.write_text(text.replace(old, new, 1))
+    with pytest.raises(CatvizError, match=message) as err:
+        load_profiles(bad)
+    assert "[profiles." in str(err.value) and "\n" not in str(err.value)
+
+
+def test_an_error_with_brackets_reaches_the_terminal_whole(tmp_path):
+    # Rich would read "[profiles.wheeled]" as markup and drop it from the error line.
+    import subprocess
+    import sys
+
+    from catviz.profiles import DEFAULT_PROFILES_PATH as PROFILES_FILE
+
+    bad = tmp_path / "p.toml"
+    text = PROFILES_FILE.read_text().replace("xyz = [0.20, 0.0, 0.50]", "xyz = [0.1, 0.2]", 1)
+    bad.write_text(text)
+    run = subprocess.run(
+        [sys.executable, "-m", "catviz.cli", "profiles", "show", "--profiles-file", str(bad)],
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 2
+    assert "[profiles.wheeled].camera_mount: xyz must be a list" in run.stderr
+    assert len(run.stderr.strip().splitlines()) == 1
+
+
 def test_ground_truth_only_ids_follow_the_terrain_classes():
     from catviz.terrain import GT_CLASSES, PERSON, SKY, TERRAIN_CLASSES
 
