@@ -36,6 +36,7 @@ from pathlib import Path
 
 import torch
 
+from catviz.atomic import atomic_write_text
 from catviz.cat.presets import offline_preset, save_untrained
 from catviz.config import ReplayConfig
 from catviz.eval.heldout import heldout_metrics, markdown_table
@@ -210,11 +211,12 @@ def main_v2(args: argparse.Namespace) -> None:
     timing["segmenter_benchmark"] = round(time.perf_counter() - t_seg, 1)
     timing["total"] = round(time.perf_counter() - t0, 1)
     summary = seed_summary(per_seed)
-    (results / "summary.json").write_text(
+    atomic_write_text(
+        results / "summary.json",
         json.dumps(json_safe({"seeds": per_seed, "summary": summary, "timing_s": timing}), indent=2)
-        + "\n"
+        + "\n",
     )
-    (results / "summary.md").write_text(summary_markdown(per_seed, summary, timing))
+    atomic_write_text(results / "summary.md", summary_markdown(per_seed, summary, timing))
     print(summary_markdown(per_seed, summary, timing))
 
 
@@ -236,34 +238,40 @@ MUST_SHOW = {
 }
 
 
-def evaluate_v2(ckpt: Path, splits: dict[str, Path], out: Path, prior: Path) -> dict[str, float]:
-    """``catviz eval`` of ``ckpt`` on the test split into ``out`` (capability table,
-    planned paths, Tables II/III; ``prior``: the constant map's training runs or its
-    saved .npy) plus the ground-truth AUROCs into ``out/heldout_metrics.json``; returns
-    the :data:`MUST_SHOW` numbers, the ratios ΔT(legged-only) / ΔT(shared) and the
-    AUROCs."""
-    test = find_recordings(splits["test"], allow_test=True)
+def eval_test_split(ckpt: Path, test: Path, out: Path, prior: Path, every: int) -> dict:
+    """``catviz eval`` of ``ckpt`` on the test-split runs in ``test`` (wheeled runs, then
+    legged) into ``out``, every ``every``-th frame; ``prior``: the constant map's training
+    runs or its saved .npy. Returns the pooled means of ``out/metrics.json``."""
+    runs = find_recordings(test, allow_test=True)
     subprocess.run(
         [
             sys.executable,
             "-m",
             "catviz.cli",
             "eval",
-            *[str(p) for p in test if p.name.endswith("_wheeled")],
-            *[str(p) for p in test if p.name.endswith("_legged")],
+            *[str(p) for p in runs if p.name.endswith("_wheeled")],
+            *[str(p) for p in runs if p.name.endswith("_legged")],
             "--checkpoint",
             str(ckpt),
             "--out",
             str(out),
             "--every",
-            str(V2_EVERY),
+            str(every),
             "--prior",
             str(prior),
             "--no-progress",
         ],
         check=True,
     )
-    means = json.loads((out / "metrics.json").read_text())["datasets"][0]["means"]
+    return json.loads((out / "metrics.json").read_text())["datasets"][0]["means"]
+
+
+def evaluate_v2(ckpt: Path, splits: dict[str, Path], out: Path, prior: Path) -> dict[str, float]:
+    """:func:`eval_test_split` of ``ckpt`` (capability table, planned paths, Tables
+    II/III) plus the ground-truth AUROCs into ``out/heldout_metrics.json``; returns the
+    :data:`MUST_SHOW` numbers, the ratios ΔT(legged-only) / ΔT(shared) and the AUROCs."""
+    test = find_recordings(splits["test"], allow_test=True)
+    means = eval_test_split(ckpt, splits["test"], out, prior, V2_EVERY)
     got = {name: float(means[key]) for name, key in MUST_SHOW.items()}
     for prefix in ("", "vector_only_", "uniform_"):
         lo, shared = got[f"{prefix}dT_legged_only"], got[f"{prefix}dT_shared"]
@@ -272,7 +280,7 @@ def evaluate_v2(ckpt: Path, splits: dict[str, Path], out: Path, prior: Path) -> 
         # how much more legged-only ground moves than shared ground, in either direction:
         got[f"{prefix}selectivity"] = lo / abs(shared)
     metrics = heldout_metrics(ckpt, test, load_profiles(), every=V2_EVERY)
-    (out / "heldout_metrics.json").write_text(json.dumps(json_safe(metrics), indent=2) + "\n")
+    atomic_write_text(out / "heldout_metrics.json", json.dumps(json_safe(metrics), indent=2) + "\n")
     for p in offline_preset().cat.profile_names:
         got[f"gt_auroc_{p}"] = float(metrics[f"gt/{p}/auroc"])
     return got
@@ -426,7 +434,9 @@ def main(argv: list[str] | None = None) -> None:
         "test_labels": round(test_label_s, 1),
         "total": round(time.perf_counter() - t0, 1),
     }
-    (args.out / "heldout_metrics.json").write_text(json.dumps(json_safe(metrics), indent=2) + "\n")
+    atomic_write_text(
+        args.out / "heldout_metrics.json", json.dumps(json_safe(metrics), indent=2) + "\n"
+    )
     shutil.copy(work / "run" / "curves.csv", args.out / "curves.csv")
     print(markdown_table(metrics, offline_preset().cat.profile_names))
     print(f"total {time.perf_counter() - t0:.0f} s")

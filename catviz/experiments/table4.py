@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -30,7 +29,6 @@ from pathlib import Path
 from catviz.atomic import atomic_write_bytes
 from catviz.experiments.ablate import VARIANTS, Variant
 from catviz.provenance import command_line, git_commit, json_safe
-from catviz.recordings import find_recordings
 
 #: Table IV's columns: header -> key of ``catviz eval``'s metrics.json means.
 COLUMNS = {
@@ -51,28 +49,9 @@ def result_path(results: Path, variant: str, seed: int) -> Path:
 def eval_means(ckpt: Path, test: Path, out: Path, prior: Path, every: int) -> dict[str, float]:
     """``catviz eval`` of ``ckpt`` on the test split into ``out``; the :data:`COLUMNS`
     numbers of its pooled means."""
-    runs = find_recordings(test, allow_test=True)
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "catviz.cli",
-            "eval",
-            *[str(p) for p in runs if p.name.endswith("_wheeled")],
-            *[str(p) for p in runs if p.name.endswith("_legged")],
-            "--checkpoint",
-            str(ckpt),
-            "--out",
-            str(out),
-            "--every",
-            str(every),
-            "--prior",
-            str(prior),
-            "--no-progress",
-        ],
-        check=True,
-    )
-    means = json.loads((out / "metrics.json").read_text())["datasets"][0]["means"]
+    from catviz.experiments.reproduce import eval_test_split
+
+    means = eval_test_split(ckpt, test, out, prior, every)
     return {key: float(means[key]) for key in COLUMNS.values()}
 
 

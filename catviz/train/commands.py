@@ -38,6 +38,7 @@ from catviz.profiles import DEFAULT_PROFILES_PATH, load_profiles
 from catviz.provenance import command_line, git_commit, json_safe, portable_path
 from catviz.recordings import find_recordings
 from catviz.train.dataset import (
+    RecordingData,
     labels_reader,
     load_recording,
     split_frames,
@@ -234,9 +235,10 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
                     "val": semantic_miou(seg, val),
                 }
         reader = labels_reader(cfg.labels)
-        recs = [
-            load_recording(
-                p,
+
+        def load(path: Path) -> RecordingData:
+            return load_recording(
+                path,
                 profiles=profiles,
                 encoder=enc,
                 segmenter=seg,
@@ -248,26 +250,11 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
                 log=say,
                 config=cfg.recording,
             )
-            for p in paths
-        ]
+
+        recs = [load(p) for p in paths]
         train_refs, val_refs = split_frames(recs, vf)
         if val_paths:
-            val_recs = [
-                load_recording(
-                    p,
-                    profiles=profiles,
-                    encoder=enc,
-                    segmenter=seg,
-                    cache_dir=cfg.cache_dir,
-                    out_size=cat_cfg.out_size,
-                    dense_reader=reader,
-                    every=cfg.every,
-                    dense_fallback=cfg.dense_fallback,
-                    log=say,
-                    config=cfg.recording,
-                )
-                for p in val_paths
-            ]
+            val_recs = [load(p) for p in val_paths]
             val_refs = validation_frames(val_recs, len(recs), sum(len(r) for r in recs))
             recs = recs + val_recs
         data = TrainData(recs, train_refs, val_refs)
