@@ -93,11 +93,74 @@ def test_eval_tables_are_the_same_with_two_workers(recs):
     assert m1 == m2
 
 
+def test_an_interrupted_eval_resumes_from_its_kept_parts(recs):
+    import signal
+    import time
+
+    bags = [f"recs/{n}" for n in RUNS]
+    args = ["eval", *bags, "--no-constant-map", "--no-progress"]
+    if not (recs / "ev1").exists():
+        catviz(*args, "--out", "ev1", cwd=recs)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "catviz.cli", *args, "--out", "evcut"],
+        cwd=recs,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    parts = recs / "evcut" / ".parts"
+    deadline = time.monotonic() + 300
+    while proc.poll() is None and not any(parts.glob("*.json")):
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)  # mid-run: no chance to tidy up
+    proc.wait()
+    kept = len(list(parts.glob("*.json")))
+    assert 1 <= kept < len(RUNS) and not (recs / "evcut" / "metrics.json").exists()
+    again = catviz(*args, "--out", "evcut", "--workers", "2", cwd=recs)
+    assert f"resuming: {kept} of {len(RUNS)} recordings already evaluated" in again.stderr
+    assert not parts.exists()  # gone once the tables are written
+    for name in sorted(p.name for p in (recs / "ev1").iterdir() if p.name != "metrics.json"):
+        assert filecmp.cmp(recs / "ev1" / name, recs / "evcut" / name, shallow=False), name
+
+
+def test_a_kept_eval_part_is_used_only_for_the_same_job(tmp_path):
+    from dataclasses import replace
+
+    from catviz.assets import SHIPPED_CHECKPOINT
+    from catviz.eval.evaluate import EvalJob, job_key
+
+    rec = tmp_path / "r.bag"
+    rec.write_bytes(b"x" * 10)
+    job = EvalJob(SHIPPED_CHECKPOINT, "fp32", None, rec, {"every": 1}, True, 2, None)
+    key = job_key(job)
+    assert job_key(replace(job)) == key
+    assert job_key(replace(job, options={"every": 2})) != key
+    assert job_key(replace(job, dtype="bf16")) != key
+    assert job_key(replace(job, threads=1)) != key
+    rec.write_bytes(b"y" * 11)  # the recording changed
+    assert job_key(job) != key
+
+
 def test_export_files_are_the_same_bytes_with_two_workers(recs):
     catviz("export", "recs", "--out", "x1", "--no-progress", cwd=recs)
     catviz("export", "recs", "--out", "x2", "--no-progress", "--workers", "2", cwd=recs)
     same_tree(recs / "x1", recs / "x2")
     assert sorted(p.name for p in (recs / "x1").iterdir()) == [f"{n}.npz" for n in RUNS]
+
+
+def test_an_interrupted_export_keeps_what_it_wrote_and_redoes_what_changed(recs):
+    if not (recs / "x1").exists():
+        catviz("export", "recs", "--out", "x1", "--no-progress", cwd=recs)
+    shutil.copytree(recs / "x1", recs / "xcut")
+    (recs / "xcut" / "c_wheeled.npz").unlink()  # the run stopped before its last recording
+    before = {p.name: p.stat().st_mtime_ns for p in (recs / "xcut").iterdir()}
+    again = catviz("export", "recs", "--out", "xcut", "--no-progress", "--workers", "2", cwd=recs)
+    assert again.stderr.count("kept: an earlier run exported it") == 2
+    same_tree(recs / "x1", recs / "xcut")
+    assert all((recs / "xcut" / n).stat().st_mtime_ns == t for n, t in before.items())
+    # other options: nothing is kept
+    other = catviz("export", "recs", "--out", "xcut", "--no-progress", "--every", "2", cwd=recs)
+    assert "kept:" not in other.stderr
 
 
 def flaky(job: tuple[Path, int]) -> int:

@@ -4,6 +4,7 @@ stays fast)."""
 
 from __future__ import annotations
 
+import shutil
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -18,6 +19,8 @@ from catviz.errors import CatvizError
 from catviz.eval.defaults import TRACE_WIDTH_FRAC
 from catviz.paths import check_output_dir
 from catviz.profiles import DEFAULT_PROFILES_PATH
+
+PARTS_DIR = ".parts"  # per-recording results of an unfinished eval, under --out
 
 if TYPE_CHECKING:
     from catviz.eval.capability import ConstantMap
@@ -147,6 +150,7 @@ def eval_command(
         EvalJob,
         evaluate_job,
         evaluate_navitrace,
+        load_part,
         merge_results,
         timed,
     )
@@ -204,12 +208,31 @@ def eval_command(
                 config=config,
                 name=name,
             )
+            # Each recording's result is kept in <out>/.parts/ as it finishes, so a rerun
+            # after an interruption evaluates only the recordings still missing.
+            part_dir = out / PARTS_DIR
+            part_dir.mkdir(parents=True, exist_ok=True)
             jobs = [
                 EvalJob(
-                    checkpoint, dtype, profiles_file, p, options, i == 0, torch.get_num_threads()
+                    checkpoint,
+                    dtype,
+                    profiles_file,
+                    p,
+                    options,
+                    i == 0,
+                    torch.get_num_threads(),
+                    part_dir / f"{i:04d}-{p.name}.json",
                 )
                 for i, p in enumerate(paths)
             ]
+            kept = {i: r for i, j in enumerate(jobs) if (r := load_part(j)) is not None}
+            todo = [i for i in range(len(jobs)) if i not in kept]
+            if kept:
+                console.print(
+                    f"resuming: {len(kept)} of {len(jobs)} recordings already evaluated "
+                    f"(kept in {part_dir})",
+                    highlight=False,
+                )
             t0 = time.perf_counter()
             if workers == 1 and ray_address is None:
                 # here: a bar over every frame, the checkpoint already loaded
@@ -221,22 +244,23 @@ def eval_command(
                     frames_total[0] += n
                     bar.update(task, total=frames_total[0])
 
-                parts = [evaluate_job(j, lambda: bar.advance(task), add_total) for j in jobs]
+                done = [evaluate_job(jobs[i], lambda: bar.advance(task), add_total) for i in todo]
                 stats = []
             else:
-                parts, stats = fan_out(
+                done, stats = fan_out(
                     evaluate_job,
-                    jobs,
-                    [p.name for p in paths],
+                    [jobs[i] for i in todo],
+                    [paths[i].name for i in todo],
                     workers=workers,
                     address=ray_address,
                     num_gpus=1.0 if runs_on_cuda(runner) else 0.0,
-                    sizes=[path_bytes(p) for p in paths],
+                    sizes=[path_bytes(paths[i]) for i in todo],
                     what="recordings to evaluate",
                     progress=progress,
                     log=lambda line: console.print(line, highlight=False),
                 )
-            merged = merge_results(parts)
+            results = dict(zip(todo, done, strict=True)) | kept
+            merged = merge_results([results[i] for i in range(len(jobs))])
             merged.notes.append(
                 f"evaluated {merged.frames} frames in {time.perf_counter() - t0:.0f} s"
             )
@@ -284,6 +308,8 @@ def eval_command(
         from catviz.eval.capability import save_constant_map
 
         save_constant_map(cmap, out / "constant_map.npy")
+    if paths:
+        shutil.rmtree(out / PARTS_DIR, ignore_errors=True)  # the tables hold it all now
     for d in datasets:
         for reason, n in sorted(d.skipped_frames.items()):
             console.print(f"[yellow]{d.name}: {n} frames skipped for some metrics: {reason}")

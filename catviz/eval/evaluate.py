@@ -40,6 +40,8 @@ metric.
 from __future__ import annotations
 
 import copy
+import hashlib
+import json
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -50,6 +52,7 @@ import cv2
 import numpy as np
 import torch
 
+from catviz.atomic import atomic_write_text
 from catviz.cat.inference import CATRunner, FrameMaps
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
@@ -478,6 +481,9 @@ class EvalJob:
     # torch's intra-op threads: float sums depend on how work is split between threads,
     # so every job uses the driver's count and the maps are the same in any worker
     threads: int
+    # where the finished result is kept (``<out>/.parts/``): a rerun of an interrupted
+    # eval reads it instead of evaluating the recording again; None: not kept
+    part: Path | None = None
 
 
 _RUNNERS: dict[tuple[str, str, str], CATRunner] = {}  # per process, by checkpoint
@@ -509,7 +515,7 @@ def evaluate_job(
     torch.set_num_threads(job.threads)
     runner = job_runner(job.checkpoint, job.dtype, job.profiles_file)
     profiles = load_profiles(job.profiles_file or DEFAULT_PROFILES_PATH)
-    return evaluate_recordings(
+    result = evaluate_recordings(
         runner,
         [job.recording],
         profiles,
@@ -518,6 +524,89 @@ def evaluate_job(
         note_constant_map=job.first,
         **job.options,
     )
+    if job.part is not None:
+        save_part(job, result)
+    return result
+
+
+# ----------------------------------------------------------------------- resumable parts
+
+
+def job_key(job: EvalJob) -> str:
+    """A digest of everything a job's result depends on: the checkpoint's files, the
+    dtype and thread count, the profiles file, the recording (path, sizes, times), the
+    options (the constant map by its values), whether it is the dataset's first, and
+    catviz's version and commit."""
+    from catviz import __version__
+    from catviz.hashing import inputs_digest
+    from catviz.profiles import DEFAULT_PROFILES_PATH
+    from catviz.provenance import git_commit
+
+    options = dict(job.options)
+    cmap = options.pop("constant_map", None)
+    cmap_sha = (
+        None
+        if cmap is None
+        else hashlib.sha256(np.ascontiguousarray(cmap.values, np.float64).tobytes()).hexdigest()
+    )
+    text = repr(
+        (
+            sorted(options.items(), key=lambda kv: kv[0]),
+            cmap_sha,
+            None if cmap is None else cmap.source,
+            job.dtype,
+            job.threads,
+            job.first,
+            __version__,
+            git_commit(),
+        )
+    )
+    return inputs_digest(
+        read=[Path(job.checkpoint), job.profiles_file or DEFAULT_PROFILES_PATH],
+        stamped=[Path(job.recording)],
+        text=text,
+    )
+
+
+def save_part(job: EvalJob, result: DatasetResult) -> None:
+    """Keep one recording's result (per-frame values, not means) for a resumed run."""
+    assert job.part is not None
+    data = {
+        "key": job_key(job),
+        "recording": str(job.recording),
+        "result": {
+            "name": result.name,
+            "positives": result.positives,
+            "queried": result.queried,
+            "values": result.averages.values,
+            "skipped": result.averages.skipped,
+            "per_run": {r: [a.values, a.skipped] for r, a in result.per_run.items()},
+            "frames": result.frames,
+            "skipped_frames": result.skipped_frames,
+            "notes": result.notes,
+        },
+    }
+    atomic_write_text(job.part, json.dumps(data))  # floats round-trip exactly, NaN too
+
+
+def load_part(job: EvalJob) -> DatasetResult | None:
+    """The kept result of ``job`` when there is one for exactly this job, else None."""
+    if job.part is None or not job.part.is_file():
+        return None
+    try:
+        data = json.loads(job.part.read_text())
+        if data.get("key") != job_key(job):
+            return None
+        r = data["result"]
+        out = DatasetResult(r["name"], r["positives"], r["queried"])
+        out.averages = FrameAverages(r["values"], r["skipped"])
+        out.per_run = {run: FrameAverages(v, k) for run, (v, k) in r["per_run"].items()}
+        out.frames = int(r["frames"])
+        out.skipped_frames = dict(r["skipped_frames"])
+        out.notes = list(r["notes"])
+        return out
+    except (ValueError, KeyError, TypeError):
+        return None  # a damaged part is evaluated again
 
 
 def timed(fn: Callable[..., DatasetResult], *args: Any, **kwargs: Any) -> DatasetResult:

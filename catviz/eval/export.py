@@ -368,6 +368,7 @@ def export_recording(
     on_total: Callable[[int], None] | None = None,
     config: ReplayConfig | None = None,
     profiles_file: Path | None = None,
+    request: str | None = None,
 ) -> ExportSummary:
     """Export one recording to ``target`` (.npz, see the module docstring).
 
@@ -408,6 +409,8 @@ def export_recording(
         summary.notes.append("nothing written: no frame could be exported")
         return summary
     meta = _meta(path, robot, runner, profiles, checkpoint, every, arrays)
+    if request is not None:
+        meta["request"] = request  # what a rerun compares to keep this file
     atomic_write_bytes(target, _npz_bytes(arrays, profiles, meta, summary))
     summary.path = target
     return summary
@@ -562,6 +565,10 @@ def export_job(
     from catviz.eval.evaluate import job_runner
 
     torch.set_num_threads(job.threads)
+    request = job_request(job)
+    kept = kept_export(job.target, request)
+    if kept is not None:
+        return kept
     if runner is None:
         assert job.checkpoint is not None
         runner = job_runner(job.checkpoint, job.dtype, job.profiles_file)
@@ -579,7 +586,64 @@ def export_job(
         on_total=on_total,
         config=job.config,
         profiles_file=job.profiles_file,
+        request=request,
     )
+
+
+def job_request(job: ExportJob) -> str | None:
+    """A digest of everything the job's file depends on (checkpoint files, profiles file,
+    recording, options, threads, catviz version and commit); None without a checkpoint
+    folder (a runner handed in from outside: nothing to pin it by)."""
+    if job.checkpoint is None:
+        return None
+    from catviz import __version__
+    from catviz.hashing import inputs_digest
+    from catviz.profiles import DEFAULT_PROFILES_PATH
+    from catviz.provenance import git_commit
+
+    text = repr(
+        (
+            [(p, p.traversability.tolist()) for p in job.profiles],
+            job.dtype,
+            job.threads,
+            job.robot,
+            job.every,
+            job.max_frames,
+            job.config,
+            __version__,
+            git_commit(),
+        )
+    )
+    return inputs_digest(
+        read=[Path(job.checkpoint), job.profiles_file or DEFAULT_PROFILES_PATH],
+        stamped=[Path(job.recording)],
+        text=text,
+    )
+
+
+def kept_export(target: Path, request: str | None) -> ExportSummary | None:
+    """The summary of ``target`` when an earlier run wrote it for this same request (a
+    rerun after an interruption keeps it), else None (it is exported again)."""
+    if request is None or not target.is_file():
+        return None
+    try:
+        with np.load(target, allow_pickle=False) as npz:
+            meta = json.loads(str(npz["meta"]))
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile):
+        return None  # unreadable: exported again
+    if meta.get("request") != request:
+        return None
+    summary = ExportSummary(
+        meta["recording"],
+        target,
+        frames=int(meta["frames"]),
+        profiles=tuple(meta["profiles"]),
+        gt_profiles=tuple(meta["gt_profiles"]),
+        skipped=Counter(meta["skipped"]),
+        warnings=Counter(meta["warnings"]),
+        notes=[*meta["notes"], "kept: an earlier run exported it from the same inputs"],
+    )
+    return summary
 
 
 # ----------------------------------------------------------------------------- command
