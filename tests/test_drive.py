@@ -89,6 +89,31 @@ def test_bad_options_are_clear_errors(tmp_path):
         drive_trial(TrialConfig("flat", 0, "hovercraft", "gt"), None)
 
 
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (["--scene", "moon"], "unknown catworld scene 'moon'"),
+        (["--profile", "hover"], "--profile(s) hover: not in"),
+        (["--trials", "--scenes", "street-kerb,moon"], "unknown catworld scene 'moon'"),
+        (["--trials", "--profiles", "wheeled,hover"], "--profile(s) hover: not in"),
+    ],
+)
+def test_cli_drive_names_are_checked_before_any_work(tmp_path, args, message):
+    out = tmp_path / "drives"
+    run = subprocess.run(
+        [sys.executable, "-m", "catviz.cli", "drive", *args, "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert run.returncode == 2
+    assert run.stderr.strip().splitlines() == [
+        f"error: {run.stderr.split('error: ', 1)[1].strip()}"
+    ]
+    assert message in run.stderr
+    assert not out.exists() or not any(out.iterdir())
+
+
 def test_cli_drive_runs_and_says_where_the_bag_is(tmp_path):
     out = subprocess.run(
         [

@@ -103,6 +103,19 @@ def drive_command(
     bad = [m for m in names if m not in MAP_SOURCES]
     if bad:
         raise CatvizError(f"--map(s) {', '.join(bad)}: choose from {', '.join(MAP_SOURCES)}")
+    # Names first, before the model loads or a bar starts.
+    from catviz.profiles import DEFAULT_PROFILES_PATH, load_profiles
+    from catviz.synth.scenes import check_scene_name
+
+    known = load_profiles(profiles_file or DEFAULT_PROFILES_PATH)
+    wanted = [p.strip() for p in profiles.split(",")] if trials else [profile]
+    unknown = [p for p in wanted if p not in known]
+    if unknown:
+        raise CatvizError(f"--profile(s) {', '.join(unknown)}: not in {', '.join(known)}")
+    for name in [s.strip() for s in scenes.split(",") if s.strip()] if trials and scenes else []:
+        check_scene_name(name)
+    if not trials:
+        check_scene_name(scene)
     runner = None
     if any(m != "gt" for m in names):
         from catviz.cat.inference import CATRunner

@@ -853,13 +853,18 @@ def _shade(H: np.ndarray, res: float) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=12)
-def build_scene(name: str, seed: int) -> Scene:
-    """Build (and cache) scene ``name`` for ``seed``. Raises CatvizError for unknown names."""
-    builder = _BUILDERS.get(name) or _HIDDEN.get(name)
-    if builder is None:
+def check_scene_name(name: str) -> None:
+    """A CatvizError naming the scenes there are, unless ``name`` is one."""
+    if name not in _BUILDERS and name not in _HIDDEN:
         raise CatvizError(
             f"unknown catworld scene {name!r}; choose one of: {', '.join(SCENE_NAMES)}"
         )
+
+
+def build_scene(name: str, seed: int) -> Scene:
+    """Build (and cache) scene ``name`` for ``seed``. Raises CatvizError for unknown names."""
+    check_scene_name(name)
+    builder = _BUILDERS.get(name) or _HIDDEN[name]
     cv, routes, description = builder(seed)
     H = cv.H.astype(np.float32)
     return Scene(
