@@ -852,7 +852,6 @@ def _shade(H: np.ndarray, res: float) -> np.ndarray:
     return (lit * ao).astype(np.float32)
 
 
-@functools.lru_cache(maxsize=12)
 def check_scene_name(name: str) -> None:
     """A CatvizError naming the scenes there are, unless ``name`` is one."""
     if name not in _BUILDERS and name not in _HIDDEN:
@@ -861,6 +860,7 @@ def check_scene_name(name: str) -> None:
         )
 
 
+@functools.lru_cache(maxsize=12)
 def build_scene(name: str, seed: int) -> Scene:
     """Build (and cache) scene ``name`` for ``seed``. Raises CatvizError for unknown names."""
     check_scene_name(name)
