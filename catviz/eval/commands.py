@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from catviz import options as opts
 from catviz.assets import SHIPPED_CHECKPOINT
@@ -312,7 +313,9 @@ def eval_command(
         shutil.rmtree(out / PARTS_DIR, ignore_errors=True)  # the tables hold it all now
     for d in datasets:
         for reason, n in sorted(d.skipped_frames.items()):
-            console.print(f"[yellow]{d.name}: {n} frames skipped for some metrics: {reason}")
+            console.print(
+                f"[yellow]{escape(d.name)}: {n} frames skipped for some metrics: {escape(reason)}"
+            )
         for note in d.notes:
             console.print(f"{d.name}: {note}")
     for label, value in summary_rows(stats):

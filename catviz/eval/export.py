@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from catviz import options as opts
@@ -395,7 +396,8 @@ def export_recording(
         except CatvizError as exc:
             summary.skipped[str(exc).split(": ", 1)[-1][:80]] += 1
             console.print(
-                f"[yellow]warning:[/] {summary.recording}: skipped {at}: {exc}", highlight=False
+                f"[yellow]warning:[/] {escape(f'{summary.recording}: skipped {at}: {exc}')}",
+                highlight=False,
             )
         _drain_skips(console, summary.recording, source)
         if on_frame is not None:
@@ -419,7 +421,7 @@ def export_recording(
 def _drain_skips(console: Console, name: str, source: FrameSource) -> None:
     """Print the frames the source skipped since the last call (it counts them)."""
     for line in source.skip_log:
-        console.print(f"[yellow]warning:[/] {name}: {line}", highlight=False)
+        console.print(f"[yellow]warning:[/] {escape(f'{name}: {line}')}", highlight=False)
     source.skip_log.clear()
 
 
@@ -428,10 +430,8 @@ def _warn_new(console: Console, where: str, frame: Frame, warned: set[str]) -> N
     for kind, message in frame.warnings:
         if kind not in warned:
             warned.add(kind)
-            console.print(
-                f"[yellow]warning:[/] {where}: {kind}: {message} (each one counted in the summary)",
-                highlight=False,
-            )
+            line = f"{where}: {kind}: {message} (each one counted in the summary)"
+            console.print(f"[yellow]warning:[/] {escape(line)}", highlight=False)
 
 
 def export_recordings(

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import rerun as rr
+from rich.markup import escape
 from rich.progress import Progress
 
 from catviz.config import ReplayConfig
@@ -181,5 +182,5 @@ def _log_skips(rec: rr.RecordingStream, source: FrameSource, bar: Progress) -> N
     """Skipped frames go to the viewer's log and to the terminal, then are cleared."""
     for line in source.skip_log:
         rec.log(LOG, rr.TextLog(line, level=rr.TextLogLevel.WARN))
-        bar.console.print(f"[yellow]warning:[/] {line}", highlight=False)
+        bar.console.print(f"[yellow]warning:[/] {escape(line)}", highlight=False)
     source.skip_log.clear()
