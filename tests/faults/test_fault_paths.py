@@ -20,7 +20,7 @@ import pytest
 from catviz.errors import CatvizError
 from catviz.paths import check_output_dir, check_output_file, kind_of, require_regular_file
 from tests._flatworld import FlatWorld, write_flat_bag
-from tests.test_bad_input import assert_one_line_error as one_line_error
+from tests.io.test_bad_input import assert_one_line_error as one_line_error
 
 TIMEOUT_S = 120
 

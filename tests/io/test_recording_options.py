@@ -13,7 +13,7 @@ import pytest
 
 from tests._flatworld import write_flat_bag
 from tests._rrd import rows_per_entity
-from tests.test_bad_input import assert_one_line_error
+from tests.io.test_bad_input import assert_one_line_error
 
 INTRINSICS = "250,250,160,120"
 

@@ -20,7 +20,7 @@ from catviz.train.loop import (
     route_union_masks,
 )
 from catviz.train.losses import LossConfig, suitability
-from tests.test_train_loop import VECTORS, tiny_config
+from tests.train.test_train_loop import VECTORS, tiny_config
 
 
 def test_segment_mask_takes_whole_segments_the_route_covers_and_nothing_else():
@@ -205,7 +205,7 @@ def test_the_uniform_ablation_is_never_trained_on_perturbed_vectors():
     from dataclasses import replace
 
     from catviz.train.loop import train
-    from tests.test_train_loop import tiny_data, tiny_train_config
+    from tests.train.test_train_loop import tiny_data, tiny_train_config
 
     def trained(p: float) -> dict[str, torch.Tensor]:
         torch.manual_seed(0)
