@@ -532,16 +532,28 @@ def evaluate_job(
 # ----------------------------------------------------------------------- resumable parts
 
 
-def job_key(job: EvalJob) -> str:
-    """A digest of everything a job's result depends on: the checkpoint's files, the
-    dtype and thread count, the profiles file, the recording (path, sizes, times), the
-    options (the constant map by its values), whether it is the dataset's first, and
-    catviz's version and commit."""
+def run_digest(
+    checkpoint: Path, profiles_file: Path | None, recording: Path, options: tuple
+) -> str:
+    """A digest of what one recording's eval or export depends on: the checkpoint's
+    files, the profiles file, the recording (path, sizes, times), ``options`` (by their
+    repr) and catviz's version and commit. A kept output is reused only under the same
+    digest."""
     from catviz import __version__
     from catviz.hashing import inputs_digest
     from catviz.profiles import DEFAULT_PROFILES_PATH
     from catviz.provenance import git_commit
 
+    return inputs_digest(
+        read=[Path(checkpoint), profiles_file or DEFAULT_PROFILES_PATH],
+        stamped=[Path(recording)],
+        text=repr((options, __version__, git_commit())),
+    )
+
+
+def job_key(job: EvalJob) -> str:
+    """:func:`run_digest` of an eval job: its options (the constant map by its values),
+    dtype, thread count and whether it is the dataset's first."""
     options = dict(job.options)
     cmap = options.pop("constant_map", None)
     cmap_sha = (
@@ -549,7 +561,10 @@ def job_key(job: EvalJob) -> str:
         if cmap is None
         else hashlib.sha256(np.ascontiguousarray(cmap.values, np.float64).tobytes()).hexdigest()
     )
-    text = repr(
+    return run_digest(
+        job.checkpoint,
+        job.profiles_file,
+        job.recording,
         (
             sorted(options.items(), key=lambda kv: kv[0]),
             cmap_sha,
@@ -557,14 +572,7 @@ def job_key(job: EvalJob) -> str:
             job.dtype,
             job.threads,
             job.first,
-            __version__,
-            git_commit(),
-        )
-    )
-    return inputs_digest(
-        read=[Path(job.checkpoint), job.profiles_file or DEFAULT_PROFILES_PATH],
-        stamped=[Path(job.recording)],
-        text=text,
+        ),
     )
 
 

@@ -596,29 +596,18 @@ def job_request(job: ExportJob) -> str | None:
     folder (a runner handed in from outside: nothing to pin it by)."""
     if job.checkpoint is None:
         return None
-    from catviz import __version__
-    from catviz.hashing import inputs_digest
-    from catviz.profiles import DEFAULT_PROFILES_PATH
-    from catviz.provenance import git_commit
+    from catviz.eval.evaluate import run_digest
 
-    text = repr(
-        (
-            [(p, p.traversability.tolist()) for p in job.profiles],
-            job.dtype,
-            job.threads,
-            job.robot,
-            job.every,
-            job.max_frames,
-            job.config,
-            __version__,
-            git_commit(),
-        )
+    options = (
+        [(p, p.traversability.tolist()) for p in job.profiles],
+        job.dtype,
+        job.threads,
+        job.robot,
+        job.every,
+        job.max_frames,
+        job.config,
     )
-    return inputs_digest(
-        read=[Path(job.checkpoint), job.profiles_file or DEFAULT_PROFILES_PATH],
-        stamped=[Path(job.recording)],
-        text=text,
-    )
+    return run_digest(job.checkpoint, job.profiles_file, job.recording, options)
 
 
 def kept_export(target: Path, request: str | None) -> ExportSummary | None:
