@@ -31,6 +31,8 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    # Help paragraphs are Markdown: docstring lines wrapped at 92 columns are joined.
+    rich_markup_mode="markdown",
 )
 console = Console()
 err_console = Console(stderr=True)

@@ -93,8 +93,9 @@ def drive_command(
     profiles_file: opts.ProfilesFileOpt = None,
     progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
 ) -> None:
-    """A closed-loop trial in catworld: render, map, plan (greedy pure pursuit), move; one
-    ROS 2 bag per trial, with the plan on /catviz/plan. --trials: the success table."""
+    """A closed-loop trial in catworld: render, map, plan, move (greedy pure pursuit).
+
+    One ROS 2 bag per trial, with the plan on /catviz/plan. --trials: the success table."""
     from catviz.console import progress_bar
     from catviz.drive.trial import MAP_SOURCES, TrialConfig, drive_trial
 

@@ -141,8 +141,11 @@ def eval_command(
     workers: opts.WorkersOpt = 1,
     ray_address: opts.RayAddressOpt = None,
 ) -> None:
-    """Score a checkpoint with the paper's metrics and write Tables II and III; on catworld
-    also the capability table and the Embodiment AUROC on paired planned paths."""
+    """Score a checkpoint with the paper's metrics: Tables II and III, and more on catworld.
+
+    On catworld also the capability table and the Embodiment AUROC on paired planned paths.
+
+    An interrupted run resumes: run the same command again."""
     import torch
 
     from catviz.cat.inference import CATRunner
