@@ -65,7 +65,7 @@ def eval_command(
             "--robot",
             help="The profile of the robot that recorded the recordings (its "
             "footprint makes the trajectory mask). Default: catworld's metadata "
-            "or the name's _<profile> suffix.",
+            "or the name's `_<profile>` suffix.",
         ),
     ] = None,
     navitrace: Annotated[

@@ -664,7 +664,7 @@ def export_command(
         Path,
         typer.Option(
             "--out",
-            help="Folder for one <recording>.npz each (T/, positive/, gt/, stamp_ns, "
+            help="Folder for one `<recording>.npz` each (T/, positive/, gt/, stamp_ns, "
             "meta; see the README).",
         ),
     ],

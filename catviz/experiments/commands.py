@@ -36,7 +36,7 @@ def ablate_command(
         Path | None,
         typer.Option(
             "--labels",
-            help="Labels root (labels/<recording>/); default: each route grown "
+            help="Labels root (`labels/<recording>/`); default: each route grown "
             "over the segmenter's terrain segments as the dense mask.",
         ),
     ] = None,

@@ -85,7 +85,7 @@ def label_command(
             "--out",
             help="Labels folder (created; a rerun resumes "
             "and never overwrites human masks). With several "
-            "recordings: one folder each, <out>/<recording>/.",
+            "recordings: one folder each, `<out>/<recording>/`.",
         ),
     ],
     backend: Annotated[

@@ -151,7 +151,7 @@ def synth_command(
         typer.Option(
             "--out",
             help="Folder the bag folders are written to (default: recordings/, or "
-            "~/.cache/catviz/catworld/<split> with --split).",
+            "`~/.cache/catviz/catworld/<split>` with --split).",
         ),
     ] = None,
     seed: Annotated[
@@ -184,9 +184,9 @@ def synth_command(
         typer.Option(
             "--split",
             help=f"Render a seed split ({', '.join(SPLIT_NAMES)}): --seeds seeds of "
-            f"every scene type, wheeled and legged, as <scene>-s<seed>_<robot>; "
+            f"every scene type, wheeled and legged, as `<scene>-s<seed>_<robot>`; "
             f"test adds the held-out type {HELD_OUT_SCENE}. --out defaults to "
-            f"~/.cache/catviz/catworld/<split>.",
+            f"`~/.cache/catviz/catworld/<split>`.",
         ),
     ] = None,
     seeds: Annotated[

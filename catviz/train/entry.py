@@ -72,7 +72,7 @@ def train_command(
         typer.Option(
             "--labels",
             help="Labels root with one `catviz label` folder per recording "
-            "(labels/<recording>/). Frames without a label use "
+            "(`labels/<recording>/`). Frames without a label use "
             "--dense-fallback.",
         ),
     ] = None,

@@ -97,7 +97,7 @@ def derive_command(
         typer.Option(
             "--out",
             help="Profiles file to write (the input with this profile's vector "
-            "replaced), plus <out>.<profile>.vlm.json provenance.",
+            "replaced), plus `<out>.<profile>.vlm.json` provenance.",
         ),
     ] = Path("profiles-derived.toml"),
     frames: Annotated[
