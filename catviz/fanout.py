@@ -31,8 +31,13 @@ RETRY_DELAY_S = 1.0
 # run's), so on a small machine several workers share cores: OpenMP threads that sleep
 # while they wait, instead of spinning, keep that from stalling every worker.
 # OpenCV (optical flow, GrabCut, resizes) would start a thread per core in every worker:
-# one per task, like the task's num_cpus=1. Its results do not depend on the count.
-WORKER_ENV = {"OMP_WAIT_POLICY": "PASSIVE", "OPENCV_FOR_THREADS_NUM": "1"}
+# one per task, like the task's num_cpus=1. Its results do not depend on the count; nor
+# do the renderer's (numba: every pixel is computed on its own).
+WORKER_ENV = {
+    "OMP_WAIT_POLICY": "PASSIVE",
+    "OPENCV_FOR_THREADS_NUM": "1",
+    "NUMBA_NUM_THREADS": "1",
+}
 RAY_INSTALL = "pip install 'catviz[ray]'"
 
 J = TypeVar("J")

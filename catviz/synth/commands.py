@@ -254,7 +254,10 @@ def _record_all(
         return [_record_inline(c, out, bar, tasks[c.name]) for c in configs]
     # "spawn": workers start clean instead of forking a process that runs rich's thread.
     ctx = multiprocessing.get_context("spawn")
-    with ctx.Manager() as manager, ProcessPoolExecutor(min(jobs, len(configs)), ctx) as pool:
+    with (
+        ctx.Manager() as manager,
+        ProcessPoolExecutor(min(jobs, len(configs)), ctx, initializer=_one_render_thread) as pool,
+    ):
         updates = manager.Queue()
         futures: list[Future] = [pool.submit(_record_one, c, out, updates) for c in configs]
         while not all(f.done() for f in futures):
@@ -264,6 +267,13 @@ def _record_all(
             except queue.Empty:
                 pass
         return [f.result() for f in futures]  # re-raises a worker's error here
+
+
+def _one_render_thread() -> None:
+    """Worker start: the renderer renders on one thread; the workers share the cores."""
+    import numba
+
+    numba.set_num_threads(1)
 
 
 def _record_inline(config: RunConfig, out: Path, bar: Progress, task: TaskID) -> tuple[str, float]:

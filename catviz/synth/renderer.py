@@ -1,11 +1,13 @@
 """Per-pixel ray casting of a catworld scene: colour, exact depth and semantic class.
 
-Everything is vectorised numpy over all pixels of a small pinhole camera (320x240 by
-default). A ray leaves the camera optical centre through each pixel; its parameter ``t``
-is the *z-depth* in the optical frame (x right, y down, z forward), because the ray
-direction is ``K^-1 [u, v, 1]`` with unit z. The ray marches over the scene heightfield
-with steps that grow with range (so far pixels cost no more than near ones), and each hit
-is refined by bisection and a final secant step, which is exact for planar ground.
+Every pixel of a small pinhole camera (320x240 by default) is traced and shaded on its
+own, in compiled loops (:mod:`catviz.synth.raycast`, numba, both cores); this module
+holds the scene-facing API, the materials and the constants. A ray leaves the camera
+optical centre through each pixel; its parameter ``t`` is the *z-depth* in the optical
+frame (x right, y down, z forward), because the ray direction is ``K^-1 [u, v, 1]`` with
+unit z. The ray marches over the scene heightfield with steps that grow with range (so
+far pixels cost no more than near ones), and each hit is refined by bisection and a
+final secant step, which is exact for planar ground.
 
 :func:`render` returns the *clean* image and depth; :mod:`catviz.synth.sensor` adds the
 camera and depth-sensor noise. The renderer knows nothing about robots or ROS.
@@ -13,13 +15,14 @@ camera and depth-sensor noise. The renderer knows nothing about robots or ROS.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from catviz.errors import CatvizError
-from catviz.synth.noise import fbm, value_noise
+from catviz.synth import raycast
 from catviz.synth.scenes import SUN_DIR, Scene
 from catviz.terrain import GT_CLASSES, PERSON, SKY, TERRAIN_CLASSES
 
@@ -29,6 +32,9 @@ STEP_GROWTH = 0.012
 NEAR_M = 0.05
 FAR_M = 35.0
 BISECTIONS = 7
+# Max-height tiles (fine, coarse) in cells: 0.2 m and 1.6 m at 2.5 cm cells. The coarse
+# size is a multiple of the fine one, so every fine tile lies inside one coarse tile.
+TILE_CELLS = (8, 64)
 FOG_M = 45.0  # distance at which the scene fades to 1/e into the haze
 
 
@@ -90,7 +96,7 @@ class RenderResult:
 
 
 # Per-class material: two albedo colours mixed by noise at three scales (coarse, medium,
-# fine), plus class-specific structure in :func:`_albedo` and :func:`render`. Appearance
+# fine), plus class-specific structure in :func:`catviz.synth.raycast.shade`. Appearance
 # follows the class as it does in the world, so an image can tell the classes apart:
 # stairs are a warmer cut stone than the grey paving, with shaded risers and dark tread
 # edges; mud is darker than dirt, wet and glossy, with puddles that mirror the sky;
@@ -135,133 +141,32 @@ SUN_LIGHT = 0.85
 AMBIENT = 0.42
 
 
-class _Heightfield:
-    """Flat views of a scene's heightfield plus max-height tiles for empty-space skipping.
+def _tiles(scene: Scene) -> tuple[np.float32, np.ndarray, np.float32, np.ndarray]:
+    """Max-height tiles of a scene for empty-space skipping (cached on the scene).
 
-    ``tiles`` holds, per level, the tile size in metres and the maximum surface height of
-    each square tile of cells. A ray segment that stays above a tile's maximum cannot hit
-    anything inside it, so the march jumps to the tile's exit instead of stepping finely.
+    (fine tile size in metres, fine tiles' maximum surface height (ty, tx), coarse size,
+    coarse tiles' maximum), for the tile sizes of :data:`TILE_CELLS`. A ray segment that
+    stays above a tile's maximum cannot hit anything inside it, so the march jumps to the
+    tile's exit instead of stepping finely.
     """
-
-    LEVELS = (8, 64)  # tile sizes in cells (0.2 m and 1.6 m at 2.5 cm cells)
-
-    def __init__(self, scene: Scene) -> None:
-        self.scene = scene
-        self.ny, self.nx = scene.shape
-        self.flat = scene.height.ravel()
-        self.tiles: list[tuple[float, int, np.ndarray]] = []
-        for b in self.LEVELS:
-            ty, tx = -(-self.ny // b), -(-self.nx // b)
-            pad = np.full((ty * b, tx * b), -np.inf, np.float32)
-            pad[: self.ny, : self.nx] = scene.height
-            # A bilinear sample near a tile edge also reads the next cell: pad by one cell.
-            tile_max = pad.reshape(ty, b, tx, b).max(axis=(1, 3))
-            grown = tile_max.copy()
-            grown[:, :-1] = np.maximum(grown[:, :-1], tile_max[:, 1:])
-            grown[:-1, :] = np.maximum(grown[:-1, :], grown[1:, :])
-            self.tiles.append((b * scene.res, tx, grown.ravel()))
-
-    def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Bilinear height (m) at world points, like :meth:`Scene.height_at` but faster."""
-        sc = self.scene
-        gx = np.clip((x - sc.x0) * (1.0 / sc.res), 0, self.nx - 1.001)
-        gy = np.clip((y - sc.y0) * (1.0 / sc.res), 0, self.ny - 1.001)
-        ix = gx.astype(np.int32)
-        iy = gy.astype(np.int32)
-        fx = gx - ix
-        fy = gy - iy
-        i = iy * self.nx + ix
-        f = self.flat
-        h00 = f.take(i)
-        h10 = f.take(i + 1)
-        h01 = f.take(i + self.nx)
-        h11 = f.take(i + self.nx + 1)
-        a = h00 + fx * (h10 - h00)
-        b = h01 + fx * (h11 - h01)
-        return a + fy * (b - a)
-
-    def skip(self, p: np.ndarray, d: np.ndarray) -> np.ndarray:
-        """Largest safe advance in t for each ray at point p (0 where none is safe)."""
-        sc = self.scene
-        best = np.zeros(len(p), np.float32)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv_dx = np.where(np.abs(d[:, 0]) > 1e-9, 1.0 / d[:, 0], np.inf)
-            inv_dy = np.where(np.abs(d[:, 1]) > 1e-9, 1.0 / d[:, 1], np.inf)
-            for size, tx, tmax in self.tiles:
-                gx = (p[:, 0] - sc.x0 + 0.5 * sc.res) / size
-                gy = (p[:, 1] - sc.y0 + 0.5 * sc.res) / size
-                ix = np.floor(gx)
-                iy = np.floor(gy)
-                ty = len(tmax) // tx
-                inside = (ix >= 0) & (iy >= 0) & (ix < tx) & (iy < ty)
-                k = (np.clip(iy, 0, ty - 1) * tx + np.clip(ix, 0, tx - 1)).astype(np.int32)
-                top = np.where(inside, tmax.take(k), -np.inf)
-                # t to the tile's exit along the ray (rays in the z-depth parametrisation).
-                ex = np.abs((np.where(d[:, 0] > 0, ix + 1, ix) - gx) * size * inv_dx)
-                ey = np.abs((np.where(d[:, 1] > 0, iy + 1, iy) - gy) * size * inv_dy)
-                exit_t = np.minimum(ex, ey) + 1e-3
-                z_exit = p[:, 2] + d[:, 2] * exit_t
-                safe = (np.minimum(p[:, 2], z_exit) > top + 0.01) & np.isfinite(exit_t)
-                best = np.where(safe & (exit_t > best), exit_t, best)
-        return best
-
-
-def _march(scene: Scene, origin: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """First intersection of rays with the heightfield.
-
-    ``origin`` (3,) and ``dirs`` (N, 3, z-depth parametrised) are in the world frame.
-    Returns ``t`` (N,) z-depth of the hit (inf = no hit) and the point just *inside* the
-    surface (N, 3), used to pick the hit cell.
-    """
-    # The tiles are built once per scene object and kept on it.
-    hf = scene.__dict__.get("_heightfield")
-    if hf is None:
-        hf = scene.__dict__["_heightfield"] = _Heightfield(scene)
-    n = len(dirs)
-    t_hit = np.full(n, np.inf, np.float32)
-    lo = np.zeros(n, np.float32)
-    hi = np.zeros(n, np.float32)
-    hit_mask = np.zeros(n, bool)
-    active = np.arange(n)
-    d = dirs
-    t = np.full(n, NEAR_M, np.float32)
-    t_prev = t.copy()
-    top = scene.max_height + 0.05
-    while active.size:
-        p = origin + d * t[:, None]
-        below = p[:, 2] <= hf.height(p[:, 0], p[:, 1])
-        if below.any():
-            idx = active[below]
-            lo[idx] = t_prev[below]
-            hi[idx] = t[below]
-            hit_mask[idx] = True
-        # Give up on rays past the far limit or climbing above everything in the scene.
-        gone = (t > FAR_M) | ((p[:, 2] > top) & (d[:, 2] >= 0))
-        keep = ~(below | gone)
-        active, d, t, p = active[keep], d[keep], t[keep], p[keep]
-        t_prev = t
-        step = np.maximum(STEP_MIN_M + STEP_GROWTH * t, hf.skip(p, d))
-        t = t + step
-
-    idx = np.flatnonzero(hit_mask)
-    d = dirs[idx]
-    a, b = lo[idx], hi[idx]
-    for _ in range(BISECTIONS):
-        m = 0.5 * (a + b)
-        p = origin + d * m[:, None]
-        under = p[:, 2] <= hf.height(p[:, 0], p[:, 1])
-        b = np.where(under, m, b)
-        a = np.where(under, a, m)
-    # Secant step on f(t) = z(t) - h(t) within the final bracket (exact for a plane).
-    pa = origin + d * a[:, None]
-    pb = origin + d * b[:, None]
-    fa = pa[:, 2] - hf.height(pa[:, 0], pa[:, 1])
-    fb = pb[:, 2] - hf.height(pb[:, 0], pb[:, 1])
-    denom = np.where(np.abs(fa - fb) > 1e-9, fa - fb, 1.0)
-    t_hit[idx] = np.clip(a + (b - a) * fa / denom, a, b)
-    inside = np.zeros((n, 3), np.float32)
-    inside[idx] = pb
-    return t_hit, inside
+    cached = scene.__dict__.get("_tiles")
+    if cached is not None:
+        return cached  # type: ignore[no-any-return]
+    ny, nx = scene.shape
+    levels = []
+    for b in TILE_CELLS:
+        ty, tx = -(-ny // b), -(-nx // b)
+        pad = np.full((ty * b, tx * b), -np.inf, np.float32)
+        pad[:ny, :nx] = scene.height
+        # A bilinear sample near a tile edge also reads the next cell: pad by one cell.
+        tile_max = pad.reshape(ty, b, tx, b).max(axis=(1, 3))
+        grown = tile_max.copy()
+        grown[:, :-1] = np.maximum(grown[:, :-1], tile_max[:, 1:])
+        grown[:-1, :] = np.maximum(grown[:-1, :], grown[1:, :])
+        levels.append((np.float32(b * scene.res), grown))
+    tiles = (levels[0][0], levels[0][1], levels[1][0], levels[1][1])
+    scene.__dict__["_tiles"] = tiles
+    return tiles
 
 
 def _step_edges(scene: Scene) -> np.ndarray:
@@ -271,131 +176,43 @@ def _step_edges(scene: Scene) -> np.ndarray:
         k3 = np.ones((3, 3), np.uint8)
         jump = cv2.dilate(scene.height, k3) - cv2.erode(scene.height, k3)
         edges = scene.__dict__["_step_edges"] = jump > 0.04
-    return edges
+    return edges  # type: ignore[no-any-return]
 
 
-def _hit_cell(scene: Scene, p: np.ndarray) -> np.ndarray:
-    """Flat index of the cell that owns a surface point.
+def _march(scene: Scene, origin: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """First intersection of rays with the heightfield.
 
-    Of the four cells around the point, the *highest* one: a wall face or stair riser
-    belongs to the block it bounds, not to the ground cell in front of it.
+    ``origin`` (3,) and ``dirs`` (N, 3, z-depth parametrised) are in the world frame.
+    Returns ``t`` (N,) z-depth of the hit (inf = no hit) and the point just *inside* the
+    surface (N, 3), used to pick the hit cell.
     """
     ny, nx = scene.shape
-    gx = np.clip((p[:, 0] - scene.x0) / scene.res, 0, nx - 1.001)
-    gy = np.clip((p[:, 1] - scene.y0) / scene.res, 0, ny - 1.001)
-    ix = gx.astype(np.int32)
-    iy = gy.astype(np.int32)
-    flat = iy * nx + ix
-    cand = np.stack([flat, flat + 1, flat + nx, flat + nx + 1], 1)
-    h = scene.height.ravel()[cand]
-    return cand[np.arange(len(cand)), np.argmax(h, axis=1)]
+    return raycast.march(  # type: ignore[no-any-return]
+        scene.height.ravel(), nx, ny, np.float32(scene.x0), np.float32(scene.y0), scene.res,
+        _tiles(scene), np.float32(scene.max_height + 0.05), origin, dirs,
+        np.float32(NEAR_M), np.float32(FAR_M), np.float32(STEP_MIN_M),
+        np.float32(STEP_GROWTH), BISECTIONS,
+    )  # fmt: skip
 
 
-def _normals(scene: Scene, p: np.ndarray) -> np.ndarray:
-    """Unit surface normals of the bilinear heightfield patch at points p (N, 3)."""
-    ny, nx = scene.shape
-    gx = np.clip((p[:, 0] - scene.x0) / scene.res, 0, nx - 1.001)
-    gy = np.clip((p[:, 1] - scene.y0) / scene.res, 0, ny - 1.001)
-    ix = gx.astype(np.int32)
-    iy = gy.astype(np.int32)
-    fx = gx - ix
-    fy = gy - iy
-    H = scene.height
-    h00, h10 = H[iy, ix], H[iy, ix + 1]
-    h01, h11 = H[iy + 1, ix], H[iy + 1, ix + 1]
-    dhdx = ((1 - fy) * (h10 - h00) + fy * (h11 - h01)) / scene.res
-    dhdy = ((1 - fx) * (h01 - h00) + fx * (h11 - h10)) / scene.res
-    n = np.stack([-dhdx, -dhdy, np.ones_like(dhdx)], 1)
-    return n / np.linalg.norm(n, axis=1, keepdims=True)
+def _noise(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The shading's stacked noise tables for one scene seed (kept per seed)."""
+    if seed not in _NOISE:
+        _NOISE[seed] = raycast.noise_tables(seed)
+    return _NOISE[seed]
 
 
-def _albedo(cls: np.ndarray, p: np.ndarray, t: np.ndarray, seed: int) -> np.ndarray:
-    """Procedural albedo (N, 3) of terrain classes ``cls`` at world points ``p``.
-
-    Noise is evaluated at world coordinates, so textures stick to the surfaces. Vertical
-    faces get texture from mixing z into both noise coordinates. Fine detail fades out with
-    range, like a mip-map, so distant ground does not sparkle.
-    """
-    u = p[:, 0] + 0.7 * p[:, 2]
-    v = p[:, 1] - 0.7 * p[:, 2]
-    coarse = fbm(u, v, seed + 11, 0.35, 3)
-    medium = fbm(u, v, seed + 23, 2.5, 3)
-    ff = _MAT_FF[cls]
-    fine = fbm(u * ff, v * ff, seed + 37, 1.0, 2)
-    w = _MAT_W[cls]
-    fade_fine = np.clip(1.5 - t / 6.0, 0, 1)
-    fade_med = np.clip(1.5 - t / 25.0, 0, 1)
-    mix = w[:, 0] * coarse + w[:, 1] * medium * fade_med + w[:, 2] * fine * fade_fine
-    mix = np.clip(0.5 + 0.9 * mix, 0, 1)[:, None]
-    rgb = _MAT_A[cls] * (1 - mix) + _MAT_B[cls] * mix
-
-    # Class-specific structure: paving joints, brick courses, bark stripes, wet mud sheen.
-    paved = cls == _CLS["paved"]
-    if paved.any():
-        gx = np.abs(((p[paved, 0] + 0.3) % 0.6) - 0.3)
-        gy = np.abs(((p[paved, 1] + 0.3) % 0.6) - 0.3)
-        joint = (np.maximum(gx, gy) > 0.285) & (t[paved] < 12)
-        rgb[paved] *= np.where(joint, 0.75, 1.0)[:, None]
-    wall = cls == _CLS["wall"]
-    if wall.any():
-        course = ((p[wall, 2] % 0.15) < 0.012) & (t[wall] < 15)
-        rgb[wall] *= np.where(course, 0.7, 1.0)[:, None]
-    tree = cls == _CLS["tree"]
-    if tree.any():
-        ang = np.arctan2(p[tree, 1], p[tree, 0])
-        stripes = fbm(ang * 40.0, p[tree, 2] * 1.5, seed + 41, 1.0, 2)
-        rgb[tree] *= (0.8 + 0.25 * stripes)[:, None]
-    gravel = cls == _CLS["gravel"]
-    if gravel.any():
-        # Speckle: pebble-sized (~2 cm) light and dark grains, fading out with range.
-        g = value_noise(p[gravel, 0] * 45.0, p[gravel, 1] * 45.0, seed + 43)
-        h = value_noise(p[gravel, 0] * 45.0 + 7.7, p[gravel, 1] * 45.0 - 3.1, seed + 47)
-        fade = np.clip(1.6 - t[gravel] / 7.0, 0.25, 1)
-        grain = np.where(g > 0.35, 1.35, np.where(g < -0.35, 0.6, 1.0)) * (1 + 0.12 * h)
-        rgb[gravel] *= (1 + (grain - 1) * fade)[:, None]
-    rocks = cls == _CLS["rocks"]
-    if rocks.any():
-        # Stones: dark cracks and crevices between lighter faces.
-        c = np.abs(fbm(u[rocks] * 3.0, v[rocks] * 3.0, seed + 59, 1.0, 3))
-        rgb[rocks] *= np.where(c < 0.07, 0.55, 1.0)[:, None]
-    mud = cls == _CLS["mud"]
-    if mud.any():
-        # Wet mud: water-filled hollows (low-frequency puddles) and tyre-like ruts.
-        wet = fbm(p[mud, 0], p[mud, 1], seed + 61, 0.7, 2)
-        rgb[mud] *= (0.85 + 0.2 * np.clip(wet, -1, 0) + 0.1 * (wet > 0.15))[:, None]
-    return rgb
+_NOISE: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+_SHADED_IDS = np.array(
+    [_CLS[c] for c in ("paved", "wall", "tree", "gravel", "rocks", "mud", "stairs")] + [SKY.id],
+    np.int64,
+)
 
 
-def _gloss(
-    cls: np.ndarray, p: np.ndarray, n: np.ndarray, view: np.ndarray, seed: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """(wetness in [0, 1], sun glint) per hit: mud is wet, its puddles mirror the sky."""
-    wet = np.zeros(len(cls), np.float32)
-    mud = cls == _CLS["mud"]
-    if mud.any():
-        w = fbm(p[mud, 0], p[mud, 1], seed + 61, 0.7, 2)
-        wet[mud] = 0.35 + 0.65 * np.clip((w - 0.0) / 0.25, 0, 1)
-    glint = np.zeros(len(cls), np.float32)
-    if mud.any():
-        d = view[mud] / np.linalg.norm(view[mud], axis=1, keepdims=True)
-        nn = n[mud]
-        r = d - 2 * (d * nn).sum(1, keepdims=True) * nn
-        glint[mud] = np.clip(r @ SUN_DIR.astype(np.float32), 0, 1) ** 24
-    return wet, glint
-
-
-def _sky(dirs: np.ndarray, seed: int) -> np.ndarray:
-    """Sky colour (N, 3) of world ray directions: a gradient, a sun glow and soft clouds."""
-    d = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
-    elev = np.clip(d[:, 2], 0, 1)[:, None]
-    rgb = SKY_HORIZON * (1 - elev) ** 2 + SKY_ZENITH * (1 - (1 - elev) ** 2)
-    sun = np.clip(d @ SUN_DIR.astype(np.float32), 0, 1) ** 64
-    rgb = rgb + 0.5 * sun[:, None]
-    # Clouds on a virtual plane: project the direction to it.
-    z = np.maximum(d[:, 2], 0.05)
-    cloud = fbm(d[:, 0] / z * 0.6, d[:, 1] / z * 0.6, seed + 53, 1.0, 4)
-    cover = np.clip((cloud - 0.05) * 2.0, 0, 0.8)[:, None]
-    return rgb * (1 - cover) + 0.95 * cover
+@functools.lru_cache(maxsize=8)
+def _camera_rays(camera: CameraModel) -> np.ndarray:
+    """The camera's pixel rays (:meth:`CameraModel.rays`), made once per camera."""
+    return camera.rays()
 
 
 def _person_hit(person: Person, origin: np.ndarray, dirs: np.ndarray) -> np.ndarray:
@@ -434,43 +251,20 @@ def render(
     """
     R = T_world_cam[:3, :3].astype(np.float32)
     origin = T_world_cam[:3, 3].astype(np.float32)
-    dirs = camera.rays() @ R.T  # world directions, z-depth parametrised
-    n = len(dirs)
+    # World directions (z-depth parametrised), R @ ray written out: a matrix product
+    # would wake BLAS's thread pool, whose spinning threads then slow the march down.
+    rays = _camera_rays(camera)
+    dirs = rays[:, :1] * R[:, 0] + rays[:, 1:2] * R[:, 1] + R[:, 2]
     t, inside = _march(scene, origin, dirs)
-    hit = np.isfinite(t)
-    cell = np.full(n, -1, np.int32)
-    semantic = np.full(n, SKY.id, np.uint8)
-    rgb = np.zeros((n, 3), np.float32)
-
-    idx = np.flatnonzero(hit)
-    p = origin + dirs[idx] * t[idx, None]
-    cells = _hit_cell(scene, inside[idx])
-    cls = scene.classes.ravel()[cells]
-    cell[idx] = cells
-    semantic[idx] = cls
-    normal = _normals(scene, inside[idx])
-    lambert = np.clip(normal @ SUN_DIR.astype(np.float32), 0, 1)
     if scene.shade is None:
         raise CatvizError(f"scene {scene.name!r} has no shade map; build it with build_scene")
-    shade = scene.shade.ravel()[cells]
-    light = AMBIENT * (0.6 + 0.4 * shade) + SUN_LIGHT * lambert * shade
-    albedo = _albedo(cls, p, t[idx], scene.seed)
-    stairs = cls == _CLS["stairs"]
-    if stairs.any():
-        # Risers (steep faces) sit in their own shadow; tread edges (nosings) are dark lines.
-        riser = normal[stairs, 2] < 0.6
-        nosing = _step_edges(scene).ravel()[cells[stairs]] & ~riser & (t[idx][stairs] < 15)
-        albedo[stairs] *= np.where(riser, 0.62, np.where(nosing, 0.5, 1.0))[:, None]
-    rgb[idx] = albedo * light[:, None]
-    wet, glint = _gloss(cls, p, normal, dirs[idx], scene.seed)
-    if wet.any():
-        d = dirs[idx] / np.linalg.norm(dirs[idx], axis=1, keepdims=True)
-        mirrored = d * np.array([1.0, 1.0, -1.0], np.float32)
-        sky: np.ndarray = _sky(mirrored[wet > 0], scene.seed) * 0.55
-        k = wet[wet > 0, None] * 0.45
-        rgb[idx[wet > 0]] = (
-            rgb[idx[wet > 0]] * (1 - k) + sky * k + (1.2 * glint[wet > 0] * shade[wet > 0])[:, None]
-        )
+    rgb, semantic, cell = raycast.shade(
+        t, inside, origin, dirs, scene.height, scene.classes, scene.shade,
+        _step_edges(scene), np.float32(scene.res), np.float32(scene.x0),
+        np.float32(scene.y0), *_noise(scene.seed), _MAT_A, _MAT_B, _MAT_W, _MAT_FF,
+        _SHADED_IDS, SUN_DIR.astype(np.float32), SKY_ZENITH, SKY_HORIZON,
+        np.float32(AMBIENT), np.float32(SUN_LIGHT), np.float32(FOG_M),
+    )  # fmt: skip
 
     for person in persons:
         tp = _person_hit(person, origin, dirs)
@@ -482,24 +276,19 @@ def render(
             nrm[:, 0] = pp[:, 0] - person.x
             nrm[:, 1] = pp[:, 1] - person.y
             nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-6)
-            lam = np.clip(nrm @ SUN_DIR.astype(np.float32), 0, 1)
-            rgb[j] = _person_color(person, pp) * (AMBIENT + SUN_LIGHT * lam)[:, None]
+            lam = np.clip((nrm * SUN_DIR.astype(np.float32)).sum(1), 0, 1)
+            colour = _person_color(person, pp) * (AMBIENT + SUN_LIGHT * lam)[:, None]
+            fog = (1 - np.exp(-tp[j] * np.linalg.norm(dirs[j], axis=1) / FOG_M))[:, None]
+            rgb[j] = np.clip(colour * (1 - fog) + SKY_HORIZON * fog, 0, 1)
             t[j] = tp[j]
             semantic[j] = PERSON.id
             cell[j] = -1
 
-    # Haze towards the horizon colour with distance, and the sky where nothing was hit.
     hit = np.isfinite(t)
-    sky = np.flatnonzero(~hit)
-    rgb[sky] = _sky(dirs[sky], scene.seed)
-    dist = t[hit] * np.linalg.norm(dirs[hit], axis=1)
-    fog = (1 - np.exp(-dist / FOG_M))[:, None]
-    rgb[hit] = rgb[hit] * (1 - fog) + SKY_HORIZON * fog
-
     h, w = camera.height, camera.width
     depth = np.where(hit, t, np.nan).astype(np.float32)
     return RenderResult(
-        rgb=np.clip(rgb, 0, 1).reshape(h, w, 3),
+        rgb=rgb.reshape(h, w, 3),
         depth=depth.reshape(h, w),
         semantic=semantic.reshape(h, w),
         cell=cell.reshape(h, w),
