@@ -94,9 +94,10 @@ class CATRunner:
                 f"segmenter has {segmenter.num_classes} prompts, the "
                 f"checkpoint C={model.config.num_classes}"
             )
-        self.model = model.eval()
         # The EfficientNet backbone runs ~1.25x faster on the CPU with NHWC weights
-        # (oneDNN's native layout; benchmarks/model.py); the maps agree to ~1e-6.
+        # (oneDNN's native layout; benchmarks/model.py), and the decoder ~1.15x; the maps
+        # agree to ~1e-6.
+        self.model = model.eval().to(memory_format=torch.channels_last)  # type: ignore[call-overload]
         self.encoder = (
             # Module.to takes memory_format at runtime; torch's stubs omit it.
             encoder.to(memory_format=torch.channels_last)  # type: ignore[call-overload]

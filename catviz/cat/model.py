@@ -125,6 +125,13 @@ class CATOutput:
     scores: Any
 
 
+def unit(x: torch.Tensor, dim: int) -> torch.Tensor:
+    """x / max(|x|, 1e-12) along ``dim``, as ``F.normalize``, from a sum of squares:
+    on the CPU ``F.normalize``'s norm over the channels of a (B, D, 224, 224) map takes
+    3x as long (17 vs 5 ms, a sixth of an inference); the two agree to 1.2e-7."""
+    return x * torch.rsqrt((x * x).sum(dim, keepdim=True).clamp_min(1e-24))
+
+
 @dataclass
 class HeadFeatures:
     """The decoder's feature head before its final x2 bilinear resize and unit norm.
@@ -147,7 +154,7 @@ class HeadFeatures:
             mode="bilinear",
             align_corners=False,
         )
-        return F.normalize(u, dim=1).reshape(b, r, *u.shape[1:])
+        return unit(u, dim=1).reshape(b, r, *u.shape[1:])
 
     def at(self, b: torch.Tensor, r: torch.Tensor, pix: torch.Tensor) -> torch.Tensor:
         """Unit features (n, D) of frame b, profile r at flat pixels ``pix`` of the full

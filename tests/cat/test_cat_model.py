@@ -15,6 +15,7 @@ from catviz.cat.model import (
     CATModel,
     count_trainable_parameters,
     paper_config,
+    unit,
 )
 from catviz.errors import CatvizError
 from catviz.profiles import load_profiles
@@ -154,3 +155,12 @@ def test_config_errors_are_user_errors():
     model = CATModel(tiny_cat_config())
     with pytest.raises(CatvizError, match="not in this checkpoint"):
         model.profile_index(["hovercraft"])
+
+
+def test_unit_matches_f_normalize_including_zero_vectors():
+    x = torch.randn(2, 32, 9, 7)
+    x[0, :, 3, 4] = 0.0  # a zero feature stays zero, as F.normalize leaves it
+    got = unit(x, dim=1)
+    want = torch.nn.functional.normalize(x, dim=1)
+    assert torch.allclose(got, want, atol=3e-7)
+    assert torch.count_nonzero(got[0, :, 3, 4]) == 0
