@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -32,12 +33,16 @@ class PlannerLimits:
     (0.5 is T = 0: nearer the prototype than orthogonal to it). ``lookahead_m``: the
     pursuit's lookahead distance; ``speed_mps``: forward speed along the arc;
     ``min_turn_radius_m``: the tightest arc the robot can drive (caps the curvature).
+    ``clear_line``: pass over targets whose straight line from the robot leaves the
+    reachable ground (false: the paper's rule, which cuts through masked hazards to
+    reach a distant target).
     """
 
     threshold: float = 0.5
     lookahead_m: float = 2.0
     speed_mps: float = 1.0
     min_turn_radius_m: float = 0.5
+    clear_line: bool = True
 
 
 PLANNER_KEYS = tuple(PlannerLimits.__dataclass_fields__)
@@ -142,10 +147,17 @@ def _parse_planner(table: dict, where: str) -> PlannerLimits:
     unknown = [k for k in table if k not in PLANNER_KEYS]
     if unknown:
         raise CatvizError(f"{where}.planner: unknown key(s) {unknown}; known: {list(PLANNER_KEYS)}")
+    flags = {k: v for k, v in table.items() if k == "clear_line"}
+    if any(not isinstance(v, bool) for v in flags.values()):
+        raise CatvizError(f"{where}.planner: clear_line must be true or false")
+    numbers = {k: v for k, v in table.items() if k not in flags}
     try:
-        limits = PlannerLimits(**{k: float(v) for k, v in table.items()})
+        if any(isinstance(v, bool) for v in numbers.values()):
+            raise TypeError
+        values: dict[str, Any] = {k: float(v) for k, v in numbers.items()}
+        limits = PlannerLimits(**values, **flags)
     except (TypeError, ValueError):
-        raise CatvizError(f"{where}.planner: every value must be a number") from None
+        raise CatvizError(f"{where}.planner: every value but clear_line must be a number") from None
     if not 0.0 <= limits.threshold <= 1.0:
         raise CatvizError(f"{where}.planner: threshold must lie in [0, 1]")
     bad = [

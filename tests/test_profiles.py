@@ -59,6 +59,16 @@ def test_bad_profiles_files(tmp_path):
             r"camera_mount: xyz must be a list of three",
         ),
         ("rpy_deg = [0.0, 12.0, 0.0]", "rpy_deg = [0, inf, 0]", r"rpy_deg = inf must be a finite"),
+        (
+            "min_turn_radius_m = 0.5\n",
+            'min_turn_radius_m = 0.5\nclear_line = "no"\n',
+            "clear_line must be true or false",
+        ),
+        (
+            "min_turn_radius_m = 0.5\n",
+            "min_turn_radius_m = true\n",
+            "every value but clear_line must be a number",
+        ),
     ],
 )
 def test_profile_values_are_checked_one_line_each(tmp_path, old, new, message):
@@ -99,3 +109,15 @@ def test_ground_truth_only_ids_follow_the_terrain_classes():
     assert [c.id for c in TERRAIN_CLASSES] == list(range(len(TERRAIN_CLASSES)))
     assert (SKY.id, PERSON.id) == (len(TERRAIN_CLASSES), len(TERRAIN_CLASSES) + 1)
     assert len({c.id for c in GT_CLASSES}) == len(GT_CLASSES)
+
+
+def test_clear_line_defaults_on_and_a_file_can_turn_it_off(tmp_path):
+    from catviz.profiles import DEFAULT_PROFILES_PATH as PROFILES_FILE
+
+    assert load_profiles()["wheeled"].planner.clear_line is True
+    text = PROFILES_FILE.read_text().replace(
+        "min_turn_radius_m = 0.5\n", "min_turn_radius_m = 0.5\nclear_line = false\n", 1
+    )
+    path = tmp_path / "p.toml"
+    path.write_text(text)
+    assert load_profiles(path)["wheeled"].planner.clear_line is False

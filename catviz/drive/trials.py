@@ -15,19 +15,38 @@ from pathlib import Path
 
 import numpy as np
 
-from catviz.drive.trial import TrialConfig, TrialResult, drive_trial
+from catviz.drive.trial import TrialConfig, TrialResult, drive_trial, footprint_on_hazard
 from catviz.eval.tables import Table, write_json, write_table
+from catviz.profiles import RobotProfile, load_profiles
 from catviz.provenance import command_line, git_commit
+from catviz.synth.scenes import build_scene
 
 OUTCOMES = ("success", "hazard", "stuck", "timeout", "left scene")
 MAP_LABELS = {"cat": "CAT", "prior": "semantic prior", "gt": "ground truth"}
 START_Y_M = 0.6  # starts are drawn uniformly in [-0.6, 0.6] m to the left of (0, 0)
+# How far before the course's start (m) the robot starts: the furthest of these whose
+# starts are all on ground every profile can stand on. The routes start ~1 m before
+# the first obstacle; from further back the planner sees it, and the ground around it,
+# coming (from x = 0 a wheeled robot has no room left to turn).
+START_BACKS_M = (3.0, 2.0, 1.0, 0.0)
 
 
 def start_offsets(n: int, seed: int) -> list[float]:
     """``n`` seeded lateral start offsets (m), the same for every scene, profile and map."""
     rng = np.random.default_rng([seed, 77])
     return [round(float(v), 2) for v in rng.uniform(-START_Y_M, START_Y_M, n)]
+
+
+def start_back(
+    scene_name: str, seed: int, offsets: list[float], profiles: list[RobotProfile]
+) -> float:
+    """The first of :data:`START_BACKS_M` at which no start of ``offsets`` stands any of
+    ``profiles`` on a hazard (ground truth), else 0."""
+    scene = build_scene(scene_name, seed)
+    for back in START_BACKS_M:
+        if not any(footprint_on_hazard(scene, p, -back, y, 0.0) for p in profiles for y in offsets):
+            return back
+    return 0.0
 
 
 def trials_table(results: list[TrialResult], maps: list[str]) -> Table:
@@ -92,11 +111,14 @@ def run_trials(
     """Every (scene, profile, map, start) trial; writes ``out/trials.md|csv|json`` and
     ``out/trials-runs.json`` (each trial's outcome, the command and the commit)."""
     results: list[TrialResult] = []
+    offsets = start_offsets(starts, seed)
     for scene in scenes:
+        known = load_profiles(profiles_file)
+        back = start_back(scene, seed, offsets, [known[p] for p in profiles])
         for profile in profiles:
             for m in maps:
-                for y in start_offsets(starts, seed):
-                    config = TrialConfig(scene, seed, profile, m, rate_hz, timeout_s, y)
+                for y in offsets:
+                    config = TrialConfig(scene, seed, profile, m, rate_hz, timeout_s, y, back)
                     r = drive_trial(
                         config, bags, runner if m != "gt" else None, profiles_file=profiles_file
                     )

@@ -15,7 +15,11 @@ One plan, per frame and profile:
 3. every reachable cell is lifted to the ground: with depth, the back-projected point
    dropped to the ground; without it, the camera ray meets the ground plane;
 4. target = the reachable ground point furthest ahead within the profile's horizon (the
-   middle of the band of points within 2 % of the furthest);
+   middle of the band of points within 2 % of the furthest); "ahead" is along the goal's
+   direction when the caller has a goal (``catviz drive``), else straight ahead; with the
+   profile's ``clear_line`` (the default), among the targets the robot can drive to in a
+   straight line over reachable cells (the paper's rule, ``clear_line = false``, cuts
+   through a masked hazard to reach a distant target);
 5. the pure-pursuit path: the robot follows the straight line from where it stands to the
    target; at every step of ``ARC_STEP_M`` the goal point is on that line at the
    lookahead distance ahead of the robot's projection onto it (the target itself at the
@@ -32,6 +36,7 @@ One plan, per frame and profile:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import cast
 
@@ -221,24 +226,97 @@ def reachable_cells(traversability: np.ndarray, threshold: float, seeds: np.ndar
 
 
 def choose_target(
-    reachable: np.ndarray, ground_xy: np.ndarray, max_range_m: float
+    reachable: np.ndarray,
+    ground_xy: np.ndarray,
+    max_range_m: float,
+    heading: tuple[float, float] = (1.0, 0.0),
+    clear: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> tuple[int, int] | None:
-    """The reachable cell furthest ahead (largest base-frame x) on the ground within
-    ``max_range_m``. Ahead, not furthest in any direction: when an obstacle blocks the way,
-    the furthest point is often far to one side, and steering there leaves the course.
-    Among the cells within :data:`TARGET_TIE_FRAC` of the furthest (a far edge is a band
-    of cells), the one at their median bearing: the middle of the far edge."""
+    """The reachable cell furthest along ``heading`` (a unit vector in the base frame;
+    default straight ahead) on the ground within ``max_range_m``, among the cells ahead
+    of the robot (base x > 0). Ahead, not furthest in any direction: when an obstacle
+    blocks the way, the furthest point is often far to one side, and steering there
+    leaves the course; ``catviz drive`` passes the goal's direction, so a robot that
+    has turned to pass an obstacle turns back towards the goal instead of driving on
+    sideways. Among the cells within :data:`TARGET_TIE_FRAC` of the furthest (a far
+    edge is a band of cells), the one at their median bearing: the middle of the far
+    edge.
+
+    ``clear``: given ground points (K, 2), which of them the robot can drive to in a
+    straight line (:func:`clear_lines`). With it, the candidates are two per map column
+    (:func:`_candidates`) and the furthest clear one wins; only when none is clear does
+    the rule above apply.
+    """
     x = ground_xy[..., 0]
     dist = np.hypot(x, ground_xy[..., 1])
+    along = x * heading[0] + ground_xy[..., 1] * heading[1]
     ok = reachable & np.isfinite(dist) & (dist <= max_range_m) & (x > 0)
     if not ok.any():
         return None
-    far = x[ok].max()
-    near_far = ok & (x >= far * (1.0 - TARGET_TIE_FRAC))
+    if clear is not None:
+        rows, cols = _candidates(ok, along)
+        good = clear(ground_xy[rows, cols])
+        if good.any():
+            ok = np.zeros_like(ok)
+            ok[rows[good], cols[good]] = True
+    far = along[ok].max()
+    # the band of "as far" cells: within 2 % of the furthest's distance along heading
+    near_far = ok & (along >= far - abs(far) * TARGET_TIE_FRAC)
     rows, cols = np.nonzero(near_far)
     bearing = np.arctan2(ground_xy[rows, cols, 1], ground_xy[rows, cols, 0])
     i = int(np.argmin(np.abs(bearing - np.median(bearing))))
     return int(rows[i]), int(cols[i])
+
+
+def _candidates(ok: np.ndarray, along: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Target candidates (rows, cols), two per map column at most: its furthest ``ok``
+    cell, and the top of the run of ``ok`` cells that starts at the image's bottom (the
+    free ground before the first obstacle in that direction)."""
+    n_rows, n_cols = ok.shape
+    masked = np.where(ok, along, -np.inf)
+    far_rows = masked.argmax(axis=0)
+    far_cols = np.flatnonzero(np.isfinite(masked[far_rows, np.arange(n_cols)]))
+    run = np.where((~ok[::-1]).any(axis=0), (~ok[::-1]).argmax(axis=0), n_rows)
+    run_cols = np.flatnonzero(run > 0)
+    rows = np.concatenate([far_rows[far_cols], n_rows - run[run_cols]])
+    cols = np.concatenate([far_cols, run_cols])
+    return rows, cols
+
+
+def clear_lines(
+    reachable: np.ndarray,
+    camera: CameraModel,
+    T_base_cam: np.ndarray,
+    footprint: Footprint,
+    targets: np.ndarray,
+) -> np.ndarray:
+    """(K,) bool: whether the straight drive from the robot to each ground target (K, 2),
+    base frame, stays on ``reachable`` map cells: its centre line and both edges of the
+    footprint widened by its safety buffer, every :data:`ARC_STEP_M`, wherever they are in
+    view (a detour's first metres are often beside the view). Occluded ground
+    projects onto what hides it, so a line behind an obstacle is not clear."""
+    k = len(targets)
+    length = float(np.hypot(targets[:, 0], targets[:, 1]).max(initial=0.0))
+    s = np.linspace(0.0, 1.0, max(2, int(np.ceil(length / ARC_STEP_M)) + 1))
+    norm = np.maximum(np.hypot(targets[:, 0], targets[:, 1]), 1e-9)
+    side = np.stack([-targets[:, 1], targets[:, 0]], axis=1) / norm[:, None]  # left normal
+    # the footprint and its safety buffer: the pursuit's arc bends away from the line
+    across = np.array([-0.5, 0.0, 0.5]) * (footprint.width_m + 2 * footprint.safety_buffer_m)
+    xy = (
+        s[None, :, None, None] * targets[:, None, None, :]
+        + across[None, None, :, None] * side[:, None, None, :]
+    )  # (K, S, 3, 2)
+    pts = np.concatenate([xy, np.full((*xy.shape[:3], 1), -footprint.ground_offset_m)], -1)
+    cam = transform_points(inv_T(T_base_cam), pts.reshape(-1, 3))
+    n = reachable.shape[0]
+    bad = np.zeros(len(cam), bool)
+    front = np.flatnonzero(cam[:, 2] > 0.1)
+    uv = project_points(camera, cam[front])
+    seen = in_image(camera, uv)
+    cols = np.clip(((uv[seen, 0] + 0.5) * n / camera.width).astype(int), 0, n - 1)
+    rows = np.clip(((uv[seen, 1] + 0.5) * n / camera.height).astype(int), 0, n - 1)
+    bad[front[seen]] = ~reachable[rows, cols]
+    return cast(np.ndarray, ~bad.reshape(k, -1).any(axis=1))
 
 
 def arc_on_map(
@@ -285,12 +363,15 @@ def plan_on_map(
     limits: PlannerLimits,
     footprint: Footprint,
     max_range_m: float,
+    heading: tuple[float, float] = (1.0, 0.0),
 ) -> Plan:
     """The greedy pure-pursuit plan of one profile on its map (see the module docstring).
 
     ``traversability``: (N, N) on the (T + 1) / 2 scale; ``T_base_cam``: the optical
     frame's pose in the base frame; ``depth``: (H, W) metres, NaN invalid, or None;
-    ``max_range_m``: the furthest a target may be (the profile's horizon)."""
+    ``max_range_m``: the furthest a target may be (the profile's horizon); ``heading``:
+    the unit direction (base frame) along which "furthest" is measured, the goal's
+    when there is one (:func:`choose_target`)."""
     n = traversability.shape[0]
     ground_z = -footprint.ground_offset_m
     reachable = reachable_cells(
@@ -301,7 +382,13 @@ def plan_on_map(
     ground_xy = None
     if reachable.any():
         ground_xy = ground_points(camera, T_base_cam, depth, n, ground_z)
-        cell = choose_target(reachable, ground_xy, max_range_m)
+        clear = None
+        if limits.clear_line:
+
+            def clear(targets: np.ndarray) -> np.ndarray:
+                return clear_lines(reachable, camera, T_base_cam, footprint, targets)
+
+        cell = choose_target(reachable, ground_xy, max_range_m, heading, clear)
     if cell is None or ground_xy is None:
         note = (
             "no traversable ground at the robot's footprint"

@@ -6,6 +6,8 @@ camera 0.5 m up, pitched 12 deg down, and its value set by where it lands. So th
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -16,6 +18,7 @@ from catviz.geometry.transforms import R_BODY_OPTICAL, make_T, rpy_to_matrix
 from catviz.planner.pursuit import (
     advance,
     arc_poses,
+    clear_lines,
     curvature_to,
     ground_points,
     plan_on_map,
@@ -99,11 +102,23 @@ def test_wall_with_a_gap_target_beyond_the_gap_and_the_arc_passes_through_it():
     assert np.linalg.norm(p.arc_base[-1, :2, 3] - p.target_base[:2]) < 0.1
 
 
-def test_hazard_between_the_robot_and_a_distant_target_is_reported():
-    def blocked(x, y):
-        return (np.abs(y) > 1.2) | ((x > 2.0) & (x < 3.0) & (np.abs(y) < 0.7))
+def patch_ahead(x, y):
+    """Side walls at |y| > 1.2 m and a masked patch 2 to 3 m ahead across |y| < 0.7 m."""
+    return (np.abs(y) > 1.2) | ((x > 2.0) & (x < 3.0) & (np.abs(y) < 0.7))
 
-    p = plan(ground_map(blocked))
+
+def test_hazard_between_the_robot_and_a_distant_target_is_reported():
+    # the paper's rule (clear_line false): the furthest reachable point, whatever lies
+    # on the straight way there
+    p = plan_on_map(
+        ground_map(patch_ahead),
+        CAMERA,
+        T_BASE_CAM,
+        None,
+        replace(LIMITS, clear_line=False),
+        FOOTPRINT,
+        max_range_m=8.0,
+    )
     assert p.target_base is not None and p.target_base[0] > 6.0, "the target is far ahead"
     assert abs(p.target_base[1]) < 0.3
     # greedy: the straight pursuit cuts through the masked patch, 2 to 3 m ahead (near
@@ -192,3 +207,35 @@ def test_profiles_planner_limits_are_read_and_checked(tmp_path):
     text.write_text(base.replace("lookahead_m = 2.0", "look_ahead = 2.0", 1))
     with pytest.raises(CatvizError, match="unknown key"):
         load_profiles(text)
+
+
+def test_clear_line_passes_over_targets_behind_a_masked_patch():
+    m = ground_map(patch_ahead)
+    p = plan(m)  # clear_line: the default
+    assert p.target_base is not None
+    tx, ty = p.target_base[:2]
+    # not behind the patch: short of it, or beside it in a side corridor
+    assert tx < 2.0 or (abs(ty) > 0.7 and tx < 3.0)
+    # the pursuit's arc bends off the straight line: at most one arc step grazes a
+    # masked cell, against the metre the paper's rule drives across the patch
+    assert p.hazard_length_m <= 0.1 + 1e-6
+    # and the lines themselves: straight ahead to 6 m crosses the patch, to 1.5 m not;
+    # a line that runs into the side wall is not clear either
+    targets = np.array([[6.0, 0.0], [1.5, 0.0], [4.0, 2.0]])
+    assert clear_lines(p.reachable, CAMERA, T_BASE_CAM, FOOTPRINT, targets).tolist() == [
+        False,
+        True,
+        False,
+    ]
+
+
+def test_goal_heading_picks_the_target_furthest_towards_the_goal():
+    # open ground: straight ahead the furthest point is ahead; with the goal to the
+    # left (heading 45 deg left), the target moves left of the centre line
+    m = ground_map(lambda x, y: x > 6.0)
+    ahead = plan(m)
+    left = plan_on_map(
+        m, CAMERA, T_BASE_CAM, None, LIMITS, FOOTPRINT, 8.0, heading=(0.7071, 0.7071)
+    )
+    assert abs(ahead.target_base[1]) < 0.3
+    assert left.target_base[1] > 1.0
