@@ -236,6 +236,7 @@ def eval_command(
                     f"resuming: {len(kept)} of {len(jobs)} recordings already evaluated "
                     f"(kept in {part_dir})",
                     highlight=False,
+                    markup=False,
                 )
             t0 = time.perf_counter()
             if workers == 1 and ray_address is None:
@@ -261,7 +262,7 @@ def eval_command(
                     sizes=[path_bytes(paths[i]) for i in todo],
                     what="recordings to evaluate",
                     progress=progress,
-                    log=lambda line: console.print(line, highlight=False),
+                    log=lambda line: console.print(line, highlight=False, markup=False),
                 )
             results = dict(zip(todo, done, strict=True)) | kept
             merged = merge_results([results[i] for i in range(len(jobs))])
@@ -320,12 +321,13 @@ def eval_command(
                 f"[yellow]{escape(d.name)}: {n} frames skipped for some metrics: {escape(reason)}"
             )
         for note in d.notes:
-            console.print(f"{d.name}: {note}")
+            console.print(f"{d.name}: {note}", markup=False)
     for label, value in summary_rows(stats):
-        console.print(f"{label}: {value}", highlight=False)
+        console.print(f"{label}: {value}", highlight=False, markup=False)
     console.print(
         f"wrote {out}/ ({', '.join(t.name for t in tables)}: .md .csv .json; "
-        "metrics.json" + ("; constant_map.npy" if cmap is not None else "") + ")"
+        "metrics.json" + ("; constant_map.npy" if cmap is not None else "") + ")",
+        markup=False,
     )
 
 
@@ -354,5 +356,5 @@ def _constant_map(
     try:
         return load_constant_map(RECORDINGS_DIR, size, profiles, exclude=exclude, on_frame=on_frame)
     except CatvizError as exc:
-        console.print(f"no constant-map baseline ({exc}); give --prior")
+        console.print(f"no constant-map baseline ({exc}); give --prior", markup=False)
         return None

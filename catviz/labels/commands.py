@@ -20,6 +20,7 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from catviz import options as opts
 from catviz.config import ReplayConfig
@@ -217,20 +218,25 @@ def label_command(
             address=ray_address,
             sizes=[path_bytes(j.recording) for j in jobs],
             what="recordings to label",
-            log=lambda line: console.print(line, highlight=False),
+            log=lambda line: console.print(line, highlight=False, markup=False),
         )
     for s in summaries:
         skipped = sum(s.skipped.values())
         console.print(
-            f"{s.folder}: {s.frames} frames, {s.computed} labelled ({s.proposed} fresh "
-            f"proposals), {s.resumed} resumed, {s.human} human kept, [bold]{s.flagged} "
-            "flagged[/bold]"
-            + (f", {skipped} skipped by the reader ({dict(s.skipped)})" if skipped else "")
-            + f" in {s.seconds:.1f} s. Review: catviz review export {s.folder} --out review/"
+            f"{escape(str(s.folder))}: {s.frames} frames, {s.computed} labelled "
+            f"({s.proposed} fresh proposals), {s.resumed} resumed, {s.human} human kept, "
+            f"[bold]{s.flagged} flagged[/bold]"
+            + (
+                f", {skipped} skipped by the reader ({escape(str(dict(s.skipped)))})"
+                if skipped
+                else ""
+            )
+            + f" in {s.seconds:.1f} s. Review: catviz review export "
+            + escape(f"{s.folder} --out review/")
         )
     if len(stats) > 1 or workers > 1:
         for label, value in summary_rows(stats):
-            console.print(f"{label}: {value}", highlight=False)
+            console.print(f"{label}: {value}", highlight=False, markup=False)
 
 
 def review_export_command(
@@ -249,7 +255,8 @@ def review_export_command(
         f"{s.folder}: {s.frames} flagged frames exported"
         + (f", {s.missing_images} not found in the recording" if s.missing_images else "")
         + f". Paint each */edit.png (see {s.folder / 'README.txt'}), then: "
-        f"catviz review import {s.folder} --into {labels_dir}"
+        f"catviz review import {s.folder} --into {labels_dir}",
+        markup=False,
     )
 
 
@@ -263,5 +270,6 @@ def review_import_command(
         s = import_review(review_dir, into)
     console.print(
         f"{s.folder}: {s.imported} human masks imported, {s.unreviewed} left "
-        f"unreviewed (all black), {s.already_human} unchanged"
+        f"unreviewed (all black), {s.already_human} unchanged",
+        markup=False,
     )

@@ -254,17 +254,20 @@ def test_commands_run_under_typer(tmp_path: Path) -> None:
     bag = tmp_path / "flat"
     write_flat_bag(bag, n_frames=4)
     runner = CliRunner()
-    lab, rev = str(tmp_path / "l"), str(tmp_path / "r")
+    # Brackets in the folder names: Rich would read "[red]" as markup and drop it.
+    lab, rev = str(tmp_path / "l[red]"), str(tmp_path / "r[b]")
     res = runner.invoke(app, ["label", str(bag), "--out", lab, "--min-iou", "0.999"])
     assert res.exit_code == 0, res.output
 
     def said(r) -> str:  # rich wraps long lines
-        return " ".join(r.output.split())
+        return "".join(r.output.split())
 
-    assert "4 frames" in said(res) and "flagged" in said(res)
+    assert "4frames" in said(res) and "flagged" in said(res)
+    assert "l[red]--outreview/" in said(res)
     res = runner.invoke(app, ["review", "export", lab, "--out", rev])
-    assert res.exit_code == 0 and "flagged frames exported" in said(res)
+    assert res.exit_code == 0 and "flaggedframesexported" in said(res)
+    assert "r[b]:" in said(res) and said(res).endswith("l[red]")
     res = runner.invoke(app, ["review", "import", rev, "--into", lab])
-    assert res.exit_code == 0 and "0 human masks imported" in said(res)
+    assert res.exit_code == 0 and "0humanmasksimported" in said(res)
     res = runner.invoke(app, ["label", str(bag), "--out", lab, "--min-iou", "2"])
     assert isinstance(res.exception, CatvizError)
