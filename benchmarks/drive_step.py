@@ -14,8 +14,8 @@ import argparse
 import statistics
 import time
 
-import numpy as np
-
+# catviz before numpy, as in the `catviz` command: its __init__ keeps OpenBLAS to one
+# thread (numpy is imported in main)
 from catviz.assets import trained_checkpoint
 from catviz.cat.inference import CATRunner
 from catviz.config import ReplayConfig
@@ -34,6 +34,8 @@ BASELINE_RENDER_S = 0.3  # the issue's starting point for one 320x240 render
 
 
 def main() -> None:
+    import numpy as np
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scene", default="street-kerb")
     ap.add_argument("--seed", type=int, default=3000)
