@@ -13,6 +13,9 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
+# The status line while catworld's renderer compiles (catviz.synth.renderer.compile_renderer)
+RENDERER_STATUS = "loading the renderer (the first run after an install compiles it: ~30 s)"
+
 
 def progress_bar(
     console: Console | None = None,

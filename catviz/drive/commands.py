@@ -117,6 +117,13 @@ def drive_command(
         check_scene_name(name)
     if not trials:
         check_scene_name(scene)
+    from rich.console import Console
+
+    from catviz.console import RENDERER_STATUS
+    from catviz.synth.renderer import compile_renderer
+
+    with Console(stderr=True).status(RENDERER_STATUS):
+        compile_renderer()
     runner = None
     if any(m != "gt" for m in names):
         from catviz.cat.inference import CATRunner

@@ -29,7 +29,7 @@ import typer
 from rich.console import Console
 from rich.progress import Progress, TaskID
 
-from catviz.console import progress_bar
+from catviz.console import RENDERER_STATUS, progress_bar
 from catviz.errors import CatvizError
 from catviz.paths import check_output_dir
 from catviz.profiles import PROFILE_NAMES
@@ -221,6 +221,13 @@ def synth_command(
     if configs:
         check_output_dir(out, "--out")  # a file, a device or an unwritable place: one line
     console = Console()
+    if configs:
+        from catviz.synth.renderer import compile_renderer
+
+        # before the workers start: they then load it from the cache instead of each
+        # compiling their own
+        with console.status(RENDERER_STATUS):
+            compile_renderer()
     results: list[tuple[str, float]] = []
     t_start = time.perf_counter()
     with progress_bar(console) as bar:

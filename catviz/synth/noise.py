@@ -25,7 +25,10 @@ def _tables(seed: int) -> tuple[np.ndarray, np.ndarray]:
 _CACHE: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
 
-def _cached_tables(seed: int) -> tuple[np.ndarray, np.ndarray]:
+def lattice_tables(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The lattice hash of ``seed``: permutation (512,) int32 and values (256,) float32,
+    as :func:`value_noise` reads them (also the compiled renderer's, catviz.synth.raycast).
+    """
     # Building the tables is cheap but noise is called once per octave per frame.
     if seed not in _CACHE:
         _CACHE[seed] = _tables(seed)
@@ -34,7 +37,7 @@ def _cached_tables(seed: int) -> tuple[np.ndarray, np.ndarray]:
 
 def value_noise(x: np.ndarray, y: np.ndarray, seed: int) -> np.ndarray:
     """Smooth value noise in [-1, 1] at lattice spacing 1 (any array shape, float32 out)."""
-    perm, values = _cached_tables(seed)
+    perm, values = lattice_tables(seed)
     x = np.asarray(x, dtype=np.float32)
     y = np.asarray(y, dtype=np.float32)
     xf = np.floor(x)

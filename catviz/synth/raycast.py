@@ -18,6 +18,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from catviz.synth.noise import lattice_tables
+
 f32 = np.float32
 
 # Noise tables: one seeded permutation (doubled) and value table per (texture, octave).
@@ -187,12 +189,10 @@ def noise_tables(seed: int) -> tuple[np.ndarray, np.ndarray]:
     perms (T*MAX_OCTAVES, 512) int32 and values (T*MAX_OCTAVES, 256) float32, where
     octave k of texture j is row ``j * MAX_OCTAVES + k`` with seed
     ``seed + NOISE_OFFSETS[j] + 101 * k`` (as :func:`catviz.synth.noise.fbm` seeds them)."""
-    from catviz.synth.noise import _cached_tables
-
     perms, values = [], []
     for offset in NOISE_OFFSETS:
         for k in range(MAX_OCTAVES):
-            p, v = _cached_tables(seed + offset + 101 * k)
+            p, v = lattice_tables(seed + offset + 101 * k)
             perms.append(p)
             values.append(v)
     return np.stack(perms), np.stack(values)

@@ -209,6 +209,30 @@ _SHADED_IDS = np.array(
 )
 
 
+def compile_renderer() -> None:
+    """Compile the renderer's loops now (a tiny flat scene seen by a 4x3 camera): about
+    30 s the first time after an install, then loaded from numba's cache in well under
+    a second. Commands call it under a status line so the first frame does not look
+    hung; :func:`render` would compile on its first call anyway."""
+    flat = np.zeros((16, 16), np.float32)
+    scene = Scene(
+        "compile",
+        "a flat square for compiling the renderer",
+        0,
+        -0.2,
+        -0.2,
+        0.025,
+        flat,
+        np.full(flat.shape, _CLS["paved"], np.uint8),
+        {},
+        shade=np.ones_like(flat),
+    )
+    T = np.eye(4)
+    T[:3, :3] = [[0, 0, 1], [-1, 0, 0], [0, -1, 0]]  # optical frame looking along +x
+    T[2, 3] = 0.3
+    render(scene, CameraModel(4, 3, 2.0, 2.0, 1.5, 1.0), T)
+
+
 @functools.lru_cache(maxsize=8)
 def _camera_rays(camera: CameraModel) -> np.ndarray:
     """The camera's pixel rays (:meth:`CameraModel.rays`), made once per camera."""

@@ -41,3 +41,16 @@ def test_compiled_renderer_matches_the_numpy_renderer_of_the_recordings(i: int) 
     diff = np.abs(rgb - ref[f"rgb_{i}"].astype(np.int16))
     assert diff.max() <= 1
     assert (diff > 0).mean() < 1e-3
+
+
+def test_compile_renderer_compiles_the_loops_render_runs():
+    # The commands compile under a status line; a real render must then find the same
+    # compiled loops (the same argument types), not compile a second time.
+    from catviz.synth import raycast
+    from catviz.synth.renderer import compile_renderer
+
+    compile_renderer()
+    before = len(raycast.march.signatures), len(raycast.shade.signatures)
+    ref = np.load(REFERENCE)
+    render(build_scene(CASES[1], 3000), CAMERA, ref["T_world_cam_1"])
+    assert (len(raycast.march.signatures), len(raycast.shade.signatures)) == before == (1, 1)
