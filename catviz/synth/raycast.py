@@ -200,7 +200,9 @@ def noise_tables(seed: int) -> tuple[np.ndarray, np.ndarray]:
 
 @njit(cache=True, inline="always")
 def _value_noise(perm, values, x, y):  # type: ignore[no-untyped-def]
-    """Smooth value noise in [-1, 1] at lattice spacing 1 (float32)."""
+    """Smooth value noise in [-1, 1] at lattice spacing 1 (float32): the scalar twin of
+    :func:`catviz.synth.noise.value_noise`, which builds the scenes' relief vectorised
+    (a test checks they agree exactly)."""
     xf = f32(math.floor(x))
     yf = f32(math.floor(y))
     ix = np.int32(xf) & (_TABLE - 1)

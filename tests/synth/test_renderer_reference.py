@@ -54,3 +54,17 @@ def test_compile_renderer_compiles_the_loops_render_runs():
     ref = np.load(REFERENCE)
     render(build_scene(CASES[1], 3000), CAMERA, ref["T_world_cam_1"])
     assert (len(raycast.march.signatures), len(raycast.shade.signatures)) == before == (1, 1)
+
+
+def test_the_shading_noise_is_the_scene_noise():
+    # raycast's scalar value noise is the twin of catviz.synth.noise.value_noise (which
+    # shapes the scenes' relief): the same lattice, the same float32 arithmetic.
+    from catviz.synth import raycast
+    from catviz.synth.noise import lattice_tables, value_noise
+
+    rng = np.random.default_rng(0)
+    x, y = (rng.uniform(-300, 300, 500).astype(np.float32) for _ in range(2))
+    perm, values = lattice_tables(1234)
+    want = value_noise(x, y, 1234)
+    got = np.array([raycast._value_noise(perm, values, a, b) for a, b in zip(x, y, strict=True)])
+    np.testing.assert_array_equal(got, want)
