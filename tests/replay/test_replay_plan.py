@@ -3,10 +3,14 @@ from the .rrd with Rerun's own reader.
 
 On the bundled held-out street-kerb run, 2.0-2.6 s: the wheeled robot faces a kerb that
 its map masks and the legged one's does not; the far pavement beyond is reachable around
-the kerb's end, so the greedy wheeled arc cuts across the kerb (the paper's failure mode)
-and is flagged, while the legged arc walks over it unflagged."""
+the kerb's end. With the paper's rule (``clear_line = false``) the greedy wheeled arc cuts
+across the kerb (the paper's failure mode) and is flagged, while the legged arc walks
+over it unflagged. With the default ``clear_line`` no straight line past the kerb is
+clear, so the wheeled target stops short of it and no arc is flagged."""
 
 from __future__ import annotations
+
+import re
 
 import pytest
 import rerun as rr
@@ -15,6 +19,7 @@ from _rrd import rows_per_entity
 from catviz.assets import trained_checkpoint
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
+from catviz.profiles import DEFAULT_PROFILES_PATH
 from catviz.recordings import find_recordings
 from catviz.replay import ModelOptions, PlanView, Sink, run_replay
 from catviz.synth import RECORDINGS_DIR
@@ -44,8 +49,7 @@ def log_lines(path) -> list[str]:
     return lines
 
 
-@pytest.fixture(scope="module")
-def replayed(tmp_path_factory):
+def replay_plans(tmp_path_factory, profiles_file=None):
     checkpoint = trained_checkpoint()
     if checkpoint is None:
         pytest.skip("the shipped model/cat-lite is not trained in this checkout")
@@ -58,10 +62,30 @@ def replayed(tmp_path_factory):
         start_s=START_S,
         end_s=END_S,
         show_progress=False,
-        model=ModelOptions(checkpoint, list(PROFILES)),
+        model=ModelOptions(checkpoint, list(PROFILES), profiles_file=profiles_file),
         plans=plans,
     )
     return out, result
+
+
+@pytest.fixture(scope="module")
+def replayed(tmp_path_factory):
+    """The paper's rule: every profile's planner with ``clear_line = false``."""
+    text = re.sub(
+        r"^(\[profiles\.\w+\.planner\])$",
+        r"\1\nclear_line = false",
+        DEFAULT_PROFILES_PATH.read_text(),
+        flags=re.M,
+    )
+    path = tmp_path_factory.mktemp("profiles") / "paper-rule.toml"
+    path.write_text(text)
+    return replay_plans(tmp_path_factory, path)
+
+
+@pytest.fixture(scope="module")
+def replayed_clear(tmp_path_factory):
+    """The default: ``clear_line = true``."""
+    return replay_plans(tmp_path_factory)
 
 
 def test_every_plan_entity_is_logged_per_frame(replayed):
@@ -94,6 +118,15 @@ def test_the_wheeled_arc_over_the_kerb_is_flagged_and_the_legged_arc_is_not(repl
     assert not any("legged's arc crosses" in line for line in lines)
     rows = dict(plans.summary())
     assert rows["wheeled: plans (frames with a target / without)"] == "7 / 0"
+
+
+def test_with_clear_line_the_wheeled_target_stops_short_of_the_kerb(replayed_clear):
+    out, result = replayed_clear
+    plans = result.plans
+    assert plans.planned == {"wheeled": 7, "legged": 7}
+    assert plans.crossing.get("wheeled", 0) == 0
+    assert plans.crossing.get("legged", 0) == 0
+    assert not any("arc crosses" in line for line in log_lines(out))
 
 
 def test_plan_without_a_model_is_a_clear_error(tmp_path):
