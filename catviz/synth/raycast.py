@@ -1,14 +1,16 @@
 """The renderer's per-pixel loops, compiled with numba: the heightfield march and shading.
 
 :mod:`catviz.synth.renderer` owns the scene-facing API and the constants; this module is
-what runs per pixel. Each pixel is an independent scalar loop (``prange`` over pixels), so
-a ray stops as soon as it hits instead of waiting for the slowest ray of a vectorised
-batch, and the shading of a pixel touches only its own class's texture.
+what runs per pixel. Each pixel is an independent scalar loop (``prange`` over blocks of
+pixels, on every core), so a ray stops as soon as it hits instead of waiting for the
+slowest ray of a vectorised batch, and the shading of a pixel touches only its own
+class's texture. Results do not depend on the thread count.
 
 Arithmetic is float32 throughout, in the order the vectorised numpy version of this code
-used, so a frame renders the same (depth equal to float32 rounding) as the recordings
-already bundled. Units: metres; ``t`` is the z-depth along a ray whose direction has unit
-z in the optical frame (see :mod:`catviz.synth.renderer`).
+used, so a frame renders the same as the recordings already bundled (classes equal,
+depth to float rounding, colour within 1/255: tests/synth/test_renderer_reference.py).
+Units: metres; ``t`` is the z-depth along a ray whose direction has unit z in the
+optical frame (see :mod:`catviz.synth.renderer`).
 """
 
 from __future__ import annotations
