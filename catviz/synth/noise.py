@@ -8,7 +8,10 @@ the same seed renders the same bytes. Coordinates are in metres (world frame ``o
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 # Lattice hash: a seeded permutation of 0..255 (doubled to avoid a modulo on the second
 # lookup) and one random value in [-1, 1] per lattice cell.
@@ -35,20 +38,19 @@ def lattice_tables(seed: int) -> tuple[np.ndarray, np.ndarray]:
     return _CACHE[seed]
 
 
-def value_noise(x: np.ndarray, y: np.ndarray, seed: int) -> np.ndarray:
-    """Smooth value noise in [-1, 1] at lattice spacing 1 (any array shape, float32 out)."""
-    perm, values = lattice_tables(seed)
-    x = np.asarray(x, dtype=np.float32)
-    y = np.asarray(y, dtype=np.float32)
-    xf = np.floor(x)
-    yf = np.floor(y)
-    ix = xf.astype(np.int32) & (_TABLE - 1)
-    iy = yf.astype(np.int32) & (_TABLE - 1)
+@njit(cache=True, inline="always")
+def value_noise_at(perm, values, x, y):  # type: ignore[no-untyped-def]
+    """Value noise at one point (float32 x, y) from :func:`lattice_tables`: the compiled
+    kernel behind :func:`value_noise`, also called per pixel by the renderer's shading."""
+    xf = np.float32(math.floor(x))
+    yf = np.float32(math.floor(y))
+    ix = np.int32(xf) & (_TABLE - 1)
+    iy = np.int32(yf) & (_TABLE - 1)
     fx = x - xf
     fy = y - yf
     # Smoothstep weights give continuous first derivatives (no visible lattice creases).
-    sx = fx * fx * (3.0 - 2.0 * fx)
-    sy = fy * fy * (3.0 - 2.0 * fy)
+    sx = fx * fx * (np.float32(3.0) - np.float32(2.0) * fx)
+    sy = fy * fy * (np.float32(3.0) - np.float32(2.0) * fy)
     ix1 = (ix + 1) & (_TABLE - 1)
     iy1 = (iy + 1) & (_TABLE - 1)
     px0 = perm[ix]
@@ -60,6 +62,21 @@ def value_noise(x: np.ndarray, y: np.ndarray, seed: int) -> np.ndarray:
     a = v00 + sx * (v10 - v00)
     b = v01 + sx * (v11 - v01)
     return a + sy * (b - a)
+
+
+@njit(cache=True)
+def _value_noise_flat(perm, values, x, y, out):  # type: ignore[no-untyped-def]
+    for i in range(x.size):
+        out[i] = value_noise_at(perm, values, x[i], y[i])
+
+
+def value_noise(x: np.ndarray, y: np.ndarray, seed: int) -> np.ndarray:
+    """Smooth value noise in [-1, 1] at lattice spacing 1 (any array shape, float32 out)."""
+    perm, values = lattice_tables(seed)
+    xb, yb = np.broadcast_arrays(np.asarray(x, np.float32), np.asarray(y, np.float32))
+    out = np.empty(xb.shape, np.float32)
+    _value_noise_flat(perm, values, xb.ravel(), yb.ravel(), out.reshape(-1))
+    return out
 
 
 def fbm(

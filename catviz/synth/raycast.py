@@ -20,7 +20,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from catviz.synth.noise import lattice_tables
+from catviz.synth.noise import lattice_tables, value_noise_at
 
 f32 = np.float32
 
@@ -29,7 +29,6 @@ f32 = np.float32
 NOISE_OFFSETS = (11, 23, 37, 41, 43, 47, 53, 59, 61)
 MAX_OCTAVES = 4
 _COARSE, _MEDIUM, _FINE, _BARK, _GRAIN_A, _GRAIN_B, _CLOUD, _CRACK, _WET = range(9)
-_TABLE = 256
 BLOCK = 64  # pixels per parallel work item
 BLOCK_STRIDE = 7919  # a prime: scatters the blocks over the image
 
@@ -201,32 +200,6 @@ def noise_tables(seed: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 @njit(cache=True, inline="always")
-def _value_noise(perm, values, x, y):  # type: ignore[no-untyped-def]
-    """Smooth value noise in [-1, 1] at lattice spacing 1 (float32): the scalar twin of
-    :func:`catviz.synth.noise.value_noise`, which builds the scenes' relief vectorised
-    (a test checks they agree exactly)."""
-    xf = f32(math.floor(x))
-    yf = f32(math.floor(y))
-    ix = np.int32(xf) & (_TABLE - 1)
-    iy = np.int32(yf) & (_TABLE - 1)
-    fx = x - xf
-    fy = y - yf
-    sx = fx * fx * (f32(3.0) - f32(2.0) * fx)
-    sy = fy * fy * (f32(3.0) - f32(2.0) * fy)
-    ix1 = (ix + 1) & (_TABLE - 1)
-    iy1 = (iy + 1) & (_TABLE - 1)
-    px0 = perm[ix]
-    px1 = perm[ix1]
-    v00 = values[perm[px0 + iy]]
-    v10 = values[perm[px1 + iy]]
-    v01 = values[perm[px0 + iy1]]
-    v11 = values[perm[px1 + iy1]]
-    a = v00 + sx * (v10 - v00)
-    b = v01 + sx * (v11 - v01)
-    return a + sy * (b - a)
-
-
-@njit(cache=True, inline="always")
 def _fbm(perms, values, texture, x, y, frequency, octaves):  # type: ignore[no-untyped-def]
     """Fractal sum of value noise, normalised to roughly [-1, 1] (gain 0.5)."""
     total = f32(0.0)
@@ -238,7 +211,7 @@ def _fbm(perms, values, texture, x, y, frequency, octaves):  # type: ignore[no-u
         row = texture * MAX_OCTAVES + k
         xs = x * f32(f) + offset
         ys = y * f32(f) - offset
-        total += f32(amplitude) * _value_noise(perms[row], values[row], xs, ys)
+        total += f32(amplitude) * value_noise_at(perms[row], values[row], xs, ys)
         norm += amplitude
         amplitude *= 0.5
         f *= 2.0
@@ -356,9 +329,9 @@ def shade(  # type: ignore[no-untyped-def]
                 )
             elif k == gravel:
                 # Speckle: pebble-sized (~2 cm) light and dark grains, fading out with range.
-                g = _value_noise(perms[_GRAIN_A * MAX_OCTAVES], values[_GRAIN_A * MAX_OCTAVES],
+                g = value_noise_at(perms[_GRAIN_A * MAX_OCTAVES], values[_GRAIN_A * MAX_OCTAVES],
                                  px * f32(45.0), py * f32(45.0))  # fmt: skip
-                h = _value_noise(perms[_GRAIN_B * MAX_OCTAVES], values[_GRAIN_B * MAX_OCTAVES],
+                h = value_noise_at(perms[_GRAIN_B * MAX_OCTAVES], values[_GRAIN_B * MAX_OCTAVES],
                                  px * f32(45.0) + f32(7.7), py * f32(45.0) - f32(3.1))  # fmt: skip
                 fade = min(max(f32(1.6) - tr / f32(7.0), f32(0.25)), f32(1.0))
                 grain = f32(1.35) if g > 0.35 else (f32(0.6) if g < -0.35 else f32(1.0))

@@ -2,7 +2,8 @@
 
 ``data/render_reference.npz`` holds three small views (128x96) rendered by the numpy
 renderer of commit e549446, the one that rendered every bundled recording: a street with a
-person, the stairs plaza and the mud field. The compiled renderer
+person, the stairs plaza and the mud field; and that renderer's value noise and fbm at
+500 points. The compiled renderer
 (:mod:`catviz.synth.raycast`) replaced it for speed; training data, the bundled runs and
 new renders must stay one world, so the same views must come out the same.
 """
@@ -56,15 +57,14 @@ def test_compile_renderer_compiles_the_loops_render_runs():
     assert (len(raycast.march.signatures), len(raycast.shade.signatures)) == before == (1, 1)
 
 
-def test_the_shading_noise_is_the_scene_noise():
-    # raycast's scalar value noise is the twin of catviz.synth.noise.value_noise (which
-    # shapes the scenes' relief): the same lattice, the same float32 arithmetic.
-    from catviz.synth import raycast
-    from catviz.synth.noise import lattice_tables, value_noise
+def test_the_compiled_noise_gives_the_numpy_noise_of_the_recordings():
+    # value_noise (scene relief, shading) is one compiled kernel now; the reference file
+    # holds what the vectorised numpy value_noise and fbm gave at 500 points.
+    from catviz.synth.noise import fbm, value_noise
 
-    rng = np.random.default_rng(0)
-    x, y = (rng.uniform(-300, 300, 500).astype(np.float32) for _ in range(2))
-    perm, values = lattice_tables(1234)
-    want = value_noise(x, y, 1234)
-    got = np.array([raycast._value_noise(perm, values, a, b) for a, b in zip(x, y, strict=True)])
-    np.testing.assert_array_equal(got, want)
+    ref = np.load(REFERENCE)
+    x, y = ref["noise_xy"]
+    np.testing.assert_array_equal(value_noise(x, y, 1234), ref["noise_value"])
+    np.testing.assert_array_equal(fbm(x, y, 77, 0.35, 4), ref["noise_fbm"])
+    grid = value_noise(x[:6].reshape(2, 3), np.float32(1.5), 1234)  # shapes broadcast
+    assert grid.shape == (2, 3) and grid.dtype == np.float32
