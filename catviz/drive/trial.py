@@ -242,10 +242,7 @@ def drive_trial(
                 profile.planner,
                 footprint,
                 profile.horizon_m,
-                heading=(
-                    float(np.cos(yaw)),
-                    float(-np.sin(yaw)),
-                ),  # the goal (+x) in the base frame
+                heading=(float(np.cos(yaw)), float(-np.sin(yaw))),  # the goal's (+x)
             )
             speed = profile.planner.speed_mps if plan.target_base is not None else 0.0
             if bag is not None:

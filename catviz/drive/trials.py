@@ -112,8 +112,8 @@ def run_trials(
     ``out/trials-runs.json`` (each trial's outcome, the command and the commit)."""
     results: list[TrialResult] = []
     offsets = start_offsets(starts, seed)
+    known = load_profiles(profiles_file)
     for scene in scenes:
-        known = load_profiles(profiles_file)
         back = start_back(scene, seed, offsets, [known[p] for p in profiles])
         for profile in profiles:
             for m in maps:

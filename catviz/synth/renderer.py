@@ -275,8 +275,9 @@ def render(
     """
     R = T_world_cam[:3, :3].astype(np.float32)
     origin = T_world_cam[:3, 3].astype(np.float32)
-    # World directions (z-depth parametrised), R @ ray written out: a matrix product
-    # would wake BLAS's thread pool, whose spinning threads then slow the march down.
+    # World directions (z-depth parametrised), R @ ray written out: where numpy was
+    # imported before catviz (whose __init__ keeps OpenBLAS to one thread), a matrix
+    # product would wake BLAS's thread pool, whose spinning threads slow the march down.
     rays = _camera_rays(camera)
     dirs = rays[:, :1] * R[:, 0] + rays[:, 1:2] * R[:, 1] + R[:, 2]
     t, inside = _march(scene, origin, dirs)
