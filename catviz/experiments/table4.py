@@ -79,6 +79,29 @@ def collect(results: Path, seeds: int) -> dict[str, dict[int, dict[str, float]]]
     return got
 
 
+def run_precision(record: dict[str, object]) -> str:
+    """ "bf16" or "fp32": how one (variant, seed) was trained. Records written before
+    the key existed were all trained with the recipe's default, bf16 autocast."""
+    return "bf16" if record.get("bf16", True) else "fp32"
+
+
+def precision_note(results: Path, seeds: int) -> str:
+    """One line saying which runs trained under bf16 autocast and which in fp32 (a CPU
+    without bf16 units emulates it, ~9x slower than fp32, so runs there use fp32)."""
+    by: dict[str, list[str]] = {}
+    for v in VARIANTS:
+        for seed in range(seeds):
+            p = result_path(results, v.name, seed)
+            if v.name != FULL and p.is_file():
+                by.setdefault(run_precision(json.loads(p.read_text())), []).append(
+                    f"{v.name} {seed}"
+                )
+    if set(by) <= {"bf16"}:
+        return "Every variant run trained under bf16 autocast."
+    parts = [f"{prec}: {', '.join(runs)}" for prec, runs in sorted(by.items())]
+    return "Precision per (variant, seed) run: " + "; ".join(parts) + "."
+
+
 def mean_sd(values: list[float]) -> str:
     """``0.712 ± 0.005`` (sample sd); one value alone has no ± part."""
     if len(values) == 1:
@@ -145,6 +168,7 @@ def run_one(
         "label": v.label,
         "overrides": v.overrides,
         "seed": seed,
+        "bf16": args.bf16,
         "means": means,
         "train_s": round(train_s, 1),
         "eval_s": round(time.perf_counter() - t0 - train_s, 1),
@@ -187,9 +211,9 @@ def main(argv: list[str] | None = None) -> None:
         f"Every variant: the shipped recipe (`catviz.experiments.reproduce` defaults: "
         f"{args.epochs} epochs of batch 4 over every {V2_EVERY}th train frame, paired labels, "
         f"perturbation {args.perturb_vectors:g}, demoted negatives "
-        f"{args.demoted_negatives:g}, bf16 {args.bf16}), decoder seeds 0..{args.seeds - 1}"
+        f"{args.demoted_negatives:g}), decoder seeds 0..{args.seeds - 1}"
         f", frozen encoder and segmenter head of {args.out.name}. CAT (full): the "
-        "shipped seeds. Emb-W/L on paired planned paths; ΔT = T_legged − T_wheeled on "
+        "shipped seeds (bf16). Emb-W/L on paired planned paths; ΔT = T_legged − T_wheeled on "
         "the (T+1)/2 scale per ground-truth region."
     ]
     for seed in range(args.seeds):
@@ -200,7 +224,11 @@ def main(argv: list[str] | None = None) -> None:
             print(f"table4: {v.name} seed {seed}", flush=True)
             record = run_one(args, v, seed, splits, results)
             atomic_write_bytes(path, (json.dumps(json_safe(record), indent=2) + "\n").encode())
-            md = table_markdown(collect(results, args.seeds), args.seeds, notes)
+            md = table_markdown(
+                collect(results, args.seeds),
+                args.seeds,
+                [*notes, precision_note(results, args.seeds)],
+            )
             atomic_write_bytes(results / "table4" / "table4.md", md.encode())
             print(md, flush=True)
 
