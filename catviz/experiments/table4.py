@@ -80,9 +80,10 @@ def collect(results: Path, seeds: int) -> dict[str, dict[int, dict[str, float]]]
 
 
 def run_precision(record: dict[str, object]) -> str:
-    """ "bf16" or "fp32": how one (variant, seed) was trained. Records written before
-    the key existed were all trained with the recipe's default, bf16 autocast."""
-    return "bf16" if record.get("bf16", True) else "fp32"
+    """ "bf16" or "fp32": how one (variant, seed) was trained. Records written before the
+    key existed say it in their command line (``--no-bf16``; the default is bf16)."""
+    bf16 = record.get("bf16", "--no-bf16" not in str(record.get("command", "")))
+    return "bf16" if bf16 else "fp32"
 
 
 def precision_note(results: Path, seeds: int) -> str:

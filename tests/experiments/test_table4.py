@@ -13,8 +13,10 @@ from catviz.experiments.table4 import (
 )
 
 
-def _write(results: Path, variant: str, seed: int, value: float, bf16: bool | None) -> None:
-    record: dict[str, object] = {"variant": variant, "seed": seed}
+def _write(
+    results: Path, variant: str, seed: int, value: float, bf16: bool | None, command: str = ""
+) -> None:
+    record: dict[str, object] = {"variant": variant, "seed": seed, "command": command}
     record["means"] = {key: value for key in COLUMNS.values()}
     if bf16 is not None:
         record["bf16"] = bf16
@@ -24,9 +26,14 @@ def _write(results: Path, variant: str, seed: int, value: float, bf16: bool | No
 
 
 def test_records_without_the_key_count_as_bf16(tmp_path: Path) -> None:
-    _write(tmp_path, "concat", 0, 0.5, None)
+    _write(tmp_path, "concat", 0, 0.5, None, "python -m catviz.experiments.table4 --out m")
     _write(tmp_path, "concat", 1, 0.6, True)
     assert precision_note(tmp_path, 3) == "Every variant run trained under bf16 autocast."
+
+
+def test_records_without_the_key_read_their_command_line(tmp_path: Path) -> None:
+    _write(tmp_path, "concat", 2, 0.5, None, "python -m catviz.experiments.table4 --no-bf16")
+    assert precision_note(tmp_path, 3) == "Precision per (variant, seed) run: fp32: concat 2."
 
 
 def test_mixed_precision_is_named_per_run(tmp_path: Path) -> None:
