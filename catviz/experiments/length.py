@@ -100,7 +100,13 @@ def length_markdown(
 def main(argv: list[str] | None = None) -> None:
     import torch
 
-    from catviz.experiments.reproduce import V2_HEAD_EPOCHS, evaluate_v2, parser, v2_run_config
+    from catviz.experiments.reproduce import (
+        V2_HEAD_EPOCHS,
+        evaluate_v2,
+        parser,
+        resolve_bf16,
+        v2_run_config,
+    )
     from catviz.train.commands import run_training
 
     ap = parser()
@@ -108,6 +114,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=1, help="the decoder seed (default 1)")
     ap.add_argument("--val-every", type=int, default=3, help="validate every N epochs")
     args = ap.parse_args(argv)
+    resolve_bf16(args)
     args.head_epochs = args.head_epochs or V2_HEAD_EPOCHS
     torch.set_num_threads(args.threads)
     results = args.out / "results"

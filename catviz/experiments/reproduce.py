@@ -12,9 +12,9 @@ checkpoint and its results:
 3. seed 0: :func:`catviz.train.commands.run_training` fits the segmenter head on
    ``/gt/semantic`` of the train split over the frozen backbone maps, caches the frozen
    features, then trains the decoder (paired labels, dense masks grown over terrain
-   segments, perturbed vectors, bf16 autocast, cosine LR; validation on the val split)
-   into ``--out``; seeds 1 and 2 train the decoder again with seed 0's segmenter into
-   ``<work>/seed-N``;
+   segments, perturbed vectors, bf16 autocast where the CPU has bf16 units, cosine LR;
+   validation on the val split) into ``--out``; seeds 1 and 2 train the decoder again
+   with seed 0's segmenter into ``<work>/seed-N``;
 4. every seed is evaluated on the test split (``catviz eval`` + ground-truth AUROCs) into
    ``<out>/results/seed-N/``, the segmenter benchmark into ``results/segmenter.json``,
    and ``results/summary.md`` / ``summary.json`` hold every seed's numbers, their
@@ -373,8 +373,10 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--bf16",
         action=argparse.BooleanOptionalAction,
-        default=True,
-        help="v2: decoder forward under bfloat16 autocast (fast on AMX CPUs)",
+        default=None,
+        help="v2: decoder forward under bfloat16 autocast (default: on where the CPU has "
+        "bf16 units, AMX or AVX512-BF16, which the shipped seeds had; elsewhere bf16 is "
+        "emulated and ~9x slower than float32, so off)",
     )
     ap.add_argument(
         "--data",
@@ -385,8 +387,20 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
+def resolve_bf16(args: argparse.Namespace) -> None:
+    """``--bf16`` not given: on where it is fast (:func:`catviz.train.loop.bf16_is_fast`
+    on the CPU, where the recipe trains); says which."""
+    from catviz.train.loop import bf16_is_fast
+
+    if args.bf16 is None:
+        args.bf16 = bf16_is_fast(torch.device("cpu"))
+        has = "under bf16 autocast: this CPU has" if args.bf16 else "in float32: this CPU has no"
+        print(f"decoder training {has} bf16 units (--bf16 / --no-bf16 to choose)", flush=True)
+
+
 def main(argv: list[str] | None = None) -> None:
     args = parser().parse_args(argv)
+    resolve_bf16(args)
     if args.head_epochs is None:
         args.head_epochs = V2_HEAD_EPOCHS if args.data == "v2" else HEAD_EPOCHS
     torch.set_num_threads(args.threads)

@@ -181,7 +181,7 @@ def run_one(
 def main(argv: list[str] | None = None) -> None:
     import torch
 
-    from catviz.experiments.reproduce import V2_EVERY, V2_HEAD_EPOCHS, parser
+    from catviz.experiments.reproduce import V2_EVERY, V2_HEAD_EPOCHS, parser, resolve_bf16
 
     ap = parser()
     ap.description = __doc__.splitlines()[0]
@@ -189,6 +189,7 @@ def main(argv: list[str] | None = None) -> None:
         "--variants", default=None, help="comma-separated variant names (default: every one)"
     )
     args = ap.parse_args(argv)
+    resolve_bf16(args)
     args.head_epochs = args.head_epochs or V2_HEAD_EPOCHS
     torch.set_num_threads(args.threads)
     results = args.out / "results"

@@ -223,3 +223,30 @@ def test_device_choice_and_backend():
         assert resolve_device("auto") == torch.device("cpu")
         with pytest.raises(CatvizError, match="torch sees no CUDA GPU"):
             resolve_device("cuda")
+
+
+def test_bf16_is_fast_only_on_a_cpu_with_bf16_units(monkeypatch):
+    import argparse
+
+    from catviz.experiments.reproduce import resolve_bf16
+    from catviz.train.loop import bf16_is_fast
+
+    cpu = torch.device("cpu")
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: False, raising=False)
+    monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: False, raising=False)
+    assert not bf16_is_fast(cpu)
+    unset = argparse.Namespace(bf16=None)
+    resolve_bf16(unset)
+    assert unset.bf16 is False
+    monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: True)
+    assert bf16_is_fast(cpu)
+    monkeypatch.delattr(torch.cpu, "_is_avx512_bf16_supported")
+    assert not bf16_is_fast(cpu)  # a torch without the check: no
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: True)
+    assert bf16_is_fast(cpu)
+    unset = argparse.Namespace(bf16=None)
+    resolve_bf16(unset)
+    assert unset.bf16 is True
+    chosen = argparse.Namespace(bf16=False)
+    resolve_bf16(chosen)  # what the user asked for is kept
+    assert chosen.bf16 is False
