@@ -23,7 +23,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
-import sys
 import time
 from pathlib import Path
 
@@ -98,13 +97,10 @@ def length_markdown(
 
 
 def main(argv: list[str] | None = None) -> None:
-    import torch
-
     from catviz.experiments.reproduce import (
-        V2_HEAD_EPOCHS,
         evaluate_v2,
+        parse_after_reproduce,
         parser,
-        resolve_bf16,
         v2_run_config,
     )
     from catviz.train.commands import run_training
@@ -113,19 +109,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.description = __doc__.splitlines()[0]
     ap.add_argument("--seed", type=int, default=1, help="the decoder seed (default 1)")
     ap.add_argument("--val-every", type=int, default=3, help="validate every N epochs")
-    args = ap.parse_args(argv)
-    resolve_bf16(args)
-    args.head_epochs = args.head_epochs or V2_HEAD_EPOCHS
-    torch.set_num_threads(args.threads)
+    args, splits = parse_after_reproduce(ap, argv)
     results = args.out / "results"
-    splits = {s: args.work / "catworld" / s for s in ("train", "val", "test")}
     prior = results / "seed-0" / "constant_map.npy"
-    missing = [str(p) for p in (*splits.values(), prior) if not p.exists()]
-    if missing:
-        sys.exit(
-            f"error: {', '.join(missing)} missing: run `python -m "
-            f"catviz.experiments.reproduce --out {args.out} --work {args.work}` first"
-        )
     name = record_name(args.epochs, args.seed, args.bf16)
     path = results / "length" / f"{name}.json"
     if not path.is_file():

@@ -398,6 +398,28 @@ def resolve_bf16(args: argparse.Namespace) -> None:
         print(f"decoder training {has} bf16 units (--bf16 / --no-bf16 to choose)", flush=True)
 
 
+def parse_after_reproduce(
+    ap: argparse.ArgumentParser, argv: list[str] | None
+) -> tuple[argparse.Namespace, dict[str, Path]]:
+    """Options of an experiment that builds on reproduce's work folder (``ap``:
+    :func:`parser` plus its own): bf16 resolved, v2 head epochs, torch threads set.
+    Exits naming the reproduce command when the catworld splits in ``--work`` or the
+    shipped ``results/seed-0/constant_map.npy`` are missing. Returns (args, splits)."""
+    args = ap.parse_args(argv)
+    resolve_bf16(args)
+    args.head_epochs = args.head_epochs or V2_HEAD_EPOCHS
+    torch.set_num_threads(args.threads)
+    splits = {s: args.work / "catworld" / s for s in ("train", "val", "test")}
+    prior = args.out / "results" / "seed-0" / "constant_map.npy"
+    missing = [str(p) for p in (*splits.values(), prior) if not p.exists()]
+    if missing:
+        sys.exit(
+            f"error: {', '.join(missing)} missing: run `python -m "
+            f"catviz.experiments.reproduce --out {args.out} --work {args.work}` first"
+        )
+    return args, splits
+
+
 def main(argv: list[str] | None = None) -> None:
     args = parser().parse_args(argv)
     resolve_bf16(args)

@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import sys
 import time
 from pathlib import Path
 
@@ -179,31 +178,15 @@ def run_one(
 
 
 def main(argv: list[str] | None = None) -> None:
-    import torch
-
-    from catviz.experiments.reproduce import V2_EVERY, V2_HEAD_EPOCHS, parser, resolve_bf16
+    from catviz.experiments.reproduce import V2_EVERY, parse_after_reproduce, parser
 
     ap = parser()
     ap.description = __doc__.splitlines()[0]
     ap.add_argument(
         "--variants", default=None, help="comma-separated variant names (default: every one)"
     )
-    args = ap.parse_args(argv)
-    resolve_bf16(args)
-    args.head_epochs = args.head_epochs or V2_HEAD_EPOCHS
-    torch.set_num_threads(args.threads)
+    args, splits = parse_after_reproduce(ap, argv)
     results = args.out / "results"
-    splits = {s: args.work / "catworld" / s for s in ("train", "val", "test")}
-    missing = [
-        str(p)
-        for p in (*splits.values(), results / "seed-0" / "constant_map.npy")
-        if not p.exists()
-    ]
-    if missing:
-        sys.exit(
-            f"error: {', '.join(missing)} missing: run `python -m "
-            f"catviz.experiments.reproduce --out {args.out} --work {args.work}` first"
-        )
     wanted = [
         v
         for v in VARIANTS
