@@ -13,8 +13,9 @@ the shipped seeds' own results (``model/cat-lite/results/seed-N``), so reproduce
 have run first in the same ``--work``.
 
 Resumable: a (variant, seed) whose result file exists in ``<out>/results/table4/`` is
-not redone; a checkpoint already trained in ``<work>/table4/`` is only re-evaluated.
-Seeds go outermost, so an interrupted run leaves whole seeds of every variant.
+not redone (with every run done, the command only rewrites ``table4.md`` from them); a
+checkpoint already trained in ``<work>/table4/`` is only re-evaluated. Seeds go
+outermost, so an interrupted run leaves whole seeds of every variant.
 """
 
 from __future__ import annotations
@@ -201,6 +202,14 @@ def main(argv: list[str] | None = None) -> None:
         "shipped seeds (bf16). Emb-W/L on paired planned paths; ΔT = T_legged − T_wheeled on "
         "the (T+1)/2 scale per ground-truth region."
     ]
+
+    def write_table() -> None:
+        md = table_markdown(
+            collect(results, args.seeds), args.seeds, [*notes, precision_note(results, args.seeds)]
+        )
+        atomic_write_bytes(results / "table4" / "table4.md", md.encode())
+        print(md, flush=True)
+
     for seed in range(args.seeds):
         for v in wanted:
             path = result_path(results, v.name, seed)
@@ -209,13 +218,8 @@ def main(argv: list[str] | None = None) -> None:
             print(f"table4: {v.name} seed {seed}", flush=True)
             record = run_one(args, v, seed, splits, results)
             atomic_write_bytes(path, (json.dumps(json_safe(record), indent=2) + "\n").encode())
-            md = table_markdown(
-                collect(results, args.seeds),
-                args.seeds,
-                [*notes, precision_note(results, args.seeds)],
-            )
-            atomic_write_bytes(results / "table4" / "table4.md", md.encode())
-            print(md, flush=True)
+            write_table()
+    write_table()  # also when every run was already done: the table from the records
 
 
 if __name__ == "__main__":
