@@ -41,8 +41,23 @@ def portable_path(path: Path | str) -> str:
         return str(path)
 
 
+def portable_arg(arg: str) -> str:
+    """One command-line argument without this machine's folders: an absolute path inside
+    the checkout becomes relative to it, one outside it ``.../<its last name>``
+    (``--opt=/abs/path`` too); any other argument is kept."""
+    prefix, sep, value = arg.partition("=") if arg.startswith("--") else ("", "", arg)
+    if not value.startswith("/"):
+        return arg
+    try:
+        short = str(Path(value).resolve().relative_to(REPO_ROOT))
+    except ValueError:
+        short = f".../{Path(value).name}"
+    return f"{prefix}{sep}{short}"
+
+
 def command_line() -> str:
-    """The command that ran, with the script as a module name, not this machine's path."""
+    """The command that ran, with the script as a module name and no path of this
+    machine (:func:`portable_arg`)."""
     script = Path(sys.argv[0])
     head = script.name  # a console script (catviz), wherever its venv is
     if script.suffix == ".py":  # python path/to/script.py inside the checkout
@@ -51,7 +66,7 @@ def command_line() -> str:
             head = "python -m " + ".".join(rel.with_suffix("").parts)
         except ValueError:
             pass
-    return " ".join([head, *sys.argv[1:]])
+    return " ".join([head, *(portable_arg(a) for a in sys.argv[1:])])
 
 
 def json_safe(x: Any) -> Any:
