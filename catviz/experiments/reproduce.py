@@ -422,11 +422,11 @@ def parse_after_reproduce(
 
 def main(argv: list[str] | None = None) -> None:
     args = parser().parse_args(argv)
-    resolve_bf16(args)
     if args.head_epochs is None:
         args.head_epochs = V2_HEAD_EPOCHS if args.data == "v2" else HEAD_EPOCHS
     torch.set_num_threads(args.threads)
     if args.data == "v2":
+        resolve_bf16(args)
         main_v2(args)
         return
     t0 = time.perf_counter()

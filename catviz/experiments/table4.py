@@ -81,7 +81,7 @@ def collect(results: Path, seeds: int) -> dict[str, dict[int, dict[str, float]]]
 
 def run_precision(record: dict[str, object]) -> str:
     """ "bf16" or "fp32": how one (variant, seed) was trained. Records written before the
-    key existed say it in their command line (``--no-bf16``; the default is bf16)."""
+    key existed say it in their command line (``--no-bf16``; the default was bf16 then)."""
     bf16 = record.get("bf16", "--no-bf16" not in str(record.get("command", "")))
     return "bf16" if bf16 else "fp32"
 
