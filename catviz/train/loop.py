@@ -619,7 +619,7 @@ def train(
 def bf16_is_fast(device: torch.device) -> bool:
     """Whether bfloat16 autocast speeds training up on ``device``: a GPU with bf16, or a
     CPU with bf16 units (AMX tiles or AVX512-BF16). Other CPUs emulate bf16: on a 2-core
-    AVX2 EPYC a step took 8.6 s under bf16 against 0.96 s in float32."""
+    AVX2 EPYC a concatenation-variant step took 8.6 s under bf16 against 0.96 s in float32."""
     if device.type == "cuda":
         return bool(torch.cuda.is_bf16_supported())
     # torch names its CPU feature checks privately; a torch without one counts as "no".
