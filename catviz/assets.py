@@ -13,6 +13,9 @@ from pathlib import Path
 REPO_ROOT = Path(__file__).resolve().parents[1]
 MODEL_DIR = REPO_ROOT / "model"
 SHIPPED_CHECKPOINT = MODEL_DIR / "cat-lite"
+# The earlier shipped checkpoint, trained on catworld renders only: the baseline beside
+# which `catviz eval --real` scores the shipped one on real recordings.
+CATWORLD_CHECKPOINT = MODEL_DIR / "cat-lite-catworld"
 RECORDINGS_DIR = REPO_ROOT / "recordings"
 
 

@@ -63,3 +63,12 @@ TERRAIN_DEFINITIONS: dict[str, str] = {
     "wall": "a wall, building facade or other solid vertical structure",
 }
 assert tuple(TERRAIN_DEFINITIONS) == TERRAIN_NAMES, "one definition per terrain class"
+
+# What depth geometry alone can say of a class (``catviz.geometry.ground``): a ground
+# pixel (on the road plane) is one of the surfaces, an obstacle pixel (standing 0.6 m or
+# more above it) one of the structures. stairs and rocks rise from the ground by a step
+# that such a rule cannot tell from either side, so they belong to neither set.
+GROUND_SURFACES: tuple[str, ...] = ("paved", "dirt", "grass", "gravel", "mud")
+OBSTACLE_STRUCTURES: tuple[str, ...] = ("bushes", "tree", "wall")
+GROUND_SURFACE_IDS: tuple[int, ...] = tuple(TERRAIN_NAMES.index(n) for n in GROUND_SURFACES)
+OBSTACLE_STRUCTURE_IDS: tuple[int, ...] = tuple(TERRAIN_NAMES.index(n) for n in OBSTACLE_STRUCTURES)

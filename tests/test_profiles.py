@@ -12,8 +12,9 @@ from catviz.terrain import TERRAIN_NAMES
 
 def test_shipped_profiles_and_footprints():
     profiles = load_profiles()
-    assert set(profiles) == {"wheeled", "legged", "differential", "atv"}
+    assert set(profiles) == {"wheeled", "legged", "differential", "atv", "car"}
     assert profiles["wheeled"].footprint_width_m == 0.5
+    assert profiles["car"].footprint_width_m == 1.6  # the KITTI street's car
     assert profiles["legged"].footprint_width_m == 0.6
     assert profiles["atv"].footprint_width_m == 1.3
     for p in profiles.values():

@@ -172,6 +172,20 @@ def _refuse_pickles(p: Path) -> None:
         )
 
 
+def checkpoint_profiles(path: str | Path) -> tuple[str, ...]:
+    """The profile names a checkpoint folder scores, from its config.json alone (the
+    weights are checked when it loads)."""
+    cfg_path = Path(path) / CONFIG_FILE
+    require_regular_file(cfg_path, "checkpoint config")
+    try:
+        names = json.loads(cfg_path.read_text())["cat"]["profile_names"]
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise CatvizError(f"{cfg_path}: no readable cat.profile_names ({exc})") from None
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise CatvizError(f"{cfg_path}: cat.profile_names must be a list of names")
+    return tuple(names)
+
+
 def from_pretrained(path: str | Path, map_location: str | torch.device = "cpu") -> Checkpoint:
     """Load a checkpoint folder written by :func:`save_pretrained`, verifying everything."""
     p = Path(path)

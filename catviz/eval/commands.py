@@ -18,6 +18,7 @@ from catviz import options as opts
 from catviz.assets import SHIPPED_CHECKPOINT
 from catviz.errors import CatvizError
 from catviz.eval.defaults import TRACE_WIDTH_FRAC
+from catviz.io.holdout import DEFAULT_GAP_M, DEFAULT_HOLDOUT_FRACTION
 from catviz.paths import check_output_dir
 from catviz.profiles import DEFAULT_PROFILES_PATH
 
@@ -129,6 +130,39 @@ def eval_command(
             help="Score the constant-map baseline on recordings.",
         ),
     ] = True,
+    real: Annotated[
+        Path | None,
+        typer.Option(
+            "--real",
+            help="A real robot's recording: score ground above obstacles (from its depth) "
+            "within image rows on the held-out end of its route, beside the position prior "
+            "and the catworld-only model.",
+        ),
+    ] = None,
+    real_robot: Annotated[
+        str, typer.Option("--real-robot", help="The profile that drove --real.")
+    ] = "car",
+    hold_out_route: Annotated[
+        float,
+        typer.Option(
+            "--hold-out-route",
+            help="--real: the share of the route at its end that was never trained on.",
+        ),
+    ] = DEFAULT_HOLDOUT_FRACTION,
+    hold_out_gap: Annotated[
+        float,
+        typer.Option(
+            "--hold-out-gap", help="--real: metres of route before it that were left out too."
+        ),
+    ] = DEFAULT_GAP_M,
+    baseline_checkpoint: Annotated[
+        Path | None,
+        typer.Option(
+            "--baseline-checkpoint",
+            help="--real: the catworld-only checkpoint scored beside --checkpoint "
+            "(default: the shipped model/cat-lite-catworld).",
+        ),
+    ] = None,
     dtype: Annotated[str, typer.Option("--dtype", help="fp32 or bf16.")] = "fp32",
     progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
     config_file: opts.ConfigOpt = None,
@@ -172,11 +206,29 @@ def eval_command(
     from catviz.profiles import load_profiles
 
     paths = [Path(p) for p in recordings or []]
-    if not paths and navitrace is None:
+    if not paths and navitrace is None and real is None:
         raise CatvizError(
-            "nothing to evaluate: give recordings (catviz eval RUN.bag ...) "
-            "and/or --navitrace DATA_DIR"
+            "nothing to evaluate: give recordings (catviz eval RUN.bag ...), "
+            "--navitrace DATA_DIR and/or --real BAG"
         )
+    if real is not None:
+        check_output_dir(out, "--out", [real])
+        real_eval(
+            real,
+            checkpoint=checkpoint,
+            baseline=baseline_checkpoint,
+            robot=real_robot,
+            holdout=hold_out_route,
+            gap_m=hold_out_gap,
+            out=out,
+            config=opts.recording_config(
+                config_file, rgb_topic, depth_topic, camera_info_topic, pose_topic, intrinsics
+            ),
+            profiles_file=profiles_file,
+            progress=progress,
+        )
+        if not paths and navitrace is None:
+            return
     for p in paths:
         if not p.exists():
             raise CatvizError(f"recording not found: {p}")
@@ -329,6 +381,64 @@ def eval_command(
         "metrics.json" + ("; constant_map.npy" if cmap is not None else "") + ")",
         markup=False,
     )
+
+
+def real_eval(
+    recording: Path,
+    *,
+    checkpoint: Path,
+    baseline: Path | None,
+    robot: str,
+    holdout: float,
+    gap_m: float,
+    out: Path,
+    config,
+    profiles_file: Path | None,
+    progress: bool,
+) -> None:
+    """``--real``: the real-image table (and the segmenter's) into ``out/real*``."""
+    from catviz.assets import CATWORLD_CHECKPOINT, trained_checkpoint
+    from catviz.cat.checkpoint import checkpoint_profiles
+    from catviz.eval.real import RealEvalRequest, default_profiles, evaluate_real
+    from catviz.eval.tables import write_json, write_table
+    from catviz.profiles import load_profiles
+
+    if not recording.exists():
+        raise CatvizError(f"--real {recording}: not found")
+    profiles = load_profiles(profiles_file or DEFAULT_PROFILES_PATH)
+    if baseline is None:
+        baseline = trained_checkpoint(CATWORLD_CHECKPOINT)
+    cat_profiles = default_profiles(checkpoint_profiles(checkpoint), robot)
+    base_profiles = (
+        tuple(p if p in checkpoint_profiles(baseline) else "wheeled" for p in cat_profiles)
+        if baseline is not None
+        else ()
+    )
+    req = RealEvalRequest(
+        recording=recording,
+        robot=robot,
+        checkpoint=checkpoint,
+        profiles=cat_profiles,
+        baseline=baseline,
+        baseline_profiles=tuple(dict.fromkeys(base_profiles)),
+        holdout=holdout,
+        gap_m=gap_m,
+        config=config,
+    )
+    console = Console(stderr=True)
+    with _progress(console, progress) as bar:
+        task = bar.add_task("real held-out frames", total=None)
+        result = evaluate_real(
+            req,
+            profiles,
+            on_frame=lambda: bar.advance(task),
+            log=lambda line: console.print(line, markup=False, highlight=False),
+        )
+    for t in (result.table(), result.segmenter_table()):
+        write_table(t, out)
+        print(t.markdown())
+    write_json(result.to_dict(), out / "real.json")
+    console.print(f"wrote {out}/ (real, real_segmenter: .md .csv .json; real.json)", markup=False)
 
 
 def runs_on_cuda(runner) -> bool:

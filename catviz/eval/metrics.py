@@ -139,6 +139,40 @@ def embodiment_auroc(scores: np.ndarray, queried: np.ndarray, other: np.ndarray)
     return auroc(np.asarray(scores)[keep], only_q[keep])
 
 
+#: A row counts in :func:`within_row_auroc` when it has at least this many pixels of each
+#: side: a row with one ground pixel says little about how the map ranks that row.
+WITHIN_ROW_MIN_PIXELS = 5
+
+
+def within_row_auroc(
+    scores: np.ndarray,
+    positive: np.ndarray,
+    negative: np.ndarray,
+    min_pixels: int = WITHIN_ROW_MIN_PIXELS,
+) -> tuple[float, int]:
+    """(mean AUROC over rows, rows used): in each image row with at least ``min_pixels``
+    positive and negative pixels, the AUROC of ``scores`` ranking that row's positives
+    above its negatives (pixels in neither mask are left out); NaN and 0 when no row
+    qualifies.
+
+    Comparing pixels only within a row cancels whatever a map knows from the row alone:
+    a prior that puts ground low in the image and obstacles high scores 0.5 here.
+    """
+    s = np.asarray(scores)
+    p = np.asarray(positive, dtype=bool)
+    n = np.asarray(negative, dtype=bool)
+    if not (s.shape == p.shape == n.shape) or s.ndim != 2:
+        raise ValueError(f"scores {s.shape}, positive {p.shape}, negative {n.shape}: (H, W) each")
+    rows = np.flatnonzero((p.sum(1) >= min_pixels) & ((n & ~p).sum(1) >= min_pixels))
+    values = []
+    for r in rows:
+        keep = p[r] | n[r]
+        c = _curve(s[r][keep], p[r][keep])
+        if c is not None:
+            values.append(_auroc(c))
+    return (float(np.mean(values)), len(values)) if values else (math.nan, 0)
+
+
 def iou(a: np.ndarray, b: np.ndarray) -> float:
     """IoU of two bool masks; NaN when both are empty (undefined: left out of means)."""
     return mask_iou(a, b, empty=math.nan)

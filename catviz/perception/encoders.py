@@ -26,6 +26,7 @@ mean/std for DINOv3 and the lite CNN, (x - 127) / 128 for EfficientNet-Lite).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal, Protocol, runtime_checkable
 
@@ -38,6 +39,8 @@ from catviz.errors import CatvizError
 from catviz.perception import efficientnet
 from catviz.perception.hub import load_frozen
 
+#: How depth metres become the [0, 1] grey image the frozen backbone sees.
+DEPTH_SCALES = ("linear", "log")
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
@@ -51,7 +54,9 @@ class EncoderConfig:
     ``image_size``: square model input in pixels; must be a multiple of the patch size
     (16 for both kinds), 224 -> a 14x14 grid.
     ``depth_min_m``/``depth_max_m``: metres mapped to 0 and 1; values outside are
-    clipped, NaN/inf/<=0 (invalid) become 0.
+    clipped, NaN/inf/<=0 (invalid) become 0. ``depth_scale``: ``"linear"`` in metres, or
+    ``"log"`` (log metres, needs ``depth_min_m`` > 0): one range then resolves a room
+    at 1 m and a street at 50 m, where a linear 0-10 m range saturates outdoors.
     ``lite_dim``/``lite_widths``: output feature dim d and hidden widths of the lite CNN.
     ``weights_sha256``: (efficientnet) the sha256 of the weights file the features were
     made with; a checkpoint stores it and refuses to load against another file.
@@ -62,6 +67,7 @@ class EncoderConfig:
     image_size: int = 224
     depth_min_m: float = 0.0
     depth_max_m: float = 10.0
+    depth_scale: Literal["linear", "log"] = "linear"
     lite_dim: int = 128
     lite_widths: tuple[int, ...] = field(default=(24, 48, 96))
     weights_sha256: str | None = None
@@ -75,6 +81,12 @@ class EncoderConfig:
                 f"depth range [{self.depth_min_m}, {self.depth_max_m}] m is empty; "
                 "set depth_max_m > depth_min_m"
             )
+        if self.depth_scale not in DEPTH_SCALES:
+            raise CatvizError(
+                f"depth_scale {self.depth_scale!r}: choose one of {', '.join(DEPTH_SCALES)}"
+            )
+        if self.depth_scale == "log" and not self.depth_min_m > 0:
+            raise CatvizError(f"depth_scale 'log' needs depth_min_m > 0, got {self.depth_min_m}")
 
 
 @runtime_checkable
@@ -105,10 +117,14 @@ def _to_chw_float(rgb: np.ndarray | torch.Tensor) -> torch.Tensor:
 
 
 def normalize_depth(
-    depth: np.ndarray | torch.Tensor, depth_min_m: float, depth_max_m: float
+    depth: np.ndarray | torch.Tensor,
+    depth_min_m: float,
+    depth_max_m: float,
+    scale: str = "linear",
 ) -> torch.Tensor:
     """(H, W) metres -> (H, W) float32 in [0, 1]; invalid (NaN, inf, <= 0) -> 0.
 
+    ``scale`` "linear": (d - min) / (max - min); "log": the same in log metres.
     0 is the image's black, so the backbone sees holes as "no signal" rather than as
     "very near" or "very far".
     """
@@ -120,7 +136,11 @@ def normalize_depth(
     if d.ndim != 2:
         raise CatvizError(f"depth image must be (H, W) metres, got shape {tuple(d.shape)}")
     valid = torch.isfinite(d) & (d > 0)
-    scaled = ((d - depth_min_m) / (depth_max_m - depth_min_m)).clamp(0.0, 1.0)
+    if scale == "log":
+        lo, hi = math.log(depth_min_m), math.log(depth_max_m)
+        scaled = ((torch.log(d.clamp_min(depth_min_m)) - lo) / (hi - lo)).clamp(0.0, 1.0)
+    else:
+        scaled = ((d - depth_min_m) / (depth_max_m - depth_min_m)).clamp(0.0, 1.0)
     return torch.where(valid, scaled, torch.zeros_like(scaled))
 
 
@@ -156,7 +176,7 @@ def square_rgbd(
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """One RGB-D frame -> rgb (3, S, S) in [0, 1] and depth (1, S, S) in [0, 1]."""
     rgb_t = resize_square(_to_chw_float(rgb), config.image_size)
-    d = normalize_depth(depth, config.depth_min_m, config.depth_max_m)
+    d = normalize_depth(depth, config.depth_min_m, config.depth_max_m, config.depth_scale)
     return rgb_t, resize_square(d.unsqueeze(0), config.image_size)
 
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -33,8 +34,16 @@ from catviz.cat.inference import CATRunner
 from catviz.cat.model import CATModel, count_trainable_parameters
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
+from catviz.io.holdout import (
+    DEFAULT_GAP_M,
+    DEFAULT_HOLDOUT_FRACTION,
+    FrameFilter,
+    role_filter,
+    route_holdout,
+)
+from catviz.io.index import index_recording
 from catviz.perception.encoders import EfficientNetEncoder
-from catviz.profiles import DEFAULT_PROFILES_PATH, load_profiles
+from catviz.profiles import DEFAULT_PROFILES_PATH, RobotProfile, load_profiles
 from catviz.provenance import command_line, git_commit, json_safe, portable_path
 from catviz.recordings import find_recordings
 from catviz.train.dataset import (
@@ -48,7 +57,9 @@ from catviz.train.loop import TrainConfig, TrainData, train
 from catviz.train.pretrain import (
     HeadFitConfig,
     PretrainConfig,
+    concat_frames,
     fit_head_segmenter,
+    load_geometry_frames,
     load_semantic_frames,
     pretrain_lite,
     semantic_miou,
@@ -60,6 +71,26 @@ def default_cache_dir() -> Path:
     """``$XDG_CACHE_HOME/catviz/features`` (``~/.cache/catviz/features``)."""
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     return Path(base) / "catviz" / "features"
+
+
+@dataclass
+class RealRuns:
+    """Recordings of a real robot, trained on beside catworld: no class ground truth, so
+    the segmenter head learns from their depth geometry (ground / obstacle sets) and the
+    decoder from the robot's own route (its labels from ``--labels``, else the fallback).
+
+    robot: the profile that drove them (``car`` for the KITTI street). every: keep every
+    N-th frame. holdout: the last share of each route that is never trained on (kept for
+    ``catviz eval --real``; None: train on all of it), with ``gap_m`` metres of route
+    before it left out too (:mod:`catviz.io.holdout`). The route labels every profile,
+    each vector demoting what it cannot cross (no paired runs exist on a real street).
+    """
+
+    paths: list[Path]
+    robot: str = "car"
+    every: int = 1
+    holdout: float | None = DEFAULT_HOLDOUT_FRACTION
+    gap_m: float = DEFAULT_GAP_M
 
 
 @dataclass
@@ -75,9 +106,10 @@ class RunConfig:
     (:data:`catviz.train.dataset.DENSE_FALLBACKS`).
     """
 
-    recordings: Path
+    recordings: Path | None
     out: Path
     labels: Path | None = None
+    real: RealRuns | None = None
     dense_fallback: str = DENSE_FALLBACK
     init: Path = SHIPPED_CHECKPOINT
     profiles_file: Path = DEFAULT_PROFILES_PATH
@@ -141,6 +173,32 @@ def _init_distributed(device: torch.device) -> bool:
     return True
 
 
+def real_filters(
+    real: RealRuns | None,
+    config: ReplayConfig,
+    profiles: dict[str, RobotProfile],
+    say: Callable[[str], None],
+) -> dict[Path, FrameFilter | None]:
+    """Each real recording and the frames of it that train (None: all of them)."""
+    if real is None:
+        return {}
+    if real.robot not in profiles:
+        raise CatvizError(
+            f"--real-robot {real.robot!r} is not a profile; known: {', '.join(profiles)}"
+        )
+    out: dict[Path, FrameFilter | None] = {}
+    for path in real.paths:
+        if real.holdout is None:
+            out[Path(path)] = None
+            say(f"real recording {Path(path).name}: every frame trains (no hold-out)")
+            continue
+        index = index_recording(Path(path), config)
+        split = route_holdout(index, real.holdout, real.gap_m)
+        out[Path(path)] = role_filter(split, "train")
+        say(f"real recording {Path(path).name} ({real.robot}): {split.describe(index.start_ns)}")
+    return out
+
+
 def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
     """Everything ``catviz train`` does; returns the provenance written to the checkpoint."""
     import torch.distributed as dist
@@ -154,8 +212,12 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
     say = log if rank == 0 else (lambda s: None)
     try:
         profiles = load_profiles(cfg.profiles_file)
-        paths = find_recordings(cfg.recordings)
-        say(f"training recordings: {', '.join(p.name for p in paths)}")
+        if cfg.recordings is None and not (cfg.real and cfg.real.paths):
+            raise CatvizError("nothing to train on: give --recordings and/or --real")
+        paths = find_recordings(cfg.recordings) if cfg.recordings is not None else []
+        if paths:
+            say(f"training recordings: {', '.join(p.name for p in paths)}")
+        real_keep = real_filters(cfg.real, cfg.recording, profiles, say)
         val_paths = find_recordings(cfg.val_recordings) if cfg.val_recordings else []
         if val_paths:
             say(f"validation recordings: {', '.join(p.name for p in val_paths)}")
@@ -189,6 +251,23 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
             frames = load_semantic_frames(
                 paths, profiles, enc.config, cfg.every, is_train, config=cfg.recording
             )
+            if cfg.real is not None:
+                real_frames = [
+                    load_geometry_frames(
+                        [path],
+                        profiles[cfg.real.robot],
+                        enc.config,
+                        cfg.real.every,
+                        keep,
+                        config=cfg.recording,
+                    )
+                    for path, keep in real_keep.items()
+                ]
+                say(
+                    f"segmenter targets from depth geometry on "
+                    f"{sum(len(f) for f in real_frames)} real frames"
+                )
+                frames = concat_frames(frames, *real_frames)
             val = (
                 load_semantic_frames(
                     val_paths, profiles, enc.config, cfg.every, config=cfg.recording
@@ -252,6 +331,26 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
             )
 
         recs = [load(p) for p in paths]
+        for path, keep in real_keep.items():
+            assert cfg.real is not None  # real_keep is empty without it
+            recs.append(
+                load_recording(
+                    path,
+                    profiles=profiles,
+                    encoder=enc,
+                    segmenter=seg,
+                    cache_dir=cfg.cache_dir,
+                    out_size=cat_cfg.out_size,
+                    dense_reader=reader,
+                    every=cfg.real.every,
+                    dense_fallback=cfg.dense_fallback,
+                    log=say,
+                    config=cfg.recording,
+                    robot=cfg.real.robot,
+                    keep=keep,
+                    shared_labels=True,
+                )
+            )
         train_refs, val_refs = split_frames(recs, vf)
         if val_paths:
             val_recs = [load(p) for p in val_paths]
@@ -300,6 +399,15 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
                     "val_frames": len(val_refs),
                     "dense_masks": dense,
                     "labels": str(cfg.labels) if cfg.labels else None,
+                    "real": None
+                    if cfg.real is None
+                    else {
+                        "recordings": [portable_path(p) for p in cfg.real.paths],
+                        "robot": cfg.real.robot,
+                        "every": cfg.real.every,
+                        "holdout": cfg.real.holdout,
+                        "gap_m": cfg.real.gap_m,
+                    },
                 },
                 "train": {
                     "config": cfg.train_config.to_dict(),

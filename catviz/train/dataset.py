@@ -45,6 +45,7 @@ from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
 from catviz.eval.masks import load_route, paired_run, project_route, to_square
 from catviz.io.frame import Frame
+from catviz.io.holdout import FrameFilter
 from catviz.io.sync import FrameSource
 from catviz.perception.encoders import (
     AnyEncoder,
@@ -163,6 +164,10 @@ class RecordingData:
     gt_semantic: torch.Tensor | None = None
     dense_source: dict[str, int] = field(default_factory=dict)
     paired: dict[str, PairedMasks] = field(default_factory=dict)
+    # The robot's route labels every profile, each vector demoting what it cannot cross
+    # (a real recording: ground a car drove is ground a wheeled or legged robot may cross;
+    # there is no paired run of the other robots through the same street).
+    shared_labels: bool = False
 
     def __len__(self) -> int:
         return len(self.frame_index)
@@ -306,22 +311,34 @@ def load_recording(
     dense_fallback: str = "segments",
     log: Callable[[str], None] = lambda s: None,
     config: ReplayConfig | None = None,
+    robot: str | None = None,
+    keep: FrameFilter | None = None,
+    shared_labels: bool = False,
 ) -> RecordingData:
     """Read one recording into :class:`RecordingData`, using/creating the feature cache.
 
     with_paired: also project the paired run's route (see :class:`PairedMasks`).
     dense_fallback: the dense mask of frames without a label (:data:`DENSE_FALLBACKS`).
     config: the recording options (topics, intrinsics, ...), default ReplayConfig().
+    robot: the profile that recorded it (default: catworld metadata or the name suffix).
+    keep: only the frames it accepts (e.g. the training part of a route hold-out); its
+    ``tag`` names the selection in the feature cache. shared_labels: the robot's route
+    labels every profile (see :attr:`RecordingData.shared_labels`).
     """
     config = config or ReplayConfig()
-    probe = FrameSource(path, config, next(iter(profiles.values())))
-    robot = robot_of(probe, path, profiles)
+    if robot is None:
+        probe = FrameSource(path, config, next(iter(profiles.values())))
+        robot = robot_of(probe, path, profiles)
+    elif robot not in profiles:
+        raise CatvizError(f"{path}: robot {robot!r} is not a profile; known: {', '.join(profiles)}")
     source = FrameSource(path, config, profiles[robot], every=every)
     pipe = Pipeline(config, profiles[robot])
     frames: list[Frame] = []
     traj, buffered, gt_sem = [], [], []
     gt_trav: dict[str, list[np.ndarray]] = {}
     for frame in source:
+        if keep is not None and not keep(frame):
+            continue
         tr = pipe.process(frame).trajectory
         empty = np.zeros((frame.height, frame.width), bool)
         traj.append(to_square(tr.ribbon if tr is not None else empty, out_size))
@@ -349,7 +366,7 @@ def load_recording(
         cache_file = (
             Path(cache_dir)
             / encoder_key(encoder, segmenter)
-            / f"{recording_key(path)}-every{every}.safetensors"
+            / f"{recording_key(path)}-every{every}{keep.tag if keep else ''}.safetensors"
         )
         if cache_file.is_file():
             f_vis, semantic = _read_cache(cache_file, stamps, log)
@@ -419,6 +436,7 @@ def load_recording(
         gt_semantic=stack(gt_sem) if len(gt_sem) == n else None,
         dense_source=source_count,
         paired=paired,
+        shared_labels=shared_labels,
     )
 
 

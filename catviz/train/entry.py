@@ -17,6 +17,7 @@ import typer
 from catviz import options as opts
 from catviz.assets import SHIPPED_CHECKPOINT
 from catviz.errors import CatvizError
+from catviz.io.holdout import DEFAULT_GAP_M, DEFAULT_HOLDOUT_FRACTION
 from catviz.profiles import DEFAULT_PROFILES_PATH
 from catviz.train.settings import DENSE_FALLBACK, EVERY, VAL_FRACTION, TrainConfig
 
@@ -55,18 +56,50 @@ def flag_problems(
 
 
 def train_command(
-    recordings: Annotated[
-        Path,
-        typer.Option(
-            "--recordings",
-            help="A recording or a folder of recordings (ROS 2 bag folders, "
-            ".bag files). Held-out test runs inside are skipped.",
-        ),
-    ],
     out: Annotated[
         Path,
         typer.Option("--out", help="Checkpoint folder to write (config.json + model.safetensors)."),
     ],
+    recordings: Annotated[
+        Path | None,
+        typer.Option(
+            "--recordings",
+            help="A recording or a folder of recordings with catworld ground truth (ROS 2 "
+            "bag folders, .bag files). Held-out test runs inside are skipped.",
+        ),
+    ] = None,
+    real: Annotated[
+        list[Path] | None,
+        typer.Option(
+            "--real",
+            help="A real robot's recording (repeatable): its route labels the decoder, its "
+            "depth geometry the segmenter head; the end of its route is held out "
+            "(--hold-out-route).",
+        ),
+    ] = None,
+    real_robot: Annotated[
+        str,
+        typer.Option("--real-robot", help="The profile that drove the --real recordings."),
+    ] = "car",
+    real_every: Annotated[
+        int, typer.Option("--real-every", min=1, help="Keep every N-th frame of --real.")
+    ] = 1,
+    hold_out_route: Annotated[
+        float,
+        typer.Option(
+            "--hold-out-route",
+            help="Share of each --real route, at its end, never trained on (for `catviz "
+            "eval --real`); 0 trains on all of it.",
+        ),
+    ] = DEFAULT_HOLDOUT_FRACTION,
+    hold_out_gap: Annotated[
+        float,
+        typer.Option(
+            "--hold-out-gap",
+            help="Metres of route before the held-out part also left out (what the camera "
+            "saw of it ahead).",
+        ),
+    ] = DEFAULT_GAP_M,
     labels: Annotated[
         Path | None,
         typer.Option(
@@ -229,7 +262,7 @@ def train_command(
 ) -> None:
     """Train a CAT checkpoint: InfoNCE against per-robot prototypes (paper III-C)."""
     from catviz.paths import check_output_dir
-    from catviz.train.commands import RunConfig, default_cache_dir, run_training
+    from catviz.train.commands import RealRuns, RunConfig, default_cache_dir, run_training
     from catviz.train.loop import TrainConfig
     from catviz.train.losses import LossConfig
     from catviz.train.pretrain import HeadFitConfig, PretrainConfig
@@ -245,7 +278,10 @@ def train_command(
     )
     if problems:
         raise CatvizError(f"{len(problems)} invalid flag(s): {'; '.join(problems)}")
-    check_output_dir(out, "--out", [recordings, *([val_recordings] if val_recordings else [])])
+    if recordings is None and not real:
+        raise CatvizError("nothing to train on: give --recordings FOLDER and/or --real BAG")
+    inputs = [*([recordings] if recordings else []), *(real or [])]
+    check_output_dir(out, "--out", [*inputs, *([val_recordings] if val_recordings else [])])
     train_cfg = TrainConfig(
         epochs=epochs,
         batch_size=batch_size,
@@ -266,6 +302,15 @@ def train_command(
         head_cfg = replace(head_cfg, epochs=pretrain_epochs)
     cfg = RunConfig(
         recordings=recordings,
+        real=RealRuns(
+            list(real),
+            robot=real_robot,
+            every=real_every,
+            holdout=hold_out_route or None,
+            gap_m=hold_out_gap,
+        )
+        if real
+        else None,
         out=out,
         labels=labels,
         dense_fallback=dense_fallback,

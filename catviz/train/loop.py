@@ -178,10 +178,11 @@ def profile_masks(
     is both the trajectory and the dense mask), where it is seen and ``paired``;
     otherwise none. So on a paired scene both robots have labels on the same images and
     the only things that can tell their maps apart there are the profile vector (through
-    SPADE) and the prototype. A profile without any recordings: every frame's masks
-    (its vector demotes the rest).
+    SPADE) and the prototype. A profile without any recordings, and every profile on a
+    recording with ``shared_labels`` (a real run): that frame's masks (its vector demotes
+    the rest).
     """
-    if profile == rec.robot or profile not in robots:
+    if profile == rec.robot or profile not in robots or rec.shared_labels:
         return FrameMasks(rec.traj[pos], rec.buffered[pos], rec.dense[pos])
     other = rec.paired.get(profile) if paired else None
     if other is not None and bool(other.seen[pos]):

@@ -37,7 +37,10 @@ import torch.nn.functional as F
 from torch import nn
 
 from catviz.config import ReplayConfig
+from catviz.errors import CatvizError
 from catviz.eval.metrics import nanmean
+from catviz.geometry.ground import GroundRule, ground_masks
+from catviz.io.frame import Frame
 from catviz.io.sync import FrameSource
 from catviz.perception.encoders import (
     EncoderConfig,
@@ -50,7 +53,12 @@ from catviz.perception.encoders import (
 from catviz.perception.segmenter import LiteSegmenter, SegmenterConfig
 from catviz.profiles import RobotProfile
 from catviz.scores import SemanticScores
-from catviz.terrain import GT_CLASSES, NUM_TERRAIN_CLASSES
+from catviz.terrain import (
+    GROUND_SURFACE_IDS,
+    GT_CLASSES,
+    NUM_TERRAIN_CLASSES,
+    OBSTACLE_STRUCTURE_IDS,
+)
 from catviz.train.dataset import GT_SEMANTIC
 from catviz.train.loop import cosine_factor
 
@@ -60,6 +68,15 @@ if TYPE_CHECKING:
 
 NUM_GT = len(GT_CLASSES)  # 12: the terrain classes + sky + person
 IGNORE = 255
+#: Target codes of real-frame pixels that name a SET of classes, not one: what the depth
+#: geometry says (:mod:`catviz.geometry.ground`; a real recording has no class labels).
+#: Above every GT id, below IGNORE.
+GROUND_SET = 250
+OBSTACLE_SET = 251
+SET_LABELS: dict[int, tuple[int, ...]] = {
+    GROUND_SET: GROUND_SURFACE_IDS,
+    OBSTACLE_SET: OBSTACLE_STRUCTURE_IDS,
+}
 
 
 @dataclass
@@ -121,7 +138,9 @@ def load_semantic_frames(
             depth = (
                 f.depth if f.depth is not None else np.full((f.height, f.width), np.nan, np.float32)
             )
-            d = normalize_depth(depth, enc_cfg.depth_min_m, enc_cfg.depth_max_m)
+            d = normalize_depth(
+                depth, enc_cfg.depth_min_m, enc_cfg.depth_max_m, enc_cfg.depth_scale
+            )
             depths.append(resize_square(d[None], size).to(torch.float16))
             sems.append(
                 torch.from_numpy(
@@ -134,6 +153,86 @@ def load_semantic_frames(
     if not sems:
         raise ValueError("no frames with /gt/semantic: pretraining needs catworld recordings")
     return SemanticFrames(torch.stack(rgbs), torch.stack(depths), torch.stack(sems), names)
+
+
+def load_geometry_frames(
+    paths: Sequence[Path],
+    robot: RobotProfile,
+    enc_cfg: EncoderConfig,
+    every: int = 1,
+    keep: Callable[[Frame], bool] | None = None,
+    config: ReplayConfig | None = None,
+    rule: GroundRule | None = None,
+) -> SemanticFrames:
+    """Real frames for the segmenter: RGB, depth and depth-derived set labels.
+
+    Each pixel's target is :data:`GROUND_SET` (on the road plane: one of the ground
+    surfaces), :data:`OBSTACLE_SET` (standing up from it: one of the structures) or
+    IGNORE, from the frame's metric depth and camera pose in the base
+    (:func:`catviz.geometry.ground.ground_masks`). ``robot``: whose camera mount stands in
+    when TF has none; ``keep``: which frames (e.g. the training part of a route hold-out).
+    """
+    size = enc_cfg.image_size
+    rgbs, depths, sems, names = [], [], [], []
+    for path in paths:
+        for f in FrameSource(path, config or ReplayConfig(), robot, every=every):
+            if f.depth is None or f.T_base_cam is None or (keep is not None and not keep(f)):
+                continue
+            masks = ground_masks(f.camera, f.depth, f.T_base_cam, rule)
+            target = np.full(masks.ground.shape, IGNORE, np.uint8)
+            target[masks.ground] = GROUND_SET
+            target[masks.obstacle] = OBSTACLE_SET
+            rgb = resize_square(_to_chw_float(f.rgb), size)
+            rgbs.append((rgb * 255).round().clamp(0, 255).to(torch.uint8))
+            d = normalize_depth(
+                f.depth, enc_cfg.depth_min_m, enc_cfg.depth_max_m, enc_cfg.depth_scale
+            )
+            depths.append(resize_square(d[None], size).to(torch.float16))
+            sems.append(
+                torch.from_numpy(cv2.resize(target, (size, size), interpolation=cv2.INTER_NEAREST))
+            )
+            names.append(path.stem)
+    if not sems:
+        raise CatvizError(
+            f"{', '.join(str(p) for p in paths)}: no frames with depth and a camera pose "
+            "to derive ground and obstacle labels from"
+        )
+    return SemanticFrames(torch.stack(rgbs), torch.stack(depths), torch.stack(sems), names)
+
+
+def concat_frames(*parts: SemanticFrames) -> SemanticFrames:
+    """One :class:`SemanticFrames` of several (e.g. catworld GT and real set labels)."""
+    return SemanticFrames(
+        torch.cat([p.rgb for p in parts]),
+        torch.cat([p.depth for p in parts]),
+        torch.cat([p.semantic for p in parts]),
+        [n for p in parts for n in p.names],
+    )
+
+
+def set_label_loss(logits: torch.Tensor, sem: torch.Tensor) -> torch.Tensor:
+    """Mean over set-labelled pixels of -log Σ_{c in the set} p_c (0 when there are none).
+
+    logits (B, C, S, S), sem (B, S, S) target codes: a pixel that depth calls ground is
+    right as any ground surface, so the head is free to choose which one.
+    """
+    logp = F.log_softmax(logits.float(), dim=1)
+    terms = []
+    for code, classes in SET_LABELS.items():
+        m = sem == code
+        if m.any():
+            terms.append(-torch.logsumexp(logp[:, list(classes)], dim=1)[m])
+    return torch.cat(terms).mean() if terms else logits.sum() * 0.0
+
+
+def head_loss(logits: torch.Tensor, sem: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """Class-weighted cross-entropy on pixels with one class (catworld GT; sky and person
+    ignored) plus :func:`set_label_loss` on pixels with a set (real frames)."""
+    targets = segmenter_targets(sem)
+    loss = set_label_loss(logits, sem)
+    if bool((targets != IGNORE).any()):
+        loss = loss + F.cross_entropy(logits, targets, weight=weights, ignore_index=IGNORE)
+    return loss
 
 
 def cosine_schedule(opt: torch.optim.Optimizer, total: int) -> torch.optim.lr_scheduler.LambdaLR:
@@ -439,9 +538,10 @@ def fit_head_segmenter(
 ) -> HeadFitResult:
     """Train a fresh :class:`~catviz.perception.segmenter.HeadSegmenter` on frozen taps.
 
-    Per-pixel class-weighted cross-entropy between the head's logits (bilinearly
-    upsampled from 56 to 224) and the GT terrain class; sky and person are ignored. AdamW
-    with cosine decay; fixed seed.
+    :func:`head_loss` between the head's logits (bilinearly upsampled from 56 to 224)
+    and the targets: class-weighted cross-entropy on the GT terrain class (sky and
+    person ignored), and the set-label loss on real frames' depth-derived ground and
+    obstacle pixels. AdamW with cosine decay; fixed seed.
     """
     from catviz.perception.segmenter import HeadSegmenter
 
@@ -470,9 +570,7 @@ def fit_head_segmenter(
             logits = F.interpolate(
                 seg.logits_taps(taps), size=sem.shape[-2:], mode="bilinear", align_corners=False
             )
-            loss = F.cross_entropy(
-                logits, segmenter_targets(sem), weight=weights, ignore_index=IGNORE
-            )
+            loss = head_loss(logits, sem, weights)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

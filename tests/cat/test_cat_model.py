@@ -115,7 +115,7 @@ def test_every_ablation_variant_runs_forward_and_backward(conditioning, prototyp
     assert model.fuse.weight.grad is not None and model.fuse.weight.grad.abs().sum() > 0
     assert all(p.grad is not None for p in model.blocks[-1].parameters())
     k = cfg.num_prototypes if prototype == "multiple" else 1
-    slots = 1 if prototype == "shared" else 4
+    slots = 1 if prototype == "shared" else len(cfg.profile_names)
     assert model.prototypes.shape == (slots, k, cfg.feat_dim)
 
 
