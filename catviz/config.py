@@ -84,7 +84,10 @@ class TrajectoryConfig:
 class VizConfig:
     """What replay logs and how."""
 
-    depth_max_m: float = 10.0  # fixed colour range of depth images [0, depth_max_m]
+    # Fixed colour range of depth images [0, depth_max_m]; unset: chosen once from the
+    # first frame's depth (catviz.viz.log.depth_display_max_m), 10 m in catworld, 50 m on
+    # a street. Never per frame: colours mean the same distance all through a replay.
+    depth_max_m: float | None = None
     jpeg_quality: int = 85  # for raw colour images; JPEG input is passed through as is
     points: bool = False  # log a coloured depth point cloud in the 3D view
     points_stride: int = 4  # subsample depth pixels by this factor per axis

@@ -6,7 +6,7 @@ import os
 import subprocess
 import time
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +30,7 @@ from catviz.replay.views import LabelsView, MetricsView, ModelOptions, PlanView,
 from catviz.viz.blueprint import replay_blueprint
 from catviz.viz.log import (
     ScalarColumns,
+    depth_display_max_m,
     gt_entity,
     log_frame,
     log_labels_static,
@@ -102,6 +103,7 @@ def run_replay(
     past: deque[tuple[int, np.ndarray]] = deque()
     past_ns = int(config.trajectory.past_s * NS_PER_S)
     static_done = False
+    viz = config.viz
     rec, tmp, server = open_stream(sink, name, blueprint)
     # A file is read after the replay: its time series can go in batches (far fewer
     # calls); a live viewer gets every value as it happens.
@@ -112,12 +114,13 @@ def run_replay(
             task = bar.add_task(f"replay {name}", total=expected, rate="", visible=show_progress)
             for frame in source:
                 if not static_done:
+                    # one depth colour range for the whole replay, from its first frame
+                    depth_max = depth_display_max_m(
+                        frame.depth if frame.has_depth else None, viz.depth_max_m
+                    )
+                    viz = replace(viz, depth_max_m=depth_max)
                     log_static(
-                        rec,
-                        frame.camera,
-                        _recorded_path(index),
-                        bool(gt_entities),
-                        config.viz.depth_max_m,
+                        rec, frame.camera, _recorded_path(index), bool(gt_entities), depth_max
                     )
                     if runner is not None:
                         log_model_static(
@@ -141,7 +144,7 @@ def run_replay(
                     rec,
                     result,
                     np.array([p for _, p in past]),
-                    config.viz,
+                    viz,
                     columns,
                     planning=plans is not None,
                 )

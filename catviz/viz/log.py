@@ -8,6 +8,7 @@ when there is nothing to show, so that the viewer never shows a stale overlay.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import cv2
@@ -114,6 +115,26 @@ def log_path_style(rec: rr.RecordingStream, visible_entity: str, occluded_entity
             ),
             static=True,
         )
+
+
+DEPTH_RANGE_PERCENTILE = 90.0  # of the first frame's valid depth (the sky left out above it)
+DEPTH_RANGE_STEP_M = 5.0  # the range ends on a whole multiple of this
+DEPTH_RANGE_DEFAULT_M = 10.0  # without any depth to choose from
+
+
+def depth_display_max_m(depth: np.ndarray | None, configured: float | None = None) -> float:
+    """The top of the depth colour range (metres): ``configured`` when set, else the
+    90th percentile of ``depth``'s valid pixels (the first frame's) rounded up to a whole
+    5 m: 10 m for catworld, 50 m on a street, where a fixed 10 m turned everything red."""
+    if configured is not None:
+        return configured
+    if depth is None:
+        return DEPTH_RANGE_DEFAULT_M
+    valid = depth[np.isfinite(depth) & (depth > 0)]
+    if valid.size == 0:
+        return DEPTH_RANGE_DEFAULT_M
+    top = float(np.percentile(valid, DEPTH_RANGE_PERCENTILE))
+    return max(DEPTH_RANGE_STEP_M, DEPTH_RANGE_STEP_M * math.ceil(top / DEPTH_RANGE_STEP_M))
 
 
 def log_depth_style(rec: rr.RecordingStream, depth_max_m: float) -> None:
@@ -314,12 +335,13 @@ def log_ground_truth(rec: rr.RecordingStream, frame: Frame) -> None:
 
 
 def log_points(rec: rr.RecordingStream, frame: Frame, config: VizConfig) -> None:
-    """A depth point cloud coloured by the RGB image, in the world frame (opt-in: costly)."""
+    """A depth point cloud coloured by the RGB image, in the world frame (opt-in: costly);
+    points beyond the depth colour range are left out."""
     T = frame.T_world_cam
     if frame.depth is None or T is None:
         return
     pts, pix = backproject_depth(frame.camera, frame.depth, config.points_stride)
-    near = pts[:, 2] <= config.depth_max_m
+    near = pts[:, 2] <= (config.depth_max_m or DEPTH_RANGE_DEFAULT_M)
     pts, pix = pts[near], pix[near]
     rgb = frame.rgb[pix[:, 0], pix[:, 1]]
     rec.log(paths.WORLD_POINTS, rr.Points3D(transform_points(T, pts), colors=rgb, radii=[0.01]))

@@ -121,3 +121,56 @@ def test_log_depth_scale_resolves_near_and_far_where_linear_saturates():
         EncoderConfig(depth_scale="log", depth_min_m=0.0)
     with pytest.raises(CatvizError, match="depth_scale 'cubic'"):
         EncoderConfig(depth_scale="cubic")  # type: ignore[arg-type]
+
+
+def test_eval_real_scores_the_held_out_end_beside_its_baselines(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    from catviz.assets import SHIPPED_CHECKPOINT
+
+    bag = tmp_path / "street"
+    # a car's camera height: the wall stands 0.6 m above the floor in rows that also see
+    # the floor beside it
+    world = FlatWorld(width=96, height=64, fx=75.0, wall_distance_m=4.0, camera_height_m=1.65)
+    write_flat_bag(bag, n_frames=40, world=world)
+    out = tmp_path / "results"
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "catviz.cli",
+            "eval",
+            "--real",
+            str(bag),
+            "--real-robot",
+            "wheeled",
+            "--hold-out-gap",
+            "0.5",
+            "--checkpoint",
+            str(SHIPPED_CHECKPOINT),
+            "--baseline-checkpoint",
+            str(SHIPPED_CHECKPOINT),
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    res = json.loads((out / "real.json").read_text())
+    assert res["frames"] == pytest.approx(10, abs=1) and res["train_frames"] >= 20
+    maps = res["maps"]
+    assert {"CAT wheeled", "catworld-only wheeled", "position prior"} <= set(maps)
+    for m in maps.values():
+        assert 0.0 <= m["means"]["within_row_auroc"] <= 1.0
+    # the wall stands nearer than the floor in every row it shares with it: depth ranks
+    # each row perfectly; the static world's ground mask is the same in every frame, so
+    # the training frames' mean (the prior) does too
+    assert maps["log depth (the labels' own source)"]["means"]["within_row_auroc"] == 1.0
+    assert maps["position prior"]["means"]["within_row_auroc"] == 1.0
+    assert "Within-row AUROC" in proc.stdout and "segmenter vs depth geometry" in proc.stdout
+    assert (out / "real.md").is_file() and (out / "real_segmenter.csv").is_file()

@@ -52,3 +52,17 @@ def test_runs_split_a_path_by_occlusion():
     assert [r[:, 0].tolist() for r in visible] == [[0.0, 2.0]]  # single points are dropped
     assert [r[:, 0].tolist() for r in occluded] == [[8.0, 10.0, 12.0]]
     assert _runs(pts, np.zeros(8, bool), True) == []
+
+
+def test_depth_colour_range_is_fixed_from_the_first_frame_unless_set():
+    import numpy as np
+
+    from catviz.viz.log import depth_display_max_m
+
+    street = np.concatenate([np.linspace(3, 48, 90), np.full(10, 65.0)])  # 10 % sky
+    assert depth_display_max_m(street.reshape(10, 10).astype(np.float32)) == 50.0
+    room = np.full((4, 4), np.nan, np.float32)
+    room[:2] = 7.2
+    assert depth_display_max_m(room) == 10.0  # NaN pixels are left out
+    assert depth_display_max_m(room, configured=3.0) == 3.0
+    assert depth_display_max_m(None) == depth_display_max_m(np.full((2, 2), np.nan)) == 10.0
