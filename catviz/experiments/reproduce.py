@@ -44,7 +44,7 @@ from catviz.profiles import load_profiles
 from catviz.provenance import json_safe
 from catviz.recordings import find_recordings
 from catviz.synth import BUNDLED_RUNS, RECORDINGS_DIR, split_runs
-from catviz.train.commands import RunConfig, run_training
+from catviz.train.commands import RealRuns, RunConfig, run_training
 from catviz.train.loop import TrainConfig
 from catviz.train.losses import LossConfig
 from catviz.train.pretrain import HeadFitConfig, PretrainConfig
@@ -59,6 +59,7 @@ V2_EVERY = 4
 V2_SEEDS = 3
 V2_HEAD_EPOCHS = 8
 PERTURB = 0.2
+REAL_EVERY = 2  # a 5 Hz real run: 2.5 Hz, as catworld's every 4th frame of 10 Hz
 DEMOTED_NEGATIVES = 0.8
 SEED = 0
 
@@ -81,6 +82,61 @@ def make_labels(runs, root: Path, every: int) -> float:
         )
         print(f"labels {run.name}: {s.frames} frames, {s.flagged} flagged, {s.seconds:.0f} s")
     return time.perf_counter() - t0
+
+
+def label_real(bag: Path, robot: str, labels_root: Path) -> float:
+    """``catviz label BAG --profile ROBOT --out LABELS/<bag>`` (it resumes a finished or
+    interrupted run); returns seconds."""
+    t0 = time.perf_counter()
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "catviz.cli",
+            "label",
+            str(bag),
+            "--profile",
+            robot,
+            "--out",
+            str(labels_root / bag.stem),
+            "--no-progress",
+        ],
+        check=True,
+    )
+    return time.perf_counter() - t0
+
+
+def eval_real(ckpt: Path, bag: Path, robot: str, out: Path) -> dict[str, float]:
+    """``catviz eval --real BAG`` of ``ckpt`` (beside the catworld-only checkpoint and
+    the position prior) into ``out``; returns each map's within-row AUROC and the
+    segmenter's agreement with the depth geometry."""
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "catviz.cli",
+            "eval",
+            "--real",
+            str(bag),
+            "--real-robot",
+            robot,
+            "--checkpoint",
+            str(ckpt),
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+        check=True,
+    )
+    res = json.loads((out / "real.json").read_text())
+    got = {
+        f"real_within_row_{name.replace(' ', '_')}": float(m["means"]["within_row_auroc"])
+        for name, m in res["maps"].items()
+        if not name.startswith("log depth")
+    }
+    for name, seg in res["segmenter"].items():
+        got[f"real_segmenter_{name.split()[0]}"] = (seg["ground"] + seg["obstacle"]) / 2
+    return got
 
 
 def render_split(split: str, seeds: int, out: Path) -> float:
@@ -125,11 +181,13 @@ def v2_run_config(
     segmenter head first (seed 0, from an untrained ``init``); otherwise ``init``'s head
     is kept. The Table IV variants (``catviz.experiments.table4``) train with exactly
     this budget."""
+    real = getattr(args, "real", None)
     return RunConfig(
         recordings=splits["train"],
         val_recordings=splits["val"],
         out=out,
-        labels=None,
+        labels=args.work / "labels" if real else None,
+        real=RealRuns([real], robot=args.real_robot, every=args.real_every) if real else None,
         init=init,
         run_dir=run_dir,
         cache_dir=args.work / "cache",
@@ -168,6 +226,8 @@ def main_v2(args: argparse.Namespace) -> None:
         f"render_{s}": round(render_split(s, n, splits[s]), 1)
         for s, n in (("train", V2_TRAIN_SEEDS), ("val", 1), ("test", 1))
     }
+    if args.real is not None:
+        timing["label_real"] = round(label_real(args.real, args.real_robot, work / "labels"), 1)
     init = save_untrained(work / "init", offline_preset(), seed=SEED)
     results = args.out / "results"
     per_seed: dict[int, dict[str, float]] = {}
@@ -190,7 +250,12 @@ def main_v2(args: argparse.Namespace) -> None:
         # The constant map is the same for every seed: seed 0's eval writes it once.
         prior = splits["train"] if seed == 0 else results / "seed-0" / "constant_map.npy"
         per_seed[seed] = evaluate_v2(ckpt, splits, results / f"seed-{seed}", prior)
+        if args.real is not None:
+            per_seed[seed] |= eval_real(
+                ckpt, args.real, args.real_robot, results / f"seed-{seed}" / "real"
+            )
         timing[f"eval_seed{seed}"] = round(time.perf_counter() - t_eval, 1)
+        print(f"seed {seed} done at {time.perf_counter() - t0:.0f} s", flush=True)
         if seed == 0:
             shutil.copy(work / "run-v2-seed0" / "curves.csv", args.out / "curves.csv")
     t_seg = time.perf_counter()
@@ -282,7 +347,8 @@ def evaluate_v2(ckpt: Path, splits: dict[str, Path], out: Path, prior: Path) -> 
     metrics = heldout_metrics(ckpt, test, load_profiles(), every=V2_EVERY)
     atomic_write_text(out / "heldout_metrics.json", json.dumps(json_safe(metrics), indent=2) + "\n")
     for p in offline_preset().cat.profile_names:
-        got[f"gt_auroc_{p}"] = float(metrics[f"gt/{p}/auroc"])
+        if f"gt/{p}/auroc" in metrics:  # catworld has no ground truth for a car
+            got[f"gt_auroc_{p}"] = float(metrics[f"gt/{p}/auroc"])
     return got
 
 
@@ -377,6 +443,18 @@ def parser() -> argparse.ArgumentParser:
         help="v2: decoder forward under bfloat16 autocast (default: on where the CPU has "
         "bf16 units, AMX or AVX512-BF16, which the shipped seeds had; elsewhere bf16 is "
         "emulated and ~9x slower than float32, so off)",
+    )
+    ap.add_argument(
+        "--real",
+        type=Path,
+        default=None,
+        help="v2: also learn from this real recording (its route labels the decoder, its "
+        "depth geometry the segmenter head; the last quarter of its route is held out "
+        "and scored by `catviz eval --real`)",
+    )
+    ap.add_argument("--real-robot", default="car", help="the profile that drove --real")
+    ap.add_argument(
+        "--real-every", type=int, default=REAL_EVERY, help="keep every N-th frame of --real"
     )
     ap.add_argument(
         "--data",

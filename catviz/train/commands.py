@@ -91,6 +91,7 @@ class RealRuns:
     every: int = 1
     holdout: float | None = DEFAULT_HOLDOUT_FRACTION
     gap_m: float = DEFAULT_GAP_M
+    negatives: str = "outside"  # catviz.train.dataset.NEGATIVE_SOURCES
 
 
 @dataclass
@@ -349,6 +350,7 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
                     robot=cfg.real.robot,
                     keep=keep,
                     shared_labels=True,
+                    negatives=cfg.real.negatives,
                 )
             )
         train_refs, val_refs = split_frames(recs, vf)
@@ -407,6 +409,7 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
                         "every": cfg.real.every,
                         "holdout": cfg.real.holdout,
                         "gap_m": cfg.real.gap_m,
+                        "negatives": cfg.real.negatives,
                     },
                 },
                 "train": {

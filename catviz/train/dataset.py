@@ -47,6 +47,7 @@ from catviz.eval.masks import load_route, paired_run, project_route, to_square
 from catviz.io.frame import Frame
 from catviz.io.holdout import FrameFilter
 from catviz.io.sync import FrameSource
+from catviz.labels.seeds import make_seeds
 from catviz.perception.encoders import (
     AnyEncoder,
     EfficientNetEncoder,
@@ -71,6 +72,12 @@ GT_TRAVERSABLE = GT_TRAVERSABLE_PREFIX
 #: stand-in for the paper's SAM 2 masks) or "buffered-trajectory" (the safety-buffered
 #: ribbon only, the earlier behaviour).
 DENSE_FALLBACKS = ("segments", "buffered-trajectory")
+#: Where a recording's negative pixels come from: "outside" every positive (the paper),
+#: or only the labeler's "sure-background" (:func:`catviz.labels.seeds.make_seeds`:
+#: above the horizon, or more than 0.5 m above the path). On a real street the robot
+#: left most ground undriven (pavements, verges); "outside" teaches all of it as
+#: untraversable, "sure-background" leaves it unlabelled.
+NEGATIVE_SOURCES = ("outside", "sure-background")
 
 
 # ----------------------------------------------------------------------------- discovery
@@ -168,6 +175,9 @@ class RecordingData:
     # (a real recording: ground a car drove is ground a wheeled or legged robot may cross;
     # there is no paired run of the other robots through the same street).
     shared_labels: bool = False
+    # (N, S, S) bool: where negatives come from (the labeler's sure background); None:
+    # everything outside the positives. See :data:`NEGATIVE_SOURCES`.
+    background: torch.Tensor | None = None
 
     def __len__(self) -> int:
         return len(self.frame_index)
@@ -314,6 +324,7 @@ def load_recording(
     robot: str | None = None,
     keep: FrameFilter | None = None,
     shared_labels: bool = False,
+    negatives: str = "outside",
 ) -> RecordingData:
     """Read one recording into :class:`RecordingData`, using/creating the feature cache.
 
@@ -323,8 +334,11 @@ def load_recording(
     robot: the profile that recorded it (default: catworld metadata or the name suffix).
     keep: only the frames it accepts (e.g. the training part of a route hold-out); its
     ``tag`` names the selection in the feature cache. shared_labels: the robot's route
-    labels every profile (see :attr:`RecordingData.shared_labels`).
+    labels every profile (see :attr:`RecordingData.shared_labels`). negatives: where the
+    negative pixels come from (:data:`NEGATIVE_SOURCES`).
     """
+    if negatives not in NEGATIVE_SOURCES:
+        raise CatvizError(f"negatives {negatives!r}: choose one of {', '.join(NEGATIVE_SOURCES)}")
     config = config or ReplayConfig()
     if robot is None:
         probe = FrameSource(path, config, next(iter(profiles.values())))
@@ -334,15 +348,18 @@ def load_recording(
     source = FrameSource(path, config, profiles[robot], every=every)
     pipe = Pipeline(config, profiles[robot])
     frames: list[Frame] = []
-    traj, buffered, gt_sem = [], [], []
+    traj, buffered, background, gt_sem = [], [], [], []
     gt_trav: dict[str, list[np.ndarray]] = {}
     for frame in source:
         if keep is not None and not keep(frame):
             continue
-        tr = pipe.process(frame).trajectory
+        result = pipe.process(frame)
+        tr = result.trajectory
         empty = np.zeros((frame.height, frame.width), bool)
         traj.append(to_square(tr.ribbon if tr is not None else empty, out_size))
         buffered.append(to_square(tr.buffered if tr is not None else empty, out_size))
+        if negatives == "sure-background":
+            background.append(to_square(make_seeds(result).background, out_size))
         gt = frame.ground_truth
         if GT_SEMANTIC in gt:
             gt_sem.append(
@@ -437,6 +454,7 @@ def load_recording(
         dense_source=source_count,
         paired=paired,
         shared_labels=shared_labels,
+        background=stack(background) if negatives == "sure-background" else None,
     )
 
 

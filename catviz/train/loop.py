@@ -183,11 +183,15 @@ def profile_masks(
     the rest).
     """
     if profile == rec.robot or profile not in robots or rec.shared_labels:
-        return FrameMasks(rec.traj[pos], rec.buffered[pos], rec.dense[pos])
+        return FrameMasks(rec.traj[pos], rec.buffered[pos], rec.dense[pos], _background(rec, pos))
     other = rec.paired.get(profile) if paired else None
     if other is not None and bool(other.seen[pos]):
         return _paired_frame_masks(other, pos)
     return None
+
+
+def _background(rec: RecordingData, pos: int) -> torch.Tensor | None:
+    return rec.background[pos] if rec.background is not None else None
 
 
 def _paired_frame_masks(other: PairedMasks, pos: int) -> FrameMasks:
@@ -204,7 +208,7 @@ def route_union_masks(rec: RecordingData, pos: int, paired: bool = True) -> Fram
         if bool(other.seen[pos]):
             m = _paired_frame_masks(other, pos)
             traj, buffered, dense = traj | m.traj, buffered | m.buffered, dense | m.dense
-    return FrameMasks(traj, buffered, dense)
+    return FrameMasks(traj, buffered, dense, _background(rec, pos))
 
 
 def perturbed_vectors(

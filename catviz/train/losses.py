@@ -85,11 +85,15 @@ class FrameMasks:
 
     traj: the trajectory (footprint ribbon) pixels; buffered: the ribbon widened by the
     safety buffer (never used as negatives); dense: the dense positive label mask.
+    background: where negatives may come from (the labeler's sure background on a real
+    run: above the horizon, or standing up from the path); None: every pixel outside the
+    positives, as in the paper.
     """
 
     traj: torch.Tensor
     buffered: torch.Tensor
     dense: torch.Tensor
+    background: torch.Tensor | None = None
 
 
 @dataclass
@@ -133,12 +137,15 @@ def plan_frame(
 ) -> dict[str, tuple[torch.Tensor, torch.Tensor, int]]:
     """Sample one frame for one profile: term -> (positive pix, negative pix, #demoted).
 
-    suit: (H, W) suitability of this profile. Negatives = ~(traj | buffered | dense) plus
-    the demoted pixels of the term's positive mask; ``cfg.demoted_negatives`` of them are
-    drawn from the demoted pixels alone when there are any.
+    suit: (H, W) suitability of this profile. Negatives = ~(traj | buffered | dense)
+    (within ``masks.background`` when given) plus the demoted pixels of the term's
+    positive mask; ``cfg.demoted_negatives`` of them are drawn from the demoted pixels
+    alone when there are any.
     """
     out: dict[str, tuple[torch.Tensor, torch.Tensor, int]] = {}
     outside = ~(masks.traj | masks.buffered | masks.dense)
+    if masks.background is not None:
+        outside &= masks.background
     for t, (term, seed) in enumerate(zip(TERMS, gen_seeds, strict=True)):
         del t
         positive = masks.traj if term == "traj" else masks.dense

@@ -223,3 +223,35 @@ def test_the_uniform_ablation_is_never_trained_on_perturbed_vectors():
 
     with_p, without = trained(0.9), trained(0.0)
     assert all(torch.equal(with_p[k], without[k]) for k in without)
+
+
+def test_a_real_run_labels_every_profile_and_draws_negatives_from_its_sure_background():
+    from dataclasses import replace
+
+    real = replace(_two_route_recording(), robot="car", paired={}, shared_labels=True)
+    background = torch.zeros_like(real.traj)
+    background[:, :3] = True  # the wall rows: the labeler's sure background
+    real.background = background
+    # a wheeled catworld run trains too, so "wheeled" has recordings of its own
+    catworld = replace(_two_route_recording(), robot="wheeled", paired={})
+    data = _TrainData([real, catworld], [FrameRef(0, 0, 0), FrameRef(1, 0, 1)], [])
+    names = ("wheeled", "car")
+    cfg = LossConfig(traj_positives=32, traj_negatives=64, mask_positives=8, mask_negatives=8)
+    suit = torch.ones(2, 2, 8, 8)
+
+    def real_frame(drawn, r: int) -> tuple[torch.Tensor, torch.Tensor]:
+        s = drawn[(r, "traj")]
+        return s.pos_pix[s.pos_b == 0], s.neg_pix[s.neg_b == 0]
+
+    drawn = plan_batch(data, [data.train[0]], suit[:1], names, cfg, 0, 0, 1)
+    for r in range(2):  # wheeled learns from the car's route too
+        pos, neg = real_frame(drawn, r)
+        assert len(pos) > 0
+        assert set((neg // 8).tolist()) <= {0, 1, 2}  # only from the sure background
+    # without shared labels the car's frame says nothing to the wheeled profile; without
+    # a background every pixel off the positives is a negative (the paper's sampler)
+    plain = replace(real, shared_labels=False, background=None)
+    data.recordings[0] = plain
+    drawn = plan_batch(data, [data.train[0]], suit[:1], names, cfg, 0, 0, 1)
+    assert len(real_frame(drawn, 0)[0]) == 0
+    assert set((real_frame(drawn, 1)[1] // 8).tolist()) - {0, 1, 2}
