@@ -132,5 +132,62 @@ def test_train_command_options():
         "--dense-fallback",
         "--bf16",
         "--lr-schedule",
+        "--real",
+        "--hold-out-route",
     ):
         assert opt in result.output
+
+
+def test_train_on_a_real_run_alone_never_sees_its_held_out_end(tmp_path):
+    """``catviz train --real BAG``: no catworld, the route's end held out; the checkpoint
+    says which frames trained, and the feature cache holds only those."""
+    import json
+    import subprocess
+    import sys
+
+    from catviz.assets import SHIPPED_CHECKPOINT
+    from tests._flatworld import FlatWorld, write_flat_bag
+
+    bag = tmp_path / "street"
+    write_flat_bag(bag, n_frames=40, world=FlatWorld(width=64, height=48, fx=50.0))
+    out = tmp_path / "ckpt"
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "catviz.cli",
+            "train",
+            "--real",
+            str(bag),
+            "--real-robot",
+            "wheeled",
+            "--hold-out-gap",
+            "0.5",
+            "--real-every",
+            "2",
+            "--init",
+            str(SHIPPED_CHECKPOINT),
+            "--epochs",
+            "1",
+            "--batch-size",
+            "2",
+            "--cache-dir",
+            str(tmp_path / "cache"),
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "held out: the last 25% of the route" in proc.stdout
+    prov = json.loads((out / "config.json").read_text())["provenance"]
+    assert prov["data"]["real"]["holdout"] == 0.25 and prov["data"]["recordings"] == ["street"]
+    # 40 frames at 10 Hz, every 2nd: 20; the last quarter held out, 0.5 m before it left
+    # out; the first 30 % of the rest validates
+    n = prov["data"]["train_frames"] + prov["data"]["val_frames"]
+    assert 12 <= n <= 14
+    (cached,) = list((tmp_path / "cache").rglob("*.safetensors"))
+    assert cached.name.endswith("-every2-train-h25-g0.safetensors")
