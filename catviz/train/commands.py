@@ -92,6 +92,9 @@ class RealRuns:
     holdout: float | None = DEFAULT_HOLDOUT_FRACTION
     gap_m: float = DEFAULT_GAP_M
     negatives: str = "outside"  # catviz.train.dataset.NEGATIVE_SOURCES
+    # The route labels every profile (each vector demoting what it cannot cross); False:
+    # only ``robot`` and the profiles without recordings learn from these frames.
+    shared_labels: bool = True
 
 
 @dataclass
@@ -349,7 +352,7 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
                     config=cfg.recording,
                     robot=cfg.real.robot,
                     keep=keep,
-                    shared_labels=True,
+                    shared_labels=cfg.real.shared_labels,
                     negatives=cfg.real.negatives,
                 )
             )
@@ -410,6 +413,7 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
                         "holdout": cfg.real.holdout,
                         "gap_m": cfg.real.gap_m,
                         "negatives": cfg.real.negatives,
+                        "shared_labels": cfg.real.shared_labels,
                     },
                 },
                 "train": {

@@ -237,7 +237,8 @@ def test_kerb_is_a_step_for_wheels_and_legged_only(seed: int) -> None:
 def test_no_class_passes_the_ground_truth_rule_by_a_hair() -> None:
     for name, prof in PROFILES.items():
         for cls, v in zip(CLS, prof.traversability, strict=True):
-            assert abs(v - CLASS_MIN_TRAVERSABILITY) >= CLASS_MARGIN - 1e-9, (name, cls, v)
+            # float32 vectors: 0.4 is 0.09999999 from 0.5
+            assert abs(v - CLASS_MIN_TRAVERSABILITY) >= CLASS_MARGIN - 1e-6, (name, cls, v)
     ok = {
         name: {
             c for c, v in zip(CLS, p.traversability, strict=True) if v >= CLASS_MIN_TRAVERSABILITY
@@ -390,7 +391,7 @@ def test_bag_round_trip_topics_counts_and_encodings(tmp_path: Path) -> None:
         TF_TOPIC: ("tf2_msgs/msg/TFMessage", n_odom),
         TF_STATIC_TOPIC: ("tf2_msgs/msg/TFMessage", 1),
         METADATA_TOPIC: ("std_msgs/msg/String", 1),
-        **{gt_traversable_topic(p): ("sensor_msgs/msg/Image", n) for p in PROFILE_NAMES},
+        **{gt_traversable_topic(p): ("sensor_msgs/msg/Image", n) for p in load_profiles()},
     }
     with AnyReader([path]) as reader:
         got = {c.topic: (c.msgtype, c.msgcount) for c in reader.connections}
@@ -439,7 +440,7 @@ def test_bag_round_trip_topics_counts_and_encodings(tmp_path: Path) -> None:
     assert [c["name"] for c in meta["classes"]] == [c.name for c in GT_CLASSES]
     # Only events that start within these 0.4 s are listed.
     assert all(e["start_s"] < duration for e in meta["events"])
-    assert set(meta["ground_truth"]["rules"]) == set(PROFILE_NAMES)
+    assert set(meta["ground_truth"]["rules"]) == set(load_profiles())
 
 
 def test_bag_round_trips_through_the_catviz_reader(tmp_path: Path) -> None:

@@ -43,7 +43,13 @@ def test_paired_route_is_the_other_robots_and_labels_it_on_the_same_frames():
 
     empty = torch.zeros(len(frames), 224, 224, dtype=torch.bool)
     Rec = SimpleNamespace(
-        robot="wheeled", traj=empty, buffered=empty, dense=empty, paired={"legged": pm}
+        robot="wheeled",
+        traj=empty,
+        buffered=empty,
+        dense=empty,
+        paired={"legged": pm},
+        shared_labels=False,
+        background=None,
     )  # the fields profile_masks reads
 
     robots = {"legged", "wheeled"}
