@@ -12,10 +12,14 @@ from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 MODEL_DIR = REPO_ROOT / "model"
+# The default model, trained on catworld renders only.
 SHIPPED_CHECKPOINT = MODEL_DIR / "cat-lite"
-# The earlier shipped checkpoint, trained on catworld renders only: the baseline beside
-# which `catviz eval --real` scores the shipped one on real recordings.
-CATWORLD_CHECKPOINT = MODEL_DIR / "cat-lite-catworld"
+# The catworld-only model is the baseline beside which `catviz eval --real` scores a
+# checkpoint on a real recording.
+CATWORLD_CHECKPOINT = SHIPPED_CHECKPOINT
+# Trained on catworld and a real street (KITTI, CC BY-NC-SA 3.0): for real runs; see its
+# MODEL_CARD.md for why it is not the default.
+STREET_CHECKPOINT = MODEL_DIR / "cat-lite-street"
 RECORDINGS_DIR = REPO_ROOT / "recordings"
 
 

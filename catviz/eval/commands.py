@@ -160,7 +160,7 @@ def eval_command(
         typer.Option(
             "--baseline-checkpoint",
             help="--real: the catworld-only checkpoint scored beside --checkpoint "
-            "(default: the shipped model/cat-lite-catworld).",
+            "(default: the catworld-only model/cat-lite).",
         ),
     ] = None,
     dtype: Annotated[str, typer.Option("--dtype", help="fp32 or bf16.")] = "fp32",

@@ -32,12 +32,13 @@ import shutil
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import torch
 
 from catviz.atomic import atomic_write_text
-from catviz.cat.presets import offline_preset, save_untrained
+from catviz.cat.presets import Preset, offline_preset, save_untrained
 from catviz.config import ReplayConfig
 from catviz.eval.heldout import heldout_metrics, markdown_table
 from catviz.profiles import load_profiles
@@ -48,6 +49,7 @@ from catviz.train.commands import RealRuns, RunConfig, run_training
 from catviz.train.loop import TrainConfig
 from catviz.train.losses import LossConfig
 from catviz.train.pretrain import HeadFitConfig, PretrainConfig
+from catviz.train.settings import NEGATIVE_SOURCES, REAL_NEGATIVES, REAL_SHARED_LABELS
 
 EVERY = 2
 DECODER_EPOCHS = 6
@@ -60,6 +62,9 @@ V2_SEEDS = 3
 V2_HEAD_EPOCHS = 8
 PERTURB = 0.2
 REAL_EVERY = 2  # a 5 Hz real run: 2.5 Hz, as catworld's every 4th frame of 10 Hz
+# With --real the encoder sees depth as log metres over [0.5, 80] m: catworld's 10 m
+# linear range saturates a street beyond 10 m (docs/real-runs.md).
+REAL_DEPTH_RANGE_M = (0.5, 80.0)
 DEMOTED_NEGATIVES = 0.8
 SEED = 0
 
@@ -166,6 +171,16 @@ def render_split(split: str, seeds: int, out: Path) -> float:
     return time.perf_counter() - t0
 
 
+def v2_preset(args: argparse.Namespace) -> Preset:
+    """The untrained model the v2 recipe starts from: the offline preset, reading depth
+    on a log scale when a real run is in the data."""
+    pre = offline_preset()
+    if getattr(args, "real", None) is not None:
+        lo, hi = REAL_DEPTH_RANGE_M
+        pre.encoder = replace(pre.encoder, depth_scale="log", depth_min_m=lo, depth_max_m=hi)
+    return pre
+
+
 def v2_run_config(
     args: argparse.Namespace,
     splits: dict[str, Path],
@@ -187,7 +202,15 @@ def v2_run_config(
         val_recordings=splits["val"],
         out=out,
         labels=args.work / "labels" if real else None,
-        real=RealRuns([real], robot=args.real_robot, every=args.real_every) if real else None,
+        real=RealRuns(
+            [real],
+            robot=args.real_robot,
+            every=args.real_every,
+            negatives=args.real_negatives,
+            shared_labels=args.real_shared_labels,
+        )
+        if real
+        else None,
         init=init,
         run_dir=run_dir,
         cache_dir=args.work / "cache",
@@ -228,7 +251,7 @@ def main_v2(args: argparse.Namespace) -> None:
     }
     if args.real is not None:
         timing["label_real"] = round(label_real(args.real, args.real_robot, work / "labels"), 1)
-    init = save_untrained(work / "init", offline_preset(), seed=SEED)
+    init = save_untrained(work / "init", v2_preset(args), seed=SEED)
     results = args.out / "results"
     per_seed: dict[int, dict[str, float]] = {}
     for seed in range(args.seeds):
@@ -457,6 +480,18 @@ def parser() -> argparse.ArgumentParser:
         "--real-every", type=int, default=REAL_EVERY, help="keep every N-th frame of --real"
     )
     ap.add_argument(
+        "--real-negatives",
+        choices=NEGATIVE_SOURCES,
+        default=REAL_NEGATIVES,
+        help="where a --real frame's negative pixels come from",
+    )
+    ap.add_argument(
+        "--real-shared-labels",
+        action=argparse.BooleanOptionalAction,
+        default=REAL_SHARED_LABELS,
+        help="the --real route labels every profile, not only --real-robot's",
+    )
+    ap.add_argument(
         "--data",
         choices=("v1", "v2"),
         default="v2",
@@ -512,7 +547,7 @@ def main(argv: list[str] | None = None) -> None:
     train_runs = [r for r in BUNDLED_RUNS if r.split == "train"]
     test_runs = [r for r in BUNDLED_RUNS if r.split == "test"]
     label_s = make_labels(train_runs, work / "labels", EVERY)
-    init = save_untrained(work / "init", offline_preset(), seed=SEED)
+    init = save_untrained(work / "init", v2_preset(args), seed=SEED)
     cfg = RunConfig(
         recordings=RECORDINGS_DIR,
         out=args.out,

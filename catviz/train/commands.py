@@ -64,7 +64,13 @@ from catviz.train.pretrain import (
     pretrain_lite,
     semantic_miou,
 )
-from catviz.train.settings import DENSE_FALLBACK, EVERY, VAL_FRACTION
+from catviz.train.settings import (
+    DENSE_FALLBACK,
+    EVERY,
+    REAL_NEGATIVES,
+    REAL_SHARED_LABELS,
+    VAL_FRACTION,
+)
 
 
 def default_cache_dir() -> Path:
@@ -82,8 +88,9 @@ class RealRuns:
     robot: the profile that drove them (``car`` for the KITTI street). every: keep every
     N-th frame. holdout: the last share of each route that is never trained on (kept for
     ``catviz eval --real``; None: train on all of it), with ``gap_m`` metres of route
-    before it left out too (:mod:`catviz.io.holdout`). The route labels every profile,
-    each vector demoting what it cannot cross (no paired runs exist on a real street).
+    before it left out too (:mod:`catviz.io.holdout`). negatives: where negative pixels
+    come from (:data:`catviz.train.settings.NEGATIVE_SOURCES`). shared_labels: the route
+    labels every profile, not only ``robot`` (no paired runs exist on a real street).
     """
 
     paths: list[Path]
@@ -91,10 +98,10 @@ class RealRuns:
     every: int = 1
     holdout: float | None = DEFAULT_HOLDOUT_FRACTION
     gap_m: float = DEFAULT_GAP_M
-    negatives: str = "outside"  # catviz.train.dataset.NEGATIVE_SOURCES
-    # The route labels every profile (each vector demoting what it cannot cross); False:
-    # only ``robot`` and the profiles without recordings learn from these frames.
-    shared_labels: bool = True
+    negatives: str = REAL_NEGATIVES  # one of catviz.train.settings.NEGATIVE_SOURCES
+    # True: the route labels every profile (each vector demoting what it cannot cross);
+    # False: only ``robot`` and the profiles without recordings learn from these frames.
+    shared_labels: bool = REAL_SHARED_LABELS
 
 
 @dataclass

@@ -63,6 +63,7 @@ from catviz.profiles import RobotProfile
 from catviz.recordings import robot_of
 from catviz.topics import GT_SEMANTIC_TOPIC, GT_TRAVERSABLE_PREFIX
 from catviz.train.densify import densify
+from catviz.train.settings import NEGATIVE_SOURCES
 
 CACHE_VERSION = 1
 GT_SEMANTIC = GT_SEMANTIC_TOPIC
@@ -72,12 +73,6 @@ GT_TRAVERSABLE = GT_TRAVERSABLE_PREFIX
 #: stand-in for the paper's SAM 2 masks) or "buffered-trajectory" (the safety-buffered
 #: ribbon only, the earlier behaviour).
 DENSE_FALLBACKS = ("segments", "buffered-trajectory")
-#: Where a recording's negative pixels come from: "outside" every positive (the paper),
-#: or only the labeler's "sure-background" (:func:`catviz.labels.seeds.make_seeds`:
-#: above the horizon, or more than 0.5 m above the path). On a real street the robot
-#: left most ground undriven (pavements, verges); "outside" teaches all of it as
-#: untraversable, "sure-background" leaves it unlabelled.
-NEGATIVE_SOURCES = ("outside", "sure-background")
 
 
 # ----------------------------------------------------------------------------- discovery

@@ -19,7 +19,15 @@ from catviz.assets import SHIPPED_CHECKPOINT
 from catviz.errors import CatvizError
 from catviz.io.holdout import DEFAULT_GAP_M, DEFAULT_HOLDOUT_FRACTION
 from catviz.profiles import DEFAULT_PROFILES_PATH
-from catviz.train.settings import DENSE_FALLBACK, EVERY, VAL_FRACTION, TrainConfig
+from catviz.train.settings import (
+    DENSE_FALLBACK,
+    EVERY,
+    NEGATIVE_SOURCES,
+    REAL_NEGATIVES,
+    REAL_SHARED_LABELS,
+    VAL_FRACTION,
+    TrainConfig,
+)
 
 DEFAULT_INIT = SHIPPED_CHECKPOINT
 _T = TrainConfig()  # every option's default is read from the dataclasses, never retyped
@@ -100,6 +108,23 @@ def train_command(
             "saw of it ahead).",
         ),
     ] = DEFAULT_GAP_M,
+    real_negatives: Annotated[
+        str,
+        typer.Option(
+            "--real-negatives",
+            help="Where a --real frame's negative pixels come from: 'sure-background' (the "
+            "labeler's: above the horizon or well above the path) or 'outside' (every pixel "
+            "off the route, the paper's; it teaches undriven pavement as untraversable).",
+        ),
+    ] = REAL_NEGATIVES,
+    real_shared_labels: Annotated[
+        bool,
+        typer.Option(
+            "--real-shared-labels/--real-own-labels",
+            help="Whether a --real route labels every profile or only --real-robot's (and "
+            "the profiles without recordings).",
+        ),
+    ] = REAL_SHARED_LABELS,
     labels: Annotated[
         Path | None,
         typer.Option(
@@ -280,6 +305,10 @@ def train_command(
         raise CatvizError(f"{len(problems)} invalid flag(s): {'; '.join(problems)}")
     if recordings is None and not real:
         raise CatvizError("nothing to train on: give --recordings FOLDER and/or --real BAG")
+    if real_negatives not in NEGATIVE_SOURCES:
+        raise CatvizError(
+            f"--real-negatives {real_negatives!r}: choose one of {', '.join(NEGATIVE_SOURCES)}"
+        )
     inputs = [*([recordings] if recordings else []), *(real or [])]
     check_output_dir(out, "--out", [*inputs, *([val_recordings] if val_recordings else [])])
     train_cfg = TrainConfig(
@@ -308,6 +337,8 @@ def train_command(
             every=real_every,
             holdout=hold_out_route or None,
             gap_m=hold_out_gap,
+            negatives=real_negatives,
+            shared_labels=real_shared_labels,
         )
         if real
         else None,

@@ -12,6 +12,19 @@ DENSE_FALLBACK = "segments"  # catviz.train.dataset.DENSE_FALLBACKS
 EVERY = 2  # keep every N-th frame of each recording
 VAL_FRACTION = 0.3  # the first share of each recording validates
 
+#: Where a recording's negative pixels come from: "outside" every positive (the paper),
+#: or only the labeler's "sure-background" (:func:`catviz.labels.seeds.make_seeds`:
+#: above the horizon, or more than 0.5 m above the path). On a real street the robot
+#: left most ground undriven (pavements, verges); "outside" teaches all of it as
+#: untraversable, "sure-background" leaves it unlabelled.
+NEGATIVE_SOURCES = ("outside", "sure-background")
+
+# A real run's recipe (catviz.train.commands.RealRuns): negatives from the labeler's sure
+# background, and the route labelling only its own robot's profile (see docs/real-runs.md
+# for what the other choices did to catworld capability).
+REAL_NEGATIVES = "sure-background"
+REAL_SHARED_LABELS = False
+
 TERMS = ("traj", "mask")
 
 
