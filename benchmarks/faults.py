@@ -68,7 +68,7 @@ def child(bag: str, out: str) -> None:
     RUSAGE_CHILDREN maximum of a process with exactly one child is that child's."""
     t0 = time.perf_counter()
     proc = subprocess.run(
-        [sys.executable, "-m", "catviz.cli", "replay", bag, "--save", out, "-q"],
+        [sys.executable, "-m", "catviz.cli", "replay", bag, "--save", out, "-q", "--no-model"],
         capture_output=True,
         text=True,
         timeout=600,

@@ -1,8 +1,13 @@
-"""Where the checkout's shipped files live: one definition of each path.
+"""Where catviz's shipped files live: one definition of each path.
 
-The repository root, ``model/`` (profiles and the shipped checkpoint), ``recordings/``
-(the bundled catworld runs). Nothing here imports the rest of catviz, so any layer may
-ask for these paths.
+``model/`` holds the robot profiles and the shipped checkpoint, ``recordings/`` the
+bundled catworld runs. In a source checkout (an editable install) they are the
+checkout's own folders. A wheel carries the files a user needs to run catviz on their
+own bag (:data:`WHEEL_FILES`: the profiles, the checkpoints' weights, config and model
+card, and the demo recording) as package data under ``catviz/_shipped/``, with the
+same layout; the other bundled recordings (about 27 MB) and the checkpoints' result
+folders stay in the checkout. Nothing here imports the rest of catviz, so any layer may
+ask for these paths, and ``setup.py`` reads :data:`WHEEL_FILES` from this file.
 """
 
 from __future__ import annotations
@@ -10,17 +15,40 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-MODEL_DIR = REPO_ROOT / "model"
+PACKAGE_DIR = Path(__file__).resolve().parent
+REPO_ROOT = PACKAGE_DIR.parent  # the checkout; an installed wheel's site-packages
+# Where a wheel's copy of model/ and of the demo recording lands (setup.py).
+SHIPPED_DIR_NAME = "_shipped"
+_SHIPPED = PACKAGE_DIR / SHIPPED_DIR_NAME
+ROOT = _SHIPPED if _SHIPPED.is_dir() else REPO_ROOT  # what model/ and recordings/ are under
+
+MODEL_DIR = ROOT / "model"
+PROFILES_FILE = MODEL_DIR / "profiles.toml"
 # The default model, trained on catworld renders only.
 SHIPPED_CHECKPOINT = MODEL_DIR / "cat-lite"
 # The catworld-only model is the baseline beside which `catviz eval --real` scores a
 # checkpoint on a real recording.
 CATWORLD_CHECKPOINT = SHIPPED_CHECKPOINT
 # Trained on catworld and a real street (KITTI, CC BY-NC-SA 3.0): for real runs; see its
-# MODEL_CARD.md for why it is not the default.
+# MODEL_CARD.md for why it is not the default. Optional: a checkout may not have it.
 STREET_CHECKPOINT = MODEL_DIR / "cat-lite-street"
-RECORDINGS_DIR = REPO_ROOT / "recordings"
+RECORDINGS_DIR = ROOT / "recordings"
+# What `catviz replay` with no argument shows (catviz.synth.DEMO_PAIR says why this run).
+DEMO_RECORDING = RECORDINGS_DIR / "street-kerb-s3000_legged"
+
+# What a checkpoint folder needs at run time; its results/ and curves stay in the checkout.
+CHECKPOINT_FILES = ("config.json", "model.safetensors", "MODEL_CARD.md")
+# Package data of a wheel, relative to the checkout (setup.py copies them): required
+# ones fail the build when missing, optional ones are copied when present.
+WHEEL_FILES: tuple[Path, ...] = (
+    PROFILES_FILE.relative_to(ROOT),
+    *(SHIPPED_CHECKPOINT.relative_to(ROOT) / name for name in CHECKPOINT_FILES),
+    DEMO_RECORDING.relative_to(ROOT) / "metadata.yaml",
+    DEMO_RECORDING.relative_to(ROOT) / f"{DEMO_RECORDING.name}.mcap",
+)
+OPTIONAL_WHEEL_FILES: tuple[Path, ...] = tuple(
+    STREET_CHECKPOINT.relative_to(ROOT) / name for name in CHECKPOINT_FILES
+)
 
 
 def trained_checkpoint(path: Path = SHIPPED_CHECKPOINT) -> Path | None:

@@ -18,7 +18,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from catviz.assets import SHIPPED_CHECKPOINT, trained_checkpoint
+from catviz import __version__
 from catviz.config import load_config
 from catviz.errors import EXIT_USER_ERROR, CatvizError, SinkError
 from catviz.eval.defaults import MIN_AUROC
@@ -36,6 +36,24 @@ app = typer.Typer(
 )
 console = Console()
 err_console = Console(stderr=True)
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        console.print(f"catviz {__version__}", highlight=False)
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_print_version, is_eager=True, help="Print the version, exit."
+        ),
+    ] = False,
+) -> None:
+    """Options before any command (``catviz --version``)."""
 
 
 @app.command()
@@ -108,7 +126,10 @@ def replay(
     ] = False,
     start: Annotated[float | None, typer.Option(help="Start, seconds from the bag start.")] = None,
     end: Annotated[float | None, typer.Option(help="End, seconds from the bag start.")] = None,
-    every: Annotated[int, typer.Option(help="Keep every N-th colour image.")] = 1,
+    every: Annotated[
+        int,
+        typer.Option(help="Keep every N-th colour image (frames keep the recording's numbers)."),
+    ] = 1,
     profile: Annotated[
         str | None, typer.Option(help="Robot profile for footprint/horizon (model/profiles.toml).")
     ] = None,
@@ -130,10 +151,21 @@ def replay(
         bool | None, typer.Option("--points/--no-points", help="Log an RGB point cloud.")
     ] = None,
     checkpoint: Annotated[
-        Path | None, typer.Option(help="CAT checkpoint folder: run the model on every frame.")
+        Path | None,
+        typer.Option(
+            help="CAT checkpoint folder to run on every frame [the shipped model/cat-lite]."
+        ),
     ] = None,
+    no_model: Annotated[
+        bool,
+        typer.Option("--no-model", help="Replay the recorded streams only, without the model."),
+    ] = False,
     profiles: Annotated[
-        str | None, typer.Option(help="Profiles the model scores, e.g. wheeled,legged.")
+        str | None,
+        typer.Option(
+            help="Profiles the model scores, e.g. wheeled,legged [every one it has; "
+            "the demo: wheeled,legged]."
+        ),
     ] = None,
     encoder: Annotated[
         str | None, typer.Option(help="Override the checkpoint's encoder (hub id or folder).")
@@ -150,8 +182,7 @@ def replay(
         typer.Option(
             "--metrics",
             help="Per-frame AUROC / AUPRC / Ext.Act.@90R of each profile's map "
-            "against its buffered future path, as time series (needs "
-            "--checkpoint).",
+            "against its buffered future path, as time series.",
         ),
     ] = False,
     metrics_min_auroc: Annotated[
@@ -177,15 +208,17 @@ def replay(
             help="Plan on each profile's map with the paper's greedy pure pursuit "
             "(profiles.toml [planner]): arc and target over each profile's view "
             "and in 3D, health/plan/* series, a warning when an arc crosses "
-            "masked ground. Uses the shipped model without --checkpoint.",
+            "masked ground.",
         ),
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
-    """Stream RGB, depth, camera, poses and the projected trajectory into Rerun.
+    """Stream RGB, depth, camera, poses and the projected trajectory into Rerun, with the
+    model's semantic map and each profile's modulated and traversability maps side by side.
 
-    With --checkpoint, also the model's semantic map and each profile's modulated and
-    traversability maps, side by side.
+    The model is the shipped model/cat-lite unless --checkpoint names another; --no-model
+    replays the recorded streams only. On the `frame` timeline a frame keeps its number
+    in the recording (its colour image's position), with --every too.
     """
     from catviz.replay import (
         MetricsView,
@@ -194,13 +227,13 @@ def replay(
         Sink,
         default_sink,
         keep_serving,
+        replay_checkpoint,
         run_replay,
     )
 
+    demo = recording is None
     if recording is None:
         recording = _default_recording()
-        if checkpoint is None:
-            checkpoint = _default_checkpoint()
     if dtype not in ("fp32", "bf16"):
         raise CatvizError(f"--dtype {dtype!r}: fp32 or bf16")
     chosen = [
@@ -241,22 +274,28 @@ def replay(
         camera_frame=camera_frame,
         points=points,
     )
+    model_flags = {
+        "--checkpoint": checkpoint,
+        "--profiles": profiles,
+        "--encoder": encoder,
+        "--segmenter": segmenter,
+        "--profiles-file": profiles_file,
+        "--metrics": metrics,
+        "--plan": plan,
+    }
+    checkpoint, note = replay_checkpoint(
+        checkpoint, no_model, [k for k, v in model_flags.items() if v]
+    )
+    if note:
+        err_console.print(f"note: {note}", highlight=False)
     model = None
-    if checkpoint is None and (profiles or plan):  # alone: the shipped model scores them
-        checkpoint = trained_checkpoint()
-        if checkpoint is None:
-            flag = "--profiles" if profiles else "--plan"
-            raise CatvizError(
-                f"{flag} needs a model: the shipped {SHIPPED_CHECKPOINT} is "
-                "not trained; pass --checkpoint FOLDER"
-            )
     if checkpoint is not None:
-        names = [p.strip() for p in (profiles or "wheeled,legged").split(",") if p.strip()]
+        names = None if profiles is None else [p.strip() for p in profiles.split(",") if p.strip()]
+        if demo and names is None:
+            from catviz.synth import DEMO_PROFILES
+
+            names = list(DEMO_PROFILES)
         model = ModelOptions(checkpoint, names, encoder, segmenter, dtype, profiles_file)
-    elif encoder or segmenter or profiles_file:
-        raise CatvizError(
-            "--encoder/--segmenter/--profiles-file need --checkpoint FOLDER or --profiles"
-        )
     result = run_replay(
         recording,
         config,
@@ -329,31 +368,18 @@ def print_summary(stats, extra: list[tuple[str, str]] | None = None) -> None:
         console.print(f"note: {note}", highlight=False)
 
 
-def _default_checkpoint() -> Path | None:
-    """The shipped cat-lite checkpoint for the demo, once it holds trained weights (else
-    a note on stderr: the demo replays without the model)."""
-    trained = trained_checkpoint()
-    if trained is None:
-        err_console.print(
-            f"note: {SHIPPED_CHECKPOINT} is not trained yet; replaying without the model",
-            highlight=False,
-        )
-    return trained
-
-
 def _default_recording() -> Path:
-    """The bundled demo recording, with a clear error when the checkout lacks it."""
-    DEFAULT_DEMO_RECORDING: Path | None
-    try:
-        from catviz.synth import DEFAULT_DEMO_RECORDING
-    except ImportError:
-        DEFAULT_DEMO_RECORDING = None
-    if DEFAULT_DEMO_RECORDING is None or not Path(DEFAULT_DEMO_RECORDING).exists():
+    """The bundled demo recording (a checkout's recordings/, a wheel's package data),
+    with a one-line error saying where it should be and how to get it."""
+    from catviz.synth import DEFAULT_DEMO_RECORDING
+
+    if not DEFAULT_DEMO_RECORDING.is_dir():
         raise CatvizError(
-            "no recording given and no bundled demo found under recordings/; "
-            "pass a bag, or generate one with: catviz synth --all --out recordings/"
+            f"no recording given and the demo {DEFAULT_DEMO_RECORDING} is missing; pass a bag, "
+            "reinstall catviz (its wheel ships the demo), or render a catworld run with: "
+            "catviz synth --scene street-kerb --robot legged --seed 3000 --out DIR"
         )
-    return Path(DEFAULT_DEMO_RECORDING)
+    return DEFAULT_DEMO_RECORDING
 
 
 def _register_subcommands() -> None:

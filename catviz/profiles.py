@@ -15,13 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from catviz.assets import MODEL_DIR
+from catviz.assets import PROFILES_FILE
 from catviz.config import read_toml
 from catviz.errors import CatvizError
 from catviz.geometry.transforms import R_BODY_OPTICAL, make_T, rpy_to_matrix
 from catviz.terrain import TERRAIN_NAMES
 
-DEFAULT_PROFILES_PATH = MODEL_DIR / "profiles.toml"
+DEFAULT_PROFILES_PATH = PROFILES_FILE
 PROFILE_NAMES = ("wheeled", "legged", "differential", "atv")
 
 

@@ -25,3 +25,14 @@ def static_values(path: Path, entity: str, column: str) -> list:
             if column in batch.schema.names:
                 return batch.column(column).to_pylist()
     return []
+
+
+def timeline_values(path: Path, entity: str, timeline: str = "frame") -> list[int]:
+    """Sorted values of one timeline (e.g. the ``frame`` numbers) at an entity's rows."""
+    values: list[int] = []
+    for chunk in rr.chunk.RrdReader(str(path)).stream().to_chunks():
+        if not chunk.is_static and chunk.entity_path == entity:
+            batch = chunk.to_record_batch()
+            if timeline in batch.schema.names:
+                values += batch.column(timeline).to_pylist()
+    return sorted(values)

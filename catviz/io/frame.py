@@ -24,6 +24,9 @@ class Frame:
     """
 
     index: int  # position among the frames replay shows (0, 1, ...)
+    # Position of its colour image among the recording's colour messages (0 = the first,
+    # read or skipped, kept by --every or not): what the `frame` timeline shows.
+    number: int
     stamp_ns: int
     rgb_topic: str
     rgb_msg: object = field(repr=False)

@@ -20,6 +20,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from rosbags.highlevel import AnyReader
+from rosbags.interfaces import Connection
 
 from catviz.config import ReplayConfig, validate_config
 from catviz.errors import CatvizError
@@ -182,12 +184,15 @@ class FrameSource:
 
     # ------------------------------------------------------------------ streaming
 
-    def _emit(self, n: int, stamp: int, msg: object, buffers: dict[str, deque]) -> Frame:
+    def _emit(
+        self, n: int, number: int, stamp: int, msg: object, buffers: dict[str, deque]
+    ) -> Frame:
         idx, cfg = self.index, self.config
         topic = idx.choice.rgb
         width, height = check_image_size(msg, topic, cfg.sync.max_image_pixels)
         frame = Frame(
             index=n,
+            number=number,
             stamp_ns=stamp,
             rgb_topic=topic,
             rgb_msg=msg,
@@ -247,7 +252,7 @@ class FrameSource:
         aux = [t for t in (choice.depth, *choice.ground_truth) if t]
         buffers: dict[str, deque] = {t: deque(maxlen=MAX_BUFFERED) for t in aux}
         latest: dict[str, int] = {t: -1 for t in aux}
-        pending: deque[tuple[int, object]] = deque()
+        pending: deque[tuple[int, int, object]] = deque()  # (stamp, number, message)
         tol = int(self.config.sync.depth_tolerance_s * NS_PER_S)
         last_rgb = -1
         shown = 0
@@ -255,10 +260,15 @@ class FrameSource:
         dropped: Counter[str] = Counter()
         with open_bag(self.path) as reader:
             conns = [c for c in reader.connections if c.topic in (choice.rgb, *aux)]
+            rgb_conns = [c for c in conns if c.topic == choice.rgb]
+            # A frame's number is its colour message's position in the whole recording,
+            # so that --start and --every keep the recording's numbering.
+            before = _count_before(reader, rgb_conns, self.path, self.start_ns)
             stream = iter_messages(reader, conns, self.path, self.start_ns, self.stop_ns)
             for conn, log_ns, msg in stream:
                 if conn.topic == choice.rgb:
                     stats.frames_read += 1
+                    number = before + stats.frames_read - 1
                     stamp = _stamp_or_log(msg, log_ns)
                     jumps = guards[conn.topic].jumps
                     if not guards[conn.topic].accept(stamp, log_ns):
@@ -282,7 +292,7 @@ class FrameSource:
                     if (stats.frames_read - 1) % self.every:
                         continue
                     stats.frames_selected += 1
-                    pending.append((stamp, msg))
+                    pending.append((stamp, number, msg))
                 else:
                     stamp = _stamp_or_log(msg, log_ns)
                     if not guards[conn.topic].accept(stamp, log_ns):
@@ -291,8 +301,8 @@ class FrameSource:
                     buffers[conn.topic].append((stamp, msg))
                     latest[conn.topic] = max(latest[conn.topic], stamp)
                 while pending and _ready(pending[0][0], latest, tol, log_ns):
-                    stamp, rgb_msg = pending.popleft()
-                    frame = self._finish(shown, stamp, rgb_msg, buffers)
+                    stamp, number, rgb_msg = pending.popleft()
+                    frame = self._finish(shown, number, stamp, rgb_msg, buffers)
                     if frame is not None:
                         shown += 1
                         yield frame
@@ -301,8 +311,8 @@ class FrameSource:
                     while buf and buf[0][0] < oldest - tol:
                         buf.popleft()
             while pending:
-                stamp, rgb_msg = pending.popleft()
-                frame = self._finish(shown, stamp, rgb_msg, buffers)
+                stamp, number, rgb_msg = pending.popleft()
+                frame = self._finish(shown, number, stamp, rgb_msg, buffers)
                 if frame is not None:
                     shown += 1
                     yield frame
@@ -318,10 +328,12 @@ class FrameSource:
                     "(stamp - log time changed for good); followed it"
                 )
 
-    def _finish(self, n: int, stamp: int, msg: object, buffers: dict[str, deque]) -> Frame | None:
+    def _finish(
+        self, n: int, number: int, stamp: int, msg: object, buffers: dict[str, deque]
+    ) -> Frame | None:
         """Assemble one frame, or count it as skipped when its colour image is unusable."""
         try:
-            frame = self._emit(n, stamp, msg, buffers)
+            frame = self._emit(n, number, stamp, msg, buffers)
         except CatvizError as exc:
             self.stats.skipped[_reason(exc)] += 1
             self.skip_log.append(f"skipped frame at t={stamp / NS_PER_S:.3f} s: {exc}")
@@ -333,6 +345,22 @@ class FrameSource:
         for kind in kinds:
             self.stats.warnings[kind] += 1
         return frame
+
+
+def _count_before(
+    reader: AnyReader, connections: list[Connection], path: Path, stop_ns: int | None
+) -> int:
+    """Messages on ``connections`` logged before ``stop_ns`` (0 without one); reads their
+    timestamps only, never decodes a payload."""
+    if stop_ns is None or not connections:
+        return 0
+    try:
+        return sum(1 for _ in reader.messages(connections=connections, stop=stop_ns))
+    except Exception as exc:  # rosbags raises many kinds on a truncated file
+        raise CatvizError(
+            f"{path}: reading failed before --start ({type(exc).__name__}: {exc}); "
+            "the bag may be truncated or corrupt"
+        ) from None
 
 
 MAX_STAMP_JUMP_S = 60.0  # a stamp this far off its stream's (stamp - log time) is bad

@@ -14,7 +14,14 @@ from catviz.replay.sink import (
     has_display,
     keep_serving,
 )
-from catviz.replay.views import LabelsView, MetricsView, ModelOptions, PlanView, load_model
+from catviz.replay.views import (
+    LabelsView,
+    MetricsView,
+    ModelOptions,
+    PlanView,
+    load_model,
+    replay_checkpoint,
+)
 
 __all__ = [
     "SERVE_GRPC_PORT",
@@ -29,5 +36,6 @@ __all__ = [
     "has_display",
     "keep_serving",
     "load_model",
+    "replay_checkpoint",
     "run_replay",
 ]

@@ -25,7 +25,7 @@ from catviz.paths import check_output_file
 from catviz.pipeline import Pipeline
 from catviz.procs import stop_group
 from catviz.profiles import get_profile
-from catviz.replay.sink import Sink, flush, open_stream
+from catviz.replay.sink import Sink, check_sink, flush, open_stream
 from catviz.replay.views import LabelsView, MetricsView, ModelOptions, PlanView, load_model
 from catviz.viz.blueprint import replay_blueprint
 from catviz.viz.log import (
@@ -81,6 +81,7 @@ def run_replay(
     name = recording_name(path)
     if sink.kind == "save":  # before any work, and never onto the recording itself
         check_output_file(Path(sink.target or f"{name}.rrd"), "--save", [path])
+    check_sink(sink)  # a viewer that cannot be reached: before the model loads
     profile = get_profile(config.profile)
     source = FrameSource(path, config, profile, start_s=start_s, end_s=end_s, every=every)
     index = source.index
@@ -88,9 +89,9 @@ def run_replay(
     runner, model_profiles = (None, []) if model is None else load_model(model, profile)
     labels = None if labels_dir is None else LabelsView.load(labels_dir)
     if metrics is not None and model is None:
-        raise CatvizError("--metrics scores the model's maps: add --checkpoint FOLDER")
+        raise CatvizError("--metrics scores the model's maps: replay with a model")
     if plans is not None and model is None:
-        raise CatvizError("--plan plans on the model's maps: add --checkpoint FOLDER")
+        raise CatvizError("--plan plans on the model's maps: replay with a model")
     blueprint = replay_blueprint(
         gt_entities,
         [p.name for p in model_profiles],

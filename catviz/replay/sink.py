@@ -120,6 +120,18 @@ def flush(rec: rr.RecordingStream, sink: Sink) -> None:
         raise SinkError(f"{where}: writing stopped ({str(exc).splitlines()[0]}); {hint}") from None
 
 
+def check_sink(sink: Sink) -> None:
+    """What can be checked of a viewer sink before any work (loading the model takes
+    seconds): a display for --spawn, something listening at a --connect URL."""
+    if sink.kind == "spawn" and not has_display():
+        raise CatvizError(
+            "--spawn needs a display and none is set (DISPLAY/WAYLAND_DISPLAY);"
+            " use --save FILE.rrd or --serve instead"
+        )
+    if sink.kind == "connect":
+        _check_listening(sink.target or "")
+
+
 def open_stream(
     sink: Sink, name: str, blueprint
 ) -> tuple[rr.RecordingStream, Path | None, subprocess.Popen | None]:
@@ -133,11 +145,7 @@ def open_stream(
         tmp = final.with_name(f".{final.name}.partial")
         rec.save(tmp, default_blueprint=blueprint)
     elif sink.kind == "spawn":
-        if not has_display():
-            raise CatvizError(
-                "--spawn needs a display and none is set (DISPLAY/WAYLAND_DISPLAY);"
-                " use --save FILE.rrd or --serve instead"
-            )
+        check_sink(sink)
         try:
             rec.spawn(default_blueprint=blueprint)
         except Exception as exc:
@@ -145,7 +153,7 @@ def open_stream(
                 f"could not spawn the Rerun viewer ({exc}); use --save FILE.rrd"
             ) from None
     elif sink.kind == "connect":
-        _check_listening(sink.target or "")
+        check_sink(sink)
         rec.connect_grpc(sink.target, default_blueprint=blueprint)
     elif sink.kind == "serve":
         server = _start_server(rec, blueprint)

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
+from catviz.assets import SHIPPED_CHECKPOINT, trained_checkpoint
 from catviz.errors import CatvizError
 from catviz.eval.defaults import MIN_AUROC
 from catviz.eval.metrics import FrameAverages
@@ -22,16 +23,50 @@ from catviz.viz.paths import LOG, path_metric
 
 @dataclass
 class ModelOptions:
-    """Replay through the CAT model: a checkpoint folder and the profiles to score."""
+    """Replay through the CAT model: a checkpoint folder and the profiles to score (None:
+    every profile of the checkpoint)."""
 
     checkpoint: Path
-    profiles: list[str]
+    profiles: list[str] | None
     encoder: str | None = None  # override the checkpoint's encoder id or folder
     segmenter: str | None = None  # override the checkpoint's segmenter id or folder
     dtype: str = "fp32"
     # A profiles file whose vectors replace the checkpoint's for the profiles it names
     # (e.g. from ``catviz profiles derive``), and whose footprints the views use.
     profiles_file: Path | None = None
+
+
+def replay_checkpoint(
+    checkpoint: Path | None,
+    no_model: bool,
+    model_flags: list[str],
+    shipped: Path = SHIPPED_CHECKPOINT,
+) -> tuple[Path | None, str | None]:
+    """The checkpoint replay runs and a note for the user: ``--checkpoint``, else the
+    ``shipped`` one; None with ``--no-model``, or (with a note) when the shipped one is
+    missing or untrained and no flag needs the model. ``model_flags``: the model's
+    flags given (``--checkpoint``, ``--profiles``, ``--metrics``, ...)."""
+    if no_model:
+        if model_flags:
+            raise CatvizError(
+                f"--no-model replays without the model: drop {', '.join(model_flags)}"
+            )
+        return None, None
+    if checkpoint is not None:
+        return checkpoint, None
+    trained = trained_checkpoint(shipped)
+    if trained is not None:
+        return trained, None
+    if model_flags:
+        raise CatvizError(
+            f"{model_flags[0]} needs a model: the shipped {shipped} is missing or "
+            "not trained; pass --checkpoint FOLDER"
+        )
+    note = (
+        f"the shipped {shipped} is missing or not trained; replaying without "
+        "the model (--checkpoint FOLDER runs one)"
+    )
+    return None, note
 
 
 def load_model(options: ModelOptions, fallback: RobotProfile):
@@ -46,13 +81,14 @@ def load_model(options: ModelOptions, fallback: RobotProfile):
     )
     use_profiles_file(runner, options.profiles_file)
     known = load_profiles(options.profiles_file)
-    unknown = [p for p in options.profiles if p not in runner.profiles]
+    names = list(runner.profiles) if options.profiles is None else options.profiles
+    unknown = [p for p in names if p not in runner.profiles]
     if unknown:
         raise CatvizError(
             f"--profiles {','.join(unknown)}: not in checkpoint {options.checkpoint} "
             f"(it has {', '.join(runner.profiles)})"
         )
-    return runner, [known.get(name, fallback) for name in options.profiles]
+    return runner, [known.get(name, fallback) for name in names]
 
 
 @dataclass
@@ -129,7 +165,7 @@ class MetricsView:
                 rec.log(
                     LOG,
                     rr.TextLog(
-                        f"frame {result.frame.index} ({result.frame.stamp_s:.2f} s): {name} "
+                        f"frame {result.frame.number} ({result.frame.stamp_s:.2f} s): {name} "
                         f"AUROC {m['auroc']:.2f} < {self.min_auroc:.2f}",
                         level=rr.TextLogLevel.WARN,
                     ),
@@ -180,7 +216,7 @@ class PlanView:
                 rec.log(
                     LOG,
                     rr.TextLog(
-                        f"frame {frame.index} ({frame.stamp_s:.2f} s): {name}'s arc crosses "
+                        f"frame {frame.number} ({frame.stamp_s:.2f} s): {name}'s arc crosses "
                         f"{plan.hazard_length_m:.1f} m of ground its map masks (hazard share "
                         f"{plan.hazard_share:.0%}, target {plan.target_distance_m:.1f} m)",
                         level=rr.TextLogLevel.WARN,

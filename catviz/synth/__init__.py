@@ -18,6 +18,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from catviz.assets import DEMO_RECORDING
 from catviz.assets import RECORDINGS_DIR as RECORDINGS_DIR  # its home; named here too
 
 DEFAULT_SEED = 7
@@ -58,8 +59,12 @@ TEST_SPLIT: tuple[str, ...] = tuple(r.name for r in BUNDLED_RUNS if r.split == "
 # What `catviz replay` with no argument shows: a catworld v2 test-split run (a layout no
 # model was trained on) where the legged robot steps over a kerb and crosses mud that the
 # wheeled robot must avoid; its paired wheeled run is bundled beside it.
-DEMO_PAIR: tuple[str, ...] = ("street-kerb-s3000_legged", "street-kerb-s3000_wheeled")
-DEFAULT_DEMO_RECORDING: Path = RECORDINGS_DIR / DEMO_PAIR[0]
+# A wheel ships the legged run only (catviz.assets.WHEEL_FILES).
+DEMO_PAIR: tuple[str, ...] = (DEMO_RECORDING.name, "street-kerb-s3000_wheeled")
+DEFAULT_DEMO_RECORDING: Path = DEMO_RECORDING
+# The demo's model views: the pair's two robots side by side (a bag of one's own shows
+# every profile of the checkpoint).
+DEMO_PROFILES: tuple[str, ...] = ("wheeled", "legged")
 
 
 def split_of(scene: str, robot: str) -> str:

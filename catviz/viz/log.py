@@ -164,7 +164,7 @@ def log_pinhole(rec: rr.RecordingStream, camera: CameraModel) -> None:
 
 def set_frame_time(rec: rr.RecordingStream, frame: Frame) -> None:
     """The one time setter per frame: both timelines."""
-    rec.set_time(paths.TIMELINE_FRAME, sequence=frame.index)
+    rec.set_time(paths.TIMELINE_FRAME, sequence=frame.number)
     rec.set_time(paths.TIMELINE_TIME, timestamp=np.datetime64(frame.stamp_ns, "ns"))
 
 
@@ -177,7 +177,7 @@ class ScalarColumns:
     rows: dict[str, list[tuple[int, int, float]]] = field(default_factory=dict)
 
     def add(self, entity: str, frame: Frame, value: float) -> None:
-        self.rows.setdefault(entity, []).append((frame.index, frame.stamp_ns, float(value)))
+        self.rows.setdefault(entity, []).append((frame.number, frame.stamp_ns, float(value)))
 
     def send(self, rec: rr.RecordingStream) -> None:
         for entity, rows in self.rows.items():
@@ -231,7 +231,7 @@ def log_depth(rec: rr.RecordingStream, frame: Frame) -> None:
     if mm is None:
         depth = frame.depth
         if depth is None:  # has_depth: depth_m or depth_mm is set
-            raise CatvizError(f"frame {frame.index}: has_depth but no depth")
+            raise CatvizError(f"frame {frame.number}: has_depth but no depth")
         mm = np.nan_to_num(depth * MM_PER_M, nan=0.0, posinf=0.0)
         mm = np.clip(mm, 0, 65535).astype(np.uint16)
     rec.log(paths.CAMERA_DEPTH, rr.DepthImage(mm))  # meter, range, colormap: static
@@ -319,7 +319,7 @@ def log_warnings(rec: rr.RecordingStream, frame: Frame) -> None:
     for kind, message in frame.warnings:
         rec.log(
             paths.LOG,
-            rr.TextLog(f"frame {frame.index}: {kind}: {message}", level=rr.TextLogLevel.WARN),
+            rr.TextLog(f"frame {frame.number}: {kind}: {message}", level=rr.TextLogLevel.WARN),
         )
 
 
@@ -626,7 +626,9 @@ def log_labels(
     if labels is None:
         rec.log(
             paths.LOG,
-            rr.TextLog(f"frame {frame.index}: no label for this frame", level=rr.TextLogLevel.WARN),
+            rr.TextLog(
+                f"frame {frame.number}: no label for this frame", level=rr.TextLogLevel.WARN
+            ),
         )
         return None
     mask = labels.mask
@@ -644,7 +646,7 @@ def log_labels(
         rec.log(
             paths.LOG,
             rr.TextLog(
-                f"frame {frame.index}: label flagged for review: {labels.reason} "
+                f"frame {frame.number}: label flagged for review: {labels.reason} "
                 f"({labels.provenance})",
                 level=rr.TextLogLevel.WARN,
             ),

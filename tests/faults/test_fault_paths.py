@@ -159,7 +159,7 @@ def test_replay_refuses_a_fifo_device_or_folder_as_save_target(bags, tmp_path):
 
 def test_replay_save_replaces_an_earlier_rrd_only_when_done(bags, tmp_path):
     out = tmp_path / "run.rrd"
-    proc = catviz("replay", str(bags["ros1"]), "--save", str(out), "-q", cwd=tmp_path)
+    proc = catviz("replay", str(bags["ros1"]), "--save", str(out), "-q", "--no-model", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert out.stat().st_size > 0 and not list(tmp_path.glob(".*.partial"))
 

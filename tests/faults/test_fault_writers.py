@@ -62,7 +62,7 @@ def bag(tmp_path_factory) -> Path:
 def test_replay_save_on_a_full_disk_ends_in_one_line_and_leaves_nothing(bag, tmp_path):
     (tmp_path / "run.rrd").write_bytes(b"an earlier recording")
     proc, seconds = catviz_limited(
-        50_000, "replay", str(bag), "--save", "run.rrd", "-q", cwd=tmp_path
+        50_000, "replay", str(bag), "--save", "run.rrd", "-q", "--no-model", cwd=tmp_path
     )
     line = one_line(proc)
     assert "--save run.rrd: writing stopped" in line and "disk full" in line
@@ -142,6 +142,7 @@ def test_a_viewer_killed_mid_replay_ends_it_in_one_line_within_seconds(tmp_path_
                 "catviz.cli",
                 "replay",
                 str(long_bag),
+                "--no-model",
                 "--connect",
                 f"rerun+http://127.0.0.1:{port}/proxy",
                 "-q",

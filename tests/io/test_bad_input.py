@@ -102,7 +102,7 @@ def test_truncated_bag(tmp_path, storage):
     data_file = bag if storage == "ros1" else next(bag.glob("*.mcap"))
     data = data_file.read_bytes()
     data_file.write_bytes(data[: len(data) // 2])
-    assert_one_line_error(catviz("replay", bag.name, cwd=tmp_path), "t")
+    assert_one_line_error(catviz("replay", bag.name, "--no-model", cwd=tmp_path), "t")
 
 
 def test_bag_without_image_topic(tmp_path):
@@ -118,7 +118,9 @@ def test_unknown_image_encoding(tmp_path):
     assert_one_line_error(catviz("replay", "yuv", cwd=tmp_path), "yuv422", "--rgb-topic")
     # forcing the topic: every frame is skipped and counted, then a clear error
     assert_one_line_error(
-        catviz("replay", "yuv", "--rgb-topic", "/camera/color/image_raw", cwd=tmp_path),
+        catviz(
+            "replay", "yuv", "--rgb-topic", "/camera/color/image_raw", "--no-model", cwd=tmp_path
+        ),
         "no frame could be shown",
         "2 unsupported image encoding 'yuv422'",
     )
@@ -127,7 +129,9 @@ def test_unknown_image_encoding(tmp_path):
 def test_missing_camera_info_names_intrinsics(tmp_path):
     write_flat_bag(tmp_path / "noinfo", "mcap", n_frames=3, with_camera_info=False)
     assert_one_line_error(catviz("replay", "noinfo", cwd=tmp_path), "--intrinsics")
-    ok = catviz("replay", "noinfo", "--intrinsics", "250,250,160,120", "-q", cwd=tmp_path)
+    ok = catviz(
+        "replay", "noinfo", "--intrinsics", "250,250,160,120", "-q", "--no-model", cwd=tmp_path
+    )
     assert ok.returncode == 0, ok.stderr
     assert_one_line_error(
         catviz("replay", "noinfo", "--intrinsics", "250,250", cwd=tmp_path), "fx,fy,cx,cy"

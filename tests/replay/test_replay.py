@@ -9,11 +9,12 @@ import time
 from pathlib import Path
 
 import pytest
-from _rrd import rows_per_entity
+from _rrd import rows_per_entity, timeline_values
 
+from catviz.assets import trained_checkpoint
 from catviz.config import ReplayConfig, load_config
 from catviz.errors import CatvizError
-from catviz.replay import Sink, run_replay
+from catviz.replay import Sink, replay_checkpoint, run_replay
 from tests._flatworld import FlatWorld, write_flat_bag
 
 N = 12
@@ -71,6 +72,8 @@ def test_replay_selects_time_range_and_every(tmp_path):
     assert stats.frames_read == 11
     assert stats.frames_shown == 6
     assert rows_per_entity(out)[0]["/camera/rgb"] == 6
+    # the frame timeline keeps the recording's numbers: images 10, 12, ... 20 of the bag
+    assert timeline_values(out, "/camera/rgb") == [10, 12, 14, 16, 18, 20]
 
 
 def test_replay_without_camera_info_needs_intrinsics(tmp_path):
@@ -96,7 +99,7 @@ def test_cli_replay_prints_summary_and_how_to_open(tmp_path):
     bag = bag_path(tmp_path, "mcap")
     write_flat_bag(bag, "mcap", n_frames=5)
     proc = subprocess.run(
-        [sys.executable, "-m", "catviz.cli", "replay", str(bag), "-q"],
+        [sys.executable, "-m", "catviz.cli", "replay", str(bag), "-q", "--no-model"],
         cwd=tmp_path,
         capture_output=True,
         text=True,
@@ -108,6 +111,8 @@ def test_cli_replay_prints_summary_and_how_to_open(tmp_path):
     assert "frames read" in proc.stdout and "5" in proc.stdout
     assert "rerun run.rrd" in proc.stdout
     assert "--bind 127.0.0.1 --serve-web" in proc.stdout
+    temporal, _ = rows_per_entity(tmp_path / "run.rrd")
+    assert temporal["/camera/rgb"] == 5 and not any(e.startswith("/profiles") for e in temporal)
 
 
 def test_config_file_overrides_defaults_and_flags_override_the_file(tmp_path):
@@ -184,7 +189,7 @@ def test_serve_binds_to_localhost_only(tmp_path):
     bag = bag_path(tmp_path, "mcap")
     write_flat_bag(bag, "mcap", n_frames=3)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "catviz.cli", "replay", str(bag), "--serve", "-q"],
+        [sys.executable, "-m", "catviz.cli", "replay", str(bag), "--serve", "-q", "--no-model"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -234,6 +239,7 @@ def test_connect_streams_into_a_running_server(tmp_path):
                 "replay",
                 str(bag),
                 "-q",
+                "--no-model",
                 "--connect",
                 f"rerun+http://127.0.0.1:{port}/proxy",
             ],
@@ -245,3 +251,22 @@ def test_connect_streams_into_a_running_server(tmp_path):
         assert "frames shown" in proc.stdout and "ERROR" not in proc.stderr
     finally:
         stop_group(server)
+
+
+def test_replay_runs_the_shipped_model_unless_told_otherwise(tmp_path):
+    shipped = trained_checkpoint()
+    assert shipped is not None, "the checkout's model/cat-lite is trained"
+    assert replay_checkpoint(None, False, []) == (shipped, None)
+    mine = tmp_path / "mine"
+    assert replay_checkpoint(mine, False, ["--checkpoint"]) == (mine, None)
+    assert replay_checkpoint(None, True, []) == (None, None)
+    with pytest.raises(CatvizError, match="--no-model replays without the model: drop --plan"):
+        replay_checkpoint(None, True, ["--plan"])
+    # a shipped folder without trained weights: a note, or an error when a flag needs it
+    untrained = tmp_path / "untrained"
+    untrained.mkdir()
+    (untrained / "config.json").write_text('{"provenance": {"trained": false}}')
+    checkpoint, note = replay_checkpoint(None, False, [], shipped=untrained)
+    assert checkpoint is None and note is not None and "replaying without the model" in note
+    with pytest.raises(CatvizError, match=r"--metrics needs a model: .* pass --checkpoint"):
+        replay_checkpoint(None, False, ["--metrics"], shipped=untrained)
