@@ -205,9 +205,9 @@ class CATRunner:
         maps = FrameMaps(semantic=as_numpy(semantic))
         if len(idx):  # no profiles: semantics only, the decoder is skipped
             dt = self.model.fuse.weight.dtype
-            out = self.model(f_vis[None].to(dt), semantic[None].to(dt), idx)
-            scores = as_numpy(out.scores[0])  # (R, N, N)
-            modulated = as_numpy(out.modulated[0]).transpose(0, 2, 3, 1)  # (R, N, N, C)
+            mod, t = self.model.infer(f_vis[None].to(dt), semantic[None].to(dt), idx)
+            scores = as_numpy(t[0])  # (R, N, N)
+            modulated = as_numpy(mod[0]).transpose(0, 2, 3, 1)  # (R, N, N, C)
             for i, name in enumerate(profiles):
                 maps.modulated[name] = modulated[i]
                 maps.suitability[name] = modulated[i].sum(axis=-1)

@@ -156,6 +156,29 @@ class HeadFeatures:
         )
         return unit(u, dim=1).reshape(b, r, *u.shape[1:])
 
+    def scores(self, z: torch.Tensor) -> torch.Tensor:
+        """T (B, R, size, size) = max_k z_{r,k}ᵀ u, clamped to [-1, 1], without building u.
+
+        z: (R, K, D) unit prototypes. Equal to :meth:`CATModel.score` of :meth:`full` (to
+        float rounding, ~1e-6) for about a tenth of its time: u = up(low) / |up(low)|,
+        where up is the bilinear x2 resize, a fixed convex combination of <= 4 source
+        cells per output pixel. So zᵀ up(low) = up(zᵀ low), a K-channel map resized
+        instead of D channels, and |up(low)|² is a quadratic form in those cells: the
+        inner products of each cell with its right, lower and two diagonal neighbours,
+        computed once at the source resolution (:func:`_neighbour_dots`) and combined
+        with the resize weights (:func:`_resized_sq_norm`). That replaces five passes
+        over (B, R, D, 224, 224) floats, a third of an inference on the CPU.
+        """
+        b, r, _, h, w = self.low.shape
+        low = self.low.flatten(0, 1).float()  # (B*R, D, h, w); bf16 weights: sums in fp32
+        # numerator: each profile's prototypes against its own low-res features
+        zz = z.to(low.dtype)[None].expand(b, -1, -1, -1).flatten(0, 1)  # (B*R, K, D)
+        dots = torch.einsum("nkd,ndhw->nkhw", zz, low)
+        num = F.interpolate(dots, size=(self.size, self.size), mode="bilinear", align_corners=False)
+        sq = _resized_sq_norm(_neighbour_dots(low), h, w, self.size)  # (B*R, S, S)
+        t = num * torch.rsqrt(sq.clamp_min(1e-24))[:, None]
+        return t.amax(dim=1).clamp(-1.0, 1.0).reshape(b, r, self.size, self.size)
+
     def at(self, b: torch.Tensor, r: torch.Tensor, pix: torch.Tensor) -> torch.Tensor:
         """Unit features (n, D) of frame b, profile r at flat pixels ``pix`` of the full
         map (row * size + col): the same bilinear weights as ``F.interpolate(...,
@@ -166,15 +189,8 @@ class HeadFeatures:
             return self.low.new_zeros(0, d)
         dev = self.low.device
         b, r, pix = b.to(dev), r.to(dev), pix.to(dev)
-        scale = h / self.size
-
-        def source(dst: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-            src = ((dst.float() + 0.5) * scale - 0.5).clamp_min(0.0)
-            i0 = src.floor().long().clamp_max(h - 1)
-            return i0, (i0 + 1).clamp_max(h - 1), src - i0
-
-        y0, y1, wy = source(pix // self.size)
-        x0, x1, wx = source(pix % self.size)
+        y0, y1, wy = bilinear_source(pix // self.size, h, self.size)
+        x0, x1, wx = bilinear_source(pix % self.size, h, self.size)
         n = len(pix)
         corners = self.low[
             b.repeat(4), r.repeat(4), :, torch.cat([y0, y0, y1, y1]), torch.cat([x0, x1, x0, x1])
@@ -182,6 +198,62 @@ class HeadFeatures:
         w = torch.stack([(1 - wy) * (1 - wx), (1 - wy) * wx, wy * (1 - wx), wy * wx])
         u = (corners * w[..., None].to(corners.dtype)).sum(dim=0)
         return F.normalize(u, dim=1)
+
+
+def bilinear_source(
+    dst: torch.Tensor, in_size: int, out_size: int
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Where output indices ``dst`` of a bilinear resize ``in_size`` -> ``out_size`` read,
+    as ``F.interpolate(..., align_corners=False)`` does: the two source indices (i0, i1)
+    and the weight of i1 (source = (dst + 0.5) * in / out - 0.5, clamped to the edge)."""
+    src = ((dst.float() + 0.5) * (in_size / out_size) - 0.5).clamp_min(0.0)
+    i0 = src.floor().long().clamp_max(in_size - 1)
+    return i0, (i0 + 1).clamp_max(in_size - 1), src - i0
+
+
+def _neighbour_dots(low: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """low (N, D, h, w) -> five (N, h, w) maps of inner products over D of each cell
+    (r, c) with: itself, (r, c+1), (r+1, c), (r+1, c+1), and of (r, c+1) with (r+1, c).
+
+    A neighbour past the last column or row is the cell itself (the resize clamps to the
+    edge there), so :func:`_resized_sq_norm` needs no special case at the borders."""
+
+    def dot(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+        return (a * b).sum(dim=1)
+
+    same = dot(low, low)
+    right = torch.cat([dot(low[..., :-1], low[..., 1:]), same[..., -1:]], dim=-1)
+    down = dot(low[:, :, :-1], low[:, :, 1:])
+    diag = dot(low[:, :, :-1, :-1], low[:, :, 1:, 1:])  # (r, c) . (r+1, c+1)
+    anti = dot(low[:, :, :-1, 1:], low[:, :, 1:, :-1])  # (r, c+1) . (r+1, c)
+    diag = torch.cat([diag, down[..., -1:]], dim=-1)
+    anti = torch.cat([anti, down[..., -1:]], dim=-1)
+    # the last row's "lower" neighbour is itself: its own row's products
+    down = torch.cat([down, same[:, -1:]], dim=1)
+    diag = torch.cat([diag, right[:, -1:]], dim=1)
+    anti = torch.cat([anti, right[:, -1:]], dim=1)
+    return same, right, down, diag, anti
+
+
+def _resized_sq_norm(dots: tuple[torch.Tensor, ...], h: int, w: int, size: int) -> torch.Tensor:
+    """|up(low)|² (N, size, size) from :func:`_neighbour_dots` of ``low`` (N, D, h, w),
+    where up is the bilinear resize to (size, size): with weights a0 + a1 = 1 between
+    rows y0, y1 and b0 + b1 = 1 between columns x0, x1, the resized vector is
+    Σ a_i b_j low[y_i, x_j] and its squared norm the weighted sum of the 16 pairwise
+    products of those four cells, first across columns (per source row), then rows."""
+    same, right, down, diag, anti = dots
+    dev = same.device
+    y0, y1, a1 = bilinear_source(torch.arange(size, device=dev), h, size)
+    x0, x1, b1 = bilinear_source(torch.arange(size, device=dev), w, size)
+    a0, b0 = 1 - a1, 1 - b1
+    # per source row, columns resized: |.|² of a row's interpolated vector, and its
+    # product with the next row's (x1 = x0 at the last column: right/diag/anti say so)
+    row_sq = b0**2 * same[..., x0] + b1**2 * same[..., x1] + 2 * b0 * b1 * right[..., x0]
+    row_cross = (
+        b0**2 * down[..., x0] + b1**2 * down[..., x1] + b0 * b1 * (diag[..., x0] + anti[..., x0])
+    )
+    a0, a1 = a0[:, None], a1[:, None]
+    return a0**2 * row_sq[:, y0] + a1**2 * row_sq[:, y1] + 2 * a0 * a1 * row_cross[:, y0]
 
 
 class CATModel(nn.Module):
@@ -338,6 +410,16 @@ class CATModel(nn.Module):
         return self.decode(
             self.fuse_features(f_vis), semantic.permute(0, 3, 1, 2), profile_idx, vectors, sparse
         )
+
+    def infer(
+        self, f_vis: torch.Tensor, semantic: torch.Tensor, profile_idx: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Inference: F_vis (B, h, w, 2d), S (B, H, W, C) -> (Ŝ (B, R, C, H, W), T (B, R,
+        224, 224)), the scores of :meth:`forward` (to ~1e-6) without the (B, R, D, 224,
+        224) features u, which inference never reads (:meth:`HeadFeatures.scores`)."""
+        out = self.forward(f_vis, semantic, profile_idx, sparse=True)
+        z = self.prototypes[self._slots(profile_idx)]  # (R, K, D)
+        return out.modulated, out.features.scores(z)
 
     def score(self, u: torch.Tensor, profile_idx: torch.Tensor) -> torch.Tensor:
         """u (B, R, D, H, W) unit norm -> T (B, R, H, W) = max_k z_{r,k}ᵀ u ∈ [-1, 1]."""

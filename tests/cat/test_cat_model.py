@@ -13,6 +13,7 @@ from catviz.cat.model import (
     PROTOTYPES,
     CATConfig,
     CATModel,
+    HeadFeatures,
     count_trainable_parameters,
     paper_config,
     unit,
@@ -164,3 +165,32 @@ def test_unit_matches_f_normalize_including_zero_vectors():
     want = torch.nn.functional.normalize(x, dim=1)
     assert torch.allclose(got, want, atol=3e-7)
     assert torch.count_nonzero(got[0, :, 3, 4]) == 0
+
+
+@pytest.mark.parametrize(
+    ("low_side", "size", "k"), [(112, 224, 1), (16, 32, 3), (7, 13, 2), (1, 2, 1), (5, 5, 1)]
+)
+def test_low_resolution_scores_equal_the_full_size_formula(low_side, size, k):
+    """HeadFeatures.scores (quadratic form of neighbour products, no (D, 224, 224) map)
+    against max_k zᵀ u of the full-size unit features, borders, odd sizes and a zero
+    feature included."""
+    g = torch.Generator().manual_seed(low_side)
+    low = torch.randn(2, 3, 8, low_side, low_side, generator=g)
+    low[0, 1, :, 0, 0] = 0.0
+    z = torch.nn.functional.normalize(torch.randn(3, k, 8, generator=g), dim=-1)
+    head = HeadFeatures(low, size)
+    want = torch.einsum("rkd,brdhw->brkhw", z, head.full()).amax(dim=2).clamp(-1, 1)
+    got = head.scores(z)
+    assert got.shape == (2, 3, size, size)
+    assert torch.allclose(got, want, atol=1e-6), float((got - want).abs().max())
+
+
+def test_infer_scores_what_forward_scores():
+    model = CATModel(tiny_cat_config(prototype="multiple", num_prototypes=2)).eval()
+    f_vis, s = _inputs(model.config, batch=2)
+    idx = model.profile_index(["wheeled", "legged", "atv"])
+    with torch.no_grad():
+        out = model(f_vis, s, idx)
+        modulated, scores = model.infer(f_vis, s, idx)
+    assert torch.equal(modulated, out.modulated)
+    assert torch.allclose(scores, out.scores, atol=1e-6)
