@@ -1,12 +1,9 @@
 """catviz: replay robot recordings through the CAT traversability pipeline into Rerun."""
 
-import os
+from catviz.threads import configure_environment
 
-# numpy's OpenBLAS runs even a (N, 3) @ (3, 3) product on a thread per core, and its
-# threads then busy-wait for the next call: they took the cores from torch and from the
-# renderer that ran next (a closed-loop render 49 -> 97 ms; benchmarks/drive_step.py).
-# catviz's matrix products are all that small. Set before numpy loads (catviz imports
-# it later); a value the user set is kept.
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# OpenMP's wait policy and OpenBLAS's thread count are read when those libraries load:
+# set them before numpy, torch or numba do (catviz.threads says what each one costs).
+configure_environment()
 
 __version__ = "0.1.0"

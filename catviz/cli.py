@@ -22,8 +22,17 @@ from catviz.assets import SHIPPED_CHECKPOINT, trained_checkpoint
 from catviz.config import load_config
 from catviz.errors import EXIT_USER_ERROR, CatvizError, SinkError
 from catviz.eval.defaults import MIN_AUROC
-from catviz.options import ConfigOpt, DepthOpt, InfoOpt, IntrinsicsOpt, PoseOpt, RgbOpt
+from catviz.options import (
+    ConfigOpt,
+    DepthOpt,
+    InfoOpt,
+    IntrinsicsOpt,
+    PoseOpt,
+    RgbOpt,
+    ThreadsOpt,
+)
 from catviz.options import apply_overrides as _apply_overrides
+from catviz.threads import apply_threads
 
 app = typer.Typer(
     name="catviz",
@@ -36,6 +45,13 @@ app = typer.Typer(
 )
 console = Console()
 err_console = Console(stderr=True)
+
+
+@app.callback()
+def _start() -> None:
+    """Every command starts with catviz's thread policy (catviz.threads); the commands
+    that compute take --threads to change its count."""
+    apply_threads()
 
 
 @app.command()
@@ -181,6 +197,7 @@ def replay(
         ),
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    threads: ThreadsOpt = None,
 ) -> None:
     """Stream RGB, depth, camera, poses and the projected trajectory into Rerun.
 
@@ -197,6 +214,7 @@ def replay(
         run_replay,
     )
 
+    apply_threads(threads)
     if recording is None:
         recording = _default_recording()
         if checkpoint is None:

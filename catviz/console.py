@@ -35,3 +35,9 @@ def progress_bar(
     if remaining:
         columns.append(TimeRemainingColumn())
     return Progress(*columns, console=console, transient=transient, disable=not enabled)
+
+
+def rate_text(per_s: float, unit: str = "frames") -> str:
+    """A rate for a progress bar: one decimal below 10 (``0.9 frames/s``, not ``1``; a
+    busy machine's replay must not read ``0 frames/s``), whole numbers above."""
+    return f"{per_s:.1f} {unit}/s" if per_s < 9.95 else f"{per_s:.0f} {unit}/s"

@@ -14,6 +14,7 @@ from typing import Annotated
 import typer
 
 from catviz.config import ReplayConfig, load_config
+from catviz.threads import MAX_DEFAULT_THREADS
 
 ConfigOpt = Annotated[
     Path | None, typer.Option("--config", "-c", help="TOML config file (see catviz/config.py).")
@@ -50,6 +51,17 @@ RayAddressOpt = Annotated[
         help="An existing Ray cluster (e.g. ray://HEAD:10001 or auto) to run "
         "the recordings' tasks on; every worker needs the same catviz "
         "install and the recordings at the same paths.",
+    ),
+]
+ThreadsOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--threads",
+        min=1,
+        max=256,
+        help="CPU threads to compute on [default: the cores this process may use, at most "
+        f"{MAX_DEFAULT_THREADS}]; replay and export run this many frames at once, each on "
+        "one thread.",
     ),
 ]
 IntrinsicsOpt = Annotated[

@@ -92,13 +92,16 @@ def drive_command(
     ] = None,
     profiles_file: opts.ProfilesFileOpt = None,
     progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
+    threads: opts.ThreadsOpt = None,
 ) -> None:
     """A closed-loop trial in catworld: render, map, plan, move (greedy pure pursuit).
 
     One ROS 2 bag per trial, with the plan on /catviz/plan. --trials: the success table."""
     from catviz.console import progress_bar
     from catviz.drive.trial import MAP_SOURCES, TrialConfig, drive_trial
+    from catviz.threads import apply_threads
 
+    apply_threads(threads)
     check_output_dir(out, "--out")
     names = [m.strip() for m in (maps if trials else map_source).split(",") if m.strip()]
     bad = [m for m in names if m not in MAP_SOURCES]

@@ -140,12 +140,16 @@ def eval_command(
     profiles_file: opts.ProfilesFileOpt = None,
     workers: opts.WorkersOpt = 1,
     ray_address: opts.RayAddressOpt = None,
+    threads: opts.ThreadsOpt = None,
 ) -> None:
     """Score a checkpoint with the paper's metrics: Tables II and III, and more on catworld.
 
     On catworld also the capability table and the Embodiment AUROC on paired planned paths.
 
     An interrupted run resumes: run the same command again."""
+    from catviz.threads import apply_threads
+
+    apply_threads(threads)
     import torch
 
     from catviz.cat.inference import CATRunner

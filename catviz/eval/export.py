@@ -54,10 +54,11 @@ from catviz.io.sync import FrameSource
 from catviz.paths import check_output_dir, kind_of
 from catviz.pipeline import Pipeline, footprint_for
 from catviz.profiles import RobotProfile, load_profiles
+from catviz.threads import current_threads, frame_parallel
 from catviz.topics import gt_traversable_topic
 
 if TYPE_CHECKING:
-    from catviz.cat.inference import CATRunner
+    from catviz.cat.inference import CATRunner, FrameMaps
 
 EXPORT_FORMAT = "catviz-export"
 EXPORT_FORMAT_VERSION = 1
@@ -197,20 +198,24 @@ def longest_horizon(config: ReplayConfig, profiles: Sequence[RobotProfile]) -> R
 # ----------------------------------------------------------------------------- per frame
 
 
+def _frame_maps(runner: CATRunner, frame: Frame, profiles: Sequence[str]) -> FrameMaps:
+    """The model's maps of one frame (thread-safe: reads the frame, writes nothing)."""
+    depth = frame.depth
+    if depth is None:  # the encoder treats NaN as "no depth" (as Pipeline does)
+        depth = np.full((frame.height, frame.width), np.nan, np.float32)
+    return runner(frame.rgb, depth, profiles)
+
+
 def _frame_arrays(
     frame: Frame,
-    runner: CATRunner,
+    maps: FrameMaps,
+    n: int,
     pipes: dict[str, Pipeline],
     profiles: Sequence[RobotProfile],
     arrays: _Arrays,
     summary: ExportSummary,
 ) -> None:
-    """Run the model on one frame and append its T, positive and gt arrays."""
-    n = runner.out_size
-    depth = frame.depth
-    if depth is None:  # the encoder treats NaN as "no depth" (as Pipeline does)
-        depth = np.full((frame.height, frame.width), np.nan, np.float32)
-    maps = runner(frame.rgb, depth, [p.name for p in profiles])
+    """Append one frame's T (from the model's ``maps``, n x n), positive and gt arrays."""
     positives = {}
     for p in profiles:
         view = future_within(frame, p.horizon_s, p.horizon_m)
@@ -370,6 +375,7 @@ def export_recording(
     config: ReplayConfig | None = None,
     profiles_file: Path | None = None,
     request: str | None = None,
+    frames_at_once: int = 1,
 ) -> ExportSummary:
     """Export one recording to ``target`` (.npz, see the module docstring).
 
@@ -377,6 +383,8 @@ def export_recording(
     has no camera frame); None = catworld's metadata or the ``_<profile>`` name suffix.
     every: keep every N-th colour frame; max_frames: stop after this many. on_total(n)
     is called once with the number of frames to expect, on_frame() after each.
+    frames_at_once: the model runs on this many frames in parallel
+    (:func:`catviz.threads.frame_parallel`); the arrays are appended in frame order.
     """
     console = console or Console(stderr=True)
     path = Path(path)
@@ -388,11 +396,14 @@ def export_recording(
     summary = ExportSummary(recording_name(path), None, profiles=tuple(p.name for p in profiles))
     arrays = _Arrays()
     warned: set[str] = set()
-    for frame in _frames(source, max_frames):
+    names = [p.name for p in profiles]
+    for frame, maps in frame_parallel(
+        lambda f: _frame_maps(runner, f, names), _frames(source, max_frames), frames_at_once
+    ):
         at = f"frame at {(frame.stamp_ns - source.index.start_ns) / NS_PER_S:.2f} s"
         _warn_new(console, f"{summary.recording}: {at}", frame, warned)
         try:
-            _frame_arrays(frame, runner, pipes, profiles, arrays, summary)
+            _frame_arrays(frame, maps.result(), runner.out_size, pipes, profiles, arrays, summary)
         except CatvizError as exc:
             summary.skipped[str(exc).split(": ", 1)[-1][:80]] += 1
             console.print(
@@ -480,12 +491,15 @@ def export_recordings(
     console = console or Console(stderr=True)
     import torch
 
+    # Here (no Ray): the policy's threads run that many frames at once, each frame on one
+    # torch thread (catviz.threads.frame_parallel); a Ray task runs its frames one by one.
+    frames_at_once = current_threads() if workers == 1 and address is None else 1
     jobs = [
         ExportJob(
             checkpoint,
             dtype,
             profiles_file,
-            torch.get_num_threads(),
+            1 if frames_at_once > 1 else torch.get_num_threads(),
             Path(rec),
             tuple(chosen),
             targets[Path(rec)],
@@ -505,6 +519,7 @@ def export_recordings(
                     export_job(
                         job,
                         runner,
+                        frames_at_once=frames_at_once,
                         console=bar.console,
                         # mypy cannot infer a lambda whose default binds the loop's task
                         on_frame=lambda task=task: bar.advance(task),  # type: ignore[misc]
@@ -554,12 +569,14 @@ class ExportJob:
 def export_job(
     job: ExportJob,
     runner: CATRunner | None = None,
+    frames_at_once: int = 1,
     console: Console | None = None,
     on_frame: Callable[[], None] | None = None,
     on_total: Callable[[int], None] | None = None,
 ) -> ExportSummary:
     """:func:`export_recording` of the job: the same code path here (``runner`` given)
-    and in a Ray worker (the checkpoint loaded once per process)."""
+    and in a Ray worker (the checkpoint loaded once per process). ``frames_at_once``:
+    frames run in parallel, each on ``job.threads`` torch threads (1 when several)."""
     import torch
 
     from catviz.eval.evaluate import job_runner
@@ -587,6 +604,7 @@ def export_job(
         config=job.config,
         profiles_file=job.profiles_file,
         request=request,
+        frames_at_once=frames_at_once,
     )
 
 
@@ -707,10 +725,14 @@ def export_command(
     profiles_file: opts.ProfilesFileOpt = None,
     workers: opts.WorkersOpt = 1,
     ray_address: opts.RayAddressOpt = None,
+    threads: opts.ThreadsOpt = None,
 ) -> None:
     """Each recording's T_r, positive and ground-truth masks as one .npz for notebooks."""
     from catviz.cat.inference import CATRunner
     from catviz.fanout import summary_rows
+    from catviz.threads import apply_threads
+
+    apply_threads(threads)
 
     recordings = resolve_recordings(run)
     check_output(recordings, out)  # before the model loads

@@ -156,8 +156,12 @@ def label_command(
     pose_topic: opts.PoseOpt = None,
     intrinsics: opts.IntrinsicsOpt = None,
     profiles_file: opts.ProfilesFileOpt = None,
+    threads: opts.ThreadsOpt = None,
 ) -> None:
     """Dense positive masks from the robot's trajectory, with health, for every frame."""
+    from catviz.threads import apply_threads
+
+    apply_threads(threads)
     missing = [str(r) for r in recordings if not r.exists()]
     if missing:
         raise CatvizError(f"{', '.join(missing)}: recording not found")

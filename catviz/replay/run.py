@@ -15,7 +15,7 @@ from rich.markup import escape
 from rich.progress import Progress
 
 from catviz.config import ReplayConfig
-from catviz.console import progress_bar
+from catviz.console import progress_bar, rate_text
 from catviz.errors import CatvizError
 from catviz.io.bag import NS_PER_S, recording_name
 from catviz.io.frame import ReplayStats
@@ -27,6 +27,7 @@ from catviz.procs import stop_group
 from catviz.profiles import get_profile
 from catviz.replay.sink import Sink, flush, open_stream
 from catviz.replay.views import LabelsView, MetricsView, ModelOptions, PlanView, load_model
+from catviz.threads import frame_parallel
 from catviz.viz.blueprint import replay_blueprint
 from catviz.viz.log import (
     ScalarColumns,
@@ -110,7 +111,10 @@ def run_replay(
     try:
         with progress_bar(fields="{task.fields[rate]}", remaining=True) as bar:
             task = bar.add_task(f"replay {name}", total=expected, rate="", visible=show_progress)
-            for frame in source:
+            # Frames go through the pipeline on the policy's threads, a few ahead of
+            # the one logged here (catviz.threads.frame_parallel): logging, decoding
+            # and the model overlap, and each frame is computed as in a serial run.
+            for frame, processed in frame_parallel(pipeline.process, source):
                 if not static_done:
                     log_static(
                         rec,
@@ -132,7 +136,7 @@ def run_replay(
                     if plans is not None:
                         log_plan_static(rec, [p.name for p in model_profiles])
                     static_done = True
-                result = pipeline.process(frame)
+                result = processed.result()
                 if frame.T_world_base is not None:
                     past.append((frame.stamp_ns, frame.T_world_base[:3, 3]))
                 while past and past[0][0] < frame.stamp_ns - past_ns:
@@ -157,7 +161,7 @@ def run_replay(
                         columns.send(rec)
                     flush(rec, sink)
                 fps = (frame.index + 1) / max(time.perf_counter() - t0, 1e-9)
-                bar.update(task, completed=frame.index + 1, rate=f"{fps:.0f} frames/s")
+                bar.update(task, completed=frame.index + 1, rate=rate_text(fps))
         if columns is not None:
             columns.send(rec)
         flush(rec, sink)

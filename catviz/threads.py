@@ -1,0 +1,158 @@
+"""How catviz uses the CPU: one thread policy, set by every command as it starts.
+
+What oversubscribed a shared machine, measured on the 2-core development machine while
+other engineers' jobs ran beside it (details and numbers: docs/performance.md):
+
+- **OpenMP spin-waiting.** torch's OpenMP (libgomp) threads, and numba's own copy of
+  libgomp, busy-wait after every parallel region for the next one. With ~300 regions a
+  frame, the waiting threads took the cores from the thread that had work, from Rerun's
+  writer and from everybody else: 30 demo frames cost 31 s of CPU with the default
+  policy and 9.4 s with ``OMP_WAIT_POLICY=PASSIVE`` (threads sleep when they wait).
+  Set before torch or numba load (:func:`configure_environment`).
+- **torch's intra-op threads.** Every op ends at a barrier that waits for its slowest
+  thread; on a busy machine one preempted thread stalls the op for a scheduler slice.
+  Commands that run the model frame by frame (replay, export) therefore run whole
+  frames on separate threads (:func:`frame_parallel`), each frame single-threaded:
+  nothing waits at a barrier, and every frame's numbers are those of a one-thread run,
+  whatever the load.
+- **OpenBLAS.** numpy's small matrix products ran on a thread per core that then
+  busy-waited (a closed-loop render 49 -> 97 ms, benchmarks/drive_step.py): one thread.
+- **OpenCV and numba** start a thread per core by default; they get the policy's count.
+- **Rerun's** batcher and writer threads used 0.3 s of CPU over a 120-frame replay:
+  left alone.
+
+The count is ``--threads N`` on the commands that compute, else :func:`default_threads`.
+A value the user set in the environment (``OMP_NUM_THREADS``...) is kept.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import TypeVar
+
+# Read by the libraries when they load, so set before numpy, torch or numba do.
+LIBRARY_ENV = {
+    # libgomp (torch's, and the one numba's OpenMP layer links): a waiting thread
+    # sleeps instead of spinning.
+    "OMP_WAIT_POLICY": "PASSIVE",
+    # Intel's OpenMP, for torch builds that bring it: the same, in its words.
+    "KMP_BLOCKTIME": "0",
+    # numpy's OpenBLAS: catviz's matrix products are all (N, 3) @ (3, 3) small.
+    "OPENBLAS_NUM_THREADS": "1",
+}
+# The default count stops here: past a few frames in flight, replay waits for its own
+# decoding and logging, and each frame in flight holds its activations (~50 MB).
+MAX_DEFAULT_THREADS = 4
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+_threads: int | None = None  # the count apply_threads set, None before
+
+
+def configure_environment() -> None:
+    """Set :data:`LIBRARY_ENV` where the user has not (called when catviz is imported)."""
+    for key, value in LIBRARY_ENV.items():
+        os.environ.setdefault(key, value)
+
+
+def available_cores() -> int:
+    """Cores this process may run on (its CPU affinity: a container's or taskset's)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not on Linux
+        return os.cpu_count() or 1
+
+
+def default_threads() -> int:
+    """``OMP_NUM_THREADS`` when the user set it, else the available cores, at most
+    :data:`MAX_DEFAULT_THREADS`."""
+    user = os.environ.get("OMP_NUM_THREADS", "")
+    if user.isdigit() and int(user) > 0:
+        return int(user)
+    return max(1, min(available_cores(), MAX_DEFAULT_THREADS))
+
+
+def apply_threads(threads: int | None = None) -> int:
+    """Give torch (intra-op), OpenCV and numba ``threads`` threads (None: the default);
+    returns the count. A library not loaded yet gets it through its environment
+    variable, so that a command which never loads torch does not pay its import."""
+    global _threads
+    n = default_threads() if threads is None else int(threads)
+    _threads = n
+    if "torch" in sys.modules:
+        import torch
+
+        torch.set_num_threads(n)
+    else:  # torch reads these when it starts its thread pools
+        os.environ["OMP_NUM_THREADS"] = str(n)
+        os.environ["MKL_NUM_THREADS"] = str(n)
+    if "numba" in sys.modules:
+        import numba
+
+        # numba sizes its pool at import: it can lower the count, not raise it
+        numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
+    else:
+        os.environ["NUMBA_NUM_THREADS"] = str(n)
+    if "cv2" in sys.modules:
+        import cv2
+
+        cv2.setNumThreads(n)
+    else:  # read when OpenCV starts its pool
+        os.environ["OPENCV_FOR_THREADS_NUM"] = str(n)
+    return n
+
+
+def current_threads() -> int:
+    """The count of the last :func:`apply_threads`, else the default."""
+    return default_threads() if _threads is None else _threads
+
+
+def frame_parallel(
+    fn: Callable[[T], R], items: Iterable[T], threads: int | None = None
+) -> Iterator[tuple[T, Future[R]]]:
+    """``fn`` over ``items`` on ``threads`` threads (default :func:`current_threads`),
+    yielded in the items' order as (item, future); ``future.result()`` is fn's value or
+    raises its error where the caller asks for it.
+
+    At most ``threads + 1`` items are in flight: while the caller uses one result, the
+    threads work on the next ones. ``items`` is read on the caller's thread (a recording
+    reader need not be thread-safe). While it runs, torch and OpenCV are single-threaded
+    (see the module docstring: frames in parallel instead of ops); one thread runs fn
+    inline, in the caller's thread, with the threads it has.
+    """
+    n = current_threads() if threads is None else threads
+    if n <= 1:
+        for item in items:
+            done: Future[R] = Future()
+            try:
+                done.set_result(fn(item))
+            except Exception as exc:  # handed to the caller, as a worker's would be
+                done.set_exception(exc)
+            yield item, done
+        return
+    import cv2
+    import torch
+
+    before = torch.get_num_threads(), cv2.getNumThreads()
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+    pending: deque[tuple[T, Future[R]]] = deque()
+    pool = ThreadPoolExecutor(n, thread_name_prefix="catviz-frame")
+    try:
+        for item in items:
+            pending.append((item, pool.submit(fn, item)))
+            if len(pending) > n:
+                yield pending.popleft()
+        while pending:
+            yield pending.popleft()
+    finally:  # also when the caller stops early or is interrupted: no work left behind
+        for _, future in pending:
+            future.cancel()
+        pool.shutdown(wait=True)
+        torch.set_num_threads(before[0])
+        cv2.setNumThreads(before[1])
