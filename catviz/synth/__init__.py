@@ -77,6 +77,15 @@ def split_of(scene: str, robot: str) -> str:
 # use their own seed ranges over TRAIN_SCENES; test uses unseen seeds of every training
 # type plus the whole scene type HELD_OUT_SCENE, which train and val never contain.
 
+# Every scene type catviz.synth.scenes builds, named here so that the command line can
+# list and check them without loading the renderer (numba).
+SCENE_NAMES: tuple[str, ...] = (
+    "stairs-plaza",
+    "forest-trail",
+    "rocky-passage",
+    "street-kerb",
+    "mud-field",
+)
 TRAIN_SCENES: tuple[str, ...] = ("stairs-plaza", "forest-trail", "street-kerb", "mud-field")
 HELD_OUT_SCENE = "rocky-passage"
 SPLIT_NAMES: tuple[str, ...] = ("train", "val", "test")

@@ -40,12 +40,12 @@ from catviz.synth import (
     DEFAULT_SEED,
     DEFAULT_SPLIT_SEEDS,
     HELD_OUT_SCENE,
+    SCENE_NAMES,
     SPLIT_NAMES,
     TRAIN_SCENES,
     default_split_dir,
     split_runs,
 )
-from catviz.synth.scenes import SCENE_NAMES
 
 if TYPE_CHECKING:  # the recorder imports rosbags and OpenCV: only load it to record
     from catviz.synth.recorder import RunConfig

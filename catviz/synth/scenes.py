@@ -43,6 +43,7 @@ import cv2
 import numpy as np
 
 from catviz.errors import CatvizError
+from catviz.synth import SCENE_NAMES
 from catviz.synth.events import Exposure, Occlusion, Pedestrian
 from catviz.synth.noise import fbm
 from catviz.synth.routes import Leg, Route
@@ -816,7 +817,8 @@ _BUILDERS: dict[str, Callable[[int], tuple[_Canvas, dict[str, Route], str]]] = {
     "mud-field": _mud_field,
 }
 _HIDDEN: dict[str, Callable[[int], tuple[_Canvas, dict[str, Route], str]]] = {"flat": _flat}
-SCENE_NAMES: tuple[str, ...] = tuple(_BUILDERS)
+if tuple(_BUILDERS) != SCENE_NAMES:  # catviz.synth names them for the command line
+    raise RuntimeError(f"catviz.synth.SCENE_NAMES {SCENE_NAMES} != the builders {tuple(_BUILDERS)}")
 
 
 def _shade(H: np.ndarray, res: float) -> np.ndarray:
