@@ -417,7 +417,8 @@ class CATModel(nn.Module):
         """Inference: F_vis (B, h, w, 2d), S (B, H, W, C) -> (Ŝ (B, R, C, H, W), T (B, R,
         224, 224)), the scores of :meth:`forward` (to ~1e-6) without the (B, R, D, 224,
         224) features u, which inference never reads (:meth:`HeadFeatures.scores`)."""
-        out = self.forward(f_vis, semantic, profile_idx, sparse=True)
+        # a module call, so forward hooks see the pass (catviz.eval.capability's capture)
+        out = self(f_vis, semantic, profile_idx, sparse=True)
         z = self.prototypes[self._slots(profile_idx)]  # (R, K, D)
         return out.modulated, out.features.scores(z)
 

@@ -52,7 +52,7 @@ import torch
 
 from catviz.atomic import atomic_write_bytes
 from catviz.cat.inference import CATRunner
-from catviz.cat.model import CATModel, CATOutput, as_numpy
+from catviz.cat.model import CATModel, CATOutput, HeadFeatures, as_numpy
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
 from catviz.eval.masks import to_square
@@ -160,6 +160,9 @@ def decompose_output(
     through :meth:`CATModel.score` (max over k prototypes, clamped to [-1, 1]). No
     decoder pass here: the vector is only an input of the decoder, so holding it fixed
     means re-using the anchor's u, and holding the prototype fixed re-scoring with z_a.
+    The runner's pass (:meth:`CATModel.infer`) brings the features before their resize
+    (:class:`HeadFeatures`): u is built from them here, and cat = z_rᵀ u (equal to the
+    runner's T to ~1e-6).
     """
     if anchor not in (LEGGED, WHEELED):
         raise CatvizError(f"anchor {anchor!r} must be {LEGGED!r} or {WHEELED!r}")
@@ -168,13 +171,15 @@ def decompose_output(
     have = [int(i) for i in profile_idx.tolist()]
     if any(i not in have for i in want):
         raise CatvizError("the decoder pass did not score both legged and wheeled")
-    pos = torch.tensor([have.index(i) for i in want], device=output.features.device)
-    idx = profile_idx.to(pos.device)[pos]
-    a = names.index(anchor)
     with torch.inference_mode():
-        u = output.features[:, pos]  # (1, 2, D, N, N), unit norm over D
+        features = output.features
+        full = features.full() if isinstance(features, HeadFeatures) else features
+        pos = torch.tensor([have.index(i) for i in want], device=full.device)
+        idx = profile_idx.to(pos.device)[pos]
+        a = names.index(anchor)
+        u = full[:, pos]  # (1, 2, D, N, N), unit norm over D
         scores = {
-            "cat": output.scores[:, pos],
+            "cat": model.score(u, idx) if output.scores is None else output.scores[:, pos],
             "vector_only": model.score(u, idx[[a, a]]),
             "prototype_only": model.score(u[:, [a, a]], idx),
         }
@@ -184,6 +189,12 @@ def decompose_output(
         t_np = as_numpy(t[0])
         dec.maps[variant] = {n: (t_np[i] + 1.0) / 2.0 for i, n in enumerate(names)}
     return dec
+
+
+def _frames_in(output: CATOutput) -> int:
+    """The batch size of a decoder pass (full features u, or the runner's HeadFeatures)."""
+    features = output.features
+    return int(features.low.shape[0] if isinstance(features, HeadFeatures) else features.shape[0])
 
 
 class DecoderCapture:
@@ -220,7 +231,7 @@ class DecoderCapture:
     def decomposition(self, anchor: str = ANCHOR) -> Decomposition:
         """:func:`decompose_output` of the one decoder pass seen (CatvizError unless
         exactly one pass of batch 1 was seen)."""
-        if len(self.calls) != 1 or self.calls[0][1].features.shape[0] != 1:
+        if len(self.calls) != 1 or _frames_in(self.calls[0][1]) != 1:
             raise CatvizError(
                 f"expected one CAT decoder pass of one frame, saw "
                 f"{len(self.calls)}; the runner no longer calls the model "
