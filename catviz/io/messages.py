@@ -7,6 +7,7 @@ fields differently (``K`` vs ``k``); the helpers here accept both.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -14,7 +15,6 @@ import numpy as np
 
 from catviz.errors import CatvizError
 from catviz.geometry.camera import CameraModel, millimetres_to_metres
-from catviz.geometry.transforms import make_T, quat_to_matrix
 
 # sensor_msgs/Image encodings: (numpy dtype, channels).
 IMAGE_ENCODINGS: dict[str, tuple[str, int]] = {
@@ -365,15 +365,28 @@ MIN_QUATERNION_NORM = 1e-6  # a shorter quaternion has no direction: the pose is
 
 def _checked_T(xyz: object, q: object, what: str) -> tuple[np.ndarray, float]:
     """(T, |q|) from a position/translation and an (x, y, z, w) quaternion; CatvizError
-    for NaN/inf anywhere or a zero quaternion (non-unit ones are normalised)."""
-    t = np.array([xyz.x, xyz.y, xyz.z], np.float64)  # type: ignore[attr-defined]
-    quat = np.array([q.x, q.y, q.z, q.w], np.float64)  # type: ignore[attr-defined]
-    if not (np.isfinite(t).all() and np.isfinite(quat).all()):
+    for NaN/inf anywhere or a zero quaternion (non-unit ones are normalised).
+
+    The rotation is :func:`catviz.geometry.transforms.quat_to_matrix`'s, written out in
+    Python floats: every pose and transform of a recording passes here (thousands per
+    index), and numpy on seven numbers took ten times as long (40 against 4 µs)."""
+    t = (float(xyz.x), float(xyz.y), float(xyz.z))  # type: ignore[attr-defined]
+    x, y, z, w = float(q.x), float(q.y), float(q.z), float(q.w)  # type: ignore[attr-defined]
+    if not all(map(math.isfinite, (*t, x, y, z, w))):
         raise CatvizError(f"{what}: NaN/inf in the position or orientation")
-    norm = float(np.linalg.norm(quat))
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
     if norm < MIN_QUATERNION_NORM:
         raise CatvizError(f"{what}: zero quaternion (no orientation)")
-    return make_T(quat_to_matrix(quat), t), norm
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    T = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w), t[0]],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w), t[1]],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y), t[2]],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
+    return T, norm
 
 
 def _pose_to_T(pose: object, what: str) -> tuple[np.ndarray, float]:

@@ -235,3 +235,20 @@ def test_bare_mcap_file_opens(tmp_path):
     bare.write_bytes(mcap.read_bytes())
     msgs = _read_all(bare)
     np.testing.assert_array_equal(decode_rgb(msgs["/img"][1], "/img"), _rgb())
+
+
+def test_poses_decode_to_the_rotation_quat_to_matrix_gives():
+    """The pose decoder writes the quaternion's rotation out in Python floats (speed):
+    it must be the shared quat_to_matrix's, non-unit quaternions included."""
+    from types import SimpleNamespace as Msg
+
+    from catviz.geometry.transforms import quat_to_matrix
+    from catviz.io.messages import _checked_T
+
+    rng = np.random.default_rng(0)
+    for xyz, q in zip(rng.normal(size=(200, 3)), 3 * rng.normal(size=(200, 4)), strict=True):
+        T, norm = _checked_T(
+            Msg(x=xyz[0], y=xyz[1], z=xyz[2]), Msg(x=q[0], y=q[1], z=q[2], w=q[3]), "p"
+        )
+        np.testing.assert_allclose(T, make_T(quat_to_matrix(q), xyz), atol=1e-15)
+        assert norm == pytest.approx(np.linalg.norm(q))

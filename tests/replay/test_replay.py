@@ -96,7 +96,7 @@ def test_cli_replay_prints_summary_and_how_to_open(tmp_path):
     bag = bag_path(tmp_path, "mcap")
     write_flat_bag(bag, "mcap", n_frames=5)
     proc = subprocess.run(
-        [sys.executable, "-m", "catviz.cli", "replay", str(bag), "-q"],
+        [sys.executable, "-m", "catviz.cli", "replay", str(bag), "-q", "--threads", "2"],
         cwd=tmp_path,
         capture_output=True,
         text=True,
