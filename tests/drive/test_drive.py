@@ -99,9 +99,23 @@ def test_bad_options_are_clear_errors(tmp_path):
     ],
 )
 def test_cli_drive_names_are_checked_before_any_work(tmp_path, args, message):
+    """In this process (the command function itself): the error comes before the
+    renderer or the model loads and before --out is written."""
+    from typer.testing import CliRunner
+
+    from catviz.cli import app
+
     out = tmp_path / "drives"
+    result = CliRunner().invoke(app, ["drive", *args, "--out", str(out)])
+    assert isinstance(result.exception, CatvizError), result.output
+    assert message in str(result.exception)
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_cli_drive_errors_are_one_line(tmp_path):
+    out = str(tmp_path / "drives")
     run = subprocess.run(
-        [sys.executable, "-m", "catviz.cli", "drive", *args, "--out", str(out)],
+        [sys.executable, "-m", "catviz.cli", "drive", "--scene", "moon", "--out", out],
         capture_output=True,
         text=True,
         timeout=120,
@@ -110,8 +124,7 @@ def test_cli_drive_names_are_checked_before_any_work(tmp_path, args, message):
     assert run.stderr.strip().splitlines() == [
         f"error: {run.stderr.split('error: ', 1)[1].strip()}"
     ]
-    assert message in run.stderr
-    assert not out.exists() or not any(out.iterdir())
+    assert "unknown catworld scene 'moon'" in run.stderr
 
 
 def test_cli_drive_runs_and_says_where_the_bag_is(tmp_path):

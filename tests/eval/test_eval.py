@@ -125,6 +125,10 @@ def test_eval_command_writes_tables_for_recordings_and_navitrace(tmp_path):
         str(nav),
         "--every",
         "15",
+        # the constant map of one training run, not of all four (trajectory_prior is
+        # tested on its own in test_capability.py)
+        "--prior",
+        str(RECORDINGS_DIR / "stairs-plaza_wheeled"),
         "--out",
         str(out),
         "--no-progress",
@@ -158,7 +162,7 @@ def test_eval_command_writes_tables_for_recordings_and_navitrace(tmp_path):
     assert rec["frames_per_metric"]["t3/legged/legged_only"] > 0
     assert "**Table II" in proc.stdout and "| CAT |" in proc.stdout
     # catworld ground truth: the capability table and the planned-path AUROC, with the
-    # constant map of the training runs (written for --prior to reuse)
+    # constant map of the --prior training run (written for --prior to reuse)
     assert not (out / "capability_navitrace.md").exists()
     cap = json.loads((out / "capability_recordings.json").read_text())
     assert {r[0] for r in cap["rows"]} == {"all", "rocky-passage_wheeled", "rocky-passage_legged"}
@@ -220,14 +224,19 @@ def test_replay_metrics_needs_a_checkpoint(tmp_path):
 
 
 def test_ablate_trains_and_scores_a_variant_with_the_shared_budget(tmp_path):
-    """One variant, one step on every 10th frame: the real training and evaluation path."""
+    """One variant, one step on every 20th frame of one scene's two runs: the real
+    training and evaluation path on a small input."""
+    train = tmp_path / "train"
+    train.mkdir()
+    for name in ("stairs-plaza_wheeled", "stairs-plaza_legged"):
+        (train / name).symlink_to(RECORDINGS_DIR / name)
     out = tmp_path / "abl"
     table = run_ablation(
-        RECORDINGS_DIR,
+        train,
         out,
         init=DEFAULT_INIT,
         labels=None,
-        budget=AblationBudget(max_steps=1, every=10, eval_every=15),
+        budget=AblationBudget(max_steps=1, every=20, eval_every=15),
         variants=variants_named("shared"),
         test_runs=[WHEELED_RUN, RECORDINGS_DIR / "rocky-passage_legged"],
         progress=False,

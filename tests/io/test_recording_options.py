@@ -1,7 +1,9 @@
 """Every command that reads a bag takes the same recording options (``--config``,
 ``--rgb-topic``, ``--depth-topic``, ``--camera-info-topic``, ``--pose-topic``,
 ``--intrinsics``): a bag that needs one can be labelled, trained on, evaluated and
-exported, not only replayed. Real commands in a subprocess on real bags."""
+exported, not only replayed. Each command runs once end to end in a subprocess on a real
+bag; which option reaches its reader is checked in this process, where a bad value makes
+the reader fail before any work."""
 
 from __future__ import annotations
 
@@ -13,7 +15,6 @@ import pytest
 
 from tests._flatworld import write_flat_bag
 from tests._rrd import rows_per_entity
-from tests.io.test_bad_input import assert_one_line_error
 
 INTRINSICS = "250,250,160,120"
 
@@ -55,24 +56,79 @@ COMMANDS = {
         "cache",
     ],
 }
+USES_PROFILES = ("label", "eval", "export")  # the commands that take --profiles-file
+
+
+def failing(name: str) -> list[str]:
+    """The command's arguments with its own output folder (the runs below fail)."""
+    return [a + "-fails" if a in ("l", "e", "x", "c") else a for a in COMMANDS[name]]
+
+
+def error_in_process(args: list[str], cwd: Path, monkeypatch) -> str:
+    """The command run in this process (typer's runner: the real command function and
+    reader, without an interpreter's start-up); returns the CatvizError it ends with.
+    That such an error reaches the user as one line with exit code 2 is shown end to end
+    in tests/io/test_bad_input.py."""
+    from typer.testing import CliRunner
+
+    from catviz.cli import app
+    from catviz.errors import CatvizError
+
+    monkeypatch.chdir(cwd)
+    result = CliRunner().invoke(app, args)
+    assert isinstance(result.exception, CatvizError), (result.exit_code, result.output)
+    return str(result.exception)
+
+
+@pytest.fixture(scope="module")
+def rover(noinfo) -> str:
+    """A profiles file that adds a robot ("rover", wheeled geometry and a vector that
+    drives anywhere)."""
+    from catviz.profiles import DEFAULT_PROFILES_PATH
+
+    text = DEFAULT_PROFILES_PATH.read_text()
+    rover = text[text.index("[profiles.wheeled]") : text.index("[profiles.legged]")]
+    (noinfo / "rover.toml").write_text(text + rover.replace("profiles.wheeled", "profiles.rover"))
+    return "rover.toml"
 
 
 @pytest.mark.parametrize("name", sorted(COMMANDS))
-def test_intrinsics_flag_and_config_file_reach_the_reader(noinfo, name):
-    args = COMMANDS[name]
-    assert_one_line_error(catviz(*args, cwd=noinfo), "no CameraInfo", "--intrinsics")
-    ok = catviz(*args, "--intrinsics", INTRINSICS, cwd=noinfo)
+def test_every_command_reads_a_bag_that_needs_its_recording_options(noinfo, rover, name):
+    """End to end, the real command in a subprocess: the bag needs --intrinsics; label,
+    eval and export also take a profiles file (label can use its robot as --profile,
+    eval and export say its vectors replace the checkpoint's)."""
+    args = [*COMMANDS[name], "--intrinsics", INTRINSICS]
+    if name in USES_PROFILES:
+        args += ["--profiles-file", rover]
+    if name == "label":
+        args += ["--profile", "rover"]
+    ok = catviz(*args, cwd=noinfo)
     assert ok.returncode == 0, ok.stderr[-2000:]
-    (noinfo / f"{name}.toml").write_text(f'intrinsics = "{INTRINSICS}"\n')
-    args = [a if a not in ("l", "e", "x", "c") else a + "2" for a in args]
-    ok = catviz(*args, "--config", f"{name}.toml", cwd=noinfo)
-    assert ok.returncode == 0, ok.stderr[-2000:]
+    if name in ("eval", "export"):
+        assert "from rover.toml replace the checkpoint's" in ok.stdout
 
 
 @pytest.mark.parametrize("name", sorted(COMMANDS))
-def test_a_wrong_topic_flag_is_named(noinfo, name):
-    proc = catviz(*COMMANDS[name], "--rgb-topic", "/nope", "--intrinsics", INTRINSICS, cwd=noinfo)
-    assert_one_line_error(proc, "--rgb-topic '/nope' is not in the bag")
+def test_flags_and_the_config_file_reach_each_commands_reader(noinfo, name, monkeypatch):
+    """Which options reach the reader, per command, decided in this process (fast): a
+    bad value only the reader checks fails there, from the flag and from --config."""
+    args = failing(name)
+    msg = error_in_process(args, noinfo, monkeypatch)
+    assert "no CameraInfo" in msg and "--intrinsics" in msg, msg
+    bad = "0,250,160,120"  # fx = 0: only the reader refuses it (catviz.io.messages)
+    msg = error_in_process([*args, "--intrinsics", bad], noinfo, monkeypatch)
+    assert "fx and fy must be > 0" in msg, msg
+    (noinfo / f"{name}-bad.toml").write_text(f'intrinsics = "{bad}"\n')
+    msg = error_in_process([*args, "--config", f"{name}-bad.toml"], noinfo, monkeypatch)
+    assert "fx and fy must be > 0" in msg, msg
+    wrong = [*args, "--rgb-topic", "/nope", "--intrinsics", INTRINSICS]
+    assert "--rgb-topic '/nope' is not in the bag" in error_in_process(wrong, noinfo, monkeypatch)
+
+
+@pytest.mark.parametrize("name", USES_PROFILES)
+def test_a_missing_profiles_file_is_named(noinfo, name, monkeypatch):
+    args = [*failing(name), "--intrinsics", INTRINSICS, "--profiles-file", "nope.toml"]
+    assert "nope.toml" in error_in_process(args, noinfo, monkeypatch)
 
 
 def test_replay_profiles_alone_use_the_shipped_model(noinfo):
@@ -102,35 +158,11 @@ def test_replay_profiles_alone_use_the_shipped_model(noinfo):
     } <= entities, sorted(entities)
 
 
-@pytest.mark.parametrize("name", ["label", "eval", "export"])
-def test_profiles_file_reaches_every_command_that_uses_profiles(noinfo, name):
-    """A profiles file that adds a robot ("rover", wheeled geometry and a vector that
-    drives anywhere): label can use it as --profile, eval and export take the file (its
-    vectors replace the checkpoint's for the profiles it names)."""
-    from catviz.profiles import DEFAULT_PROFILES_PATH
-
-    text = DEFAULT_PROFILES_PATH.read_text()
-    rover = text[text.index("[profiles.wheeled]") : text.index("[profiles.legged]")]
-    (noinfo / "rover.toml").write_text(text + rover.replace("profiles.wheeled", "profiles.rover"))
-    args = [a if a not in ("l", "e", "x") else a + "-rover" for a in COMMANDS[name]]
-    extra = ["--profile", "rover"] if name == "label" else []
-    ok = catviz(
-        *args, "--intrinsics", INTRINSICS, "--profiles-file", "rover.toml", *extra, cwd=noinfo
-    )
-    assert ok.returncode == 0, ok.stderr[-2000:]
-    if name != "label":
-        assert "from rover.toml replace the checkpoint's" in ok.stdout
-    missing = catviz(*args, "--intrinsics", INTRINSICS, "--profiles-file", "nope.toml", cwd=noinfo)
-    assert missing.returncode != 0 and "nope.toml" in missing.stderr
-
-
 def test_replay_drive_and_train_list_profiles_file():
+    from typer.testing import CliRunner
+
+    from catviz.cli import app
+
     for cmd in ("replay", "drive", "train", "label", "eval", "export"):
-        out = subprocess.run(
-            [sys.executable, "-m", "catviz.cli", cmd, "--help"],
-            capture_output=True,
-            text=True,
-            timeout=120,
-            env={**__import__("os").environ, "COLUMNS": "200"},
-        )
-        assert "--profiles-file" in out.stdout, cmd
+        out = CliRunner().invoke(app, [cmd, "--help"], env={"COLUMNS": "200"})
+        assert "--profiles-file" in out.output, cmd
