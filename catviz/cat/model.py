@@ -246,14 +246,21 @@ def _resized_sq_norm(dots: tuple[torch.Tensor, ...], h: int, w: int, size: int) 
     y0, y1, a1 = bilinear_source(torch.arange(size, device=dev), h, size)
     x0, x1, b1 = bilinear_source(torch.arange(size, device=dev), w, size)
     a0, b0 = 1 - a1, 1 - b1
+
+    def cols(t: torch.Tensor, i: torch.Tensor) -> torch.Tensor:  # t[..., i], faster
+        return t.index_select(-1, i)
+
     # per source row, columns resized: |.|² of a row's interpolated vector, and its
     # product with the next row's (x1 = x0 at the last column: right/diag/anti say so)
-    row_sq = b0**2 * same[..., x0] + b1**2 * same[..., x1] + 2 * b0 * b1 * right[..., x0]
-    row_cross = (
-        b0**2 * down[..., x0] + b1**2 * down[..., x1] + b0 * b1 * (diag[..., x0] + anti[..., x0])
-    )
+    row_sq = b0**2 * cols(same, x0) + b1**2 * cols(same, x1) + 2 * b0 * b1 * cols(right, x0)
+    row_cross = b0**2 * cols(down, x0) + b1**2 * cols(down, x1)
+    row_cross += b0 * b1 * (cols(diag, x0) + cols(anti, x0))
     a0, a1 = a0[:, None], a1[:, None]
-    return a0**2 * row_sq[:, y0] + a1**2 * row_sq[:, y1] + 2 * a0 * a1 * row_cross[:, y0]
+    return (
+        a0**2 * row_sq.index_select(1, y0)
+        + a1**2 * row_sq.index_select(1, y1)
+        + 2 * a0 * a1 * row_cross.index_select(1, y0)
+    )
 
 
 class CATModel(nn.Module):
