@@ -14,7 +14,7 @@ from typing import Annotated
 import typer
 
 from catviz.config import ReplayConfig, load_config
-from catviz.threads import MAX_DEFAULT_THREADS
+from catviz.threads import MAX_PARALLEL_FRAMES
 
 ConfigOpt = Annotated[
     Path | None, typer.Option("--config", "-c", help="TOML config file (see catviz/config.py).")
@@ -59,9 +59,9 @@ ThreadsOpt = Annotated[
         "--threads",
         min=1,
         max=256,
-        help="CPU threads to compute on [default: the cores this process may use, at most "
-        f"{MAX_DEFAULT_THREADS}]; replay and export run this many frames at once, each on "
-        "one thread.",
+        help="CPU threads to compute on [default: the cores this process may use]; replay "
+        f"and export run up to {MAX_PARALLEL_FRAMES} frames at once and share the threads "
+        "out among them.",
     ),
 ]
 IntrinsicsOpt = Annotated[

@@ -12,17 +12,17 @@ other engineers' jobs ran beside it (details and numbers: docs/performance.md):
 - **torch's intra-op threads.** Every op ends at a barrier that waits for its slowest
   thread; on a busy machine one preempted thread stalls the op for a scheduler slice.
   Commands that run the model frame by frame (replay, export) therefore run whole
-  frames on separate threads (:func:`frame_parallel`), each frame single-threaded:
-  nothing waits at a barrier, and every frame's numbers are those of a one-thread run,
-  whatever the load.
+  frames on separate threads (:func:`frame_parallel`), each frame single-threaded on a
+  machine with up to 4 cores: nothing waits at a barrier, and every frame's numbers are
+  those of a one-thread run, whatever the load.
 - **OpenBLAS.** numpy's small matrix products ran on a thread per core that then
   busy-waited (a closed-loop render 49 -> 97 ms, benchmarks/drive_step.py): one thread.
 - **OpenCV and numba** start a thread per core by default; they get the policy's count.
 - **Rerun's** batcher and writer threads used 0.3 s of CPU over a 120-frame replay:
   left alone.
 
-The count is ``--threads N`` on the commands that compute, else :func:`default_threads`.
-A value the user set in the environment (``OMP_NUM_THREADS``...) is kept.
+The count is ``--threads N`` on the commands that compute, else :func:`default_threads`
+(the cores this process may use, or ``OMP_NUM_THREADS`` when the user set it).
 """
 
 from __future__ import annotations
@@ -44,9 +44,9 @@ LIBRARY_ENV = {
     # numpy's OpenBLAS: catviz's matrix products are all (N, 3) @ (3, 3) small.
     "OPENBLAS_NUM_THREADS": "1",
 }
-# The default count stops here: past a few frames in flight, replay waits for its own
-# decoding and logging, and each frame in flight holds its activations (~50 MB).
-MAX_DEFAULT_THREADS = 4
+# Frames in flight at most: past a few, replay waits for its own decoding and logging,
+# and each frame holds its activations (tens of MB); more threads go to each frame.
+MAX_PARALLEL_FRAMES = 4
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -69,12 +69,20 @@ def available_cores() -> int:
 
 
 def default_threads() -> int:
-    """``OMP_NUM_THREADS`` when the user set it, else the available cores, at most
-    :data:`MAX_DEFAULT_THREADS`."""
+    """``OMP_NUM_THREADS`` when set (by the user, or by an earlier :func:`apply_threads`),
+    else the cores this process may use."""
     user = os.environ.get("OMP_NUM_THREADS", "")
     if user.isdigit() and int(user) > 0:
         return int(user)
-    return max(1, min(available_cores(), MAX_DEFAULT_THREADS))
+    return max(1, available_cores())
+
+
+def frame_split(threads: int) -> tuple[int, int]:
+    """(frames at once, torch threads per frame) for ``threads`` threads: up to
+    :data:`MAX_PARALLEL_FRAMES` frames, the other threads shared out among them (2 -> 2
+    frames of 1 thread, 16 -> 4 frames of 4)."""
+    frames = max(1, min(threads, MAX_PARALLEL_FRAMES))
+    return frames, max(1, threads // frames)
 
 
 def apply_threads(threads: int | None = None) -> int:
@@ -115,18 +123,19 @@ def current_threads() -> int:
 def frame_parallel(
     fn: Callable[[T], R], items: Iterable[T], threads: int | None = None
 ) -> Iterator[tuple[T, Future[R]]]:
-    """``fn`` over ``items`` on ``threads`` threads (default :func:`current_threads`),
+    """``fn`` over ``items`` with ``threads`` threads (default :func:`current_threads`),
     yielded in the items' order as (item, future); ``future.result()`` is fn's value or
     raises its error where the caller asks for it.
 
-    At most ``threads + 1`` items are in flight: while the caller uses one result, the
-    threads work on the next ones. ``items`` is read on the caller's thread (a recording
-    reader need not be thread-safe). While it runs, torch and OpenCV are single-threaded
-    (see the module docstring: frames in parallel instead of ops); one thread runs fn
-    inline, in the caller's thread, with the threads it has.
+    The threads run several items at once, each item on its share of them
+    (:func:`frame_split`: torch and OpenCV get that many threads while this runs; see the
+    module docstring: frames in parallel instead of ops). One item more than run at once
+    is in flight: while the caller uses one result, the threads work on the next ones.
+    ``items`` is read on the caller's thread (a recording reader need not be
+    thread-safe). One thread runs fn inline, in the caller's thread.
     """
-    n = current_threads() if threads is None else threads
-    if n <= 1:
+    frames, per_frame = frame_split(current_threads() if threads is None else threads)
+    if frames <= 1:
         for item in items:
             done: Future[R] = Future()
             try:
@@ -139,14 +148,14 @@ def frame_parallel(
     import torch
 
     before = torch.get_num_threads(), cv2.getNumThreads()
-    torch.set_num_threads(1)
-    cv2.setNumThreads(1)
+    torch.set_num_threads(per_frame)
+    cv2.setNumThreads(per_frame)
     pending: deque[tuple[T, Future[R]]] = deque()
-    pool = ThreadPoolExecutor(n, thread_name_prefix="catviz-frame")
+    pool = ThreadPoolExecutor(frames, thread_name_prefix="catviz-frame")
     try:
         for item in items:
             pending.append((item, pool.submit(fn, item)))
-            if len(pending) > n:
+            if len(pending) > frames:
                 yield pending.popleft()
         while pending:
             yield pending.popleft()

@@ -28,16 +28,22 @@ def test_importing_catviz_sets_the_wait_policy_and_keeps_what_the_user_set():
     assert out.stdout.split() == ["ACTIVE", "0"], out.stderr
 
 
-def test_default_threads_are_the_available_cores_at_most_four(monkeypatch):
+def test_default_threads_are_the_available_cores_unless_the_user_said(monkeypatch):
     monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
     monkeypatch.setattr(threads, "available_cores", lambda: 2)
     assert threads.default_threads() == 2
-    monkeypatch.setattr(threads, "available_cores", lambda: 64)
-    assert threads.default_threads() == threads.MAX_DEFAULT_THREADS
     monkeypatch.setenv("OMP_NUM_THREADS", "3")  # the user's own setting wins
     assert threads.default_threads() == 3
     monkeypatch.setenv("OMP_NUM_THREADS", "lots")
-    assert threads.default_threads() == threads.MAX_DEFAULT_THREADS
+    assert threads.default_threads() == 2
+
+
+def test_threads_go_to_frames_first_then_into_each_frame():
+    assert threads.frame_split(1) == (1, 1)
+    assert threads.frame_split(2) == (2, 1)
+    assert threads.frame_split(threads.MAX_PARALLEL_FRAMES) == (threads.MAX_PARALLEL_FRAMES, 1)
+    assert threads.frame_split(16) == (4, 4)
+    assert threads.frame_split(6) == (4, 1)
 
 
 def test_apply_threads_sets_the_loaded_libraries_and_the_environment_of_the_rest(monkeypatch):

@@ -54,7 +54,7 @@ from catviz.io.sync import FrameSource
 from catviz.paths import check_output_dir, kind_of
 from catviz.pipeline import Pipeline, footprint_for
 from catviz.profiles import RobotProfile, load_profiles
-from catviz.threads import current_threads, frame_parallel
+from catviz.threads import current_threads, frame_parallel, frame_split
 from catviz.topics import gt_traversable_topic
 
 if TYPE_CHECKING:
@@ -375,7 +375,7 @@ def export_recording(
     config: ReplayConfig | None = None,
     profiles_file: Path | None = None,
     request: str | None = None,
-    frames_at_once: int = 1,
+    threads: int = 1,
 ) -> ExportSummary:
     """Export one recording to ``target`` (.npz, see the module docstring).
 
@@ -383,8 +383,9 @@ def export_recording(
     has no camera frame); None = catworld's metadata or the ``_<profile>`` name suffix.
     every: keep every N-th colour frame; max_frames: stop after this many. on_total(n)
     is called once with the number of frames to expect, on_frame() after each.
-    frames_at_once: the model runs on this many frames in parallel
-    (:func:`catviz.threads.frame_parallel`); the arrays are appended in frame order.
+    threads: more than 1 runs the model on several frames in parallel, each on its share
+    of the threads (:func:`catviz.threads.frame_parallel`); the arrays are appended in
+    frame order.
     """
     console = console or Console(stderr=True)
     path = Path(path)
@@ -398,7 +399,7 @@ def export_recording(
     warned: set[str] = set()
     names = [p.name for p in profiles]
     for frame, maps in frame_parallel(
-        lambda f: _frame_maps(runner, f, names), _frames(source, max_frames), frames_at_once
+        lambda f: _frame_maps(runner, f, names), _frames(source, max_frames), threads
     ):
         at = f"frame at {(frame.stamp_ns - source.index.start_ns) / NS_PER_S:.2f} s"
         _warn_new(console, f"{summary.recording}: {at}", frame, warned)
@@ -491,15 +492,16 @@ def export_recordings(
     console = console or Console(stderr=True)
     import torch
 
-    # Here (no Ray): the policy's threads run that many frames at once, each frame on one
-    # torch thread (catviz.threads.frame_parallel); a Ray task runs its frames one by one.
-    frames_at_once = current_threads() if workers == 1 and address is None else 1
+    # Here (no Ray): the policy's threads run several frames at once, each on its share
+    # of torch threads (catviz.threads.frame_parallel); a Ray task runs frames one by one.
+    local = workers == 1 and address is None
+    per_frame = frame_split(current_threads())[1]
     jobs = [
         ExportJob(
             checkpoint,
             dtype,
             profiles_file,
-            1 if frames_at_once > 1 else torch.get_num_threads(),
+            per_frame if local else torch.get_num_threads(),
             Path(rec),
             tuple(chosen),
             targets[Path(rec)],
@@ -519,7 +521,7 @@ def export_recordings(
                     export_job(
                         job,
                         runner,
-                        frames_at_once=frames_at_once,
+                        threads=current_threads(),
                         console=bar.console,
                         # mypy cannot infer a lambda whose default binds the loop's task
                         on_frame=lambda task=task: bar.advance(task),  # type: ignore[misc]
@@ -569,14 +571,15 @@ class ExportJob:
 def export_job(
     job: ExportJob,
     runner: CATRunner | None = None,
-    frames_at_once: int = 1,
+    threads: int = 1,
     console: Console | None = None,
     on_frame: Callable[[], None] | None = None,
     on_total: Callable[[int], None] | None = None,
 ) -> ExportSummary:
     """:func:`export_recording` of the job: the same code path here (``runner`` given)
-    and in a Ray worker (the checkpoint loaded once per process). ``frames_at_once``:
-    frames run in parallel, each on ``job.threads`` torch threads (1 when several)."""
+    and in a Ray worker (the checkpoint loaded once per process). ``threads``: for
+    :func:`export_recording` (here the policy's; a Ray task's frames run one by one, on
+    ``job.threads`` torch threads)."""
     import torch
 
     from catviz.eval.evaluate import job_runner
@@ -604,7 +607,7 @@ def export_job(
         config=job.config,
         profiles_file=job.profiles_file,
         request=request,
-        frames_at_once=frames_at_once,
+        threads=threads,
     )
 
 
