@@ -128,6 +128,7 @@ class Row:
     steady_fps: float | None = None
     step_ms: float | None = None
     diff: float | None = None
+    f16_steps: float | None = None  # export: the largest difference in float16 steps
     loadavg: float = 0.0
 
 
@@ -258,7 +259,9 @@ def print_table(rows: list[Row]) -> None:
             f"| {r.what} | {r.load} | {r.wall_s:.1f} | {fmt(ratio, '.2f')} | {r.cpu_s:.1f} "
             f"| {fmt(r.first_s, '.2f')} | {fmt(r.early_fps, '.1f')} "
             f"| {fmt(r.steady_fps, '.1f')} | {fmt(share, '.0%')} | {fmt(r.step_ms, '.0f')} "
-            f"| {fmt(r.diff, '.1e')} | {r.loadavg:.1f} |"
+            f"| {fmt(r.diff, '.1e')}"
+            f"{'' if r.f16_steps is None else f' ({r.f16_steps:.0f} fp16 step)'} "
+            f"| {r.loadavg:.1f} |"
         )
     print(
         f"\ntargets: x idle <= {TARGET_LOADED_RATIO} loaded; idle steady >= "
@@ -266,7 +269,9 @@ def print_table(rows: list[Row]) -> None:
         f"frame <= {TARGET_FIRST_FRAME_S:.0f} s; frames 1-{EARLY_FRAMES} >= "
         f"{TARGET_EARLY_SHARE:.0%} of steady; maps unchanged (max abs dT against a "
         "one-thread run that scores with full-size features). 'x idle' of a drive step is "
-        "its median step time's; wall s includes start-up."
+        "its median step time's; wall s includes start-up; load avg: the 1-minute load "
+        f"average after each run (its own load and the case's included), on {os.cpu_count()} "
+        "CPUs."
     )
 
 
@@ -318,7 +323,11 @@ def main() -> None:
             for load in loads:
                 with Load(load):
                     row, t = export_row(load, work, args.export_frames, threads)
-                row.diff = float(np.abs(t.astype(np.float32) - ref_t.astype(np.float32)).max())
+                # export stores T as float16: a 1e-7 change can round to the next float16
+                # (4.9e-4 apart at 0.25-0.5); the diff is also counted in those steps
+                diff = np.abs(t.astype(np.float32) - ref_t.astype(np.float32))
+                row.diff = float(diff.max())
+                row.f16_steps = float((diff / np.spacing(np.abs(ref_t))).max())
                 rows.append(row)
                 print(f"done: export, {load}", file=sys.stderr)
         if "drive" in only:
