@@ -173,17 +173,25 @@ def test_eval_command_writes_tables_for_recordings_and_navitrace(tmp_path):
 
 
 def test_eval_errors_are_one_line(tmp_path):
+    """One in a subprocess (what the user sees: one line, exit code 2), the others in
+    this process (the command function's own checks)."""
+    from typer.testing import CliRunner
+
+    from catviz.cli import app
+
+    proc = _catviz("eval", "--out", str(tmp_path))
+    err = proc.stderr.strip()
+    assert proc.returncode == 2 and "nothing to evaluate" in err and "\n" not in err, err
     for argv, msg in (
-        (["eval", "--out", str(tmp_path)], "nothing to evaluate"),
         (["eval", str(tmp_path / "nope")], "recording not found"),
         (
             ["eval", str(WHEELED_RUN), "--positives", "vibes", "--out", str(tmp_path)],
             "--positives 'vibes'",
         ),
     ):
-        proc = _catviz(*argv)
-        err = proc.stderr.strip()
-        assert proc.returncode == 2 and msg in err and "\n" not in err, err
+        result = CliRunner().invoke(app, argv)
+        assert isinstance(result.exception, CatvizError), result.output
+        assert msg in str(result.exception)
 
 
 def test_replay_metrics_logs_series_and_warns_on_low_auroc(tmp_path):
