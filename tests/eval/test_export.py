@@ -202,3 +202,20 @@ def test_unknown_profile_is_one_line_and_exit_code_2(tmp_path):
     assert "\n" not in err and "Traceback" not in err, err
     assert "hover" in err and "wheeled" in err
     assert not any(tmp_path.iterdir())
+
+
+def test_frames_in_parallel_write_the_same_file_as_one_thread(tmp_path):
+    """--threads 2 runs two frames at once (catviz.threads.frame_parallel), each on one
+    torch thread: the arrays are those of --threads 1, bit for bit, in frame order."""
+    data = {}
+    for n in ("1", "2"):
+        out = tmp_path / n
+        args = ["export", str(RUN), "--out", str(out), "--profiles", "legged"]
+        args += ["--every", "30", "--max-frames", "3", "--no-progress", "--threads", n]
+        res = CliRunner().invoke(app, args)
+        assert res.exit_code == 0, (res.output, res.exception)
+        data[n] = _load(out / f"{RUN.name}.npz")
+    assert data["1"].keys() == data["2"].keys()
+    for key in data["1"]:
+        if key != "meta":  # it names the threads (the file's request digest)
+            np.testing.assert_array_equal(data["1"][key], data["2"][key], err_msg=key)
