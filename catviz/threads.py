@@ -69,8 +69,8 @@ def available_cores() -> int:
 
 
 def default_threads() -> int:
-    """``OMP_NUM_THREADS`` when set (by the user, or by an earlier :func:`apply_threads`),
-    else the cores this process may use."""
+    """``OMP_NUM_THREADS`` when set (by the user, or by an earlier ``--threads``), else
+    the cores this process may use: what torch, OpenCV and numba take by themselves."""
     user = os.environ.get("OMP_NUM_THREADS", "")
     if user.isdigit() and int(user) > 0:
         return int(user)
@@ -87,31 +87,38 @@ def frame_split(threads: int) -> tuple[int, int]:
 
 def apply_threads(threads: int | None = None) -> int:
     """Give torch (intra-op), OpenCV and numba ``threads`` threads (None: the default);
-    returns the count. A library not loaded yet gets it through its environment
-    variable, so that a command which never loads torch does not pay its import."""
+    returns the count.
+
+    The libraries already loaded are set now. An explicit count reaches the ones not
+    loaded yet through their environment variables (so that a command which never needs
+    torch does not pay its import), and so also reaches the processes catviz starts. The
+    default leaves the environment alone: it is what each library takes by itself, and
+    Ray then still gives each of its workers the one thread per task it sets."""
     global _threads
     n = default_threads() if threads is None else int(threads)
     _threads = n
+    env: dict[str, str] = {}
     if "torch" in sys.modules:
         import torch
 
         torch.set_num_threads(n)
     else:  # torch reads these when it starts its thread pools
-        os.environ["OMP_NUM_THREADS"] = str(n)
-        os.environ["MKL_NUM_THREADS"] = str(n)
+        env.update(OMP_NUM_THREADS=str(n), MKL_NUM_THREADS=str(n))
     if "numba" in sys.modules:
         import numba
 
         # numba sizes its pool at import: it can lower the count, not raise it
         numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
     else:
-        os.environ["NUMBA_NUM_THREADS"] = str(n)
+        env["NUMBA_NUM_THREADS"] = str(n)
     if "cv2" in sys.modules:
         import cv2
 
         cv2.setNumThreads(n)
     else:  # read when OpenCV starts its pool
-        os.environ["OPENCV_FOR_THREADS_NUM"] = str(n)
+        env["OPENCV_FOR_THREADS_NUM"] = str(n)
+    if threads is not None:
+        os.environ.update(env)
     return n
 
 

@@ -49,8 +49,12 @@ def test_threads_go_to_frames_first_then_into_each_frame():
 def test_apply_threads_sets_the_loaded_libraries_and_the_environment_of_the_rest(monkeypatch):
     before = torch.get_num_threads(), cv2.getNumThreads()
     monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
     monkeypatch.delitem(sys.modules, "numba", raising=False)
+    monkeypatch.setattr(threads, "available_cores", lambda: 2)
     try:
+        assert threads.apply_threads() == 2  # the default: nothing in the environment
+        assert "NUMBA_NUM_THREADS" not in os.environ and torch.get_num_threads() == 2
         assert threads.apply_threads(1) == 1
         assert torch.get_num_threads() == 1 and cv2.getNumThreads() == 1
         assert os.environ["NUMBA_NUM_THREADS"] == "1"  # numba not loaded: read at import
