@@ -1,9 +1,10 @@
 """Every command that reads a bag takes the same recording options (``--config``,
 ``--rgb-topic``, ``--depth-topic``, ``--camera-info-topic``, ``--pose-topic``,
 ``--intrinsics``): a bag that needs one can be labelled, trained on, evaluated and
-exported, not only replayed. Each command runs once end to end in a subprocess on a real
-bag; which option reaches its reader is checked in this process, where a bad value makes
-the reader fail before any work."""
+exported, not only replayed. Each command runs once end to end on a real three-frame bag
+(in this process, through typer's runner: the real command and reader; replay also in a
+subprocess); which option reaches its reader is checked where a bad value makes the
+reader fail before any work."""
 
 from __future__ import annotations
 
@@ -33,7 +34,8 @@ def catviz(*args: str, cwd: Path) -> subprocess.CompletedProcess:
 def noinfo(tmp_path_factory) -> Path:
     """A bag without CameraInfo: nothing can read it without --intrinsics."""
     root = tmp_path_factory.mktemp("noinfo")
-    write_flat_bag(root / "noinfo_wheeled", "mcap", n_frames=6, with_camera_info=False)
+    # three frames: label proposes and tracks, train has a batch of two and a validation frame
+    write_flat_bag(root / "noinfo_wheeled", "mcap", n_frames=3, with_camera_info=False)
     return root
 
 
@@ -51,6 +53,8 @@ COMMANDS = {
         "1",
         "--every",
         "1",
+        "--batch-size",
+        "2",
         "--no-progress",
         "--cache-dir",
         "cache",
@@ -64,18 +68,24 @@ def failing(name: str) -> list[str]:
     return [a + "-fails" if a in ("l", "e", "x", "c") else a for a in COMMANDS[name]]
 
 
-def error_in_process(args: list[str], cwd: Path, monkeypatch) -> str:
+def in_process(args: list[str], cwd: Path, monkeypatch):
     """The command run in this process (typer's runner: the real command function and
-    reader, without an interpreter's start-up); returns the CatvizError it ends with.
-    That such an error reaches the user as one line with exit code 2 is shown end to end
-    in tests/io/test_bad_input.py."""
+    reader, without an interpreter's start-up and torch's import, seconds per command)."""
     from typer.testing import CliRunner
 
     from catviz.cli import app
-    from catviz.errors import CatvizError
 
     monkeypatch.chdir(cwd)
-    result = CliRunner().invoke(app, args)
+    return CliRunner().invoke(app, args)
+
+
+def error_in_process(args: list[str], cwd: Path, monkeypatch) -> str:
+    """The CatvizError the command ends with, run in this process. That such an error
+    reaches the user as one line with exit code 2 is shown end to end in
+    tests/io/test_bad_input.py."""
+    from catviz.errors import CatvizError
+
+    result = in_process(args, cwd, monkeypatch)
     assert isinstance(result.exception, CatvizError), (result.exit_code, result.output)
     return str(result.exception)
 
@@ -93,8 +103,10 @@ def rover(noinfo) -> str:
 
 
 @pytest.mark.parametrize("name", sorted(COMMANDS))
-def test_every_command_reads_a_bag_that_needs_its_recording_options(noinfo, rover, name):
-    """End to end, the real command in a subprocess: the bag needs --intrinsics; label,
+def test_every_command_reads_a_bag_that_needs_its_recording_options(
+    noinfo, rover, name, monkeypatch
+):
+    """End to end, the real command: the bag needs --intrinsics; label,
     eval and export also take a profiles file (label can use its robot as --profile,
     eval and export say its vectors replace the checkpoint's)."""
     args = [*COMMANDS[name], "--intrinsics", INTRINSICS]
@@ -102,10 +114,10 @@ def test_every_command_reads_a_bag_that_needs_its_recording_options(noinfo, rove
         args += ["--profiles-file", rover]
     if name == "label":
         args += ["--profile", "rover"]
-    ok = catviz(*args, cwd=noinfo)
-    assert ok.returncode == 0, ok.stderr[-2000:]
+    ok = in_process(args, noinfo, monkeypatch)
+    assert ok.exit_code == 0, (ok.output[-2000:], ok.exception)
     if name in ("eval", "export"):
-        assert "from rover.toml replace the checkpoint's" in ok.stdout
+        assert "from rover.toml replace the checkpoint's" in ok.output
 
 
 @pytest.mark.parametrize("name", sorted(COMMANDS))
