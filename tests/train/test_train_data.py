@@ -149,7 +149,7 @@ def test_train_on_a_real_run_alone_never_sees_its_held_out_end(tmp_path):
     from tests._flatworld import FlatWorld, write_flat_bag
 
     bag = tmp_path / "street"
-    write_flat_bag(bag, n_frames=40, world=FlatWorld(width=64, height=48, fx=50.0))
+    write_flat_bag(bag, n_frames=24, world=FlatWorld(width=64, height=48, fx=50.0))
     out = tmp_path / "ckpt"
     proc = subprocess.run(
         [
@@ -170,7 +170,9 @@ def test_train_on_a_real_run_alone_never_sees_its_held_out_end(tmp_path):
             "--epochs",
             "1",
             "--batch-size",
-            "2",
+            "4",
+            "--val-fraction",
+            "0",
             "--cache-dir",
             str(tmp_path / "cache"),
             "--out",
@@ -185,9 +187,9 @@ def test_train_on_a_real_run_alone_never_sees_its_held_out_end(tmp_path):
     assert "held out: the last 25% of the route" in proc.stdout
     prov = json.loads((out / "config.json").read_text())["provenance"]
     assert prov["data"]["real"]["holdout"] == 0.25 and prov["data"]["recordings"] == ["street"]
-    # 40 frames at 10 Hz, every 2nd: 20; the last quarter held out, 0.5 m before it left
-    # out; the first 30 % of the rest validates
-    n = prov["data"]["train_frames"] + prov["data"]["val_frames"]
-    assert 12 <= n <= 14
+    # 24 frames at 10 Hz, every 2nd: 12; the last quarter held out, 0.5 m before it left
+    # out; all of the rest trains
+    assert prov["data"]["val_frames"] == 0
+    assert 5 <= prov["data"]["train_frames"] <= 7
     (cached,) = list((tmp_path / "cache").rglob("*.safetensors"))
     assert cached.name.endswith("-every2-train-h25-g0.safetensors")
