@@ -22,8 +22,17 @@ from catviz import __version__
 from catviz.config import load_config
 from catviz.errors import EXIT_USER_ERROR, CatvizError, SinkError
 from catviz.eval.defaults import MIN_AUROC
-from catviz.options import ConfigOpt, DepthOpt, InfoOpt, IntrinsicsOpt, PoseOpt, RgbOpt
+from catviz.options import (
+    ConfigOpt,
+    DepthOpt,
+    InfoOpt,
+    IntrinsicsOpt,
+    PoseOpt,
+    RgbOpt,
+    ThreadsOpt,
+)
 from catviz.options import apply_overrides as _apply_overrides
+from catviz.threads import apply_threads
 
 app = typer.Typer(
     name="catviz",
@@ -45,7 +54,7 @@ def _print_version(value: bool) -> None:
 
 
 @app.callback()
-def _options(
+def _start(
     version: Annotated[
         bool,
         typer.Option(
@@ -53,7 +62,10 @@ def _options(
         ),
     ] = False,
 ) -> None:
-    """Options before any command (``catviz --version``)."""
+    """Every command starts with catviz's thread policy (catviz.threads); the commands
+    that compute take --threads to change its count. ``catviz --version`` is the one
+    option before a command."""
+    apply_threads()
 
 
 @app.command()
@@ -212,6 +224,7 @@ def replay(
         ),
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    threads: ThreadsOpt = None,
 ) -> None:
     """Stream RGB, depth, camera, poses and the projected trajectory into Rerun, with the
     model's semantic map and each profile's modulated and traversability maps side by side.
@@ -231,6 +244,7 @@ def replay(
         run_replay,
     )
 
+    apply_threads(threads)
     demo = recording is None
     if recording is None:
         recording = _default_recording()
