@@ -1,88 +1,144 @@
-"""One closed-loop control step of ``catviz drive``, by stage: render, sensor noise, the
-model, the planner; medians over a short drive, and the ratio to the 0.3 s render the
-planner issue started from (its target: a whole step >= 3x faster, <= 0.1 s).
+"""One closed-loop control step of ``catviz drive``, by stage (render, sensor noise, the
+model, the planner), the old step beside the new one, fp32 on the shipped model:
 
-    python benchmarks/drive_step.py                     # shipped model, fp32 and bf16
-    python benchmarks/drive_step.py --steps 20 --scene forest-trail
+- old: the paper's greedy pursuit, a map every control step (``--planner pursuit``);
+- new: the grid planner with a perception update (render, sensor, model, fusion) every
+  ``MAP_EVERY["grid"]`` (3) control steps; the grid carries the map in between, the
+  planner plans on it every step (``--planner grid``, the default).
 
-Run it on an otherwise idle machine: the stages are CPU-bound on both cores.
+Per stage the median time of one call, and the step: each stage's median times its calls
+per control step (1, or 1/3 for the perception stages of the new step), summed; the
+issue's target is a step <= 100 ms. Both run one thread (torch and numba), as each
+``--workers`` trial does, along the same drive (a straight line at the profile's speed,
+so the planners see the same frames).
+
+    python benchmarks/drive_step.py                     # street-kerb, wheeled, 15 updates
+    python benchmarks/drive_step.py --updates 20 --scene forest-trail
+
+Timings on a machine others share are inflated by their load: quote the medians, say so.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
+
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")  # before numba loads (the renderer)
 
 # catviz before numpy, as in the `catviz` command: its __init__ keeps OpenBLAS to one
 # thread (numpy is imported in main)
 from catviz.assets import trained_checkpoint
 from catviz.cat.inference import CATRunner
 from catviz.config import ReplayConfig
-from catviz.drive.trial import base_pose
+from catviz.drive.trial import MAP_EVERY, base_pose, goal_x
 from catviz.geometry.camera import CameraModel, millimetres_to_metres
 from catviz.pipeline import footprint_for
+from catviz.planner.grid import Goal, GridPlanner, compile_search
 from catviz.planner.pursuit import plan_on_map
 from catviz.profiles import load_profiles
 from catviz.synth.renderer import CameraModel as RenderCamera
-from catviz.synth.renderer import render
+from catviz.synth.renderer import compile_renderer, render
 from catviz.synth.scenes import build_scene
 from catviz.synth.sensor import ColorModel, DepthModel, noisy_depth, sensor_rgb
 from catviz.topics import CAMERA_FRAME
 
-BASELINE_RENDER_S = 0.3  # the issue's starting point for one 320x240 render
+STAGES = ("render", "sensor", "model", "planner")
 
 
 def main() -> None:
     import numpy as np
+    import torch
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scene", default="street-kerb")
     ap.add_argument("--seed", type=int, default=3000)
-    ap.add_argument("--steps", type=int, default=15)
+    ap.add_argument("--updates", type=int, default=15, help="perception updates timed")
     ap.add_argument("--profile", default="wheeled")
     args = ap.parse_args()
+    torch.set_num_threads(1)
+    compile_renderer()
+    compile_search()
     profile = load_profiles()[args.profile]
     scene = build_scene(args.scene, args.seed)
     rc = RenderCamera()
     camera = CameraModel(rc.K, np.zeros(5), rc.width, rc.height, "plumb_bob", CAMERA_FRAME)
     footprint = footprint_for(profile, ReplayConfig())
-    rng = np.random.default_rng(0)
-    checkpoint = trained_checkpoint()
+    runner = CATRunner.from_checkpoint(trained_checkpoint(), dtype="fp32")
+    dt = 0.2  # catviz drive's default 5 Hz
     rows = []
-    for dtype in ("fp32", "bf16"):
-        runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype)
-        times: dict[str, list[float]] = {"render": [], "sensor": [], "model": [], "planner": []}
-        for k in range(args.steps + 2):  # the first two warm up
-            T = base_pose(scene, 0.1 * k, 0.0, 0.0, profile) @ profile.T_base_cam
-            t0 = time.perf_counter()
-            clean = render(scene, rc, T)
-            t1 = time.perf_counter()
-            rgb = sensor_rgb(clean.rgb, 1.0, ColorModel(), rng)
-            depth = millimetres_to_metres(noisy_depth(clean.depth, rc.fx, DepthModel(), rng))
-            t2 = time.perf_counter()
-            out = runner(rgb, depth, [profile.name])
-            t3 = time.perf_counter()
-            plan_on_map(
-                (out.traversability[profile.name] + 1) / 2,
-                camera,
-                profile.T_base_cam,
-                depth,
-                profile.planner,
-                footprint,
-                profile.horizon_m,
-            )
-            t4 = time.perf_counter()
-            if k >= 2:
-                for name, dt in zip(times, (t1 - t0, t2 - t1, t3 - t2, t4 - t3), strict=True):
-                    times[name].append(dt)
-        med = {k: statistics.median(v) for k, v in times.items()}
-        rows.append((dtype, med, sum(med.values())))
-    print(f"| model | {' | '.join(rows[0][1])} | step | step vs {BASELINE_RENDER_S} s |")
-    print("|---|" + "---|" * (len(rows[0][1]) + 2))
-    for dtype, med, step in rows:
-        cells = " | ".join(f"{v * 1e3:.0f} ms" for v in med.values())
-        print(f"| {dtype} | {cells} | {step * 1e3:.0f} ms | {BASELINE_RENDER_S / step:.2f}x |")
+    for name, every in (("old: pursuit", 1), ("new: grid", MAP_EVERY["grid"])):
+        rng = np.random.default_rng(0)
+        grid = GridPlanner(
+            camera,
+            profile.T_base_cam,
+            profile.planner,
+            footprint,
+            profile.horizon_m,
+            Goal((1.0, 0.0), goal_x(scene)),
+            body_length_m=0.5,
+        )
+        times: dict[str, list[float]] = {s: [] for s in STAGES}
+        steps = (args.updates + 2) * every  # the first two updates warm up
+        for k in range(steps):
+            x = -3.0 + k * dt * profile.planner.speed_mps
+            warm = k < 2 * every
+            t_plan = 0.0
+            if k % every == 0:
+                T = base_pose(scene, x, 0.0, 0.0, profile) @ profile.T_base_cam
+                t0 = time.perf_counter()
+                clean = render(scene, rc, T)
+                t1 = time.perf_counter()
+                rgb = sensor_rgb(clean.rgb, 1.0, ColorModel(), rng)
+                depth = millimetres_to_metres(noisy_depth(clean.depth, rc.fx, DepthModel(), rng))
+                t2 = time.perf_counter()
+                out = runner(rgb, depth, [profile.name])
+                trav = (out.traversability[profile.name] + 1) / 2
+                t3 = time.perf_counter()
+                if every == 1:
+                    plan_on_map(
+                        trav,
+                        camera,
+                        profile.T_base_cam,
+                        depth,
+                        profile.planner,
+                        footprint,
+                        profile.horizon_m,
+                    )
+                else:
+                    grid.observe(trav, depth, (x, 0.0, 0.0), k * dt)
+                t_plan = time.perf_counter() - t3
+                if not warm:
+                    times["render"].append(t1 - t0)
+                    times["sensor"].append(t2 - t1)
+                    times["model"].append(t3 - t2)
+            if every > 1:
+                t4 = time.perf_counter()
+                grid.command((x, 0.0, 0.0), k * dt)
+                t_plan += time.perf_counter() - t4
+            if not warm:
+                times["planner"].append(t_plan)  # fusion on update steps + the search
+        med = {s: statistics.median(v) for s, v in times.items()}
+        per_step = {s: med[s] / every for s in ("render", "sensor", "model")}
+        per_step["planner"] = statistics.mean(times["planner"])  # updates and plain steps
+        rows.append((name, every, med, per_step, sum(per_step.values())))
+    print(
+        f"load average (1 min) {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; "
+        "fp32, one thread"
+    )
+    print("| step | map every | " + " | ".join(STAGES) + " | step |")
+    print("|---|---|" + "---|" * (len(STAGES) + 1))
+    for name, every, med, per_step, step in rows:
+        cells = " | ".join(
+            f"{med[s] * 1e3:.0f} ms" + (f" / {every}" if every > 1 and s != "planner" else "")
+            if s != "planner"
+            else f"{per_step[s] * 1e3:.0f} ms"
+            for s in STAGES
+        )
+        print(f"| {name} | {every} | {cells} | {step * 1e3:.0f} ms |")
+    old, new = rows[0][4], rows[1][4]
+    print(f"new step / old step: {new / old:.2f}")
 
 
 if __name__ == "__main__":

@@ -1,32 +1,44 @@
 """One closed-loop trial in catworld: the robot drives on its own map.
 
-Every control step (``1 / rate_hz`` s) renders the RGB-D view from the robot's current
-pose, makes the profile's map (the CAT model, its semantic prior alone, or the ground
-truth), plans on it with the greedy pure pursuit (:mod:`catviz.planner`) and moves the
-base along the planned curvature for one step at the profile's speed. The base stays on
-the ground (height from the scene, roll and pitch left at 0: the camera's pose is what
-the planner needs). The trial ends with one outcome:
+Every control step (``1 / rate_hz`` s) the planner commands a forward speed and a yaw
+rate, and the base moves along that arc (or turns on the spot) for one step. Every
+``map_every``-th step is also a perception update: the RGB-D view is rendered from the
+robot's current pose, the profile's map is made from it (:data:`MAP_SOURCES`) and handed
+to the planner:
+
+- ``--planner grid`` (default, :mod:`catviz.planner.grid`): a local grid fused over the
+  last seconds of maps and depth, a goal-directed search over it and a controller that
+  turns on the spot; between perception updates it plans on the grid it carries;
+- ``--planner pursuit`` (:mod:`catviz.planner.pursuit`): the paper's greedy pure pursuit
+  toward the goal's direction on the current map alone; it needs a map every step, so
+  its default is ``map_every = 1`` (with more it holds the last command in between).
+
+The base stays on the ground (height from the scene, roll and pitch left at 0: the
+camera's pose is what the planner needs). The trial ends with one outcome:
 
 - ``success``: the base reached the scene's goal region (past the end of its course);
 - ``hazard``: the base entered ground the profile cannot traverse, by the scene's
   ground truth (class, step height and slope over the profile's limits);
-- ``stuck``: no reachable target for ``STUCK_S`` seconds in a row;
+- ``stuck``: no path or target for ``STUCK_S`` seconds in a row, or less than
+  ``PROGRESS_M`` closer to the goal in ``NO_PROGRESS_S`` seconds;
 - ``left scene``: the base left the scene's grid;
 - ``timeout``: none of the above within ``timeout_s``.
 
 Every step is written as a ROS 2 bag with the same topics as the bundled recordings
-(colour, depth, camera info, odometry, TF, ground truth) plus the plan on
-``/catviz/plan`` (nav_msgs/Path in ``odom``), so ``catviz replay`` shows a trial like
-any other run.
+(colour, depth, camera info and ground truth at each perception update; odometry and
+TF every control step) plus the plan on ``/catviz/plan`` (nav_msgs/Path in ``odom``),
+so ``catviz replay`` shows a trial like any other run.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -34,8 +46,10 @@ import numpy as np
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
 from catviz.geometry.camera import CameraModel, millimetres_to_metres
+from catviz.geometry.trajectory import Footprint
 from catviz.pipeline import footprint_for
-from catviz.planner.pursuit import Plan, advance, plan_on_map
+from catviz.planner.grid import Command, Goal, GridPlanner
+from catviz.planner.pursuit import plan_on_map
 from catviz.profiles import RobotProfile, load_profiles
 from catviz.synth.groundtruth import rules_for, traversable_cells, traversable_mask
 from catviz.synth.recorder import CATWORLD_VERSION, START_NS, CatworldBag
@@ -45,9 +59,23 @@ from catviz.synth.scenes import Scene, build_scene
 from catviz.synth.sensor import ColorModel, DepthModel, noisy_depth, sensor_rgb
 from catviz.topics import CAMERA_FRAME, gt_traversable_topic
 
+if TYPE_CHECKING:
+    from catviz.cat.inference import CATRunner
+
 PLAN_TOPIC = "/catviz/plan"
-MAP_SOURCES = ("cat", "prior", "gt")
+# cat: the CAT model; prior: its semantic prior alone (segmenter x vector); uniform: the
+# same checkpoint with every profile's vector all ones (the paper's "uniform capability":
+# only the prototype still tells the profiles apart); constant: one fixed map for every
+# frame and profile (the mean training trajectory mask); gt: the ground-truth mask.
+MAP_SOURCES = ("cat", "prior", "uniform", "constant", "gt")
+MODEL_MAPS = ("cat", "prior", "uniform")  # the maps that run the model
+PLANNERS = ("grid", "pursuit")
+# Perception updates (render, sensor, map) every this many control steps, per planner:
+# the grid carries the map between updates; the pursuit has no memory and plans on each.
+MAP_EVERY = {"grid": 3, "pursuit": 1}
 STUCK_S = 3.0
+NO_PROGRESS_S = 10.0  # stuck when the goal is not PROGRESS_M nearer in this long
+PROGRESS_M = 0.25
 GOAL_MARGIN_M = 0.5  # the goal region starts this far before the end of the course
 BODY_LENGTH_M = 0.5  # the base's length checked against the ground truth
 CENTRE_SAMPLES = 3  # front, centre, back
@@ -59,7 +87,9 @@ class TrialConfig:
     """One trial: scene and layout seed, profile, which map it drives on, the control
     rate (Hz), the time limit (s), the start offset to the left (m, world y) and the
     start's distance before the course's start (m: the routes start at x = 0, facing
-    the first obstacle; a start further back lets the planner see it coming)."""
+    the first obstacle; a start further back lets the planner see it coming), the
+    planner (:data:`PLANNERS`), the control steps per perception update (None: the
+    planner's :data:`MAP_EVERY`) and the start's heading (degrees from +x)."""
 
     scene: str
     seed: int
@@ -69,12 +99,22 @@ class TrialConfig:
     timeout_s: float = 40.0
     start_y_m: float = 0.0
     start_back_m: float = 0.0
+    planner: str = "grid"
+    map_every: int | None = None
+    start_yaw_deg: float = 0.0
+
+    @property
+    def perceive_every(self) -> int:
+        """Control steps per perception update."""
+        return self.map_every or MAP_EVERY.get(self.planner, 1)
 
     @property
     def name(self) -> str:
         y = f"_y{self.start_y_m:+.1f}" if self.start_y_m else ""
         x = f"_back{self.start_back_m:.1f}" if self.start_back_m else ""
-        return f"drive_{self.scene}-s{self.seed}{x}{y}_{self.profile}_{self.map_source}"
+        a = f"_yaw{self.start_yaw_deg:+.0f}" if self.start_yaw_deg else ""
+        p = "" if self.planner == "grid" else f"_{self.planner}"
+        return f"drive_{self.scene}-s{self.seed}{x}{y}{a}_{self.profile}_{self.map_source}{p}"
 
 
 @dataclass
@@ -86,8 +126,10 @@ class TrialResult:
     time_s: float
     distance_m: float
     steps: int
-    crossing_steps: int  # steps whose planned arc crossed ground the map masks
+    crossing_steps: int  # steps whose plan crossed ground the map masks
     bag: Path | None = None
+    turn_steps: int = 0  # steps spent turning on the spot
+    perception_steps: int = 0  # perception updates (renders and maps)
 
     def to_dict(self) -> dict:
         return {
@@ -97,8 +139,27 @@ class TrialResult:
             "distance_m": self.distance_m,
             "steps": self.steps,
             "crossing_steps": self.crossing_steps,
+            "turn_steps": self.turn_steps,
+            "perception_steps": self.perception_steps,
             "bag": None if self.bag is None else self.bag.name,
         }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> TrialResult:
+        """The inverse of :meth:`to_dict` (the bag as its name only)."""
+        fields = TrialConfig.__dataclass_fields__
+        config = TrialConfig(**{k: v for k, v in d.items() if k in fields})
+        return cls(
+            config,
+            d["outcome"],
+            d["time_s"],
+            d["distance_m"],
+            d["steps"],
+            d["crossing_steps"],
+            None if d.get("bag") is None else Path(d["bag"]),
+            d.get("turn_steps", 0),
+            d.get("perception_steps", 0),
+        )
 
 
 def goal_x(scene: Scene) -> float:
@@ -131,6 +192,24 @@ def footprint_on_hazard(
     return not bool(grid[iy, ix].all())
 
 
+def route_exists(scene: Scene, profile: RobotProfile, x: float, y: float, goal: float) -> bool:
+    """Whether the ground truth leaves ``profile`` a way from (x, y) to the goal region
+    (x >= ``goal``): a chain of cells whose every point within half the body's length is
+    traversable (so the centre line is on traversable ground at any heading, the trial's
+    hazard rule, :func:`footprint_on_hazard`)."""
+    free = traversable_cells(scene, profile).astype(np.uint8)
+    r = round(BODY_LENGTH_M / 2 / scene.res)
+    disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    room = cv2.erode(free, disk, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    _, labels = cv2.connectedComponents(room, connectivity=8)
+    iy, ix = scene.cell_of(np.array(x), np.array(y))
+    start = labels[int(iy), int(ix)]
+    if start == 0:
+        return False
+    goal_cols = scene.x0 + np.arange(scene.shape[1]) * scene.res >= goal
+    return bool((labels[:, goal_cols] == start).any())
+
+
 def inside(scene: Scene, x: float, y: float) -> bool:
     ny, nx = scene.shape
     return (
@@ -139,17 +218,54 @@ def inside(scene: Scene, x: float, y: float) -> bool:
     )
 
 
-def model_map(runner, profile: str, source: str) -> MapFn:
-    """``map(rgb, depth_m, gt_mask) -> (N, N)`` on the (T + 1) / 2 scale for ``source``:
-    the CAT model's traversability, its semantic prior (segmenter x vector, the modulated
-    map) or the ground-truth mask squashed to the model's square."""
+@dataclass
+class MapSources:
+    """What the maps other than ``gt`` need: ``runner`` the CAT model (``cat``,
+    ``prior``), ``uniform`` the same checkpoint with every vector all ones
+    (:func:`uniform_runner`), ``constant`` the fixed (N, N) map on the (T + 1) / 2 scale."""
+
+    runner: CATRunner | None = None
+    uniform: CATRunner | None = None
+    constant: np.ndarray | None = None
+
+
+def uniform_runner(checkpoint: Path, profiles: dict[str, RobotProfile]) -> CATRunner:
+    """The checkpoint's CAT runner with the vector of every profile in ``profiles``
+    replaced by all ones (the paper's "uniform capability" ablation, here on the same
+    weights, not retrained): the maps of those profiles can then differ only through
+    their prototypes."""
+    from catviz.cat.inference import CATRunner
+
+    runner = CATRunner.from_checkpoint(checkpoint)
+    ones = np.ones(runner.model.config.num_classes, np.float32)
+    runner.model.set_vectors({n: replace(p, traversability=ones) for n, p in profiles.items()})
+    return runner
+
+
+def model_map(sources: MapSources | None, profile: str, source: str) -> MapFn:
+    """``map(rgb, depth_m, gt_mask) -> (N, N)`` on the (T + 1) / 2 scale for ``source``
+    (:data:`MAP_SOURCES`): the CAT model's traversability, its semantic prior
+    (segmenter x vector, the modulated map), the uniform-capability model's
+    traversability, the constant map, or the ground-truth mask squashed to the model's
+    square."""
+    sources = sources or MapSources()
     if source == "gt":
-        n = 224 if runner is None else runner.out_size
+        n = 224 if sources.runner is None else sources.runner.out_size
 
         def gt(rgb, depth, mask):
             return cv2.resize(mask, (n, n), interpolation=cv2.INTER_NEAREST) / 255.0
 
         return gt
+    if source == "constant":
+        if sources.constant is None:
+            raise CatvizError("--map constant needs the constant map: pass --constant-map FILE.npy")
+        fixed = np.asarray(sources.constant, np.float32)
+
+        def constant(rgb, depth, mask):
+            return fixed
+
+        return constant
+    runner = sources.uniform if source == "uniform" else sources.runner
     if runner is None:
         raise CatvizError(f"--map {source} needs a model checkpoint")
 
@@ -162,26 +278,144 @@ def model_map(runner, profile: str, source: str) -> MapFn:
     return run
 
 
+@dataclass
+class Step:
+    """What the planner asks for one control step: the command, the plan's path as
+    world (``odom``) poses (M, 4, 4) for the bag, whether it has a path or target,
+    whether the plan crosses ground its map masks, and whether it turns on the spot."""
+
+    command: Command
+    path_world: np.ndarray
+    has_target: bool
+    crossing: bool
+    turning: bool = False
+
+
+class PursuitDriver:
+    """The paper's greedy pursuit as a trial's planner: a plan on each map toward the
+    goal's direction (+x); between maps it holds the last command."""
+
+    def __init__(self, camera: CameraModel, profile: RobotProfile, footprint: Footprint) -> None:
+        self.camera, self.profile, self.footprint = camera, profile, footprint
+        self.last = Step(Command(0.0, 0.0), np.eye(4)[None], False, False)
+
+    def observe(self, traversability, depth, pose, now_s) -> None:
+        x, y, yaw = pose
+        p = self.profile
+        plan = plan_on_map(
+            traversability,
+            self.camera,
+            p.T_base_cam,
+            depth,
+            p.planner,
+            self.footprint,
+            p.horizon_m,
+            heading=(math.cos(yaw), -math.sin(yaw)),  # the goal's (+x) in the base frame
+        )
+        T = pose_matrix(x, y, yaw)
+        if plan.target_base is None:
+            self.last = Step(Command(0.0, 0.0), T[None], False, False)
+            return
+        v = p.planner.speed_mps
+        self.last = Step(
+            Command(v, v * plan.curvature), T @ plan.arc_base, True, plan.hazard_length_m > 0
+        )
+
+    def command(self, pose, now_s) -> Step:
+        return self.last
+
+
+class GridDriver:
+    """:class:`catviz.planner.grid.GridPlanner` as a trial's planner."""
+
+    def __init__(self, planner: GridPlanner) -> None:
+        self.planner = planner
+
+    def observe(self, traversability, depth, pose, now_s) -> None:
+        self.planner.observe(traversability, depth, pose, now_s)
+
+    def command(self, pose, now_s) -> Step:
+        plan = self.planner.command(pose, now_s)
+        path = plan.path_odom if plan.has_path else np.array([pose[:2]])
+        return Step(
+            plan.command,
+            np.stack([pose_matrix(px, py, pose[2]) for px, py in path]),
+            plan.has_path,
+            plan.crossing,
+            plan.turning_in_place,
+        )
+
+
+def pose_matrix(x: float, y: float, yaw: float, z: float = 0.0) -> np.ndarray:
+    """A 4 x 4 pose at (x, y, z) heading ``yaw`` (roll and pitch 0)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    T = np.eye(4)
+    T[:2, :2] = [[c, -s], [s, c]]
+    T[:3, 3] = [x, y, z]
+    return T
+
+
+def integrate(
+    x: float, y: float, yaw: float, command: Command, dt: float
+) -> tuple[float, float, float]:
+    """The pose after driving ``command`` for ``dt`` seconds (an arc of constant speed
+    and yaw rate; a turn on the spot when the speed is 0)."""
+    v, w = command.v_mps, command.omega_rps
+    if abs(w) < 1e-9:
+        return x + v * dt * math.cos(yaw), y + v * dt * math.sin(yaw), yaw
+    yaw1 = yaw + w * dt
+    r = v / w
+    return x + r * (math.sin(yaw1) - math.sin(yaw)), y - r * (math.cos(yaw1) - math.cos(yaw)), yaw1
+
+
+def make_driver(
+    config: TrialConfig,
+    profile: RobotProfile,
+    camera: CameraModel,
+    footprint: Footprint,
+    goal: float,
+) -> PursuitDriver | GridDriver:
+    """The trial's planner (:data:`PLANNERS`)."""
+    if config.planner == "pursuit":
+        return PursuitDriver(camera, profile, footprint)
+    return GridDriver(
+        GridPlanner(
+            camera,
+            profile.T_base_cam,
+            profile.planner,
+            footprint,
+            profile.horizon_m,
+            Goal((1.0, 0.0), goal),
+            body_length_m=BODY_LENGTH_M,
+        )
+    )
+
+
 def drive_trial(
     config: TrialConfig,
     out_dir: Path | None,
-    runner=None,
+    sources: MapSources | None = None,
     progress: Callable[[int, int], None] | None = None,
     profiles_file: Path | None = None,
 ) -> TrialResult:
     """Run one trial; with ``out_dir`` write its bag to ``out_dir/<config.name>/``.
-    ``profiles_file``: the profiles (geometry, planner, ground-truth rules) to drive with
-    (default model/profiles.toml)."""
+    ``sources``: what the model maps need (:class:`MapSources`); ``profiles_file``: the
+    profiles (geometry, planner, ground-truth rules) to drive with (default
+    model/profiles.toml)."""
     if config.map_source not in MAP_SOURCES:
         raise CatvizError(f"--map {config.map_source!r}: choose one of {', '.join(MAP_SOURCES)}")
+    if config.planner not in PLANNERS:
+        raise CatvizError(f"--planner {config.planner!r}: choose one of {', '.join(PLANNERS)}")
     if not config.rate_hz > 0 or not config.timeout_s > 0:
         raise CatvizError("--rate and --timeout must be positive")
+    if config.perceive_every < 1:
+        raise CatvizError("--map-every must be 1 or more")
     profiles = load_profiles(profiles_file)
     if config.profile not in profiles:
         raise CatvizError(f"unknown robot profile {config.profile!r}; known: {', '.join(profiles)}")
     profile = profiles[config.profile]
     scene = build_scene(config.scene, config.seed)
-    make_map = model_map(runner, profile.name, config.map_source)
+    make_map = model_map(sources, profile.name, config.map_source)
     render_camera = RenderCamera()
     camera = CameraModel(
         render_camera.K,
@@ -196,8 +430,9 @@ def drive_trial(
     rng = np.random.default_rng([config.seed, len(config.name)])
     dt = 1.0 / config.rate_hz
     n_steps = round(config.timeout_s * config.rate_hz)
-    x, y, yaw = -config.start_back_m, config.start_y_m, 0.0
+    x, y, yaw = -config.start_back_m, config.start_y_m, math.radians(config.start_yaw_deg)
     goal = goal_x(scene)
+    driver = make_driver(config, profile, camera, footprint, goal)
 
     bag = tmp = None
     if out_dir is not None:
@@ -210,7 +445,9 @@ def drive_trial(
         bag.write_static(
             trial_metadata(config, scene, profiles, render_camera, goal), profile.T_base_cam
         )
-    outcome, distance, crossing, stuck_since = "timeout", 0.0, 0, None
+    outcome, distance, crossing, turns, views = "timeout", 0.0, 0, 0, 0
+    stuck_since: float | None = None
+    best_x, best_at = x, 0.0  # furthest toward the goal so far, and when it improved
     step = 0
     try:
         for step in range(n_steps + 1):
@@ -223,57 +460,56 @@ def drive_trial(
                 outcome = "left scene"
             elif footprint_on_hazard(scene, profile, x, y, yaw):
                 outcome = "hazard"
+            elif t - best_at >= NO_PROGRESS_S:
+                outcome = "stuck"
             if outcome != "timeout" or step == n_steps:
                 if bag is not None:
                     bag.write_pose(t_ns, T_world_base, 0.0, 0.0)
                 break
-            clean = render(scene, render_camera, T_world_base @ profile.T_base_cam)
-            rgb = sensor_rgb(clean.rgb, 1.0, color_model, rng)
-            depth_mm = noisy_depth(clean.depth, render_camera.fx, depth_model, rng)
-            depth = millimetres_to_metres(depth_mm)
-            masks = {
-                name: traversable_mask(scene, prof, clean.cell) for name, prof in profiles.items()
-            }
-            plan = plan_on_map(
-                make_map(rgb, depth, masks[profile.name]),
-                camera,
-                profile.T_base_cam,
-                depth,
-                profile.planner,
-                footprint,
-                profile.horizon_m,
-                heading=(float(np.cos(yaw)), float(-np.sin(yaw))),  # the goal's (+x)
-            )
-            speed = profile.planner.speed_mps if plan.target_base is not None else 0.0
+            if step % config.perceive_every == 0:
+                clean = render(scene, render_camera, T_world_base @ profile.T_base_cam)
+                rgb = sensor_rgb(clean.rgb, 1.0, color_model, rng)
+                depth_mm = noisy_depth(clean.depth, render_camera.fx, depth_model, rng)
+                depth = millimetres_to_metres(depth_mm)
+                masks = {
+                    name: traversable_mask(scene, prof, clean.cell)
+                    for name, prof in profiles.items()
+                }
+                driver.observe(make_map(rgb, depth, masks[profile.name]), depth, (x, y, yaw), t)
+                views += 1
+                if bag is not None:
+                    bag.write_camera(
+                        t_ns,
+                        rgb,
+                        depth_mm,
+                        render_camera,
+                        clean.semantic,
+                        masks,
+                        color_model.jpeg_quality,
+                    )
+            plan = driver.command((x, y, yaw), t)
+            command = plan.command if plan.has_target else Command(0.0, 0.0)
             if bag is not None:
-                bag.write_pose(t_ns, T_world_base, speed, speed * plan.curvature)
-                bag.write_camera(
-                    t_ns,
-                    rgb,
-                    depth_mm,
-                    render_camera,
-                    clean.semantic,
-                    masks,
-                    color_model.jpeg_quality,
-                )
-                bag.write_path(PLAN_TOPIC, t_ns, T_world_base @ plan_poses(plan))
+                bag.write_pose(t_ns, T_world_base, command.v_mps, command.omega_rps)
+                z = T_world_base[2, 3]
+                path = plan.path_world.copy()
+                path[:, 2, 3] = z  # drawn at the base's height
+                bag.write_path(PLAN_TOPIC, t_ns, path)
             if progress is not None:
                 progress(step + 1, n_steps)
-            if plan.target_base is None:
+            if not plan.has_target:
                 stuck_since = t if stuck_since is None else stuck_since
                 if t - stuck_since >= STUCK_S:
                     outcome = "stuck"
                     break
                 continue
             stuck_since = None
-            crossing += plan.hazard_length_m > 0
-            move = advance(plan.curvature, speed * dt)
-            x, y = (
-                x + np.cos(yaw) * move[0, 3] - np.sin(yaw) * move[1, 3],
-                y + np.sin(yaw) * move[0, 3] + np.cos(yaw) * move[1, 3],
-            )
-            yaw += np.arctan2(move[1, 0], move[0, 0])
-            distance += speed * dt
+            crossing += plan.crossing
+            turns += plan.turning
+            x, y, yaw = integrate(x, y, yaw, command, dt)
+            distance += abs(command.v_mps) * dt
+            if x >= best_x + PROGRESS_M:
+                best_x, best_at = x, t + dt
         final = None
         if bag is not None and tmp is not None and out_dir is not None:
             bag.close()
@@ -288,13 +524,16 @@ def drive_trial(
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
     return TrialResult(
-        config, outcome, round(step * dt, 2), round(distance, 2), step, crossing, final
+        config,
+        outcome,
+        round(step * dt, 2),
+        round(distance, 2),
+        step,
+        crossing,
+        final,
+        turns,
+        views,
     )
-
-
-def plan_poses(plan: Plan) -> np.ndarray:
-    """The plan's path as base-frame poses (just the base when it has no target)."""
-    return plan.arc_base if plan.target_base is not None else np.eye(4)[None]
 
 
 def trial_metadata(
@@ -314,7 +553,7 @@ def trial_metadata(
         "seed": config.seed,
         "split": "test",
         "start_ns": START_NS,
-        "camera_rate_hz": config.rate_hz,
+        "camera_rate_hz": config.rate_hz / config.perceive_every,
         "drive": {**asdict(config), "goal_x_m": goal, "plan_topic": PLAN_TOPIC},
         "ground_truth": {
             "traversable_topics": {p: gt_traversable_topic(p) for p in profiles},

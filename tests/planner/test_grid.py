@@ -1,0 +1,178 @@
+"""The grid planner on constructed grids and maps with a known answer: fusion and memory,
+the search round a wall through its gap, turning on the spot, backing out of a blocked
+cell, and the depth-edge filter that keeps an obstacle's value off the ground behind it.
+
+The maps of :func:`ground_map` are drawn on the ground (as in test_planner.py): every map
+cell is lifted to the ground plane of a camera 0.5 m up, pitched 12 deg down."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from catviz.geometry.camera import CameraModel
+from catviz.geometry.trajectory import Footprint
+from catviz.geometry.transforms import R_BODY_OPTICAL, make_T, rpy_to_matrix
+from catviz.planner.grid import (
+    Goal,
+    GridPlanner,
+    GridSettings,
+    LocalGrid,
+    cost_grid,
+    depth_edges,
+)
+from catviz.planner.pursuit import ground_points
+from catviz.profiles import PlannerLimits
+
+N = 224
+CAMERA = CameraModel(
+    np.array([[200.0, 0, 160], [0, 200.0, 120], [0, 0, 1]]),
+    np.zeros(0),
+    320,
+    240,
+    "plumb_bob",
+    "camera_optical",
+)
+T_BASE_CAM = make_T(
+    rpy_to_matrix(0.0, np.radians(12.0), 0.0) @ R_BODY_OPTICAL, np.array([0.2, 0.0, 0.5])
+)
+FOOTPRINT = Footprint(width_m=0.5, safety_buffer_m=0.1)
+LIMITS = PlannerLimits(threshold=0.5, lookahead_m=2.0, speed_mps=0.8, min_turn_radius_m=0.5)
+HIGH, LOW = 0.9, 0.1
+
+
+def planner(goal_x: float = 6.0, **settings) -> GridPlanner:
+    return GridPlanner(
+        CAMERA,
+        T_BASE_CAM,
+        LIMITS,
+        FOOTPRINT,
+        8.0,
+        Goal((1.0, 0.0), goal_x),
+        GridSettings(**settings),
+        body_length_m=0.5,
+    )
+
+
+def paint(p: GridPlanner, blocked, value_free: float = HIGH) -> None:
+    """Every cell of ``p``'s window seen now: LOW where ``blocked(x, y)`` (odom)."""
+    g = p.grid
+    rr, cc = np.mgrid[0 : g.n, 0 : g.n]
+    xy = g.centres(rr, cc)
+    g.value[:] = np.where(blocked(xy[..., 0], xy[..., 1]), LOW, value_free)
+    g.seen_s[:] = 0.0
+
+
+def test_fusion_averages_a_cell_blends_with_memory_and_forgets_after_it():
+    g = LocalGrid(0.1, 21)
+    g.centre_on(0.0, 0.0)
+    g.fuse(np.array([[0.0, 0.0], [0.02, 0.01], [0.5, 0.5]]), np.array([0.2, 0.4, 1.0]), 0.0, 8, 0.5)
+    r, c = g.cell_of(np.array([[0.0, 0.0], [0.5, 0.5]]))
+    assert g.value[r[0], c[0]] == pytest.approx(0.3)  # the mean of its two points
+    g.fuse(np.array([[0.0, 0.0]]), np.array([0.9]), 1.0, 8, 0.5)
+    assert g.value[r[0], c[0]] == pytest.approx(0.6)  # blended with what it held
+    g.forget(8.5, 8.0)  # (0.5, 0.5) was seen at 0 s, (0, 0) at 1 s
+    assert np.isnan(g.value[r[1], c[1]]) and g.value[r[0], c[0]] == pytest.approx(0.6)
+    g.fuse(np.array([[0.5, 0.5]]), np.array([0.1]), 9.0, 8, 0.5)
+    assert g.value[r[1], c[1]] == pytest.approx(0.1)  # forgotten: replaced, not blended
+
+
+def test_recentring_keeps_what_the_cells_hold_in_odom():
+    g = LocalGrid(0.1, 21)
+    g.centre_on(0.0, 0.0)
+    g.fuse(np.array([[0.3, -0.4]]), np.array([0.25]), 0.0, 8, 0.5)
+    g.centre_on(0.6, 0.2)
+    r, c = g.cell_of(np.array([[0.3, -0.4]]))
+    assert g.value[r[0], c[0]] == pytest.approx(0.25)
+    assert np.isfinite(g.value).sum() == 1
+
+
+def test_the_search_goes_round_a_wall_through_its_gap():
+    p = planner(goal_x=6.0)
+    p.command((0.0, 0.0, 0.0), 0.0)  # centres the window on the robot
+    # a masked band across x in [2, 2.3] except a gap at y in [1.2, 2.4]
+    paint(p, lambda x, y: (x >= 2.0) & (x <= 2.3) & ~((y >= 1.2) & (y <= 2.4)))
+    plan = p.command((0.0, 0.0, 0.0), 0.0)
+    assert plan.has_path and not plan.crossing
+    xs, ys = plan.path_odom[:, 0], plan.path_odom[:, 1]
+    assert xs[-1] >= 6.0 - 1e-9  # it ends in the goal
+    at_wall = ys[(xs >= 2.0) & (xs <= 2.3)]
+    # through the gap, the body's circumscribed radius (0.35 m) clear of its sides
+    assert at_wall.min() >= 1.2 + 0.35 - 0.1 and at_wall.max() <= 2.4 - 0.35 + 0.1
+    assert plan.command.v_mps == LIMITS.speed_mps and plan.command.omega_rps > 0  # left
+
+
+def test_a_goal_behind_the_robot_is_a_turn_on_the_spot():
+    p = planner(goal_x=3.0)
+    plan = p.command((0.0, 0.0, math.pi), 0.0)  # facing away from the goal
+    assert plan.turning_in_place
+    assert plan.command.v_mps == 0.0
+    assert abs(plan.command.omega_rps) == pytest.approx(math.radians(60.0))
+
+
+def test_walled_in_is_no_path_and_a_blocked_start_backs_out():
+    p = planner(goal_x=6.0)
+    p.command((0.0, 0.0, 0.0), 0.0)
+    paint(p, lambda x, y: np.abs(np.hypot(x, y) - 1.5) < 0.1)  # a masked ring
+    plan = p.command((0.0, 0.0, 0.0), 0.0)
+    assert not plan.has_path and plan.command.v_mps == 0.0 and "no path" in plan.note
+    # 0.2 m from a masked wall ahead: inside its blocked zone, but not walled in
+    paint(p, lambda x, y: (x >= 0.2) & (x <= 0.4) & (np.abs(y) < 3))
+    g = p.grid
+    cost, blocked = cost_grid(g, 0.5, FOOTPRINT, 0.5, p.settings, tuple(
+        int(v[0]) for v in g.cell_of(np.array([[0.0, 0.0]]))
+    ))  # fmt: skip
+    r, c = (int(v[0]) for v in g.cell_of(np.array([[0.0, 0.0]])))
+    assert blocked[r, c] and np.isfinite(cost[r, c])  # escape: costly, not blocked
+    plan = p.command((0.0, 0.0, 0.0), 0.0)
+    assert plan.has_path and plan.crossing
+    assert plan.path_odom[:, 0].max() >= 6.0 and not (
+        (plan.path_odom[:, 0] > 0.2) & (plan.path_odom[:, 0] < 0.4)
+        & (np.abs(plan.path_odom[:, 1]) < 3)
+    ).any()  # fmt: skip
+
+
+def ground_map(blocked) -> np.ndarray:
+    """A map LOW where ``blocked(x, y)`` (base frame, on the ground) or off it, else HIGH."""
+    xy = ground_points(CAMERA, T_BASE_CAM, None, N, 0.0)
+    with np.errstate(invalid="ignore"):
+        low = np.isnan(xy[..., 0]) | blocked(xy[..., 0], xy[..., 1])
+    return np.where(low, LOW, HIGH)
+
+
+def test_observe_puts_a_mapped_patch_where_it_is_on_the_ground():
+    p = planner()
+    m = ground_map(lambda x, y: (x > 3.0) & (x < 3.5) & (np.abs(y) < 0.5))
+    # the robot at (1, 2) heading +y: base (x, y) = odom (1 - y_b, 2 + x_b)
+    p.observe(m, None, (1.0, 2.0, math.pi / 2), 0.0)
+    g = p.grid
+    r, c = g.cell_of(np.array([[1.0, 5.25], [1.0, 4.0], [2.0, 5.25]]))
+    assert g.value[r[0], c[0]] == pytest.approx(LOW)  # the patch, 3.25 m ahead
+    assert g.value[r[1], c[1]] == pytest.approx(HIGH)  # free ground before it
+    assert g.value[r[2], c[2]] == pytest.approx(HIGH)  # beside it
+
+
+def flat_ground_depth(max_m: float) -> np.ndarray:
+    """(H, W) depth (m along the optical axis) of the ground plane, NaN beyond ``max_m``."""
+    v, u = np.mgrid[0 : CAMERA.height, 0 : CAMERA.width].astype(float)
+    K = CAMERA.K
+    rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
+    down = rays @ T_BASE_CAM[:3, :3].T  # base-frame directions of z = 1 rays
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(down[..., 2] < 0, -T_BASE_CAM[2, 3] / down[..., 2], np.nan)
+    return np.where(s <= max_m, s, np.nan).astype(np.float32)
+
+
+def test_depth_edges_flag_silhouettes_not_flat_ground():
+    depth = flat_ground_depth(8.0)
+    ok = np.isfinite(depth)
+    inner = ok & np.roll(ok, 1, 0) & np.roll(ok, -1, 0)
+    assert inner.sum() > 0.3 * depth.size
+    assert not depth_edges(depth)[inner].any()  # flat ground out to 8 m is not an edge
+    box = depth.copy()
+    box[112:130, 100:140] = 1.0  # something standing 1 m away, before 2-3 m of ground
+    edges = depth_edges(box)
+    assert edges[111:113, 100:140].all() and edges[112:130, 99].all()
+    assert not edges[114:128, 102:138].any()  # its inside is not
