@@ -16,11 +16,14 @@ so the planners see the same frames).
     python benchmarks/drive_step.py --updates 20 --scene forest-trail
 
 Timings on a machine others share are inflated by their load: quote the medians, say so.
+Each stage is timed twice, wall clock and this process's CPU time (one thread, so the
+CPU time is what the stage costs, whatever the neighbours take): two tables.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import statistics
 import time
@@ -67,7 +70,7 @@ def main() -> None:
     footprint = footprint_for(profile, ReplayConfig())
     runner = CATRunner.from_checkpoint(trained_checkpoint(), dtype="fp32")
     dt = 0.2  # catviz drive's default 5 Hz
-    rows = []
+    tables = {"wall": [], "cpu": []}
     for name, every in (("old: pursuit", 1), ("new: grid", MAP_EVERY["grid"])):
         rng = np.random.default_rng(0)
         grid = GridPlanner(
@@ -79,23 +82,22 @@ def main() -> None:
             Goal((1.0, 0.0), goal_x(scene)),
             body_length_m=0.5,
         )
-        times: dict[str, list[float]] = {s: [] for s in STAGES}
+        times = {c: {s: [] for s in STAGES} for c in tables}
         steps = (args.updates + 2) * every  # the first two updates warm up
         for k in range(steps):
             x = -3.0 + k * dt * profile.planner.speed_mps
             warm = k < 2 * every
-            t_plan = 0.0
+            ticks = [_now()]
             if k % every == 0:
                 T = base_pose(scene, x, 0.0, 0.0, profile) @ profile.T_base_cam
-                t0 = time.perf_counter()
                 clean = render(scene, rc, T)
-                t1 = time.perf_counter()
+                ticks.append(_now())
                 rgb = sensor_rgb(clean.rgb, 1.0, ColorModel(), rng)
                 depth = millimetres_to_metres(noisy_depth(clean.depth, rc.fx, DepthModel(), rng))
-                t2 = time.perf_counter()
+                ticks.append(_now())
                 out = runner(rgb, depth, [profile.name])
                 trav = (out.traversability[profile.name] + 1) / 2
-                t3 = time.perf_counter()
+                ticks.append(_now())
                 if every == 1:
                     plan_on_map(
                         trav,
@@ -108,37 +110,46 @@ def main() -> None:
                     )
                 else:
                     grid.observe(trav, depth, (x, 0.0, 0.0), k * dt)
-                t_plan = time.perf_counter() - t3
-                if not warm:
-                    times["render"].append(t1 - t0)
-                    times["sensor"].append(t2 - t1)
-                    times["model"].append(t3 - t2)
+            else:
+                ticks += [ticks[0]] * 3  # no perception on this step
             if every > 1:
-                t4 = time.perf_counter()
                 grid.command((x, 0.0, 0.0), k * dt)
-                t_plan += time.perf_counter() - t4
-            if not warm:
-                times["planner"].append(t_plan)  # fusion on update steps + the search
-        med = {s: statistics.median(v) for s, v in times.items()}
-        per_step = {s: med[s] / every for s in ("render", "sensor", "model")}
-        per_step["planner"] = statistics.mean(times["planner"])  # updates and plain steps
-        rows.append((name, every, med, per_step, sum(per_step.values())))
+            ticks.append(_now())
+            if warm:
+                continue
+            for c, i in (("wall", 0), ("cpu", 1)):
+                d = [b[i] - a[i] for a, b in itertools.pairwise(ticks)]
+                if k % every == 0:
+                    for stage, v in zip(STAGES[:3], d[:3], strict=True):
+                        times[c][stage].append(v)
+                times[c]["planner"].append(d[3])  # fusion on update steps + the search
+        for c in tables:
+            med = {s: statistics.median(v) for s, v in times[c].items()}
+            per_step = {s: med[s] / every for s in STAGES[:3]}
+            per_step["planner"] = statistics.mean(times[c]["planner"])  # updates and plain
+            tables[c].append((name, every, med, per_step, sum(per_step.values())))
     print(
         f"load average (1 min) {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; "
-        "fp32, one thread"
+        f"fp32, one thread; {args.updates} perception updates each"
     )
-    print("| step | map every | " + " | ".join(STAGES) + " | step |")
-    print("|---|---|" + "---|" * (len(STAGES) + 1))
-    for name, every, med, per_step, step in rows:
-        cells = " | ".join(
-            f"{med[s] * 1e3:.0f} ms" + (f" / {every}" if every > 1 and s != "planner" else "")
-            if s != "planner"
-            else f"{per_step[s] * 1e3:.0f} ms"
-            for s in STAGES
-        )
-        print(f"| {name} | {every} | {cells} | {step * 1e3:.0f} ms |")
-    old, new = rows[0][4], rows[1][4]
-    print(f"new step / old step: {new / old:.2f}")
+    for c, rows in tables.items():
+        print(f"\n{c} time: median per call (/ 3: once every 3 control steps); step = per step")
+        print("| step | map every | " + " | ".join(STAGES) + " | step |")
+        print("|---|---|" + "---|" * (len(STAGES) + 1))
+        for name, every, med, per_step, step in rows:
+            cells = " | ".join(
+                f"{per_step[s] * 1e3:.0f} ms"
+                if s == "planner"
+                else f"{med[s] * 1e3:.0f} ms" + (f" / {every}" if every > 1 else "")
+                for s in STAGES
+            )
+            print(f"| {name} | {every} | {cells} | {step * 1e3:.0f} ms |")
+        print(f"new step / old step: {rows[1][4] / rows[0][4]:.2f}")
+
+
+def _now() -> tuple[float, float]:
+    """(wall, this process's CPU) seconds."""
+    return time.perf_counter(), time.process_time()
 
 
 if __name__ == "__main__":

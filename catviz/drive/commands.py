@@ -45,7 +45,12 @@ def drive_command(
         typer.Option("--seed", help="Layout seed (3000+: held-out layouts); --trials: the first."),
     ] = 3000,
     profile: Annotated[
-        str, typer.Option("--profile", help="Robot profile that drives.")
+        str,
+        typer.Option(
+            "--profile",
+            help="Robot profile that drives; several, comma-separated: one trial each "
+            "from the same start.",
+        ),
     ] = "wheeled",
     map_source: Annotated[str, typer.Option("--map", help=MAP_HELP)] = "cat",
     planner: Annotated[str, typer.Option("--planner", help=PLANNER_HELP)] = "grid",
@@ -101,6 +106,15 @@ def drive_command(
         float,
         typer.Option("--start-yaw", min=-90.0, max=90.0, help="Start heading, degrees from +x."),
     ] = 0.0,
+    rrd: Annotated[
+        Path | None,
+        typer.Option(
+            "--rrd",
+            help="Also write the trials from above into this Rerun recording: the "
+            "terrain, each profile's untraversable ground, driven path and plan per step "
+            "(catviz snapshot renders it).",
+        ),
+    ] = None,
     trials: Annotated[
         bool,
         typer.Option(
@@ -163,7 +177,6 @@ def drive_command(
 
     One ROS 2 bag per trial, with the plan on /catviz/plan. --trials: the success table
     with 95 % Wilson intervals."""
-    from catviz.console import progress_bar
     from catviz.drive.trial import MAP_SOURCES, MODEL_MAPS, PLANNERS, TrialConfig
 
     check_output_dir(out, "--out")
@@ -179,7 +192,7 @@ def drive_command(
     from catviz.synth.scenes import check_scene_name
 
     known = load_profiles(profiles_file or DEFAULT_PROFILES_PATH)
-    wanted = [p.strip() for p in profiles.split(",")] if trials else [profile]
+    wanted = [p.strip() for p in (profiles if trials else profile).split(",") if p.strip()]
     unknown = [p for p in wanted if p not in known]
     if unknown:
         raise CatvizError(f"--profile(s) {', '.join(unknown)}: not in {', '.join(known)}")
@@ -243,7 +256,7 @@ def drive_command(
         print(tables[1].markdown())
         print(f"wrote {out}/trials.md (.csv, .json), trials-runs.json and runs/")
         return
-    from catviz.drive.trial import MapSources, drive_trial
+    from catviz.drive.trial import MapSources, goal_x
 
     sources = MapSources()
     if map_source in ("cat", "prior"):
@@ -262,34 +275,57 @@ def drive_command(
 
         assert constant_map is not None
         sources.constant = load_constant(constant_map)
-    config = TrialConfig(
-        scene,
-        seed,
-        profile,
-        map_source,
-        rate,
-        timeout,
-        start_y,
-        start_back,
-        planner,
-        map_every,
-        start_yaw,
-    )
+    view = None
+    if rrd is not None:
+        from catviz.drive.view import RoutesView
+        from catviz.synth.scenes import build_scene
+
+        world = build_scene(scene, seed)
+        view = RoutesView(rrd, world, [known[p] for p in wanted], goal_x(world))
+    for name in wanted:
+        config = TrialConfig(
+            scene,
+            seed,
+            name,
+            map_source,
+            rate,
+            timeout,
+            start_y,
+            start_back,
+            planner,
+            map_every,
+            start_yaw,
+        )
+        result = drive_one(config, out, sources, profiles_file, progress, view)
+        print(
+            f"{config.name}: {result.outcome} after {result.time_s:.1f} s, "
+            f"{result.distance_m:.1f} m driven, {result.turn_steps} of {result.steps} steps "
+            f"turning on the spot, {result.crossing_steps} plans crossed ground the map masks"
+        )
+        print(
+            f"wrote {result.bag}; replay it with: catviz replay {result.bag} --plan "
+            f"--profiles {name}"
+        )
+    if view is not None:
+        print(f"wrote {view.close()}; render it with: catviz snapshot {rrd} --frame N")
+
+
+def drive_one(config, out: Path, sources, profiles_file: Path | None, progress: bool, view):
+    """One trial under a progress bar, its steps logged to ``view`` (a
+    :class:`catviz.drive.view.RoutesView`) when there is one."""
+    from catviz.console import progress_bar
+    from catviz.drive.trial import drive_trial
+
+    def on_step(step: int, t: float, pose: tuple[float, float, float], plan) -> None:
+        view.step(config.profile, step, t, pose, plan)
+
     with progress_bar(enabled=progress) as bar:
-        task = bar.add_task(f"drive {config.name}", total=round(timeout * rate))
-        result = drive_trial(
+        task = bar.add_task(f"drive {config.name}", total=round(config.timeout_s * config.rate_hz))
+        return drive_trial(
             config,
             out,
             sources,
             progress=lambda done, total: bar.update(task, completed=done),
             profiles_file=profiles_file,
+            on_step=None if view is None else on_step,
         )
-    print(
-        f"{config.name}: {result.outcome} after {result.time_s:.1f} s, "
-        f"{result.distance_m:.1f} m driven, {result.turn_steps} of {result.steps} steps "
-        f"turning on the spot, {result.crossing_steps} plans crossed ground the map masks"
-    )
-    print(
-        f"wrote {result.bag}; replay it with: catviz replay {result.bag} --plan "
-        f"--profiles {profile}"
-    )

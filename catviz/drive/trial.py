@@ -397,11 +397,13 @@ def drive_trial(
     sources: MapSources | None = None,
     progress: Callable[[int, int], None] | None = None,
     profiles_file: Path | None = None,
+    on_step: Callable[[int, float, tuple[float, float, float], np.ndarray], None] | None = None,
 ) -> TrialResult:
     """Run one trial; with ``out_dir`` write its bag to ``out_dir/<config.name>/``.
     ``sources``: what the model maps need (:class:`MapSources`); ``profiles_file``: the
     profiles (geometry, planner, ground-truth rules) to drive with (default
-    model/profiles.toml)."""
+    model/profiles.toml); ``on_step(step, t_s, (x, y, yaw), plan)``: called every control
+    step with the base's pose in ``odom`` and the plan's world poses (M, 4, 4)."""
     if config.map_source not in MAP_SOURCES:
         raise CatvizError(f"--map {config.map_source!r}: choose one of {', '.join(MAP_SOURCES)}")
     if config.planner not in PLANNERS:
@@ -465,6 +467,8 @@ def drive_trial(
             if outcome != "timeout" or step == n_steps:
                 if bag is not None:
                     bag.write_pose(t_ns, T_world_base, 0.0, 0.0)
+                if on_step is not None:
+                    on_step(step, t, (x, y, yaw), T_world_base[None])
                 break
             if step % config.perceive_every == 0:
                 clean = render(scene, render_camera, T_world_base @ profile.T_base_cam)
@@ -489,6 +493,8 @@ def drive_trial(
                     )
             plan = driver.command((x, y, yaw), t)
             command = plan.command if plan.has_target else Command(0.0, 0.0)
+            if on_step is not None:
+                on_step(step, t, (x, y, yaw), plan.path_world)
             if bag is not None:
                 bag.write_pose(t_ns, T_world_base, command.v_mps, command.omega_rps)
                 z = T_world_base[2, 3]

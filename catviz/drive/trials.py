@@ -13,10 +13,11 @@ One job per trial (:func:`run_trial_job`), here or on Ray (``--workers``); each 
 its record, ``runs/<trial>-<key>.json``, as soon as it ends. ``key`` digests everything
 the outcome depends on: the trial's settings, :data:`TRIALS_VERSION`, the profiles file,
 and for model maps the checkpoint's files, for the constant map its array. A rerun of the
-same command skips every trial whose record is there (an interrupted run resumes); a new
-checkpoint reruns only the model maps' trials. ``trials.md``, ``trials.csv`` and
-``trials.json`` are then written from the records, with ``trials-runs.json`` (every
-trial, the command, the commit and the digests).
+same command skips every trial whose record is there, or in the earlier run's
+``trials-runs.json`` (an interrupted run resumes; a checkout without ``runs/`` reuses the
+committed records); a new checkpoint reruns only the model maps' trials. ``trials.md``,
+``trials.csv`` and ``trials.json`` are then written from the records, with
+``trials-runs.json`` (every trial, the command, the commit and the digests).
 """
 
 from __future__ import annotations
@@ -180,6 +181,37 @@ def default_arms(maps: Sequence[str], planner: str, pursuit_maps: Sequence[str])
     return arms + [Arm("pursuit", m) for m in pursuit_maps if Arm("pursuit", m) not in arms]
 
 
+STARTS_FILE = "starts.json"
+
+
+class StartsCache:
+    """:func:`trial_starts` kept in a JSON file beside the table (``starts.json``):
+    finding them builds every layout, a minute or more, which a rerun (on a new
+    checkpoint, or resuming) skips. ``stamp`` names what they depend on (the trials
+    version, the profiles file and which profiles); another stamp starts afresh."""
+
+    def __init__(self, path: Path, stamp: str) -> None:
+        self.path, self.stamp = path, stamp
+        try:
+            kept = json.loads(path.read_text())
+        except (OSError, ValueError):
+            kept = {}
+        ok = isinstance(kept, dict) and kept.get("stamp") == stamp
+        self.entries: dict[str, list[dict]] = kept.get("starts", {}) if ok else {}
+        self.changed = False
+
+    def get(self, scene: str, seed: int, n: int, profiles: Sequence[RobotProfile]) -> list[Start]:
+        key = f"{scene}/{seed}/{n}"
+        if key not in self.entries:
+            self.entries[key] = [asdict(s) for s in trial_starts(scene, seed, n, profiles)]
+            self.changed = True
+        return [Start(**d) for d in self.entries[key]]
+
+    def save(self) -> None:
+        if self.changed:
+            write_json({"stamp": self.stamp, "starts": self.entries}, self.path)
+
+
 # --------------------------------------------------------------------------- running
 
 
@@ -257,6 +289,16 @@ def read_record(path: Path, key: str) -> dict | None:
     return record if isinstance(record, dict) and record.get("key") == key else None
 
 
+def previous_records(path: Path) -> dict[str, dict]:
+    """The records of an earlier run's ``trials-runs.json`` by key ({} when there is
+    none): what a fresh checkout has, where ``runs/`` (not committed) is missing."""
+    try:
+        trials = json.loads(path.read_text()).get("trials", [])
+    except (OSError, ValueError, AttributeError):
+        return {}
+    return {r["key"]: r for r in trials if isinstance(r, dict) and isinstance(r.get("key"), str)}
+
+
 def run_trials(
     scenes: Sequence[str],
     seed: int,
@@ -306,10 +348,11 @@ def run_trials(
     }
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
+    cache = StartsCache(out / STARTS_FILE, f"{TRIALS_VERSION}:{digests['profiles']}:{profiles}")
     jobs: list[TrialJob] = []
     for scene in scenes:
         for layout in range(seed, seed + layouts):
-            for start in trial_starts(scene, layout, starts, [known[p] for p in profiles]):
+            for start in cache.get(scene, layout, starts, [known[p] for p in profiles]):
                 for profile in profiles:
                     for arm in arms:
                         config = TrialConfig(
@@ -336,10 +379,12 @@ def run_trials(
                                 runs_dir,
                             )
                         )
+    cache.save()
     records: dict[int, dict] = {}
     if resume:
+        previous = previous_records(out / "trials-runs.json")
         for i, job in enumerate(jobs):
-            kept = read_record(Path(job.record), job.key)
+            kept = read_record(Path(job.record), job.key) or previous.get(job.key)
             if kept is not None:
                 records[i] = kept
     todo = [i for i in range(len(jobs)) if i not in records]
@@ -524,7 +569,7 @@ def target_table(by: dict[tuple, list[TrialResult]], profiles: Sequence[str]) ->
     def row(label: str, a: list[TrialResult], b: list[TrialResult], target: float) -> None:
         if not a or not b:
             return
-        diff = 100 * (cell(a).rate - cell(b).rate)
+        diff = round(100 * (cell(a).rate - cell(b).rate), 9)  # 60 % - 40 % is 20 points
         met = "met" if diff >= target else "missed"
         rows.append([label, f"{diff:+.0f}", f"{target:+.0f}", met])
 

@@ -38,3 +38,12 @@ SEMANTIC_CLASSES = tuple((c.id, c.name, (*c.color, 255)) for c in GT_CLASSES)
 LABEL_CLASSES = ((0, "none", (0, 0, 0, 0)), (1, "label", (40, 230, 120, 120)))
 PROPOSAL_CLASSES = ((0, "none", (0, 0, 0, 0)), (1, "proposal", (255, 170, 40, 110)))
 GT_LABEL_CLASSES = ((0, "none", (0, 0, 0, 0)), (1, "ground truth", (40, 90, 230, 150)))
+
+# Closed-loop drives from above (catviz drive --rrd): one colour per profile, in order.
+ROUTE_PALETTE = (
+    (255, 140, 0, 255),  # orange
+    (0, 200, 255, 255),  # cyan
+    (230, 60, 200, 255),  # magenta
+    (120, 230, 60, 255),  # green
+)
+ROUTE_GOAL = (255, 240, 0, 255)

@@ -118,3 +118,15 @@ HEALTH_IOU = "health/labels/temporal_iou"
 HEALTH_IOU_MIN = "health/labels/iou_threshold"
 HEALTH_FLAGGED = "health/labels/flagged"
 HEALTH_GT_IOU = "health/labels/iou_vs_ground_truth"
+
+
+# ---- closed-loop drives seen from above (catviz drive --rrd)
+ROUTES = "routes"
+ROUTES_TERRAIN = "routes/terrain"  # SegmentationImage of the scene's classes, top-down
+ROUTES_GOAL = "routes/goal"
+
+
+def route_entity(profile: str, what: str) -> str:
+    """A profile's drive from above: ``untraversable`` (its ground truth), ``driven``
+    (the base's path so far), ``plan`` (this step's plan), ``robot`` (where it is)."""
+    return f"{ROUTES}/{profile}/{what}"

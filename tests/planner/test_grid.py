@@ -121,17 +121,15 @@ def test_walled_in_is_no_path_and_a_blocked_start_backs_out():
     # 0.2 m from a masked wall ahead: inside its blocked zone, but not walled in
     paint(p, lambda x, y: (x >= 0.2) & (x <= 0.4) & (np.abs(y) < 3))
     g = p.grid
-    cost, blocked = cost_grid(g, 0.5, FOOTPRINT, 0.5, p.settings, tuple(
-        int(v[0]) for v in g.cell_of(np.array([[0.0, 0.0]]))
-    ))  # fmt: skip
-    r, c = (int(v[0]) for v in g.cell_of(np.array([[0.0, 0.0]])))
-    assert blocked[r, c] and np.isfinite(cost[r, c])  # escape: costly, not blocked
+    rows, cols = g.cell_of(np.array([[0.0, 0.0]]))
+    start = (int(rows[0]), int(cols[0]))
+    cost, blocked = cost_grid(g, 0.5, FOOTPRINT, 0.5, p.settings, start)
+    assert blocked[start] and np.isfinite(cost[start])  # escape: costly, not blocked
     plan = p.command((0.0, 0.0, 0.0), 0.0)
     assert plan.has_path and plan.crossing
-    assert plan.path_odom[:, 0].max() >= 6.0 and not (
-        (plan.path_odom[:, 0] > 0.2) & (plan.path_odom[:, 0] < 0.4)
-        & (np.abs(plan.path_odom[:, 1]) < 3)
-    ).any()  # fmt: skip
+    x, y = plan.path_odom[:, 0], plan.path_odom[:, 1]
+    assert x.max() >= 6.0  # round the wall's end, not through it
+    assert not ((x > 0.2) & (x < 0.4) & (np.abs(y) < 3)).any()
 
 
 def ground_map(blocked) -> np.ndarray:
