@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
@@ -55,6 +56,7 @@ from catviz.synth.scenes import build_scene
 # Bump when a change to the drive, the planners or the scenes changes trial outcomes:
 # records written under another version are not reused.
 TRIALS_VERSION = 2
+RAY_WORKER_NICENESS = "RAY_worker_niceness"  # Ray's setting, read by the raylet it starts
 OUTCOMES = ("success", "hazard", "stuck", "timeout", "left scene")
 MAP_LABELS = {
     "gt": "ground truth",
@@ -350,8 +352,10 @@ def run_trials(
     runs_dir.mkdir(parents=True, exist_ok=True)
     cache = StartsCache(out / STARTS_FILE, f"{TRIALS_VERSION}:{digests['profiles']}:{profiles}")
     jobs: list[TrialJob] = []
-    for scene in scenes:
-        for layout in range(seed, seed + layouts):
+    # Layout by layout across the scene types: an interrupted run has driven every arm on
+    # the same few layouts of each scene type, a table of its own (and what a rerun adds).
+    for layout in range(seed, seed + layouts):
+        for scene in scenes:
             for start in cache.get(scene, layout, starts, [known[p] for p in profiles]):
                 for profile in profiles:
                     for arm in arms:
@@ -391,6 +395,11 @@ def run_trials(
     log(f"{len(jobs)} trials: {len(records)} kept from {runs_dir}, {len(todo)} to drive")
     t0 = time.perf_counter()
     if todo:
+        # Ray starts its workers 15 nicer than the raylet (its worker_niceness): under a
+        # `nice -n 10` on a machine others keep busy they got ~1 % of a core each, and a
+        # trial took 100x its CPU time. The trials keep the niceness they were started
+        # with instead. (A value the user set is kept.)
+        os.environ.setdefault(RAY_WORKER_NICENESS, "0")
         done, _ = fan_out(
             run_trial_job,
             [jobs[i] for i in todo],
