@@ -24,20 +24,29 @@ from catviz.synth.scenes import Scene
 from catviz.viz import paths
 from catviz.viz.colors import ROUTE_GOAL, ROUTE_PALETTE, SEMANTIC_CLASSES
 
-PX_M = 0.05  # metres per pixel of the view from above
+PX_M = 0.025  # metres per pixel of the view from above (the scene's own cells)
+BEHIND_M = 4.0  # the view starts this far behind the course's start (x = 0)
+BEYOND_M = 2.0  # and ends this far past the goal line
+HALF_WIDTH_M = 4.5  # and covers y in [-4.5, 4.5]
+TERRAIN_ORDER, UNTRAVERSABLE_ORDER = -20.0, -10.0  # draw order: the terrain lowest
 APP_ID = "catviz"
 
 
 class RoutesView:
-    """A recording of drives from above; :meth:`step` per control step, then :meth:`close`."""
+    """A recording of drives from above; :meth:`step` per control step, then :meth:`close`.
+    The view covers the course: x from :data:`BEHIND_M` behind its start to
+    :data:`BEYOND_M` past the goal line, y within :data:`HALF_WIDTH_M` (inside the
+    scene)."""
 
     def __init__(self, out: Path, scene: Scene, profiles: list[RobotProfile], goal_x: float):
         self.final = check_output_file(Path(out), "--rrd")
         self.tmp = self.final.with_name(f".{self.final.name}.partial-{os.getpid()}")
         self.scene = scene
         ny, nx = scene.shape
-        self.x_max = scene.x0 + (nx - 1) * scene.res
-        self.y_max = scene.y0 + (ny - 1) * scene.res
+        self.x_min = max(scene.x0, -BEHIND_M)
+        self.x_max = min(scene.x0 + (nx - 1) * scene.res, goal_x + BEYOND_M)
+        self.y_min = max(scene.y0, -HALF_WIDTH_M)
+        self.y_max = min(scene.y0 + (ny - 1) * scene.res, HALF_WIDTH_M)
         self.colors = {
             p.name: ROUTE_PALETTE[i % len(ROUTE_PALETTE)] for i, p in enumerate(profiles)
         }
@@ -49,14 +58,12 @@ class RoutesView:
     def px(self, xy: np.ndarray) -> np.ndarray:
         """Odom (x, y) metres (K, 2) -> pixels (u, v) of the view."""
         xy = np.asarray(xy, float).reshape(-1, 2)
-        return np.stack([(xy[:, 0] - self.scene.x0) / PX_M, (self.y_max - xy[:, 1]) / PX_M], 1)
+        return np.stack([(xy[:, 0] - self.x_min) / PX_M, (self.y_max - xy[:, 1]) / PX_M], 1)
 
     def _grid(self, values: np.ndarray) -> np.ndarray:
         """A scene-grid array resampled to the view (nearest cell, +y up)."""
-        w = round((self.x_max - self.scene.x0) / PX_M) + 1
-        h = round((self.y_max - self.scene.y0) / PX_M) + 1
-        xs = self.scene.x0 + np.arange(w) * PX_M
-        ys = self.y_max - np.arange(h) * PX_M
+        xs = self.x_min + np.arange(round((self.x_max - self.x_min) / PX_M) + 1) * PX_M
+        ys = self.y_max - np.arange(round((self.y_max - self.y_min) / PX_M) + 1) * PX_M
         iy, ix = self.scene.cell_of(*np.meshgrid(xs, ys))
         return values[iy, ix]
 
@@ -70,7 +77,9 @@ class RoutesView:
             static=True,
         )
         rec.log(
-            paths.ROUTES_TERRAIN, rr.SegmentationImage(self._grid(self.scene.classes)), static=True
+            paths.ROUTES_TERRAIN,
+            rr.SegmentationImage(self._grid(self.scene.classes), draw_order=TERRAIN_ORDER),
+            static=True,
         )
         for p in profiles:
             entity = paths.route_entity(p.name, "untraversable")
@@ -81,15 +90,19 @@ class RoutesView:
                     [
                         rr.AnnotationInfo(id=0, label="traversable", color=(0, 0, 0, 0)),
                         rr.AnnotationInfo(
-                            id=1, label=f"{p.name}: untraversable", color=(*color[:3], 70)
+                            id=1, label=f"{p.name}: untraversable", color=(*color[:3], 110)
                         ),
                     ]
                 ),
                 static=True,
             )
             blocked = ~self._grid(traversable_cells(self.scene, p))
-            rec.log(entity, rr.SegmentationImage(blocked.astype(np.uint8)), static=True)
-        line = self.px(np.array([[goal_x, self.scene.y0], [goal_x, self.y_max]]))
+            rec.log(
+                entity,
+                rr.SegmentationImage(blocked.astype(np.uint8), draw_order=UNTRAVERSABLE_ORDER),
+                static=True,
+            )
+        line = self.px(np.array([[goal_x, self.y_min], [goal_x, self.y_max]]))
         rec.log(
             paths.ROUTES_GOAL,
             rr.LineStrips2D([line], colors=[ROUTE_GOAL], labels=["goal"]),
@@ -115,19 +128,20 @@ class RoutesView:
             rr.LineStrips2D(
                 [self.px(np.array(self.driven[profile]))],
                 colors=[color],
-                radii=[1.5],
-                labels=[profile],
+                radii=[2.5],
             ),
         )
         rec.log(
             paths.route_entity(profile, "plan"),
             rr.LineStrips2D(
-                [self.px(plan_world[:, :2, 3])], colors=[(*color[:3], 140)], radii=[0.7]
+                [self.px(plan_world[:, :2, 3])], colors=[(*color[:3], 160)], radii=[1.2]
             ),
         )
         rec.log(
             paths.route_entity(profile, "robot"),
-            rr.Points2D(self.px(np.array([pose[:2]])), colors=[color], radii=[4.0]),
+            rr.Points2D(
+                self.px(np.array([pose[:2]])), colors=[color], radii=[6.0], labels=[profile]
+            ),
         )
 
     def close(self) -> Path:
