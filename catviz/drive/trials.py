@@ -11,13 +11,14 @@ the same for every profile and arm. So each cell of the table is a paired compar
 
 One job per trial (:func:`run_trial_job`), here or on Ray (``--workers``); each writes
 its record, ``runs/<trial>-<key>.json``, as soon as it ends. ``key`` digests everything
-the outcome depends on: the trial's settings, :data:`TRIALS_VERSION`, the profiles file,
-and for model maps the checkpoint's files, for the constant map its array. A rerun of the
-same command skips every trial whose record is there, or in the earlier run's
-``trials-runs.json`` (an interrupted run resumes; a checkout without ``runs/`` reuses the
-committed records); a new checkpoint reruns only the model maps' trials. ``trials.md``,
-``trials.csv`` and ``trials.json`` are then written from the records, with
-``trials-runs.json`` (every trial, the command, the commit and the digests).
+the outcome depends on: the trial's settings, :data:`TRIALS_VERSION`, its profile
+(:func:`profile_digest`), and for model maps the checkpoint's files, for the constant
+map its array. A rerun of the same command skips every trial whose record is there, or
+in the earlier run's ``trials-runs.json`` (an interrupted run resumes; a checkout without
+``runs/`` reuses the committed records); a new checkpoint reruns only the model maps'
+trials. ``trials.md``, ``trials.csv`` and ``trials.json`` are then written from the
+records, with ``trials-runs.json`` (every trial, the command, the commit and the
+digests).
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ from catviz.drive.trial import (
 from catviz.errors import CatvizError
 from catviz.eval.tables import Table, write_json
 from catviz.hashing import inputs_digest
-from catviz.profiles import DEFAULT_PROFILES_PATH, RobotProfile, load_profiles
+from catviz.profiles import RobotProfile, load_profiles
 from catviz.provenance import command_line, git_commit, portable_path
 from catviz.synth.scenes import build_scene
 
@@ -337,10 +338,8 @@ def run_trials(
         )
     if "constant" in maps and constant_map is None:
         raise CatvizError("--maps constant needs --constant-map FILE.npy")
-    digests = {
-        "profiles": inputs_digest(
-            read=[profiles_file or DEFAULT_PROFILES_PATH], stamped=[], text=""
-        ),
+    digests: dict = {
+        "profiles": {p: profile_digest(known[p]) for p in profiles},
         "checkpoint": inputs_digest(read=[checkpoint], stamped=[], text="")
         if checkpoint is not None and maps & set(MODEL_MAPS)
         else None,
@@ -350,7 +349,7 @@ def run_trials(
     }
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
-    cache = StartsCache(out / STARTS_FILE, f"{TRIALS_VERSION}:{digests['profiles']}:{profiles}")
+    cache = StartsCache(out / STARTS_FILE, json.dumps([TRIALS_VERSION, digests["profiles"]]))
     jobs: list[TrialJob] = []
     # Layout by layout across the scene types: an interrupted run has driven every arm on
     # the same few layouts of each scene type, a table of its own (and what a rerun adds).
@@ -433,9 +432,19 @@ def run_trials(
     return tables
 
 
+def profile_digest(profile: RobotProfile) -> str:
+    """Hex digest of what a trial's outcome reads of its profile: every field but the
+    description (geometry, limits, vector, camera mount, planner settings). Not the
+    profiles file's: a profile added to it leaves the other profiles' records valid."""
+    fields = asdict(profile)
+    fields.pop("description")
+    text = json.dumps(fields, sort_keys=True, default=lambda v: np.asarray(v).tolist())
+    return inputs_digest(read=[], stamped=[], text=text)[:16]
+
+
 def _job(
     config: TrialConfig,
-    digests: dict[str, str | None],
+    digests: dict,
     checkpoint: Path | None,
     constant_map: Path | None,
     profiles_file: Path | None,
@@ -447,7 +456,7 @@ def _job(
     depends = {
         "config": asdict(config),
         "version": TRIALS_VERSION,
-        "profiles": digests["profiles"],
+        "profile": digests["profiles"][config.profile],
         "checkpoint": digests["checkpoint"] if m in MODEL_MAPS else None,
         "constant_map": digests["constant_map"] if m == "constant" else None,
     }
