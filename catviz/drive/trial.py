@@ -475,9 +475,12 @@ def drive_trial(
                 rgb = sensor_rgb(clean.rgb, 1.0, color_model, rng)
                 depth_mm = noisy_depth(clean.depth, render_camera.fx, depth_model, rng)
                 depth = millimetres_to_metres(depth_mm)
+                # every profile's mask goes into the bag; without one only the trial's
+                # (its first call per profile builds the scene's slope grid, ~0.3 s)
                 masks = {
                     name: traversable_mask(scene, prof, clean.cell)
                     for name, prof in profiles.items()
+                    if bag is not None or name == profile.name
                 }
                 driver.observe(make_map(rgb, depth, masks[profile.name]), depth, (x, y, yaw), t)
                 views += 1
