@@ -172,13 +172,16 @@ def drive_command(
     ray_address: opts.RayAddressOpt = None,
     profiles_file: opts.ProfilesFileOpt = None,
     progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
+    threads: opts.ThreadsOpt = None,
 ) -> None:
     """A closed-loop trial in catworld: render, map, plan, move.
 
     One ROS 2 bag per trial, with the plan on /catviz/plan. --trials: the success table
     with 95 % Wilson intervals."""
     from catviz.drive.trial import MAP_SOURCES, MODEL_MAPS, PLANNERS, TrialConfig
+    from catviz.threads import apply_threads
 
+    apply_threads(threads)
     check_output_dir(out, "--out")
     names = [m.strip() for m in (maps if trials else map_source).split(",") if m.strip()]
     pursuit = [m.strip() for m in pursuit_maps.split(",") if m.strip()] if trials else []

@@ -54,10 +54,11 @@ from catviz.io.sync import FrameSource
 from catviz.paths import check_output_dir, kind_of
 from catviz.pipeline import Pipeline, footprint_for
 from catviz.profiles import RobotProfile, load_profiles
+from catviz.threads import current_threads, frame_parallel, frame_split
 from catviz.topics import gt_traversable_topic
 
 if TYPE_CHECKING:
-    from catviz.cat.inference import CATRunner
+    from catviz.cat.inference import CATRunner, FrameMaps
 
 EXPORT_FORMAT = "catviz-export"
 EXPORT_FORMAT_VERSION = 1
@@ -197,20 +198,24 @@ def longest_horizon(config: ReplayConfig, profiles: Sequence[RobotProfile]) -> R
 # ----------------------------------------------------------------------------- per frame
 
 
+def _frame_maps(runner: CATRunner, frame: Frame, profiles: Sequence[str]) -> FrameMaps:
+    """The model's maps of one frame (thread-safe: reads the frame, writes nothing)."""
+    depth = frame.depth
+    if depth is None:  # the encoder treats NaN as "no depth" (as Pipeline does)
+        depth = np.full((frame.height, frame.width), np.nan, np.float32)
+    return runner(frame.rgb, depth, profiles)
+
+
 def _frame_arrays(
     frame: Frame,
-    runner: CATRunner,
+    maps: FrameMaps,
+    n: int,
     pipes: dict[str, Pipeline],
     profiles: Sequence[RobotProfile],
     arrays: _Arrays,
     summary: ExportSummary,
 ) -> None:
-    """Run the model on one frame and append its T, positive and gt arrays."""
-    n = runner.out_size
-    depth = frame.depth
-    if depth is None:  # the encoder treats NaN as "no depth" (as Pipeline does)
-        depth = np.full((frame.height, frame.width), np.nan, np.float32)
-    maps = runner(frame.rgb, depth, [p.name for p in profiles])
+    """Append one frame's T (from the model's ``maps``, n x n), positive and gt arrays."""
     positives = {}
     for p in profiles:
         view = future_within(frame, p.horizon_s, p.horizon_m)
@@ -370,6 +375,7 @@ def export_recording(
     config: ReplayConfig | None = None,
     profiles_file: Path | None = None,
     request: str | None = None,
+    threads: int = 1,
 ) -> ExportSummary:
     """Export one recording to ``target`` (.npz, see the module docstring).
 
@@ -377,6 +383,9 @@ def export_recording(
     has no camera frame); None = catworld's metadata or the ``_<profile>`` name suffix.
     every: keep every N-th colour frame; max_frames: stop after this many. on_total(n)
     is called once with the number of frames to expect, on_frame() after each.
+    threads: more than 1 runs the model on several frames in parallel, each on its share
+    of the threads (:func:`catviz.threads.frame_parallel`); the arrays are appended in
+    frame order.
     """
     console = console or Console(stderr=True)
     path = Path(path)
@@ -388,11 +397,14 @@ def export_recording(
     summary = ExportSummary(recording_name(path), None, profiles=tuple(p.name for p in profiles))
     arrays = _Arrays()
     warned: set[str] = set()
-    for frame in _frames(source, max_frames):
+    names = [p.name for p in profiles]
+    for frame, maps in frame_parallel(
+        lambda f: _frame_maps(runner, f, names), _frames(source, max_frames), threads
+    ):
         at = f"frame at {(frame.stamp_ns - source.index.start_ns) / NS_PER_S:.2f} s"
         _warn_new(console, f"{summary.recording}: {at}", frame, warned)
         try:
-            _frame_arrays(frame, runner, pipes, profiles, arrays, summary)
+            _frame_arrays(frame, maps.result(), runner.out_size, pipes, profiles, arrays, summary)
         except CatvizError as exc:
             summary.skipped[str(exc).split(": ", 1)[-1][:80]] += 1
             console.print(
@@ -480,12 +492,16 @@ def export_recordings(
     console = console or Console(stderr=True)
     import torch
 
+    # Here (no Ray): the policy's threads run several frames at once, each on its share
+    # of torch threads (catviz.threads.frame_parallel); a Ray task runs frames one by one.
+    local = workers == 1 and address is None
+    per_frame = frame_split(current_threads())[1]
     jobs = [
         ExportJob(
             checkpoint,
             dtype,
             profiles_file,
-            torch.get_num_threads(),
+            per_frame if local else torch.get_num_threads(),
             Path(rec),
             tuple(chosen),
             targets[Path(rec)],
@@ -505,6 +521,7 @@ def export_recordings(
                     export_job(
                         job,
                         runner,
+                        threads=current_threads(),
                         console=bar.console,
                         # mypy cannot infer a lambda whose default binds the loop's task
                         on_frame=lambda task=task: bar.advance(task),  # type: ignore[misc]
@@ -554,12 +571,15 @@ class ExportJob:
 def export_job(
     job: ExportJob,
     runner: CATRunner | None = None,
+    threads: int = 1,
     console: Console | None = None,
     on_frame: Callable[[], None] | None = None,
     on_total: Callable[[int], None] | None = None,
 ) -> ExportSummary:
     """:func:`export_recording` of the job: the same code path here (``runner`` given)
-    and in a Ray worker (the checkpoint loaded once per process)."""
+    and in a Ray worker (the checkpoint loaded once per process). ``threads``: for
+    :func:`export_recording` (here the policy's; a Ray task's frames run one by one, on
+    ``job.threads`` torch threads)."""
     import torch
 
     from catviz.eval.evaluate import job_runner
@@ -587,6 +607,7 @@ def export_job(
         config=job.config,
         profiles_file=job.profiles_file,
         request=request,
+        threads=threads,
     )
 
 
@@ -707,10 +728,14 @@ def export_command(
     profiles_file: opts.ProfilesFileOpt = None,
     workers: opts.WorkersOpt = 1,
     ray_address: opts.RayAddressOpt = None,
+    threads: opts.ThreadsOpt = None,
 ) -> None:
     """Each recording's T_r, positive and ground-truth masks as one .npz for notebooks."""
     from catviz.cat.inference import CATRunner
     from catviz.fanout import summary_rows
+    from catviz.threads import apply_threads
+
+    apply_threads(threads)
 
     recordings = resolve_recordings(run)
     check_output(recordings, out)  # before the model loads
