@@ -3,7 +3,7 @@
 import sys
 
 from catviz.assets import REPO_ROOT
-from catviz.provenance import command_line, portable_arg
+from catviz.provenance import command_line, portable_arg, portable_path
 
 
 def test_absolute_paths_become_relative_or_elided() -> None:
@@ -13,6 +13,12 @@ def test_absolute_paths_become_relative_or_elided() -> None:
     assert portable_arg("--work=/somewhere/else/work") == "--work=.../work"
     for kept in ("--no-bf16", "out/work", "3", "--every=4", "a=/b"):
         assert portable_arg(kept) == kept
+
+
+def test_paths_in_provenance_are_relative_or_elided() -> None:
+    assert portable_path(REPO_ROOT / "model" / "cat-lite") == "model/cat-lite"
+    assert portable_path("/somewhere/else/kitti-street") == ".../kitti-street"
+    assert portable_path("labels") == "labels"  # relative: as given
 
 
 def test_command_line_has_no_machine_path(monkeypatch) -> None:

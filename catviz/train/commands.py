@@ -410,7 +410,7 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
                     "train_frames": len(train_refs),
                     "val_frames": len(val_refs),
                     "dense_masks": dense,
-                    "labels": str(cfg.labels) if cfg.labels else None,
+                    "labels": portable_path(cfg.labels) if cfg.labels else None,
                     "real": None
                     if cfg.real is None
                     else {
