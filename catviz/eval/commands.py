@@ -438,11 +438,14 @@ def real_eval(
             on_frame=lambda: bar.advance(task),
             log=lambda line: console.print(line, markup=False, highlight=False),
         )
-    for t in (result.table(), result.segmenter_table()):
-        write_table(t, out)
-        print(t.markdown())
+    tables = [result.table(), result.segmenter_table(), result.difference_table()]
+    for t in tables:
+        if t is not None:
+            write_table(t, out)
+            print(t.markdown())
     write_json(result.to_dict(), out / "real.json")
-    console.print(f"wrote {out}/ (real, real_segmenter: .md .csv .json; real.json)", markup=False)
+    names = ", ".join(t.name for t in tables if t is not None)
+    console.print(f"wrote {out}/ ({names}: .md .csv .json; real.json)", markup=False)
 
 
 def runs_on_cuda(runner) -> bool:

@@ -53,6 +53,9 @@ from catviz.terrain import GROUND_SURFACE_IDS, OBSTACLE_STRUCTURE_IDS
 PRIOR = "position prior"
 DEPTH = "log depth (the labels' own source)"
 REAL_METRICS = ("within_row_auroc", "auroc", "path_auroc", "path_mean_trav", "path_ext_act_90r")
+# Where the legged map differs from the wheeled one: the robot's buffered route, ground
+# off it (pavements, verges, kerbs the car never drove) and obstacles.
+DIFFERENCE_REGIONS = ("route", "ground_off_route", "obstacle")
 
 
 @dataclass(frozen=True)
@@ -91,6 +94,34 @@ class RealEvalResult:
     maps: dict[str, FrameAverages]
     segmenter: dict[str, dict[str, float]]
     rows: dict[str, int]
+    # mean (T_legged − T_wheeled) on the (T + 1) / 2 scale per DIFFERENCE_REGIONS; None
+    # when the checkpoint was not asked for both profiles
+    difference: FrameAverages | None = None
+
+    def difference_table(self) -> Table | None:
+        """ΔT = legged − wheeled per region, or None without both maps."""
+        if self.difference is None:
+            return None
+        m, c = self.difference.means(), self.difference.counts()
+        header = ["Map", "ΔT route", "ΔT ground off the route", "ΔT obstacles"]
+        rows: list[list[str | float]] = [
+            ["CAT legged − wheeled", *(m.get(k, math.nan) for k in DIFFERENCE_REGIONS)]
+        ]
+        notes = [
+            "ΔT = (T_legged + 1) / 2 − (T_wheeled + 1) / 2, the mean over a region's pixels "
+            "per frame, averaged over frames (frames with pixels in the region: "
+            + ", ".join(f"{k} {c.get(k, 0)}" for k in DIFFERENCE_REGIONS)
+            + ")",
+            "route: the robot's own safety-buffered future path; ground off the route: depth "
+            "ground outside it (pavements, verges, the far lane)",
+        ]
+        return Table(
+            "real_difference",
+            f"Real recording {self.recording}: where the legged map differs from the wheeled",
+            header,
+            rows,
+            notes,
+        )
 
     def table(self) -> Table:
         """Rows: every map; columns: the real-image metrics."""
@@ -150,6 +181,9 @@ class RealEvalResult:
             "maps": {k: {"means": v.means(), "frames": v.counts()} for k, v in self.maps.items()},
             "rows": self.rows,
             "segmenter": self.segmenter,
+            "difference": None
+            if self.difference is None
+            else {"means": self.difference.means(), "frames": self.difference.counts()},
         }
 
 
@@ -174,6 +208,19 @@ def score_map(
         avg.add("path_auroc", pm["auroc"])
         avg.add("path_mean_trav", pm["mean_trav"])
         avg.add("path_ext_act_90r", pm["ext_act_90r"])
+
+
+def add_differences(avg: FrameAverages, diff: np.ndarray, masks, path: np.ndarray | None) -> None:
+    """Add one frame's mean ``diff`` (H, W) per :data:`DIFFERENCE_REGIONS` to ``avg``
+    (a region without pixels in this frame is left out of its mean)."""
+    route = path if path is not None else np.zeros_like(masks.ground)
+    regions = {
+        "route": route,
+        "ground_off_route": masks.ground & ~route,
+        "obstacle": masks.obstacle,
+    }
+    for name, region in regions.items():
+        avg.add(name, float(diff[region].mean()) if region.any() else math.nan)
 
 
 def agreement(classes: np.ndarray, masks) -> tuple[float, float]:
@@ -240,6 +287,8 @@ def evaluate_real(
     rows: dict[str, list[int]] = {name: [] for name in maps}
     seg_scores: dict[str, list[tuple[float, float]]] = {name: [] for name in runners}
     pipe = Pipeline(req.config, profiles[req.robot])
+    both = "wheeled" in req.profiles and "legged" in req.profiles
+    difference = FrameAverages() if both else None
     n = 0
     for f in FrameSource(req.recording, req.config, profiles[req.robot], every=req.every):
         if split.role(f.stamp_ns, f.T_world_base) != "heldout" or not _usable(f):
@@ -262,6 +311,10 @@ def evaluate_real(
                 )
             classes = resize_to(out.semantic.argmax(-1).astype(np.uint8), h, w, nearest=True)
             seg_scores[name].append(agreement(classes, masks))
+            if name == "CAT" and difference is not None:
+                t = out.traversability
+                d = resize_to((t["legged"] - t["wheeled"]) / 2, h, w)
+                add_differences(difference, d, masks, path)
         score_map(maps[PRIOR], prior, masks, path, rows[PRIOR])
         log_depth = np.log(np.nan_to_num(f.depth, nan=1e-3).clip(1e-3)).astype(np.float32)
         score_map(maps[DEPTH], log_depth, masks, None, rows[DEPTH])  # not a [0, 1] map
@@ -287,6 +340,7 @@ def evaluate_real(
         maps=maps,
         segmenter=segmenter,
         rows={k: int(sum(v)) for k, v in rows.items()},
+        difference=difference,
     )
 
 

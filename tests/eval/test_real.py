@@ -174,3 +174,28 @@ def test_eval_real_scores_the_held_out_end_beside_its_baselines(tmp_path):
     assert maps["position prior"]["means"]["within_row_auroc"] == 1.0
     assert "Within-row AUROC" in proc.stdout and "segmenter vs depth geometry" in proc.stdout
     assert (out / "real.md").is_file() and (out / "real_segmenter.csv").is_file()
+    # wheeled and legged both scored: where their maps differ, per region
+    assert set(res["difference"]["means"]) == {"route", "ground_off_route", "obstacle"}
+    assert (out / "real_difference.md").is_file()
+
+
+def test_differences_are_region_means_and_a_region_without_pixels_is_left_out():
+    from types import SimpleNamespace
+
+    from catviz.eval.metrics import FrameAverages
+    from catviz.eval.real import add_differences
+
+    ground = np.zeros((4, 4), bool)
+    ground[2:] = True
+    obstacle = ~ground
+    route = np.zeros((4, 4), bool)
+    route[3, 1:3] = True
+    diff = np.where(route, 0.5, np.where(ground, 0.1, -0.2)).astype(np.float32)
+    avg = FrameAverages()
+    add_differences(avg, diff, SimpleNamespace(ground=ground, obstacle=obstacle), route)
+    add_differences(avg, diff, SimpleNamespace(ground=ground, obstacle=obstacle), None)
+    m, c = avg.means(), avg.counts()
+    assert m["route"] == pytest.approx(0.5) and c["route"] == 1  # no path: left out
+    assert m["obstacle"] == pytest.approx(-0.2)
+    # off the route: 6 pixels of 0.1 in the first frame, all 8 ground pixels in the second
+    assert m["ground_off_route"] == pytest.approx((0.1 + (6 * 0.1 + 2 * 0.5) / 8) / 2)
