@@ -1,19 +1,29 @@
-"""Label quality and health-check quality on the held-out catworld runs (classic backend).
+"""Label health: does a flag mean the label is wrong? Catworld runs against ground truth,
+and the share a real street recording gets flagged (classic backend, default thresholds).
 
-For each run of ``catviz.synth.TEST_SPLIT`` (labelled with the profile of the run's own
-robot), every frame's label mask is compared with the recording's ground-truth
-traversable mask of that robot (``/gt/traversable/<robot>``):
+Every catworld run is labelled with the profile of its own robot, and each frame's stored
+label (the mask training would use) is compared with the recording's ground-truth
+traversable mask of that robot (``/gt/traversable/<robot>``). Per run and pooled:
 
-- label IoU against GT per frame (mean, median, share of frames below 0.5);
-- recall of failures: the share of frames *flagged* by the health check among the frames
-  whose label IoU against GT is below 0.5;
-- false alarms: the share of frames flagged among the frames with IoU >= 0.5.
+- **flagged**: frames flagged for review, as a share of all frames;
+- **unlabelled**: frames left with an empty label (no trajectory in view and nothing, or
+  nothing recent, to carry; training skips them). They are no label, not a wrong one, so
+  the IoU columns leave them out;
+- **IoU flagged / unflagged**: mean label IoU against the ground truth of the labelled
+  frames that were / were not flagged, and their **gap** (unflagged minus flagged; the
+  target is at least 0.15 with at most 30 % of frames flagged);
+- **caught**: of the labelled frames with IoU < 0.5, the share flagged.
 
-The health thresholds are the defaults of :mod:`catviz.labels.health` (chosen on
-training runs). The last line repeats the totals over frames that have trajectory seeds
-only (frames without get an empty label, flagged as such).
+Default runs: the held-out ones (``catviz.synth.TEST_SPLIT`` and the v2 test-split pair
+``DEMO_PAIR``); ``--train`` takes the bundled training runs instead (the defaults were
+chosen on training runs), ``--split-dir`` adds every run of a ``catviz synth --split``
+folder. The real bag (``--real``, default ``../shared/real-train/kitti-street`` beside
+the checkout) has no ground truth: it is labelled with the ``car`` profile (1.6 m; built
+from the issue's numbers if ``model/profiles.toml`` has none) and its flagged share is
+printed with the reasons counted.
 
-Run: ``python benchmarks/labels.py [--every N] [--out DIR]``.
+Run: ``python benchmarks/labels.py [--train] [--split-dir DIR] [--every N] [--jobs N]
+[--real PATH | --no-real] [--out DIR]``.
 """
 
 from __future__ import annotations
@@ -21,87 +31,160 @@ from __future__ import annotations
 import argparse
 import tempfile
 import time
+from collections import Counter
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
+from catviz.assets import REPO_ROOT
 from catviz.config import ReplayConfig
 from catviz.io.sync import FrameSource
 from catviz.labels.backends import ClassicBackend
-from catviz.labels.health import HealthThresholds, mask_iou
-from catviz.labels.labeler import label_recording
+from catviz.labels.health import default_thresholds, reason_kinds
+from catviz.labels.labeler import DEFAULT_MAX_SEEDLESS_S, label_recording
 from catviz.labels.storage import load_labels
-from catviz.profiles import get_profile
-from catviz.synth import BUNDLED_RUNS, TEST_SPLIT
+from catviz.profiles import RobotProfile, load_profiles
+from catviz.scores import mask_iou
+from catviz.synth import BUNDLED_RUNS, DEMO_PAIR, RECORDINGS_DIR, TEST_SPLIT
 
-FAIL_IOU = 0.5
+FAIL_IOU = 0.5  # a label below this IoU against the ground truth is a failure
+REAL_BAG = REPO_ROOT.parent / "shared" / "real-train" / "kitti-street"
+# The issue's car: what the lead's `car` profile in model/profiles.toml holds.
+CAR = {"footprint_width_m": 1.6, "horizon_s": 6.0, "horizon_m": 30.0, "safety_buffer_m": 0.2}
 
 
-def evaluate(run_name: str, out: Path, every: int) -> list[tuple[float, bool, bool]]:
-    """(label IoU vs GT, flagged, has trajectory seeds) per frame of one run."""
-    run = next(r for r in BUNDLED_RUNS if r.name == run_name)
-    profile = get_profile(run.robot)
-    config = ReplayConfig(profile=run.robot)
+@dataclass
+class RunResult:
+    """One labelled run: per frame (label IoU vs GT or None without GT, flagged, empty)."""
+
+    name: str
+    iou: list[float | None] = field(default_factory=list)
+    flagged: list[bool] = field(default_factory=list)
+    empty: list[bool] = field(default_factory=list)
+    reasons: Counter = field(default_factory=Counter)
+    seconds: float = 0.0
+
+
+def car_profile() -> RobotProfile:
+    """``car`` from model/profiles.toml, or the wheeled profile with the car's numbers."""
+    profiles = load_profiles()
+    if "car" in profiles:
+        return profiles["car"]
+    return replace(profiles["wheeled"], name="car", **CAR)
+
+
+def robot_of(run: Path) -> str:
+    """``<scene>_<robot>`` -> robot."""
+    return run.name.rsplit("_", 1)[-1]
+
+
+def label_run(run: Path, profile: RobotProfile, out: Path, every: int) -> RunResult:
+    """Label ``run`` into ``out`` with the defaults and score every frame."""
+    config = ReplayConfig(profile=profile.name)
     t0 = time.perf_counter()
-    s = label_recording(
-        run.path, out, ClassicBackend(), config, profile, HealthThresholds(), every=every, redo=True
-    )
-    dt = time.perf_counter() - t0
+    label_recording(run, out, ClassicBackend(), config, profile, every=every, redo=True)
+    res = RunResult(run.name, seconds=time.perf_counter() - t0)
     labels = load_labels(out)
-    rows = []
-    gt_topic = f"/gt/traversable/{run.robot}"
-    for frame in FrameSource(run.path, config, profile, every=every):
-        lab = labels.get(frame.stamp_ns)
-        if lab is None or gt_topic not in frame.ground_truth:
-            continue
-        rows.append(
-            (
-                mask_iou(lab.mask, frame.ground_truth[gt_topic] > 0),
-                lab.flagged,
-                lab.record.seed_px > 0,
-            )
-        )
-    print(
-        f"{run_name}: {s.computed} frames labelled in {dt:.1f} s "
-        f"({1e3 * dt / max(s.computed, 1):.0f} ms/frame), {s.flagged} flagged"
-    )
-    return rows
+    gt_topic = f"/gt/traversable/{profile.name}"
+    for frame in FrameSource(run, config, profile, every=every):
+        lab = labels[frame.stamp_ns]
+        mask = lab.mask
+        gt = frame.ground_truth.get(gt_topic)
+        res.iou.append(None if gt is None else mask_iou(mask, gt > 0, empty=1.0))
+        res.flagged.append(lab.flagged)
+        res.empty.append(not mask.any())
+        res.reasons.update(reason_kinds(lab.reason))
+    return res
 
 
-def summarise(name: str, rows: list[tuple[float, bool, bool]]) -> None:
-    iou = np.array([r[0] for r in rows])
-    flag = np.array([r[1] for r in rows])
-    bad = iou < FAIL_IOU
-    recall = flag[bad].mean() if bad.any() else float("nan")
-    false_alarm = flag[~bad].mean() if (~bad).any() else float("nan")
-    print(
-        f"  {name:24s} frames {len(rows):4d}  label IoU vs GT mean {iou.mean():.3f} "
-        f"median {np.median(iou):.3f}  IoU<{FAIL_IOU}: {bad.sum():3d} ({bad.mean():.1%})  "
-        f"flagged {flag.sum():3d}  recall of failures {recall:.1%} ({flag[bad].sum()}/"
-        f"{bad.sum()})  false alarms {false_alarm:.1%} ({flag[~bad].sum()}/{(~bad).sum()})"
-    )
+def _job(args: tuple[Path, str, Path, int]) -> RunResult:
+    run, robot, out, every = args
+    profile = car_profile() if robot == "car" else load_profiles()[robot]
+    return label_run(run, profile, out, every)
+
+
+def row(name: str, results: Sequence[RunResult]) -> str:
+    """One table line over the frames of ``results``."""
+    flagged = np.array([f for r in results for f in r.flagged], bool)
+    empty = np.array([e for r in results for e in r.empty], bool)
+    iou = np.array([np.nan if i is None else i for r in results for i in r.iou], float)
+    n = len(flagged)
+    seconds = sum(r.seconds for r in results)
+    ms = 1e3 * seconds / max(n, 1)
+    head = f"{name:34s} {n:6d} {empty.sum():5d} {flagged.sum():5d} {flagged.mean():6.1%}"
+    labelled = ~empty & np.isfinite(iou)
+    if not labelled.any():  # no ground truth (a real recording)
+        return f"{head} {'':6s} {'':6s} {'':6s} {'':>8s} {ms:7.0f}"
+    fl, un = labelled & flagged, labelled & ~flagged
+    m_fl = iou[fl].mean() if fl.any() else float("nan")
+    m_un = iou[un].mean() if un.any() else float("nan")
+    bad = labelled & (iou < FAIL_IOU)
+    caught = f"{flagged[bad].sum()}/{bad.sum()}"
+    return f"{head} {m_fl:6.3f} {m_un:6.3f} {m_un - m_fl:+6.3f} {caught:>8s} {ms:7.0f}"
+
+
+HEADER = (
+    f"{'run':34s} {'frames':>6s} {'unlab':>5s} {'flag':>5s} {'share':>6s} "
+    f"{'IoU fl':>6s} {'IoU un':>6s} {'gap':>6s} {'caught':>8s} {'ms/frm':>7s}"
+)
+
+
+def catworld_runs(train: bool, split_dirs: Sequence[Path]) -> list[Path]:
+    """The bundled held-out (or training) runs, then every run of each split folder."""
+    if train:
+        runs = [r.path for r in BUNDLED_RUNS if r.split == "train"]
+    else:
+        runs = [RECORDINGS_DIR / n for n in (*TEST_SPLIT, *DEMO_PAIR)]
+    for d in split_dirs:
+        found = sorted(p.parent for p in Path(d).glob("*/metadata.yaml"))
+        runs += [p for p in found if p.name not in {r.name for r in runs}]
+    return runs
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--train", action="store_true", help="bundled training runs, not held-out")
+    ap.add_argument(
+        "--split-dir", type=Path, action="append", default=[], help="add a synth --split folder"
+    )
     ap.add_argument("--every", type=int, default=1, help="keep every N-th frame")
+    ap.add_argument("--jobs", type=int, default=1, help="runs labelled in parallel")
+    ap.add_argument("--real", type=Path, default=REAL_BAG, help="real recording (car profile)")
+    ap.add_argument("--no-real", action="store_true", help="skip the real recording")
     ap.add_argument("--out", type=Path, default=None, help="keep the labels here")
     args = ap.parse_args()
-    t = HealthThresholds()
+    t = default_thresholds("classic")
+    car = car_profile()
+    runs = catworld_runs(args.train, args.split_dir)
+    real = None if args.no_real or not args.real.exists() else args.real
     print(
-        f"classic backend, thresholds: min_confidence {t.min_confidence}, "
-        f"min_iou {t.min_iou}; failure = label IoU vs GT < {FAIL_IOU}"
+        f"classic backend, defaults: min_confidence {t.min_confidence}, min_iou {t.min_iou}, "
+        f"max_seedless {DEFAULT_MAX_SEEDLESS_S} s; every {args.every}; failure = label IoU "
+        f"vs GT < {FAIL_IOU}"
     )
     with tempfile.TemporaryDirectory() as tmp:
         root = args.out or Path(tmp)
-        per_run = {name: evaluate(name, root / name, args.every) for name in TEST_SPLIT}
-    for name, rows in per_run.items():
-        summarise(name, rows)
-    every_row = [r for rows in per_run.values() for r in rows]
-    summarise("all held-out", every_row)
-    # Frames without any visible trajectory get an empty label and are flagged for that
-    # alone; without them the recall measures the health check proper.
-    summarise("all, with seeds only", [r for r in every_row if r[2]])
+        jobs = [(r, robot_of(r), root / r.name, args.every) for r in runs]
+        if real is not None:
+            jobs.append((real, "car", root / real.name, args.every))
+        with ProcessPoolExecutor(args.jobs) as pool:
+            results = list(pool.map(_job, jobs))
+    cat, real_res = (results[:-1], results[-1]) if real is not None else (results, None)
+    print(HEADER)
+    for r in cat:
+        print(row(r.name, [r]))
+    print(row(f"pooled ({len(cat)} runs)", cat))
+    pooled = sum((r.reasons for r in cat), Counter())
+    print("catworld reasons: " + (", ".join(f"{k} {n}" for k, n in pooled.most_common()) or "-"))
+    if real_res is None:
+        print("real recording: skipped (--no-real, or not found: pass --real PATH)")
+        return
+    print(row(f"{real_res.name} ({car.name}, {car.footprint_width_m:g} m)", [real_res]))
+    reasons = ", ".join(f"{k} {n}" for k, n in real_res.reasons.most_common()) or "-"
+    print(f"{real_res.name} reasons: {reasons}")
 
 
 if __name__ == "__main__":

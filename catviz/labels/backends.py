@@ -98,6 +98,12 @@ class ClassicBackend:
         return Step(self._grabcut(inp.rgb, inp.seeds, ring), None)
 
     def track(self, inp: LabelInput, prior: Propagation) -> Step:
+        if not inp.seeds.has_foreground:
+            # No trajectory in view: GrabCut has no anchor and is not run, so the warped
+            # mask is the label as it is. Eroding it here (the margin GrabCut re-grows)
+            # shrank a carried label by a 2 px band every frame: ~8 % of its area a frame
+            # on 320x240 catworld, until it vanished.
+            return Step(enforce_seeds(prior.mask, inp.seeds), prior.consistency)
         e = self.params.prior_erode_px
         probable = prior.mask
         if e > 0:

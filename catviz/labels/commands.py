@@ -29,8 +29,8 @@ from catviz.errors import CatvizError
 from catviz.fanout import WorkerStats, fan_out, path_bytes, summary_rows
 from catviz.io.bag import recording_name
 from catviz.labels.backends import BACKENDS, make_backend
-from catviz.labels.health import DEFAULT_MIN_CONFIDENCE, DEFAULT_MIN_IOU, HealthThresholds
-from catviz.labels.labeler import LabelSummary, label_recording
+from catviz.labels.health import MIN_CONFIDENCE, HealthThresholds, default_thresholds
+from catviz.labels.labeler import DEFAULT_MAX_SEEDLESS_S, LabelSummary, label_recording
 from catviz.labels.review import export_review, import_review
 from catviz.labels.seeds import SeedParams
 from catviz.paths import check_output_dir
@@ -54,6 +54,7 @@ class LabelJob:
     end: float | None
     every: int
     redo: bool
+    max_seedless_s: float = DEFAULT_MAX_SEEDLESS_S
 
 
 def label_job(job: LabelJob, progress=None) -> LabelSummary:
@@ -73,6 +74,7 @@ def label_job(job: LabelJob, progress=None) -> LabelSummary:
         job.every,
         job.redo,
         progress,
+        max_seedless_s=job.max_seedless_s,
     )
 
 
@@ -119,21 +121,33 @@ def label_command(
     ] = None,
     every: Annotated[int, typer.Option("--every", min=1, help="Keep every N-th colour image.")] = 1,
     min_confidence: Annotated[
-        float,
+        float | None,
         typer.Option(
             "--min-confidence",
             help="Flag a frame whose backend confidence is below this "
-            "(classic: forward-backward flow consistency; SAM 2: "
-            "predicted IoU).",
+            "(classic: forward-backward flow consistency; SAM 2: predicted IoU). "
+            "Default per backend: "
+            + ", ".join(f"{b} {v:g}" for b, v in MIN_CONFIDENCE.items())
+            + ".",
+            show_default=False,
         ),
-    ] = DEFAULT_MIN_CONFIDENCE,
+    ] = None,
     min_iou: Annotated[
         float,
         typer.Option(
             "--min-iou",
             help="Flag a frame whose IoU with the flow-propagated previous mask is below this.",
         ),
-    ] = DEFAULT_MIN_IOU,
+    ] = HealthThresholds.min_iou,
+    max_seedless: Annotated[
+        float,
+        typer.Option(
+            "--max-seedless",
+            min=0.0,
+            help="Seconds a label is carried by optical flow with no trajectory in view; "
+            "later frames stay unlabelled (training skips them) until the path is back.",
+        ),
+    ] = DEFAULT_MAX_SEEDLESS_S,
     bg_height: Annotated[
         float,
         typer.Option(
@@ -165,7 +179,11 @@ def label_command(
     if len(set(names)) != len(names):
         raise CatvizError("two recordings share a name; their label folders would collide")
     check_output_dir(out, "--out", recordings)
-    for name, v in (("--min-confidence", min_confidence), ("--min-iou", min_iou)):
+    thresholds = HealthThresholds(
+        default_thresholds(backend).min_confidence if min_confidence is None else min_confidence,
+        min_iou,
+    )
+    for name, v in (("--min-confidence", thresholds.min_confidence), ("--min-iou", min_iou)):
         if not 0.0 <= v <= 1.0:
             raise CatvizError(f"{name} {v}: must be between 0 and 1")
     prof = get_profile(profile, profiles_file)
@@ -189,12 +207,13 @@ def label_command(
             sam,
             config,
             prof,
-            HealthThresholds(min_confidence, min_iou),
+            thresholds,
             SeedParams(bg_height_m=bg_height),
             start,
             end,
             every,
             redo,
+            max_seedless,
         )
         for r, f in zip(recordings, folders, strict=True)
     ]
@@ -225,7 +244,8 @@ def label_command(
         console.print(
             f"{escape(str(s.folder))}: {s.frames} frames, {s.computed} labelled "
             f"({s.proposed} fresh proposals), {s.resumed} resumed, {s.human} human kept, "
-            f"[bold]{s.flagged} flagged[/bold]"
+            f"{s.unlabelled} unlabelled (no trajectory in view), "
+            f"[bold]{s.flagged} flagged[/bold]{escape(flag_detail(s))}"
             + (
                 f", {skipped} skipped by the reader ({escape(str(dict(s.skipped)))})"
                 if skipped
@@ -237,6 +257,18 @@ def label_command(
     if len(stats) > 1 or workers > 1:
         for label, value in summary_rows(stats):
             console.print(f"{label}: {value}", highlight=False, markup=False)
+
+
+def flag_detail(s: LabelSummary) -> str:
+    """`` (confidence 3, temporal IoU 5; 2 from an earlier run)``: what the flags of a
+    summary are, by the check that failed; empty when nothing is flagged."""
+    if not s.flagged:
+        return ""
+    parts = [", ".join(f"{kind} {n}" for kind, n in s.reasons.most_common())]
+    earlier = s.flagged - s.flagged_now
+    if earlier:
+        parts.append(f"{earlier} from an earlier run")
+    return f" ({'; '.join(p for p in parts if p)})"
 
 
 def review_export_command(

@@ -13,8 +13,18 @@ Per frame (colour image) of the recording:
    the reason that flagged it, so the record says why it was re-proposed;
 4. store the masks and the record (:class:`catviz.labels.storage.LabelStore`).
 
+A label is carried by optical flow alone (no trajectory seeds in view: the robot turned
+away from its path, or the recording ends before its future does) for at most
+``max_seedless_s`` seconds; after that the frame is left *unlabelled* (an empty mask,
+which training skips) until the trajectory is back. Nothing anchors such a label, so it
+only drifts and shrinks (see ``catviz/labels/README.md``, "Health"). Unlabelled frames are
+counted in the summary; they are not flagged, since there is nothing for a human to
+check against.
+
 Frames already stored are skipped on a rerun (resume); frames with a human mask are
-never recomputed, and their human mask is what the next frame propagates from.
+never recomputed, and their human mask is what the next frame propagates from. The
+summary counts every frame of the range, resumed ones included: ``flagged`` is the
+frames still waiting for a human.
 """
 
 from __future__ import annotations
@@ -31,7 +41,14 @@ from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
 from catviz.io.frame import Frame
 from catviz.io.sync import FrameSource
-from catviz.labels.health import Health, HealthThresholds, assess, temporal_iou
+from catviz.labels.health import (
+    Health,
+    HealthThresholds,
+    assess,
+    default_thresholds,
+    reason_kinds,
+    temporal_iou,
+)
 from catviz.labels.interface import LabelBackend, LabelInput
 from catviz.labels.propagate import propagate, to_gray
 from catviz.labels.seeds import SeedParams, Seeds, make_seeds
@@ -39,19 +56,26 @@ from catviz.labels.storage import LabelRecord, LabelStore, folder_lock, stamp_na
 from catviz.pipeline import Pipeline
 from catviz.profiles import RobotProfile
 
-NO_SEEDS = "no trajectory seeds and nothing to propagate"
+# Seconds a label may be carried by flow without trajectory seeds before the frame is
+# left unlabelled; chosen on the catworld training runs (README "Health").
+DEFAULT_MAX_SEEDLESS_S = 0.5
 
 
 @dataclass
 class LabelSummary:
-    """What a run did, for the end-of-run summary."""
+    """What a run did, for the end-of-run summary. Counts are frames of the selected
+    range; ``flagged``, ``reasons`` and ``unlabelled`` include frames stored by an
+    earlier run (a resumed run reports what is still waiting for review)."""
 
     folder: Path
     frames: int = 0  # frames seen in the selected range
     computed: int = 0  # labelled in this run
     resumed: int = 0  # already stored, kept
     human: int = 0  # human masks kept
-    flagged: int = 0  # flagged among the computed frames
+    flagged: int = 0  # flagged and not yet refined by a human (computed or resumed)
+    flagged_now: int = 0  # of those, labelled in this run
+    reasons: Counter = field(default_factory=Counter)  # flagged frames per check that failed
+    unlabelled: int = 0  # empty label: no trajectory seeds and nothing (left) to carry
     proposed: int = 0  # fresh proposals among the computed frames
     skipped: Counter = field(default_factory=Counter)  # frames the reader skipped, by reason
     seconds: float = 0.0
@@ -63,6 +87,7 @@ def _manifest(
     backend: LabelBackend,
     thresholds: HealthThresholds,
     seeds: SeedParams,
+    max_seedless_s: float,
 ) -> dict:
     return {
         "recording": Path(recording).name,
@@ -70,6 +95,7 @@ def _manifest(
         "profile": profile.name,
         "backend": backend.name,
         "thresholds": asdict(thresholds),
+        "max_seedless_s": max_seedless_s,
         "seeds": asdict(seeds),
         "format": 1,
     }
@@ -105,13 +131,17 @@ def label_recording(
     redo: bool = False,
     progress: Callable[[int, int | None], None] | None = None,
     frame_hook: Callable[[Frame], Frame] | None = None,
+    max_seedless_s: float = DEFAULT_MAX_SEEDLESS_S,
 ) -> LabelSummary:
     """Label ``recording`` into the folder ``out``; see the module docstring.
 
+    ``thresholds``: None takes the backend's defaults (:func:`default_thresholds`).
     ``start_s``/``end_s``: seconds from the bag's first message; ``every``: keep every
     N-th colour image. ``redo``: recompute stored machine-made frames (never human ones).
     ``progress(done, total)`` is called after each frame (total may be None).
     ``frame_hook`` may replace a frame before labelling (tests inject failures with it).
+    ``max_seedless_s``: seconds (of the recording's stamps) a label is carried without
+    trajectory seeds before frames are left unlabelled.
     The folder is locked for the whole run (:func:`catviz.labels.storage.folder_lock`).
     """
     if Path(out).exists() and not Path(out).is_dir():
@@ -123,7 +153,7 @@ def label_recording(
             backend,
             config,
             profile,
-            thresholds,
+            thresholds or default_thresholds(backend.name),
             seed_params,
             start_s,
             end_s,
@@ -131,6 +161,7 @@ def label_recording(
             redo,
             progress,
             frame_hook,
+            max_seedless_s,
         )
 
 
@@ -140,7 +171,7 @@ def _label_recording(
     backend: LabelBackend,
     config: ReplayConfig | None,
     profile: RobotProfile | None,
-    thresholds: HealthThresholds | None,
+    thresholds: HealthThresholds,
     seed_params: SeedParams | None,
     start_s: float | None,
     end_s: float | None,
@@ -148,17 +179,17 @@ def _label_recording(
     redo: bool,
     progress: Callable[[int, int | None], None] | None,
     frame_hook: Callable[[Frame], Frame] | None,
+    max_seedless_s: float,
 ) -> LabelSummary:
     from catviz.profiles import get_profile
 
     config = config or ReplayConfig()
     profile = profile or get_profile(config.profile)
-    thresholds = thresholds or HealthThresholds()
     seed_params = seed_params or SeedParams()
     t0 = time.perf_counter()
     source = FrameSource(Path(recording), config, profile, start_s, end_s, every)
     store = LabelStore(out)
-    manifest = _manifest(recording, profile, backend, thresholds, seed_params)
+    manifest = _manifest(recording, profile, backend, thresholds, seed_params, max_seedless_s)
     _check_manifest(store, manifest, redo)
     store.write_manifest(manifest)
     pipeline = Pipeline(config, profile)
@@ -169,11 +200,14 @@ def _label_recording(
     prev_gray: np.ndarray | None = None
     prev_mask: np.ndarray | None = None
     pending: tuple[LabelInput, np.ndarray] | None = None  # stored mask to restart from
+    last_anchor_ns: int | None = None  # stamp of the last frame with seeds or a human mask
+    seen: list[int] = []  # stamps of this range, for the summary
     for frame in source:
         if frame_hook is not None:
             frame = frame_hook(frame)
         summary.frames += 1
         stamp = frame.stamp_ns
+        seen.append(stamp)
         keep_human = store.is_human(stamp)
         if keep_human or (store.is_done(stamp) and not redo):
             # Resume: the stored mask (a human's first) is the state to go on from.
@@ -182,6 +216,8 @@ def _label_recording(
                 summary.human += 1
             else:
                 summary.resumed += 1
+            if keep_human or store.records[stamp].seed_px > 0:
+                last_anchor_ns = stamp
             prev_gray, prev_mask = to_gray(frame.rgb), mask
             empty = np.zeros_like(mask)
             no_seeds = Seeds(empty, empty, np.zeros((0, 2), np.float32))
@@ -189,10 +225,16 @@ def _label_recording(
         else:
             result = pipeline.process(frame)
             seeds = make_seeds(result, seed_params)
+            if seeds.has_foreground:
+                last_anchor_ns = stamp
             inp = LabelInput(frame.index, stamp, frame.rgb, frame.depth, seeds)
             gray = to_gray(frame.rgb)
             propagated = None
-            if prev_mask is not None and prev_mask.any():
+            if (
+                prev_mask is not None
+                and prev_mask.any()
+                and _may_carry(stamp, last_anchor_ns, max_seedless_s)
+            ):
                 if pending is not None:
                     backend.restart_from(*pending)
                     pending = None
@@ -208,13 +250,12 @@ def _label_recording(
                     step.mask, step.info = fresh.mask, {**step.info, **fresh.info}
                     provenance = "proposed"
             else:
+                # First frame, after an empty label, or carried too long without seeds:
+                # start afresh (an empty mask when this frame has no seeds either).
                 step = backend.propose(inp)
                 pending = None
                 health = Health(step.confidence, None, False, None)
                 provenance = "proposed"
-            if not step.mask.any() and not seeds.has_foreground:
-                health.flagged = True
-                health.reason = "; ".join(r for r in (health.reason, NO_SEEDS) if r)
             name = stamp_name(stamp)
             rec = LabelRecord(
                 stamp_ns=stamp,
@@ -235,15 +276,28 @@ def _label_recording(
             )
             store.put(rec, mask=step.mask, propagated=propagated)
             summary.computed += 1
-            summary.flagged += int(health.flagged)
+            summary.flagged_now += int(health.flagged)
             summary.proposed += int(provenance == "proposed")
             prev_gray, prev_mask = gray, step.mask
+            mask = step.mask
+        summary.unlabelled += int(not mask.any())
         if progress is not None:
             progress(summary.frames, total)
     store.compact()
+    for stamp in seen:
+        rec = store.records[stamp]
+        if rec.flagged and rec.provenance != "human":
+            summary.flagged += 1
+            summary.reasons.update(reason_kinds(rec.reason))
     summary.skipped = Counter(source.stats.skipped)
     summary.seconds = time.perf_counter() - t0
     return summary
+
+
+def _may_carry(stamp_ns: int, last_anchor_ns: int | None, max_seedless_s: float) -> bool:
+    """A label may still be carried by flow: the last frame with trajectory seeds (or a
+    human mask) is at most ``max_seedless_s`` seconds before this one."""
+    return last_anchor_ns is not None and (stamp_ns - last_anchor_ns) <= max_seedless_s * 1e9
 
 
 def _round(x: float | None) -> float | None:

@@ -15,10 +15,17 @@ from catviz.errors import CatvizError
 from catviz.io.sync import FrameSource
 from catviz.labels import load_labels
 from catviz.labels.backends import ClassicBackend, make_backend
-from catviz.labels.health import HealthThresholds, assess, temporal_iou
+from catviz.labels.health import (
+    MIN_CONFIDENCE,
+    HealthThresholds,
+    assess,
+    default_thresholds,
+    reason_kinds,
+    temporal_iou,
+)
 from catviz.labels.interface import LabelInput
-from catviz.labels.labeler import label_recording
-from catviz.labels.propagate import propagate, to_gray
+from catviz.labels.labeler import _may_carry, label_recording
+from catviz.labels.propagate import Propagation, propagate, to_gray
 from catviz.labels.review import export_review, import_review
 from catviz.labels.seeds import Seeds, make_seeds
 from catviz.labels.storage import LabelStore, read_index, stamp_name
@@ -95,6 +102,38 @@ def test_health_thresholds_and_reasons() -> None:
     assert not assess(None, None, t).flagged  # a fresh proposal is not judged
     h = assess(0.2, 0.5, t)
     assert h.flagged and "confidence 0.20 < 0.60" in h.reason and "IoU 0.50 < 0.75" in h.reason
+    # The summary counts flags by the check that failed, read back from the stored reason.
+    assert reason_kinds(h.reason) == ["confidence", "temporal IoU"]
+    assert reason_kinds(assess(0.9, 0.5, t).reason) == ["temporal IoU"]
+    assert reason_kinds(None) == []
+    # Each backend's confidence is its own quantity, so each has its own default.
+    assert default_thresholds("classic") == HealthThresholds()
+    sam = default_thresholds("grounded-sam2")
+    assert sam.min_confidence == MIN_CONFIDENCE["grounded-sam2"]
+    assert sam.min_iou == HealthThresholds().min_iou
+
+
+def test_a_label_is_carried_without_seeds_only_for_a_while() -> None:
+    s = 1_000_000_000  # ns
+    assert _may_carry(5 * s, 5 * s, 0.5)  # this frame has seeds
+    assert _may_carry(5 * s + s // 2, 5 * s, 0.5)  # 0.5 s after the last seeds: still
+    assert not _may_carry(5 * s + s // 2 + 1, 5 * s, 0.5)
+    assert not _may_carry(5 * s, None, 10.0)  # never seen seeds: nothing to carry
+    assert not _may_carry(5 * s + 1, 5 * s, 0.0)  # 0 s: never carried without seeds
+
+
+def test_tracking_without_seeds_keeps_the_warped_mask() -> None:
+    """No GrabCut runs without a seed, so nothing may shrink the carried mask."""
+    h, w = 120, 160
+    warped = np.zeros((h, w), bool)
+    warped[60:, 40:120] = True
+    sky = np.zeros((h, w), bool)
+    sky[:30] = True
+    none = np.zeros((h, w), bool)
+    prior = Propagation(warped, 0.9, np.zeros((h, w, 2), np.float32), np.ones((h, w), bool))
+    seeds = Seeds(none, sky, np.zeros((0, 2), np.float32))
+    step = ClassicBackend().track(LabelInput(0, 0, _texture(h, w), None, seeds), prior)
+    assert np.array_equal(step.mask, warped) and step.confidence == 0.9
 
 
 def _noise_at(index: int):
@@ -161,6 +200,51 @@ def test_resume_keeps_human_masks(tmp_path: Path) -> None:
     assert labels[stamp].proposal.shape == human.shape  # the machine mask is kept
     lines = (out / "index.jsonl").read_text().splitlines()
     assert len(lines) == len(labels) == 6  # compacted: one line per frame
+
+
+def _no_future_from(index: int):
+    """A frame hook: from frame ``index`` on the robot has no future path (no seeds)."""
+
+    def hook(frame):
+        if frame.index >= index:
+            frame.future_T_world_base = None
+        return frame
+
+    return hook
+
+
+def test_seedless_frames_are_carried_then_unlabelled_and_a_rerun_counts_the_flags(
+    tmp_path: Path,
+) -> None:
+    bag, out = tmp_path / "flat", tmp_path / "labels"
+    write_flat_bag(bag, n_frames=7)  # 10 Hz
+    strict = HealthThresholds(min_confidence=0.0, min_iou=0.999)  # flags tracked frames
+    first = label_recording(
+        bag,
+        out,
+        ClassicBackend(),
+        profile=WHEELED,
+        thresholds=strict,
+        frame_hook=_no_future_from(4),
+        max_seedless_s=0.15,
+    )
+    recs = sorted(read_index(out).values(), key=lambda r: r.stamp_ns)
+    assert [r.seed_px > 0 for r in recs] == [True] * 4 + [False] * 3
+    labels = load_labels(out)
+    masks = [labels[r.stamp_ns].mask for r in recs]
+    assert masks[4].any() and recs[4].provenance == "propagated"  # 0.1 s after the seeds
+    assert not any(m.any() for m in masks[5:])  # 0.2 s and later: left unlabelled ...
+    assert not any(r.flagged for r in recs[5:])  # ... and not sent to review
+    assert first.unlabelled == 2
+    flagged = [r for r in recs if r.flagged]
+    assert len(flagged) >= 2 and first.flagged == first.flagged_now == len(flagged)
+    assert first.reasons == {"temporal IoU": len(flagged)}
+    # A rerun resumes every frame and still reports what waits for review.
+    again = label_recording(
+        bag, out, ClassicBackend(), profile=WHEELED, thresholds=strict, max_seedless_s=0.15
+    )
+    assert (again.computed, again.resumed, again.flagged_now) == (0, 7, 0)
+    assert (again.flagged, again.reasons, again.unlabelled) == (first.flagged, first.reasons, 2)
 
 
 def test_review_round_trip_on_a_generated_bag(tmp_path: Path) -> None:
@@ -269,5 +353,10 @@ def test_commands_run_under_typer(tmp_path: Path) -> None:
     assert "r[b]:" in said(res) and said(res).endswith("l[red]")
     res = runner.invoke(app, ["review", "import", rev, "--into", lab])
     assert res.exit_code == 0 and "0humanmasksimported" in said(res)
+    n = len([r for r in read_index(Path(lab)).values() if r.flagged])
+    res = runner.invoke(app, ["label", str(bag), "--out", lab, "--min-iou", "0.999"])
+    assert res.exit_code == 0, res.output  # resumed: nothing computed, the flags still counted
+    assert "0labelled" in said(res) and "4resumed" in said(res)
+    assert f"{n}flagged(temporalIoU{n};{n}fromanearlierrun)" in said(res)
     res = runner.invoke(app, ["label", str(bag), "--out", lab, "--min-iou", "2"])
     assert isinstance(res.exception, CatvizError)
