@@ -139,6 +139,14 @@ def label_command(
             help="Flag a frame whose IoU with the flow-propagated previous mask is below this.",
         ),
     ] = HealthThresholds.min_iou,
+    min_support: Annotated[
+        float,
+        typer.Option(
+            "--min-support",
+            help="Flag a frame whose label the visible footprint covers less than this "
+            "share of (a label grown far beyond a barely visible path).",
+        ),
+    ] = HealthThresholds.min_support,
     max_seedless: Annotated[
         float,
         typer.Option(
@@ -182,8 +190,13 @@ def label_command(
     thresholds = HealthThresholds(
         default_thresholds(backend).min_confidence if min_confidence is None else min_confidence,
         min_iou,
+        min_support,
     )
-    for name, v in (("--min-confidence", thresholds.min_confidence), ("--min-iou", min_iou)):
+    for name, v in (
+        ("--min-confidence", thresholds.min_confidence),
+        ("--min-iou", min_iou),
+        ("--min-support", min_support),
+    ):
         if not 0.0 <= v <= 1.0:
             raise CatvizError(f"{name} {v}: must be between 0 and 1")
     prof = get_profile(profile, profiles_file)

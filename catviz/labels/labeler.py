@@ -44,10 +44,12 @@ from catviz.io.sync import FrameSource
 from catviz.labels.health import (
     Health,
     HealthThresholds,
+    add_support,
     assess,
     default_thresholds,
     reason_kinds,
     temporal_iou,
+    trajectory_support,
 )
 from catviz.labels.interface import LabelBackend, LabelInput
 from catviz.labels.propagate import propagate, to_gray
@@ -58,7 +60,7 @@ from catviz.profiles import RobotProfile
 
 # Seconds a label may be carried by flow without trajectory seeds before the frame is
 # left unlabelled; chosen on the catworld training runs (README "Health").
-DEFAULT_MAX_SEEDLESS_S = 0.5
+DEFAULT_MAX_SEEDLESS_S = 2.0
 
 
 @dataclass
@@ -256,6 +258,8 @@ def _label_recording(
                 pending = None
                 health = Health(step.confidence, None, False, None)
                 provenance = "proposed"
+            support = trajectory_support(seeds.foreground, step.mask)
+            health = add_support(health, support, thresholds)
             name = stamp_name(stamp)
             rec = LabelRecord(
                 stamp_ns=stamp,
@@ -264,6 +268,7 @@ def _label_recording(
                 provenance=provenance,
                 confidence=_round(health.confidence),
                 iou=_round(health.iou),
+                support=_round(support),
                 flagged=health.flagged,
                 reason=health.reason,
                 mask=f"masks/{name}.png",

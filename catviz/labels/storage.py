@@ -65,8 +65,9 @@ class LabelRecord:
     ``provenance``: ``proposed`` (fresh from the trajectory), ``propagated`` (tracked from
     the previous frame and refined) or ``human`` (imported from review). ``machine``
     keeps the provenance of the machine mask once a human mask replaces it.
-    ``confidence`` and ``iou`` are the health numbers (None = not measured); ``flagged``
-    and ``reason`` the verdict. ``seed_px``: sure-foreground (visible ribbon) pixels.
+    ``confidence``, ``iou`` and ``support`` are the health numbers (None = not measured,
+    :mod:`catviz.labels.health`); ``flagged`` and ``reason`` the verdict. ``seed_px``:
+    sure-foreground (visible ribbon) pixels.
     """
 
     stamp_ns: int
@@ -81,6 +82,7 @@ class LabelRecord:
     proposal: str  # the machine's mask, kept when a human mask replaces it
     propagated: str | None = None
     seed_px: int = 0
+    support: float | None = None  # trajectory support of the machine mask
     width: int = 0
     height: int = 0
     machine: str | None = None  # machine provenance, set when provenance is "human"
