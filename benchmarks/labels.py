@@ -64,6 +64,7 @@ class RunResult:
     iou: list[float | None] = field(default_factory=list)
     flagged: list[bool] = field(default_factory=list)
     empty: list[bool] = field(default_factory=list)
+    event: list[str] = field(default_factory=list)  # catworld event at the frame, or "none"
     reasons: Counter = field(default_factory=Counter)
     seconds: float = 0.0
 
@@ -89,7 +90,9 @@ def label_run(run: Path, profile: RobotProfile, out: Path, every: int) -> RunRes
     res = RunResult(run.name, seconds=time.perf_counter() - t0)
     labels = load_labels(out)
     gt_topic = f"/gt/traversable/{profile.name}"
-    for frame in FrameSource(run, config, profile, every=every):
+    source = FrameSource(run, config, profile, every=every)
+    events = (source.index.metadata or {}).get("events", [])
+    for frame in source:
         lab = labels[frame.stamp_ns]
         mask = lab.mask
         gt = frame.ground_truth.get(gt_topic)
@@ -97,7 +100,26 @@ def label_run(run: Path, profile: RobotProfile, out: Path, every: int) -> RunRes
         res.flagged.append(lab.flagged)
         res.empty.append(not mask.any())
         res.reasons.update(reason_kinds(lab.reason))
+        res.event.append(event_at(events, frame.stamp_ns))
     return res
+
+
+def event_at(events: list[dict], stamp_ns: int) -> str:
+    """The kind of the catworld event (``/catworld/metadata``) running at ``stamp_ns``."""
+    kinds = [e["kind"] for e in events if e["start_ns"] <= stamp_ns <= e["end_ns"]]
+    return kinds[0] if kinds else "none"
+
+
+def by_event(results: Sequence[RunResult]) -> list[RunResult]:
+    """The frames of ``results`` regrouped by catworld event kind (one result per kind)."""
+    groups: dict[str, RunResult] = {}
+    for r in results:
+        for i, kind in enumerate(r.event):
+            g = groups.setdefault(kind, RunResult(f"event: {kind}"))
+            g.iou.append(r.iou[i])
+            g.flagged.append(r.flagged[i])
+            g.empty.append(r.empty[i])
+    return [groups[k] for k in sorted(groups)]
 
 
 def _job(args: tuple[Path, str, Path, int]) -> RunResult:
@@ -113,17 +135,17 @@ def row(name: str, results: Sequence[RunResult]) -> str:
     iou = np.array([np.nan if i is None else i for r in results for i in r.iou], float)
     n = len(flagged)
     seconds = sum(r.seconds for r in results)
-    ms = 1e3 * seconds / max(n, 1)
+    ms = f"{1e3 * seconds / max(n, 1):7.0f}" if seconds else ""
     head = f"{name:34s} {n:6d} {empty.sum():5d} {flagged.sum():5d} {flagged.mean():6.1%}"
     labelled = ~empty & np.isfinite(iou)
     if not labelled.any():  # no ground truth (a real recording)
-        return f"{head} {'':6s} {'':6s} {'':6s} {'':>8s} {ms:7.0f}"
+        return f"{head} {'':6s} {'':6s} {'':6s} {'':>8s} {ms}"
     fl, un = labelled & flagged, labelled & ~flagged
     m_fl = iou[fl].mean() if fl.any() else float("nan")
     m_un = iou[un].mean() if un.any() else float("nan")
     bad = labelled & (iou < FAIL_IOU)
     caught = f"{flagged[bad].sum()}/{bad.sum()}"
-    return f"{head} {m_fl:6.3f} {m_un:6.3f} {m_un - m_fl:+6.3f} {caught:>8s} {ms:7.0f}"
+    return f"{head} {m_fl:6.3f} {m_un:6.3f} {m_un - m_fl:+6.3f} {caught:>8s} {ms}"
 
 
 HEADER = (
@@ -177,6 +199,8 @@ def main() -> None:
     for r in cat:
         print(row(r.name, [r]))
     print(row(f"pooled ({len(cat)} runs)", cat))
+    for group in by_event(cat):
+        print(row(group.name, [group]))
     pooled = sum((r.reasons for r in cat), Counter())
     print("catworld reasons: " + (", ".join(f"{k} {n}" for k, n in pooled.most_common()) or "-"))
     if real_res is None:

@@ -16,10 +16,11 @@ Per frame (colour image) of the recording:
 A label is carried by optical flow alone (no trajectory seeds in view: the robot turned
 away from its path, or the recording ends before its future does) for at most
 ``max_seedless_s`` seconds; after that the frame is left *unlabelled* (an empty mask,
-which training skips) until the trajectory is back. Nothing anchors such a label, so it
-only drifts and shrinks (see ``catviz/labels/README.md``, "Health"). Unlabelled frames are
-counted in the summary; they are not flagged, since there is nothing for a human to
-check against.
+which training skips) until the trajectory is back. Nothing checks such a label (no seed
+re-anchors it and its temporal IoU is 1 by construction), so the carry is bounded; on the
+catworld training runs carried labels stayed as precise as seeded ones for 2 s
+(``catviz/labels/README.md``, "Health"). Unlabelled frames are counted in the summary,
+not flagged: there is no trajectory to check a label against.
 
 Frames already stored are skipped on a rerun (resume); frames with a human mask are
 never recomputed, and their human mask is what the next frame propagates from. The

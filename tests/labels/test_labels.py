@@ -18,10 +18,12 @@ from catviz.labels.backends import ClassicBackend, make_backend
 from catviz.labels.health import (
     MIN_CONFIDENCE,
     HealthThresholds,
+    add_support,
     assess,
     default_thresholds,
     reason_kinds,
     temporal_iou,
+    trajectory_support,
 )
 from catviz.labels.interface import LabelInput
 from catviz.labels.labeler import _may_carry, label_recording
@@ -111,6 +113,23 @@ def test_health_thresholds_and_reasons() -> None:
     sam = default_thresholds("grounded-sam2")
     assert sam.min_confidence == MIN_CONFIDENCE["grounded-sam2"]
     assert sam.min_iou == HealthThresholds().min_iou
+
+
+def test_trajectory_support_flags_a_label_grown_far_beyond_its_path() -> None:
+    fg = np.zeros((100, 100), bool)
+    fg[90:, 45:55] = True  # 100 px of visible footprint
+    mask = np.zeros_like(fg)
+    mask[50:, :] = True  # a 5000 px label around it
+    assert trajectory_support(fg, mask) == pytest.approx(0.02)
+    assert trajectory_support(fg, fg) == 1.0
+    assert trajectory_support(np.zeros_like(fg), mask) is None  # no path: not judged
+    assert trajectory_support(fg, np.zeros_like(fg)) is None  # no label: not judged
+    t = HealthThresholds(min_confidence=0.6, min_iou=0.75, min_support=0.1)
+    ok = assess(0.9, 0.9, t)
+    assert add_support(ok, None, t) == ok and not add_support(ok, 0.5, t).flagged
+    low = add_support(assess(0.9, 0.5, t), 0.02, t)
+    assert low.flagged and reason_kinds(low.reason) == ["temporal IoU", "trajectory support"]
+    assert "trajectory support 0.02 < 0.10" in low.reason
 
 
 def test_a_label_is_carried_without_seeds_only_for_a_while() -> None:
