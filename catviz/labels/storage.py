@@ -288,6 +288,10 @@ class FrameLabels:
         return self.record.iou
 
     @property
+    def support(self) -> float | None:
+        return self.record.support
+
+    @property
     def flagged(self) -> bool:
         return self.record.flagged
 
