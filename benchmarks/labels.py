@@ -22,8 +22,11 @@ the checkout) has no ground truth: it is labelled with the ``car`` profile (1.6 
 from the issue's numbers if ``model/profiles.toml`` has none) and its flagged share is
 printed with the reasons counted.
 
-Run: ``python benchmarks/labels.py [--train] [--split-dir DIR] [--every N] [--jobs N]
-[--real PATH | --no-real] [--out DIR]``.
+Catworld renders at 10 Hz and the real bag at 5 Hz, so ``--every 2`` (catworld) with
+``--real-every 1`` (the default) labels both at 5 Hz.
+
+Run: ``python benchmarks/labels.py [--train] [--split-dir DIR] [--every N] [--real-every N]
+[--jobs N] [--real PATH | --no-real] [--out DIR]``.
 """
 
 from __future__ import annotations
@@ -172,7 +175,10 @@ def main() -> None:
     ap.add_argument(
         "--split-dir", type=Path, action="append", default=[], help="add a synth --split folder"
     )
-    ap.add_argument("--every", type=int, default=1, help="keep every N-th frame")
+    ap.add_argument("--every", type=int, default=1, help="keep every N-th catworld frame")
+    ap.add_argument(
+        "--real-every", type=int, default=1, help="keep every N-th real frame (it is 5 Hz)"
+    )
     ap.add_argument("--jobs", type=int, default=1, help="runs labelled in parallel")
     ap.add_argument("--real", type=Path, default=REAL_BAG, help="real recording (car profile)")
     ap.add_argument("--no-real", action="store_true", help="skip the real recording")
@@ -184,14 +190,14 @@ def main() -> None:
     real = None if args.no_real or not args.real.exists() else args.real
     print(
         f"classic backend, defaults: min_confidence {t.min_confidence}, min_iou {t.min_iou}, "
-        f"max_seedless {DEFAULT_MAX_SEEDLESS_S} s; every {args.every}; failure = label IoU "
-        f"vs GT < {FAIL_IOU}"
+        f"min_support {t.min_support}, max_seedless {DEFAULT_MAX_SEEDLESS_S} s; every "
+        f"{args.every} (real: {args.real_every}); failure = label IoU vs GT < {FAIL_IOU}"
     )
     with tempfile.TemporaryDirectory() as tmp:
         root = args.out or Path(tmp)
         jobs = [(r, robot_of(r), root / r.name, args.every) for r in runs]
         if real is not None:
-            jobs.append((real, "car", root / real.name, args.every))
+            jobs.append((real, "car", root / real.name, args.real_every))
         with ProcessPoolExecutor(args.jobs) as pool:
             results = list(pool.map(_job, jobs))
     cat, real_res = (results[:-1], results[-1]) if real is not None else (results, None)
