@@ -32,22 +32,24 @@ import shutil
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import torch
 
 from catviz.atomic import atomic_write_text
-from catviz.cat.presets import offline_preset, save_untrained
+from catviz.cat.presets import Preset, offline_preset, save_untrained
 from catviz.config import ReplayConfig
 from catviz.eval.heldout import heldout_metrics, markdown_table
 from catviz.profiles import load_profiles
 from catviz.provenance import json_safe
 from catviz.recordings import find_recordings
 from catviz.synth import BUNDLED_RUNS, RECORDINGS_DIR, split_runs
-from catviz.train.commands import RunConfig, run_training
+from catviz.train.commands import RealRuns, RunConfig, run_training
 from catviz.train.loop import TrainConfig
 from catviz.train.losses import LossConfig
 from catviz.train.pretrain import HeadFitConfig, PretrainConfig
+from catviz.train.settings import NEGATIVE_SOURCES, REAL_NEGATIVES, REAL_SHARED_LABELS
 
 EVERY = 2
 DECODER_EPOCHS = 6
@@ -59,6 +61,10 @@ V2_EVERY = 4
 V2_SEEDS = 3
 V2_HEAD_EPOCHS = 8
 PERTURB = 0.2
+REAL_EVERY = 2  # a 5 Hz real run: 2.5 Hz, as catworld's every 4th frame of 10 Hz
+# With --real the encoder sees depth as log metres over [0.5, 80] m: catworld's 10 m
+# linear range saturates a street beyond 10 m (docs/real-runs.md).
+REAL_DEPTH_RANGE_M = (0.5, 80.0)
 DEMOTED_NEGATIVES = 0.8
 SEED = 0
 
@@ -81,6 +87,61 @@ def make_labels(runs, root: Path, every: int) -> float:
         )
         print(f"labels {run.name}: {s.frames} frames, {s.flagged} flagged, {s.seconds:.0f} s")
     return time.perf_counter() - t0
+
+
+def label_real(bag: Path, robot: str, labels_root: Path) -> float:
+    """``catviz label BAG --profile ROBOT --out LABELS/<bag>`` (it resumes a finished or
+    interrupted run); returns seconds."""
+    t0 = time.perf_counter()
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "catviz.cli",
+            "label",
+            str(bag),
+            "--profile",
+            robot,
+            "--out",
+            str(labels_root / bag.stem),
+            "--no-progress",
+        ],
+        check=True,
+    )
+    return time.perf_counter() - t0
+
+
+def eval_real(ckpt: Path, bag: Path, robot: str, out: Path) -> dict[str, float]:
+    """``catviz eval --real BAG`` of ``ckpt`` (beside the catworld-only checkpoint and
+    the position prior) into ``out``; returns each map's within-row AUROC and the
+    segmenter's agreement with the depth geometry."""
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "catviz.cli",
+            "eval",
+            "--real",
+            str(bag),
+            "--real-robot",
+            robot,
+            "--checkpoint",
+            str(ckpt),
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+        check=True,
+    )
+    res = json.loads((out / "real.json").read_text())
+    got = {
+        f"real_within_row_{name.replace(' ', '_')}": float(m["means"]["within_row_auroc"])
+        for name, m in res["maps"].items()
+        if not name.startswith("log depth")
+    }
+    for name, seg in res["segmenter"].items():
+        got[f"real_segmenter_{name.split()[0]}"] = (seg["ground"] + seg["obstacle"]) / 2
+    return got
 
 
 def render_split(split: str, seeds: int, out: Path) -> float:
@@ -110,6 +171,16 @@ def render_split(split: str, seeds: int, out: Path) -> float:
     return time.perf_counter() - t0
 
 
+def v2_preset(args: argparse.Namespace) -> Preset:
+    """The untrained model the v2 recipe starts from: the offline preset, reading depth
+    on a log scale when a real run is in the data."""
+    pre = offline_preset()
+    if getattr(args, "real", None) is not None:
+        lo, hi = REAL_DEPTH_RANGE_M
+        pre.encoder = replace(pre.encoder, depth_scale="log", depth_min_m=lo, depth_max_m=hi)
+    return pre
+
+
 def v2_run_config(
     args: argparse.Namespace,
     splits: dict[str, Path],
@@ -125,11 +196,21 @@ def v2_run_config(
     segmenter head first (seed 0, from an untrained ``init``); otherwise ``init``'s head
     is kept. The Table IV variants (``catviz.experiments.table4``) train with exactly
     this budget."""
+    real = getattr(args, "real", None)
     return RunConfig(
         recordings=splits["train"],
         val_recordings=splits["val"],
         out=out,
-        labels=None,
+        labels=args.work / "labels" if real else None,
+        real=RealRuns(
+            [real],
+            robot=args.real_robot,
+            every=args.real_every,
+            negatives=args.real_negatives,
+            shared_labels=args.real_shared_labels,
+        )
+        if real
+        else None,
         init=init,
         run_dir=run_dir,
         cache_dir=args.work / "cache",
@@ -168,7 +249,9 @@ def main_v2(args: argparse.Namespace) -> None:
         f"render_{s}": round(render_split(s, n, splits[s]), 1)
         for s, n in (("train", V2_TRAIN_SEEDS), ("val", 1), ("test", 1))
     }
-    init = save_untrained(work / "init", offline_preset(), seed=SEED)
+    if args.real is not None:
+        timing["label_real"] = round(label_real(args.real, args.real_robot, work / "labels"), 1)
+    init = save_untrained(work / "init", v2_preset(args), seed=SEED)
     results = args.out / "results"
     per_seed: dict[int, dict[str, float]] = {}
     for seed in range(args.seeds):
@@ -190,7 +273,12 @@ def main_v2(args: argparse.Namespace) -> None:
         # The constant map is the same for every seed: seed 0's eval writes it once.
         prior = splits["train"] if seed == 0 else results / "seed-0" / "constant_map.npy"
         per_seed[seed] = evaluate_v2(ckpt, splits, results / f"seed-{seed}", prior)
+        if args.real is not None:
+            per_seed[seed] |= eval_real(
+                ckpt, args.real, args.real_robot, results / f"seed-{seed}" / "real"
+            )
         timing[f"eval_seed{seed}"] = round(time.perf_counter() - t_eval, 1)
+        print(f"seed {seed} done at {time.perf_counter() - t0:.0f} s", flush=True)
         if seed == 0:
             shutil.copy(work / "run-v2-seed0" / "curves.csv", args.out / "curves.csv")
     t_seg = time.perf_counter()
@@ -282,7 +370,8 @@ def evaluate_v2(ckpt: Path, splits: dict[str, Path], out: Path, prior: Path) -> 
     metrics = heldout_metrics(ckpt, test, load_profiles(), every=V2_EVERY)
     atomic_write_text(out / "heldout_metrics.json", json.dumps(json_safe(metrics), indent=2) + "\n")
     for p in offline_preset().cat.profile_names:
-        got[f"gt_auroc_{p}"] = float(metrics[f"gt/{p}/auroc"])
+        if f"gt/{p}/auroc" in metrics:  # catworld has no ground truth for a car
+            got[f"gt_auroc_{p}"] = float(metrics[f"gt/{p}/auroc"])
     return got
 
 
@@ -379,6 +468,30 @@ def parser() -> argparse.ArgumentParser:
         "emulated and ~9x slower than float32, so off)",
     )
     ap.add_argument(
+        "--real",
+        type=Path,
+        default=None,
+        help="v2: also learn from this real recording (its route labels the decoder, its "
+        "depth geometry the segmenter head; the last quarter of its route is held out "
+        "and scored by `catviz eval --real`)",
+    )
+    ap.add_argument("--real-robot", default="car", help="the profile that drove --real")
+    ap.add_argument(
+        "--real-every", type=int, default=REAL_EVERY, help="keep every N-th frame of --real"
+    )
+    ap.add_argument(
+        "--real-negatives",
+        choices=NEGATIVE_SOURCES,
+        default=REAL_NEGATIVES,
+        help="where a --real frame's negative pixels come from",
+    )
+    ap.add_argument(
+        "--real-shared-labels",
+        action=argparse.BooleanOptionalAction,
+        default=REAL_SHARED_LABELS,
+        help="the --real route labels every profile, not only --real-robot's",
+    )
+    ap.add_argument(
         "--data",
         choices=("v1", "v2"),
         default="v2",
@@ -434,7 +547,7 @@ def main(argv: list[str] | None = None) -> None:
     train_runs = [r for r in BUNDLED_RUNS if r.split == "train"]
     test_runs = [r for r in BUNDLED_RUNS if r.split == "test"]
     label_s = make_labels(train_runs, work / "labels", EVERY)
-    init = save_untrained(work / "init", offline_preset(), seed=SEED)
+    init = save_untrained(work / "init", v2_preset(args), seed=SEED)
     cfg = RunConfig(
         recordings=RECORDINGS_DIR,
         out=args.out,
