@@ -1,14 +1,19 @@
 """Files written atomically: a temporary file in the same folder, then a rename.
 
-A reader (or a run interrupted half-way) never sees a half-written file.
+A reader (or a run interrupted half-way) never sees a half-written file; two writers of
+one output do not share a temporary file (:func:`output_lock`).
 """
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import os
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
+
+from catviz.errors import CatvizError
 
 
 def _fsync_dir(folder: Path) -> None:
@@ -49,3 +54,46 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
 def atomic_write_text(path: Path, text: str) -> None:
     """:func:`atomic_write_bytes` of ``text`` as UTF-8."""
     atomic_write_bytes(path, text.encode())
+
+
+LOCK_SUFFIX = ".lock"
+
+
+@contextlib.contextmanager
+def output_lock(path: Path, option: str) -> Iterator[None]:
+    """Hold ``path`` as this process's output for the duration: a second writer (another
+    ``replay --save`` onto the same file) fails at once with one line naming the first,
+    instead of both writing one temporary file and the last rename winning with a file
+    neither wrote whole.
+
+    The lock is an ``flock`` on ``.<name>.lock`` beside ``path``, which the kernel
+    releases however the holder ends; the holder removes the file when done (a lock
+    file that was removed and re-created meanwhile is detected and taken anew)."""
+    path = Path(path)
+    lock = path.with_name(f".{path.name}{LOCK_SUFFIX}")
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask())
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 200, 0).decode(errors="replace").strip() or "another process"
+            os.close(fd)
+            raise CatvizError(
+                f"{option} {path}: {holder} is writing it now; wait for it to finish "
+                "or give another path"
+            ) from None
+        try:
+            same = os.fstat(fd).st_ino == os.stat(lock).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)  # the holder removed it as we opened it: take the new one
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"catviz (pid {os.getpid()})".encode(), 0)
+    try:
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(lock)
+        os.close(fd)

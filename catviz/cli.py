@@ -20,7 +20,7 @@ from rich.table import Table
 
 from catviz.assets import SHIPPED_CHECKPOINT, trained_checkpoint
 from catviz.config import load_config
-from catviz.errors import EXIT_USER_ERROR, CatvizError, SinkError
+from catviz.errors import EXIT_USER_ERROR, CatvizError, ExitNowError
 from catviz.eval.defaults import MIN_AUROC
 from catviz.options import ConfigOpt, DepthOpt, InfoOpt, IntrinsicsOpt, PoseOpt, RgbOpt
 from catviz.options import apply_overrides as _apply_overrides
@@ -401,17 +401,28 @@ WRITE_FAULTS = frozenset(
 )
 
 
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, what a shell reports for Ctrl-C
+INTERRUPTED = (
+    "interrupted (Ctrl-C): files already written are whole, the one being written was "
+    "removed; the same command again resumes where a command can"
+)
+
+
 def main() -> None:
-    """Console entry point: user errors are one line and exit code 2."""
+    """Console entry point: user errors are one line and exit code 2; Ctrl-C is one line
+    and exit code 130."""
     # SIGTERM unwinds like Ctrl-C, so that viewers and servers catviz started are stopped.
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     # Rerun's own log lines would repeat what catviz reports as its one error line (a
     # sink that stopped, a viewer gone); RUST_LOG=warn brings them back.
     os.environ.setdefault("RUST_LOG", "off")
     try:
-        app(standalone_mode=False)
-    except SinkError as exc:
-        # Rerun would wait for its dead sink at interpreter exit: print, then end now.
+        # Without standalone mode typer turns Ctrl-C into a returned 130, and a command's
+        # own typer.Exit(code) into a returned code: both are exit codes, not results.
+        code = app(standalone_mode=False)
+    except ExitNowError as exc:
+        # A library thread may be stuck (Rerun waiting for its dead sink, Ray joining a
+        # cluster that never answers) and would hold the interpreter at exit: end now.
         err_console.print(f"[red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)
         sys.stdout.flush()
         sys.stderr.flush()
@@ -421,9 +432,9 @@ def main() -> None:
         sys.exit(EXIT_USER_ERROR)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
-    except typer.Abort:
-        err_console.print("aborted")
-        sys.exit(130)
+    except (typer.Abort, KeyboardInterrupt):
+        err_console.print(INTERRUPTED, highlight=False, soft_wrap=True)
+        sys.exit(EXIT_INTERRUPTED)
     except OSError as exc:
         if exc.errno not in WRITE_FAULTS:
             raise
@@ -446,6 +457,10 @@ def main() -> None:
             exc.show()
             sys.exit(EXIT_USER_ERROR)
         raise
+    if code == EXIT_INTERRUPTED:
+        err_console.print(INTERRUPTED, highlight=False, soft_wrap=True)
+    if isinstance(code, int) and not isinstance(code, bool) and code != 0:
+        sys.exit(code)
 
 
 if __name__ == "__main__":

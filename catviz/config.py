@@ -27,6 +27,7 @@ from typing import Any
 
 from catviz.errors import CatvizError
 from catviz.paths import require_regular_file
+from catviz.values import MAX_METRES, MAX_SECONDS
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -63,6 +64,10 @@ class SyncConfig:
     # is 33 MP): a JPEG header can claim 60000 x 60000 in a few bytes, and decoding it
     # would allocate ~10 GB. A larger image skips its frame (counted).
     max_image_pixels: int = 40_000_000
+
+
+# The largest [sync] max_image_pixels may be raised to: 1 GP (a 3 GB RGB frame)
+MAX_IMAGE_PIXELS = 1_000_000_000
 
 
 @dataclass
@@ -104,22 +109,24 @@ class ReplayConfig:
 
 
 # section.key -> (low, high, low is exclusive) for the numbers; every float must also be
-# finite. None: unbounded on that side.
+# finite. Seconds and metres are bounded above as well (catviz.values): a horizon of
+# 1e300 s would overflow when it becomes nanoseconds.
 RANGES: dict[str, tuple[float | None, float | None, bool]] = {
-    "sync.depth_tolerance_s": (0.0, None, False),
-    "sync.pose_max_gap_s": (0.0, None, True),
-    "sync.max_image_pixels": (1, None, False),
-    "trajectory.horizon_s": (0.0, None, True),
-    "trajectory.horizon_m": (0.0, None, True),
-    "trajectory.footprint_width_m": (0.0, None, True),
-    "trajectory.safety_buffer_m": (0.0, None, False),
-    "trajectory.occlusion_tolerance_m": (0.0, None, False),
+    "sync.depth_tolerance_s": (0.0, MAX_SECONDS, False),
+    "sync.pose_max_gap_s": (0.0, MAX_SECONDS, True),
+    "sync.max_image_pixels": (1, MAX_IMAGE_PIXELS, False),
+    "trajectory.horizon_s": (0.0, MAX_SECONDS, True),
+    "trajectory.horizon_m": (0.0, MAX_METRES, True),
+    "trajectory.footprint_width_m": (0.0, MAX_METRES, True),
+    "trajectory.safety_buffer_m": (0.0, MAX_METRES, False),
+    "trajectory.ground_offset_m": (-MAX_METRES, MAX_METRES, False),
+    "trajectory.occlusion_tolerance_m": (0.0, MAX_METRES, False),
     "trajectory.occlusion_tolerance_rel": (0.0, None, False),
-    "trajectory.near_m": (0.0, None, False),
-    "trajectory.past_s": (0.0, None, False),
-    "viz.depth_max_m": (0.0, None, True),
+    "trajectory.near_m": (0.0, MAX_METRES, False),
+    "trajectory.past_s": (0.0, MAX_SECONDS, False),
+    "viz.depth_max_m": (0.0, MAX_METRES, True),
     "viz.jpeg_quality": (1, 100, False),
-    "viz.points_stride": (1, None, False),
+    "viz.points_stride": (1, 10_000, False),
 }
 _TYPES = {"str": str, "int": int, "float": float, "bool": bool}
 
@@ -186,9 +193,15 @@ def read_toml(path: Path, what: str) -> dict[str, Any]:
     path = Path(path)
     require_regular_file(path, what)
     try:
-        return tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise CatvizError(
+            f"{path}: not UTF-8 text (byte {exc.start}); TOML files are UTF-8"
+        ) from None
     except tomllib.TOMLDecodeError as exc:
         raise CatvizError(f"{path}: not valid TOML ({exc})") from None
+    except RecursionError:  # tables or arrays nested thousands deep
+        raise CatvizError(f"{path}: nested too deep to be a catviz {what}") from None
 
 
 def load_config(path: Path | None) -> ReplayConfig:

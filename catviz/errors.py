@@ -11,10 +11,15 @@ class CatvizError(Exception):
     """Bad input or a user mistake; the message names what is wrong and how to fix it."""
 
 
-class SinkError(CatvizError):
+class ExitNowError(CatvizError):
+    """A user error after which a library thread may be stuck for good (a dead sink, a
+    cluster that never answers), and would hold the interpreter at exit: the CLI prints
+    the line and ends the process at once (partial files are already gone)."""
+
+
+class SinkError(ExitNowError):
     """The output stream stopped accepting data (a full disk, a viewer gone). Its
-    library may still hold unsent data and wait for it at interpreter exit, so the CLI
-    ends the process at once after printing the line (partial files are already gone)."""
+    library may still hold unsent data and wait for it at interpreter exit."""
 
 
 EXIT_USER_ERROR = 2

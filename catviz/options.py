@@ -43,13 +43,26 @@ WorkersOpt = Annotated[
         "per recording on a local Ray (pip install 'catviz[ray]').",
     ),
 ]
+
+
+def _ray_address(value: str | None) -> str | None:
+    """``--ray-address`` checked for its form when the flags are read (one line)."""
+    if value is not None:
+        from catviz.fanout import check_ray_address
+
+        check_ray_address(value)
+    return value
+
+
 RayAddressOpt = Annotated[
     str | None,
     typer.Option(
         "--ray-address",
-        help="An existing Ray cluster (e.g. ray://HEAD:10001 or auto) to run "
-        "the recordings' tasks on; every worker needs the same catviz "
-        "install and the recordings at the same paths.",
+        callback=_ray_address,
+        help="A running Ray cluster to run the recordings' tasks on: HEAD:6379 (its GCS "
+        "address) or auto (the one `ray start` began on this machine); catviz must run on a "
+        "machine of the cluster, every worker needs the same catviz install and the "
+        "recordings at the same paths. Ray Client (ray://) addresses are not supported.",
     ),
 ]
 IntrinsicsOpt = Annotated[

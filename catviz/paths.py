@@ -22,6 +22,7 @@ and what to do.
 from __future__ import annotations
 
 import os
+import re
 import stat
 from collections.abc import Iterable
 from pathlib import Path
@@ -135,3 +136,33 @@ def _nearest_existing(path: Path) -> Path:
     while not p.exists() and p != p.parent:
         p = p.parent
     return p
+
+
+# ----------------------------------------------------------------------------- names
+# A name catviz turns into a file or folder name, a TOML table or an archive entry (a
+# profile name, a checkpoint's profile, a trial name): one rule for all of them, so that
+# no name read from a file or a flag can climb out of its output folder
+# (``x/../../victim``), hide a file (``.x``) or look like a flag (``-x``).
+NAME_RULE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
+NAME_RULE_TEXT = "1 to 64 letters, digits, '_' or '-', starting with a letter or digit"
+
+
+def check_name(name: object, what: str) -> str:
+    """``name`` if it follows :data:`NAME_RULE`, else one line naming ``what`` it is."""
+    if not isinstance(name, str) or not NAME_RULE.fullmatch(name):
+        shown = repr(name) if len(repr(name)) <= 70 else repr(name)[:67] + "..."
+        raise CatvizError(f"{what} {shown}: a name must be {NAME_RULE_TEXT}")
+    return name
+
+
+def child_path(folder: Path, name: str, what: str = "output") -> Path:
+    """``folder / name``, refused (one line) unless it is an entry directly inside
+    ``folder``: the last check before catviz writes, replaces or removes it."""
+    path = Path(folder) / name
+    if (
+        Path(name).name != name
+        or name in ("", ".", "..")
+        or _resolved(path).parent != _resolved(folder)
+    ):
+        raise CatvizError(f"{what} {name!r}: would not be inside {folder}; refused")
+    return path

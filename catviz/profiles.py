@@ -19,9 +19,13 @@ from catviz.assets import MODEL_DIR
 from catviz.config import read_toml
 from catviz.errors import CatvizError
 from catviz.geometry.transforms import R_BODY_OPTICAL, make_T, rpy_to_matrix
+from catviz.paths import check_name
 from catviz.terrain import TERRAIN_NAMES
+from catviz.values import MAX_METRES, MAX_SECONDS
 
 DEFAULT_PROFILES_PATH = MODEL_DIR / "profiles.toml"
+M = MAX_METRES
+MAX_SPEED_MPS = 100.0  # the fastest a profile may plan to drive, m/s
 PROFILE_NAMES = ("wheeled", "legged", "differential", "atv")
 
 
@@ -77,7 +81,7 @@ class RobotProfile:
 def _parse_profile(name: str, table: dict, source: Path) -> RobotProfile:
     where = f"{source} [profiles.{name}]"
     try:
-        vec_table = table["traversability"]
+        vec_table = _table(table, "traversability", where)
         missing = [c for c in TERRAIN_NAMES if c not in vec_table]
         unknown = [c for c in vec_table if c not in TERRAIN_NAMES]
         if missing or unknown:
@@ -85,27 +89,45 @@ def _parse_profile(name: str, table: dict, source: Path) -> RobotProfile:
                 f"{where}: traversability must list exactly the classes {list(TERRAIN_NAMES)}"
                 f" (missing {missing}, unknown {unknown})"
             )
-        vector = np.array([float(vec_table[c]) for c in TERRAIN_NAMES], dtype=np.float32)
-        if np.any(vector < 0) or np.any(vector > 1):
-            raise CatvizError(f"{where}: traversability values must lie in [0, 1]")
-        mount = table["camera_mount"]
+        # each a number in [0, 1]: not NaN, not true/false, not a string of digits
+        vector = np.array(
+            [
+                _number(vec_table, c, f"{where}.traversability", low=0.0, high=1.0)
+                for c in TERRAIN_NAMES
+            ],
+            dtype=np.float32,
+        )
+        mount = _table(table, "camera_mount", where)
+        description = table.get("description", "")
+        if not isinstance(description, str):
+            raise CatvizError(f"{where}: description must be a string, got {description!r:.40}")
         return RobotProfile(
             name=name,
-            description=str(table.get("description", "")).strip(),
-            footprint_width_m=_number(table, "footprint_width_m", where, low=0.0, open_low=True),
-            ground_offset_m=_number(table, "ground_offset_m", where, default=0.0),
-            horizon_s=_number(table, "horizon_s", where, low=0.0, open_low=True),
-            horizon_m=_number(table, "horizon_m", where, low=0.0, open_low=True),
-            safety_buffer_m=_number(table, "safety_buffer_m", where, low=0.0),
-            max_step_m=_number(table, "max_step_m", where, low=0.0),
+            description=description.strip(),
+            footprint_width_m=_number(
+                table, "footprint_width_m", where, low=0.0, high=M, open_low=True
+            ),
+            ground_offset_m=_number(table, "ground_offset_m", where, default=0.0, low=-M, high=M),
+            horizon_s=_number(table, "horizon_s", where, low=0.0, high=MAX_SECONDS, open_low=True),
+            horizon_m=_number(table, "horizon_m", where, low=0.0, high=M, open_low=True),
+            safety_buffer_m=_number(table, "safety_buffer_m", where, low=0.0, high=M),
+            max_step_m=_number(table, "max_step_m", where, low=0.0, high=M),
             max_slope_deg=_number(table, "max_slope_deg", where, low=0.0, high=90.0),
-            camera_xyz=_triple(mount, "xyz", f"{where}.camera_mount"),
-            camera_rpy_deg=_triple(mount, "rpy_deg", f"{where}.camera_mount"),
+            camera_xyz=_triple(mount, "xyz", f"{where}.camera_mount", M),
+            camera_rpy_deg=_triple(mount, "rpy_deg", f"{where}.camera_mount", 360.0),
             traversability=vector,
             planner=_parse_planner(table.get("planner", {}), where),
         )
     except KeyError as exc:
         raise CatvizError(f"{where}: missing key {exc.args[0]!r}") from None
+
+
+def _table(table: dict, key: str, where: str) -> dict:
+    """``table[key]``, which must be a TOML table (KeyError when missing)."""
+    value = table[key]
+    if not isinstance(value, dict):
+        raise CatvizError(f"{where}: {key} must be a table ([...{key}]), got {value!r:.40}")
+    return value
 
 
 def _number(
@@ -133,41 +155,36 @@ def _number(
     return value
 
 
-def _triple(table: dict, key: str, where: str) -> tuple[float, float, float]:
-    """``table[key]`` as three finite floats (a camera position or roll/pitch/yaw)."""
+def _triple(table: dict, key: str, where: str, bound: float) -> tuple[float, float, float]:
+    """``table[key]`` as three finite floats in [-bound, bound] (a camera position or
+    roll/pitch/yaw)."""
     raw = table[key]
     if not isinstance(raw, list | tuple) or len(raw) != 3:
         raise CatvizError(f"{where}: {key} must be a list of three numbers, got {raw!r}")
-    values = [_number({key: v}, key, where) for v in raw]
+    values = [_number({key: v}, key, where, low=-bound, high=bound) for v in raw]
     return values[0], values[1], values[2]
 
 
 def _parse_planner(table: dict, where: str) -> PlannerLimits:
     """``[profiles.<name>.planner]``; a key left out takes :class:`PlannerLimits`' default."""
+    if not isinstance(table, dict):
+        raise CatvizError(f"{where}: planner must be a table ([...planner]), got {table!r:.40}")
     unknown = [k for k in table if k not in PLANNER_KEYS]
     if unknown:
         raise CatvizError(f"{where}.planner: unknown key(s) {unknown}; known: {list(PLANNER_KEYS)}")
     flags = {k: v for k, v in table.items() if k == "clear_line"}
     if any(not isinstance(v, bool) for v in flags.values()):
         raise CatvizError(f"{where}.planner: clear_line must be true or false")
-    numbers = {k: v for k, v in table.items() if k not in flags}
-    try:
-        if any(isinstance(v, bool) for v in numbers.values()):
-            raise TypeError
-        values: dict[str, Any] = {k: float(v) for k, v in numbers.items()}
-        limits = PlannerLimits(**values, **flags)
-    except (TypeError, ValueError):
-        raise CatvizError(f"{where}.planner: every value but clear_line must be a number") from None
-    if not 0.0 <= limits.threshold <= 1.0:
-        raise CatvizError(f"{where}.planner: threshold must lie in [0, 1]")
-    bad = [
-        k
-        for k in ("lookahead_m", "speed_mps", "min_turn_radius_m")
-        if not (math.isfinite(getattr(limits, k)) and getattr(limits, k) > 0)
-    ]
-    if bad:
-        raise CatvizError(f"{where}.planner: {', '.join(bad)} must be positive numbers")
-    return limits
+    # threshold is a map value in [0, 1]; the others are positive lengths and a speed
+    highs = {"threshold": 1.0, "speed_mps": MAX_SPEED_MPS}
+    values: dict[str, Any] = {
+        k: _number(
+            table, k, f"{where}.planner", low=0.0, high=highs.get(k, M), open_low=k != "threshold"
+        )
+        for k in table
+        if k not in flags
+    }
+    return PlannerLimits(**values, **flags)
 
 
 def load_profiles(path: Path | None = None) -> dict[str, RobotProfile]:
@@ -177,6 +194,10 @@ def load_profiles(path: Path | None = None) -> dict[str, RobotProfile]:
     tables = data.get("profiles")
     if not isinstance(tables, dict) or not tables:
         raise CatvizError(f"{path}: no [profiles.<name>] tables")
+    for name, table in tables.items():
+        check_name(name, f"{path}: profile name")
+        if not isinstance(table, dict):
+            raise CatvizError(f"{path}: [profiles.{name}] must be a table, got {table!r:.40}")
     return {name: _parse_profile(name, t, path) for name, t in tables.items()}
 
 

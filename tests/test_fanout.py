@@ -1,27 +1,40 @@
-"""label, eval and export over many recordings, in one process and on a local Ray with 2
-workers: every output byte the same; a job that fails once is retried; a run cut short
-resumes from what it wrote. Real commands in subprocesses, a real local Ray."""
+"""label, eval and export over many recordings, in one process and on Ray: every output
+byte the same; a job that fails once is retried; a run cut short resumes from what it
+wrote; the local Ray catviz starts listens on the loopback address only and does not
+outlive a SIGKILLed catviz; --ray-address is checked and never waited on for ever.
+
+Real commands in subprocesses and a real local Ray. Starting a Ray costs seconds, so the
+commands share one (the ``cluster`` fixture, started the way ``--workers`` starts its own,
+joined through ``--ray-address``); one test starts its own to look at its sockets and kill
+its driver. The rules that decide what a resumed run keeps are unit tests
+(``job_key``, ``kept_export``)."""
 
 from __future__ import annotations
 
 import filecmp
 import json
-import shutil
+import re
+import signal
+import socket
 import subprocess
 import sys
+import textwrap
+import time
 from pathlib import Path
 
 import pytest
 
 from catviz.errors import CatvizError
-from catviz.fanout import fan_out
+from catviz.fanout import check_ray_address, fan_out, local_ray
 from tests._flatworld import write_flat_bag
 
 ray = pytest.importorskip("ray", reason="Ray is the optional extra catviz[ray]")
+psutil = pytest.importorskip("psutil")
 RUNS = ("a_wheeled", "b_wheeled", "c_wheeled")
+LOOPBACK = ("127.0.0.1", "::1", "::ffff:127.0.0.1")
 
 
-def catviz(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+def catviz(*args: str, cwd: Path, code: int = 0) -> subprocess.CompletedProcess:
     proc = subprocess.run(
         [sys.executable, "-m", "catviz.cli", *args],
         cwd=cwd,
@@ -29,7 +42,7 @@ def catviz(*args: str, cwd: Path) -> subprocess.CompletedProcess:
         text=True,
         timeout=600,
     )
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.returncode == code, proc.stderr[-3000:]
     return proc
 
 
@@ -39,6 +52,14 @@ def recs(tmp_path_factory) -> Path:
     for name in RUNS:
         write_flat_bag(root / "recs" / name, "mcap", n_frames=8)
     return root
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """One local Ray of 2 CPUs for this module, started as ``--workers 2`` starts one;
+    its GCS address for ``--ray-address``. In-process fan-outs use it as it is."""
+    with local_ray(2) as address:
+        yield address
 
 
 def same_tree(a: Path, b: Path) -> None:
@@ -52,75 +73,80 @@ def same_tree(a: Path, b: Path) -> None:
             assert filecmp.cmp(a / rel, b / rel, shallow=False), rel
 
 
-def test_label_with_two_workers_writes_what_one_process_writes(recs):
+@pytest.fixture(scope="module")
+def lab1(recs) -> Path:
+    """The three recordings labelled in one process: what every Ray run must write."""
+    catviz("label", *[f"recs/{n}" for n in RUNS], "--out", "lab1", cwd=recs)
+    return recs / "lab1"
+
+
+def test_label_on_ray_writes_what_one_process_writes(recs, cluster, lab1):
     bags = [f"recs/{n}" for n in RUNS]
-    catviz("label", *bags, "--out", "lab1", cwd=recs)
-    two = catviz("label", *bags, "--out", "lab2", "--workers", "2", cwd=recs)
-    same_tree(recs / "lab1", recs / "lab2")
+    two = catviz("label", *bags, "--out", "lab2", "--ray-address", cluster, cwd=recs)
+    same_tree(lab1, recs / "lab2")
     assert sorted(p.name for p in (recs / "lab2").iterdir()) == list(RUNS)
     workers = [line for line in two.stderr.splitlines() if line.startswith("worker ")]
-    assert len(workers) == 2 and all("frames/s" in w for w in workers)
+    assert workers and all("frames/s" in w for w in workers)
+    assert sum(int(w.split(": ")[1].split()[0]) for w in workers) == len(RUNS)
 
 
-def test_an_interrupted_label_run_resumes_from_what_it_wrote(recs):
+def test_a_label_run_killed_mid_run_resumes_on_ray_to_the_same_labels(recs, cluster, lab1):
     bags = [f"recs/{n}" for n in RUNS]
-    if not (recs / "lab1").exists():
-        catviz("label", *bags, "--out", "lab1", cwd=recs)
-    shutil.copytree(recs / "lab1", recs / "cut")
-    shutil.rmtree(recs / "cut" / "c_wheeled")  # the run stopped before its last recording
-    again = catviz("label", *bags, "--out", "cut", "--workers", "2", cwd=recs)
-    assert "cut/a_wheeled: 8 frames, 0 labelled" in again.stderr.replace("\n", " ")
-    assert "8 resumed" in again.stderr
-    same_tree(recs / "lab1", recs / "cut")
+    cmd = [sys.executable, "-m", "catviz.cli", "label", *bags, "--out", "cut"]
+    proc = subprocess.Popen(cmd, cwd=recs, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    def recorded() -> int:  # frames with their line in an index.jsonl
+        return sum(p.read_text().count("\n") for p in (recs / "cut").glob("*/index.jsonl"))
 
-
-def test_eval_tables_are_the_same_with_two_workers(recs):
-    bags = [f"recs/{n}" for n in RUNS]
-    args = ["eval", *bags, "--no-constant-map", "--no-progress"]
-    catviz(*args, "--out", "ev1", cwd=recs)
-    catviz(*args, "--out", "ev2", "--workers", "2", cwd=recs)
-    tables = sorted(p.name for p in (recs / "ev1").iterdir() if p.name != "metrics.json")
-    assert tables and tables == sorted(
-        p.name for p in (recs / "ev2").iterdir() if p.name != "metrics.json"
-    )
-    for name in tables:
-        assert filecmp.cmp(recs / "ev1" / name, recs / "ev2" / name, shallow=False), name
-    m1, m2 = (
-        json.loads((recs / d / "metrics.json").read_text())["datasets"] for d in ("ev1", "ev2")
-    )
-    for d in (m1, m2):  # the wall time of the run is the one note that differs
-        d[0]["notes"] = [n for n in d[0]["notes"] if not n.startswith("evaluated ")]
-    assert m1 == m2
-
-
-def test_an_interrupted_eval_resumes_from_its_kept_parts(recs):
-    import signal
-    import time
-
-    bags = [f"recs/{n}" for n in RUNS]
-    args = ["eval", *bags, "--no-constant-map", "--no-progress"]
-    if not (recs / "ev1").exists():
-        catviz(*args, "--out", "ev1", cwd=recs)
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "catviz.cli", *args, "--out", "evcut"],
-        cwd=recs,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    parts = recs / "evcut" / ".parts"
-    deadline = time.monotonic() + 300
-    while proc.poll() is None and not any(parts.glob("*.json")):
+    deadline = time.monotonic() + 600
+    while proc.poll() is None and not recorded():
         assert time.monotonic() < deadline
         time.sleep(0.02)
     proc.send_signal(signal.SIGKILL)  # mid-run: no chance to tidy up
     proc.wait()
-    kept = len(list(parts.glob("*.json")))
-    assert 1 <= kept < len(RUNS) and not (recs / "evcut" / "metrics.json").exists()
-    again = catviz(*args, "--out", "evcut", "--workers", "2", cwd=recs)
-    assert f"resuming: {kept} of {len(RUNS)} recordings already evaluated" in again.stderr
-    assert not parts.exists()  # gone once the tables are written
-    for name in sorted(p.name for p in (recs / "ev1").iterdir() if p.name != "metrics.json"):
-        assert filecmp.cmp(recs / "ev1" / name, recs / "evcut" / name, shallow=False), name
+    assert 1 <= recorded() < 8 * len(RUNS)
+    again = catviz(*cmd[3:], "--ray-address", cluster, cwd=recs)
+    resumed = sum(int(n) for n in re.findall(r"(\d+) resumed", again.stderr))
+    assert resumed >= 1, again.stderr
+    same_tree(lab1, recs / "cut")
+
+
+def echo(job: object) -> object:
+    return job
+
+
+def test_eval_and_export_jobs_make_the_trip_to_a_ray_worker_whole(tmp_path, cluster):
+    """label's jobs run on Ray end to end above; eval's and export's are built the same
+    way: each comes back from a worker equal to what was sent."""
+    from catviz.assets import SHIPPED_CHECKPOINT
+    from catviz.config import ReplayConfig
+    from catviz.eval.evaluate import EvalJob
+    from catviz.eval.export import ExportJob
+    from catviz.profiles import load_profiles
+
+    ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])  # for Ray's workers
+    wheeled = load_profiles()["wheeled"]
+    jobs = [
+        EvalJob(SHIPPED_CHECKPOINT, "fp32", None, tmp_path / "r", {"every": 2}, True, 2, None),
+        ExportJob(
+            SHIPPED_CHECKPOINT,
+            "fp32",
+            None,
+            2,
+            tmp_path / "r",
+            (wheeled,),
+            tmp_path / "r.npz",
+            None,
+            1,
+            None,
+            ReplayConfig(),
+        ),
+    ]
+    back, _ = fan_out(echo, jobs, ["eval", "export"], workers=2, progress=False)
+    assert back[0] == jobs[0]
+    got = back[1]
+    assert isinstance(got, ExportJob) and got.config == jobs[1].config
+    assert got.profiles[0].name == "wheeled"
+    assert (got.profiles[0].traversability == wheeled.traversability).all()
 
 
 def test_a_kept_eval_part_is_used_only_for_the_same_job(tmp_path):
@@ -141,26 +167,148 @@ def test_a_kept_eval_part_is_used_only_for_the_same_job(tmp_path):
     assert job_key(job) != key
 
 
-def test_export_files_are_the_same_bytes_with_two_workers(recs):
-    catviz("export", "recs", "--out", "x1", "--no-progress", cwd=recs)
-    catviz("export", "recs", "--out", "x2", "--no-progress", "--workers", "2", cwd=recs)
-    same_tree(recs / "x1", recs / "x2")
-    assert sorted(p.name for p in (recs / "x1").iterdir()) == [f"{n}.npz" for n in RUNS]
+def test_a_kept_export_is_used_only_for_the_same_request(tmp_path):
+    from catviz.eval.export import ExportSummary, kept_export, npz_bytes
+
+    target = tmp_path / "r.npz"
+    assert kept_export(target, "abc") is None  # nothing there
+    meta = ExportSummary("r", target, frames=3, profiles=("wheeled",)).to_dict()
+    meta["request"] = "abc"
+    target.write_bytes(npz_bytes({"meta": __import__("numpy").array(json.dumps(meta))}))
+    kept = kept_export(target, "abc")
+    assert kept is not None and kept.frames == 3 and kept.notes[-1].startswith("kept:")
+    assert kept_export(target, "other options") is None
+    assert kept_export(target, None) is None  # a runner from outside: nothing pins it
+    target.write_bytes(b"PK\x03\x04 torn")  # a torn file is exported again
+    assert kept_export(target, "abc") is None
 
 
-def test_an_interrupted_export_keeps_what_it_wrote_and_redoes_what_changed(recs):
-    if not (recs / "x1").exists():
-        catviz("export", "recs", "--out", "x1", "--no-progress", cwd=recs)
-    shutil.copytree(recs / "x1", recs / "xcut")
-    (recs / "xcut" / "c_wheeled.npz").unlink()  # the run stopped before its last recording
-    before = {p.name: p.stat().st_mtime_ns for p in (recs / "xcut").iterdir()}
-    again = catviz("export", "recs", "--out", "xcut", "--no-progress", "--workers", "2", cwd=recs)
-    assert again.stderr.count("kept: an earlier run exported it") == 2
-    same_tree(recs / "x1", recs / "xcut")
-    assert all((recs / "xcut" / n).stat().st_mtime_ns == t for n, t in before.items())
-    # other options: nothing is kept
-    other = catviz("export", "recs", "--out", "xcut", "--no-progress", "--every", "2", cwd=recs)
-    assert "kept:" not in other.stderr
+RAY_DRIVER = textwrap.dedent(
+    """
+    import sys, time
+    from catviz.fanout import fan_out
+    print("driver up", flush=True)
+    fan_out(time.sleep, [300.0, 300.0], ["a", "b"], workers=2, progress=False)
+    """
+)
+
+
+def _cmdline(p) -> str:
+    try:
+        return " ".join(p.cmdline())
+    except psutil.Error:  # gone, or a zombie
+        return ""
+
+
+def _listening(procs) -> list[tuple[str, str, int]]:
+    """(process name, address, port) of every listening TCP socket of ``procs``."""
+    out = []
+    for p in procs:
+        try:
+            for c in p.net_connections(kind="inet"):
+                if c.status == psutil.CONN_LISTEN:
+                    out.append((p.name(), c.laddr.ip, c.laddr.port))
+        except psutil.Error:
+            pass
+    return out
+
+
+def _running(procs) -> list:
+    alive = []
+    for p in procs:
+        try:
+            if p.is_running() and p.status() != psutil.STATUS_ZOMBIE:
+                alive.append(p)
+        except psutil.Error:
+            pass
+    return alive
+
+
+def test_the_local_ray_listens_on_loopback_only_and_dies_with_a_killed_driver(tmp_path):
+    log = (tmp_path / "driver.log").open("w")
+    driver = subprocess.Popen(
+        [sys.executable, "-c", RAY_DRIVER],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=log,
+        text=True,
+    )
+    me = psutil.Process(driver.pid)
+    below: list = []
+    try:
+        assert driver.stdout.readline().strip() == "driver up"
+        deadline = time.monotonic() + 120
+        while True:  # until both tasks run: every kind of Ray process is up
+            below = [p for p in me.children(recursive=True) if "catviz.procs" not in _cmdline(p)]
+            if sum("run_job" in _cmdline(p) for p in below) >= 2:
+                break
+            assert driver.poll() is None, (tmp_path / "driver.log").read_text()[-3000:]
+            assert time.monotonic() < deadline
+            time.sleep(0.2)
+        time.sleep(1.0)  # agents open their ports as they start
+        below = [p for p in me.children(recursive=True) if "catviz.procs" not in _cmdline(p)]
+        ports = _listening([me, *below])
+        assert {"gcs_server", "raylet"} <= {name for name, _, _ in ports}, ports
+        assert all(ip in LOOPBACK for _, ip, _ in ports), ports
+    finally:
+        driver.send_signal(signal.SIGKILL)  # no finally, no atexit: only the reaper is left
+        driver.wait()
+    deadline = time.monotonic() + 10
+    while _running(below) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not _running(below), [_cmdline(p)[:60] for p in _running(below)]
+
+
+def test_ray_addresses_are_checked_before_any_work():
+    assert check_ray_address("auto") is None
+    assert check_ray_address("10.0.0.5:6379") == ("10.0.0.5", 6379)
+    assert check_ray_address("[::1]:6379") == ("::1", 6379)
+    assert check_ray_address("head-node.lan:6379") == ("head-node.lan", 6379)
+    for bad, why in (
+        ("ray://head:10001", "Ray Client"),
+        ("http://head:8265", "http:// URL"),
+        ("head", "not an address"),
+        ("head:0", "not an address"),
+        ("head:70000", "not an address"),
+        ("head:63 79", "not an address"),
+        (":6379", "not an address"),
+        ("", "not an address"),
+        ("he$ad:6379", "not a host name"),
+    ):
+        with pytest.raises(CatvizError, match=why):
+            check_ray_address(bad)
+
+
+def test_a_ray_address_that_does_not_answer_is_one_line_at_once(recs):
+    t0 = time.monotonic()
+    bags = [f"recs/{n}" for n in RUNS]
+    out = catviz("label", *bags, "--out", "nolab", "--ray-address", "127.0.0.1:1", cwd=recs, code=2)
+    assert time.monotonic() - t0 < 60
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "127.0.0.1:1: nothing answers there" in lines[0], out.stderr
+    assert not (recs / "nolab").exists()
+    bad = catviz(
+        "label", *bags, "--out", "nolab", "--ray-address", "ray://HEAD:10001", cwd=recs, code=2
+    )
+    assert len(bad.stderr.strip().splitlines()) == 1 and "Ray Client" in bad.stderr
+    # a port that accepts and never answers as Ray does: one line after the timeout
+    with socket.socket() as silent:
+        silent.bind(("127.0.0.1", 0))
+        silent.listen()
+        port = silent.getsockname()[1]
+        script = (
+            "import sys, catviz.fanout as f; f.RAY_CONNECT_TIMEOUT_S = 3.0; "
+            "from catviz.cli import main; "
+            f"sys.argv = ['catviz', 'label', *{bags!r}, '--out', 'nolab', "
+            f"'--ray-address', '127.0.0.1:{port}']; main()"
+        )
+        t0 = time.monotonic()
+        hung = subprocess.run(
+            [sys.executable, "-c", script], cwd=recs, capture_output=True, text=True, timeout=120
+        )
+    assert hung.returncode == 2 and time.monotonic() - t0 < 60, hung.stderr[-2000:]
+    assert "no Ray cluster answered in 3 s" in hung.stderr.strip().splitlines()[-1]
+    assert "Traceback" not in hung.stderr
 
 
 def flaky(job: tuple[Path, int]) -> int:
@@ -180,7 +328,11 @@ def always_fails(job: int) -> int:
 
 
 @pytest.mark.parametrize("workers", [1, 2])
-def test_a_job_that_fails_once_is_retried_and_one_that_always_fails_is_named(tmp_path, workers):
+def test_a_job_that_fails_once_is_retried_and_one_that_always_fails_is_named(
+    tmp_path, workers, request
+):
+    if workers > 1:
+        request.getfixturevalue("cluster")  # on the module's Ray, not a new one
     ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])  # for Ray's workers
     lines: list[str] = []
     jobs = [(tmp_path / f"m{i}", i) for i in range(3)]
@@ -197,7 +349,7 @@ def test_a_job_that_fails_once_is_retried_and_one_that_always_fails_is_named(tmp
         )
 
 
-def test_largest_jobs_go_first_and_results_keep_the_jobs_order(tmp_path):
+def test_largest_jobs_go_first_and_results_keep_the_jobs_order(tmp_path, cluster):
     from catviz.fanout import largest_first
 
     sizes = [1.0, 5.0, 3.0, 4.0, 2.0, 3.0]
@@ -222,7 +374,7 @@ def test_path_bytes_counts_a_bag_folder(tmp_path):
     assert path_bytes(tmp_path / "one.bag") == 7
 
 
-def test_workers_without_ray_say_how_to_install_it(recs, monkeypatch):
+def test_workers_without_ray_say_how_to_install_it(monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # as if the extra were not installed
     with pytest.raises(CatvizError, match=r"pip install 'catviz\[ray\]'"):
         fan_out(flaky, [], [], workers=2, progress=False)

@@ -58,7 +58,7 @@ def test_bad_profiles_files(tmp_path):
             "xyz = [0.1, 0.2]",
             r"camera_mount: xyz must be a list of three",
         ),
-        ("rpy_deg = [0.0, 12.0, 0.0]", "rpy_deg = [0, inf, 0]", r"rpy_deg = inf must be a finite"),
+        ("rpy_deg = [0.0, 12.0, 0.0]", "rpy_deg = [0, inf, 0]", r"rpy_deg = inf must be finite"),
         (
             "min_turn_radius_m = 0.5\n",
             'min_turn_radius_m = 0.5\nclear_line = "no"\n',
@@ -67,8 +67,17 @@ def test_bad_profiles_files(tmp_path):
         (
             "min_turn_radius_m = 0.5\n",
             "min_turn_radius_m = true\n",
-            "every value but clear_line must be a number",
+            "planner: min_turn_radius_m must be a number, got True",
         ),
+        ("min_turn_radius_m = 0.5\n", 'min_turn_radius_m = "0.5"\n', "must be a number"),
+        # traversability values: a number in [0, 1], not NaN, a boolean or a string
+        ("paved = 1.0\ndirt = 0.8", "paved = nan\ndirt = 0.8", "paved = nan must be finite"),
+        ("paved = 1.0\ndirt = 0.8", "paved = true\ndirt = 0.8", "paved must be a number"),
+        ("paved = 1.0\ndirt = 0.8", 'paved = "1.0"\ndirt = 0.8', "paved must be a number"),
+        ("paved = 1.0\ndirt = 0.8", "paved = 1.5\ndirt = 0.8", r"paved = 1.5 must be finite"),
+        # seconds and metres a robot could have (1e300 s overflowed as nanoseconds)
+        ("horizon_s = ", "horizon_s = 1e300 #", r"horizon_s = 1e\+300 must be finite and in"),
+        ("footprint_width_m = ", "footprint_width_m = 1e9 #", "footprint_width_m = 1e"),
     ],
 )
 def test_profile_values_are_checked_one_line_each(tmp_path, old, new, message):
@@ -121,3 +130,17 @@ def test_clear_line_defaults_on_and_a_file_can_turn_it_off(tmp_path):
     path = tmp_path / "p.toml"
     path.write_text(text)
     assert load_profiles(path)["wheeled"].planner.clear_line is False
+
+
+@pytest.mark.parametrize(
+    "name", ["x/../../victim", "../up", ".hidden", "-flag", "a b", "a.b", "é", "x" * 65]
+)
+def test_a_profile_name_that_could_leave_its_folder_is_refused(tmp_path, name):
+    from catviz.profiles import DEFAULT_PROFILES_PATH as PROFILES_FILE
+
+    text = PROFILES_FILE.read_text().replace("[profiles.atv", f'[profiles."{name}"')
+    bad = tmp_path / "p.toml"
+    bad.write_text(text)
+    with pytest.raises(CatvizError, match="a name must be 1 to 64 letters") as err:
+        load_profiles(bad)
+    assert "\n" not in str(err.value)

@@ -33,9 +33,10 @@ from safetensors.torch import load_file, save_file
 from catviz.cat.model import CATConfig, CATModel
 from catviz.errors import CatvizError
 from catviz.hashing import file_sha256
-from catviz.paths import require_regular_file
+from catviz.paths import check_name, require_regular_file
 from catviz.perception.encoders import EncoderConfig
 from catviz.perception.segmenter import SegmenterConfig
+from catviz.values import typed_problems
 
 FORMAT = "catviz-cat-checkpoint"
 #: encoder / segmenter kinds whose weights are trained here and stored in the checkpoint
@@ -164,6 +165,21 @@ def size_problems(config: object) -> list[str]:
     return problems
 
 
+def _section(meta: dict, key: str, cls: type, cfg_path: Path) -> Any:
+    """``cls`` built from ``meta[key]``, every field of the declared type, or one line
+    naming each that is not (before any number reaches a tensor)."""
+    raw = meta.get(key)
+    if not isinstance(raw, dict):
+        raise CatvizError(f"{cfg_path}: {key!r} must be an object, got {raw!r:.40}")
+    problems = typed_problems(cls, raw, key)
+    if problems:
+        raise CatvizError(f"{cfg_path}: {len(problems)} invalid field(s): {'; '.join(problems)}")
+    try:
+        return cls(**raw)
+    except (TypeError, ValueError) as exc:
+        raise CatvizError(f"{cfg_path}: {key}: {exc}") from None
+
+
 def _refuse_pickles(p: Path) -> None:
     if p.is_file() and p.suffix.lower() in PICKLE_SUFFIXES:
         raise CatvizError(
@@ -204,21 +220,26 @@ def from_pretrained(path: str | Path, map_location: str | torch.device = "cpu") 
             f"{cfg_path}: format_version {meta.get('format_version')} is not "
             f"supported (this catviz reads {FORMAT_VERSION})"
         )
-    expected = meta.get("weights", {}).get("sha256")
+    weights_meta = meta.get("weights")
+    expected = weights_meta.get("sha256") if isinstance(weights_meta, dict) else None
     actual = file_sha256(weights)
     if expected != actual:
         raise CatvizError(
             f"{weights}: SHA-256 {actual[:12]}... does not match config.json "
             f"({str(expected)[:12]}...): tampered or corrupt checkpoint"
         )
-    try:
-        cat_cfg = CATConfig(**meta["cat"])
-        enc_cfg = EncoderConfig(**meta["encoder"])
-        seg_cfg = SegmenterConfig(**meta["segmenter"])
-        class_names = tuple(meta["class_names"])
-        profiles = meta["profiles"]
-    except (KeyError, TypeError, ValueError) as exc:
-        raise CatvizError(f"{cfg_path}: missing or unknown field ({exc})") from None
+    cat_cfg = _section(meta, "cat", CATConfig, cfg_path)
+    enc_cfg = _section(meta, "encoder", EncoderConfig, cfg_path)
+    seg_cfg = _section(meta, "segmenter", SegmenterConfig, cfg_path)
+    class_names = meta.get("class_names")
+    if not isinstance(class_names, list) or not all(isinstance(c, str) for c in class_names):
+        raise CatvizError(f"{cfg_path}: class_names must be a list of strings")
+    class_names = tuple(class_names)
+    profiles = meta.get("profiles")
+    if not isinstance(profiles, dict) or not all(isinstance(v, dict) for v in profiles.values()):
+        raise CatvizError(f"{cfg_path}: profiles must be an object of objects (one per profile)")
+    for name in cat_cfg.profile_names:  # they name map keys, files and Rerun entities
+        check_name(name, f"{cfg_path}: cat.profile_names:")
     problems = [p for c in (cat_cfg, enc_cfg, seg_cfg) for p in size_problems(c)]
     if problems:  # before CATModel or an encoder allocates anything from these numbers
         raise CatvizError(f"{cfg_path}: {'; '.join(problems)}")
@@ -237,6 +258,15 @@ def from_pretrained(path: str | Path, map_location: str | torch.device = "cpu") 
         tensors = load_file(str(weights), device=str(map_location))
     except (SafetensorError, OSError) as exc:
         raise CatvizError(f"{weights}: not a readable safetensors file ({exc})") from None
+    # A hash says the file is the one that was saved, not that training went well: NaN
+    # weights (a diverged run) would give NaN maps on every frame.
+    broken = [k for k, t in tensors.items() if t.is_floating_point() and not t.isfinite().all()]
+    if broken:
+        raise CatvizError(
+            f"{weights}: {len(broken)} tensor(s) hold NaN or infinite values "
+            f"({', '.join(broken[:3])}); the training that wrote them diverged: train "
+            "again (a lower --lr)"
+        )
 
     def part(prefix: str) -> dict[str, torch.Tensor]:
         return {k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}

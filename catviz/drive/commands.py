@@ -24,7 +24,8 @@ def drive_command(
         str, typer.Option("--scene", help="catworld scene type, e.g. street-kerb.")
     ] = "street-kerb",
     seed: Annotated[
-        int, typer.Option("--seed", help="Layout seed (3000+: held-out layouts).")
+        int,
+        typer.Option("--seed", min=0, max=2**31 - 1, help="Layout seed (3000+: held-out layouts)."),
     ] = 3000,
     profile: Annotated[
         str, typer.Option("--profile", help="Robot profile that drives.")
@@ -100,7 +101,15 @@ def drive_command(
     from catviz.drive.trial import MAP_SOURCES, TrialConfig, drive_trial
 
     check_output_dir(out, "--out")
+    if bags is not None:
+        check_output_dir(bags, "--bags")
+    if trials and scenes is not None and not [s for s in scenes.split(",") if s.strip()]:
+        raise CatvizError(f"--scenes {scenes!r}: no scene named; e.g. --scenes street-kerb")
+    if trials and not [p for p in profiles.split(",") if p.strip()]:
+        raise CatvizError(f"--profiles {profiles!r}: no profile named; e.g. wheeled,legged")
     names = [m.strip() for m in (maps if trials else map_source).split(",") if m.strip()]
+    if not names:
+        raise CatvizError(f"--map(s) {maps if trials else map_source!r}: none named")
     bad = [m for m in names if m not in MAP_SOURCES]
     if bad:
         raise CatvizError(f"--map(s) {', '.join(bad)}: choose from {', '.join(MAP_SOURCES)}")

@@ -34,6 +34,7 @@ import numpy as np
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
 from catviz.geometry.camera import CameraModel, millimetres_to_metres
+from catviz.paths import child_path
 from catviz.pipeline import footprint_for
 from catviz.planner.pursuit import Plan, advance, plan_on_map
 from catviz.profiles import RobotProfile, load_profiles
@@ -203,7 +204,8 @@ def drive_trial(
     if out_dir is not None:
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
-        tmp = out_dir / f".{config.name}.tmp-{os.getpid()}"
+        child_path(out_dir, config.name, "trial")  # built from names: never outside --out
+        tmp = child_path(out_dir, f".{config.name}.tmp-{os.getpid()}", "trial")
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir()
         bag = CatworldBag(tmp / config.name, level=6)
@@ -278,9 +280,11 @@ def drive_trial(
         if bag is not None and tmp is not None and out_dir is not None:
             bag.close()
             bag = None
-            final = out_dir / config.name
-            if final.exists():
+            final = child_path(out_dir, config.name, "trial")
+            if final.is_dir() and not final.is_symlink():
                 shutil.rmtree(final)
+            elif final.exists() or final.is_symlink():
+                final.unlink()
             os.replace(tmp / config.name, final)
     finally:
         if bag is not None:

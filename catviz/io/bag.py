@@ -7,6 +7,7 @@ lazily by rosbags (chunk by chunk), so memory does not grow with the length of t
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -43,7 +44,7 @@ class TopicSummary:
 
 def recording_name(path: Path) -> str:
     """A short name for a recording: the bag file's stem or the bag folder's name."""
-    path = Path(path)
+    path = Path(os.path.abspath(path))  # "recs/a/.." is named "recs", not ".."
     return path.name if path.is_dir() else path.stem
 
 

@@ -36,6 +36,7 @@ from catviz.io.messages import (
     stamp_ns,
 )
 from catviz.profiles import RobotProfile
+from catviz.values import MAX_SECONDS
 
 # A colour frame waits for its depth at most this long in *log* time past its own stamp
 # plus the tolerance; past that the depth stream is taken to have a hole.
@@ -70,9 +71,9 @@ class FrameSource:
         if config.intrinsics is not None:
             intrinsics_camera(config.intrinsics, 1, 1, "")  # the format, once, up front
         for flag, v in (("--start", start_s), ("--end", end_s)):
-            if v is not None and not (math.isfinite(v) and v >= 0):
+            if v is not None and not (math.isfinite(v) and 0 <= v <= MAX_SECONDS):
                 raise CatvizError(
-                    f"{flag} {v}: must be a finite number of seconds >= 0 "
+                    f"{flag} {v}: must be a finite number of seconds in [0, {MAX_SECONDS:g}] "
                     "(from the bag's first message)"
                 )
         if start_s is not None and end_s is not None and end_s <= start_s:

@@ -14,6 +14,7 @@ import rerun as rr
 from rich.markup import escape
 from rich.progress import Progress
 
+from catviz.atomic import output_lock
 from catviz.config import ReplayConfig
 from catviz.console import progress_bar
 from catviz.errors import CatvizError
@@ -76,10 +77,31 @@ def run_replay(
     """Replay one recording into ``sink``; returns the counts for the summary.
 
     ``metrics`` (needs ``model``): per-frame path metrics per profile as time series;
-    ``plans`` (needs ``model``): each profile's pure-pursuit plan on its map."""
+    ``plans`` (needs ``model``): each profile's pure-pursuit plan on its map. A file
+    sink is held for the whole replay: a second replay onto it fails at once."""
+    args = (path, config, sink, start_s, end_s, every, show_progress, model, labels_dir)
+    if sink.kind != "save":
+        return _replay(*args, metrics, plans)
+    # before any work, and never onto the recording itself
+    target = check_output_file(Path(sink.target or f"{recording_name(path)}.rrd"), "--save", [path])
+    with output_lock(target, "--save"):
+        return _replay(*args, metrics, plans)
+
+
+def _replay(
+    path: Path,
+    config: ReplayConfig,
+    sink: Sink,
+    start_s: float | None,
+    end_s: float | None,
+    every: int,
+    show_progress: bool,
+    model: ModelOptions | None,
+    labels_dir: Path | None,
+    metrics: MetricsView | None,
+    plans: PlanView | None,
+) -> ReplayResult:
     name = recording_name(path)
-    if sink.kind == "save":  # before any work, and never onto the recording itself
-        check_output_file(Path(sink.target or f"{name}.rrd"), "--save", [path])
     profile = get_profile(config.profile)
     source = FrameSource(path, config, profile, start_s=start_s, end_s=end_s, every=every)
     index = source.index

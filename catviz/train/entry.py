@@ -45,10 +45,10 @@ def flag_problems(
         )
         if v is not None and v < 1
     ]
-    if not (math.isfinite(lr) and lr > 0):
-        problems.append(f"--lr {lr}: must be a finite number > 0")
-    if not (math.isfinite(weight_decay) and weight_decay >= 0):
-        problems.append(f"--weight-decay {weight_decay}: must be a finite number >= 0")
+    if not (math.isfinite(lr) and 0 < lr <= 1):  # AdamW diverges long before lr = 1
+        problems.append(f"--lr {lr}: must be a finite number in (0, 1]")
+    if not (math.isfinite(weight_decay) and 0 <= weight_decay <= 1):
+        problems.append(f"--weight-decay {weight_decay}: must be a finite number in [0, 1]")
     if not 0 <= val_fraction < 1:
         problems.append(f"--val-fraction {val_fraction}: must be in [0, 1)")
     return problems

@@ -671,7 +671,25 @@ def train_step(
     res.loss.backward()
     opt.step()
     ema_update(model, res.positives, col)
+    check_finite(model, res.loss, cfg, epoch, step)
     return res
+
+
+def check_finite(
+    model: nn.Module, loss: torch.Tensor, cfg: TrainConfig, epoch: int, step: int
+) -> None:
+    """One line, and no checkpoint written from here on, once the loss or a weight is NaN
+    or infinite: a diverged run (a learning rate too large) would otherwise go on and save
+    NaN weights that every map computed from them inherits. The weights are the same on
+    every rank (gradients are summed), so every rank stops at the same step."""
+    tensors = [*model.named_parameters(), *model.named_buffers()]  # prototypes are buffers
+    bad = [n for n, t in tensors if t.is_floating_point() and not bool(torch.isfinite(t).all())]
+    if bad or not bool(torch.isfinite(loss.detach()).all()):
+        what = f"weights {', '.join(bad[:3])}" if bad else f"the loss ({float(loss):g})"
+        raise CatvizError(
+            f"training diverged at epoch {epoch}, step {step}: {what} became NaN or "
+            f"infinite; nothing of it was saved. Lower --lr (it is {cfg.lr:g})"
+        )
 
 
 def _progress(enabled: bool):

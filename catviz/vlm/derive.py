@@ -54,10 +54,14 @@ def with_vector(toml_text: str, profile: str, scores: dict[str, float]) -> str:
     """``toml_text`` with the ``[profiles.<profile>.traversability]`` table's body
     replaced by ``scores`` (two decimals, in class order); nothing else changes."""
     header = f"[profiles.{profile}.traversability]"
-    start = toml_text.find(header)
-    if start == -1:
-        raise CatvizError(f"the profiles file has no {header} table to replace")
-    body = start + len(header)
+    # the table's own header line: not the same words in a comment or a string
+    found = re.search(rf"^[ \t]*{re.escape(header)}[ \t]*(?:#[^\n]*)?$", toml_text, re.MULTILINE)
+    if found is None:
+        raise CatvizError(
+            f"the profiles file has no {header} line to replace (write the table with that "
+            "header on a line of its own)"
+        )
+    body = found.end()
     nxt = re.search(r"^\s*\[", toml_text[body:], re.MULTILINE)
     end = body + nxt.start() if nxt else len(toml_text)
     table = "\n".join(f"{name} = {scores[name]:.2f}" for name in TERRAIN_NAMES)
@@ -151,9 +155,9 @@ def derive_profile(
     record["samples_read"] = len(parsed)
     text = with_vector(profiles_file.read_text(), profile, {c: s.median for c, s in result.items()})
     tmp = out.with_name(f".{out.name}.check.toml")
-    try:  # the new file must load before it replaces anything
+    try:  # the new file must load, and say what was derived, before it replaces anything
         atomic_write_bytes(tmp, text.encode())
-        load_profiles(tmp)
+        check_written(profiles, load_profiles(tmp), profile, result, profiles_file)
     finally:
         tmp.unlink(missing_ok=True)
     atomic_write_bytes(out, text.encode())
@@ -161,6 +165,34 @@ def derive_profile(
     for c in (c for c, s in result.items() if s.flagged):
         log(f"warning: the samples disagree on {c!r} (spread {result[c].spread:.2f})")
     return result
+
+
+def check_written(
+    before: dict, after: dict, profile: str, result: dict[str, ClassScore], source: Path
+) -> None:
+    """The profiles file as written, read back: ``profile``'s vector is the derived one
+    (to its two decimals) and every other value of every profile is as it was, else one
+    line (a table the text edit missed or moved would otherwise be "wrote ... use it")."""
+    import numpy as np
+
+    want = np.array([round(result[c].median, 2) for c in TERRAIN_NAMES], np.float32)
+    problems = []
+    if set(before) != set(after):
+        problems.append(f"profiles {sorted(before)} became {sorted(after)}")
+    elif not np.allclose(after[profile].traversability, want, atol=1e-6):
+        problems.append(f"[profiles.{profile}.traversability] does not hold the derived vector")
+    else:
+        for name, old in before.items():
+            new = after[name]
+            same_vector = name == profile or np.array_equal(old.traversability, new.traversability)
+            fields = [f for f in vars(old) if f != "traversability"]
+            if not same_vector or any(getattr(old, f) != getattr(new, f) for f in fields):
+                problems.append(f"[profiles.{name}] changed")
+    if problems:
+        raise CatvizError(
+            f"{source}: the edited copy did not read back as intended ({'; '.join(problems)});"
+            " nothing was written. Keep each [profiles.NAME.traversability] a plain table"
+        )
 
 
 def _json(record: dict) -> bytes:

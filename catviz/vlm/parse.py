@@ -1,12 +1,18 @@
 """Read a VLM's answer into one score in [0, 1] per terrain class.
 
 Accepted: a JSON object (anywhere in the text, also inside a code fence) or lines of
-``class: score`` (``=`` or ``-`` also separate). Class names match case-insensitively,
-with ``_``/``-`` as spaces, singular or plural, and the synonyms in :data:`SYNONYMS`.
-Scores on another scale are mapped with a note: all within [0, 10] with one above 1 is
-read as 0-10, within [0, 100] as percent (a ``%`` sign always means percent). Whatever
-cannot be read is a :class:`~catviz.errors.CatvizError` that names the class; an extra
-class is ignored with a note. Nothing falls back to a default.
+``class: score`` (``=`` or a dash with spaces around it, ``mud - 0.2``, also separate).
+Class names match case-insensitively, with ``_``/``-`` as spaces, singular or plural, and
+the synonyms in :data:`SYNONYMS`.
+
+A score is one plain number: a range (``0.9-1.0``), a sign (``-0.2``, ``+1``), a
+boolean or a word is refused, never read as one end of it. Scores on another scale are
+mapped with a note when the answer says so (``8/10``, ``80%``) or when the whole answer
+reads as one: whole numbers only, at most 10 (or 100), and at least
+:data:`SCALE_EVIDENCE` of them above 1 (or 10). One score of 1.2 among fractions is not a
+0-10 scale: it is refused, naming the class. Whatever cannot be read is a
+:class:`~catviz.errors.CatvizError` that names the class; an extra class is ignored with
+a note. Nothing falls back to a default.
 """
 
 from __future__ import annotations
@@ -59,11 +65,17 @@ SYNONYMS: dict[str, str] = {
     "buildings": "wall",
     "wall or building": "wall",
 }
+# "name: value", "name = value" or "name - value" (a dash only with spaces around it:
+# "stairs-5" is a name, not a score). The value is whatever follows, up to the end of the
+# line, read by _plain_number.
 _LINE = re.compile(
-    r"^\s*(?:[-*•]\s*)?[\"']?([A-Za-z][A-Za-z _/-]*?)[\"']?\s*[:=–-]\s*"
-    r"([-+]?\d+(?:\.\d+)?)\s*(%|/\s*10\b|/\s*100\b)?",
+    r"^\s*(?:[-*•]\s*)?[\"']?([A-Za-z][A-Za-z _/-]*?)[\"']?(?:\s*[:=]|\s+[–-]\s)\s*"
+    r"([-+]?\d[^\n]*)$",
     re.MULTILINE,
 )
+# a score: digits, an optional fraction, an optional unit; then at most a comment
+_SCORE = re.compile(r"(\d+(?:\.\d+)?)\s*(%|/\s*10\b|/\s*100\b)?\s*(?:[,;(#].*)?")
+SCALE_EVIDENCE = 2  # whole-number scores above 1 (or 10) that make an answer a 0-10 (0-100)
 
 
 @dataclass
@@ -108,19 +120,27 @@ def _json_object(text: str) -> dict | None:
 
 
 def _raw_pairs(text: str) -> list[tuple[str, object, str]]:
-    """(name, value, unit) pairs from JSON or from ``class: score`` lines."""
+    """(name, value, unit) pairs from JSON or from ``class: score`` lines; a value that
+    is not one plain number is kept as it was written (refused when its class is known)."""
     obj = _json_object(text)
     if obj:
-        pairs = []
+        pairs: list[tuple[str, object, str]] = []
         for k, v in obj.items():
-            unit = ""
-            if isinstance(v, str) and v.strip().endswith("%"):
-                v, unit = v.strip()[:-1], "%"
-            pairs.append((str(k), v, unit))
+            if isinstance(v, str):
+                pairs.append((str(k), *_plain_number(v)))
+            else:
+                pairs.append((str(k), v, ""))
         return pairs
-    return [
-        (m.group(1), m.group(2), re.sub(r"\s", "", m.group(3) or "")) for m in _LINE.finditer(text)
-    ]
+    return [(m.group(1), *_plain_number(m.group(2))) for m in _LINE.finditer(text)]
+
+
+def _plain_number(written: str) -> tuple[object, str]:
+    """(the number, its unit) when ``written`` is one plain score ("0.8", "80 %", "8/10",
+    "0.8 (dry)"); else (``written``, "") for the caller to refuse."""
+    m = _SCORE.fullmatch(written.strip())
+    if m is None:
+        return written.strip(), ""
+    return m.group(1), re.sub(r"\s", "", m.group(2) or "")
 
 
 def parse_answer(text: str, classes: tuple[str, ...] = TERRAIN_NAMES) -> ParsedAnswer:
@@ -140,10 +160,19 @@ def parse_answer(text: str, classes: tuple[str, ...] = TERRAIN_NAMES) -> ParsedA
         if cls is None:
             notes.append(f"ignored {name!r}: not a terrain class")
             continue
+        if isinstance(raw, bool):
+            raise CatvizError(f"the VLM's score for {cls!r} is {raw!r}, not a number")
+        if isinstance(raw, str) and re.match(r"\s*[-+]", raw):
+            raise CatvizError(
+                f"the VLM's score for {cls!r} has a sign ({raw!r}); scores are 0 to 1"
+            )
         try:
             value = float(raw)  # type: ignore[arg-type]
         except (TypeError, ValueError):
-            raise CatvizError(f"the VLM's score for {cls!r} is not a number: {raw!r}") from None
+            raise CatvizError(
+                f"the VLM's score for {cls!r} is not a number: {raw!r:.60} (one number, not "
+                "a range or words)"
+            ) from None
         if not math.isfinite(value):
             raise CatvizError(f"the VLM's score for {cls!r} is not finite: {raw!r}")
         if cls in values and values[cls] != value:
@@ -182,13 +211,30 @@ def _to_unit_scale(
         if plain[low] < 0:
             raise CatvizError(f"the VLM's score for {low!r} is negative ({plain[low]:g})")
         top = max(plain, key=plain.__getitem__)
-        scale = next((s for s in (1.0, 10.0, 100.0) if plain[top] <= s), None)
-        if scale is None:
+        scale = _answer_scale(list(plain.values()))
+        if plain[top] > 100:
             raise CatvizError(
                 f"the VLM's score for {top!r} is {plain[top]:g}: on no scale "
                 "catviz reads (0-1, 0-10 or 0-100)"
+            )
+        if plain[top] > scale:
+            raise CatvizError(
+                f"the VLM's score for {top!r} is {plain[top]:g}: above 1, and the answer does "
+                "not read as a 0-10 or 0-100 scale (whole numbers, several above 1); one "
+                "score out of range does not rescale the others"
             )
         if scale != 1.0:
             notes.append(f"scores read on a 0-{scale:g} scale (largest: {top!r} {plain[top]:g})")
         out.update({cls: v / scale for cls, v in plain.items()})
     return {cls: out[cls] for cls in values}
+
+
+def _answer_scale(scores: list[float]) -> float:
+    """1, 10 or 100: the scale a whole answer's unmarked scores are on (module
+    docstring). Only whole numbers, several above the next smaller scale, make it 10 or
+    100; anything else is 1, and a score above 1 is then refused."""
+    whole = all(abs(v - round(v)) < 1e-6 for v in scores)
+    for scale, below in ((10.0, 1.0), (100.0, 10.0)):
+        if whole and max(scores) <= scale and sum(v > below for v in scores) >= SCALE_EVIDENCE:
+            return scale
+    return 1.0
