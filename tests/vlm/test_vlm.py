@@ -102,6 +102,44 @@ def test_parse_unreadable_scores_name_the_class(answer, message):
         parse_answer(json.dumps(answer))
 
 
+def _lines(**changed: str) -> str:
+    """GOOD as ``class: score`` lines, with some lines written otherwise."""
+    return "\n".join(changed.get(k, f"{k}: {v}") for k, v in GOOD.items())
+
+
+@pytest.mark.parametrize(
+    "answer, message",
+    [
+        # one score a little above 1 among fractions: refused, not a 0-10 answer
+        (json.dumps({**GOOD, "mud": 1.2}), "'mud' is 1.2: above 1, and the answer does not"),
+        (_lines(mud="mud: 1.2"), "'mud' is 1.2: above 1"),
+        # a range is not read as its lower (or upper) end
+        (_lines(paved="paved: 0.9-1.0"), "'paved' is not a number: '0.9-1.0'"),
+        (json.dumps({**GOOD, "paved": "0.9-1.0"}), "'paved' is not a number"),
+        (_lines(paved="paved: 0.9 to 1.0"), "'paved' is not a number"),
+        # signs and booleans
+        (_lines(stairs="stairs: -0.2"), "'stairs' has a sign"),
+        (_lines(stairs="stairs: +0.2"), "'stairs' has a sign"),
+        (json.dumps({**GOOD, "stairs": True}), "'stairs' is True, not a number"),
+        # "stairs-5" is no score of 5 for stairs
+        (_lines(stairs="stairs-5"), "no score for 'stairs'"),
+    ],
+)
+def test_parse_refuses_what_it_would_have_misread(answer, message):
+    with pytest.raises(CatvizError, match=message):
+        parse_answer(answer)
+
+
+def test_parse_reads_a_whole_answer_on_another_scale_but_not_one_outlier():
+    tens = {k: round(v * 10) for k, v in GOOD.items()}
+    assert parse_answer(_lines(**{k: f"{k}: {v}" for k, v in tens.items()})).scores == (
+        pytest.approx({k: v / 10 for k, v in tens.items()})
+    )
+    marked = parse_answer(_lines(mud="mud: 2/10", paved="paved: 100%"))
+    assert marked.scores["mud"] == pytest.approx(0.2) and marked.scores["paved"] == 1.0
+    assert parse_answer(_lines(mud="Mud - 0.2 (when dry)")).scores == GOOD
+
+
 def test_parse_garbage_and_conflicts_are_errors():
     with pytest.raises(CatvizError, match="neither a JSON object"):
         parse_answer("the robot the terrain assistant")
@@ -193,6 +231,50 @@ def test_derive_writes_the_vector_and_provenance_atomically(tmp_path):
     assert prov["prompt_sha256"] == prompt_hash(prov["prompt"])
     assert [f["recording"] for f in prov["frames"]].count(RUNS[0].name) == 2
     assert not list(tmp_path.glob(".*"))  # no temp files left
+
+
+def test_derive_writes_only_into_the_profiles_own_table(tmp_path):
+    # The table's header named in a comment above another table: the vector must not
+    # land there (it did: the values became root keys of [profiles.wheeled]).
+    text = DEFAULT_PROFILES_PATH.read_text().replace(
+        "[profiles.wheeled]\n",
+        "# see [profiles.differential.traversability] below\n[profiles.wheeled]\n",
+        1,
+    )
+    source = tmp_path / "p.toml"
+    source.write_text(text)
+    out = tmp_path / "derived.toml"
+    derive_profile(
+        "differential",
+        RUNS,
+        "recorded",
+        source,
+        out,
+        DeriveConfig(frames=4, samples=1),
+        runner=RecordedAnswers([json.dumps({**GOOD, "grass": 0.3})]),
+    )
+    derived, before = load_profiles(out), load_profiles(source)
+    grass = TERRAIN_NAMES.index("grass")
+    assert derived["differential"].traversability[grass] == pytest.approx(0.3)
+    for name in ("wheeled", "legged", "atv"):
+        assert derived[name].traversability.tolist() == before[name].traversability.tolist()
+    # the same table spelled another way: one line, and nothing is written
+    (tmp_path / "inline.toml").write_text(
+        text.replace(
+            "[profiles.differential.traversability]", '[profiles."differential".traversability]'
+        )
+    )
+    with pytest.raises(CatvizError, match=r"no \[profiles.differential.traversability\] line"):
+        derive_profile(
+            "differential",
+            RUNS,
+            "recorded",
+            tmp_path / "inline.toml",
+            tmp_path / "never.toml",
+            DeriveConfig(frames=4, samples=1),
+            runner=RecordedAnswers([json.dumps(GOOD)]),
+        )
+    assert not (tmp_path / "never.toml").exists()
 
 
 def test_tiny_random_qwen2_vl_loads_generates_and_is_rejected_cleanly(tmp_path):
