@@ -29,12 +29,14 @@ import contextlib
 import copy
 import io
 import json
+import tempfile
 import zipfile
+import zlib
 from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any
+from typing import IO, TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 import typer
@@ -44,7 +46,7 @@ from rich.table import Table
 
 from catviz import options as opts
 from catviz.assets import SHIPPED_CHECKPOINT, trained_checkpoint
-from catviz.atomic import atomic_write_bytes
+from catviz.atomic import atomic_open
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
 from catviz.eval.masks import to_square
@@ -62,6 +64,7 @@ if TYPE_CHECKING:
 EXPORT_FORMAT = "catviz-export"
 EXPORT_FORMAT_VERSION = 1
 GT_THRESHOLD = 127  # mono8 ground truth: 255 = traversable, 0 = not
+SPOOL_CHUNK = 1 << 20  # bytes of a spool read back at a time
 
 
 @dataclass
@@ -89,15 +92,71 @@ class ExportSummary:
         }
 
 
+class _Spool:
+    """One array key's frames on disk while the recording is read: each frame's bytes
+    deflated (level 1) into a temporary file, so memory stays flat however long the
+    recording is; read back once, in chunks, when the .npz is written."""
+
+    def __init__(self, folder: Path, key: str) -> None:
+        # removed by the OS when closed, or when this process ends however it ends
+        self.file = tempfile.TemporaryFile(dir=folder, prefix=".export-spool-")  # noqa: SIM115
+        self.deflate = zlib.compressobj(1)
+        self.frames = 0
+        self.frame_shape: tuple[int, ...] | None = None
+        self.dtype: np.dtype | None = None
+        self.key = key
+
+    def append(self, array: np.ndarray) -> None:
+        if self.frame_shape is None:
+            self.frame_shape, self.dtype = array.shape, array.dtype
+        elif array.shape != self.frame_shape or array.dtype != self.dtype:  # pragma: no cover
+            raise ValueError(
+                f"{self.key}: frame {array.shape} {array.dtype} after {self.frame_shape}"
+            )
+        self.file.write(self.deflate.compress(np.ascontiguousarray(array).tobytes()))
+        self.frames += 1
+
+    def write_npy(self, out: IO[bytes]) -> None:
+        """The frames as one ``.npy`` (N, ...) into ``out``, ``SPOOL_CHUNK`` at a time."""
+        assert self.frame_shape is not None and self.dtype is not None
+        header = {
+            "descr": np.lib.format.dtype_to_descr(self.dtype),
+            "fortran_order": False,
+            "shape": (self.frames, *self.frame_shape),
+        }
+        np.lib.format.write_array_header_1_0(out, header)
+        self.file.write(self.deflate.flush())
+        self.file.seek(0)
+        inflate = zlib.decompressobj()
+        while chunk := self.file.read(SPOOL_CHUNK):
+            out.write(inflate.decompress(chunk))
+        out.write(inflate.flush())
+
+    def close(self) -> None:
+        self.file.close()
+
+
 @dataclass
 class _Arrays:
-    """Per-frame arrays of one recording, stacked when it is written."""
+    """Per-frame arrays of one recording, spooled to ``folder`` (the output folder: the
+    same disk as the file) until the .npz is written; close() removes the spools."""
 
-    stamps: list[int] = field(default_factory=list)
-    T: dict[str, list[np.ndarray]] = field(default_factory=dict)
-    positive: dict[str, list[np.ndarray]] = field(default_factory=dict)
-    gt: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    folder: Path
+    stamps: list[int] = field(default_factory=list)  # 8 bytes a frame: kept in memory
+    spools: dict[str, _Spool] = field(default_factory=dict)
     image_size: tuple[int, int] | None = None  # (width, height) of the camera image, px
+
+    def append(self, key: str, array: np.ndarray) -> None:
+        if key not in self.spools:
+            self.spools[key] = _Spool(self.folder, key)
+        self.spools[key].append(array)
+
+    def count(self, key: str) -> int:
+        return self.spools[key].frames if key in self.spools else 0
+
+    def close(self) -> None:
+        for spool in self.spools.values():
+            spool.close()
 
 
 # ----------------------------------------------------------------------------- checks
@@ -223,13 +282,11 @@ def _frame_arrays(
     arrays.stamps.append(frame.stamp_ns)
     arrays.image_size = arrays.image_size or (frame.width, frame.height)
     for p in profiles:
-        arrays.T.setdefault(p.name, []).append(maps.traversability[p.name].astype(np.float16))
-        arrays.positive.setdefault(p.name, []).append(positives[p.name])
+        arrays.append(f"T/{p.name}", maps.traversability[p.name].astype(np.float16))
+        arrays.append(f"positive/{p.name}", positives[p.name])
         gt = frame.ground_truth.get(gt_traversable_topic(p.name))
         if gt is not None:
-            arrays.gt.setdefault(p.name, []).append(
-                to_square(gt > GT_THRESHOLD, n).astype(np.uint8)
-            )
+            arrays.append(f"gt/{p.name}", to_square(gt > GT_THRESHOLD, n).astype(np.uint8))
 
 
 def _frames(source: FrameSource, max_frames: int | None) -> Iterator[Frame]:
@@ -244,20 +301,24 @@ def _frames(source: FrameSource, max_frames: int | None) -> Iterator[Frame]:
 # ----------------------------------------------------------------------------- writing
 
 
-def _npz_bytes(
-    arrays: _Arrays, profiles: Sequence[RobotProfile], meta: dict[str, Any], summary: ExportSummary
-) -> bytes:
-    """The .npz of one recording (zip-deflated); notes in ``summary`` why a gt key is
+def _write_npz(
+    target: Path,
+    arrays: _Arrays,
+    profiles: Sequence[RobotProfile],
+    meta: dict[str, Any],
+    summary: ExportSummary,
+) -> None:
+    """The .npz of one recording (zip-deflated), streamed from the spools into a
+    temporary file that then replaces ``target``; notes in ``summary`` why a gt key is
     left out."""
     n_frames = len(arrays.stamps)
-    data: dict[str, np.ndarray] = {"stamp_ns": np.asarray(arrays.stamps, np.int64)}
+    keys = []
     gt_profiles = []
     for p in profiles:
-        data[f"T/{p.name}"] = np.stack(arrays.T[p.name])
-        data[f"positive/{p.name}"] = np.stack(arrays.positive[p.name])
-        have = len(arrays.gt.get(p.name, []))
+        keys += [f"T/{p.name}", f"positive/{p.name}"]
+        have = arrays.count(f"gt/{p.name}")
         if have == n_frames:
-            data[f"gt/{p.name}"] = np.stack(arrays.gt[p.name])
+            keys.append(f"gt/{p.name}")
             gt_profiles.append(p.name)
         elif have == 0:
             summary.notes.append(
@@ -269,9 +330,24 @@ def _npz_bytes(
                 f"{have} of {n_frames} frames"
             )
     summary.gt_profiles = tuple(gt_profiles)
-    meta = {**meta, **summary.to_dict(), "keys": [*sorted(data), "meta"]}
-    data["meta"] = np.array(json.dumps(meta, sort_keys=True))
-    return npz_bytes(data)
+    stamps = np.asarray(arrays.stamps, np.int64)
+    meta = {**meta, **summary.to_dict(), "keys": [*sorted(["stamp_ns", *keys]), "meta"]}
+    small = {"stamp_ns": stamps, "meta": np.array(json.dumps(meta, sort_keys=True))}
+    order = ["stamp_ns", *keys, "meta"]  # the order np.savez would write them in
+    with atomic_open(target) as f, zipfile.ZipFile(f, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for key in order:
+            with _npz_entry(zf, key) as entry:
+                if key in small:
+                    np.lib.format.write_array(entry, small[key], allow_pickle=False)
+                else:
+                    arrays.spools[key].write_npy(entry)
+
+
+def _npz_entry(zf: zipfile.ZipFile, key: str) -> IO[bytes]:
+    """An entry of an .npz being written, dated 1980-01-01 (see :func:`npz_bytes`)."""
+    info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+    info.compress_type = zipfile.ZIP_DEFLATED
+    return zf.open(info, "w", force_zip64=True)
 
 
 def npz_bytes(data: dict[str, np.ndarray]) -> bytes:
@@ -281,9 +357,7 @@ def npz_bytes(data: dict[str, np.ndarray]) -> bytes:
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         for key, array in data.items():
-            info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-            info.compress_type = zipfile.ZIP_DEFLATED
-            with zf.open(info, "w", force_zip64=True) as f:
+            with _npz_entry(zf, key) as f:
                 np.lib.format.write_array(f, np.asanyarray(array), allow_pickle=False)
     return buf.getvalue()
 
@@ -386,36 +460,38 @@ def export_recording(
         on_total(expected if max_frames is None else min(expected, max_frames))
     pipes = {p.name: Pipeline(source.config, p) for p in profiles}
     summary = ExportSummary(recording_name(path), None, profiles=tuple(p.name for p in profiles))
-    arrays = _Arrays()
-    warned: set[str] = set()
-    for frame in _frames(source, max_frames):
-        at = f"frame at {(frame.stamp_ns - source.index.start_ns) / NS_PER_S:.2f} s"
-        _warn_new(console, f"{summary.recording}: {at}", frame, warned)
-        try:
-            _frame_arrays(frame, runner, pipes, profiles, arrays, summary)
-        except CatvizError as exc:
-            summary.skipped[str(exc).split(": ", 1)[-1][:80]] += 1
-            console.print(
-                f"[yellow]warning:[/] {escape(f'{summary.recording}: skipped {at}: {exc}')}",
-                highlight=False,
-            )
+    # spooled to the output's folder as the frames come; gone however this ends
+    Path(target).parent.mkdir(parents=True, exist_ok=True)
+    with contextlib.closing(_Arrays(Path(target).parent)) as arrays:
+        warned: set[str] = set()
+        for frame in _frames(source, max_frames):
+            at = f"frame at {(frame.stamp_ns - source.index.start_ns) / NS_PER_S:.2f} s"
+            _warn_new(console, f"{summary.recording}: {at}", frame, warned)
+            try:
+                _frame_arrays(frame, runner, pipes, profiles, arrays, summary)
+            except CatvizError as exc:
+                summary.skipped[str(exc).split(": ", 1)[-1][:80]] += 1
+                console.print(
+                    f"[yellow]warning:[/] {escape(f'{summary.recording}: skipped {at}: {exc}')}",
+                    highlight=False,
+                )
+            _drain_skips(console, summary.recording, source)
+            if on_frame is not None:
+                on_frame()
         _drain_skips(console, summary.recording, source)
-        if on_frame is not None:
-            on_frame()
-    _drain_skips(console, summary.recording, source)
-    summary.skipped.update(source.stats.skipped)
-    summary.warnings.update(source.stats.warnings)
-    summary.notes.extend(source.stats.notes)
-    summary.frames = len(arrays.stamps)
-    if not summary.frames:
-        summary.notes.append("nothing written: no frame could be exported")
+        summary.skipped.update(source.stats.skipped)
+        summary.warnings.update(source.stats.warnings)
+        summary.notes.extend(source.stats.notes)
+        summary.frames = len(arrays.stamps)
+        if not summary.frames:
+            summary.notes.append("nothing written: no frame could be exported")
+            return summary
+        meta = _meta(path, robot, runner, profiles, checkpoint, every, arrays)
+        if request is not None:
+            meta["request"] = request  # what a rerun compares to keep this file
+        _write_npz(target, arrays, profiles, meta, summary)
+        summary.path = target
         return summary
-    meta = _meta(path, robot, runner, profiles, checkpoint, every, arrays)
-    if request is not None:
-        meta["request"] = request  # what a rerun compares to keep this file
-    atomic_write_bytes(target, _npz_bytes(arrays, profiles, meta, summary))
-    summary.path = target
-    return summary
 
 
 def _drain_skips(console: Console, name: str, source: FrameSource) -> None:
