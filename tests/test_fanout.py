@@ -94,6 +94,7 @@ def test_a_label_run_killed_mid_run_resumes_on_ray_to_the_same_labels(recs, clus
     bags = [f"recs/{n}" for n in RUNS]
     cmd = [sys.executable, "-m", "catviz.cli", "label", *bags, "--out", "cut"]
     proc = subprocess.Popen(cmd, cwd=recs, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
     def recorded() -> int:  # frames with their line in an index.jsonl
         return sum(p.read_text().count("\n") for p in (recs / "cut").glob("*/index.jsonl"))
 

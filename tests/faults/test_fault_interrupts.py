@@ -18,10 +18,10 @@ from pathlib import Path
 
 import pytest
 import typer
+from _rrd import rows_per_entity
 
 from catviz import cli
 from tests._flatworld import FlatWorld, write_flat_bag
-from _rrd import rows_per_entity
 
 TIMEOUT_S = 300
 
