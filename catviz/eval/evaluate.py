@@ -422,8 +422,25 @@ def evaluate_navitrace(
     scored = sorted({*PAIR, profile})
     for sample in samples:
         result.frames += 1
-        rgb = sample.load_image()
+        try:
+            rgb = sample.load_image()
+        except CatvizError as exc:  # a damaged, oversized or mis-sized image: that sample
+            result.skip(str(exc).split(": ", 1)[-1][:80])
+            result.notes.append(f"skipped sample: {exc}")
+            continue
         h, w = rgb.shape[:2]
+        inside = [
+            bool(((pts >= 0) & (pts < (w, h))).all(axis=1).any())
+            for lines in sample.traces.values()
+            for pts in lines
+        ]
+        if not any(inside):
+            result.skip("every trace lies outside the image")
+            result.notes.append(
+                f"skipped sample: {sample.sample_id!r}: no trace point inside its {w}x{h} image"
+            )
+            continue
+
         width_px = max(1.0, trace_width_frac * w)
         masks = {
             p: to_square(trace_mask(lines, (h, w), width_px), n)

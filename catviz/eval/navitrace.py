@@ -137,9 +137,19 @@ class NaviTraceSample:
     traces: dict[str, tuple[np.ndarray, ...]]
     image_bytes: bytes | None = field(default=None, repr=False)
 
+    declared_size: tuple[int, int] | None = None  # image_width/image_height of the index
+
     def load_image(self) -> np.ndarray:
-        """The image as an ``(H, W, 3)`` uint8 RGB array (decoded with OpenCV)."""
-        return _decode_image(self.image_path, self.image_bytes, f"sample {self.sample_id!r}")
+        """The image as an ``(H, W, 3)`` uint8 RGB array (decoded with OpenCV); one line
+        when it is not the size the index declares (its traces would not fit it)."""
+        here = f"sample {self.sample_id!r}"
+        rgb = _decode_image(self.image_path, self.image_bytes, here)
+        if self.declared_size is not None and self.declared_size != (rgb.shape[1], rgb.shape[0]):
+            w, h = self.declared_size
+            raise CatvizError(
+                f"{here}: the image is {rgb.shape[1]}x{rgb.shape[0]}, the index says {w}x{h}"
+            )
+        return rgb
 
 
 def load_navitrace(root: Path, *, split: str | None = None) -> list[NaviTraceSample]:
@@ -429,6 +439,7 @@ def _parse_sample(row: dict[str, Any], where: str, root: Path) -> NaviTraceSampl
         embodiments=tuple(frozen),
         traces=frozen,
         image_bytes=image_bytes,
+        declared_size=_declared_size(row, here),
     )
 
 
@@ -460,43 +471,53 @@ def _parse_image(value: Any, here: str, root: Path) -> tuple[Path | None, bytes 
     return path, None
 
 
+def _declared_size(row: dict[str, Any], here: str) -> tuple[int, int] | None:
+    """``(image_width, image_height)`` of the index row, None when it gives neither."""
+    w, h = row.get("image_width"), row.get("image_height")
+    if w is None and h is None:
+        return None
+    ok = all(isinstance(v, int) and not isinstance(v, bool) and 0 < v <= 100_000 for v in (w, h))
+    if not ok:
+        raise CatvizError(
+            f"{here}: image_width/image_height must be positive whole pixel counts, got {w}, {h}"
+        )
+    return int(w), int(h)  # type: ignore[arg-type]
+
+
 def _image_size(
     row: dict[str, Any], path: Path | None, data: bytes | None, here: str
 ) -> tuple[int, int]:
-    """``(width, height)`` in pixels: from ``image_width``/``image_height`` or the image."""
-    w, h = row.get("image_width"), row.get("image_height")
-    if w is not None and h is not None:
-        try:
-            width, height = int(w), int(h)
-        except (TypeError, ValueError):
-            width = height = 0
-        if width <= 0 or height <= 0:
-            raise CatvizError(
-                f"{here}: image_width/image_height must be positive pixel counts, got {w}, {h}"
-            )
-        return width, height
-    image = _decode_image(path, data, here)
-    return image.shape[1], image.shape[0]
+    """``(width, height)`` in pixels: from ``image_width``/``image_height`` or the image's
+    header."""
+    return _declared_size(row, here) or _header_size(path, data, here)
 
 
 def _decode_image(path: Path | None, data: bytes | None, here: str) -> np.ndarray:
+    """The sample's image as RGB, its size checked from its header before decoding."""
+    from catviz.io.messages import decode_image_bytes, read_image_file
+
     if data is not None:
-        bgr = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise CatvizError(
-                f"{here}: the embedded image bytes ({len(data)} B) are not a decodable image"
-            )
+        bgr = decode_image_bytes(data, f"{here}: the embedded image", cv2.IMREAD_COLOR)
     elif path is not None:
         if not path.is_file():
             raise CatvizError(f"{here}: image {path} not found")
-        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise CatvizError(
-                f"{here}: image {path} cannot be decoded; re-export it as PNG or JPEG"
-            )
+        bgr = read_image_file(path, cv2.IMREAD_COLOR)
     else:
         raise CatvizError(f"{here}: has no image")
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def _header_size(path: Path | None, data: bytes | None, here: str) -> tuple[int, int]:
+    """``(width, height)`` from the image's header alone (nothing decoded)."""
+    from catviz.io.messages import jpeg_or_png_size
+
+    if data is None and path is not None:
+        with open(path, "rb") as f:
+            data = f.read(1 << 20)  # the SOF of a JPEG sits after its APP segments
+    size = jpeg_or_png_size(data or b"")
+    if size is None:
+        raise CatvizError(f"{here}: image is not a PNG or JPEG with a readable header")
+    return size
 
 
 def _as_points(value: Any, what: str) -> np.ndarray:

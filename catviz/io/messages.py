@@ -8,6 +8,7 @@ fields differently (``K`` vs ``k``); the helpers here accept both.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -102,6 +103,46 @@ def jpeg_or_png_size(data: bytes) -> tuple[int, int] | None:
             return w, h
         i += 2 + length
     return None
+
+
+# The largest image file catviz decodes outside a recording (a NaviTrace image, a
+# reviewed mask): an 8K frame is 33 MP; a header claiming 20000 x 20000 would need 1.2 GB.
+MAX_FILE_IMAGE_PIXELS = 40_000_000
+
+
+def decode_image_bytes(data: bytes, what: str, flags: int = cv2.IMREAD_UNCHANGED) -> np.ndarray:
+    """A PNG or JPEG (its bytes) decoded by OpenCV, its size read from its header first:
+    empty, over :data:`MAX_FILE_IMAGE_PIXELS`, neither PNG nor JPEG, or undecodable is one
+    line naming ``what``, before anything is allocated for the pixels."""
+    size = jpeg_or_png_size(data)
+    if size is None:
+        raise CatvizError(f"{what}: not a PNG or JPEG image; save it as PNG or JPEG")
+    w, h = size
+    if w <= 0 or h <= 0:
+        raise CatvizError(f"{what}: empty image ({w}x{h})")
+    if w * h > MAX_FILE_IMAGE_PIXELS:
+        raise CatvizError(
+            f"{what}: image too large ({w}x{h} in its header, over {MAX_FILE_IMAGE_PIXELS:,} "
+            "pixels); a damaged or hostile file"
+        )
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), flags)
+    if img is None:
+        raise CatvizError(f"{what}: the image cannot be decoded (damaged?)")
+    if img.shape[:2] != (h, w):  # pragma: no cover - OpenCV decodes what the header says
+        raise CatvizError(f"{what}: decoded {img.shape[1]}x{img.shape[0]}, header says {w}x{h}")
+    return img
+
+
+def read_image_file(path: Path, flags: int = cv2.IMREAD_UNCHANGED) -> np.ndarray:
+    """:func:`decode_image_bytes` of the file at ``path`` (a regular file only)."""
+    from catviz.paths import require_regular_file
+
+    require_regular_file(path, "image")
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise CatvizError(f"{path}: cannot read ({exc.strerror})") from None
+    return decode_image_bytes(data, str(path), flags)
 
 
 def check_jpeg_structure(data: bytes, topic: str) -> None:

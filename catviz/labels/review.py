@@ -33,11 +33,11 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from catviz.atomic import atomic_write_bytes
 from catviz.errors import CatvizError
+from catviz.io.messages import decode_image_bytes, jpeg_or_png_size
 from catviz.io.sync import FrameSource
 from catviz.labels.storage import (
     INDEX,
@@ -155,9 +155,17 @@ def _export(labels_dir: Path, out: Path, recording: Path | None) -> ExportSummar
 
 def read_edited_mask(path: Path, width: int, height: int) -> np.ndarray:
     """Validate an edited mask file; (H, W) bool or CatvizError naming what is wrong."""
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
+    require_regular_file(path, "edited mask")
+    data = path.read_bytes()
+    size = jpeg_or_png_size(data)
+    if size is None:
         raise CatvizError(f"{path}: not a readable image; save the mask as PNG")
+    if size != (width, height):  # from the header: a 30000 x 30000 file is never decoded
+        raise CatvizError(
+            f"{path}: {size[0]}x{size[1]}, expected {width}x{height} "
+            "(the size of image.png); do not crop or resize it"
+        )
+    img = decode_image_bytes(data, str(path))
     if img.dtype != np.uint8:
         raise CatvizError(f"{path}: {img.dtype} pixels; save an 8-bit PNG (values 0 and 255)")
     if img.shape[:2] != (height, width):

@@ -47,6 +47,7 @@ import numpy as np
 
 from catviz.atomic import atomic_write_bytes
 from catviz.errors import CatvizError
+from catviz.io.messages import read_image_file
 
 INDEX = "index.jsonl"
 MANIFEST = "labels.json"
@@ -112,9 +113,10 @@ def write_mask(path: Path, mask: np.ndarray) -> None:
 
 def read_mask(path: Path) -> np.ndarray:
     """A stored mono8 0/255 PNG -> (H, W) bool."""
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise CatvizError(f"{path}: cannot read mask PNG")
+    try:
+        img = read_image_file(path)
+    except CatvizError as exc:
+        raise CatvizError(f"cannot read mask PNG: {exc}") from None
     return img > 127
 
 

@@ -287,9 +287,9 @@ def test_bad_images_fail_when_loaded(tmp_path):
     row2 = {**row, "sample_id": "s2", "image": "broken.jpg"}
     _write_jsonl(tmp_path / "index.jsonl", [row, row2])
     s1, s2 = load_navitrace(tmp_path)  # pixel traces: images are not decoded at load
-    with pytest.raises(CatvizError, match=r"sample 's1': the embedded image bytes \(12 B\)"):
+    with pytest.raises(CatvizError, match=r"sample 's1': the embedded image: not a PNG or JPEG"):
         s1.load_image()
-    with pytest.raises(CatvizError, match=r"broken.jpg cannot be decoded"):
+    with pytest.raises(CatvizError, match=r"broken.jpg: not a PNG or JPEG"):
         s2.load_image()
     (tmp_path / "broken.jpg").unlink()
     with pytest.raises(CatvizError, match=r"broken.jpg not found"):
@@ -298,8 +298,27 @@ def test_bad_images_fail_when_loaded(tmp_path):
     row3 = {**row, "sample_id": "s3", "ground_truth": {"Legged Robot": [[[0.5, 0.5]]]}}
     row3["embodiments"] = ["Legged Robot"]
     _write_jsonl(tmp_path / "index.jsonl", [row3])
-    with pytest.raises(CatvizError, match=r"sample 's3': the embedded image bytes"):
+    with pytest.raises(CatvizError, match=r"sample 's3': image is not a PNG or JPEG"):
         load_navitrace(tmp_path)
+
+
+def test_a_size_bomb_and_a_mis_sized_image_are_refused_from_the_header(tmp_path):
+    import cv2
+
+    from catviz.io.writer import claim_size
+
+    png = cv2.imencode(".png", np.zeros((50, 100, 3), np.uint8))[1].tobytes()
+    (tmp_path / "bomb.png").write_bytes(claim_size(png, 20000, 20000))  # 1.2 GB decoded
+    row = {**_rows(tmp_path)[0], "sample_id": "bomb", "image": "bomb.png"}
+    (tmp_path / "ok.png").write_bytes(png)
+    wrong = {**row, "sample_id": "wrong", "image": "ok.png", "image_width": 640}
+    wrong["image_height"] = 480
+    _write_jsonl(tmp_path / "index.jsonl", [row, wrong])
+    bomb, mis = load_navitrace(tmp_path)
+    with pytest.raises(CatvizError, match=r"bomb.png: image too large \(20000x20000 in its"):
+        bomb.load_image()
+    with pytest.raises(CatvizError, match=r"'wrong': the image is 100x50, the index says 640x480"):
+        mis.load_image()
 
 
 def test_missing_and_unreadable_indexes(tmp_path):

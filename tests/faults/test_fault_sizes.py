@@ -157,3 +157,26 @@ def test_complete_jpegs_with_undecodable_data_are_skipped_like_label_skips_them(
     frames, stats = frames_of(tmp_path / "b.mcap")
     assert len(frames) == 2 and all(f.jpeg_bytes is not None for f in frames)
     assert stats.skipped == {"JPEG could not be decoded": 1}
+
+
+def test_image_files_are_size_checked_from_their_header_before_decoding(tmp_path):
+    """A reviewed edit.png, a stored mask: a 30000 x 30000 header is refused before one
+    pixel is decoded (an edit.png once reached 1.85 GB before its size error)."""
+    import resource
+
+    from catviz.labels.review import read_edited_mask
+    from catviz.labels.storage import read_mask
+
+    png = cv2.imencode(".png", np.full((240, 320), 255, np.uint8))[1].tobytes()
+    bomb = tmp_path / "edit.png"
+    bomb.write_bytes(claim_size(png, 30000, 30000))
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    with pytest.raises(CatvizError, match=r"edit.png: 30000x30000, expected 320x240"):
+        read_edited_mask(bomb, 320, 240)
+    with pytest.raises(CatvizError, match=r"image too large \(30000x30000 in its header"):
+        read_mask(bomb)
+    grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
+    assert grown_mb < 50  # nothing of the 900 MP was allocated
+    fine = tmp_path / "ok.png"
+    fine.write_bytes(png)
+    assert read_edited_mask(fine, 320, 240).all() and read_mask(fine).shape == (240, 320)
