@@ -190,7 +190,12 @@ def _parse_planner(table: dict, where: str) -> PlannerLimits:
 def load_profiles(path: Path | None = None) -> dict[str, RobotProfile]:
     """Read every profile of a profiles TOML file (default ``model/profiles.toml``)."""
     path = Path(path) if path is not None else DEFAULT_PROFILES_PATH
-    data = read_toml(path, "robot profiles file")
+    return profiles_from_toml(read_toml(path, "robot profiles file"), path)
+
+
+def profiles_from_toml(data: dict[str, Any], path: Path) -> dict[str, RobotProfile]:
+    """Every profile of a parsed profiles file (``path`` names it in errors): each one
+    valid, or one CatvizError naming the first problem."""
     tables = data.get("profiles")
     if not isinstance(tables, dict) or not tables:
         raise CatvizError(f"{path}: no [profiles.<name>] tables")

@@ -165,6 +165,41 @@ def size_problems(config: object) -> list[str]:
     return problems
 
 
+def parse_config(
+    meta: dict[str, Any], cfg_path: Path
+) -> tuple[CATConfig, EncoderConfig, SegmenterConfig, tuple[str, ...]]:
+    """The model configs and class names of a checkpoint's parsed ``config.json``: every
+    field of its type, every size in range, the profiles consistent; else one line
+    naming the file (nothing is allocated from these numbers before this returns)."""
+    cat_cfg = _section(meta, "cat", CATConfig, cfg_path)
+    enc_cfg = _section(meta, "encoder", EncoderConfig, cfg_path)
+    seg_cfg = _section(meta, "segmenter", SegmenterConfig, cfg_path)
+    class_names = meta.get("class_names")
+    if not isinstance(class_names, list) or not all(isinstance(c, str) for c in class_names):
+        raise CatvizError(f"{cfg_path}: class_names must be a list of strings")
+    class_names = tuple(class_names)
+    profiles = meta.get("profiles")
+    if not isinstance(profiles, dict) or not all(isinstance(v, dict) for v in profiles.values()):
+        raise CatvizError(f"{cfg_path}: profiles must be an object of objects (one per profile)")
+    for name in cat_cfg.profile_names:  # they name map keys, files and Rerun entities
+        check_name(name, f"{cfg_path}: cat.profile_names:")
+    problems = [p for c in (cat_cfg, enc_cfg, seg_cfg) for p in size_problems(c)]
+    if problems:  # before CATModel or an encoder allocates anything from these numbers
+        raise CatvizError(f"{cfg_path}: {'; '.join(problems)}")
+    if len(class_names) != cat_cfg.num_classes or len(seg_cfg.prompts) != cat_cfg.num_classes:
+        raise CatvizError(
+            f"{cfg_path}: {len(class_names)} classes and {len(seg_cfg.prompts)} "
+            f"prompts for C={cat_cfg.num_classes}"
+        )
+    for name, vec in zip(cat_cfg.profile_names, cat_cfg.profile_vectors, strict=True):
+        listed = profiles.get(name, {})
+        if [listed.get(c) for c in class_names] != list(vec):
+            raise CatvizError(
+                f"{cfg_path}: profile {name!r} differs between 'profiles' and 'cat.profile_vectors'"
+            )
+    return cat_cfg, enc_cfg, seg_cfg, class_names
+
+
 def _section(meta: dict, key: str, cls: type, cfg_path: Path) -> Any:
     """``cls`` built from ``meta[key]``, every field of the declared type, or one line
     naming each that is not (before any number reaches a tensor)."""
@@ -176,7 +211,7 @@ def _section(meta: dict, key: str, cls: type, cfg_path: Path) -> Any:
         raise CatvizError(f"{cfg_path}: {len(problems)} invalid field(s): {'; '.join(problems)}")
     try:
         return cls(**raw)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, CatvizError) as exc:  # the dataclass's own checks
         raise CatvizError(f"{cfg_path}: {key}: {exc}") from None
 
 
@@ -228,32 +263,7 @@ def from_pretrained(path: str | Path, map_location: str | torch.device = "cpu") 
             f"{weights}: SHA-256 {actual[:12]}... does not match config.json "
             f"({str(expected)[:12]}...): tampered or corrupt checkpoint"
         )
-    cat_cfg = _section(meta, "cat", CATConfig, cfg_path)
-    enc_cfg = _section(meta, "encoder", EncoderConfig, cfg_path)
-    seg_cfg = _section(meta, "segmenter", SegmenterConfig, cfg_path)
-    class_names = meta.get("class_names")
-    if not isinstance(class_names, list) or not all(isinstance(c, str) for c in class_names):
-        raise CatvizError(f"{cfg_path}: class_names must be a list of strings")
-    class_names = tuple(class_names)
-    profiles = meta.get("profiles")
-    if not isinstance(profiles, dict) or not all(isinstance(v, dict) for v in profiles.values()):
-        raise CatvizError(f"{cfg_path}: profiles must be an object of objects (one per profile)")
-    for name in cat_cfg.profile_names:  # they name map keys, files and Rerun entities
-        check_name(name, f"{cfg_path}: cat.profile_names:")
-    problems = [p for c in (cat_cfg, enc_cfg, seg_cfg) for p in size_problems(c)]
-    if problems:  # before CATModel or an encoder allocates anything from these numbers
-        raise CatvizError(f"{cfg_path}: {'; '.join(problems)}")
-    if len(class_names) != cat_cfg.num_classes or len(seg_cfg.prompts) != cat_cfg.num_classes:
-        raise CatvizError(
-            f"{cfg_path}: {len(class_names)} classes and {len(seg_cfg.prompts)} "
-            f"prompts for C={cat_cfg.num_classes}"
-        )
-    for name, vec in zip(cat_cfg.profile_names, cat_cfg.profile_vectors, strict=True):
-        listed = profiles.get(name, {})
-        if [listed.get(c) for c in class_names] != list(vec):
-            raise CatvizError(
-                f"{cfg_path}: profile {name!r} differs between 'profiles' and 'cat.profile_vectors'"
-            )
+    cat_cfg, enc_cfg, seg_cfg, class_names = parse_config(meta, cfg_path)
     try:
         tensors = load_file(str(weights), device=str(map_location))
     except (SafetensorError, OSError) as exc:
