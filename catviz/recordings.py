@@ -13,6 +13,10 @@ from catviz.io.sync import FrameSource
 from catviz.profiles import RobotProfile
 from catviz.synth import TEST_SPLIT, split_of_run_name
 
+# Files that are a recording on their own (what `catviz info` opens): a ROS 1 bag, or a
+# ROS 2 storage file without its metadata.yaml
+RECORDING_SUFFIXES = (".bag", ".mcap", ".db3")
+
 
 def find_recordings(root: str | Path, *, allow_test: bool = False) -> list[Path]:
     """Recordings under ``root``: ROS 2 bag folders (metadata.yaml) and ROS 1 ``.bag`` files.
@@ -27,12 +31,23 @@ def find_recordings(root: str | Path, *, allow_test: bool = False) -> list[Path]
 
     def is_recording(p: Path) -> bool:
         return (p.is_dir() and (p / "metadata.yaml").is_file()) or (
-            p.is_file() and p.suffix == ".bag"
+            p.is_file() and p.suffix in RECORDING_SUFFIXES
         )
 
-    found = [root] if is_recording(root) else sorted(p for p in root.iterdir() if is_recording(p))
+    if is_recording(root):
+        found = [root]
+    elif root.is_dir():
+        found = sorted(p for p in root.iterdir() if is_recording(p))
+    else:
+        raise CatvizError(
+            f"{root}: not a recording (a ROS 2 bag folder, or a {', '.join(RECORDING_SUFFIXES)}"
+            " file) nor a folder of them"
+        )
     if not found:
-        raise CatvizError(f"{root}: no recordings (ROS 2 bag folders or .bag files) inside")
+        raise CatvizError(
+            f"{root}: no recordings (ROS 2 bag folders or {', '.join(RECORDING_SUFFIXES)} "
+            "files) inside"
+        )
     if not allow_test:
         found = [
             p

@@ -124,10 +124,25 @@ def _count(conns: list[Connection]) -> int:
     return sum(c.msgcount for c in conns)
 
 
-def _require_topic(topic: str, topics: dict[str, list[Connection]], flag: str, path: Path) -> None:
+def _require_topic(
+    topic: str,
+    topics: dict[str, list[Connection]],
+    flag: str,
+    path: Path,
+    types: tuple[str, ...] = (),
+) -> None:
+    """A topic named by a flag must be in the bag and, given ``types``, of one of them
+    (``--rgb-topic /odom`` would otherwise be decoded as an image)."""
     if topic not in topics:
         raise CatvizError(
             f"{path}: {flag} {topic!r} is not in the bag (topics: {', '.join(sorted(topics))})"
+        )
+    msgtype = topics[topic][0].msgtype
+    if types and msgtype not in types:
+        fitting = sorted(t for t, c in topics.items() if c[0].msgtype in types)
+        raise CatvizError(
+            f"{path}: {flag} {topic!r} carries {msgtype}, not {' or '.join(types)}"
+            f" (topics that do: {', '.join(fitting) or 'none'})"
         )
 
 
@@ -150,7 +165,7 @@ def discover_streams(reader: AnyReader, path: Path, config: ReplayConfig) -> Str
 
     # ---- colour
     if overrides.rgb:
-        _require_topic(overrides.rgb, topics, "--rgb-topic", path)
+        _require_topic(overrides.rgb, topics, "--rgb-topic", path, IMAGE_TYPES + COMPRESSED_TYPES)
         rgb = overrides.rgb
         reasons["rgb"] = "set with --rgb-topic / config"
     else:
@@ -185,7 +200,9 @@ def discover_streams(reader: AnyReader, path: Path, config: ReplayConfig) -> Str
 
     # ---- depth
     if overrides.depth:
-        _require_topic(overrides.depth, topics, "--depth-topic", path)
+        _require_topic(
+            overrides.depth, topics, "--depth-topic", path, IMAGE_TYPES + COMPRESSED_TYPES
+        )
         depth: str | None = overrides.depth
         reasons["depth"] = "set with --depth-topic / config"
     elif depths:
@@ -213,7 +230,9 @@ def discover_streams(reader: AnyReader, path: Path, config: ReplayConfig) -> Str
     # ---- camera_info
     infos = [t for t in topics if msgtype[t] in CAMERA_INFO_TYPES]
     if overrides.camera_info:
-        _require_topic(overrides.camera_info, topics, "--camera-info-topic", path)
+        _require_topic(
+            overrides.camera_info, topics, "--camera-info-topic", path, CAMERA_INFO_TYPES
+        )
         camera_info: str | None = overrides.camera_info
         reasons["camera_info"] = "set with --camera-info-topic / config"
     elif infos:
@@ -233,7 +252,13 @@ def discover_streams(reader: AnyReader, path: Path, config: ReplayConfig) -> Str
     tf_static = [t for t in topics if msgtype[t] in TF_TYPES and "static" in t]
     if overrides.pose:
         if overrides.pose != POSE_SOURCE_TF:
-            _require_topic(overrides.pose, topics, "--pose-topic", path)
+            _require_topic(
+                overrides.pose,
+                topics,
+                "--pose-topic",
+                path,
+                ODOM_TYPES + POSE_COV_TYPES + POSE_TYPES,
+            )
         pose: str | None = overrides.pose
         reasons["pose"] = "set with --pose-topic / config"
     else:

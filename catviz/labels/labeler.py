@@ -192,7 +192,10 @@ def _label_recording(
             inp = LabelInput(frame.index, stamp, frame.rgb, frame.depth, seeds)
             gray = to_gray(frame.rgb)
             propagated = None
-            if prev_mask is not None and prev_mask.any():
+            # Optical flow needs two images of one size: after the camera's size changes
+            # the mask is proposed afresh (the reason says so) instead of carried over.
+            resized = prev_gray is not None and prev_gray.shape != gray.shape
+            if prev_mask is not None and prev_mask.any() and not resized:
                 if pending is not None:
                     backend.restart_from(*pending)
                     pending = None
@@ -210,7 +213,11 @@ def _label_recording(
             else:
                 step = backend.propose(inp)
                 pending = None
-                health = Health(step.confidence, None, False, None)
+                why = None
+                if resized:
+                    assert prev_gray is not None
+                    why = f"image size changed ({prev_gray.shape[1]}x{prev_gray.shape[0]} before)"
+                health = Health(step.confidence, None, False, why)
                 provenance = "proposed"
             if not step.mask.any() and not seeds.has_foreground:
                 health.flagged = True

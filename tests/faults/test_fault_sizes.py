@@ -180,3 +180,61 @@ def test_image_files_are_size_checked_from_their_header_before_decoding(tmp_path
     fine = tmp_path / "ok.png"
     fine.write_bytes(png)
     assert read_edited_mask(fine, 320, 240).all() and read_mask(fine).shape == (240, 320)
+
+
+def test_label_goes_on_when_the_image_size_changes_mid_stream(tmp_path):
+    """Optical flow needs two images of one size: the first frame at the new size is
+    proposed afresh, with the reason in its record (it was a cv2 assertion)."""
+    from catviz.labels.backends import make_backend
+    from catviz.labels.labeler import label_recording
+    from catviz.labels.storage import read_index, read_mask
+
+    big, small = FlatWorld(width=160, height=120), FlatWorld(width=80, height=60, fx=125.0)
+    with BagWriter(tmp_path / "b", "mcap") as bag:
+        info = bag.camera_info(START_NS, CAM, big.K, big.width, big.height)
+        bag.write("/camera/color/camera_info", START_NS, info)
+        bag.write("/tf_static", START_NS, bag.tf([(START_NS, "base_link", CAM, big.T_base_cam)]))
+        for t_s in np.arange(0, 12, 0.02):
+            t = START_NS + int(t_s * S)
+            bag.write("/odom", t, bag.odometry(t, "odom", "base_link", big.T_odom_base(t_s)))
+        for i, w in enumerate([big] * 3 + [small] * 3):
+            t = START_NS + int(i * 0.1 * S)
+            bag.write("/camera/color/image_raw", t, bag.image(t, CAM, w.rgb(i), "rgb8"))
+            mm = np.nan_to_num(w.depth() * 1000.0, nan=0.0).astype(np.uint16)
+            bag.write("/camera/depth/image_raw", t, bag.image(t, CAM, mm, "16UC1"))
+    summary = label_recording(tmp_path / "b", tmp_path / "lab", make_backend("classic"))
+    records = sorted(read_index(tmp_path / "lab").values(), key=lambda r: r.stamp_ns)
+    assert summary.frames == 6 and len(records) == 6
+    assert [(r.width, r.height) for r in records] == [(160, 120)] * 3 + [(80, 60)] * 3
+    assert read_mask(tmp_path / "lab" / records[2].mask).any()  # there was a mask to carry
+    assert (
+        records[3].reason is not None and "image size changed (160x120 before)" in records[3].reason
+    )
+
+
+def test_a_topic_flag_naming_a_topic_of_another_type_is_one_line(tmp_path):
+    from catviz.io.bag import open_bag
+    from catviz.io.discovery import discover_streams
+
+    write_bag(tmp_path / "b.mcap", [jpeg()] * 2)
+    for flag, field in (("--rgb-topic", "rgb"), ("--depth-topic", "depth")):
+        config = ReplayConfig()
+        setattr(config.topics, field, "/odom")
+        with open_bag(tmp_path / "b.mcap") as reader, pytest.raises(CatvizError) as err:
+            discover_streams(reader, tmp_path / "b.mcap", config)
+        assert f"{flag} '/odom' carries nav_msgs/msg/Odometry, not sensor_msgs" in str(err.value)
+    config = ReplayConfig()
+    config.topics.pose = "/camera/color/image_raw/compressed"
+    with open_bag(tmp_path / "b.mcap") as reader, pytest.raises(CatvizError, match="--pose-topic"):
+        discover_streams(reader, tmp_path / "b.mcap", config)
+
+
+def test_a_bare_mcap_is_a_recording_and_a_stray_file_is_one_line(tmp_path):
+    from catviz.recordings import find_recordings
+
+    write_bag(tmp_path / "b.mcap", [jpeg()] * 2)
+    assert find_recordings(tmp_path / "b.mcap") == [tmp_path / "b.mcap"]
+    assert find_recordings(tmp_path) == [tmp_path / "b.mcap"]
+    (tmp_path / "notes.txt").write_text("x")
+    with pytest.raises(CatvizError, match=r"notes\.txt: not a recording"):
+        find_recordings(tmp_path / "notes.txt")
