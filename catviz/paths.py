@@ -67,7 +67,10 @@ def require_regular_file(path: Path, what: str = "input") -> None:
 
 
 def _resolved(path: Path) -> Path:
-    return Path(os.path.abspath(Path(path).expanduser())).resolve()
+    try:
+        return Path(os.path.abspath(Path(path).expanduser())).resolve()
+    except (RuntimeError, OSError) as exc:  # a symlink loop (RuntimeError before 3.13)
+        raise CatvizError(f"{path}: cannot resolve ({exc}); is it a symlink loop?") from None
 
 
 def _inside(path: Path, folder: Path) -> bool:

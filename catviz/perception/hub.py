@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pickle
 from typing import TYPE_CHECKING, TypeVar
 
 import torch
@@ -27,10 +28,13 @@ def load_frozen(
     if not source:
         raise CatvizError(f"{what} needs a hub id or a local folder ({flag})")
     try:
-        model = model_cls.from_pretrained(source, dtype=dtype)
-    except (OSError, ValueError) as exc:
+        # safetensors only: a pickle (pytorch_model.bin) in a folder a user hands in could
+        # run code; torch's weights_only refusal of one was a traceback (UnpicklingError)
+        model = model_cls.from_pretrained(source, dtype=dtype, use_safetensors=True)
+    except (OSError, ValueError, pickle.UnpicklingError) as exc:
         raise CatvizError(
             f"cannot load {what} {source!r}: {str(exc).splitlines()[0]} "
-            "(no network here? pass a local folder saved with save_pretrained)"
+            "(catviz loads safetensors weights only; no network here? pass a local folder "
+            "saved with save_pretrained)"
         ) from None
     return model.eval().requires_grad_(False)

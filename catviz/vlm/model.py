@@ -10,6 +10,7 @@ patch count the way Qwen's processor does (``image_grid_thw`` / ``merge_size^2``
 
 from __future__ import annotations
 
+import pickle
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -43,9 +44,11 @@ class VlmRunner:
 
         local = Path(source).is_dir()
         kwargs: dict[str, Any] = {"revision": revision, "local_files_only": local}
-        try:
-            model = tf.AutoModelForImageTextToText.from_pretrained(source, **kwargs).eval()
-        except (OSError, ValueError) as exc:
+        try:  # safetensors only: a pickle in a folder a user hands in could run code
+            model = tf.AutoModelForImageTextToText.from_pretrained(
+                source, use_safetensors=True, **kwargs
+            ).eval()
+        except (OSError, ValueError, pickle.UnpicklingError) as exc:
             hint = (
                 ""
                 if local

@@ -87,3 +87,77 @@ def test_a_damaged_feature_cache_entry_is_recomputed_with_a_note(ckpt, tmp_path)
     notes.clear()
     load(notes.append)  # the entry was replaced: read from the cache, no note
     assert any("from the cache" in n for n in notes) and not any("unreadable" in n for n in notes)
+
+
+class _Trap:
+    """A pickle that would leave a file behind if anything unpickled it."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (Path.write_text, (self.marker, "code ran"))
+
+
+def test_a_hub_model_folder_holding_only_a_pickle_is_refused_and_never_unpickled(tmp_path):
+    from transformers import DINOv3ViTModel
+
+    from catviz.perception.hub import load_frozen
+    from tests._random_perception import save_random_dinov3
+
+    folder = save_random_dinov3(tmp_path / "enc")
+    (folder / "model.safetensors").unlink()
+    marker = tmp_path / "pwned"
+    torch.save({"trap": _Trap(marker)}, folder / "pytorch_model.bin")
+    with pytest.raises(CatvizError, match="safetensors weights only") as err:
+        load_frozen(DINOv3ViTModel, str(folder), torch.float32, "DINOv3 encoder", "--encoder")
+    assert "\n" not in str(err.value) and not marker.exists()
+
+
+def _resave(ckpt: Path, edit) -> None:
+    """Rewrite the checkpoint's tensors through ``edit`` and its config's hash to match
+    (a hash says the file is the one saved, not that its numbers are sane)."""
+    from safetensors.torch import load_file, save_file
+
+    tensors = load_file(str(ckpt / WEIGHTS_FILE))
+    edit(tensors)
+    save_file(tensors, str(ckpt / WEIGHTS_FILE))
+    meta = json.loads((ckpt / CONFIG_FILE).read_text())
+    meta["weights"]["sha256"] = file_sha256(ckpt / WEIGHTS_FILE)
+    (ckpt / CONFIG_FILE).write_text(json.dumps(meta))
+
+
+def test_nan_weights_with_a_matching_hash_are_refused_at_load(tmp_path):
+    ckpt = save_untrained(tmp_path / "ckpt", lite_preset(load_profiles()), seed=0)
+    from_pretrained(ckpt)
+
+    def poison(tensors: dict) -> None:
+        name = next(k for k, t in tensors.items() if k.startswith("cat.") and t.is_floating_point())
+        tensors[name] = tensors[name].clone()
+        tensors[name].view(-1)[0] = float("nan")
+
+    _resave(ckpt, poison)
+    with pytest.raises(CatvizError, match=r"hold NaN or infinite values .*train again"):
+        from_pretrained(ckpt)
+
+
+def test_config_json_fields_of_the_wrong_type_are_one_line(tmp_path):
+    ckpt = save_untrained(tmp_path / "ckpt", lite_preset(load_profiles()), seed=0)
+    meta = json.loads((ckpt / CONFIG_FILE).read_text())
+    for edit, message in (
+        (lambda m: m["cat"].update(feat_dim="64"), r"cat\.feat_dim: '64' is not an integer"),
+        (lambda m: m["cat"].update(feat_dim=64.0), r"cat\.feat_dim: 64\.0 is not an integer"),
+        (lambda m: m["cat"].update(feat_dim=True), r"cat\.feat_dim: True is not an integer"),
+        (lambda m: m["encoder"].update(depth_max_m=float("nan")), r"depth_max_m: nan is not"),
+        (lambda m: m["cat"].update(conditioning="film"), r"conditioning: 'film' is not one of"),
+        (lambda m: m.update(cat=[1, 2]), r"'cat' must be an object"),
+        (lambda m: m.update(profiles=[]), r"profiles must be an object"),
+        (lambda m: m.update(weights=7), r"SHA-256 .* does not match"),
+        (lambda m: m["cat"]["profile_names"].__setitem__(0, "../x"), r"a name must be"),
+    ):
+        broken = json.loads(json.dumps(meta))
+        edit(broken)
+        (ckpt / CONFIG_FILE).write_text(json.dumps(broken))
+        with pytest.raises(CatvizError, match=message) as err:
+            from_pretrained(ckpt)
+        assert "\n" not in str(err.value)
