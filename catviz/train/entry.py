@@ -246,6 +246,8 @@ def train_command(
     if problems:
         raise CatvizError(f"{len(problems)} invalid flag(s): {'; '.join(problems)}")
     check_output_dir(out, "--out", [recordings, *([val_recordings] if val_recordings else [])])
+    if cache_dir is not None:  # a file there was a traceback when the first entry was written
+        check_output_dir(cache_dir, "--cache-dir", [recordings])
     train_cfg = TrainConfig(
         epochs=epochs,
         batch_size=batch_size,

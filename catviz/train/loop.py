@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 import torch
 import torch.distributed as dist
+from safetensors import SafetensorError
 from safetensors.torch import load_file
 from torch import nn
 
@@ -358,19 +359,45 @@ def load_state(
             f"{folder}: no training state to resume from (state.json + "
             "state.safetensors); leave out --resume to start afresh"
         )
-    meta = json.loads(meta_path.read_text())
-    tensors = load_file(str(weights))
-    state = {k[len("model.") :]: v for k, v in tensors.items() if k.startswith("model.")}
-    model.load_state_dict(state, strict=True)
-    opt_state: dict[int, dict[str, torch.Tensor]] = {}
-    params = [p for g in opt.param_groups for p in g["params"]]
-    for k, v in tensors.items():
-        if k.startswith("opt."):
-            _, pid, name = k.split(".", 2)
-            shape = params[int(pid)].shape if name != "step" else ()
-            opt_state.setdefault(int(pid), {})[name] = v.reshape(shape)
-    opt.load_state_dict({"state": opt_state, "param_groups": meta["param_groups"]})
-    return int(meta["epoch"]), int(meta["step"]), meta["history"]
+    # A state cut short (a disk that filled up, a copy that stopped) or from another run
+    # is one line: every way it cannot be read or does not fit this model lands here.
+    try:
+        meta = json.loads(meta_path.read_bytes().decode("utf-8"))
+        tensors = load_file(str(weights))
+        state = {k[len("model.") :]: v for k, v in tensors.items() if k.startswith("model.")}
+        model.load_state_dict(state, strict=True)
+        opt_state: dict[int, dict[str, torch.Tensor]] = {}
+        params = [p for g in opt.param_groups for p in g["params"]]
+        for k, v in tensors.items():
+            if k.startswith("opt."):
+                _, pid, name = k.split(".", 2)
+                shape = params[int(pid)].shape if name != "step" else ()
+                opt_state.setdefault(int(pid), {})[name] = v.reshape(shape)
+        opt.load_state_dict({"state": opt_state, "param_groups": meta["param_groups"]})
+        epoch, step, history = int(meta["epoch"]), int(meta["step"]), meta["history"]
+        if not isinstance(history, dict) or epoch < 0 or step < 0:
+            raise ValueError("epoch, step or history out of shape")
+    except (
+        OSError,
+        ValueError,  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        KeyError,
+        IndexError,
+        TypeError,
+        RuntimeError,  # load_state_dict: missing, unexpected or mis-shaped tensors
+        SafetensorError,
+    ) as exc:
+        raise CatvizError(
+            f"{folder}: the training state cannot be resumed ({type(exc).__name__}: "
+            f"{str(exc).splitlines()[0][:120] if str(exc) else 'damaged'}); leave out --resume "
+            "to start afresh, or give the folder of an intact run"
+        ) from None
+    bad = [k for k, t in tensors.items() if t.is_floating_point() and not t.isfinite().all()]
+    if bad:
+        raise CatvizError(
+            f"{weights}: {len(bad)} tensor(s) hold NaN or infinite values ({', '.join(bad[:3])});"
+            " that run had diverged: start afresh with a lower --lr"
+        )
+    return epoch, step, history
 
 
 # ----------------------------------------------------------------------------- validation

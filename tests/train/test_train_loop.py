@@ -250,3 +250,57 @@ def test_bf16_is_fast_only_on_a_cpu_with_bf16_units(monkeypatch):
     chosen = argparse.Namespace(bf16=False)
     resolve_bf16(chosen)  # what the user asked for is kept
     assert chosen.bf16 is False
+
+
+def test_a_diverging_run_stops_with_one_line_and_saves_nothing(tmp_path):
+    from catviz.errors import CatvizError
+
+    with pytest.raises(CatvizError, match=r"training diverged at epoch 0, step \d+: .*--lr"):
+        train(
+            fresh_model(),
+            tiny_data(),
+            tiny_train_config(lr=1e30),
+            tmp_path / "run",
+            progress=False,
+            log=lambda s: None,
+        )
+    assert not list((tmp_path / "run").glob("state.*"))  # no state to resume NaN from
+
+
+def test_a_damaged_training_state_is_one_line_on_resume(tmp_path):
+    from catviz.errors import CatvizError
+
+    data = tiny_data()
+    per_epoch = len(data.train) // tiny_train_config().batch_size
+    run = tmp_path / "part"
+    train(
+        fresh_model(),
+        data,
+        tiny_train_config(max_steps=per_epoch),
+        run,
+        progress=False,
+        log=lambda s: None,
+    )
+    state_dir = next(p.parent for p in run.rglob("state.json"))
+    good_json = (state_dir / "state.json").read_bytes()
+    good_weights = (state_dir / "state.safetensors").read_bytes()
+    for name, damaged in (
+        ("state.json", good_json[: len(good_json) // 2]),  # torn by a full disk
+        ("state.json", b"\xff\xfe not utf-8"),
+        ("state.json", b'{"epoch": 0}'),
+        ("state.safetensors", good_weights[: len(good_weights) // 2]),
+    ):
+        (state_dir / "state.json").write_bytes(good_json)
+        (state_dir / "state.safetensors").write_bytes(good_weights)
+        (state_dir / name).write_bytes(damaged)
+        with pytest.raises(CatvizError, match="the training state cannot be resumed") as err:
+            train(
+                fresh_model(),
+                data,
+                tiny_train_config(),
+                run,
+                resume=True,
+                progress=False,
+                log=lambda s: None,
+            )
+        assert "\n" not in str(err.value), name
