@@ -379,3 +379,13 @@ def test_workers_without_ray_say_how_to_install_it(monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # as if the extra were not installed
     with pytest.raises(CatvizError, match=r"pip install 'catviz\[ray\]'"):
         fan_out(flaky, [], [], workers=2, progress=False)
+
+
+def test_a_ray_that_cannot_start_is_one_line(monkeypatch):
+    def broken_init(**kwargs):
+        raise RuntimeError("Failed to start the GCS server\nmore lines")
+
+    monkeypatch.setattr(ray, "init", broken_init)
+    failed = pytest.raises(CatvizError, match=r"--workers 2: Ray did not start \(Failed to start")
+    with failed, local_ray(2):
+        pass

@@ -261,3 +261,33 @@ def test_synth_out_goes_through_the_output_policy(tmp_path, target, says):
     )
     assert proc.returncode == 2 and says in proc.stderr and "Traceback" not in proc.stderr
     assert (tmp_path / "afile").read_text() == "keep me"
+
+
+def test_an_output_on_a_symlink_loop_is_one_line(tmp_path):
+
+    (tmp_path / "a").symlink_to(tmp_path / "b")
+    (tmp_path / "b").symlink_to(tmp_path / "a")
+    for check in (check_output_file, check_output_dir):
+        with pytest.raises(CatvizError, match="symlink loop") as err:
+            check(tmp_path / "a", "--save")
+        assert "\n" not in str(err.value)
+
+
+def test_drive_flags_that_named_nothing_or_a_file_are_refused_up_front(tmp_path):
+    (tmp_path / "f").write_text("a file")
+    for args, message in (
+        (["--seed", "-1"], "--seed"),
+        (["--trials", "--scenes", ","], "no scene named"),
+        (["--trials", "--bags", "f"], "--bags f: is a regular file"),
+        (["--trials", "--profiles", ","], "no profile named"),
+    ):
+        proc = subprocess.run(
+            [sys.executable, "-m", "catviz.cli", "drive", *args, "--out", "d"],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+        assert message in proc.stderr, proc.stderr
+    assert not (tmp_path / "d").exists()
