@@ -408,6 +408,19 @@ INTERRUPTED = (
 )
 
 
+def _check_float_flags(typer_app: typer.Typer) -> None:
+    """Every command of ``typer_app`` (and its groups) refuses NaN and infinite float
+    flags with one line (:func:`catviz.values.finite_flags`)."""
+    from catviz.values import finite_flags
+
+    for info in typer_app.registered_commands:
+        if info.callback is not None:
+            info.callback = finite_flags(info.callback)
+    for group in typer_app.registered_groups:
+        if group.typer_instance is not None:
+            _check_float_flags(group.typer_instance)
+
+
 def main() -> None:
     """Console entry point: user errors are one line and exit code 2; Ctrl-C is one line
     and exit code 130."""
@@ -416,6 +429,7 @@ def main() -> None:
     # Rerun's own log lines would repeat what catviz reports as its one error line (a
     # sink that stopped, a viewer gone); RUST_LOG=warn brings them back.
     os.environ.setdefault("RUST_LOG", "off")
+    _check_float_flags(app)
     try:
         # Without standalone mode typer turns Ctrl-C into a returned 130, and a command's
         # own typer.Exit(code) into a returned code: both are exit codes, not results.

@@ -11,9 +11,11 @@ overflowing when it becomes nanoseconds.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import types
 import typing
+from collections.abc import Callable
 from typing import Any
 
 from catviz.errors import CatvizError
@@ -117,3 +119,34 @@ def _type_problem(value: object, hint: object) -> str | None:
 def _type_name(hint: object) -> str:
     args = typing.get_args(hint)
     return " or ".join("null" if a is type(None) else getattr(a, "__name__", str(a)) for a in args)
+
+
+def finite_flags(command: Callable[..., Any]) -> Callable[..., Any]:
+    """``command`` (a typer command function) that first refuses every float flag that is
+    NaN or infinite with one line naming the flag: click's ranges let NaN through (every
+    comparison with it is false), and ``--start-y nan`` would reach the planner."""
+    if getattr(command, "__catviz_finite__", False):
+        return command
+    hints = typing.get_type_hints(command, include_extras=True)
+    flags = {name: _flag_name(name, hint) for name, hint in hints.items()}
+
+    @functools.wraps(command)
+    def checked(*args: Any, **kwargs: Any) -> Any:
+        for name, value in kwargs.items():
+            values = value if isinstance(value, list | tuple) else (value,)
+            if any(isinstance(v, float) and not math.isfinite(v) for v in values):
+                raise CatvizError(f"{flags.get(name, name)} {value}: must be a finite number")
+        return command(*args, **kwargs)
+
+    checked.__catviz_finite__ = True  # type: ignore[attr-defined]
+    return checked
+
+
+def _flag_name(name: str, hint: object) -> str:
+    """The option's first spelling (``--max-frames``) from its typer.Option, else the
+    name typer gives it."""
+    for meta in getattr(hint, "__metadata__", ()):
+        decls = [d for d in getattr(meta, "param_decls", None) or () if d.startswith("--")]
+        if decls:
+            return decls[0].split("/")[0]
+    return "--" + name.replace("_", "-")

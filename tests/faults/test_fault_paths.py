@@ -291,3 +291,23 @@ def test_drive_flags_that_named_nothing_or_a_file_are_refused_up_front(tmp_path)
         assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
         assert message in proc.stderr, proc.stderr
     assert not (tmp_path / "d").exists()
+
+
+def test_nan_and_infinite_float_flags_are_one_line_in_every_command(tmp_path):
+    """Flags with a range are checked by typer (NaN fails it); these have none."""
+    for args, flag in (
+        (["replay", "--metrics-min-auroc", "nan", "--save", "x.rrd"], "--metrics-min-auroc nan"),
+        (["replay", "--start", "inf", "--save", "x.rrd"], "--start inf"),
+        (["train", "--lr", "-inf", "--recordings", ".", "--out", "o"], "--lr -inf"),
+    ):
+        proc = subprocess.run(
+            [sys.executable, "-m", "catviz.cli", *args],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        lines = proc.stderr.strip().splitlines()
+        assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+        assert f"{flag}: must be a finite number" in lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
