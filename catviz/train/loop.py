@@ -179,15 +179,20 @@ def profile_masks(
     is both the trajectory and the dense mask), where it is seen and ``paired``;
     otherwise none. So on a paired scene both robots have labels on the same images and
     the only things that can tell their maps apart there are the profile vector (through
-    SPADE) and the prototype. A profile without any recordings: every frame's masks
-    (its vector demotes the rest).
+    SPADE) and the prototype. A profile without any recordings, and every profile on a
+    recording with ``shared_labels`` (a real run): that frame's masks (its vector demotes
+    the rest).
     """
-    if profile == rec.robot or profile not in robots:
-        return FrameMasks(rec.traj[pos], rec.buffered[pos], rec.dense[pos])
+    if profile == rec.robot or profile not in robots or rec.shared_labels:
+        return FrameMasks(rec.traj[pos], rec.buffered[pos], rec.dense[pos], _background(rec, pos))
     other = rec.paired.get(profile) if paired else None
     if other is not None and bool(other.seen[pos]):
         return _paired_frame_masks(other, pos)
     return None
+
+
+def _background(rec: RecordingData, pos: int) -> torch.Tensor | None:
+    return rec.background[pos] if rec.background is not None else None
 
 
 def _paired_frame_masks(other: PairedMasks, pos: int) -> FrameMasks:
@@ -204,7 +209,7 @@ def route_union_masks(rec: RecordingData, pos: int, paired: bool = True) -> Fram
         if bool(other.seen[pos]):
             m = _paired_frame_masks(other, pos)
             traj, buffered, dense = traj | m.traj, buffered | m.buffered, dense | m.dense
-    return FrameMasks(traj, buffered, dense)
+    return FrameMasks(traj, buffered, dense, _background(rec, pos))
 
 
 def perturbed_vectors(
