@@ -12,14 +12,16 @@ pass"): under 600 MB on a 5,000-frame bag. Before, export held every frame in me
 (1.31 GB at 500 frames with the shipped model).
 
 The model is a random-weight checkpoint of the lite architecture at the real output size
-(224 x 224) unless ``--checkpoint`` is given: the arrays per frame, which is what memory
-depends on, are the same; the frames per second are not the shipped model's.
+(224 x 224, a per-channel decoder) unless ``--checkpoint`` is given: the arrays per frame,
+which is what memory depends on, are the same; the frames per second are not the shipped
+model's. torch runs one thread unless OMP_NUM_THREADS says otherwise.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -78,6 +80,7 @@ def lite_checkpoint(folder: Path) -> Path:
         grid=14,
         decoder_channels=(16, 8, 8, 8),
         spade_hidden=8,
+        conditioning="global",  # a per-channel decoder: the same arrays, far fewer convs
     )
     preset = Preset(
         cat=cat.with_profiles(load_profiles()),
@@ -93,7 +96,9 @@ def child(bag: str, checkpoint: str, out: str) -> None:
     t0 = time.perf_counter()
     cmd = [sys.executable, "-m", "catviz.cli", "export", bag, "--out", out, "--no-progress"]
     cmd += ["--checkpoint", checkpoint, "--profiles", "wheeled,legged", "--robot", "wheeled"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=6 * 3600)
+    # one torch thread: the same arrays, and on a shared machine several times faster
+    env = {**os.environ, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=6 * 3600, env=env)
     if proc.returncode != 0:
         raise SystemExit(f"export of {bag} failed: {proc.stderr.strip()[-2000:]}")
     files = sorted(Path(out).glob("*.npz"))
