@@ -30,6 +30,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
         "console",
         "scores",
         "fanout",
+        "values",
     ),
     ("paths", "geometry", "provenance"),
     ("config", "perception"),
