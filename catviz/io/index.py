@@ -159,6 +159,7 @@ def index_recording(path: Path, config: ReplayConfig) -> RecordingIndex:
             for st in pose_samples:
                 if st.parent == parent and st.child == child:
                     tf.add(st)
+    tf.freeze()  # sorts the samples (and notes duplicate stamps) before the notes are taken
     notes.extend(tf.conflicts)
     world, base = _pose_frames(choice, config, tf, pose_samples)
     camera_frame = config.frames.camera or (camera.frame_id if camera else None)

@@ -354,6 +354,14 @@ def decode_camera_info(msg: object, topic: str, notes: list[str] | None = None) 
             )
         D = np.zeros(5)
     width, height = int(msg.width), int(msg.height)  # type: ignore[attr-defined]
+    cx, cy = K[0, 2], K[1, 2]
+    if width > 0 and height > 0 and not (-width <= cx <= 2 * width and -height <= cy <= 2 * height):
+        # a principal point a frame away from the image is no camera: every projected
+        # pixel would lie off it (cx = -1e6 replayed as a recording without a path)
+        raise CatvizError(
+            f"{topic}: CameraInfo principal point ({cx:g}, {cy:g}) lies far outside its "
+            f"{width}x{height} image; pass --intrinsics fx,fy,cx,cy to replace it"
+        )
     if width <= 0 or height <= 0:
         width = height = 0
         if notes is not None:

@@ -98,9 +98,21 @@ class TfBuffer:
     def freeze(self) -> None:
         """Sort samples into arrays; called lazily before the first lookup."""
         self._static_cache.clear()
-        for edge in self._edges.values():
+        for child, edge in self._edges.items():
             order = np.argsort(np.asarray(edge.stamps, dtype=np.int64), kind="stable")
-            edge.t_arr = np.asarray(edge.stamps, dtype=np.int64)[order]
+            t = np.asarray(edge.stamps, dtype=np.int64)[order]
+            # Two samples with one stamp and two poses would be interpolated into a
+            # zig-zag: keep the one recorded last (the stable sort keeps bag order).
+            last = np.append(t[1:] != t[:-1], True) | edge.static  # static: one pose anyway
+            if not last.all():
+                note = (
+                    f"{edge.parent}->{child}: {int((~last).sum())} samples share a stamp with "
+                    "a later one; the later one is kept"
+                )
+                if note not in self.conflicts:
+                    self.conflicts.append(note)
+            order = order[last]
+            edge.t_arr = t[last]
             edge.p_arr = np.asarray(edge.trans, dtype=np.float64).reshape(-1, 3)[order]
             q = np.asarray(edge.quats, dtype=np.float64).reshape(-1, 4)[order]
             # Make consecutive quaternions share a hemisphere so slerp takes the short way.

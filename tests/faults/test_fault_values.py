@@ -161,6 +161,16 @@ def test_nan_intrinsics_are_one_line_naming_the_flag_that_replaces_them(tmp_path
     assert len(proc.stderr.strip().splitlines()) == 1 and "--intrinsics" in proc.stderr
 
 
+def test_a_principal_point_far_outside_the_image_is_one_line(tmp_path):
+    K = FlatWorld(width=64, height=48).K.copy()
+    K[0, 2] = -1e6  # was replayed as given: no pixel of any path in view
+    write_bag(tmp_path / "b.mcap", K=K)
+    with pytest.raises(CatvizError, match=r"principal point \(-1e\+06, 24\) lies far outside"):
+        read(tmp_path / "b.mcap")
+    frames, _ = read(tmp_path / "b.mcap", intrinsics="50,50,32,24")
+    assert len(frames) == N_FRAMES
+
+
 @pytest.mark.parametrize("n", [3, 6])
 def test_a_distortion_vector_opencv_cannot_use_is_dropped_with_a_note(tmp_path, n):
     write_bag(tmp_path / "b.mcap", D=np.full(n, 0.01))

@@ -108,3 +108,22 @@ def test_static_chain_is_cached_until_tf_static_changes():
     assert b.lookup("base", "cam", 9 * S)[0, 3] == 1.0  # served from the cache
     b.add(StampedTransform(0, "base", "cam", make_T(np.eye(3), np.array([2.0, 0, 0]))), static=True)
     assert b.lookup("base", "cam", 5 * S)[0, 3] == 2.0  # a re-published /tf_static wins
+
+
+def test_duplicate_stamps_keep_the_later_sample_instead_of_a_zig_zag():
+    """Two samples with one stamp and two poses: interpolating between them zig-zagged
+    the path (fault pass, issue #26); the later one is kept, with a note."""
+    import numpy as np
+
+    from catviz.geometry.transforms import make_T
+    from catviz.io.messages import StampedTransform
+    from catviz.io.tf import TfBuffer
+
+    buf = TfBuffer()
+    for t_ns, x in ((0, 0.0), (100_000_000, 5.0), (100_000_000, 1.0), (200_000_000, 2.0)):
+        buf.add(StampedTransform(t_ns, "odom", "base_link", make_T(np.eye(3), np.array([x, 0, 0]))))
+    buf.freeze()
+    assert list(buf.samples("base_link")) == [0, 100_000_000, 200_000_000]
+    xs = [buf.lookup("odom", "base_link", t)[0, 3] for t in (50_000_000, 100_000_000, 150_000_000)]
+    assert np.allclose(xs, [0.5, 1.0, 1.5])  # a straight line, not out to 5 and back
+    assert any("1 samples share a stamp" in note for note in buf.conflicts)
