@@ -26,7 +26,8 @@ The local Ray catviz starts is its own and nobody else's (:func:`local_ray`):
 cluster's GCS, checked before any work; nothing answering there, or a cluster that does
 not answer in :data:`RAY_CONNECT_TIMEOUT_S`, is one line (Ray itself retries forever).
 Ray Client addresses (``ray://``) are refused: the Ray Client is not part of the
-``catviz[ray]`` install and catviz has never run through it.
+``catviz[ray]`` install and catviz has never run through it. ``RAY_ADDRESS`` is read by
+``--ray-address auto`` only; ``--workers N`` always starts a local Ray of its own.
 """
 
 from __future__ import annotations
@@ -315,6 +316,7 @@ def _ray_address_of(ray: Any, address: str) -> tuple[str, int]:
     parsed = check_ray_address(address)
     if parsed is not None:
         return parsed
+    # Ray's own reading of "auto" (private, but the one place its rules live)
     from ray._private.services import get_ray_address_from_environment
 
     found = get_ray_address_from_environment("auto", None)
@@ -417,21 +419,28 @@ def local_ray(workers: int) -> Iterator[str]:
     from catviz.procs import Reaper
 
     ray = import_ray(f"--workers {workers}")
-    with loopback(ray), Reaper() as reaper, reaper.following():
-        on_sigterm = signal.getsignal(signal.SIGTERM)
-        try:
-            # In the main thread: Ray's servers end with the thread that started them.
-            ray.init(num_cpus=workers, **_init_kwargs())
-        except Exception as exc:
-            raise CatvizError(
-                f"--workers {workers}: Ray did not start ({_first_line(exc)})"
-            ) from None
-        finally:  # ray.init puts in its own, which exits with status 15
-            signal.signal(signal.SIGTERM, on_sigterm)
-        try:
-            yield ray.get_runtime_context().gcs_address
-        finally:
-            ray.shutdown()
+    # RAY_ADDRESS would turn ray.init into joining that cluster: --workers means a local
+    # Ray (a cluster is --ray-address, auto for the one RAY_ADDRESS names)
+    address_env = os.environ.pop("RAY_ADDRESS", None)
+    on_sigterm = signal.getsignal(signal.SIGTERM)
+    try:
+        with loopback(ray), Reaper() as reaper, reaper.following():
+            try:
+                # In the main thread: Ray's servers end with the thread that started them.
+                ray.init(num_cpus=workers, **_init_kwargs())
+            except Exception as exc:
+                raise CatvizError(
+                    f"--workers {workers}: Ray did not start ({_first_line(exc)})"
+                ) from None
+            finally:  # ray.init puts in its own, which exits with status 15
+                signal.signal(signal.SIGTERM, on_sigterm)
+            try:
+                yield ray.get_runtime_context().gcs_address
+            finally:
+                ray.shutdown()
+    finally:
+        if address_env is not None:
+            os.environ["RAY_ADDRESS"] = address_env
 
 
 def _first_line(exc: BaseException) -> str:
