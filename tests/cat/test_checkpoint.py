@@ -160,7 +160,7 @@ def test_missing_checkpoint_and_missing_files(tmp_path):
 
 def test_runner_from_lite_checkpoint(lite_ckpt):
     runner = CATRunner.from_checkpoint(lite_ckpt)
-    assert runner.profiles == ("wheeled", "legged", "differential", "atv")
+    assert runner.profiles == ("wheeled", "legged", "differential", "atv", "car")
     rgb, depth = _frame()
     maps = runner(rgb, depth, ["wheeled", "legged"])
     assert maps.semantic.shape == (64, 64, 10)
