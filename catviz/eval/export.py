@@ -129,7 +129,10 @@ class _Spool:
         self.file.seek(0)
         inflate = zlib.decompressobj()
         while chunk := self.file.read(SPOOL_CHUNK):
-            out.write(inflate.decompress(chunk))
+            # at most SPOOL_CHUNK out at a time: 1 MB of deflated masks is ~100 MB of them
+            while chunk:
+                out.write(inflate.decompress(chunk, SPOOL_CHUNK))
+                chunk = inflate.unconsumed_tail
         out.write(inflate.flush())
 
     def close(self) -> None:
