@@ -84,6 +84,13 @@ def _check_manifest(store: LabelStore, new: dict, redo: bool) -> None:
             f"{store.folder}: holds labels of {old.get('recording')!r}, not "
             f"{new['recording']!r}; pick another --out"
         )
+    if old.get("profile") not in (None, new["profile"]) and store.records:
+        # A mask says where one robot may drive: another robot's masks (a human's too,
+        # which --redo keeps) are not its labels, so they are never relabelled as such.
+        raise CatvizError(
+            f"{store.folder}: holds labels for --profile {old.get('profile')}, not "
+            f"{new['profile']}; pick another --out for {new['profile']}"
+        )
     if old.get("backend") != new["backend"] and not redo and store.records:
         raise CatvizError(
             f"{store.folder}: was labelled with --backend {old.get('backend')}; pass --redo to "

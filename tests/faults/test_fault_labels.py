@@ -1,9 +1,10 @@
-"""Fault injection: two writers on one labels folder, and review manifests that point
-outside their folder.
+"""Fault injection: two writers on one labels folder, a folder of another profile, and
+review manifests that point outside their folder.
 
 Outcomes (docs/faults.md): ``label``, ``review import`` and ``review export`` hold a lock
 on the labels folder; a second one exits 2 at once with one line naming the holder, and
-the folder (index, masks) is byte-for-byte what it was. A ``review.json`` whose frame
+the folder (index, masks) is byte-for-byte what it was. ``label --profile B`` on a folder
+labelled for profile A is one line and changes nothing. A ``review.json`` whose frame
 folder is absolute or climbs out with ``..`` is refused before anything is imported.
 """
 
@@ -113,3 +114,15 @@ def test_a_broken_review_manifest_is_one_error(labelled):
         (review / "review.json").write_text(text)
         with pytest.raises(CatvizError, match="not a review manifest"):
             import_review(review, labels)
+
+
+@pytest.mark.parametrize("redo", [False, True])
+def test_resuming_a_folder_of_another_profile_is_refused_and_changes_nothing(labelled, redo):
+    # Before: label --profile legged on a wheeled folder kept the wheeled masks (and
+    # --redo the human ones) and rewrote labels.json as legged.
+    bag, labels, _ = labelled
+    before = folder_hash(labels)
+    with pytest.raises(CatvizError, match="holds labels for --profile wheeled, not legged"):
+        label_recording(bag, labels, ClassicBackend(), profile=get_profile("legged"), redo=redo)
+    assert folder_hash(labels) == before
+    assert json.loads((labels / "labels.json").read_text())["profile"] == "wheeled"
