@@ -28,8 +28,9 @@ from typing import Any
 
 import torch
 from safetensors import SafetensorError
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load_file
 
+from catviz.atomic import atomic_save_safetensors, atomic_write_text
 from catviz.cat.model import CATConfig, CATModel
 from catviz.errors import CatvizError
 from catviz.hashing import file_sha256
@@ -116,7 +117,9 @@ def save_pretrained(
     # contiguous CPU copies: safetensors refuses views and shared storage.
     tensors = {k: v.detach().cpu().contiguous().clone() for k, v in tensors.items()}
     weights = out / WEIGHTS_FILE
-    save_file(tensors, str(weights), metadata={"format": "pt", "catviz": FORMAT})
+    # Each file atomically: a run stopped half-way (disk full) leaves the old pair or a
+    # pair whose hash no longer matches, which from_pretrained refuses.
+    atomic_save_safetensors(weights, tensors, metadata={"format": "pt", "catviz": FORMAT})
     config = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -133,7 +136,7 @@ def save_pretrained(
         "provenance": provenance or {},
         "weights": {"file": WEIGHTS_FILE, "sha256": file_sha256(weights)},
     }
-    (out / CONFIG_FILE).write_text(json.dumps(config, indent=2) + "\n")
+    atomic_write_text(out / CONFIG_FILE, json.dumps(config, indent=2) + "\n")
     return out
 
 

@@ -98,6 +98,87 @@ def test_files_written_atomically_get_the_usual_permissions(tmp_path):
     assert (tmp_path / "x.json").stat().st_mode & 0o777 == 0o644
 
 
+# A child that saves a tiny checkpoint and a training state over ``sys.argv[1]`` and
+# prints what each save raised (train's outputs on a full disk).
+_SAVE_UNDER_LIMIT = """
+import json, sys, torch
+from pathlib import Path
+from catviz.atomic import atomic_save_safetensors
+from catviz.cat.presets import save_untrained
+from tests.faults.test_fault_writers import tiny_preset
+
+out = {}
+for what, save in (
+    ("checkpoint", lambda: save_untrained(Path(sys.argv[1]), tiny_preset(), seed=4)),
+    ("state", lambda: atomic_save_safetensors(
+        Path(sys.argv[1]) / "state.safetensors", {"w": torch.ones(50_000)})),
+):
+    try:
+        save()
+        out[what] = None
+    except BaseException as exc:
+        out[what] = [type(exc).__name__, getattr(exc, "errno", None), getattr(exc, "filename", None)]
+print(json.dumps(out))
+"""
+
+
+def tiny_preset():
+    from catviz.cat.model import CATConfig
+    from catviz.cat.presets import Preset
+    from catviz.perception.encoders import EncoderConfig
+    from catviz.perception.segmenter import SegmenterConfig
+    from catviz.profiles import load_profiles
+
+    cat = CATConfig(
+        enc_dim=16, fused_dim=16, feat_dim=8, grid=4, decoder_channels=(16, 8, 8, 8), spade_hidden=8
+    )
+    return Preset(
+        cat=cat.with_profiles(load_profiles()),
+        encoder=EncoderConfig(kind="lite", lite_dim=16, lite_widths=(8, 8, 16), image_size=64),
+        segmenter=SegmenterConfig(kind="lite", image_size=64, lite_widths=(8, 8, 8)),
+    )
+
+
+def test_train_outputs_on_a_full_disk_are_an_os_error_naming_the_file(tmp_path):
+    """safetensors' file writer reported a full disk as a ``SafetensorError`` (a traceback
+    from train); now every tensor file is an atomic write whose failure is an ``OSError``
+    naming the file, which ``cli.main`` prints as one line. The checkpoint already there
+    is unchanged and still loads; no temporary file is left."""
+    import hashlib
+    import json
+
+    from catviz.cat.checkpoint import from_pretrained
+    from catviz.cat.presets import save_untrained
+
+    ckpt = save_untrained(tmp_path / "ckpt", tiny_preset(), seed=3)
+
+    def files() -> dict[str, str]:
+        return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in ckpt.iterdir()}
+
+    before = files()
+    limit = 20_000  # bytes: below the tiny model's weights (~100 kB) and the state
+    assert (ckpt / "model.safetensors").stat().st_size > limit
+
+    def limited() -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    proc = subprocess.run(
+        [sys.executable, "-c", _SAVE_UNDER_LIMIT, str(ckpt)],
+        cwd=Path(__file__).parents[2],
+        preexec_fn=limited,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+    )
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert got["checkpoint"] == ["OSError", 27, str(ckpt / "model.safetensors")], got
+    assert got["state"] == ["OSError", 27, str(ckpt / "state.safetensors")], got
+    assert files() == before  # no temporary file, nothing replaced
+    from_pretrained(ckpt)
+
+
 def _free_port() -> int:
     import socket
 
