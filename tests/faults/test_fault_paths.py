@@ -18,7 +18,13 @@ from pathlib import Path
 import pytest
 
 from catviz.errors import CatvizError
-from catviz.paths import check_output_dir, check_output_file, kind_of, require_regular_file
+from catviz.paths import (
+    check_output_dir,
+    check_output_file,
+    child_path,
+    kind_of,
+    require_regular_file,
+)
 from tests._flatworld import FlatWorld, write_flat_bag
 from tests.io.test_bad_input import assert_one_line_error as one_line_error
 
@@ -271,6 +277,22 @@ def test_an_output_on_a_symlink_loop_is_one_line(tmp_path):
         with pytest.raises(CatvizError, match="symlink loop") as err:
             check(tmp_path / "a", "--save")
         assert "\n" not in str(err.value)
+
+
+def test_a_path_built_from_a_name_never_leaves_its_out(tmp_path):
+    """drive's last check before it writes, replaces or ``shutil.rmtree``s a trial folder
+    (its name is built from profile and scene names): anything but an entry directly
+    inside ``--out`` is one line, and nothing outside is touched."""
+    out, victim = tmp_path / "out", tmp_path / "victim"
+    out.mkdir()
+    victim.mkdir()
+    (victim / "keep.txt").write_text("mine")
+    (out / "link").symlink_to(victim)  # an entry of out that resolves outside it
+    for name in ("x/../../victim", "../victim", "..", ".", "", "a/b", "link", str(victim)):
+        with pytest.raises(CatvizError, match="would not be inside"):
+            child_path(out, name, "trial")
+    assert (victim / "keep.txt").read_text() == "mine"
+    assert child_path(out, "flat-0-wheeled-gt", "trial") == out / "flat-0-wheeled-gt"
 
 
 def test_drive_flags_that_named_nothing_or_a_file_are_refused_up_front(tmp_path):
