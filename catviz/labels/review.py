@@ -28,7 +28,9 @@ the reviewed file in ``human_source``. ``catviz label`` never overwrites them.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import shutil
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -86,7 +88,30 @@ def export_review(labels_dir: Path, out: Path, recording: Path | None = None) ->
     if not labels_dir.is_dir():
         raise CatvizError(f"{labels_dir}: not a labels folder (made by `catviz label`)")
     with folder_lock(labels_dir, "catviz review export"):
-        return _export(labels_dir, out, recording)
+        existed = out.is_dir()
+        before = set(out.iterdir()) if existed else set()
+        try:
+            return _export(labels_dir, out, recording)
+        except BaseException:
+            # Disk full, Ctrl-C, a bad frame: the frame folders this run began are removed
+            # (each file is atomic, a set of them is not), so a review folder is whole or
+            # what it was; a folder this run made goes too.
+            _remove_new_entries(out, before, remove_folder=not existed)
+            raise
+
+
+def _remove_new_entries(out: Path, before: set[Path], remove_folder: bool) -> None:
+    if not out.is_dir():
+        return
+    for entry in set(out.iterdir()) - before:
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+        else:
+            with contextlib.suppress(OSError):
+                entry.unlink()
+    if remove_folder:
+        with contextlib.suppress(OSError):  # not empty: something else wrote there
+            out.rmdir()
 
 
 def _export(labels_dir: Path, out: Path, recording: Path | None) -> ExportSummary:

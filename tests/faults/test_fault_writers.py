@@ -87,6 +87,53 @@ def test_label_on_a_full_disk_stops_cleanly_and_resumes_to_the_same_labels(bag, 
         assert (full / a[stamp].mask).read_bytes() == (clean / b[stamp].mask).read_bytes()
 
 
+def test_review_export_on_a_full_disk_leaves_no_partial_folder(tmp_path):
+    """The disk fills up after the first flagged frame: one line, and the review folder
+    is absent, not a set of frames without its review.json (each file was atomic, the
+    set was not); with room again, the same export is whole."""
+    import hashlib
+
+    from catviz.labels.backends import ClassicBackend
+    from catviz.labels.health import HealthThresholds
+    from catviz.labels.labeler import label_recording
+    from catviz.labels.review import export_review
+    from catviz.profiles import get_profile
+
+    write_flat_bag(tmp_path / "flat", n_frames=4)
+    labels = tmp_path / "labels"
+    everything = HealthThresholds(min_confidence=0.0, min_iou=0.999)  # flag every frame
+    label_recording(
+        tmp_path / "flat",
+        labels,
+        ClassicBackend(),
+        profile=get_profile("wheeled"),
+        thresholds=everything,
+    )
+    clean = tmp_path / "clean"
+    export_review(labels, clean)
+
+    def files(folder: Path) -> dict[str, str]:
+        return {
+            str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*"))
+            if p.is_file() and p.name != "review.json"  # it names the folder
+        }
+
+    frames = sorted(d for d in clean.iterdir() if d.is_dir())
+    limit = max(p.stat().st_size for p in frames[0].iterdir())  # the first frame fits
+    later = [p for d in frames[1:] for p in d.iterdir() if p.stat().st_size > limit]
+    assert later, "every later frame fits under the first one's largest file"
+
+    out = tmp_path / "review"
+    proc, _ = catviz_limited(
+        limit, "review", "export", str(labels), "--out", str(out), cwd=tmp_path
+    )
+    assert "cannot write (File too large)" in one_line(proc)
+    assert not out.exists()
+    export_review(labels, out)
+    assert files(out) == files(clean)
+
+
 def test_files_written_atomically_get_the_usual_permissions(tmp_path):
     from catviz.atomic import atomic_write_text
 
