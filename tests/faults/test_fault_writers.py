@@ -164,7 +164,8 @@ for what, save in (
         save()
         out[what] = None
     except BaseException as exc:
-        out[what] = [type(exc).__name__, getattr(exc, "errno", None), getattr(exc, "filename", None)]
+        out[what] = [type(exc).__name__, getattr(exc, "errno", None),
+                     getattr(exc, "filename", None)]
 print(json.dumps(out))
 """
 
