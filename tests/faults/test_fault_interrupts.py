@@ -10,13 +10,16 @@ fails at once with one line naming the first, which finishes a file Rerun reads 
 from __future__ import annotations
 
 import hashlib
+import os
 import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
+import torch
 import typer
 from _rrd import rows_per_entity
 
@@ -70,6 +73,64 @@ def test_ctrl_c_in_replay_is_130_and_one_line_and_leaves_the_earlier_file(tmp_pa
     assert len(lines) == 1 and lines[0].startswith("interrupted (Ctrl-C)"), err
     assert _digest(save) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.rrd"]  # no .partial, no .lock
+
+
+def _open_files_in(folder: Path) -> list[str]:
+    """Files this process holds open inside ``folder`` (an export's spools are unnamed
+    temporary files there: ``/proc`` shows them as ``folder/#N (deleted)``)."""
+    held = []
+    for fd in Path("/proc/self/fd").iterdir():
+        try:
+            target = os.readlink(fd)
+        except OSError:  # closed meanwhile
+            continue
+        if target.startswith(f"{folder}/"):
+            held.append(target)
+    return held
+
+
+def test_ctrl_c_in_export_leaves_the_earlier_npz_and_no_spool(tmp_path):
+    """Ctrl-C (a KeyboardInterrupt, which ``cli.main`` maps to 130 and one line: the test
+    above) after frames were spooled: the spools are closed and gone, no temporary .npz
+    is left, and the file that was there is unchanged. In-process: a subprocess export
+    spends most of a minute starting up on a shared machine."""
+    from catviz.cat.inference import CATRunner
+    from catviz.cat.presets import save_untrained
+    from catviz.eval.export import export_recording
+    from catviz.profiles import get_profile
+    from tests.faults.test_fault_writers import tiny_preset
+
+    bag = tmp_path / "short.bag"
+    write_flat_bag(bag, "ros1", n_frames=6, world=FlatWorld(width=160, height=120))
+    preset = tiny_preset()
+    preset = replace(preset, cat=replace(preset.cat, conditioning="global"))  # fewer convs
+    runner = CATRunner.from_checkpoint(save_untrained(tmp_path / "ckpt", preset, seed=0))
+    out = tmp_path / "out"
+    out.mkdir()
+    target = out / "short.npz"
+    target.write_bytes(b"an earlier file")
+    frames, spooling = [0], []
+
+    def ctrl_c_on_the_third_frame() -> None:
+        frames[0] += 1
+        spooling.append(bool(_open_files_in(out)))
+        if frames[0] == 3:
+            raise KeyboardInterrupt
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # on a shared 2-core machine, ~8x faster than two
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            export_recording(
+                runner, bag, [get_profile("wheeled")], target, robot="wheeled",
+                on_frame=ctrl_c_on_the_third_frame,
+            )  # fmt: skip
+    finally:
+        torch.set_num_threads(threads)
+    assert all(spooling) and len(spooling) == 3  # the spools were there, in out/
+    assert _open_files_in(out) == []
+    assert sorted(p.name for p in out.iterdir()) == ["short.npz"]
+    assert target.read_bytes() == b"an earlier file"
 
 
 def test_a_second_replay_onto_the_same_file_fails_at_once_and_the_first_finishes(
