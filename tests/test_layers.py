@@ -31,6 +31,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
         "scores",
         "fanout",
         "threads",
+        "values",
     ),
     ("paths", "geometry", "provenance"),
     ("config", "perception"),

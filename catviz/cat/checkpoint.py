@@ -28,14 +28,16 @@ from typing import Any
 
 import torch
 from safetensors import SafetensorError
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load_file
 
+from catviz.atomic import atomic_save_safetensors, atomic_write_text
 from catviz.cat.model import CATConfig, CATModel
 from catviz.errors import CatvizError
 from catviz.hashing import file_sha256
-from catviz.paths import require_regular_file
+from catviz.paths import check_name, require_regular_file
 from catviz.perception.encoders import EncoderConfig
 from catviz.perception.segmenter import SegmenterConfig
+from catviz.values import typed_problems
 
 FORMAT = "catviz-cat-checkpoint"
 #: encoder / segmenter kinds whose weights are trained here and stored in the checkpoint
@@ -115,7 +117,9 @@ def save_pretrained(
     # contiguous CPU copies: safetensors refuses views and shared storage.
     tensors = {k: v.detach().cpu().contiguous().clone() for k, v in tensors.items()}
     weights = out / WEIGHTS_FILE
-    save_file(tensors, str(weights), metadata={"format": "pt", "catviz": FORMAT})
+    # Each file atomically: a run stopped half-way (disk full) leaves the old pair or a
+    # pair whose hash no longer matches, which from_pretrained refuses.
+    atomic_save_safetensors(weights, tensors, metadata={"format": "pt", "catviz": FORMAT})
     config = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -132,7 +136,7 @@ def save_pretrained(
         "provenance": provenance or {},
         "weights": {"file": WEIGHTS_FILE, "sha256": file_sha256(weights)},
     }
-    (out / CONFIG_FILE).write_text(json.dumps(config, indent=2) + "\n")
+    atomic_write_text(out / CONFIG_FILE, json.dumps(config, indent=2) + "\n")
     return out
 
 
@@ -162,6 +166,56 @@ def size_problems(config: object) -> list[str]:
                 problems.append(f"{name}.{f.name} has {v} (must be in [0, 1])")
                 break
     return problems
+
+
+def parse_config(
+    meta: dict[str, Any], cfg_path: Path
+) -> tuple[CATConfig, EncoderConfig, SegmenterConfig, tuple[str, ...]]:
+    """The model configs and class names of a checkpoint's parsed ``config.json``: every
+    field of its type, every size in range, the profiles consistent; else one line
+    naming the file (nothing is allocated from these numbers before this returns)."""
+    cat_cfg = _section(meta, "cat", CATConfig, cfg_path)
+    enc_cfg = _section(meta, "encoder", EncoderConfig, cfg_path)
+    seg_cfg = _section(meta, "segmenter", SegmenterConfig, cfg_path)
+    class_names = meta.get("class_names")
+    if not isinstance(class_names, list) or not all(isinstance(c, str) for c in class_names):
+        raise CatvizError(f"{cfg_path}: class_names must be a list of strings")
+    class_names = tuple(class_names)
+    profiles = meta.get("profiles")
+    if not isinstance(profiles, dict) or not all(isinstance(v, dict) for v in profiles.values()):
+        raise CatvizError(f"{cfg_path}: profiles must be an object of objects (one per profile)")
+    for name in cat_cfg.profile_names:  # they name map keys, files and Rerun entities
+        check_name(name, f"{cfg_path}: cat.profile_names:")
+    problems = [p for c in (cat_cfg, enc_cfg, seg_cfg) for p in size_problems(c)]
+    if problems:  # before CATModel or an encoder allocates anything from these numbers
+        raise CatvizError(f"{cfg_path}: {'; '.join(problems)}")
+    if len(class_names) != cat_cfg.num_classes or len(seg_cfg.prompts) != cat_cfg.num_classes:
+        raise CatvizError(
+            f"{cfg_path}: {len(class_names)} classes and {len(seg_cfg.prompts)} "
+            f"prompts for C={cat_cfg.num_classes}"
+        )
+    for name, vec in zip(cat_cfg.profile_names, cat_cfg.profile_vectors, strict=True):
+        listed = profiles.get(name, {})
+        if [listed.get(c) for c in class_names] != list(vec):
+            raise CatvizError(
+                f"{cfg_path}: profile {name!r} differs between 'profiles' and 'cat.profile_vectors'"
+            )
+    return cat_cfg, enc_cfg, seg_cfg, class_names
+
+
+def _section(meta: dict, key: str, cls: type, cfg_path: Path) -> Any:
+    """``cls`` built from ``meta[key]``, every field of the declared type, or one line
+    naming each that is not (before any number reaches a tensor)."""
+    raw = meta.get(key)
+    if not isinstance(raw, dict):
+        raise CatvizError(f"{cfg_path}: {key!r} must be an object, got {raw!r:.40}")
+    problems = typed_problems(cls, raw, key)
+    if problems:
+        raise CatvizError(f"{cfg_path}: {len(problems)} invalid field(s): {'; '.join(problems)}")
+    try:
+        return cls(**raw)
+    except (TypeError, ValueError, CatvizError) as exc:  # the dataclass's own checks
+        raise CatvizError(f"{cfg_path}: {key}: {exc}") from None
 
 
 def _refuse_pickles(p: Path) -> None:
@@ -218,39 +272,28 @@ def from_pretrained(path: str | Path, map_location: str | torch.device = "cpu") 
             f"{cfg_path}: format_version {meta.get('format_version')} is not "
             f"supported (this catviz reads {FORMAT_VERSION})"
         )
-    expected = meta.get("weights", {}).get("sha256")
+    weights_meta = meta.get("weights")
+    expected = weights_meta.get("sha256") if isinstance(weights_meta, dict) else None
     actual = file_sha256(weights)
     if expected != actual:
         raise CatvizError(
             f"{weights}: SHA-256 {actual[:12]}... does not match config.json "
             f"({str(expected)[:12]}...): tampered or corrupt checkpoint"
         )
-    try:
-        cat_cfg = CATConfig(**meta["cat"])
-        enc_cfg = EncoderConfig(**meta["encoder"])
-        seg_cfg = SegmenterConfig(**meta["segmenter"])
-        class_names = tuple(meta["class_names"])
-        profiles = meta["profiles"]
-    except (KeyError, TypeError, ValueError) as exc:
-        raise CatvizError(f"{cfg_path}: missing or unknown field ({exc})") from None
-    problems = [p for c in (cat_cfg, enc_cfg, seg_cfg) for p in size_problems(c)]
-    if problems:  # before CATModel or an encoder allocates anything from these numbers
-        raise CatvizError(f"{cfg_path}: {'; '.join(problems)}")
-    if len(class_names) != cat_cfg.num_classes or len(seg_cfg.prompts) != cat_cfg.num_classes:
-        raise CatvizError(
-            f"{cfg_path}: {len(class_names)} classes and {len(seg_cfg.prompts)} "
-            f"prompts for C={cat_cfg.num_classes}"
-        )
-    for name, vec in zip(cat_cfg.profile_names, cat_cfg.profile_vectors, strict=True):
-        listed = profiles.get(name, {})
-        if [listed.get(c) for c in class_names] != list(vec):
-            raise CatvizError(
-                f"{cfg_path}: profile {name!r} differs between 'profiles' and 'cat.profile_vectors'"
-            )
+    cat_cfg, enc_cfg, seg_cfg, class_names = parse_config(meta, cfg_path)
     try:
         tensors = load_file(str(weights), device=str(map_location))
     except (SafetensorError, OSError) as exc:
         raise CatvizError(f"{weights}: not a readable safetensors file ({exc})") from None
+    # A hash says the file is the one that was saved, not that training went well: NaN
+    # weights (a diverged run) would give NaN maps on every frame.
+    broken = [k for k, t in tensors.items() if t.is_floating_point() and not t.isfinite().all()]
+    if broken:
+        raise CatvizError(
+            f"{weights}: {len(broken)} tensor(s) hold NaN or infinite values "
+            f"({', '.join(broken[:3])}); the training that wrote them diverged: train "
+            "again (a lower --lr)"
+        )
 
     def part(prefix: str) -> dict[str, torch.Tensor]:
         return {k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}

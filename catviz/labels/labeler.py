@@ -113,6 +113,13 @@ def _check_manifest(store: LabelStore, new: dict, redo: bool) -> None:
             f"{store.folder}: holds labels of {old.get('recording')!r}, not "
             f"{new['recording']!r}; pick another --out"
         )
+    if old.get("profile") not in (None, new["profile"]) and store.records:
+        # A mask says where one robot may drive: another robot's masks (a human's too,
+        # which --redo keeps) are not its labels, so they are never relabelled as such.
+        raise CatvizError(
+            f"{store.folder}: holds labels for --profile {old.get('profile')}, not "
+            f"{new['profile']}; pick another --out for {new['profile']}"
+        )
     if old.get("backend") != new["backend"] and not redo and store.records:
         raise CatvizError(
             f"{store.folder}: was labelled with --backend {old.get('backend')}; pass --redo to "
@@ -233,9 +240,13 @@ def _label_recording(
             inp = LabelInput(frame.index, stamp, frame.rgb, frame.depth, seeds)
             gray = to_gray(frame.rgb)
             propagated = None
+            # Optical flow needs two images of one size: after the camera's size changes
+            # the mask is proposed afresh (the reason says so) instead of carried over.
+            resized = prev_gray is not None and prev_gray.shape != gray.shape
             if (
                 prev_mask is not None
                 and prev_mask.any()
+                and not resized
                 and _may_carry(stamp, last_anchor_ns, max_seedless_s)
             ):
                 if pending is not None:
@@ -257,7 +268,11 @@ def _label_recording(
                 # start afresh (an empty mask when this frame has no seeds either).
                 step = backend.propose(inp)
                 pending = None
-                health = Health(step.confidence, None, False, None)
+                why = None
+                if resized:
+                    assert prev_gray is not None
+                    why = f"image size changed ({prev_gray.shape[1]}x{prev_gray.shape[0]} before)"
+                health = Health(step.confidence, None, False, why)
                 provenance = "proposed"
             support = trajectory_support(seeds.foreground, step.mask)
             health = add_support(health, support, thresholds)

@@ -54,10 +54,10 @@ def flag_problems(
         )
         if v is not None and v < 1
     ]
-    if not (math.isfinite(lr) and lr > 0):
-        problems.append(f"--lr {lr}: must be a finite number > 0")
-    if not (math.isfinite(weight_decay) and weight_decay >= 0):
-        problems.append(f"--weight-decay {weight_decay}: must be a finite number >= 0")
+    if not (math.isfinite(lr) and 0 < lr <= 1):  # AdamW diverges long before lr = 1
+        problems.append(f"--lr {lr}: must be a finite number in (0, 1]")
+    if not (math.isfinite(weight_decay) and 0 <= weight_decay <= 1):
+        problems.append(f"--weight-decay {weight_decay}: must be a finite number in [0, 1]")
     if not 0 <= val_fraction < 1:
         problems.append(f"--val-fraction {val_fraction}: must be in [0, 1)")
     return problems
@@ -311,6 +311,8 @@ def train_command(
         )
     inputs = [*([recordings] if recordings else []), *(real or [])]
     check_output_dir(out, "--out", [*inputs, *([val_recordings] if val_recordings else [])])
+    if cache_dir is not None:  # a file there was a traceback when the first entry was written
+        check_output_dir(cache_dir, "--cache-dir", inputs)
     train_cfg = TrainConfig(
         epochs=epochs,
         batch_size=batch_size,
