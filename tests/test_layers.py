@@ -4,7 +4,7 @@ two modules import each other, directly or round a loop.
 Read from the source with ``ast`` (nothing is imported), every ``import catviz...`` and
 ``from catviz... import`` counted, including those inside functions (a lazy import is
 still a dependency). The layer list below is the one place the intended structure is
-written down; README "Development" draws it.
+written down; docs/development.md draws it.
 """
 
 from __future__ import annotations

@@ -767,7 +767,7 @@ def export_command(
         typer.Option(
             "--out",
             help="Folder for one `<recording>.npz` each (T/, positive/, gt/, stamp_ns, "
-            "meta; see the README).",
+            "meta; see docs/evaluation.md).",
         ),
     ],
     checkpoint: Annotated[

@@ -11,7 +11,7 @@ Three numbers per frame, each in [0, 1]:
   for (visible footprint pixels / label pixels). A label grown far beyond a barely visible
   path rests on little: on the catworld training runs, labels with support below 0.1
   had a mean IoU against the ground truth of 0.5-0.6 and more leaks onto ground the robot
-  cannot take, against 0.8 above 0.2 (README "Health").
+  cannot take, against 0.8 above 0.2 (catviz/labels/README.md "Health").
 
 A frame is *flagged* for human review when any falls below its threshold; the reason
 names which and by how much. A frame whose *tracking* failed (confidence or temporal IoU)
@@ -35,12 +35,12 @@ import numpy as np
 from catviz.scores import mask_iou
 
 # Flag a tracked frame whose confidence is below this, per backend. classic: chosen on
-# the catworld training runs (README "Health"); grounded-sam2: SAM 2's predicted IoU,
-# never measured here (no weights can be downloaded), kept at the value set by hand.
+# the catworld training runs (catviz/labels/README.md "Health"); grounded-sam2: SAM 2's
+# predicted IoU, never measured here (no weights can be downloaded), kept at the value set by hand.
 MIN_CONFIDENCE: dict[str, float] = {"classic": 0.0, "grounded-sam2": 0.6}
 DEFAULT_MIN_CONFIDENCE = MIN_CONFIDENCE["classic"]
-DEFAULT_MIN_IOU = 0.8  # chosen on the catworld training runs (README "Health")
-DEFAULT_MIN_SUPPORT = 0.1  # chosen on the catworld training runs (README "Health")
+DEFAULT_MIN_IOU = 0.8  # chosen on the catworld training runs (catviz/labels/README.md "Health")
+DEFAULT_MIN_SUPPORT = 0.1  # chosen on the catworld training runs (catviz/labels/README.md "Health")
 
 # The names of the checks, as the reasons spell them (reason_kinds reads them back).
 CONFIDENCE = "confidence"

@@ -60,7 +60,7 @@ from catviz.pipeline import Pipeline
 from catviz.profiles import RobotProfile
 
 # Seconds a label may be carried by flow without trajectory seeds before the frame is
-# left unlabelled; chosen on the catworld training runs (README "Health").
+# left unlabelled; chosen on the catworld training runs (catviz/labels/README.md "Health").
 DEFAULT_MAX_SEEDLESS_S = 2.0
 
 
