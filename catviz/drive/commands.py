@@ -42,7 +42,12 @@ def drive_command(
     ] = "street-kerb",
     seed: Annotated[
         int,
-        typer.Option("--seed", help="Layout seed (3000+: held-out layouts); --trials: the first."),
+        typer.Option(
+            "--seed",
+            min=0,
+            max=2**31 - 1,
+            help="Layout seed (3000+: held-out layouts); --trials: the first.",
+        ),
     ] = 3000,
     profile: Annotated[
         str,
@@ -183,7 +188,15 @@ def drive_command(
 
     apply_threads(threads)
     check_output_dir(out, "--out")
+    if bags is not None:
+        check_output_dir(bags, "--bags")
+    if trials and scenes is not None and not [s for s in scenes.split(",") if s.strip()]:
+        raise CatvizError(f"--scenes {scenes!r}: no scene named; e.g. --scenes street-kerb")
+    if trials and not [p for p in profiles.split(",") if p.strip()]:
+        raise CatvizError(f"--profiles {profiles!r}: no profile named; e.g. wheeled,legged")
     names = [m.strip() for m in (maps if trials else map_source).split(",") if m.strip()]
+    if not names:
+        raise CatvizError(f"--map(s) {maps if trials else map_source!r}: none named")
     pursuit = [m.strip() for m in pursuit_maps.split(",") if m.strip()] if trials else []
     bad = [m for m in [*names, *pursuit] if m not in MAP_SOURCES]
     if bad:

@@ -28,16 +28,18 @@ the reviewed file in ``human_source``. ``catviz label`` never overwrites them.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import shutil
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from catviz.atomic import atomic_write_bytes
 from catviz.errors import CatvizError
+from catviz.io.messages import decode_image_bytes, jpeg_or_png_size
 from catviz.io.sync import FrameSource
 from catviz.labels.storage import (
     INDEX,
@@ -86,7 +88,30 @@ def export_review(labels_dir: Path, out: Path, recording: Path | None = None) ->
     if not labels_dir.is_dir():
         raise CatvizError(f"{labels_dir}: not a labels folder (made by `catviz label`)")
     with folder_lock(labels_dir, "catviz review export"):
-        return _export(labels_dir, out, recording)
+        existed = out.is_dir()
+        before = set(out.iterdir()) if existed else set()
+        try:
+            return _export(labels_dir, out, recording)
+        except BaseException:
+            # Disk full, Ctrl-C, a bad frame: the frame folders this run began are removed
+            # (each file is atomic, a set of them is not), so a review folder is whole or
+            # what it was; a folder this run made goes too.
+            _remove_new_entries(out, before, remove_folder=not existed)
+            raise
+
+
+def _remove_new_entries(out: Path, before: set[Path], remove_folder: bool) -> None:
+    if not out.is_dir():
+        return
+    for entry in set(out.iterdir()) - before:
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+        else:
+            with contextlib.suppress(OSError):
+                entry.unlink()
+    if remove_folder:
+        with contextlib.suppress(OSError):  # not empty: something else wrote there
+            out.rmdir()
 
 
 def _export(labels_dir: Path, out: Path, recording: Path | None) -> ExportSummary:
@@ -155,9 +180,17 @@ def _export(labels_dir: Path, out: Path, recording: Path | None) -> ExportSummar
 
 def read_edited_mask(path: Path, width: int, height: int) -> np.ndarray:
     """Validate an edited mask file; (H, W) bool or CatvizError naming what is wrong."""
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
+    require_regular_file(path, "edited mask")
+    data = path.read_bytes()
+    size = jpeg_or_png_size(data)
+    if size is None:
         raise CatvizError(f"{path}: not a readable image; save the mask as PNG")
+    if size != (width, height):  # from the header: a 30000 x 30000 file is never decoded
+        raise CatvizError(
+            f"{path}: {size[0]}x{size[1]}, expected {width}x{height} "
+            "(the size of image.png); do not crop or resize it"
+        )
+    img = decode_image_bytes(data, str(path))
     if img.dtype != np.uint8:
         raise CatvizError(f"{path}: {img.dtype} pixels; save an 8-bit PNG (values 0 and 255)")
     if img.shape[:2] != (height, width):

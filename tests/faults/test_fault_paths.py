@@ -18,7 +18,13 @@ from pathlib import Path
 import pytest
 
 from catviz.errors import CatvizError
-from catviz.paths import check_output_dir, check_output_file, kind_of, require_regular_file
+from catviz.paths import (
+    check_output_dir,
+    check_output_file,
+    child_path,
+    kind_of,
+    require_regular_file,
+)
 from tests._flatworld import FlatWorld, write_flat_bag
 from tests.io.test_bad_input import assert_one_line_error as one_line_error
 
@@ -261,3 +267,69 @@ def test_synth_out_goes_through_the_output_policy(tmp_path, target, says):
     )
     assert proc.returncode == 2 and says in proc.stderr and "Traceback" not in proc.stderr
     assert (tmp_path / "afile").read_text() == "keep me"
+
+
+def test_an_output_on_a_symlink_loop_is_one_line(tmp_path):
+
+    (tmp_path / "a").symlink_to(tmp_path / "b")
+    (tmp_path / "b").symlink_to(tmp_path / "a")
+    for check in (check_output_file, check_output_dir):
+        with pytest.raises(CatvizError, match="symlink loop") as err:
+            check(tmp_path / "a", "--save")
+        assert "\n" not in str(err.value)
+
+
+def test_a_path_built_from_a_name_never_leaves_its_out(tmp_path):
+    """drive's last check before it writes, replaces or ``shutil.rmtree``s a trial folder
+    (its name is built from profile and scene names): anything but an entry directly
+    inside ``--out`` is one line, and nothing outside is touched."""
+    out, victim = tmp_path / "out", tmp_path / "victim"
+    out.mkdir()
+    victim.mkdir()
+    (victim / "keep.txt").write_text("mine")
+    (out / "link").symlink_to(victim)  # an entry of out that resolves outside it
+    for name in ("x/../../victim", "../victim", "..", ".", "", "a/b", "link", str(victim)):
+        with pytest.raises(CatvizError, match="would not be inside"):
+            child_path(out, name, "trial")
+    assert (victim / "keep.txt").read_text() == "mine"
+    assert child_path(out, "flat-0-wheeled-gt", "trial") == out / "flat-0-wheeled-gt"
+
+
+def test_drive_flags_that_named_nothing_or_a_file_are_refused_up_front(tmp_path):
+    (tmp_path / "f").write_text("a file")
+    for args, message in (
+        (["--seed", "-1"], "--seed"),
+        (["--trials", "--scenes", ","], "no scene named"),
+        (["--trials", "--bags", "f"], "--bags f: is a regular file"),
+        (["--trials", "--profiles", ","], "no profile named"),
+    ):
+        proc = subprocess.run(
+            [sys.executable, "-m", "catviz.cli", "drive", *args, "--out", "d"],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+        assert message in proc.stderr, proc.stderr
+    assert not (tmp_path / "d").exists()
+
+
+def test_nan_and_infinite_float_flags_are_one_line_in_every_command(tmp_path):
+    """Flags with a range are checked by typer (NaN fails it); these have none."""
+    for args, flag in (
+        (["replay", "--metrics-min-auroc", "nan", "--save", "x.rrd"], "--metrics-min-auroc nan"),
+        (["replay", "--start", "inf", "--save", "x.rrd"], "--start inf"),
+        (["train", "--lr", "-inf", "--recordings", ".", "--out", "o"], "--lr -inf"),
+    ):
+        proc = subprocess.run(
+            [sys.executable, "-m", "catviz.cli", *args],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        lines = proc.stderr.strip().splitlines()
+        assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+        assert f"{flag}: must be a finite number" in lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
