@@ -46,7 +46,7 @@ def tampered(ckpt: Path, tmp_path: Path, section: str, key: str, value) -> Path:
         ("cat", "enc_dim", 10**9, "CATConfig.enc_dim = 1000000000 (must be 1..16384)"),
         ("cat", "feat_dim", -3, "CATConfig.feat_dim = -3"),
         ("cat", "decoder_channels", [64, 0, 32, 32], "CATConfig.decoder_channels = 0"),
-        ("cat", "ema_momentum", float("nan"), "CATConfig.ema_momentum = nan (must be finite)"),
+        ("cat", "ema_momentum", float("nan"), "cat.ema_momentum: nan is not finite"),
         ("encoder", "image_size", 10**7, "EncoderConfig.image_size = 10000000"),
         ("segmenter", "head_widths", [96, 64, 10**6], "SegmenterConfig.head_widths = 1000000"),
     ],

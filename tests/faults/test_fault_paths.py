@@ -224,7 +224,7 @@ def test_train_flags_are_all_checked_before_any_work(bags, tmp_path):
         "--epochs",
         "0",
         "--lr",
-        "nan",
+        "2",
         "--batch-size",
         "0",
         "--val-fraction",
@@ -235,7 +235,7 @@ def test_train_flags_are_all_checked_before_any_work(bags, tmp_path):
     for part in (
         "--epochs 0: must be 1 or more",
         "--batch-size 0",
-        "--lr nan",
+        "--lr 2.0: must be a finite number in (0, 1]",
         "--val-fraction 1.5",
     ):
         assert part in line

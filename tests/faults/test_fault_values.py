@@ -275,7 +275,7 @@ def test_flags_are_checked_like_the_file(tmp_path):
     write_bag(tmp_path / "b.mcap")
     cases = [
         (["--depth-tolerance", "-1"], "sync.depth_tolerance_s: -1.0 must be >= 0.0"),
-        (["--horizon-s", "nan"], "trajectory.horizon_s: nan is not finite"),
+        (["--horizon-s", "nan"], "--horizon-s nan: must be a finite number"),
         (["--horizon-m", "0"], "trajectory.horizon_m: 0.0 must be > 0.0"),
         (["--every", "0"], "--every"),
         (["--start", "inf"], "--start inf: must be a finite number"),
