@@ -3,8 +3,8 @@
 ``model/`` holds the robot profiles and the shipped checkpoint, ``recordings/`` the
 bundled catworld runs. In a source checkout (an editable install) they are the
 checkout's own folders. A wheel carries the files a user needs to run catviz on their
-own bag (:data:`WHEEL_FILES`: the profiles, the checkpoints' weights, config and model
-card, and the demo recording) as package data under ``catviz/_shipped/``, with the
+own bag (:data:`WHEEL_FILES`: the profiles, the default checkpoint's weights, config and
+model card, and the demo recording) as package data under ``catviz/_shipped/``, with the
 same layout; the other bundled recordings (about 27 MB) and the checkpoints' result
 folders stay in the checkout. Nothing here imports the rest of catviz, so any layer may
 ask for these paths, and ``setup.py`` reads :data:`WHEEL_FILES` from this file.
@@ -39,16 +39,16 @@ DEMO_RECORDING = RECORDINGS_DIR / "street-kerb-s3000_legged"
 # What a checkpoint folder needs at run time; its results/ and curves stay in the checkout.
 CHECKPOINT_FILES = ("config.json", "model.safetensors", "MODEL_CARD.md")
 # Package data of a wheel, relative to the checkout (setup.py copies them): required
-# ones fail the build when missing, optional ones are copied when present.
+# ones fail the build when missing, optional ones are copied when present. The street
+# model is not in the wheel: its CC BY-NC-SA weights stay out of an Apache-2.0 package
+# (users of a wheel get it from a checkout, or train their own with `train --real`).
 WHEEL_FILES: tuple[Path, ...] = (
     PROFILES_FILE.relative_to(ROOT),
     *(SHIPPED_CHECKPOINT.relative_to(ROOT) / name for name in CHECKPOINT_FILES),
     DEMO_RECORDING.relative_to(ROOT) / "metadata.yaml",
     DEMO_RECORDING.relative_to(ROOT) / f"{DEMO_RECORDING.name}.mcap",
 )
-OPTIONAL_WHEEL_FILES: tuple[Path, ...] = tuple(
-    STREET_CHECKPOINT.relative_to(ROOT) / name for name in CHECKPOINT_FILES
-)
+OPTIONAL_WHEEL_FILES: tuple[Path, ...] = ()
 
 
 def trained_checkpoint(path: Path = SHIPPED_CHECKPOINT) -> Path | None:

@@ -26,7 +26,7 @@ from tests._flatworld import FlatWorld, write_flat_bag
 
 # What a build reads besides the package: setup.py copies WHEEL_FILES in.
 BUILD_FILES = ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md")
-MAX_WHEEL_MB = 24  # two checkpoints (~6.6 MB each), the demo recording (~3.5 MB), not recordings/
+MAX_WHEEL_MB = 16  # the default checkpoint (~6.6 MB), the demo recording (~3.5 MB), not recordings/
 
 
 def _run(*cmd: str | Path, cwd: Path, timeout: float = 240) -> subprocess.CompletedProcess:
