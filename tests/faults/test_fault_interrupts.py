@@ -38,12 +38,18 @@ def long_bag(tmp_path_factory) -> Path:
 
 
 def _start_replay(bag: Path, save: Path) -> subprocess.Popen:
+    """A replay of the streams alone (the model adds minutes and nothing to what these
+    tests check), with Ctrl-C's default action even when pytest itself was started in
+    the background (where SIGINT is ignored, and Python then never raises
+    KeyboardInterrupt)."""
     return subprocess.Popen(
-        [sys.executable, "-m", "catviz.cli", "replay", str(bag), "--save", str(save), "-q"],
+        [sys.executable, "-m", "catviz.cli", "replay", str(bag), "--save", str(save), "-q"]
+        + ["--no-model"],
         cwd=save.parent,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
 
 

@@ -279,7 +279,7 @@ def test_flags_are_checked_like_the_file(tmp_path):
         (["--horizon-m", "0"], "trajectory.horizon_m: 0.0 must be > 0.0"),
         (["--every", "0"], "--every"),
         (["--start", "inf"], "--start inf: must be a finite number"),
-        (["--start", "-5"], "--start -5.0: must be a finite number of seconds >= 0"),
+        (["--start", "-5"], "--start -5.0: must be a finite number of seconds in [0, 1e+06]"),
         (["--intrinsics", "50,50,32,nan"], "fx and fy must be > 0 and all four finite"),
         (["--intrinsics", "0,0,32,24"], "fx and fy must be > 0"),
         (["--dtype", "fp8"], "--dtype 'fp8': fp32 or bf16"),

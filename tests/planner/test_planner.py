@@ -202,7 +202,7 @@ def test_profiles_planner_limits_are_read_and_checked(tmp_path):
     text = tmp_path / "p.toml"
     base = DEFAULT_PROFILES_PATH.read_text()
     text.write_text(base.replace("lookahead_m = 2.0", "lookahead_m = -1", 1))
-    with pytest.raises(CatvizError, match="lookahead_m must be positive"):
+    with pytest.raises(CatvizError, match=r"lookahead_m = -1 must be finite and in \(0, 10000\]"):
         load_profiles(text)
     text.write_text(base.replace("lookahead_m = 2.0", "look_ahead = 2.0", 1))
     with pytest.raises(CatvizError, match="unknown key"):
