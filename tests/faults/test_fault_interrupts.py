@@ -43,8 +43,17 @@ def _start_replay(bag: Path, save: Path) -> subprocess.Popen:
     the background (where SIGINT is ignored, and Python then never raises
     KeyboardInterrupt)."""
     return subprocess.Popen(
-        [sys.executable, "-m", "catviz.cli", "replay", str(bag), "--save", str(save), "-q"]
-        + ["--no-model"],
+        [
+            sys.executable,
+            "-m",
+            "catviz.cli",
+            "replay",
+            str(bag),
+            "--save",
+            str(save),
+            "-q",
+            "--no-model",
+        ],
         cwd=save.parent,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
