@@ -208,34 +208,19 @@ def test_the_real_recipe_reads_log_depth_and_trains_the_cars_profile_on_its_rout
     from catviz.experiments.reproduce import REAL_DEPTH_RANGE_M, parser, v2_preset, v2_run_config
     from catviz.train.settings import REAL_NEGATIVES, REAL_SHARED_LABELS
 
-    args = parser().parse_args(["--real", str(tmp_path / "street"), "--work", str(tmp_path)])
-    enc = v2_preset(args).encoder
-    assert (enc.depth_scale, enc.depth_min_m, enc.depth_max_m) == ("log", *REAL_DEPTH_RANGE_M)
     splits = {s: tmp_path / s for s in ("train", "val", "test")}
-    cfg = v2_run_config(
-        args,
-        splits,
-        seed=0,
-        out=tmp_path / "o",
-        init=tmp_path / "i",
-        run_dir=tmp_path / "r",
-        pretrain=True,
-        cat_overrides={},
-    )
+
+    def recipe(*argv: str):
+        args = parser().parse_args([*argv, "--work", str(tmp_path)])
+        run = v2_run_config(
+            args, splits, seed=0, out=tmp_path / "o", init=tmp_path / "i",
+            run_dir=tmp_path / "r", pretrain=True, cat_overrides={},
+        )  # fmt: skip
+        return v2_preset(args).encoder, run
+
+    enc, cfg = recipe("--real", str(tmp_path / "street"))
+    assert (enc.depth_scale, enc.depth_min_m, enc.depth_max_m) == ("log", *REAL_DEPTH_RANGE_M)
     assert cfg.real is not None and cfg.real.robot == "car" and cfg.labels == tmp_path / "labels"
     assert (cfg.real.negatives, cfg.real.shared_labels) == (REAL_NEGATIVES, REAL_SHARED_LABELS)
-    plain = parser().parse_args(["--work", str(tmp_path)])
-    assert v2_preset(plain).encoder.depth_scale == "linear"
-    assert (
-        v2_run_config(
-            plain,
-            splits,
-            seed=0,
-            out=tmp_path / "o",
-            init=tmp_path / "i",
-            run_dir=tmp_path / "r",
-            pretrain=True,
-            cat_overrides={},
-        ).real
-        is None
-    )
+    enc, cfg = recipe()
+    assert enc.depth_scale == "linear" and cfg.real is None
