@@ -95,13 +95,14 @@ from catviz.threads import apply_threads
 apply_threads(threads)
 from catviz.assets import trained_checkpoint
 from catviz.cat.inference import CATRunner
-from catviz.drive.trial import TrialConfig, drive_trial
+from catviz.drive.trial import MapSources, TrialConfig, drive_trial
 from catviz.synth.renderer import compile_renderer
 compile_renderer()
 runner = CATRunner.from_checkpoint(trained_checkpoint())
 marks = []
 cfg = TrialConfig("street-kerb", 3000, "wheeled", "cat", 5.0, steps / 5.0, 0.0, 0.0)
-drive_trial(cfg, out, runner, progress=lambda done, total: marks.append(time.perf_counter()))
+drive_trial(cfg, out, MapSources(runner=runner),
+            progress=lambda done, total: marks.append(time.perf_counter()))
 steps_s = sorted(b - a for a, b in zip(marks[2:], marks[3:]))
 print(json.dumps({"step_s": steps_s[len(steps_s) // 2], "steps": len(marks),
                   "end": time.time() - t_start, "cpu": time.process_time()}))
