@@ -34,7 +34,7 @@ from catviz.labels.labeler import DEFAULT_MAX_SEEDLESS_S, LabelSummary, label_re
 from catviz.labels.review import export_review, import_review
 from catviz.labels.seeds import SeedParams
 from catviz.paths import check_output_dir
-from catviz.profiles import PROFILE_NAMES, RobotProfile, get_profile
+from catviz.profiles import RobotProfile, get_profile
 
 
 @dataclass(frozen=True)
@@ -110,7 +110,8 @@ def label_command(
         str,
         typer.Option(
             "--profile",
-            help=f"Robot profile for footprint and horizon: {', '.join(PROFILE_NAMES)}.",
+            help="Robot profile for footprint and horizon: a name in the profiles file "
+            "(`catviz profiles show` lists them).",
         ),
     ] = "wheeled",
     start: Annotated[
