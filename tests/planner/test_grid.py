@@ -12,9 +12,6 @@ import math
 import numpy as np
 import pytest
 
-from catviz.geometry.camera import CameraModel
-from catviz.geometry.trajectory import Footprint
-from catviz.geometry.transforms import R_BODY_OPTICAL, make_T, rpy_to_matrix
 from catviz.planner.grid import (
     Goal,
     GridPlanner,
@@ -23,24 +20,10 @@ from catviz.planner.grid import (
     cost_grid,
     depth_edges,
 )
-from catviz.planner.pursuit import ground_points
 from catviz.profiles import PlannerLimits
+from tests.planner._rig import CAMERA, FOOTPRINT, HIGH, LOW, T_BASE_CAM, ground_map
 
-N = 224
-CAMERA = CameraModel(
-    np.array([[200.0, 0, 160], [0, 200.0, 120], [0, 0, 1]]),
-    np.zeros(0),
-    320,
-    240,
-    "plumb_bob",
-    "camera_optical",
-)
-T_BASE_CAM = make_T(
-    rpy_to_matrix(0.0, np.radians(12.0), 0.0) @ R_BODY_OPTICAL, np.array([0.2, 0.0, 0.5])
-)
-FOOTPRINT = Footprint(width_m=0.5, safety_buffer_m=0.1)
 LIMITS = PlannerLimits(threshold=0.5, lookahead_m=2.0, speed_mps=0.8, min_turn_radius_m=0.5)
-HIGH, LOW = 0.9, 0.1
 
 
 def planner(goal_x: float = 6.0, **settings) -> GridPlanner:
@@ -130,14 +113,6 @@ def test_walled_in_is_no_path_and_a_blocked_start_backs_out():
     x, y = plan.path_odom[:, 0], plan.path_odom[:, 1]
     assert x.max() >= 6.0  # round the wall's end, not through it
     assert not ((x > 0.2) & (x < 0.4) & (np.abs(y) < 3)).any()
-
-
-def ground_map(blocked) -> np.ndarray:
-    """A map LOW where ``blocked(x, y)`` (base frame, on the ground) or off it, else HIGH."""
-    xy = ground_points(CAMERA, T_BASE_CAM, None, N, 0.0)
-    with np.errstate(invalid="ignore"):
-        low = np.isnan(xy[..., 0]) | blocked(xy[..., 0], xy[..., 1])
-    return np.where(low, LOW, HIGH)
 
 
 def test_observe_puts_a_mapped_patch_where_it_is_on_the_ground():

@@ -12,9 +12,6 @@ import numpy as np
 import pytest
 
 from catviz.errors import CatvizError
-from catviz.geometry.camera import CameraModel
-from catviz.geometry.trajectory import Footprint
-from catviz.geometry.transforms import R_BODY_OPTICAL, make_T, rpy_to_matrix
 from catviz.planner.pursuit import (
     advance,
     arc_poses,
@@ -25,32 +22,9 @@ from catviz.planner.pursuit import (
     pursuit_path,
 )
 from catviz.profiles import DEFAULT_PROFILES_PATH, PlannerLimits, load_profiles
+from tests.planner._rig import CAMERA, FOOTPRINT, LOW, T_BASE_CAM, N, ground_map
 
-N = 224
-CAMERA = CameraModel(
-    np.array([[200.0, 0, 160], [0, 200.0, 120], [0, 0, 1]]),
-    np.zeros(0),
-    320,
-    240,
-    "plumb_bob",
-    "camera_optical",
-)
-T_BASE_CAM = make_T(
-    rpy_to_matrix(0.0, np.radians(12.0), 0.0) @ R_BODY_OPTICAL, np.array([0.2, 0.0, 0.5])
-)
-FOOTPRINT = Footprint(width_m=0.5, safety_buffer_m=0.1)
 LIMITS = PlannerLimits(threshold=0.5, lookahead_m=2.0, speed_mps=1.0, min_turn_radius_m=0.5)
-HIGH, LOW = 0.9, 0.1
-
-
-def ground_map(blocked) -> np.ndarray:
-    """A map that is LOW where ``blocked(x, y)`` (base-frame metres) or off the ground
-    (the sky), HIGH elsewhere."""
-    xy = ground_points(CAMERA, T_BASE_CAM, None, N, 0.0)
-    x, y = xy[..., 0], xy[..., 1]
-    with np.errstate(invalid="ignore"):
-        low = np.isnan(x) | blocked(x, y)
-    return np.where(low, LOW, HIGH)
 
 
 def plan(m: np.ndarray, depth=None):
