@@ -125,10 +125,9 @@ def test_log_depth_scale_resolves_near_and_far_where_linear_saturates():
 
 def test_eval_real_scores_the_held_out_end_beside_its_baselines(tmp_path):
     import json
-    import subprocess
-    import sys
 
     from catviz.assets import SHIPPED_CHECKPOINT
+    from tests._cli import catviz
 
     bag = tmp_path / "street"
     # a car's camera height: the wall stands 0.6 m above the floor in rows that also see
@@ -136,29 +135,21 @@ def test_eval_real_scores_the_held_out_end_beside_its_baselines(tmp_path):
     world = FlatWorld(width=96, height=64, fx=75.0, wall_distance_m=4.0, camera_height_m=1.65)
     write_flat_bag(bag, n_frames=40, world=world)
     out = tmp_path / "results"
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "catviz.cli",
-            "eval",
-            "--real",
-            str(bag),
-            "--real-robot",
-            "wheeled",
-            "--hold-out-gap",
-            "0.5",
-            "--checkpoint",
-            str(SHIPPED_CHECKPOINT),
-            "--baseline-checkpoint",
-            str(SHIPPED_CHECKPOINT),
-            "--out",
-            str(out),
-            "--no-progress",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
+    proc = catviz(
+        "eval",
+        "--real",
+        str(bag),
+        "--real-robot",
+        "wheeled",
+        "--hold-out-gap",
+        "0.5",
+        "--checkpoint",
+        str(SHIPPED_CHECKPOINT),
+        "--baseline-checkpoint",
+        str(SHIPPED_CHECKPOINT),
+        "--out",
+        str(out),
+        "--no-progress",
     )
     assert proc.returncode == 0, proc.stderr
     res = json.loads((out / "real.json").read_text())

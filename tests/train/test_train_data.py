@@ -142,46 +142,37 @@ def test_train_on_a_real_run_alone_never_sees_its_held_out_end(tmp_path):
     """``catviz train --real BAG``: no catworld, the route's end held out; the checkpoint
     says which frames trained, and the feature cache holds only those."""
     import json
-    import subprocess
-    import sys
 
     from catviz.assets import SHIPPED_CHECKPOINT
+    from tests._cli import catviz
     from tests._flatworld import FlatWorld, write_flat_bag
 
     bag = tmp_path / "street"
     write_flat_bag(bag, n_frames=24, world=FlatWorld(width=64, height=48, fx=50.0))
     out = tmp_path / "ckpt"
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "catviz.cli",
-            "train",
-            "--real",
-            str(bag),
-            "--real-robot",
-            "wheeled",
-            "--hold-out-gap",
-            "0.5",
-            "--real-every",
-            "2",
-            "--init",
-            str(SHIPPED_CHECKPOINT),
-            "--epochs",
-            "1",
-            "--batch-size",
-            "4",
-            "--val-fraction",
-            "0",
-            "--cache-dir",
-            str(tmp_path / "cache"),
-            "--out",
-            str(out),
-            "--no-progress",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
+    proc = catviz(
+        "train",
+        "--real",
+        str(bag),
+        "--real-robot",
+        "wheeled",
+        "--hold-out-gap",
+        "0.5",
+        "--real-every",
+        "2",
+        "--init",
+        str(SHIPPED_CHECKPOINT),
+        "--epochs",
+        "1",
+        "--batch-size",
+        "4",
+        "--val-fraction",
+        "0",
+        "--cache-dir",
+        str(tmp_path / "cache"),
+        "--out",
+        str(out),
+        "--no-progress",
     )
     assert proc.returncode == 0, proc.stderr
     assert "held out: the last 25% of the route" in proc.stdout
