@@ -33,13 +33,14 @@ def git_commit() -> str | None:
 
 
 def portable_path(path: Path | str) -> str:
-    """``path`` relative to the repository when it lies inside it, ``.../<its last
-    name>`` when it is an absolute path outside it (provenance written into shipped files
-    must not carry this machine's folders), else as given."""
+    """``path`` relative to the repository when it lies inside it (provenance written
+    into shipped files must not carry this machine's folders), else as given: a user's
+    own outputs (an export's metadata, their checkpoint) keep the path that finds their
+    recording. A file shipped from outside data is cleaned when it is shipped."""
     try:
         return str(Path(path).resolve().relative_to(REPO_ROOT))
     except ValueError:
-        return f".../{Path(path).name}" if Path(path).is_absolute() else str(path)
+        return str(path)
 
 
 def portable_arg(arg: str) -> str:

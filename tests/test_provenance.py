@@ -15,9 +15,9 @@ def test_absolute_paths_become_relative_or_elided() -> None:
         assert portable_arg(kept) == kept
 
 
-def test_paths_in_provenance_are_relative_or_elided() -> None:
+def test_paths_in_provenance_are_relative_inside_the_checkout_else_kept() -> None:
     assert portable_path(REPO_ROOT / "model" / "cat-lite") == "model/cat-lite"
-    assert portable_path("/somewhere/else/kitti-street") == ".../kitti-street"
+    assert portable_path("/somewhere/else/kitti-street") == "/somewhere/else/kitti-street"
     assert portable_path("labels") == "labels"  # relative: as given
 
 
