@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from catviz.atomic import atomic_write_text
+from catviz.atomic import atomic_write_text, output_set, recover_output_set
 from catviz.drive.trial import (
     MAP_SOURCES,
     MODEL_MAPS,
@@ -57,6 +57,7 @@ from catviz.synth.scenes import build_scene
 # Bump when a change to the drive, the planners or the scenes changes trial outcomes:
 # records written under another version are not reused.
 TRIALS_VERSION = 2
+TRIALS_SET = "trials"  # trials.md/.csv/.json + trials-runs.json: <out>/trials.manifest.json
 RAY_WORKER_NICENESS = "RAY_worker_niceness"  # Ray's setting, read by the raylet it starts
 OUTCOMES = ("success", "hazard", "stuck", "timeout", "left scene")
 MAP_LABELS = {
@@ -385,6 +386,7 @@ def run_trials(
     cache.save()
     records: dict[int, dict] = {}
     if resume:
+        recover_output_set(out, TRIALS_SET)  # a commit a kill cut short is finished first
         previous = previous_records(out / "trials-runs.json")
         for i, job in enumerate(jobs):
             kept = read_record(Path(job.record), job.key) or previous.get(job.key)
@@ -413,22 +415,25 @@ def run_trials(
         log(f"drove {len(todo)} trials in {(time.perf_counter() - t0) / 60:.1f} min")
     results = [TrialResult.from_dict(records[i]) for i in range(len(jobs))]
     tables = trials_tables(results, list(arms), list(profiles))
-    write_tables(tables, results, out)
-    write_json(
-        {
-            "command": command_line(),
-            "commit": git_commit(),
-            "trials_version": TRIALS_VERSION,
-            "checkpoint": None if checkpoint is None else portable_path(checkpoint),
-            "digests": digests,
-            "workers": workers,
-            "driven": len(todo),
-            "drive_s": round(time.perf_counter() - t0, 1),
-            "cpu_s": round(sum(float(r.get("cpu_s", 0.0)) for r in records.values()), 1),
-            "trials": [records[i] for i in range(len(jobs))],
-        },
-        out / "trials-runs.json",
-    )
+    # the tables and trials-runs.json land together or not at all (the records in runs/
+    # are the resumable journal, each its own atomic file)
+    with output_set(out, TRIALS_SET) as staged:
+        write_tables(tables, results, staged)
+        write_json(
+            {
+                "command": command_line(),
+                "commit": git_commit(),
+                "trials_version": TRIALS_VERSION,
+                "checkpoint": None if checkpoint is None else portable_path(checkpoint),
+                "digests": digests,
+                "workers": workers,
+                "driven": len(todo),
+                "drive_s": round(time.perf_counter() - t0, 1),
+                "cpu_s": round(sum(float(r.get("cpu_s", 0.0)) for r in records.values()), 1),
+                "trials": [records[i] for i in range(len(jobs))],
+            },
+            staged / "trials-runs.json",
+        )
     return tables
 
 

@@ -23,6 +23,8 @@ from catviz.paths import check_output_dir
 from catviz.profiles import DEFAULT_PROFILES_PATH
 
 PARTS_DIR = ".parts"  # per-recording results of an unfinished eval, under --out
+EVAL_SET = "eval"  # the tables, metrics.json, constant_map.npy: <out>/eval.manifest.json
+REAL_SET = "real"  # --real's tables and real.json: <out>/real.manifest.json
 
 if TYPE_CHECKING:
     from catviz.eval.capability import ConstantMap
@@ -351,24 +353,28 @@ def eval_command(
         for t in (table3(d), embodiment_table(d), *extra):
             t.name += suffix
             tables.append(t)
-    for t in tables:
-        write_table(t, out)
-        print(t.markdown())  # stdout, unwrapped: pipe it into a report
+    from catviz.atomic import output_set
     from catviz.provenance import command_line, git_commit, portable_path
 
-    write_json(
-        {
-            "command": command_line(),
-            "commit": git_commit(),
-            "checkpoint": portable_path(checkpoint),
-            "datasets": [d.to_dict() for d in datasets],
-        },
-        out / "metrics.json",
-    )
-    if cmap is not None:
-        from catviz.eval.capability import save_constant_map
+    # the tables, metrics.json and the constant map land together or not at all
+    with output_set(out, EVAL_SET) as staged:
+        for t in tables:
+            write_table(t, staged)
+        write_json(
+            {
+                "command": command_line(),
+                "commit": git_commit(),
+                "checkpoint": portable_path(checkpoint),
+                "datasets": [d.to_dict() for d in datasets],
+            },
+            staged / "metrics.json",
+        )
+        if cmap is not None:
+            from catviz.eval.capability import save_constant_map
 
-        save_constant_map(cmap, out / "constant_map.npy")
+            save_constant_map(cmap, staged / "constant_map.npy")
+    for t in tables:
+        print(t.markdown())  # stdout, unwrapped: pipe it into a report
     if paths:
         shutil.rmtree(out / PARTS_DIR, ignore_errors=True)  # the tables hold it all now
     for d in datasets:
@@ -438,12 +444,17 @@ def real_eval(
             on_frame=lambda: bar.advance(task),
             log=lambda line: console.print(line, markup=False, highlight=False),
         )
+    from catviz.atomic import output_set
+
     tables = [result.table(), result.segmenter_table(), result.difference_table()]
+    with output_set(out, REAL_SET) as staged:  # all of them or none
+        for t in tables:
+            if t is not None:
+                write_table(t, staged)
+        write_json(result.to_dict(), staged / "real.json")
     for t in tables:
         if t is not None:
-            write_table(t, out)
             print(t.markdown())
-    write_json(result.to_dict(), out / "real.json")
     names = ", ".join(t.name for t in tables if t is not None)
     console.print(f"wrote {out}/ ({names}: .md .csv .json; real.json)", markup=False)
 

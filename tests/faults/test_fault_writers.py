@@ -25,7 +25,7 @@ TIMEOUT_S = 120
 
 
 def catviz_limited(
-    limit_bytes: int | None, *args: str, cwd: Path
+    limit_bytes: int | None, *args: str, cwd: Path, timeout_s: float = TIMEOUT_S
 ) -> tuple[subprocess.CompletedProcess, float]:
     def limit() -> None:
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG instead of being killed
@@ -38,7 +38,7 @@ def catviz_limited(
         preexec_fn=None if limit_bytes is None else limit,
         capture_output=True,
         text=True,
-        timeout=TIMEOUT_S,
+        timeout=timeout_s,
         env={**os.environ, "COLUMNS": "200"},
     )
     return proc, time.perf_counter() - t0
@@ -132,6 +132,164 @@ def test_review_export_on_a_full_disk_leaves_no_partial_folder(tmp_path):
     assert not out.exists()
     export_review(labels, out)
     assert files(out) == files(clean)
+
+
+def _hashes(folder: Path) -> dict[str, str]:
+    """sha256 of each file directly in ``folder`` (an output set and its manifest)."""
+    import hashlib
+
+    return {
+        p.name: hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.iterdir())
+        if p.is_file()
+    }
+
+
+def _no_staging_left(out: Path, name: str) -> None:
+    left = [p.name for p in out.iterdir() if p.name.startswith(f".{name}.")]
+    assert left == [], left  # no staging folder, no commit folder, no lock file
+
+
+EVAL_ROOT = Path(__file__).parents[2]
+EVAL_RUN = EVAL_ROOT / "recordings" / "rocky-passage_wheeled"
+SLOW_S = 900  # a whole eval or drive under a shared machine's load
+
+
+def test_eval_on_a_full_disk_leaves_the_earlier_set_whole_and_no_partial_one(tmp_path):
+    """The disk fills up after eval wrote its tables and metrics.json, at the constant
+    map (written last, ~400 kB): one line naming ``constant_map.npy`` in ``--out``; the
+    earlier run's set is byte-for-byte what it was and still verifies against its
+    manifest, with none of the new tables mixed in (before: the new tables beside the old
+    metrics.json, a set that looked complete). With room again the rerun resumes from
+    ``.parts`` and commits the new set whole."""
+    import numpy as np
+
+    from catviz.atomic import check_output_set
+
+    prior = tmp_path / "prior.npy"
+    np.save(prior, np.full((224, 224), 0.5))  # the constant map: 224 x 224 float64
+    out = tmp_path / "results"
+    args = ["eval", str(EVAL_RUN), "--no-baselines", "--prior", str(prior), "--no-progress"]
+    first, _ = catviz_limited(
+        None, *args, "--every", "40", "--out", str(out), cwd=tmp_path, timeout_s=SLOW_S
+    )
+    assert first.returncode == 0, first.stderr
+    earlier = _hashes(out)
+    assert {"table2.md", "metrics.json", "constant_map.npy", "eval.manifest.json"} <= set(earlier)
+    check_output_set(out, "eval")
+    limit = 100_000  # bytes: over every table and metrics.json, under the constant map
+    sizes = {p.name: p.stat().st_size for p in out.iterdir() if p.is_file()}
+    assert sizes.pop("constant_map.npy") > limit > max(sizes.values()), sizes
+
+    proc, _ = catviz_limited(
+        limit, *args, "--every", "30", "--out", str(out), cwd=tmp_path, timeout_s=SLOW_S
+    )
+    line = one_line(proc)
+    assert f"{out / 'constant_map.npy'}: cannot write (File too large)" in line, line
+    assert _hashes(out) == earlier  # the earlier set, whole; nothing of the new one
+    check_output_set(out, "eval")
+    _no_staging_left(out, "eval")
+    assert list((out / ".parts").iterdir())  # the evaluated recording is kept for a rerun
+
+    again, _ = catviz_limited(
+        None, *args, "--every", "30", "--out", str(out), cwd=tmp_path, timeout_s=SLOW_S
+    )
+    assert again.returncode == 0, again.stderr
+    assert "resuming: 1 of 1 recordings already evaluated" in again.stderr
+    data = check_output_set(out, "eval")
+    assert _hashes(out)["metrics.json"] != earlier["metrics.json"]  # the new run's
+    assert set(data["files"]) == set(earlier) - {"eval.manifest.json"}
+    assert not (out / ".parts").exists()
+    _no_staging_left(out, "eval")
+
+
+def test_drive_trials_on_a_full_disk_leave_the_earlier_set_whole(tmp_path):
+    """``drive --trials`` writes trials.md, .csv, .json and trials-runs.json as one set;
+    the disk fills up at trials.json, after trials.md and trials.csv were written: one
+    line naming it, the earlier set unchanged and verifying, the driven trials' records
+    kept in runs/ so that a rerun with room drives nothing again and commits the set."""
+    from catviz.atomic import check_output_set
+
+    out = tmp_path / "trials"
+    args = ["drive", "--trials", "--scenes", "flat", "--layouts", "1", "--seed", "0"]
+    args += ["--maps", "gt", "--pursuit-maps", "gt", "--out", str(out), "--no-progress"]
+    first, _ = catviz_limited(None, *args, "--timeout", "0.6", cwd=tmp_path, timeout_s=SLOW_S)
+    assert first.returncode == 0, first.stderr
+    earlier = _hashes(out)
+    check_output_set(out, "trials")
+    sizes = {p.name: p.stat().st_size for p in out.iterdir() if p.is_file()}
+    limit = (sizes["trials.md"] + sizes["trials.json"]) // 2
+    assert sizes["trials.md"] < limit < sizes["trials.json"], sizes
+    assert max(p.stat().st_size for p in (out / "runs").iterdir()) < limit
+
+    proc, _ = catviz_limited(limit, *args, "--timeout", "0.8", cwd=tmp_path, timeout_s=SLOW_S)
+    line = one_line(proc)
+    assert f"{out / 'trials.json'}: cannot write (File too large)" in line, line
+    assert {k: v for k, v in _hashes(out).items() if k != "starts.json"} == {
+        k: v for k, v in earlier.items() if k != "starts.json"
+    }
+    check_output_set(out, "trials")
+    _no_staging_left(out, "trials")
+
+    again, _ = catviz_limited(None, *args, "--timeout", "0.8", cwd=tmp_path, timeout_s=SLOW_S)
+    assert again.returncode == 0, again.stderr
+    assert "4 trials: 4 kept" in again.stdout, again.stdout
+    check_output_set(out, "trials")
+    assert _hashes(out)["trials-runs.json"] != earlier["trials-runs.json"]  # the 0.8 s run
+    _no_staging_left(out, "trials")
+
+
+# A child that commits a second output set into ``sys.argv[1]`` and is killed (SIGKILL,
+# by itself) at the first rename of the commit, after the earlier manifest is removed.
+_KILLED_MID_COMMIT = """
+import os, signal, sys
+from pathlib import Path
+import catviz.atomic as atomic
+
+out = Path(sys.argv[1])
+real_replace = os.replace
+def replace(src, dst):
+    if Path(src).parent.name == ".runs.commit":  # the first file leaving the commit folder
+        os.kill(os.getpid(), signal.SIGKILL)
+    real_replace(src, dst)
+atomic.os.replace = replace
+with atomic.output_set(out, "runs") as staged:
+    (staged / "a.txt").write_text("second a")
+    (staged / "b.txt").write_text("second b")
+"""
+
+
+def test_an_output_set_killed_mid_commit_reads_incomplete_until_rolled_forward(tmp_path):
+    """A writer SIGKILLed between its commit point and its last rename: the set has no
+    manifest and :func:`check_output_set` says the write was interrupted (never a mix of
+    old and new that verifies); the next writer, or ``recover_output_set``, finishes the
+    commit from the files that were all on disk, and drops the earlier set's file that
+    the new set does not have."""
+    from catviz.atomic import check_output_set, output_set, recover_output_set
+    from catviz.errors import CatvizError
+
+    out = tmp_path / "out"
+    with output_set(out, "runs") as staged:
+        for name in ("a.txt", "b.txt", "old.txt"):
+            (staged / name).write_text(f"first {name[0]}")
+    assert set(check_output_set(out, "runs")["files"]) == {"a.txt", "b.txt", "old.txt"}
+
+    proc = subprocess.run(
+        [sys.executable, "-c", _KILLED_MID_COMMIT, str(out)],
+        cwd=Path(__file__).parents[2],
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+    )
+    assert proc.returncode == -signal.SIGKILL, proc.stderr
+    assert not (out / "runs.manifest.json").exists()
+    with pytest.raises(CatvizError, match="was interrupted; run the command again"):
+        check_output_set(out, "runs")
+    recover_output_set(out, "runs")
+    data = check_output_set(out, "runs")
+    assert set(data["files"]) == {"a.txt", "b.txt"}
+    assert (out / "a.txt").read_text() == "second a" and not (out / "old.txt").exists()
+    _no_staging_left(out, "runs")
 
 
 def test_files_written_atomically_get_the_usual_permissions(tmp_path):
