@@ -145,6 +145,10 @@ def main() -> None:
             write_bag(bag, n)
             got = measure(bag, checkpoint, root / f"out-{n}")
             rows.append({"frames": n, **got, "peak_mb": got["peak_kb"] / 1024})
+            # each row as it comes: a long run cut short still says what it measured
+            print(json.dumps(rows[-1]), flush=True)
+            for f in (root / f"out-{n}").glob("*.npz"):  # 0.1 MB a frame: room for the next
+                f.unlink()
     print(f"{'frames':>7} {'exported':>8} {'peak RSS MB':>11} {'file MB':>8} {'s':>7}")
     for r in rows:
         print(

@@ -302,10 +302,22 @@ def test_bad_images_fail_when_loaded(tmp_path):
         load_navitrace(tmp_path)
 
 
+_LOAD_BOMB = """
+import sys
+from catviz.errors import CatvizError
+from catviz.eval.navitrace import load_navitrace
+try:
+    load_navitrace(sys.argv[1])[0].load_image()
+except CatvizError as exc:
+    print("refused:", exc)
+"""
+
+
 def test_a_size_bomb_and_a_mis_sized_image_are_refused_from_the_header(tmp_path):
     import cv2
 
     from catviz.io.writer import claim_size
+    from tests._rss import peak_rss_mb
 
     png = cv2.imencode(".png", np.zeros((50, 100, 3), np.uint8))[1].tobytes()
     (tmp_path / "bomb.png").write_bytes(claim_size(png, 20000, 20000))  # 1.2 GB decoded
@@ -317,6 +329,10 @@ def test_a_size_bomb_and_a_mis_sized_image_are_refused_from_the_header(tmp_path)
     bomb, mis = load_navitrace(tmp_path)
     with pytest.raises(CatvizError, match=r"bomb.png: image too large \(20000x20000 in its"):
         bomb.load_image()
+    # in a fresh process (whose peak is its own): far under the 1.2 GB a decode would take
+    peak_mb, out = peak_rss_mb(_LOAD_BOMB, str(tmp_path))
+    assert "refused: " in out and "20000x20000" in out, out
+    assert peak_mb < 500, f"{peak_mb:.0f} MB"
     with pytest.raises(CatvizError, match=r"'wrong': the image is 100x50, the index says 640x480"):
         mis.load_image()
 

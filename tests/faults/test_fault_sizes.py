@@ -159,24 +159,38 @@ def test_complete_jpegs_with_undecodable_data_are_skipped_like_label_skips_them(
     assert stats.skipped == {"JPEG could not be decoded": 1}
 
 
+# A child that reads a 30000 x 30000 edit.png bomb as a reviewed mask and as a stored
+# mask, and prints each error (its peak RSS is measured by tests._rss).
+_READ_BOMBS = """
+import sys
+from catviz.errors import CatvizError
+from catviz.labels.review import read_edited_mask
+from catviz.labels.storage import read_mask
+for read in (lambda p: read_edited_mask(p, 320, 240), read_mask):
+    try:
+        read(sys.argv[1])
+    except CatvizError as exc:
+        print("refused:", exc)
+"""
+
+
 def test_image_files_are_size_checked_from_their_header_before_decoding(tmp_path):
     """A reviewed edit.png, a stored mask: a 30000 x 30000 header is refused before one
-    pixel is decoded (an edit.png once reached 1.85 GB before its size error)."""
-    import resource
-
+    pixel is decoded (an edit.png once reached 1.85 GB before its size error). Peak RSS
+    of a fresh process reading them: far under 1 GB (900 MP would be 0.9 GB at least)."""
     from catviz.labels.review import read_edited_mask
     from catviz.labels.storage import read_mask
+    from tests._rss import peak_rss_mb
 
     png = cv2.imencode(".png", np.full((240, 320), 255, np.uint8))[1].tobytes()
     bomb = tmp_path / "edit.png"
     bomb.write_bytes(claim_size(png, 30000, 30000))
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    with pytest.raises(CatvizError, match=r"edit.png: 30000x30000, expected 320x240"):
-        read_edited_mask(bomb, 320, 240)
-    with pytest.raises(CatvizError, match=r"image too large \(30000x30000 in its header"):
-        read_mask(bomb)
-    grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
-    assert grown_mb < 50  # nothing of the 900 MP was allocated
+    peak_mb, out = peak_rss_mb(_READ_BOMBS, str(bomb))
+    refused = [ln for ln in out.splitlines() if ln.startswith("refused:")]
+    assert len(refused) == 2, out
+    assert "edit.png: 30000x30000, expected 320x240" in refused[0]
+    assert "image too large (30000x30000 in its header" in refused[1]
+    assert peak_mb < 500, f"{peak_mb:.0f} MB"  # the interpreter, numpy, OpenCV, torch
     fine = tmp_path / "ok.png"
     fine.write_bytes(png)
     assert read_edited_mask(fine, 320, 240).all() and read_mask(fine).shape == (240, 320)
