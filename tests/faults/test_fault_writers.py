@@ -386,23 +386,45 @@ def test_train_outputs_on_a_full_disk_are_an_os_error_naming_the_file(tmp_path):
 
 
 def _free_port() -> int:
+    """A free loopback port below the kernel's ephemeral range. One from that range (what
+    binding port 0 gives) could be taken meanwhile by any outgoing connection or by a Ray
+    of another test on this machine, and a connect to it while nothing listens can meet
+    itself (TCP self-connect) and pass for a listening server: the test then saw
+    "Connection refused" at --connect once the impostor was gone."""
+    import random
     import socket
 
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    try:
+        low = int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        low = 32768
+    rng = random.Random(os.getpid() ^ time.time_ns())
+    for _ in range(200):
+        port = rng.randrange(20000, max(low, 20001))
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+        return port
+    raise AssertionError("no free port below the ephemeral range")
 
 
-def _wait_listening(port: int, timeout_s: float = 20.0) -> None:
+def _wait_listening(port: int, server: subprocess.Popen, timeout_s: float = 60.0) -> None:
+    """Until ``server`` listens on ``port``: a connection that is not a self-connect,
+    while the server still runs (one that could not bind has exited)."""
     import socket
 
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout_s:
+        assert server.poll() is None, f"the Rerun server exited ({server.returncode})"
         try:
-            socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
-            return
+            with socket.create_connection(("127.0.0.1", port), timeout=1.0) as s:
+                if s.getsockname() != s.getpeername():
+                    return
         except OSError:
-            time.sleep(0.1)
+            pass
+        time.sleep(0.1)
     raise AssertionError(f"nothing listens on {port}")
 
 
@@ -421,7 +443,7 @@ def test_a_viewer_killed_mid_replay_ends_it_in_one_line_within_seconds(tmp_path_
         start_new_session=True,
     )
     try:
-        _wait_listening(port)
+        _wait_listening(port, server)
         replay = subprocess.Popen(
             [
                 sys.executable,
@@ -440,6 +462,7 @@ def test_a_viewer_killed_mid_replay_ends_it_in_one_line_within_seconds(tmp_path_
         )
         time.sleep(3.0)
         assert replay.poll() is None, "the replay ended before the viewer was killed"
+        assert server.poll() is None, "the Rerun server ended before it was killed"
         os.killpg(server.pid, signal.SIGKILL)
         killed = time.monotonic()
         out, err = replay.communicate(timeout=90)
