@@ -8,6 +8,7 @@ outputs untouched, and a label run resumes to the same result once there is room
 
 from __future__ import annotations
 
+import contextlib
 import os
 import resource
 import signal
@@ -428,6 +429,42 @@ def _wait_listening(port: int, server: subprocess.Popen, timeout_s: float = 60.0
     raise AssertionError(f"nothing listens on {port}")
 
 
+def _connections(pid: int, port: int) -> set[str]:
+    """Inodes of the established TCP connections process ``pid`` holds to ``port``
+    (its fds in /proc/PID/fd against the kernel's /proc/net/tcp tables)."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        with contextlib.suppress(OSError):
+            target = os.readlink(fd)
+            if target.startswith("socket:["):
+                inodes.add(target[len("socket:[") : -1])
+    found = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        with contextlib.suppress(OSError):
+            for row in Path(table).read_text().splitlines()[1:]:
+                f = row.split()
+                established = f[3] == "01"
+                if established and int(f[2].rsplit(":", 1)[1], 16) == port and f[9] in inodes:
+                    found.add(f[9])
+    return found
+
+
+def _wait_streaming(proc: subprocess.Popen, port: int, timeout_s: float = 240.0) -> None:
+    """Until ``proc`` holds one connection to ``port`` for a second (the SDK's gRPC
+    stream, not replay's connect check, which closes at once)."""
+    t0 = time.monotonic()
+    seen: dict[str, float] = {}
+    while time.monotonic() - t0 < timeout_s:
+        assert proc.poll() is None, proc.communicate()
+        now = time.monotonic()
+        live = _connections(proc.pid, port)
+        seen = {i: seen.get(i, now) for i in live}
+        if any(now - since >= 1.0 for since in seen.values()):
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"the replay did not connect to port {port} in {timeout_s:.0f} s")
+
+
 def test_a_viewer_killed_mid_replay_ends_it_in_one_line_within_seconds(tmp_path_factory):
     """A real Rerun gRPC server (rerun --serve-grpc) fed by replay --connect is killed with
     SIGKILL mid-replay: the replay ends with exit 2 and one line naming the sink, within
@@ -460,7 +497,9 @@ def test_a_viewer_killed_mid_replay_ends_it_in_one_line_within_seconds(tmp_path_
             stderr=subprocess.PIPE,
             text=True,
         )
-        time.sleep(3.0)
+        # Killed once the replay streams to it: a fixed wait (3 s) killed it, at load 10,
+        # before the replay had even connected ("nothing answers", not this fault).
+        _wait_streaming(replay, port)
         assert replay.poll() is None, "the replay ended before the viewer was killed"
         assert server.poll() is None, "the Rerun server ended before it was killed"
         os.killpg(server.pid, signal.SIGKILL)
