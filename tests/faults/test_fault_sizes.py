@@ -163,12 +163,13 @@ def test_complete_jpegs_with_undecodable_data_are_skipped_like_label_skips_them(
 # mask, and prints each error (its peak RSS is measured by tests._rss).
 _READ_BOMBS = """
 import sys
+from pathlib import Path
 from catviz.errors import CatvizError
 from catviz.labels.review import read_edited_mask
 from catviz.labels.storage import read_mask
 for read in (lambda p: read_edited_mask(p, 320, 240), read_mask):
     try:
-        read(sys.argv[1])
+        read(Path(sys.argv[1]))
     except CatvizError as exc:
         print("refused:", exc)
 """
