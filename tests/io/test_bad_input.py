@@ -1,13 +1,12 @@
 """Bad input: each case is a one-line error with exit code 2, or a skipped-and-counted frame.
 
-These run the real ``catviz`` command in a subprocess, so exit codes and the absence of
-tracebacks are what a user sees.
+These run the real ``catviz`` console entry point (in this process, tests/_cli.py), so exit
+codes and the absence of tracebacks are what a user sees.
 """
 
 from __future__ import annotations
 
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +15,7 @@ import pytest
 from catviz.config import ReplayConfig
 from catviz.io.writer import BagWriter
 from catviz.replay import Sink, run_replay
+from tests._cli import catviz as run_catviz
 from tests._flatworld import START_NS, FlatWorld, write_flat_bag
 
 S = 1_000_000_000
@@ -23,14 +23,9 @@ CAM = "camera_color_optical_frame"
 
 
 def catviz(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "catviz.cli", *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env={"PATH": "/usr/bin:/bin", "COLUMNS": "200"},
-    )
+    """The command in this process (tests/_cli.py), in a bare environment and 200 columns
+    wide: an error that fits on one line there is one line."""
+    return run_catviz(*args, cwd=cwd, env={"PATH": "/usr/bin:/bin", "COLUMNS": "200"})
 
 
 def assert_one_line_error(proc: subprocess.CompletedProcess, *needles: str) -> str:
