@@ -2,32 +2,21 @@
 ``--rgb-topic``, ``--depth-topic``, ``--camera-info-topic``, ``--pose-topic``,
 ``--intrinsics``): a bag that needs one can be labelled, trained on, evaluated and
 exported, not only replayed. Each command runs once end to end on a real three-frame bag
-(in this process, through typer's runner: the real command and reader; replay also in a
-subprocess); which option reaches its reader is checked where a bad value makes the
-reader fail before any work."""
+(in this process, through the console entry point: tests/_cli.py); which option reaches
+its reader is checked where a bad value makes the reader fail before any work."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
+import os
 from pathlib import Path
 
 import pytest
 
+from tests._cli import catviz
 from tests._flatworld import write_flat_bag
 from tests._rrd import rows_per_entity
 
 INTRINSICS = "250,250,160,120"
-
-
-def catviz(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "catviz.cli", *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
 
 
 @pytest.fixture(scope="module")
@@ -68,26 +57,12 @@ def failing(name: str) -> list[str]:
     return [a + "-fails" if a in ("l", "e", "x", "c") else a for a in COMMANDS[name]]
 
 
-def in_process(args: list[str], cwd: Path, monkeypatch):
-    """The command run in this process (typer's runner: the real command function and
-    reader, without an interpreter's start-up and torch's import, seconds per command)."""
-    from typer.testing import CliRunner
-
-    from catviz.cli import app
-
-    monkeypatch.chdir(cwd)
-    return CliRunner().invoke(app, args)
-
-
-def error_in_process(args: list[str], cwd: Path, monkeypatch) -> str:
-    """The CatvizError the command ends with, run in this process. That such an error
-    reaches the user as one line with exit code 2 is shown end to end in
-    tests/io/test_bad_input.py."""
-    from catviz.errors import CatvizError
-
-    result = in_process(args, cwd, monkeypatch)
-    assert isinstance(result.exception, CatvizError), (result.exit_code, result.output)
-    return str(result.exception)
+def error_of(args: list[str], cwd: Path) -> str:
+    """The one error line the command ends with (exit code 2), run in this process."""
+    proc = catviz(*args, cwd=cwd)
+    assert proc.returncode == 2, (proc.returncode, proc.stdout[-2000:], proc.stderr[-2000:])
+    assert "Traceback" not in proc.stderr, proc.stderr[-2000:]
+    return proc.stderr
 
 
 @pytest.fixture(scope="module")
@@ -103,9 +78,7 @@ def rover(noinfo) -> str:
 
 
 @pytest.mark.parametrize("name", sorted(COMMANDS))
-def test_every_command_reads_a_bag_that_needs_its_recording_options(
-    noinfo, rover, name, monkeypatch
-):
+def test_every_command_reads_a_bag_that_needs_its_recording_options(noinfo, rover, name):
     """End to end, the real command: the bag needs --intrinsics; label,
     eval and export also take a profiles file (label can use its robot as --profile,
     eval and export say its vectors replace the checkpoint's)."""
@@ -114,33 +87,33 @@ def test_every_command_reads_a_bag_that_needs_its_recording_options(
         args += ["--profiles-file", rover]
     if name == "label":
         args += ["--profile", "rover"]
-    ok = in_process(args, noinfo, monkeypatch)
-    assert ok.exit_code == 0, (ok.output[-2000:], ok.exception)
+    ok = catviz(*args, cwd=noinfo)
+    assert ok.returncode == 0, (ok.stdout[-2000:], ok.stderr[-2000:])
     if name in ("eval", "export"):
-        assert "from rover.toml replace the checkpoint's" in ok.output
+        assert "from rover.toml replace the checkpoint's" in ok.stdout + ok.stderr
 
 
 @pytest.mark.parametrize("name", sorted(COMMANDS))
-def test_flags_and_the_config_file_reach_each_commands_reader(noinfo, name, monkeypatch):
+def test_flags_and_the_config_file_reach_each_commands_reader(noinfo, name):
     """Which options reach the reader, per command, decided in this process (fast): a
     bad value only the reader checks fails there, from the flag and from --config."""
     args = failing(name)
-    msg = error_in_process(args, noinfo, monkeypatch)
+    msg = error_of(args, noinfo)
     assert "no CameraInfo" in msg and "--intrinsics" in msg, msg
     bad = "0,250,160,120"  # fx = 0: only the reader refuses it (catviz.io.messages)
-    msg = error_in_process([*args, "--intrinsics", bad], noinfo, monkeypatch)
+    msg = error_of([*args, "--intrinsics", bad], noinfo)
     assert "fx and fy must be > 0" in msg, msg
     (noinfo / f"{name}-bad.toml").write_text(f'intrinsics = "{bad}"\n')
-    msg = error_in_process([*args, "--config", f"{name}-bad.toml"], noinfo, monkeypatch)
+    msg = error_of([*args, "--config", f"{name}-bad.toml"], noinfo)
     assert "fx and fy must be > 0" in msg, msg
     wrong = [*args, "--rgb-topic", "/nope", "--intrinsics", INTRINSICS]
-    assert "--rgb-topic '/nope' is not in the bag" in error_in_process(wrong, noinfo, monkeypatch)
+    assert "--rgb-topic '/nope' is not in the bag" in error_of(wrong, noinfo)
 
 
 @pytest.mark.parametrize("name", USES_PROFILES)
-def test_a_missing_profiles_file_is_named(noinfo, name, monkeypatch):
+def test_a_missing_profiles_file_is_named(noinfo, name):
     args = [*failing(name), "--intrinsics", INTRINSICS, "--profiles-file", "nope.toml"]
-    assert "nope.toml" in error_in_process(args, noinfo, monkeypatch)
+    assert "nope.toml" in error_of(args, noinfo)
 
 
 def test_replay_profiles_alone_use_the_shipped_model(noinfo):
@@ -171,10 +144,6 @@ def test_replay_profiles_alone_use_the_shipped_model(noinfo):
 
 
 def test_replay_drive_and_train_list_profiles_file():
-    from typer.testing import CliRunner
-
-    from catviz.cli import app
-
     for cmd in ("replay", "drive", "train", "label", "eval", "export"):
-        out = CliRunner().invoke(app, [cmd, "--help"], env={"COLUMNS": "200"})
-        assert "--profiles-file" in out.output, cmd
+        out = catviz(cmd, "--help", env={**os.environ, "COLUMNS": "200"})
+        assert out.returncode == 0 and "--profiles-file" in out.stdout, cmd
