@@ -12,8 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-import subprocess
-import sys
+import shutil
 from pathlib import Path
 
 import cv2
@@ -27,6 +26,7 @@ from catviz.labels.labeler import label_recording
 from catviz.labels.review import export_review, import_review
 from catviz.labels.storage import folder_lock, read_index
 from catviz.profiles import get_profile
+from tests._cli import catviz
 from tests._flatworld import write_flat_bag
 
 
@@ -38,12 +38,14 @@ def folder_hash(folder: Path) -> str:
     return h.hexdigest()
 
 
-@pytest.fixture()
-def labelled(tmp_path) -> tuple[Path, Path, Path]:
-    """(bag, labels folder with flagged frames, exported review folder)."""
-    bag = tmp_path / "flat"
+@pytest.fixture(scope="module")
+def labelled_once(tmp_path_factory) -> Path:
+    """A folder with flat/ (the bag), labels/ (flagged frames) and review/ (exported),
+    labelled once for the module (seconds: the classic backend over four frames)."""
+    root = tmp_path_factory.mktemp("labelled")
+    bag = root / "flat"
     write_flat_bag(bag, n_frames=4)
-    labels = tmp_path / "labels"
+    labels = root / "labels"
     label_recording(
         bag,
         labels,
@@ -51,19 +53,17 @@ def labelled(tmp_path) -> tuple[Path, Path, Path]:
         profile=get_profile("wheeled"),
         thresholds=HealthThresholds(min_confidence=0.0, min_iou=0.999),
     )
-    review = tmp_path / "review"
-    assert export_review(labels, review).frames >= 1
-    return bag, labels, review
+    assert export_review(labels, root / "review").frames >= 1
+    return root
 
 
-def run(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "catviz.cli", *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+@pytest.fixture()
+def labelled(labelled_once, tmp_path) -> tuple[Path, Path, Path]:
+    """(bag, labels folder with flagged frames, exported review folder): a test's own copy,
+    which it may change."""
+    for name in ("flat", "labels", "review"):
+        shutil.copytree(labelled_once / name, tmp_path / name)
+    return tmp_path / "flat", tmp_path / "labels", tmp_path / "review"
 
 
 def test_a_second_writer_fails_at_once_and_changes_nothing(labelled, tmp_path):
@@ -75,7 +75,7 @@ def test_a_second_writer_fails_at_once_and_changes_nothing(labelled, tmp_path):
             ["label", str(bag), "--out", str(labels), "--redo"],
             ["review", "export", str(labels), "--out", str(tmp_path / "r2")],
         ):
-            proc = run(*args, cwd=tmp_path)
+            proc = catviz(*args, cwd=tmp_path)  # flock: a second open conflicts, even here
             assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
             lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
             assert len(lines) == 1 and "in use by catviz label (pid" in lines[0], lines
