@@ -1,9 +1,9 @@
 """Fault injection: output paths that would destroy data, and inputs that are not files.
 
-Each case runs the real ``catviz`` command in a subprocess on a bag written with the real
-writer, and asserts the documented outcome (docs/faults.md): exit code 2, one line naming
-the path and what to do, and every input and earlier output unchanged (hash before and
-after). Nothing here may hang: each command has a timeout far above its normal run.
+Each case runs the real ``catviz`` console entry point (in this process, tests/_cli.py) on
+a bag written with the real writer, and asserts the documented outcome (docs/faults.md):
+exit code 2, one line naming the path and what to do, and every input and earlier output
+unchanged (hash before and after).
 """
 
 from __future__ import annotations
@@ -12,7 +12,6 @@ import hashlib
 import os
 import stat
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -25,25 +24,15 @@ from catviz.paths import (
     kind_of,
     require_regular_file,
 )
+from tests._cli import catviz as run_catviz
 from tests._flatworld import FlatWorld, write_flat_bag
 from tests.io.test_bad_input import assert_one_line_error as one_line_error
 
-TIMEOUT_S = 120
-
 
 def catviz(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "catviz.cli", *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=TIMEOUT_S,
-        env={
-            "PATH": "/usr/bin:/bin",
-            "COLUMNS": "200",
-            "HF_HUB_OFFLINE": "1",
-            "PYTHONPATH": os.environ.get("PYTHONPATH", ""),
-        },
+    """The command in this process (tests/_cli.py), in a bare environment, 200 columns."""
+    return run_catviz(
+        *args, cwd=cwd, env={"PATH": "/usr/bin:/bin", "COLUMNS": "200", "HF_HUB_OFFLINE": "1"}
     )
 
 
@@ -247,23 +236,8 @@ def test_train_flags_are_all_checked_before_any_work(bags, tmp_path):
 )
 def test_synth_out_goes_through_the_output_policy(tmp_path, target, says):
     (tmp_path / "afile").write_text("keep me")
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "catviz.cli",
-            "synth",
-            "--scene",
-            "stairs-plaza",
-            "--robot",
-            "wheeled",
-            "--out",
-            target,
-        ],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=120,
+    proc = run_catviz(
+        "synth", "--scene", "stairs-plaza", "--robot", "wheeled", "--out", target, cwd=tmp_path
     )
     assert proc.returncode == 2 and says in proc.stderr and "Traceback" not in proc.stderr
     assert (tmp_path / "afile").read_text() == "keep me"
@@ -303,13 +277,7 @@ def test_drive_flags_that_named_nothing_or_a_file_are_refused_up_front(tmp_path)
         (["--trials", "--bags", "f"], "--bags f: is a regular file"),
         (["--trials", "--profiles", ","], "no profile named"),
     ):
-        proc = subprocess.run(
-            [sys.executable, "-m", "catviz.cli", "drive", *args, "--out", "d"],
-            cwd=tmp_path,
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
+        proc = run_catviz("drive", *args, "--out", "d", cwd=tmp_path)
         assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
         assert message in proc.stderr, proc.stderr
     assert not (tmp_path / "d").exists()
@@ -322,13 +290,7 @@ def test_nan_and_infinite_float_flags_are_one_line_in_every_command(tmp_path):
         (["replay", "--start", "inf", "--save", "x.rrd"], "--start inf"),
         (["train", "--lr", "-inf", "--recordings", ".", "--out", "o"], "--lr -inf"),
     ):
-        proc = subprocess.run(
-            [sys.executable, "-m", "catviz.cli", *args],
-            cwd=tmp_path,
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
+        proc = run_catviz(*args, cwd=tmp_path)
         lines = proc.stderr.strip().splitlines()
         assert proc.returncode == 2 and len(lines) == 1, proc.stderr
         assert f"{flag}: must be a finite number" in lines[0]
