@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +24,7 @@ from catviz.errors import CatvizError
 from catviz.io.sync import FrameSource
 from catviz.io.writer import BagWriter
 from catviz.profiles import get_profile
+from tests._cli import catviz
 from tests._flatworld import START_NS, FlatWorld
 
 S = 1_000_000_000
@@ -150,13 +149,7 @@ def test_nan_intrinsics_are_one_line_naming_the_flag_that_replaces_them(tmp_path
         read(tmp_path / "b.mcap")
     frames, _ = read(tmp_path / "b.mcap", intrinsics="50,50,32,24")
     assert len(frames) == N_FRAMES and frames[0].camera.K[0, 2] == 32
-    proc = subprocess.run(
-        [sys.executable, "-m", "catviz.cli", "replay", "b.mcap", "--save", "o.rrd"],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    proc = catviz("replay", "b.mcap", "--save", "o.rrd", cwd=tmp_path)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and "--intrinsics" in proc.stderr
 
@@ -285,13 +278,7 @@ def test_flags_are_checked_like_the_file(tmp_path):
         (["--dtype", "fp8"], "--dtype 'fp8': fp32 or bf16"),
     ]
     for flags, needle in cases:
-        proc = subprocess.run(
-            [sys.executable, "-m", "catviz.cli", "replay", "b.mcap", "--save", "o.rrd", *flags],
-            cwd=tmp_path,
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
+        proc = catviz("replay", "b.mcap", "--save", "o.rrd", *flags, cwd=tmp_path)
         assert proc.returncode == 2 and "Traceback" not in proc.stderr, (flags, proc.stderr)
         assert needle in proc.stderr, (flags, proc.stderr)
     assert not (tmp_path / "o.rrd").exists()
@@ -375,12 +362,6 @@ def test_label_eval_export_drive_flag_ranges(tmp_path, args, flag):
     before any recording is read or anything is written."""
     write_bag(tmp_path / "RUN")
     before = sorted(p.name for p in tmp_path.iterdir())
-    proc = subprocess.run(
-        [sys.executable, "-m", "catviz.cli", *args],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    proc = catviz(*args, cwd=tmp_path)
     assert proc.returncode == 2 and flag in proc.stderr and "Traceback" not in proc.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == before
