@@ -27,7 +27,7 @@ import subprocess
 import sys
 import traceback
 import warnings
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 
 _SIGNALS = (signal.SIGTERM, signal.SIGINT)
@@ -157,18 +157,26 @@ def catviz(
     return subprocess.CompletedProcess(argv, code, out.getvalue(), err.getvalue())
 
 
+def catviz_argv(*args: str | Path) -> list[str]:
+    """The command line of ``catviz ARGS`` in a fresh interpreter, for a test that starts
+    it itself (``subprocess.Popen``: to signal or kill it mid-run)."""
+    return [sys.executable, "-m", "catviz.cli", *map(str, args)]
+
+
 def catviz_process(
     *args: str | Path,
     cwd: Path | str | None = None,
     env: Mapping[str, str] | None = None,
     timeout: float = 600,
+    preexec_fn: Callable[[], None] | None = None,
 ) -> subprocess.CompletedProcess:
     """Run ``python -m catviz.cli ARGS`` in a fresh interpreter and return the finished
-    process."""
+    process; ``preexec_fn`` runs in the child before catviz starts (a resource limit)."""
     return subprocess.run(
-        [sys.executable, "-m", "catviz.cli", *map(str, args)],
+        catviz_argv(*args),
         cwd=cwd,
         env=env,
+        preexec_fn=preexec_fn,
         capture_output=True,
         text=True,
         timeout=timeout,

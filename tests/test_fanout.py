@@ -3,11 +3,11 @@ byte the same; a job that fails once is retried; a run cut short resumes from wh
 wrote; the local Ray catviz starts listens on the loopback address only and does not
 outlive a SIGKILLed catviz; --ray-address is checked and never waited on for ever.
 
-Real commands in subprocesses and a real local Ray. Starting a Ray costs seconds, so the
-commands share one (the ``cluster`` fixture, started the way ``--workers`` starts its own,
-joined through ``--ray-address``); one test starts its own to look at its sockets and kill
-its driver. The rules that decide what a resumed run keeps are unit tests
-(``job_key``, ``kept_export``)."""
+Real commands (those on Ray in subprocesses, tests/_cli.py) and a real local Ray. Starting a
+Ray costs seconds, so the commands share one (the ``cluster`` fixture, started the way
+``--workers`` starts its own, joined through ``--ray-address``); one test starts its own to
+look at its sockets and kill its driver. The rules that decide what a resumed run keeps are
+unit tests (``job_key``, ``kept_export``)."""
 
 from __future__ import annotations
 
@@ -26,6 +26,8 @@ import pytest
 
 from catviz.errors import CatvizError
 from catviz.fanout import check_ray_address, fan_out, local_ray
+from tests._cli import catviz as run_catviz
+from tests._cli import catviz_argv, catviz_process
 from tests._flatworld import write_flat_bag
 
 ray = pytest.importorskip("ray", reason="Ray is the optional extra catviz[ray]")
@@ -34,14 +36,11 @@ RUNS = ("a_wheeled", "b_wheeled", "c_wheeled")
 LOOPBACK = ("127.0.0.1", "::1", "::ffff:127.0.0.1")
 
 
-def catviz(*args: str, cwd: Path, code: int = 0) -> subprocess.CompletedProcess:
-    proc = subprocess.run(
-        [sys.executable, "-m", "catviz.cli", *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+def catviz(*args: str, cwd: Path, code: int = 0, ray: bool = False) -> subprocess.CompletedProcess:
+    """The command, asserted to end with ``code``: in this process (tests/_cli.py), or,
+    with ``ray`` (it takes --ray-address), in a fresh one: this process holds the module's
+    Ray (``cluster``), which a command run here would use whatever its flags say."""
+    proc = catviz_process(*args, cwd=cwd) if ray else run_catviz(*args, cwd=cwd)
     assert proc.returncode == code, proc.stderr[-3000:]
     return proc
 
@@ -82,7 +81,7 @@ def lab1(recs) -> Path:
 
 def test_label_on_ray_writes_what_one_process_writes(recs, cluster, lab1):
     bags = [f"recs/{n}" for n in RUNS]
-    two = catviz("label", *bags, "--out", "lab2", "--ray-address", cluster, cwd=recs)
+    two = catviz("label", *bags, "--out", "lab2", "--ray-address", cluster, cwd=recs, ray=True)
     same_tree(lab1, recs / "lab2")
     assert sorted(p.name for p in (recs / "lab2").iterdir()) == list(RUNS)
     workers = [line for line in two.stderr.splitlines() if line.startswith("worker ")]
@@ -92,8 +91,10 @@ def test_label_on_ray_writes_what_one_process_writes(recs, cluster, lab1):
 
 def test_a_label_run_killed_mid_run_resumes_on_ray_to_the_same_labels(recs, cluster, lab1):
     bags = [f"recs/{n}" for n in RUNS]
-    cmd = [sys.executable, "-m", "catviz.cli", "label", *bags, "--out", "cut"]
-    proc = subprocess.Popen(cmd, cwd=recs, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    args = ["label", *bags, "--out", "cut"]
+    proc = subprocess.Popen(
+        catviz_argv(*args), cwd=recs, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
 
     def recorded() -> int:  # frames with their line in an index.jsonl
         return sum(p.read_text().count("\n") for p in (recs / "cut").glob("*/index.jsonl"))
@@ -105,7 +106,7 @@ def test_a_label_run_killed_mid_run_resumes_on_ray_to_the_same_labels(recs, clus
     proc.send_signal(signal.SIGKILL)  # mid-run: no chance to tidy up
     proc.wait()
     assert 1 <= recorded() < 8 * len(RUNS)
-    again = catviz(*cmd[3:], "--ray-address", cluster, cwd=recs)
+    again = catviz(*args, "--ray-address", cluster, cwd=recs, ray=True)
     resumed = sum(int(n) for n in re.findall(r"(\d+) resumed", again.stderr))
     assert resumed >= 1, again.stderr
     same_tree(lab1, recs / "cut")
@@ -283,13 +284,23 @@ def test_ray_addresses_are_checked_before_any_work():
 def test_a_ray_address_that_does_not_answer_is_one_line_at_once(recs):
     t0 = time.monotonic()
     bags = [f"recs/{n}" for n in RUNS]
-    out = catviz("label", *bags, "--out", "nolab", "--ray-address", "127.0.0.1:1", cwd=recs, code=2)
+    out = catviz(
+        "label", *bags, "--out", "nolab", "--ray-address", "127.0.0.1:1", cwd=recs, code=2, ray=True
+    )
     assert time.monotonic() - t0 < 60
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "127.0.0.1:1: nothing answers there" in lines[0], out.stderr
     assert not (recs / "nolab").exists()
     bad = catviz(
-        "label", *bags, "--out", "nolab", "--ray-address", "ray://HEAD:10001", cwd=recs, code=2
+        "label",
+        *bags,
+        "--out",
+        "nolab",
+        "--ray-address",
+        "ray://HEAD:10001",
+        cwd=recs,
+        code=2,
+        ray=True,
     )
     assert len(bad.stderr.strip().splitlines()) == 1 and "Ray Client" in bad.stderr
     # a port that accepts and never answers as Ray does: one line after the timeout

@@ -19,6 +19,7 @@ from pathlib import Path
 import pytest
 
 from catviz.labels.storage import read_index
+from tests._cli import catviz, catviz_argv, catviz_process
 from tests._flatworld import FlatWorld, write_flat_bag
 
 TIMEOUT_S = 120
@@ -31,16 +32,12 @@ def catviz_limited(
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG instead of being killed
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
 
+    env = {**os.environ, "COLUMNS": "200"}
     t0 = time.perf_counter()
-    proc = subprocess.run(
-        [sys.executable, "-m", "catviz.cli", *args],
-        cwd=cwd,
-        preexec_fn=None if limit_bytes is None else limit,
-        capture_output=True,
-        text=True,
-        timeout=TIMEOUT_S,
-        env={**os.environ, "COLUMNS": "200"},
-    )
+    if limit_bytes is None:  # in this process (tests/_cli.py)
+        proc = catviz(*args, cwd=cwd, env=env)
+    else:  # the limit is the process's own: a fresh one
+        proc = catviz_process(*args, cwd=cwd, env=env, timeout=TIMEOUT_S, preexec_fn=limit)
     return proc, time.perf_counter() - t0
 
 
@@ -248,6 +245,22 @@ def _wait_listening(port: int, timeout_s: float = 20.0) -> None:
     raise AssertionError(f"nothing listens on {port}")
 
 
+def _wait_connected(proc: subprocess.Popen, port: int, timeout_s: float = 120.0) -> None:
+    """Until ``proc`` holds an established TCP connection to ``port`` on this machine."""
+    psutil = pytest.importorskip("psutil")
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        assert proc.poll() is None, proc.communicate()
+        try:
+            conns = psutil.Process(proc.pid).net_connections(kind="tcp")
+        except psutil.Error:
+            conns = []
+        if any(c.raddr and c.raddr.port == port and c.status == "ESTABLISHED" for c in conns):
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"the replay did not connect to {port} in {timeout_s:g} s")
+
+
 def test_a_viewer_killed_mid_replay_ends_it_in_one_line_within_seconds(tmp_path_factory):
     """A real Rerun gRPC server (rerun --serve-grpc) fed by replay --connect is killed with
     SIGKILL mid-replay: the replay ends with exit 2 and one line naming the sink, within
@@ -265,22 +278,20 @@ def test_a_viewer_killed_mid_replay_ends_it_in_one_line_within_seconds(tmp_path_
     try:
         _wait_listening(port)
         replay = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "catviz.cli",
+            catviz_argv(
                 "replay",
-                str(long_bag),
+                long_bag,
                 "--no-model",
                 "--connect",
                 f"rerun+http://127.0.0.1:{port}/proxy",
                 "-q",
-            ],
+            ),
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
         )
-        time.sleep(3.0)
+        _wait_connected(replay, port)  # on a busy machine start-up alone can take seconds
+        time.sleep(1.0)  # frames on their way
         assert replay.poll() is None, "the replay ended before the viewer was killed"
         os.killpg(server.pid, signal.SIGKILL)
         killed = time.monotonic()
