@@ -24,6 +24,7 @@ import typer
 from _rrd import rows_per_entity
 
 from catviz import cli
+from tests._cli import catviz, catviz_argv
 from tests._flatworld import FlatWorld, write_flat_bag
 
 TIMEOUT_S = 300
@@ -43,17 +44,7 @@ def _start_replay(bag: Path, save: Path) -> subprocess.Popen:
     the background (where SIGINT is ignored, and Python then never raises
     KeyboardInterrupt)."""
     return subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "catviz.cli",
-            "replay",
-            str(bag),
-            "--save",
-            str(save),
-            "-q",
-            "--no-model",
-        ],
+        catviz_argv("replay", bag, "--save", save, "-q", "--no-model"),
         cwd=save.parent,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -154,12 +145,7 @@ def test_a_second_replay_onto_the_same_file_fails_at_once_and_the_first_finishes
     save = tmp_path / "same.rrd"
     first = _start_replay(long_bag, save)
     _wait_for(tmp_path / ".same.rrd.lock", first)
-    second = subprocess.run(
-        [sys.executable, "-m", "catviz.cli", "replay", str(long_bag), "--save", str(save)],
-        capture_output=True,
-        text=True,
-        timeout=TIMEOUT_S,
-    )
+    second = catviz("replay", long_bag, "--save", save)  # here: the first is another process
     lines = [ln for ln in second.stderr.splitlines() if ln.strip()]
     assert second.returncode == 2 and len(lines) == 1, second.stderr
     assert "is writing it now" in lines[0] and f"pid {first.pid}" in lines[0]
