@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -15,6 +14,7 @@ from catviz.assets import trained_checkpoint
 from catviz.config import ReplayConfig, load_config
 from catviz.errors import CatvizError
 from catviz.replay import Sink, replay_checkpoint, run_replay
+from tests._cli import catviz, catviz_argv
 from tests._flatworld import FlatWorld, write_flat_bag
 
 N = 12
@@ -98,22 +98,14 @@ def test_raw_image_and_pose_stamped_and_tf_pose(tmp_path):
 def test_cli_replay_prints_summary_and_how_to_open(tmp_path):
     bag = bag_path(tmp_path, "mcap")
     write_flat_bag(bag, "mcap", n_frames=5)
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "catviz.cli",
-            "replay",
-            str(bag),
-            "-q",
-            "--threads",
-            "2",
-            "--no-model",
-        ],
+    proc = catviz(
+        "replay",
+        bag,
+        "-q",
+        "--threads",
+        "2",
+        "--no-model",
         cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=120,
         env={"PATH": "/usr/bin:/bin", "COLUMNS": "120"},
     )
     assert proc.returncode == 0, proc.stderr
@@ -142,12 +134,7 @@ def test_config_file_overrides_defaults_and_flags_override_the_file(tmp_path):
     cfg.write_text("[sync]\ndepth_tolerance = 1\n")
     with pytest.raises(CatvizError, match="unknown key 'depth_tolerance'"):
         load_config(cfg)
-    proc = subprocess.run(
-        [sys.executable, "-m", "catviz.cli", "replay", str(bag), "-q", "--config", str(cfg)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    proc = catviz("replay", bag, "-q", "--config", cfg)
     assert proc.returncode == 2 and "unknown key" in proc.stderr
 
 
@@ -155,13 +142,7 @@ def test_config_file_overrides_defaults_and_flags_override_the_file(tmp_path):
 def test_info_lists_topics_and_the_choice(tmp_path, storage):
     bag = bag_path(tmp_path, storage)
     write_flat_bag(bag, storage, n_frames=5)
-    proc = subprocess.run(
-        [sys.executable, "-m", "catviz.cli", "info", str(bag)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env={"PATH": "/usr/bin:/bin", "COLUMNS": "200"},
-    )
+    proc = catviz("info", bag, env={"PATH": "/usr/bin:/bin", "COLUMNS": "200"})
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
     for needle in (
@@ -199,7 +180,7 @@ def test_serve_binds_to_localhost_only(tmp_path):
     bag = bag_path(tmp_path, "mcap")
     write_flat_bag(bag, "mcap", n_frames=3)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "catviz.cli", "replay", str(bag), "--serve", "-q", "--no-model"],
+        catviz_argv("replay", bag, "--serve", "-q", "--no-model"),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -241,21 +222,8 @@ def test_connect_streams_into_a_running_server(tmp_path):
             time.sleep(0.2)
         bag = bag_path(tmp_path, "mcap")
         write_flat_bag(bag, "mcap", n_frames=3)
-        proc = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "catviz.cli",
-                "replay",
-                str(bag),
-                "-q",
-                "--no-model",
-                "--connect",
-                f"rerun+http://127.0.0.1:{port}/proxy",
-            ],
-            capture_output=True,
-            text=True,
-            timeout=120,
+        proc = catviz(
+            "replay", bag, "-q", "--no-model", "--connect", f"rerun+http://127.0.0.1:{port}/proxy"
         )
         assert proc.returncode == 0, proc.stderr
         assert "frames shown" in proc.stdout and "ERROR" not in proc.stderr

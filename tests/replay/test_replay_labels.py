@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 from _rrd import rows_per_entity
 
 from catviz.config import ReplayConfig
 from catviz.replay import Sink, run_replay
 from catviz.synth import RECORDINGS_DIR
+from tests._cli import catviz
 
 N = 5
 PER_FRAME = [
@@ -29,22 +27,7 @@ def test_replay_shows_labels_health_and_ground_truth_iou(tmp_path):
     recording = RECORDINGS_DIR / "rocky-passage_wheeled"
     labels = tmp_path / "labels"
     end = f"{(N - 0.5) / 10:.2f}"  # 10 Hz: the first N frames
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "catviz.cli",
-            "label",
-            str(recording),
-            "--out",
-            str(labels),
-            "--end",
-            end,
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    proc = catviz("label", recording, "--out", labels, "--end", end)
     assert proc.returncode == 0, proc.stderr
     out = tmp_path / "l.rrd"
     stats = run_replay(

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import cv2
 import numpy as np
 import pytest
@@ -13,6 +10,7 @@ from catviz.cat.presets import lite_preset, save_untrained
 from catviz.config import ReplayConfig
 from catviz.replay import ModelOptions, Sink, run_replay
 from catviz.viz.snapshot import NO_DRIVER, vulkan_driver_present
+from tests._cli import catviz
 from tests._flatworld import FlatWorld, write_flat_bag
 
 pytestmark = pytest.mark.skipif(not vulkan_driver_present(), reason=NO_DRIVER)
@@ -36,25 +34,17 @@ def test_snapshot_shows_two_different_profile_views(tmp_path):
         model=ModelOptions(ckpt, ["wheeled", "legged"]),
     )
     out = tmp_path / "snap.png"
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "catviz.cli",
-            "snapshot",
-            str(rrd),
-            "--frame",
-            "1",
-            "--out",
-            str(out),
-            "--view",
-            "wheeled: traversability",
-            "--view",
-            "legged: traversability",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=180,
+    proc = catviz(
+        "snapshot",
+        rrd,
+        "--frame",
+        "1",
+        "--out",
+        out,
+        "--view",
+        "wheeled: traversability",
+        "--view",
+        "legged: traversability",
     )
     assert proc.returncode == 0, proc.stderr
     full = cv2.imread(str(out))
@@ -73,21 +63,6 @@ def test_snapshot_frame_out_of_range_is_a_clear_error(tmp_path):
     write_flat_bag(bag, "mcap", n_frames=2, world=FlatWorld(width=64, height=48, fx=50.0))
     rrd = tmp_path / "run.rrd"
     run_replay(bag, ReplayConfig(), Sink("save", str(rrd)), show_progress=False)
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "catviz.cli",
-            "snapshot",
-            str(rrd),
-            "--frame",
-            "99",
-            "--out",
-            str(tmp_path / "x.png"),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=180,
-    )
+    proc = catviz("snapshot", rrd, "--frame", "99", "--out", tmp_path / "x.png")
     assert proc.returncode == 2
     assert "outside the recording" in proc.stderr and "Traceback" not in proc.stderr
