@@ -8,6 +8,7 @@ import pytest
 from catviz.errors import CatvizError
 from catviz.profiles import get_profile, load_profiles
 from catviz.terrain import TERRAIN_NAMES
+from tests._cli import catviz
 
 
 def test_shipped_profiles_and_footprints():
@@ -95,19 +96,13 @@ def test_profile_values_are_checked_one_line_each(tmp_path, old, new, message):
 
 def test_an_error_with_brackets_reaches_the_terminal_whole(tmp_path):
     # Rich would read "[profiles.wheeled]" as markup and drop it from the error line.
-    import subprocess
-    import sys
 
     from catviz.profiles import DEFAULT_PROFILES_PATH as PROFILES_FILE
 
     bad = tmp_path / "p.toml"
     text = PROFILES_FILE.read_text().replace("xyz = [0.20, 0.0, 0.50]", "xyz = [0.1, 0.2]", 1)
     bad.write_text(text)
-    run = subprocess.run(
-        [sys.executable, "-m", "catviz.cli", "profiles", "show", "--profiles-file", str(bad)],
-        capture_output=True,
-        text=True,
-    )
+    run = catviz("profiles", "show", "--profiles-file", bad)
     assert run.returncode == 2
     assert "[profiles.wheeled].camera_mount: xyz must be a list" in run.stderr
     assert len(run.stderr.strip().splitlines()) == 1

@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -35,6 +33,7 @@ from catviz.profiles import load_profiles
 from catviz.replay import Sink, run_replay
 from catviz.synth.scenes import build_scene
 from catviz.topics import COLOR_TOPIC, DEPTH_TOPIC, ODOM_TOPIC
+from tests._cli import catviz
 
 RATE_HZ = 5.0
 
@@ -145,27 +144,17 @@ def test_bad_options_are_clear_errors(tmp_path):
     ],
 )
 def test_cli_drive_names_are_checked_before_any_work(tmp_path, args, message):
-    """In this process (the command function itself): the error comes before the
-    renderer or the model loads and before --out is written."""
-    from typer.testing import CliRunner
-
-    from catviz.cli import app
-
+    """The error comes before the renderer or the model loads and before --out is
+    written."""
     out = tmp_path / "drives"
-    result = CliRunner().invoke(app, ["drive", *args, "--out", str(out)])
-    assert isinstance(result.exception, CatvizError), result.output
-    assert message in str(result.exception)
+    result = catviz("drive", *args, "--out", out)
+    assert result.returncode == 2 and message in result.stderr, (result.stdout, result.stderr)
     assert not out.exists() or not any(out.iterdir())
 
 
 def test_cli_drive_errors_are_one_line(tmp_path):
     out = str(tmp_path / "drives")
-    run = subprocess.run(
-        [sys.executable, "-m", "catviz.cli", "drive", "--scene", "moon", "--out", out],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    run = catviz("drive", "--scene", "moon", "--out", out)
     assert run.returncode == 2
     assert run.stderr.strip().splitlines() == [
         f"error: {run.stderr.split('error: ', 1)[1].strip()}"
@@ -175,31 +164,23 @@ def test_cli_drive_errors_are_one_line(tmp_path):
 
 def test_cli_drive_runs_and_says_where_the_bag_is(tmp_path):
     rrd = tmp_path / "routes.rrd"
-    out = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "catviz.cli",
-            "drive",
-            "--scene",
-            "flat",
-            "--seed",
-            "0",
-            "--profile",
-            "wheeled,legged",
-            "--map",
-            "gt",
-            "--timeout",
-            "0.6",
-            "--out",
-            str(tmp_path),
-            "--rrd",
-            str(rrd),
-            "--no-progress",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
+    out = catviz(
+        "drive",
+        "--scene",
+        "flat",
+        "--seed",
+        "0",
+        "--profile",
+        "wheeled,legged",
+        "--map",
+        "gt",
+        "--timeout",
+        "0.6",
+        "--out",
+        tmp_path,
+        "--rrd",
+        rrd,
+        "--no-progress",
     )
     assert out.returncode == 0, out.stderr
     assert "timeout after 0.6 s" in out.stdout and "catviz replay" in out.stdout
@@ -271,9 +252,6 @@ def test_trials_tables_count_successes_failure_reasons_and_targets():
 def test_cli_trials_write_the_table_and_resume(tmp_path):
     out = tmp_path / "trials"
     args = [
-        sys.executable,
-        "-m",
-        "catviz.cli",
         "drive",
         "--trials",
         "--scenes",
@@ -292,7 +270,7 @@ def test_cli_trials_write_the_table_and_resume(tmp_path):
         str(out),
         "--no-progress",
     ]
-    first = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    first = catviz(*args)
     assert first.returncode == 0, first.stderr
     assert "6 trials: 0 kept" in first.stdout
     for name in ("trials.md", "trials.csv", "trials.json", "trials-runs.json"):

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import cv2
@@ -28,6 +26,7 @@ from catviz.profiles import get_profile
 from catviz.replay import MetricsView, ModelOptions, Sink, run_replay
 from catviz.synth import RECORDINGS_DIR
 from catviz.train.entry import DEFAULT_INIT
+from tests._cli import catviz
 
 WHEELED_RUN = RECORDINGS_DIR / "rocky-passage_wheeled"
 
@@ -106,18 +105,12 @@ def test_navitrace_eval_matches_the_metrics_computed_by_hand(tmp_path, runner):
     assert res.positives.startswith("NaviTrace")
 
 
-def _catviz(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "catviz.cli", *args], capture_output=True, text=True, timeout=600
-    )
-
-
 def test_eval_command_writes_tables_for_recordings_and_navitrace(tmp_path):
     nav = tmp_path / "nav"
     nav.mkdir()
     _navitrace_sample(nav, n=2)
     out = tmp_path / "results"
-    proc = _catviz(
+    proc = catviz(
         "eval",
         str(WHEELED_RUN),
         str(RECORDINGS_DIR / "rocky-passage_legged"),
@@ -173,13 +166,8 @@ def test_eval_command_writes_tables_for_recordings_and_navitrace(tmp_path):
 
 
 def test_eval_errors_are_one_line(tmp_path):
-    """One in a subprocess (what the user sees: one line, exit code 2), the others in
-    this process (the command function's own checks)."""
-    from typer.testing import CliRunner
-
-    from catviz.cli import app
-
-    proc = _catviz("eval", "--out", str(tmp_path))
+    """What the user sees: one line, exit code 2."""
+    proc = catviz("eval", "--out", str(tmp_path))
     err = proc.stderr.strip()
     assert proc.returncode == 2 and "nothing to evaluate" in err and "\n" not in err, err
     for argv, msg in (
@@ -189,9 +177,8 @@ def test_eval_errors_are_one_line(tmp_path):
             "--positives 'vibes'",
         ),
     ):
-        result = CliRunner().invoke(app, argv)
-        assert isinstance(result.exception, CatvizError), result.output
-        assert msg in str(result.exception)
+        proc = catviz(*argv)
+        assert proc.returncode == 2 and msg in proc.stderr, (proc.stdout, proc.stderr)
 
 
 def test_replay_metrics_logs_series_and_warns_on_low_auroc(tmp_path):

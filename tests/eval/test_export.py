@@ -5,16 +5,12 @@ pipeline called directly. No test depends on the checkpoint's numbers."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
 
 from catviz.cat.inference import CATRunner
-from catviz.cli import app
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
 from catviz.eval.export import (
@@ -31,6 +27,7 @@ from catviz.profiles import load_profiles
 from catviz.synth import RECORDINGS_DIR, TEST_SPLIT
 from catviz.topics import gt_traversable_topic
 from catviz.train.entry import DEFAULT_INIT
+from tests._cli import catviz
 from tests._flatworld import FlatWorld, write_flat_bag
 
 RUN = RECORDINGS_DIR / "stairs-plaza_legged"
@@ -47,26 +44,23 @@ def runner() -> CATRunner:
 def exported(tmp_path_factory) -> tuple[Path, str]:
     """The command run in-process on two frames of a legged catworld run."""
     out = tmp_path_factory.mktemp("export")
-    res = CliRunner().invoke(
-        app,
-        [
-            "export",
-            str(RUN),
-            "--out",
-            str(out),
-            "--checkpoint",
-            str(DEFAULT_INIT),
-            "--profiles",
-            ",".join(PROFILES),
-            "--every",
-            str(EVERY),
-            "--max-frames",
-            str(MAX_FRAMES),
-            "--no-progress",
-        ],
+    res = catviz(
+        "export",
+        RUN,
+        "--out",
+        out,
+        "--checkpoint",
+        DEFAULT_INIT,
+        "--profiles",
+        ",".join(PROFILES),
+        "--every",
+        str(EVERY),
+        "--max-frames",
+        str(MAX_FRAMES),
+        "--no-progress",
     )
-    assert res.exit_code == 0, (res.output, res.exception)
-    return out / f"{RUN.name}.npz", res.output
+    assert res.returncode == 0, (res.stdout, res.stderr)
+    return out / f"{RUN.name}.npz", res.stdout + res.stderr
 
 
 def _load(path: Path) -> dict[str, np.ndarray]:
@@ -181,22 +175,7 @@ def test_a_folder_of_recordings_includes_the_held_out_runs():
 
 
 def test_unknown_profile_is_one_line_and_exit_code_2(tmp_path):
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "catviz.cli",
-            "export",
-            str(RUN),
-            "--out",
-            str(tmp_path),
-            "--profiles",
-            "legged,hover",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    proc = catviz("export", RUN, "--out", tmp_path, "--profiles", "legged,hover")
     err = proc.stderr.strip()
     assert proc.returncode == 2, (proc.returncode, proc.stderr)
     assert "\n" not in err and "Traceback" not in err, err
@@ -212,8 +191,8 @@ def test_frames_in_parallel_write_the_same_file_as_one_thread(tmp_path):
         out = tmp_path / n
         args = ["export", str(RUN), "--out", str(out), "--profiles", "legged"]
         args += ["--every", "30", "--max-frames", "3", "--no-progress", "--threads", n]
-        res = CliRunner().invoke(app, args)
-        assert res.exit_code == 0, (res.output, res.exception)
+        res = catviz(*args)
+        assert res.returncode == 0, (res.stdout, res.stderr)
         data[n] = _load(out / f"{RUN.name}.npz")
     assert data["1"].keys() == data["2"].keys()
     for key in data["1"]:

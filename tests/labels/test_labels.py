@@ -34,6 +34,7 @@ from catviz.labels.storage import LabelStore, read_index, stamp_name
 from catviz.pipeline import Pipeline
 from catviz.profiles import get_profile
 from catviz.synth import RECORDINGS_DIR
+from tests._cli import catviz
 from tests._flatworld import write_flat_bag
 
 RUN = RECORDINGS_DIR / "forest-trail_wheeled"  # a training run; any catworld run works
@@ -343,39 +344,27 @@ def test_user_errors_are_catviz_errors(tmp_path: Path) -> None:
 
 
 def test_commands_run_under_typer(tmp_path: Path) -> None:
-    import typer
-    from typer.testing import CliRunner
-
-    from catviz.labels.commands import label_command, review_export_command, review_import_command
-
-    app = typer.Typer()
-    app.command("label")(label_command)
-    review = typer.Typer()
-    review.command("export")(review_export_command)
-    review.command("import")(review_import_command)
-    app.add_typer(review, name="review")
     bag = tmp_path / "flat"
     write_flat_bag(bag, n_frames=4)
-    runner = CliRunner()
     # Brackets in the folder names: Rich would read "[red]" as markup and drop it.
     lab, rev = str(tmp_path / "l[red]"), str(tmp_path / "r[b]")
-    res = runner.invoke(app, ["label", str(bag), "--out", lab, "--min-iou", "0.999"])
-    assert res.exit_code == 0, res.output
+    res = catviz("label", bag, "--out", lab, "--min-iou", "0.999")
+    assert res.returncode == 0, res.stderr
 
     def said(r) -> str:  # rich wraps long lines
-        return "".join(r.output.split())
+        return "".join((r.stdout + r.stderr).split())
 
     assert "4frames" in said(res) and "flagged" in said(res)
     assert "l[red]--outreview/" in said(res)
-    res = runner.invoke(app, ["review", "export", lab, "--out", rev])
-    assert res.exit_code == 0 and "flaggedframesexported" in said(res)
+    res = catviz("review", "export", lab, "--out", rev)
+    assert res.returncode == 0 and "flaggedframesexported" in said(res)
     assert "r[b]:" in said(res) and said(res).endswith("l[red]")
-    res = runner.invoke(app, ["review", "import", rev, "--into", lab])
-    assert res.exit_code == 0 and "0humanmasksimported" in said(res)
+    res = catviz("review", "import", rev, "--into", lab)
+    assert res.returncode == 0 and "0humanmasksimported" in said(res)
     n = len([r for r in read_index(Path(lab)).values() if r.flagged])
-    res = runner.invoke(app, ["label", str(bag), "--out", lab, "--min-iou", "0.999"])
-    assert res.exit_code == 0, res.output  # resumed: nothing computed, the flags still counted
+    res = catviz("label", bag, "--out", lab, "--min-iou", "0.999")
+    assert res.returncode == 0, res.stderr  # resumed: nothing computed, the flags still counted
     assert "0labelled" in said(res) and "4resumed" in said(res)
     assert f"{n}flagged(temporalIoU{n};{n}fromanearlierrun)" in said(res)
-    res = runner.invoke(app, ["label", str(bag), "--out", lab, "--min-iou", "2"])
-    assert isinstance(res.exception, CatvizError)
+    res = catviz("label", bag, "--out", lab, "--min-iou", "2")
+    assert res.returncode == 2 and "--min-iou" in res.stderr, res.stderr

@@ -5,8 +5,6 @@ Qwen2-VL (whose garbage answer must be rejected cleanly)."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -21,6 +19,7 @@ from catviz.vlm.derive import DeriveConfig, derive_profile, provenance_path, wit
 from catviz.vlm.frames import sample_frames, sample_positions
 from catviz.vlm.parse import parse_answer
 from catviz.vlm.prompt import build_prompt, prompt_hash
+from tests._cli import catviz
 
 RUNS = [RECORDINGS_DIR / "street-kerb-s3000_wheeled", RECORDINGS_DIR / "forest-trail_legged"]
 GOOD = {
@@ -296,34 +295,24 @@ def test_tiny_random_qwen2_vl_loads_generates_and_is_rejected_cleanly(tmp_path):
 
 
 def test_cli_show_diff_and_unknown_vlm(tmp_path):
-    cmd = [sys.executable, "-m", "catviz.cli", "profiles"]
-    shown = subprocess.run(
-        [*cmd, "show", "--diff", "wheeled", "legged"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env={"COLUMNS": "120", **_env()},
+    shown = catviz(
+        "profiles", "show", "--diff", "wheeled", "legged", env={"COLUMNS": "120", **_env()}
     )
     assert shown.returncode == 0, shown.stderr
     assert "legged − wheeled" in shown.stdout and "+0.90" in shown.stdout  # stairs
-    bad = subprocess.run(
-        [
-            *cmd,
-            "derive",
-            "--profile",
-            "differential",
-            "--recordings",
-            str(RUNS[0]),
-            "--vlm",
-            "nobody/no-such-vlm",
-            "--frames",
-            "1",
-            "--out",
-            str(tmp_path / "d.toml"),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
+    bad = catviz(
+        "profiles",
+        "derive",
+        "--profile",
+        "differential",
+        "--recordings",
+        RUNS[0],
+        "--vlm",
+        "nobody/no-such-vlm",
+        "--frames",
+        "1",
+        "--out",
+        tmp_path / "d.toml",
         env=_env(),
     )
     assert bad.returncode != 0
