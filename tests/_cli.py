@@ -30,6 +30,8 @@ import warnings
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 
+import typer
+
 _SIGNALS = (signal.SIGTERM, signal.SIGINT)
 
 
@@ -120,6 +122,14 @@ def _set_thread_counts(counts: dict[str, int]) -> None:
         sys.modules["cv2"].setNumThreads(counts["cv2"])
     if "numba" in counts:
         sys.modules["numba"].set_num_threads(counts["numba"])
+
+
+def cli_app() -> typer.Typer:
+    """catviz's Typer app, for a test that looks at this process's state after a command
+    (typer's runner puts nothing back)."""
+    from catviz.cli import app
+
+    return app
 
 
 def catviz(

@@ -67,13 +67,13 @@ def test_apply_threads_sets_the_loaded_libraries_and_the_environment_of_the_rest
 def test_every_command_starts_with_the_policy(monkeypatch):
     from typer.testing import CliRunner
 
-    from catviz.cli import app
+    from tests._cli import cli_app
 
     before = torch.get_num_threads(), cv2.getNumThreads()
     monkeypatch.setattr(threads, "_threads", None)
     monkeypatch.setattr(threads, "default_threads", lambda: 1)
     try:
-        result = CliRunner().invoke(app, ["profiles", "show"])  # no --threads of its own
+        result = CliRunner().invoke(cli_app(), ["profiles", "show"])  # no --threads of its own
         assert result.exit_code == 0, result.output
         assert threads.current_threads() == 1 and torch.get_num_threads() == 1
     finally:
