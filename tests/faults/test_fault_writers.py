@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 
 from catviz.labels.storage import read_index
+from tests._cli import catviz, catviz_argv, catviz_process
 from tests._flatworld import FlatWorld, write_flat_bag
 
 TIMEOUT_S = 120
@@ -32,16 +33,12 @@ def catviz_limited(
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG instead of being killed
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
 
+    env = {**os.environ, "COLUMNS": "200"}
     t0 = time.perf_counter()
-    proc = subprocess.run(
-        [sys.executable, "-m", "catviz.cli", *args],
-        cwd=cwd,
-        preexec_fn=None if limit_bytes is None else limit,
-        capture_output=True,
-        text=True,
-        timeout=timeout_s,
-        env={**os.environ, "COLUMNS": "200"},
-    )
+    if limit_bytes is None:  # in this process (tests/_cli.py)
+        proc = catviz(*args, cwd=cwd, env=env)
+    else:  # the limit is the process's own: a fresh one
+        proc = catviz_process(*args, cwd=cwd, env=env, timeout=timeout_s, preexec_fn=limit)
     return proc, time.perf_counter() - t0
 
 
@@ -482,17 +479,14 @@ def test_a_viewer_killed_mid_replay_ends_it_in_one_line_within_seconds(tmp_path_
     try:
         _wait_listening(port, server)
         replay = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "catviz.cli",
+            catviz_argv(
                 "replay",
-                str(long_bag),
+                long_bag,
                 "--no-model",
                 "--connect",
                 f"rerun+http://127.0.0.1:{port}/proxy",
                 "-q",
-            ],
+            ),
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
