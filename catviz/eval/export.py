@@ -36,10 +36,9 @@ from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import IO, TYPE_CHECKING, Annotated, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
-import typer
 from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
@@ -556,7 +555,7 @@ def export_recordings(
     for unknown profiles, a missing recording or an ``out_dir`` inside an input
     recording, before any frame is read.
     """
-    from catviz.eval.commands import _progress
+    from catviz.console import progress_bar
 
     if every < 1:
         raise CatvizError(f"--every {every}: must be 1 or more")
@@ -595,7 +594,7 @@ def export_recordings(
     ]
     if workers == 1 and address is None:
         summaries = []
-        with _progress(console, progress) as bar:
+        with progress_bar(console, transient=True, enabled=progress) as bar:
             for job in jobs:
                 task = bar.add_task(recording_name(job.recording), total=None)
                 summaries.append(
@@ -755,63 +754,56 @@ def summary_table(s: ExportSummary) -> Table:
     return table
 
 
-def export_command(
-    run: Annotated[
-        Path,
-        typer.Argument(
-            help="A recording (ROS 1 .bag, ROS 2 bag folder) or a folder of recordings."
-        ),
-    ],
-    out: Annotated[
-        Path,
-        typer.Option(
-            "--out",
-            help="Folder for one `<recording>.npz` each (T/, positive/, gt/, stamp_ns, "
-            "meta; see docs/evaluation.md).",
-        ),
-    ],
-    checkpoint: Annotated[
-        Path | None,
-        typer.Option(
-            "--checkpoint", help="CAT checkpoint folder. Default: the shipped model/cat-lite."
-        ),
-    ] = None,
-    profiles: Annotated[
-        str | None,
-        typer.Option(
-            "--profiles",
-            help="Profiles to export, e.g. wheeled,legged. Default: every "
-            "profile of the checkpoint.",
-        ),
-    ] = None,
-    robot: Annotated[
-        str | None,
-        typer.Option(
-            "--robot",
-            help="The profile of the robot that recorded the recordings (its "
-            "camera mount when TF has none). Default: catworld's metadata or "
-            "the name's _<profile> suffix.",
-        ),
-    ] = None,
-    every: Annotated[int, typer.Option("--every", min=1, help="Export every N-th frame.")] = 1,
-    max_frames: Annotated[
-        int | None,
-        typer.Option("--max-frames", min=1, help="At most this many frames per recording."),
-    ] = None,
-    dtype: Annotated[str, typer.Option("--dtype", help="fp32 or bf16.")] = "fp32",
-    progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
-    config_file: opts.ConfigOpt = None,
-    rgb_topic: opts.RgbOpt = None,
-    depth_topic: opts.DepthOpt = None,
-    camera_info_topic: opts.InfoOpt = None,
-    pose_topic: opts.PoseOpt = None,
-    intrinsics: opts.IntrinsicsOpt = None,
-    profiles_file: opts.ProfilesFileOpt = None,
-    workers: opts.WorkersOpt = 1,
-    ray_address: opts.RayAddressOpt = None,
-    threads: opts.ThreadsOpt = None,
-) -> None:
-    """Each recording's T_r, positive and ground-truth masks as one .npz for notebooks."""
+@dataclass(frozen=True, kw_only=True)
+class ExportRequest:
+    """``catviz export``'s flags: ``run`` a recording or a folder of them, ``profiles``
+    comma-separated (None: every profile of the checkpoint), ``checkpoint`` None: the
+    shipped model."""
+
+    run: Path
+    out: Path
+    checkpoint: Path | None = None
+    profiles: str | None = None
+    robot: str | None = None
+    every: int = 1
+    max_frames: int | None = None
+    dtype: str = "fp32"
+    progress: bool = True
+    config_file: Path | None = None
+    rgb_topic: str | None = None
+    depth_topic: str | None = None
+    camera_info_topic: str | None = None
+    pose_topic: str | None = None
+    intrinsics: str | None = None
+    profiles_file: Path | None = None
+    workers: int = 1
+    ray_address: str | None = None
+    threads: int | None = None
+
+
+def run_export(req: ExportRequest) -> None:
+    """Each recording's T_r, positive and ground-truth masks as one .npz (the module
+    docstring), a summary table per recording; raises CatvizError when nothing could be
+    exported."""
+    run = req.run
+    out = req.out
+    checkpoint = req.checkpoint
+    profiles = req.profiles
+    robot = req.robot
+    every = req.every
+    max_frames = req.max_frames
+    dtype = req.dtype
+    progress = req.progress
+    config_file = req.config_file
+    rgb_topic = req.rgb_topic
+    depth_topic = req.depth_topic
+    camera_info_topic = req.camera_info_topic
+    pose_topic = req.pose_topic
+    intrinsics = req.intrinsics
+    profiles_file = req.profiles_file
+    workers = req.workers
+    ray_address = req.ray_address
+    threads = req.threads
     from catviz.cat.inference import CATRunner
     from catviz.fanout import summary_rows
     from catviz.threads import apply_threads

@@ -5,7 +5,7 @@ scenes (:mod:`~catviz.synth.scenes`), ray-cast per pixel (:mod:`~catviz.synth.re
 through realistic sensor models (:mod:`~catviz.synth.sensor`) along per-robot routes
 (:mod:`~catviz.synth.trajectories`) with timed events (:mod:`~catviz.synth.events`), with
 ground truth per profile (:mod:`~catviz.synth.groundtruth`), written as ROS 2 mcap bags
-(:mod:`~catviz.synth.recorder`). ``catviz synth`` is :func:`catviz.synth.commands.synth_command`.
+(:mod:`~catviz.synth.recorder`). ``catviz synth`` is :func:`catviz.synth.batch.render_batch`.
 
 This module only names the bundled recordings and the seed splits (:func:`split_runs`),
 so importing it stays cheap.

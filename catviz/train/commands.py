@@ -1,6 +1,6 @@
 """``catviz train``: train a CAT checkpoint from recordings and their labels.
 
-The command's options are in :mod:`catviz.train.entry` (kept light so the CLI starts
+The command's options are in :mod:`catviz.cli.train` (kept light so the CLI starts
 fast); this module does the work (:func:`run_training`). Examples::
 
     catviz train --recordings recordings/ --labels labels/ --out model/my-cat

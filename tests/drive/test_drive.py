@@ -17,7 +17,7 @@ from rosbags.highlevel import AnyReader
 
 from catviz.assets import trained_checkpoint
 from catviz.config import ReplayConfig
-from catviz.drive.commands import default_constant_map
+from catviz.drive.run import default_constant_map
 from catviz.drive.trial import (
     PLAN_TOPIC,
     TrialConfig,

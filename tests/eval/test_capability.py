@@ -211,7 +211,7 @@ def test_shared_prototype_has_no_prototype_share_and_capture_checks_its_pass():
 
 def test_decompose_through_the_runner_gives_the_runner_maps():
     from catviz.cat.inference import CATRunner
-    from catviz.train.entry import DEFAULT_INIT
+    from catviz.cli.train import DEFAULT_INIT
 
     runner = CATRunner.from_checkpoint(DEFAULT_INIT)
     rng = np.random.default_rng(0)
@@ -245,8 +245,8 @@ def test_constant_map_from_training_trajectories_and_from_an_array(tmp_path):
 
 def test_evaluate_reports_capability_and_planned_paths_on_catworld():
     from catviz.cat.inference import CATRunner
+    from catviz.cli.train import DEFAULT_INIT
     from catviz.eval.evaluate import evaluate_recordings
-    from catviz.train.entry import DEFAULT_INIT
 
     runner = CATRunner.from_checkpoint(DEFAULT_INIT)
     n = runner.out_size

@@ -15,6 +15,7 @@ import pytest
 from _rrd import rows_per_entity
 
 from catviz.cat.inference import CATRunner
+from catviz.cli.train import DEFAULT_INIT
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
 from catviz.eval.evaluate import DatasetResult, evaluate_navitrace
@@ -27,7 +28,6 @@ from catviz.io.sync import FrameSource
 from catviz.profiles import get_profile
 from catviz.replay import MetricsView, ModelOptions, Sink, run_replay
 from catviz.synth import RECORDINGS_DIR
-from catviz.train.entry import DEFAULT_INIT
 
 WHEELED_RUN = RECORDINGS_DIR / "rocky-passage_wheeled"
 

@@ -15,6 +15,7 @@ from typer.testing import CliRunner
 
 from catviz.cat.inference import CATRunner
 from catviz.cli import app
+from catviz.cli.train import DEFAULT_INIT
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
 from catviz.eval.export import (
@@ -30,7 +31,6 @@ from catviz.pipeline import Pipeline
 from catviz.profiles import load_profiles
 from catviz.synth import RECORDINGS_DIR, TEST_SPLIT
 from catviz.topics import gt_traversable_topic
-from catviz.train.entry import DEFAULT_INIT
 from tests._flatworld import FlatWorld, write_flat_bag
 
 RUN = RECORDINGS_DIR / "stairs-plaza_legged"

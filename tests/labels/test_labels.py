@@ -346,7 +346,9 @@ def test_commands_run_under_typer(tmp_path: Path) -> None:
     import typer
     from typer.testing import CliRunner
 
-    from catviz.labels.commands import label_command, review_export_command, review_import_command
+    from catviz.cli.label import label as label_command
+    from catviz.cli.review import export as review_export_command
+    from catviz.cli.review import import_ as review_import_command
 
     app = typer.Typer()
     app.command("label")(label_command)

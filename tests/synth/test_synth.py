@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
+from catviz.cli.synth import synth as synth_command
 from catviz.errors import CatvizError
 from catviz.geometry.transforms import R_BODY_OPTICAL, make_T, rpy_to_matrix
 from catviz.profiles import PROFILE_NAMES, load_profiles
@@ -29,7 +30,7 @@ from catviz.synth import (
     split_of_run_name,
     split_runs,
 )
-from catviz.synth.commands import select_runs, split_configs, synth_command, write_manifest
+from catviz.synth.batch import select_runs, split_configs, write_manifest
 from catviz.synth.events import Pedestrian
 from catviz.synth.groundtruth import (
     CLASS_MARGIN,

@@ -10,6 +10,7 @@ from safetensors.torch import load_file
 from typer.testing import CliRunner
 
 from catviz.cat.presets import lite_preset
+from catviz.cli.train import train as train_command
 from catviz.errors import CatvizError
 from catviz.labels.storage import LabelRecord, LabelStore
 from catviz.perception.encoders import build_encoder
@@ -19,7 +20,6 @@ from catviz.recordings import find_recordings
 from catviz.synth import DEMO_PAIR, RECORDINGS_DIR, TEST_SPLIT
 from catviz.train.dataset import encoder_key, load_recording, split_frames
 from catviz.train.densify import densify
-from catviz.train.entry import train_command
 
 RUN = RECORDINGS_DIR / "stairs-plaza_legged"
 EVERY = 40  # 3 frames: enough to exercise every path, fast

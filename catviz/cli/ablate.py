@@ -1,4 +1,4 @@
-"""The ``catviz ablate`` command line: only the options, so the CLI starts fast; the work
+"""``catviz ablate``: the options; the work
 is :func:`catviz.experiments.ablate.run_ablation`."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from catviz.eval.defaults import ABLATION_EVERY, ABLATION_STEPS
 from catviz.paths import check_output_dir
 
 
-def ablate_command(
+def ablate(
     recordings: Annotated[
         Path,
         typer.Option(

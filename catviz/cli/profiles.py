@@ -1,5 +1,5 @@
-"""``catviz profiles show`` and ``catviz profiles derive``: the options; the work is in
-:mod:`catviz.vlm.derive` and :func:`vector_table`."""
+"""``catviz profiles show`` and ``catviz profiles derive``: the options; the work is
+:func:`catviz.vlm.show.vector_table` and :func:`catviz.vlm.derive.derive_profile`."""
 
 from __future__ import annotations
 
@@ -8,54 +8,17 @@ from typing import Annotated
 
 import typer
 
-from catviz.errors import CatvizError
-from catviz.profiles import DEFAULT_PROFILES_PATH, load_profiles
-from catviz.terrain import TERRAIN_NAMES
-
-BAR_CELLS = 10  # a full bar: score 1.0
+from catviz.profiles import DEFAULT_PROFILES_PATH
 
 ProfilesFileOpt = Annotated[Path, typer.Option("--profiles-file", help="Robot profiles TOML.")]
 
 
-def bar(value: float) -> str:
-    """The score and a bar of BAR_CELLS cells (eighths for the remainder)."""
-    eighths = round(max(0.0, min(1.0, value)) * BAR_CELLS * 8)
-    full, part = divmod(eighths, 8)
-    return f"{value:.2f} " + "█" * full + ("▏▎▍▌▋▊▉"[part - 1] if part else "")
+app = typer.Typer(
+    help="Robot profiles: show their vectors; derive one with a VLM.", no_args_is_help=True
+)
 
 
-def vector_table(profiles_file: Path, diff: tuple[str, str] | None = None):
-    """A Rich table: one row per terrain class, one column per profile (or A, B, B - A)."""
-    from rich.table import Table
-
-    profiles = load_profiles(profiles_file)
-    if diff is not None:
-        unknown = [p for p in diff if p not in profiles]
-        if unknown:
-            raise CatvizError(
-                f"--diff {', '.join(unknown)}: not in {profiles_file} (it has "
-                f"{', '.join(profiles)})"
-            )
-        names = list(diff)
-    else:
-        names = list(profiles)
-    table = Table(title=f"traversability vectors ({profiles_file.name})")
-    table.add_column("class")
-    for name in names:
-        table.add_column(name, no_wrap=True)
-    if diff is not None:
-        table.add_column(f"{diff[1]} − {diff[0]}", justify="right")
-    for i, cls in enumerate(TERRAIN_NAMES):
-        values = [float(profiles[n].traversability[i]) for n in names]
-        row = [cls, *(bar(v) for v in values)]
-        if diff is not None:
-            d = values[1] - values[0]
-            row.append(f"[{'green' if d > 0 else 'red' if d < 0 else 'dim'}]{d:+.2f}[/]")
-        table.add_row(*row)
-    return table
-
-
-def show_command(
+def show(
     profiles_file: ProfilesFileOpt = DEFAULT_PROFILES_PATH,
     diff: Annotated[
         tuple[str, str] | None,
@@ -65,10 +28,12 @@ def show_command(
     """Every profile's traversability vector side by side, a bar per class."""
     from rich.console import Console
 
+    from catviz.vlm.show import vector_table
+
     Console().print(vector_table(profiles_file, diff))
 
 
-def derive_command(
+def derive(
     profile: Annotated[
         str,
         typer.Option("--profile", help="Profile whose vector to derive (its table must exist)."),
@@ -115,6 +80,7 @@ def derive_command(
     uniformly sampled frames + the robot's description, several answers, the median."""
     from catviz.paths import check_output_file
     from catviz.vlm.derive import DeriveConfig, derive_profile, provenance_path
+    from catviz.vlm.show import bar
 
     check_output_file(out, "--out", [*recordings, profiles_file])
     result = derive_profile(
@@ -131,3 +97,7 @@ def derive_command(
         flag = "  (samples disagree)" if s.flagged else ""
         print(f"{cls:8s} {bar(s.median)}  spread {s.spread:.2f}{flag}")
     print(f"wrote {out} and {provenance_path(out, profile)}; use it with --profiles-file {out}")
+
+
+app.command("show")(show)
+app.command("derive")(derive)

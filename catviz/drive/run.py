@@ -1,29 +1,17 @@
-"""The ``catviz drive`` command line: only the options, so the CLI starts fast; the work
-is :func:`catviz.drive.trial.drive_trial` and :func:`catviz.drive.trials.run_trials`."""
+"""``catviz drive``: one closed-loop trial per profile, or the trials table, from a
+:class:`DriveRequest` (:func:`run_drive`); the trial itself is
+:func:`catviz.drive.trial.drive_trial`, the table :func:`catviz.drive.trials.run_trials`."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated
 
-import typer
-
-from catviz import options as opts
 from catviz.assets import trained_checkpoint
 from catviz.errors import CatvizError
+from catviz.options import use_profiles_file
 from catviz.paths import check_output_dir
 
-MAP_HELP = (
-    "Map the planner drives on: cat (the model), prior (its semantic prior alone: "
-    "segmenter x vector), uniform (the same checkpoint with every vector all ones), "
-    "constant (the mean training trajectory mask, --constant-map) or gt (the "
-    "ground-truth mask: the planner's own ceiling)."
-)
-PLANNER_HELP = (
-    "grid: a local grid fused over the last seconds of maps and depth, a search toward "
-    "the goal over it, turns on the spot; pursuit: the paper's greedy pure pursuit on "
-    "the current map."
-)
 CONSTANT_NAME = "constant_map.npy"
 
 
@@ -36,153 +24,76 @@ def default_constant_map(checkpoint: Path | None) -> Path | None:
     return path if path.is_file() else None
 
 
-def drive_command(
-    scene: Annotated[
-        str, typer.Option("--scene", help="catworld scene type, e.g. street-kerb.")
-    ] = "street-kerb",
-    seed: Annotated[
-        int,
-        typer.Option(
-            "--seed",
-            min=0,
-            max=2**31 - 1,
-            help="Layout seed (3000+: held-out layouts); --trials: the first.",
-        ),
-    ] = 3000,
-    profile: Annotated[
-        str,
-        typer.Option(
-            "--profile",
-            help="Robot profile that drives; several, comma-separated: one trial each "
-            "from the same start.",
-        ),
-    ] = "wheeled",
-    map_source: Annotated[str, typer.Option("--map", help=MAP_HELP)] = "cat",
-    planner: Annotated[str, typer.Option("--planner", help=PLANNER_HELP)] = "grid",
-    checkpoint: Annotated[
-        Path | None,
-        typer.Option("--checkpoint", help="CAT checkpoint (default: the shipped model/cat-lite)."),
-    ] = None,
-    constant_map: Annotated[
-        Path | None,
-        typer.Option(
-            "--constant-map",
-            help="The constant map, an (N, N) .npy on the (T + 1) / 2 scale (default: "
-            "the checkpoint's results/seed-0/constant_map.npy, written by catviz eval).",
-        ),
-    ] = None,
-    out: Annotated[
-        Path,
-        typer.Option(
-            "--out", help="Folder for the trial's ROS 2 bag (replay it with catviz replay)."
-        ),
-    ] = Path("drives"),
-    rate: Annotated[
-        float, typer.Option("--rate", min=0.5, max=30.0, help="Control steps per second.")
-    ] = 5.0,
-    map_every: Annotated[
-        int | None,
-        typer.Option(
-            "--map-every",
-            min=1,
-            max=30,
-            help="Control steps per perception update (render + map); default 3 for the "
-            "grid (it carries the map between updates), 1 for the pursuit.",
-        ),
-    ] = None,
-    timeout: Annotated[
-        float, typer.Option("--timeout", min=0.5, max=600.0, help="Trial time limit, seconds.")
-    ] = 40.0,
-    start_y: Annotated[
-        float,
-        typer.Option("--start-y", min=-5.0, max=5.0, help="Start offset to the left, metres."),
-    ] = 0.0,
-    start_back: Annotated[
-        float,
-        typer.Option(
-            "--start-back",
-            min=0.0,
-            max=4.0,
-            help="Start this many metres before the course's start (x = 0, facing the first "
-            "obstacle).",
-        ),
-    ] = 0.0,
-    start_yaw: Annotated[
-        float,
-        typer.Option("--start-yaw", min=-90.0, max=90.0, help="Start heading, degrees from +x."),
-    ] = 0.0,
-    rrd: Annotated[
-        Path | None,
-        typer.Option(
-            "--rrd",
-            help="Also write the trials from above into this Rerun recording: the "
-            "terrain, each profile's untraversable ground, driven path and plan per step "
-            "(catviz snapshot renders it).",
-        ),
-    ] = None,
-    trials: Annotated[
-        bool,
-        typer.Option(
-            "--trials",
-            help="The trials table instead of one trial: --scenes x --layouts x --starts "
-            "x --profiles x (--planner on each of --maps, and the pursuit on "
-            "--pursuit-maps); --out gets trials.md/.csv/.json, trials-runs.json and "
-            "runs/ (one record per trial: a rerun skips the trials already there).",
-        ),
-    ] = False,
-    scenes: Annotated[
-        str | None,
-        typer.Option(
-            "--scenes",
-            help="--trials: comma-separated scene types (default: every held-out "
-            "type of the test split).",
-        ),
-    ] = None,
-    layouts: Annotated[
-        int,
-        typer.Option(
-            "--layouts", min=1, max=999, help="--trials: layout seeds per scene type, from --seed."
-        ),
-    ] = 10,
-    profiles: Annotated[
-        str, typer.Option("--profiles", help="--trials: profiles.")
-    ] = "wheeled,legged",
-    maps: Annotated[
-        str, typer.Option("--maps", help="--trials: maps --planner drives on.")
-    ] = "gt,cat,uniform,prior,constant",
-    pursuit_maps: Annotated[
-        str,
-        typer.Option(
-            "--pursuit-maps",
-            help="--trials: maps the paper's pursuit also drives, as rows of their own "
-            "('' for none).",
-        ),
-    ] = "gt",
-    starts: Annotated[
-        int, typer.Option("--starts", min=1, max=50, help="--trials: seeded starts per layout.")
-    ] = 1,
-    resume: Annotated[
-        bool,
-        typer.Option(
-            "--resume/--no-resume",
-            help="--trials: reuse the records in --out/runs of trials with the same "
-            "settings, checkpoint and profiles.",
-        ),
-    ] = True,
-    bags: Annotated[
-        Path | None,
-        typer.Option("--bags", help="--trials: also write every trial's bag into this folder."),
-    ] = None,
-    workers: opts.WorkersOpt = 1,
-    ray_address: opts.RayAddressOpt = None,
-    profiles_file: opts.ProfilesFileOpt = None,
-    progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
-    threads: opts.ThreadsOpt = None,
-) -> None:
-    """A closed-loop trial in catworld: render, map, plan, move.
+@dataclass(frozen=True, kw_only=True)
+class DriveRequest:
+    """``catviz drive``'s flags: comma-separated names as given (checked by
+    :func:`run_drive` before any model loads); ``rate`` Hz, ``timeout`` s, ``start_y`` /
+    ``start_back`` metres, ``start_yaw`` degrees."""
 
-    One ROS 2 bag per trial, with the plan on /catviz/plan. --trials: the success table
-    with 95 % Wilson intervals."""
+    scene: str = "street-kerb"
+    seed: int = 3000
+    profile: str = "wheeled"
+    map_source: str = "cat"
+    planner: str = "grid"
+    checkpoint: Path | None = None
+    constant_map: Path | None = None
+    out: Path = Path("drives")
+    rate: float = 5.0
+    map_every: int | None = None
+    timeout: float = 40.0
+    start_y: float = 0.0
+    start_back: float = 0.0
+    start_yaw: float = 0.0
+    rrd: Path | None = None
+    trials: bool = False
+    scenes: str | None = None
+    layouts: int = 10
+    profiles: str = "wheeled,legged"
+    maps: str = "gt,cat,uniform,prior,constant"
+    pursuit_maps: str = "gt"
+    starts: int = 1
+    resume: bool = True
+    bags: Path | None = None
+    workers: int = 1
+    ray_address: str | None = None
+    profiles_file: Path | None = None
+    progress: bool = True
+    threads: int | None = None
+
+
+def run_drive(req: DriveRequest) -> None:
+    """A closed-loop trial in catworld per profile: render, map, plan, move. One ROS 2 bag
+    per trial (the plan on /catviz/plan); with ``req.trials`` the success table with 95 %
+    Wilson intervals. Names, scenes and maps are checked before the model loads."""
+    scene = req.scene
+    seed = req.seed
+    profile = req.profile
+    map_source = req.map_source
+    planner = req.planner
+    checkpoint = req.checkpoint
+    constant_map = req.constant_map
+    out = req.out
+    rate = req.rate
+    map_every = req.map_every
+    timeout = req.timeout
+    start_y = req.start_y
+    start_back = req.start_back
+    start_yaw = req.start_yaw
+    rrd = req.rrd
+    trials = req.trials
+    scenes = req.scenes
+    layouts = req.layouts
+    profiles = req.profiles
+    maps = req.maps
+    pursuit_maps = req.pursuit_maps
+    starts = req.starts
+    resume = req.resume
+    bags = req.bags
+    workers = req.workers
+    ray_address = req.ray_address
+    profiles_file = req.profiles_file
+    progress = req.progress
+    threads = req.threads
     from catviz.drive.trial import MAP_SOURCES, MODEL_MAPS, PLANNERS, TrialConfig
     from catviz.threads import apply_threads
 
@@ -280,7 +191,7 @@ def drive_command(
 
         assert checkpoint is not None
         sources.runner = CATRunner.from_checkpoint(checkpoint)
-        opts.use_profiles_file(sources.runner, profiles_file)
+        use_profiles_file(sources.runner, profiles_file)
     elif map_source == "uniform":
         from catviz.drive.trial import uniform_runner
 

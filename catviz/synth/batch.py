@@ -1,11 +1,5 @@
-"""``catviz synth``: write catworld recordings and the contact sheet.
-
-Register with ``app.command("synth")(synth_command)``. Examples::
-
-    catviz synth --scene stairs-plaza --robot legged --out recordings/
-    catviz synth --all --out recordings/          # every bundled recording
-    catviz synth --preview docs/catworld.png      # only the contact sheet
-    catviz synth --split train --seeds 3    # into ~/.cache/catviz/catworld/train
+"""A batch of catworld recordings and the contact sheet: what ``catviz synth`` runs
+(:func:`render_batch`, from a :class:`SynthRequest`).
 
 Selection: ``--scene`` and ``--robot`` together name one run (any of the four robot
 profiles); only one of them selects the bundled runs that match; ``--all`` selects every
@@ -22,10 +16,10 @@ import multiprocessing
 import queue
 import time
 from concurrent.futures import Future, ProcessPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING
 
-import typer
 from rich.console import Console
 from rich.progress import Progress, TaskID
 
@@ -111,107 +105,53 @@ def write_manifest(out: Path, split: str, configs: list[RunConfig]) -> Path:
     return path
 
 
-def _record_one(config: RunConfig, out: Path, updates: queue.Queue | None) -> tuple[str, float]:
-    """Worker: record one run, report progress on ``updates``; returns (path, seconds)."""
-    from catviz.synth.recorder import record
+@dataclass(frozen=True)
+class SynthRequest:
+    """What ``catviz synth`` renders (its flags; checked once, when made). ``out`` None:
+    recordings/, or the split's cache folder with ``split``; ``duration`` seconds,
+    ``rate`` Hz, ``frames`` a cap on camera frames, ``jobs`` worker processes."""
 
-    t0 = time.perf_counter()
+    scene: str | None = None
+    robot: str | None = None
+    all_: bool = False
+    out: Path | None = None
+    seed: int = DEFAULT_SEED
+    preview: Path | None = None
+    duration: float = DEFAULT_DURATION_S
+    rate: float = DEFAULT_RATE_HZ
+    frames: int | None = None
+    jobs: int = 2
+    split: str | None = None
+    seeds: int = DEFAULT_SPLIT_SEEDS
 
-    def progress(done: int, total: int) -> None:
-        if updates is not None:
-            updates.put((config.name, done, total))
+    def __post_init__(self) -> None:
+        if self.split is not None and (self.scene or self.robot or self.all_):
+            raise CatvizError(
+                "--self.split renders a whole seed split; leave out --scene, --robot, --all"
+            )
+        if self.duration <= 0 or not 0 < self.rate <= 60:
+            raise CatvizError("--duration must be > 0 s and --rate in (0, 60] Hz")
+        if self.frames is not None and self.frames < 1:
+            raise CatvizError("--frames must be at least 1")
+        if self.jobs < 1:
+            raise CatvizError("--jobs must be at least 1")
 
-    path = record(config, out, progress)
-    return str(path), time.perf_counter() - t0
 
-
-def _folder_mb(path: Path) -> float:
-    return sum(f.stat().st_size for f in path.rglob("*") if f.is_file()) / 1e6
-
-
-def synth_command(
-    scene: Annotated[
-        str | None, typer.Option("--scene", help=f"Scene to render: {', '.join(SCENE_NAMES)}.")
-    ] = None,
-    robot: Annotated[
-        str | None,
-        typer.Option(
-            "--robot",
-            help=f"Robot profile whose route and camera to use: {', '.join(PROFILE_NAMES)}.",
-        ),
-    ] = None,
-    all_: Annotated[
-        bool,
-        typer.Option(
-            "--all", help="Regenerate every bundled recording (see recordings/README.md)."
-        ),
-    ] = False,
-    out: Annotated[
-        Path | None,
-        typer.Option(
-            "--out",
-            help="Folder the bag folders are written to (default: recordings/, or "
-            "`~/.cache/catviz/catworld/<split>` with --split).",
-        ),
-    ] = None,
-    seed: Annotated[
-        int, typer.Option("--seed", help="Random seed: the same seed gives byte-identical bags.")
-    ] = DEFAULT_SEED,
-    preview: Annotated[
-        Path | None,
-        typer.Option(
-            "--preview",
-            help="Also write a contact sheet PNG: one row per scene with RGB, "
-            "depth, semantic GT and the wheeled and legged GT masks.",
-        ),
-    ] = None,
-    duration: Annotated[
-        float, typer.Option("--duration", help="Length of each recording in seconds.")
-    ] = DEFAULT_DURATION_S,
-    rate: Annotated[
-        float,
-        typer.Option("--rate", help="Camera frame rate in Hz (odometry and TF run at 50 Hz)."),
-    ] = (DEFAULT_RATE_HZ),
-    frames: Annotated[
-        int | None,
-        typer.Option("--frames", help="Stop after this many camera frames (quick tests)."),
-    ] = None,
-    jobs: Annotated[
-        int, typer.Option("--jobs", help="Recordings rendered in parallel (one process each).")
-    ] = 2,
-    split: Annotated[
-        str | None,
-        typer.Option(
-            "--split",
-            help=f"Render a seed split ({', '.join(SPLIT_NAMES)}): --seeds seeds of "
-            f"every scene type, wheeled and legged, as `<scene>-s<seed>_<robot>`; "
-            f"test adds the held-out type {HELD_OUT_SCENE}. --out defaults to "
-            f"`~/.cache/catviz/catworld/<split>`.",
-        ),
-    ] = None,
-    seeds: Annotated[
-        int, typer.Option("--seeds", help="Seeds per scene type in a --split.")
-    ] = DEFAULT_SPLIT_SEEDS,
-) -> None:
-    """Render catworld recordings (ROS 2 mcap bags with ground truth) and/or a contact sheet."""
+def render_batch(req: SynthRequest) -> None:
+    """Render the runs ``req`` selects (in ``req.jobs`` processes, with progress bars) and
+    the contact sheet, then print what was written, with sizes and times."""
     from catviz.synth.recorder import RunConfig
 
-    if split is not None and (scene or robot or all_):
-        raise CatvizError("--split renders a whole seed split; leave out --scene, --robot, --all")
-    if duration <= 0 or not 0 < rate <= 60:
-        raise CatvizError("--duration must be > 0 s and --rate in (0, 60] Hz")
-    if frames is not None and frames < 1:
-        raise CatvizError("--frames must be at least 1")
-    if jobs < 1:
-        raise CatvizError("--jobs must be at least 1")
+    split, seed, preview, jobs = req.split, req.seed, req.preview, req.jobs
+    out = req.out
     if split is not None:
-        configs = split_configs(split, seeds, duration, rate, frames)
+        configs = split_configs(split, req.seeds, req.duration, req.rate, req.frames)
         if out is None:
             out = default_split_dir(split)
     else:
         configs = [
-            RunConfig(s, r, seed, duration, rate, frames)
-            for s, r in select_runs(scene, robot, all_)
+            RunConfig(s, r, seed, req.duration, req.rate, req.frames)
+            for s, r in select_runs(req.scene, req.robot, req.all_)
         ]
     if not configs and preview is None:
         raise CatvizError(
@@ -250,6 +190,24 @@ def synth_command(
         )
     if preview is not None:
         console.print(f"wrote {preview}")
+
+
+def _record_one(config: RunConfig, out: Path, updates: queue.Queue | None) -> tuple[str, float]:
+    """Worker: record one run, report progress on ``updates``; returns (path, seconds)."""
+    from catviz.synth.recorder import record
+
+    t0 = time.perf_counter()
+
+    def progress(done: int, total: int) -> None:
+        if updates is not None:
+            updates.put((config.name, done, total))
+
+    path = record(config, out, progress)
+    return str(path), time.perf_counter() - t0
+
+
+def _folder_mb(path: Path) -> float:
+    return sum(f.stat().st_size for f in path.rglob("*") if f.is_file()) / 1e6
 
 
 def _record_all(

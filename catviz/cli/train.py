@@ -1,4 +1,4 @@
-"""The ``catviz train`` command line: only the options, so the CLI starts fast.
+"""``catviz train``: the options, so the CLI starts fast.
 
 The training code (torch, the model, the data pipeline) is imported when the command
 runs, not when ``catviz --help`` or another command starts. The work is done by
@@ -63,7 +63,7 @@ def flag_problems(
     return problems
 
 
-def train_command(
+def train(
     out: Annotated[
         Path,
         typer.Option("--out", help="Checkpoint folder to write (config.json + model.safetensors)."),

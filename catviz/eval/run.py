@@ -1,16 +1,16 @@
-"""``catviz eval``: a thin command wrapper (options only here; the work is in
-:mod:`catviz.eval.evaluate`, imported when the command runs so that ``catviz --help``
-stays fast)."""
+"""``catviz eval``: score a checkpoint on recordings, NaviTrace and/or a real recording
+(:func:`run_eval`, from an :class:`EvalRequest`): the per-recording jobs (resumable, kept
+under ``<out>/.parts/``), their fan-out, the tables, ``metrics.json`` and provenance."""
 
 from __future__ import annotations
 
 import shutil
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING
 
-import typer
 from rich.console import Console
 from rich.markup import escape
 
@@ -35,152 +35,78 @@ def _progress(console: Console, enabled: bool):
     return progress_bar(console, transient=True, enabled=enabled)
 
 
-def eval_command(
-    recordings: Annotated[
-        list[Path] | None,
-        typer.Argument(help="Recordings (ROS 1 .bag, ROS 2 bag folders) to evaluate on."),
-    ] = None,
-    checkpoint: Annotated[
-        Path, typer.Option("--checkpoint", help="CAT checkpoint folder.")
-    ] = SHIPPED_CHECKPOINT,
-    out: Annotated[
-        Path,
-        typer.Option(
-            "--out",
-            help="Results folder: table2/table3/embodiment (and on catworld "
-            "capability/planned_paths) as .md, .csv, .json, metrics.json and "
-            "constant_map.npy.",
-        ),
-    ] = Path("results"),
-    profile: Annotated[
-        str | None,
-        typer.Option(
-            "--profile",
-            help="Profile scored in Table II. Default: each recording's own robot "
-            "(recordings), wheeled (NaviTrace, as in the paper).",
-        ),
-    ] = None,
-    robot: Annotated[
-        str | None,
-        typer.Option(
-            "--robot",
-            help="The profile of the robot that recorded the recordings (its "
-            "footprint makes the trajectory mask). Default: catworld's metadata "
-            "or the name's `_<profile>` suffix.",
-        ),
-    ] = None,
-    navitrace: Annotated[
-        Path | None,
-        typer.Option(
-            "--navitrace",
-            help="A NaviTrace-format folder (images + JSON/JSONL/Parquet index) "
-            "to evaluate on as well.",
-        ),
-    ] = None,
-    navitrace_split: Annotated[
-        str | None,
-        typer.Option(
-            "--navitrace-split",
-            help="Only index files of this split (the hub's 'validation'; "
-            "its 'test' split has no public traces).",
-        ),
-    ] = None,
-    positives: Annotated[
-        str,
-        typer.Option(
-            "--positives",
-            help="Positive masks on recordings: 'trajectory' (the robot's own "
-            "safety-buffered future path) or 'gt' (catworld's ground-truth "
-            "traversable mask of the profile).",
-        ),
-    ] = "trajectory",
-    every: Annotated[int, typer.Option("--every", min=1, help="Evaluate every N-th frame.")] = 1,
-    trace_width: Annotated[
-        float,
-        typer.Option(
-            "--trace-width",
-            min=0.001,
-            max=1.0,
-            help="NaviTrace traces: width drawn, as a share of the image width (the safety "
-            "buffer).",
-        ),
-    ] = TRACE_WIDTH_FRAC,
-    baselines: Annotated[
-        bool,
-        typer.Option(
-            "--baselines/--no-baselines",
-            help="Also score the semantic prior and the uniform capability baselines.",
-        ),
-    ] = True,
-    prior: Annotated[
-        Path | None,
-        typer.Option(
-            "--prior",
-            help="The constant-map baseline: a folder of recordings whose training "
-            "runs (not held-out, not evaluated) give the mean safety-buffered "
-            "trajectory mask, or an .npy (N, N) array (e.g. a previous "
-            "OUT/constant_map.npy). Default: recordings/ when it has training "
-            "runs.",
-        ),
-    ] = None,
-    constant_map: Annotated[
-        bool,
-        typer.Option(
-            "--constant-map/--no-constant-map",
-            help="Score the constant-map baseline on recordings.",
-        ),
-    ] = True,
-    real: Annotated[
-        Path | None,
-        typer.Option(
-            "--real",
-            help="A real robot's recording: score ground above obstacles (from its depth) "
-            "within image rows on the held-out end of its route, beside the position prior "
-            "and the catworld-only model.",
-        ),
-    ] = None,
-    real_robot: Annotated[
-        str, typer.Option("--real-robot", help="The profile that drove --real.")
-    ] = "car",
-    hold_out_route: Annotated[
-        float,
-        typer.Option(
-            "--hold-out-route",
-            help="--real: the share of the route at its end that was never trained on.",
-        ),
-    ] = DEFAULT_HOLDOUT_FRACTION,
-    hold_out_gap: Annotated[
-        float,
-        typer.Option(
-            "--hold-out-gap", help="--real: metres of route before it that were left out too."
-        ),
-    ] = DEFAULT_GAP_M,
-    baseline_checkpoint: Annotated[
-        Path | None,
-        typer.Option(
-            "--baseline-checkpoint",
-            help="--real: the catworld-only checkpoint scored beside --checkpoint "
-            "(default: the catworld-only model/cat-lite).",
-        ),
-    ] = None,
-    dtype: Annotated[str, typer.Option("--dtype", help="fp32 or bf16.")] = "fp32",
-    progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
-    config_file: opts.ConfigOpt = None,
-    rgb_topic: opts.RgbOpt = None,
-    depth_topic: opts.DepthOpt = None,
-    camera_info_topic: opts.InfoOpt = None,
-    pose_topic: opts.PoseOpt = None,
-    intrinsics: opts.IntrinsicsOpt = None,
-    profiles_file: opts.ProfilesFileOpt = None,
-    workers: opts.WorkersOpt = 1,
-    ray_address: opts.RayAddressOpt = None,
-    threads: opts.ThreadsOpt = None,
-) -> None:
-    """Score a checkpoint with the paper's metrics: Tables II and III, and more on catworld.
+@dataclass(frozen=True, kw_only=True)
+class EvalRequest:
+    """``catviz eval``'s flags (see its help): recordings, NaviTrace and/or a real recording
+    to score ``checkpoint`` on, into ``out``; ``trace_width`` a share of the image width,
+    ``hold_out_gap`` metres."""
 
-    On catworld also the capability table and the Embodiment AUROC on paired planned paths.
+    recordings: list[Path] | None = None
+    checkpoint: Path = SHIPPED_CHECKPOINT
+    out: Path = Path("results")
+    profile: str | None = None
+    robot: str | None = None
+    navitrace: Path | None = None
+    navitrace_split: str | None = None
+    positives: str = "trajectory"
+    every: int = 1
+    trace_width: float = TRACE_WIDTH_FRAC
+    baselines: bool = True
+    prior: Path | None = None
+    constant_map: bool = True
+    real: Path | None = None
+    real_robot: str = "car"
+    hold_out_route: float = DEFAULT_HOLDOUT_FRACTION
+    hold_out_gap: float = DEFAULT_GAP_M
+    baseline_checkpoint: Path | None = None
+    dtype: str = "fp32"
+    progress: bool = True
+    config_file: Path | None = None
+    rgb_topic: str | None = None
+    depth_topic: str | None = None
+    camera_info_topic: str | None = None
+    pose_topic: str | None = None
+    intrinsics: str | None = None
+    profiles_file: Path | None = None
+    workers: int = 1
+    ray_address: str | None = None
+    threads: int | None = None
 
-    An interrupted run resumes: run the same command again."""
+
+def run_eval(req: EvalRequest) -> None:
+    """Score ``req.checkpoint`` with the paper's metrics: Tables II and III, and on catworld
+    the capability table and the Embodiment AUROC on paired planned paths; an interrupted
+    run resumes (the same request again)."""
+    recordings = req.recordings
+    checkpoint = req.checkpoint
+    out = req.out
+    profile = req.profile
+    robot = req.robot
+    navitrace = req.navitrace
+    navitrace_split = req.navitrace_split
+    positives = req.positives
+    every = req.every
+    trace_width = req.trace_width
+    baselines = req.baselines
+    prior = req.prior
+    constant_map = req.constant_map
+    real = req.real
+    real_robot = req.real_robot
+    hold_out_route = req.hold_out_route
+    hold_out_gap = req.hold_out_gap
+    baseline_checkpoint = req.baseline_checkpoint
+    dtype = req.dtype
+    progress = req.progress
+    config_file = req.config_file
+    rgb_topic = req.rgb_topic
+    depth_topic = req.depth_topic
+    camera_info_topic = req.camera_info_topic
+    pose_topic = req.pose_topic
+    intrinsics = req.intrinsics
+    profiles_file = req.profiles_file
+    workers = req.workers
+    ray_address = req.ray_address
+    threads = req.threads
     from catviz.threads import apply_threads
 
     apply_threads(threads)
