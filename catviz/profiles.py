@@ -9,6 +9,7 @@ one, is caught here rather than silently misaligned.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,6 +19,7 @@ import numpy as np
 from catviz.assets import PROFILES_FILE
 from catviz.config import read_toml
 from catviz.errors import CatvizError
+from catviz.geometry.mount import Mount
 from catviz.geometry.transforms import R_BODY_OPTICAL, make_T, rpy_to_matrix
 from catviz.paths import check_name
 from catviz.terrain import TERRAIN_NAMES
@@ -76,6 +78,11 @@ class RobotProfile:
         roll, pitch, yaw = np.radians(self.camera_rpy_deg)
         R_base_body = rpy_to_matrix(roll, pitch, yaw)
         return make_T(R_base_body @ R_BODY_OPTICAL, np.asarray(self.camera_xyz, dtype=float))
+
+    @property
+    def mount(self) -> Mount:
+        """The numbers a recording's reader needs of this robot: camera mount, horizon."""
+        return Mount(self.T_base_cam, self.horizon_s, self.horizon_m, self.name)
 
 
 def _parse_profile(name: str, table: dict, source: Path) -> RobotProfile:
@@ -212,3 +219,41 @@ def get_profile(name: str, path: Path | None = None) -> RobotProfile:
     if name not in profiles:
         raise CatvizError(f"unknown robot profile {name!r}; known: {', '.join(profiles)}")
     return profiles[name]
+
+
+@dataclass(frozen=True)
+class ProfileSet(Mapping[str, RobotProfile]):
+    """The robot profiles one command works with, read once (:meth:`load`) and handed to
+    whatever needs them: a mapping of name to :class:`RobotProfile`.
+
+    ``path``: the file they came from; ``replaces_vectors``: whether the user named it
+    (``--profiles-file``), in which case its vectors replace a checkpoint's for the
+    profiles both have (:meth:`catviz.cat.inference.CATRunner.from_checkpoint` does it);
+    the default file only gives footprints, horizons and mounts.
+    """
+
+    path: Path
+    profiles: Mapping[str, RobotProfile] = field(repr=False)
+    replaces_vectors: bool = False
+
+    @classmethod
+    def load(cls, path: Path | None = None) -> ProfileSet:
+        """The profiles of ``path`` (None: the default ``model/profiles.toml``)."""
+        if path is None:
+            return cls(DEFAULT_PROFILES_PATH, load_profiles(DEFAULT_PROFILES_PATH), False)
+        return cls(Path(path), load_profiles(path), True)
+
+    def __getitem__(self, name: str) -> RobotProfile:
+        return self.profiles[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.profiles)
+
+    def __len__(self) -> int:
+        return len(self.profiles)
+
+    def get_profile(self, name: str) -> RobotProfile:
+        """One profile by name, with an error that lists the known names."""
+        if name not in self.profiles:
+            raise CatvizError(f"unknown robot profile {name!r}; known: {', '.join(self.profiles)}")
+        return self.profiles[name]

@@ -6,6 +6,7 @@ them all: it knows the bag layouts, catworld's held-out split and its metadata.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
 from catviz.errors import CatvizError
@@ -64,7 +65,7 @@ def find_recordings(root: str | Path, *, allow_test: bool = False) -> list[Path]
     return found
 
 
-def robot_of(source: FrameSource, path: Path, profiles: dict[str, RobotProfile]) -> str:
+def robot_of(source: FrameSource, path: Path, profiles: Mapping[str, RobotProfile]) -> str:
     """The recording's robot profile: catworld metadata, else the ``_<robot>`` name suffix."""
     meta = source.index.metadata or {}
     robot = meta.get("robot")

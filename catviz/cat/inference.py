@@ -14,7 +14,7 @@ plain resize to (H, W) restores the aspect ratio).
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -38,6 +38,7 @@ from catviz.perception.segmenter import (
     SegmenterConfig,
     build_segmenter,
 )
+from catviz.profiles import ProfileSet
 
 DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16}
 
@@ -129,6 +130,8 @@ class CATRunner:
         depth_range_m: tuple[float, float] | None = None,
         clipseg_input_ids: torch.Tensor | None = None,
         clipseg_attention_mask: torch.Tensor | None = None,
+        profiles: ProfileSet | None = None,
+        note: Callable[[str], None] | None = None,
     ) -> CATRunner:
         """Load a checkpoint folder and build its frozen encoder and segmenter.
 
@@ -136,7 +139,10 @@ class CATRunner:
         (``--encoder`` / ``--segmenter``); the kind must stay the same and the dims must
         match, else a CatvizError. dtype: "fp32" or "bf16" (every stage). depth_range_m:
         override the (min, max) metres mapped to [0, 1]. clipseg_input_ids/attention_mask:
-        pre-tokenised prompts (C, L) for when no tokenizer files are at hand.
+        pre-tokenised prompts (C, L) for when no tokenizer files are at hand. profiles: the
+        command's profiles; when the user named their file (``--profiles-file``) its
+        vectors replace the checkpoint's for the profiles both have (e.g. a vector from
+        ``catviz profiles derive``), and ``note`` hears which (once; None: silent).
         """
         if dtype not in DTYPES:
             raise CatvizError(f"dtype {dtype!r} not in {sorted(DTYPES)}")
@@ -175,7 +181,15 @@ class CATRunner:
         if isinstance(seg, LiteSegmenter | HeadSegmenter):
             load_lite_weights(seg, ckpt.segmenter_state, ckpt.path, f"{seg_cfg.kind} segmenter")
         model = ckpt.model.to(device=device, dtype=torch_dtype)
-        return cls(model, enc.to(device), seg.to(device), class_names=ckpt.class_names)
+        runner = cls(model, enc.to(device), seg.to(device), class_names=ckpt.class_names)
+        if profiles is not None and profiles.replaces_vectors:
+            replaced = runner.model.set_vectors(profiles)
+            if note is not None:
+                note(
+                    f"note: vectors of {', '.join(replaced) or 'no profile'} from "
+                    f"{profiles.path} replace the checkpoint's"
+                )
+        return runner
 
     @torch.inference_mode()
     def __call__(self, rgb: np.ndarray, depth: np.ndarray, profiles: Sequence[str]) -> FrameMaps:

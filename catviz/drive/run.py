@@ -9,8 +9,8 @@ from pathlib import Path
 
 from catviz.assets import trained_checkpoint
 from catviz.errors import CatvizError
-from catviz.options import use_profiles_file
 from catviz.paths import check_output_dir
+from catviz.profiles import ProfileSet
 
 CONSTANT_NAME = "constant_map.npy"
 
@@ -115,10 +115,9 @@ def run_drive(req: DriveRequest) -> None:
     if planner not in PLANNERS:
         raise CatvizError(f"--planner {planner}: choose from {', '.join(PLANNERS)}")
     # Names first, before the model loads or a bar starts.
-    from catviz.profiles import DEFAULT_PROFILES_PATH, load_profiles
     from catviz.synth.scenes import check_scene_name
 
-    known = load_profiles(profiles_file or DEFAULT_PROFILES_PATH)
+    known = ProfileSet.load(profiles_file)  # the command's one profile set
     wanted = [p.strip() for p in (profiles if trials else profile).split(",") if p.strip()]
     unknown = [p for p in wanted if p not in known]
     if unknown:
@@ -190,8 +189,7 @@ def run_drive(req: DriveRequest) -> None:
         from catviz.cat.inference import CATRunner
 
         assert checkpoint is not None
-        sources.runner = CATRunner.from_checkpoint(checkpoint)
-        use_profiles_file(sources.runner, profiles_file)
+        sources.runner = CATRunner.from_checkpoint(checkpoint, profiles=known, note=print)
     elif map_source == "uniform":
         from catviz.drive.trial import uniform_runner
 
@@ -223,7 +221,7 @@ def run_drive(req: DriveRequest) -> None:
             map_every,
             start_yaw,
         )
-        result = drive_one(config, out, sources, profiles_file, progress, view)
+        result = drive_one(config, out, sources, known, progress, view)
         print(
             f"{config.name}: {result.outcome} after {result.time_s:.1f} s, "
             f"{result.distance_m:.1f} m driven, {result.turn_steps} of {result.steps} steps "
@@ -237,7 +235,7 @@ def run_drive(req: DriveRequest) -> None:
         print(f"wrote {view.close()}; render it with: catviz snapshot {rrd} --frame N")
 
 
-def drive_one(config, out: Path, sources, profiles_file: Path | None, progress: bool, view):
+def drive_one(config, out: Path, sources, profiles: ProfileSet, progress: bool, view):
     """One trial under a progress bar, its steps logged to ``view`` (a
     :class:`catviz.drive.view.RoutesView`) when there is one."""
     from catviz.console import progress_bar
@@ -253,6 +251,6 @@ def drive_one(config, out: Path, sources, profiles_file: Path | None, progress: 
             out,
             sources,
             progress=lambda done, total: bar.update(task, completed=done),
-            profiles_file=profiles_file,
+            profiles=profiles,
             on_step=None if view is None else on_step,
         )

@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 import os
 import shutil
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -51,7 +51,7 @@ from catviz.paths import child_path
 from catviz.pipeline import footprint_for
 from catviz.planner.grid import Command, Goal, GridPlanner
 from catviz.planner.pursuit import plan_on_map
-from catviz.profiles import RobotProfile, load_profiles
+from catviz.profiles import ProfileSet, RobotProfile
 from catviz.synth.groundtruth import rules_for, traversable_cells, traversable_mask
 from catviz.synth.recorder import CATWORLD_VERSION, START_NS, CatworldBag
 from catviz.synth.renderer import CameraModel as RenderCamera
@@ -223,14 +223,16 @@ def inside(scene: Scene, x: float, y: float) -> bool:
 class MapSources:
     """What the maps other than ``gt`` need: ``runner`` the CAT model (``cat``,
     ``prior``), ``uniform`` the same checkpoint with every vector all ones
-    (:func:`uniform_runner`), ``constant`` the fixed (N, N) map on the (T + 1) / 2 scale."""
+    (:func:`uniform_runner`), ``constant`` the fixed (N, N) map on the (T + 1) / 2 scale,
+    ``profiles`` the profile set the runners' vectors came from."""
 
     runner: CATRunner | None = None
     uniform: CATRunner | None = None
     constant: np.ndarray | None = None
+    profiles: ProfileSet | None = None  # the profiles it was loaded with, once per process
 
 
-def uniform_runner(checkpoint: Path, profiles: dict[str, RobotProfile]) -> CATRunner:
+def uniform_runner(checkpoint: Path, profiles: Mapping[str, RobotProfile]) -> CATRunner:
     """The checkpoint's CAT runner with the vector of every profile in ``profiles``
     replaced by all ones (the paper's "uniform capability" ablation, here on the same
     weights, not retrained): the maps of those profiles can then differ only through
@@ -397,13 +399,13 @@ def drive_trial(
     out_dir: Path | None,
     sources: MapSources | None = None,
     progress: Callable[[int, int], None] | None = None,
-    profiles_file: Path | None = None,
+    profiles: ProfileSet | None = None,
     on_step: Callable[[int, float, tuple[float, float, float], np.ndarray], None] | None = None,
 ) -> TrialResult:
     """Run one trial; with ``out_dir`` write its bag to ``out_dir/<config.name>/``.
-    ``sources``: what the model maps need (:class:`MapSources`); ``profiles_file``: the
-    profiles (geometry, planner, ground-truth rules) to drive with (default
-    model/profiles.toml); ``on_step(step, t_s, (x, y, yaw), plan)``: called every control
+    ``sources``: what the model maps need (:class:`MapSources`); ``profiles``: the
+    command's profiles (geometry, planner, ground-truth rules) to drive with (None: those
+    of model/profiles.toml); ``on_step(step, t_s, (x, y, yaw), plan)``: called every control
     step with the base's pose in ``odom`` and the plan's world poses (M, 4, 4)."""
     if config.map_source not in MAP_SOURCES:
         raise CatvizError(f"--map {config.map_source!r}: choose one of {', '.join(MAP_SOURCES)}")
@@ -413,7 +415,7 @@ def drive_trial(
         raise CatvizError("--rate and --timeout must be positive")
     if config.perceive_every < 1:
         raise CatvizError("--map-every must be 1 or more")
-    profiles = load_profiles(profiles_file)
+    profiles = profiles if profiles is not None else ProfileSet.load()
     if config.profile not in profiles:
         raise CatvizError(f"unknown robot profile {config.profile!r}; known: {', '.join(profiles)}")
     profile = profiles[config.profile]
@@ -552,7 +554,7 @@ def drive_trial(
 def trial_metadata(
     config: TrialConfig,
     scene: Scene,
-    profiles: dict[str, RobotProfile],
+    profiles: Mapping[str, RobotProfile],
     camera: RenderCamera,
     goal: float,
 ) -> dict:

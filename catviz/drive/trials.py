@@ -50,7 +50,7 @@ from catviz.drive.trial import (
 from catviz.errors import CatvizError
 from catviz.eval.tables import Table, write_json
 from catviz.hashing import inputs_digest
-from catviz.profiles import RobotProfile, load_profiles
+from catviz.profiles import ProfileSet, RobotProfile
 from catviz.provenance import command_line, git_commit, portable_path
 from catviz.synth.scenes import build_scene
 
@@ -226,19 +226,20 @@ def _sources(job: TrialJob) -> MapSources:
     key = (job.checkpoint, job.constant_map, job.profiles_file)
     sources = _SOURCES.setdefault(key, MapSources())
     m = job.config.map_source
-    profiles_file = None if job.profiles_file is None else Path(job.profiles_file)
+    if sources.profiles is None:
+        sources.profiles = ProfileSet.load(
+            None if job.profiles_file is None else Path(job.profiles_file)
+        )
     if m in ("cat", "prior") and sources.runner is None:
         from catviz.cat.inference import CATRunner
 
         assert job.checkpoint is not None
-        sources.runner = CATRunner.from_checkpoint(job.checkpoint)
-        if profiles_file is not None:
-            sources.runner.model.set_vectors(load_profiles(profiles_file))
+        sources.runner = CATRunner.from_checkpoint(job.checkpoint, profiles=sources.profiles)
     if m == "uniform" and sources.uniform is None:
         from catviz.drive.trial import uniform_runner
 
         assert job.checkpoint is not None
-        sources.uniform = uniform_runner(Path(job.checkpoint), load_profiles(profiles_file))
+        sources.uniform = uniform_runner(Path(job.checkpoint), sources.profiles)
     if m == "constant" and sources.constant is None:
         assert job.constant_map is not None
         sources.constant = load_constant(Path(job.constant_map))
@@ -266,11 +267,12 @@ def run_trial_job(job: TrialJob) -> dict:
 
     torch.set_num_threads(1)
     t0, c0 = time.perf_counter(), time.process_time()
+    sources = _sources(job)
     result = drive_trial(
         job.config,
         None if job.bags is None else Path(job.bags),
-        _sources(job),
-        profiles_file=None if job.profiles_file is None else Path(job.profiles_file),
+        sources,
+        profiles=sources.profiles,
     )
     record = {
         "key": job.key,
@@ -330,7 +332,7 @@ def run_trials(
     tables."""
     from catviz.fanout import fan_out
 
-    known = load_profiles(profiles_file)
+    known = ProfileSet.load(profiles_file)
     maps = {a.map_source for a in arms}
     if maps & set(MODEL_MAPS) and checkpoint is None:
         raise CatvizError(

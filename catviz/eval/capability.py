@@ -294,9 +294,9 @@ def trajectory_prior(
     total = np.zeros((size, size), np.float64)
     n = 0
     for path in recordings:
-        probe = FrameSource(path, config, next(iter(profiles.values())))
+        probe = FrameSource(path, config, next(iter(profiles.values())).mount)
         robot = robot_of(probe, path, dict(profiles))
-        source = FrameSource(path, config, profiles[robot], every=every, index=probe.index)
+        source = FrameSource(path, config, profiles[robot].mount, every=every, index=probe.index)
         pipe = Pipeline(config, profiles[robot])
         for frame in source:
             traj = pipe.process(frame).trajectory

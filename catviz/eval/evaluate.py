@@ -43,7 +43,7 @@ import copy
 import hashlib
 import json
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -75,7 +75,7 @@ from catviz.eval.paired_paths import (
 from catviz.io.frame import Frame
 from catviz.io.sync import FrameSource
 from catviz.pipeline import Pipeline, footprint_for
-from catviz.profiles import RobotProfile
+from catviz.profiles import ProfileSet, RobotProfile
 from catviz.recordings import robot_of
 from catviz.topics import GT_TRAVERSABLE_PREFIX as GT_TRAVERSABLE
 
@@ -243,7 +243,7 @@ def _score_ground_truth(
 def evaluate_recordings(
     runner: CATRunner,
     recordings: Sequence[Path],
-    profiles: dict[str, RobotProfile],
+    profiles: Mapping[str, RobotProfile],
     *,
     positives: str = "trajectory",
     profile: str | None = None,
@@ -304,7 +304,7 @@ def evaluate_recordings(
     )
     for path in recordings:
         path = Path(path)
-        probe = FrameSource(path, config, profiles[robot or next(iter(profiles))])
+        probe = FrameSource(path, config, profiles[robot or next(iter(profiles))].mount)
         if robot is None:
             try:
                 own_robot = robot_of(probe, path, profiles)
@@ -314,7 +314,9 @@ def evaluate_recordings(
             own_robot = robot
         queried = profile or own_robot
         # the same index, now with the robot's own horizon and camera mount
-        source = FrameSource(path, config, profiles[own_robot], every=every, index=probe.index)
+        source = FrameSource(
+            path, config, profiles[own_robot].mount, every=every, index=probe.index
+        )
         if on_recording is not None:
             idx = probe.index
             on_recording(-(-idx.counts.get(idx.choice.rgb or "", 0) // every))
@@ -504,6 +506,16 @@ class EvalJob:
 
 
 _RUNNERS: dict[tuple[str, str, str], CATRunner] = {}  # per process, by checkpoint
+_PROFILE_SETS: dict[str, ProfileSet] = {}  # per process, by --profiles-file
+
+
+def job_profiles(profiles_file: Path | None) -> ProfileSet:
+    """The process's profile set of ``--profiles-file`` (None: the default file), read
+    once: the command's own in its process, a worker's first job's in a Ray worker."""
+    key = str(profiles_file)
+    if key not in _PROFILE_SETS:
+        _PROFILE_SETS[key] = ProfileSet.load(profiles_file)
+    return _PROFILE_SETS[key]
 
 
 def job_runner(checkpoint: Path, dtype: str, profiles_file: Path | None) -> CATRunner:
@@ -511,12 +523,9 @@ def job_runner(checkpoint: Path, dtype: str, profiles_file: Path | None) -> CATR
     vectors in place."""
     key = (str(checkpoint), dtype, str(profiles_file))
     if key not in _RUNNERS:
-        runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype)
-        if profiles_file is not None:
-            from catviz.profiles import load_profiles
-
-            runner.model.set_vectors(load_profiles(profiles_file))
-        _RUNNERS[key] = runner
+        _RUNNERS[key] = CATRunner.from_checkpoint(
+            checkpoint, dtype=dtype, profiles=job_profiles(profiles_file)
+        )
     return _RUNNERS[key]
 
 
@@ -527,11 +536,9 @@ def evaluate_job(
 ) -> DatasetResult:
     """:func:`evaluate_recordings` on the job's one recording: the same code path in
     this process and in a Ray worker."""
-    from catviz.profiles import DEFAULT_PROFILES_PATH, load_profiles
-
     torch.set_num_threads(job.threads)
     runner = job_runner(job.checkpoint, job.dtype, job.profiles_file)
-    profiles = load_profiles(job.profiles_file or DEFAULT_PROFILES_PATH)
+    profiles = job_profiles(job.profiles_file)
     result = evaluate_recordings(
         runner,
         [job.recording],

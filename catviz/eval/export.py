@@ -33,7 +33,7 @@ import tempfile
 import zipfile
 import zlib
 from collections import Counter
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
@@ -43,7 +43,6 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from catviz import options as opts
 from catviz.assets import SHIPPED_CHECKPOINT, trained_checkpoint
 from catviz.atomic import atomic_open
 from catviz.config import ReplayConfig
@@ -54,7 +53,7 @@ from catviz.io.frame import Frame
 from catviz.io.sync import FrameSource
 from catviz.paths import check_output_dir, kind_of
 from catviz.pipeline import Pipeline, footprint_for
-from catviz.profiles import RobotProfile, load_profiles
+from catviz.profiles import ProfileSet, RobotProfile
 from catviz.threads import current_threads, frame_parallel, frame_split
 from catviz.topics import gt_traversable_topic
 
@@ -166,7 +165,7 @@ class _Arrays:
 
 
 def check_profiles(
-    names: Sequence[str], runner: CATRunner, known: dict[str, RobotProfile]
+    names: Sequence[str], runner: CATRunner, known: Mapping[str, RobotProfile]
 ) -> list[RobotProfile]:
     """The requested profiles, deduplicated in order; each must be scored by the
     checkpoint and have a footprint in the profiles file, else a CatvizError listing
@@ -415,15 +414,15 @@ def _open_source(
     robot: str | None,
     every: int,
     config: ReplayConfig | None = None,
-    profiles_file: Path | None = None,
+    known: Mapping[str, RobotProfile] | None = None,
 ) -> tuple[FrameSource, str]:
     """The recording's frames with the longest of the profiles' horizons, and the robot
     that recorded it (metadata / name suffix unless given)."""
     from catviz.recordings import robot_of
 
-    known = load_profiles(profiles_file)
+    known = known if known is not None else ProfileSet.load()
     config = longest_horizon(config or ReplayConfig(), profiles)
-    probe = FrameSource(path, config, profiles[0])
+    probe = FrameSource(path, config, profiles[0].mount)
     if robot is None:
         try:
             robot = robot_of(probe, path, known)
@@ -432,7 +431,7 @@ def _open_source(
     elif robot not in known:
         raise CatvizError(f"--robot {robot!r}: not a profile ({', '.join(known)})")
     # the same index, now with the robot's camera mount as the fallback extrinsic
-    return FrameSource(path, config, known[robot], every=every, index=probe.index), robot
+    return FrameSource(path, config, known[robot].mount, every=every, index=probe.index), robot
 
 
 def export_recording(
@@ -449,7 +448,7 @@ def export_recording(
     on_frame: Callable[[], None] | None = None,
     on_total: Callable[[int], None] | None = None,
     config: ReplayConfig | None = None,
-    profiles_file: Path | None = None,
+    known: Mapping[str, RobotProfile] | None = None,
     request: str | None = None,
     threads: int = 1,
 ) -> ExportSummary:
@@ -457,6 +456,7 @@ def export_recording(
 
     robot: the profile of the robot that recorded it (its camera mount stands in when TF
     has no camera frame); None = catworld's metadata or the ``_<profile>`` name suffix.
+    known: every profile (None: model/profiles.toml's), for the robot's mount.
     every: keep every N-th colour frame; max_frames: stop after this many. on_total(n)
     is called once with the number of frames to expect, on_frame() after each.
     threads: more than 1 runs the model on several frames in parallel, each on its share
@@ -465,7 +465,7 @@ def export_recording(
     """
     console = console or Console(stderr=True)
     path = Path(path)
-    source, robot = _open_source(path, profiles, robot, every, config, profiles_file)
+    source, robot = _open_source(path, profiles, robot, every, config, known)
     if on_total is not None:
         expected = -(-source.index.counts.get(source.index.choice.rgb or "", 0) // every)
         on_total(expected if max_frames is None else min(expected, max_frames))
@@ -539,7 +539,7 @@ def export_recordings(
     progress: bool = True,
     console: Console | None = None,
     config: ReplayConfig | None = None,
-    profiles_file: Path | None = None,
+    profile_set: ProfileSet | None = None,
     workers: int = 1,
     address: str | None = None,
     dtype: str = "fp32",
@@ -564,7 +564,9 @@ def export_recordings(
     for rec in recordings:
         if not Path(rec).exists():
             raise CatvizError(f"recording not found: {rec}")
-    known = load_profiles(profiles_file)
+    known = profile_set if profile_set is not None else ProfileSet.load()
+    # the file a worker reads its profiles from (and that pins its result)
+    profiles_file = known.path if known.replaces_vectors else None
     chosen = check_profiles(profiles, runner, known)
     if robot is not None and robot not in known:
         raise CatvizError(f"--robot {robot!r}: not a profile ({', '.join(known)})")
@@ -601,6 +603,7 @@ def export_recordings(
                     export_job(
                         job,
                         runner,
+                        known,
                         threads=current_threads(),
                         console=bar.console,
                         # mypy cannot infer a lambda whose default binds the loop's task
@@ -651,6 +654,7 @@ class ExportJob:
 def export_job(
     job: ExportJob,
     runner: CATRunner | None = None,
+    known: ProfileSet | None = None,
     threads: int = 1,
     console: Console | None = None,
     on_frame: Callable[[], None] | None = None,
@@ -659,10 +663,11 @@ def export_job(
     """:func:`export_recording` of the job: the same code path here (``runner`` given)
     and in a Ray worker (the checkpoint loaded once per process). ``threads``: for
     :func:`export_recording` (here the policy's; a Ray task's frames run one by one, on
-    ``job.threads`` torch threads)."""
+    ``job.threads`` torch threads). ``known``: the command's profiles (a worker's: read
+    once per process)."""
     import torch
 
-    from catviz.eval.evaluate import job_runner
+    from catviz.eval.evaluate import job_profiles, job_runner
 
     torch.set_num_threads(job.threads)
     request = job_request(job)
@@ -685,7 +690,7 @@ def export_job(
         on_frame=on_frame,
         on_total=on_total,
         config=job.config,
-        profiles_file=job.profiles_file,
+        known=known if known is not None else job_profiles(job.profiles_file),
         request=request,
         threads=threads,
     )
@@ -769,16 +774,11 @@ class ExportRequest:
     max_frames: int | None = None
     dtype: str = "fp32"
     progress: bool = True
-    config_file: Path | None = None
-    rgb_topic: str | None = None
-    depth_topic: str | None = None
-    camera_info_topic: str | None = None
-    pose_topic: str | None = None
-    intrinsics: str | None = None
     profiles_file: Path | None = None
     workers: int = 1
     ray_address: str | None = None
     threads: int | None = None
+    config: ReplayConfig = field(default_factory=ReplayConfig)  # --config and its flags
 
 
 def run_export(req: ExportRequest) -> None:
@@ -794,12 +794,6 @@ def run_export(req: ExportRequest) -> None:
     max_frames = req.max_frames
     dtype = req.dtype
     progress = req.progress
-    config_file = req.config_file
-    rgb_topic = req.rgb_topic
-    depth_topic = req.depth_topic
-    camera_info_topic = req.camera_info_topic
-    pose_topic = req.pose_topic
-    intrinsics = req.intrinsics
     profiles_file = req.profiles_file
     workers = req.workers
     ray_address = req.ray_address
@@ -819,8 +813,8 @@ def run_export(req: ExportRequest) -> None:
                 f"no --checkpoint given and the shipped {SHIPPED_CHECKPOINT} "
                 "is not trained; pass --checkpoint FOLDER"
             )
-    runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype)
-    opts.use_profiles_file(runner, profiles_file)
+    known = ProfileSet.load(profiles_file)  # the command's one profile set
+    runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype, profiles=known, note=print)
     names = profiles.split(",") if profiles is not None else list(runner.profiles)
     console = Console(stderr=True)
     worker_rows: list[tuple[str, str]] = []
@@ -835,10 +829,8 @@ def run_export(req: ExportRequest) -> None:
         checkpoint=checkpoint,
         progress=progress,
         console=console,
-        config=opts.recording_config(
-            config_file, rgb_topic, depth_topic, camera_info_topic, pose_topic, intrinsics
-        ),
-        profiles_file=profiles_file,
+        config=req.config,
+        profile_set=known,
         workers=workers,
         address=ray_address,
         dtype=dtype,

@@ -66,9 +66,9 @@ def heldout_metrics(
         per.setdefault(key, []).append(value)
 
     for path in recordings:
-        probe = FrameSource(path, ReplayConfig(), next(iter(profiles.values())))
+        probe = FrameSource(path, ReplayConfig(), next(iter(profiles.values())).mount)
         robot = robot_of(probe, path, profiles)
-        source = FrameSource(path, ReplayConfig(), profiles[robot], every=every)
+        source = FrameSource(path, ReplayConfig(), profiles[robot].mount, every=every)
         pipe = Pipeline(ReplayConfig(), profiles[robot])
         label_dir = labels_root / path.stem if labels_root is not None else None
         for frame in source:

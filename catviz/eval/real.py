@@ -29,7 +29,7 @@ square), so a row is an image row.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -234,7 +234,7 @@ def agreement(classes: np.ndarray, masks) -> tuple[float, float]:
 
 def evaluate_real(
     req: RealEvalRequest,
-    profiles: dict[str, RobotProfile],
+    profiles: Mapping[str, RobotProfile],
     on_frame: Callable[[], None] | None = None,
     log: Callable[[str], None] = lambda s: None,
 ) -> RealEvalResult:
@@ -262,7 +262,7 @@ def evaluate_real(
     prior_sum: np.ndarray | None = None
     n_train = 0
     train_xy = []
-    for f in FrameSource(req.recording, req.config, profiles[req.robot], every=req.every):
+    for f in FrameSource(req.recording, req.config, profiles[req.robot].mount, every=req.every):
         if split.role(f.stamp_ns, f.T_world_base) != "train" or not _usable(f):
             continue
         assert f.depth is not None and f.T_base_cam is not None  # _usable
@@ -290,7 +290,7 @@ def evaluate_real(
     both = "wheeled" in req.profiles and "legged" in req.profiles
     difference = FrameAverages() if both else None
     n = 0
-    for f in FrameSource(req.recording, req.config, profiles[req.robot], every=req.every):
+    for f in FrameSource(req.recording, req.config, profiles[req.robot].mount, every=req.every):
         if split.role(f.stamp_ns, f.T_world_base) != "heldout" or not _usable(f):
             continue
         assert f.depth is not None and f.T_base_cam is not None  # _usable

@@ -6,27 +6,26 @@ from __future__ import annotations
 
 import shutil
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from rich.console import Console
 from rich.markup import escape
 
-from catviz import options as opts
 from catviz.assets import SHIPPED_CHECKPOINT
+from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
 from catviz.eval.defaults import TRACE_WIDTH_FRAC
 from catviz.io.holdout import DEFAULT_GAP_M, DEFAULT_HOLDOUT_FRACTION
 from catviz.paths import check_output_dir
-from catviz.profiles import DEFAULT_PROFILES_PATH
 
 PARTS_DIR = ".parts"  # per-recording results of an unfinished eval, under --out
 
 if TYPE_CHECKING:
     from catviz.eval.capability import ConstantMap
-    from catviz.profiles import RobotProfile
+    from catviz.profiles import ProfileSet, RobotProfile
 
 
 def _progress(console: Console, enabled: bool):
@@ -61,16 +60,11 @@ class EvalRequest:
     baseline_checkpoint: Path | None = None
     dtype: str = "fp32"
     progress: bool = True
-    config_file: Path | None = None
-    rgb_topic: str | None = None
-    depth_topic: str | None = None
-    camera_info_topic: str | None = None
-    pose_topic: str | None = None
-    intrinsics: str | None = None
     profiles_file: Path | None = None
     workers: int = 1
     ray_address: str | None = None
     threads: int | None = None
+    config: ReplayConfig = field(default_factory=ReplayConfig)  # --config and its flags
 
 
 def run_eval(req: EvalRequest) -> None:
@@ -97,12 +91,6 @@ def run_eval(req: EvalRequest) -> None:
     baseline_checkpoint = req.baseline_checkpoint
     dtype = req.dtype
     progress = req.progress
-    config_file = req.config_file
-    rgb_topic = req.rgb_topic
-    depth_topic = req.depth_topic
-    camera_info_topic = req.camera_info_topic
-    pose_topic = req.pose_topic
-    intrinsics = req.intrinsics
     profiles_file = req.profiles_file
     workers = req.workers
     ray_address = req.ray_address
@@ -114,6 +102,7 @@ def run_eval(req: EvalRequest) -> None:
 
     from catviz.cat.inference import CATRunner
     from catviz.eval.evaluate import (
+        _PROFILE_SETS,
         _RUNNERS,
         EvalJob,
         evaluate_job,
@@ -133,7 +122,7 @@ def run_eval(req: EvalRequest) -> None:
         write_table,
     )
     from catviz.fanout import fan_out, path_bytes, summary_rows
-    from catviz.profiles import load_profiles
+    from catviz.profiles import ProfileSet
 
     paths = [Path(p) for p in recordings or []]
     if not paths and navitrace is None and real is None:
@@ -141,6 +130,7 @@ def run_eval(req: EvalRequest) -> None:
             "nothing to evaluate: give recordings (catviz eval RUN.bag ...), "
             "--navitrace DATA_DIR and/or --real BAG"
         )
+    profiles = ProfileSet.load(profiles_file)  # the command's one profile set
     if real is not None:
         check_output_dir(out, "--out", [real])
         real_eval(
@@ -151,10 +141,8 @@ def run_eval(req: EvalRequest) -> None:
             holdout=hold_out_route,
             gap_m=hold_out_gap,
             out=out,
-            config=opts.recording_config(
-                config_file, rgb_topic, depth_topic, camera_info_topic, pose_topic, intrinsics
-            ),
-            profiles_file=profiles_file,
+            config=req.config,
+            profiles=profiles,
             progress=progress,
         )
         if not paths and navitrace is None:
@@ -163,13 +151,9 @@ def run_eval(req: EvalRequest) -> None:
         if not p.exists():
             raise CatvizError(f"recording not found: {p}")
     check_output_dir(out, "--out", [*paths, *([navitrace] if navitrace else [])])
-    config = opts.recording_config(
-        config_file, rgb_topic, depth_topic, camera_info_topic, pose_topic, intrinsics
-    )
+    config = req.config
     console = Console(stderr=True)
-    runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype)
-    opts.use_profiles_file(runner, profiles_file)
-    profiles = load_profiles(profiles_file or DEFAULT_PROFILES_PATH)
+    runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype, profiles=profiles, note=print)
     datasets = []
     cmap = None
     stats: list = []
@@ -224,6 +208,7 @@ def run_eval(req: EvalRequest) -> None:
             if workers == 1 and ray_address is None:
                 # here: a bar over every frame, the checkpoint already loaded
                 _RUNNERS[(str(checkpoint), dtype, str(profiles_file))] = runner
+                _PROFILE_SETS[str(profiles_file)] = profiles
                 task = bar.add_task("recordings", total=0)
                 frames_total = [0]
 
@@ -323,7 +308,7 @@ def real_eval(
     gap_m: float,
     out: Path,
     config,
-    profiles_file: Path | None,
+    profiles: ProfileSet,
     progress: bool,
 ) -> None:
     """``--real``: the real-image table (and the segmenter's) into ``out/real*``."""
@@ -331,11 +316,9 @@ def real_eval(
     from catviz.cat.checkpoint import checkpoint_profiles
     from catviz.eval.real import RealEvalRequest, default_profiles, evaluate_real
     from catviz.eval.tables import write_json, write_table
-    from catviz.profiles import load_profiles
 
     if not recording.exists():
         raise CatvizError(f"--real {recording}: not found")
-    profiles = load_profiles(profiles_file or DEFAULT_PROFILES_PATH)
     if baseline is None:
         baseline = trained_checkpoint(CATWORLD_CHECKPOINT)
     cat_profiles = default_profiles(checkpoint_profiles(checkpoint), robot)
@@ -384,7 +367,7 @@ def _constant_map(
     prior: Path | None,
     evaluated: list[Path],
     size: int,
-    profiles: dict[str, RobotProfile],
+    profiles: Mapping[str, RobotProfile],
     console: Console,
     on_frame: Callable[[], None] | None = None,
 ) -> ConstantMap | None:

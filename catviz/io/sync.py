@@ -26,6 +26,7 @@ from rosbags.interfaces import Connection
 from catviz.config import ReplayConfig, validate_config
 from catviz.errors import CatvizError
 from catviz.geometry.camera import CameraModel
+from catviz.geometry.mount import Mount
 from catviz.io.bag import NS_PER_S, iter_messages, open_bag
 from catviz.io.frame import Frame, ReplayStats
 from catviz.io.index import RecordingIndex, index_recording
@@ -37,7 +38,6 @@ from catviz.io.messages import (
     intrinsics_camera,
     stamp_ns,
 )
-from catviz.profiles import RobotProfile
 from catviz.values import MAX_SECONDS
 
 # A colour frame waits for its depth at most this long in *log* time past its own stamp
@@ -59,14 +59,16 @@ class FrameSource:
         self,
         path: Path,
         config: ReplayConfig,
-        profile: RobotProfile,
+        mount: Mount,
         start_s: float | None = None,
         end_s: float | None = None,
         every: int = 1,
         index: RecordingIndex | None = None,
     ) -> None:
-        """``index``: the recording's :func:`index_recording`, when the caller has it
-        already (it is the costly first pass, independent of the profile)."""
+        """``mount``: the recording robot's camera mount and future-path horizon (a
+        profile's :attr:`~catviz.profiles.RobotProfile.mount`). ``index``: the
+        recording's :func:`index_recording`, when the caller has it already (it is the
+        costly first pass, independent of the mount)."""
         if every < 1:
             raise CatvizError(f"--every {every}: must be 1 or more")
         validate_config(config)  # flags and files alike, before the bag is opened
@@ -82,7 +84,7 @@ class FrameSource:
             raise CatvizError(f"--end {end_s} must be after --start {start_s}")
         self.path = Path(path)
         self.config = config
-        self.profile = profile
+        self.mount = mount
         self.every = every
         self.index = index if index is not None else index_recording(self.path, config)
         self.stats = ReplayStats(notes=list(self.index.notes))
@@ -98,8 +100,8 @@ class FrameSource:
                 f"{self.path}: no CameraInfo topic for {idx.choice.rgb}; pass --intrinsics "
                 "fx,fy,cx,cy (pixels) or --camera-info-topic"
             )
-        self.horizon_s = config.trajectory.horizon_s or profile.horizon_s
-        self.horizon_m = config.trajectory.horizon_m or profile.horizon_m
+        self.horizon_s = config.trajectory.horizon_s or mount.horizon_s
+        self.horizon_m = config.trajectory.horizon_m or mount.horizon_m
 
     # ------------------------------------------------------------------ per frame
 
@@ -134,11 +136,11 @@ class FrameSource:
             except LookupError as exc:
                 frame.warn("no camera extrinsic", str(exc))
         if frame.T_base_cam is None and "no camera extrinsic" not in dict(frame.warnings):
-            frame.T_base_cam = self.profile.T_base_cam
+            frame.T_base_cam = self.mount.T_base_cam
             if not self._mount_note_done:
                 self.stats.notes.append(
                     f"TF has no camera frame {cam_frame!r} connected to {idx.base_frame!r}: "
-                    f"using the {self.profile.name} profile's camera_mount"
+                    f"using the {self.mount.name} profile's camera_mount"
                 )
                 self._mount_note_done = True
         if frame.T_world_base is not None:

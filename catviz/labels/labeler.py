@@ -197,7 +197,7 @@ def _label_recording(
     profile = profile or get_profile(config.profile)
     seed_params = seed_params or SeedParams()
     t0 = time.perf_counter()
-    source = FrameSource(Path(recording), config, profile, start_s, end_s, every)
+    source = FrameSource(Path(recording), config, profile.mount, start_s, end_s, every)
     store = LabelStore(out)
     manifest = _manifest(recording, profile, backend, thresholds, seed_params, max_seedless_s)
     _check_manifest(store, manifest, redo)

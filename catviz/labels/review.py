@@ -127,7 +127,7 @@ def _export(labels_dir: Path, out: Path, recording: Path | None) -> ExportSummar
     if flagged:
         from catviz.config import ReplayConfig
 
-        source = FrameSource(rec_path, ReplayConfig(), get_profile(manifest["profile"]))
+        source = FrameSource(rec_path, ReplayConfig(), get_profile(manifest["profile"]).mount)
         for frame in source:
             rec = flagged.get(frame.stamp_ns)
             if rec is None:

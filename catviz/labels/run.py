@@ -3,13 +3,12 @@ one :class:`LabelJob` per recording, here or fanned out over Ray, and the summar
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from rich.console import Console
 from rich.markup import escape
 
-from catviz import options as opts
 from catviz.config import ReplayConfig
 from catviz.console import progress_bar
 from catviz.errors import CatvizError
@@ -20,7 +19,7 @@ from catviz.labels.health import HealthThresholds, default_thresholds
 from catviz.labels.labeler import DEFAULT_MAX_SEEDLESS_S, LabelSummary, label_recording
 from catviz.labels.seeds import SeedParams
 from catviz.paths import check_output_dir
-from catviz.profiles import RobotProfile, get_profile
+from catviz.profiles import ProfileSet, RobotProfile
 
 
 @dataclass(frozen=True)
@@ -87,14 +86,9 @@ class LabelRequest:
     redo: bool = False
     workers: int = 1
     ray_address: str | None = None
-    config_file: Path | None = None
-    rgb_topic: str | None = None
-    depth_topic: str | None = None
-    camera_info_topic: str | None = None
-    pose_topic: str | None = None
-    intrinsics: str | None = None
     profiles_file: Path | None = None
     threads: int | None = None
+    config: ReplayConfig = field(default_factory=ReplayConfig)  # --config and its flags
 
 
 def run_label(req: LabelRequest) -> None:
@@ -117,12 +111,6 @@ def run_label(req: LabelRequest) -> None:
     redo = req.redo
     workers = req.workers
     ray_address = req.ray_address
-    config_file = req.config_file
-    rgb_topic = req.rgb_topic
-    depth_topic = req.depth_topic
-    camera_info_topic = req.camera_info_topic
-    pose_topic = req.pose_topic
-    intrinsics = req.intrinsics
     profiles_file = req.profiles_file
     threads = req.threads
     from catviz.threads import apply_threads
@@ -147,16 +135,8 @@ def run_label(req: LabelRequest) -> None:
     ):
         if not 0.0 <= v <= 1.0:
             raise CatvizError(f"{name} {v}: must be between 0 and 1")
-    prof = get_profile(profile, profiles_file)
-    config = opts.recording_config(
-        config_file,
-        rgb_topic,
-        depth_topic,
-        camera_info_topic,
-        pose_topic,
-        intrinsics,
-        profile=profile,
-    )
+    prof = ProfileSet.load(profiles_file).get_profile(profile)  # the command's one set
+    config = req.config
     make_backend(backend, detector=detector, sam=sam)  # a bad backend: one line, up front
     folders = [out] if len(recordings) == 1 else [out / n for n in names]
     jobs = [

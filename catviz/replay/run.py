@@ -25,7 +25,7 @@ from catviz.io.sync import FrameSource
 from catviz.paths import check_output_file
 from catviz.pipeline import Pipeline
 from catviz.procs import stop_group
-from catviz.profiles import get_profile
+from catviz.profiles import ProfileSet
 from catviz.replay.sink import Sink, check_sink, flush, open_stream
 from catviz.replay.views import LabelsView, MetricsView, ModelOptions, PlanView, load_model
 from catviz.threads import frame_parallel
@@ -105,11 +105,13 @@ def _replay(
 ) -> ReplayResult:
     name = recording_name(path)
     check_sink(sink)  # a viewer that cannot be reached: before the model loads
-    profile = get_profile(config.profile)
-    source = FrameSource(path, config, profile, start_s=start_s, end_s=end_s, every=every)
+    # the command's one profile set: the recording robot's, and the model's footprints
+    profiles = ProfileSet.load(None if model is None else model.profiles_file)
+    profile = profiles.get_profile(config.profile)
+    source = FrameSource(path, config, profile.mount, start_s=start_s, end_s=end_s, every=every)
     index = source.index
     gt_entities = sorted({e for t in index.choice.ground_truth if (e := gt_entity(t))})
-    runner, model_profiles = (None, []) if model is None else load_model(model, profile)
+    runner, model_profiles = (None, []) if model is None else load_model(model, profiles, profile)
     labels = None if labels_dir is None else LabelsView.load(labels_dir)
     if metrics is not None and model is None:
         raise CatvizError("--metrics scores the model's maps: replay with a model")

@@ -14,8 +14,7 @@ from catviz.assets import SHIPPED_CHECKPOINT, trained_checkpoint
 from catviz.errors import CatvizError
 from catviz.eval.defaults import MIN_AUROC
 from catviz.eval.metrics import FrameAverages
-from catviz.options import use_profiles_file
-from catviz.profiles import RobotProfile, load_profiles
+from catviz.profiles import ProfileSet, RobotProfile
 from catviz.topics import gt_traversable_topic
 from catviz.viz.log import ScalarColumns, log_labels, log_scalar, rgb_archetype
 from catviz.viz.paths import LOG, path_metric
@@ -69,8 +68,9 @@ def replay_checkpoint(
     return None, note
 
 
-def load_model(options: ModelOptions, fallback: RobotProfile):
-    """The CATRunner and the RobotProfile (footprint) of each requested profile."""
+def load_model(options: ModelOptions, known: ProfileSet, fallback: RobotProfile):
+    """The CATRunner (``known``'s vectors in it when the user named their file) and the
+    RobotProfile (footprint) of each requested profile."""
     from catviz.cat.inference import CATRunner
 
     runner = CATRunner.from_checkpoint(
@@ -78,9 +78,9 @@ def load_model(options: ModelOptions, fallback: RobotProfile):
         encoder=options.encoder,
         segmenter=options.segmenter,
         dtype=options.dtype,
+        profiles=known,
+        note=print,
     )
-    use_profiles_file(runner, options.profiles_file)
-    known = load_profiles(options.profiles_file)
     names = list(runner.profiles) if options.profiles is None else options.profiles
     unknown = [p for p in names if p not in runner.profiles]
     if unknown:

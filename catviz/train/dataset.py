@@ -327,11 +327,11 @@ def load_recording(
         raise CatvizError(f"negatives {negatives!r}: choose one of {', '.join(NEGATIVE_SOURCES)}")
     config = config or ReplayConfig()
     if robot is None:
-        probe = FrameSource(path, config, next(iter(profiles.values())))
+        probe = FrameSource(path, config, next(iter(profiles.values())).mount)
         robot = robot_of(probe, path, profiles)
     elif robot not in profiles:
         raise CatvizError(f"{path}: robot {robot!r} is not a profile; known: {', '.join(profiles)}")
-    source = FrameSource(path, config, profiles[robot], every=every)
+    source = FrameSource(path, config, profiles[robot].mount, every=every)
     pipe = Pipeline(config, profiles[robot])
     frames: list[Frame] = []
     traj, buffered, background, gt_sem = [], [], [], []

@@ -127,7 +127,7 @@ def load_semantic_frames(
     for path in paths:
         frames = [
             f
-            for f in FrameSource(path, config or ReplayConfig(), any_profile, every=every)
+            for f in FrameSource(path, config or ReplayConfig(), any_profile.mount, every=every)
             if GT_SEMANTIC in f.ground_truth
         ]
         for i, f in enumerate(frames):
@@ -175,7 +175,7 @@ def load_geometry_frames(
     size = enc_cfg.image_size
     rgbs, depths, sems, names = [], [], [], []
     for path in paths:
-        for f in FrameSource(path, config or ReplayConfig(), robot, every=every):
+        for f in FrameSource(path, config or ReplayConfig(), robot.mount, every=every):
             if f.depth is None or f.T_base_cam is None or (keep is not None and not keep(f)):
                 continue
             masks = ground_masks(f.camera, f.depth, f.T_base_cam, rule)

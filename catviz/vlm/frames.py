@@ -55,7 +55,7 @@ def sample_frames(
     profile = get_profile(config.profile)
     frames: list[SampledFrame] = []
     for r, want in sorted(wanted.items()):
-        source = FrameSource(Path(recordings[r]), config, profile, index=indexes[r])
+        source = FrameSource(Path(recordings[r]), config, profile.mount, index=indexes[r])
         for frame in source:
             if frame.index in want:
                 frames.append(

@@ -69,7 +69,7 @@ def runner():
 
 def _navitrace_sample(root: Path, n: int = 3) -> list[tuple[np.ndarray, dict]]:
     """n catworld frames as a NaviTrace JSONL index (hub field names, pixel traces)."""
-    source = FrameSource(WHEELED_RUN, ReplayConfig(), get_profile("wheeled"), every=20)
+    source = FrameSource(WHEELED_RUN, ReplayConfig(), get_profile("wheeled").mount, every=20)
     rows, out = [], []
     for i, frame in zip(range(n), source, strict=False):
         rgb = frame.rgb
@@ -280,7 +280,7 @@ def test_gt_positives_score_the_queried_profile_against_its_ground_truth(runner)
     )
     assert res.queried == "legged" and res.positives.startswith("catworld")
     want = []
-    source = FrameSource(WHEELED_RUN, ReplayConfig(), get_profile("wheeled"), every=40)
+    source = FrameSource(WHEELED_RUN, ReplayConfig(), get_profile("wheeled").mount, every=40)
     for frame in source:
         gt = to_square(frame.ground_truth[GT_TRAVERSABLE + "legged"] > 127, runner.out_size)
         maps = runner(frame.rgb, frame.depth, ["legged"])

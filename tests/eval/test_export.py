@@ -114,7 +114,7 @@ def test_values_equal_the_runner_and_the_pipeline_on_one_frame(exported, runner)
     data = _load(exported[0])
     config = ReplayConfig()
     legged = load_profiles()["legged"]
-    source = FrameSource(RUN, config, legged, every=EVERY)
+    source = FrameSource(RUN, config, legged.mount, every=EVERY)
     frames = iter(source)
     next(frames)
     frame = next(frames)  # the second exported frame
@@ -138,11 +138,11 @@ def test_each_profile_gets_its_own_horizon():
     profiles = load_profiles()
     chosen = [profiles[p] for p in ("legged", "atv", "differential")]
     longest = FrameSource(
-        RUN, longest_horizon(ReplayConfig(), chosen), profiles["legged"], every=40
+        RUN, longest_horizon(ReplayConfig(), chosen), profiles["legged"].mount, every=40
     )
     frames = list(longest)
     for p in chosen:
-        own = list(FrameSource(RUN, ReplayConfig(), p, every=40))
+        own = list(FrameSource(RUN, ReplayConfig(), p.mount, every=40))
         for long_frame, own_frame in zip(frames, own, strict=True):
             cut = future_within(long_frame, p.horizon_s, p.horizon_m)
             np.testing.assert_array_equal(cut.future_T_world_base, own_frame.future_T_world_base)

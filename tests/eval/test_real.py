@@ -79,7 +79,7 @@ def test_route_holdout_keeps_the_end_of_the_route_and_a_gap_before_it(tmp_path):
     assert split.heldout_m == pytest.approx(0.25 * split.route_m, abs=0.15)
     roles = [
         split.role(f.stamp_ns, f.T_world_base)
-        for f in FrameSource(bag, ReplayConfig(), get_profile("wheeled"))
+        for f in FrameSource(bag, ReplayConfig(), get_profile("wheeled").mount)
     ]
     assert roles.count("heldout") == pytest.approx(25, abs=2)
     assert roles.count("gap") == pytest.approx(20, abs=2)  # 2 m before it at 1 m/s, 10 Hz

@@ -62,7 +62,7 @@ def write_bag(path, colour: list[bytes | np.ndarray], depth_png: list[bytes] | N
 
 
 def frames_of(path, **sync):
-    src = FrameSource(path, ReplayConfig(sync=SyncConfig(**sync)), get_profile("wheeled"))
+    src = FrameSource(path, ReplayConfig(sync=SyncConfig(**sync)), get_profile("wheeled").mount)
     return list(src), src.stats
 
 

@@ -97,7 +97,7 @@ def write_bag(
 
 
 def read(path: Path, **config):
-    src = FrameSource(path, ReplayConfig(**config), get_profile("wheeled"))
+    src = FrameSource(path, ReplayConfig(**config), get_profile("wheeled").mount)
     return list(src), src.stats
 
 

@@ -49,7 +49,7 @@ def _texture(h: int = 120, w: int = 160, seed: int = 0) -> np.ndarray:
 
 def test_trajectory_seeded_masks_contain_the_seeds() -> None:
     cfg = ReplayConfig()
-    frame = next(iter(FrameSource(RUN, cfg, WHEELED, end_s=0.1)))
+    frame = next(iter(FrameSource(RUN, cfg, WHEELED.mount, end_s=0.1)))
     seeds = make_seeds(Pipeline(cfg, WHEELED).process(frame))
     assert seeds.foreground.sum() > 1000 and seeds.background.sum() > 1000
     assert not (seeds.foreground & seeds.background).any()

@@ -449,7 +449,7 @@ def test_bag_round_trips_through_the_catviz_reader(tmp_path: Path) -> None:
     from catviz.io.sync import FrameSource
 
     path = record(RunConfig("forest-trail", "wheeled", SEED, frames=3), tmp_path)
-    source = FrameSource(path, ReplayConfig(), PROFILES["wheeled"])
+    source = FrameSource(path, ReplayConfig(), PROFILES["wheeled"].mount)
     assert source.index.metadata is not None and source.index.metadata["robot"] == "wheeled"
     frames = list(source)
     assert len(frames) == 3

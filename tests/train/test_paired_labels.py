@@ -33,7 +33,7 @@ RUN = RECORDINGS_DIR / "stairs-plaza_wheeled"  # it sees the legged route in its
 
 def test_paired_route_is_the_other_robots_and_labels_it_on_the_same_frames():
     profiles = load_profiles()
-    frames = list(FrameSource(RUN, ReplayConfig(), profiles["wheeled"], every=8))
+    frames = list(FrameSource(RUN, ReplayConfig(), profiles["wheeled"].mount, every=8))
     other, pm = paired_masks(RUN, "wheeled", frames, profiles, ReplayConfig(), 224)
     assert other == "legged" and pm.run == "stairs-plaza_legged"
     assert pm.traj.shape == (len(frames), 224, 224) and pm.seen.dtype == torch.bool

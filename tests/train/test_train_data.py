@@ -56,7 +56,7 @@ def test_feature_cache_and_labels(tmp_path):
     from catviz.config import ReplayConfig
     from catviz.io.sync import FrameSource
 
-    frame = next(iter(FrameSource(RUN, ReplayConfig(), profiles["legged"], every=EVERY)))
+    frame = next(iter(FrameSource(RUN, ReplayConfig(), profiles["legged"].mount, every=EVERY)))
     assert torch.allclose(first.f_vis[0], enc.encode(frame.rgb, frame.depth), atol=1e-5)
     files = list((tmp_path / "cache").rglob("*.safetensors"))
     assert len(files) == 1 and files[0].parent.name == encoder_key(enc, seg)
