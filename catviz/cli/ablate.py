@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from catviz.assets import SHIPPED_CHECKPOINT
+from catviz.cli import options as opts
 from catviz.errors import CatvizError
 from catviz.eval.defaults import ABLATION_EVERY, ABLATION_STEPS
 from catviz.paths import check_output_dir
@@ -55,8 +56,8 @@ def ablate(
         int, typer.Option("--every", min=1, help="Keep every N-th frame.")
     ] = ABLATION_EVERY,
     seed: Annotated[int, typer.Option("--seed")] = 0,
-    threads: Annotated[int | None, typer.Option("--threads")] = None,
-    progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
+    threads: opts.ThreadsOpt = None,
+    progress: opts.ProgressOpt = True,
 ) -> None:
     """Table IV: train every ablation variant with one small budget, evaluate each."""
     from catviz.experiments.ablate import AblationBudget, run_ablation, variants_named

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from catviz import options as opts
+from catviz.cli import options as opts
 
 MAP_HELP = (
     "Map the planner drives on: cat (the model), prior (its semantic prior alone: "
@@ -45,10 +45,7 @@ def drive(
     ] = "wheeled",
     map_source: Annotated[str, typer.Option("--map", help=MAP_HELP)] = "cat",
     planner: Annotated[str, typer.Option("--planner", help=PLANNER_HELP)] = "grid",
-    checkpoint: Annotated[
-        Path | None,
-        typer.Option("--checkpoint", help="CAT checkpoint (default: the shipped model/cat-lite)."),
-    ] = None,
+    checkpoint: opts.CheckpointOpt = None,
     constant_map: Annotated[
         Path | None,
         typer.Option(
@@ -162,7 +159,7 @@ def drive(
     workers: opts.WorkersOpt = 1,
     ray_address: opts.RayAddressOpt = None,
     profiles_file: opts.ProfilesFileOpt = None,
-    progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
+    progress: opts.ProgressOpt = True,
     threads: opts.ThreadsOpt = None,
 ) -> None:
     """A closed-loop trial in catworld: render, map, plan, move.

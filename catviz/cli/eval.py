@@ -8,8 +8,7 @@ from typing import Annotated
 
 import typer
 
-from catviz import options as opts
-from catviz.assets import SHIPPED_CHECKPOINT
+from catviz.cli import options as opts
 from catviz.eval.defaults import TRACE_WIDTH_FRAC
 from catviz.io.holdout import DEFAULT_GAP_M, DEFAULT_HOLDOUT_FRACTION
 
@@ -19,9 +18,7 @@ def evaluate(
         list[Path] | None,
         typer.Argument(help="Recordings (ROS 1 .bag, ROS 2 bag folders) to evaluate on."),
     ] = None,
-    checkpoint: Annotated[
-        Path, typer.Option("--checkpoint", help="CAT checkpoint folder.")
-    ] = SHIPPED_CHECKPOINT,
+    checkpoint: opts.CheckpointOpt = None,
     out: Annotated[
         Path,
         typer.Option(
@@ -39,15 +36,7 @@ def evaluate(
             "(recordings), wheeled (NaviTrace, as in the paper).",
         ),
     ] = None,
-    robot: Annotated[
-        str | None,
-        typer.Option(
-            "--robot",
-            help="The profile of the robot that recorded the recordings (its "
-            "footprint makes the trajectory mask). Default: catworld's metadata "
-            "or the name's `_<profile>` suffix.",
-        ),
-    ] = None,
+    robot: opts.RobotOpt = None,
     navitrace: Annotated[
         Path | None,
         typer.Option(
@@ -118,22 +107,9 @@ def evaluate(
             "and the catworld-only model.",
         ),
     ] = None,
-    real_robot: Annotated[
-        str, typer.Option("--real-robot", help="The profile that drove --real.")
-    ] = "car",
-    hold_out_route: Annotated[
-        float,
-        typer.Option(
-            "--hold-out-route",
-            help="--real: the share of the route at its end that was never trained on.",
-        ),
-    ] = DEFAULT_HOLDOUT_FRACTION,
-    hold_out_gap: Annotated[
-        float,
-        typer.Option(
-            "--hold-out-gap", help="--real: metres of route before it that were left out too."
-        ),
-    ] = DEFAULT_GAP_M,
+    real_robot: opts.RealRobotOpt = "car",
+    hold_out_route: opts.HoldOutRouteOpt = DEFAULT_HOLDOUT_FRACTION,
+    hold_out_gap: opts.HoldOutGapOpt = DEFAULT_GAP_M,
     baseline_checkpoint: Annotated[
         Path | None,
         typer.Option(
@@ -142,8 +118,8 @@ def evaluate(
             "(default: the catworld-only model/cat-lite).",
         ),
     ] = None,
-    dtype: Annotated[str, typer.Option("--dtype", help="fp32 or bf16.")] = "fp32",
-    progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
+    dtype: opts.DtypeOpt = "fp32",
+    progress: opts.ProgressOpt = True,
     config_file: opts.ConfigOpt = None,
     rgb_topic: opts.RgbOpt = None,
     depth_topic: opts.DepthOpt = None,

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from catviz import options as opts
+from catviz.cli import options as opts
 
 
 def export(
@@ -25,12 +25,7 @@ def export(
             "meta; see docs/evaluation.md).",
         ),
     ],
-    checkpoint: Annotated[
-        Path | None,
-        typer.Option(
-            "--checkpoint", help="CAT checkpoint folder. Default: the shipped model/cat-lite."
-        ),
-    ] = None,
+    checkpoint: opts.CheckpointOpt = None,
     profiles: Annotated[
         str | None,
         typer.Option(
@@ -39,22 +34,14 @@ def export(
             "profile of the checkpoint.",
         ),
     ] = None,
-    robot: Annotated[
-        str | None,
-        typer.Option(
-            "--robot",
-            help="The profile of the robot that recorded the recordings (its "
-            "camera mount when TF has none). Default: catworld's metadata or "
-            "the name's _<profile> suffix.",
-        ),
-    ] = None,
+    robot: opts.RobotOpt = None,
     every: Annotated[int, typer.Option("--every", min=1, help="Export every N-th frame.")] = 1,
     max_frames: Annotated[
         int | None,
         typer.Option("--max-frames", min=1, help="At most this many frames per recording."),
     ] = None,
-    dtype: Annotated[str, typer.Option("--dtype", help="fp32 or bf16.")] = "fp32",
-    progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
+    dtype: opts.DtypeOpt = "fp32",
+    progress: opts.ProgressOpt = True,
     config_file: opts.ConfigOpt = None,
     rgb_topic: opts.RgbOpt = None,
     depth_topic: opts.DepthOpt = None,

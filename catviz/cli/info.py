@@ -9,9 +9,9 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from catviz.cli.options import ConfigOpt, DepthOpt, InfoOpt, PoseOpt, RgbOpt
+from catviz.cli.options import apply_overrides as _apply_overrides
 from catviz.config import load_config
-from catviz.options import ConfigOpt, DepthOpt, InfoOpt, PoseOpt, RgbOpt
-from catviz.options import apply_overrides as _apply_overrides
 
 console = Console()
 

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from catviz import options as opts
+from catviz.cli import options as opts
 from catviz.labels.backends import BACKENDS
 from catviz.labels.health import MIN_CONFIDENCE, HealthThresholds
 from catviz.labels.labeler import DEFAULT_MAX_SEEDLESS_S
@@ -50,12 +50,8 @@ def label(
             "(`catviz profiles show` lists them).",
         ),
     ] = "wheeled",
-    start: Annotated[
-        float | None, typer.Option("--start", help="Start, seconds from the bag's first message.")
-    ] = None,
-    end: Annotated[
-        float | None, typer.Option("--end", help="End, seconds from the bag's first message.")
-    ] = None,
+    start: opts.StartOpt = None,
+    end: opts.EndOpt = None,
     every: Annotated[int, typer.Option("--every", min=1, help="Keep every N-th colour image.")] = 1,
     min_confidence: Annotated[
         float | None,

@@ -8,10 +8,8 @@ from typing import Annotated
 
 import typer
 
+from catviz.cli import options as opts
 from catviz.profiles import DEFAULT_PROFILES_PATH
-
-ProfilesFileOpt = Annotated[Path, typer.Option("--profiles-file", help="Robot profiles TOML.")]
-
 
 app = typer.Typer(
     help="Robot profiles: show their vectors; derive one with a VLM.", no_args_is_help=True
@@ -19,7 +17,7 @@ app = typer.Typer(
 
 
 def show(
-    profiles_file: ProfilesFileOpt = DEFAULT_PROFILES_PATH,
+    profiles_file: opts.ProfilesFileOpt = None,
     diff: Annotated[
         tuple[str, str] | None,
         typer.Option("--diff", help="Two profiles side by side with their difference."),
@@ -30,7 +28,7 @@ def show(
 
     from catviz.vlm.show import vector_table
 
-    Console().print(vector_table(profiles_file, diff))
+    Console().print(vector_table(profiles_file or DEFAULT_PROFILES_PATH, diff))
 
 
 def derive(
@@ -56,7 +54,7 @@ def derive(
             "--description", help="The robot in words (default: the profile's description)."
         ),
     ] = None,
-    profiles_file: ProfilesFileOpt = DEFAULT_PROFILES_PATH,
+    profiles_file: opts.ProfilesFileOpt = None,
     out: Annotated[
         Path,
         typer.Option(
@@ -82,6 +80,7 @@ def derive(
     from catviz.vlm.derive import DeriveConfig, derive_profile, provenance_path
     from catviz.vlm.show import bar
 
+    profiles_file = profiles_file or DEFAULT_PROFILES_PATH
     check_output_file(out, "--out", [*recordings, profiles_file])
     result = derive_profile(
         profile,

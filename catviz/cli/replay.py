@@ -9,19 +9,24 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from catviz.config import load_config
-from catviz.errors import CatvizError
-from catviz.eval.defaults import MIN_AUROC
-from catviz.options import (
+from catviz.cli.options import (
+    CheckpointOpt,
     ConfigOpt,
     DepthOpt,
+    DtypeOpt,
+    EndOpt,
     InfoOpt,
     IntrinsicsOpt,
     PoseOpt,
+    ProfilesFileOpt,
     RgbOpt,
+    StartOpt,
     ThreadsOpt,
 )
-from catviz.options import apply_overrides as _apply_overrides
+from catviz.cli.options import apply_overrides as _apply_overrides
+from catviz.config import load_config
+from catviz.errors import CatvizError
+from catviz.eval.defaults import MIN_AUROC
 from catviz.threads import apply_threads
 
 console = Console()
@@ -42,8 +47,8 @@ def replay(
     serve: Annotated[
         bool, typer.Option("--serve", help="Serve a web viewer on 127.0.0.1:9090.")
     ] = False,
-    start: Annotated[float | None, typer.Option(help="Start, seconds from the bag start.")] = None,
-    end: Annotated[float | None, typer.Option(help="End, seconds from the bag start.")] = None,
+    start: StartOpt = None,
+    end: EndOpt = None,
     every: Annotated[
         int,
         typer.Option(help="Keep every N-th colour image (frames keep the recording's numbers)."),
@@ -68,12 +73,7 @@ def replay(
     points: Annotated[
         bool | None, typer.Option("--points/--no-points", help="Log an RGB point cloud.")
     ] = None,
-    checkpoint: Annotated[
-        Path | None,
-        typer.Option(
-            help="CAT checkpoint folder to run on every frame [the shipped model/cat-lite]."
-        ),
-    ] = None,
+    checkpoint: CheckpointOpt = None,
     no_model: Annotated[
         bool,
         typer.Option("--no-model", help="Replay the recorded streams only, without the model."),
@@ -91,7 +91,7 @@ def replay(
     segmenter: Annotated[
         str | None, typer.Option(help="Override the checkpoint's segmenter (hub id or folder).")
     ] = None,
-    dtype: Annotated[str, typer.Option(help="Model precision: fp32 or bf16.")] = "fp32",
+    dtype: DtypeOpt = "fp32",
     labels: Annotated[
         Path | None, typer.Option(help="Labels folder from `catviz label`: show its stages.")
     ] = None,
@@ -110,15 +110,7 @@ def replay(
             help="--metrics: warn in the log on frames whose AUROC is below this.",
         ),
     ] = MIN_AUROC,
-    profiles_file: Annotated[
-        Path | None,
-        typer.Option(
-            "--profiles-file",
-            help="Profiles TOML whose vectors replace the checkpoint's for "
-            "the profiles it names (e.g. from `catviz profiles "
-            "derive`).",
-        ),
-    ] = None,
+    profiles_file: ProfilesFileOpt = None,
     plan: Annotated[
         bool,
         typer.Option(

@@ -14,8 +14,8 @@ from typing import Annotated
 
 import typer
 
-from catviz import options as opts
 from catviz.assets import SHIPPED_CHECKPOINT
+from catviz.cli import options as opts
 from catviz.errors import CatvizError
 from catviz.io.holdout import DEFAULT_GAP_M, DEFAULT_HOLDOUT_FRACTION
 from catviz.profiles import DEFAULT_PROFILES_PATH
@@ -85,29 +85,12 @@ def train(
             "(--hold-out-route).",
         ),
     ] = None,
-    real_robot: Annotated[
-        str,
-        typer.Option("--real-robot", help="The profile that drove the --real recordings."),
-    ] = "car",
+    real_robot: opts.RealRobotOpt = "car",
     real_every: Annotated[
         int, typer.Option("--real-every", min=1, help="Keep every N-th frame of --real.")
     ] = 1,
-    hold_out_route: Annotated[
-        float,
-        typer.Option(
-            "--hold-out-route",
-            help="Share of each --real route, at its end, never trained on (for `catviz "
-            "eval --real`); 0 trains on all of it.",
-        ),
-    ] = DEFAULT_HOLDOUT_FRACTION,
-    hold_out_gap: Annotated[
-        float,
-        typer.Option(
-            "--hold-out-gap",
-            help="Metres of route before the held-out part also left out (what the camera "
-            "saw of it ahead).",
-        ),
-    ] = DEFAULT_GAP_M,
+    hold_out_route: opts.HoldOutRouteOpt = DEFAULT_HOLDOUT_FRACTION,
+    hold_out_gap: opts.HoldOutGapOpt = DEFAULT_GAP_M,
     real_negatives: Annotated[
         str,
         typer.Option(
@@ -244,9 +227,7 @@ def train(
             "and --val-fraction is not used.",
         ),
     ] = None,
-    profiles_file: Annotated[
-        Path, typer.Option("--profiles-file", help="Robot profiles (traversability vectors).")
-    ] = DEFAULT_PROFILES_PATH,
+    profiles_file: opts.ProfilesFileOpt = None,
     cache_dir: Annotated[
         Path | None,
         typer.Option("--cache-dir", help="Feature cache (default ~/.cache/catviz/features)."),
@@ -272,12 +253,8 @@ def train(
             "processes talk over NCCL (gloo on the CPU).",
         ),
     ] = "auto",
-    threads: Annotated[
-        int | None, typer.Option("--threads", help="torch CPU threads (default: torch's choice).")
-    ] = None,
-    progress: Annotated[
-        bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")
-    ] = True,
+    threads: opts.ThreadsOpt = None,
+    progress: opts.ProgressOpt = True,
     config_file: opts.ConfigOpt = None,
     rgb_topic: opts.RgbOpt = None,
     depth_topic: opts.DepthOpt = None,
@@ -348,7 +325,7 @@ def train(
         labels=labels,
         dense_fallback=dense_fallback,
         init=init,
-        profiles_file=profiles_file,
+        profiles_file=profiles_file or DEFAULT_PROFILES_PATH,
         run_dir=run_dir,
         cache_dir=cache_dir or default_cache_dir(),
         every=every,

@@ -41,7 +41,7 @@ class EvalRequest:
     ``hold_out_gap`` metres."""
 
     recordings: list[Path] | None = None
-    checkpoint: Path = SHIPPED_CHECKPOINT
+    checkpoint: Path | None = None  # None: the shipped model/cat-lite
     out: Path = Path("results")
     profile: str | None = None
     robot: str | None = None
@@ -72,7 +72,7 @@ def run_eval(req: EvalRequest) -> None:
     the capability table and the Embodiment AUROC on paired planned paths; an interrupted
     run resumes (the same request again)."""
     recordings = req.recordings
-    checkpoint = req.checkpoint
+    checkpoint = req.checkpoint or SHIPPED_CHECKPOINT
     out = req.out
     profile = req.profile
     robot = req.robot

@@ -1,9 +1,12 @@
-"""The options every command that reads a bag shares: one config file and the stream and
-camera overrides, named, typed and documented once.
+"""Every option more than one command takes with the same meaning, named, typed and
+documented once, as ``Annotated`` aliases a command's signature uses
+(``config_file: ConfigOpt = None``). Flags whose meaning is the command's own (``--out``,
+``--every``, ``--seed``, ``--profile``, ...) are declared with their command.
 
-``replay``, ``info``, ``label``, ``eval``, ``export`` and ``train`` take them the same way:
-flags win over ``--config FILE``, which wins over the defaults of
-:class:`catviz.config.ReplayConfig`. :func:`recording_config` builds the result.
+The recording options: ``replay``, ``info``, ``label``, ``eval``, ``export`` and ``train``
+take them the same way: flags win over ``--config FILE``, which wins over the defaults of
+:class:`catviz.config.ReplayConfig`. :func:`recording_config` builds the result, which a
+command hands to the library in its request.
 """
 
 from __future__ import annotations
@@ -31,8 +34,51 @@ ProfilesFileOpt = Annotated[
         "--profiles-file",
         help="Robot profiles TOML (default model/profiles.toml): "
         "footprints, horizons and, with a model, vectors that "
-        "replace the checkpoint's for the profiles it names.",
+        "replace the checkpoint's for the profiles it names "
+        "(e.g. from `catviz profiles derive`).",
     ),
+]
+CheckpointOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--checkpoint", help="CAT checkpoint folder [default: the shipped model/cat-lite]."
+    ),
+]
+DtypeOpt = Annotated[str, typer.Option("--dtype", help="Model precision: fp32 or bf16.")]
+ProgressOpt = Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")]
+RobotOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--robot",
+        help="The profile of the robot that recorded the recordings (its footprint makes "
+        "the trajectory mask; its camera mount stands in when TF has none). Default: "
+        "catworld's metadata or the name's `_<profile>` suffix.",
+    ),
+]
+RealRobotOpt = Annotated[
+    str, typer.Option("--real-robot", help="The profile that drove the --real recordings.")
+]
+HoldOutRouteOpt = Annotated[
+    float,
+    typer.Option(
+        "--hold-out-route",
+        help="Share of each --real route, at its end, never trained on (what `catviz eval "
+        "--real` scores); 0 trains on all of it.",
+    ),
+]
+HoldOutGapOpt = Annotated[
+    float,
+    typer.Option(
+        "--hold-out-gap",
+        help="Metres of --real route before the held-out part also left out (what the "
+        "camera saw of it ahead).",
+    ),
+]
+StartOpt = Annotated[
+    float | None, typer.Option("--start", help="Start, seconds from the bag's first message.")
+]
+EndOpt = Annotated[
+    float | None, typer.Option("--end", help="End, seconds from the bag's first message.")
 ]
 WorkersOpt = Annotated[
     int,
@@ -81,21 +127,6 @@ IntrinsicsOpt = Annotated[
     str | None,
     typer.Option("--intrinsics", help="fx,fy,cx,cy in pixels; replaces the bag's CameraInfo."),
 ]
-
-
-def use_profiles_file(runner, profiles_file: Path | None) -> list[str]:
-    """With ``--profiles-file``: its vectors replace ``runner``'s checkpoint vectors for
-    the profiles it names (e.g. a vector from ``catviz profiles derive``); returns them."""
-    if profiles_file is None:
-        return []
-    from catviz.profiles import load_profiles
-
-    replaced = runner.model.set_vectors(load_profiles(profiles_file))
-    print(
-        f"note: vectors of {', '.join(replaced) or 'no profile'} from {profiles_file} "
-        "replace the checkpoint's"
-    )
-    return replaced
 
 
 def apply_overrides(config: ReplayConfig, **flags: object) -> ReplayConfig:
