@@ -1,4 +1,4 @@
-"""``catviz info``: a recording's topics and the streams catviz will use."""
+"""``catviz info``: the options; the work is :func:`catviz.replay.info.show_info`."""
 
 from __future__ import annotations
 
@@ -6,14 +6,8 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
-from rich.table import Table
 
-from catviz.cli.options import ConfigOpt, DepthOpt, InfoOpt, PoseOpt, RgbOpt
-from catviz.cli.options import apply_overrides as _apply_overrides
-from catviz.config import load_config
-
-console = Console()
+from catviz.cli.options import ConfigOpt, DepthOpt, InfoOpt, PoseOpt, RgbOpt, recording_config
 
 
 def info(
@@ -25,44 +19,7 @@ def info(
     pose_topic: PoseOpt = None,
 ) -> None:
     """Topics, types, counts, rates and duration, and which streams catviz will use."""
-    from catviz.io.bag import open_bag, summarize_topics
-    from catviz.io.discovery import discover_streams
+    from catviz.replay.info import InfoRequest, show_info
 
-    config = _apply_overrides(
-        load_config(config_file),
-        rgb_topic=rgb_topic,
-        depth_topic=depth_topic,
-        camera_info_topic=camera_info_topic,
-        pose_topic=pose_topic,
-    )
-    with open_bag(recording) as reader:
-        topics = summarize_topics(reader, recording)
-        choice = discover_streams(reader, recording, config)
-        duration = reader.duration / 1e9
-    table = Table(title=f"{recording}  ({duration:.1f} s)")
-    for col in ("topic", "type", "count", "rate (Hz)", "used as"):
-        table.add_column(
-            col, justify="right" if col in ("count", "rate (Hz)") else "left", overflow="fold"
-        )
-    roles = {
-        choice.rgb: "colour",
-        choice.depth: "depth",
-        choice.camera_info: "camera_info",
-        choice.pose: "pose",
-        choice.metadata: "metadata",
-    }
-    roles.update({t: "tf" for t in choice.tf})
-    roles.update({t: "tf_static" for t in choice.tf_static})
-    roles.update({t: "ground truth" for t in choice.ground_truth})
-    for t in topics:
-        rate = t.rate_hz
-        table.add_row(
-            t.name,
-            t.msgtype,
-            str(t.count),
-            "-" if rate is None else f"{rate:.1f}",
-            roles.get(t.name, ""),
-        )
-    console.print(table)
-    for role, why in choice.reasons.items():
-        console.print(f"[bold]{role}[/]: {why}", highlight=False)
+    config = recording_config(config_file, rgb_topic, depth_topic, camera_info_topic, pose_topic)
+    show_info(InfoRequest(recording=recording, config=config))

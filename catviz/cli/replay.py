@@ -1,4 +1,4 @@
-"""``catviz replay``: a recording, through the model, into Rerun."""
+"""``catviz replay``: the options; the work is :func:`catviz.replay.session.replay_session`."""
 
 from __future__ import annotations
 
@@ -6,8 +6,6 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
-from rich.table import Table
 
 from catviz.cli.options import (
     CheckpointOpt,
@@ -22,15 +20,9 @@ from catviz.cli.options import (
     RgbOpt,
     StartOpt,
     ThreadsOpt,
+    recording_config,
 )
-from catviz.cli.options import apply_overrides as _apply_overrides
-from catviz.config import load_config
-from catviz.errors import CatvizError
 from catviz.eval.defaults import MIN_AUROC
-from catviz.threads import apply_threads
-
-console = Console()
-err_console = Console(stderr=True)
 
 
 def replay(
@@ -131,53 +123,16 @@ def replay(
     replays the recorded streams only. On the `frame` timeline a frame keeps its number
     in the recording (its colour image's position), with --every too.
     """
-    from catviz.replay import (
-        MetricsView,
-        ModelOptions,
-        PlanView,
-        Sink,
-        default_sink,
-        keep_serving,
-        replay_checkpoint,
-        run_replay,
-    )
+    from catviz.replay.session import ReplayRequest, replay_session
 
-    apply_threads(threads)
-    demo = recording is None
-    if recording is None:
-        recording = _default_recording()
-    if dtype not in ("fp32", "bf16"):
-        raise CatvizError(f"--dtype {dtype!r}: fp32 or bf16")
-    chosen = [
-        k
-        for k, v in (
-            ("--save", save),
-            ("--spawn", spawn),
-            ("--connect", connect),
-            ("--serve", serve),
-        )
-        if v
-    ]
-    if len(chosen) > 1:
-        raise CatvizError(f"choose one sink, not {' and '.join(chosen)}")
-    if save is not None:
-        sink = Sink("save", str(save))
-    elif spawn:
-        sink = Sink("spawn")
-    elif connect:
-        sink = Sink("connect", connect)
-    elif serve:
-        sink = Sink("serve")
-    else:
-        sink = default_sink(recording)
-    config = _apply_overrides(
-        load_config(config_file),
-        rgb_topic=rgb_topic,
-        depth_topic=depth_topic,
-        camera_info_topic=camera_info_topic,
-        pose_topic=pose_topic,
+    config = recording_config(
+        config_file,
+        rgb_topic,
+        depth_topic,
+        camera_info_topic,
+        pose_topic,
+        intrinsics,
         profile=profile,
-        intrinsics=intrinsics,
         depth_tolerance=depth_tolerance,
         horizon_s=horizon_s,
         horizon_m=horizon_m,
@@ -186,90 +141,29 @@ def replay(
         camera_frame=camera_frame,
         points=points,
     )
-    model_flags = {
-        "--checkpoint": checkpoint,
-        "--profiles": profiles,
-        "--encoder": encoder,
-        "--segmenter": segmenter,
-        "--profiles-file": profiles_file,
-        "--metrics": metrics,
-        "--plan": plan,
-    }
-    checkpoint, note = replay_checkpoint(
-        checkpoint, no_model, [k for k, v in model_flags.items() if v]
-    )
-    if note:
-        err_console.print(f"note: {note}", highlight=False)
-    model = None
-    if checkpoint is not None:
-        names = None if profiles is None else [p.strip() for p in profiles.split(",") if p.strip()]
-        if demo and names is None:
-            from catviz.synth import DEMO_PROFILES
-
-            names = list(DEMO_PROFILES)
-        model = ModelOptions(checkpoint, names, encoder, segmenter, dtype, profiles_file)
-    result = run_replay(
-        recording,
-        config,
-        sink,
-        start_s=start,
-        end_s=end,
-        every=every,
-        show_progress=not quiet,
-        model=model,
-        labels_dir=labels,
-        metrics=MetricsView(metrics_min_auroc) if metrics else None,
-        plans=PlanView() if plan else None,
-    )
-    print_summary(
-        result.stats,
-        [
-            *(result.metrics.summary() if result.metrics else []),
-            *(result.plans.summary() if result.plans else []),
-        ],
-    )
-    if sink.kind == "save":
-        target = sink.target
-        console.print(
-            f"saved {target}; open it with: rerun {target}   (or, in a browser: "
-            f"rerun --bind 127.0.0.1 --serve-web {target})",
-            highlight=False,
+    replay_session(
+        ReplayRequest(
+            recording=recording,
+            config=config,
+            save=save,
+            spawn=spawn,
+            connect=connect,
+            serve=serve,
+            start=start,
+            end=end,
+            every=every,
+            checkpoint=checkpoint,
+            no_model=no_model,
+            profiles=profiles,
+            encoder=encoder,
+            segmenter=segmenter,
+            dtype=dtype,
+            labels=labels,
+            metrics=metrics,
+            metrics_min_auroc=metrics_min_auroc,
+            profiles_file=profiles_file,
+            plan=plan,
+            quiet=quiet,
+            threads=threads,
         )
-    if result.server is not None:
-        keep_serving(result.server)
-
-
-def print_summary(stats, extra: list[tuple[str, str]] | None = None) -> None:
-    """The end-of-run table: frames read, synced, skipped per reason, warnings per kind,
-    then any ``extra`` (label, value) rows (--metrics)."""
-    table = Table(title="replay summary", show_header=False)
-    table.add_column("what")
-    table.add_column("count", justify="right")
-    table.add_row("frames read", str(stats.frames_read))
-    if stats.frames_selected != stats.frames_read:
-        table.add_row("frames selected (--every)", str(stats.frames_selected))
-    table.add_row("frames shown", str(stats.frames_shown))
-    table.add_row("frames synced (depth + pose)", str(stats.frames_synced))
-    for reason, n in sorted(stats.skipped.items()):
-        table.add_row(f"skipped: {reason}", str(n))
-    for kind, n in sorted(stats.warnings.items()):
-        table.add_row(f"warning: {kind}", str(n))
-    for label, value in extra or []:
-        table.add_row(label, value)
-    console.print(table)
-    for note in stats.notes:
-        console.print(f"note: {note}", highlight=False)
-
-
-def _default_recording() -> Path:
-    """The bundled demo recording (a checkout's recordings/, a wheel's package data),
-    with a one-line error saying where it should be and how to get it."""
-    from catviz.synth import DEFAULT_DEMO_RECORDING
-
-    if not DEFAULT_DEMO_RECORDING.is_dir():
-        raise CatvizError(
-            f"no recording given and the demo {DEFAULT_DEMO_RECORDING} is missing; pass a bag, "
-            "reinstall catviz (its wheel ships the demo), or render a catworld run with: "
-            "catviz synth --scene street-kerb --robot legged --seed 3000 --out DIR"
-        )
-    return DEFAULT_DEMO_RECORDING
+    )

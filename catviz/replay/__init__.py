@@ -2,7 +2,10 @@
 
 - :mod:`~catviz.replay.sink`: where the stream goes (save / spawn / connect / serve);
 - :mod:`~catviz.replay.views`: the optional model, labels, metrics and plan views;
-- :mod:`~catviz.replay.run`: the loop, :func:`run_replay`.
+- :mod:`~catviz.replay.run`: the loop, :func:`run_replay`;
+- :mod:`~catviz.replay.session`: the command as a request,
+  :func:`~catviz.replay.session.replay_session`;
+- :mod:`~catviz.replay.info`: ``catviz info``'s table.
 """
 
 from catviz.replay.run import ReplayResult, run_replay
