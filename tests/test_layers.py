@@ -35,7 +35,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ),
     ("paths", "geometry", "provenance"),
     ("config", "perception"),
-    ("profiles", "options"),
+    ("profiles",),
     ("io", "cat", "planner"),
     ("synth", "pipeline"),
     ("recordings",),
