@@ -1,14 +1,10 @@
-"""``catviz train``: the options, so the CLI starts fast.
-
-The training code (torch, the model, the data pipeline) is imported when the command
-runs, not when ``catviz --help`` or another command starts. The work is done by
-:func:`catviz.train.commands.run_training`.
-"""
+"""``catviz train``: the options, so the CLI starts fast; the work is
+:func:`catviz.train.request.train_checkpoint` (torch, the model and the data pipeline
+are imported when the command runs, not when ``catviz --help`` or another command
+starts)."""
 
 from __future__ import annotations
 
-import math
-from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
 
@@ -16,13 +12,10 @@ import typer
 
 from catviz.assets import SHIPPED_CHECKPOINT
 from catviz.cli import options as opts
-from catviz.errors import CatvizError
 from catviz.io.holdout import DEFAULT_GAP_M, DEFAULT_HOLDOUT_FRACTION
-from catviz.profiles import DEFAULT_PROFILES_PATH
 from catviz.train.settings import (
     DENSE_FALLBACK,
     EVERY,
-    NEGATIVE_SOURCES,
     REAL_NEGATIVES,
     REAL_SHARED_LABELS,
     VAL_FRACTION,
@@ -31,36 +24,6 @@ from catviz.train.settings import (
 
 DEFAULT_INIT = SHIPPED_CHECKPOINT
 _T = TrainConfig()  # every option's default is read from the dataclasses, never retyped
-
-
-def flag_problems(
-    *,
-    epochs: int,
-    batch_size: int,
-    lr: float,
-    weight_decay: float,
-    every: int,
-    val_fraction: float,
-    threads: int | None,
-) -> list[str]:
-    """Every out-of-range training flag, as "--flag value: what it must be" lines."""
-    problems = [
-        f"--{name.replace('_', '-')} {v}: must be 1 or more"
-        for name, v in (
-            ("epochs", epochs),
-            ("batch_size", batch_size),
-            ("every", every),
-            ("threads", threads),
-        )
-        if v is not None and v < 1
-    ]
-    if not (math.isfinite(lr) and 0 < lr <= 1):  # AdamW diverges long before lr = 1
-        problems.append(f"--lr {lr}: must be a finite number in (0, 1]")
-    if not (math.isfinite(weight_decay) and 0 <= weight_decay <= 1):
-        problems.append(f"--weight-decay {weight_decay}: must be a finite number in [0, 1]")
-    if not 0 <= val_fraction < 1:
-        problems.append(f"--val-fraction {val_fraction}: must be in [0, 1)")
-    return problems
 
 
 def train(
@@ -263,84 +226,47 @@ def train(
     intrinsics: opts.IntrinsicsOpt = None,
 ) -> None:
     """Train a CAT checkpoint: InfoNCE against per-robot prototypes (paper III-C)."""
-    from catviz.paths import check_output_dir
-    from catviz.train.commands import RealRuns, RunConfig, default_cache_dir, run_training
-    from catviz.train.loop import TrainConfig
-    from catviz.train.losses import LossConfig
-    from catviz.train.pretrain import HeadFitConfig, PretrainConfig
+    from catviz.train.request import TrainRequest, train_checkpoint
 
-    problems = flag_problems(
-        epochs=epochs,
-        batch_size=batch_size,
-        lr=lr,
-        weight_decay=weight_decay,
-        every=every,
-        val_fraction=val_fraction,
-        threads=threads,
-    )
-    if problems:
-        raise CatvizError(f"{len(problems)} invalid flag(s): {'; '.join(problems)}")
-    if recordings is None and not real:
-        raise CatvizError("nothing to train on: give --recordings FOLDER and/or --real BAG")
-    if real_negatives not in NEGATIVE_SOURCES:
-        raise CatvizError(
-            f"--real-negatives {real_negatives!r}: choose one of {', '.join(NEGATIVE_SOURCES)}"
+    train_checkpoint(
+        TrainRequest(
+            out=out,
+            recordings=recordings,
+            real=real,
+            real_robot=real_robot,
+            real_every=real_every,
+            hold_out_route=hold_out_route,
+            hold_out_gap=hold_out_gap,
+            real_negatives=real_negatives,
+            real_shared_labels=real_shared_labels,
+            labels=labels,
+            dense_fallback=dense_fallback,
+            init=init,
+            pretrain_lite=pretrain_lite,
+            epochs=epochs,
+            batch_size=batch_size,
+            lr=lr,
+            weight_decay=weight_decay,
+            pretrain_epochs=pretrain_epochs,
+            no_paired_labels=no_paired_labels,
+            perturb_vectors=perturb_vectors,
+            demoted_negatives=demoted_negatives,
+            bf16=bf16,
+            lr_schedule=lr_schedule,
+            val_every=val_every,
+            seed=seed,
+            every=every,
+            val_fraction=val_fraction,
+            val_recordings=val_recordings,
+            profiles_file=profiles_file,
+            cache_dir=cache_dir,
+            run_dir=run_dir,
+            resume=resume,
+            device=device,
+            threads=threads,
+            progress=progress,
+            config=opts.recording_config(
+                config_file, rgb_topic, depth_topic, camera_info_topic, pose_topic, intrinsics
+            ),
         )
-    inputs = [*([recordings] if recordings else []), *(real or [])]
-    check_output_dir(out, "--out", [*inputs, *([val_recordings] if val_recordings else [])])
-    if cache_dir is not None:  # a file there was a traceback when the first entry was written
-        check_output_dir(cache_dir, "--cache-dir", inputs)
-    train_cfg = TrainConfig(
-        epochs=epochs,
-        batch_size=batch_size,
-        lr=lr,
-        weight_decay=weight_decay,
-        seed=seed,
-        loss=LossConfig(demoted_negatives=demoted_negatives),
-        paired_labels=not no_paired_labels,
-        perturb_vectors=perturb_vectors,
-        bf16=bf16,
-        val_every=val_every,
-        lr_schedule=lr_schedule,
     )
-    pretrain_cfg = replace(PretrainConfig(), seed=seed)
-    head_cfg = replace(HeadFitConfig(), seed=seed)
-    if pretrain_epochs is not None:
-        pretrain_cfg = replace(pretrain_cfg, epochs=pretrain_epochs)
-        head_cfg = replace(head_cfg, epochs=pretrain_epochs)
-    cfg = RunConfig(
-        recordings=recordings,
-        real=RealRuns(
-            list(real),
-            robot=real_robot,
-            every=real_every,
-            holdout=hold_out_route or None,
-            gap_m=hold_out_gap,
-            negatives=real_negatives,
-            shared_labels=real_shared_labels,
-        )
-        if real
-        else None,
-        out=out,
-        labels=labels,
-        dense_fallback=dense_fallback,
-        init=init,
-        profiles_file=profiles_file or DEFAULT_PROFILES_PATH,
-        run_dir=run_dir,
-        cache_dir=cache_dir or default_cache_dir(),
-        every=every,
-        val_fraction=val_fraction,
-        val_recordings=val_recordings,
-        pretrain=pretrain_lite,
-        pretrain_config=pretrain_cfg,
-        head_config=head_cfg,
-        train_config=train_cfg,
-        resume=resume,
-        progress=progress,
-        threads=threads,
-        device=device,
-        recording=opts.recording_config(
-            config_file, rgb_topic, depth_topic, camera_info_topic, pose_topic, intrinsics
-        ),
-    )
-    run_training(cfg)
