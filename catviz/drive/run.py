@@ -26,9 +26,10 @@ def default_constant_map(checkpoint: Path | None) -> Path | None:
 
 @dataclass(frozen=True, kw_only=True)
 class DriveRequest:
-    """``catviz drive``'s flags: comma-separated names as given (checked by
-    :func:`run_drive` before any model loads); ``rate`` Hz, ``timeout`` s, ``start_y`` /
-    ``start_back`` metres, ``start_yaw`` degrees."""
+    """``catviz drive``'s flags: comma-separated names as given; ``rate`` Hz, ``timeout``
+    s, ``start_y`` / ``start_back`` metres, ``start_yaw`` degrees. The map and planner
+    names are checked when it is made; profiles and scenes, against their files, by
+    :func:`run_drive` before any model loads."""
 
     scene: str = "street-kerb"
     seed: int = 3000
@@ -60,6 +61,40 @@ class DriveRequest:
     progress: bool = True
     threads: int | None = None
 
+    def __post_init__(self) -> None:
+        from catviz.drive.trial import MAP_SOURCES, PLANNERS
+
+        if self.trials and self.scenes is not None and not _names(self.scenes):
+            raise CatvizError(
+                f"--scenes {self.scenes!r}: no scene named; e.g. --scenes street-kerb"
+            )
+        if self.trials and not _names(self.profiles):
+            raise CatvizError(
+                f"--profiles {self.profiles!r}: no profile named; e.g. wheeled,legged"
+            )
+        if not self.map_names():
+            raise CatvizError(
+                f"--map(s) {self.maps if self.trials else self.map_source!r}: none named"
+            )
+        bad = [m for m in [*self.map_names(), *self.pursuit_names()] if m not in MAP_SOURCES]
+        if bad:
+            raise CatvizError(f"--map(s) {', '.join(bad)}: choose from {', '.join(MAP_SOURCES)}")
+        if self.planner not in PLANNERS:
+            raise CatvizError(f"--planner {self.planner}: choose from {', '.join(PLANNERS)}")
+
+    def map_names(self) -> list[str]:
+        """The maps driven on: ``--maps`` with ``--trials``, else ``--map``."""
+        return _names(self.maps if self.trials else self.map_source)
+
+    def pursuit_names(self) -> list[str]:
+        """``--trials``: the maps the paper's pursuit also drives."""
+        return _names(self.pursuit_maps) if self.trials else []
+
+
+def _names(text: str) -> list[str]:
+    """A comma-separated list's names, blanks dropped."""
+    return [n.strip() for n in text.split(",") if n.strip()]
+
 
 def run_drive(req: DriveRequest) -> None:
     """A closed-loop trial in catworld per profile: render, map, plan, move. One ROS 2 bag
@@ -84,8 +119,6 @@ def run_drive(req: DriveRequest) -> None:
     scenes = req.scenes
     layouts = req.layouts
     profiles = req.profiles
-    maps = req.maps
-    pursuit_maps = req.pursuit_maps
     starts = req.starts
     resume = req.resume
     bags = req.bags
@@ -94,26 +127,14 @@ def run_drive(req: DriveRequest) -> None:
     profiles_file = req.profiles_file
     progress = req.progress
     threads = req.threads
-    from catviz.drive.trial import MAP_SOURCES, MODEL_MAPS, PLANNERS, TrialConfig
+    from catviz.drive.trial import MODEL_MAPS, TrialConfig
     from catviz.threads import apply_threads
 
     apply_threads(threads)
     check_output_dir(out, "--out")
     if bags is not None:
         check_output_dir(bags, "--bags")
-    if trials and scenes is not None and not [s for s in scenes.split(",") if s.strip()]:
-        raise CatvizError(f"--scenes {scenes!r}: no scene named; e.g. --scenes street-kerb")
-    if trials and not [p for p in profiles.split(",") if p.strip()]:
-        raise CatvizError(f"--profiles {profiles!r}: no profile named; e.g. wheeled,legged")
-    names = [m.strip() for m in (maps if trials else map_source).split(",") if m.strip()]
-    if not names:
-        raise CatvizError(f"--map(s) {maps if trials else map_source!r}: none named")
-    pursuit = [m.strip() for m in pursuit_maps.split(",") if m.strip()] if trials else []
-    bad = [m for m in [*names, *pursuit] if m not in MAP_SOURCES]
-    if bad:
-        raise CatvizError(f"--map(s) {', '.join(bad)}: choose from {', '.join(MAP_SOURCES)}")
-    if planner not in PLANNERS:
-        raise CatvizError(f"--planner {planner}: choose from {', '.join(PLANNERS)}")
+    names, pursuit = req.map_names(), req.pursuit_names()
     # Names first, before the model loads or a bar starts.
     from catviz.synth.scenes import check_scene_name
 
