@@ -67,7 +67,7 @@ def label_job(job: LabelJob, progress=None) -> LabelSummary:
 class LabelRequest:
     """``catviz label``'s flags (see its help); ``start`` / ``end`` seconds from the bag's
     first message, ``max_seedless`` seconds, ``bg_height`` metres, the health thresholds
-    shares in [0, 1] (``min_confidence`` None: the backend's default)."""
+    shares in [0, 1] (``min_confidence`` None: the backend's default), checked when made."""
 
     recordings: list[Path]
     out: Path
@@ -90,6 +90,27 @@ class LabelRequest:
     threads: int | None = None
     config: ReplayConfig = field(default_factory=ReplayConfig)  # --config and its flags
 
+    def __post_init__(self) -> None:
+        thresholds = self.thresholds()
+        for name, v in (
+            ("--min-confidence", thresholds.min_confidence),
+            ("--min-iou", self.min_iou),
+            ("--min-support", self.min_support),
+        ):
+            if not 0.0 <= v <= 1.0:
+                raise CatvizError(f"{name} {v}: must be between 0 and 1")
+
+    def thresholds(self) -> HealthThresholds:
+        """The health thresholds: the flags, ``min_confidence`` the backend's default
+        when not given."""
+        return HealthThresholds(
+            default_thresholds(self.backend).min_confidence
+            if self.min_confidence is None
+            else self.min_confidence,
+            self.min_iou,
+            self.min_support,
+        )
+
 
 def run_label(req: LabelRequest) -> None:
     """Dense positive masks from the robot's trajectory, with health, for every frame of
@@ -103,9 +124,6 @@ def run_label(req: LabelRequest) -> None:
     start = req.start
     end = req.end
     every = req.every
-    min_confidence = req.min_confidence
-    min_iou = req.min_iou
-    min_support = req.min_support
     max_seedless = req.max_seedless
     bg_height = req.bg_height
     redo = req.redo
@@ -123,18 +141,7 @@ def run_label(req: LabelRequest) -> None:
     if len(set(names)) != len(names):
         raise CatvizError("two recordings share a name; their label folders would collide")
     check_output_dir(out, "--out", recordings)
-    thresholds = HealthThresholds(
-        default_thresholds(backend).min_confidence if min_confidence is None else min_confidence,
-        min_iou,
-        min_support,
-    )
-    for name, v in (
-        ("--min-confidence", thresholds.min_confidence),
-        ("--min-iou", min_iou),
-        ("--min-support", min_support),
-    ):
-        if not 0.0 <= v <= 1.0:
-            raise CatvizError(f"{name} {v}: must be between 0 and 1")
+    thresholds = req.thresholds()
     prof = ProfileSet.load(profiles_file).get_profile(profile)  # the command's one set
     config = req.config
     make_backend(backend, detector=detector, sam=sam)  # a bad backend: one line, up front
