@@ -66,6 +66,13 @@ class EvalRequest:
     threads: int | None = None
     config: ReplayConfig = field(default_factory=ReplayConfig)  # --config and its flags
 
+    def __post_init__(self) -> None:
+        if not self.recordings and self.navitrace is None and self.real is None:
+            raise CatvizError(
+                "nothing to evaluate: give recordings (catviz eval RUN.bag ...), "
+                "--navitrace DATA_DIR and/or --real BAG"
+            )
+
 
 def run_eval(req: EvalRequest) -> None:
     """Score ``req.checkpoint`` with the paper's metrics: Tables II and III, and on catworld
@@ -125,11 +132,6 @@ def run_eval(req: EvalRequest) -> None:
     from catviz.profiles import ProfileSet
 
     paths = [Path(p) for p in recordings or []]
-    if not paths and navitrace is None and real is None:
-        raise CatvizError(
-            "nothing to evaluate: give recordings (catviz eval RUN.bag ...), "
-            "--navitrace DATA_DIR and/or --real BAG"
-        )
     profiles = ProfileSet.load(profiles_file)  # the command's one profile set
     if real is not None:
         check_output_dir(out, "--out", [real])
