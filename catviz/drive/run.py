@@ -194,6 +194,7 @@ def run_drive(req: DriveRequest) -> None:
             map_every=map_every,
             bags=bags,
             profiles_file=profiles_file,
+            profile_set=known,
             workers=workers,
             ray_address=ray_address,
             resume=resume,

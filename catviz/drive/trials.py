@@ -219,6 +219,7 @@ class StartsCache:
 
 
 _SOURCES: dict[tuple[str | None, str | None, str | None], MapSources] = {}
+_PROFILE_SETS: dict[str, ProfileSet] = {}  # per process, by --profiles-file: read once
 
 
 def _sources(job: TrialJob) -> MapSources:
@@ -227,9 +228,10 @@ def _sources(job: TrialJob) -> MapSources:
     sources = _SOURCES.setdefault(key, MapSources())
     m = job.config.map_source
     if sources.profiles is None:
-        sources.profiles = ProfileSet.load(
-            None if job.profiles_file is None else Path(job.profiles_file)
-        )
+        file = None if job.profiles_file is None else Path(job.profiles_file)
+        if str(file) not in _PROFILE_SETS:
+            _PROFILE_SETS[str(file)] = ProfileSet.load(file)
+        sources.profiles = _PROFILE_SETS[str(file)]
     if m in ("cat", "prior") and sources.runner is None:
         from catviz.cat.inference import CATRunner
 
@@ -325,14 +327,17 @@ def run_trials(
     resume: bool = True,
     progress: bool = True,
     log: Callable[[str], None] = print,
+    profile_set: ProfileSet | None = None,
 ) -> list[Table]:
     """Every trial of ``scenes`` x layouts ``seed .. seed + layouts - 1`` x ``starts``
     x ``profiles`` x ``arms`` (kept records reused when ``resume``); writes
     ``out/trials.md|csv|json``, ``out/trials-runs.json`` and ``out/runs/``. Returns the
-    tables."""
+    tables. ``profile_set``: ``profiles_file`` already read (the command's); trials run
+    here use it, a Ray worker reads the file once."""
     from catviz.fanout import fan_out
 
-    known = ProfileSet.load(profiles_file)
+    known = profile_set if profile_set is not None else ProfileSet.load(profiles_file)
+    _PROFILE_SETS[str(profiles_file)] = known
     maps = {a.map_source for a in arms}
     if maps & set(MODEL_MAPS) and checkpoint is None:
         raise CatvizError(
