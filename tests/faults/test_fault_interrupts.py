@@ -10,6 +10,7 @@ fails at once with one line naming the first, which finishes a file Rerun reads 
 from __future__ import annotations
 
 import hashlib
+import importlib
 import os
 import signal
 import subprocess
@@ -23,8 +24,10 @@ import torch
 import typer
 from _rrd import rows_per_entity
 
-from catviz import cli
 from tests._flatworld import FlatWorld, write_flat_bag
+
+# the module: the package's attribute catviz.cli.app is the Typer app it defines
+cli = importlib.import_module("catviz.cli.app")
 
 TIMEOUT_S = 300
 
