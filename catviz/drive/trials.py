@@ -50,7 +50,7 @@ from catviz.drive.trial import (
 from catviz.errors import CatvizError
 from catviz.eval.tables import Table, write_json
 from catviz.hashing import inputs_digest
-from catviz.profiles import RobotProfile, load_profiles
+from catviz.profiles import ProfileSet, RobotProfile
 from catviz.provenance import command_line, git_commit, portable_path
 from catviz.synth.scenes import build_scene
 
@@ -220,6 +220,7 @@ class StartsCache:
 
 
 _SOURCES: dict[tuple[str | None, str | None, str | None], MapSources] = {}
+_PROFILE_SETS: dict[str, ProfileSet] = {}  # per process, by --profiles-file: read once
 
 
 def _sources(job: TrialJob) -> MapSources:
@@ -227,19 +228,21 @@ def _sources(job: TrialJob) -> MapSources:
     key = (job.checkpoint, job.constant_map, job.profiles_file)
     sources = _SOURCES.setdefault(key, MapSources())
     m = job.config.map_source
-    profiles_file = None if job.profiles_file is None else Path(job.profiles_file)
+    if sources.profiles is None:
+        file = None if job.profiles_file is None else Path(job.profiles_file)
+        if str(file) not in _PROFILE_SETS:
+            _PROFILE_SETS[str(file)] = ProfileSet.load(file)
+        sources.profiles = _PROFILE_SETS[str(file)]
     if m in ("cat", "prior") and sources.runner is None:
         from catviz.cat.inference import CATRunner
 
         assert job.checkpoint is not None
-        sources.runner = CATRunner.from_checkpoint(job.checkpoint)
-        if profiles_file is not None:
-            sources.runner.model.set_vectors(load_profiles(profiles_file))
+        sources.runner = CATRunner.from_checkpoint(job.checkpoint, profiles=sources.profiles)
     if m == "uniform" and sources.uniform is None:
         from catviz.drive.trial import uniform_runner
 
         assert job.checkpoint is not None
-        sources.uniform = uniform_runner(Path(job.checkpoint), load_profiles(profiles_file))
+        sources.uniform = uniform_runner(Path(job.checkpoint), sources.profiles)
     if m == "constant" and sources.constant is None:
         assert job.constant_map is not None
         sources.constant = load_constant(Path(job.constant_map))
@@ -267,11 +270,12 @@ def run_trial_job(job: TrialJob) -> dict:
 
     torch.set_num_threads(1)
     t0, c0 = time.perf_counter(), time.process_time()
+    sources = _sources(job)
     result = drive_trial(
         job.config,
         None if job.bags is None else Path(job.bags),
-        _sources(job),
-        profiles_file=None if job.profiles_file is None else Path(job.profiles_file),
+        sources,
+        profiles=sources.profiles,
     )
     record = {
         "key": job.key,
@@ -324,14 +328,17 @@ def run_trials(
     resume: bool = True,
     progress: bool = True,
     log: Callable[[str], None] = print,
+    profile_set: ProfileSet | None = None,
 ) -> list[Table]:
     """Every trial of ``scenes`` x layouts ``seed .. seed + layouts - 1`` x ``starts``
     x ``profiles`` x ``arms`` (kept records reused when ``resume``); writes
     ``out/trials.md|csv|json``, ``out/trials-runs.json`` and ``out/runs/``. Returns the
-    tables."""
+    tables. ``profile_set``: ``profiles_file`` already read (the command's); trials run
+    here use it, a Ray worker reads the file once."""
     from catviz.fanout import fan_out
 
-    known = load_profiles(profiles_file)
+    known = profile_set if profile_set is not None else ProfileSet.load(profiles_file)
+    _PROFILE_SETS[str(profiles_file)] = known
     maps = {a.map_source for a in arms}
     if maps & set(MODEL_MAPS) and checkpoint is None:
         raise CatvizError(

@@ -13,6 +13,7 @@ import pytest
 from _rrd import rows_per_entity
 
 from catviz.cat.inference import CATRunner
+from catviz.cli.train import DEFAULT_INIT
 from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
 from catviz.eval.evaluate import DatasetResult, evaluate_navitrace
@@ -25,7 +26,6 @@ from catviz.io.sync import FrameSource
 from catviz.profiles import get_profile
 from catviz.replay import MetricsView, ModelOptions, Sink, run_replay
 from catviz.synth import RECORDINGS_DIR
-from catviz.train.entry import DEFAULT_INIT
 from tests._cli import catviz
 
 WHEELED_RUN = RECORDINGS_DIR / "rocky-passage_wheeled"
@@ -68,7 +68,7 @@ def runner():
 
 def _navitrace_sample(root: Path, n: int = 3) -> list[tuple[np.ndarray, dict]]:
     """n catworld frames as a NaviTrace JSONL index (hub field names, pixel traces)."""
-    source = FrameSource(WHEELED_RUN, ReplayConfig(), get_profile("wheeled"), every=20)
+    source = FrameSource(WHEELED_RUN, ReplayConfig(), get_profile("wheeled").mount, every=20)
     rows, out = [], []
     for i, frame in zip(range(n), source, strict=False):
         rgb = frame.rgb
@@ -267,7 +267,7 @@ def test_gt_positives_score_the_queried_profile_against_its_ground_truth(runner)
     )
     assert res.queried == "legged" and res.positives.startswith("catworld")
     want = []
-    source = FrameSource(WHEELED_RUN, ReplayConfig(), get_profile("wheeled"), every=40)
+    source = FrameSource(WHEELED_RUN, ReplayConfig(), get_profile("wheeled").mount, every=40)
     for frame in source:
         gt = to_square(frame.ground_truth[GT_TRAVERSABLE + "legged"] > 127, runner.out_size)
         maps = runner(frame.rgb, frame.depth, ["legged"])

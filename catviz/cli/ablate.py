@@ -1,4 +1,4 @@
-"""The ``catviz ablate`` command line: only the options, so the CLI starts fast; the work
+"""``catviz ablate``: the options; the work
 is :func:`catviz.experiments.ablate.run_ablation`."""
 
 from __future__ import annotations
@@ -9,12 +9,13 @@ from typing import Annotated
 import typer
 
 from catviz.assets import SHIPPED_CHECKPOINT
+from catviz.cli import options as opts
 from catviz.errors import CatvizError
 from catviz.eval.defaults import ABLATION_EVERY, ABLATION_STEPS
 from catviz.paths import check_output_dir
 
 
-def ablate_command(
+def ablate(
     recordings: Annotated[
         Path,
         typer.Option(
@@ -55,8 +56,8 @@ def ablate_command(
         int, typer.Option("--every", min=1, help="Keep every N-th frame.")
     ] = ABLATION_EVERY,
     seed: Annotated[int, typer.Option("--seed")] = 0,
-    threads: Annotated[int | None, typer.Option("--threads")] = None,
-    progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
+    threads: opts.ThreadsOpt = None,
+    progress: opts.ProgressOpt = True,
 ) -> None:
     """Table IV: train every ablation variant with one small budget, evaluate each."""
     from catviz.experiments.ablate import AblationBudget, run_ablation, variants_named

@@ -1,26 +1,25 @@
-"""``catviz eval``: a thin command wrapper (options only here; the work is in
-:mod:`catviz.eval.evaluate`, imported when the command runs so that ``catviz --help``
-stays fast)."""
+"""``catviz eval``: score a checkpoint on recordings, NaviTrace and/or a real recording
+(:func:`run_eval`, from an :class:`EvalRequest`): the per-recording jobs (resumable, kept
+under ``<out>/.parts/``), their fan-out, the tables, ``metrics.json`` and provenance."""
 
 from __future__ import annotations
 
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING
 
-import typer
 from rich.console import Console
 from rich.markup import escape
 
-from catviz import options as opts
 from catviz.assets import SHIPPED_CHECKPOINT
+from catviz.config import ReplayConfig
 from catviz.errors import CatvizError
 from catviz.eval.defaults import TRACE_WIDTH_FRAC
 from catviz.io.holdout import DEFAULT_GAP_M, DEFAULT_HOLDOUT_FRACTION
 from catviz.paths import check_output_dir
-from catviz.profiles import DEFAULT_PROFILES_PATH
 
 PARTS_DIR = ".parts"  # per-recording results of an unfinished eval, under --out
 EVAL_SET = "eval"  # the tables, metrics.json, constant_map.npy: <out>/eval.manifest.json
@@ -28,7 +27,7 @@ REAL_SET = "real"  # --real's tables and real.json: <out>/real.manifest.json
 
 if TYPE_CHECKING:
     from catviz.eval.capability import ConstantMap
-    from catviz.profiles import RobotProfile
+    from catviz.profiles import ProfileSet, RobotProfile
 
 
 def _progress(console: Console, enabled: bool):
@@ -37,152 +36,74 @@ def _progress(console: Console, enabled: bool):
     return progress_bar(console, transient=True, enabled=enabled)
 
 
-def eval_command(
-    recordings: Annotated[
-        list[Path] | None,
-        typer.Argument(help="Recordings (ROS 1 .bag, ROS 2 bag folders) to evaluate on."),
-    ] = None,
-    checkpoint: Annotated[
-        Path, typer.Option("--checkpoint", help="CAT checkpoint folder.")
-    ] = SHIPPED_CHECKPOINT,
-    out: Annotated[
-        Path,
-        typer.Option(
-            "--out",
-            help="Results folder: table2/table3/embodiment (and on catworld "
-            "capability/planned_paths) as .md, .csv, .json, metrics.json and "
-            "constant_map.npy.",
-        ),
-    ] = Path("results"),
-    profile: Annotated[
-        str | None,
-        typer.Option(
-            "--profile",
-            help="Profile scored in Table II. Default: each recording's own robot "
-            "(recordings), wheeled (NaviTrace, as in the paper).",
-        ),
-    ] = None,
-    robot: Annotated[
-        str | None,
-        typer.Option(
-            "--robot",
-            help="The profile of the robot that recorded the recordings (its "
-            "footprint makes the trajectory mask). Default: catworld's metadata "
-            "or the name's `_<profile>` suffix.",
-        ),
-    ] = None,
-    navitrace: Annotated[
-        Path | None,
-        typer.Option(
-            "--navitrace",
-            help="A NaviTrace-format folder (images + JSON/JSONL/Parquet index) "
-            "to evaluate on as well.",
-        ),
-    ] = None,
-    navitrace_split: Annotated[
-        str | None,
-        typer.Option(
-            "--navitrace-split",
-            help="Only index files of this split (the hub's 'validation'; "
-            "its 'test' split has no public traces).",
-        ),
-    ] = None,
-    positives: Annotated[
-        str,
-        typer.Option(
-            "--positives",
-            help="Positive masks on recordings: 'trajectory' (the robot's own "
-            "safety-buffered future path) or 'gt' (catworld's ground-truth "
-            "traversable mask of the profile).",
-        ),
-    ] = "trajectory",
-    every: Annotated[int, typer.Option("--every", min=1, help="Evaluate every N-th frame.")] = 1,
-    trace_width: Annotated[
-        float,
-        typer.Option(
-            "--trace-width",
-            min=0.001,
-            max=1.0,
-            help="NaviTrace traces: width drawn, as a share of the image width (the safety "
-            "buffer).",
-        ),
-    ] = TRACE_WIDTH_FRAC,
-    baselines: Annotated[
-        bool,
-        typer.Option(
-            "--baselines/--no-baselines",
-            help="Also score the semantic prior and the uniform capability baselines.",
-        ),
-    ] = True,
-    prior: Annotated[
-        Path | None,
-        typer.Option(
-            "--prior",
-            help="The constant-map baseline: a folder of recordings whose training "
-            "runs (not held-out, not evaluated) give the mean safety-buffered "
-            "trajectory mask, or an .npy (N, N) array (e.g. a previous "
-            "OUT/constant_map.npy). Default: recordings/ when it has training "
-            "runs.",
-        ),
-    ] = None,
-    constant_map: Annotated[
-        bool,
-        typer.Option(
-            "--constant-map/--no-constant-map",
-            help="Score the constant-map baseline on recordings.",
-        ),
-    ] = True,
-    real: Annotated[
-        Path | None,
-        typer.Option(
-            "--real",
-            help="A real robot's recording: score ground above obstacles (from its depth) "
-            "within image rows on the held-out end of its route, beside the position prior "
-            "and the catworld-only model.",
-        ),
-    ] = None,
-    real_robot: Annotated[
-        str, typer.Option("--real-robot", help="The profile that drove --real.")
-    ] = "car",
-    hold_out_route: Annotated[
-        float,
-        typer.Option(
-            "--hold-out-route",
-            help="--real: the share of the route at its end that was never trained on.",
-        ),
-    ] = DEFAULT_HOLDOUT_FRACTION,
-    hold_out_gap: Annotated[
-        float,
-        typer.Option(
-            "--hold-out-gap", help="--real: metres of route before it that were left out too."
-        ),
-    ] = DEFAULT_GAP_M,
-    baseline_checkpoint: Annotated[
-        Path | None,
-        typer.Option(
-            "--baseline-checkpoint",
-            help="--real: the catworld-only checkpoint scored beside --checkpoint "
-            "(default: the catworld-only model/cat-lite).",
-        ),
-    ] = None,
-    dtype: Annotated[str, typer.Option("--dtype", help="fp32 or bf16.")] = "fp32",
-    progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
-    config_file: opts.ConfigOpt = None,
-    rgb_topic: opts.RgbOpt = None,
-    depth_topic: opts.DepthOpt = None,
-    camera_info_topic: opts.InfoOpt = None,
-    pose_topic: opts.PoseOpt = None,
-    intrinsics: opts.IntrinsicsOpt = None,
-    profiles_file: opts.ProfilesFileOpt = None,
-    workers: opts.WorkersOpt = 1,
-    ray_address: opts.RayAddressOpt = None,
-    threads: opts.ThreadsOpt = None,
-) -> None:
-    """Score a checkpoint with the paper's metrics: Tables II and III, and more on catworld.
+@dataclass(frozen=True, kw_only=True)
+class EvalRequest:
+    """``catviz eval``'s flags (see its help): recordings, NaviTrace and/or a real recording
+    to score ``checkpoint`` on, into ``out``; ``trace_width`` a share of the image width,
+    ``hold_out_gap`` metres."""
 
-    On catworld also the capability table and the Embodiment AUROC on paired planned paths.
+    recordings: list[Path] | None = None
+    checkpoint: Path | None = None  # None: the shipped model/cat-lite
+    out: Path = Path("results")
+    profile: str | None = None
+    robot: str | None = None
+    navitrace: Path | None = None
+    navitrace_split: str | None = None
+    positives: str = "trajectory"
+    every: int = 1
+    trace_width: float = TRACE_WIDTH_FRAC
+    baselines: bool = True
+    prior: Path | None = None
+    constant_map: bool = True
+    real: Path | None = None
+    real_robot: str = "car"
+    hold_out_route: float = DEFAULT_HOLDOUT_FRACTION
+    hold_out_gap: float = DEFAULT_GAP_M
+    baseline_checkpoint: Path | None = None
+    dtype: str = "fp32"
+    progress: bool = True
+    profiles_file: Path | None = None
+    workers: int = 1
+    ray_address: str | None = None
+    threads: int | None = None
+    config: ReplayConfig = field(default_factory=ReplayConfig)  # --config and its flags
 
-    An interrupted run resumes: run the same command again."""
+    def __post_init__(self) -> None:
+        if not self.recordings and self.navitrace is None and self.real is None:
+            raise CatvizError(
+                "nothing to evaluate: give recordings (catviz eval RUN.bag ...), "
+                "--navitrace DATA_DIR and/or --real BAG"
+            )
+
+
+def run_eval(req: EvalRequest) -> None:
+    """Score ``req.checkpoint`` with the paper's metrics: Tables II and III, and on catworld
+    the capability table and the Embodiment AUROC on paired planned paths; an interrupted
+    run resumes (the same request again)."""
+    recordings = req.recordings
+    checkpoint = req.checkpoint or SHIPPED_CHECKPOINT
+    out = req.out
+    profile = req.profile
+    robot = req.robot
+    navitrace = req.navitrace
+    navitrace_split = req.navitrace_split
+    positives = req.positives
+    every = req.every
+    trace_width = req.trace_width
+    baselines = req.baselines
+    prior = req.prior
+    constant_map = req.constant_map
+    real = req.real
+    real_robot = req.real_robot
+    hold_out_route = req.hold_out_route
+    hold_out_gap = req.hold_out_gap
+    baseline_checkpoint = req.baseline_checkpoint
+    dtype = req.dtype
+    progress = req.progress
+    profiles_file = req.profiles_file
+    workers = req.workers
+    ray_address = req.ray_address
+    threads = req.threads
     from catviz.threads import apply_threads
 
     apply_threads(threads)
@@ -190,6 +111,7 @@ def eval_command(
 
     from catviz.cat.inference import CATRunner
     from catviz.eval.evaluate import (
+        _PROFILE_SETS,
         _RUNNERS,
         EvalJob,
         evaluate_job,
@@ -209,14 +131,10 @@ def eval_command(
         write_table,
     )
     from catviz.fanout import fan_out, path_bytes, summary_rows
-    from catviz.profiles import load_profiles
+    from catviz.profiles import ProfileSet
 
     paths = [Path(p) for p in recordings or []]
-    if not paths and navitrace is None and real is None:
-        raise CatvizError(
-            "nothing to evaluate: give recordings (catviz eval RUN.bag ...), "
-            "--navitrace DATA_DIR and/or --real BAG"
-        )
+    profiles = ProfileSet.load(profiles_file)  # the command's one profile set
     if real is not None:
         check_output_dir(out, "--out", [real])
         real_eval(
@@ -227,10 +145,8 @@ def eval_command(
             holdout=hold_out_route,
             gap_m=hold_out_gap,
             out=out,
-            config=opts.recording_config(
-                config_file, rgb_topic, depth_topic, camera_info_topic, pose_topic, intrinsics
-            ),
-            profiles_file=profiles_file,
+            config=req.config,
+            profiles=profiles,
             progress=progress,
         )
         if not paths and navitrace is None:
@@ -239,13 +155,9 @@ def eval_command(
         if not p.exists():
             raise CatvizError(f"recording not found: {p}")
     check_output_dir(out, "--out", [*paths, *([navitrace] if navitrace else [])])
-    config = opts.recording_config(
-        config_file, rgb_topic, depth_topic, camera_info_topic, pose_topic, intrinsics
-    )
+    config = req.config
     console = Console(stderr=True)
-    runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype)
-    opts.use_profiles_file(runner, profiles_file)
-    profiles = load_profiles(profiles_file or DEFAULT_PROFILES_PATH)
+    runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype, profiles=profiles, note=print)
     datasets = []
     cmap = None
     stats: list = []
@@ -300,6 +212,7 @@ def eval_command(
             if workers == 1 and ray_address is None:
                 # here: a bar over every frame, the checkpoint already loaded
                 _RUNNERS[(str(checkpoint), dtype, str(profiles_file))] = runner
+                _PROFILE_SETS[str(profiles_file)] = profiles
                 task = bar.add_task("recordings", total=0)
                 frames_total = [0]
 
@@ -403,7 +316,7 @@ def real_eval(
     gap_m: float,
     out: Path,
     config,
-    profiles_file: Path | None,
+    profiles: ProfileSet,
     progress: bool,
 ) -> None:
     """``--real``: the real-image table (and the segmenter's) into ``out/real*``."""
@@ -411,11 +324,9 @@ def real_eval(
     from catviz.cat.checkpoint import checkpoint_profiles
     from catviz.eval.real import RealEvalRequest, default_profiles, evaluate_real
     from catviz.eval.tables import write_json, write_table
-    from catviz.profiles import load_profiles
 
     if not recording.exists():
         raise CatvizError(f"--real {recording}: not found")
-    profiles = load_profiles(profiles_file or DEFAULT_PROFILES_PATH)
     if baseline is None:
         baseline = trained_checkpoint(CATWORLD_CHECKPOINT)
     cat_profiles = default_profiles(checkpoint_profiles(checkpoint), robot)
@@ -469,7 +380,7 @@ def _constant_map(
     prior: Path | None,
     evaluated: list[Path],
     size: int,
-    profiles: dict[str, RobotProfile],
+    profiles: Mapping[str, RobotProfile],
     console: Console,
     on_frame: Callable[[], None] | None = None,
 ) -> ConstantMap | None:

@@ -1,28 +1,21 @@
-"""The ``catviz train`` command line: only the options, so the CLI starts fast.
-
-The training code (torch, the model, the data pipeline) is imported when the command
-runs, not when ``catviz --help`` or another command starts. The work is done by
-:func:`catviz.train.commands.run_training`.
-"""
+"""``catviz train``: the options, so the CLI starts fast; the work is
+:func:`catviz.train.request.train_checkpoint` (torch, the model and the data pipeline
+are imported when the command runs, not when ``catviz --help`` or another command
+starts)."""
 
 from __future__ import annotations
 
-import math
-from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from catviz import options as opts
 from catviz.assets import SHIPPED_CHECKPOINT
-from catviz.errors import CatvizError
+from catviz.cli import options as opts
 from catviz.io.holdout import DEFAULT_GAP_M, DEFAULT_HOLDOUT_FRACTION
-from catviz.profiles import DEFAULT_PROFILES_PATH
 from catviz.train.settings import (
     DENSE_FALLBACK,
     EVERY,
-    NEGATIVE_SOURCES,
     REAL_NEGATIVES,
     REAL_SHARED_LABELS,
     VAL_FRACTION,
@@ -33,37 +26,7 @@ DEFAULT_INIT = SHIPPED_CHECKPOINT
 _T = TrainConfig()  # every option's default is read from the dataclasses, never retyped
 
 
-def flag_problems(
-    *,
-    epochs: int,
-    batch_size: int,
-    lr: float,
-    weight_decay: float,
-    every: int,
-    val_fraction: float,
-    threads: int | None,
-) -> list[str]:
-    """Every out-of-range training flag, as "--flag value: what it must be" lines."""
-    problems = [
-        f"--{name.replace('_', '-')} {v}: must be 1 or more"
-        for name, v in (
-            ("epochs", epochs),
-            ("batch_size", batch_size),
-            ("every", every),
-            ("threads", threads),
-        )
-        if v is not None and v < 1
-    ]
-    if not (math.isfinite(lr) and 0 < lr <= 1):  # AdamW diverges long before lr = 1
-        problems.append(f"--lr {lr}: must be a finite number in (0, 1]")
-    if not (math.isfinite(weight_decay) and 0 <= weight_decay <= 1):
-        problems.append(f"--weight-decay {weight_decay}: must be a finite number in [0, 1]")
-    if not 0 <= val_fraction < 1:
-        problems.append(f"--val-fraction {val_fraction}: must be in [0, 1)")
-    return problems
-
-
-def train_command(
+def train(
     out: Annotated[
         Path,
         typer.Option("--out", help="Checkpoint folder to write (config.json + model.safetensors)."),
@@ -85,29 +48,12 @@ def train_command(
             "(--hold-out-route).",
         ),
     ] = None,
-    real_robot: Annotated[
-        str,
-        typer.Option("--real-robot", help="The profile that drove the --real recordings."),
-    ] = "car",
+    real_robot: opts.RealRobotOpt = "car",
     real_every: Annotated[
         int, typer.Option("--real-every", min=1, help="Keep every N-th frame of --real.")
     ] = 1,
-    hold_out_route: Annotated[
-        float,
-        typer.Option(
-            "--hold-out-route",
-            help="Share of each --real route, at its end, never trained on (for `catviz "
-            "eval --real`); 0 trains on all of it.",
-        ),
-    ] = DEFAULT_HOLDOUT_FRACTION,
-    hold_out_gap: Annotated[
-        float,
-        typer.Option(
-            "--hold-out-gap",
-            help="Metres of route before the held-out part also left out (what the camera "
-            "saw of it ahead).",
-        ),
-    ] = DEFAULT_GAP_M,
+    hold_out_route: opts.HoldOutRouteOpt = DEFAULT_HOLDOUT_FRACTION,
+    hold_out_gap: opts.HoldOutGapOpt = DEFAULT_GAP_M,
     real_negatives: Annotated[
         str,
         typer.Option(
@@ -244,9 +190,7 @@ def train_command(
             "and --val-fraction is not used.",
         ),
     ] = None,
-    profiles_file: Annotated[
-        Path, typer.Option("--profiles-file", help="Robot profiles (traversability vectors).")
-    ] = DEFAULT_PROFILES_PATH,
+    profiles_file: opts.ProfilesFileOpt = None,
     cache_dir: Annotated[
         Path | None,
         typer.Option("--cache-dir", help="Feature cache (default ~/.cache/catviz/features)."),
@@ -272,12 +216,8 @@ def train_command(
             "processes talk over NCCL (gloo on the CPU).",
         ),
     ] = "auto",
-    threads: Annotated[
-        int | None, typer.Option("--threads", help="torch CPU threads (default: torch's choice).")
-    ] = None,
-    progress: Annotated[
-        bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")
-    ] = True,
+    threads: opts.ThreadsOpt = None,
+    progress: opts.ProgressOpt = True,
     config_file: opts.ConfigOpt = None,
     rgb_topic: opts.RgbOpt = None,
     depth_topic: opts.DepthOpt = None,
@@ -286,84 +226,47 @@ def train_command(
     intrinsics: opts.IntrinsicsOpt = None,
 ) -> None:
     """Train a CAT checkpoint: InfoNCE against per-robot prototypes (paper III-C)."""
-    from catviz.paths import check_output_dir
-    from catviz.train.commands import RealRuns, RunConfig, default_cache_dir, run_training
-    from catviz.train.loop import TrainConfig
-    from catviz.train.losses import LossConfig
-    from catviz.train.pretrain import HeadFitConfig, PretrainConfig
+    from catviz.train.request import TrainRequest, train_checkpoint
 
-    problems = flag_problems(
-        epochs=epochs,
-        batch_size=batch_size,
-        lr=lr,
-        weight_decay=weight_decay,
-        every=every,
-        val_fraction=val_fraction,
-        threads=threads,
-    )
-    if problems:
-        raise CatvizError(f"{len(problems)} invalid flag(s): {'; '.join(problems)}")
-    if recordings is None and not real:
-        raise CatvizError("nothing to train on: give --recordings FOLDER and/or --real BAG")
-    if real_negatives not in NEGATIVE_SOURCES:
-        raise CatvizError(
-            f"--real-negatives {real_negatives!r}: choose one of {', '.join(NEGATIVE_SOURCES)}"
+    train_checkpoint(
+        TrainRequest(
+            out=out,
+            recordings=recordings,
+            real=real,
+            real_robot=real_robot,
+            real_every=real_every,
+            hold_out_route=hold_out_route,
+            hold_out_gap=hold_out_gap,
+            real_negatives=real_negatives,
+            real_shared_labels=real_shared_labels,
+            labels=labels,
+            dense_fallback=dense_fallback,
+            init=init,
+            pretrain_lite=pretrain_lite,
+            epochs=epochs,
+            batch_size=batch_size,
+            lr=lr,
+            weight_decay=weight_decay,
+            pretrain_epochs=pretrain_epochs,
+            no_paired_labels=no_paired_labels,
+            perturb_vectors=perturb_vectors,
+            demoted_negatives=demoted_negatives,
+            bf16=bf16,
+            lr_schedule=lr_schedule,
+            val_every=val_every,
+            seed=seed,
+            every=every,
+            val_fraction=val_fraction,
+            val_recordings=val_recordings,
+            profiles_file=profiles_file,
+            cache_dir=cache_dir,
+            run_dir=run_dir,
+            resume=resume,
+            device=device,
+            threads=threads,
+            progress=progress,
+            config=opts.recording_config(
+                config_file, rgb_topic, depth_topic, camera_info_topic, pose_topic, intrinsics
+            ),
         )
-    inputs = [*([recordings] if recordings else []), *(real or [])]
-    check_output_dir(out, "--out", [*inputs, *([val_recordings] if val_recordings else [])])
-    if cache_dir is not None:  # a file there was a traceback when the first entry was written
-        check_output_dir(cache_dir, "--cache-dir", inputs)
-    train_cfg = TrainConfig(
-        epochs=epochs,
-        batch_size=batch_size,
-        lr=lr,
-        weight_decay=weight_decay,
-        seed=seed,
-        loss=LossConfig(demoted_negatives=demoted_negatives),
-        paired_labels=not no_paired_labels,
-        perturb_vectors=perturb_vectors,
-        bf16=bf16,
-        val_every=val_every,
-        lr_schedule=lr_schedule,
     )
-    pretrain_cfg = replace(PretrainConfig(), seed=seed)
-    head_cfg = replace(HeadFitConfig(), seed=seed)
-    if pretrain_epochs is not None:
-        pretrain_cfg = replace(pretrain_cfg, epochs=pretrain_epochs)
-        head_cfg = replace(head_cfg, epochs=pretrain_epochs)
-    cfg = RunConfig(
-        recordings=recordings,
-        real=RealRuns(
-            list(real),
-            robot=real_robot,
-            every=real_every,
-            holdout=hold_out_route or None,
-            gap_m=hold_out_gap,
-            negatives=real_negatives,
-            shared_labels=real_shared_labels,
-        )
-        if real
-        else None,
-        out=out,
-        labels=labels,
-        dense_fallback=dense_fallback,
-        init=init,
-        profiles_file=profiles_file,
-        run_dir=run_dir,
-        cache_dir=cache_dir or default_cache_dir(),
-        every=every,
-        val_fraction=val_fraction,
-        val_recordings=val_recordings,
-        pretrain=pretrain_lite,
-        pretrain_config=pretrain_cfg,
-        head_config=head_cfg,
-        train_config=train_cfg,
-        resume=resume,
-        progress=progress,
-        threads=threads,
-        device=device,
-        recording=opts.recording_config(
-            config_file, rgb_topic, depth_topic, camera_info_topic, pose_topic, intrinsics
-        ),
-    )
-    run_training(cfg)
