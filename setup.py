@@ -2,7 +2,7 @@
 
 ``model/`` and ``recordings/`` sit beside the package in the checkout, where setuptools'
 package data cannot reach them, so ``build_py`` copies the files that
-``catviz/assets.py`` names (:data:`WHEEL_FILES`, :data:`OPTIONAL_WHEEL_FILES`) into
+``catviz/core/assets.py`` names (:data:`WHEEL_FILES`, :data:`OPTIONAL_WHEEL_FILES`) into
 ``catviz/_shipped/`` of the build. An editable install reads the checkout's own folders
 and copies nothing. Everything else is declared in pyproject.toml.
 """
@@ -19,9 +19,11 @@ HERE = Path(__file__).resolve().parent
 
 
 def _assets():
-    """catviz/assets.py by its path: importing the catviz package would need its
+    """catviz/core/assets.py by its path: importing the catviz package would need its
     dependencies, which a build environment does not have."""
-    spec = importlib.util.spec_from_file_location("_catviz_assets", HERE / "catviz" / "assets.py")
+    spec = importlib.util.spec_from_file_location(
+        "_catviz_assets", HERE / "catviz" / "core" / "assets.py"
+    )
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -40,7 +42,7 @@ class BuildPyWithShippedFiles(build_py):
         if missing:
             raise SystemExit(
                 f"cannot build a wheel without {', '.join(missing)} "
-                "(see catviz/assets.py WHEEL_FILES)"
+                "(see catviz/core/assets.py WHEEL_FILES)"
             )
         optional = [rel for rel in assets.OPTIONAL_WHEEL_FILES if (HERE / rel).is_file()]
         target = Path(self.build_lib) / "catviz" / assets.SHIPPED_DIR_NAME

@@ -91,9 +91,9 @@ DRIVE_CHILD = r"""
 import json, sys, time
 t_start = float(sys.argv[1]); out = sys.argv[2]; steps = int(sys.argv[3])
 threads = None if sys.argv[4] == "-" else int(sys.argv[4])
-from catviz.threads import apply_threads
+from catviz.core.threads import apply_threads
 apply_threads(threads)
-from catviz.assets import trained_checkpoint
+from catviz.core.assets import trained_checkpoint
 from catviz.cat.inference import CATRunner
 from catviz.drive.trial import MapSources, TrialConfig, drive_trial
 from catviz.synth.renderer import compile_renderer

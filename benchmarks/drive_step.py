@@ -32,9 +32,10 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")  # before numba loads (the rende
 
 # catviz before numpy, as in the `catviz` command: its __init__ keeps OpenBLAS to one
 # thread (numpy is imported in main)
-from catviz.assets import trained_checkpoint
 from catviz.cat.inference import CATRunner
 from catviz.config import ReplayConfig
+from catviz.core.assets import trained_checkpoint
+from catviz.core.topics import CAMERA_FRAME
 from catviz.drive.trial import MAP_EVERY, base_pose, goal_x
 from catviz.geometry.camera import CameraModel, millimetres_to_metres
 from catviz.pipeline import footprint_for
@@ -45,7 +46,6 @@ from catviz.synth.renderer import CameraModel as RenderCamera
 from catviz.synth.renderer import compile_renderer, render
 from catviz.synth.scenes import build_scene
 from catviz.synth.sensor import ColorModel, DepthModel, noisy_depth, sensor_rgb
-from catviz.topics import CAMERA_FRAME
 
 STAGES = ("render", "sensor", "model", "planner")
 

@@ -1,7 +1,7 @@
 """Speed of the per-frame metrics on one 224 x 224 frame (target: under 5 ms a frame).
 
-Times :func:`catviz.eval.metrics.path_metrics` (Mean Trav., AUROC, AUPRC, Ext.Act.@90R
-from one sort) and :func:`~catviz.eval.metrics.embodiment_auroc` on random float32 score
+Times :func:`catviz.scoring.metrics.path_metrics` (Mean Trav., AUROC, AUPRC, Ext.Act.@90R
+from one sort) and :func:`~catviz.scoring.metrics.embodiment_auroc` on random float32 score
 maps with a path-like positive mask, and scikit-learn's ``roc_auc_score`` +
 ``average_precision_score`` on the same frame for scale (if installed).
 
@@ -17,7 +17,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from catviz.eval.metrics import embodiment_auroc, path_metrics
+from catviz.scoring.metrics import embodiment_auroc, path_metrics
 
 TARGET_MS = 5.0
 

@@ -14,7 +14,7 @@ traversable mask of that robot (``/gt/traversable/<robot>``). Per run and pooled
   target is at least 0.15 with at most 30 % of frames flagged);
 - **caught**: of the labelled frames with IoU < 0.5, the share flagged.
 
-Default runs: the held-out ones (``catviz.synth.TEST_SPLIT`` and the v2 test-split pair
+Default runs: the held-out ones (``catviz.catalog.TEST_SPLIT`` and the v2 test-split pair
 ``DEMO_PAIR``); ``--train`` takes the bundled training runs instead (the defaults were
 chosen on training runs), ``--split-dir`` adds every run of a ``catviz synth --split``
 folder. The real bag (``--real``, default ``../shared/real-train/kitti-street`` beside
@@ -42,16 +42,16 @@ from pathlib import Path
 
 import numpy as np
 
-from catviz.assets import REPO_ROOT
+from catviz.catalog import BUNDLED_RUNS, DEMO_PAIR, RECORDINGS_DIR, TEST_SPLIT
 from catviz.config import ReplayConfig
+from catviz.core.assets import REPO_ROOT
 from catviz.io.sync import FrameSource
 from catviz.labels.backends import ClassicBackend
 from catviz.labels.health import default_thresholds, reason_kinds
 from catviz.labels.labeler import DEFAULT_MAX_SEEDLESS_S, label_recording
 from catviz.labels.storage import load_labels
 from catviz.profiles import RobotProfile, load_profiles
-from catviz.scores import mask_iou
-from catviz.synth import BUNDLED_RUNS, DEMO_PAIR, RECORDINGS_DIR, TEST_SPLIT
+from catviz.scoring.overlap import mask_iou
 
 FAIL_IOU = 0.5  # a label below this IoU against the ground truth is a failure
 REAL_BAG = REPO_ROOT.parent / "shared" / "real-train" / "kitti-street"

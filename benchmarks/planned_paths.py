@@ -36,12 +36,12 @@ from catviz.config import ReplayConfig
 from catviz.eval.capability import ground_truth_pair
 from catviz.eval.defaults import TRACE_WIDTH_FRAC
 from catviz.eval.evaluate import PAIR, MethodScores, _square_depth
-from catviz.eval.metrics import embodiment_auroc
 from catviz.eval.paired_paths import depth_width_fn, plan_paired_paths
+from catviz.io.recordings import find_recordings, robot_of
 from catviz.io.sync import FrameSource
 from catviz.pipeline import footprint_for
 from catviz.profiles import load_profiles
-from catviz.recordings import find_recordings, robot_of
+from catviz.scoring.metrics import embodiment_auroc
 
 METHODS = ("cat", "semantic_prior", "uniform_capability")
 COLUMNS = ("embw", "embl", "embw_haz", "embw_shr", "Tw_wex", "Tw_haz", "Tw_shr", "Tl_lex", "Tl_wex")

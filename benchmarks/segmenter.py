@@ -1,6 +1,6 @@
 """Terrain segmenter recall per class on the held-out catworld runs, per checkpoint.
 
-For every frame of ``catviz.synth.TEST_SPLIT`` (every ``--every``-th), the checkpoint's
+For every frame of ``catviz.catalog.TEST_SPLIT`` (every ``--every``-th), the checkpoint's
 segmenter (through :class:`catviz.cat.inference.CATRunner`, exactly as replay runs it)
 gives S at 224 x 224; its arg-max is compared with ``/gt/semantic`` resized (nearest) to
 the same square frame, on terrain pixels (sky and person are not prompts). Printed per
@@ -25,13 +25,13 @@ import cv2
 import numpy as np
 
 from catviz.cat.inference import CATRunner
+from catviz.catalog import BUNDLED_RUNS
 from catviz.config import ReplayConfig
+from catviz.core.terrain import NUM_TERRAIN_CLASSES, TERRAIN_NAMES
+from catviz.core.topics import GT_SEMANTIC_TOPIC as GT_SEMANTIC
+from catviz.io.recordings import find_recordings
 from catviz.io.sync import FrameSource
 from catviz.profiles import get_profile
-from catviz.recordings import find_recordings
-from catviz.synth import BUNDLED_RUNS
-from catviz.terrain import NUM_TERRAIN_CLASSES, TERRAIN_NAMES
-from catviz.topics import GT_SEMANTIC_TOPIC as GT_SEMANTIC
 from catviz.train.pretrain import confusion_summary
 
 GATED = ("stairs", "mud", "rocks", "gravel")

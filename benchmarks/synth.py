@@ -13,8 +13,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from catviz.catalog import BUNDLED_RUNS
 from catviz.profiles import load_profiles
-from catviz.synth import BUNDLED_RUNS, DEFAULT_DURATION_S, DEFAULT_RATE_HZ, DEFAULT_SEED
+from catviz.synth import DEFAULT_DURATION_S, DEFAULT_RATE_HZ, DEFAULT_SEED
 from catviz.synth.recorder import RunConfig, record
 from catviz.synth.renderer import CameraModel, render
 from catviz.synth.scenes import SCENE_NAMES, build_scene

@@ -1,9 +1,9 @@
 """catviz: replay robot recordings through the CAT traversability pipeline into Rerun."""
 
-from catviz.threads import configure_environment
+from catviz.core.threads import configure_environment
 
 # OpenMP's wait policy and OpenBLAS's thread count are read when those libraries load:
-# set them before numpy, torch or numba do (catviz.threads says what each one costs).
+# set them before numpy, torch or numba do (catviz.core.threads says what each one costs).
 configure_environment()
 
 __version__ = "0.1.0"

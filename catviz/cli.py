@@ -1,6 +1,6 @@
 """The ``catviz`` command line: thin wrappers over library functions.
 
-A :class:`~catviz.errors.CatvizError` anywhere below ends the command with its message on
+A :class:`~catviz.core.errors.CatvizError` anywhere below ends the command with its message on
 one line and exit code 2; nothing else is caught, so bugs keep their traceback.
 """
 
@@ -20,7 +20,8 @@ from rich.table import Table
 
 from catviz import __version__
 from catviz.config import load_config
-from catviz.errors import EXIT_USER_ERROR, CatvizError, ExitNowError
+from catviz.core.errors import EXIT_USER_ERROR, CatvizError, ExitNowError
+from catviz.core.threads import apply_threads
 from catviz.eval.defaults import MIN_AUROC
 from catviz.options import (
     ConfigOpt,
@@ -32,7 +33,6 @@ from catviz.options import (
     ThreadsOpt,
 )
 from catviz.options import apply_overrides as _apply_overrides
-from catviz.threads import apply_threads
 
 app = typer.Typer(
     name="catviz",
@@ -62,7 +62,7 @@ def _start(
         ),
     ] = False,
 ) -> None:
-    """Every command starts with catviz's thread policy (catviz.threads); the commands
+    """Every command starts with catviz's thread policy (catviz.core.threads); the commands
     that compute take --threads to change its count. ``catviz --version`` is the one
     option before a command."""
     apply_threads()
@@ -306,7 +306,7 @@ def replay(
     if checkpoint is not None:
         names = None if profiles is None else [p.strip() for p in profiles.split(",") if p.strip()]
         if demo and names is None:
-            from catviz.synth import DEMO_PROFILES
+            from catviz.catalog import DEMO_PROFILES
 
             names = list(DEMO_PROFILES)
         model = ModelOptions(checkpoint, names, encoder, segmenter, dtype, profiles_file)
@@ -351,7 +351,7 @@ def snapshot(
     ] = None,
 ) -> None:
     """A PNG of the viewer at one frame, with the recording's blueprint (headless viewer)."""
-    from catviz.paths import check_output_file
+    from catviz.core.paths import check_output_file
     from catviz.viz.snapshot import snapshot as take
 
     check_output_file(out, "--out", [recording])
@@ -385,7 +385,7 @@ def print_summary(stats, extra: list[tuple[str, str]] | None = None) -> None:
 def _default_recording() -> Path:
     """The bundled demo recording (a checkout's recordings/, a wheel's package data),
     with a one-line error saying where it should be and how to get it."""
-    from catviz.synth import DEFAULT_DEMO_RECORDING
+    from catviz.catalog import DEFAULT_DEMO_RECORDING
 
     if not DEFAULT_DEMO_RECORDING.is_dir():
         raise CatvizError(
@@ -399,9 +399,9 @@ def _default_recording() -> Path:
 def _register_subcommands() -> None:
     """Commands that live next to their library code."""
     from catviz.drive.commands import drive_command
+    from catviz.eval.ablate_command import ablate_command
     from catviz.eval.commands import eval_command
-    from catviz.eval.export import export_command
-    from catviz.experiments.commands import ablate_command
+    from catviz.export.npz import export_command
     from catviz.labels.commands import (
         label_command,
         review_export_command,
@@ -450,8 +450,8 @@ INTERRUPTED = (
 
 def _check_float_flags(typer_app: typer.Typer) -> None:
     """Every command of ``typer_app`` (and its groups) refuses NaN and infinite float
-    flags with one line (:func:`catviz.values.finite_flags`)."""
-    from catviz.values import finite_flags
+    flags with one line (:func:`catviz.core.values.finite_flags`)."""
+    from catviz.core.values import finite_flags
 
     for info in typer_app.registered_commands:
         if info.callback is not None:

@@ -25,9 +25,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from catviz.errors import CatvizError
-from catviz.paths import require_regular_file
-from catviz.values import MAX_METRES, MAX_SECONDS
+from catviz.core.errors import CatvizError
+from catviz.core.paths import require_regular_file
+from catviz.core.values import MAX_METRES, MAX_SECONDS
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -112,7 +112,7 @@ class ReplayConfig:
 
 
 # section.key -> (low, high, low is exclusive) for the numbers; every float must also be
-# finite. Seconds and metres are bounded above as well (catviz.values): a horizon of
+# finite. Seconds and metres are bounded above as well (catviz.core.values): a horizon of
 # 1e300 s would overflow when it becomes nanoseconds.
 RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "sync.depth_tolerance_s": (0.0, MAX_SECONDS, False),

@@ -14,7 +14,7 @@ from typing import Annotated
 import typer
 
 from catviz.config import ReplayConfig, load_config
-from catviz.threads import MAX_PARALLEL_FRAMES
+from catviz.core.threads import MAX_PARALLEL_FRAMES
 
 ConfigOpt = Annotated[
     Path | None, typer.Option("--config", "-c", help="TOML config file (see catviz/config.py).")
@@ -49,7 +49,7 @@ WorkersOpt = Annotated[
 def _ray_address(value: str | None) -> str | None:
     """``--ray-address`` checked for its form when the flags are read (one line)."""
     if value is not None:
-        from catviz.fanout import check_ray_address
+        from catviz.jobs.fanout import check_ray_address
 
         check_ray_address(value)
     return value

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.geometry.trajectory import (
     Footprint,
     OcclusionTest,

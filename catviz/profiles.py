@@ -2,7 +2,7 @@
 
 Profiles live in ``model/profiles.toml``; this module reads them into
 :class:`RobotProfile` objects. The traversability vector is re-ordered to the class order
-of :mod:`catviz.terrain`, so a TOML file that lists classes in another order, or misses
+of :mod:`catviz.core.terrain`, so a TOML file that lists classes in another order, or misses
 one, is caught here rather than silently misaligned.
 """
 
@@ -15,13 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from catviz.assets import PROFILES_FILE
 from catviz.config import read_toml
-from catviz.errors import CatvizError
+from catviz.core.assets import PROFILES_FILE
+from catviz.core.errors import CatvizError
+from catviz.core.paths import check_name
+from catviz.core.terrain import TERRAIN_NAMES
+from catviz.core.values import MAX_METRES, MAX_SECONDS
 from catviz.geometry.transforms import R_BODY_OPTICAL, make_T, rpy_to_matrix
-from catviz.paths import check_name
-from catviz.terrain import TERRAIN_NAMES
-from catviz.values import MAX_METRES, MAX_SECONDS
 
 DEFAULT_PROFILES_PATH = PROFILES_FILE
 M = MAX_METRES

@@ -18,31 +18,16 @@ PACKAGE = Path(__file__).resolve().parents[1] / "catviz"
 #: package itself, which holds only ``__version__``); a unit may import units of its own
 #: layer or below, never above.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    (
-        "__init__",
-        "errors",
-        "atomic",
-        "hashing",
-        "procs",
-        "topics",
-        "terrain",
-        "assets",
-        "console",
-        "scores",
-        "fanout",
-        "threads",
-        "values",
-    ),
-    ("paths", "geometry", "provenance"),
+    ("__init__", "core"),  # the leaf utilities (catviz/core/: errors, atomic, paths, ...)
+    ("jobs", "catalog", "geometry"),
     ("config", "perception"),
     ("profiles", "options"),
     ("io", "cat", "planner"),
-    ("synth", "pipeline"),
-    ("recordings",),
+    ("synth", "pipeline", "scoring"),
     ("labels", "viz", "vlm"),
-    ("eval",),
     ("train",),
-    ("experiments", "replay", "drive"),
+    ("eval", "export"),
+    ("replay", "drive"),
     ("cli",),
 )
 
@@ -129,14 +114,15 @@ def test_the_checker_sees_a_planted_upward_import_and_circle(tmp_path, monkeypat
     fake = tmp_path / "catviz"
     for name, body in {
         "__init__.py": "",
-        "errors.py": "import catviz.cli\n",
-        "cli.py": "from catviz import errors\n",
+        "core/__init__.py": "",
+        "core/errors.py": "import catviz.cli\n",
+        "cli.py": "from catviz.core import errors\n",
     }.items():
         (fake / name).parent.mkdir(parents=True, exist_ok=True)
         (fake / name).write_text(body)
     monkeypatch.setattr(__import__(__name__), "PACKAGE", fake)
     g = graph()
-    assert g["catviz.errors"] == {"catviz.cli"} and g["catviz.cli"] >= {"catviz.errors"}
+    assert g["catviz.core.errors"] == {"catviz.cli"} and g["catviz.cli"] >= {"catviz.core.errors"}
     for check in (test_packages_import_downward_only, test_no_import_circles):
         try:
             check()

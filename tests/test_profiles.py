@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
+from catviz.core.terrain import TERRAIN_NAMES
 from catviz.profiles import get_profile, load_profiles
-from catviz.terrain import TERRAIN_NAMES
 
 
 def test_shipped_profiles_and_footprints():
@@ -114,7 +114,7 @@ def test_an_error_with_brackets_reaches_the_terminal_whole(tmp_path):
 
 
 def test_ground_truth_only_ids_follow_the_terrain_classes():
-    from catviz.terrain import GT_CLASSES, PERSON, SKY, TERRAIN_CLASSES
+    from catviz.core.terrain import GT_CLASSES, PERSON, SKY, TERRAIN_CLASSES
 
     assert [c.id for c in TERRAIN_CLASSES] == list(range(len(TERRAIN_CLASSES)))
     assert (SKY.id, PERSON.id) == (len(TERRAIN_CLASSES), len(TERRAIN_CLASSES) + 1)

@@ -2,8 +2,8 @@
 
 import sys
 
-from catviz.assets import REPO_ROOT
-from catviz.provenance import command_line, portable_arg, portable_path
+from catviz.core.assets import REPO_ROOT
+from catviz.core.provenance import command_line, portable_arg, portable_path
 
 
 def test_absolute_paths_become_relative_or_elided() -> None:
@@ -22,9 +22,7 @@ def test_paths_in_provenance_are_relative_inside_the_checkout_else_kept() -> Non
 
 
 def test_command_line_has_no_machine_path(monkeypatch) -> None:
-    script = str(REPO_ROOT / "catviz" / "experiments" / "table4.py")
+    script = str(REPO_ROOT / "experiments" / "table4.py")
     argv = [script, "--out", str(REPO_ROOT / "model" / "cat-lite"), "--work", "/tmp/x/w"]
     monkeypatch.setattr(sys, "argv", argv)
-    assert command_line() == (
-        "python -m catviz.experiments.table4 --out model/cat-lite --work .../w"
-    )
+    assert command_line() == ("python experiments/table4.py --out model/cat-lite --work .../w")

@@ -1,4 +1,4 @@
-"""The thread policy (catviz.threads): environment, counts, and frames in parallel."""
+"""The thread policy (catviz.core.threads): environment, counts, and frames in parallel."""
 
 from __future__ import annotations
 
@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 import torch
 
-from catviz import threads
-from catviz.console import rate_text
-from catviz.errors import CatvizError
+from catviz.core import threads
+from catviz.core.console import rate_text
+from catviz.core.errors import CatvizError
 
 
 def test_importing_catviz_sets_the_wait_policy_and_keeps_what_the_user_set():
@@ -179,7 +179,7 @@ def test_frames_in_parallel_give_the_maps_of_one_thread(tmp_path):
         return runner(frame[0], frame[1], ["wheeled", "legged"]).traversability["legged"]
 
     before = torch.get_num_threads()
-    torch.set_num_threads(1)  # what --threads 1 sets (catviz.threads.apply_threads)
+    torch.set_num_threads(1)  # what --threads 1 sets (catviz.core.threads.apply_threads)
     try:
         one = [f.result() for _, f in threads.frame_parallel(maps, frames, 1)]
     finally:

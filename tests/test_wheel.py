@@ -21,7 +21,7 @@ import pytest
 from _rrd import rows_per_entity
 
 import catviz
-from catviz.assets import OPTIONAL_WHEEL_FILES, REPO_ROOT, WHEEL_FILES
+from catviz.core.assets import OPTIONAL_WHEEL_FILES, REPO_ROOT, WHEEL_FILES
 from tests._flatworld import FlatWorld, write_flat_bag
 
 # What a build reads besides the package: setup.py copies WHEEL_FILES in.
@@ -117,7 +117,9 @@ def test_the_wheel_carries_the_model_and_the_demo_only(wheel):
 
 def test_installed_wheel_runs_outside_the_checkout(venv, tmp_path):
     bin_ = venv / "bin"
-    where = _run(bin_ / "python", "-c", "import catviz.assets as a; print(a.ROOT)", cwd=tmp_path)
+    where = _run(
+        bin_ / "python", "-c", "import catviz.core.assets as a; print(a.ROOT)", cwd=tmp_path
+    )
     root = Path(where.stdout.strip())
     assert root.is_relative_to(venv) and not root.is_relative_to(REPO_ROOT), root
 

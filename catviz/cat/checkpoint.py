@@ -30,14 +30,14 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file
 
-from catviz.atomic import atomic_save_safetensors, atomic_write_text
 from catviz.cat.model import CATConfig, CATModel
-from catviz.errors import CatvizError
-from catviz.hashing import file_sha256
-from catviz.paths import check_name, require_regular_file
+from catviz.core.atomic import atomic_save_safetensors, atomic_write_text
+from catviz.core.errors import CatvizError
+from catviz.core.hashing import file_sha256
+from catviz.core.paths import check_name, require_regular_file
+from catviz.core.values import typed_problems
 from catviz.perception.encoders import EncoderConfig
 from catviz.perception.segmenter import SegmenterConfig
-from catviz.values import typed_problems
 
 FORMAT = "catviz-cat-checkpoint"
 #: encoder / segmenter kinds whose weights are trained here and stored in the checkpoint
@@ -81,7 +81,7 @@ def save_pretrained(
     DINOv3/CLIPSeg ones are referenced by ``config.source`` only. ``provenance``: free
     JSON (training data, commit, epochs...).
     """
-    from catviz.terrain import TERRAIN_NAMES
+    from catviz.core.terrain import TERRAIN_NAMES
 
     out = Path(path)
     out.mkdir(parents=True, exist_ok=True)

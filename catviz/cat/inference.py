@@ -23,7 +23,7 @@ import torch
 
 from catviz.cat.checkpoint import from_pretrained, load_lite_weights
 from catviz.cat.model import CATModel, as_numpy
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.perception.encoders import (
     AnyEncoder,
     EfficientNetEncoder,

@@ -25,9 +25,9 @@ import torch.nn.functional as F
 from torch import nn
 
 from catviz.cat.spade import SPADEResnetBlock, resize_condition
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
+from catviz.core.terrain import NUM_TERRAIN_CLASSES
 from catviz.profiles import RobotProfile
-from catviz.terrain import NUM_TERRAIN_CLASSES
 
 CONDITIONINGS = ("spade", "uniform", "concat", "global")
 PROTOTYPES = ("per-robot", "shared", "multiple")

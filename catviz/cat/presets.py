@@ -3,7 +3,7 @@
 - ``offline``: the frozen EfficientNet-Lite0 ImageNet encoder (d = 1392) + the feature-
   head segmenter + a narrower decoder; the offline default, fast on a CPU, and the only
   one with real pretrained weights installable here. The shipped ``model/cat-lite`` is
-  trained on catworld by ``python -m catviz.experiments.reproduce`` (see its MODEL_CARD.md).
+  trained on catworld by ``python experiments/reproduce.py`` (see its MODEL_CARD.md).
 - ``lite``: the earlier lite CNN encoder (d = 128) + lite segmenter, both trained from
   scratch on catworld: no real-world semantics; kept as a comparison.
 - ``paper``: DINOv3 + CLIPSeg with Table I dims (d' = 384, D = 64); d follows the

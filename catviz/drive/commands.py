@@ -9,9 +9,9 @@ from typing import Annotated
 import typer
 
 from catviz import options as opts
-from catviz.assets import trained_checkpoint
-from catviz.errors import CatvizError
-from catviz.paths import check_output_dir
+from catviz.core.assets import trained_checkpoint
+from catviz.core.errors import CatvizError
+from catviz.core.paths import check_output_dir
 
 MAP_HELP = (
     "Map the planner drives on: cat (the model), prior (its semantic prior alone: "
@@ -183,8 +183,8 @@ def drive_command(
 
     One ROS 2 bag per trial, with the plan on /catviz/plan. --trials: the success table
     with 95 % Wilson intervals."""
+    from catviz.core.threads import apply_threads
     from catviz.drive.trial import MAP_SOURCES, MODEL_MAPS, PLANNERS, TrialConfig
-    from catviz.threads import apply_threads
 
     apply_threads(threads)
     check_output_dir(out, "--out")
@@ -232,7 +232,7 @@ def drive_command(
             raise CatvizError(f"--constant-map {constant_map}: not found")
     from rich.console import Console
 
-    from catviz.console import RENDERER_STATUS
+    from catviz.core.console import RENDERER_STATUS
     from catviz.planner.grid import compile_search
     from catviz.synth.renderer import compile_renderer
 
@@ -240,8 +240,8 @@ def drive_command(
         compile_renderer()
         compile_search()
     if trials:
+        from catviz.catalog import HELD_OUT_SCENE, TRAIN_SCENES
         from catviz.drive.trials import default_arms, run_trials
-        from catviz.synth import HELD_OUT_SCENE, TRAIN_SCENES
 
         chosen = (
             [s.strip() for s in scenes.split(",") if s.strip()]
@@ -329,7 +329,7 @@ def drive_command(
 def drive_one(config, out: Path, sources, profiles_file: Path | None, progress: bool, view):
     """One trial under a progress bar, its steps logged to ``view`` (a
     :class:`catviz.drive.view.RoutesView`) when there is one."""
-    from catviz.console import progress_bar
+    from catviz.core.console import progress_bar
     from catviz.drive.trial import drive_trial
 
     def on_step(step: int, t: float, pose: tuple[float, float, float], plan) -> None:

@@ -44,10 +44,11 @@ import cv2
 import numpy as np
 
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
+from catviz.core.paths import child_path
+from catviz.core.topics import CAMERA_FRAME, gt_traversable_topic
 from catviz.geometry.camera import CameraModel, millimetres_to_metres
 from catviz.geometry.trajectory import Footprint
-from catviz.paths import child_path
 from catviz.pipeline import footprint_for
 from catviz.planner.grid import Command, Goal, GridPlanner
 from catviz.planner.pursuit import plan_on_map
@@ -58,7 +59,6 @@ from catviz.synth.renderer import CameraModel as RenderCamera
 from catviz.synth.renderer import render
 from catviz.synth.scenes import Scene, build_scene
 from catviz.synth.sensor import ColorModel, DepthModel, noisy_depth, sensor_rgb
-from catviz.topics import CAMERA_FRAME, gt_traversable_topic
 
 if TYPE_CHECKING:
     from catviz.cat.inference import CATRunner

@@ -34,7 +34,10 @@ from pathlib import Path
 
 import numpy as np
 
-from catviz.atomic import atomic_write_text
+from catviz.core.atomic import atomic_write_text
+from catviz.core.errors import CatvizError
+from catviz.core.hashing import inputs_digest
+from catviz.core.provenance import command_line, git_commit, portable_path
 from catviz.drive.trial import (
     MAP_SOURCES,
     MODEL_MAPS,
@@ -47,11 +50,8 @@ from catviz.drive.trial import (
     goal_x,
     route_exists,
 )
-from catviz.errors import CatvizError
 from catviz.eval.tables import Table, write_json
-from catviz.hashing import inputs_digest
 from catviz.profiles import RobotProfile, load_profiles
-from catviz.provenance import command_line, git_commit, portable_path
 from catviz.synth.scenes import build_scene
 
 # Bump when a change to the drive, the planners or the scenes changes trial outcomes:
@@ -328,7 +328,7 @@ def run_trials(
     x ``profiles`` x ``arms`` (kept records reused when ``resume``); writes
     ``out/trials.md|csv|json``, ``out/trials-runs.json`` and ``out/runs/``. Returns the
     tables."""
-    from catviz.fanout import fan_out
+    from catviz.jobs.fanout import fan_out
 
     known = load_profiles(profiles_file)
     maps = {a.map_source for a in arms}

@@ -17,7 +17,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from catviz.paths import check_output_file
+from catviz.core.paths import check_output_file
 from catviz.profiles import RobotProfile
 from catviz.synth.groundtruth import traversable_cells
 from catviz.synth.scenes import Scene

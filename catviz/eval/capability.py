@@ -2,7 +2,7 @@
 
 On catworld every frame carries each profile's exact traversable mask
 (``/gt/traversable/<profile>``). Squashed to the model's square frame (N x N, 224,
-nearest; :func:`catviz.eval.masks.to_square`) the legged and wheeled masks split the
+nearest; :func:`catviz.scoring.positives.to_square`) the legged and wheeled masks split the
 frame into four regions (:func:`region_masks`):
 
 - ``legged_only``: legged-traversable and not wheeled-traversable (stairs, rocks, mud);
@@ -50,18 +50,18 @@ import cv2
 import numpy as np
 import torch
 
-from catviz.atomic import atomic_write_bytes
 from catviz.cat.inference import CATRunner
 from catviz.cat.model import CATModel, CATOutput, HeadFeatures, as_numpy
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
-from catviz.eval.masks import to_square
-from catviz.eval.metrics import region_masks, region_means
+from catviz.core.atomic import atomic_write_bytes
+from catviz.core.errors import CatvizError
+from catviz.core.topics import GT_TRAVERSABLE_PREFIX as GT_TRAVERSABLE
+from catviz.io.recordings import find_recordings, robot_of
 from catviz.io.sync import FrameSource
 from catviz.pipeline import Pipeline
 from catviz.profiles import RobotProfile
-from catviz.recordings import find_recordings, robot_of
-from catviz.topics import GT_TRAVERSABLE_PREFIX as GT_TRAVERSABLE
+from catviz.scoring.metrics import region_masks, region_means
+from catviz.scoring.positives import to_square
 
 WHEELED, LEGGED = "wheeled", "legged"
 ANCHOR = WHEELED  # the profile whose prototype / vector is held fixed
@@ -324,7 +324,7 @@ def load_constant_map(
 ) -> ConstantMap:
     """The constant map from ``path``: an ``.npy`` (N, N) float array (loaded without
     pickle, resized to size x size with area averaging when it has another size), or a
-    folder of recordings whose training runs (not :data:`catviz.synth.TEST_SPLIT`, not
+    folder of recordings whose training runs (not :data:`catviz.catalog.TEST_SPLIT`, not
     named in ``exclude``) give :func:`trajectory_prior`."""
     path = Path(path)
     if path.suffix == ".npy":

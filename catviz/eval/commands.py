@@ -15,11 +15,11 @@ from rich.console import Console
 from rich.markup import escape
 
 from catviz import options as opts
-from catviz.assets import SHIPPED_CHECKPOINT
-from catviz.errors import CatvizError
+from catviz.core.assets import SHIPPED_CHECKPOINT
+from catviz.core.errors import CatvizError
+from catviz.core.paths import check_output_dir
 from catviz.eval.defaults import TRACE_WIDTH_FRAC
 from catviz.io.holdout import DEFAULT_GAP_M, DEFAULT_HOLDOUT_FRACTION
-from catviz.paths import check_output_dir
 from catviz.profiles import DEFAULT_PROFILES_PATH
 
 PARTS_DIR = ".parts"  # per-recording results of an unfinished eval, under --out
@@ -30,7 +30,7 @@ if TYPE_CHECKING:
 
 
 def _progress(console: Console, enabled: bool):
-    from catviz.console import progress_bar
+    from catviz.core.console import progress_bar
 
     return progress_bar(console, transient=True, enabled=enabled)
 
@@ -181,7 +181,7 @@ def eval_command(
     On catworld also the capability table and the Embodiment AUROC on paired planned paths.
 
     An interrupted run resumes: run the same command again."""
-    from catviz.threads import apply_threads
+    from catviz.core.threads import apply_threads
 
     apply_threads(threads)
     import torch
@@ -206,7 +206,7 @@ def eval_command(
         write_json,
         write_table,
     )
-    from catviz.fanout import fan_out, path_bytes, summary_rows
+    from catviz.jobs.fanout import fan_out, path_bytes, summary_rows
     from catviz.profiles import load_profiles
 
     paths = [Path(p) for p in recordings or []]
@@ -254,7 +254,7 @@ def eval_command(
                 prior, paths, runner.out_size, profiles, console, on_frame=lambda: bar.advance(task)
             )
         if paths:
-            from catviz.synth import TEST_SPLIT
+            from catviz.catalog import TEST_SPLIT
 
             held_out = all(p.name in TEST_SPLIT or p.stem in TEST_SPLIT for p in paths)
             name = "Held-out split" if held_out else "Recordings"
@@ -354,7 +354,7 @@ def eval_command(
     for t in tables:
         write_table(t, out)
         print(t.markdown())  # stdout, unwrapped: pipe it into a report
-    from catviz.provenance import command_line, git_commit, portable_path
+    from catviz.core.provenance import command_line, git_commit, portable_path
 
     write_json(
         {
@@ -401,8 +401,8 @@ def real_eval(
     progress: bool,
 ) -> None:
     """``--real``: the real-image table (and the segmenter's) into ``out/real*``."""
-    from catviz.assets import CATWORLD_CHECKPOINT, trained_checkpoint
     from catviz.cat.checkpoint import checkpoint_profiles
+    from catviz.core.assets import CATWORLD_CHECKPOINT, trained_checkpoint
     from catviz.eval.real import RealEvalRequest, default_profiles, evaluate_real
     from catviz.eval.tables import write_json, write_table
     from catviz.profiles import load_profiles
@@ -464,8 +464,8 @@ def _constant_map(
 ) -> ConstantMap | None:
     """The constant-map baseline from ``--prior``, or from recordings/ by default (None,
     with a note, when recordings/ has no training runs)."""
+    from catviz.catalog import RECORDINGS_DIR
     from catviz.eval.capability import load_constant_map
-    from catviz.synth import RECORDINGS_DIR
 
     exclude = [n for p in evaluated for n in (p.name, p.stem)]
     if prior is not None:

@@ -4,7 +4,7 @@ Per frame, in the model's square frame (224 x 224; masks resized nearest), for e
 METHOD (:data:`METHODS`) and each scored profile:
 
 - Table II (``t2/<method>/<metric>``): Mean Trav., AUROC, AUPRC, Ext.Act.@90R of the
-  queried profile's map against the positive mask (see :mod:`catviz.eval.masks` for the
+  queried profile's map against the positive mask (see :mod:`catviz.scoring.positives` for the
   sources). On recordings the queried profile is the recording robot's own unless
   ``profile`` is given; on NaviTrace it is ``profile`` (default wheeled, as in the paper).
 - Table III (``t3/<profile>/<path>``): the mean of (T_p + 1) / 2 under profile p over the
@@ -52,10 +52,11 @@ import cv2
 import numpy as np
 import torch
 
-from catviz.atomic import atomic_write_text
 from catviz.cat.inference import CATRunner, FrameMaps
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
+from catviz.core.atomic import atomic_write_text
+from catviz.core.errors import CatvizError
+from catviz.core.topics import GT_TRAVERSABLE_PREFIX as GT_TRAVERSABLE
 from catviz.eval.capability import (
     ConstantMap,
     DecoderCapture,
@@ -64,8 +65,6 @@ from catviz.eval.capability import (
     ground_truth_pair,
 )
 from catviz.eval.defaults import TRACE_WIDTH_FRAC
-from catviz.eval.masks import POSITIVE_SOURCES, load_route, paired_run, route_mask, to_square
-from catviz.eval.metrics import FrameAverages, mean_inside, path_metrics
 from catviz.eval.paired_paths import (
     PlannerConfig,
     depth_width_fn,
@@ -73,11 +72,12 @@ from catviz.eval.paired_paths import (
     plan_paired_paths,
 )
 from catviz.io.frame import Frame
+from catviz.io.recordings import robot_of
 from catviz.io.sync import FrameSource
 from catviz.pipeline import Pipeline, footprint_for
 from catviz.profiles import RobotProfile
-from catviz.recordings import robot_of
-from catviz.topics import GT_TRAVERSABLE_PREFIX as GT_TRAVERSABLE
+from catviz.scoring.metrics import FrameAverages, mean_inside, path_metrics
+from catviz.scoring.positives import POSITIVE_SOURCES, load_route, paired_run, route_mask, to_square
 
 METHODS: dict[str, str] = {
     "cat": "CAT",
@@ -557,9 +557,9 @@ def run_digest(
     repr) and catviz's version and commit. A kept output is reused only under the same
     digest."""
     from catviz import __version__
-    from catviz.hashing import inputs_digest
+    from catviz.core.hashing import inputs_digest
+    from catviz.core.provenance import git_commit
     from catviz.profiles import DEFAULT_PROFILES_PATH
-    from catviz.provenance import git_commit
 
     return inputs_digest(
         read=[Path(checkpoint), profiles_file or DEFAULT_PROFILES_PATH],

@@ -1,5 +1,5 @@
 """Held-out evaluation of a checkpoint on catworld recordings (the test split): the model
-card's ground-truth numbers (``catviz.experiments.reproduce`` writes them to
+card's ground-truth numbers (``experiments.reproduce`` writes them to
 ``heldout_metrics.json``); the paper's tables are :mod:`catviz.eval.evaluate`'s.
 
 Runs each frame through the same :class:`~catviz.cat.inference.CATRunner` that replay
@@ -32,17 +32,17 @@ import numpy as np
 
 from catviz.cat.inference import CATRunner
 from catviz.config import ReplayConfig
-from catviz.eval.masks import to_square
-from catviz.eval.metrics import auroc, average_precision, iou, nanmean, path_metrics
+from catviz.core.terrain import NUM_TERRAIN_CLASSES
+from catviz.core.topics import GT_SEMANTIC_TOPIC as GT_SEMANTIC
+from catviz.core.topics import GT_TRAVERSABLE_PREFIX as GT_TRAVERSABLE
+from catviz.io.recordings import robot_of
 from catviz.io.sync import FrameSource
 from catviz.labels.storage import read_dense_masks
 from catviz.pipeline import Pipeline
 from catviz.profiles import RobotProfile
-from catviz.recordings import robot_of
-from catviz.scores import SemanticScores
-from catviz.terrain import NUM_TERRAIN_CLASSES
-from catviz.topics import GT_SEMANTIC_TOPIC as GT_SEMANTIC
-from catviz.topics import GT_TRAVERSABLE_PREFIX as GT_TRAVERSABLE
+from catviz.scoring.metrics import auroc, average_precision, iou, nanmean, path_metrics
+from catviz.scoring.overlap import SemanticScores
+from catviz.scoring.positives import to_square
 
 
 def heldout_metrics(

@@ -85,7 +85,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 
 EMBODIMENT_PROFILES: dict[str, str] = {
     "legged robot": "legged",

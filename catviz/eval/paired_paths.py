@@ -27,10 +27,10 @@ common goal, planned on that profile's ground-truth traversable mask:
    only ground the profile can traverse). Both profiles get the SAME metric width, so
    exclusive pixels come from where the routes differ, not from one robot being wider.
 
-Embodiment AUROC (:func:`catviz.eval.metrics.embodiment_auroc`) on these two masks is
+Embodiment AUROC (:func:`catviz.scoring.metrics.embodiment_auroc`) on these two masks is
 :func:`embodiment_metrics`. Frames with no common goal are skipped and counted by the
 caller; frames where the two routes coincide have no exclusive pixels and are counted as
-undefined by :class:`catviz.eval.metrics.FrameAverages`.
+undefined by :class:`catviz.scoring.metrics.FrameAverages`.
 
 Limits, read before quoting a number:
 
@@ -62,7 +62,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from catviz.eval.metrics import embodiment_auroc
+from catviz.scoring.metrics import embodiment_auroc
 
 CELL_PX = 4  # grid cell side, pixels of the square model frame (224 -> 56 cells)
 CELL_MIN_FRAC = 0.5  # a cell is traversable when this share of its pixels is

@@ -21,7 +21,7 @@ metric shows is that a map ranks by geometry, not that it knows terrain.
 
 The segmenter is scored on the same pixels (**geometry agreement**): the share of ground
 pixels whose argmax class is a ground surface and of obstacle pixels whose class is a
-structure (:data:`catviz.terrain.GROUND_SURFACES` / ``OBSTACLE_STRUCTURES``).
+structure (:data:`catviz.core.terrain.GROUND_SURFACES` / ``OBSTACLE_STRUCTURES``).
 Every map is compared at the camera image's size (the maps are resized from the model's
 square), so a row is an image row.
 """
@@ -38,8 +38,8 @@ import numpy as np
 
 from catviz.cat.inference import CATRunner
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
-from catviz.eval.metrics import FrameAverages, auroc, path_metrics, within_row_auroc
+from catviz.core.errors import CatvizError
+from catviz.core.terrain import GROUND_SURFACE_IDS, OBSTACLE_STRUCTURE_IDS
 from catviz.eval.tables import METRIC_HEADERS, Table
 from catviz.geometry.ground import GroundRule, ground_masks
 from catviz.io.frame import Frame
@@ -48,7 +48,7 @@ from catviz.io.index import index_recording
 from catviz.io.sync import FrameSource
 from catviz.pipeline import Pipeline
 from catviz.profiles import RobotProfile
-from catviz.terrain import GROUND_SURFACE_IDS, OBSTACLE_STRUCTURE_IDS
+from catviz.scoring.metrics import FrameAverages, auroc, path_metrics, within_row_auroc
 
 PRIOR = "position prior"
 DEPTH = "log depth (the labels' own source)"

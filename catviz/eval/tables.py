@@ -25,11 +25,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from catviz.atomic import atomic_write_bytes
+from catviz.core.atomic import atomic_write_bytes
+from catviz.core.provenance import json_safe
 from catviz.eval.capability import CAPABILITY_METHODS, REGIONS, capability_ratio
 from catviz.eval.evaluate import METHODS, PAIR, DatasetResult
-from catviz.eval.metrics import PATH_METRICS, FrameAverages
-from catviz.provenance import json_safe
+from catviz.scoring.metrics import PATH_METRICS, FrameAverages
 
 METRIC_HEADERS = {
     "mean_trav": "Mean Trav. ↑",

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.geometry.camera import CameraModel
 
 

@@ -17,8 +17,8 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import Connection
 from rosbags.typesys import Stores, get_typestore
 
-from catviz.errors import CatvizError
-from catviz.paths import kind_of, require_regular_file
+from catviz.core.errors import CatvizError
+from catviz.core.paths import kind_of, require_regular_file
 
 NS_PER_S = 1_000_000_000
 

@@ -24,10 +24,10 @@ from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Connection
 
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
+from catviz.core.topics import GT_PREFIX, METADATA_TOPIC
 from catviz.io.bag import iter_messages
 from catviz.io.messages import DEPTH_ENCODINGS
-from catviz.topics import GT_PREFIX, METADATA_TOPIC
 
 IMAGE_TYPES = ("sensor_msgs/msg/Image",)
 COMPRESSED_TYPES = ("sensor_msgs/msg/CompressedImage",)

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 
 if TYPE_CHECKING:  # the CLI reads the defaults below; reading bags is imported when used
     from catviz.io.frame import Frame

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.geometry.camera import CameraModel
 from catviz.io.bag import NS_PER_S, iter_messages, open_bag
 from catviz.io.discovery import POSE_SOURCE_TF, StreamChoice, discover_streams

@@ -14,7 +14,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.geometry.camera import CameraModel, millimetres_to_metres
 
 # sensor_msgs/Image encodings: (numpy dtype, channels).
@@ -135,7 +135,7 @@ def decode_image_bytes(data: bytes, what: str, flags: int = cv2.IMREAD_UNCHANGED
 
 def read_image_file(path: Path, flags: int = cv2.IMREAD_UNCHANGED) -> np.ndarray:
     """:func:`decode_image_bytes` of the file at ``path`` (a regular file only)."""
-    from catviz.paths import require_regular_file
+    from catviz.core.paths import require_regular_file
 
     require_regular_file(path, "image")
     try:

@@ -24,7 +24,8 @@ from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Connection
 
 from catviz.config import ReplayConfig, validate_config
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
+from catviz.core.values import MAX_SECONDS
 from catviz.geometry.camera import CameraModel
 from catviz.io.bag import NS_PER_S, iter_messages, open_bag
 from catviz.io.frame import Frame, ReplayStats
@@ -38,7 +39,6 @@ from catviz.io.messages import (
     stamp_ns,
 )
 from catviz.profiles import RobotProfile
-from catviz.values import MAX_SECONDS
 
 # A colour frame waits for its depth at most this long in *log* time past its own stamp
 # plus the tolerance; past that the depth stream is taken to have a hole.

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.labels.interface import LabelBackend, LabelInput, Step, enforce_seeds
 from catviz.labels.propagate import Propagation
 from catviz.labels.seeds import Seeds

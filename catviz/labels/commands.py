@@ -8,7 +8,7 @@ Register with::
     review.command("import")(review_import_command)
     app.add_typer(review, name="review")
 
-Each raises :class:`catviz.errors.CatvizError` for user mistakes (the CLI prints one line
+Each raises :class:`catviz.core.errors.CatvizError` for user mistakes (the CLI prints one line
 and exits 2) and prints a one-paragraph summary at the end.
 """
 
@@ -24,16 +24,16 @@ from rich.markup import escape
 
 from catviz import options as opts
 from catviz.config import ReplayConfig
-from catviz.console import progress_bar
-from catviz.errors import CatvizError
-from catviz.fanout import WorkerStats, fan_out, path_bytes, summary_rows
+from catviz.core.console import progress_bar
+from catviz.core.errors import CatvizError
+from catviz.core.paths import check_output_dir
 from catviz.io.bag import recording_name
+from catviz.jobs.fanout import WorkerStats, fan_out, path_bytes, summary_rows
 from catviz.labels.backends import BACKENDS, make_backend
 from catviz.labels.health import MIN_CONFIDENCE, HealthThresholds, default_thresholds
 from catviz.labels.labeler import DEFAULT_MAX_SEEDLESS_S, LabelSummary, label_recording
 from catviz.labels.review import export_review, import_review
 from catviz.labels.seeds import SeedParams
-from catviz.paths import check_output_dir
 from catviz.profiles import RobotProfile, get_profile
 
 
@@ -182,7 +182,7 @@ def label_command(
     threads: opts.ThreadsOpt = None,
 ) -> None:
     """Dense positive masks from the robot's trajectory, with health, for every frame."""
-    from catviz.threads import apply_threads
+    from catviz.core.threads import apply_threads
 
     apply_threads(threads)
     missing = [str(r) for r in recordings if not r.exists()]

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from catviz.scores import mask_iou
+from catviz.scoring.overlap import mask_iou
 
 # Flag a tracked frame whose confidence is below this, per backend. classic: chosen on
 # the catworld training runs (catviz/labels/README.md "Health"); grounded-sam2: SAM 2's

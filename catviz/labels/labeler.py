@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.io.frame import Frame
 from catviz.io.sync import FrameSource
 from catviz.labels.health import (

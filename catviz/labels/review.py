@@ -37,8 +37,9 @@ from typing import Any
 
 import numpy as np
 
-from catviz.atomic import atomic_write_bytes
-from catviz.errors import CatvizError
+from catviz.core.atomic import atomic_write_bytes
+from catviz.core.errors import CatvizError
+from catviz.core.paths import require_regular_file
 from catviz.io.messages import decode_image_bytes, jpeg_or_png_size
 from catviz.io.sync import FrameSource
 from catviz.labels.storage import (
@@ -51,7 +52,6 @@ from catviz.labels.storage import (
     read_mask,
     stamp_name,
 )
-from catviz.paths import require_regular_file
 from catviz.profiles import get_profile
 
 REVIEW_MANIFEST = "review.json"

@@ -32,7 +32,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.labels.interface import LabelInput, Step, enforce_seeds
 from catviz.labels.propagate import Propagation
 from catviz.perception.hub import load_frozen

@@ -45,8 +45,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from catviz.atomic import atomic_write_bytes
-from catviz.errors import CatvizError
+from catviz.core.atomic import atomic_write_bytes
+from catviz.core.errors import CatvizError
 from catviz.io.messages import read_image_file
 
 INDEX = "index.jsonl"

@@ -35,7 +35,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.perception import efficientnet
 from catviz.perception.hub import load_frozen
 

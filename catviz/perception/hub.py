@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, TypeVar
 
 import torch
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 
 if TYPE_CHECKING:  # transformers is imported lazily: it takes seconds
     from transformers import PreTrainedModel

@@ -34,7 +34,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
+from catviz.core.terrain import TERRAIN_PROMPTS
 from catviz.perception.encoders import (
     EncoderTaps,
     _to_chw_float,
@@ -42,7 +43,6 @@ from catviz.perception.encoders import (
     resize_square,
 )
 from catviz.perception.hub import load_frozen
-from catviz.terrain import TERRAIN_PROMPTS
 
 
 @dataclass

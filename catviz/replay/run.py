@@ -14,21 +14,21 @@ import rerun as rr
 from rich.markup import escape
 from rich.progress import Progress
 
-from catviz.atomic import output_lock
 from catviz.config import ReplayConfig
-from catviz.console import progress_bar, rate_text
-from catviz.errors import CatvizError
+from catviz.core.atomic import output_lock
+from catviz.core.console import progress_bar, rate_text
+from catviz.core.errors import CatvizError
+from catviz.core.paths import check_output_file
+from catviz.core.procs import stop_group
+from catviz.core.threads import frame_parallel
 from catviz.io.bag import NS_PER_S, recording_name
 from catviz.io.frame import ReplayStats
 from catviz.io.index import RecordingIndex
 from catviz.io.sync import FrameSource
-from catviz.paths import check_output_file
 from catviz.pipeline import Pipeline
-from catviz.procs import stop_group
 from catviz.profiles import get_profile
 from catviz.replay.sink import Sink, check_sink, flush, open_stream
 from catviz.replay.views import LabelsView, MetricsView, ModelOptions, PlanView, load_model
-from catviz.threads import frame_parallel
 from catviz.viz.blueprint import replay_blueprint
 from catviz.viz.log import (
     ScalarColumns,
@@ -137,7 +137,7 @@ def _replay(
         with progress_bar(fields="{task.fields[rate]}", remaining=True) as bar:
             task = bar.add_task(f"replay {name}", total=expected, rate="", visible=show_progress)
             # Frames go through the pipeline on the policy's threads, a few ahead of
-            # the one logged here (catviz.threads.frame_parallel): logging, decoding
+            # the one logged here (catviz.core.threads.frame_parallel): logging, decoding
             # and the model overlap, and each frame is computed as in a serial run.
             for frame, processed in frame_parallel(pipeline.process, source):
                 if not static_done:

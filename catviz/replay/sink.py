@@ -15,10 +15,10 @@ from urllib.parse import urlparse
 
 import rerun as rr
 
-from catviz.errors import CatvizError, SinkError
+from catviz.core.errors import CatvizError, SinkError
+from catviz.core.paths import check_output_file
+from catviz.core.procs import start_group, stop_group
 from catviz.io.bag import recording_name
-from catviz.paths import check_output_file
-from catviz.procs import start_group, stop_group
 
 APP_ID = "catviz"
 SERVE_GRPC_PORT = 9876

@@ -10,13 +10,13 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from catviz.assets import SHIPPED_CHECKPOINT, trained_checkpoint
-from catviz.errors import CatvizError
+from catviz.core.assets import SHIPPED_CHECKPOINT, trained_checkpoint
+from catviz.core.errors import CatvizError
+from catviz.core.topics import gt_traversable_topic
 from catviz.eval.defaults import MIN_AUROC
-from catviz.eval.metrics import FrameAverages
 from catviz.options import use_profiles_file
 from catviz.profiles import RobotProfile, load_profiles
-from catviz.topics import gt_traversable_topic
+from catviz.scoring.metrics import FrameAverages
 from catviz.viz.log import ScalarColumns, log_labels, log_scalar, rgb_archetype
 from catviz.viz.paths import LOG, path_metric
 
@@ -143,8 +143,8 @@ class MetricsView:
     low: dict[str, int] = field(default_factory=dict)  # profile -> frames below min_auroc
 
     def log(self, rec: rr.RecordingStream, result, columns: ScalarColumns | None = None) -> None:
-        from catviz.eval.masks import to_square
-        from catviz.eval.metrics import path_metrics
+        from catviz.scoring.metrics import path_metrics
+        from catviz.scoring.positives import to_square
 
         maps = result.maps
         if maps is None:

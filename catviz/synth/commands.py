@@ -10,7 +10,7 @@ Register with ``app.command("synth")(synth_command)``. Examples::
 Selection: ``--scene`` and ``--robot`` together name one run (any of the four robot
 profiles); only one of them selects the bundled runs that match; ``--all`` selects every
 bundled run. ``--split train|val|test`` selects a seed split instead
-(:func:`catviz.synth.split_runs`: ``--seeds`` seeds of every scene type, wheeled and legged,
+(:func:`catviz.catalog.split_runs`: ``--seeds`` seeds of every scene type, wheeled and legged,
 named ``<scene>-s<seed>_<robot>``, plus a ``split.json`` manifest). Several runs are
 rendered in parallel (``--jobs``, one process each).
 """
@@ -29,15 +29,8 @@ import typer
 from rich.console import Console
 from rich.progress import Progress, TaskID
 
-from catviz.console import RENDERER_STATUS, progress_bar
-from catviz.errors import CatvizError
-from catviz.paths import check_output_dir
-from catviz.profiles import PROFILE_NAMES
-from catviz.synth import (
+from catviz.catalog import (
     BUNDLED_RUNS,
-    DEFAULT_DURATION_S,
-    DEFAULT_RATE_HZ,
-    DEFAULT_SEED,
     DEFAULT_SPLIT_SEEDS,
     HELD_OUT_SCENE,
     SCENE_NAMES,
@@ -46,6 +39,11 @@ from catviz.synth import (
     default_split_dir,
     split_runs,
 )
+from catviz.core.console import RENDERER_STATUS, progress_bar
+from catviz.core.errors import CatvizError
+from catviz.core.paths import check_output_dir
+from catviz.profiles import PROFILE_NAMES
+from catviz.synth import DEFAULT_DURATION_S, DEFAULT_RATE_HZ, DEFAULT_SEED
 
 if TYPE_CHECKING:  # the recorder imports rosbags and OpenCV: only load it to record
     from catviz.synth.recorder import RunConfig

@@ -28,9 +28,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from catviz.core.terrain import TERRAIN_NAMES
 from catviz.profiles import RobotProfile
 from catviz.synth.scenes import CLS, Scene
-from catviz.terrain import TERRAIN_NAMES
 
 CLASS_MIN_TRAVERSABILITY = 0.5
 # Profile values keep at least this distance from the threshold (model/profiles.toml).

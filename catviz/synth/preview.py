@@ -15,14 +15,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
+from catviz.core.terrain import GT_CLASSES
 from catviz.profiles import load_profiles
 from catviz.synth.groundtruth import traversable_mask
 from catviz.synth.renderer import CameraModel, render
 from catviz.synth.scenes import SCENE_NAMES, build_scene
 from catviz.synth.sensor import ColorModel, DepthModel, noisy_depth, sensor_rgb
 from catviz.synth.trajectories import plan_trajectory, route_key
-from catviz.terrain import GT_CLASSES
 
 # Which camera shows each scene best: (robot, time in s along its route).
 # Every route starts facing its first legged-only obstacle, whatever the seed's layout.

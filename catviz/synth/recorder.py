@@ -1,7 +1,7 @@
 """Record one catworld run (scene x robot) as a ROS 2 bag with mcap storage.
 
 The bag holds what a real robot with a RealSense-style camera publishes (topic names in
-:mod:`catviz.topics`), plus ground truth on its own topics:
+:mod:`catviz.core.topics`), plus ground truth on its own topics:
 
 ====================================  ===========================  ======================
 topic                                 type                         rate
@@ -54,18 +54,10 @@ from rosbags.interfaces import (
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from catviz.errors import CatvizError
-from catviz.geometry.transforms import matrix_to_quat
-from catviz.profiles import PROFILE_NAMES, RobotProfile, load_profiles
-from catviz.synth import DEFAULT_DURATION_S, DEFAULT_RATE_HZ, split_of, split_run_name
-from catviz.synth.events import Exposure, Occlusion, Pedestrian, active
-from catviz.synth.groundtruth import rules_for, traversable_mask
-from catviz.synth.renderer import CameraModel, Person, render
-from catviz.synth.scenes import SCENE_NAMES, Scene, build_scene
-from catviz.synth.sensor import ColorModel, DepthModel, covered_lens, noisy_depth, sensor_rgb
-from catviz.synth.trajectories import Trajectory, plan_trajectory, route_key
-from catviz.terrain import GT_CLASSES, TERRAIN_CLASSES
-from catviz.topics import (
+from catviz.catalog import split_of, split_run_name
+from catviz.core.errors import CatvizError
+from catviz.core.terrain import GT_CLASSES, TERRAIN_CLASSES
+from catviz.core.topics import (
     BASE_FRAME,
     CAMERA_FRAME,
     CAMERA_INFO_TOPIC,
@@ -79,6 +71,15 @@ from catviz.topics import (
     WORLD_FRAME,
     gt_traversable_topic,
 )
+from catviz.geometry.transforms import matrix_to_quat
+from catviz.profiles import PROFILE_NAMES, RobotProfile, load_profiles
+from catviz.synth import DEFAULT_DURATION_S, DEFAULT_RATE_HZ
+from catviz.synth.events import Exposure, Occlusion, Pedestrian, active
+from catviz.synth.groundtruth import rules_for, traversable_mask
+from catviz.synth.renderer import CameraModel, Person, render
+from catviz.synth.scenes import SCENE_NAMES, Scene, build_scene
+from catviz.synth.sensor import ColorModel, DepthModel, covered_lens, noisy_depth, sensor_rgb
+from catviz.synth.trajectories import Trajectory, plan_trajectory, route_key
 
 CATWORLD_VERSION = 2  # 2: seed-dependent layouts, v2 materials, street-kerb and mud-field
 START_NS = 1_767_225_600_000_000_000  # 2026-01-01T00:00:00Z: fixed, so bags are reproducible
@@ -106,7 +107,7 @@ class RunConfig:
     duration_s: float = DEFAULT_DURATION_S
     rate_hz: float = DEFAULT_RATE_HZ
     frames: int | None = None  # cap on camera frames (None: duration_s * rate_hz)
-    split: str | None = None  # a seed split's run (catviz.synth.split_runs), else None
+    split: str | None = None  # a seed split's run (catviz.catalog.split_runs), else None
 
     @property
     def name(self) -> str:

@@ -21,10 +21,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
+from catviz.core.terrain import GT_CLASSES, PERSON, SKY, TERRAIN_CLASSES
 from catviz.synth import raycast
 from catviz.synth.scenes import SUN_DIR, Scene
-from catviz.terrain import GT_CLASSES, PERSON, SKY, TERRAIN_CLASSES
 
 # Ray marching: step (in z-depth metres) = STEP_MIN + STEP_GROWTH * t, out to FAR_M.
 STEP_MIN_M = 0.02
@@ -84,7 +84,7 @@ class RenderResult:
 
     ``rgb``: float32 colour in [0, 1] (display space, before sensor effects).
     ``depth``: float32 z-depth in metres in the optical frame, NaN where no surface was
-    hit within ``FAR_M`` (sky). ``semantic``: uint8 class ids of :mod:`catviz.terrain`
+    hit within ``FAR_M`` (sky). ``semantic``: uint8 class ids of :mod:`catviz.core.terrain`
     (terrain classes, ``SKY``, ``PERSON``). ``cell``: int32 flat index of the scene cell
     that was hit, -1 for sky and the person (for looking up per-cell ground truth).
     """

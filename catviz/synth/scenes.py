@@ -2,7 +2,7 @@
 
 A :class:`Scene` is a regular grid over the world frame ``odom`` (x, y in metres, z up):
 ``height[iy, ix]`` is the surface height (m) and ``classes[iy, ix]`` the terrain class id
-of :mod:`catviz.terrain` at cell centre ``(x0 + ix * res, y0 + iy * res)``. Geometry is
+of :mod:`catviz.core.terrain` at cell centre ``(x0 + ix * res, y0 + iy * res)``. Geometry is
 real: stairs are steps in the heightfield, rocks, bushes, walls and tree trunks stick up.
 A heightfield cannot overhang, so trees are trunks without canopies.
 
@@ -42,12 +42,12 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from catviz.errors import CatvizError
-from catviz.synth import SCENE_NAMES
+from catviz.catalog import SCENE_NAMES
+from catviz.core.errors import CatvizError
+from catviz.core.terrain import TERRAIN_CLASSES
 from catviz.synth.events import Exposure, Occlusion, Pedestrian
 from catviz.synth.noise import fbm
 from catviz.synth.routes import Leg, Route
-from catviz.terrain import TERRAIN_CLASSES
 
 CLS = {c.name: c.id for c in TERRAIN_CLASSES}
 
@@ -818,7 +818,9 @@ _BUILDERS: dict[str, Callable[[int], tuple[_Canvas, dict[str, Route], str]]] = {
 }
 _HIDDEN: dict[str, Callable[[int], tuple[_Canvas, dict[str, Route], str]]] = {"flat": _flat}
 if tuple(_BUILDERS) != SCENE_NAMES:  # catviz.synth names them for the command line
-    raise RuntimeError(f"catviz.synth.SCENE_NAMES {SCENE_NAMES} != the builders {tuple(_BUILDERS)}")
+    raise RuntimeError(
+        f"catviz.catalog.SCENE_NAMES {SCENE_NAMES} != the builders {tuple(_BUILDERS)}"
+    )
 
 
 def _shade(H: np.ndarray, res: float) -> np.ndarray:

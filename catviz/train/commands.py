@@ -13,7 +13,7 @@ The frozen encoder and segmenter (and the decoder's dims) come from ``--init`` (
 the shipped ``model/cat-lite``; a DINOv3/CLIPSeg checkpoint works the same way); the
 decoder and prototypes start from a seeded random init. ``--pretrain-lite`` first trains
 a fresh lite encoder and lite segmenter on the recordings' ``/gt/semantic`` (catworld).
-Held-out recordings (``catviz.synth.TEST_SPLIT``) are never trained on.
+Held-out recordings (``catviz.catalog.TEST_SPLIT``) are never trained on.
 """
 
 from __future__ import annotations
@@ -28,12 +28,13 @@ from typing import Any
 
 import torch
 
-from catviz.assets import SHIPPED_CHECKPOINT
 from catviz.cat.checkpoint import save_pretrained
 from catviz.cat.inference import CATRunner
 from catviz.cat.model import CATModel, count_trainable_parameters
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
+from catviz.core.assets import SHIPPED_CHECKPOINT
+from catviz.core.errors import CatvizError
+from catviz.core.provenance import command_line, git_commit, json_safe, portable_path
 from catviz.io.holdout import (
     DEFAULT_GAP_M,
     DEFAULT_HOLDOUT_FRACTION,
@@ -42,10 +43,9 @@ from catviz.io.holdout import (
     route_holdout,
 )
 from catviz.io.index import index_recording
+from catviz.io.recordings import find_recordings
 from catviz.perception.encoders import EfficientNetEncoder
 from catviz.profiles import DEFAULT_PROFILES_PATH, RobotProfile, load_profiles
-from catviz.provenance import command_line, git_commit, json_safe, portable_path
-from catviz.recordings import find_recordings
 from catviz.train.dataset import (
     RecordingData,
     labels_reader,

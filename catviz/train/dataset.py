@@ -39,12 +39,13 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file
 
-from catviz import atomic
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
-from catviz.eval.masks import load_route, paired_run, project_route, to_square
+from catviz.core import atomic
+from catviz.core.errors import CatvizError
+from catviz.core.topics import GT_SEMANTIC_TOPIC, GT_TRAVERSABLE_PREFIX
 from catviz.io.frame import Frame
 from catviz.io.holdout import FrameFilter
+from catviz.io.recordings import robot_of
 from catviz.io.sync import FrameSource
 from catviz.labels.seeds import make_seeds
 from catviz.perception.encoders import (
@@ -59,8 +60,7 @@ from catviz.perception.encoders import (
 from catviz.perception.segmenter import AnySegmenter, HeadSegmenter
 from catviz.pipeline import Pipeline, footprint_for
 from catviz.profiles import RobotProfile
-from catviz.recordings import robot_of
-from catviz.topics import GT_SEMANTIC_TOPIC, GT_TRAVERSABLE_PREFIX
+from catviz.scoring.positives import load_route, paired_run, project_route, to_square
 from catviz.train.densify import densify
 from catviz.train.settings import NEGATIVE_SOURCES
 
@@ -119,7 +119,7 @@ class PairedMasks:
 
     traj / buffered (N, S, S) bool: that robot's footprint ribbon and safety-buffered
     mask, projected from the point of its route nearest to this camera over its horizon
-    (:func:`catviz.eval.masks.project_route`); seen (N,) bool: frames where the route
+    (:func:`catviz.scoring.positives.project_route`); seen (N,) bool: frames where the route
     passes near and shows at least one pixel (the others carry no label for it).
     dense: the route grown over the segmenter's segments (``dense_fallback="segments"``).
     """

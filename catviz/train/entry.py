@@ -15,8 +15,8 @@ from typing import Annotated
 import typer
 
 from catviz import options as opts
-from catviz.assets import SHIPPED_CHECKPOINT
-from catviz.errors import CatvizError
+from catviz.core.assets import SHIPPED_CHECKPOINT
+from catviz.core.errors import CatvizError
 from catviz.io.holdout import DEFAULT_GAP_M, DEFAULT_HOLDOUT_FRACTION
 from catviz.profiles import DEFAULT_PROFILES_PATH
 from catviz.train.settings import (
@@ -286,7 +286,7 @@ def train_command(
     intrinsics: opts.IntrinsicsOpt = None,
 ) -> None:
     """Train a CAT checkpoint: InfoNCE against per-robot prototypes (paper III-C)."""
-    from catviz.paths import check_output_dir
+    from catviz.core.paths import check_output_dir
     from catviz.train.commands import RealRuns, RunConfig, default_cache_dir, run_training
     from catviz.train.loop import TrainConfig
     from catviz.train.losses import LossConfig

@@ -46,10 +46,10 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file
 from torch import nn
 
-from catviz.atomic import atomic_write_text
 from catviz.cat.model import CATModel
-from catviz.errors import CatvizError
-from catviz.eval.metrics import auroc, mean_inside, nanmean, region_masks
+from catviz.core.atomic import atomic_write_text
+from catviz.core.errors import CatvizError
+from catviz.scoring.metrics import auroc, mean_inside, nanmean, region_masks
 from catviz.train.dataset import (
     FrameRef,
     PairedMasks,
@@ -728,7 +728,7 @@ def _progress(enabled: bool):
     """A rich progress bar (or None): steps, loss, elapsed and remaining time."""
     if not enabled:
         return None
-    from catviz.console import progress_bar
+    from catviz.core.console import progress_bar
 
     bar = progress_bar(fields="loss {task.fields[loss]:.4f}", remaining=True)
     bar.start()

@@ -37,8 +37,13 @@ import torch.nn.functional as F
 from torch import nn
 
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
-from catviz.eval.metrics import nanmean
+from catviz.core.errors import CatvizError
+from catviz.core.terrain import (
+    GROUND_SURFACE_IDS,
+    GT_CLASSES,
+    NUM_TERRAIN_CLASSES,
+    OBSTACLE_STRUCTURE_IDS,
+)
 from catviz.geometry.ground import GroundRule, ground_masks
 from catviz.io.frame import Frame
 from catviz.io.sync import FrameSource
@@ -52,13 +57,8 @@ from catviz.perception.encoders import (
 )
 from catviz.perception.segmenter import LiteSegmenter, SegmenterConfig
 from catviz.profiles import RobotProfile
-from catviz.scores import SemanticScores
-from catviz.terrain import (
-    GROUND_SURFACE_IDS,
-    GT_CLASSES,
-    NUM_TERRAIN_CLASSES,
-    OBSTACLE_STRUCTURE_IDS,
-)
+from catviz.scoring.metrics import nanmean
+from catviz.scoring.overlap import SemanticScores
 from catviz.train.dataset import GT_SEMANTIC
 from catviz.train.loop import cosine_factor
 
@@ -503,7 +503,7 @@ def head_confusion(seg: HeadSegmenter, bank: TapBank, batch: int = 32) -> np.nda
 
 def confusion_summary(conf: np.ndarray) -> dict[str, Any]:
     """Pixel accuracy, mIoU over present classes, and per-class recall (NaN if absent)."""
-    from catviz.terrain import TERRAIN_NAMES
+    from catviz.core.terrain import TERRAIN_NAMES
 
     tp = np.diag(conf).astype(float)
     gt = conf.sum(1).astype(float)

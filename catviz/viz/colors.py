@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from catviz.terrain import GT_CLASSES
+from catviz.core.terrain import GT_CLASSES
 
 PATH_VISIBLE = (40, 220, 255, 255)  # cyan: the future path where the camera sees the ground
 PATH_OCCLUDED = (255, 60, 200, 255)  # magenta: hidden behind something nearer

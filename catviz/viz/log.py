@@ -16,16 +16,16 @@ import numpy as np
 import rerun as rr
 
 from catviz.config import VizConfig
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
+from catviz.core.terrain import TERRAIN_CLASSES
+from catviz.core.topics import GT_SEMANTIC_TOPIC, GT_TRAVERSABLE_PREFIX
 from catviz.geometry.camera import MM_PER_M, CameraModel, backproject_depth
 from catviz.geometry.trajectory import ProjectedTrajectory
 from catviz.geometry.transforms import transform_points
 from catviz.io.frame import Frame
 from catviz.pipeline import FrameResult, ModelMaps
 from catviz.planner.pursuit import Plan
-from catviz.scores import mask_iou
-from catviz.terrain import TERRAIN_CLASSES
-from catviz.topics import GT_SEMANTIC_TOPIC, GT_TRAVERSABLE_PREFIX
+from catviz.scoring.overlap import mask_iou
 from catviz.viz import colors, paths
 from catviz.viz.colormaps import difference_rgb, traversability_rgb
 

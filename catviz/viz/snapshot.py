@@ -16,8 +16,8 @@ import sys
 import time
 from pathlib import Path
 
-from catviz.errors import CatvizError
-from catviz.procs import start_group, stop_group
+from catviz.core.errors import CatvizError
+from catviz.core.procs import start_group, stop_group
 from catviz.viz.paths import TIMELINE_FRAME
 
 ICD_GLOBS = ("/usr/share/vulkan/icd.d/*.json", "/etc/vulkan/icd.d/*.json")

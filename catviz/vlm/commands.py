@@ -8,9 +8,9 @@ from typing import Annotated
 
 import typer
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
+from catviz.core.terrain import TERRAIN_NAMES
 from catviz.profiles import DEFAULT_PROFILES_PATH, load_profiles
-from catviz.terrain import TERRAIN_NAMES
 
 BAR_CELLS = 10  # a full bar: score 1.0
 
@@ -113,7 +113,7 @@ def derive_command(
 ) -> None:
     """A profile's traversability vector from a vision-language model (the paper's way):
     uniformly sampled frames + the robot's description, several answers, the median."""
-    from catviz.paths import check_output_file
+    from catviz.core.paths import check_output_file
     from catviz.vlm.derive import DeriveConfig, derive_profile, provenance_path
 
     check_output_file(out, "--out", [*recordings, profiles_file])

@@ -22,12 +22,12 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from catviz.atomic import atomic_write_bytes
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
+from catviz.core.atomic import atomic_write_bytes
+from catviz.core.errors import CatvizError
+from catviz.core.provenance import command_line, git_commit, json_safe
+from catviz.core.terrain import TERRAIN_NAMES
 from catviz.profiles import load_profiles
-from catviz.provenance import command_line, git_commit, json_safe
-from catviz.terrain import TERRAIN_NAMES
 from catviz.vlm.aggregate import ClassScore, aggregate
 from catviz.vlm.frames import sample_frames
 from catviz.vlm.parse import parse_answer

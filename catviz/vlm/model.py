@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 
 MAX_NEW_TOKENS = 256
 TEMPERATURE = 0.7

@@ -11,7 +11,7 @@ mapped with a note when the answer says so (``8/10``, ``80%``) or when the whole
 reads as one: whole numbers only, at most 10 (or 100), and at least
 :data:`SCALE_EVIDENCE` of them above 1 (or 10). One score of 1.2 among fractions is not a
 0-10 scale: it is refused, naming the class. Whatever cannot be read is a
-:class:`~catviz.errors.CatvizError` that names the class; an extra class is ignored with
+:class:`~catviz.core.errors.CatvizError` that names the class; an extra class is ignored with
 a note. Nothing falls back to a default.
 """
 
@@ -22,8 +22,8 @@ import math
 import re
 from dataclasses import dataclass, field
 
-from catviz.errors import CatvizError
-from catviz.terrain import TERRAIN_NAMES
+from catviz.core.errors import CatvizError
+from catviz.core.terrain import TERRAIN_NAMES
 
 SYNONYMS: dict[str, str] = {
     "pavement": "paved",

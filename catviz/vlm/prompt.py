@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import hashlib
 
-from catviz.terrain import TERRAIN_DEFINITIONS, TERRAIN_NAMES
+from catviz.core.terrain import TERRAIN_DEFINITIONS, TERRAIN_NAMES
 
 
 def build_prompt(profile: str, description: str, classes: tuple[str, ...] = TERRAIN_NAMES) -> str:

@@ -18,7 +18,7 @@ from catviz.cat.model import (
     paper_config,
     unit,
 )
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.profiles import load_profiles
 
 

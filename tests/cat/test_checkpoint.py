@@ -17,7 +17,7 @@ from catviz.cat.checkpoint import from_pretrained, save_pretrained
 from catviz.cat.inference import CATRunner
 from catviz.cat.model import CATConfig, CATModel
 from catviz.cat.presets import Preset, lite_preset, save_untrained
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.perception.encoders import EncoderConfig, build_encoder
 from catviz.perception.segmenter import SegmenterConfig, build_segmenter
 from catviz.profiles import load_profiles

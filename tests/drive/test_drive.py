@@ -15,8 +15,10 @@ import pytest
 from _rrd import rows_per_entity
 from rosbags.highlevel import AnyReader
 
-from catviz.assets import trained_checkpoint
 from catviz.config import ReplayConfig
+from catviz.core.assets import trained_checkpoint
+from catviz.core.errors import CatvizError
+from catviz.core.topics import COLOR_TOPIC, DEPTH_TOPIC, ODOM_TOPIC
 from catviz.drive.commands import default_constant_map
 from catviz.drive.trial import (
     PLAN_TOPIC,
@@ -29,12 +31,10 @@ from catviz.drive.trial import (
     route_exists,
 )
 from catviz.drive.trials import default_arms, run_trials, trial_starts, trials_tables, wilson
-from catviz.errors import CatvizError
 from catviz.planner.grid import Command
 from catviz.profiles import load_profiles
 from catviz.replay import Sink, run_replay
 from catviz.synth.scenes import build_scene
-from catviz.topics import COLOR_TOPIC, DEPTH_TOPIC, ODOM_TOPIC
 
 RATE_HZ = 5.0
 

@@ -10,7 +10,9 @@ import pytest
 import torch
 
 from catviz.cat.model import CATModel, CATOutput
-from catviz.errors import CatvizError
+from catviz.catalog import RECORDINGS_DIR
+from catviz.core.errors import CatvizError
+from catviz.core.topics import GT_TRAVERSABLE_PREFIX as GT_TRAVERSABLE
 from catviz.eval.capability import (
     ConstantMap,
     DecoderCapture,
@@ -27,8 +29,6 @@ from catviz.eval.capability import (
 from catviz.eval.evaluate import DatasetResult
 from catviz.eval.tables import capability_table, planned_path_table
 from catviz.profiles import load_profiles
-from catviz.synth import RECORDINGS_DIR
-from catviz.topics import GT_TRAVERSABLE_PREFIX as GT_TRAVERSABLE
 
 # 2 x 4 frame: legged-only (0,0) (1,0); wheeled-only (0,3); shared (0,1) (0,2) (1,1);
 # neither (1,2) (1,3)

@@ -15,18 +15,18 @@ import pytest
 from _rrd import rows_per_entity
 
 from catviz.cat.inference import CATRunner
+from catviz.catalog import RECORDINGS_DIR
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
+from catviz.eval.ablation import AblationBudget, run_ablation, variants_named
 from catviz.eval.evaluate import DatasetResult, evaluate_navitrace
-from catviz.eval.masks import route_ahead, to_square
-from catviz.eval.metrics import path_metrics
 from catviz.eval.navitrace import trace_mask
 from catviz.eval.tables import table3
-from catviz.experiments.ablate import AblationBudget, run_ablation, variants_named
 from catviz.io.sync import FrameSource
 from catviz.profiles import get_profile
 from catviz.replay import MetricsView, ModelOptions, Sink, run_replay
-from catviz.synth import RECORDINGS_DIR
+from catviz.scoring.metrics import path_metrics
+from catviz.scoring.positives import route_ahead, to_square
 from catviz.train.entry import DEFAULT_INIT
 
 WHEELED_RUN = RECORDINGS_DIR / "rocky-passage_wheeled"
@@ -155,7 +155,7 @@ def test_eval_command_writes_tables_for_recordings_and_navitrace(tmp_path):
     assert all(v is not None and 0.0 <= v <= 1.0 for v in cat[1:])
     metrics = json.loads((out / "metrics.json").read_text())
     rec = metrics["datasets"][0]
-    assert rec["name"] == "Held-out split"  # both runs are catviz.synth.TEST_SPLIT
+    assert rec["name"] == "Held-out split"  # both runs are catviz.catalog.TEST_SPLIT
     assert rec["positives"].startswith("the recording robot's own future trajectory")
     assert set(rec["per_run"]) == {"rocky-passage_wheeled", "rocky-passage_legged"}
     # both runs see the other robot's route on some frames: Table III is defined
@@ -265,9 +265,9 @@ def test_ablate_trains_and_scores_a_variant_with_the_shared_budget(tmp_path):
 
 
 def test_gt_positives_score_the_queried_profile_against_its_ground_truth(runner):
+    from catviz.core.topics import GT_TRAVERSABLE_PREFIX as GT_TRAVERSABLE
     from catviz.eval.evaluate import evaluate_recordings
     from catviz.profiles import load_profiles
-    from catviz.topics import GT_TRAVERSABLE_PREFIX as GT_TRAVERSABLE
 
     res = evaluate_recordings(
         runner,

@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from catviz.assets import RECORDINGS_DIR, trained_checkpoint
+from catviz.core.assets import RECORDINGS_DIR, trained_checkpoint
 from catviz.eval.heldout import heldout_metrics, markdown_table
 from catviz.profiles import load_profiles
 

@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.eval.navitrace import (
     EMBODIMENT_PROFILES,
     embodiment_profile,
@@ -352,7 +352,7 @@ def test_parquet_without_pyarrow_says_how_to_install_it(tmp_path):
     code = (
         "import sys; sys.modules['pyarrow'] = None\n"  # makes `import pyarrow` fail
         "from catviz.eval.navitrace import load_navitrace\n"
-        "from catviz.errors import CatvizError\n"
+        "from catviz.core.errors import CatvizError\n"
         "try:\n"
         f"    load_navitrace({str(tmp_path)!r})\n"
         "except CatvizError as e:\n"

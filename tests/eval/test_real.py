@@ -12,8 +12,8 @@ import torch
 from sklearn.metrics import roc_auc_score
 
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
-from catviz.eval.metrics import within_row_auroc
+from catviz.core.errors import CatvizError
+from catviz.core.terrain import GROUND_SURFACE_IDS, NUM_TERRAIN_CLASSES, OBSTACLE_STRUCTURE_IDS
 from catviz.geometry.camera import CameraModel
 from catviz.geometry.ground import GroundRule, ground_masks
 from catviz.io.holdout import role_filter, route_holdout
@@ -21,7 +21,7 @@ from catviz.io.index import index_recording
 from catviz.io.sync import FrameSource
 from catviz.perception.encoders import EncoderConfig, normalize_depth
 from catviz.profiles import get_profile
-from catviz.terrain import GROUND_SURFACE_IDS, NUM_TERRAIN_CLASSES, OBSTACLE_STRUCTURE_IDS
+from catviz.scoring.metrics import within_row_auroc
 from catviz.train.pretrain import GROUND_SET, IGNORE, OBSTACLE_SET, head_loss, set_label_loss
 from tests._flatworld import FlatWorld, write_flat_bag
 
@@ -126,7 +126,7 @@ def test_log_depth_scale_resolves_near_and_far_where_linear_saturates():
 def test_eval_real_scores_the_held_out_end_beside_its_baselines(tmp_path):
     import json
 
-    from catviz.assets import SHIPPED_CHECKPOINT
+    from catviz.core.assets import SHIPPED_CHECKPOINT
     from tests._cli import catviz
 
     bag = tmp_path / "street"
@@ -173,8 +173,8 @@ def test_eval_real_scores_the_held_out_end_beside_its_baselines(tmp_path):
 def test_differences_are_region_means_and_a_region_without_pixels_is_left_out():
     from types import SimpleNamespace
 
-    from catviz.eval.metrics import FrameAverages
     from catviz.eval.real import add_differences
+    from catviz.scoring.metrics import FrameAverages
 
     ground = np.zeros((4, 4), bool)
     ground[2:] = True
@@ -196,8 +196,8 @@ def test_the_real_recipe_reads_log_depth_and_trains_the_cars_profile_on_its_rout
     """``reproduce --real BAG``: the untrained model reads depth on a log scale and the
     run takes the real bag with the recipe's defaults (own labels, sure background);
     without --real nothing changes."""
-    from catviz.experiments.reproduce import REAL_DEPTH_RANGE_M, parser, v2_preset, v2_run_config
     from catviz.train.settings import REAL_NEGATIVES, REAL_SHARED_LABELS
+    from experiments.reproduce import REAL_DEPTH_RANGE_M, parser, v2_preset, v2_run_config
 
     splits = {s: tmp_path / s for s in ("train", "val", "test")}
 

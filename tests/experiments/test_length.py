@@ -3,7 +3,7 @@ and the table of the runs beside the shipped seeds."""
 
 from pathlib import Path
 
-from catviz.experiments.length import COLUMNS, length_markdown, read_curve, record_name
+from experiments.length import COLUMNS, length_markdown, read_curve, record_name
 
 
 def test_read_curve_keeps_the_validated_rows_as_numbers(tmp_path: Path) -> None:

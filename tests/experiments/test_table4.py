@@ -4,7 +4,7 @@ says which runs trained under bf16 autocast and which in fp32."""
 import json
 from pathlib import Path
 
-from catviz.experiments.table4 import (
+from experiments.table4 import (
     COLUMNS,
     collect,
     precision_note,
@@ -26,13 +26,13 @@ def _write(
 
 
 def test_records_without_the_key_count_as_bf16(tmp_path: Path) -> None:
-    _write(tmp_path, "concat", 0, 0.5, None, "python -m catviz.experiments.table4 --out m")
+    _write(tmp_path, "concat", 0, 0.5, None, "python experiments/table4.py --out m")
     _write(tmp_path, "concat", 1, 0.6, True)
     assert precision_note(tmp_path, 3) == "Every variant run trained under bf16 autocast."
 
 
 def test_records_without_the_key_read_their_command_line(tmp_path: Path) -> None:
-    _write(tmp_path, "concat", 2, 0.5, None, "python -m catviz.experiments.table4 --no-bf16")
+    _write(tmp_path, "concat", 2, 0.5, None, "python experiments/table4.py --no-bf16")
     assert precision_note(tmp_path, 3) == "Precision per (variant, seed) run: fp32: concat 2."
 
 

@@ -18,8 +18,8 @@ import torch
 
 from catviz.cat.checkpoint import CONFIG_FILE, WEIGHTS_FILE, from_pretrained
 from catviz.cat.presets import lite_preset, save_untrained
-from catviz.errors import CatvizError
-from catviz.hashing import file_sha256
+from catviz.core.errors import CatvizError
+from catviz.core.hashing import file_sha256
 from catviz.profiles import load_profiles
 from catviz.train.dataset import load_recording
 from tests._flatworld import FlatWorld, write_flat_bag

@@ -111,7 +111,7 @@ def test_ctrl_c_in_export_leaves_the_earlier_npz_and_no_spool(tmp_path):
     spends most of a minute starting up on a shared machine."""
     from catviz.cat.inference import CATRunner
     from catviz.cat.presets import save_untrained
-    from catviz.eval.export import export_recording
+    from catviz.export.npz import export_recording
     from catviz.profiles import get_profile
     from tests.faults.test_fault_writers import tiny_preset
 

@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 import pytest
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.labels.backends import ClassicBackend
 from catviz.labels.health import HealthThresholds
 from catviz.labels.labeler import label_recording

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from catviz.errors import CatvizError
-from catviz.paths import (
+from catviz.core.errors import CatvizError
+from catviz.core.paths import (
     check_output_dir,
     check_output_file,
     child_path,

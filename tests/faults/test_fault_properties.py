@@ -17,9 +17,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from catviz.config import RANGES, ReplayConfig, config_problems, load_config
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
+from catviz.core.terrain import TERRAIN_NAMES
 from catviz.profiles import DEFAULT_PROFILES_PATH, profiles_from_toml
-from catviz.terrain import TERRAIN_NAMES
 from catviz.vlm.parse import parse_answer
 
 if sys.version_info >= (3, 11):

@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from catviz.config import ReplayConfig, SyncConfig
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.io.messages import check_image_size, declared_size, jpeg_or_png_size
 from catviz.io.sync import FrameSource
 from catviz.io.writer import BagWriter, claim_size
@@ -230,7 +230,7 @@ def test_a_topic_flag_naming_a_topic_of_another_type_is_one_line(tmp_path):
 
 
 def test_a_bare_mcap_is_a_recording_and_a_stray_file_is_one_line(tmp_path):
-    from catviz.recordings import find_recordings
+    from catviz.io.recordings import find_recordings
 
     write_bag(tmp_path / "b.mcap", [jpeg()] * 2)
     assert find_recordings(tmp_path / "b.mcap") == [tmp_path / "b.mcap"]

@@ -22,7 +22,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.io.sync import FrameSource
 from catviz.io.writer import BagWriter
 from catviz.profiles import get_profile

@@ -135,7 +135,7 @@ def test_review_export_on_a_full_disk_leaves_no_partial_folder(tmp_path):
 
 
 def test_files_written_atomically_get_the_usual_permissions(tmp_path):
-    from catviz.atomic import atomic_write_text
+    from catviz.core.atomic import atomic_write_text
 
     old = os.umask(0o022)
     try:
@@ -150,7 +150,7 @@ def test_files_written_atomically_get_the_usual_permissions(tmp_path):
 _SAVE_UNDER_LIMIT = """
 import json, sys, torch
 from pathlib import Path
-from catviz.atomic import atomic_save_safetensors
+from catviz.core.atomic import atomic_save_safetensors
 from catviz.cat.presets import save_untrained
 from tests.faults.test_fault_writers import tiny_preset
 

@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.geometry.transforms import make_T, rpy_to_matrix
 from catviz.io.bag import iter_messages, open_bag
 from catviz.io.messages import (

@@ -83,7 +83,7 @@ def error_in_process(args: list[str], cwd: Path, monkeypatch) -> str:
     """The CatvizError the command ends with, run in this process. That such an error
     reaches the user as one line with exit code 2 is shown end to end in
     tests/io/test_bad_input.py."""
-    from catviz.errors import CatvizError
+    from catviz.core.errors import CatvizError
 
     result = in_process(args, cwd, monkeypatch)
     assert isinstance(result.exception, CatvizError), (result.exit_code, result.output)
@@ -144,7 +144,7 @@ def test_a_missing_profiles_file_is_named(noinfo, name, monkeypatch):
 
 
 def test_replay_profiles_alone_use_the_shipped_model(noinfo):
-    from catviz.assets import trained_checkpoint
+    from catviz.core.assets import trained_checkpoint
 
     if trained_checkpoint() is None:
         pytest.skip("the shipped model/cat-lite is not trained in this checkout")

@@ -10,8 +10,9 @@ import cv2
 import numpy as np
 import pytest
 
+from catviz.catalog import RECORDINGS_DIR
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.io.sync import FrameSource
 from catviz.labels import load_labels
 from catviz.labels.backends import ClassicBackend, make_backend
@@ -33,7 +34,6 @@ from catviz.labels.seeds import Seeds, make_seeds
 from catviz.labels.storage import LabelStore, read_index, stamp_name
 from catviz.pipeline import Pipeline
 from catviz.profiles import get_profile
-from catviz.synth import RECORDINGS_DIR
 from tests._flatworld import write_flat_bag
 
 RUN = RECORDINGS_DIR / "forest-trail_wheeled"  # a training run; any catworld run works

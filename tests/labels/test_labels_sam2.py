@@ -7,14 +7,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from catviz.errors import CatvizError
+from catviz.catalog import RECORDINGS_DIR
+from catviz.core.errors import CatvizError
 from catviz.labels.backends import make_backend
 from catviz.labels.interface import LabelInput
 from catviz.labels.labeler import label_recording
 from catviz.labels.seeds import Seeds
 from catviz.labels.storage import load_labels
 from catviz.profiles import get_profile
-from catviz.synth import RECORDINGS_DIR
 from tests._random_labels import save_tiny_grounding_dino, save_tiny_sam2_video
 
 

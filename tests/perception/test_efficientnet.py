@@ -13,7 +13,7 @@ import torch
 from catviz.cat.checkpoint import from_pretrained
 from catviz.cat.inference import CATRunner
 from catviz.cat.presets import offline_preset, save_untrained
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.perception import efficientnet
 from catviz.perception.efficientnet import EfficientNetLite0, lite_normalize, load_pretrained
 from catviz.perception.encoders import EfficientNetEncoder, EncoderConfig

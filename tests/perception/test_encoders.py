@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.perception.encoders import (
     IMAGENET_MEAN,
     IMAGENET_STD,

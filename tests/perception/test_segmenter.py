@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
+from catviz.core.terrain import NUM_TERRAIN_CLASSES, TERRAIN_PROMPTS
 from catviz.perception.segmenter import Segmenter, SegmenterConfig, build_segmenter
-from catviz.terrain import NUM_TERRAIN_CLASSES, TERRAIN_PROMPTS
 from tests._random_perception import (
     TINY_CLIPSEG_SIZE,
     random_prompt_ids,

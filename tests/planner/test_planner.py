@@ -11,7 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.planner.pursuit import (
     advance,
     arc_poses,

@@ -11,9 +11,9 @@ from pathlib import Path
 import pytest
 from _rrd import rows_per_entity, timeline_values
 
-from catviz.assets import trained_checkpoint
 from catviz.config import ReplayConfig, load_config
-from catviz.errors import CatvizError
+from catviz.core.assets import trained_checkpoint
+from catviz.core.errors import CatvizError
 from catviz.replay import Sink, replay_checkpoint, run_replay
 from tests._flatworld import FlatWorld, write_flat_bag
 
@@ -224,7 +224,7 @@ def test_serve_binds_to_localhost_only(tmp_path):
 def test_connect_streams_into_a_running_server(tmp_path):
     import socket
 
-    from catviz.procs import start_group, stop_group
+    from catviz.core.procs import start_group, stop_group
     from catviz.viz.snapshot import _rerun_command
 
     with socket.socket() as s:

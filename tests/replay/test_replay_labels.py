@@ -7,9 +7,9 @@ import sys
 
 from _rrd import rows_per_entity
 
+from catviz.catalog import RECORDINGS_DIR
 from catviz.config import ReplayConfig
 from catviz.replay import Sink, run_replay
-from catviz.synth import RECORDINGS_DIR
 
 N = 5
 PER_FRAME = [

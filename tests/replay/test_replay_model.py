@@ -7,10 +7,10 @@ import pytest
 from _rrd import rows_per_entity, static_values
 
 from catviz.cat.presets import lite_preset, save_untrained
+from catviz.catalog import DEFAULT_DEMO_RECORDING
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.replay import ModelOptions, Sink, run_replay
-from catviz.synth import DEFAULT_DEMO_RECORDING
 from catviz.viz.colormaps import difference_rgb, traversability_rgb
 from tests._flatworld import FlatWorld, write_flat_bag
 

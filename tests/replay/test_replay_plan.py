@@ -16,13 +16,13 @@ import pytest
 import rerun as rr
 from _rrd import rows_per_entity
 
-from catviz.assets import trained_checkpoint
+from catviz.catalog import RECORDINGS_DIR
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
+from catviz.core.assets import trained_checkpoint
+from catviz.core.errors import CatvizError
+from catviz.io.recordings import find_recordings
 from catviz.profiles import DEFAULT_PROFILES_PATH
-from catviz.recordings import find_recordings
 from catviz.replay import ModelOptions, PlanView, Sink, run_replay
-from catviz.synth import RECORDINGS_DIR
 
 PROFILES = ("wheeled", "legged")
 START_S, END_S = 2.0, 2.65  # frames 20..26 at 10 Hz

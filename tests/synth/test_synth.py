@@ -14,13 +14,9 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from catviz.errors import CatvizError
-from catviz.geometry.transforms import R_BODY_OPTICAL, make_T, rpy_to_matrix
-from catviz.profiles import PROFILE_NAMES, load_profiles
-from catviz.synth import (
+from catviz.catalog import (
     BUNDLED_RUNS,
     DEFAULT_DEMO_RECORDING,
-    DEFAULT_DURATION_S,
     HELD_OUT_SCENE,
     SPLIT_SEED_BASE,
     TEST_SPLIT,
@@ -29,6 +25,23 @@ from catviz.synth import (
     split_of_run_name,
     split_runs,
 )
+from catviz.core.errors import CatvizError
+from catviz.core.terrain import GT_CLASSES, PERSON, SKY
+from catviz.core.topics import (
+    CAMERA_FRAME,
+    CAMERA_INFO_TOPIC,
+    COLOR_TOPIC,
+    DEPTH_TOPIC,
+    GT_SEMANTIC_TOPIC,
+    METADATA_TOPIC,
+    ODOM_TOPIC,
+    TF_STATIC_TOPIC,
+    TF_TOPIC,
+    gt_traversable_topic,
+)
+from catviz.geometry.transforms import R_BODY_OPTICAL, make_T, rpy_to_matrix
+from catviz.profiles import PROFILE_NAMES, load_profiles
+from catviz.synth import DEFAULT_DURATION_S
 from catviz.synth.commands import select_runs, split_configs, synth_command, write_manifest
 from catviz.synth.events import Pedestrian
 from catviz.synth.groundtruth import (
@@ -44,19 +57,6 @@ from catviz.synth.renderer import CameraModel, render
 from catviz.synth.scenes import CLS, SCENE_NAMES, build_scene
 from catviz.synth.sensor import DepthModel, noisy_depth
 from catviz.synth.trajectories import locomotion_for, plan_trajectory, plan_xy, route_key
-from catviz.terrain import GT_CLASSES, PERSON, SKY
-from catviz.topics import (
-    CAMERA_FRAME,
-    CAMERA_INFO_TOPIC,
-    COLOR_TOPIC,
-    DEPTH_TOPIC,
-    GT_SEMANTIC_TOPIC,
-    METADATA_TOPIC,
-    ODOM_TOPIC,
-    TF_STATIC_TOPIC,
-    TF_TOPIC,
-    gt_traversable_topic,
-)
 
 SEED = 7
 PROFILES = load_profiles()

@@ -191,7 +191,7 @@ def test_cosine_learning_rate_decays_to_zero_and_constant_stays():
 
 
 def test_seed_summary_mean_and_sample_sd():
-    from catviz.experiments.reproduce import seed_summary, summary_markdown
+    from experiments.reproduce import seed_summary, summary_markdown
 
     per = {0: {"a": 1.0, "b": 0.5}, 1: {"a": 2.0, "b": 0.5}, 2: {"a": 3.0, "b": 0.5}}
     s = seed_summary(per)

@@ -10,12 +10,12 @@ import pytest
 import torch
 
 from catviz.cat.presets import offline_preset
+from catviz.catalog import RECORDINGS_DIR
 from catviz.config import ReplayConfig
 from catviz.io.sync import FrameSource
 from catviz.perception.encoders import EncoderConfig, build_encoder
 from catviz.perception.segmenter import HeadSegmenter, SegmenterConfig, build_segmenter
 from catviz.profiles import load_profiles
-from catviz.synth import RECORDINGS_DIR
 from catviz.train.dataset import paired_masks
 from catviz.train.loop import profile_masks
 from catviz.train.pretrain import (

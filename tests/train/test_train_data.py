@@ -10,13 +10,13 @@ from safetensors.torch import load_file
 from typer.testing import CliRunner
 
 from catviz.cat.presets import lite_preset
-from catviz.errors import CatvizError
+from catviz.catalog import DEMO_PAIR, RECORDINGS_DIR, TEST_SPLIT
+from catviz.core.errors import CatvizError
+from catviz.io.recordings import find_recordings
 from catviz.labels.storage import LabelRecord, LabelStore
 from catviz.perception.encoders import build_encoder
 from catviz.perception.segmenter import build_segmenter
 from catviz.profiles import load_profiles
-from catviz.recordings import find_recordings
-from catviz.synth import DEMO_PAIR, RECORDINGS_DIR, TEST_SPLIT
 from catviz.train.dataset import encoder_key, load_recording, split_frames
 from catviz.train.densify import densify
 from catviz.train.entry import train_command
@@ -143,7 +143,7 @@ def test_train_on_a_real_run_alone_never_sees_its_held_out_end(tmp_path):
     says which frames trained, and the feature cache holds only those."""
     import json
 
-    from catviz.assets import SHIPPED_CHECKPOINT
+    from catviz.core.assets import SHIPPED_CHECKPOINT
     from tests._cli import catviz
     from tests._flatworld import FlatWorld, write_flat_bag
 

@@ -209,7 +209,7 @@ def test_gloo_ddp_two_processes_match_one_process(tmp_path):
 
 
 def test_device_choice_and_backend():
-    from catviz.errors import CatvizError
+    from catviz.core.errors import CatvizError
     from catviz.train.commands import backend_for, resolve_device
 
     assert resolve_device("cpu") == torch.device("cpu")
@@ -228,8 +228,8 @@ def test_device_choice_and_backend():
 def test_bf16_is_fast_only_on_a_cpu_with_bf16_units(monkeypatch):
     import argparse
 
-    from catviz.experiments.reproduce import resolve_bf16
     from catviz.train.loop import bf16_is_fast
+    from experiments.reproduce import resolve_bf16
 
     cpu = torch.device("cpu")
     monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: False, raising=False)
@@ -253,7 +253,7 @@ def test_bf16_is_fast_only_on_a_cpu_with_bf16_units(monkeypatch):
 
 
 def test_a_diverging_run_stops_with_one_line_and_saves_nothing(tmp_path):
-    from catviz.errors import CatvizError
+    from catviz.core.errors import CatvizError
 
     with pytest.raises(CatvizError, match=r"training diverged at epoch 0, step \d+: .*--lr"):
         train(
@@ -268,7 +268,7 @@ def test_a_diverging_run_stops_with_one_line_and_saves_nothing(tmp_path):
 
 
 def test_a_damaged_training_state_is_one_line_on_resume(tmp_path):
-    from catviz.errors import CatvizError
+    from catviz.core.errors import CatvizError
 
     data = tiny_data()
     per_epoch = len(data.train) // tiny_train_config().batch_size

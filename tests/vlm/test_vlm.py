@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from _tiny_vlm import save_tiny_qwen2_vl
 
-from catviz.errors import CatvizError
+from catviz.catalog import RECORDINGS_DIR
+from catviz.core.errors import CatvizError
+from catviz.core.terrain import TERRAIN_DEFINITIONS, TERRAIN_NAMES
 from catviz.profiles import DEFAULT_PROFILES_PATH, load_profiles
-from catviz.synth import RECORDINGS_DIR
-from catviz.terrain import TERRAIN_DEFINITIONS, TERRAIN_NAMES
 from catviz.vlm.aggregate import aggregate
 from catviz.vlm.derive import DeriveConfig, derive_profile, provenance_path, with_vector
 from catviz.vlm.frames import sample_frames, sample_positions
@@ -338,9 +338,9 @@ def _env() -> dict:
 
 
 def test_a_derived_vector_changes_that_profiles_map_in_replay(tmp_path):
-    from catviz.assets import trained_checkpoint
     from catviz.cat.inference import CATRunner
     from catviz.config import ReplayConfig
+    from catviz.core.assets import trained_checkpoint
     from catviz.replay import ModelOptions, Sink, run_replay
 
     checkpoint = trained_checkpoint()

@@ -19,7 +19,7 @@ The local Ray catviz starts is its own and nobody else's (:func:`local_ray`):
   every interface;
 - it ends with the run, however the run ends: ``ray.shutdown()`` on a normal exit, an
   error, Ctrl-C or SIGTERM; after a SIGKILL of catviz (or a crash) a small reaper process
-  (:mod:`catviz.procs`) stops every Ray process catviz started, within seconds. Ray's own
+  (:mod:`catviz.core.procs`) stops every Ray process catviz started, within seconds. Ray's own
   agents otherwise outlive a killed driver, still listening.
 
 ``--ray-address`` (:func:`check_ray_address`) is ``auto`` or ``HOST:PORT`` of a running
@@ -47,8 +47,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
-from catviz.console import progress_bar
-from catviz.errors import CatvizError, ExitNowError
+from catviz.core.console import progress_bar
+from catviz.core.errors import CatvizError, ExitNowError
 
 RETRY_DELAY_S = 1.0
 # Jobs keep the driver's torch thread count (so their float sums match the one-process
@@ -416,7 +416,7 @@ def joined_ray(ray: Any, address: str) -> Iterator[None]:
 def local_ray(workers: int) -> Iterator[str]:
     """A local Ray of ``workers`` CPUs for the duration, on the loopback address only and
     reaped however this process ends (module docstring); yields its GCS address."""
-    from catviz.procs import Reaper
+    from catviz.core.procs import Reaper
 
     ray = import_ray(f"--workers {workers}")
     # RAY_ADDRESS would turn ray.init into joining that cluster: --workers means a local

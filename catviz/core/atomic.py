@@ -14,7 +14,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, BinaryIO
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 
 
 def _fsync_dir(folder: Path) -> None:

@@ -14,22 +14,22 @@ import pytest
 from typer.testing import CliRunner
 
 from catviz.cat.inference import CATRunner
+from catviz.catalog import RECORDINGS_DIR, TEST_SPLIT
 from catviz.cli import app
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
-from catviz.eval.export import (
+from catviz.core.errors import CatvizError
+from catviz.core.topics import gt_traversable_topic
+from catviz.export.npz import (
     check_output,
     export_recordings,
     future_within,
     longest_horizon,
     resolve_recordings,
 )
-from catviz.eval.masks import to_square
 from catviz.io.sync import FrameSource
 from catviz.pipeline import Pipeline
 from catviz.profiles import load_profiles
-from catviz.synth import RECORDINGS_DIR, TEST_SPLIT
-from catviz.topics import gt_traversable_topic
+from catviz.scoring.positives import to_square
 from catviz.train.entry import DEFAULT_INIT
 from tests._flatworld import FlatWorld, write_flat_bag
 
@@ -205,7 +205,7 @@ def test_unknown_profile_is_one_line_and_exit_code_2(tmp_path):
 
 
 def test_frames_in_parallel_write_the_same_file_as_one_thread(tmp_path):
-    """--threads 2 runs two frames at once (catviz.threads.frame_parallel), each on one
+    """--threads 2 runs two frames at once (catviz.core.threads.frame_parallel), each on one
     torch thread: the arrays are those of --threads 1, bit for bit, in frame order."""
     data = {}
     for n in ("1", "2"):

@@ -8,10 +8,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from catviz.errors import CatvizError
+from catviz.catalog import TEST_SPLIT, split_of_run_name
+from catviz.core.errors import CatvizError
 from catviz.io.sync import FrameSource
 from catviz.profiles import RobotProfile
-from catviz.synth import TEST_SPLIT, split_of_run_name
 
 # Files that are a recording on their own (what `catviz info` opens): a ROS 1 bag, or a
 # ROS 2 storage file without its metadata.yaml
@@ -21,7 +21,7 @@ RECORDING_SUFFIXES = (".bag", ".mcap", ".db3")
 def find_recordings(root: str | Path, *, allow_test: bool = False) -> list[Path]:
     """Recordings under ``root``: ROS 2 bag folders (metadata.yaml) and ROS 1 ``.bag`` files.
 
-    ``root`` itself may be one recording. Held-out runs (``catviz.synth.TEST_SPLIT`` and
+    ``root`` itself may be one recording. Held-out runs (``catviz.catalog.TEST_SPLIT`` and
     catworld v2 test-split runs, such as the bundled demo pair) are left out unless
     ``allow_test`` (evaluation only): training on them would leak the test split.
     """

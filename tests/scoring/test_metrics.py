@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from sklearn.metrics import average_precision_score, roc_auc_score
 
-from catviz.eval.metrics import (
+from catviz.scoring.metrics import (
     FrameAverages,
     auroc,
     average_precision,
@@ -131,7 +131,7 @@ def test_mismatched_shapes_are_an_error():
 def test_semantic_scores_against_sklearn():
     from sklearn.metrics import jaccard_score
 
-    from catviz.scores import SemanticScores
+    from catviz.scoring.overlap import SemanticScores
 
     rng = np.random.default_rng(0)
     gt = rng.integers(0, 6, (3, 20, 20))  # 5 = not a terrain class (left out)

@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from catviz.assets import REPO_ROOT
+from catviz.core.assets import REPO_ROOT
 
 
 def git_commit() -> str | None:
@@ -58,14 +58,15 @@ def portable_arg(arg: str) -> str:
 
 
 def command_line() -> str:
-    """The command that ran, with the script as a module name and no path of this
-    machine (:func:`portable_arg`)."""
+    """The command that ran, with a script of the checkout by its path in the checkout
+    (``python experiments/table4.py ...``) and no path of this machine
+    (:func:`portable_arg`)."""
     script = Path(sys.argv[0])
     head = script.name  # a console script (catviz), wherever its venv is
     if script.suffix == ".py":  # python path/to/script.py inside the checkout
         try:
             rel = script.resolve().relative_to(REPO_ROOT)
-            head = "python -m " + ".".join(rel.with_suffix("").parts)
+            head = "python " + rel.as_posix()
         except ValueError:
             pass
     return " ".join([head, *(portable_arg(a) for a in sys.argv[1:])])

@@ -2,7 +2,7 @@
 
 Per recording ``<out>/<recording>.npz`` (N frames, all in the model's square frame,
 ``out_size`` x ``out_size`` = 224 x 224, the camera image squashed, not cropped; masks
-resized nearest, as :func:`catviz.eval.masks.to_square` does for evaluation):
+resized nearest, as :func:`catviz.scoring.positives.to_square` does for evaluation):
 
 - ``T/<profile>``: (N, 224, 224) float16, the raw traversability T_r in [-1, 1] of the
   checkpoint (display value (T + 1) / 2);
@@ -45,19 +45,19 @@ from rich.markup import escape
 from rich.table import Table
 
 from catviz import options as opts
-from catviz.assets import SHIPPED_CHECKPOINT, trained_checkpoint
-from catviz.atomic import atomic_open
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
-from catviz.eval.masks import to_square
+from catviz.core.assets import SHIPPED_CHECKPOINT, trained_checkpoint
+from catviz.core.atomic import atomic_open
+from catviz.core.errors import CatvizError
+from catviz.core.paths import check_output_dir, kind_of
+from catviz.core.threads import current_threads, frame_parallel, frame_split
+from catviz.core.topics import gt_traversable_topic
 from catviz.io.bag import NS_PER_S, recording_name
 from catviz.io.frame import Frame
 from catviz.io.sync import FrameSource
-from catviz.paths import check_output_dir, kind_of
 from catviz.pipeline import Pipeline, footprint_for
 from catviz.profiles import RobotProfile, load_profiles
-from catviz.threads import current_threads, frame_parallel, frame_split
-from catviz.topics import gt_traversable_topic
+from catviz.scoring.positives import to_square
 
 if TYPE_CHECKING:
     from catviz.cat.inference import CATRunner, FrameMaps
@@ -217,7 +217,7 @@ def check_output(recordings: Sequence[Path], out_dir: Path) -> dict[Path, Path]:
 def resolve_recordings(run: Path) -> list[Path]:
     """RUN as a list of recordings: RUN itself (ROS 2 bag folder with metadata.yaml, or
     a ROS 1 .bag) or the recordings directly inside the folder RUN (held-out included)."""
-    from catviz.recordings import find_recordings
+    from catviz.io.recordings import find_recordings
 
     if not Path(run).exists():
         raise CatvizError(
@@ -381,7 +381,7 @@ def _meta(
 ) -> dict[str, Any]:
     """Provenance and frame conventions stored as ``meta`` (JSON)."""
     from catviz import __version__
-    from catviz.provenance import git_commit, portable_path
+    from catviz.core.provenance import git_commit, portable_path
 
     config = ReplayConfig()
     return {
@@ -420,7 +420,7 @@ def _open_source(
 ) -> tuple[FrameSource, str]:
     """The recording's frames with the longest of the profiles' horizons, and the robot
     that recorded it (metadata / name suffix unless given)."""
-    from catviz.recordings import robot_of
+    from catviz.io.recordings import robot_of
 
     known = load_profiles(profiles_file)
     config = longest_horizon(config or ReplayConfig(), profiles)
@@ -461,7 +461,7 @@ def export_recording(
     every: keep every N-th colour frame; max_frames: stop after this many. on_total(n)
     is called once with the number of frames to expect, on_frame() after each.
     threads: more than 1 runs the model on several frames in parallel, each on its share
-    of the threads (:func:`catviz.threads.frame_parallel`); the arrays are appended in
+    of the threads (:func:`catviz.core.threads.frame_parallel`); the arrays are appended in
     frame order.
     """
     console = console or Console(stderr=True)
@@ -551,7 +551,7 @@ def export_recordings(
 
     profiles: profile names the checkpoint scores (each with its footprint and horizon
     in ``model/profiles.toml``). checkpoint: the folder ``runner`` came from, recorded
-    in ``meta``. workers / address: one Ray task per recording (:mod:`catviz.fanout`;
+    in ``meta``. workers / address: one Ray task per recording (:mod:`catviz.jobs.fanout`;
     needs ``checkpoint``, loaded once per worker with ``dtype``). Raises CatvizError
     for unknown profiles, a missing recording or an ``out_dir`` inside an input
     recording, before any frame is read.
@@ -574,7 +574,7 @@ def export_recordings(
     import torch
 
     # Here (no Ray): the policy's threads run several frames at once, each on its share
-    # of torch threads (catviz.threads.frame_parallel); a Ray task runs frames one by one.
+    # of torch threads (catviz.core.threads.frame_parallel); a Ray task runs frames one by one.
     local = workers == 1 and address is None
     per_frame = frame_split(current_threads())[1]
     jobs = [
@@ -612,7 +612,7 @@ def export_recordings(
         return summaries
     if checkpoint is None:
         raise CatvizError("--workers needs the checkpoint folder (each worker loads it)")
-    from catviz.fanout import fan_out, path_bytes
+    from catviz.jobs.fanout import fan_out, path_bytes
 
     summaries, stats = fan_out(
         export_job,
@@ -632,7 +632,7 @@ def export_recordings(
 
 @dataclass(frozen=True)
 class ExportJob:
-    """One recording's export, as a picklable job for :func:`catviz.fanout.fan_out`;
+    """One recording's export, as a picklable job for :func:`catviz.jobs.fanout.fan_out`;
     ``threads``: torch's intra-op threads, the driver's (the maps are then the same in
     any worker)."""
 
@@ -813,8 +813,8 @@ def export_command(
 ) -> None:
     """Each recording's T_r, positive and ground-truth masks as one .npz for notebooks."""
     from catviz.cat.inference import CATRunner
-    from catviz.fanout import summary_rows
-    from catviz.threads import apply_threads
+    from catviz.core.threads import apply_threads
+    from catviz.jobs.fanout import summary_rows
 
     apply_threads(threads)
 

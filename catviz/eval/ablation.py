@@ -5,7 +5,7 @@ is trained by :func:`catviz.train.commands.run_training` with ONE shared budget
 (:class:`AblationBudget`): the frozen lite encoder and segmenter of ``--init`` (default
 the shipped ``model/cat-lite``), a decoder from the same seeded random init, the same
 training frames, steps and seed. Then each checkpoint is evaluated on the held-out split
-(``catviz.synth.TEST_SPLIT``) by :func:`catviz.eval.evaluate.evaluate_recordings`:
+(``catviz.catalog.TEST_SPLIT``) by :func:`catviz.eval.evaluate.evaluate_recordings`:
 Path-vs-Rest AUROC against each run's own buffered trajectory, and Embodiment AUROC
 (Emb-W / Emb-L) between the wheeled and the legged run's routes.
 
@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.eval.defaults import ABLATION_EVERY, ABLATION_STEPS
 from catviz.eval.evaluate import DatasetResult, evaluate_recordings
 from catviz.eval.tables import Table, table4, write_json, write_table
@@ -99,8 +99,8 @@ def run_ablation(
     import torch
 
     from catviz.cat.inference import CATRunner
+    from catviz.core.provenance import command_line, git_commit, portable_path
     from catviz.profiles import load_profiles
-    from catviz.provenance import command_line, git_commit, portable_path
     from catviz.train.commands import RunConfig, run_training
     from catviz.train.loop import TrainConfig
 

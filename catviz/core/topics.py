@@ -15,7 +15,7 @@ TF_TOPIC = "/tf"
 TF_STATIC_TOPIC = "/tf_static"
 
 GT_PREFIX = "/gt/"
-GT_SEMANTIC_TOPIC = "/gt/semantic"  # sensor_msgs/Image mono8, class ids of catviz.terrain
+GT_SEMANTIC_TOPIC = "/gt/semantic"  # sensor_msgs/Image mono8, class ids of catviz.core.terrain
 GT_TRAVERSABLE_PREFIX = "/gt/traversable/"  # + profile name; sensor_msgs/Image mono8, 0/255
 METADATA_TOPIC = "/catworld/metadata"  # std_msgs/String, JSON, published once at start
 

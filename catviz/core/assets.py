@@ -15,7 +15,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-PACKAGE_DIR = Path(__file__).resolve().parent
+PACKAGE_DIR = Path(__file__).resolve().parents[1]  # catviz/, this file is catviz/core/assets.py
 REPO_ROOT = PACKAGE_DIR.parent  # the checkout; an installed wheel's site-packages
 # Where a wheel's copy of model/ and of the demo recording lands (setup.py).
 SHIPPED_DIR_NAME = "_shipped"
@@ -33,7 +33,7 @@ CATWORLD_CHECKPOINT = SHIPPED_CHECKPOINT
 # MODEL_CARD.md for why it is not the default. Optional: a checkout may not have it.
 STREET_CHECKPOINT = MODEL_DIR / "cat-lite-street"
 RECORDINGS_DIR = ROOT / "recordings"
-# What `catviz replay` with no argument shows (catviz.synth.DEMO_PAIR says why this run).
+# What `catviz replay` with no argument shows (catviz.catalog.DEMO_PAIR says why this run).
 DEMO_RECORDING = RECORDINGS_DIR / "street-kerb-s3000_legged"
 
 # What a checkpoint folder needs at run time; its results/ and curves stay in the checkout.

@@ -1,5 +1,5 @@
 """The ``catviz ablate`` command line: only the options, so the CLI starts fast; the work
-is :func:`catviz.experiments.ablate.run_ablation`."""
+is :func:`catviz.eval.ablation.run_ablation`."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ from typing import Annotated
 
 import typer
 
-from catviz.assets import SHIPPED_CHECKPOINT
-from catviz.errors import CatvizError
+from catviz.core.assets import SHIPPED_CHECKPOINT
+from catviz.core.errors import CatvizError
+from catviz.core.paths import check_output_dir
 from catviz.eval.defaults import ABLATION_EVERY, ABLATION_STEPS
-from catviz.paths import check_output_dir
 
 
 def ablate_command(
@@ -59,8 +59,8 @@ def ablate_command(
     progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
 ) -> None:
     """Table IV: train every ablation variant with one small budget, evaluate each."""
-    from catviz.experiments.ablate import AblationBudget, run_ablation, variants_named
-    from catviz.synth import TEST_SPLIT
+    from catviz.catalog import TEST_SPLIT
+    from catviz.eval.ablation import AblationBudget, run_ablation, variants_named
 
     chosen = variants_named(variants)
     check_output_dir(out, "--out", [recordings])

@@ -1,6 +1,6 @@
 """Reproduce the shipped ``model/cat-lite`` checkpoint with ONE command::
 
-    python -m catviz.experiments.reproduce --out model/cat-lite
+    python experiments/reproduce.py --out model/cat-lite
 
 ``--data v2`` (the default), all in ``--work`` (``out/cat-lite-work``) except the
 checkpoint and its results:
@@ -37,14 +37,14 @@ from pathlib import Path
 
 import torch
 
-from catviz.atomic import atomic_write_text
 from catviz.cat.presets import Preset, offline_preset, save_untrained
+from catviz.catalog import BUNDLED_RUNS, RECORDINGS_DIR, split_runs
 from catviz.config import ReplayConfig
+from catviz.core.atomic import atomic_write_text
+from catviz.core.provenance import json_safe
 from catviz.eval.heldout import heldout_metrics, markdown_table
+from catviz.io.recordings import find_recordings
 from catviz.profiles import load_profiles
-from catviz.provenance import json_safe
-from catviz.recordings import find_recordings
-from catviz.synth import BUNDLED_RUNS, RECORDINGS_DIR, split_runs
 from catviz.train.commands import RealRuns, RunConfig, run_training
 from catviz.train.loop import TrainConfig
 from catviz.train.losses import LossConfig
@@ -194,7 +194,7 @@ def v2_run_config(
 ) -> RunConfig:
     """The shipped recipe's training run for one decoder seed. ``pretrain``: fit the
     segmenter head first (seed 0, from an untrained ``init``); otherwise ``init``'s head
-    is kept. The Table IV variants (``catviz.experiments.table4``) train with exactly
+    is kept. The Table IV variants (``experiments.table4``) train with exactly
     this budget."""
     real = getattr(args, "real", None)
     return RunConfig(
@@ -411,7 +411,7 @@ def summary_markdown(
 
 
 def parser() -> argparse.ArgumentParser:
-    """The recipe's options (``catviz.experiments.table4`` parses the same ones)."""
+    """The recipe's options (``experiments.table4`` parses the same ones)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("model/cat-lite"))
     ap.add_argument(
@@ -527,8 +527,8 @@ def parse_after_reproduce(
     missing = [str(p) for p in (*splits.values(), prior) if not p.exists()]
     if missing:
         sys.exit(
-            f"error: {', '.join(missing)} missing: run `python -m "
-            f"catviz.experiments.reproduce --out {args.out} --work {args.work}` first"
+            f"error: {', '.join(missing)} missing: run `python "
+            f"experiments/reproduce.py --out {args.out} --work {args.work}` first"
         )
     return args, splits
 
@@ -592,4 +592,7 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
+    # run as a file (`python experiments/X.py`): the checkout's root on the path, so the
+    # scripts import each other as experiments.* (as the tests do)
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     main()

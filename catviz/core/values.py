@@ -18,7 +18,7 @@ import typing
 from collections.abc import Callable
 from typing import Any
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 
 # A duration or time offset, seconds: 1e6 s is 11.6 days of recording (nanoseconds of it
 # fit an int64 ~9000 times over).

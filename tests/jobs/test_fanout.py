@@ -24,8 +24,8 @@ from pathlib import Path
 
 import pytest
 
-from catviz.errors import CatvizError
-from catviz.fanout import check_ray_address, fan_out, local_ray
+from catviz.core.errors import CatvizError
+from catviz.jobs.fanout import check_ray_address, fan_out, local_ray
 from tests._flatworld import write_flat_bag
 
 ray = pytest.importorskip("ray", reason="Ray is the optional extra catviz[ray]")
@@ -118,10 +118,10 @@ def echo(job: object) -> object:
 def test_eval_and_export_jobs_make_the_trip_to_a_ray_worker_whole(tmp_path, cluster):
     """label's jobs run on Ray end to end above; eval's and export's are built the same
     way: each comes back from a worker equal to what was sent."""
-    from catviz.assets import SHIPPED_CHECKPOINT
     from catviz.config import ReplayConfig
+    from catviz.core.assets import SHIPPED_CHECKPOINT
     from catviz.eval.evaluate import EvalJob
-    from catviz.eval.export import ExportJob
+    from catviz.export.npz import ExportJob
     from catviz.profiles import load_profiles
 
     ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])  # for Ray's workers
@@ -153,7 +153,7 @@ def test_eval_and_export_jobs_make_the_trip_to_a_ray_worker_whole(tmp_path, clus
 def test_a_kept_eval_part_is_used_only_for_the_same_job(tmp_path):
     from dataclasses import replace
 
-    from catviz.assets import SHIPPED_CHECKPOINT
+    from catviz.core.assets import SHIPPED_CHECKPOINT
     from catviz.eval.evaluate import EvalJob, job_key
 
     rec = tmp_path / "r.bag"
@@ -169,7 +169,7 @@ def test_a_kept_eval_part_is_used_only_for_the_same_job(tmp_path):
 
 
 def test_a_kept_export_is_used_only_for_the_same_request(tmp_path):
-    from catviz.eval.export import ExportSummary, kept_export, npz_bytes
+    from catviz.export.npz import ExportSummary, kept_export, npz_bytes
 
     target = tmp_path / "r.npz"
     assert kept_export(target, "abc") is None  # nothing there
@@ -187,7 +187,7 @@ def test_a_kept_export_is_used_only_for_the_same_request(tmp_path):
 RAY_DRIVER = textwrap.dedent(
     """
     import sys, time
-    from catviz.fanout import fan_out
+    from catviz.jobs.fanout import fan_out
     print("driver up", flush=True)
     fan_out(time.sleep, [300.0, 300.0], ["a", "b"], workers=2, progress=False)
     """
@@ -240,14 +240,16 @@ def test_the_local_ray_listens_on_loopback_only_and_dies_with_a_killed_driver(tm
         assert driver.stdout.readline().strip() == "driver up"
         deadline = time.monotonic() + 120
         while True:  # until both tasks run: every kind of Ray process is up
-            below = [p for p in me.children(recursive=True) if "catviz.procs" not in _cmdline(p)]
+            below = [
+                p for p in me.children(recursive=True) if "catviz.core.procs" not in _cmdline(p)
+            ]
             if sum("run_job" in _cmdline(p) for p in below) >= 2:
                 break
             assert driver.poll() is None, (tmp_path / "driver.log").read_text()[-3000:]
             assert time.monotonic() < deadline
             time.sleep(0.2)
         time.sleep(1.0)  # agents open their ports as they start
-        below = [p for p in me.children(recursive=True) if "catviz.procs" not in _cmdline(p)]
+        below = [p for p in me.children(recursive=True) if "catviz.core.procs" not in _cmdline(p)]
         ports = _listening([me, *below])
         assert {"gcs_server", "raylet"} <= {name for name, _, _ in ports}, ports
         assert all(ip in LOOPBACK for _, ip, _ in ports), ports
@@ -298,7 +300,7 @@ def test_a_ray_address_that_does_not_answer_is_one_line_at_once(recs):
         silent.listen()
         port = silent.getsockname()[1]
         script = (
-            "import sys, catviz.fanout as f; f.RAY_CONNECT_TIMEOUT_S = 3.0; "
+            "import sys, catviz.jobs.fanout as f; f.RAY_CONNECT_TIMEOUT_S = 3.0; "
             "from catviz.cli import main; "
             f"sys.argv = ['catviz', 'label', *{bags!r}, '--out', 'nolab', "
             f"'--ray-address', '127.0.0.1:{port}']; main()"
@@ -351,7 +353,7 @@ def test_a_job_that_fails_once_is_retried_and_one_that_always_fails_is_named(
 
 
 def test_largest_jobs_go_first_and_results_keep_the_jobs_order(tmp_path, cluster):
-    from catviz.fanout import largest_first
+    from catviz.jobs.fanout import largest_first
 
     sizes = [1.0, 5.0, 3.0, 4.0, 2.0, 3.0]
     assert largest_first(sizes) == [1, 3, 2, 5, 4, 0]  # ties keep their order
@@ -365,7 +367,7 @@ def test_largest_jobs_go_first_and_results_keep_the_jobs_order(tmp_path, cluster
 
 
 def test_path_bytes_counts_a_bag_folder(tmp_path):
-    from catviz.fanout import path_bytes
+    from catviz.jobs.fanout import path_bytes
 
     (tmp_path / "bag").mkdir()
     (tmp_path / "bag" / "a.db3").write_bytes(b"x" * 10)

@@ -15,7 +15,7 @@ Outputs (``--save``, ``--out``, label folders, checkpoints):
 - the parent folder of a new path must exist (file outputs) or be creatable (folders),
   and be writable.
 
-Every check raises :class:`catviz.errors.CatvizError` with the option's name, the path
+Every check raises :class:`catviz.core.errors.CatvizError` with the option's name, the path
 and what to do.
 """
 
@@ -27,7 +27,7 @@ import stat
 from collections.abc import Iterable
 from pathlib import Path
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 
 
 def kind_of(path: Path) -> str | None:

@@ -57,7 +57,7 @@ class Reaper:
 
     def __enter__(self) -> Reaper:
         self._proc = subprocess.Popen(
-            [sys.executable, "-m", "catviz.procs"],
+            [sys.executable, "-m", "catviz.core.procs"],
             stdin=subprocess.PIPE,
             stdout=subprocess.DEVNULL,
             start_new_session=True,

@@ -1,9 +1,9 @@
 """Table IV with the shipped model's budget: each ablation variant trained by the shipped
-recipe (``catviz.experiments.reproduce``), three decoder seeds, mean ± sd::
+recipe (``experiments.reproduce``), three decoder seeds, mean ± sd::
 
-    python -m catviz.experiments.table4 --work out/cat-lite-work
+    python experiments/table4.py --work out/cat-lite-work
 
-Every variant of :data:`catviz.experiments.ablate.VARIANTS` except the full model is
+Every variant of :data:`catviz.eval.ablation.VARIANTS` except the full model is
 trained exactly as ``model/cat-lite``'s seeds 1 and 2 were (:func:`v2_run_config`: the
 same catworld v2 train split and cached frozen features, paired labels, perturbed
 vectors, demoted negatives, epochs, batch, bf16), from the shipped checkpoint's frozen
@@ -23,12 +23,13 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import sys
 import time
 from pathlib import Path
 
-from catviz.atomic import atomic_write_bytes
-from catviz.experiments.ablate import VARIANTS, Variant
-from catviz.provenance import command_line, git_commit, json_safe
+from catviz.core.atomic import atomic_write_bytes
+from catviz.core.provenance import command_line, git_commit, json_safe
+from catviz.eval.ablation import VARIANTS, Variant
 
 #: Table IV's columns: header -> key of ``catviz eval``'s metrics.json means.
 COLUMNS = {
@@ -49,7 +50,7 @@ def result_path(results: Path, variant: str, seed: int) -> Path:
 def eval_means(ckpt: Path, test: Path, out: Path, prior: Path, every: int) -> dict[str, float]:
     """``catviz eval`` of ``ckpt`` on the test split into ``out``; the :data:`COLUMNS`
     numbers of its pooled means."""
-    from catviz.experiments.reproduce import eval_test_split
+    from experiments.reproduce import eval_test_split
 
     means = eval_test_split(ckpt, test, out, prior, every)
     return {key: float(means[key]) for key in COLUMNS.values()}
@@ -137,8 +138,8 @@ def run_one(
     args: argparse.Namespace, v: Variant, seed: int, splits: dict[str, Path], results: Path
 ) -> dict[str, object]:
     """Train (unless already trained) and evaluate one (variant, seed); returns its record."""
-    from catviz.experiments.reproduce import V2_EVERY, v2_run_config
     from catviz.train.commands import run_training
+    from experiments.reproduce import V2_EVERY, v2_run_config
 
     folder = args.work / "table4" / v.name
     ckpt = folder / f"seed-{seed}"
@@ -179,7 +180,7 @@ def run_one(
 
 
 def main(argv: list[str] | None = None) -> None:
-    from catviz.experiments.reproduce import V2_EVERY, parse_after_reproduce, parser
+    from experiments.reproduce import V2_EVERY, parse_after_reproduce, parser
 
     ap = parser()
     ap.description = __doc__.splitlines()[0]
@@ -194,7 +195,7 @@ def main(argv: list[str] | None = None) -> None:
         if v.name != FULL and (not args.variants or v.name in args.variants.split(","))
     ]
     notes = [
-        f"Every variant: the shipped recipe (`catviz.experiments.reproduce` defaults: "
+        f"Every variant: the shipped recipe (`experiments.reproduce` defaults: "
         f"{args.epochs} epochs of batch 4 over every {V2_EVERY}th train frame, paired labels, "
         f"perturbation {args.perturb_vectors:g}, demoted negatives "
         f"{args.demoted_negatives:g}), decoder seeds 0..{args.seeds - 1}"
@@ -223,4 +224,7 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
+    # run as a file (`python experiments/X.py`): the checkout's root on the path, so the
+    # scripts import each other as experiments.* (as the tests do)
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     main()

@@ -1,14 +1,14 @@
 """Training length: does the shipped budget (6 epochs, 468 decoder steps) train the
 decoder to convergence, or would thousands of steps do better? ::
 
-    python -m catviz.experiments.length --epochs 24 --seed 1 --work out/cat-lite-work
+    python experiments/length.py --epochs 24 --seed 1 --work out/cat-lite-work
 
-Trains one decoder seed with the shipped recipe (``catviz.experiments.reproduce``'s
-options and :func:`~catviz.experiments.reproduce.v2_run_config`) for ``--epochs`` epochs,
+Trains one decoder seed with the shipped recipe (``experiments.reproduce``'s
+options and :func:`~experiments.reproduce.v2_run_config`) for ``--epochs`` epochs,
 the cosine learning rate decaying over all of them, from the shipped checkpoint's
 segmenter head as seeds 1 and 2 were; validates every ``--val-every`` epochs; then scores
 the checkpoint on the test split exactly as the shipped seeds were scored
-(:func:`~catviz.experiments.reproduce.evaluate_v2`).
+(:func:`~experiments.reproduce.evaluate_v2`).
 
 Each run's record (the test numbers, the validation curve, precision, time, command and
 commit) goes into ``<out>/results/length/e<E>-seed<S>-<precision>.json`` and every record
@@ -23,11 +23,12 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import sys
 import time
 from pathlib import Path
 
-from catviz.atomic import atomic_write_text
-from catviz.provenance import command_line, git_commit, json_safe
+from catviz.core.atomic import atomic_write_text
+from catviz.core.provenance import command_line, git_commit, json_safe
 
 #: The table's columns: header -> key of :func:`evaluate_v2`'s numbers.
 COLUMNS = {
@@ -97,13 +98,13 @@ def length_markdown(
 
 
 def main(argv: list[str] | None = None) -> None:
-    from catviz.experiments.reproduce import (
+    from catviz.train.commands import run_training
+    from experiments.reproduce import (
         evaluate_v2,
         parse_after_reproduce,
         parser,
         v2_run_config,
     )
-    from catviz.train.commands import run_training
 
     ap = parser()
     ap.description = __doc__.splitlines()[0]
@@ -159,4 +160,7 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
+    # run as a file (`python experiments/X.py`): the checkout's root on the path, so the
+    # scripts import each other as experiments.* (as the tests do)
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     main()

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from catviz.scores import mask_iou
+from catviz.scoring.overlap import mask_iou
 
 EXT_ACT_RECALL = 0.9  # "Ext. Act.@90R": the share of positives the threshold keeps
 PATH_METRICS = ("mean_trav", "auroc", "auprc", "ext_act_90r")

@@ -1,0 +1,2 @@
+"""``catviz export``: each recording's model maps and masks as one ``.npz``
+(:mod:`catviz.export.npz`)."""
