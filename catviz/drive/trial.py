@@ -532,8 +532,8 @@ def drive_trial(
                 final.unlink()
             os.replace(tmp / config.name, final)
     finally:
-        if bag is not None:
-            bag.close()
+        if bag is not None:  # cut short: nothing of it is kept
+            bag.close(complete=False)
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
     return TrialResult(

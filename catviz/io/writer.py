@@ -1,23 +1,38 @@
 """Write ROS bags (ROS 1 .bag, ROS 2 sqlite3 or mcap) with rosbags, from numpy data.
 
-Used by the tests and benchmarks to make real recordings, and available to anyone who
-wants to turn their own data into a bag catviz can replay. The bag is written under a
-temporary name and renamed when closed, so a crash never leaves a half-written bag under
-the final name.
+The one bag writer of catviz: catworld's recorder and closed-loop trials
+(:mod:`catviz.synth.recorder`) write through it, and so do the tests and benchmarks that
+make real recordings; it is there for anyone who wants to turn their own data into a bag
+catviz can replay. The bag is written under a temporary name and renamed when closed, so
+a crash never leaves a half-written bag under the final name.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 import shutil
 from pathlib import Path
 from types import TracebackType
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
-from rosbags.interfaces import Connection
+
+try:  # the zstd module rosbags itself uses (stdlib from Python 3.14)
+    from compression import zstd  # type: ignore[import-not-found]
+except ImportError:  # pragma: no cover - depends on the Python version
+    from backports import zstd  # type: ignore[import-not-found,no-redef]
+from rosbags.interfaces import (
+    Connection,
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 from rosbags.rosbag1 import Writer as Writer1
-from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
@@ -27,22 +42,48 @@ Storage = Literal["ros1", "sqlite3", "mcap"]
 ROS2_BAG_VERSION: Literal[8, 9] = 8
 # rosbags' Noetic store lacks tf2_msgs; its definition is one line.
 TF_MESSAGE_MSG = "geometry_msgs/TransformStamped[] transforms"
+# What a latched ROS 2 topic offers (transient local, depth 1): a late subscriber still
+# gets the last message (catworld's metadata and static TF).
+LATCHED_QOS = Qos(
+    QosHistory.KEEP_LAST,
+    1,
+    QosReliability.RELIABLE,
+    QosDurability.TRANSIENT_LOCAL,
+    QosTime(0, 0),
+    QosTime(0, 0),
+    QosLiveliness.AUTOMATIC,
+    QosTime(0, 0),
+    False,
+)
 
 
 class BagWriter:
     """A bag open for writing: ``write(topic, t_ns, msg)`` plus message builders.
 
     ``storage`` is "ros1" (a .bag file at ``path``), "sqlite3" or "mcap" (a ROS 2 bag
-    folder at ``path``). Times are nanoseconds.
+    folder at ``path``). Times are nanoseconds. ``version``: the ROS 2 bag format (8 or
+    9). ``zstd_level`` (mcap only): zstd chunk compression at that level; any mcap reader
+    (rosbags, ros2 bag, Foxglove) decompresses it transparently. Use it as a context
+    manager, or :meth:`open` and :meth:`close` it.
     """
 
-    def __init__(self, path: Path, storage: Storage) -> None:
+    def __init__(
+        self,
+        path: Path,
+        storage: Storage,
+        *,
+        version: Literal[8, 9] = ROS2_BAG_VERSION,
+        zstd_level: int | None = None,
+    ) -> None:
         self.path = Path(path)
         self.storage = storage
         self.is_ros1 = storage == "ros1"
         self.typestore = get_typestore(Stores.ROS1_NOETIC if self.is_ros1 else Stores.ROS2_HUMBLE)
         if "tf2_msgs/msg/TFMessage" not in self.typestore.types:
             self.typestore.register(get_types_from_msg(TF_MESSAGE_MSG, "tf2_msgs/msg/TFMessage"))
+        # ROS 1: the file under a temporary name. ROS 2: the bag folder under its own name
+        # inside a temporary folder, because rosbags names the storage file after the bag
+        # folder and a version-9 mcap carries that name inside it.
         self._tmp = self.path.with_name(f".{self.path.name}.partial")
         if self._tmp.exists():
             shutil.rmtree(self._tmp) if self._tmp.is_dir() else self._tmp.unlink()
@@ -50,12 +91,36 @@ class BagWriter:
             self._writer: Writer1 | Writer2 = Writer1(self._tmp)
         else:
             plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
-            self._writer = Writer2(self._tmp, version=ROS2_BAG_VERSION, storage_plugin=plugin)
+            self._tmp.mkdir()
+            self._writer = Writer2(
+                self._tmp / self.path.name, version=version, storage_plugin=plugin
+            )
+        if zstd_level is not None and storage != "mcap":
+            raise ValueError(f"zstd_level is for mcap bags, not {storage}")
+        self.zstd_level = zstd_level
+        if zstd_level is not None:
+            assert isinstance(self._writer, Writer2)
+            self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self._connections: dict[str, Connection] = {}
 
-    def __enter__(self) -> BagWriter:
+    def open(self) -> BagWriter:
+        """Start writing (under the temporary name)."""
         self._writer.open()
+        if self.zstd_level is not None:
+            # rosbags compresses chunks at zstd's default level 3; the hook for another
+            # level is rosbags 0.11's mcap storage attribute. If a future version lacks
+            # it, the bag is still valid, only larger.
+            storage: Any = getattr(self._writer, "storage", None)
+            if getattr(storage, "compression", None) == "zstd" and hasattr(storage, "compressor"):
+                storage.compressor = functools.partial(zstd.compress, level=self.zstd_level)
         return self
+
+    def close(self, complete: bool = True) -> None:
+        """Finish the bag: renamed to its final name when ``complete``, else removed."""
+        self.__exit__(None if complete else RuntimeError, None, None)
+
+    def __enter__(self) -> BagWriter:
+        return self.open()
 
     def __exit__(
         self,
@@ -67,13 +132,9 @@ class BagWriter:
         if exc_type is None:
             if self.path.exists():
                 shutil.rmtree(self.path) if self.path.is_dir() else self.path.unlink()
-            os.replace(self._tmp, self.path)
-            if not self.is_ros1:  # rosbags names the storage file after the folder
-                for f in self.path.iterdir():
-                    if f.name.startswith(self._tmp.name):
-                        f.rename(self.path / f.name.replace(self._tmp.name, self.path.name))
-                meta = self.path / "metadata.yaml"
-                meta.write_text(meta.read_text().replace(self._tmp.name, self.path.name))
+            os.replace(self._tmp if self.is_ros1 else self._tmp / self.path.name, self.path)
+            if not self.is_ros1:
+                self._tmp.rmdir()
         else:
             shutil.rmtree(
                 self._tmp, ignore_errors=True
@@ -81,12 +142,22 @@ class BagWriter:
 
     # ------------------------------------------------------------------ writing
 
-    def write(self, topic: str, t_ns: int, msg: object) -> None:
-        """Serialise and write one message at log time ``t_ns``."""
+    def write(self, topic: str, t_ns: int, msg: object, *, latched: bool = False) -> None:
+        """Serialise and write one message at log time ``t_ns``; ``latched`` (ROS 2): the
+        topic's connection offers :data:`LATCHED_QOS` (decided by its first message)."""
         msgtype = msg.__msgtype__  # type: ignore[attr-defined]
         conn = self._connections.get(topic)
         if conn is None:
-            conn = self._writer.add_connection(topic, msgtype, typestore=self.typestore)
+            if self.is_ros1:
+                conn = self._writer.add_connection(topic, msgtype, typestore=self.typestore)
+            else:
+                assert isinstance(self._writer, Writer2)
+                conn = self._writer.add_connection(
+                    topic,
+                    msgtype,
+                    typestore=self.typestore,
+                    offered_qos_profiles=[LATCHED_QOS] if latched else [],
+                )
             self._connections[topic] = conn
         if self.is_ros1:
             data = self.typestore.serialize_ros1(msg, msgtype)

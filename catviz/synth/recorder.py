@@ -27,7 +27,6 @@ when complete.
 
 from __future__ import annotations
 
-import functools
 import json
 import os
 import shutil
@@ -38,20 +37,6 @@ from typing import Any, Literal
 
 import cv2
 import numpy as np
-
-try:  # the zstd module rosbags itself uses (stdlib from Python 3.14)
-    from compression import zstd  # type: ignore[import-not-found]
-except ImportError:  # pragma: no cover - depends on the Python version
-    from backports import zstd  # type: ignore[import-not-found,no-redef]
-from rosbags.interfaces import (
-    Qos,
-    QosDurability,
-    QosHistory,
-    QosLiveliness,
-    QosReliability,
-    QosTime,
-)
-from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from catviz.catalog import split_of, split_run_name
@@ -72,6 +57,7 @@ from catviz.core.topics import (
     gt_traversable_topic,
 )
 from catviz.geometry.transforms import matrix_to_quat
+from catviz.io.writer import BagWriter
 from catviz.profiles import PROFILE_NAMES, RobotProfile, load_profiles
 from catviz.synth import DEFAULT_DURATION_S, DEFAULT_RATE_HZ
 from catviz.synth.events import Exposure, Occlusion, Pedestrian, active
@@ -232,50 +218,19 @@ def _odometry(t_ns: int, T: np.ndarray, speed: float, yaw_rate: float) -> RosMsg
     )
 
 
-_LATCHED = Qos(
-    QosHistory.KEEP_LAST,
-    1,
-    QosReliability.RELIABLE,
-    QosDurability.TRANSIENT_LOCAL,
-    QosTime(0, 0),
-    QosTime(0, 0),
-    QosLiveliness.AUTOMATIC,
-    QosTime(0, 0),
-    False,
-)
-
-
 class CatworldBag:
-    """A rosbag2 mcap writer with zstd chunk compression and one connection per topic,
-    with one method per kind of catworld message (``catviz synth`` and ``catviz drive``
-    write the same topics through it)."""
+    """catworld's messages, one method per kind (``catviz synth`` and ``catviz drive``
+    write the same topics through it), written by catviz's one bag writer
+    (:class:`catviz.io.writer.BagWriter`): a ROS 2 mcap bag with zstd chunks at ``level``
+    and one connection per topic, renamed into place at :meth:`close`."""
 
     def __init__(self, path: Path, level: int = ZSTD_LEVEL) -> None:
-        self.writer = Writer(path, version=ROS2_BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
-        # zstd chunks: ground-truth masks and depth compress well, and any mcap reader
-        # (rosbags, ros2 bag, Foxglove) decompresses them transparently.
-        self.writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
-        self.writer.open()
-        # rosbags compresses chunks at zstd's default level 3. Level 19 makes depth and
-        # ground truth ~25-50 % smaller at ~0.05 s per frame, which keeps recordings/ in
-        # its size budget. The hook is rosbags 0.11's mcap storage attribute; if a future
-        # version lacks it, the bag is still valid, only larger.
-        storage: Any = self.writer.storage
-        if getattr(storage, "compression", None) == "zstd" and hasattr(storage, "compressor"):
-            storage.compressor = functools.partial(zstd.compress, level=level)
-        self.connections: dict[str, object] = {}
+        # Level 19 makes depth and ground truth ~25-50 % smaller than zstd's default at
+        # ~0.05 s per frame, which keeps recordings/ in its size budget.
+        self.bag = BagWriter(path, "mcap", version=ROS2_BAG_VERSION, zstd_level=level).open()
 
     def write(self, topic: str, t_ns: int, msg: RosMsg, latched: bool = False) -> None:
-        msgtype = msg.__msgtype__  # type: ignore[attr-defined]
-        if topic not in self.connections:
-            self.connections[topic] = self.writer.add_connection(
-                topic,
-                msgtype,
-                typestore=_TYPESTORE,
-                offered_qos_profiles=[_LATCHED] if latched else [],
-            )
-        data = _TYPESTORE.serialize_cdr(msg, msgtype)
-        self.writer.write(self.connections[topic], t_ns, data)  # type: ignore[arg-type]
+        self.bag.write(topic, t_ns, msg, latched=latched)
 
     def write_static(self, meta: dict, T_base_cam: np.ndarray) -> None:
         """The metadata JSON and the base -> camera extrinsic, latched, at the start."""
@@ -343,8 +298,9 @@ class CatworldBag:
         ]
         self.write(topic, t_ns, _T["nav_msgs/msg/Path"](header=header, poses=poses))
 
-    def close(self) -> None:
-        self.writer.close()
+    def close(self, complete: bool = True) -> None:
+        """Finish the bag: in place under its name when ``complete``, else removed."""
+        self.bag.close(complete)
 
 
 # ---------------------------------------------------------------------------- the run
