@@ -91,7 +91,7 @@ class BagWriter:
             self._writer: Writer1 | Writer2 = Writer1(self._tmp)
         else:
             plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
-            self._tmp.mkdir()
+            self._tmp.mkdir(parents=True)  # as rosbags makes a bag folder
             self._writer = Writer2(
                 self._tmp / self.path.name, version=version, storage_plugin=plugin
             )
