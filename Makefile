@@ -22,11 +22,11 @@ demo: $(BIN)/catviz
 test: lint
 	$(BIN)/python -m pytest
 
-# ruff's lint rules and formatting, and mypy over the package (defaults of pyproject.toml)
+# ruff's lint rules and formatting, and mypy over the package and the experiment scripts (defaults of pyproject.toml)
 lint: $(BIN)/catviz
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	$(BIN)/mypy catviz
+	$(BIN)/mypy catviz experiments
 
 bench: $(BIN)/catviz
 	$(BIN)/python benchmarks/replay_io.py

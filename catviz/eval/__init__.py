@@ -1,1 +1,2 @@
-"""Evaluation: the paper's metrics, positive masks, tables (paper Sec. IV)."""
+"""Evaluation (paper Sec. IV): the evaluators, their tables and the ablation (Table IV);
+the metrics and positive masks they score with are :mod:`catviz.scoring`."""
