@@ -64,7 +64,7 @@ def _consoles() -> list[tuple[object, str, object]]:
 @contextlib.contextmanager
 def _process_state(env: Mapping[str, str] | None) -> Iterator[None]:
     """Put back, on the way out, what a command may change for the whole process."""
-    from catviz import threads as catviz_threads
+    from catviz.core import threads as catviz_threads
 
     saved_env = dict(os.environ)
     saved_argv = sys.argv[:]

@@ -2,7 +2,7 @@
 registration of every command (one module each in this package), the float-flag check
 and :func:`main`, the console entry point.
 
-A :class:`~catviz.errors.CatvizError` anywhere below ends the command with its message on
+A :class:`~catviz.core.errors.CatvizError` anywhere below ends the command with its message on
 one line and exit code 2; nothing else is caught, so bugs keep their traceback.
 """
 
@@ -19,8 +19,8 @@ from rich.console import Console
 from rich.markup import escape
 
 from catviz import __version__
-from catviz.errors import EXIT_USER_ERROR, CatvizError, ExitNowError
-from catviz.threads import apply_threads
+from catviz.core.errors import EXIT_USER_ERROR, CatvizError, ExitNowError
+from catviz.core.threads import apply_threads
 
 app = typer.Typer(
     name="catviz",
@@ -50,7 +50,7 @@ def _start(
         ),
     ] = False,
 ) -> None:
-    """Every command starts with catviz's thread policy (catviz.threads); the commands
+    """Every command starts with catviz's thread policy (catviz.core.threads); the commands
     that compute take --threads to change its count. ``catviz --version`` is the one
     option before a command."""
     apply_threads()
@@ -106,8 +106,8 @@ INTERRUPTED = (
 
 def _check_float_flags(typer_app: typer.Typer) -> None:
     """Every command of ``typer_app`` (and its groups) refuses NaN and infinite float
-    flags with one line (:func:`catviz.values.finite_flags`)."""
-    from catviz.values import finite_flags
+    flags with one line (:func:`catviz.core.values.finite_flags`)."""
+    from catviz.core.values import finite_flags
 
     for info in typer_app.registered_commands:
         if info.callback is not None:

@@ -1,4 +1,4 @@
-"""``catviz export``: the options; the work is :func:`catviz.eval.export.run_export`."""
+"""``catviz export``: the options; the work is :func:`catviz.export.npz.run_export`."""
 
 from __future__ import annotations
 
@@ -54,7 +54,7 @@ def export(
     threads: opts.ThreadsOpt = None,
 ) -> None:
     """Each recording's T_r, positive and ground-truth masks as one .npz for notebooks."""
-    from catviz.eval.export import ExportRequest, run_export
+    from catviz.export.npz import ExportRequest, run_export
 
     run_export(
         ExportRequest(

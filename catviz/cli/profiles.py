@@ -76,7 +76,7 @@ def derive(
 ) -> None:
     """A profile's traversability vector from a vision-language model (the paper's way):
     uniformly sampled frames + the robot's description, several answers, the median."""
-    from catviz.paths import check_output_file
+    from catviz.core.paths import check_output_file
     from catviz.vlm.derive import DeriveConfig, derive_profile, provenance_path
     from catviz.vlm.show import bar
 

@@ -9,8 +9,8 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from catviz.core.paths import check_output_dir
 from catviz.labels.review import export_review, import_review
-from catviz.paths import check_output_dir
 
 app = typer.Typer(
     help="Send flagged label frames to a human and merge the edits back.", no_args_is_help=True

@@ -20,7 +20,7 @@ def snapshot(
     ] = None,
 ) -> None:
     """A PNG of the viewer at one frame, with the recording's blueprint (headless viewer)."""
-    from catviz.paths import check_output_file
+    from catviz.core.paths import check_output_file
     from catviz.viz.snapshot import snapshot as take
 
     check_output_file(out, "--out", [recording])

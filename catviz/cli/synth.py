@@ -16,16 +16,9 @@ from typing import Annotated
 
 import typer
 
+from catviz.catalog import DEFAULT_SPLIT_SEEDS, HELD_OUT_SCENE, SCENE_NAMES, SPLIT_NAMES
 from catviz.profiles import PROFILE_NAMES
-from catviz.synth import (
-    DEFAULT_DURATION_S,
-    DEFAULT_RATE_HZ,
-    DEFAULT_SEED,
-    DEFAULT_SPLIT_SEEDS,
-    HELD_OUT_SCENE,
-    SCENE_NAMES,
-    SPLIT_NAMES,
-)
+from catviz.synth import DEFAULT_DURATION_S, DEFAULT_RATE_HZ, DEFAULT_SEED
 
 
 def synth(

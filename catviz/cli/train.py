@@ -10,8 +10,8 @@ from typing import Annotated
 
 import typer
 
-from catviz.assets import SHIPPED_CHECKPOINT
 from catviz.cli import options as opts
+from catviz.core.assets import SHIPPED_CHECKPOINT
 from catviz.io.holdout import DEFAULT_GAP_M, DEFAULT_HOLDOUT_FRACTION
 from catviz.train.settings import (
     DENSE_FALLBACK,

@@ -7,9 +7,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from catviz.assets import trained_checkpoint
-from catviz.errors import CatvizError
-from catviz.paths import check_output_dir
+from catviz.core.assets import trained_checkpoint
+from catviz.core.errors import CatvizError
+from catviz.core.paths import check_output_dir
 from catviz.profiles import ProfileSet
 
 CONSTANT_NAME = "constant_map.npy"
@@ -127,8 +127,8 @@ def run_drive(req: DriveRequest) -> None:
     profiles_file = req.profiles_file
     progress = req.progress
     threads = req.threads
+    from catviz.core.threads import apply_threads
     from catviz.drive.trial import MODEL_MAPS, TrialConfig
-    from catviz.threads import apply_threads
 
     apply_threads(threads)
     check_output_dir(out, "--out")
@@ -163,7 +163,7 @@ def run_drive(req: DriveRequest) -> None:
             raise CatvizError(f"--constant-map {constant_map}: not found")
     from rich.console import Console
 
-    from catviz.console import RENDERER_STATUS
+    from catviz.core.console import RENDERER_STATUS
     from catviz.planner.grid import compile_search
     from catviz.synth.renderer import compile_renderer
 
@@ -171,8 +171,8 @@ def run_drive(req: DriveRequest) -> None:
         compile_renderer()
         compile_search()
     if trials:
+        from catviz.catalog import HELD_OUT_SCENE, TRAIN_SCENES
         from catviz.drive.trials import default_arms, run_trials
-        from catviz.synth import HELD_OUT_SCENE, TRAIN_SCENES
 
         chosen = (
             [s.strip() for s in scenes.split(",") if s.strip()]
@@ -260,7 +260,7 @@ def run_drive(req: DriveRequest) -> None:
 def drive_one(config, out: Path, sources, profiles: ProfileSet, progress: bool, view):
     """One trial under a progress bar, its steps logged to ``view`` (a
     :class:`catviz.drive.view.RoutesView`) when there is one."""
-    from catviz.console import progress_bar
+    from catviz.core.console import progress_bar
     from catviz.drive.trial import drive_trial
 
     def on_step(step: int, t: float, pose: tuple[float, float, float], plan) -> None:

@@ -34,7 +34,10 @@ from pathlib import Path
 
 import numpy as np
 
-from catviz.atomic import atomic_write_text, output_set, recover_output_set
+from catviz.core.atomic import atomic_write_text, output_set, recover_output_set
+from catviz.core.errors import CatvizError
+from catviz.core.hashing import inputs_digest
+from catviz.core.provenance import command_line, git_commit, portable_path
 from catviz.drive.trial import (
     MAP_SOURCES,
     MODEL_MAPS,
@@ -47,11 +50,8 @@ from catviz.drive.trial import (
     goal_x,
     route_exists,
 )
-from catviz.errors import CatvizError
 from catviz.eval.tables import Table, write_json
-from catviz.hashing import inputs_digest
 from catviz.profiles import ProfileSet, RobotProfile
-from catviz.provenance import command_line, git_commit, portable_path
 from catviz.synth.scenes import build_scene
 
 # Bump when a change to the drive, the planners or the scenes changes trial outcomes:
@@ -335,7 +335,7 @@ def run_trials(
     ``out/trials.md|csv|json``, ``out/trials-runs.json`` and ``out/runs/``. Returns the
     tables. ``profile_set``: ``profiles_file`` already read (the command's); trials run
     here use it, a Ray worker reads the file once."""
-    from catviz.fanout import fan_out
+    from catviz.jobs.fanout import fan_out
 
     known = profile_set if profile_set is not None else ProfileSet.load(profiles_file)
     _PROFILE_SETS[str(profiles_file)] = known

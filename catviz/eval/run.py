@@ -14,12 +14,12 @@ from typing import TYPE_CHECKING
 from rich.console import Console
 from rich.markup import escape
 
-from catviz.assets import SHIPPED_CHECKPOINT
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
+from catviz.core.assets import SHIPPED_CHECKPOINT
+from catviz.core.errors import CatvizError
+from catviz.core.paths import check_output_dir
 from catviz.eval.defaults import TRACE_WIDTH_FRAC
 from catviz.io.holdout import DEFAULT_GAP_M, DEFAULT_HOLDOUT_FRACTION
-from catviz.paths import check_output_dir
 
 PARTS_DIR = ".parts"  # per-recording results of an unfinished eval, under --out
 EVAL_SET = "eval"  # the tables, metrics.json, constant_map.npy: <out>/eval.manifest.json
@@ -31,7 +31,7 @@ if TYPE_CHECKING:
 
 
 def _progress(console: Console, enabled: bool):
-    from catviz.console import progress_bar
+    from catviz.core.console import progress_bar
 
     return progress_bar(console, transient=True, enabled=enabled)
 
@@ -104,7 +104,7 @@ def run_eval(req: EvalRequest) -> None:
     workers = req.workers
     ray_address = req.ray_address
     threads = req.threads
-    from catviz.threads import apply_threads
+    from catviz.core.threads import apply_threads
 
     apply_threads(threads)
     import torch
@@ -130,7 +130,7 @@ def run_eval(req: EvalRequest) -> None:
         write_json,
         write_table,
     )
-    from catviz.fanout import fan_out, path_bytes, summary_rows
+    from catviz.jobs.fanout import fan_out, path_bytes, summary_rows
     from catviz.profiles import ProfileSet
 
     paths = [Path(p) for p in recordings or []]
@@ -168,7 +168,7 @@ def run_eval(req: EvalRequest) -> None:
                 prior, paths, runner.out_size, profiles, console, on_frame=lambda: bar.advance(task)
             )
         if paths:
-            from catviz.synth import TEST_SPLIT
+            from catviz.catalog import TEST_SPLIT
 
             held_out = all(p.name in TEST_SPLIT or p.stem in TEST_SPLIT for p in paths)
             name = "Held-out split" if held_out else "Recordings"
@@ -266,8 +266,8 @@ def run_eval(req: EvalRequest) -> None:
         for t in (table3(d), embodiment_table(d), *extra):
             t.name += suffix
             tables.append(t)
-    from catviz.atomic import output_set
-    from catviz.provenance import command_line, git_commit, portable_path
+    from catviz.core.atomic import output_set
+    from catviz.core.provenance import command_line, git_commit, portable_path
 
     # the tables, metrics.json and the constant map land together or not at all
     with output_set(out, EVAL_SET) as staged:
@@ -320,8 +320,8 @@ def real_eval(
     progress: bool,
 ) -> None:
     """``--real``: the real-image table (and the segmenter's) into ``out/real*``."""
-    from catviz.assets import CATWORLD_CHECKPOINT, trained_checkpoint
     from catviz.cat.checkpoint import checkpoint_profiles
+    from catviz.core.assets import CATWORLD_CHECKPOINT, trained_checkpoint
     from catviz.eval.real import RealEvalRequest, default_profiles, evaluate_real
     from catviz.eval.tables import write_json, write_table
 
@@ -355,7 +355,7 @@ def real_eval(
             on_frame=lambda: bar.advance(task),
             log=lambda line: console.print(line, markup=False, highlight=False),
         )
-    from catviz.atomic import output_set
+    from catviz.core.atomic import output_set
 
     tables = [result.table(), result.segmenter_table(), result.difference_table()]
     with output_set(out, REAL_SET) as staged:  # all of them or none
@@ -386,8 +386,8 @@ def _constant_map(
 ) -> ConstantMap | None:
     """The constant-map baseline from ``--prior``, or from recordings/ by default (None,
     with a note, when recordings/ has no training runs)."""
+    from catviz.catalog import RECORDINGS_DIR
     from catviz.eval.capability import load_constant_map
-    from catviz.synth import RECORDINGS_DIR
 
     exclude = [n for p in evaluated for n in (p.name, p.stem)]
     if prior is not None:

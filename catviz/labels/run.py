@@ -10,15 +10,15 @@ from rich.console import Console
 from rich.markup import escape
 
 from catviz.config import ReplayConfig
-from catviz.console import progress_bar
-from catviz.errors import CatvizError
-from catviz.fanout import WorkerStats, fan_out, path_bytes, summary_rows
+from catviz.core.console import progress_bar
+from catviz.core.errors import CatvizError
+from catviz.core.paths import check_output_dir
 from catviz.io.bag import recording_name
+from catviz.jobs.fanout import WorkerStats, fan_out, path_bytes, summary_rows
 from catviz.labels.backends import make_backend
 from catviz.labels.health import HealthThresholds, default_thresholds
 from catviz.labels.labeler import DEFAULT_MAX_SEEDLESS_S, LabelSummary, label_recording
 from catviz.labels.seeds import SeedParams
-from catviz.paths import check_output_dir
 from catviz.profiles import ProfileSet, RobotProfile
 
 
@@ -131,7 +131,7 @@ def run_label(req: LabelRequest) -> None:
     ray_address = req.ray_address
     profiles_file = req.profiles_file
     threads = req.threads
-    from catviz.threads import apply_threads
+    from catviz.core.threads import apply_threads
 
     apply_threads(threads)
     missing = [str(r) for r in recordings if not r.exists()]

@@ -11,13 +11,13 @@ from rich.console import Console
 from rich.table import Table
 
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
+from catviz.core.threads import apply_threads
 from catviz.eval.defaults import MIN_AUROC
 from catviz.io.frame import ReplayStats
 from catviz.replay.run import run_replay
 from catviz.replay.sink import Sink, default_sink, keep_serving
 from catviz.replay.views import MetricsView, ModelOptions, PlanView, replay_checkpoint
-from catviz.threads import apply_threads
 
 DTYPES = ("fp32", "bf16")
 
@@ -115,7 +115,7 @@ def replay_session(req: ReplayRequest) -> None:
             else [p.strip() for p in req.profiles.split(",") if p.strip()]
         )
         if demo and names is None:
-            from catviz.synth import DEMO_PROFILES
+            from catviz.catalog import DEMO_PROFILES
 
             names = list(DEMO_PROFILES)
         model = ModelOptions(
@@ -183,7 +183,7 @@ def print_summary(
 def default_recording() -> Path:
     """The bundled demo recording (a checkout's recordings/, a wheel's package data),
     with a one-line error saying where it should be and how to get it."""
-    from catviz.synth import DEFAULT_DEMO_RECORDING
+    from catviz.catalog import DEFAULT_DEMO_RECORDING
 
     if not DEFAULT_DEMO_RECORDING.is_dir():
         raise CatvizError(

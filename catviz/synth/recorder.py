@@ -1,7 +1,7 @@
 """Record one catworld run (scene x robot) as a ROS 2 bag with mcap storage.
 
 The bag holds what a real robot with a RealSense-style camera publishes (topic names in
-:mod:`catviz.topics`), plus ground truth on its own topics:
+:mod:`catviz.core.topics`), plus ground truth on its own topics:
 
 ====================================  ===========================  ======================
 topic                                 type                         rate
@@ -27,7 +27,6 @@ when complete.
 
 from __future__ import annotations
 
-import functools
 import json
 import os
 import shutil
@@ -38,34 +37,12 @@ from typing import Any, Literal
 
 import cv2
 import numpy as np
-
-try:  # the zstd module rosbags itself uses (stdlib from Python 3.14)
-    from compression import zstd  # type: ignore[import-not-found]
-except ImportError:  # pragma: no cover - depends on the Python version
-    from backports import zstd  # type: ignore[import-not-found,no-redef]
-from rosbags.interfaces import (
-    Qos,
-    QosDurability,
-    QosHistory,
-    QosLiveliness,
-    QosReliability,
-    QosTime,
-)
-from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from catviz.errors import CatvizError
-from catviz.geometry.transforms import matrix_to_quat
-from catviz.profiles import PROFILE_NAMES, RobotProfile, load_profiles
-from catviz.synth import DEFAULT_DURATION_S, DEFAULT_RATE_HZ, split_of, split_run_name
-from catviz.synth.events import Exposure, Occlusion, Pedestrian, active
-from catviz.synth.groundtruth import rules_for, traversable_mask
-from catviz.synth.renderer import CameraModel, Person, render
-from catviz.synth.scenes import SCENE_NAMES, Scene, build_scene
-from catviz.synth.sensor import ColorModel, DepthModel, covered_lens, noisy_depth, sensor_rgb
-from catviz.synth.trajectories import Trajectory, plan_trajectory, route_key
-from catviz.terrain import GT_CLASSES, TERRAIN_CLASSES
-from catviz.topics import (
+from catviz.catalog import split_of, split_run_name
+from catviz.core.errors import CatvizError
+from catviz.core.terrain import GT_CLASSES, TERRAIN_CLASSES
+from catviz.core.topics import (
     BASE_FRAME,
     CAMERA_FRAME,
     CAMERA_INFO_TOPIC,
@@ -79,6 +56,16 @@ from catviz.topics import (
     WORLD_FRAME,
     gt_traversable_topic,
 )
+from catviz.geometry.transforms import matrix_to_quat
+from catviz.io.writer import BagWriter
+from catviz.profiles import PROFILE_NAMES, RobotProfile, load_profiles
+from catviz.synth import DEFAULT_DURATION_S, DEFAULT_RATE_HZ
+from catviz.synth.events import Exposure, Occlusion, Pedestrian, active
+from catviz.synth.groundtruth import rules_for, traversable_mask
+from catviz.synth.renderer import CameraModel, Person, render
+from catviz.synth.scenes import SCENE_NAMES, Scene, build_scene
+from catviz.synth.sensor import ColorModel, DepthModel, covered_lens, noisy_depth, sensor_rgb
+from catviz.synth.trajectories import Trajectory, plan_trajectory, route_key
 
 CATWORLD_VERSION = 2  # 2: seed-dependent layouts, v2 materials, street-kerb and mud-field
 START_NS = 1_767_225_600_000_000_000  # 2026-01-01T00:00:00Z: fixed, so bags are reproducible
@@ -106,7 +93,7 @@ class RunConfig:
     duration_s: float = DEFAULT_DURATION_S
     rate_hz: float = DEFAULT_RATE_HZ
     frames: int | None = None  # cap on camera frames (None: duration_s * rate_hz)
-    split: str | None = None  # a seed split's run (catviz.synth.split_runs), else None
+    split: str | None = None  # a seed split's run (catviz.catalog.split_runs), else None
 
     @property
     def name(self) -> str:
@@ -231,50 +218,19 @@ def _odometry(t_ns: int, T: np.ndarray, speed: float, yaw_rate: float) -> RosMsg
     )
 
 
-_LATCHED = Qos(
-    QosHistory.KEEP_LAST,
-    1,
-    QosReliability.RELIABLE,
-    QosDurability.TRANSIENT_LOCAL,
-    QosTime(0, 0),
-    QosTime(0, 0),
-    QosLiveliness.AUTOMATIC,
-    QosTime(0, 0),
-    False,
-)
-
-
 class CatworldBag:
-    """A rosbag2 mcap writer with zstd chunk compression and one connection per topic,
-    with one method per kind of catworld message (``catviz synth`` and ``catviz drive``
-    write the same topics through it)."""
+    """catworld's messages, one method per kind (``catviz synth`` and ``catviz drive``
+    write the same topics through it), written by catviz's one bag writer
+    (:class:`catviz.io.writer.BagWriter`): a ROS 2 mcap bag with zstd chunks at ``level``
+    and one connection per topic, renamed into place at :meth:`close`."""
 
     def __init__(self, path: Path, level: int = ZSTD_LEVEL) -> None:
-        self.writer = Writer(path, version=ROS2_BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
-        # zstd chunks: ground-truth masks and depth compress well, and any mcap reader
-        # (rosbags, ros2 bag, Foxglove) decompresses them transparently.
-        self.writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
-        self.writer.open()
-        # rosbags compresses chunks at zstd's default level 3. Level 19 makes depth and
-        # ground truth ~25-50 % smaller at ~0.05 s per frame, which keeps recordings/ in
-        # its size budget. The hook is rosbags 0.11's mcap storage attribute; if a future
-        # version lacks it, the bag is still valid, only larger.
-        storage: Any = self.writer.storage
-        if getattr(storage, "compression", None) == "zstd" and hasattr(storage, "compressor"):
-            storage.compressor = functools.partial(zstd.compress, level=level)
-        self.connections: dict[str, object] = {}
+        # Level 19 makes depth and ground truth ~25-50 % smaller than zstd's default at
+        # ~0.05 s per frame, which keeps recordings/ in its size budget.
+        self.bag = BagWriter(path, "mcap", version=ROS2_BAG_VERSION, zstd_level=level).open()
 
     def write(self, topic: str, t_ns: int, msg: RosMsg, latched: bool = False) -> None:
-        msgtype = msg.__msgtype__  # type: ignore[attr-defined]
-        if topic not in self.connections:
-            self.connections[topic] = self.writer.add_connection(
-                topic,
-                msgtype,
-                typestore=_TYPESTORE,
-                offered_qos_profiles=[_LATCHED] if latched else [],
-            )
-        data = _TYPESTORE.serialize_cdr(msg, msgtype)
-        self.writer.write(self.connections[topic], t_ns, data)  # type: ignore[arg-type]
+        self.bag.write(topic, t_ns, msg, latched=latched)
 
     def write_static(self, meta: dict, T_base_cam: np.ndarray) -> None:
         """The metadata JSON and the base -> camera extrinsic, latched, at the start."""
@@ -342,8 +298,9 @@ class CatworldBag:
         ]
         self.write(topic, t_ns, _T["nav_msgs/msg/Path"](header=header, poses=poses))
 
-    def close(self) -> None:
-        self.writer.close()
+    def close(self, complete: bool = True) -> None:
+        """Finish the bag: in place under its name when ``complete``, else removed."""
+        self.bag.close(complete)
 
 
 # ---------------------------------------------------------------------------- the run

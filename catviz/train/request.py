@@ -8,9 +8,9 @@ import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from catviz.assets import SHIPPED_CHECKPOINT
 from catviz.config import ReplayConfig
-from catviz.errors import CatvizError
+from catviz.core.assets import SHIPPED_CHECKPOINT
+from catviz.core.errors import CatvizError
 from catviz.io.holdout import DEFAULT_GAP_M, DEFAULT_HOLDOUT_FRACTION
 from catviz.profiles import DEFAULT_PROFILES_PATH
 from catviz.train.settings import (
@@ -159,7 +159,7 @@ def train_checkpoint(req: TrainRequest) -> None:
     device = req.device
     threads = req.threads
     progress = req.progress
-    from catviz.paths import check_output_dir
+    from catviz.core.paths import check_output_dir
     from catviz.train.commands import RealRuns, RunConfig, default_cache_dir, run_training
     from catviz.train.loop import TrainConfig
     from catviz.train.losses import LossConfig

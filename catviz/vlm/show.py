@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
+from catviz.core.terrain import TERRAIN_NAMES
 from catviz.profiles import load_profiles
-from catviz.terrain import TERRAIN_NAMES
 
 BAR_CELLS = 10  # a full bar: score 1.0
 

@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from catviz.config import ReplayConfig, SyncConfig
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.io.messages import check_image_size, declared_size, jpeg_or_png_size
 from catviz.io.sync import FrameSource
 from catviz.io.writer import BagWriter, claim_size
@@ -164,7 +164,7 @@ def test_complete_jpegs_with_undecodable_data_are_skipped_like_label_skips_them(
 _READ_BOMBS = """
 import sys
 from pathlib import Path
-from catviz.errors import CatvizError
+from catviz.core.errors import CatvizError
 from catviz.labels.review import read_edited_mask
 from catviz.labels.storage import read_mask
 for read in (lambda p: read_edited_mask(p, 320, 240), read_mask):
@@ -245,7 +245,7 @@ def test_a_topic_flag_naming_a_topic_of_another_type_is_one_line(tmp_path):
 
 
 def test_a_bare_mcap_is_a_recording_and_a_stray_file_is_one_line(tmp_path):
-    from catviz.recordings import find_recordings
+    from catviz.io.recordings import find_recordings
 
     write_bag(tmp_path / "b.mcap", [jpeg()] * 2)
     assert find_recordings(tmp_path / "b.mcap") == [tmp_path / "b.mcap"]

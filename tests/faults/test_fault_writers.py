@@ -162,7 +162,7 @@ def test_eval_on_a_full_disk_leaves_the_earlier_set_whole_and_no_partial_one(tmp
     ``.parts`` and commits the new set whole."""
     import numpy as np
 
-    from catviz.atomic import check_output_set
+    from catviz.core.atomic import check_output_set
 
     prior = tmp_path / "prior.npy"
     np.save(prior, np.full((224, 224), 0.5))  # the constant map: 224 x 224 float64
@@ -206,7 +206,7 @@ def test_drive_trials_on_a_full_disk_leave_the_earlier_set_whole(tmp_path):
     the disk fills up at trials.json, after trials.md and trials.csv were written: one
     line naming it, the earlier set unchanged and verifying, the driven trials' records
     kept in runs/ so that a rerun with room drives nothing again and commits the set."""
-    from catviz.atomic import check_output_set
+    from catviz.core.atomic import check_output_set
 
     out = tmp_path / "trials"
     args = ["drive", "--trials", "--scenes", "flat", "--layouts", "1", "--seed", "0"]
@@ -242,7 +242,7 @@ def test_drive_trials_on_a_full_disk_leave_the_earlier_set_whole(tmp_path):
 _KILLED_MID_COMMIT = """
 import os, signal, sys
 from pathlib import Path
-import catviz.atomic as atomic
+import catviz.core.atomic as atomic
 
 out = Path(sys.argv[1])
 real_replace = os.replace
@@ -263,8 +263,8 @@ def test_an_output_set_killed_mid_commit_reads_incomplete_until_rolled_forward(t
     old and new that verifies); the next writer, or ``recover_output_set``, finishes the
     commit from the files that were all on disk, and drops the earlier set's file that
     the new set does not have."""
-    from catviz.atomic import check_output_set, output_set, recover_output_set
-    from catviz.errors import CatvizError
+    from catviz.core.atomic import check_output_set, output_set, recover_output_set
+    from catviz.core.errors import CatvizError
 
     out = tmp_path / "out"
     with output_set(out, "runs") as staged:
@@ -291,7 +291,7 @@ def test_an_output_set_killed_mid_commit_reads_incomplete_until_rolled_forward(t
 
 
 def test_files_written_atomically_get_the_usual_permissions(tmp_path):
-    from catviz.atomic import atomic_write_text
+    from catviz.core.atomic import atomic_write_text
 
     old = os.umask(0o022)
     try:
@@ -306,7 +306,7 @@ def test_files_written_atomically_get_the_usual_permissions(tmp_path):
 _SAVE_UNDER_LIMIT = """
 import json, sys, torch
 from pathlib import Path
-from catviz.atomic import atomic_save_safetensors
+from catviz.core.atomic import atomic_save_safetensors
 from catviz.cat.presets import save_untrained
 from tests.faults.test_fault_writers import tiny_preset
 

@@ -117,7 +117,7 @@ def test_a_missing_profiles_file_is_named(noinfo, name):
 
 
 def test_replay_profiles_alone_use_the_shipped_model(noinfo):
-    from catviz.assets import trained_checkpoint
+    from catviz.core.assets import trained_checkpoint
 
     if trained_checkpoint() is None:
         pytest.skip("the shipped model/cat-lite is not trained in this checkout")

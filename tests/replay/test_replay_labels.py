@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from _rrd import rows_per_entity
 
+from catviz.catalog import RECORDINGS_DIR
 from catviz.config import ReplayConfig
 from catviz.replay import Sink, run_replay
-from catviz.synth import RECORDINGS_DIR
 from tests._cli import catviz
 
 N = 5

@@ -14,8 +14,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, BinaryIO
 
-from catviz.errors import CatvizError
-from catviz.hashing import file_sha256
+from catviz.core.errors import CatvizError
+from catviz.core.hashing import file_sha256
 
 
 def _fsync_dir(folder: Path) -> None:
