@@ -45,10 +45,37 @@ class SPADE(nn.Module):
         self.mlp_beta = nn.Conv2d(hidden, norm_nc, 3, padding=1)
 
     def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
-        normalized = self.param_free_norm(x)
         cond = resize_condition(cond, (x.shape[-2], x.shape[-1]))
         actv = self.mlp_shared(cond)
+        if not (self.training or torch.is_grad_enabled()):
+            return self._frozen(x, actv)
+        normalized = self.param_free_norm(x)
         return normalized * (1 + self.mlp_gamma(actv)) + self.mlp_beta(actv)
+
+    def _frozen(self, x: torch.Tensor, actv: torch.Tensor) -> torch.Tensor:
+        """Inference: the same value as :meth:`forward` (to float rounding, ~1e-7) in one
+        conv and two passes over x instead of two convs and five passes.
+
+        In eval mode the norm is (x - mean) * s per channel, with s = 1 / sqrt(var + eps).
+        So ``normalized * (1 + gamma) + beta = (x - mean) * g + beta`` with g the gamma
+        conv with its weights and bias times s and s added to its bias; g and beta come
+        out of one conv with both weight sets stacked (one pass over actv, and oneDNN runs
+        a 2C-channel conv faster than two C-channel ones), and one ``addcmul`` combines
+        them. A replay spends most of its CPU in the decoder's SPADEs at 112 x 112.
+        """
+        bn = self.param_free_norm
+        assert bn.running_mean is not None and bn.running_var is not None  # affine=False BN
+        s = torch.rsqrt(bn.running_var + bn.eps)
+        g, b = self.mlp_gamma, self.mlp_beta
+        assert g.bias is not None and b.bias is not None
+        weight = torch.cat([g.weight * s[:, None, None, None], b.weight])
+        bias = torch.cat([(g.bias + 1) * s, b.bias])
+        if actv.is_contiguous(memory_format=torch.channels_last):
+            weight = weight.contiguous(memory_format=torch.channels_last)
+        gb = F.conv2d(actv, weight.to(actv.dtype), bias.to(actv.dtype), padding=g.padding)
+        n = x.shape[1]
+        centred = x - bn.running_mean.to(x.dtype)[:, None, None]
+        return torch.addcmul(gb[:, n:], centred, gb[:, :n])
 
 
 class GlobalModulation(nn.Module):

@@ -194,3 +194,27 @@ def test_infer_scores_what_forward_scores():
         modulated, scores = model.infer(f_vis, s, idx)
     assert torch.equal(modulated, out.modulated)
     assert torch.allclose(scores, out.scores, atol=1e-6)
+
+
+@pytest.mark.parametrize("channels_last", [False, True])
+def test_frozen_spade_equals_the_trained_formula(channels_last):
+    """Inference's one-conv SPADE (SPADE._frozen) gives normalized * (1 + gamma) + beta,
+    with running statistics far from 0 and 1, in both memory layouts."""
+    from catviz.cat.spade import SPADE
+
+    g = torch.Generator().manual_seed(3)
+    spade = SPADE(norm_nc=6, label_nc=4, hidden=5).eval()
+    bn = spade.param_free_norm
+    assert bn.running_mean is not None and bn.running_var is not None
+    bn.running_mean.copy_(torch.randn(6, generator=g))
+    bn.running_var.copy_(torch.rand(6, generator=g) * 3 + 0.1)
+    x = torch.randn(2, 6, 9, 7, generator=g)
+    cond = torch.rand(2, 4, 18, 14, generator=g)
+    if channels_last:
+        spade = spade.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+        x = x.contiguous(memory_format=torch.channels_last)
+    expected = spade(x, cond)  # grad enabled: the training formula
+    with torch.inference_mode():
+        frozen = spade(x, cond)
+    assert not frozen.requires_grad
+    torch.testing.assert_close(frozen, expected.detach(), atol=1e-5, rtol=1e-5)
