@@ -200,6 +200,31 @@ class HeadFeatures:
         return F.normalize(u, dim=1)
 
 
+def _channels_last(module: nn.Module) -> bool:
+    """Whether ``module``'s first conv weight is channels-last (CATRunner makes it so)."""
+    w = next(m.weight for m in module.modules() if isinstance(m, nn.Conv2d))
+    return w.is_contiguous(memory_format=torch.channels_last) and not w.is_contiguous()
+
+
+def _condition_pyramid(
+    semantic: torch.Tensor, sides: list[int], frozen: bool
+) -> list[torch.Tensor]:
+    """S (B, C, H, W) resized to each side of ``sides`` (rising, each twice the last) as
+    :func:`resize_condition` resizes it. Frozen (inference), where 2 x side divides H and
+    W, the side comes from the next one by a 2x2 mean: the same area average (of equal
+    blocks, so the mean of their 2x2 means, to float rounding) from a quarter of the
+    pixels instead of all of S."""
+    out: dict[int, torch.Tensor] = {}
+    for side in reversed(sides):
+        finer = out.get(2 * side)
+        whole = semantic.shape[-2] % (2 * side) == 0 and semantic.shape[-1] % (2 * side) == 0
+        if frozen and finer is not None and whole:
+            out[side] = F.avg_pool2d(finer, 2)
+        else:
+            out[side] = resize_condition(semantic, (side, side))
+    return [out[side] for side in sides]
+
+
 def bilinear_source(
     dst: torch.Tensor, in_size: int, out_size: int
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -383,10 +408,13 @@ class CATModel(nn.Module):
         modulated = self.modulate(semantic, profile_idx, vectors)  # (B, R, C, H, W)
         x = fused[:, None].expand(b, r, *fused.shape[1:]).reshape(b * r, *fused.shape[1:])
         res = fused.shape[-1]
-        for block in self.blocks:
-            size = (res, res)
-            cond = self.modulate(resize_condition(semantic, size), profile_idx, vectors)
-            cond = cond.reshape(b * r, *cond.shape[2:])
+        frozen = not (self.training or torch.is_grad_enabled())
+        conds = _condition_pyramid(semantic, [res * 2**i for i in range(len(self.blocks))], frozen)
+        layout = torch.channels_last if _channels_last(self.blocks[0]) else torch.contiguous_format
+        for block, resized in zip(self.blocks, conds, strict=True):
+            cond = self.modulate(resized, profile_idx, vectors)
+            # in the convs' layout: else every SPADE's first conv converts it again
+            cond = cond.reshape(b * r, *cond.shape[2:]).contiguous(memory_format=layout)
             if self.config.conditioning == "concat":
                 x = torch.cat([x, cond], dim=1)
             x = block(x, cond)

@@ -139,7 +139,10 @@ class SPADEResnetBlock(nn.Module):
             self.norm_s = norm_cls(fin, label_nc, hidden)
 
     def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        # inference: activations and the sum in place, on tensors made here (no
+        # allocation and first touch of a fresh map per op)
+        frozen = not (self.training or torch.is_grad_enabled())
         x_s = self.conv_s(self.norm_s(x, cond)) if self.learned_shortcut else x
-        dx = self.conv_0(F.leaky_relu(self.norm_0(x, cond), 0.2))
-        dx = self.conv_1(F.leaky_relu(self.norm_1(dx, cond), 0.2))
-        return x_s + dx
+        dx = self.conv_0(F.leaky_relu(self.norm_0(x, cond), 0.2, inplace=frozen))
+        dx = self.conv_1(F.leaky_relu(self.norm_1(dx, cond), 0.2, inplace=frozen))
+        return dx.add_(x_s) if frozen else x_s + dx

@@ -218,3 +218,17 @@ def test_frozen_spade_equals_the_trained_formula(channels_last):
         frozen = spade(x, cond)
     assert not frozen.requires_grad
     torch.testing.assert_close(frozen, expected.detach(), atol=1e-5, rtol=1e-5)
+
+
+@pytest.mark.parametrize("side", [224, 60])
+def test_condition_pyramid_equals_resizing_each_side(side):
+    """The 2x2-mean pyramid gives each block's condition as resizing S to it does (also
+    where a side does not divide S: 60 / 28 is not whole, so 14 and 28 resize S)."""
+    from catviz.cat.model import _condition_pyramid
+    from catviz.cat.spade import resize_condition
+
+    s = torch.softmax(torch.randn(1, 10, side, side, generator=torch.Generator().manual_seed(1)), 1)
+    sides = [14, 28, 56, 112]
+    for frozen in (False, True):
+        for got, n in zip(_condition_pyramid(s, sides, frozen), sides, strict=True):
+            torch.testing.assert_close(got, resize_condition(s, (n, n)), atol=1e-6, rtol=1e-6)
