@@ -72,7 +72,7 @@ if argv[0] == "replay":
         return result
     def watched_log(*args, **kwargs):
         log_frame(*args, **kwargs)
-        logged.append(time.time() - t_start)
+        logged.append((time.time() - t_start, time.process_time()))
     pipeline.Pipeline.process, run.log_frame = watched_process, watched_log
 from catviz.cli import main
 sys.argv = ["catviz", *argv]
@@ -125,6 +125,8 @@ class Row:
     wall_s: float
     cpu_s: float
     first_s: float | None = None
+    first_cpu_s: float | None = None  # CPU seconds of the process up to its first frame
+    steady_cpu_ms: float | None = None  # CPU ms per frame past frame 30, all threads
     early_fps: float | None = None
     steady_fps: float | None = None
     step_ms: float | None = None
@@ -191,13 +193,17 @@ def replay_row(
     args = [str(maps), "replay", str(DEMO), "--save", str(work / "out.rrd"), "-q"]
     args += ["--profiles", PROFILES[n_profiles], "--end", str(seconds), *threads]
     r = run_child(COMMAND_CHILD, args)
-    t = r["logged"]
+    t = [wall for wall, _ in r["logged"]]
+    cpu = [c for _, c in r["logged"]]
     early = min(EARLY_FRAMES, len(t))
     row = Row(what, load, r["end"], r["cpu"], first_s=t[0], loadavg=os.getloadavg()[0])
+    row.first_cpu_s = cpu[0]
     if early > 1:
         row.early_fps = (early - 1) / (t[early - 1] - t[0])
     if len(t) > early:
         row.steady_fps = (len(t) - early) / (t[-1] - t[early - 1])
+        # the machine's load does not change this much: the work per frame
+        row.steady_cpu_ms = (cpu[-1] - cpu[early - 1]) / (len(t) - early) * 1e3
     return row, np.load(maps)
 
 
@@ -246,10 +252,10 @@ def fmt(v: float | None, spec: str) -> str:
 def print_table(rows: list[Row]) -> None:
     idle = {r.what: r for r in rows if r.load == "idle"}
     print(
-        "| what | load | wall s | x idle | CPU s | first frame s | frames 1-30 /s "
-        "| steady /s | early/steady | step ms | max abs dT | load avg |"
+        "| what | load | wall s | x idle | CPU s | first frame s (CPU s) | frames 1-30 /s "
+        "| steady /s | steady CPU ms/frame | early/steady | step ms | max abs dT | load avg |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         base = idle.get(r.what)
         key = r.step_ms if r.what == "drive step" else r.wall_s
@@ -258,8 +264,10 @@ def print_table(rows: list[Row]) -> None:
         share = None if r.early_fps is None or not r.steady_fps else r.early_fps / r.steady_fps
         print(
             f"| {r.what} | {r.load} | {r.wall_s:.1f} | {fmt(ratio, '.2f')} | {r.cpu_s:.1f} "
-            f"| {fmt(r.first_s, '.2f')} | {fmt(r.early_fps, '.1f')} "
-            f"| {fmt(r.steady_fps, '.1f')} | {fmt(share, '.0%')} | {fmt(r.step_ms, '.0f')} "
+            f"| {fmt(r.first_s, '.2f')}"
+            f"{'' if r.first_cpu_s is None else f' ({r.first_cpu_s:.2f})'} "
+            f"| {fmt(r.early_fps, '.1f')} | {fmt(r.steady_fps, '.1f')} "
+            f"| {fmt(r.steady_cpu_ms, '.0f')} | {fmt(share, '.0%')} | {fmt(r.step_ms, '.0f')} "
             f"| {fmt(r.diff, '.1e')}"
             f"{'' if r.f16_steps is None else f' ({r.f16_steps:.0f} fp16 step)'} "
             f"| {r.loadavg:.1f} |"
@@ -270,7 +278,11 @@ def print_table(rows: list[Row]) -> None:
         f"frame <= {TARGET_FIRST_FRAME_S:.0f} s; frames 1-{EARLY_FRAMES} >= "
         f"{TARGET_EARLY_SHARE:.0%} of steady; maps unchanged (max abs dT against a "
         "one-thread run that scores with full-size features). 'x idle' of a drive step is "
-        "its median step time's; wall s includes start-up; load avg: the 1-minute load "
+        "its median step time's; wall s includes start-up; first frame: wall seconds after "
+        "the command started (its process's CPU seconds to then); steady CPU ms/frame: the "
+        "process's CPU time (all threads) per frame past frame 30, what the load changes "
+        f"least ({os.cpu_count()} cores at {TARGET_STEADY[2]:.0f} frames/s allow "
+        f"{os.cpu_count() * 1e3 / TARGET_STEADY[2]:.0f} ms); load avg: the 1-minute load "
         f"average after each run (its own load and the case's included), on {os.cpu_count()} "
         "CPUs."
     )
