@@ -168,6 +168,12 @@ class TrainData:
         """Profiles that have recordings among the TRAINING frames."""
         return {self.recordings[f.recording].robot for f in self.train}
 
+    @property
+    def catworld_robots(self) -> set[str]:
+        """Profiles that have catworld recordings (ground truth) among the TRAINING frames."""
+        recs = [self.recordings[f.recording] for f in self.train]
+        return {r.robot for r in recs if r.gt_traversable}
+
 
 def profile_masks(
     rec: RecordingData, pos: int, profile: str, robots: set[str], paired: bool = True
@@ -263,14 +269,19 @@ def plan_batch(
     global_batch: int,
     paired: bool = True,
     perturbed: Sequence[int] = (),
+    catworld_labels_real_robots: bool = False,
 ) -> dict[tuple[int, str], Samples]:
     """Pixel samples of the local frames for every (profile, term); suit (B, R, N, N).
 
     paired: label the other robot's route in each frame too (see :func:`profile_masks`).
     perturbed: profiles decoded with a random vector this step; they learn from every
     route in the frame (:func:`route_union_masks`), demoted by that vector's ``suit``.
+    catworld_labels_real_robots: see :class:`catviz.train.settings.TrainConfig`.
     """
     robots = data.robots
+    # On a catworld frame, a profile that never drove catworld counts as one without
+    # recordings (its vector demotes the frame's masks) instead of getting no label.
+    sim_robots = data.catworld_robots if catworld_labels_real_robots else robots
     acc: dict[tuple[int, str], list[list[torch.Tensor]]] = {
         (r, t): [[], [], [], []] for r in range(len(profile_names)) for t in TERMS
     }
@@ -281,7 +292,9 @@ def plan_batch(
             masks = (
                 route_union_masks(rec, ref.position, paired)
                 if r in perturbed
-                else profile_masks(rec, ref.position, name, robots, paired)
+                else profile_masks(
+                    rec, ref.position, name, sim_robots if rec.gt_traversable else robots, paired
+                )
             )
             if masks is None:
                 continue
@@ -441,7 +454,16 @@ def validate(
         out = model(f_vis, sem.permute(0, 2, 3, 1), idx)
         suit = suitability(sem, model.traversability).cpu()  # sampling runs on the CPU
         samples = plan_batch(
-            data, chunk, suit, names, cfg.loss, cfg.seed, VAL_EPOCH, len(chunk), cfg.paired_labels
+            data,
+            chunk,
+            suit,
+            names,
+            cfg.loss,
+            cfg.seed,
+            VAL_EPOCH,
+            len(chunk),
+            cfg.paired_labels,
+            catworld_labels_real_robots=cfg.catworld_labels_real_robots,
         )
         res = cat_loss(out.features, profile_prototypes(model), samples, cfg.loss, names)
         n_pos = sum(c for k, c in res.counts.items())
@@ -697,6 +719,7 @@ def train_step(
         cfg.batch_size,
         cfg.paired_labels,
         perturbed,
+        cfg.catworld_labels_real_robots,
     )
     res = cat_loss(out.features, profile_prototypes(model), samples, cfg.loss, names, col)
     opt.zero_grad(set_to_none=True)

@@ -85,6 +85,11 @@ class TrainConfig:
         (and on GPUs); slower on CPUs without bf16 units. Validation is always float32.
     lr_schedule: "cosine" (decay from ``lr`` to 0 over all steps; a function of the step
         alone, so a resumed run follows it exactly) or "constant".
+    catworld_labels_real_robots: on catworld frames, a profile that drove only real
+        recordings (the street's car) learns as a profile without recordings does: the
+        frame's masks, its vector demoting what it cannot cross. Off, such a profile has
+        no label on any catworld frame (no paired run of it exists), so its catworld map
+        is whatever its street frames taught.
     """
 
     epochs: int = 6
@@ -99,6 +104,7 @@ class TrainConfig:
     perturb_vectors: float = 0.2
     bf16: bool = False
     lr_schedule: str = "cosine"
+    catworld_labels_real_robots: bool = False
     loss: LossConfig = field(default_factory=LossConfig)
 
     def to_dict(self) -> dict[str, Any]:

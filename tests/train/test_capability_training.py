@@ -4,6 +4,7 @@ and the validation's capability gap, each on a constructed case with a known ans
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -202,7 +203,6 @@ def test_seed_summary_mean_and_sample_sd():
 
 
 def test_the_uniform_ablation_is_never_trained_on_perturbed_vectors():
-    from dataclasses import replace
 
     from catviz.train.loop import train
     from tests.train.test_train_loop import tiny_data, tiny_train_config
@@ -226,7 +226,6 @@ def test_the_uniform_ablation_is_never_trained_on_perturbed_vectors():
 
 
 def test_a_real_run_labels_every_profile_and_draws_negatives_from_its_sure_background():
-    from dataclasses import replace
 
     real = replace(_two_route_recording(), robot="car", paired={}, shared_labels=True)
     background = torch.zeros_like(real.traj)
@@ -255,3 +254,33 @@ def test_a_real_run_labels_every_profile_and_draws_negatives_from_its_sure_backg
     drawn = plan_batch(data, [data.train[0]], suit[:1], names, cfg, 0, 0, 1)
     assert len(real_frame(drawn, 0)[0]) == 0
     assert set((real_frame(drawn, 1)[1] // 8).tolist()) - {0, 1, 2}
+
+
+def test_catworld_frames_label_a_profile_that_drove_only_real_runs_when_asked():
+    # a car drove the real run, a wheeled robot the catworld one: no paired car run
+    real = replace(_two_route_recording(), robot="car", paired={}, gt_traversable={})
+    catworld = replace(_two_route_recording(), robot="wheeled", paired={})
+    data = _TrainData([real, catworld], [FrameRef(0, 0, 0), FrameRef(1, 0, 1)], [])
+    assert data.robots == {"car", "wheeled"} and data.catworld_robots == {"wheeled"}
+    names = ("wheeled", "car")
+    cfg = LossConfig(traj_positives=32, traj_negatives=64, mask_positives=8, mask_negatives=8)
+    suit = torch.ones(1, 2, 8, 8)
+    suit[0, 1, :, 1] = 0.0  # the car cannot cross column 1 of the wheeled route
+
+    def car_traj(drawn) -> tuple[torch.Tensor, torch.Tensor]:
+        s = drawn[(1, "traj")]
+        return s.pos_pix, s.neg_pix
+
+    off = plan_batch(data, [data.train[1]], suit, names, cfg, 0, 0, 1)
+    assert len(car_traj(off)[0]) == 0  # the car has no label on a catworld frame
+    on = plan_batch(
+        data, [data.train[1]], suit, names, cfg, 0, 0, 1, catworld_labels_real_robots=True
+    )
+    pos, neg = car_traj(on)
+    assert len(pos) > 0 and set((pos % 8).tolist()) == {2}  # the route minus what it cannot
+    assert {1} <= set((neg % 8).tolist())  # ... which it learns as a negative
+    # the real frame is unchanged: the wheeled profile still has no label there
+    real_only = plan_batch(
+        data, [data.train[0]], suit, names, cfg, 0, 0, 1, catworld_labels_real_robots=True
+    )
+    assert len(real_only[(0, "traj")].pos_pix) == 0
