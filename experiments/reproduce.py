@@ -49,7 +49,12 @@ from catviz.train.commands import RealRuns, RunConfig, run_training
 from catviz.train.loop import TrainConfig
 from catviz.train.losses import LossConfig
 from catviz.train.pretrain import HeadFitConfig, PretrainConfig
-from catviz.train.settings import NEGATIVE_SOURCES, REAL_NEGATIVES, REAL_SHARED_LABELS
+from catviz.train.settings import (
+    NEGATIVE_SOURCES,
+    REAL_CATWORLD_LABELS,
+    REAL_NEGATIVES,
+    REAL_SHARED_LABELS,
+)
 
 EVERY = 2
 DECODER_EPOCHS = 6
@@ -226,6 +231,7 @@ def v2_run_config(
             bf16=args.bf16,
             val_every=args.epochs,
             loss=LossConfig(demoted_negatives=args.demoted_negatives),
+            catworld_labels_real_robots=bool(real) and args.real_catworld_labels,
         ),
         progress=not args.no_progress,
         threads=args.threads,
@@ -490,6 +496,12 @@ def parser() -> argparse.ArgumentParser:
         action=argparse.BooleanOptionalAction,
         default=REAL_SHARED_LABELS,
         help="the --real route labels every profile, not only --real-robot's",
+    )
+    ap.add_argument(
+        "--real-catworld-labels",
+        action=argparse.BooleanOptionalAction,
+        default=REAL_CATWORLD_LABELS,
+        help="--real-robot also learns on catworld frames, as a profile without recordings",
     )
     ap.add_argument(
         "--data",

@@ -16,6 +16,7 @@ from catviz.io.holdout import DEFAULT_GAP_M, DEFAULT_HOLDOUT_FRACTION
 from catviz.train.settings import (
     DENSE_FALLBACK,
     EVERY,
+    REAL_CATWORLD_LABELS,
     REAL_NEGATIVES,
     REAL_SHARED_LABELS,
     VAL_FRACTION,
@@ -71,6 +72,15 @@ def train(
             "the profiles without recordings).",
         ),
     ] = REAL_SHARED_LABELS,
+    real_catworld_labels: Annotated[
+        bool,
+        typer.Option(
+            "--real-catworld-labels/--no-real-catworld-labels",
+            help="Whether --real-robot also learns on catworld frames, as a profile without "
+            "recordings does (each frame's route, its vector demoting what it cannot cross); "
+            "without it that profile has no label on any catworld frame.",
+        ),
+    ] = REAL_CATWORLD_LABELS,
     labels: Annotated[
         Path | None,
         typer.Option(
@@ -239,6 +249,7 @@ def train(
             hold_out_gap=hold_out_gap,
             real_negatives=real_negatives,
             real_shared_labels=real_shared_labels,
+            real_catworld_labels=real_catworld_labels,
             labels=labels,
             dense_fallback=dense_fallback,
             init=init,

@@ -17,6 +17,7 @@ from catviz.train.settings import (
     DENSE_FALLBACK,
     EVERY,
     NEGATIVE_SOURCES,
+    REAL_CATWORLD_LABELS,
     REAL_NEGATIVES,
     REAL_SHARED_LABELS,
     VAL_FRACTION,
@@ -71,6 +72,7 @@ class TrainRequest:
     hold_out_gap: float = DEFAULT_GAP_M
     real_negatives: str = REAL_NEGATIVES
     real_shared_labels: bool = REAL_SHARED_LABELS
+    real_catworld_labels: bool = REAL_CATWORLD_LABELS
     labels: Path | None = None
     dense_fallback: str = DENSE_FALLBACK
     init: Path = SHIPPED_CHECKPOINT
@@ -181,6 +183,7 @@ def train_checkpoint(req: TrainRequest) -> None:
         bf16=bf16,
         val_every=val_every,
         lr_schedule=lr_schedule,
+        catworld_labels_real_robots=req.real_catworld_labels,
     )
     pretrain_cfg = replace(PretrainConfig(), seed=seed)
     head_cfg = replace(HeadFitConfig(), seed=seed)

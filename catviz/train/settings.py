@@ -24,6 +24,12 @@ NEGATIVE_SOURCES = ("outside", "sure-background")
 # for what the other choices did to catworld capability).
 REAL_NEGATIVES = "sure-background"
 REAL_SHARED_LABELS = False
+# Whether the real run's robot also learns on catworld frames, as a profile without
+# recordings does (TrainConfig.catworld_labels_real_robots). Off in the shipped recipe: one
+# 2-epoch fine-tune of cat-lite-street with it on lifted the car's catworld GT AUROC from
+# 0.894 to 0.955 (val) but lowered ΔT(legged-only) from 0.244 to 0.220; not yet trained
+# from scratch over seeds (docs/real-runs.md).
+REAL_CATWORLD_LABELS = False
 
 TERMS = ("traj", "mask")
 
@@ -104,7 +110,7 @@ class TrainConfig:
     perturb_vectors: float = 0.2
     bf16: bool = False
     lr_schedule: str = "cosine"
-    catworld_labels_real_robots: bool = False
+    catworld_labels_real_robots: bool = REAL_CATWORLD_LABELS
     loss: LossConfig = field(default_factory=LossConfig)
 
     def to_dict(self) -> dict[str, Any]:

@@ -196,7 +196,7 @@ def test_the_real_recipe_reads_log_depth_and_trains_the_cars_profile_on_its_rout
     """``reproduce --real BAG``: the untrained model reads depth on a log scale and the
     run takes the real bag with the recipe's defaults (own labels, sure background);
     without --real nothing changes."""
-    from catviz.train.settings import REAL_NEGATIVES, REAL_SHARED_LABELS
+    from catviz.train.settings import REAL_CATWORLD_LABELS, REAL_NEGATIVES, REAL_SHARED_LABELS
     from experiments.reproduce import REAL_DEPTH_RANGE_M, parser, v2_preset, v2_run_config
 
     splits = {s: tmp_path / s for s in ("train", "val", "test")}
@@ -213,5 +213,9 @@ def test_the_real_recipe_reads_log_depth_and_trains_the_cars_profile_on_its_rout
     assert (enc.depth_scale, enc.depth_min_m, enc.depth_max_m) == ("log", *REAL_DEPTH_RANGE_M)
     assert cfg.real is not None and cfg.real.robot == "car" and cfg.labels == tmp_path / "labels"
     assert (cfg.real.negatives, cfg.real.shared_labels) == (REAL_NEGATIVES, REAL_SHARED_LABELS)
-    enc, cfg = recipe()
+    assert cfg.train_config.catworld_labels_real_robots == REAL_CATWORLD_LABELS
+    _, cfg = recipe("--real", str(tmp_path / "street"), "--real-catworld-labels")
+    assert cfg.train_config.catworld_labels_real_robots
+    enc, cfg = recipe("--real-catworld-labels")  # nothing real: nothing to label
     assert enc.depth_scale == "linear" and cfg.real is None
+    assert not cfg.train_config.catworld_labels_real_robots
