@@ -234,3 +234,45 @@ class CATRunner:
             "total": (t3 - t0) * 1e3,
         }
         return maps
+
+
+# ----------------------------------------------------------------- per-process caches
+# A job of a fan-out (eval, export) runs here or in a Ray worker; either way the
+# checkpoint and the profiles file are read once per process, not once per recording.
+
+_RUNNERS: dict[tuple[str, str, str], CATRunner] = {}  # by checkpoint, dtype, profiles file
+_PROFILE_SETS: dict[str, ProfileSet] = {}  # by --profiles-file
+
+
+def process_profiles(profiles_file: Path | None) -> ProfileSet:
+    """This process's profile set of ``--profiles-file`` (None: the default file), read
+    once: the command's own in its process, a worker's first job's in a Ray worker."""
+    key = str(profiles_file)
+    if key not in _PROFILE_SETS:
+        _PROFILE_SETS[key] = ProfileSet.load(profiles_file)
+    return _PROFILE_SETS[key]
+
+
+def process_runner(checkpoint: Path, dtype: str, profiles_file: Path | None) -> CATRunner:
+    """This process's runner for the checkpoint (loaded once per process), with
+    ``--profiles-file``'s vectors in place."""
+    key = (str(checkpoint), dtype, str(profiles_file))
+    if key not in _RUNNERS:
+        _RUNNERS[key] = CATRunner.from_checkpoint(
+            checkpoint, dtype=dtype, profiles=process_profiles(profiles_file)
+        )
+    return _RUNNERS[key]
+
+
+def keep_runner(
+    runner: CATRunner,
+    checkpoint: Path,
+    dtype: str,
+    profiles_file: Path | None,
+    profiles: ProfileSet,
+) -> None:
+    """Make ``runner`` and ``profiles`` (already loaded here, by the command) this
+    process's for the checkpoint and ``--profiles-file``, so the jobs run in this process
+    load neither again."""
+    _RUNNERS[(str(checkpoint), dtype, str(profiles_file))] = runner
+    _PROFILE_SETS[str(profiles_file)] = profiles

@@ -41,10 +41,9 @@ from __future__ import annotations
 
 import copy
 import hashlib
-import json
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -52,9 +51,8 @@ import cv2
 import numpy as np
 import torch
 
-from catviz.cat.inference import CATRunner, FrameMaps
+from catviz.cat.inference import CATRunner, FrameMaps, process_profiles, process_runner
 from catviz.config import ReplayConfig
-from catviz.core.atomic import atomic_write_text
 from catviz.core.errors import CatvizError
 from catviz.core.topics import GT_TRAVERSABLE_PREFIX as GT_TRAVERSABLE
 from catviz.eval.capability import (
@@ -74,8 +72,9 @@ from catviz.eval.paired_paths import (
 from catviz.io.frame import Frame
 from catviz.io.recordings import robot_of
 from catviz.io.sync import FrameSource
+from catviz.jobs.resumable import Part, inputs_key, resume
 from catviz.pipeline import Pipeline, footprint_for
-from catviz.profiles import ProfileSet, RobotProfile
+from catviz.profiles import RobotProfile
 from catviz.scoring.metrics import FrameAverages, mean_inside, path_metrics
 from catviz.scoring.positives import POSITIVE_SOURCES, load_route, paired_run, route_mask, to_square
 
@@ -500,33 +499,10 @@ class EvalJob:
     # torch's intra-op threads: float sums depend on how work is split between threads,
     # so every job uses the driver's count and the maps are the same in any worker
     threads: int
-    # where the finished result is kept (``<out>/.parts/``): a rerun of an interrupted
-    # eval reads it instead of evaluating the recording again; None: not kept
-    part: Path | None = None
-
-
-_RUNNERS: dict[tuple[str, str, str], CATRunner] = {}  # per process, by checkpoint
-_PROFILE_SETS: dict[str, ProfileSet] = {}  # per process, by --profiles-file
-
-
-def job_profiles(profiles_file: Path | None) -> ProfileSet:
-    """The process's profile set of ``--profiles-file`` (None: the default file), read
-    once: the command's own in its process, a worker's first job's in a Ray worker."""
-    key = str(profiles_file)
-    if key not in _PROFILE_SETS:
-        _PROFILE_SETS[key] = ProfileSet.load(profiles_file)
-    return _PROFILE_SETS[key]
-
-
-def job_runner(checkpoint: Path, dtype: str, profiles_file: Path | None) -> CATRunner:
-    """The process's runner for this checkpoint (loaded once), with ``--profiles-file``'s
-    vectors in place."""
-    key = (str(checkpoint), dtype, str(profiles_file))
-    if key not in _RUNNERS:
-        _RUNNERS[key] = CATRunner.from_checkpoint(
-            checkpoint, dtype=dtype, profiles=job_profiles(profiles_file)
-        )
-    return _RUNNERS[key]
+    # where the finished result is kept (a part of ``--out``, :mod:`catviz.jobs.resumable`):
+    # a rerun of an interrupted eval takes it instead of evaluating the recording again;
+    # None: not kept
+    part: Part | None = None
 
 
 def evaluate_job(
@@ -537,8 +513,8 @@ def evaluate_job(
     """:func:`evaluate_recordings` on the job's one recording: the same code path in
     this process and in a Ray worker."""
     torch.set_num_threads(job.threads)
-    runner = job_runner(job.checkpoint, job.dtype, job.profiles_file)
-    profiles = job_profiles(job.profiles_file)
+    runner = process_runner(job.checkpoint, job.dtype, job.profiles_file)
+    profiles = process_profiles(job.profiles_file)
     result = evaluate_recordings(
         runner,
         [job.recording],
@@ -549,35 +525,19 @@ def evaluate_job(
         **job.options,
     )
     if job.part is not None:
-        save_part(job, result)
+        job.part.finish(result_to_dict(result))
     return result
 
 
 # ----------------------------------------------------------------------- resumable parts
 
 
-def run_digest(
-    checkpoint: Path, profiles_file: Path | None, recording: Path, options: tuple
-) -> str:
-    """A digest of what one recording's eval or export depends on: the checkpoint's
-    files, the profiles file, the recording (path, sizes, times), ``options`` (by their
-    repr) and catviz's version and commit. A kept output is reused only under the same
-    digest."""
-    from catviz import __version__
-    from catviz.core.hashing import inputs_digest
-    from catviz.core.provenance import git_commit
+def job_key(job: EvalJob) -> str:
+    """:func:`catviz.jobs.resumable.inputs_key` of an eval job: the checkpoint's files, the
+    profiles file, the recording, its options (the constant map by its values), dtype,
+    thread count and whether it is the dataset's first."""
     from catviz.profiles import DEFAULT_PROFILES_PATH
 
-    return inputs_digest(
-        read=[Path(checkpoint), profiles_file or DEFAULT_PROFILES_PATH],
-        stamped=[Path(recording)],
-        text=repr((options, __version__, git_commit())),
-    )
-
-
-def job_key(job: EvalJob) -> str:
-    """:func:`run_digest` of an eval job: its options (the constant map by its values),
-    dtype, thread count and whether it is the dataset's first."""
     options = dict(job.options)
     cmap = options.pop("constant_map", None)
     cmap_sha = (
@@ -585,11 +545,10 @@ def job_key(job: EvalJob) -> str:
         if cmap is None
         else hashlib.sha256(np.ascontiguousarray(cmap.values, np.float64).tobytes()).hexdigest()
     )
-    return run_digest(
-        job.checkpoint,
-        job.profiles_file,
-        job.recording,
-        (
+    return inputs_key(
+        read=[Path(job.checkpoint), job.profiles_file or DEFAULT_PROFILES_PATH],
+        stamped=[Path(job.recording)],
+        options=(
             sorted(options.items(), key=lambda kv: kv[0]),
             cmap_sha,
             None if cmap is None else cmap.source,
@@ -600,36 +559,29 @@ def job_key(job: EvalJob) -> str:
     )
 
 
-def save_part(job: EvalJob, result: DatasetResult) -> None:
-    """Keep one recording's result (per-frame values, not means) for a resumed run."""
-    assert job.part is not None
-    data = {
-        "key": job_key(job),
-        "recording": str(job.recording),
-        "result": {
-            "name": result.name,
-            "positives": result.positives,
-            "queried": result.queried,
-            "values": result.averages.values,
-            "skipped": result.averages.skipped,
-            "per_run": {r: [a.values, a.skipped] for r, a in result.per_run.items()},
-            "frames": result.frames,
-            "skipped_frames": result.skipped_frames,
-            "notes": result.notes,
-        },
+def with_part(job: EvalJob, folder: Path, name: str) -> EvalJob:
+    """``job`` kept as the part ``name`` of the job folder ``folder`` (``--out``)."""
+    return replace(job, part=Part(folder, name, job_key(job)))
+
+
+def result_to_dict(result: DatasetResult) -> dict[str, Any]:
+    """One recording's result (per-frame values, not means) as JSON, for a resumed run."""
+    return {
+        "name": result.name,
+        "positives": result.positives,
+        "queried": result.queried,
+        "values": result.averages.values,
+        "skipped": result.averages.skipped,
+        "per_run": {r: [a.values, a.skipped] for r, a in result.per_run.items()},
+        "frames": result.frames,
+        "skipped_frames": result.skipped_frames,
+        "notes": result.notes,
     }
-    atomic_write_text(job.part, json.dumps(data))  # floats round-trip exactly, NaN too
 
 
-def load_part(job: EvalJob) -> DatasetResult | None:
-    """The kept result of ``job`` when there is one for exactly this job, else None."""
-    if job.part is None or not job.part.is_file():
-        return None
+def result_from_dict(r: dict[str, Any]) -> DatasetResult | None:
+    """:func:`result_to_dict` read back; None when it is not one (evaluated again)."""
     try:
-        data = json.loads(job.part.read_text())
-        if data.get("key") != job_key(job):
-            return None
-        r = data["result"]
         out = DatasetResult(r["name"], r["positives"], r["queried"])
         out.averages = FrameAverages(r["values"], r["skipped"])
         out.per_run = {run: FrameAverages(v, k) for run, (v, k) in r["per_run"].items()}
@@ -638,7 +590,16 @@ def load_part(job: EvalJob) -> DatasetResult | None:
         out.notes = list(r["notes"])
         return out
     except (ValueError, KeyError, TypeError):
-        return None  # a damaged part is evaluated again
+        return None
+
+
+def kept_results(jobs: Sequence[EvalJob]) -> tuple[dict[int, DatasetResult], list[int]]:
+    """The jobs' kept results (index -> result) and the indices still to evaluate."""
+    kept_payloads, _ = resume([j.part for j in jobs])
+    kept = {
+        i: r for i, payload in kept_payloads.items() if (r := result_from_dict(payload)) is not None
+    }
+    return kept, [i for i in range(len(jobs)) if i not in kept]
 
 
 def timed(fn: Callable[..., DatasetResult], *args: Any, **kwargs: Any) -> DatasetResult:

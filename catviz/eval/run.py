@@ -1,10 +1,10 @@
 """``catviz eval``: score a checkpoint on recordings, NaviTrace and/or a real recording
-(:func:`run_eval`, from an :class:`EvalRequest`): the per-recording jobs (resumable, kept
-under ``<out>/.parts/``), their fan-out, the tables, ``metrics.json`` and provenance."""
+(:func:`run_eval`, from an :class:`EvalRequest`): the per-recording jobs (resumable: each
+a part of ``--out``, :mod:`catviz.jobs.resumable`), their fan-out, the tables,
+``metrics.json`` and provenance."""
 
 from __future__ import annotations
 
-import shutil
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -21,7 +21,6 @@ from catviz.core.paths import check_output_dir
 from catviz.eval.defaults import TRACE_WIDTH_FRAC
 from catviz.io.holdout import DEFAULT_GAP_M, DEFAULT_HOLDOUT_FRACTION
 
-PARTS_DIR = ".parts"  # per-recording results of an unfinished eval, under --out
 EVAL_SET = "eval"  # the tables, metrics.json, constant_map.npy: <out>/eval.manifest.json
 REAL_SET = "real"  # --real's tables and real.json: <out>/real.manifest.json
 
@@ -109,16 +108,15 @@ def run_eval(req: EvalRequest) -> None:
     apply_threads(threads)
     import torch
 
-    from catviz.cat.inference import CATRunner
+    from catviz.cat.inference import CATRunner, keep_runner
     from catviz.eval.evaluate import (
-        _PROFILE_SETS,
-        _RUNNERS,
         EvalJob,
         evaluate_job,
         evaluate_navitrace,
-        load_part,
+        kept_results,
         merge_results,
         timed,
+        with_part,
     )
     from catviz.eval.tables import (
         capability_table,
@@ -130,6 +128,7 @@ def run_eval(req: EvalRequest) -> None:
         write_json,
         write_table,
     )
+    from catviz.jobs import resumable
     from catviz.jobs.fanout import fan_out, path_bytes, summary_rows
     from catviz.profiles import ProfileSet
 
@@ -182,37 +181,35 @@ def run_eval(req: EvalRequest) -> None:
                 config=config,
                 name=name,
             )
-            # Each recording's result is kept in <out>/.parts/ as it finishes, so a rerun
+            # Each recording's result is kept as a part of --out as it finishes, so a rerun
             # after an interruption evaluates only the recordings still missing.
-            part_dir = out / PARTS_DIR
-            part_dir.mkdir(parents=True, exist_ok=True)
             jobs = [
-                EvalJob(
-                    checkpoint,
-                    dtype,
-                    profiles_file,
-                    p,
-                    options,
-                    i == 0,
-                    torch.get_num_threads(),
-                    part_dir / f"{i:04d}-{p.name}.json",
+                with_part(
+                    EvalJob(
+                        checkpoint,
+                        dtype,
+                        profiles_file,
+                        p,
+                        options,
+                        i == 0,
+                        torch.get_num_threads(),
+                    ),
+                    out,
+                    f"{i:04d}-{p.name}",
                 )
                 for i, p in enumerate(paths)
             ]
-            kept = {i: r for i, j in enumerate(jobs) if (r := load_part(j)) is not None}
-            todo = [i for i in range(len(jobs)) if i not in kept]
+            kept, todo = kept_results(jobs)
             if kept:
                 console.print(
-                    f"resuming: {len(kept)} of {len(jobs)} recordings already evaluated "
-                    f"(kept in {part_dir})",
+                    resumable.resuming_line(len(kept), len(jobs), "evaluated", out),
                     highlight=False,
                     markup=False,
                 )
             t0 = time.perf_counter()
             if workers == 1 and ray_address is None:
                 # here: a bar over every frame, the checkpoint already loaded
-                _RUNNERS[(str(checkpoint), dtype, str(profiles_file))] = runner
-                _PROFILE_SETS[str(profiles_file)] = profiles
+                keep_runner(runner, checkpoint, dtype, profiles_file, profiles)
                 task = bar.add_task("recordings", total=0)
                 frames_total = [0]
 
@@ -289,7 +286,7 @@ def run_eval(req: EvalRequest) -> None:
     for t in tables:
         print(t.markdown())  # stdout, unwrapped: pipe it into a report
     if paths:
-        shutil.rmtree(out / PARTS_DIR, ignore_errors=True)  # the tables hold it all now
+        resumable.clear(out)  # the tables hold it all now
     for d in datasets:
         for reason, n in sorted(d.skipped_frames.items()):
             console.print(
