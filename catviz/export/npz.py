@@ -34,7 +34,7 @@ import zipfile
 import zlib
 from collections import Counter
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
@@ -53,6 +53,7 @@ from catviz.core.topics import gt_traversable_topic
 from catviz.io.bag import NS_PER_S, recording_name
 from catviz.io.frame import Frame
 from catviz.io.sync import FrameSource
+from catviz.jobs.resumable import Part, inputs_key
 from catviz.pipeline import Pipeline, footprint_for
 from catviz.profiles import ProfileSet, RobotProfile
 from catviz.scoring.positives import to_square
@@ -449,7 +450,6 @@ def export_recording(
     on_total: Callable[[int], None] | None = None,
     config: ReplayConfig | None = None,
     known: Mapping[str, RobotProfile] | None = None,
-    request: str | None = None,
     threads: int = 1,
 ) -> ExportSummary:
     """Export one recording to ``target`` (.npz, see the module docstring).
@@ -503,8 +503,6 @@ def export_recording(
             summary.notes.append("nothing written: no frame could be exported")
             return summary
         meta = _meta(path, robot, runner, profiles, checkpoint, every, arrays)
-        if request is not None:
-            meta["request"] = request  # what a rerun compares to keep this file
         _write_npz(target, arrays, profiles, meta, summary)
         summary.path = target
         return summary
@@ -594,6 +592,8 @@ def export_recordings(
         )
         for rec in recordings
     ]
+    # each recording is a part of out_dir: a rerun keeps the files it finished before
+    jobs = [with_part(job, out_dir) for job in jobs]
     if workers == 1 and address is None:
         summaries = []
         with progress_bar(console, transient=True, enabled=progress) as bar:
@@ -636,7 +636,8 @@ def export_recordings(
 class ExportJob:
     """One recording's export, as a picklable job for :func:`catviz.jobs.fanout.fan_out`;
     ``threads``: torch's intra-op threads, the driver's (the maps are then the same in
-    any worker)."""
+    any worker); ``part``: the job's part of ``--out`` (:mod:`catviz.jobs.resumable`), so
+    a rerun keeps a file it already finished; None: always exported."""
 
     checkpoint: Path | None
     dtype: str
@@ -649,6 +650,7 @@ class ExportJob:
     every: int
     max_frames: int | None
     config: ReplayConfig | None
+    part: Part | None = None
 
 
 def export_job(
@@ -667,17 +669,17 @@ def export_job(
     once per process)."""
     import torch
 
-    from catviz.eval.evaluate import job_profiles, job_runner
+    from catviz.cat.inference import process_profiles, process_runner
 
     torch.set_num_threads(job.threads)
-    request = job_request(job)
-    kept = kept_export(job.target, request)
-    if kept is not None:
-        return kept
+    if job.part is not None and (payload := job.part.done()) is not None:
+        kept = summary_from_dict(payload, job.target)
+        if kept is not None:
+            return kept
     if runner is None:
         assert job.checkpoint is not None
-        runner = job_runner(job.checkpoint, job.dtype, job.profiles_file)
-    return export_recording(
+        runner = process_runner(job.checkpoint, job.dtype, job.profiles_file)
+    summary = export_recording(
         runner,
         job.recording,
         job.profiles,
@@ -690,19 +692,21 @@ def export_job(
         on_frame=on_frame,
         on_total=on_total,
         config=job.config,
-        known=known if known is not None else job_profiles(job.profiles_file),
-        request=request,
+        known=known if known is not None else process_profiles(job.profiles_file),
         threads=threads,
     )
+    if job.part is not None and summary.path is not None:
+        job.part.finish(summary.to_dict(), outputs=[summary.path])
+    return summary
 
 
-def job_request(job: ExportJob) -> str | None:
-    """A digest of everything the job's file depends on (checkpoint files, profiles file,
-    recording, options, threads, catviz version and commit); None without a checkpoint
-    folder (a runner handed in from outside: nothing to pin it by)."""
+def job_key(job: ExportJob) -> str | None:
+    """:func:`catviz.jobs.resumable.inputs_key` of everything the job's file depends on
+    (checkpoint files, profiles file, recording, options, threads); None without a
+    checkpoint folder (a runner handed in from outside: nothing to pin it by)."""
     if job.checkpoint is None:
         return None
-    from catviz.eval.evaluate import run_digest
+    from catviz.profiles import DEFAULT_PROFILES_PATH
 
     options = (
         [(p, p.traversability.tolist()) for p in job.profiles],
@@ -713,32 +717,34 @@ def job_request(job: ExportJob) -> str | None:
         job.max_frames,
         job.config,
     )
-    return run_digest(job.checkpoint, job.profiles_file, job.recording, options)
-
-
-def kept_export(target: Path, request: str | None) -> ExportSummary | None:
-    """The summary of ``target`` when an earlier run wrote it for this same request (a
-    rerun after an interruption keeps it), else None (it is exported again)."""
-    if request is None or not target.is_file():
-        return None
-    try:
-        with np.load(target, allow_pickle=False) as npz:
-            meta = json.loads(str(npz["meta"]))
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile):
-        return None  # unreadable: exported again
-    if meta.get("request") != request:
-        return None
-    summary = ExportSummary(
-        meta["recording"],
-        target,
-        frames=int(meta["frames"]),
-        profiles=tuple(meta["profiles"]),
-        gt_profiles=tuple(meta["gt_profiles"]),
-        skipped=Counter(meta["skipped"]),
-        warnings=Counter(meta["warnings"]),
-        notes=[*meta["notes"], "kept: an earlier run exported it from the same inputs"],
+    return inputs_key(
+        read=[Path(job.checkpoint), job.profiles_file or DEFAULT_PROFILES_PATH],
+        stamped=[Path(job.recording)],
+        options=options,
     )
-    return summary
+
+
+def with_part(job: ExportJob, out_dir: Path) -> ExportJob:
+    """``job`` as the part of ``out_dir`` named after its recording."""
+    return replace(job, part=Part(Path(out_dir), recording_name(job.recording), job_key(job)))
+
+
+def summary_from_dict(d: dict[str, Any], target: Path) -> ExportSummary | None:
+    """The summary a finished part was kept with (:meth:`ExportSummary.to_dict`), noted
+    as kept; None when it is not one (exported again)."""
+    try:
+        return ExportSummary(
+            d["recording"],
+            target,
+            frames=int(d["frames"]),
+            profiles=tuple(d["profiles"]),
+            gt_profiles=tuple(d["gt_profiles"]),
+            skipped=Counter(d["skipped"]),
+            warnings=Counter(d["warnings"]),
+            notes=[*d["notes"], "kept: an earlier run exported it from the same inputs"],
+        )
+    except (KeyError, TypeError, ValueError):
+        return None
 
 
 # ----------------------------------------------------------------------------- command

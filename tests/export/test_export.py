@@ -24,6 +24,7 @@ from catviz.export.npz import (
     resolve_recordings,
 )
 from catviz.io.sync import FrameSource
+from catviz.jobs.resumable import PARTS_DIR
 from catviz.pipeline import Pipeline
 from catviz.profiles import load_profiles
 from catviz.scoring.positives import to_square
@@ -70,7 +71,9 @@ def _load(path: Path) -> dict[str, np.ndarray]:
 
 def test_keys_shapes_and_dtypes(exported):
     path, output = exported
-    assert sorted(p.name for p in path.parent.iterdir()) == [path.name]  # no temp file left
+    # no temp file left; the recording's resume marker in .parts/ (catviz.jobs.resumable)
+    assert sorted(p.name for p in path.parent.iterdir()) == [PARTS_DIR, path.name]
+    assert [p.name for p in (path.parent / PARTS_DIR).iterdir()] == [f"{RUN.name}.done.json"]
     data = _load(path)
     want = {"stamp_ns", "meta"} | {f"{k}/{p}" for k in ("T", "positive", "gt") for p in PROFILES}
     assert set(data) == want
@@ -196,5 +199,5 @@ def test_frames_in_parallel_write_the_same_file_as_one_thread(tmp_path):
         data[n] = _load(out / f"{RUN.name}.npz")
     assert data["1"].keys() == data["2"].keys()
     for key in data["1"]:
-        if key != "meta":  # it names the threads (the file's request digest)
+        if key != "meta":  # it names the threads
             np.testing.assert_array_equal(data["1"][key], data["2"][key], err_msg=key)

@@ -7,12 +7,11 @@ Real commands (those on Ray in subprocesses, tests/_cli.py) and a real local Ray
 Ray costs seconds, so the commands share one (the ``cluster`` fixture, started the way
 ``--workers`` starts its own, joined through ``--ray-address``); one test starts its own to
 look at its sockets and kill its driver. The rules that decide what a resumed run keeps are
-unit tests (``job_key``, ``kept_export``)."""
+unit tests (``job_key`` here, tests/jobs/test_resumable.py)."""
 
 from __future__ import annotations
 
 import filecmp
-import json
 import re
 import signal
 import socket
@@ -26,6 +25,7 @@ import pytest
 
 from catviz.core.errors import CatvizError
 from catviz.jobs.fanout import check_ray_address, fan_out, local_ray
+from catviz.jobs.resumable import PARTS_DIR
 from tests._cli import catviz as run_catviz
 from tests._cli import catviz_argv, catviz_process
 from tests._flatworld import write_flat_bag
@@ -63,9 +63,17 @@ def cluster():
 
 def same_tree(a: Path, b: Path) -> None:
     """Every file under a and b: the same names and the same bytes (the label lock file
-    aside, which names the process that held it)."""
-    files_a = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
-    files_b = sorted(p.relative_to(b) for p in b.rglob("*") if p.is_file())
+    aside, which names the process that held it, and the resume markers in .parts/,
+    which name the output folder and its files' times)."""
+
+    def kept(root: Path) -> list[Path]:
+        return sorted(
+            p.relative_to(root)
+            for p in root.rglob("*")
+            if p.is_file() and PARTS_DIR not in p.relative_to(root).parts
+        )
+
+    files_a, files_b = kept(a), kept(b)
     assert files_a == files_b
     for rel in files_a:
         if rel.name != ".catviz.lock":
@@ -83,7 +91,7 @@ def test_label_on_ray_writes_what_one_process_writes(recs, cluster, lab1):
     bags = [f"recs/{n}" for n in RUNS]
     two = catviz("label", *bags, "--out", "lab2", "--ray-address", cluster, cwd=recs, ray=True)
     same_tree(lab1, recs / "lab2")
-    assert sorted(p.name for p in (recs / "lab2").iterdir()) == list(RUNS)
+    assert sorted(p.name for p in (recs / "lab2").iterdir()) == [PARTS_DIR, *RUNS]
     workers = [line for line in two.stderr.splitlines() if line.startswith("worker ")]
     assert workers and all("frames/s" in w for w in workers)
     assert sum(int(w.split(": ")[1].split()[0]) for w in workers) == len(RUNS)
@@ -167,22 +175,6 @@ def test_a_kept_eval_part_is_used_only_for_the_same_job(tmp_path):
     assert job_key(replace(job, threads=1)) != key
     rec.write_bytes(b"y" * 11)  # the recording changed
     assert job_key(job) != key
-
-
-def test_a_kept_export_is_used_only_for_the_same_request(tmp_path):
-    from catviz.export.npz import ExportSummary, kept_export, npz_bytes
-
-    target = tmp_path / "r.npz"
-    assert kept_export(target, "abc") is None  # nothing there
-    meta = ExportSummary("r", target, frames=3, profiles=("wheeled",)).to_dict()
-    meta["request"] = "abc"
-    target.write_bytes(npz_bytes({"meta": __import__("numpy").array(json.dumps(meta))}))
-    kept = kept_export(target, "abc")
-    assert kept is not None and kept.frames == 3 and kept.notes[-1].startswith("kept:")
-    assert kept_export(target, "other options") is None
-    assert kept_export(target, None) is None  # a runner from outside: nothing pins it
-    target.write_bytes(b"PK\x03\x04 torn")  # a torn file is exported again
-    assert kept_export(target, "abc") is None
 
 
 RAY_DRIVER = textwrap.dedent(
