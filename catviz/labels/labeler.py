@@ -83,6 +83,24 @@ class LabelSummary:
     skipped: Counter = field(default_factory=Counter)  # frames the reader skipped, by reason
     seconds: float = 0.0
 
+    def to_dict(self) -> dict:
+        """The counts as JSON (what a finished part is kept with)."""
+        return {
+            **{k: v for k, v in asdict(self).items() if k not in ("folder", "reasons", "skipped")},
+            "reasons": dict(self.reasons),
+            "skipped": dict(self.skipped),
+        }
+
+    @classmethod
+    def kept(cls, folder: Path, d: dict) -> LabelSummary:
+        """The summary of a finished run read back (:meth:`to_dict`) as this run's: every
+        frame it labelled is now resumed, nothing computed, nothing flagged anew."""
+        s = cls(folder, **{k: v for k, v in d.items() if k not in ("reasons", "skipped")})
+        s.reasons, s.skipped = Counter(d["reasons"]), Counter(d["skipped"])
+        s.resumed, s.computed, s.proposed, s.flagged_now = s.resumed + s.computed, 0, 0, 0
+        s.seconds = 0.0
+        return s
+
 
 def _manifest(
     recording: Path,

@@ -3,7 +3,7 @@ one :class:`LabelJob` per recording, here or fanned out over Ray, and the summar
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from rich.console import Console
@@ -15,10 +15,12 @@ from catviz.core.errors import CatvizError
 from catviz.core.paths import check_output_dir
 from catviz.io.bag import recording_name
 from catviz.jobs.fanout import WorkerStats, fan_out, path_bytes, summary_rows
+from catviz.jobs.resumable import Part, inputs_key
 from catviz.labels.backends import make_backend
 from catviz.labels.health import HealthThresholds, default_thresholds
 from catviz.labels.labeler import DEFAULT_MAX_SEEDLESS_S, LabelSummary, label_recording
 from catviz.labels.seeds import SeedParams
+from catviz.labels.storage import INDEX, MANIFEST
 from catviz.profiles import ProfileSet, RobotProfile
 
 
@@ -40,13 +42,28 @@ class LabelJob:
     every: int
     redo: bool
     max_seedless_s: float = DEFAULT_MAX_SEEDLESS_S
+    # the recording's part of --out (catviz.jobs.resumable): a rerun keeps a folder it
+    # already finished from the same inputs; None: always labelled (frame by frame resume)
+    part: Part | None = None
+
+
+def label_part(job: LabelJob, out: Path, name: str) -> LabelJob:
+    """``job`` as the part ``name`` of the job folder ``out``: keyed by the recording, the
+    backend's local weights and every option of the job."""
+    weights = [Path(w) for w in (job.detector, job.sam) if w and Path(w).exists()]
+    key = inputs_key(read=weights, stamped=[job.recording], options=replace(job, part=None))
+    return replace(job, part=Part(out, name, key))
 
 
 def label_job(job: LabelJob, progress=None) -> LabelSummary:
     """Label one recording: the same code path in this process and in a Ray worker (the
-    backend is built where it runs). ``progress(done, total)`` after every frame."""
+    backend is built where it runs). ``progress(done, total)`` after every frame. A
+    folder finished from the same inputs, and untouched since, is kept as it is."""
+    kept = None if job.redo or job.part is None else job.part.done()
+    if kept is not None:
+        return LabelSummary.kept(job.out, kept)
     be = make_backend(job.backend, detector=job.detector, sam=job.sam)
-    return label_recording(
+    summary = label_recording(
         job.recording,
         job.out,
         be,
@@ -61,6 +78,10 @@ def label_job(job: LabelJob, progress=None) -> LabelSummary:
         progress,
         max_seedless_s=job.max_seedless_s,
     )
+    if job.part is not None:
+        written = [f for f in (job.out / INDEX, job.out / MANIFEST) if f.is_file()]
+        job.part.finish(summary.to_dict(), outputs=written)
+    return summary
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -165,6 +186,8 @@ def run_label(req: LabelRequest) -> None:
         )
         for r, f in zip(recordings, folders, strict=True)
     ]
+    # each recording is a part of --out: a rerun keeps a folder it finished before
+    jobs = [label_part(j, out, n) for j, n in zip(jobs, names, strict=True)]
     console = Console(stderr=True)
     if len(jobs) == 1 and workers == 1 and ray_address is None:
         # one recording here: a bar over its frames (the fan-out's counts recordings)
