@@ -104,3 +104,33 @@ def test_a_label_part_is_keyed_by_the_recording_and_every_option(tmp_path: Path)
     rec.write_bytes(b"y" * 11)  # the recording changed
     again = label_part(job, tmp_path / "labels", "r").part
     assert again is not None and again.key != part.key
+
+
+def test_a_finished_label_folder_is_kept_until_it_changes(tmp_path: Path) -> None:
+    from catviz.config import ReplayConfig
+    from catviz.labels.health import default_thresholds
+    from catviz.labels.run import LabelJob, label_job, label_part
+    from catviz.labels.seeds import SeedParams
+    from catviz.labels.storage import INDEX
+    from catviz.profiles import get_profile
+    from tests._flatworld import write_flat_bag
+
+    rec, out = tmp_path / "r_wheeled", tmp_path / "labels"
+    write_flat_bag(rec, "mcap", n_frames=6)
+    job = LabelJob(
+        rec, out, "classic", None, None, ReplayConfig(), get_profile("wheeled"),
+        default_thresholds("classic"), SeedParams(), None, None, 1, False,
+    )  # fmt: skip
+    job = label_part(job, out, "r_wheeled")
+    first = label_job(job)
+    assert first.frames == 6 and first.computed == 6 and first.seconds > 0
+    assert (out / PARTS_DIR / "r_wheeled.done.json").is_file()
+    kept = label_job(job)  # the marker: nothing read, the folder as it is
+    assert (kept.frames, kept.computed, kept.resumed, kept.seconds) == (6, 0, 6, 0.0)
+    assert (kept.flagged, kept.unlabelled) == (first.flagged, first.unlabelled)
+    index = out / INDEX
+    st = index.stat()
+    os.utime(index, ns=(st.st_atime_ns, st.st_mtime_ns + 1))  # as a review import would
+    again = label_job(job)  # gone over again: every frame resumed from the folder
+    assert (again.frames, again.computed, again.resumed) == (6, 0, 6) and again.seconds > 0
+    assert label_job(job).seconds == 0.0  # and kept once more
