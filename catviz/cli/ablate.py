@@ -1,5 +1,6 @@
-"""``catviz ablate``: the options; the work
-is :func:`catviz.eval.ablation.run_ablation`."""
+"""``catviz ablate``: the options, handed over as an
+:class:`~catviz.eval.ablation.AblationRequest`; the work is
+:func:`catviz.eval.ablation.run_ablation`."""
 
 from __future__ import annotations
 
@@ -10,8 +11,6 @@ import typer
 
 from catviz.cli import options as opts
 from catviz.core.assets import SHIPPED_CHECKPOINT
-from catviz.core.errors import CatvizError
-from catviz.core.paths import check_output_dir
 from catviz.eval.defaults import ABLATION_EVERY, ABLATION_STEPS
 
 
@@ -60,28 +59,19 @@ def ablate(
     progress: opts.ProgressOpt = True,
 ) -> None:
     """Table IV: train every ablation variant with one small budget, evaluate each."""
-    from catviz.catalog import TEST_SPLIT
-    from catviz.eval.ablation import AblationBudget, run_ablation, variants_named
+    from catviz.eval.ablation import AblationRequest, run_ablation
 
-    chosen = variants_named(variants)
-    check_output_dir(out, "--out", [recordings])
-    test_runs = [recordings / name for name in TEST_SPLIT if (recordings / name).exists()]
-    if not test_runs:
-        raise CatvizError(
-            f"{recordings}: none of the held-out runs "
-            f"({', '.join(TEST_SPLIT)}) inside; run `catviz synth --all`"
+    run_ablation(
+        AblationRequest(
+            recordings=recordings,
+            out=out,
+            init=init,
+            labels=labels,
+            variants=variants,
+            steps=steps,
+            every=every,
+            seed=seed,
+            threads=threads,
+            progress=progress,
         )
-    budget = AblationBudget(max_steps=steps, every=every, eval_every=every, seed=seed)
-    table = run_ablation(
-        recordings,
-        out,
-        init=init,
-        labels=labels,
-        budget=budget,
-        variants=chosen,
-        test_runs=test_runs,
-        progress=progress,
-        threads=threads,
     )
-    print(table.markdown())
-    print(f"wrote {out}/table4.md (.csv, .json) and ablation.json")

@@ -12,6 +12,10 @@ Path-vs-Rest AUROC against each run's own buffered trajectory, and Embodiment AU
 The budget is small (minutes per variant on a laptop CPU), so the absolute numbers are
 those of short training; the comparison is what the table is for. A variant whose
 checkpoint already exists in ``out/<variant>/`` is not retrained (delete it to redo).
+
+The command hands its flags over as an :class:`AblationRequest`; :func:`run_ablation`
+finds the held-out runs, checks the output folder, builds the budget and calls
+:func:`score_variants`, which trains and evaluates.
 """
 
 from __future__ import annotations
@@ -22,7 +26,10 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from catviz.catalog import TEST_SPLIT
+from catviz.core.assets import SHIPPED_CHECKPOINT
 from catviz.core.errors import CatvizError
+from catviz.core.paths import check_output_dir
 from catviz.eval.defaults import ABLATION_EVERY, ABLATION_STEPS
 from catviz.eval.evaluate import DatasetResult, evaluate_recordings
 from catviz.eval.tables import Table, table4, write_json, write_table
@@ -79,7 +86,77 @@ def variants_named(names: str | None) -> list[Variant]:
     return [v for v in VARIANTS if v.name in wanted]
 
 
-def run_ablation(
+@dataclass(frozen=True, kw_only=True)
+class AblationRequest:
+    """``catviz ablate``'s flags: ``variants`` comma-separated names as given (None: all),
+    ``steps`` optimiser steps per variant, ``every`` the N of every N-th frame for training
+    and the held-out evaluation. The names, steps and N are checked when it is made; the
+    folders, by :func:`run_ablation` before anything trains."""
+
+    recordings: Path = Path("recordings")
+    out: Path = Path("results/ablation")
+    init: Path = SHIPPED_CHECKPOINT
+    labels: Path | None = None
+    variants: str | None = None
+    steps: int = ABLATION_STEPS
+    every: int = ABLATION_EVERY
+    seed: int = 0
+    threads: int | None = None
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        variants_named(self.variants)  # unknown names: one line, before any work
+        for flag, value in (("--steps", self.steps), ("--every", self.every)):
+            if value < 1:
+                raise CatvizError(f"{flag} {value}: must be at least 1")
+
+    def chosen(self) -> list[Variant]:
+        """The variants to train, in table order."""
+        return variants_named(self.variants)
+
+    def budget(self) -> AblationBudget:
+        """The one budget every variant gets; training and evaluation keep the same frames."""
+        return AblationBudget(
+            max_steps=self.steps, every=self.every, eval_every=self.every, seed=self.seed
+        )
+
+
+def held_out_runs(recordings: Path) -> list[Path]:
+    """The runs of the held-out split (``catviz.catalog.TEST_SPLIT``) inside
+    ``recordings``; none there is a user error naming the fix."""
+    runs = [recordings / name for name in TEST_SPLIT if (recordings / name).exists()]
+    if not runs:
+        raise CatvizError(
+            f"{recordings}: none of the held-out runs "
+            f"({', '.join(TEST_SPLIT)}) inside; run `catviz synth --all`"
+        )
+    return runs
+
+
+def run_ablation(req: AblationRequest, log: Callable[[str], None] = print) -> Table:
+    """``catviz ablate``: check ``req.out`` (it may not hold ``req.recordings``) and the
+    held-out runs, train and score every chosen variant (:func:`score_variants`), print
+    Table IV and where it was written; returns the table."""
+    check_output_dir(req.out, "--out", [req.recordings])
+    test_runs = held_out_runs(req.recordings)
+    table = score_variants(
+        req.recordings,
+        req.out,
+        init=req.init,
+        labels=req.labels,
+        budget=req.budget(),
+        variants=req.chosen(),
+        test_runs=test_runs,
+        progress=req.progress,
+        threads=req.threads,
+        log=log,
+    )
+    log(table.markdown())
+    log(f"wrote {req.out}/table4.md (.csv, .json) and ablation.json")
+    return table
+
+
+def score_variants(
     recordings: Path,
     out: Path,
     *,

@@ -17,7 +17,13 @@ from catviz.catalog import RECORDINGS_DIR
 from catviz.cli.train import DEFAULT_INIT
 from catviz.config import ReplayConfig
 from catviz.core.errors import CatvizError
-from catviz.eval.ablation import AblationBudget, run_ablation, variants_named
+from catviz.eval.ablation import (
+    AblationBudget,
+    AblationRequest,
+    run_ablation,
+    score_variants,
+    variants_named,
+)
 from catviz.eval.evaluate import DatasetResult, evaluate_navitrace
 from catviz.eval.navitrace import trace_mask
 from catviz.eval.tables import table3
@@ -226,7 +232,7 @@ def test_ablate_trains_and_scores_a_variant_with_the_shared_budget(tmp_path):
     for name in ("stairs-plaza_wheeled", "stairs-plaza_legged"):
         (train / name).symlink_to(RECORDINGS_DIR / name)
     out = tmp_path / "abl"
-    table = run_ablation(
+    table = score_variants(
         train,
         out,
         init=DEFAULT_INIT,
@@ -249,6 +255,24 @@ def test_ablate_trains_and_scores_a_variant_with_the_shared_budget(tmp_path):
     assert record["init"] == "model/cat-lite"  # no folder of this machine in the results
     with pytest.raises(CatvizError, match="unknown variant"):
         variants_named("shared,bogus")
+
+
+def test_ablation_request_refuses_bad_flags_and_a_folder_without_held_out_runs(tmp_path):
+    """The request checks names and numbers when made; run_ablation checks the folders
+    before anything trains: one line each, naming the flag or the folder."""
+    with pytest.raises(CatvizError, match="unknown variant"):
+        AblationRequest(variants="shared,bogus")
+    with pytest.raises(CatvizError, match="--steps 0"):
+        AblationRequest(steps=0)
+    with pytest.raises(CatvizError, match="--every 0"):
+        AblationRequest(every=0)
+    empty = tmp_path / "recs"
+    empty.mkdir()
+    with pytest.raises(CatvizError, match="none of the held-out runs"):
+        run_ablation(AblationRequest(recordings=empty, out=tmp_path / "abl"))
+    assert not (tmp_path / "abl" / "table4.md").exists()
+    with pytest.raises(CatvizError, match="--out"):
+        run_ablation(AblationRequest(recordings=empty, out=empty))
 
 
 def test_gt_positives_score_the_queried_profile_against_its_ground_truth(runner):
