@@ -1,4 +1,6 @@
-"""``catviz snapshot``: a PNG of the viewer at one frame of an .rrd."""
+"""``catviz snapshot``: the options, handed over as a
+:class:`~catviz.viz.snapshot.SnapshotRequest`; the work is
+:func:`catviz.viz.snapshot.run_snapshot`."""
 
 from __future__ import annotations
 
@@ -6,9 +8,6 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
-
-console = Console()
 
 
 def snapshot(
@@ -20,10 +19,8 @@ def snapshot(
     ] = None,
 ) -> None:
     """A PNG of the viewer at one frame, with the recording's blueprint (headless viewer)."""
-    from catviz.core.paths import check_output_file
-    from catviz.viz.snapshot import snapshot as take
+    from catviz.viz.snapshot import SnapshotRequest, run_snapshot
 
-    check_output_file(out, "--out", [recording])
-    written = take(recording, frame, out, list(view or []))
-    for name, path in written.items():
-        console.print(f"wrote {path} ({name})", highlight=False)
+    run_snapshot(
+        SnapshotRequest(recording=recording, frame=frame, out=out, views=tuple(view or ()))
+    )

@@ -3,6 +3,7 @@
 Runs Rerun's own viewer headless (no window), bound to 127.0.0.1, drives its time cursor
 to the frame and asks it for a screenshot. Rendering needs a Vulkan driver; on a machine
 without a GPU, Debian's ``mesa-vulkan-drivers`` (lavapipe, a CPU rasteriser) is enough.
+The command hands its flags over as a :class:`SnapshotRequest` to :func:`run_snapshot`.
 """
 
 from __future__ import annotations
@@ -14,9 +15,11 @@ import socket
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from catviz.core.errors import CatvizError
+from catviz.core.paths import check_output_file
 from catviz.core.procs import start_group, stop_group
 from catviz.viz.paths import TIMELINE_FRAME
 
@@ -38,6 +41,36 @@ NO_DRIVER = (
     "no Vulkan driver found: the headless viewer needs one to render; on Debian/Ubuntu "
     "install a CPU one with: apt-get install mesa-vulkan-drivers"
 )
+
+
+@dataclass(frozen=True, kw_only=True)
+class SnapshotRequest:
+    """``catviz snapshot``'s flags: ``frame`` a sequence number on the ``frame`` timeline
+    (the recording's own frame numbers, from 0), ``views`` the names of views that also
+    get a PNG each. The frame number is checked when it is made; the files, by
+    :func:`run_snapshot` before the viewer starts."""
+
+    recording: Path
+    frame: int = 0
+    out: Path = Path("snapshot.png")
+    views: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.frame < 0:
+            raise CatvizError(f"--frame {self.frame}: frames are numbered from 0")
+
+
+def run_snapshot(req: SnapshotRequest) -> dict[str, Path]:
+    """``catviz snapshot``: check ``req.out`` (not the recording itself), write the PNGs
+    (:func:`snapshot`) and say each one's path; returns them by view."""
+    from rich.console import Console
+
+    check_output_file(req.out, "--out", [req.recording])
+    written = snapshot(req.recording, req.frame, req.out, list(req.views))
+    console = Console()
+    for name, path in written.items():
+        console.print(f"wrote {path} ({name})", highlight=False)
+    return written
 
 
 def _free_port() -> int:

@@ -13,9 +13,10 @@ from catviz.viz.snapshot import NO_DRIVER, vulkan_driver_present
 from tests._cli import catviz
 from tests._flatworld import FlatWorld, write_flat_bag
 
-pytestmark = pytest.mark.skipif(not vulkan_driver_present(), reason=NO_DRIVER)
+needs_vulkan = pytest.mark.skipif(not vulkan_driver_present(), reason=NO_DRIVER)
 
 
+@needs_vulkan
 def test_snapshot_shows_two_different_profile_views(tmp_path):
     ckpt = save_untrained(tmp_path / "ckpt", lite_preset())
     bag = tmp_path / "run"
@@ -58,6 +59,7 @@ def test_snapshot_shows_two_different_profile_views(tmp_path):
     assert np.abs(wheeled - legged).mean() > 2.0, "the two profile views look the same"
 
 
+@needs_vulkan
 def test_snapshot_frame_out_of_range_is_a_clear_error(tmp_path):
     bag = tmp_path / "run"
     write_flat_bag(bag, "mcap", n_frames=2, world=FlatWorld(width=64, height=48, fx=50.0))
@@ -66,3 +68,16 @@ def test_snapshot_frame_out_of_range_is_a_clear_error(tmp_path):
     proc = catviz("snapshot", rrd, "--frame", "99", "--out", tmp_path / "x.png")
     assert proc.returncode == 2
     assert "outside the recording" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_snapshot_negative_frame_is_refused_before_the_viewer_starts(tmp_path):
+    """Frames are numbered from 0: a negative --frame is one line naming the flag, and no
+    viewer (nor Vulkan driver) is needed to say so."""
+    bag = tmp_path / "run"
+    write_flat_bag(bag, "mcap", n_frames=1, world=FlatWorld(width=64, height=48, fx=50.0))
+    rrd = tmp_path / "run.rrd"
+    run_replay(bag, ReplayConfig(), Sink("save", str(rrd)), show_progress=False)
+    proc = catviz("snapshot", rrd, "--frame", "-1", "--out", tmp_path / "x.png")
+    assert proc.returncode == 2, proc.stderr
+    assert "--frame -1: frames are numbered from 0" in proc.stderr
+    assert "Traceback" not in proc.stderr and not (tmp_path / "x.png").exists()
