@@ -1,5 +1,7 @@
 """``catviz review export`` and ``catviz review import``: flagged label frames out to a
-human and the edited masks back (the work: :mod:`catviz.labels.review`)."""
+human and the edited masks back. The options, handed over as a
+:class:`~catviz.labels.review.ReviewExportRequest` / ``ReviewImportRequest``; the work is
+:func:`catviz.labels.review.run_review_export` / ``run_review_import``."""
 
 from __future__ import annotations
 
@@ -7,10 +9,6 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
-
-from catviz.core.paths import check_output_dir
-from catviz.labels.review import export_review, import_review
 
 app = typer.Typer(
     help="Send flagged label frames to a human and merge the edits back.", no_args_is_help=True
@@ -25,17 +23,9 @@ def export(
     ] = None,
 ) -> None:
     """Export flagged frames (image, proposal, empty editable mask) for a human."""
-    check_output_dir(out, "--out", [labels_dir, *([recording] if recording else [])])
-    console = Console(stderr=True)
-    with console.status("exporting flagged frames"):
-        s = export_review(labels_dir, out, recording)
-    console.print(
-        f"{s.folder}: {s.frames} flagged frames exported"
-        + (f", {s.missing_images} not found in the recording" if s.missing_images else "")
-        + f". Paint each */edit.png (see {s.folder / 'README.txt'}), then: "
-        f"catviz review import {s.folder} --into {labels_dir}",
-        markup=False,
-    )
+    from catviz.labels.review import ReviewExportRequest, run_review_export
+
+    run_review_export(ReviewExportRequest(labels_dir=labels_dir, out=out, recording=recording))
 
 
 def import_(
@@ -43,14 +33,9 @@ def import_(
     into: Annotated[Path, typer.Option("--into", help="Labels folder to merge into.")],
 ) -> None:
     """Validate edited masks and merge them into the labels as human-refined."""
-    console = Console(stderr=True)
-    with console.status("importing reviewed masks"):
-        s = import_review(review_dir, into)
-    console.print(
-        f"{s.folder}: {s.imported} human masks imported, {s.unreviewed} left "
-        f"unreviewed (all black), {s.already_human} unchanged",
-        markup=False,
-    )
+    from catviz.labels.review import ReviewImportRequest, run_review_import
+
+    run_review_import(ReviewImportRequest(review_dir=review_dir, into=into))
 
 
 app.command("export")(export)

@@ -24,6 +24,9 @@ error naming the file when one is wrong, so nothing is half-imported. Accepted m
 to ``labels/RUN/human/<stamp_ns>.png``; the record gets provenance ``human``, keeps the
 machine mask as its ``proposal`` and the machine's provenance in ``machine``, and names
 the reviewed file in ``human_source``. ``catviz label`` never overwrites them.
+
+The two commands hand their flags over as a :class:`ReviewExportRequest` /
+:class:`ReviewImportRequest` to :func:`run_review_export` / :func:`run_review_import`.
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ import numpy as np
 
 from catviz.core.atomic import atomic_write_bytes
 from catviz.core.errors import CatvizError
-from catviz.core.paths import require_regular_file
+from catviz.core.paths import check_output_dir, require_regular_file
 from catviz.io.messages import decode_image_bytes, jpeg_or_png_size
 from catviz.io.sync import FrameSource
 from catviz.labels.storage import (
@@ -72,6 +75,63 @@ class ImportSummary:
     imported: int
     unreviewed: int  # edit.png left all black
     already_human: int  # same mask already imported
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReviewExportRequest:
+    """``catviz review export``'s arguments: the labels folder, the review folder to
+    write, and the recording when it moved since labelling (None: the one ``labels.json``
+    names). The folders are checked by :func:`run_review_export` before anything is
+    written."""
+
+    labels_dir: Path
+    out: Path
+    recording: Path | None = None
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReviewImportRequest:
+    """``catviz review import``'s arguments: the review folder made by ``review export``
+    and the labels folder to merge into (both checked by :func:`import_review`)."""
+
+    review_dir: Path
+    into: Path
+
+
+def run_review_export(req: ReviewExportRequest) -> ExportSummary:
+    """``catviz review export``: check ``req.out`` (not an input), export the flagged
+    frames (:func:`export_review`) and say, on stderr, how many and what to do next."""
+    from rich.console import Console
+
+    inputs = [req.labels_dir, *([req.recording] if req.recording else [])]
+    check_output_dir(req.out, "--out", inputs)
+    console = Console(stderr=True)
+    with console.status("exporting flagged frames"):
+        s = export_review(req.labels_dir, req.out, req.recording)
+    console.print(
+        f"{s.folder}: {s.frames} flagged frames exported"
+        + (f", {s.missing_images} not found in the recording" if s.missing_images else "")
+        + f". Paint each */edit.png (see {s.folder / 'README.txt'}), then: "
+        f"catviz review import {s.folder} --into {req.labels_dir}",
+        markup=False,
+    )
+    return s
+
+
+def run_review_import(req: ReviewImportRequest) -> ImportSummary:
+    """``catviz review import``: merge the edited masks (:func:`import_review`) and say, on
+    stderr, how many were imported, left unreviewed or already there."""
+    from rich.console import Console
+
+    console = Console(stderr=True)
+    with console.status("importing reviewed masks"):
+        s = import_review(req.review_dir, req.into)
+    console.print(
+        f"{s.folder}: {s.imported} human masks imported, {s.unreviewed} left "
+        f"unreviewed (all black), {s.already_human} unchanged",
+        markup=False,
+    )
+    return s
 
 
 def _frame_dir(frame: int, stamp_ns: int) -> str:
