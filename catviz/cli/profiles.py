@@ -1,5 +1,6 @@
-"""``catviz profiles show`` and ``catviz profiles derive``: the options; the work is
-:func:`catviz.vlm.show.vector_table` and :func:`catviz.vlm.derive.derive_profile`."""
+"""``catviz profiles show`` and ``catviz profiles derive``: the options, handed over as a
+:class:`~catviz.vlm.show.ShowRequest` / :class:`~catviz.vlm.derive.DeriveRequest`; the work
+is :func:`catviz.vlm.show.show_profiles` and :func:`catviz.vlm.derive.run_derive`."""
 
 from __future__ import annotations
 
@@ -9,7 +10,6 @@ from typing import Annotated
 import typer
 
 from catviz.cli import options as opts
-from catviz.profiles import DEFAULT_PROFILES_PATH
 
 app = typer.Typer(
     help="Robot profiles: show their vectors; derive one with a VLM.", no_args_is_help=True
@@ -24,11 +24,9 @@ def show(
     ] = None,
 ) -> None:
     """Every profile's traversability vector side by side, a bar per class."""
-    from rich.console import Console
+    from catviz.vlm.show import ShowRequest, show_profiles
 
-    from catviz.vlm.show import vector_table
-
-    Console().print(vector_table(profiles_file or DEFAULT_PROFILES_PATH, diff))
+    show_profiles(ShowRequest(profiles_file=profiles_file, diff=diff))
 
 
 def derive(
@@ -76,26 +74,22 @@ def derive(
 ) -> None:
     """A profile's traversability vector from a vision-language model (the paper's way):
     uniformly sampled frames + the robot's description, several answers, the median."""
-    from catviz.core.paths import check_output_file
-    from catviz.vlm.derive import DeriveConfig, derive_profile, provenance_path
-    from catviz.vlm.show import bar
+    from catviz.vlm.derive import DeriveRequest, run_derive
 
-    profiles_file = profiles_file or DEFAULT_PROFILES_PATH
-    check_output_file(out, "--out", [*recordings, profiles_file])
-    result = derive_profile(
-        profile,
-        recordings,
-        vlm,
-        profiles_file,
-        out,
-        DeriveConfig(frames=frames, samples=samples, seed=seed),
-        description=description,
-        revision=revision,
+    run_derive(
+        DeriveRequest(
+            profile=profile,
+            recordings=tuple(recordings),
+            vlm=vlm,
+            description=description,
+            profiles_file=profiles_file,
+            out=out,
+            frames=frames,
+            samples=samples,
+            seed=seed,
+            revision=revision,
+        )
     )
-    for cls, s in result.items():
-        flag = "  (samples disagree)" if s.flagged else ""
-        print(f"{cls:8s} {bar(s.median)}  spread {s.spread:.2f}{flag}")
-    print(f"wrote {out} and {provenance_path(out, profile)}; use it with --profiles-file {out}")
 
 
 app.command("show")(show)

@@ -13,6 +13,8 @@ parses each answer (:mod:`catviz.vlm.parse`) and takes the median per class
 
 When no answer can be read, the provenance file is still written (the raw answers are
 what a user needs to see) and the command fails with one line naming the first problem.
+
+The command hands its flags over as a :class:`DeriveRequest` to :func:`run_derive`.
 """
 
 from __future__ import annotations
@@ -25,13 +27,18 @@ from pathlib import Path
 from catviz.config import ReplayConfig
 from catviz.core.atomic import atomic_write_bytes
 from catviz.core.errors import CatvizError
+from catviz.core.paths import check_output_file
 from catviz.core.provenance import command_line, git_commit, json_safe
 from catviz.core.terrain import TERRAIN_NAMES
-from catviz.profiles import load_profiles
+from catviz.profiles import DEFAULT_PROFILES_PATH, load_profiles
 from catviz.vlm.aggregate import ClassScore, aggregate
 from catviz.vlm.frames import sample_frames
 from catviz.vlm.parse import parse_answer
 from catviz.vlm.prompt import build_prompt, prompt_hash
+from catviz.vlm.show import bar
+
+MAX_FRAMES = 64  # images one query shows the VLM, at most
+MAX_SAMPLES = 32  # answers per query, at most
 
 
 @dataclass(frozen=True)
@@ -44,6 +51,66 @@ class DeriveConfig:
     seed: int = 0
     max_new_tokens: int = 256
     temperature: float = 0.7
+
+
+@dataclass(frozen=True, kw_only=True)
+class DeriveRequest:
+    """``catviz profiles derive``'s flags: the profile, the recordings to sample ``frames``
+    images from, the VLM (hub id or folder, ``revision`` its hub revision), ``samples``
+    answers per query, ``profiles_file`` None for the shipped one. The counts are checked
+    when it is made; the files, by :func:`run_derive` before the VLM loads."""
+
+    profile: str
+    recordings: tuple[Path, ...]
+    vlm: str
+    description: str | None = None
+    profiles_file: Path | None = None
+    out: Path = Path("profiles-derived.toml")
+    frames: int = 8
+    samples: int = 3
+    seed: int = 0
+    revision: str | None = None
+
+    def __post_init__(self) -> None:
+        if not self.recordings:
+            raise CatvizError("--recordings: name at least one recording to sample frames from")
+        for flag, value, most in (
+            ("--frames", self.frames, MAX_FRAMES),
+            ("--samples", self.samples, MAX_SAMPLES),
+        ):
+            if not 1 <= value <= most:
+                raise CatvizError(f"{flag} {value}: must be between 1 and {most}")
+
+    def profiles_path(self) -> Path:
+        """``--profiles-file``, or the shipped profiles."""
+        return self.profiles_file or DEFAULT_PROFILES_PATH
+
+
+def run_derive(req: DeriveRequest, log: Callable[[str], None] = print) -> dict[str, ClassScore]:
+    """``catviz profiles derive``: check ``req.out`` (no input may be overwritten), derive
+    the vector (:func:`derive_profile`), print one bar per class and what was written."""
+    profiles_file = req.profiles_path()
+    recordings = list(req.recordings)
+    check_output_file(req.out, "--out", [*recordings, profiles_file])
+    result = derive_profile(
+        req.profile,
+        recordings,
+        req.vlm,
+        profiles_file,
+        req.out,
+        DeriveConfig(frames=req.frames, samples=req.samples, seed=req.seed),
+        description=req.description,
+        revision=req.revision,
+        log=log,
+    )
+    for cls, s in result.items():
+        flag = "  (samples disagree)" if s.flagged else ""
+        log(f"{cls:8s} {bar(s.median)}  spread {s.spread:.2f}{flag}")
+    log(
+        f"wrote {req.out} and {provenance_path(req.out, req.profile)}; use it with "
+        f"--profiles-file {req.out}"
+    )
+    return result
 
 
 def provenance_path(out: Path, profile: str) -> Path:

@@ -1,15 +1,34 @@
 """Robot profiles' traversability vectors as a table of bars (``catviz profiles show``,
-and the lines ``catviz profiles derive`` prints)."""
+and the lines ``catviz profiles derive`` prints). The command hands its flags over as a
+:class:`ShowRequest` to :func:`show_profiles`."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 from catviz.core.errors import CatvizError
 from catviz.core.terrain import TERRAIN_NAMES
-from catviz.profiles import load_profiles
+from catviz.profiles import DEFAULT_PROFILES_PATH, load_profiles
 
 BAR_CELLS = 10  # a full bar: score 1.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class ShowRequest:
+    """``catviz profiles show``'s flags: the profiles file (None: the shipped one) and
+    ``diff``, two profile names to put side by side with their difference (checked
+    against the file by :func:`vector_table`)."""
+
+    profiles_file: Path | None = None
+    diff: tuple[str, str] | None = None
+
+
+def show_profiles(req: ShowRequest) -> None:
+    """``catviz profiles show``: print the vectors' table (:func:`vector_table`)."""
+    from rich.console import Console
+
+    Console().print(vector_table(req.profiles_file or DEFAULT_PROFILES_PATH, req.diff))
 
 
 def bar(value: float) -> str:

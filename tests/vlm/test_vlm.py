@@ -320,6 +320,31 @@ def test_cli_show_diff_and_unknown_vlm(tmp_path):
     assert "Traceback" not in bad.stderr
 
 
+def test_derive_request_refuses_bad_counts_before_any_file_or_model(tmp_path):
+    """The request checks its counts when made, naming the flag; run_derive refuses an
+    --out that is one of its inputs before the VLM loads."""
+    from catviz.vlm.derive import DeriveRequest, run_derive
+
+    with pytest.raises(CatvizError, match="--frames 0: must be between 1 and 64"):
+        DeriveRequest(profile="wheeled", recordings=(RUNS[0],), vlm="x", frames=0)
+    with pytest.raises(CatvizError, match="--samples 33: must be between 1 and 32"):
+        DeriveRequest(profile="wheeled", recordings=(RUNS[0],), vlm="x", samples=33)
+    with pytest.raises(CatvizError, match="--recordings"):
+        DeriveRequest(profile="wheeled", recordings=(), vlm="x")
+    profiles = tmp_path / "p.toml"
+    profiles.write_text(DEFAULT_PROFILES_PATH.read_text())
+    with pytest.raises(CatvizError, match="--out"):
+        run_derive(
+            DeriveRequest(
+                profile="wheeled",
+                recordings=(RUNS[0],),
+                vlm="nobody/no-such-vlm",
+                profiles_file=profiles,
+                out=profiles,
+            )
+        )
+
+
 def _env() -> dict:
     import os
 
