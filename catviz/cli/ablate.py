@@ -29,17 +29,8 @@ def ablate(
             "--out", help="One checkpoint folder per variant, table4.md/.csv/.json, ablation.json."
         ),
     ] = Path("results/ablation"),
-    init: Annotated[
-        Path, typer.Option("--init", help="Checkpoint giving the frozen encoder + segmenter.")
-    ] = SHIPPED_CHECKPOINT,
-    labels: Annotated[
-        Path | None,
-        typer.Option(
-            "--labels",
-            help="Labels root (`labels/<recording>/`); default: each route grown "
-            "over the segmenter's terrain segments as the dense mask.",
-        ),
-    ] = None,
+    init: opts.InitOpt = SHIPPED_CHECKPOINT,
+    labels: opts.LabelsRootOpt = None,
     variants: Annotated[
         str | None,
         typer.Option(

@@ -26,14 +26,7 @@ def export(
         ),
     ],
     checkpoint: opts.CheckpointOpt = None,
-    profiles: Annotated[
-        str | None,
-        typer.Option(
-            "--profiles",
-            help="Profiles to export, e.g. wheeled,legged. Default: every "
-            "profile of the checkpoint.",
-        ),
-    ] = None,
+    profiles: opts.ModelProfilesOpt = None,
     robot: opts.RobotOpt = None,
     every: Annotated[int, typer.Option("--every", min=1, help="Export every N-th frame.")] = 1,
     max_frames: Annotated[

@@ -44,6 +44,32 @@ CheckpointOpt = Annotated[
         "--checkpoint", help="CAT checkpoint folder [default: the shipped model/cat-lite]."
     ),
 ]
+ModelProfilesOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--profiles",
+        help="Profiles the model scores, e.g. wheeled,legged [every one the checkpoint has; "
+        "replay's demo: wheeled,legged].",
+    ),
+]
+InitOpt = Annotated[
+    Path,
+    typer.Option(
+        "--init",
+        help="Checkpoint giving the frozen encoder + segmenter and the decoder "
+        "dims (the decoder itself starts from a seeded random init).",
+    ),
+]
+LabelsRootOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--labels",
+        help="Labels root with one `catviz label` folder per recording "
+        "(`labels/<recording>/`). A frame without a label gets the dense mask of "
+        "--dense-fallback (train) or the route grown over the segmenter's terrain "
+        "segments (ablate).",
+    ),
+]
 DtypeOpt = Annotated[str, typer.Option("--dtype", help="Model precision: fp32 or bf16.")]
 ProgressOpt = Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")]
 RobotOpt = Annotated[

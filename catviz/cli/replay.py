@@ -15,6 +15,7 @@ from catviz.cli.options import (
     EndOpt,
     InfoOpt,
     IntrinsicsOpt,
+    ModelProfilesOpt,
     PoseOpt,
     ProfilesFileOpt,
     RgbOpt,
@@ -70,13 +71,7 @@ def replay(
         bool,
         typer.Option("--no-model", help="Replay the recorded streams only, without the model."),
     ] = False,
-    profiles: Annotated[
-        str | None,
-        typer.Option(
-            help="Profiles the model scores, e.g. wheeled,legged [every one it has; "
-            "the demo: wheeled,legged]."
-        ),
-    ] = None,
+    profiles: ModelProfilesOpt = None,
     encoder: Annotated[
         str | None, typer.Option(help="Override the checkpoint's encoder (hub id or folder).")
     ] = None,

@@ -81,15 +81,7 @@ def train(
             "without it that profile has no label on any catworld frame.",
         ),
     ] = REAL_CATWORLD_LABELS,
-    labels: Annotated[
-        Path | None,
-        typer.Option(
-            "--labels",
-            help="Labels root with one `catviz label` folder per recording "
-            "(`labels/<recording>/`). Frames without a label use "
-            "--dense-fallback.",
-        ),
-    ] = None,
+    labels: opts.LabelsRootOpt = None,
     dense_fallback: Annotated[
         str,
         typer.Option(
@@ -99,14 +91,7 @@ def train(
             "'buffered-trajectory'.",
         ),
     ] = DENSE_FALLBACK,
-    init: Annotated[
-        Path,
-        typer.Option(
-            "--init",
-            help="Checkpoint giving the frozen encoder + segmenter and the decoder "
-            "dims (the decoder itself starts from a seeded random init).",
-        ),
-    ] = DEFAULT_INIT,
+    init: opts.InitOpt = DEFAULT_INIT,
     pretrain_lite: Annotated[
         bool,
         typer.Option(
