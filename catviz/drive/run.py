@@ -100,53 +100,32 @@ def run_drive(req: DriveRequest) -> None:
     """A closed-loop trial in catworld per profile: render, map, plan, move. One ROS 2 bag
     per trial (the plan on /catviz/plan); with ``req.trials`` the success table with 95 %
     Wilson intervals. Names, scenes and maps are checked before the model loads."""
-    scene = req.scene
-    seed = req.seed
-    profile = req.profile
-    map_source = req.map_source
-    planner = req.planner
     checkpoint = req.checkpoint
     constant_map = req.constant_map
-    out = req.out
-    rate = req.rate
-    map_every = req.map_every
-    timeout = req.timeout
-    start_y = req.start_y
-    start_back = req.start_back
-    start_yaw = req.start_yaw
-    rrd = req.rrd
-    trials = req.trials
-    scenes = req.scenes
-    layouts = req.layouts
-    profiles = req.profiles
-    starts = req.starts
-    resume = req.resume
-    bags = req.bags
-    workers = req.workers
-    ray_address = req.ray_address
-    profiles_file = req.profiles_file
-    progress = req.progress
-    threads = req.threads
     from catviz.core.threads import apply_threads
     from catviz.drive.trial import MODEL_MAPS, TrialConfig
 
-    apply_threads(threads)
-    check_output_dir(out, "--out")
-    if bags is not None:
-        check_output_dir(bags, "--bags")
+    apply_threads(req.threads)
+    check_output_dir(req.out, "--out")
+    if req.bags is not None:
+        check_output_dir(req.bags, "--bags")
     names, pursuit = req.map_names(), req.pursuit_names()
     # Names first, before the model loads or a bar starts.
     from catviz.synth.scenes import check_scene_name
 
-    known = ProfileSet.load(profiles_file)  # the command's one profile set
-    wanted = [p.strip() for p in (profiles if trials else profile).split(",") if p.strip()]
+    known = ProfileSet.load(req.profiles_file)  # the command's one profile set
+    wanted = [
+        p.strip() for p in (req.profiles if req.trials else req.profile).split(",") if p.strip()
+    ]
     unknown = [p for p in wanted if p not in known]
     if unknown:
         raise CatvizError(f"--profile(s) {', '.join(unknown)}: not in {', '.join(known)}")
-    for name in [s.strip() for s in scenes.split(",") if s.strip()] if trials and scenes else []:
+    for name in (
+        [s.strip() for s in req.scenes.split(",") if s.strip()] if req.trials and req.scenes else []
+    ):
         check_scene_name(name)
-    if not trials:
-        check_scene_name(scene)
+    if not req.trials:
+        check_scene_name(req.scene)
     used = {*names, *pursuit}
     if used & set(MODEL_MAPS) or "constant" in used:
         checkpoint = checkpoint or trained_checkpoint()
@@ -170,80 +149,80 @@ def run_drive(req: DriveRequest) -> None:
     with Console(stderr=True).status(RENDERER_STATUS):
         compile_renderer()
         compile_search()
-    if trials:
+    if req.trials:
         from catviz.catalog import HELD_OUT_SCENE, TRAIN_SCENES
         from catviz.drive.trials import default_arms, run_trials
 
         chosen = (
-            [s.strip() for s in scenes.split(",") if s.strip()]
-            if scenes
+            [s.strip() for s in req.scenes.split(",") if s.strip()]
+            if req.scenes
             else [*TRAIN_SCENES, HELD_OUT_SCENE]
         )
         tables = run_trials(
             chosen,
-            seed,
-            layouts,
-            starts,
+            req.seed,
+            req.layouts,
+            req.starts,
             wanted,
-            default_arms(names, planner, pursuit),
-            out,
+            default_arms(names, req.planner, pursuit),
+            req.out,
             checkpoint=checkpoint,
             constant_map=constant_map,
-            timeout_s=timeout,
-            rate_hz=rate,
-            map_every=map_every,
-            bags=bags,
-            profiles_file=profiles_file,
+            timeout_s=req.timeout,
+            rate_hz=req.rate,
+            map_every=req.map_every,
+            bags=req.bags,
+            profiles_file=req.profiles_file,
             profile_set=known,
-            workers=workers,
-            ray_address=ray_address,
-            resume=resume,
-            progress=progress,
+            workers=req.workers,
+            ray_address=req.ray_address,
+            resume=req.resume,
+            progress=req.progress,
         )
         print(tables[0].markdown())
         print(tables[1].markdown())
-        print(f"wrote {out}/trials.md (.csv, .json), trials-runs.json and runs/")
+        print(f"wrote {req.out}/trials.md (.csv, .json), trials-runs.json and runs/")
         return
     from catviz.drive.trial import MapSources, goal_x
 
     sources = MapSources()
-    if map_source in ("cat", "prior"):
+    if req.map_source in ("cat", "prior"):
         from catviz.cat.inference import CATRunner
 
         assert checkpoint is not None
         sources.runner = CATRunner.from_checkpoint(checkpoint, profiles=known, note=print)
-    elif map_source == "uniform":
+    elif req.map_source == "uniform":
         from catviz.drive.trial import uniform_runner
 
         assert checkpoint is not None
         sources.uniform = uniform_runner(checkpoint, known)
-    elif map_source == "constant":
+    elif req.map_source == "constant":
         from catviz.drive.trials import load_constant
 
         assert constant_map is not None
         sources.constant = load_constant(constant_map)
     view = None
-    if rrd is not None:
+    if req.rrd is not None:
         from catviz.drive.view import RoutesView
         from catviz.synth.scenes import build_scene
 
-        world = build_scene(scene, seed)
-        view = RoutesView(rrd, world, [known[p] for p in wanted], goal_x(world))
+        world = build_scene(req.scene, req.seed)
+        view = RoutesView(req.rrd, world, [known[p] for p in wanted], goal_x(world))
     for name in wanted:
         config = TrialConfig(
-            scene,
-            seed,
+            req.scene,
+            req.seed,
             name,
-            map_source,
-            rate,
-            timeout,
-            start_y,
-            start_back,
-            planner,
-            map_every,
-            start_yaw,
+            req.map_source,
+            req.rate,
+            req.timeout,
+            req.start_y,
+            req.start_back,
+            req.planner,
+            req.map_every,
+            req.start_yaw,
         )
-        result = drive_one(config, out, sources, known, progress, view)
+        result = drive_one(config, req.out, sources, known, req.progress, view)
         print(
             f"{config.name}: {result.outcome} after {result.time_s:.1f} s, "
             f"{result.distance_m:.1f} m driven, {result.turn_steps} of {result.steps} steps "
@@ -254,7 +233,7 @@ def run_drive(req: DriveRequest) -> None:
             f"--profiles {name}"
         )
     if view is not None:
-        print(f"wrote {view.close()}; render it with: catviz snapshot {rrd} --frame N")
+        print(f"wrote {view.close()}; render it with: catviz snapshot {req.rrd} --frame N")
 
 
 def drive_one(config, out: Path, sources, profiles: ProfileSet, progress: bool, view):

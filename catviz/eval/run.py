@@ -79,33 +79,10 @@ def run_eval(req: EvalRequest) -> None:
     """Score ``req.checkpoint`` with the paper's metrics: Tables II and III, and on catworld
     the capability table and the Embodiment AUROC on paired planned paths; an interrupted
     run resumes (the same request again)."""
-    recordings = req.recordings
     checkpoint = req.checkpoint or SHIPPED_CHECKPOINT
-    out = req.out
-    profile = req.profile
-    robot = req.robot
-    navitrace = req.navitrace
-    navitrace_split = req.navitrace_split
-    positives = req.positives
-    every = req.every
-    trace_width = req.trace_width
-    baselines = req.baselines
-    prior = req.prior
-    constant_map = req.constant_map
-    real = req.real
-    real_robot = req.real_robot
-    hold_out_route = req.hold_out_route
-    hold_out_gap = req.hold_out_gap
-    baseline_checkpoint = req.baseline_checkpoint
-    dtype = req.dtype
-    progress = req.progress
-    profiles_file = req.profiles_file
-    workers = req.workers
-    ray_address = req.ray_address
-    threads = req.threads
     from catviz.core.threads import apply_threads
 
-    apply_threads(threads)
+    apply_threads(req.threads)
     import torch
 
     from catviz.cat.inference import CATRunner, keep_runner
@@ -132,39 +109,43 @@ def run_eval(req: EvalRequest) -> None:
     from catviz.jobs.fanout import fan_out, path_bytes, summary_rows
     from catviz.profiles import ProfileSet
 
-    paths = [Path(p) for p in recordings or []]
-    profiles = ProfileSet.load(profiles_file)  # the command's one profile set
-    if real is not None:
-        check_output_dir(out, "--out", [real])
+    paths = [Path(p) for p in req.recordings or []]
+    profiles = ProfileSet.load(req.profiles_file)  # the command's one profile set
+    if req.real is not None:
+        check_output_dir(req.out, "--out", [req.real])
         real_eval(
-            real,
+            req.real,
             checkpoint=checkpoint,
-            baseline=baseline_checkpoint,
-            robot=real_robot,
-            holdout=hold_out_route,
-            gap_m=hold_out_gap,
-            out=out,
+            baseline=req.baseline_checkpoint,
+            robot=req.real_robot,
+            holdout=req.hold_out_route,
+            gap_m=req.hold_out_gap,
+            out=req.out,
             config=req.config,
             profiles=profiles,
-            progress=progress,
+            progress=req.progress,
         )
-        if not paths and navitrace is None:
+        if not paths and req.navitrace is None:
             return
     for p in paths:
         if not p.exists():
             raise CatvizError(f"recording not found: {p}")
-    check_output_dir(out, "--out", [*paths, *([navitrace] if navitrace else [])])
-    config = req.config
+    check_output_dir(req.out, "--out", [*paths, *([req.navitrace] if req.navitrace else [])])
     console = Console(stderr=True)
-    runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype, profiles=profiles, note=print)
+    runner = CATRunner.from_checkpoint(checkpoint, dtype=req.dtype, profiles=profiles, note=print)
     datasets = []
     cmap = None
     stats: list = []
-    with _progress(console, progress) as bar:
-        if paths and constant_map:
+    with _progress(console, req.progress) as bar:
+        if paths and req.constant_map:
             task = bar.add_task("constant map", total=None)
             cmap = _constant_map(
-                prior, paths, runner.out_size, profiles, console, on_frame=lambda: bar.advance(task)
+                req.prior,
+                paths,
+                runner.out_size,
+                profiles,
+                console,
+                on_frame=lambda: bar.advance(task),
             )
         if paths:
             from catviz.catalog import TEST_SPLIT
@@ -172,13 +153,13 @@ def run_eval(req: EvalRequest) -> None:
             held_out = all(p.name in TEST_SPLIT or p.stem in TEST_SPLIT for p in paths)
             name = "Held-out split" if held_out else "Recordings"
             options = dict(
-                positives=positives,
-                profile=profile,
-                robot=robot,
-                every=every,
-                baselines=baselines,
+                positives=req.positives,
+                profile=req.profile,
+                robot=req.robot,
+                every=req.every,
+                baselines=req.baselines,
                 constant_map=cmap,
-                config=config,
+                config=req.config,
                 name=name,
             )
             # Each recording's result is kept as a part of --out as it finishes, so a rerun
@@ -187,14 +168,14 @@ def run_eval(req: EvalRequest) -> None:
                 with_part(
                     EvalJob(
                         checkpoint,
-                        dtype,
-                        profiles_file,
+                        req.dtype,
+                        req.profiles_file,
                         p,
                         options,
                         i == 0,
                         torch.get_num_threads(),
                     ),
-                    out,
+                    req.out,
                     f"{i:04d}-{p.name}",
                 )
                 for i, p in enumerate(paths)
@@ -202,14 +183,14 @@ def run_eval(req: EvalRequest) -> None:
             kept, todo = kept_results(jobs)
             if kept:
                 console.print(
-                    resumable.resuming_line(len(kept), len(jobs), "evaluated", out),
+                    resumable.resuming_line(len(kept), len(jobs), "evaluated", req.out),
                     highlight=False,
                     markup=False,
                 )
             t0 = time.perf_counter()
-            if workers == 1 and ray_address is None:
+            if req.workers == 1 and req.ray_address is None:
                 # here: a bar over every frame, the checkpoint already loaded
-                keep_runner(runner, checkpoint, dtype, profiles_file, profiles)
+                keep_runner(runner, checkpoint, req.dtype, req.profiles_file, profiles)
                 task = bar.add_task("recordings", total=0)
                 frames_total = [0]
 
@@ -224,12 +205,12 @@ def run_eval(req: EvalRequest) -> None:
                     evaluate_job,
                     [jobs[i] for i in todo],
                     [paths[i].name for i in todo],
-                    workers=workers,
-                    address=ray_address,
+                    workers=req.workers,
+                    address=req.ray_address,
                     num_gpus=1.0 if runs_on_cuda(runner) else 0.0,
                     sizes=[path_bytes(paths[i]) for i in todo],
                     what="recordings to evaluate",
-                    progress=progress,
+                    progress=req.progress,
                     log=lambda line: console.print(line, highlight=False, markup=False),
                 )
             results = dict(zip(todo, done, strict=True)) | kept
@@ -238,17 +219,17 @@ def run_eval(req: EvalRequest) -> None:
                 f"evaluated {merged.frames} frames in {time.perf_counter() - t0:.0f} s"
             )
             datasets.append(merged)
-        if navitrace is not None:
+        if req.navitrace is not None:
             task = bar.add_task("NaviTrace", total=None)
             datasets.append(
                 timed(
                     evaluate_navitrace,
                     runner,
-                    navitrace,
-                    profile=profile or "wheeled",
-                    trace_width_frac=trace_width,
-                    baselines=baselines,
-                    split=navitrace_split,
+                    req.navitrace,
+                    profile=req.profile or "wheeled",
+                    trace_width_frac=req.trace_width,
+                    baselines=req.baselines,
+                    split=req.navitrace_split,
                     on_frame=lambda: bar.advance(task),
                 )
             )
@@ -267,7 +248,7 @@ def run_eval(req: EvalRequest) -> None:
     from catviz.core.provenance import command_line, git_commit, portable_path
 
     # the tables, metrics.json and the constant map land together or not at all
-    with output_set(out, EVAL_SET) as staged:
+    with output_set(req.out, EVAL_SET) as staged:
         for t in tables:
             write_table(t, staged)
         write_json(
@@ -286,7 +267,7 @@ def run_eval(req: EvalRequest) -> None:
     for t in tables:
         print(t.markdown())  # stdout, unwrapped: pipe it into a report
     if paths:
-        resumable.clear(out)  # the tables hold it all now
+        resumable.clear(req.out)  # the tables hold it all now
     for d in datasets:
         for reason, n in sorted(d.skipped_frames.items()):
             console.print(
@@ -297,7 +278,7 @@ def run_eval(req: EvalRequest) -> None:
     for label, value in summary_rows(stats):
         console.print(f"{label}: {value}", highlight=False, markup=False)
     console.print(
-        f"wrote {out}/ ({', '.join(t.name for t in tables)}: .md .csv .json; "
+        f"wrote {req.out}/ ({', '.join(t.name for t in tables)}: .md .csv .json; "
         "metrics.json" + ("; constant_map.npy" if cmap is not None else "") + ")",
         markup=False,
     )

@@ -791,27 +791,15 @@ def run_export(req: ExportRequest) -> None:
     """Each recording's T_r, positive and ground-truth masks as one .npz (the module
     docstring), a summary table per recording; raises CatvizError when nothing could be
     exported."""
-    run = req.run
-    out = req.out
     checkpoint = req.checkpoint
-    profiles = req.profiles
-    robot = req.robot
-    every = req.every
-    max_frames = req.max_frames
-    dtype = req.dtype
-    progress = req.progress
-    profiles_file = req.profiles_file
-    workers = req.workers
-    ray_address = req.ray_address
-    threads = req.threads
     from catviz.cat.inference import CATRunner
     from catviz.core.threads import apply_threads
     from catviz.jobs.fanout import summary_rows
 
-    apply_threads(threads)
+    apply_threads(req.threads)
 
-    recordings = resolve_recordings(run)
-    check_output(recordings, out)  # before the model loads
+    recordings = resolve_recordings(req.run)
+    check_output(recordings, req.out)  # before the model loads
     if checkpoint is None:
         checkpoint = trained_checkpoint()
         if checkpoint is None:
@@ -819,27 +807,27 @@ def run_export(req: ExportRequest) -> None:
                 f"no --checkpoint given and the shipped {SHIPPED_CHECKPOINT} "
                 "is not trained; pass --checkpoint FOLDER"
             )
-    known = ProfileSet.load(profiles_file)  # the command's one profile set
-    runner = CATRunner.from_checkpoint(checkpoint, dtype=dtype, profiles=known, note=print)
-    names = profiles.split(",") if profiles is not None else list(runner.profiles)
+    known = ProfileSet.load(req.profiles_file)  # the command's one profile set
+    runner = CATRunner.from_checkpoint(checkpoint, dtype=req.dtype, profiles=known, note=print)
+    names = req.profiles.split(",") if req.profiles is not None else list(runner.profiles)
     console = Console(stderr=True)
     worker_rows: list[tuple[str, str]] = []
     summaries = export_recordings(
         runner,
         recordings,
         names,
-        out,
-        every=every,
-        max_frames=max_frames,
-        robot=robot,
+        req.out,
+        every=req.every,
+        max_frames=req.max_frames,
+        robot=req.robot,
         checkpoint=checkpoint,
-        progress=progress,
+        progress=req.progress,
         console=console,
         config=req.config,
         profile_set=known,
-        workers=workers,
-        address=ray_address,
-        dtype=dtype,
+        workers=req.workers,
+        address=req.ray_address,
+        dtype=req.dtype,
         log=lambda line: console.print(line, highlight=False),
         on_stats=lambda stats: worker_rows.extend(summary_rows(stats)),
     )
@@ -851,8 +839,8 @@ def run_export(req: ExportRequest) -> None:
             console.print(f"{s.recording}: {note}", highlight=False)
     written = [s for s in summaries if s.path is not None]
     if not written:
-        raise CatvizError(f"{run}: no frame could be exported from any recording")
+        raise CatvizError(f"{req.run}: no frame could be exported from any recording")
     console.print(
-        f"wrote {len(written)} file(s) to {out}/; load one with np.load('{written[0].path}')",
+        f"wrote {len(written)} file(s) to {req.out}/; load one with np.load('{written[0].path}')",
         highlight=False,
     )

@@ -136,60 +136,45 @@ class LabelRequest:
 def run_label(req: LabelRequest) -> None:
     """Dense positive masks from the robot's trajectory, with health, for every frame of
     every recording (one labels folder each; a rerun resumes), then one summary line each."""
-    recordings = req.recordings
-    out = req.out
-    backend = req.backend
-    detector = req.detector
-    sam = req.sam
-    profile = req.profile
-    start = req.start
-    end = req.end
-    every = req.every
-    max_seedless = req.max_seedless
-    bg_height = req.bg_height
-    redo = req.redo
-    workers = req.workers
-    ray_address = req.ray_address
-    profiles_file = req.profiles_file
-    threads = req.threads
     from catviz.core.threads import apply_threads
 
-    apply_threads(threads)
-    missing = [str(r) for r in recordings if not r.exists()]
+    apply_threads(req.threads)
+    missing = [str(r) for r in req.recordings if not r.exists()]
     if missing:
         raise CatvizError(f"{', '.join(missing)}: recording not found")
-    names = [recording_name(r) for r in recordings]
+    names = [recording_name(r) for r in req.recordings]
     if len(set(names)) != len(names):
         raise CatvizError("two recordings share a name; their label folders would collide")
-    check_output_dir(out, "--out", recordings)
+    check_output_dir(req.out, "--out", req.recordings)
     thresholds = req.thresholds()
-    prof = ProfileSet.load(profiles_file).get_profile(profile)  # the command's one set
-    config = req.config
-    make_backend(backend, detector=detector, sam=sam)  # a bad backend: one line, up front
-    folders = [out] if len(recordings) == 1 else [out / n for n in names]
+    prof = ProfileSet.load(req.profiles_file).get_profile(req.profile)  # the command's one set
+    make_backend(
+        req.backend, detector=req.detector, sam=req.sam
+    )  # a bad backend: one line, up front
+    folders = [req.out] if len(req.recordings) == 1 else [req.out / n for n in names]
     jobs = [
         LabelJob(
             r,
             f,
-            backend,
-            detector,
-            sam,
-            config,
+            req.backend,
+            req.detector,
+            req.sam,
+            req.config,
             prof,
             thresholds,
-            SeedParams(bg_height_m=bg_height),
-            start,
-            end,
-            every,
-            redo,
-            max_seedless,
+            SeedParams(bg_height_m=req.bg_height),
+            req.start,
+            req.end,
+            req.every,
+            req.redo,
+            req.max_seedless,
         )
-        for r, f in zip(recordings, folders, strict=True)
+        for r, f in zip(req.recordings, folders, strict=True)
     ]
     # each recording is a part of --out: a rerun keeps a folder it finished before
-    jobs = [label_part(j, out, n) for j, n in zip(jobs, names, strict=True)]
+    jobs = [label_part(j, req.out, n) for j, n in zip(jobs, names, strict=True)]
     console = Console(stderr=True)
-    if len(jobs) == 1 and workers == 1 and ray_address is None:
+    if len(jobs) == 1 and req.workers == 1 and req.ray_address is None:
         # one recording here: a bar over its frames (the fan-out's counts recordings)
         with progress_bar(console, transient=True) as bar:
             task = bar.add_task(f"label {names[0]}", total=None)
@@ -204,8 +189,8 @@ def run_label(req: LabelRequest) -> None:
             label_job,
             jobs,
             names,
-            workers=workers,
-            address=ray_address,
+            workers=req.workers,
+            address=req.ray_address,
             sizes=[path_bytes(j.recording) for j in jobs],
             what="recordings to label",
             log=lambda line: console.print(line, highlight=False, markup=False),
@@ -225,7 +210,7 @@ def run_label(req: LabelRequest) -> None:
             + f" in {s.seconds:.1f} s. Review: catviz review export "
             + escape(f"{s.folder} --out review/")
         )
-    if len(stats) > 1 or workers > 1:
+    if len(stats) > 1 or req.workers > 1:
         for label, value in summary_rows(stats):
             console.print(f"{label}: {value}", highlight=False, markup=False)
 

@@ -27,12 +27,11 @@ def show_info(req: InfoRequest, console: Console | None = None) -> None:
     from catviz.io.discovery import discover_streams
 
     console = console or Console()
-    recording = req.recording
-    with open_bag(recording) as reader:
-        topics = summarize_topics(reader, recording)
-        choice = discover_streams(reader, recording, req.config)
+    with open_bag(req.recording) as reader:
+        topics = summarize_topics(reader, req.recording)
+        choice = discover_streams(reader, req.recording, req.config)
         duration = reader.duration / 1e9
-    table = Table(title=f"{recording}  ({duration:.1f} s)")
+    table = Table(title=f"{req.recording}  ({duration:.1f} s)")
     for col in ("topic", "type", "count", "rate (Hz)", "used as"):
         table.add_column(
             col, justify="right" if col in ("count", "rate (Hz)") else "left", overflow="fold"

@@ -126,101 +126,68 @@ def train_checkpoint(req: TrainRequest) -> None:
     """Check the flags (every out-of-range one in one line), the inputs and outputs, then
     train a CAT checkpoint into ``req.out``: InfoNCE against per-robot prototypes
     (paper III-C)."""
-    out = req.out
-    recordings = req.recordings
-    real = req.real
-    real_robot = req.real_robot
-    real_every = req.real_every
-    hold_out_route = req.hold_out_route
-    hold_out_gap = req.hold_out_gap
-    real_negatives = req.real_negatives
-    real_shared_labels = req.real_shared_labels
-    labels = req.labels
-    dense_fallback = req.dense_fallback
-    init = req.init
-    pretrain_lite = req.pretrain_lite
-    epochs = req.epochs
-    batch_size = req.batch_size
-    lr = req.lr
-    weight_decay = req.weight_decay
-    pretrain_epochs = req.pretrain_epochs
-    no_paired_labels = req.no_paired_labels
-    perturb_vectors = req.perturb_vectors
-    demoted_negatives = req.demoted_negatives
-    bf16 = req.bf16
-    lr_schedule = req.lr_schedule
-    val_every = req.val_every
-    seed = req.seed
-    every = req.every
-    val_fraction = req.val_fraction
-    val_recordings = req.val_recordings
-    profiles_file = req.profiles_file
-    cache_dir = req.cache_dir
-    run_dir = req.run_dir
-    resume = req.resume
-    device = req.device
-    threads = req.threads
-    progress = req.progress
     from catviz.core.paths import check_output_dir
     from catviz.train.commands import RealRuns, RunConfig, default_cache_dir, run_training
     from catviz.train.loop import TrainConfig
     from catviz.train.losses import LossConfig
     from catviz.train.pretrain import HeadFitConfig, PretrainConfig
 
-    inputs = [*([recordings] if recordings else []), *(real or [])]
-    check_output_dir(out, "--out", [*inputs, *([val_recordings] if val_recordings else [])])
-    if cache_dir is not None:  # a file there was a traceback when the first entry was written
-        check_output_dir(cache_dir, "--cache-dir", inputs)
+    inputs = [*([req.recordings] if req.recordings else []), *(req.real or [])]
+    check_output_dir(
+        req.out, "--out", [*inputs, *([req.val_recordings] if req.val_recordings else [])]
+    )
+    if req.cache_dir is not None:  # a file there was a traceback when the first entry was written
+        check_output_dir(req.cache_dir, "--cache-dir", inputs)
     train_cfg = TrainConfig(
-        epochs=epochs,
-        batch_size=batch_size,
-        lr=lr,
-        weight_decay=weight_decay,
-        seed=seed,
-        loss=LossConfig(demoted_negatives=demoted_negatives),
-        paired_labels=not no_paired_labels,
-        perturb_vectors=perturb_vectors,
-        bf16=bf16,
-        val_every=val_every,
-        lr_schedule=lr_schedule,
+        epochs=req.epochs,
+        batch_size=req.batch_size,
+        lr=req.lr,
+        weight_decay=req.weight_decay,
+        seed=req.seed,
+        loss=LossConfig(demoted_negatives=req.demoted_negatives),
+        paired_labels=not req.no_paired_labels,
+        perturb_vectors=req.perturb_vectors,
+        bf16=req.bf16,
+        val_every=req.val_every,
+        lr_schedule=req.lr_schedule,
         catworld_labels_real_robots=req.real_catworld_labels,
     )
-    pretrain_cfg = replace(PretrainConfig(), seed=seed)
-    head_cfg = replace(HeadFitConfig(), seed=seed)
-    if pretrain_epochs is not None:
-        pretrain_cfg = replace(pretrain_cfg, epochs=pretrain_epochs)
-        head_cfg = replace(head_cfg, epochs=pretrain_epochs)
+    pretrain_cfg = replace(PretrainConfig(), seed=req.seed)
+    head_cfg = replace(HeadFitConfig(), seed=req.seed)
+    if req.pretrain_epochs is not None:
+        pretrain_cfg = replace(pretrain_cfg, epochs=req.pretrain_epochs)
+        head_cfg = replace(head_cfg, epochs=req.pretrain_epochs)
     cfg = RunConfig(
-        recordings=recordings,
+        recordings=req.recordings,
         real=RealRuns(
-            list(real),
-            robot=real_robot,
-            every=real_every,
-            holdout=hold_out_route or None,
-            gap_m=hold_out_gap,
-            negatives=real_negatives,
-            shared_labels=real_shared_labels,
+            list(req.real),
+            robot=req.real_robot,
+            every=req.real_every,
+            holdout=req.hold_out_route or None,
+            gap_m=req.hold_out_gap,
+            negatives=req.real_negatives,
+            shared_labels=req.real_shared_labels,
         )
-        if real
+        if req.real
         else None,
-        out=out,
-        labels=labels,
-        dense_fallback=dense_fallback,
-        init=init,
-        profiles_file=profiles_file or DEFAULT_PROFILES_PATH,
-        run_dir=run_dir,
-        cache_dir=cache_dir or default_cache_dir(),
-        every=every,
-        val_fraction=val_fraction,
-        val_recordings=val_recordings,
-        pretrain=pretrain_lite,
+        out=req.out,
+        labels=req.labels,
+        dense_fallback=req.dense_fallback,
+        init=req.init,
+        profiles_file=req.profiles_file or DEFAULT_PROFILES_PATH,
+        run_dir=req.run_dir,
+        cache_dir=req.cache_dir or default_cache_dir(),
+        every=req.every,
+        val_fraction=req.val_fraction,
+        val_recordings=req.val_recordings,
+        pretrain=req.pretrain_lite,
         pretrain_config=pretrain_cfg,
         head_config=head_cfg,
         train_config=train_cfg,
-        resume=resume,
-        progress=progress,
-        threads=threads,
-        device=device,
+        resume=req.resume,
+        progress=req.progress,
+        threads=req.threads,
+        device=req.device,
         recording=req.config,
     )
     run_training(cfg)
