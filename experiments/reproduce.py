@@ -94,50 +94,53 @@ def make_labels(runs, root: Path, every: int) -> float:
     return time.perf_counter() - t0
 
 
-def label_real(bag: Path, robot: str, labels_root: Path) -> float:
+def run_catviz(args: list[str]) -> None:
+    """``catviz ARGS`` in a fresh interpreter (each stage's memory is given back)."""
+    subprocess.run([sys.executable, "-m", "catviz.cli", *args], check=True)
+
+
+def label_real_args(bag: Path, robot: str, labels_root: Path) -> list[str]:
     """``catviz label BAG --profile ROBOT --out LABELS/<bag>`` (it resumes a finished or
-    interrupted run); returns seconds."""
+    interrupted run)."""
+    return [
+        "label",
+        str(bag),
+        "--profile",
+        robot,
+        "--out",
+        str(labels_root / bag.stem),
+        "--no-progress",
+    ]
+
+
+def label_real(bag: Path, robot: str, labels_root: Path) -> float:
+    """:func:`label_real_args`, run; returns seconds."""
     t0 = time.perf_counter()
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "catviz.cli",
-            "label",
-            str(bag),
-            "--profile",
-            robot,
-            "--out",
-            str(labels_root / bag.stem),
-            "--no-progress",
-        ],
-        check=True,
-    )
+    run_catviz(label_real_args(bag, robot, labels_root))
     return time.perf_counter() - t0
+
+
+def eval_real_args(ckpt: Path, bag: Path, robot: str, out: Path) -> list[str]:
+    """``catviz eval --real BAG`` of ``ckpt`` into ``out``."""
+    return [
+        "eval",
+        "--real",
+        str(bag),
+        "--real-robot",
+        robot,
+        "--checkpoint",
+        str(ckpt),
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
 
 
 def eval_real(ckpt: Path, bag: Path, robot: str, out: Path) -> dict[str, float]:
     """``catviz eval --real BAG`` of ``ckpt`` (beside the catworld-only checkpoint and
     the position prior) into ``out``; returns each map's within-row AUROC and the
     segmenter's agreement with the depth geometry."""
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "catviz.cli",
-            "eval",
-            "--real",
-            str(bag),
-            "--real-robot",
-            robot,
-            "--checkpoint",
-            str(ckpt),
-            "--out",
-            str(out),
-            "--no-progress",
-        ],
-        check=True,
-    )
+    run_catviz(eval_real_args(ckpt, bag, robot, out))
     res = json.loads((out / "real.json").read_text())
     got = {
         f"real_within_row_{name.replace(' ', '_')}": float(m["means"]["within_row_auroc"])
@@ -149,6 +152,11 @@ def eval_real(ckpt: Path, bag: Path, robot: str, out: Path) -> dict[str, float]:
     return got
 
 
+def synth_split_args(split: str, seeds: int, out: Path) -> list[str]:
+    """``catviz synth --split SPLIT --seeds N --out OUT``."""
+    return ["synth", "--split", split, "--seeds", str(seeds), "--out", str(out)]
+
+
 def render_split(split: str, seeds: int, out: Path) -> float:
     """``catviz synth --split SPLIT --seeds N --out OUT`` unless OUT already holds it."""
     manifest = out / "split.json"
@@ -158,21 +166,7 @@ def render_split(split: str, seeds: int, out: Path) -> float:
         print(f"catworld {split} split already in {out}")
         return 0.0
     t0 = time.perf_counter()
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "catviz.cli",
-            "synth",
-            "--split",
-            split,
-            "--seeds",
-            str(seeds),
-            "--out",
-            str(out),
-        ],
-        check=True,
-    )
+    run_catviz(synth_split_args(split, seeds, out))
     return time.perf_counter() - t0
 
 
@@ -332,31 +326,23 @@ MUST_SHOW = {
 }
 
 
+def eval_split_args(ckpt: Path, runs: list[Path], out: Path, prior: Path, every: int) -> list[str]:
+    """``catviz eval`` of ``ckpt`` on ``runs`` (wheeled runs, then legged) into ``out``."""
+    return [
+        "eval",
+        *[str(p) for p in runs if p.name.endswith("_wheeled")],
+        *[str(p) for p in runs if p.name.endswith("_legged")],
+        *("--checkpoint", str(ckpt), "--out", str(out), "--every", str(every)),
+        *("--prior", str(prior), "--no-progress"),
+    ]
+
+
 def eval_test_split(ckpt: Path, test: Path, out: Path, prior: Path, every: int) -> dict:
     """``catviz eval`` of ``ckpt`` on the test-split runs in ``test`` (wheeled runs, then
     legged) into ``out``, every ``every``-th frame; ``prior``: the constant map's training
     runs or its saved .npy. Returns the pooled means of ``out/metrics.json``."""
     runs = find_recordings(test, allow_test=True)
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "catviz.cli",
-            "eval",
-            *[str(p) for p in runs if p.name.endswith("_wheeled")],
-            *[str(p) for p in runs if p.name.endswith("_legged")],
-            "--checkpoint",
-            str(ckpt),
-            "--out",
-            str(out),
-            "--every",
-            str(every),
-            "--prior",
-            str(prior),
-            "--no-progress",
-        ],
-        check=True,
-    )
+    run_catviz(eval_split_args(ckpt, runs, out, prior, every))
     return json.loads((out / "metrics.json").read_text())["datasets"][0]["means"]
 
 

@@ -112,6 +112,7 @@ def label(
     intrinsics: opts.IntrinsicsOpt = None,
     profiles_file: opts.ProfilesFileOpt = None,
     threads: opts.ThreadsOpt = None,
+    progress: opts.ProgressOpt = True,
 ) -> None:
     """Dense positive masks from the robot's trajectory, with health, for every frame."""
     from catviz.labels.run import LabelRequest, run_label
@@ -146,5 +147,6 @@ def label(
             ),
             profiles_file=profiles_file,
             threads=threads,
+            progress=progress,
         )
     )

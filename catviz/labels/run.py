@@ -109,6 +109,7 @@ class LabelRequest:
     ray_address: str | None = None
     profiles_file: Path | None = None
     threads: int | None = None
+    progress: bool = True
     config: ReplayConfig = field(default_factory=ReplayConfig)  # --config and its flags
 
     def __post_init__(self) -> None:
@@ -176,7 +177,7 @@ def run_label(req: LabelRequest) -> None:
     console = Console(stderr=True)
     if len(jobs) == 1 and req.workers == 1 and req.ray_address is None:
         # one recording here: a bar over its frames (the fan-out's counts recordings)
-        with progress_bar(console, transient=True) as bar:
+        with progress_bar(console, transient=True, enabled=req.progress) as bar:
             task = bar.add_task(f"label {names[0]}", total=None)
             summaries = [
                 label_job(
@@ -193,6 +194,7 @@ def run_label(req: LabelRequest) -> None:
             address=req.ray_address,
             sizes=[path_bytes(j.recording) for j in jobs],
             what="recordings to label",
+            progress=req.progress,
             log=lambda line: console.print(line, highlight=False, markup=False),
         )
     for s in summaries:
