@@ -233,6 +233,15 @@ def v2_run_config(
     )
 
 
+def seed_init(seed: int, init: Path, out: Path, head: Path | None) -> Path:
+    """The checkpoint a decoder seed starts from: seed 0 from ``init`` (untrained, its head
+    fitted first), later seeds from seed 0's ``out`` (its head kept); with ``head``
+    (``--head-from``) every seed from that one."""
+    if head is not None:
+        return head
+    return init if seed == 0 else out
+
+
 def main_v2(args: argparse.Namespace) -> None:
     """catworld v2: layout-randomised seed splits, paired labels, no classic labels.
 
@@ -251,7 +260,10 @@ def main_v2(args: argparse.Namespace) -> None:
     }
     if args.real is not None:
         timing["label_real"] = round(label_real(args.real, args.real_robot, work / "labels"), 1)
-    init = save_untrained(work / "init", v2_preset(args), seed=SEED)
+    # --head-from: every seed trains its decoder on that checkpoint's segmenter head (a
+    # profile changed, the head has not); otherwise seed 0 fits the head from scratch
+    head = args.head_from
+    init = head if head is not None else save_untrained(work / "init", v2_preset(args), seed=SEED)
     results = args.out / "results"
     per_seed: dict[int, dict[str, float]] = {}
     for seed in range(args.seeds):
@@ -262,9 +274,9 @@ def main_v2(args: argparse.Namespace) -> None:
             splits,
             seed=seed,
             out=ckpt,
-            init=init if seed == 0 else args.out,
+            init=seed_init(seed, init, args.out, head),
             run_dir=work / f"run-v2-seed{seed}",
-            pretrain=seed == 0,
+            pretrain=seed == 0 and head is None,
             cat_overrides={"prototype": args.prototype},
         )
         run_training(cfg)
@@ -488,6 +500,13 @@ def parser() -> argparse.ArgumentParser:
         action=argparse.BooleanOptionalAction,
         default=REAL_CATWORLD_LABELS,
         help="--real-robot also learns on catworld frames, as a profile without recordings",
+    )
+    ap.add_argument(
+        "--head-from",
+        type=Path,
+        default=None,
+        help="v2: train every seed's decoder on this checkpoint's segmenter head instead "
+        "of fitting one (e.g. after a profile vector changed; the head does not read them)",
     )
     ap.add_argument(
         "--data",

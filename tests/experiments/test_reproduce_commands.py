@@ -49,3 +49,12 @@ def test_each_recipe_command_line_parses(tmp_path: Path) -> None:
 def test_an_unknown_option_is_refused() -> None:
     with pytest.raises(Exception, match="No such option: --no-such-option"):
         parse(["label", "bag", "--out", "x", "--no-such-option"])
+
+
+def test_head_from_starts_every_seed_from_that_head() -> None:
+    from experiments.reproduce import parser, seed_init
+
+    init, out, head = Path("init"), Path("out"), Path("street")
+    assert [seed_init(s, init, out, None) for s in range(3)] == [init, out, out]
+    assert [seed_init(s, init, out, head) for s in range(3)] == [head] * 3
+    assert parser().parse_args(["--head-from", "street"]).head_from == head

@@ -235,6 +235,17 @@ def test_kerb_is_a_step_for_wheels_and_legged_only(seed: int) -> None:
     assert traversable_cells(scene, PROFILES["wheeled"])[iy, ix].all()  # the ramp
 
 
+def test_no_class_sits_on_the_training_demotion_threshold() -> None:
+    """A value near 0.4 is kept as a positive or demoted by a segmenter's rounding, while
+    the ground truth (0.5) refuses it: the car's dirt 0.4 taught it catworld's dirt trails."""
+    from catviz.train.settings import LossConfig
+
+    below = LossConfig().demote_below
+    for name, prof in PROFILES.items():
+        for cls, v in zip(CLS, prof.traversability, strict=True):
+            assert v <= below - CLASS_MARGIN + 1e-6 or v >= below + CLASS_MARGIN, (name, cls, v)
+
+
 def test_no_class_passes_the_ground_truth_rule_by_a_hair() -> None:
     for name, prof in PROFILES.items():
         for cls, v in zip(CLS, prof.traversability, strict=True):
