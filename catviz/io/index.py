@@ -6,10 +6,12 @@ from __future__ import annotations
 import json
 import math
 from collections import Counter
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from rosbags.highlevel import AnyReader
 
 from catviz.config import ReplayConfig
 from catviz.core.errors import CatvizError
@@ -107,10 +109,15 @@ def _pose_frames(
     return world, base
 
 
-def index_recording(path: Path, config: ReplayConfig) -> RecordingIndex:
-    """First pass: discover streams, read camera_info, TF, poses and metadata."""
+def index_recording(
+    path: Path, config: ReplayConfig, reader: AnyReader | None = None
+) -> RecordingIndex:
+    """First pass: discover streams, read camera_info, TF, poses and metadata.
+
+    ``reader``: ``path`` already open (:func:`~catviz.io.bag.open_bag`), left open for
+    the caller's second pass; None: opened and closed here."""
     path = Path(path)
-    with open_bag(path) as reader:
+    with open_bag(path) if reader is None else nullcontext(reader) as reader:
         choice = discover_streams(reader, path, config)
         small = [
             t for t in (choice.camera_info, *choice.tf, *choice.tf_static, choice.metadata) if t

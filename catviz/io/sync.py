@@ -15,6 +15,7 @@ import math
 import statistics
 from collections import Counter, deque
 from collections.abc import Generator
+from contextlib import ExitStack, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -52,7 +53,10 @@ class FrameSource:
     """Iterate the frames of one recording; ``stats`` fills in as it goes.
 
     ``start_s``/``end_s`` are seconds from the first message of the bag; ``every`` keeps
-    every N-th colour image of that range.
+    every N-th colour image of that range. ``keep_open``: open the bag once, for the index
+    and then the frames, and keep it open until :meth:`close` (or the end of a ``with``
+    block): the bag's files and message types are set up once, not again for the images
+    (a replay's first frame comes that much sooner). Otherwise each pass opens it.
     """
 
     def __init__(
@@ -64,6 +68,7 @@ class FrameSource:
         end_s: float | None = None,
         every: int = 1,
         index: RecordingIndex | None = None,
+        keep_open: bool = False,
     ) -> None:
         """``mount``: the recording robot's camera mount and future-path horizon (a
         profile's :attr:`~catviz.profiles.RobotProfile.mount`). ``index``: the
@@ -86,7 +91,15 @@ class FrameSource:
         self.config = config
         self.mount = mount
         self.every = every
-        self.index = index if index is not None else index_recording(self.path, config)
+        self._bag = ExitStack()  # holds the reader kept open (keep_open)
+        self.reader = self._bag.enter_context(open_bag(self.path)) if keep_open else None
+        try:
+            self.index = (
+                index if index is not None else index_recording(self.path, config, self.reader)
+            )
+        except BaseException:
+            self.close()
+            raise
         self.stats = ReplayStats(notes=list(self.index.notes))
         idx = self.index
         self.start_ns = None if start_s is None else idx.start_ns + int(start_s * NS_PER_S)
@@ -96,12 +109,24 @@ class FrameSource:
         self._pose_cache: tuple[np.ndarray, np.ndarray] | None = None
         self._resize_note_done = False
         if idx.camera is None and config.intrinsics is None:
+            self.close()
             raise CatvizError(
                 f"{self.path}: no CameraInfo topic for {idx.choice.rgb}; pass --intrinsics "
                 "fx,fy,cx,cy (pixels) or --camera-info-topic"
             )
         self.horizon_s = config.trajectory.horizon_s or mount.horizon_s
         self.horizon_m = config.trajectory.horizon_m or mount.horizon_m
+
+    def close(self) -> None:
+        """Close the bag kept open (``keep_open``); nothing otherwise. Idempotent."""
+        self.reader = None
+        self._bag.close()
+
+    def __enter__(self) -> FrameSource:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     # ------------------------------------------------------------------ per frame
 
@@ -261,7 +286,7 @@ class FrameSource:
         shown = 0
         guards = {t: StampGuard() for t in (choice.rgb, *aux)}
         dropped: Counter[str] = Counter()
-        with open_bag(self.path) as reader:
+        with open_bag(self.path) if self.reader is None else nullcontext(self.reader) as reader:
             conns = [c for c in reader.connections if c.topic in (choice.rgb, *aux)]
             rgb_conns = [c for c in conns if c.topic == choice.rgb]
             # A frame's number is its colour message's position in the whole recording,

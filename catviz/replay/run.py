@@ -6,6 +6,7 @@ import os
 import subprocess
 import time
 from collections import deque
+from contextlib import ExitStack
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -81,16 +82,19 @@ def run_replay(
     ``metrics`` (needs ``model``): per-frame path metrics per profile as time series;
     ``plans`` (needs ``model``): each profile's pure-pursuit plan on its map. A file
     sink is held for the whole replay: a second replay onto it fails at once."""
-    args = (path, config, sink, start_s, end_s, every, show_progress, model, labels_dir)
-    if sink.kind != "save":
-        return _replay(*args, metrics, plans)
-    # before any work, and never onto the recording itself
-    target = check_output_file(Path(sink.target or f"{recording_name(path)}.rrd"), "--save", [path])
-    with output_lock(target, "--save"):
-        return _replay(*args, metrics, plans)
+    with ExitStack() as held:  # the output lock and the open bag, for the whole replay
+        if sink.kind == "save":
+            # before any work, and never onto the recording itself
+            target = check_output_file(
+                Path(sink.target or f"{recording_name(path)}.rrd"), "--save", [path]
+            )
+            held.enter_context(output_lock(target, "--save"))
+        args = (path, config, sink, start_s, end_s, every, show_progress, model, labels_dir)
+        return _replay(held, *args, metrics, plans)
 
 
 def _replay(
+    held: ExitStack,
     path: Path,
     config: ReplayConfig,
     sink: Sink,
@@ -108,7 +112,10 @@ def _replay(
     # the command's one profile set: the recording robot's, and the model's footprints
     profiles = ProfileSet.load(None if model is None else model.profiles_file)
     profile = profiles.get_profile(config.profile)
-    source = FrameSource(path, config, profile.mount, start_s=start_s, end_s=end_s, every=every)
+    # One reader for both passes, the index and then the frames (``held`` closes it)
+    source = held.enter_context(
+        FrameSource(path, config, profile.mount, start_s, end_s, every, keep_open=True)
+    )
     index = source.index
     gt_entities = sorted({e for t in index.choice.ground_truth if (e := gt_entity(t))})
     runner, model_profiles = (None, []) if model is None else load_model(model, profiles, profile)

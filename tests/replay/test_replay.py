@@ -76,6 +76,44 @@ def test_replay_selects_time_range_and_every(tmp_path):
     assert timeline_values(out, "/camera/rgb") == [10, 12, 14, 16, 18, 20]
 
 
+def count_opens(monkeypatch) -> dict[str, int]:
+    """Count rosbags' real opens and closes of a recording (each still runs)."""
+    from rosbags.highlevel import AnyReader
+
+    counts = {"open": 0, "close": 0}
+    real_open, real_close = AnyReader.open, AnyReader.close
+
+    def counted(real, key):
+        def call(self):
+            counts[key] += 1
+            return real(self)
+
+        return call
+
+    monkeypatch.setattr(AnyReader, "open", counted(real_open, "open"))
+    monkeypatch.setattr(AnyReader, "close", counted(real_close, "close"))
+    return counts
+
+
+def test_replay_opens_the_bag_once_for_the_index_and_the_frames(tmp_path, monkeypatch):
+    bag = bag_path(tmp_path, "mcap")
+    write_flat_bag(bag, "mcap", n_frames=30)
+    counts = count_opens(monkeypatch)
+    out = tmp_path / "once.rrd"
+    stats = run_replay(
+        bag, ReplayConfig(), Sink("save", str(out)), start_s=0.95, end_s=2.05, show_progress=False
+    ).stats
+    # the same frames as with two opens: the index pass left the reader as it found it
+    assert (stats.frames_read, stats.frames_synced) == (11, 11)
+    assert timeline_values(out, "/camera/rgb") == list(range(10, 21))
+    assert counts == {"open": 1, "close": 1}
+    # and closed when the replay fails after the index, here for want of intrinsics
+    write_flat_bag(tmp_path / "nocam", "mcap", n_frames=4, with_camera_info=False)
+    with pytest.raises(CatvizError, match="--intrinsics"):
+        run_replay(tmp_path / "nocam", ReplayConfig(), Sink("save", str(out)), show_progress=False)
+    assert counts == {"open": 2, "close": 2}
+
+
 def test_replay_without_camera_info_needs_intrinsics(tmp_path):
     bag = bag_path(tmp_path, "mcap")
     write_flat_bag(bag, "mcap", n_frames=4, with_camera_info=False)
