@@ -80,10 +80,16 @@ def open_bag(path: Path) -> Iterator[AnyReader]:
     """Open a recording for reading; every rosbags failure becomes a one-line CatvizError."""
     path = Path(path)
     _check_path(path)
-    # Older ROS 2 bags carry no message definitions: fall back to the Humble types.
-    reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+    reader = AnyReader([path])
     try:
-        reader.open()
+        try:
+            reader.open()
+        except AnyReaderError:
+            # Older ROS 2 bags carry no message definitions: again with the Humble types.
+            # Only then: building them imports every ROS 2 distribution's types, ~0.1 s
+            # of every command's start-up otherwise. A bag that is broken fails again.
+            reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+            reader.open()
     except (AnyReaderError, OSError, ValueError, KeyError, IndexError) as exc:
         raise CatvizError(
             f"{path}: cannot open as a bag ({_first_line(exc)}); is it truncated or corrupt?"

@@ -237,6 +237,28 @@ def test_bare_mcap_file_opens(tmp_path):
     np.testing.assert_array_equal(decode_rgb(msgs["/img"][1], "/img"), _rgb())
 
 
+def test_ros2_bag_without_message_definitions_reads_with_the_humble_types(tmp_path):
+    # A bag from before ROS 2 stored definitions: the same sqlite3 bag, its table emptied.
+    import sqlite3
+
+    K = np.array([[500.0, 0, 320.5], [0, 510.0, 240.5], [0, 0, 1]])
+    path = tmp_path / "old"
+    with BagWriter(path, "sqlite3") as bag:
+        bag.write("/info", T0, bag.camera_info(T0, "cam", K, 640, 480, np.zeros(5)))
+        bag.write("/img", T0, bag.image(T0, "cam", _rgb(), "rgb8"))
+    with open_bag(path) as reader:  # its own definitions: no default types built
+        assert reader.default_typestore is None
+    (db,) = path.glob("*.db3")
+    with sqlite3.connect(db) as conn:
+        conn.execute("DELETE FROM message_definitions")
+    conn.close()
+    with open_bag(path) as reader:
+        assert reader.default_typestore is not None
+    msgs = _read_all(path)
+    np.testing.assert_allclose(decode_camera_info(msgs["/info"][1], "/info").K, K)
+    np.testing.assert_array_equal(decode_rgb(msgs["/img"][1], "/img"), _rgb())
+
+
 def test_poses_decode_to_the_rotation_quat_to_matrix_gives():
     """The pose decoder writes the quaternion's rotation out in Python floats (speed):
     it must be the shared quat_to_matrix's, non-unit quaternions included."""
