@@ -298,6 +298,9 @@ def from_pretrained(path: str | Path, map_location: str | torch.device = "cpu") 
     def part(prefix: str) -> dict[str, torch.Tensor]:
         return {k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}
 
+    # Built with its random start (~0.02 s), not on the "meta" device as EfficientNet is:
+    # the prototypes' seeded CPU generator makes torch import ~800 modules there (sympy,
+    # dynamo: 1.5 s of CPU before a replay's first frame).
     model = CATModel(cat_cfg)
     _load_strict(model, part("cat."), weights, "CAT model")
     if not torch.equal(

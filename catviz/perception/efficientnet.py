@@ -262,7 +262,11 @@ def load_pretrained(path: Path | None = None) -> EfficientNetLite0:
     """
     path = weights_path() if path is None else path
     state = load_state(path)
-    model = EfficientNetLite0()
+    # Built without storage ("meta"), then given the file's tensors themselves: random
+    # initial weights that the file replaces at once would be drawn for nothing
+    # (~0.04 s of a replay's start-up), and the values are the file's bit for bit.
+    with torch.device("meta"):
+        model = EfficientNetLite0()
     own = model.state_dict()
     missing = sorted(set(own) - set(state))
     unexpected = sorted(set(state) - set(own))
@@ -276,5 +280,6 @@ def load_pretrained(path: Path | None = None) -> EfficientNetLite0:
         raise CatvizError(
             f"{path}: not the EfficientNet-Lite0 weights: " + ", ".join(p for p in parts if p)
         )
-    model.load_state_dict(state, strict=True)
+    # as copying into float32 parameters would: the file's tensors in the model's dtype
+    model.load_state_dict({k: v.to(own[k].dtype) for k, v in state.items()}, assign=True)
     return model.eval()

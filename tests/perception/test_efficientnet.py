@@ -45,8 +45,10 @@ def test_every_key_of_the_file_is_used_with_its_shape(lite0):
     assert sum(v.numel() for v in state.values()) == efficientnet.NUM_STATE_VALUES
     # 4,652,008 learnable parameters (d-li14's table: 4.652 M), the rest BN statistics
     assert sum(p.numel() for p in lite0.parameters()) == 4_652_008
+    # built on the meta device and given the file's tensors: every one real, bit for bit
+    assert not any(t.is_meta for t in own.values())
     for k, v in state.items():
-        torch.testing.assert_close(own[k], v)
+        assert own[k].dtype == v.dtype and torch.equal(own[k], v), k
 
 
 def test_fixed_output_on_a_fixed_input(lite0):
