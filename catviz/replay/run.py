@@ -21,6 +21,7 @@ from catviz.core.console import progress_bar, rate_text
 from catviz.core.errors import CatvizError
 from catviz.core.paths import check_output_file
 from catviz.core.procs import stop_group
+from catviz.core.startup import end_startup
 from catviz.core.threads import frame_parallel
 from catviz.io.bag import NS_PER_S, recording_name
 from catviz.io.frame import ReplayStats
@@ -184,6 +185,7 @@ def _replay(
                     columns,
                     planning=plans is not None,
                 )
+                end_startup()  # the first frame is out: the collector runs again (once)
                 if labels is not None:
                     labels.log(rec, result, config.viz.jpeg_quality)
                 if metrics is not None:

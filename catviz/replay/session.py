@@ -12,6 +12,7 @@ from rich.table import Table
 
 from catviz.config import ReplayConfig
 from catviz.core.errors import CatvizError
+from catviz.core.startup import startup_without_gc
 from catviz.core.threads import apply_threads
 from catviz.eval.defaults import MIN_AUROC
 from catviz.io.frame import ReplayStats
@@ -87,7 +88,15 @@ class ReplayRequest:
 def replay_session(req: ReplayRequest) -> None:
     """Replay ``req``'s recording into its sink, with the model (the shipped one unless
     ``req.checkpoint`` or ``req.no_model`` says otherwise) and the views asked for; print
-    the summary, where a saved file is and how to open it; keep a served viewer up."""
+    the summary, where a saved file is and how to open it; keep a served viewer up.
+
+    The start-up runs without the cyclic garbage collector, up to the first frame
+    (:mod:`catviz.core.startup`: ~0.5 s of CPU before the first frame otherwise)."""
+    with startup_without_gc():
+        _session(req)
+
+
+def _session(req: ReplayRequest) -> None:
     console, err_console = Console(), Console(stderr=True)
     apply_threads(req.threads)
     demo = req.recording is None
