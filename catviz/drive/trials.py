@@ -56,7 +56,7 @@ from catviz.synth.scenes import build_scene
 
 # Bump when a change to the drive, the planners or the scenes changes trial outcomes:
 # records written under another version are not reused.
-TRIALS_VERSION = 2
+TRIALS_VERSION = 3
 TRIALS_SET = "trials"  # trials.md/.csv/.json + trials-runs.json: <out>/trials.manifest.json
 RAY_WORKER_NICENESS = "RAY_worker_niceness"  # Ray's setting, read by the raylet it starts
 OUTCOMES = ("success", "hazard", "stuck", "timeout", "left scene")

@@ -33,12 +33,16 @@ grid carries the map; the pose comes from odometry):
    blocked cells within :attr:`GridSettings.escape_m` of the robot cost
    :attr:`GridSettings.escape_cost` instead (masked ones :data:`MASKED_ESCAPE` times
    that), so a robot that stands too close to a masked cell, or on one its map got
-   wrong, can back out instead of having no path;
+   wrong, can back out instead of having no path; the cells on and next to the last
+   plan's path cost :attr:`GridSettings.commit` less (**commitment**: the plan keeps its
+   way round an obstacle until another is clearly cheaper, instead of flipping sides as
+   each view shows more of the obstacle);
 5. search: Dijkstra from the robot's cell over the 8-connected grid (no corner cutting)
-   to the goal, a half-plane (``catviz drive``: x >= the goal line): the path ends at the
-   cheapest goal cell in the window, or, where the goal lies beyond the window, at the
-   edge cell with the least cost plus the unknown cost of the straight distance still
-   left to the goal. No reachable goal or edge cell: no path;
+   to the goal, a half-plane (``catviz drive``: x >= the goal line; a cell is in it when
+   the whole cell is): the path ends at the cheapest goal cell in the window, or, where
+   the goal lies beyond the window, at the edge cell with the least cost plus the
+   unknown cost of the straight distance still left to the goal. No reachable goal or
+   edge cell: no path;
 6. control: the lookahead point is the first path point :attr:`GridSettings.lookahead_m`
    from the robot; when it lies more than :attr:`GridSettings.turn_in_place_deg` off the
    heading the robot **turns on the spot** at :attr:`GridSettings.turn_rate_dps`, else it
@@ -47,9 +51,10 @@ grid carries the map; the pose comes from odometry):
 
 Departures from the paper's planner (Sec. IV), each one what a deployed stack has:
 the memory (steps 1-3: the paper plans on the current image only), the turn on the spot
-(step 6: the paper's pursuit only drives arcs), and the search toward a goal over the
+(step 6: the paper's pursuit only drives arcs), the search toward a goal over the
 grid (steps 4-5: the paper aims at the furthest reachable pixel and drives the straight
-line to it). The maps, their threshold and the footprint are the paper's.
+line to it) and the commitment to the last plan (step 4: the paper keeps no plan from
+one image to the next). The maps, their threshold and the footprint are the paper's.
 """
 
 from __future__ import annotations
@@ -90,6 +95,11 @@ class GridSettings:
     turn_in_place_deg: float = 45.0  # turn on the spot when that point is further off
     turn_rate_dps: float = 60.0  # yaw rate of a turn on the spot
     recentre_m: float = 2.0  # shift the window when the robot is this far off its centre
+    # Cells on (or next to) the last plan's path cost this much less, so the plan keeps to
+    # its way round an obstacle unless another is clearly cheaper: without it each new
+    # view of a long obstacle's ends flipped the plan between its two sides, and the robot
+    # turned on the spot back and forth until it gave up (forest-trail 3008's root ridge).
+    commit: float = 0.25
 
     def __post_init__(self) -> None:
         if not 0 < self.cell_m < self.window_m / 4:
@@ -98,6 +108,8 @@ class GridSettings:
             raise ValueError(f"blend {self.blend} must be in (0, 1]")
         if min(self.unknown_cost, self.buffer_cost, self.escape_cost) < 1:
             raise ValueError("costs per metre are at least 1 (seen free ground)")
+        if not 0 <= self.commit < 1:
+            raise ValueError(f"commit {self.commit} must be in [0, 1)")
 
 
 @dataclass(frozen=True)
@@ -266,6 +278,22 @@ def cost_grid(
     return cost, blocked
 
 
+def committed(
+    cost: np.ndarray, grid: LocalGrid, path_odom: np.ndarray, commit: float
+) -> np.ndarray:
+    """``cost`` with the cells on and next to ``path_odom`` (M, 2, the last plan's path in
+    odom) ``commit`` cheaper (a share: 0.25 costs them three quarters). Blocked cells
+    stay blocked: a path now through an obstacle gets no pull."""
+    rows, cols = grid.cell_of(path_odom)
+    ok = (rows >= 0) & (rows < grid.n) & (cols >= 0) & (cols < grid.n)
+    on = np.zeros(cost.shape, np.uint8)
+    on[rows[ok], cols[ok]] = 1
+    near = cv2.dilate(on, _K3) > 0
+    out = cost.copy()
+    out[near] *= 1.0 - commit
+    return out
+
+
 _DR = np.array([0, 0, 1, -1, 1, 1, -1, -1], np.int64)
 _DC = np.array([1, -1, 0, 0, 1, -1, 1, -1], np.int64)
 _STEP = np.array([1.0, 1.0, 1.0, 1.0, math.sqrt(2), math.sqrt(2), math.sqrt(2), math.sqrt(2)])
@@ -397,6 +425,7 @@ class GridPlanner:
         n = round(self.settings.window_m / self.settings.cell_m) | 1  # odd: a centre cell
         self.grid = LocalGrid(self.settings.cell_m, n)
         self._centred = False
+        self._last_path = np.zeros((0, 2))  # the last plan's path in odom (M, 2)
 
     def _follow(self, x: float, y: float) -> None:
         g, s = self.grid, self.settings
@@ -446,9 +475,16 @@ class GridPlanner:
             g, self.limits.threshold, self.footprint, self.body_length_m, s, start
         )
         rr, cc = np.mgrid[0 : g.n, 0 : g.n]
-        togo = self.goal.togo_m(g.centres(rr, cc))
+        # A cell is in the goal only when all of it is (its centre a cell past the goal's
+        # edge): with the centre alone, a robot a few cm short of the goal whose cell's
+        # centre is past it had a one-cell path and stood still there (mud-field 3000).
+        inner = Goal(self.goal.normal, self.goal.offset_m + g.cell_m)
+        togo = inner.togo_m(g.centres(rr, cc))
+        if s.commit > 0 and len(self._last_path):
+            cost = committed(cost, g, self._last_path, s.commit)
         cells = search_path(cost, g.cell_m, start, togo, s.unknown_cost)
         if len(cells) < 2:  # no path, or the best cell is the robot's own
+            self._last_path = np.zeros((0, 2))
             note = (
                 "no path to the goal on the robot's map"
                 if not cells
@@ -458,6 +494,7 @@ class GridPlanner:
         path_rc = np.array(cells)
         path = g.centres(path_rc[:, 0], path_rc[:, 1])
         path[0] = (x, y)
+        self._last_path = path
         crossing = bool(blocked[path_rc[:, 0], path_rc[:, 1]].any())
         far = np.hypot(path[:, 0] - x, path[:, 1] - y) >= s.lookahead_m
         ahead = path[int(np.argmax(far))] if far.any() else path[-1]

@@ -87,12 +87,42 @@ def test_the_search_goes_round_a_wall_through_its_gap():
     assert plan.command.v_mps == LIMITS.speed_mps and plan.command.omega_rps > 0  # left
 
 
+def test_the_plan_keeps_its_side_of_a_wall_unless_the_other_is_clearly_cheaper():
+    def gaps(x, y):  # a wall across x in [2, 2.3] with a gap either side of the robot
+        return (x >= 2.0) & (x <= 2.3) & ~((np.abs(y) >= 1.2) & (np.abs(y) <= 2.4))
+
+    def side(commit: float, shift_m: float) -> float:
+        p = planner(goal_x=6.0, commit=commit)
+        p.command((0.0, 0.0, 0.0), 0.0)
+        paint(p, gaps)
+        first = p.command((0.0, 0.0, 0.0), 0.0)
+        s = float(np.sign(first.path_odom[:, 1].sum()))
+        # a step toward the other gap: now that side is a little shorter
+        plan = p.command((0.0, -s * shift_m, 0.0), 0.1)
+        return s * float(np.sign(plan.path_odom[:, 1].sum()))
+
+    assert side(0.0, 0.2) == -1  # without commitment the plan flips to the other gap
+    assert side(0.25, 0.2) == 1  # with it the plan keeps its side
+    assert side(0.25, 1.5) == -1  # unless the other side is clearly cheaper
+
+
 def test_a_goal_behind_the_robot_is_a_turn_on_the_spot():
     p = planner(goal_x=3.0)
     plan = p.command((0.0, 0.0, math.pi), 0.0)  # facing away from the goal
     assert plan.turning_in_place
     assert plan.command.v_mps == 0.0
     assert abs(plan.command.omega_rps) == pytest.approx(math.radians(60.0))
+
+
+def test_a_robot_just_short_of_the_goal_whose_cell_is_past_it_still_drives_on():
+    p = planner(goal_x=0.08)
+    p.command((0.06, 0.0, 0.0), 0.0)  # centres the window: the robot's cell is at x 0.1
+    g = p.grid
+    r, c = g.cell_of(np.array([[0.06, 0.0]]))
+    assert g.centres(r, c)[0, 0] >= 0.08  # the cell's centre is in the goal, the robot not
+    paint(p, lambda x, y: np.zeros_like(x, bool))
+    plan = p.command((0.06, 0.0, 0.0), 0.0)
+    assert plan.has_path and plan.command.v_mps > 0  # it drives into the goal
 
 
 def test_walled_in_is_no_path_and_a_blocked_start_backs_out():
