@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import shutil
 import subprocess
 import sys
@@ -233,6 +234,21 @@ def v2_run_config(
     )
 
 
+#: Written into ``<out>/results/seed-N/`` once seed N is trained and scored: its numbers,
+#: so that a rerun with more seeds, or after an interruption, does not train it again.
+SEED_DONE = "seed.json"
+
+
+def seed_scored(done: Path, ckpt: Path) -> dict[str, float] | None:
+    """The numbers a seed was scored with (its :data:`SEED_DONE` file) when its checkpoint
+    is still there, else None: an interrupted or extended run (``--seeds 3`` after
+    ``--seeds 1``) keeps the seeds it finished instead of training them again."""
+    if not (done.is_file() and (ckpt / "model.safetensors").is_file()):
+        return None
+    # json_safe stored an undefined metric (NaN) as null
+    return {k: math.nan if v is None else float(v) for k, v in json.loads(done.read_text()).items()}
+
+
 def seed_init(seed: int, init: Path, out: Path, head: Path | None) -> Path:
     """The checkpoint a decoder seed starts from: seed 0 from ``init`` (untrained, its head
     fitted first), later seeds from seed 0's ``out`` (its head kept); with ``head``
@@ -269,6 +285,11 @@ def main_v2(args: argparse.Namespace) -> None:
     for seed in range(args.seeds):
         t_seed = time.perf_counter()
         ckpt = args.out if seed == 0 else work / f"seed-{seed}"
+        done = results / f"seed-{seed}" / SEED_DONE
+        if (kept := seed_scored(done, ckpt)) is not None:
+            per_seed[seed] = kept
+            print(f"seed {seed}: trained and scored already ({done})", flush=True)
+            continue
         cfg = v2_run_config(
             args,
             splits,
@@ -290,6 +311,7 @@ def main_v2(args: argparse.Namespace) -> None:
                 ckpt, args.real, args.real_robot, results / f"seed-{seed}" / "real"
             )
         timing[f"eval_seed{seed}"] = round(time.perf_counter() - t_eval, 1)
+        atomic_write_text(done, json.dumps(json_safe(per_seed[seed]), indent=2) + "\n")
         print(f"seed {seed} done at {time.perf_counter() - t0:.0f} s", flush=True)
         if seed == 0:
             shutil.copy(work / "run-v2-seed0" / "curves.csv", args.out / "curves.csv")

@@ -4,6 +4,7 @@ The recipe runs each stage in a fresh interpreter, so an option renamed or dropp
 CLI would only show an hour into a run (it did: ``label --no-progress``). Here each
 command line is parsed, not run, by catviz's own Typer app."""
 
+import math
 from pathlib import Path
 
 import pytest
@@ -58,3 +59,18 @@ def test_head_from_starts_every_seed_from_that_head() -> None:
     assert [seed_init(s, init, out, None) for s in range(3)] == [init, out, out]
     assert [seed_init(s, init, out, head) for s in range(3)] == [head] * 3
     assert parser().parse_args(["--head-from", "street"]).head_from == head
+
+
+def test_a_scored_seed_is_kept_only_while_its_checkpoint_is_there(tmp_path: Path) -> None:
+    from experiments.reproduce import seed_scored
+
+    done, ckpt = tmp_path / "results" / "seed-1" / "seed.json", tmp_path / "seed-1"
+    ckpt.mkdir()
+    assert seed_scored(done, ckpt) is None  # never scored
+    done.parent.mkdir(parents=True)
+    done.write_text('{"dT_legged_only": 0.25, "ratio": null}\n')
+    assert seed_scored(done, ckpt) is None  # scored, but its weights are gone
+    (ckpt / "model.safetensors").write_bytes(b"")
+    kept = seed_scored(done, ckpt)
+    assert kept is not None and kept["dT_legged_only"] == 0.25
+    assert math.isnan(kept["ratio"])  # stored as null (json_safe), read back as NaN
