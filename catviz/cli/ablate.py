@@ -10,7 +10,7 @@ from typing import Annotated
 import typer
 
 from catviz.cli import options as opts
-from catviz.core.assets import SHIPPED_CHECKPOINT
+from catviz.core.assets import CATWORLD_CHECKPOINT
 from catviz.eval.defaults import ABLATION_EVERY, ABLATION_STEPS
 
 
@@ -29,7 +29,7 @@ def ablate(
             "--out", help="One checkpoint folder per variant, table4.md/.csv/.json, ablation.json."
         ),
     ] = Path("results/ablation"),
-    init: opts.InitOpt = SHIPPED_CHECKPOINT,
+    init: opts.InitOpt = CATWORLD_CHECKPOINT,
     labels: opts.LabelsRootOpt = None,
     variants: Annotated[
         str | None,

@@ -41,7 +41,9 @@ ProfilesFileOpt = Annotated[
 CheckpointOpt = Annotated[
     Path | None,
     typer.Option(
-        "--checkpoint", help="CAT checkpoint folder [default: the shipped model/cat-lite]."
+        "--checkpoint",
+        help="CAT checkpoint folder [default: model/cat-lite-street where it is installed "
+        "(a checkout), else model/cat-lite (a wheel)].",
     ),
 ]
 ModelProfilesOpt = Annotated[

@@ -11,7 +11,7 @@ from typing import Annotated
 import typer
 
 from catviz.cli import options as opts
-from catviz.core.assets import SHIPPED_CHECKPOINT
+from catviz.core.assets import CATWORLD_CHECKPOINT
 from catviz.io.holdout import DEFAULT_GAP_M, DEFAULT_HOLDOUT_FRACTION
 from catviz.train.settings import (
     DENSE_FALLBACK,
@@ -23,7 +23,7 @@ from catviz.train.settings import (
     TrainConfig,
 )
 
-DEFAULT_INIT = SHIPPED_CHECKPOINT
+DEFAULT_INIT = CATWORLD_CHECKPOINT
 _T = TrainConfig()  # every option's default is read from the dataclasses, never retyped
 
 

@@ -3,8 +3,8 @@
 ``model/`` holds the robot profiles and the shipped checkpoint, ``recordings/`` the
 bundled catworld runs. In a source checkout (an editable install) they are the
 checkout's own folders. A wheel carries the files a user needs to run catviz on their
-own bag (:data:`WHEEL_FILES`: the profiles, the default checkpoint's weights, config and
-model card, and the demo recording) as package data under ``catviz/_shipped/``, with the
+own bag (:data:`WHEEL_FILES`: the profiles, the catworld-only checkpoint's weights, config
+and model card, and the demo recording) as package data under ``catviz/_shipped/``, with the
 same layout; the other bundled recordings (about 27 MB) and the checkpoints' result
 folders stay in the checkout. Nothing here imports the rest of catviz, so any layer may
 ask for these paths, and ``setup.py`` reads :data:`WHEEL_FILES` from this file.
@@ -24,14 +24,20 @@ ROOT = _SHIPPED if _SHIPPED.is_dir() else REPO_ROOT  # what model/ and recording
 
 MODEL_DIR = ROOT / "model"
 PROFILES_FILE = MODEL_DIR / "profiles.toml"
-# The default model, trained on catworld renders only.
-SHIPPED_CHECKPOINT = MODEL_DIR / "cat-lite"
-# The catworld-only model is the baseline beside which `catviz eval --real` scores a
-# checkpoint on a real recording.
-CATWORLD_CHECKPOINT = SHIPPED_CHECKPOINT
-# Trained on catworld and a real street (KITTI, CC BY-NC-SA 3.0): for real runs; see its
-# MODEL_CARD.md for why it is not the default. Optional: a checkout may not have it.
+# Trained on catworld renders only (Apache-2.0): the model a wheel carries, where
+# `catviz train` and `ablate` start, and the baseline beside which `catviz eval --real`
+# scores a checkpoint on a real recording.
+CATWORLD_CHECKPOINT = MODEL_DIR / "cat-lite"
+# Trained on catworld and a real street (KITTI, CC BY-NC-SA 3.0): the default wherever it
+# is installed (a checkout). A wheel leaves it out (its licence is non-commercial), so
+# there the default is the catworld-only model.
 STREET_CHECKPOINT = MODEL_DIR / "cat-lite-street"
+# What replay, eval, export and drive run without --checkpoint.
+DEFAULT_CHECKPOINT = (
+    STREET_CHECKPOINT
+    if (STREET_CHECKPOINT / "model.safetensors").is_file()
+    else CATWORLD_CHECKPOINT
+)
 RECORDINGS_DIR = ROOT / "recordings"
 # What `catviz replay` with no argument shows (catviz.catalog.DEMO_PAIR says why this run).
 DEMO_RECORDING = RECORDINGS_DIR / "street-kerb-s3000_legged"
@@ -44,14 +50,14 @@ CHECKPOINT_FILES = ("config.json", "model.safetensors", "MODEL_CARD.md")
 # (users of a wheel get it from a checkout, or train their own with `train --real`).
 WHEEL_FILES: tuple[Path, ...] = (
     PROFILES_FILE.relative_to(ROOT),
-    *(SHIPPED_CHECKPOINT.relative_to(ROOT) / name for name in CHECKPOINT_FILES),
+    *(CATWORLD_CHECKPOINT.relative_to(ROOT) / name for name in CHECKPOINT_FILES),
     DEMO_RECORDING.relative_to(ROOT) / "metadata.yaml",
     DEMO_RECORDING.relative_to(ROOT) / f"{DEMO_RECORDING.name}.mcap",
 )
 OPTIONAL_WHEEL_FILES: tuple[Path, ...] = ()
 
 
-def trained_checkpoint(path: Path = SHIPPED_CHECKPOINT) -> Path | None:
+def trained_checkpoint(path: Path = DEFAULT_CHECKPOINT) -> Path | None:
     """``path`` when its config.json says it holds trained weights, else None (a fresh
     checkout before the first training run, or no checkpoint at all)."""
     try:

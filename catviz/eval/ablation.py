@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from catviz.catalog import TEST_SPLIT
-from catviz.core.assets import SHIPPED_CHECKPOINT
+from catviz.core.assets import CATWORLD_CHECKPOINT
 from catviz.core.errors import CatvizError
 from catviz.core.paths import check_output_dir
 from catviz.eval.defaults import ABLATION_EVERY, ABLATION_STEPS
@@ -95,7 +95,7 @@ class AblationRequest:
 
     recordings: Path = Path("recordings")
     out: Path = Path("results/ablation")
-    init: Path = SHIPPED_CHECKPOINT
+    init: Path = CATWORLD_CHECKPOINT
     labels: Path | None = None
     variants: str | None = None
     steps: int = ABLATION_STEPS

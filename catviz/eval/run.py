@@ -15,7 +15,7 @@ from rich.console import Console
 from rich.markup import escape
 
 from catviz.config import ReplayConfig
-from catviz.core.assets import SHIPPED_CHECKPOINT
+from catviz.core.assets import DEFAULT_CHECKPOINT
 from catviz.core.errors import CatvizError
 from catviz.core.paths import check_output_dir
 from catviz.eval.defaults import TRACE_WIDTH_FRAC
@@ -42,7 +42,7 @@ class EvalRequest:
     ``hold_out_gap`` metres."""
 
     recordings: list[Path] | None = None
-    checkpoint: Path | None = None  # None: the shipped model/cat-lite
+    checkpoint: Path | None = None  # None: the default (catviz.core.assets.DEFAULT_CHECKPOINT)
     out: Path = Path("results")
     profile: str | None = None
     robot: str | None = None
@@ -79,7 +79,7 @@ def run_eval(req: EvalRequest) -> None:
     """Score ``req.checkpoint`` with the paper's metrics: Tables II and III, and on catworld
     the capability table and the Embodiment AUROC on paired planned paths; an interrupted
     run resumes (the same request again)."""
-    checkpoint = req.checkpoint or SHIPPED_CHECKPOINT
+    checkpoint = req.checkpoint or DEFAULT_CHECKPOINT
     from catviz.core.threads import apply_threads
 
     apply_threads(req.threads)

@@ -44,7 +44,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from catviz.config import ReplayConfig
-from catviz.core.assets import SHIPPED_CHECKPOINT, trained_checkpoint
+from catviz.core.assets import DEFAULT_CHECKPOINT, trained_checkpoint
 from catviz.core.atomic import atomic_open
 from catviz.core.errors import CatvizError
 from catviz.core.paths import check_output_dir, kind_of
@@ -804,7 +804,7 @@ def run_export(req: ExportRequest) -> None:
         checkpoint = trained_checkpoint()
         if checkpoint is None:
             raise CatvizError(
-                f"no --checkpoint given and the shipped {SHIPPED_CHECKPOINT} "
+                f"no --checkpoint given and the shipped {DEFAULT_CHECKPOINT} "
                 "is not trained; pass --checkpoint FOLDER"
             )
     known = ProfileSet.load(req.profiles_file)  # the command's one profile set

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from catviz.core.assets import SHIPPED_CHECKPOINT, trained_checkpoint
+from catviz.core.assets import DEFAULT_CHECKPOINT, trained_checkpoint
 from catviz.core.errors import CatvizError
 from catviz.core.topics import gt_traversable_topic
 from catviz.eval.defaults import MIN_AUROC
@@ -39,7 +39,7 @@ def replay_checkpoint(
     checkpoint: Path | None,
     no_model: bool,
     model_flags: list[str],
-    shipped: Path = SHIPPED_CHECKPOINT,
+    shipped: Path = DEFAULT_CHECKPOINT,
 ) -> tuple[Path | None, str | None]:
     """The checkpoint replay runs and a note for the user: ``--checkpoint``, else the
     ``shipped`` one; None with ``--no-model``, or (with a note) when the shipped one is

@@ -32,7 +32,7 @@ from catviz.cat.checkpoint import save_pretrained
 from catviz.cat.inference import CATRunner
 from catviz.cat.model import CATModel, count_trainable_parameters
 from catviz.config import ReplayConfig
-from catviz.core.assets import SHIPPED_CHECKPOINT
+from catviz.core.assets import CATWORLD_CHECKPOINT
 from catviz.core.errors import CatvizError
 from catviz.core.provenance import command_line, git_commit, json_safe, portable_path
 from catviz.io.holdout import (
@@ -122,7 +122,7 @@ class RunConfig:
     labels: Path | None = None
     real: RealRuns | None = None
     dense_fallback: str = DENSE_FALLBACK
-    init: Path = SHIPPED_CHECKPOINT
+    init: Path = CATWORLD_CHECKPOINT
     profiles_file: Path = DEFAULT_PROFILES_PATH
     run_dir: Path | None = None
     cache_dir: Path | None = field(default_factory=default_cache_dir)

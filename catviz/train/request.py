@@ -9,7 +9,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from catviz.config import ReplayConfig
-from catviz.core.assets import SHIPPED_CHECKPOINT
+from catviz.core.assets import CATWORLD_CHECKPOINT
 from catviz.core.errors import CatvizError
 from catviz.io.holdout import DEFAULT_GAP_M, DEFAULT_HOLDOUT_FRACTION
 from catviz.profiles import DEFAULT_PROFILES_PATH
@@ -75,7 +75,7 @@ class TrainRequest:
     real_catworld_labels: bool = REAL_CATWORLD_LABELS
     labels: Path | None = None
     dense_fallback: str = DENSE_FALLBACK
-    init: Path = SHIPPED_CHECKPOINT
+    init: Path = CATWORLD_CHECKPOINT
     pretrain_lite: bool = False
     epochs: int = _T.epochs
     batch_size: int = _T.batch_size

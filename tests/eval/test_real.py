@@ -126,7 +126,7 @@ def test_log_depth_scale_resolves_near_and_far_where_linear_saturates():
 def test_eval_real_scores_the_held_out_end_beside_its_baselines(tmp_path):
     import json
 
-    from catviz.core.assets import SHIPPED_CHECKPOINT
+    from catviz.core.assets import CATWORLD_CHECKPOINT
     from tests._cli import catviz
 
     bag = tmp_path / "street"
@@ -144,9 +144,9 @@ def test_eval_real_scores_the_held_out_end_beside_its_baselines(tmp_path):
         "--hold-out-gap",
         "0.5",
         "--checkpoint",
-        str(SHIPPED_CHECKPOINT),
+        str(CATWORLD_CHECKPOINT),
         "--baseline-checkpoint",
-        str(SHIPPED_CHECKPOINT),
+        str(CATWORLD_CHECKPOINT),
         "--out",
         str(out),
         "--no-progress",

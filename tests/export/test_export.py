@@ -12,8 +12,8 @@ import pytest
 
 from catviz.cat.inference import CATRunner
 from catviz.catalog import RECORDINGS_DIR, TEST_SPLIT
-from catviz.cli.train import DEFAULT_INIT
 from catviz.config import ReplayConfig
+from catviz.core.assets import CATWORLD_CHECKPOINT
 from catviz.core.errors import CatvizError
 from catviz.core.topics import gt_traversable_topic
 from catviz.export.npz import (
@@ -38,7 +38,7 @@ EVERY, MAX_FRAMES = 20, 2
 
 @pytest.fixture(scope="module")
 def runner() -> CATRunner:
-    return CATRunner.from_checkpoint(DEFAULT_INIT)
+    return CATRunner.from_checkpoint(CATWORLD_CHECKPOINT)
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +51,7 @@ def exported(tmp_path_factory) -> tuple[Path, str]:
         "--out",
         out,
         "--checkpoint",
-        DEFAULT_INIT,
+        CATWORLD_CHECKPOINT,
         "--profiles",
         ",".join(PROFILES),
         "--every",
@@ -91,7 +91,7 @@ def test_keys_shapes_and_dtypes(exported):
     assert meta["format"] == "catviz-export" and meta["recording"] == RUN.name
     assert meta["profiles"] == list(PROFILES) and meta["robot"] == "legged"
     assert meta["gt_profiles"] == list(PROFILES) and meta["every"] == EVERY
-    assert meta["checkpoint"].endswith("cat-lite") and meta["frames"] == n
+    assert meta["checkpoint"].endswith(CATWORLD_CHECKPOINT.name) and meta["frames"] == n
     assert meta["footprints"]["atv"]["horizon_s"] == load_profiles()["atv"].horizon_s
     assert set(meta["keys"]) == want
     assert "export stairs-plaza_legged" in output and "frames exported" in output

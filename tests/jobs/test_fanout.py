@@ -128,7 +128,7 @@ def test_eval_and_export_jobs_make_the_trip_to_a_ray_worker_whole(tmp_path, clus
     """label's jobs run on Ray end to end above; eval's and export's are built the same
     way: each comes back from a worker equal to what was sent."""
     from catviz.config import ReplayConfig
-    from catviz.core.assets import SHIPPED_CHECKPOINT
+    from catviz.core.assets import CATWORLD_CHECKPOINT
     from catviz.eval.evaluate import EvalJob
     from catviz.export.npz import ExportJob
     from catviz.profiles import load_profiles
@@ -136,9 +136,9 @@ def test_eval_and_export_jobs_make_the_trip_to_a_ray_worker_whole(tmp_path, clus
     ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])  # for Ray's workers
     wheeled = load_profiles()["wheeled"]
     jobs = [
-        EvalJob(SHIPPED_CHECKPOINT, "fp32", None, tmp_path / "r", {"every": 2}, True, 2, None),
+        EvalJob(CATWORLD_CHECKPOINT, "fp32", None, tmp_path / "r", {"every": 2}, True, 2, None),
         ExportJob(
-            SHIPPED_CHECKPOINT,
+            CATWORLD_CHECKPOINT,
             "fp32",
             None,
             2,
@@ -162,12 +162,12 @@ def test_eval_and_export_jobs_make_the_trip_to_a_ray_worker_whole(tmp_path, clus
 def test_a_kept_eval_part_is_used_only_for_the_same_job(tmp_path):
     from dataclasses import replace
 
-    from catviz.core.assets import SHIPPED_CHECKPOINT
+    from catviz.core.assets import CATWORLD_CHECKPOINT
     from catviz.eval.evaluate import EvalJob, job_key
 
     rec = tmp_path / "r.bag"
     rec.write_bytes(b"x" * 10)
-    job = EvalJob(SHIPPED_CHECKPOINT, "fp32", None, rec, {"every": 1}, True, 2, None)
+    job = EvalJob(CATWORLD_CHECKPOINT, "fp32", None, rec, {"every": 1}, True, 2, None)
     key = job_key(job)
     assert job_key(replace(job)) == key
     assert job_key(replace(job, options={"every": 2})) != key

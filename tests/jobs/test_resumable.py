@@ -60,7 +60,7 @@ def test_the_key_follows_every_input(tmp_path: Path) -> None:
 
 
 def test_an_export_part_keeps_its_summary(tmp_path: Path) -> None:
-    from catviz.core.assets import SHIPPED_CHECKPOINT
+    from catviz.core.assets import CATWORLD_CHECKPOINT
     from catviz.export.npz import ExportJob, ExportSummary, export_job, with_part
     from catviz.profiles import load_profiles
 
@@ -69,7 +69,7 @@ def test_an_export_part_keeps_its_summary(tmp_path: Path) -> None:
     target.parent.mkdir()
     target.write_bytes(b"PK an export")
     job = ExportJob(
-        SHIPPED_CHECKPOINT, "fp32", None, 1, rec, (load_profiles()["wheeled"],), target,
+        CATWORLD_CHECKPOINT, "fp32", None, 1, rec, (load_profiles()["wheeled"],), target,
         None, 1, None, None,
     )  # fmt: skip
     job = with_part(job, target.parent)

@@ -11,7 +11,7 @@ import pytest
 from _rrd import rows_per_entity, timeline_values
 
 from catviz.config import ReplayConfig, load_config
-from catviz.core.assets import trained_checkpoint
+from catviz.core.assets import STREET_CHECKPOINT, trained_checkpoint
 from catviz.core.errors import CatvizError
 from catviz.replay import Sink, replay_checkpoint, run_replay
 from tests._cli import catviz, catviz_argv
@@ -271,7 +271,8 @@ def test_connect_streams_into_a_running_server(tmp_path):
 
 def test_replay_runs_the_shipped_model_unless_told_otherwise(tmp_path):
     shipped = trained_checkpoint()
-    assert shipped is not None, "the checkout's model/cat-lite is trained"
+    # a checkout has the model trained with the real street: it is the default
+    assert shipped == STREET_CHECKPOINT, "the checkout's model/cat-lite-street is trained"
     assert replay_checkpoint(None, False, []) == (shipped, None)
     mine = tmp_path / "mine"
     assert replay_checkpoint(mine, False, ["--checkpoint"]) == (mine, None)

@@ -143,7 +143,7 @@ def test_train_on_a_real_run_alone_never_sees_its_held_out_end(tmp_path):
     says which frames trained, and the feature cache holds only those."""
     import json
 
-    from catviz.core.assets import SHIPPED_CHECKPOINT
+    from catviz.core.assets import CATWORLD_CHECKPOINT
     from tests._cli import catviz
     from tests._flatworld import FlatWorld, write_flat_bag
 
@@ -161,7 +161,7 @@ def test_train_on_a_real_run_alone_never_sees_its_held_out_end(tmp_path):
         "--real-every",
         "2",
         "--init",
-        str(SHIPPED_CHECKPOINT),
+        str(CATWORLD_CHECKPOINT),
         "--epochs",
         "1",
         "--batch-size",
