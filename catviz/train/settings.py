@@ -25,11 +25,11 @@ NEGATIVE_SOURCES = ("outside", "sure-background")
 REAL_NEGATIVES = "sure-background"
 REAL_SHARED_LABELS = False
 # Whether the real run's robot also learns on catworld frames, as a profile without
-# recordings does (TrainConfig.catworld_labels_real_robots). Off in the shipped recipe: one
-# 2-epoch fine-tune of cat-lite-street with it on lifted the car's catworld GT AUROC from
-# 0.894 to 0.955 (val) but lowered ΔT(legged-only) from 0.244 to 0.220; not yet trained
-# from scratch over seeds (docs/real-runs.md).
-REAL_CATWORLD_LABELS = False
+# recordings does (TrainConfig.catworld_labels_real_robots). On in the shipped recipe:
+# without it the car has no label on any catworld frame and its catworld GT AUROC was
+# 0.920 over three seeds; with it (and the car's dirt 0.3) 0.981 and 0.973 on seeds 0 and
+# 1 from scratch, the street and the capability gap holding (docs/real-runs.md).
+REAL_CATWORLD_LABELS = True
 
 TERMS = ("traj", "mask")
 

@@ -214,8 +214,8 @@ def test_the_real_recipe_reads_log_depth_and_trains_the_cars_profile_on_its_rout
     assert cfg.real is not None and cfg.real.robot == "car" and cfg.labels == tmp_path / "labels"
     assert (cfg.real.negatives, cfg.real.shared_labels) == (REAL_NEGATIVES, REAL_SHARED_LABELS)
     assert cfg.train_config.catworld_labels_real_robots == REAL_CATWORLD_LABELS
-    _, cfg = recipe("--real", str(tmp_path / "street"), "--real-catworld-labels")
-    assert cfg.train_config.catworld_labels_real_robots
+    _, cfg = recipe("--real", str(tmp_path / "street"), "--no-real-catworld-labels")
+    assert not cfg.train_config.catworld_labels_real_robots
     enc, cfg = recipe("--real-catworld-labels")  # nothing real: nothing to label
     assert enc.depth_scale == "linear" and cfg.real is None
     assert not cfg.train_config.catworld_labels_real_robots
