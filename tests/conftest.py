@@ -1,9 +1,22 @@
-"""Test-wide settings.
+"""Test-wide settings, made before anything imports torch, numba or huggingface_hub.
 
 HF_HUB_OFFLINE=1: no weights can be downloaded here; a hub id then fails in ~2 s
-instead of ~25 s of retries. Set before anything imports huggingface_hub.
+instead of ~25 s of retries.
+
+OMP_NUM_THREADS under pytest-xdist: every worker is a process of its own on the same
+cores, and catviz's default thread count is the cores a process may use, so two workers
+each running torch, numba and OpenCV on every core oversubscribe the machine (the suite
+took 483 s of CPU on two workers against 421 s with one thread each, docs/performance.md).
+Each worker gets its share of the cores, the way a user or a CI runner tells catviz:
+``OMP_NUM_THREADS``, which :func:`catviz.core.threads.default_threads` reads. A value
+already set is kept; tests of the thread policy set their own.
 """
 
 import os
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+_workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "0") or 0)
+if _workers > 1:
+    _cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    os.environ.setdefault("OMP_NUM_THREADS", str(max(1, (_cores or 1) // _workers)))

@@ -18,7 +18,7 @@ from _rrd import rows_per_entity
 
 from catviz.catalog import RECORDINGS_DIR
 from catviz.config import ReplayConfig
-from catviz.core.assets import trained_checkpoint
+from catviz.core.assets import CATWORLD_CHECKPOINT, trained_checkpoint
 from catviz.core.errors import CatvizError
 from catviz.io.recordings import find_recordings
 from catviz.profiles import DEFAULT_PROFILES_PATH
@@ -50,7 +50,9 @@ def log_lines(path) -> list[str]:
 
 
 def replay_plans(tmp_path_factory, profiles_file=None):
-    checkpoint = trained_checkpoint()
+    # The catworld-only model's maps: the crossings below were read on them (the default,
+    # trained with a real street too, draws the kerb's edge differently)
+    checkpoint = trained_checkpoint(CATWORLD_CHECKPOINT)
     if checkpoint is None:
         pytest.skip("the shipped model/cat-lite is not trained in this checkout")
     out = tmp_path_factory.mktemp("plan") / "plan.rrd"
