@@ -569,7 +569,8 @@ def trials_tables(
             f"layouts, {len(starts)} starts; every arm and profile drives the same starts.",
             "Failure reasons in brackets: hazard = the base stood on ground the profile "
             "cannot traverse by the scene's ground truth; stuck = no path or target for "
-            "3 s, or not 0.25 m nearer the goal in 10 s; timeout = goal not reached in time.",
+            "3 s, or not 0.25 m nearer the goal in 10 s; timeout = goal not reached in time; "
+            "left scene = the base drove off the scene's grid.",
             "uniform capability = the same checkpoint with every profile's vector all "
             "ones (only the prototypes tell the profiles apart); semantic prior = the "
             "segmenter x the profile's vector; constant map = the mean training "

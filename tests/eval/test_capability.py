@@ -211,9 +211,9 @@ def test_shared_prototype_has_no_prototype_share_and_capture_checks_its_pass():
 
 def test_decompose_through_the_runner_gives_the_runner_maps():
     from catviz.cat.inference import CATRunner
-    from catviz.cli.train import DEFAULT_INIT
+    from catviz.core.assets import CATWORLD_CHECKPOINT
 
-    runner = CATRunner.from_checkpoint(DEFAULT_INIT)
+    runner = CATRunner.from_checkpoint(CATWORLD_CHECKPOINT)
     rng = np.random.default_rng(0)
     rgb = rng.integers(0, 255, (48, 64, 3), dtype=np.uint8)
     depth = rng.uniform(0.5, 8.0, (48, 64)).astype(np.float32)
@@ -245,10 +245,10 @@ def test_constant_map_from_training_trajectories_and_from_an_array(tmp_path):
 
 def test_evaluate_reports_capability_and_planned_paths_on_catworld():
     from catviz.cat.inference import CATRunner
-    from catviz.cli.train import DEFAULT_INIT
+    from catviz.core.assets import CATWORLD_CHECKPOINT
     from catviz.eval.evaluate import evaluate_recordings
 
-    runner = CATRunner.from_checkpoint(DEFAULT_INIT)
+    runner = CATRunner.from_checkpoint(CATWORLD_CHECKPOINT)
     n = runner.out_size
     prior = ConstantMap(np.linspace(0, 1, n * n).reshape(n, n), "a ramp")
     res = evaluate_recordings(

@@ -14,8 +14,8 @@ from _rrd import rows_per_entity
 
 from catviz.cat.inference import CATRunner
 from catviz.catalog import RECORDINGS_DIR
-from catviz.cli.train import DEFAULT_INIT
 from catviz.config import ReplayConfig
+from catviz.core.assets import CATWORLD_CHECKPOINT
 from catviz.core.errors import CatvizError
 from catviz.eval.ablation import (
     AblationBudget,
@@ -69,7 +69,7 @@ def test_table3_reports_the_change_on_each_path():
 
 @pytest.fixture(scope="module")
 def runner():
-    return CATRunner.from_checkpoint(DEFAULT_INIT)
+    return CATRunner.from_checkpoint(CATWORLD_CHECKPOINT)
 
 
 def _navitrace_sample(root: Path, n: int = 3) -> list[tuple[np.ndarray, dict]]:
@@ -197,7 +197,7 @@ def test_replay_metrics_logs_series_and_warns_on_low_auroc(tmp_path):
         end_s=0.95,
         every=2,
         show_progress=False,
-        model=ModelOptions(DEFAULT_INIT, ["wheeled", "legged"]),
+        model=ModelOptions(CATWORLD_CHECKPOINT, ["wheeled", "legged"]),
         metrics=view,
     )
     shown = result.stats.frames_shown
@@ -235,7 +235,7 @@ def test_ablate_trains_and_scores_a_variant_with_the_shared_budget(tmp_path):
     table = score_variants(
         train,
         out,
-        init=DEFAULT_INIT,
+        init=CATWORLD_CHECKPOINT,
         labels=None,
         budget=AblationBudget(max_steps=1, every=20, eval_every=15),
         variants=variants_named("shared"),
