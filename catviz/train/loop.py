@@ -185,12 +185,17 @@ def profile_masks(
     is both the trajectory and the dense mask), where it is seen and ``paired``;
     otherwise none. So on a paired scene both robots have labels on the same images and
     the only things that can tell their maps apart there are the profile vector (through
-    SPADE) and the prototype. A profile without any recordings, and every profile on a
-    recording with ``shared_labels`` (a real run): that frame's masks (its vector demotes
-    the rest).
+    SPADE) and the prototype. Every profile on a recording with ``shared_labels`` (a
+    real run): that frame's masks. A profile without any recordings: every route seen in
+    the frame (:func:`route_union_masks`), as the paired profiles see both; its vector
+    demotes what it cannot cross (without the paired route it saw half the demoted
+    ground there is: the wheeled robot's gravel on a wheeled frame, never the legged
+    robot's stairs beside it).
     """
-    if profile == rec.robot or profile not in robots or rec.shared_labels:
+    if profile == rec.robot or rec.shared_labels:
         return FrameMasks(rec.traj[pos], rec.buffered[pos], rec.dense[pos], _background(rec, pos))
+    if profile not in robots:
+        return route_union_masks(rec, pos, paired)
     other = rec.paired.get(profile) if paired else None
     if other is not None and bool(other.seen[pos]):
         return _paired_frame_masks(other, pos)

@@ -92,8 +92,8 @@ class TrainConfig:
     lr_schedule: "cosine" (decay from ``lr`` to 0 over all steps; a function of the step
         alone, so a resumed run follows it exactly) or "constant".
     catworld_labels_real_robots: on catworld frames, a profile that drove only real
-        recordings (the street's car) learns as a profile without recordings does: the
-        frame's masks, its vector demoting what it cannot cross. Off, such a profile has
+        recordings (the street's car) learns as a profile without recordings does: every
+        route in the frame, its vector demoting what it cannot cross. Off, such a profile has
         no label on any catworld frame (no paired run of it exists), so its catworld map
         is whatever its street frames taught.
     """

@@ -59,8 +59,12 @@ def test_paired_route_is_the_other_robots_and_labels_it_on_the_same_frames():
     unseen = [j for j in range(len(frames)) if not pm.seen[j]]
     assert unseen  # the legged route turns away after ~4 s
     assert profile_masks(Rec, unseen[0], "legged", robots) is None  # type: ignore[arg-type]
-    # a profile without recordings still takes the frame's own masks
-    assert profile_masks(Rec, i, "atv", robots) is not None  # type: ignore[arg-type]
+    # a profile without recordings learns from every route in the frame: the paired
+    # route here (the own one is empty), and with paired=False the own masks alone
+    atv = profile_masks(Rec, i, "atv", robots)  # type: ignore[arg-type]
+    assert atv is not None and torch.equal(atv.traj, pm.traj[i])
+    alone = profile_masks(Rec, i, "atv", robots, paired=False)  # type: ignore[arg-type]
+    assert alone is not None and not alone.traj.any()
 
 
 def test_no_pair_for_a_run_without_one(tmp_path):
