@@ -1,10 +1,13 @@
 """Throughput on a busy machine: replay, export and a drive step, idle and under load.
 
-Each command runs in a fresh process (its start-up counts), three times over: on its
-own ("idle"), beside two processes that spin on a core each ("2 spinners"), and beside
-a torch job that multiplies matrices on torch's default threads ("torch job"). Both
-loads run in their own sessions, as another user's jobs would. Prints one markdown
-table, with the targets of issue 25:
+Each command runs in a fresh process (its start-up counts), four times over: on its
+own ("idle"), beside two processes that spin on a core each in their own sessions, as
+another user's jobs would ("spin"), the same two started from this session, as a CI
+job's parallel steps or a user's own background jobs would ("spin-here"), and beside a
+torch job in its own session that multiplies matrices on torch's default threads
+("torch"). With the kernel's autogroup scheduling on (a desktop's default), CPU time is
+shared between sessions first: beside "spin" a command gets a third of two cores
+whatever it does. Prints one markdown table, with the targets of issue 25:
 
 - loaded time <= 1.6x idle, in both loaded cases;
 - replay (demo recording, shipped model, Rerun logging to --save): steady idle >= 15
@@ -136,17 +139,23 @@ class Row:
 
 
 class Load:
-    """Background processes for one case, each in its own session; stopped on exit."""
+    """Background processes for one case (see ``__enter__``); stopped on exit."""
 
     def __init__(self, kind: str) -> None:
         self.kind = kind
         self.procs: list[subprocess.Popen] = []
 
     def __enter__(self) -> Load:
-        if self.kind == "spin":
+        if self.kind in ("spin", "spin-here"):
+            # "spin": another user's jobs (own sessions: the kernel's autogroup shares the
+            # CPU between sessions, so the measured command gets a third of two cores
+            # whatever its thread count). "spin-here": jobs started from the same shell
+            # or CI job (one session: the CPU is shared thread by thread).
             for _ in range(2):
                 self.procs.append(
-                    subprocess.Popen([sys.executable, "-c", SPIN], start_new_session=True)
+                    subprocess.Popen(
+                        [sys.executable, "-c", SPIN], start_new_session=self.kind == "spin"
+                    )
                 )
             time.sleep(1.0)
         elif self.kind == "torch":
@@ -295,7 +304,12 @@ def main() -> None:
         default="replay2,replay4,export,drive",
         help="comma-separated: replay2, replay4, export, drive",
     )
-    ap.add_argument("--loads", default="idle,spin,torch", help="idle, spin, torch")
+    ap.add_argument(
+        "--loads",
+        default="idle,spin,spin-here,torch",
+        help="idle, spin (two spinners, their own sessions), spin-here (two spinners in "
+        "this session), torch",
+    )
     ap.add_argument(
         "--seconds",
         type=float,
