@@ -51,6 +51,7 @@ from catviz.train.loop import TrainConfig
 from catviz.train.losses import LossConfig
 from catviz.train.pretrain import HeadFitConfig, PretrainConfig
 from catviz.train.settings import (
+    GEOMETRIC_DEMOTION,
     NEGATIVE_SOURCES,
     REAL_CATWORLD_LABELS,
     REAL_NEGATIVES,
@@ -227,6 +228,7 @@ def v2_run_config(
             val_every=args.epochs,
             loss=LossConfig(demoted_negatives=args.demoted_negatives),
             catworld_labels_real_robots=bool(real) and args.real_catworld_labels,
+            geometric_demotion=args.geometric_demotion,
         ),
         progress=not args.no_progress,
         threads=args.threads,
@@ -522,6 +524,13 @@ def parser() -> argparse.ArgumentParser:
         action=argparse.BooleanOptionalAction,
         default=REAL_CATWORLD_LABELS,
         help="--real-robot also learns on catworld frames, as a profile without recordings",
+    )
+    ap.add_argument(
+        "--geometric-demotion",
+        action=argparse.BooleanOptionalAction,
+        default=GEOMETRIC_DEMOTION,
+        help="a profile without recordings also demotes route pixels too stepped or steep "
+        "for it (from the frame's depth)",
     )
     ap.add_argument(
         "--head-from",

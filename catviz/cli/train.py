@@ -16,6 +16,7 @@ from catviz.io.holdout import DEFAULT_GAP_M, DEFAULT_HOLDOUT_FRACTION
 from catviz.train.settings import (
     DENSE_FALLBACK,
     EVERY,
+    GEOMETRIC_DEMOTION,
     REAL_CATWORLD_LABELS,
     REAL_NEGATIVES,
     REAL_SHARED_LABELS,
@@ -81,6 +82,15 @@ def train(
             "without it that profile has no label on any catworld frame.",
         ),
     ] = REAL_CATWORLD_LABELS,
+    geometric_demotion: Annotated[
+        bool,
+        typer.Option(
+            "--geometric-demotion/--no-geometric-demotion",
+            help="Whether a profile without recordings also demotes the route pixels of a "
+            "catworld frame whose step or slope (from its depth) exceeds the profile's "
+            "max_step_m / max_slope_deg, as its vector demotes classes.",
+        ),
+    ] = GEOMETRIC_DEMOTION,
     labels: opts.LabelsRootOpt = None,
     dense_fallback: Annotated[
         str,
@@ -235,6 +245,7 @@ def train(
             real_negatives=real_negatives,
             real_shared_labels=real_shared_labels,
             real_catworld_labels=real_catworld_labels,
+            geometric_demotion=geometric_demotion,
             labels=labels,
             dense_fallback=dense_fallback,
             init=init,

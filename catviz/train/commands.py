@@ -339,6 +339,7 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
                 dense_fallback=cfg.dense_fallback,
                 log=say,
                 config=cfg.recording,
+                geometry=cfg.train_config.geometric_demotion,
             )
 
         recs = [load(p) for p in paths]
@@ -361,6 +362,8 @@ def run_training(cfg: RunConfig, log=print) -> dict[str, Any]:
                     keep=keep,
                     shared_labels=cfg.real.shared_labels,
                     negatives=cfg.real.negatives,
+                    # a monocular depth estimate cannot tell a 3 cm step: no geometry
+                    geometry=False,
                 )
             )
         train_refs, val_refs = split_frames(recs, vf)

@@ -43,6 +43,7 @@ from catviz.config import ReplayConfig
 from catviz.core import atomic
 from catviz.core.errors import CatvizError
 from catviz.core.topics import GT_SEMANTIC_TOPIC, GT_TRAVERSABLE_PREFIX
+from catviz.geometry.elevation import pixel_geometry
 from catviz.io.frame import Frame
 from catviz.io.holdout import FrameFilter
 from catviz.io.recordings import robot_of
@@ -164,6 +165,9 @@ class RecordingData:
     # (N, S, S) bool: where negatives come from (the labeler's sure background); None:
     # everything outside the positives. See :data:`NEGATIVE_SOURCES`.
     background: torch.Tensor | None = None
+    # profile -> (N, S, S) bool: pixels whose step or slope, from the frame's depth, is
+    # known to exceed that profile's limits (:func:`rough_masks`); empty: not computed.
+    too_rough: dict[str, torch.Tensor] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.frame_index)
@@ -311,6 +315,7 @@ def load_recording(
     keep: FrameFilter | None = None,
     shared_labels: bool = False,
     negatives: str = "outside",
+    geometry: bool = False,
 ) -> RecordingData:
     """Read one recording into :class:`RecordingData`, using/creating the feature cache.
 
@@ -336,6 +341,7 @@ def load_recording(
     frames: list[Frame] = []
     traj, buffered, background, gt_sem = [], [], [], []
     gt_trav: dict[str, list[np.ndarray]] = {}
+    rough: dict[str, list[np.ndarray]] = {}
     for frame in source:
         if keep is not None and not keep(frame):
             continue
@@ -356,6 +362,9 @@ def load_recording(
                 gt_trav.setdefault(topic[len(GT_TRAVERSABLE) :], []).append(
                     to_square(img > 127, out_size)
                 )
+        if geometry:
+            for name, mask in rough_masks(frame, profiles, out_size).items():
+                rough.setdefault(name, []).append(mask)
         frames.append(frame)
     if not frames:
         raise CatvizError(f"{path}: no frames with images")
@@ -441,7 +450,29 @@ def load_recording(
         paired=paired,
         shared_labels=shared_labels,
         background=stack(background) if negatives == "sure-background" else None,
+        too_rough={k: stack(v) for k, v in rough.items()},
     )
+
+
+def rough_masks(
+    frame: Frame, profiles: dict[str, RobotProfile], out_size: int
+) -> dict[str, np.ndarray]:
+    """profile -> (S, S) bool: pixels of ``frame`` whose step or slope (from its depth,
+    :mod:`catviz.geometry.elevation`) exceeds the profile's ``max_step_m`` /
+    ``max_slope_deg``; all False without depth or poses (no evidence is no step)."""
+    if frame.depth is None or frame.T_world_base is None or frame.T_base_cam is None:
+        empty = np.zeros((out_size, out_size), bool)
+        return {name: empty for name in profiles}
+    geo = pixel_geometry(
+        frame.camera,
+        frame.depth,
+        frame.T_world_base @ frame.T_base_cam,
+        sorted({p.footprint_width_m for p in profiles.values()}),
+    )
+    return {
+        name: to_square(geo.exceeds(p.max_step_m, p.max_slope_deg, p.footprint_width_m), out_size)
+        for name, p in profiles.items()
+    }
 
 
 def paired_masks(

@@ -202,6 +202,20 @@ def profile_masks(
     return None
 
 
+def borrows_every_route(rec: RecordingData, profile: str, robots: set[str]) -> bool:
+    """Whether :func:`profile_masks` labels ``profile`` with every route in ``rec``'s
+    frames (a profile without recordings), not with a route it drove itself."""
+    return profile != rec.robot and not rec.shared_labels and profile not in robots
+
+
+def demote_rough(suit: torch.Tensor, rec: RecordingData, pos: int, profile: str) -> torch.Tensor:
+    """suit (H, W) with the pixels too rough for ``profile`` (step or slope beyond its
+    limits, :attr:`RecordingData.too_rough`) set to 0, so :func:`plan_frame` demotes them
+    as it demotes classes the vector rules out; unchanged where none were computed."""
+    rough = rec.too_rough.get(profile)
+    return suit if rough is None else suit.masked_fill(rough[pos], 0.0)
+
+
 def _background(rec: RecordingData, pos: int) -> torch.Tensor | None:
     return rec.background[pos] if rec.background is not None else None
 
@@ -275,13 +289,15 @@ def plan_batch(
     paired: bool = True,
     perturbed: Sequence[int] = (),
     catworld_labels_real_robots: bool = False,
+    geometric_demotion: bool = False,
 ) -> dict[tuple[int, str], Samples]:
     """Pixel samples of the local frames for every (profile, term); suit (B, R, N, N).
 
     paired: label the other robot's route in each frame too (see :func:`profile_masks`).
     perturbed: profiles decoded with a random vector this step; they learn from every
     route in the frame (:func:`route_union_masks`), demoted by that vector's ``suit``.
-    catworld_labels_real_robots: see :class:`catviz.train.settings.TrainConfig`.
+    catworld_labels_real_robots, geometric_demotion: see
+    :class:`catviz.train.settings.TrainConfig`.
     """
     robots = data.robots
     # On a catworld frame, a profile that never drove catworld counts as one without
@@ -294,12 +310,11 @@ def plan_batch(
     for b, ref in enumerate(refs):
         rec = data.recordings[ref.recording]
         for r, name in enumerate(profile_names):
+            known = sim_robots if rec.gt_traversable else robots
             masks = (
                 route_union_masks(rec, ref.position, paired)
                 if r in perturbed
-                else profile_masks(
-                    rec, ref.position, name, sim_robots if rec.gt_traversable else robots, paired
-                )
+                else profile_masks(rec, ref.position, name, known, paired)
             )
             if masks is None:
                 continue
@@ -307,7 +322,10 @@ def plan_batch(
                 sample_seed(seed, epoch, ref.uid, r, 0),
                 sample_seed(seed, epoch, ref.uid, r, 1),
             )
-            drawn = plan_frame(masks, suit[b, r], cfg, global_batch, seeds)
+            s = suit[b, r]
+            if geometric_demotion and r not in perturbed and borrows_every_route(rec, name, known):
+                s = demote_rough(s, rec, ref.position, name)
+            drawn = plan_frame(masks, s, cfg, global_batch, seeds)
             for term, (pos, neg, n_dem) in drawn.items():
                 lists = acc[(r, term)]
                 lists[0].append(torch.full_like(pos, b))
@@ -469,6 +487,7 @@ def validate(
             len(chunk),
             cfg.paired_labels,
             catworld_labels_real_robots=cfg.catworld_labels_real_robots,
+            geometric_demotion=cfg.geometric_demotion,
         )
         res = cat_loss(out.features, profile_prototypes(model), samples, cfg.loss, names)
         n_pos = sum(c for k, c in res.counts.items())
@@ -725,6 +744,7 @@ def train_step(
         cfg.paired_labels,
         perturbed,
         cfg.catworld_labels_real_robots,
+        cfg.geometric_demotion,
     )
     res = cat_loss(out.features, profile_prototypes(model), samples, cfg.loss, names, col)
     opt.zero_grad(set_to_none=True)

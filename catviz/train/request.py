@@ -16,6 +16,7 @@ from catviz.profiles import DEFAULT_PROFILES_PATH
 from catviz.train.settings import (
     DENSE_FALLBACK,
     EVERY,
+    GEOMETRIC_DEMOTION,
     NEGATIVE_SOURCES,
     REAL_CATWORLD_LABELS,
     REAL_NEGATIVES,
@@ -73,6 +74,7 @@ class TrainRequest:
     real_negatives: str = REAL_NEGATIVES
     real_shared_labels: bool = REAL_SHARED_LABELS
     real_catworld_labels: bool = REAL_CATWORLD_LABELS
+    geometric_demotion: bool = GEOMETRIC_DEMOTION
     labels: Path | None = None
     dense_fallback: str = DENSE_FALLBACK
     init: Path = CATWORLD_CHECKPOINT
@@ -151,6 +153,7 @@ def train_checkpoint(req: TrainRequest) -> None:
         val_every=req.val_every,
         lr_schedule=req.lr_schedule,
         catworld_labels_real_robots=req.real_catworld_labels,
+        geometric_demotion=req.geometric_demotion,
     )
     pretrain_cfg = replace(PretrainConfig(), seed=req.seed)
     head_cfg = replace(HeadFitConfig(), seed=req.seed)

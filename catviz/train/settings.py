@@ -31,6 +31,10 @@ REAL_SHARED_LABELS = False
 # 1 from scratch, the street and the capability gap holding (docs/real-runs.md).
 REAL_CATWORLD_LABELS = True
 
+# Whether profiles without recordings also demote borrowed route pixels that are too steep
+# or too stepped for them (TrainConfig.geometric_demotion; docs/real-runs.md).
+GEOMETRIC_DEMOTION = True
+
 TERMS = ("traj", "mask")
 
 
@@ -96,6 +100,12 @@ class TrainConfig:
         route in the frame, its vector demoting what it cannot cross. Off, such a profile has
         no label on any catworld frame (no paired run of it exists), so its catworld map
         is whatever its street frames taught.
+    geometric_demotion: where a profile without recordings learns from every route in a
+        catworld frame, the route pixels whose step or slope (from the frame's depth)
+        exceeds its ``max_step_m`` / ``max_slope_deg`` are demoted as its vector demotes
+        classes (:mod:`catviz.geometry.elevation`). A departure: the paper demotes by
+        class alone, so a robot that cannot climb 3 cm learned kerbs and ramps from a
+        legged robot's route as ground.
     """
 
     epochs: int = 6
@@ -111,6 +121,7 @@ class TrainConfig:
     bf16: bool = False
     lr_schedule: str = "cosine"
     catworld_labels_real_robots: bool = REAL_CATWORLD_LABELS
+    geometric_demotion: bool = GEOMETRIC_DEMOTION
     loss: LossConfig = field(default_factory=LossConfig)
 
     def to_dict(self) -> dict[str, Any]:

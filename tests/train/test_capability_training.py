@@ -152,6 +152,38 @@ def test_a_perturbed_profile_learns_every_route_minus_what_its_vector_demotes():
     assert {1, 2} <= cols(pert[(1, "traj")].neg_pix)
 
 
+def test_a_profile_without_recordings_demotes_route_pixels_too_rough_for_it():
+    rec = _two_route_recording()
+    rough = torch.zeros(1, 8, 8, dtype=torch.bool)
+    rough[:, 5:, 6] = True  # column 6 of the paved route: a kerb, say
+    own_rough = torch.zeros_like(rough)
+    own_rough[:, 5:, 1] = True  # and column 1 of the legged robot's own route
+    rec.too_rough = {"differential": rough, "legged": own_rough}
+    data = _TrainData([rec], [FrameRef(0, 0, 0)], [])
+    names = ("wheeled", "legged", "differential")
+    cfg = LossConfig(traj_positives=64, traj_negatives=64, mask_positives=8, mask_negatives=8)
+    suit = torch.ones(1, 3, 8, 8)  # every class suits every profile: geometry alone decides
+    cols = lambda pix: set((pix % 8).tolist())  # noqa: E731
+
+    def traj(drawn, r: int):
+        return drawn[(r, "traj")]
+
+    off = plan_batch(data, data.train, suit, names, cfg, 0, 0, 1)
+    on = plan_batch(data, data.train, suit, names, cfg, 0, 0, 1, geometric_demotion=True)
+    # the differential borrows both routes: without geometry all of them are positives
+    assert cols(traj(off, 2).pos_pix) == {1, 2, 5, 6} and traj(off, 2).demoted == 0
+    # with it the kerb column is demoted (a hard negative), the rest stays
+    assert cols(traj(on, 2).pos_pix) == {1, 2, 5}
+    assert traj(on, 2).demoted == int(rough.sum()) and 6 in cols(traj(on, 2).neg_pix)
+    # the legged robot drove its route itself: its own geometry is no news to it
+    assert torch.equal(traj(on, 1).pos_pix, traj(off, 1).pos_pix) and traj(on, 1).demoted == 0
+    # a perturbed vector learns what its vector says, not the profile's limits
+    pert = plan_batch(
+        data, data.train, suit, names, cfg, 0, 0, 1, perturbed=(2,), geometric_demotion=True
+    )
+    assert 6 in cols(traj(pert, 2).pos_pix)
+
+
 def test_capability_gap_per_region_on_a_known_map():
     rec = _two_route_recording()
     scores = np.zeros((2, 8, 8))

@@ -18,7 +18,7 @@ from catviz.labels.storage import LabelRecord, LabelStore
 from catviz.perception.encoders import build_encoder
 from catviz.perception.segmenter import build_segmenter
 from catviz.profiles import load_profiles
-from catviz.train.dataset import encoder_key, load_recording, split_frames
+from catviz.train.dataset import encoder_key, load_recording, rough_masks, split_frames
 from catviz.train.densify import densify
 
 RUN = RECORDINGS_DIR / "stairs-plaza_legged"
@@ -63,6 +63,16 @@ def test_feature_cache_and_labels(tmp_path):
     assert load_file(str(files[0]))["stamp_ns"].tolist() == first.stamp_ns.tolist()
     again = load_recording(RUN, encoder=enc, segmenter=seg, **kw)
     assert any("from the cache" in s for s in logs[-2:]) and torch.equal(again.f_vis, first.f_vis)
+    # geometry: per profile, the pixels its step and slope limits rule out (off by default)
+    assert first.too_rough == {}
+    rough = load_recording(RUN, encoder=enc, segmenter=seg, geometry=True, **kw).too_rough
+    assert set(rough) == set(profiles) and rough["legged"].shape == (3, 224, 224)
+    assert torch.equal(
+        rough["differential"][0],
+        torch.from_numpy(rough_masks(frame, profiles, 224)["differential"]),
+    )
+    share = {k: float(v.float().mean()) for k, v in rough.items()}
+    assert share["differential"] > share["wheeled"] > share["legged"]  # 3 cm, 5 cm, 25 cm steps
     # other encoder weights: another key, recomputed
     enc2, seg2 = lite_modules(1)
     assert encoder_key(enc2, seg2) != encoder_key(enc, seg)
