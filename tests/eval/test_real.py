@@ -219,3 +219,7 @@ def test_the_real_recipe_reads_log_depth_and_trains_the_cars_profile_on_its_rout
     enc, cfg = recipe("--real-catworld-labels")  # nothing real: nothing to label
     assert enc.depth_scale == "linear" and cfg.real is None
     assert not cfg.train_config.catworld_labels_real_robots
+    # geometric demotion: on by default, --no-geometric-demotion for class demotion alone
+    assert cfg.train_config.geometric_demotion
+    _, cfg = recipe("--no-geometric-demotion")
+    assert not cfg.train_config.geometric_demotion

@@ -144,6 +144,7 @@ def test_train_command_options():
         "--lr-schedule",
         "--real",
         "--hold-out-route",
+        "--geometric-demotion",
     ):
         assert opt in result.output
 
