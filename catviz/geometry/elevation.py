@@ -17,8 +17,9 @@ from what the camera sees instead of the scene's height field:
 3. **slope** of a cell: the gradient of the mean cell height averaged over a square as
    wide as the robot (``slope_windows_m``; normalised convolution, so cells nobody saw do
    not count);
-4. every pixel reads its cell. Pixels without depth, beyond ``range_m`` or in a cell too
-   thinly seen have no verdict (NaN): callers treat them as "no evidence", never as a step.
+4. every pixel reads its cell. Pixels without depth or beyond ``range_m`` have no verdict
+   (NaN): callers treat them as "no evidence", never as a step. A cell seen by one point
+   counts as seen; its neighbours nobody saw add nothing to its step.
 
 Units: metres and degrees; images (H, W) in the camera's pixels.
 """
@@ -38,9 +39,9 @@ from catviz.geometry.camera import CameraModel
 class ElevationGrid:
     """Cell size, reach and spread of the one-frame grid (metres)."""
 
-    cell_m: float = 0.025  # catworld's grid
+    cell_m: float = 0.025  # catworld's scene grid (catviz.synth.scenes.GRID_RES_M)
     range_m: float = 8.0  # farther ground is seen too coarsely to call a 3 cm step
-    spread_m: float = 0.1  # catworld's STEP_SPREAD_M
+    spread_m: float = 0.1  # catviz.synth.groundtruth.STEP_SPREAD_M
 
 
 @dataclass(frozen=True)
