@@ -100,6 +100,18 @@ def in_image(camera: CameraModel, uv: np.ndarray) -> np.ndarray:
     )
 
 
+def depth_image_points(camera: CameraModel, depth: np.ndarray) -> np.ndarray:
+    """(H, W, 3) float32: the optical-frame point of every pixel of ``depth`` (H, W, metres
+    along the optical axis at ``camera``'s size; NaN or 0 stays NaN or 0 in all three).
+    Distortion is ignored, as in :func:`backproject_depth`."""
+    h, w = depth.shape
+    fx, fy, cx, cy = camera.K[0, 0], camera.K[1, 1], camera.K[0, 2], camera.K[1, 2]
+    u = np.arange(w, dtype=np.float32)[None, :]
+    v = np.arange(h, dtype=np.float32)[:, None]
+    z = depth.astype(np.float32)
+    return np.stack([(u - cx) / fx * z, (v - cy) / fy * z, z], axis=-1)
+
+
 def backproject_depth(
     camera: CameraModel, depth: np.ndarray, stride: int = 1
 ) -> tuple[np.ndarray, np.ndarray]:

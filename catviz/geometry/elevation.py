@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from catviz.geometry.camera import CameraModel
+from catviz.geometry.camera import CameraModel, depth_image_points
 
 
 @dataclass(frozen=True)
@@ -73,15 +73,10 @@ def pixel_geometry(
     slope_windows_m: the averaging squares of the slope (robots' footprint widths).
     """
     g = grid or ElevationGrid()
-    h, w = depth.shape
-    unknown = np.full((h, w), np.nan, np.float32)
-    fx, fy, cx, cy = camera.K[0, 0], camera.K[1, 1], camera.K[0, 2], camera.K[1, 2]
-    z = depth.astype(np.float32)
+    unknown = np.full(depth.shape, np.nan, np.float32)
     with np.errstate(invalid="ignore"):
-        valid = np.isfinite(z) & (z > 0)
-    u = np.arange(w, dtype=np.float32)[None, :]
-    v = np.arange(h, dtype=np.float32)[:, None]
-    pts_cam = np.stack([(u - cx) / fx * z, (v - cy) / fy * z, z], axis=-1)[valid]  # (n, 3)
+        valid = np.isfinite(depth) & (depth > 0)
+    pts_cam = depth_image_points(camera, depth)[valid]  # (n, 3)
     T = np.asarray(T_world_cam, np.float64)
     pts = pts_cam @ T[:3, :3].T.astype(np.float32) + T[:3, 3].astype(np.float32)
     near = np.hypot(pts[:, 0] - T[0, 3], pts[:, 1] - T[1, 3]) <= g.range_m

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from catviz.core.errors import CatvizError
-from catviz.geometry.camera import CameraModel
+from catviz.geometry.camera import CameraModel, depth_image_points
 
 
 @dataclass(frozen=True)
@@ -79,13 +79,9 @@ def ground_masks(
     axis, NaN invalid; ``camera`` the intrinsics at that size; ``T_base_cam`` (4, 4) the
     pose of the camera optical frame in base_link."""
     rule = rule or GroundRule()
-    h, w = depth.shape
-    fx, fy, cx, cy = camera.K[0, 0], camera.K[1, 1], camera.K[0, 2], camera.K[1, 2]
-    u = np.arange(w, dtype=np.float32)[None, :]
-    v = np.arange(h, dtype=np.float32)[:, None]
     z = depth.astype(np.float32)
-    pts_cam = np.stack(
-        [(u - cx) / fx * z, (v - cy) / fy * z, z, np.ones_like(z)], axis=-1
+    pts_cam = np.concatenate(
+        [depth_image_points(camera, depth), np.ones_like(z)[..., None]], axis=-1
     )  # (H, W, 4)
     pts = pts_cam @ np.asarray(T_base_cam, np.float32).T
     x, y, height = pts[..., 0], pts[..., 1], pts[..., 2]
