@@ -28,6 +28,42 @@ def test_importing_catviz_sets_the_wait_policy_and_keeps_what_the_user_set():
     assert out.stdout.split() == ["ACTIVE", "0"], out.stderr
 
 
+# Three 12 MB arrays made and freed, 20 times: the page faults of the last 20 rounds.
+_FAULTS = """
+import resource, sys
+if sys.argv[1] == "catviz":
+    import catviz
+import numpy as np
+
+def rounds(n):
+    for _ in range(n):
+        xs = [np.ones(3_000_000, np.float32) for _ in range(3)]
+        del xs
+
+rounds(2)
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+rounds(20)
+print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+"""
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="glibc's malloc: Linux")
+def test_importing_catviz_keeps_freed_memory_for_the_next_frame_instead_of_faulting_it_in():
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_")}
+
+    def faults(mode: str) -> int:
+        out = subprocess.run(
+            [sys.executable, "-c", _FAULTS, mode], env=env, capture_output=True, text=True
+        )
+        assert out.returncode == 0, out.stderr
+        return int(out.stdout)
+
+    # glibc by itself hands the 36 MB back and faults it in again every round (~1,200
+    # faults a round here); after `import catviz` the rounds reuse the same pages
+    assert faults("plain") > 20 * 500
+    assert faults("catviz") < 1_000
+
+
 def test_default_threads_are_the_available_cores_unless_the_user_said(monkeypatch):
     monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
     monkeypatch.setattr(threads, "available_cores", lambda: 2)

@@ -20,6 +20,10 @@ other engineers' jobs ran beside it (details and numbers: docs/performance.md):
 - **OpenCV and numba** start a thread per core by default; they get the policy's count.
 - **Rerun's** batcher and writer threads used 0.3 s of CPU over a 120-frame replay:
   left alone.
+- **glibc's allocator** handed the decoder's activations (MBs each) back to the kernel
+  as soon as torch freed them and faulted fresh zeroed pages in for the next frame's:
+  23,000 page faults and 44 ms of kernel time per 4-profile frame, a quarter of it.
+  catviz keeps freed memory for reuse instead (:func:`keep_freed_memory`).
 
 The count is ``--threads N`` on the commands that compute, else :func:`default_threads`
 (the cores this process may use, or ``OMP_NUM_THREADS`` when the user set it).
@@ -54,10 +58,47 @@ R = TypeVar("R")
 _threads: int | None = None  # the count apply_threads set, None before
 
 
+# glibc malloc: blocks up to this size come from the heap, not a mapping of their own;
+# and up to this much free memory stays at a heap's top (per arena) for the next
+# frame's tensors. Setting either fixes both, so both are set. 32 MiB is the largest
+# mmap threshold glibc accepts on 64-bit; a frame's largest activation is ~13 MB.
+MMAP_THRESHOLD_BYTES = 32 << 20
+TRIM_THRESHOLD_BYTES = 256 << 20
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's malloc.h mallopt parameters
+
+
 def configure_environment() -> None:
     """Set :data:`LIBRARY_ENV` where the user has not (called when catviz is imported)."""
     for key, value in LIBRARY_ENV.items():
         os.environ.setdefault(key, value)
+
+
+def keep_freed_memory() -> bool:
+    """Make glibc's malloc keep freed blocks for reuse (:data:`MMAP_THRESHOLD_BYTES`,
+    :data:`TRIM_THRESHOLD_BYTES`) instead of unmapping them; True when it applied.
+
+    By default each large tensor is a mapping of its own, unmapped when freed, or the
+    heap is trimmed back to the kernel as soon as a few MB at its top are free; either
+    way the next frame's tensors fault in fresh pages that the kernel zeroes first (the
+    module docstring has the cost). The price: up to 256 MiB of freed memory per malloc
+    arena stays with the process. A no-op where the C library is not glibc, and where
+    the user set ``MALLOC_MMAP_THRESHOLD_`` or ``MALLOC_TRIM_THRESHOLD_`` themselves.
+    """
+    if sys.platform != "linux" or any(
+        k in os.environ for k in ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_")
+    ):
+        return False
+    import ctypes
+
+    try:
+        mallopt = ctypes.CDLL(None).mallopt  # glibc's; musl has no mallopt to find
+    except (OSError, AttributeError):
+        return False
+    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+    return bool(
+        mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)
+        and mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES)
+    )
 
 
 def available_cores() -> int:
