@@ -86,7 +86,9 @@ def pixel_geometry(
     xy = pts[near, :2]
     origin = xy.min(axis=0)
     cells = np.floor((xy - origin) / g.cell_m).astype(np.int64)
-    ny, nx = int(cells[:, 1].max()) + 1, int(cells[:, 0].max()) + 1
+    # at least 2 x 2 (a gradient needs two cells a side): a camera facing a wall sees
+    # one column of cells
+    ny, nx = max(2, int(cells[:, 1].max()) + 1), max(2, int(cells[:, 0].max()) + 1)
     flat = cells[:, 1] * nx + cells[:, 0]
     height = pts[near, 2]
     # Empty cells hold the lowest (highest) height any point has, so they add nothing.

@@ -96,3 +96,13 @@ def test_pixels_without_depth_or_beyond_the_range_have_no_verdict():
     assert far.any() and np.isnan(geo.step_m[far]).all()
     empty = pixel_geometry(CAMERA, np.full((H, W), np.nan, np.float32), T_WORLD_CAM, [0.5])
     assert np.isnan(empty.step_m).all() and np.isnan(empty.slope_deg[0.5]).all()
+
+
+def test_a_camera_facing_a_wall_sees_one_column_of_cells_and_gets_its_step():
+    level = make_T(R_BODY_OPTICAL, [0, 0, 0.5])  # looking along +x, not pitched
+    depth = np.full((H, W), 1.0, np.float32)  # a wall 1 m ahead: x = 1 for every pixel
+    depth[:, : W // 2] = np.nan  # half of it out of sight
+    geo = pixel_geometry(CAMERA, depth, level, [0.5])
+    seen = np.isfinite(depth)
+    assert np.all(geo.step_m[seen] > 0.5)  # a wall is one tall step
+    assert np.isnan(geo.step_m[~seen]).all()
