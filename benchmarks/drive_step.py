@@ -2,9 +2,9 @@
 model, the planner), the old step beside the new one, fp32 on the shipped model:
 
 - old: the paper's greedy pursuit, a map every control step (``--planner pursuit``);
-- new: the grid planner with a perception update (render, sensor, model, fusion) every
-  ``MAP_EVERY["grid"]`` (3) control steps; the grid carries the map in between, the
-  planner plans on it every step (``--planner grid``, the default).
+- new: the grid planner with a perception update (render, sensor, model, the geometry
+  layer and fusion) every ``MAP_EVERY["grid"]`` (3) control steps; the grid carries the
+  map in between, the planner plans on it every step (``--planner grid``, the default).
 
 Per stage the median time of one call, and the step: each stage's median times its calls
 per control step (1, or 1/3 for the perception stages of the new step), summed; the
@@ -39,7 +39,7 @@ from catviz.core.topics import CAMERA_FRAME
 from catviz.drive.trial import MAP_EVERY, base_pose, goal_x
 from catviz.geometry.camera import CameraModel, millimetres_to_metres
 from catviz.pipeline import footprint_for
-from catviz.planner.grid import Goal, GridPlanner, compile_search
+from catviz.planner.grid import Goal, GridPlanner, StepLimits, compile_search
 from catviz.planner.pursuit import plan_on_map
 from catviz.profiles import load_profiles
 from catviz.synth.renderer import CameraModel as RenderCamera
@@ -81,6 +81,7 @@ def main() -> None:
             profile.horizon_m,
             Goal((1.0, 0.0), goal_x(scene)),
             body_length_m=0.5,
+            steps=StepLimits.of(profile),  # the geometry layer, as catviz drive has it
         )
         times = {c: {s: [] for s in STAGES} for c in tables}
         steps = (args.updates + 2) * every  # the first two updates warm up

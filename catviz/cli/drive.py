@@ -45,6 +45,15 @@ def drive(
     ] = "wheeled",
     map_source: Annotated[str, typer.Option("--map", help=MAP_HELP)] = "cat",
     planner: Annotated[str, typer.Option("--planner", help=PLANNER_HELP)] = "grid",
+    geometry: Annotated[
+        bool,
+        typer.Option(
+            "--geometry/--no-geometry",
+            help="grid: a geometry layer beside the map, steps and slopes from the "
+            "depth beyond the profile's max_step_m / max_slope_deg masked whatever "
+            "the map says (an elevation layer, as a deployed stack keeps one).",
+        ),
+    ] = True,
     checkpoint: opts.CheckpointOpt = None,
     constant_map: Annotated[
         Path | None,
@@ -175,6 +184,7 @@ def drive(
             profile=profile,
             map_source=map_source,
             planner=planner,
+            geometry=geometry,
             checkpoint=checkpoint,
             constant_map=constant_map,
             out=out,

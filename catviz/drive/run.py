@@ -36,6 +36,7 @@ class DriveRequest:
     profile: str = "wheeled"
     map_source: str = "cat"
     planner: str = "grid"
+    geometry: bool = True
     checkpoint: Path | None = None
     constant_map: Path | None = None
     out: Path = Path("drives")
@@ -171,6 +172,7 @@ def run_drive(req: DriveRequest) -> None:
             timeout_s=req.timeout,
             rate_hz=req.rate,
             map_every=req.map_every,
+            geometry=req.geometry,
             bags=req.bags,
             profiles_file=req.profiles_file,
             profile_set=known,
@@ -221,6 +223,7 @@ def run_drive(req: DriveRequest) -> None:
             req.planner,
             req.map_every,
             req.start_yaw,
+            req.geometry,
         )
         result = drive_one(config, req.out, sources, known, req.progress, view)
         print(

@@ -50,7 +50,7 @@ from catviz.core.topics import CAMERA_FRAME, gt_traversable_topic
 from catviz.geometry.camera import CameraModel, millimetres_to_metres
 from catviz.geometry.trajectory import Footprint
 from catviz.pipeline import footprint_for
-from catviz.planner.grid import Command, Goal, GridPlanner
+from catviz.planner.grid import Command, Goal, GridPlanner, StepLimits
 from catviz.planner.pursuit import plan_on_map
 from catviz.profiles import ProfileSet, RobotProfile
 from catviz.synth.groundtruth import rules_for, traversable_cells, traversable_mask
@@ -90,7 +90,8 @@ class TrialConfig:
     start's distance before the course's start (m: the routes start at x = 0, facing
     the first obstacle; a start further back lets the planner see it coming), the
     planner (:data:`PLANNERS`), the control steps per perception update (None: the
-    planner's :data:`MAP_EVERY`) and the start's heading (degrees from +x)."""
+    planner's :data:`MAP_EVERY`), the start's heading (degrees from +x) and whether the
+    grid planner's geometry layer (steps and slopes from depth) vetoes the map."""
 
     scene: str
     seed: int
@@ -103,6 +104,7 @@ class TrialConfig:
     planner: str = "grid"
     map_every: int | None = None
     start_yaw_deg: float = 0.0
+    geometry: bool = True
 
     @property
     def perceive_every(self) -> int:
@@ -115,6 +117,7 @@ class TrialConfig:
         x = f"_back{self.start_back_m:.1f}" if self.start_back_m else ""
         a = f"_yaw{self.start_yaw_deg:+.0f}" if self.start_yaw_deg else ""
         p = "" if self.planner == "grid" else f"_{self.planner}"
+        p += "" if self.geometry or self.planner != "grid" else "_nogeo"
         return f"drive_{self.scene}-s{self.seed}{x}{y}{a}_{self.profile}_{self.map_source}{p}"
 
 
@@ -390,6 +393,7 @@ def make_driver(
             profile.horizon_m,
             Goal((1.0, 0.0), goal),
             body_length_m=BODY_LENGTH_M,
+            steps=StepLimits.of(profile) if config.geometry else None,
         )
     )
 

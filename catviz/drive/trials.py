@@ -321,6 +321,7 @@ def run_trials(
     timeout_s: float,
     rate_hz: float,
     map_every: int | None = None,
+    geometry: bool = True,
     bags: Path | None = None,
     profiles_file: Path | None = None,
     workers: int = 1,
@@ -378,6 +379,7 @@ def run_trials(
                             arm.planner,
                             map_every,
                             start.yaw_deg,
+                            geometry,
                         )
                         jobs.append(
                             _job(
@@ -575,6 +577,7 @@ def trials_tables(
             "ones (only the prototypes tell the profiles apart); semantic prior = the "
             "segmenter x the profile's vector; constant map = the mean training "
             "trajectory mask, one map for every frame and profile.",
+            _geometry_note(results),
         ],
     )
     targets = target_table(by, profiles)
@@ -589,6 +592,19 @@ def trials_tables(
         rows,
     )
     return [summary, targets, breakdown]
+
+
+def _geometry_note(results: Sequence[TrialResult]) -> str:
+    """Whether the grid planner's trials had the geometry layer (the table's footnote)."""
+    grid = {r.config.geometry for r in results if r.config.planner == "grid"}
+    if grid == {True}:
+        return (
+            "grid planner: with the geometry layer on every map (steps and slopes from "
+            "depth beyond the profile's limits masked; --no-geometry: the map alone)."
+        )
+    if grid == {False}:
+        return "grid planner: the map alone (--no-geometry: no geometry layer)."
+    return "grid planner: some trials with the geometry layer, some without."
 
 
 def target_table(by: dict[tuple, list[TrialResult]], profiles: Sequence[str]) -> Table:

@@ -5,6 +5,8 @@ A robot's traversability vector says which *terrain classes* it can cross; its
 where a profile borrows another robot's route (a route a legged robot walked over a kerb
 is no label for a robot that cannot climb 3 cm): route pixels whose geometry exceeds the
 profile's limits are demoted as its vector demotes classes (:mod:`catviz.train.loop`).
+The grid planner's geometry layer masks them whatever the map says
+(:func:`catviz.planner.grid.rough_cells`).
 
 The rules mirror catworld's ground truth (:mod:`catviz.synth.groundtruth`) on a grid built
 from what the camera sees instead of the scene's height field:

@@ -11,7 +11,10 @@ Each perception update (:meth:`GridPlanner.observe`):
 1. every cell of the profile's map (the model's square on the (T + 1) / 2 scale) is
    lifted to the ground with depth (:func:`catviz.planner.pursuit.ground_points`: the
    back-projected point dropped to the ground, the ground plane where depth is missing),
-   out to the profile's horizon, and moved into ``odom`` with the robot's pose;
+   out to the profile's horizon, and moved into ``odom`` with the robot's pose; with
+   the **geometry layer** (``steps``), a cell whose share of the image holds a step or
+   slope beyond the base's limits, from the same depth (a one-frame elevation grid,
+   :mod:`catviz.geometry.elevation`), gets the map value 0 first (:func:`rough_cells`);
 2. the points are binned into a **rolling grid** of :attr:`GridSettings.cell_m` cells
    centred on the robot (:class:`LocalGrid`): a cell's observation is the mean map value
    of the points in it, blended with what the cell held if it was seen within the
@@ -53,8 +56,11 @@ Departures from the paper's planner (Sec. IV), each one what a deployed stack ha
 the memory (steps 1-3: the paper plans on the current image only), the turn on the spot
 (step 6: the paper's pursuit only drives arcs), the search toward a goal over the
 grid (steps 4-5: the paper aims at the furthest reachable pixel and drives the straight
-line to it) and the commitment to the last plan (step 4: the paper keeps no plan from
-one image to the next). The maps, their threshold and the footprint are the paper's.
+line to it), the commitment to the last plan (step 4: the paper keeps no plan from
+one image to the next) and the geometry layer (step 1: the paper's planner reads the
+map alone; a deployed stack keeps an elevation layer beside the learned one, and a
+step a few centimetres high along a dropped kerb's side is below what the map resolves,
+docs/planner.md). The maps, their threshold and the footprint are the paper's.
 """
 
 from __future__ import annotations
@@ -68,9 +74,10 @@ import numpy as np
 from numba import njit
 
 from catviz.geometry.camera import CameraModel
+from catviz.geometry.elevation import ElevationGrid, pixel_geometry
 from catviz.geometry.trajectory import Footprint
 from catviz.planner.pursuit import camera_pixels, curvature_to, ground_points
-from catviz.profiles import PlannerLimits
+from catviz.profiles import PlannerLimits, RobotProfile
 
 EDGE_REL = 0.25  # depth edges: a 3 x 3 neighbourhood spanning this share of the depth
 _K3 = np.ones((3, 3), np.uint8)
@@ -241,6 +248,51 @@ def cell_samples(image: np.ndarray, camera: CameraModel, n: int) -> np.ndarray:
     return image[rows, cols]
 
 
+# The geometry layer's reach (m from the camera). Out to 8 m (the elevation grid's
+# default) the sensor's depth noise made false steps that stopped the wheeled robot on
+# the ground truth's own map (42/50 against 49/50 without the layer); within 4 m it
+# still sees a kerb's side metres before it reaches it (docs/planner.md).
+GEOMETRY_RANGE_M = 4.0
+
+
+@dataclass(frozen=True)
+class StepLimits:
+    """What the base can climb, for the geometry layer (:func:`rough_cells`): the
+    highest step (m) and the steepest slope (degrees) averaged over a square ``window_m``
+    wide (the robot's width), catworld's ground-truth rules, judged out to ``range_m``."""
+
+    max_step_m: float
+    max_slope_deg: float
+    window_m: float
+    range_m: float = GEOMETRY_RANGE_M
+
+    @classmethod
+    def of(cls, profile: RobotProfile) -> StepLimits:
+        return cls(profile.max_step_m, profile.max_slope_deg, profile.footprint_width_m)
+
+
+def rough_cells(
+    depth: np.ndarray,
+    camera: CameraModel,
+    T_odom_cam: np.ndarray,
+    limits: StepLimits,
+    n: int,
+) -> np.ndarray:
+    """(n, n) bool: the map cells whose share of the image holds a pixel whose step or
+    slope, from this frame's depth (:func:`catviz.geometry.elevation.pixel_geometry`),
+    exceeds ``limits``; pixels without a verdict (no depth, beyond its reach) count as
+    no step. T_odom_cam: the optical frame's pose with z up (heights are only compared
+    with each other, so the base's height may be left at 0). A step's riser is a band a
+    few pixels wide: each cell takes the maximum over its block of the image, not the
+    one pixel at its centre that :func:`cell_samples` reads."""
+    reach = ElevationGrid(range_m=limits.range_m)
+    geo = pixel_geometry(camera, depth, T_odom_cam, [limits.window_m], reach)
+    rough = geo.exceeds(limits.max_step_m, limits.max_slope_deg, limits.window_m)
+    h, w = rough.shape
+    block = np.ones((math.ceil(h / n), math.ceil(w / n)), np.uint8)
+    return cell_samples(cv2.dilate(rough.astype(np.uint8), block), camera, n) > 0
+
+
 def _disk(radius_cells: float) -> np.ndarray:
     r = max(0, math.ceil(radius_cells - 1e-9))
     yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
@@ -401,7 +453,8 @@ class GridPlanner:
     """One profile's local grid and planner (see the module docstring). ``T_base_cam``:
     the optical frame's pose in the base frame; ``max_range_m``: the furthest ground
     point fused (the profile's horizon); ``body_length_m``: the base's length (default:
-    as long as the footprint is wide)."""
+    as long as the footprint is wide); ``steps``: the base's step and slope limits for
+    the geometry layer (None: the map alone decides)."""
 
     def __init__(
         self,
@@ -413,8 +466,10 @@ class GridPlanner:
         goal: Goal,
         settings: GridSettings | None = None,
         body_length_m: float | None = None,
+        steps: StepLimits | None = None,
     ) -> None:
         self.camera = camera
+        self.steps = steps
         self.body_length_m = footprint.width_m if body_length_m is None else body_length_m
         self.T_base_cam = T_base_cam
         self.limits = limits
@@ -444,7 +499,8 @@ class GridPlanner:
     ) -> None:
         """Fuse one map (N, N) on the (T + 1) / 2 scale with its depth (H, W metres, NaN
         invalid, or None: the ground plane) seen from ``pose`` (x, y, yaw in odom) at
-        ``now_s`` (steps 1-3)."""
+        ``now_s`` (steps 1-3; with ``steps``, the geometry layer first: a cell the depth
+        shows too stepped or steep for the base gets map value 0)."""
         x, y, yaw = pose
         self._follow(x, y)
         n = traversability.shape[0]
@@ -452,6 +508,11 @@ class GridPlanner:
             self.camera, self.T_base_cam, depth, n, -self.footprint.ground_offset_m
         ).reshape(-1, 2)
         values = np.asarray(traversability, np.float64).reshape(-1)
+        if self.steps is not None and depth is not None:
+            c, s = math.cos(yaw), math.sin(yaw)
+            T_odom_base = np.array([[c, -s, 0, x], [s, c, 0, y], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+            rough = rough_cells(depth, self.camera, T_odom_base @ self.T_base_cam, self.steps, n)
+            values = np.where(rough.reshape(-1), 0.0, values)
         ok = np.isfinite(xy[:, 0]) & (np.hypot(xy[:, 0], xy[:, 1]) <= self.max_range_m)
         if depth is not None:
             ok &= ~cell_samples(depth_edges(depth), self.camera, n).reshape(-1)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -247,6 +248,22 @@ def test_trials_tables_count_successes_failure_reasons_and_targets():
     assert got["CAT - uniform capability, wheeled"] == ["+50", "+20", "met"]
     assert got["CAT - uniform capability, all"] == ["+20", "+20", "met"]
     assert breakdown.rows[0][:3] == ["street-kerb", "wheeled", "100% [51%–100%] 4/4"]
+    assert any("with the geometry layer" in n for n in summary.notes)
+    alone = [TrialResult(replace(r.config, geometry=False), *_rest(r)) for r in results]
+    assert any("the map alone" in n for n in trials_tables(alone, arms, ["wheeled"])[0].notes)
+
+
+def _rest(r: TrialResult) -> tuple:
+    return (r.outcome, r.time_s, r.distance_m, r.steps, r.crossing_steps)
+
+
+def test_a_trial_without_the_geometry_layer_is_named_and_filed_apart():
+    with_layer = TrialConfig("street-kerb", 3000, "wheeled", "cat")
+    alone = replace(with_layer, geometry=False)
+    assert alone.name == with_layer.name + "_nogeo"
+    # the pursuit never had the layer: one name either way
+    pursuit = replace(with_layer, planner="pursuit")
+    assert replace(pursuit, geometry=False).name == pursuit.name
 
 
 def test_cli_trials_write_the_table_and_resume(tmp_path):

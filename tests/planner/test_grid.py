@@ -1,6 +1,7 @@
 """The grid planner on constructed grids and maps with a known answer: fusion and memory,
 the search round a wall through its gap, turning on the spot, backing out of a blocked
-cell, and the depth-edge filter that keeps an obstacle's value off the ground behind it.
+cell, the depth-edge filter that keeps an obstacle's value off the ground behind it, and
+the geometry layer that masks a kerb the map calls free.
 
 The maps of :func:`ground_map` are drawn on the ground (as in test_planner.py): every map
 cell is lifted to the ground plane of a camera 0.5 m up, pitched 12 deg down."""
@@ -17,16 +18,17 @@ from catviz.planner.grid import (
     GridPlanner,
     GridSettings,
     LocalGrid,
+    StepLimits,
     cost_grid,
     depth_edges,
 )
 from catviz.profiles import PlannerLimits
-from tests.planner._rig import CAMERA, FOOTPRINT, HIGH, LOW, T_BASE_CAM, ground_map
+from tests.planner._rig import CAMERA, FOOTPRINT, HIGH, LOW, T_BASE_CAM, N, ground_map
 
 LIMITS = PlannerLimits(threshold=0.5, lookahead_m=2.0, speed_mps=0.8, min_turn_radius_m=0.5)
 
 
-def planner(goal_x: float = 6.0, **settings) -> GridPlanner:
+def planner(goal_x: float = 6.0, steps: StepLimits | None = None, **settings) -> GridPlanner:
     return GridPlanner(
         CAMERA,
         T_BASE_CAM,
@@ -36,6 +38,7 @@ def planner(goal_x: float = 6.0, **settings) -> GridPlanner:
         Goal((1.0, 0.0), goal_x),
         GridSettings(**settings),
         body_length_m=0.5,
+        steps=steps,
     )
 
 
@@ -179,3 +182,41 @@ def test_depth_edges_flag_silhouettes_not_flat_ground():
     edges = depth_edges(box)
     assert edges[111:113, 100:140].all() and edges[112:130, 99].all()
     assert not edges[114:128, 102:138].any()  # its inside is not
+
+
+def kerb_ahead_depth(at_x: float, rise: float) -> np.ndarray:
+    """(H, W) depth (m along the optical axis) of flat ground with a ``rise`` kerb across
+    the way at base x = ``at_x``, ray-cast exactly; NaN where a ray meets nothing."""
+    v, u = np.mgrid[0 : CAMERA.height, 0 : CAMERA.width].astype(float)
+    K = CAMERA.K
+    rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
+    d = rays @ T_BASE_CAM[:3, :3].T  # base-frame directions of z = 1 rays
+    c = T_BASE_CAM[:3, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_low = -c[2] / d[..., 2]
+        t_face = (at_x - c[0]) / d[..., 0]
+        t_high = (rise - c[2]) / d[..., 2]
+    x_low = c[0] + t_low * d[..., 0]
+    z_face = c[2] + t_face * d[..., 2]
+    t = np.where((d[..., 2] < 0) & (x_low < at_x), t_low, np.where(z_face <= rise, t_face, t_high))
+    return np.where((t > 0) & (t < 20), t, np.nan).astype(np.float32)
+
+
+def test_the_geometry_layer_masks_a_kerb_the_map_calls_free_for_whom_it_is_too_high():
+    depth = kerb_ahead_depth(3.0, 0.12)
+    free = np.full((N, N), HIGH)  # a map that sees no kerb
+    wheeled = StepLimits(max_step_m=0.05, max_slope_deg=15.0, window_m=0.5)
+    legged = StepLimits(max_step_m=0.25, max_slope_deg=35.0, window_m=0.5)
+    values = {}
+    for name, steps in (("map alone", None), ("wheeled", wheeled), ("legged", legged)):
+        p = planner(steps=steps)
+        p.observe(free, depth, (0.0, 0.0, 0.0), 0.0)
+        r, c = p.grid.cell_of(np.array([[3.05, 0.0], [2.0, 0.0], [4.0, 0.0], [3.05, 0.6]]))
+        values[name] = p.grid.value[r, c]
+    # the riser's cells: masked for the wheeled robot only; flat ground before and after
+    # the kerb stays free for everyone
+    assert values["wheeled"][0] < LIMITS.threshold and values["wheeled"][3] < LIMITS.threshold
+    assert values["map alone"][0] == pytest.approx(HIGH)
+    assert values["legged"][0] == pytest.approx(HIGH)
+    for name in values:
+        assert values[name][1] == pytest.approx(HIGH) and values[name][2] == pytest.approx(HIGH)
