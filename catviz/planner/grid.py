@@ -76,6 +76,7 @@ from numba import njit
 from catviz.geometry.camera import CameraModel
 from catviz.geometry.elevation import ElevationGrid, pixel_geometry
 from catviz.geometry.trajectory import Footprint
+from catviz.geometry.transforms import make_T, rpy_to_matrix
 from catviz.planner.pursuit import camera_pixels, curvature_to, ground_points
 from catviz.profiles import PlannerLimits, RobotProfile
 
@@ -509,8 +510,7 @@ class GridPlanner:
         ).reshape(-1, 2)
         values = np.asarray(traversability, np.float64).reshape(-1)
         if self.steps is not None and depth is not None:
-            c, s = math.cos(yaw), math.sin(yaw)
-            T_odom_base = np.array([[c, -s, 0, x], [s, c, 0, y], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+            T_odom_base = make_T(rpy_to_matrix(0.0, 0.0, yaw), np.array([x, y, 0.0]))
             rough = rough_cells(depth, self.camera, T_odom_base @ self.T_base_cam, self.steps, n)
             values = np.where(rough.reshape(-1), 0.0, values)
         ok = np.isfinite(xy[:, 0]) & (np.hypot(xy[:, 0], xy[:, 1]) <= self.max_range_m)
