@@ -36,6 +36,9 @@ from pathlib import Path
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
+import catviz  # noqa: F401  first: OpenMP's wait policy, before torch loads it
+
+# isort: split
 import numpy as np
 import torch
 from torch.utils.flop_counter import FlopCounterMode

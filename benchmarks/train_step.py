@@ -25,6 +25,9 @@ import argparse
 import statistics
 import time
 
+import catviz  # noqa: F401  first: OpenMP's wait policy, before torch loads it
+
+# isort: split
 import torch
 
 from catviz.cat.model import CATModel

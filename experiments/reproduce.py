@@ -36,6 +36,9 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+import catviz  # noqa: F401  first: OpenMP's wait policy, before torch loads it
+
+# isort: split
 import torch
 
 from catviz.cat.presets import Preset, offline_preset, save_untrained

@@ -20,3 +20,6 @@ _workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "0") or 0)
 if _workers > 1:
     _cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     os.environ.setdefault("OMP_NUM_THREADS", str(max(1, (_cores or 1) // _workers)))
+
+# OpenMP's wait policy (catviz.core.threads) before any test module imports torch
+import catviz  # noqa: E402, F401

@@ -28,6 +28,23 @@ def test_importing_catviz_sets_the_wait_policy_and_keeps_what_the_user_set():
     assert out.stdout.split() == ["ACTIVE", "0"], out.stderr
 
 
+def test_torch_imported_first_is_a_warning_where_its_threads_would_spin():
+    env = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "OMP_NUM_THREADS")}
+
+    def stderr(code: str, **extra: str) -> str:
+        run = subprocess.run(
+            [sys.executable, "-c", code], env={**env, **extra}, capture_output=True, text=True
+        )
+        assert run.returncode == 0, run.stderr
+        return run.stderr
+
+    late = stderr("import torch; torch.set_num_threads(2); import catviz")
+    assert "torch was imported before catviz" in late and "RuntimeWarning" in late, late
+    assert stderr("import catviz, torch") == ""
+    assert stderr("import torch, catviz", OMP_NUM_THREADS="1") == ""  # no thread to spin
+    assert stderr("import torch, catviz", OMP_WAIT_POLICY="ACTIVE") == ""  # the user's choice
+
+
 # Three 12 MB arrays made and freed, 20 times: the page faults of the last 20 rounds.
 _FAULTS = """
 import resource, sys

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import os
 import sys
+import warnings
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -67,8 +68,19 @@ TRIM_THRESHOLD_BYTES = 256 << 20
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's malloc.h mallopt parameters
 
 
+LATE_TORCH_WARNING = (
+    "torch was imported before catviz, so its OpenMP threads spin while they wait (they "
+    "read the wait policy when torch loads): beside one busy process a training step took "
+    "8x as long; import catviz before torch"
+)
+
+
 def configure_environment() -> None:
-    """Set :data:`LIBRARY_ENV` where the user has not (called when catviz is imported)."""
+    """Set :data:`LIBRARY_ENV` where the user has not (called when catviz is imported);
+    warn where torch came first with threads that would spin (too late to set)."""
+    torch = sys.modules.get("torch")
+    if torch is not None and "OMP_WAIT_POLICY" not in os.environ and torch.get_num_threads() > 1:
+        warnings.warn(LATE_TORCH_WARNING, RuntimeWarning, stacklevel=3)
     for key, value in LIBRARY_ENV.items():
         os.environ.setdefault(key, value)
 
