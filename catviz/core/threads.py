@@ -8,7 +8,8 @@ other engineers' jobs ran beside it (details and numbers: docs/performance.md):
   frame, the waiting threads took the cores from the thread that had work, from Rerun's
   writer and from everybody else: 30 demo frames cost 31 s of CPU with the default
   policy and 9.4 s with ``OMP_WAIT_POLICY=PASSIVE`` (threads sleep when they wait).
-  Set before torch or numba load (:func:`configure_environment`).
+  Set before torch or numba load (:func:`configure_environment`), which is why catviz
+  is imported first; a program that imports torch first gets a warning instead.
 - **torch's intra-op threads.** Every op ends at a barrier that waits for its slowest
   thread; on a busy machine one preempted thread stalls the op for a scheduler slice.
   Commands that run the model frame by frame (replay, export) therefore run whole
@@ -71,7 +72,7 @@ _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's malloc.h mallopt parame
 LATE_TORCH_WARNING = (
     "torch was imported before catviz, so its OpenMP threads spin while they wait (they "
     "read the wait policy when torch loads): beside one busy process a training step took "
-    "8x as long; import catviz before torch"
+    "8.7x its idle time, against 1.5x with catviz first; import catviz before torch"
 )
 
 
