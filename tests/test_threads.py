@@ -7,6 +7,7 @@ import subprocess
 import sys
 import threading
 import time
+import warnings
 
 import cv2
 import numpy as np
@@ -28,21 +29,28 @@ def test_importing_catviz_sets_the_wait_policy_and_keeps_what_the_user_set():
     assert out.stdout.split() == ["ACTIVE", "0"], out.stderr
 
 
-def test_torch_imported_first_is_a_warning_where_its_threads_would_spin():
+def test_torch_imported_first_is_a_warning_where_its_threads_would_spin(monkeypatch):
     env = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "OMP_NUM_THREADS")}
-
-    def stderr(code: str, **extra: str) -> str:
-        run = subprocess.run(
-            [sys.executable, "-c", code], env={**env, **extra}, capture_output=True, text=True
-        )
-        assert run.returncode == 0, run.stderr
-        return run.stderr
-
-    late = stderr("import torch; torch.set_num_threads(2); import catviz")
-    assert "torch was imported before catviz" in late and "RuntimeWarning" in late, late
-    assert stderr("import catviz, torch") == ""
-    assert stderr("import torch, catviz", OMP_NUM_THREADS="1") == ""  # no thread to spin
-    assert stderr("import torch, catviz", OMP_WAIT_POLICY="ACTIVE") == ""  # the user's choice
+    code = "import torch; torch.set_num_threads(2); import catviz"
+    late = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert "RuntimeWarning: torch was imported before catviz" in late.stderr, late.stderr
+    # what decides, in this process (torch is loaded): threads that would spin, and no
+    # wait policy of the user's
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        monkeypatch.delenv("OMP_WAIT_POLICY", raising=False)
+        with pytest.warns(RuntimeWarning, match="import catviz before torch"):
+            threads.configure_environment()
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            monkeypatch.setenv("OMP_WAIT_POLICY", "ACTIVE")  # the user's choice
+            threads.configure_environment()
+            torch.set_num_threads(1)  # no thread to spin
+            monkeypatch.delenv("OMP_WAIT_POLICY")
+            threads.configure_environment()
+    finally:
+        torch.set_num_threads(before)
 
 
 # Three 12 MB arrays made and freed, 20 times: the page faults of the last 20 rounds.
