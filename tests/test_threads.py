@@ -107,16 +107,33 @@ def test_threads_go_to_frames_first_then_into_each_frame():
     assert threads.frame_split(6) == (4, 1)
 
 
+def test_a_count_nobody_chose_runs_two_frames_a_thread_up_to_the_most(monkeypatch):
+    monkeypatch.setattr(threads, "_threads", None)
+    monkeypatch.setattr(threads, "_chosen", None)
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    for cores, split in ((1, (2, 1)), (2, (4, 1)), (3, (4, 1)), (16, (4, 4))):
+        monkeypatch.setattr(threads, "available_cores", lambda cores=cores: cores)
+        assert not threads.threads_chosen()
+        assert threads.frame_split() == split, cores
+    assert threads.frame_split(2) == (2, 1)  # a count given is the count
+    monkeypatch.setattr(threads, "available_cores", lambda: 2)
+    monkeypatch.setenv("OMP_NUM_THREADS", "2")  # the user's, a parent catviz's or Ray's
+    assert threads.threads_chosen() and threads.frame_split() == (2, 1)
+
+
 def test_apply_threads_sets_the_loaded_libraries_and_the_environment_of_the_rest(monkeypatch):
     before = torch.get_num_threads(), cv2.getNumThreads()
     monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
     monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
     monkeypatch.delitem(sys.modules, "numba", raising=False)
     monkeypatch.setattr(threads, "available_cores", lambda: 2)
+    monkeypatch.setattr(threads, "_threads", None)
+    monkeypatch.setattr(threads, "_chosen", None)
     try:
         assert threads.apply_threads() == 2  # the default: nothing in the environment
         assert "NUMBA_NUM_THREADS" not in os.environ and torch.get_num_threads() == 2
-        assert threads.apply_threads(1) == 1
+        assert not threads.threads_chosen()
+        assert threads.apply_threads(1) == 1 and threads.threads_chosen()
         assert torch.get_num_threads() == 1 and cv2.getNumThreads() == 1
         assert os.environ["NUMBA_NUM_THREADS"] == "1"  # numba not loaded: read at import
         assert threads.current_threads() == 1

@@ -17,7 +17,7 @@ from typing import Annotated
 import typer
 
 from catviz.config import ReplayConfig, load_config
-from catviz.core.threads import MAX_PARALLEL_FRAMES
+from catviz.core.threads import FRAMES_PER_THREAD, MAX_PARALLEL_FRAMES
 
 ConfigOpt = Annotated[
     Path | None, typer.Option("--config", "-c", help="TOML config file (see catviz/config.py).")
@@ -148,7 +148,8 @@ ThreadsOpt = Annotated[
         max=256,
         help="CPU threads to compute on [default: the cores this process may use]; replay "
         f"and export run up to {MAX_PARALLEL_FRAMES} frames at once and share the threads "
-        "out among them.",
+        f"out among them (by default {FRAMES_PER_THREAD} frames a thread: a busy machine "
+        "then takes less of their share).",
     ),
 ]
 IntrinsicsOpt = Annotated[

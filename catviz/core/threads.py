@@ -15,7 +15,9 @@ other engineers' jobs ran beside it (details and numbers: docs/performance.md):
   Commands that run the model frame by frame (replay, export) therefore run whole
   frames on separate threads (:func:`frame_parallel`), each frame single-threaded on a
   machine with up to 4 cores: nothing waits at a barrier, and every frame's numbers are
-  those of a one-thread run, whatever the load.
+  those of a one-thread run, whatever the load. By default two frames a core are in
+  work there (:func:`frame_split`): beside two busy threads of the same session, a
+  2-profile replay took 2.05x its idle time with two frames at once, 1.55x with four.
 - **OpenBLAS.** numpy's small matrix products ran on a thread per core that then
   busy-waited (a closed-loop render 49 -> 97 ms, benchmarks/drive_step.py): one thread.
 - **OpenCV and numba** start a thread per core by default; they get the policy's count.
@@ -53,11 +55,18 @@ LIBRARY_ENV = {
 # Frames in flight at most: past a few, replay waits for its own decoding and logging,
 # and each frame holds its activations (tens of MB); more threads go to each frame.
 MAX_PARALLEL_FRAMES = 4
+# Frames at once per thread where nobody chose the count, up to MAX_PARALLEL_FRAMES. The
+# kernel shares a session's CPU thread by thread: with a frame per core, catviz got one
+# core of two beside two busy threads of the user's own (and none back while a frame
+# waited on the main thread); with two a core, two thirds of the two. Idle it costs nothing
+# measurable, and each frame more holds its activations (4 profiles: 707 -> 861 MB peak).
+FRAMES_PER_THREAD = 2
 
 T = TypeVar("T")
 R = TypeVar("R")
 
 _threads: int | None = None  # the count apply_threads set, None before
+_chosen: bool | None = None  # whether it was chosen (threads_chosen), None before
 
 
 # glibc malloc: blocks up to this size come from the heap, not a mapping of their own;
@@ -122,21 +131,38 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
+def _environment_count() -> int | None:
+    """``OMP_NUM_THREADS`` when it is a count (set by the user, a parent catviz, Ray)."""
+    value = os.environ.get("OMP_NUM_THREADS", "")
+    return int(value) if value.isdigit() and int(value) > 0 else None
+
+
 def default_threads() -> int:
     """``OMP_NUM_THREADS`` when set (by the user, or by an earlier ``--threads``), else
     the cores this process may use: what torch, OpenCV and numba take by themselves."""
-    user = os.environ.get("OMP_NUM_THREADS", "")
-    if user.isdigit() and int(user) > 0:
-        return int(user)
-    return max(1, available_cores())
+    return _environment_count() or max(1, available_cores())
 
 
-def frame_split(threads: int) -> tuple[int, int]:
+def threads_chosen() -> bool:
+    """Whether the count is somebody's choice: ``--threads N`` (:func:`apply_threads`),
+    or ``OMP_NUM_THREADS`` set for this process (by the user, a parent catviz, Ray)."""
+    return _chosen if _chosen is not None else _environment_count() is not None
+
+
+def frame_split(threads: int | None = None) -> tuple[int, int]:
     """(frames at once, torch threads per frame) for ``threads`` threads: up to
     :data:`MAX_PARALLEL_FRAMES` frames, the other threads shared out among them (2 -> 2
-    frames of 1 thread, 16 -> 4 frames of 4)."""
-    frames = max(1, min(threads, MAX_PARALLEL_FRAMES))
-    return frames, max(1, threads // frames)
+    frames of 1 thread, 16 -> 4 frames of 4).
+
+    None: the policy's count (:func:`current_threads`); where nobody chose it
+    (:func:`threads_chosen`), :data:`FRAMES_PER_THREAD` frames a thread, up to
+    :data:`MAX_PARALLEL_FRAMES` (2 cores -> 4 frames of 1 thread), so that a busy
+    machine's other threads do not take the share of every frame that waits."""
+    n = current_threads() if threads is None else threads
+    frames = max(1, min(n, MAX_PARALLEL_FRAMES))
+    if threads is None and not threads_chosen():
+        frames = max(frames, min(n * FRAMES_PER_THREAD, MAX_PARALLEL_FRAMES))
+    return frames, max(1, n // frames)
 
 
 def apply_threads(threads: int | None = None) -> int:
@@ -148,7 +174,8 @@ def apply_threads(threads: int | None = None) -> int:
     torch does not pay its import), and so also reaches the processes catviz starts. The
     default leaves the environment alone: it is what each library takes by itself, and
     Ray then still gives each of its workers the one thread per task it sets."""
-    global _threads
+    global _threads, _chosen
+    _chosen = threads is not None or _environment_count() is not None
     n = default_threads() if threads is None else int(threads)
     _threads = n
     env: dict[str, str] = {}
@@ -184,9 +211,9 @@ def current_threads() -> int:
 def frame_parallel(
     fn: Callable[[T], R], items: Iterable[T], threads: int | None = None
 ) -> Iterator[tuple[T, Future[R]]]:
-    """``fn`` over ``items`` with ``threads`` threads (default :func:`current_threads`),
-    yielded in the items' order as (item, future); ``future.result()`` is fn's value or
-    raises its error where the caller asks for it.
+    """``fn`` over ``items`` with ``threads`` threads (None: the policy's), yielded in the
+    items' order as (item, future); ``future.result()`` is fn's value or raises its error
+    where the caller asks for it.
 
     The threads run several items at once, each item on its share of them
     (:func:`frame_split`: torch and OpenCV get that many threads while this runs; see the
@@ -195,7 +222,7 @@ def frame_parallel(
     ``items`` is read on the caller's thread (a recording reader need not be
     thread-safe). One thread runs fn inline, in the caller's thread.
     """
-    frames, per_frame = frame_split(current_threads() if threads is None else threads)
+    frames, per_frame = frame_split(threads)
     if frames <= 1:
         for item in items:
             done: Future[R] = Future()

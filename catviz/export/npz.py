@@ -48,7 +48,7 @@ from catviz.core.assets import DEFAULT_CHECKPOINT, trained_checkpoint
 from catviz.core.atomic import atomic_open
 from catviz.core.errors import CatvizError
 from catviz.core.paths import check_output_dir, kind_of
-from catviz.core.threads import current_threads, frame_parallel, frame_split
+from catviz.core.threads import frame_parallel, frame_split
 from catviz.core.topics import gt_traversable_topic
 from catviz.io.bag import NS_PER_S, recording_name
 from catviz.io.frame import Frame
@@ -450,7 +450,7 @@ def export_recording(
     on_total: Callable[[int], None] | None = None,
     config: ReplayConfig | None = None,
     known: Mapping[str, RobotProfile] | None = None,
-    threads: int = 1,
+    threads: int | None = 1,
 ) -> ExportSummary:
     """Export one recording to ``target`` (.npz, see the module docstring).
 
@@ -460,8 +460,8 @@ def export_recording(
     every: keep every N-th colour frame; max_frames: stop after this many. on_total(n)
     is called once with the number of frames to expect, on_frame() after each.
     threads: more than 1 runs the model on several frames in parallel, each on its share
-    of the threads (:func:`catviz.core.threads.frame_parallel`); the arrays are appended in
-    frame order.
+    of the threads (:func:`catviz.core.threads.frame_parallel`; None: the policy's); the
+    arrays are appended in frame order.
     """
     console = console or Console(stderr=True)
     path = Path(path)
@@ -575,7 +575,7 @@ def export_recordings(
     # Here (no Ray): the policy's threads run several frames at once, each on its share
     # of torch threads (catviz.core.threads.frame_parallel); a Ray task runs frames one by one.
     local = workers == 1 and address is None
-    per_frame = frame_split(current_threads())[1]
+    per_frame = frame_split()[1]
     jobs = [
         ExportJob(
             checkpoint,
@@ -604,7 +604,7 @@ def export_recordings(
                         job,
                         runner,
                         known,
-                        threads=current_threads(),
+                        threads=None,  # the policy's
                         console=bar.console,
                         # mypy cannot infer a lambda whose default binds the loop's task
                         on_frame=lambda task=task: bar.advance(task),  # type: ignore[misc]
@@ -657,7 +657,7 @@ def export_job(
     job: ExportJob,
     runner: CATRunner | None = None,
     known: ProfileSet | None = None,
-    threads: int = 1,
+    threads: int | None = 1,
     console: Console | None = None,
     on_frame: Callable[[], None] | None = None,
     on_total: Callable[[int], None] | None = None,
