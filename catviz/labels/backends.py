@@ -59,7 +59,8 @@ class ClassicBackend:
     background = clearly-not-ground (:mod:`catviz.labels.seeds`); probable foreground =
     on a fresh proposal a ``ring_px`` band around the ribbon, when tracking the eroded
     flow-warped previous mask; probable background = the rest. No learned model: runs
-    offline anywhere in ~30 ms a 320x240 frame.
+    offline anywhere; labelling took 211 ms a frame on the held-out catworld runs
+    (320x240) and 261 ms on the real street (benchmarks/labels.py), most of it GrabCut.
     """
 
     name = "classic"

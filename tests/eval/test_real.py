@@ -9,7 +9,6 @@ import math
 import numpy as np
 import pytest
 import torch
-from sklearn.metrics import roc_auc_score
 
 from catviz.config import ReplayConfig
 from catviz.core.errors import CatvizError
@@ -27,6 +26,8 @@ from tests._flatworld import FlatWorld, write_flat_bag
 
 
 def test_within_row_auroc_is_each_rows_auroc_averaged_and_a_row_prior_scores_half():
+    from sklearn.metrics import roc_auc_score  # a second to import: only here
+
     rng = np.random.default_rng(0)
     scores = rng.random((6, 40))
     pos = rng.random((6, 40)) < 0.4

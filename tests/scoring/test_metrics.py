@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-from sklearn.metrics import average_precision_score, roc_auc_score
 
 from catviz.scoring.metrics import (
     FrameAverages,
@@ -35,6 +34,8 @@ def _cases():
 
 @pytest.mark.parametrize("scores,pos", list(_cases()))
 def test_auroc_and_ap_match_scikit_learn(scores, pos):
+    from sklearn.metrics import average_precision_score, roc_auc_score  # a second to import
+
     if pos.all() or not pos.any():
         pytest.skip("degenerate draw")
     y, s = pos.ravel(), scores.ravel()
@@ -46,6 +47,8 @@ def test_auroc_and_ap_match_scikit_learn(scores, pos):
 
 
 def test_all_tied_scores_give_chance_auroc():
+    from sklearn.metrics import roc_auc_score
+
     pos = np.array([True, False, True, False, False])
     scores = np.full(5, 0.5)
     assert auroc(scores, pos) == 0.5 == roc_auc_score(pos, scores)
