@@ -142,6 +142,23 @@ def test_apply_threads_sets_the_loaded_libraries_and_the_environment_of_the_rest
         cv2.setNumThreads(before[1])
 
 
+def test_the_count_holds_for_torch_where_numba_was_imported_first():
+    """numba's OpenMP layer sets the libgomp it shares with torch when its pool starts,
+    which setting numba's count does: a fresh interpreter with torch's OpenMP started and
+    numba imported but its pool not (what this process cannot undo once a test has
+    rendered). The old order left torch on 2 threads here."""
+    code = (
+        "import catviz, torch, numba  # torch first: numba then finds its libgomp\n"
+        "from catviz.core.threads import apply_threads\n"
+        "torch.get_num_threads()  # torch's OpenMP started, as any op would\n"
+        "apply_threads(1)\n"
+        "print(torch.get_num_threads(), numba.get_num_threads())"
+    )
+    env = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.stdout.split() == ["1", "1"], out.stderr
+
+
 def test_every_command_starts_with_the_policy(monkeypatch):
     from typer.testing import CliRunner
 

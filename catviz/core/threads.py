@@ -179,12 +179,10 @@ def apply_threads(threads: int | None = None) -> int:
     n = default_threads() if threads is None else int(threads)
     _threads = n
     env: dict[str, str] = {}
-    if "torch" in sys.modules:
-        import torch
-
-        torch.set_num_threads(n)
-    else:  # torch reads these when it starts its thread pools
-        env.update(OMP_NUM_THREADS=str(n), MKL_NUM_THREADS=str(n))
+    # numba first: setting its count starts its pool, and its OpenMP layer then sets the
+    # libgomp it shares with torch to numba's own size: where numba was imported before
+    # (a script importing catviz.drive first, a test run), torch set before it kept
+    # every core whatever the count said.
     if "numba" in sys.modules:
         import numba
 
@@ -192,6 +190,12 @@ def apply_threads(threads: int | None = None) -> int:
         numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
     else:
         env["NUMBA_NUM_THREADS"] = str(n)
+    if "torch" in sys.modules:
+        import torch
+
+        torch.set_num_threads(n)
+    else:  # torch reads these when it starts its thread pools
+        env.update(OMP_NUM_THREADS=str(n), MKL_NUM_THREADS=str(n))
     if "cv2" in sys.modules:
         import cv2
 
