@@ -156,11 +156,19 @@ def test_tracking_without_seeds_keeps_the_warped_mask() -> None:
     assert np.array_equal(step.mask, warped) and step.confidence == 0.9
 
 
-def _noise_at(index: int):
+def _noise_at(index: int, block: int = 8):
+    """Frame ``index`` replaced by noise in ``block``-pixel squares, as a damaged JPEG
+    decodes (its 8x8 blocks); pixel-fine noise is GrabCut's slowest input (4 s more of
+    the test for the same flag)."""
+
     def hook(frame):
         if frame.index == index:
             rng = np.random.default_rng(index)
-            frame.rgb = rng.integers(0, 255, (frame.height, frame.width, 3), dtype=np.uint8)
+            shape = (-(-frame.height // block), -(-frame.width // block), 3)
+            blocks = rng.integers(0, 255, shape, dtype=np.uint8)
+            frame.rgb = np.ascontiguousarray(
+                blocks.repeat(block, 0).repeat(block, 1)[: frame.height, : frame.width]
+            )
         return frame
 
     return hook
