@@ -15,8 +15,8 @@ other engineers' jobs ran beside it (details and numbers: docs/performance.md):
   Commands that run the model frame by frame (replay, export) therefore run whole
   frames on separate threads (:func:`frame_parallel`), each frame single-threaded on a
   machine with up to 4 cores: nothing waits at a barrier, and every frame's numbers are
-  those of a one-thread run, whatever the load. By default two frames a core are in
-  work there (:func:`frame_split`): beside two busy threads of the same session, a
+  those of a one-thread run, whatever the load. By default two frames a core run at
+  once there (:func:`frame_split`): beside two busy threads of the same session, a
   2-profile replay took 2.05x its idle time with two frames at once, 1.55x with four.
 - **OpenBLAS.** numpy's small matrix products ran on a thread per core that then
   busy-waited (a closed-loop render 49 -> 97 ms, benchmarks/drive_step.py): one thread.
@@ -56,9 +56,9 @@ LIBRARY_ENV = {
 # and each frame holds its activations (tens of MB); more threads go to each frame.
 MAX_PARALLEL_FRAMES = 4
 # Frames at once per thread where nobody chose the count, up to MAX_PARALLEL_FRAMES. The
-# kernel shares a session's CPU thread by thread: with a frame per core, catviz got one
-# core of two beside two busy threads of the user's own (and none back while a frame
-# waited on the main thread); with two a core, two thirds of the two. Idle it costs nothing
+# kernel shares a session's CPU thread by thread: with a frame a core, two busy threads
+# of the user's own left catviz at most one core of two (less while a frame waited on the
+# main thread); with two a core, up to two thirds of the two. Idle it costs nothing
 # measurable, and each frame more holds its activations (4 profiles: 707 -> 861 MB peak).
 FRAMES_PER_THREAD = 2
 
