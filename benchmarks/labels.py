@@ -12,7 +12,10 @@ traversable mask of that robot (``/gt/traversable/<robot>``). Per run and pooled
 - **IoU flagged / unflagged**: mean label IoU against the ground truth of the labelled
   frames that were / were not flagged, and their **gap** (unflagged minus flagged; the
   target is at least 0.15 with at most 30 % of frames flagged);
-- **caught**: of the labelled frames with IoU < 0.5, the share flagged.
+- **caught**: of the labelled frames with IoU < 0.5, the share flagged;
+- **IoU all**: mean IoU over every frame with ground truth, an empty label scored as
+  what it is against it (0 where the robot could drive): a change that leaves frames
+  unlabelled cannot look better here by dropping them from the IoU columns.
 
 Default runs: the held-out ones (``catviz.catalog.TEST_SPLIT`` and the v2 test-split pair
 ``DEMO_PAIR``); ``--train`` takes the bundled training runs instead (the defaults were
@@ -142,18 +145,19 @@ def row(name: str, results: Sequence[RunResult]) -> str:
     head = f"{name:34s} {n:6d} {empty.sum():5d} {flagged.sum():5d} {flagged.mean():6.1%}"
     labelled = ~empty & np.isfinite(iou)
     if not labelled.any():  # no ground truth (a real recording)
-        return f"{head} {'':6s} {'':6s} {'':6s} {'':>8s} {ms}"
+        return f"{head} {'':6s} {'':6s} {'':6s} {'':>8s} {'':7s} {ms}"
     fl, un = labelled & flagged, labelled & ~flagged
     m_fl = iou[fl].mean() if fl.any() else float("nan")
     m_un = iou[un].mean() if un.any() else float("nan")
     bad = labelled & (iou < FAIL_IOU)
     caught = f"{flagged[bad].sum()}/{bad.sum()}"
-    return f"{head} {m_fl:6.3f} {m_un:6.3f} {m_un - m_fl:+6.3f} {caught:>8s} {ms}"
+    m_all = iou[np.isfinite(iou)].mean()
+    return f"{head} {m_fl:6.3f} {m_un:6.3f} {m_un - m_fl:+6.3f} {caught:>8s} {m_all:7.3f} {ms}"
 
 
 HEADER = (
     f"{'run':34s} {'frames':>6s} {'unlab':>5s} {'flag':>5s} {'share':>6s} "
-    f"{'IoU fl':>6s} {'IoU un':>6s} {'gap':>6s} {'caught':>8s} {'ms/frm':>7s}"
+    f"{'IoU fl':>6s} {'IoU un':>6s} {'gap':>6s} {'caught':>8s} {'IoU all':>7s} {'ms/frm':>7s}"
 )
 
 
